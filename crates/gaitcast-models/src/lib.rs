@@ -1,0 +1,1 @@
+//! gaitcast-models: placeholder; its issue fills it.

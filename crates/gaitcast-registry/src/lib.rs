@@ -1,0 +1,1 @@
+//! gaitcast-registry: placeholder; its issue fills it.

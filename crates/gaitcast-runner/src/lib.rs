@@ -1,0 +1,1 @@
+//! gaitcast-runner.

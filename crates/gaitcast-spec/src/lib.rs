@@ -1,0 +1,1 @@
+//! gaitcast-spec: placeholder; its issue fills it.
