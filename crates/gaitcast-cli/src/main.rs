@@ -20,8 +20,28 @@ enum Command {
     /// Import, generate, describe and verify canonical gait datasets.
     #[command(subcommand)]
     Data(cmd::data::DataCommand),
+    /// Validate experiment specs and print their plans (runs, done, pending).
+    Check(cmd::experiment::CheckArgs),
+    /// Plan and execute an experiment; finished runs are never recomputed.
+    Run(cmd::experiment::RunArgs),
+    /// Queue experiments for `gaitcast worker`.
+    #[command(subcommand)]
+    Queue(cmd::experiment::QueueCommand),
+    /// Drain the queue.
+    Worker(cmd::experiment::WorkerArgs),
+    /// Run a read-only SQL query over the registry (views: runs, metrics, run_metrics,
+    /// experiment_metrics, predictions, confusion, train_log, days, experiment_days, models, …).
+    Query {
+        /// The SQL statement.
+        sql: String,
+        #[arg(long, value_enum, default_value = "table")]
+        format: cmd::registry::Format,
+    },
+    /// Catalog upkeep.
+    #[command(subcommand)]
+    Registry(cmd::registry::RegistryCommand),
     /// The main job on embedded defaults: synthetic data, the real HuGaDB import when the raw
-    /// files are beside the checkout, and their descriptions.
+    /// files are beside the checkout, the quick paper experiments, the registry.
     Quickstart(cmd::quickstart::QuickstartArgs),
 }
 
@@ -29,6 +49,26 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Data(c) => cmd::data::run(c),
+        Command::Check(a) => cmd::experiment::check(&a).map(|_| ExitCode::SUCCESS),
+        Command::Run(a) => cmd::experiment::run(&a).map(|s| {
+            if s.failed == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }),
+        Command::Queue(c) => cmd::experiment::queue_cmd(&c).map(|_| ExitCode::SUCCESS),
+        Command::Worker(a) => cmd::experiment::worker(&a).map(|ok| {
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }),
+        Command::Query { sql, format } => {
+            cmd::registry::query(&sql, format).map(|_| ExitCode::SUCCESS)
+        }
+        Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),
     };
     match result {

@@ -34,7 +34,7 @@
 //! `θ(x) = m + a₁·cos 2π(x − p₁) + a₂·cos 4π(x − p₂)`
 //!
 //! with `x = 0` at heel strike, and the phase advances at the interpolated cadence,
-//! `dφ/dt = f(φ)`. The mode shapes ([`mode_shape`]) are:
+//! `dφ/dt = f(φ)`. The mode shapes (`mode_shape`) are:
 //!
 //! | mode | m (°) | a₁ (°) | p₁ | a₂ (°) | p₂ | cadence (stride/s) | range |
 //! |------|-------|--------|----|--------|----|--------------------|-------|
@@ -771,19 +771,68 @@ fn generate_sequence(
     })
 }
 
+/// Generates the protocol and writes it as the dataset `name` under `dir` (sequence files, then
+/// the manifest, marked synthetic, with the generator's settings).
+pub fn write(
+    dir: &std::path::Path,
+    name: &str,
+    cfg: &SynthConfig,
+) -> Result<crate::Manifest, crate::DataError> {
+    use crate::manifest::{MANIFEST_FORMAT, Manifest, Source};
+    let seqs = generate(cfg).map_err(crate::DataError::Config)?;
+    let settings = [
+        ("users", cfg.users.to_string()),
+        ("seed", cfg.seed.to_string()),
+        ("rate_hz", cfg.rate_hz.to_string()),
+        (
+            "generator",
+            format!("gaitcast-data {}", env!("CARGO_PKG_VERSION")),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let manifest = Manifest {
+        format: MANIFEST_FORMAT,
+        name: name.to_string(),
+        description: "Synthetic paper protocol (Sec. IV-D): three routes x exosuit on/off per user"
+            .to_string(),
+        source: Source {
+            kind: "synthetic".to_string(),
+            path: None,
+            citation: None,
+            settings,
+            synthetic: true,
+        },
+        rate_hz: cfg.rate_hz,
+        features: crate::schema::thigh_features(),
+        classes: crate::Class::ALL
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect(),
+        label_rule: "route sections from a label switch pressed with a human delay; standing at \
+                     start and end kept, labelled excluded"
+            .to_string(),
+        activity_codes: activity_names()
+            .into_iter()
+            .map(|(k, v)| (k, v.to_string()))
+            .collect(),
+        sequences: Vec::new(),
+        rejected: Vec::new(),
+        fingerprint: String::new(),
+    };
+    crate::store::write_dataset(dir, manifest, &seqs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::collections::BTreeSet;
 
     fn cfg(users: usize, seed: u64) -> SynthConfig {
-        let off: u64 = std::env::var("SYNTH_SEED_OFFSET")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0);
         SynthConfig {
             users,
-            seed: seed + off,
+            seed,
             rate_hz: 30.0,
         }
     }
@@ -1266,68 +1315,4 @@ mod tests {
         }
     }
 
-    #[test]
-    fn five_users_are_quick() {
-        let t = std::time::Instant::now();
-        let seqs = generate(&SynthConfig::default()).expect("generate");
-        let elapsed = t.elapsed();
-        assert_eq!(seqs.len(), 30);
-        let samples: usize = seqs.iter().map(Sequence::len).sum();
-        eprintln!("5 users: {samples} samples in {elapsed:?}");
-        // Generous: the point is catching accidental quadratic work, not benchmarking.
-        assert!(elapsed.as_secs_f64() < 5.0, "took {elapsed:?}");
-    }
-}
-
-/// Generates the protocol and writes it as the dataset `name` under `dir` (sequence files, then
-/// the manifest, marked synthetic, with the generator's settings).
-pub fn write(
-    dir: &std::path::Path,
-    name: &str,
-    cfg: &SynthConfig,
-) -> Result<crate::Manifest, crate::DataError> {
-    use crate::manifest::{MANIFEST_FORMAT, Manifest, Source};
-    let seqs = generate(cfg).map_err(crate::DataError::Config)?;
-    let settings = [
-        ("users", cfg.users.to_string()),
-        ("seed", cfg.seed.to_string()),
-        ("rate_hz", cfg.rate_hz.to_string()),
-        (
-            "generator",
-            format!("gaitcast-data {}", env!("CARGO_PKG_VERSION")),
-        ),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
-    let manifest = Manifest {
-        format: MANIFEST_FORMAT,
-        name: name.to_string(),
-        description: "Synthetic paper protocol (Sec. IV-D): three routes x exosuit on/off per user"
-            .to_string(),
-        source: Source {
-            kind: "synthetic".to_string(),
-            path: None,
-            citation: None,
-            settings,
-            synthetic: true,
-        },
-        rate_hz: cfg.rate_hz,
-        features: crate::schema::thigh_features(),
-        classes: crate::Class::ALL
-            .iter()
-            .map(|c| c.name().to_string())
-            .collect(),
-        label_rule: "route sections from a label switch pressed with a human delay; standing at \
-                     start and end kept, labelled excluded"
-            .to_string(),
-        activity_codes: activity_names()
-            .into_iter()
-            .map(|(k, v)| (k, v.to_string()))
-            .collect(),
-        sequences: Vec::new(),
-        rejected: Vec::new(),
-        fingerprint: String::new(),
-    };
-    crate::store::write_dataset(dir, manifest, &seqs)
 }

@@ -1,1 +1,85 @@
-//! gaitcast-models: placeholder; its issue fills it.
+//! Models for gaitcast: the paper's TCN, an encoder–decoder Transformer and the Random Forest
+//! baseline; their training, batch and streaming inference, and artifacts.
+//!
+//! At every step `k` a model reads the last M + 1 samples of the thigh signals and estimates
+//! the walking mode (SA, LG, SD) at every offset of the target window `k − N ..= k + N`
+//! (paper Sec. II). The networks emit that whole window at once:
+//!
+//! - [`tcn`]: the temporal convolutional network (three residual blocks of causal dilated
+//!   convolutions, receptive field 57) with a per-timestep head of `(2N+1) × 3` logits;
+//! - [`transformer`]: a drop-in encoder–decoder Transformer over the same input window, whose
+//!   learned decoder queries each decode a run of target offsets;
+//! - [`forest`]: the Random Forest over handcrafted window features (offset 0 only);
+//! - [`train`](mod@train): cross-entropy over every offset of the target window on long crops,
+//!   AdamW, early stopping on held-out users, seeded and reproducible;
+//! - [`model`]: [`TrainedModel`] (network + features, classes, rate, normalisation) and batch
+//!   prediction, `[t][2N+1][3]` probabilities;
+//! - [`stream`]: [`TcnStreamer`], one sample in, the target window out, with a ring buffer per
+//!   convolution (equal to the batch pass);
+//! - [`artifact`]: save and load a model folder (`weights.bpk`, `config.json`, `MODEL_CARD.md`);
+//! - [`loss`]: the target-window cross-entropy and its gradient;
+//! - [`norm`], [`batch`], [`init`], [`net`]: normalisation, crops and batches, seeded
+//!   randomness, the network contract.
+//!
+//! Both networks map normalised inputs `[batch, features, time]` to logits
+//! `[batch, time, 2N+1, classes]` ([`SequenceNet`]); step `t` depends on inputs `t − M ..= t`
+//! only, with zeros before the first sample.
+//!
+//! Only this crate knows burn. Tensors live on burn-flex (pure Rust, CPU, its SIMD kernels and
+//! rayon pool on; `RAYON_NUM_THREADS` caps the threads) by default. The optional `tch` cargo
+//! feature (`cargo build -p gaitcast-models --features tch`) forwards to burn's LibTorch backend
+//! and adds `ComputeDevice::LibTorchCpu` / `LibTorchCuda(n)` for training and loading; it needs
+//! a libtorch install as tch-rs describes (`LIBTORCH`, or `LIBTORCH_USE_PYTORCH=1`), burn 0.22
+//! marks that backend deprecated, and nothing in the workspace enables it by default.
+//!
+//! All randomness (initialisation, crops, shuffling, augmentation, dropout) comes from seeded
+//! generators owned by the caller ([`init`]), never from the backend's process-wide one, so a
+//! training run is reproducible for a seed even with other trainings in the same process.
+//!
+//! ```no_run
+//! use gaitcast_models::{Architecture, TcnConfig, TcnStreamer, TrainConfig, TrainedModel, train};
+//! # fn main() -> Result<(), gaitcast_models::ModelError> {
+//! let seqs = gaitcast_data::synth::generate(&Default::default()).expect("synthetic data");
+//! let (fit, val): (Vec<_>, Vec<_>) = seqs.iter().partition(|s| s.user.as_str() != "u05");
+//! let features = vec!["left_thigh_angle".to_string(), "right_thigh_angle".to_string()];
+//! let arch = Architecture::Tcn(TcnConfig::new(2));
+//! let outcome = train(&arch, &features, &fit, &val, &TrainConfig::new().with_max_epochs(5))?;
+//! outcome.model.save("model")?;
+//! let model = TrainedModel::load("model")?;
+//! let probs = model.predict_sequence(&seqs[0])?; // [t][121][3]
+//! let mut stream = TcnStreamer::new(&model)?;
+//! let first = stream.push(&[seqs[0].columns[0][0], seqs[0].columns[1][0]])?;
+//! assert!((first[0] - probs[0]).abs() < 1e-5);
+//! # Ok(()) }
+//! ```
+
+pub mod artifact;
+pub mod batch;
+pub mod error;
+pub mod forest;
+pub mod init;
+pub mod loss;
+pub mod model;
+pub mod net;
+pub mod norm;
+pub mod stream;
+pub mod tcn;
+pub mod train;
+pub mod transformer;
+
+pub use batch::AugmentConfig;
+pub use error::ModelError;
+pub use loss::{WindowLoss, target_window_loss, window_cross_entropy};
+pub use model::{Architecture, ModelMeta, Network, TrainedModel};
+pub use net::SequenceNet;
+pub use norm::Normalization;
+pub use stream::TcnStreamer;
+pub use tcn::{Tcn, TcnConfig};
+pub use train::{
+    ComputeDevice, EpochLog, TrainConfig, TrainLog, TrainOutcome, TrainingSummary,
+    split_validation, train, train_with_progress,
+};
+pub use transformer::{TransformerConfig, WindowTransformer};
+
+#[cfg(test)]
+mod testutil;

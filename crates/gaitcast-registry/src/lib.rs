@@ -1,1 +1,149 @@
-//! gaitcast-registry: placeholder; its issue fills it.
+//! The registry: a DuckDB catalog of runs and SQL views over their Parquet results.
+//!
+//! Runs write their results as Parquet files into their own folder; the Parquet files are the
+//! source of truth. The registry indexes those folders in a DuckDB file (the *catalog*) and
+//! defines views over the Parquet files, so that a question about a sweep is one SQL query. The
+//! catalog can be rebuilt from the folders at any time ([`Registry::rebuild`]).
+//!
+//! ```no_run
+//! use gaitcast_registry::Registry;
+//!
+//! # fn main() -> Result<(), gaitcast_registry::RegistryError> {
+//! let mut registry = Registry::open("registry")?;
+//! registry.index_run("registry/runs/3f2a9c")?;
+//! let mean = registry.query(
+//!     r#"SELECT model, avg(value) AS auroc FROM run_metrics
+//!        WHERE metric = 'auroc' AND class = 'macro' AND "offset" = 0
+//!        GROUP BY model ORDER BY model"#,
+//! )?;
+//! print!("{}", mean.to_table());
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! # Layout
+//!
+//! ```text
+//! <root>/                      typically registry/
+//!   gaitcast.duckdb            the catalog (this crate is the only one that opens it)
+//!   runs/<run-id>/             one complete run: run.json, *.parquet, model/
+//!   runs/.tmp-<run-id>-<pid>/  a run being written; renamed into place when complete
+//!   experiments/<name>.yaml    copies of the specs added, with <name>.json (origin, time)
+//!   deployments.jsonl          every deployment recorded, one JSON object a line
+//! ```
+//!
+//! A folder under `runs/` whose name starts with a dot is never read: not by indexing, not by
+//! the views.
+//!
+//! # Tables
+//!
+//! - `experiments(name, spec_path, spec_yaml, added_at)`: one row per experiment; an experiment
+//!   known only from its runs has no spec.
+//! - `runs(run_id, experiment, model, arch, protocol, fold, "user", seed, arm, "day", params,
+//!   dataset, dataset_fingerprint, code_version, status, error, started_at, finished_at,
+//!   wall_s, path)`: one row per run folder, from its `run.json`. `fold` is text, `params` the
+//!   parameters as JSON text, `status` `done` or `failed`, `path` the folder relative to the
+//!   root (`runs/<run-id>`), timestamps `TIMESTAMPTZ`.
+//! - `run_params(run_id, "key", "value", number)`: `params` flattened to dotted keys
+//!   (`opt.lr`), `value` as text, `number` where the value is a number. The bundled DuckDB has
+//!   no JSON extension, so this is how a sweep is grouped by a parameter.
+//! - `models(model_id, run_id, experiment, model, arch, path, created_at)`: one row per run
+//!   with a `model/` folder; the model id is the run id.
+//! - `deployments(id, suit, model_id, published_at, outcome, detail)`: what the bridge recorded.
+//!
+//! # Views
+//!
+//! Over the Parquet files of every complete run folder (`runs/[!.]*/<name>.parquet`, read with
+//! `union_by_name`), with these columns when no file exists yet:
+//!
+//! - `metrics(run_id, experiment, model, "user", "offset", metric, class, value, n)`;
+//!   `metric` is `auroc`, `auroc_repeat`, `accuracy`, …; `class` `macro`, `SA`, `LG`, `SD`.
+//! - `predictions(run_id, "user", sequence, t, "offset", p_sa, p_lg, p_sd, label)`.
+//! - `confusion(run_id, "user", "offset", truth, predicted, count)`.
+//! - `train_log(run_id, epoch, train_loss, val_loss, val_auroc, seconds)`.
+//! - `days(run_id, experiment, model, "user", arm, ordering, "day", added_sequences,
+//!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n)`: one row per day of a
+//!   self-labelling run (day 0 trains on the other users only).
+//!
+//! Joined with the run's identity from `runs`:
+//!
+//! - `run_metrics`: `metrics` + `arch, protocol, fold, seed, arm, "day", status`.
+//! - `run_predictions`, `run_confusion`: the view + `experiment, model, arch, protocol, fold,
+//!   seed, arm, "day"`.
+//! - `run_train_log`: `train_log` + `experiment, model, arch, protocol, fold, "user", seed, arm,
+//!   "day"`.
+//! - `run_days`: `days` + `arch, fold, seed, status`.
+//!
+//! `offset`, `user` and `day` are SQL keywords: quote them (`"offset"`).
+//!
+//! # Example queries
+//!
+//! ```sql
+//! -- Mean macro AUROC at offset 0 per model, over users (and seeds).
+//! SELECT model, avg(value) FROM run_metrics
+//! WHERE metric = 'auroc' AND class = 'macro' AND "offset" = 0 GROUP BY model;
+//!
+//! -- The AUROC curve over target offsets, per model (the paper's Fig. 4).
+//! SELECT model, "offset", avg(value) AS auroc FROM run_metrics
+//! WHERE experiment = 'paper-loso' AND metric = 'auroc' AND class = 'macro'
+//! GROUP BY ALL ORDER BY model, "offset";
+//!
+//! -- δ: the best offset per model.
+//! SELECT model, arg_max("offset", auroc) AS delta, max(auroc) FROM (
+//!   SELECT model, "offset", avg(value) AS auroc FROM run_metrics
+//!   WHERE metric = 'auroc' AND class = 'macro' GROUP BY ALL) GROUP BY model;
+//!
+//! -- The self-labelling day plot: AUROC per arm and day.
+//! SELECT arm, "day", avg(value) FROM run_metrics
+//! WHERE protocol = 'self-labelling-days' AND metric = 'auroc' AND class = 'macro'
+//!   AND "offset" = 0 GROUP BY ALL ORDER BY arm, "day";
+//!
+//! -- A sweep grouped by its learning rate.
+//! SELECT p.number AS lr, avg(m.value) FROM run_metrics AS m JOIN run_params AS p USING (run_id)
+//! WHERE p."key" = 'lr' AND m.metric = 'auroc' AND m.class = 'macro' AND m."offset" = 0
+//! GROUP BY ALL ORDER BY lr;
+//!
+//! -- What failed, and why.
+//! SELECT run_id, model, fold, error FROM runs WHERE status = 'failed';
+//! ```
+//!
+//! # Queries change nothing
+//!
+//! [`Registry::query`] answers one read-only statement (`SELECT`, `WITH`, `FROM`, `DESCRIBE`,
+//! `SHOW`, `SUMMARIZE`): DuckDB's `query()` table function parses it and accepts a single
+//! `SELECT`-like statement only, and it runs in a transaction that is rolled back. A
+//! `DELETE FROM runs` or `DROP VIEW metrics` is refused with DuckDB's message.
+//!
+//! # One writer
+//!
+//! DuckDB lets one process write a database file (and readers only while no one writes). So
+//! workers never open the catalog: they write their run folder (Parquet and `run.json`) and
+//! rename it into place, and one process (the runner's coordinator) indexes finished runs.
+//! [`Registry::open`] fails with [`RegistryError::Locked`], naming the holder, while another
+//! process holds the file. A writer should hold the catalog only as long as it indexes, so that
+//! `gaitcast query` can open it read-only in between ([`Registry::open_read_only`]); to read
+//! while a writer holds it, [`Registry::snapshot`] builds an in-memory catalog from the files.
+//!
+//! # Moving the registry
+//!
+//! The catalog stores run folders relative to the root, and the views are written with the
+//! root's absolute path each time the registry is opened (for a read-only open, as temporary
+//! views of that connection), so a moved registry folder works on its next open. Each view
+//! reads every matching file's schema when bound (`union_by_name`); that cost grows with the
+//! number of runs.
+
+mod catalog;
+mod error;
+mod record;
+mod registry;
+mod result;
+mod time;
+mod views;
+
+pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR};
+pub use error::{RegistryError, Result};
+pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};
+pub use registry::{
+    Access, Experiment, IndexReport, ModelEntry, NewDeployment, Registry, RunEntry, SkippedRun,
+};
+pub use result::{QueryResult, Value};

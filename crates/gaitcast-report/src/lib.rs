@@ -1,1 +1,173 @@
-//! gaitcast-report.
+//! HTML reports for gaitcast experiments: one self-contained page per experiment, and an index
+//! page over experiments.
+//!
+//! The crate renders plain Rust data ([`ExperimentData`], [`IndexEntry`]) that the caller reads
+//! from the registry; it never touches the registry (DuckDB) itself. Pages are rendered with
+//! minijinja templates compiled into the binary (`include_str!`), the plots are inline SVG
+//! written here, the style sheet is inline, and nothing is fetched from a network: a page is one
+//! file that opens the same from a laptop's disk, a CI artifact or a printer. There is no
+//! JavaScript. The renderer reads no clock and no environment, so the same data always gives the
+//! same bytes.
+//!
+//! An experiment's page shows, wherever its data exists (an empty section is left out):
+//! - **AUROC per user** — users as rows, models as columns, mean and 95 % Student-t interval
+//!   over users ([`gaitcast_eval::mean_ci`]) and, for each pair of models, the paired Wilcoxon
+//!   signed-rank test ([`gaitcast_eval::wilcoxon()`]: n, W+, one- and two-sided p);
+//! - **confusion matrices** per model (the paper's Fig. 4): row-normalised fractions and counts,
+//!   shaded by the fraction;
+//! - **AUROC over the target window** (Fig. 5): every model solid, the "repeat the estimate at
+//!   k" baselines dashed, δ dotted; offsets in samples below and in seconds above;
+//! - **inference over one sequence** (Fig. 6): the input signals with the input window shaded;
+//!   the ground truth, the estimate at k and the target-window probabilities as a heat map;
+//! - **self-labelling days** (Fig. 7): AUROC per day and arm with 95 % error bars;
+//! - **training curves**: loss per epoch, mean per model with each run faintly behind;
+//! - **runs and reproduction**: run ids, status, errors, wall times, the code version, the
+//!   dataset and its fingerprint, and the experiment's YAML spec.
+//!
+//! Plots carry `data-plot` on the `<svg>`, `data-series` / `data-kind` on each series and
+//! `data-role` on marks (δ, k, the input window, error bars), and table cells carry `data-user`,
+//! `data-model`, `data-truth` / `data-predicted`, so that tests can check a page's structure
+//! without a browser. Every string from the data is HTML-escaped.
+//!
+//! ```
+//! use gaitcast_report::{ExperimentData, UserScore, render_experiment};
+//! let data = ExperimentData {
+//!     name: "demo".into(),
+//!     user_auroc: vec![
+//!         UserScore { model: "tcn".into(), user: "u1".into(), auroc: 0.96 },
+//!         UserScore { model: "tcn".into(), user: "u2".into(), auroc: 0.94 },
+//!     ],
+//!     ..Default::default()
+//! };
+//! let html = render_experiment(&data)?;
+//! assert!(html.contains(r#"data-user="u1" data-model="tcn">0.960<"#));
+//! # Ok::<(), gaitcast_report::ReportError>(())
+//! ```
+
+mod error;
+mod format;
+mod input;
+mod plots;
+mod svg;
+mod view;
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use minijinja::{Environment, UndefinedBehavior, Value};
+
+pub use crate::error::{ReportError, Result};
+pub use crate::input::{
+    ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayPoint, ExperimentData, IndexEntry,
+    RunInfo, Signal, Timeline, TrainPoint, UserScore, WindowProbs,
+};
+
+/// The name of the page [`write_report`] writes.
+pub const INDEX_HTML: &str = "index.html";
+
+const LAYOUT: &str = include_str!("../templates/layout.html");
+const EXPERIMENT: &str = include_str!("../templates/experiment.html");
+const INDEX: &str = include_str!("../templates/index.html");
+const CSS: &str = include_str!("../templates/style.css");
+
+fn environment() -> Result<Environment<'static>> {
+    let mut env = Environment::new();
+    // A template that names a field the view model lacks is a bug: fail loudly.
+    env.set_undefined_behavior(UndefinedBehavior::Strict);
+    for (name, source) in [
+        ("layout.html", LAYOUT),
+        ("experiment.html", EXPERIMENT),
+        ("index.html", INDEX),
+    ] {
+        env.add_template(name, source)
+            .map_err(|source| ReportError::Template { name, source })?;
+    }
+    Ok(env)
+}
+
+/// Converts the JSON form of a view model into a template value.
+fn to_value(json: serde_json::Value) -> Value {
+    match json {
+        serde_json::Value::Null => Value::from(()),
+        serde_json::Value::Bool(b) => Value::from(b),
+        serde_json::Value::Number(n) => match (n.as_i64(), n.as_u64(), n.as_f64()) {
+            (Some(i), _, _) => Value::from(i),
+            (None, Some(u), _) => Value::from(u),
+            (_, _, Some(f)) => Value::from(f),
+            _ => Value::from(()),
+        },
+        serde_json::Value::String(s) => Value::from(s),
+        serde_json::Value::Array(items) => {
+            Value::from(items.into_iter().map(to_value).collect::<Vec<_>>())
+        }
+        serde_json::Value::Object(map) => Value::from(
+            map.into_iter()
+                .map(|(k, v)| (k, to_value(v)))
+                .collect::<std::collections::BTreeMap<String, Value>>(),
+        ),
+    }
+}
+
+fn render(name: &'static str, view: impl serde::Serialize) -> Result<String> {
+    let env = environment()?;
+    let mut json = serde_json::to_value(view)?;
+    if let serde_json::Value::Object(map) = &mut json {
+        map.insert("css".to_owned(), CSS.into());
+        map.insert("version".to_owned(), env!("CARGO_PKG_VERSION").into());
+    }
+    let template = env
+        .get_template(name)
+        .map_err(|source| ReportError::Template { name, source })?;
+    template
+        .render(to_value(json))
+        .map_err(|source| ReportError::Template { name, source })
+}
+
+/// Renders one experiment's page as a complete HTML document.
+///
+/// Errors when the data is inconsistent (see [`ReportError::InvalidInput`]): a model with two
+/// scores for one user, offset curves without a positive `rate_hz`, a timeline whose lists do
+/// not match its time axis or whose `k` or class indices are out of range.
+pub fn render_experiment(data: &ExperimentData) -> Result<String> {
+    render("experiment.html", view::experiment(data)?)
+}
+
+/// Renders the index page over experiments; each entry links to its page by a relative link.
+///
+/// Errors when an entry's `href` is not relative (it has a scheme or starts with `/`).
+pub fn render_index(entries: &[IndexEntry]) -> Result<String> {
+    render("index.html", view::index(entries)?)
+}
+
+/// Writes `html` to `<dir>/index.html` atomically: the folder is created if needed, the page is
+/// written to a temporary file in it, flushed to disk and renamed over `index.html`, so a reader
+/// sees the old page or the new one, never a part. Returns the page's path.
+pub fn write_report(dir: impl AsRef<Path>, html: &str) -> Result<PathBuf> {
+    let dir = dir.as_ref();
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ReportError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let target = dir.join(INDEX_HTML);
+    // Unique per process and call, so that concurrent writers never share a temporary file.
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let tmp = dir.join(format!(
+        ".{INDEX_HTML}.tmp-{}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+        file.write_all(html.as_bytes()).map_err(io(&tmp))?;
+        file.sync_all().map_err(io(&tmp))?;
+        drop(file);
+        std::fs::rename(&tmp, &target).map_err(io(&target))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    Ok(target)
+}

@@ -1,1 +1,22 @@
-//! gaitcast-runner.
+//! The runner: protocols, execution, the on-disk queue and resume.
+//!
+//! - [`runner`]: plan an experiment against the registry ([`plan`]), execute its pending runs
+//!   ([`execute_pending`]) with atomic run folders, claims and indexing;
+//! - [`execute`]: one run — cross-validation (fit on the fold's training users, estimate and
+//!   score the test users) or the self-labelling days (paper Algorithm 1, one arm's chain of
+//!   days);
+//! - [`evaluate`]: AUROC per target-window offset, the repeat baseline, accuracy, confusion;
+//! - [`results`]: the Parquet files of a run (the registry's contract);
+//! - [`queue`]: `queue add` and `worker`.
+
+pub mod error;
+pub mod evaluate;
+pub mod execute;
+pub mod queue;
+pub mod results;
+pub mod runner;
+
+pub use error::RunnerError;
+pub use runner::{
+    Event, Outcome, Planned, Summary, Workspace, code_version, execute_pending, plan,
+};

@@ -1,4 +1,6 @@
 //! One module per subcommand.
 
 pub mod data;
+pub mod experiment;
 pub mod quickstart;
+pub mod registry;

@@ -1,8 +1,9 @@
 //! `gaitcast quickstart`: the main job on embedded defaults.
 //!
-//! Today it prepares the data every experiment reads: the synthetic paper-protocol set, and the
-//! real HuGaDB import when the raw files are found beside the checkout. The experiment runner,
-//! the registry and the report join this job as they land (see ARCHITECTURE.md).
+//! It prepares the data every experiment reads (the synthetic paper-protocol set, and the real
+//! HuGaDB import when the raw files are found beside the checkout), runs the quick paper
+//! experiments on the synthetic set into the registry, and prints the headline table. Run again,
+//! it recomputes nothing that is already in the registry.
 
 use super::data::{DefectArg, HugadbArgs, OtherArg, SynthArgs, import_hugadb, synthesize};
 use anyhow::Result;
@@ -19,6 +20,12 @@ pub struct QuickstartArgs {
     /// Folder for the datasets.
     #[arg(long, default_value = "data")]
     pub data: PathBuf,
+    /// The experiments to run after the data is ready.
+    #[arg(long, default_values = ["experiments/quick-current-time.yaml", "experiments/quick-target-window.yaml", "experiments/quick-self-labelling.yaml"])]
+    pub experiments: Vec<PathBuf>,
+    /// Prepare the data only.
+    #[arg(long)]
+    pub data_only: bool,
 }
 
 pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
@@ -49,5 +56,24 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         );
     }
     println!("\ndatasets ready under {}/", a.data.display());
+    if a.data_only {
+        return Ok(code);
+    }
+    for spec in &a.experiments {
+        println!("\n== {}", spec.display());
+        let s = super::experiment::run(&super::experiment::RunArgs {
+            spec: spec.clone(),
+            jobs: 1,
+        })?;
+        if s.failed > 0 {
+            code = ExitCode::FAILURE;
+        }
+    }
+    let sql = "SELECT experiment, model, count(DISTINCT \"user\") AS users, round(avg(value), 3) AS mean_auroc_at_0 \
+               FROM experiment_metrics WHERE metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 \
+               GROUP BY experiment, model ORDER BY experiment, model";
+    println!("\n{sql}");
+    super::registry::query(sql, super::registry::Format::Table)?;
+    println!("\nregistry: registry/gaitcast.duckdb (try: gaitcast query \"SELECT * FROM runs\")");
     Ok(code)
 }

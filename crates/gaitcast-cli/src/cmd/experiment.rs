@@ -1,0 +1,241 @@
+//! `gaitcast check`, `run`, `queue`, `worker`: experiments from YAML to registry.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use gaitcast_runner::runner::{Event, Outcome, Planned};
+use gaitcast_runner::{Summary, Workspace, execute_pending, plan, queue};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct CheckArgs {
+    /// Experiment specs to validate and plan.
+    #[arg(required = true)]
+    pub specs: Vec<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// The experiment spec.
+    pub spec: PathBuf,
+    /// Runs executed at once.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+}
+
+#[derive(Subcommand)]
+pub enum QueueCommand {
+    /// Validate specs and queue them.
+    Add {
+        #[arg(required = true)]
+        specs: Vec<PathBuf>,
+    },
+    /// List the queued experiments.
+    List,
+}
+
+#[derive(Args)]
+pub struct WorkerArgs {
+    /// Runs executed at once.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+}
+
+fn workspace() -> Result<Workspace> {
+    Ok(Workspace::at(
+        std::env::current_dir().context("the current folder")?,
+    ))
+}
+
+/// Prints the plan of one experiment: runs per model, done and pending.
+pub fn describe_plan(p: &Planned) {
+    let mut per_model: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for r in &p.runs {
+        let e = per_model.entry(r.model.as_str()).or_default();
+        e.0 += 1;
+        if p.done.contains(r.id.as_str()) {
+            e.1 += 1;
+        }
+    }
+    let pending = p.pending().len();
+    println!(
+        "{}: {} runs ({} done, {} to run) on {} [{}]",
+        p.spec_path.display(),
+        p.runs.len(),
+        p.runs.len() - pending,
+        pending,
+        p.spec.dataset().path,
+        p.dataset.manifest.fingerprint
+    );
+    for (model, (n, done)) in per_model {
+        println!("  {model:<14} {n:>4} runs, {done:>4} done");
+    }
+}
+
+pub fn check(a: &CheckArgs) -> Result<()> {
+    let ws = workspace()?;
+    let mut failed = 0;
+    for spec in &a.specs {
+        match plan(&ws, spec) {
+            Ok(p) => describe_plan(&p),
+            Err(e) => {
+                failed += 1;
+                eprintln!("{e}");
+            }
+        }
+    }
+    anyhow::ensure!(
+        failed == 0,
+        "{failed} of {} specs are invalid",
+        a.specs.len()
+    );
+    Ok(())
+}
+
+/// A printer of per-run lines with an ETA, safe to call from worker threads.
+pub struct Progress {
+    started: Instant,
+    finished: Mutex<usize>,
+}
+
+impl Progress {
+    pub fn new() -> Self {
+        Self {
+            started: Instant::now(),
+            finished: Mutex::new(0),
+        }
+    }
+
+    pub fn event(&self, e: Event<'_>) {
+        match e {
+            Event::Start { index, total, plan } => {
+                println!(
+                    "[{}/{total}] {} {} seed {} {} …",
+                    index + 1,
+                    plan.model,
+                    fold_name(plan),
+                    plan.seed,
+                    plan.id
+                );
+            }
+            Event::Progress { plan, message } => {
+                println!("        {} {}: {message}", plan.model, fold_name(plan))
+            }
+            Event::Finish {
+                total,
+                plan,
+                outcome,
+                seconds,
+                ..
+            } => {
+                let done = {
+                    let mut f = self.finished.lock().unwrap_or_else(|p| p.into_inner());
+                    *f += 1;
+                    *f
+                };
+                let elapsed = self.started.elapsed().as_secs_f64();
+                let eta = elapsed / done as f64 * (total - done) as f64;
+                let what = match outcome {
+                    Outcome::Done { auroc0 } => format!(
+                        "done in {seconds:.1} s{}",
+                        auroc0
+                            .map(|a| format!(", AUROC {a:.3}"))
+                            .unwrap_or_default()
+                    ),
+                    Outcome::Failed { error } => format!("FAILED in {seconds:.1} s: {error}"),
+                    Outcome::Skipped => "held by another worker, skipped".to_string(),
+                };
+                println!(
+                    "[{done}/{total}] {} {}: {what} (ETA {})",
+                    plan.model,
+                    fold_name(plan),
+                    eta_text(eta)
+                );
+            }
+        }
+    }
+}
+
+impl Default for Progress {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn eta_text(s: f64) -> String {
+    if s >= 60.0 {
+        format!("{}m{:02}s", (s / 60.0) as u64, (s % 60.0) as u64)
+    } else {
+        format!("{s:.0}s")
+    }
+}
+
+fn fold_name(plan: &gaitcast_spec::RunPlan) -> String {
+    match &plan.fold {
+        gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => format!("user {test_user}"),
+        gaitcast_spec::FoldSpec::KFold { k, index, .. } => format!("fold {index}/{k}"),
+        gaitcast_spec::FoldSpec::Explicit { .. } => "explicit split".into(),
+    }
+}
+
+pub fn print_summary(s: &Summary, secs: f64) {
+    println!(
+        "{} runs executed ({} done, {} failed, {} skipped), {} already done; {:.1} s",
+        s.done + s.failed,
+        s.done,
+        s.failed,
+        s.skipped,
+        s.already_done,
+        secs
+    );
+}
+
+pub fn run(a: &RunArgs) -> Result<Summary> {
+    let ws = workspace()?;
+    let planned = plan(&ws, &a.spec)?;
+    describe_plan(&planned);
+    let progress = Progress::new();
+    let clock = Instant::now();
+    let summary = execute_pending(&ws, &planned, a.jobs, &|e| progress.event(e))?;
+    print_summary(&summary, clock.elapsed().as_secs_f64());
+    Ok(summary)
+}
+
+pub fn queue_cmd(c: &QueueCommand) -> Result<()> {
+    let ws = workspace()?;
+    match c {
+        QueueCommand::Add { specs } => {
+            for s in specs {
+                let (n, pending) = queue::add(&ws, s)?;
+                println!("queued {}: {n} runs, {pending} to run", s.display());
+            }
+        }
+        QueueCommand::List => {
+            let q = queue::list(&ws)?;
+            println!("{} queued experiments", q.len());
+            for e in q {
+                println!("  {}", e.spec.display());
+            }
+        }
+    }
+    Ok(())
+}
+
+pub fn worker(a: &WorkerArgs) -> Result<bool> {
+    let ws = workspace()?;
+    let progress = Progress::new();
+    let clock = Instant::now();
+    let done = queue::drain(&ws, a.jobs, &|e| progress.event(e))?;
+    let mut failed = 0;
+    for (spec, s) in &done {
+        println!("{}:", spec.display());
+        print_summary(s, clock.elapsed().as_secs_f64());
+        failed += s.failed;
+    }
+    if done.is_empty() {
+        println!("the queue is empty");
+    }
+    Ok(failed == 0)
+}

@@ -1,0 +1,78 @@
+//! `gaitcast query` and `gaitcast registry …`: SQL over the results, and catalog upkeep.
+
+use anyhow::{Context, Result};
+use clap::{Subcommand, ValueEnum};
+use gaitcast_registry::{Registry, RegistryError};
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Format {
+    Table,
+    Csv,
+    Json,
+}
+
+#[derive(Subcommand)]
+pub enum RegistryCommand {
+    /// Recreate the DuckDB catalog from the run folders alone.
+    Rebuild,
+    /// Index run folders the catalog does not know yet (after a crash or a busy catalog).
+    Index,
+}
+
+fn root() -> Result<PathBuf> {
+    Ok(std::env::current_dir()
+        .context("the current folder")?
+        .join("registry"))
+}
+
+/// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from
+/// a snapshot of the files.
+pub fn query(sql: &str, format: Format) -> Result<()> {
+    let root = root()?;
+    anyhow::ensure!(
+        root.join(gaitcast_registry::DB_FILE).exists(),
+        "{}: no registry yet; run an experiment first",
+        root.display()
+    );
+    let reg = match Registry::open_read_only(&root) {
+        Ok(r) => r,
+        Err(RegistryError::Locked { .. }) => Registry::snapshot(&root)?.0,
+        Err(e) => return Err(e.into()),
+    };
+    let result = reg.query(sql)?;
+    match format {
+        Format::Table => print!("{}", result.to_table()),
+        Format::Csv => print!("{}", result.to_csv()),
+        Format::Json => println!("{}", result.to_json()),
+    }
+    Ok(())
+}
+
+pub fn run(c: &RegistryCommand) -> Result<()> {
+    let root = root()?;
+    match c {
+        RegistryCommand::Rebuild => {
+            let (_, report) = Registry::rebuild(&root)?;
+            println!(
+                "rebuilt {}: {} runs, {} experiments, {} deployments; {} folders skipped",
+                root.display(),
+                report.indexed.len(),
+                report.experiments,
+                report.deployments,
+                report.skipped.len()
+            );
+        }
+        RegistryCommand::Index => {
+            let mut reg = Registry::open(&root)?;
+            let report = reg.index_new()?;
+            println!(
+                "indexed {} new runs into {}; {} folders skipped",
+                report.indexed.len(),
+                root.display(),
+                report.skipped.len()
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,325 @@
+//! Experiments end to end on synthetic data: run → registry → SQL, resume, kill and resume,
+//! failures, malformed specs, rebuild. Real processes, a real DuckDB file, real Parquet files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_gaitcast")
+}
+
+fn gaitcast(args: &[&str], cwd: &Path) -> Output {
+    Command::new(bin())
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("gaitcast runs")
+}
+
+fn out(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+const TINY: &str = r#"
+name: tiny
+description: a seconds-long experiment for the tests
+dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
+window: { target-half: 15 }
+folds: leave-one-user-out
+seeds: [0]
+models:
+  tcn:
+    arch: tcn
+    channels: [8, 8, 8]
+    epochs: 1
+    batch: 4
+    crop: 128
+    max-steps-per-epoch: 3
+    val-users: 0
+  rf:
+    arch: random-forest
+    trees: 4
+protocol: cross-validation
+store-predictions: { offsets: [0], sequences: first }
+"#;
+
+/// A workspace with 3 synthetic users and the tiny experiment.
+fn workspace() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let o = gaitcast(
+        &[
+            "data",
+            "synth",
+            "--out",
+            "data/synthetic",
+            "--users",
+            "3",
+            "--seed",
+            "1",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", out(&o));
+    std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
+    std::fs::write(dir.path().join("experiments/tiny.yaml"), TINY).expect("write spec");
+    dir
+}
+
+fn query(dir: &Path, sql: &str) -> String {
+    let o = gaitcast(&["query", sql, "--format", "csv"], dir);
+    assert!(o.status.success(), "{}", out(&o));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn complete_runs(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir.join("registry/runs"))
+        .map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| !n.starts_with('.'))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+const PER_MODEL: &str = "SELECT model, count(DISTINCT \"user\") AS users, min(value) > 0.0 AND max(value) <= 1.0 AS in_range \
+                         FROM experiment_metrics WHERE experiment = 'tiny' AND metric = 'auroc' AND class = 'macro' \
+                         AND \"offset\" = 0 GROUP BY model ORDER BY model";
+
+#[test]
+fn run_fills_the_registry_and_a_second_run_executes_nothing() {
+    let dir = workspace();
+    let o = gaitcast(&["check", "experiments/tiny.yaml"], dir.path());
+    assert!(o.status.success(), "{}", out(&o));
+    assert!(out(&o).contains("6 runs (0 done, 6 to run)"), "{}", out(&o));
+
+    let o = gaitcast(&["run", "experiments/tiny.yaml"], dir.path());
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("6 runs executed (6 done, 0 failed"), "{text}");
+    assert!(text.contains("[6/6]"), "progress lines: {text}");
+    assert_eq!(complete_runs(dir.path()).len(), 6);
+
+    assert_eq!(
+        query(dir.path(), PER_MODEL),
+        "model,users,in_range\nrf,3,true\ntcn,3,true\n"
+    );
+    // The TCN estimates the whole target window; the forest only offset 0, plus its repeats.
+    let offsets = query(
+        dir.path(),
+        "SELECT model, metric, count(DISTINCT \"offset\") AS n FROM experiment_metrics WHERE class = 'macro' \
+         AND metric IN ('auroc', 'auroc_repeat') GROUP BY model, metric ORDER BY model, metric",
+    );
+    assert_eq!(
+        offsets,
+        "model,metric,n\nrf,auroc,1\nrf,auroc_repeat,16\ntcn,auroc,31\ntcn,auroc_repeat,16\n"
+    );
+    // Confusion matrices: 9 cells per user and model at offset 0, counts equal to the scored steps.
+    let cm = query(
+        dir.path(),
+        "SELECT count(*) AS cells FROM confusion WHERE \"offset\" = 0",
+    );
+    assert_eq!(cm, "cells\n54\n");
+    let models = query(dir.path(), "SELECT count(*) AS n FROM models");
+    assert_eq!(models, "n\n6\n");
+
+    let o = gaitcast(&["run", "experiments/tiny.yaml"], dir.path());
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("0 runs executed") && text.contains("6 already done"),
+        "{text}"
+    );
+    assert!(
+        out(&gaitcast(&["check", "experiments/tiny.yaml"], dir.path()))
+            .contains("6 runs (6 done, 0 to run)")
+    );
+
+    // The catalog rebuilt from the files alone answers the same.
+    let before = query(dir.path(), PER_MODEL);
+    std::fs::remove_file(dir.path().join("registry/gaitcast.duckdb")).expect("remove catalog");
+    let o = gaitcast(&["registry", "rebuild"], dir.path());
+    assert!(
+        o.status.success() && out(&o).contains("6 runs"),
+        "{}",
+        out(&o)
+    );
+    assert_eq!(query(dir.path(), PER_MODEL), before);
+
+    // A wrong query gets DuckDB's message and changes nothing.
+    let o = gaitcast(&["query", "SELECT nonsense FROM runs"], dir.path());
+    assert!(!o.status.success());
+    assert!(out(&o).contains("nonsense"), "{}", out(&o));
+    let o = gaitcast(&["query", "DELETE FROM runs"], dir.path());
+    assert!(!o.status.success());
+    assert_eq!(
+        query(dir.path(), "SELECT count(*) AS n FROM runs"),
+        "n\n6\n"
+    );
+}
+
+#[test]
+fn a_killed_run_resumes_with_nothing_lost_or_duplicated() {
+    let dir = workspace();
+    let mut child = Command::new(bin())
+        .args(["run", "experiments/tiny.yaml"])
+        .current_dir(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start");
+    // Kill it once the first run is complete and before the last.
+    let deadline = Instant::now() + Duration::from_secs(600);
+    while complete_runs(dir.path()).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().expect("kill");
+    let _ = child.wait();
+    let partial = complete_runs(dir.path());
+    assert!(
+        !partial.is_empty() && partial.len() < 6,
+        "killed after {} runs",
+        partial.len()
+    );
+    // Every visible run is complete: it has its description.
+    for id in &partial {
+        assert!(
+            dir.path()
+                .join("registry/runs")
+                .join(id)
+                .join("run.json")
+                .is_file(),
+            "{id}"
+        );
+    }
+    let o = gaitcast(&["run", "experiments/tiny.yaml"], dir.path());
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains(&format!("{} already done", partial.len())),
+        "{text}"
+    );
+    let all = complete_runs(dir.path());
+    assert_eq!(all.len(), 6);
+    for id in &partial {
+        assert!(all.contains(id), "{id} kept");
+    }
+    // No temporary folder survives, and each run is indexed once.
+    let leftovers: Vec<String> = std::fs::read_dir(dir.path().join("registry/runs"))
+        .expect("runs")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let o = gaitcast(&["registry", "index"], dir.path());
+    assert!(o.status.success(), "{}", out(&o));
+    assert_eq!(
+        query(
+            dir.path(),
+            "SELECT count(*) AS n, count(DISTINCT run_id) AS d FROM runs"
+        ),
+        "n,d\n6,6\n"
+    );
+}
+
+#[test]
+fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
+    let dir = workspace();
+    let bad = TINY.replace("epochs: 1", "epochs: 1\n    kernel: 0");
+    std::fs::write(dir.path().join("experiments/bad.yaml"), bad).expect("write");
+    let o = gaitcast(&["run", "experiments/bad.yaml"], dir.path());
+    assert!(!o.status.success());
+    let text = out(&o);
+    assert!(
+        text.contains("experiments/bad.yaml:13:") && text.contains("models.tcn.kernel"),
+        "{text}"
+    );
+    assert!(!dir.path().join("registry/runs").exists(), "nothing ran");
+
+    let unknown = TINY.replace("trees: 4", "trees: 4\n    colour: blue");
+    std::fs::write(dir.path().join("experiments/unknown.yaml"), unknown).expect("write");
+    let text = out(&gaitcast(
+        &["check", "experiments/unknown.yaml"],
+        dir.path(),
+    ));
+    assert!(
+        text.contains("models.rf.colour") && text.contains("unknown.yaml:"),
+        "{text}"
+    );
+
+    let missing = TINY.replace("right_thigh_angle]", "right_thigh_angle, heart_rate]");
+    std::fs::write(dir.path().join("experiments/missing.yaml"), missing).expect("write");
+    let text = out(&gaitcast(
+        &["check", "experiments/missing.yaml"],
+        dir.path(),
+    ));
+    assert!(text.contains("heart_rate"), "{text}");
+}
+
+#[test]
+fn a_failing_run_is_recorded_and_the_others_go_on() {
+    let dir = workspace();
+    // Fine-tuning is planned but not executable yet: those runs fail, the forest's succeed.
+    let spec = r#"
+name: days
+dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
+window: { target-half: 15 }
+seeds: [0]
+models:
+  tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 0 }
+protocol:
+  self-labelling-days:
+    days: 2
+    sequences-per-day: 2
+    orderings: 1
+    new-users: [u01]
+    arms: [ground-truth, self-label]
+    delta: -5
+    update: fine-tune
+    fine-tune-epochs: 1
+"#;
+    std::fs::write(dir.path().join("experiments/days.yaml"), spec).expect("write");
+    let o = gaitcast(&["run", "experiments/days.yaml"], dir.path());
+    let text = out(&o);
+    assert!(!o.status.success(), "{text}");
+    assert!(
+        text.contains("FAILED") && text.contains("fine-tune"),
+        "{text}"
+    );
+    let failed = query(
+        dir.path(),
+        "SELECT status, count(*) AS n FROM runs GROUP BY status",
+    );
+    assert_eq!(failed, "status,n\nfailed,2\n");
+
+    // The same protocol with retraining runs, both arms, day by day.
+    std::fs::write(
+        dir.path().join("experiments/days.yaml"),
+        spec.replace("update: fine-tune", "update: retrain"),
+    )
+    .expect("write");
+    let o = gaitcast(&["run", "experiments/days.yaml"], dir.path());
+    assert!(o.status.success(), "{}", out(&o));
+    let days = query(
+        dir.path(),
+        "SELECT arm, \"day\", added_sequences FROM experiment_days ORDER BY arm, \"day\"",
+    );
+    assert_eq!(
+        days,
+        "arm,day,added_sequences\nground-truth,0,0\nground-truth,1,2\nself-label,0,0\nself-label,1,2\n"
+    );
+    let quality = query(
+        dir.path(),
+        "SELECT count(*) AS n FROM days WHERE arm = 'self-label' AND \"day\" = 1 AND pseudo_label_accuracy BETWEEN 0 AND 1",
+    );
+    assert_eq!(quality, "n\n1\n");
+    let _ = PathBuf::new();
+}

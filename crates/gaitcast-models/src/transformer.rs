@@ -1,0 +1,404 @@
+//! The encoder–decoder Transformer, a drop-in replacement for the TCN (paper Sec. IV-E).
+//!
+//! Same input and output as the TCN: at step `t` it reads the input window `f[t−M ..= t]`
+//! (M + 1 = 57 samples, zeros before the sequence start) and emits logits for every offset of
+//! the target window `−N ..= N`. The encoder sees the window as M + 1 tokens (a linear embedding
+//! of the features plus a learned position embedding); the decoder has `decoder_queries` learned
+//! queries that attend over the encoded window, each standing for a run of consecutive target
+//! offsets (11 queries of 11 offsets for N = 60); a linear head turns each decoded query into the
+//! class logits of its offsets. Layers are burn-nn's pre-norm Transformer layers.
+//!
+//! One query per offset (`decoder_queries` = 2N + 1) is the literal design, but it makes the
+//! decoder, not the encoder, the cost of every step: 121 tokens of self-attention per window
+//! against 57 in the encoder. Grouping offsets keeps the target window's resolution (the head
+//! emits every offset) at an eleventh of the decoder's work.
+//!
+//! With `d_model` 32, 4 heads, 2 + 2 layers and a 128-wide feed-forward block it has about the
+//! TCN's parameter count (62 753 against 66 363 for two features).
+//!
+//! Dropout is applied, from the caller's seeded generator, to the embedded input tokens, the
+//! decoder queries and the decoded outputs; burn's in-layer dropout (which draws from the
+//! backend's process-wide generator) is set to zero so that training stays reproducible.
+//!
+//! ```
+//! use burn::prelude::*;
+//! use gaitcast_models::transformer::TransformerConfig;
+//!
+//! let device = Device::flex();
+//! let tf = TransformerConfig::new(2).with_target_half(4).init_seeded(&device, 0)?;
+//! let x = Tensor::<3>::zeros([2, 2, 10], &device); // [batch, features, time]
+//! assert_eq!(tf.forward(x).dims(), [2, 10, 9, 3]); // [batch, time, 2N+1, classes]
+//! # Ok::<(), gaitcast_models::ModelError>(())
+//! ```
+
+use burn::module::Param;
+use burn::nn::transformer::{
+    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder,
+    TransformerEncoderConfig, TransformerEncoderInput,
+};
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::ops::PadMode;
+use rand::SeedableRng;
+
+use crate::error::{ModelError, Result};
+use crate::init::{ModelRng, SeededInit, dropout, uniform_param};
+use crate::net::SequenceNet;
+
+/// Hyper-parameters of the [`WindowTransformer`].
+#[derive(Config, Debug, PartialEq)]
+pub struct TransformerConfig {
+    /// Number of input features.
+    pub n_features: usize,
+    /// M + 1, the input window (57, the TCN's receptive field).
+    #[config(default = 57)]
+    pub input_window: usize,
+    #[config(default = 32)]
+    pub d_model: usize,
+    #[config(default = 4)]
+    pub n_heads: usize,
+    #[config(default = 2)]
+    pub encoder_layers: usize,
+    #[config(default = 2)]
+    pub decoder_layers: usize,
+    /// Width of the position-wise feed-forward block.
+    #[config(default = 128)]
+    pub d_ff: usize,
+    #[config(default = 0.1)]
+    pub dropout: f64,
+    /// N, the half-width of the target window.
+    #[config(default = 60)]
+    pub target_half: usize,
+    #[config(default = 3)]
+    pub n_classes: usize,
+    /// Learned decoder queries; each decodes `ceil((2N+1) / queries)` consecutive offsets.
+    #[config(default = 11)]
+    pub decoder_queries: usize,
+    /// Steps per forward pass in batch prediction (each step encodes its own window).
+    #[config(default = 256)]
+    pub predict_chunk: usize,
+}
+
+impl TransformerConfig {
+    /// Checks the hyper-parameters.
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(ModelError::Config(format!("transformer: {m}")));
+        if self.n_features == 0 || self.input_window == 0 {
+            return bad("needs at least one feature and a non-empty input window".into());
+        }
+        if self.d_model == 0 || self.n_heads == 0 || !self.d_model.is_multiple_of(self.n_heads) {
+            return bad(format!(
+                "d_model ({}) must be a positive multiple of the head count ({})",
+                self.d_model, self.n_heads
+            ));
+        }
+        if self.encoder_layers == 0 || self.decoder_layers == 0 || self.d_ff == 0 {
+            return bad("needs at least one encoder layer, one decoder layer and d_ff > 0".into());
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("dropout must be in [0, 1), got {}", self.dropout));
+        }
+        if self.n_classes < 2 || self.predict_chunk == 0 || self.decoder_queries == 0 {
+            return bad(
+                "needs at least 2 classes, a decoder query and a positive prediction chunk".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Decoder queries actually used (at most one per offset) and offsets per query.
+    pub fn query_layout(&self) -> (usize, usize) {
+        let window = 2 * self.target_half + 1;
+        let queries = self.decoder_queries.clamp(1, window);
+        (queries, window.div_ceil(queries))
+    }
+
+    /// Builds the network with parameters drawn from `rng`, on `device`.
+    pub fn init(&self, device: &Device, rng: &mut ModelRng) -> Result<WindowTransformer> {
+        self.check()?;
+        let d = self.d_model;
+        let (queries, per_query) = self.query_layout();
+        // Built with constant initialisers (no backend randomness), then re-drawn from `rng`.
+        let encoder =
+            TransformerEncoderConfig::new(d, self.d_ff, self.n_heads, self.encoder_layers)
+                .with_dropout(0.0)
+                .with_norm_first(true)
+                .with_initializer(Initializer::Zeros)
+                .init(device);
+        let decoder =
+            TransformerDecoderConfig::new(d, self.d_ff, self.n_heads, self.decoder_layers)
+                .with_dropout(0.0)
+                .with_norm_first(true)
+                .with_initializer(Initializer::Zeros)
+                .init(device);
+        let embed = LinearConfig::new(self.n_features, d)
+            .with_initializer(Initializer::Zeros)
+            .init(device);
+        let head = LinearConfig::new(d, per_query * self.n_classes)
+            .with_initializer(Initializer::Zeros)
+            .init(device);
+        let mut init = SeededInit::new(rng);
+        let encoder = encoder.map(&mut init);
+        let decoder = decoder.map(&mut init);
+        let embed = embed.map(&mut init);
+        let head = head.map(&mut init);
+        // Learned embeddings start small, like BERT's (uniform ±0.02).
+        let input_pos = uniform_param([self.input_window, d], 0.02, rng, device);
+        let queries = uniform_param([queries, d], 0.02, rng, device);
+        Ok(WindowTransformer {
+            embed,
+            input_pos,
+            queries,
+            encoder,
+            decoder,
+            head,
+            input_window: self.input_window,
+            target_half: self.target_half,
+            n_classes: self.n_classes,
+            dropout: self.dropout,
+            predict_chunk: self.predict_chunk,
+            offsets_per_query: per_query,
+        })
+    }
+
+    /// [`init`](Self::init) with a generator seeded by `seed`.
+    pub fn init_seeded(&self, device: &Device, seed: u64) -> Result<WindowTransformer> {
+        self.init(device, &mut ModelRng::seed_from_u64(seed))
+    }
+}
+
+/// Encoder over the input window, decoder over one query per target offset.
+#[derive(Module, Debug)]
+pub struct WindowTransformer {
+    /// Features → `d_model`, per input sample.
+    pub embed: Linear,
+    /// Learned position embedding of the input window, `[M+1, d_model]`.
+    pub input_pos: Param<Tensor<2>>,
+    /// Learned decoder queries, `[queries, d_model]`.
+    pub queries: Param<Tensor<2>>,
+    pub encoder: TransformerEncoder,
+    pub decoder: TransformerDecoder,
+    /// `d_model` → class logits of the query's offsets.
+    pub head: Linear,
+    pub input_window: usize,
+    pub target_half: usize,
+    pub n_classes: usize,
+    pub dropout: f64,
+    pub predict_chunk: usize,
+    pub offsets_per_query: usize,
+}
+
+impl WindowTransformer {
+    /// Logits of the target window for a batch of input windows.
+    ///
+    /// - input: `[windows, M+1, features]`, oldest sample first, normalised;
+    /// - output: `[windows, 2N+1, classes]`.
+    pub fn forward_windows(&self, windows: Tensor<3>, mut rng: Option<&mut ModelRng>) -> Tensor<3> {
+        let [n, m1, _] = windows.dims();
+        let [queries, d] = self.queries.dims();
+        let w = self.window_len();
+        let tokens = self.embed.forward(windows) + self.input_pos.val().reshape([1, m1, d]);
+        let tokens = dropout(tokens, self.dropout, rng.as_deref_mut());
+        let memory = self.encoder.forward(TransformerEncoderInput::new(tokens));
+        let queries_in = self
+            .queries
+            .val()
+            .reshape([1, queries, d])
+            .expand([n, queries, d]);
+        let queries_in = dropout(queries_in, self.dropout, rng.as_deref_mut());
+        let decoded = self
+            .decoder
+            .forward(TransformerDecoderInput::new(queries_in, memory));
+        let decoded = dropout(decoded, self.dropout, rng);
+        // [n, queries, per_query · classes] → [n, queries · per_query, classes] → the window.
+        let logits = self.head.forward(decoded).reshape([
+            n,
+            queries * self.offsets_per_query,
+            self.n_classes,
+        ]);
+        if queries * self.offsets_per_query == w {
+            logits
+        } else {
+            logits.narrow(1, 0, w)
+        }
+    }
+
+    /// Logits of the target window at every step, the TCN's contract.
+    ///
+    /// - input: `[batch, features, time]`, normalised;
+    /// - output: `[batch, time, 2N+1, classes]`; step `t` reads inputs `t−M ..= t`, zeros
+    ///   before the first one.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<4> {
+        self.forward_tail(x, 0, None)
+    }
+
+    /// Number of trainable scalars.
+    pub fn parameter_count(&self) -> usize {
+        self.num_params()
+    }
+
+    /// 2N + 1.
+    pub fn window_len(&self) -> usize {
+        2 * self.target_half + 1
+    }
+}
+
+impl SequenceNet for WindowTransformer {
+    fn forward_tail(&self, x: Tensor<3>, skip: usize, rng: Option<&mut ModelRng>) -> Tensor<4> {
+        let [batch, features, time] = x.dims();
+        let m = self.input_window - 1;
+        let steps = time.saturating_sub(skip);
+        // Zeros before the first input, then one window of M+1 samples per step.
+        let padded = x.pad([(0, 0), (0, 0), (m, 0)], PadMode::Constant(0.0));
+        let windows: Tensor<4> = padded.unfold(2, self.input_window, 1); // [B, F, T, M+1]
+        let windows = windows
+            .slice([0..batch, 0..features, skip..time, 0..self.input_window])
+            .permute([0, 2, 3, 1]) // [B, T', M+1, F]
+            .reshape([batch * steps, self.input_window, features]);
+        let w = self.window_len();
+        self.forward_windows(windows, rng)
+            .reshape([batch, steps, w, self.n_classes])
+    }
+
+    fn input_window(&self) -> usize {
+        self.input_window
+    }
+
+    fn target_half(&self) -> usize {
+        self.target_half
+    }
+
+    fn n_classes(&self) -> usize {
+        self.n_classes
+    }
+
+    fn chunk_len(&self) -> usize {
+        self.predict_chunk
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device() -> Device {
+        Device::flex()
+    }
+
+    fn small() -> TransformerConfig {
+        TransformerConfig::new(2)
+            .with_input_window(9)
+            .with_d_model(8)
+            .with_n_heads(2)
+            .with_encoder_layers(1)
+            .with_decoder_layers(1)
+            .with_d_ff(16)
+            .with_target_half(3)
+            // 3 queries of 3 offsets cover 9 ≥ 7 offsets: exercises the cut to the window.
+            .with_decoder_queries(3)
+    }
+
+    fn ramp(features: usize, time: usize) -> Vec<f32> {
+        (0..features * time)
+            .map(|i| ((i as f32) * 0.21).cos())
+            .collect()
+    }
+
+    #[test]
+    fn output_shape_matches_the_tcn_contract() {
+        let tf = small().init_seeded(&device(), 0).expect("valid");
+        let x = Tensor::<3>::from_data(TensorData::new(ramp(2, 20), [1, 2, 20]), &device());
+        let out = tf.forward(x.clone());
+        assert_eq!(out.dims(), [1, 20, 7, 3]);
+        assert_eq!(tf.forward_tail(x, 5, None).dims(), [1, 15, 7, 3]);
+        let windows = Tensor::<3>::zeros([4, 9, 2], &device());
+        assert_eq!(tf.forward_windows(windows, None).dims(), [4, 7, 3]);
+    }
+
+    #[test]
+    fn chunked_prediction_equals_one_pass() {
+        use crate::model::Architecture;
+        use crate::testutil::{toy_sequence, untrained};
+        let seq = toy_sequence("s", "u1", 40, 2);
+        let one = untrained(
+            Architecture::Transformer(small().with_predict_chunk(1000)),
+            3,
+        );
+        let chunked = untrained(Architecture::Transformer(small().with_predict_chunk(6)), 3);
+        let a = one.predict_sequence(&seq).expect("predicts");
+        let b = chunked.predict_sequence(&seq).expect("predicts");
+        assert_eq!(a.len(), 40 * 7 * 3);
+        let d = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(d < 1e-5, "chunks differ from one pass by {d}");
+    }
+
+    #[test]
+    fn default_parameter_count_is_close_to_the_tcn() {
+        let tf = TransformerConfig::new(2)
+            .init_seeded(&device(), 0)
+            .expect("valid");
+        // Embedding 2·32+32; positions 57·32; 11 queries 11·32; per encoder layer attention
+        // 4·(32·32+32) = 4224, feed-forward (32·128+128) + (128·32+32) = 8352, two norms 128;
+        // per decoder layer two attentions, the feed-forward and three norms; the head maps 32
+        // to 11 offsets × 3 classes.
+        let encoder = 2 * (4224 + 8352 + 128);
+        let decoder = 2 * (2 * 4224 + 8352 + 192);
+        let head = 32 * 33 + 33;
+        assert_eq!(
+            tf.parameter_count(),
+            96 + 57 * 32 + 11 * 32 + encoder + decoder + head
+        );
+        assert_eq!(tf.parameter_count(), 62_753);
+        let tcn = crate::tcn::TcnConfig::new(2)
+            .init_seeded(&device(), 0)
+            .expect("valid");
+        let ratio = tf.parameter_count() as f64 / tcn.parameter_count() as f64;
+        assert!((0.9..1.1).contains(&ratio), "{ratio}");
+        // One query per offset, the literal layout, is available too.
+        let literal = TransformerConfig::new(2)
+            .with_decoder_queries(121)
+            .init_seeded(&device(), 0)
+            .expect("valid");
+        assert_eq!(
+            literal.parameter_count(),
+            62_753 - 11 * 32 + 121 * 32 - head + 99
+        );
+    }
+
+    #[test]
+    fn tail_equals_the_full_pass_and_steps_are_causal() {
+        let tf = small().init_seeded(&device(), 4).expect("valid");
+        let n = 24;
+        let base = ramp(2, n);
+        let x = Tensor::<3>::from_data(TensorData::new(base.clone(), [1, 2, n]), &device());
+        let full = tf
+            .forward(x.clone())
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        let tail = tf
+            .forward_tail(x, 10, None)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        // [1, T, 7, 3]: steps 10.. of the full pass are the tail.
+        let d = full[10 * 21..]
+            .iter()
+            .zip(&tail)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert_eq!(tail.len(), (n - 10) * 21);
+        assert!(d < 1e-5, "tail differs from the full pass by {d}");
+        // Changing input at t = 15 leaves steps < 15 alone.
+        let mut changed = base;
+        changed[15] += 2.0;
+        let y = Tensor::<3>::from_data(TensorData::new(changed, [1, 2, n]), &device());
+        let other = tf.forward(y).into_data().try_to_vec::<f32>().expect("f32");
+        assert_eq!(full[..15 * 21], other[..15 * 21]);
+        assert_ne!(full[15 * 21..16 * 21], other[15 * 21..16 * 21]);
+    }
+}

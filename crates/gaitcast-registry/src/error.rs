@@ -1,0 +1,141 @@
+//! The one error type of the registry: every variant names what failed and where (the registry
+//! file, the run folder, the SQL text), so a message read in a terminal can be acted on.
+
+use std::path::PathBuf;
+
+/// Everything the registry can fail at.
+///
+/// DuckDB's own messages are carried as text (not as `duckdb::Error`), so that DuckDB types stay
+/// out of this crate's public API: only this crate links DuckDB.
+#[derive(Debug, thiserror::Error)]
+pub enum RegistryError {
+    /// Another process holds DuckDB's write lock on the catalog.
+    #[error(
+        "registry {path}: the catalog is locked by another process ({detail}). DuckDB allows one \
+         writing process: workers write Parquet and one process updates the catalog; wait for \
+         it to finish, or rebuild a snapshot with `Registry::snapshot`"
+    )]
+    Locked {
+        /// The catalog file.
+        path: PathBuf,
+        /// DuckDB's message, which names the holding process.
+        detail: String,
+    },
+
+    /// This process already holds the catalog open in a way that conflicts with the request
+    /// (two DuckDB instances on one file in one process would corrupt it).
+    #[error("registry {path}: already open in this process ({held}); use that `Registry`")]
+    AlreadyOpen {
+        /// The catalog file.
+        path: PathBuf,
+        /// How the existing handle holds it: "for writing" or "read-only".
+        held: &'static str,
+    },
+
+    /// A read-only open found no catalog file.
+    #[error("registry {path}: no catalog here (open it for writing once, or rebuild it)")]
+    NoCatalog {
+        /// The catalog file that was expected.
+        path: PathBuf,
+    },
+
+    /// A write was asked of a registry opened read-only or as a snapshot.
+    #[error("registry {path}: cannot {what}: this handle is {access}")]
+    ReadOnly {
+        /// The catalog file.
+        path: PathBuf,
+        /// The write that was refused.
+        what: String,
+        /// How the handle was opened.
+        access: &'static str,
+    },
+
+    /// The catalog was written by a different version of its schema.
+    #[error(
+        "registry {path}: catalog schema version {found}, this build expects {expected}; \
+         rebuild the catalog from the run folders (`Registry::rebuild`)"
+    )]
+    SchemaVersion {
+        /// The catalog file.
+        path: PathBuf,
+        /// The version recorded in the file.
+        found: String,
+        /// The version this build writes.
+        expected: u32,
+    },
+
+    /// DuckDB failed at one of the registry's own statements.
+    #[error("registry {path}: {what}: {message}")]
+    Db {
+        /// The catalog file (or `:memory:` for a snapshot).
+        path: PathBuf,
+        /// What the registry was doing.
+        what: String,
+        /// DuckDB's message.
+        message: String,
+    },
+
+    /// A user query failed; nothing was changed.
+    #[error("query failed: {message}\n  query: {sql}")]
+    Query {
+        /// The SQL as given.
+        sql: String,
+        /// DuckDB's message (or why the registry refused the statement).
+        message: String,
+    },
+
+    /// A file or folder could not be read or written.
+    #[error("{path}: {what}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What was being done.
+        what: &'static str,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A `run.json` is not valid JSON of the expected shape.
+    #[error("{path}: not a valid run.json: {source}")]
+    RunJson {
+        /// The `run.json` file.
+        path: PathBuf,
+        /// serde's message, with line and column.
+        #[source]
+        source: serde_json::Error,
+    },
+
+    /// A run folder breaks the on-disk contract.
+    #[error("{path}: {reason}")]
+    InvalidRun {
+        /// The run folder or file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+
+    /// A line of the deployment log is not a deployment record.
+    #[error("{path}: line {line}: not a deployment record: {source}")]
+    DeploymentLog {
+        /// The `deployments.jsonl` file.
+        path: PathBuf,
+        /// The 1-based line number.
+        line: usize,
+        /// serde's message.
+        #[source]
+        source: serde_json::Error,
+    },
+
+    /// A name (experiment) that cannot be used as a file name under the registry.
+    #[error("experiment name {name:?}: {reason}")]
+    InvalidName {
+        /// The name as given.
+        name: String,
+        /// Why it is refused.
+        reason: &'static str,
+    },
+}
+
+/// The registry's result type.
+pub type Result<T, E = RegistryError> = std::result::Result<T, E>;

@@ -1,0 +1,223 @@
+//! The SQL views: one per Parquet file kind, read straight from the run folders, and the
+//! convenience views that join them with the `runs` table.
+//!
+//! The Parquet views glob `<root>/runs/[!.]*/<name>.parquet`: the `[!.]` keeps DuckDB out of the
+//! `.tmp-*` folders that runs are still being written to (DuckDB's `*` matches a leading dot).
+//! The root is written into the view as an absolute path when the registry is opened, so a
+//! registry folder that was moved works again on its next open. DuckDB's `read_parquet` refuses
+//! a glob that matches nothing, so a kind with no file yet gets an empty, typed `SELECT` with the
+//! contract's columns instead, and the views are written again once a run brings the first file.
+
+use std::path::Path;
+
+/// One Parquet file kind: its view name (and file stem) and the contract's columns, which the
+/// empty view has.
+pub(crate) struct ParquetKind {
+    pub(crate) name: &'static str,
+    pub(crate) columns: &'static [(&'static str, &'static str)],
+}
+
+/// The five Parquet kinds a run folder may hold.
+pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
+    ParquetKind {
+        name: "metrics",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("experiment", "VARCHAR"),
+            ("model", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("offset", "INTEGER"),
+            ("metric", "VARCHAR"),
+            ("class", "VARCHAR"),
+            ("value", "DOUBLE"),
+            ("n", "BIGINT"),
+        ],
+    },
+    ParquetKind {
+        name: "predictions",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("sequence", "VARCHAR"),
+            ("t", "INTEGER"),
+            ("offset", "INTEGER"),
+            ("p_sa", "FLOAT"),
+            ("p_lg", "FLOAT"),
+            ("p_sd", "FLOAT"),
+            ("label", "TINYINT"),
+        ],
+    },
+    ParquetKind {
+        name: "confusion",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("offset", "INTEGER"),
+            ("truth", "VARCHAR"),
+            ("predicted", "VARCHAR"),
+            ("count", "BIGINT"),
+        ],
+    },
+    ParquetKind {
+        name: "train_log",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("epoch", "INTEGER"),
+            ("train_loss", "DOUBLE"),
+            ("val_loss", "DOUBLE"),
+            ("val_auroc", "DOUBLE"),
+            ("seconds", "DOUBLE"),
+        ],
+    },
+    // One row per day of a self-labelling run: what the day trained on and how it scored.
+    ParquetKind {
+        name: "days",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("experiment", "VARCHAR"),
+            ("model", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("arm", "VARCHAR"),
+            ("ordering", "INTEGER"),
+            ("day", "INTEGER"),
+            ("added_sequences", "INTEGER"),
+            ("pseudo_label_accuracy", "DOUBLE"),
+            ("pseudo_label_coverage", "DOUBLE"),
+            ("auroc", "DOUBLE"),
+            ("n", "BIGINT"),
+        ],
+    },
+];
+
+/// The convenience views: each Parquet view joined with the run's identity from `runs`.
+/// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
+pub(crate) const JOINED_VIEWS: [(&str, &str); 7] = [
+    // Per experiment (a run shared by several experiments appears under each).
+    (
+        "experiment_metrics",
+        "SELECT e.experiment, m.* EXCLUDE (experiment), r.arch, r.protocol, r.fold, r.seed, \
+         r.arm, r.status FROM experiment_runs AS e JOIN metrics AS m USING (run_id) \
+         JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "experiment_days",
+        "SELECT e.experiment, d.* EXCLUDE (experiment), r.arch, r.fold, r.seed, r.status \
+         FROM experiment_runs AS e JOIN days AS d USING (run_id) JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "run_metrics",
+        "SELECT m.*, r.arch, r.protocol, r.fold, r.seed, r.arm, r.day, r.status \
+         FROM metrics AS m JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "run_predictions",
+        "SELECT p.*, r.experiment, r.model, r.arch, r.protocol, r.fold, r.seed, r.arm, r.day \
+         FROM predictions AS p JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "run_confusion",
+        "SELECT c.*, r.experiment, r.model, r.arch, r.protocol, r.fold, r.seed, r.arm, r.day \
+         FROM confusion AS c JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "run_train_log",
+        "SELECT l.*, r.experiment, r.model, r.arch, r.protocol, r.fold, r.\"user\", r.seed, \
+         r.arm, r.day FROM train_log AS l JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "run_days",
+        "SELECT d.*, r.arch, r.fold, r.seed, r.status \
+         FROM days AS d JOIN runs AS r USING (run_id)",
+    ),
+];
+
+/// Whether any complete run folder under `<root>/runs` holds `<name>.parquet`.
+pub(crate) fn any_file(root: &Path, name: &str) -> bool {
+    let file = format!("{name}.parquet");
+    let Ok(entries) = std::fs::read_dir(root.join("runs")) else {
+        return false;
+    };
+    entries.flatten().any(|entry| {
+        let folder = entry.file_name();
+        let complete = folder
+            .to_str()
+            .is_some_and(|folder| !folder.starts_with('.'));
+        complete && entry.path().join(&file).is_file()
+    })
+}
+
+/// The body of a Parquet view: the files under `root` when there are any, else the empty,
+/// typed rows of the contract.
+pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool) -> String {
+    if has_files {
+        let glob = format!(
+            "{}/runs/[!.]*/{}.parquet",
+            glob_escape(&root.to_string_lossy()),
+            kind.name
+        );
+        format!(
+            "SELECT * FROM read_parquet({}, union_by_name = true, hive_partitioning = false)",
+            sql_string(&glob)
+        )
+    } else {
+        let columns: Vec<String> = kind
+            .columns
+            .iter()
+            .map(|(name, ty)| format!("CAST(NULL AS {ty}) AS {}", ident(name)))
+            .collect();
+        format!("SELECT {} LIMIT 0", columns.join(", "))
+    }
+}
+
+/// A SQL string literal (single quotes doubled; DuckDB does not treat backslashes specially).
+pub(crate) fn sql_string(text: &str) -> String {
+    format!("'{}'", text.replace('\'', "''"))
+}
+
+/// A quoted SQL identifier.
+pub(crate) fn ident(name: &str) -> String {
+    format!("\"{}\"", name.replace('"', "\"\""))
+}
+
+/// Escapes DuckDB's glob characters in a literal path, so that a registry under a folder named
+/// like `exp[1]` still globs its own runs only. Each becomes a one-character bracket (`[[]`):
+/// a backslash escape would not do, since DuckDB splits paths at backslashes too.
+fn glob_escape(path: &str) -> String {
+    let mut out = String::with_capacity(path.len());
+    for c in path.chars() {
+        if matches!(c, '*' | '?' | '[') {
+            out.push('[');
+            out.push(c);
+            out.push(']');
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn literals_are_escaped() {
+        assert_eq!(sql_string("it's"), "'it''s'");
+        assert_eq!(ident("offset"), "\"offset\"");
+        assert_eq!(glob_escape("/a[1]/b*?"), "/a[[]1]/b[*][?]");
+    }
+
+    #[test]
+    fn empty_view_has_the_contract_columns() {
+        let body = parquet_view_body(Path::new("/nowhere"), &PARQUET_KINDS[0], false);
+        assert!(
+            body.starts_with("SELECT CAST(NULL AS VARCHAR) AS \"run_id\""),
+            "{body}"
+        );
+        assert!(
+            body.contains("CAST(NULL AS INTEGER) AS \"offset\""),
+            "{body}"
+        );
+        assert!(body.ends_with("LIMIT 0"), "{body}");
+    }
+}

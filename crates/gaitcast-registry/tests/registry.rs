@@ -1,0 +1,990 @@
+//! The registry against a real DuckDB file in a temporary folder, over real Parquet files the
+//! tests write with the arrow and parquet crates, laid out as the runner lays them out.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use arrow::array::{
+    ArrayRef, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array, StringArray,
+};
+use arrow::datatypes::{DataType, Field, Schema};
+use arrow::record_batch::RecordBatch;
+use gaitcast_registry::{
+    Access, NewDeployment, QueryResult, Registry, RegistryError, RunStatus, Value,
+};
+use parquet::arrow::ArrowWriter;
+
+/// One fake run: identity, and its macro AUROC per (user, offset).
+struct FakeRun {
+    id: &'static str,
+    model: &'static str,
+    arch: &'static str,
+    fold: u32,
+    seed: u64,
+    status: RunStatus,
+    error: Option<&'static str>,
+    lr: f64,
+    auroc: Vec<(&'static str, i32, f64)>,
+}
+
+impl FakeRun {
+    fn done(
+        id: &'static str,
+        model: &'static str,
+        arch: &'static str,
+        fold: u32,
+        auroc: Vec<(&'static str, i32, f64)>,
+    ) -> Self {
+        Self {
+            id,
+            model,
+            arch,
+            fold,
+            seed: 7,
+            status: RunStatus::Done,
+            error: None,
+            lr: 1e-3,
+            auroc,
+        }
+    }
+
+    fn run_json(&self) -> String {
+        serde_json::json!({
+            "run_id": self.id,
+            "experiment": "paper-loso",
+            "model": self.model,
+            "arch": self.arch,
+            "protocol": "cross-validation",
+            "fold": self.fold,
+            "user": format!("u{:02}", self.fold),
+            "seed": self.seed,
+            "arm": null,
+            "day": null,
+            "params": { "lr": self.lr, "channels": [16, 32, 64], "opt": { "name": "adam" } },
+            "dataset": "data/synthetic",
+            "dataset_fingerprint": "fp-123",
+            "code_version": "0.1.0+test",
+            "status": match self.status { RunStatus::Done => "done", RunStatus::Failed => "failed" },
+            "error": self.error,
+            "started_at": "2024-05-01T12:00:00+02:00",
+            "finished_at": "2024-05-01T10:05:30.5Z",
+            "wall_s": 330.5
+        })
+        .to_string()
+    }
+}
+
+fn strings(values: &[&str]) -> ArrayRef {
+    Arc::new(StringArray::from(values.to_vec()))
+}
+
+fn write_parquet(path: &Path, columns: Vec<(&str, DataType, ArrayRef)>) {
+    let schema = Arc::new(Schema::new(
+        columns
+            .iter()
+            .map(|(name, ty, _)| Field::new(*name, ty.clone(), true))
+            .collect::<Vec<_>>(),
+    ));
+    let batch = RecordBatch::try_new(
+        schema.clone(),
+        columns.into_iter().map(|(_, _, array)| array).collect(),
+    )
+    .expect("columns of one length");
+    let file = std::fs::File::create(path).expect("create a Parquet file");
+    let mut writer = ArrowWriter::try_new(file, schema, None).expect("a Parquet writer");
+    writer.write(&batch).expect("write the batch");
+    writer.close().expect("close the Parquet file");
+}
+
+/// Writes a run as the runner does: into `.tmp-<id>-<pid>`, renamed into place at the end.
+fn write_run(root: &Path, run: &FakeRun) -> PathBuf {
+    let runs = root.join("runs");
+    let tmp = runs.join(format!(".tmp-{}-{}", run.id, std::process::id()));
+    std::fs::create_dir_all(&tmp).expect("create the temporary run folder");
+    std::fs::write(tmp.join("run.json"), run.run_json()).expect("write run.json");
+    if run.status == RunStatus::Done {
+        write_files(&tmp, run);
+    }
+    let dir = runs.join(run.id);
+    std::fs::rename(&tmp, &dir).expect("rename the run into place");
+    dir
+}
+
+fn write_files(dir: &Path, run: &FakeRun) {
+    let n = run.auroc.len();
+    let users: Vec<&str> = run.auroc.iter().map(|(user, _, _)| *user).collect();
+    write_parquet(
+        &dir.join("metrics.parquet"),
+        vec![
+            ("run_id", DataType::Utf8, strings(&vec![run.id; n])),
+            (
+                "experiment",
+                DataType::Utf8,
+                strings(&vec!["paper-loso"; n]),
+            ),
+            ("model", DataType::Utf8, strings(&vec![run.model; n])),
+            ("user", DataType::Utf8, strings(&users)),
+            (
+                "offset",
+                DataType::Int32,
+                Arc::new(Int32Array::from(
+                    run.auroc.iter().map(|a| a.1).collect::<Vec<_>>(),
+                )),
+            ),
+            ("metric", DataType::Utf8, strings(&vec!["auroc"; n])),
+            ("class", DataType::Utf8, strings(&vec!["macro"; n])),
+            (
+                "value",
+                DataType::Float64,
+                Arc::new(Float64Array::from(
+                    run.auroc.iter().map(|a| a.2).collect::<Vec<_>>(),
+                )),
+            ),
+            (
+                "n",
+                DataType::Int64,
+                Arc::new(Int64Array::from(vec![300_i64; n])),
+            ),
+        ],
+    );
+    write_parquet(
+        &dir.join("predictions.parquet"),
+        vec![
+            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
+            ("user", DataType::Utf8, strings(&[users[0], users[0]])),
+            ("sequence", DataType::Utf8, strings(&["s1", "s1"])),
+            ("t", DataType::Int32, Arc::new(Int32Array::from(vec![0, 1]))),
+            (
+                "offset",
+                DataType::Int32,
+                Arc::new(Int32Array::from(vec![0, 0])),
+            ),
+            (
+                "p_sa",
+                DataType::Float32,
+                Arc::new(Float32Array::from(vec![0.1_f32, 0.7])),
+            ),
+            (
+                "p_lg",
+                DataType::Float32,
+                Arc::new(Float32Array::from(vec![0.8_f32, 0.2])),
+            ),
+            (
+                "p_sd",
+                DataType::Float32,
+                Arc::new(Float32Array::from(vec![0.1_f32, 0.1])),
+            ),
+            (
+                "label",
+                DataType::Int8,
+                Arc::new(Int8Array::from(vec![1_i8, 0])),
+            ),
+        ],
+    );
+    write_parquet(
+        &dir.join("confusion.parquet"),
+        vec![
+            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
+            ("user", DataType::Utf8, strings(&[users[0], users[0]])),
+            (
+                "offset",
+                DataType::Int32,
+                Arc::new(Int32Array::from(vec![0, 0])),
+            ),
+            ("truth", DataType::Utf8, strings(&["LG", "SA"])),
+            ("predicted", DataType::Utf8, strings(&["LG", "LG"])),
+            (
+                "count",
+                DataType::Int64,
+                Arc::new(Int64Array::from(vec![40_i64, 2])),
+            ),
+        ],
+    );
+    write_parquet(
+        &dir.join("train_log.parquet"),
+        vec![
+            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
+            (
+                "epoch",
+                DataType::Int32,
+                Arc::new(Int32Array::from(vec![0, 1])),
+            ),
+            (
+                "train_loss",
+                DataType::Float64,
+                Arc::new(Float64Array::from(vec![1.0, 0.5])),
+            ),
+            (
+                "val_loss",
+                DataType::Float64,
+                Arc::new(Float64Array::from(vec![1.1, 0.6])),
+            ),
+            (
+                "val_auroc",
+                DataType::Float64,
+                Arc::new(Float64Array::from(vec![0.7, 0.8])),
+            ),
+            (
+                "seconds",
+                DataType::Float64,
+                Arc::new(Float64Array::from(vec![2.0, 2.5])),
+            ),
+        ],
+    );
+    std::fs::create_dir_all(dir.join("model")).expect("create the model folder");
+    std::fs::write(dir.join("model").join("weights.bin"), b"w").expect("write a model file");
+}
+
+fn tcn_run() -> FakeRun {
+    FakeRun::done(
+        "run-tcn-1",
+        "tcn",
+        "tcn",
+        1,
+        vec![("u01", -10, 0.95), ("u01", 0, 0.90), ("u02", 0, 0.80)],
+    )
+}
+
+fn rf_run() -> FakeRun {
+    FakeRun::done(
+        "run-rf-1",
+        "rf",
+        "random-forest",
+        1,
+        vec![("u01", -10, 0.75), ("u01", 0, 0.70), ("u02", 0, 0.60)],
+    )
+}
+
+const MEAN_AUROC: &str = r#"SELECT model, avg(value) AS auroc FROM run_metrics
+    WHERE metric = 'auroc' AND class = 'macro' AND "offset" = 0 GROUP BY model ORDER BY model"#;
+
+/// The queries a rebuild must answer identically.
+const PROBES: [&str; 7] = [
+    MEAN_AUROC,
+    "SELECT * FROM run_metrics ORDER BY run_id, \"user\", \"offset\"",
+    "SELECT * FROM run_confusion ORDER BY run_id, truth",
+    "SELECT * FROM run_train_log ORDER BY run_id, epoch",
+    "SELECT * FROM run_predictions ORDER BY run_id, t",
+    "SELECT * FROM runs ORDER BY run_id",
+    "SELECT * FROM run_params ORDER BY run_id, \"key\"",
+];
+
+fn registry_with_two_runs() -> (tempfile::TempDir, PathBuf, Registry) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let root = dir.path().join("registry");
+    // Opened while empty, so that indexing must bring the views to life.
+    let mut registry = Registry::open(&root).expect("open a new registry");
+    for run in [tcn_run(), rf_run()] {
+        let folder = write_run(&root, &run);
+        registry.index_run(&folder).expect("index the run");
+    }
+    (dir, root, registry)
+}
+
+fn query(registry: &Registry, sql: &str) -> QueryResult {
+    registry
+        .query(sql)
+        .unwrap_or_else(|error| panic!("{sql}: {error}"))
+}
+
+fn count(registry: &Registry, table: &str) -> i64 {
+    query(registry, &format!("SELECT count(*) FROM {table}")).rows[0][0]
+        .as_i64()
+        .expect("a count")
+}
+
+fn close(a: &Value, b: f64) -> bool {
+    a.as_f64().is_some_and(|a| (a - b).abs() < 1e-12)
+}
+
+#[test]
+fn run_metrics_answers_the_mean_auroc_per_model() {
+    let (_dir, _root, registry) = registry_with_two_runs();
+    let result = query(&registry, MEAN_AUROC);
+    assert_eq!(result.columns, ["model", "auroc"]);
+    assert_eq!(result.rows.len(), 2);
+    assert_eq!(result.rows[0][0], Value::Text("rf".into()));
+    assert!(close(&result.rows[0][1], 0.65), "{:?}", result.rows[0]);
+    assert_eq!(result.rows[1][0], Value::Text("tcn".into()));
+    assert!(close(&result.rows[1][1], 0.85), "{:?}", result.rows[1]);
+
+    // The brief's query, as written.
+    let short = query(
+        &registry,
+        r#"SELECT model, avg(value) FROM run_metrics WHERE metric='auroc' AND class='macro' AND "offset"=0 GROUP BY model"#,
+    );
+    assert_eq!(short.rows.len(), 2);
+
+    let joined = query(
+        &registry,
+        "SELECT * FROM run_metrics WHERE model = 'tcn' ORDER BY \"user\", \"offset\"",
+    );
+    assert_eq!(
+        joined.columns,
+        [
+            "run_id",
+            "experiment",
+            "model",
+            "user",
+            "offset",
+            "metric",
+            "class",
+            "value",
+            "n",
+            "arch",
+            "protocol",
+            "fold",
+            "seed",
+            "arm",
+            "day",
+            "status"
+        ]
+    );
+    let row = &joined.rows[0];
+    let at = |name: &str| &row[joined.column(name).expect("a column")];
+    assert_eq!(at("offset"), &Value::Int(-10));
+    assert_eq!(at("arch"), &Value::Text("tcn".into()));
+    assert_eq!(at("fold"), &Value::Text("1".into()));
+    assert_eq!(at("seed"), &Value::Int(7));
+    assert_eq!(at("arm"), &Value::Null);
+    assert_eq!(at("status"), &Value::Text("done".into()));
+    assert_eq!(at("n"), &Value::Int(300));
+
+    assert_eq!(count(&registry, "predictions"), 4);
+    assert_eq!(count(&registry, "confusion"), 4);
+    assert_eq!(count(&registry, "train_log"), 4);
+    let probabilities = query(
+        &registry,
+        "SELECT p_sa, label FROM run_predictions WHERE model = 'tcn' ORDER BY t",
+    );
+    assert_eq!(probabilities.rows[0], [Value::Float(0.1), Value::Int(1)]);
+
+    let lr = query(
+        &registry,
+        "SELECT number FROM run_params WHERE \"key\" = 'lr' AND run_id = 'run-tcn-1'",
+    );
+    assert_eq!(lr.rows, [[Value::Float(1e-3)]]);
+    let nested = query(
+        &registry,
+        "SELECT \"value\" FROM run_params WHERE \"key\" = 'opt.name' LIMIT 1",
+    );
+    assert_eq!(nested.rows, [[Value::Text("adam".into())]]);
+
+    let times = query(
+        &registry,
+        "SELECT started_at, finished_at FROM runs WHERE run_id = 'run-tcn-1'",
+    );
+    assert_eq!(
+        times.rows[0],
+        [
+            Value::Text("2024-05-01T10:00:00Z".into()),
+            Value::Text("2024-05-01T10:05:30.5Z".into())
+        ]
+    );
+
+    let model = registry
+        .model("run-tcn-1")
+        .expect("read a model")
+        .expect("the tcn run has a model");
+    assert_eq!(model.arch, "tcn");
+    assert!(model.dir.join("weights.bin").is_file());
+    let runs = registry.runs_of("paper-loso").expect("list runs");
+    assert_eq!(
+        runs.iter()
+            .map(|run| run.record.run_id.as_str())
+            .collect::<Vec<_>>(),
+        ["run-rf-1", "run-tcn-1"]
+    );
+    assert_eq!(
+        runs[1].record.params["channels"],
+        serde_json::json!([16, 32, 64])
+    );
+    assert_eq!(
+        runs[1].record.started_at.as_deref(),
+        Some("2024-05-01T10:00:00Z")
+    );
+    assert!(runs[1].dir.join("run.json").is_file());
+    let done = registry.done_run_ids().expect("done runs");
+    assert_eq!(
+        done.into_iter().collect::<Vec<_>>(),
+        ["run-rf-1", "run-tcn-1"]
+    );
+}
+
+#[test]
+fn an_empty_registry_has_every_view_with_zero_rows() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let registry = Registry::open(dir.path().join("registry")).expect("open");
+    let expect = [
+        (
+            "metrics",
+            vec![
+                "run_id",
+                "experiment",
+                "model",
+                "user",
+                "offset",
+                "metric",
+                "class",
+                "value",
+                "n",
+            ],
+        ),
+        (
+            "predictions",
+            vec![
+                "run_id", "user", "sequence", "t", "offset", "p_sa", "p_lg", "p_sd", "label",
+            ],
+        ),
+        (
+            "confusion",
+            vec!["run_id", "user", "offset", "truth", "predicted", "count"],
+        ),
+        (
+            "train_log",
+            vec![
+                "run_id",
+                "epoch",
+                "train_loss",
+                "val_loss",
+                "val_auroc",
+                "seconds",
+            ],
+        ),
+    ];
+    for (view, columns) in expect {
+        let result = query(&registry, &format!("SELECT * FROM {view}"));
+        assert_eq!(result.columns, columns, "{view}");
+        assert!(result.rows.is_empty(), "{view}");
+    }
+    for view in [
+        "run_metrics",
+        "run_predictions",
+        "run_confusion",
+        "run_train_log",
+        "runs",
+        "experiments",
+        "models",
+        "deployments",
+    ] {
+        assert_eq!(count(&registry, view), 0, "{view}");
+    }
+    let typed = query(
+        &registry,
+        "SELECT typeof(\"offset\"), typeof(value) FROM (SELECT * FROM metrics UNION ALL SELECT NULL, NULL, NULL, NULL, 1, NULL, NULL, 0.5, NULL)",
+    );
+    assert_eq!(
+        typed.rows[0],
+        [Value::Text("INTEGER".into()), Value::Text("DOUBLE".into())]
+    );
+    let mean = query(&registry, MEAN_AUROC);
+    assert_eq!(mean.columns, ["model", "auroc"]);
+    assert!(mean.rows.is_empty());
+}
+
+#[test]
+fn wrong_sql_returns_duckdbs_message_and_changes_nothing() {
+    let (_dir, _root, registry) = registry_with_two_runs();
+    let before: Vec<QueryResult> = PROBES.iter().map(|sql| query(&registry, sql)).collect();
+    let cases = [
+        ("SELEC model FROM runs", "syntax error"),
+        ("SELECT no_such_column FROM runs", "no_such_column"),
+        ("SELECT * FROM no_such_table", "no_such_table"),
+    ];
+    for (sql, needle) in cases {
+        match registry.query(sql) {
+            Err(RegistryError::Query {
+                sql: echoed,
+                message,
+            }) => {
+                assert_eq!(echoed, sql);
+                assert!(message.contains(needle), "{sql}: {message}");
+            }
+            other => panic!("{sql}: expected a query error, got {other:?}"),
+        }
+    }
+    let error = registry
+        .query("SELECT no_such_column FROM runs")
+        .expect_err("a binder error");
+    assert!(
+        error.to_string().contains("Binder Error"),
+        "DuckDB's own words: {error}"
+    );
+    assert!(
+        !error.to_string().contains("FROM query("),
+        "no excerpt of the registry's wrapper: {error}"
+    );
+    let after: Vec<QueryResult> = PROBES.iter().map(|sql| query(&registry, sql)).collect();
+    assert_eq!(before, after);
+}
+
+#[test]
+fn destructive_sql_through_query_has_no_effect() {
+    let (dir, root, registry) = registry_with_two_runs();
+    let before: Vec<QueryResult> = PROBES.iter().map(|sql| query(&registry, sql)).collect();
+    let copy = dir.path().join("copied.csv");
+    let attempts = [
+        "DELETE FROM runs".to_owned(),
+        "DROP VIEW metrics".to_owned(),
+        "DROP TABLE runs".to_owned(),
+        "UPDATE runs SET status = 'failed'".to_owned(),
+        "INSERT INTO experiments (name) VALUES ('intruder')".to_owned(),
+        "CREATE TABLE intruder AS SELECT 1".to_owned(),
+        "CREATE OR REPLACE VIEW metrics AS SELECT 1".to_owned(),
+        "COMMIT; DELETE FROM runs".to_owned(),
+        "SELECT 1; DELETE FROM runs".to_owned(),
+        "DELETE FROM runs; SELECT 1".to_owned(),
+        "'); DELETE FROM runs; --".to_owned(),
+        "SELECT 1'); DELETE FROM runs; SELECT ('".to_owned(),
+        format!("COPY runs TO '{}'", copy.display()),
+        "ATTACH ':memory:' AS other".to_owned(),
+        "CHECKPOINT".to_owned(),
+        "SET threads = 1".to_owned(),
+    ];
+    for sql in &attempts {
+        let error = registry.query(sql).expect_err(sql);
+        assert!(
+            matches!(error, RegistryError::Query { .. }),
+            "{sql}: {error}"
+        );
+    }
+    let refused = registry.query("DELETE FROM runs").expect_err("refused");
+    assert!(
+        refused.to_string().contains("read-only statement"),
+        "{refused}"
+    );
+    assert!(!copy.exists(), "COPY wrote nothing");
+    let after: Vec<QueryResult> = PROBES.iter().map(|sql| query(&registry, sql)).collect();
+    assert_eq!(before, after, "the same handle sees no change");
+    drop(registry);
+    let reopened = Registry::open(&root).expect("reopen");
+    let persisted: Vec<QueryResult> = PROBES.iter().map(|sql| query(&reopened, sql)).collect();
+    assert_eq!(before, persisted, "the file holds no change");
+    assert_eq!(count(&reopened, "experiments"), 1);
+}
+
+#[test]
+fn read_only_statements_other_than_select_work() {
+    let (_dir, _root, registry) = registry_with_two_runs();
+    let described = query(&registry, "DESCRIBE runs");
+    assert!(
+        described
+            .rows
+            .iter()
+            .any(|row| row[0] == Value::Text("params".into()))
+    );
+    assert!(query(&registry, "SHOW TABLES").rows.len() >= 6);
+    let cte = query(
+        &registry,
+        "WITH t AS (SELECT model FROM runs) FROM t ORDER BY model;",
+    );
+    assert_eq!(
+        cte.rows,
+        [[Value::Text("rf".into())], [Value::Text("tcn".into())]]
+    );
+    let quoted = query(&registry, "SELECT 'it''s' AS said, ';' AS semi");
+    assert_eq!(
+        quoted.rows,
+        [[Value::Text("it's".into()), Value::Text(";".into())]]
+    );
+}
+
+#[test]
+fn rebuild_reproduces_the_same_query_results() {
+    let (_dir, root, mut registry) = registry_with_two_runs();
+    registry
+        .add_experiment(
+            "paper-loso",
+            "experiments/paper-loso.yaml",
+            "name: paper-loso\nseeds: [0]\n",
+        )
+        .expect("add the experiment");
+    let deployment = registry
+        .record_deployment(NewDeployment {
+            suit: "suit-a",
+            model_id: "run-tcn-1",
+            outcome: "acked",
+            detail: None,
+        })
+        .expect("record a deployment");
+    let failed = FakeRun {
+        status: RunStatus::Failed,
+        error: Some("diverged"),
+        ..FakeRun::done("run-tf-1", "tf", "transformer", 2, vec![])
+    };
+    registry
+        .index_run(write_run(&root, &failed))
+        .expect("index the failed run");
+    let extra = [
+        "SELECT * FROM experiments ORDER BY name",
+        "SELECT * FROM models ORDER BY model_id",
+        "SELECT * FROM deployments ORDER BY id",
+    ];
+    let probes: Vec<&str> = PROBES.iter().copied().chain(extra).collect();
+    let before: Vec<QueryResult> = probes.iter().map(|sql| query(&registry, sql)).collect();
+    assert_eq!(before[5].rows.len(), 3, "three runs");
+    drop(registry);
+
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild over the old catalog");
+    assert_eq!(report.indexed, ["run-rf-1", "run-tcn-1", "run-tf-1"]);
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert_eq!((report.experiments, report.deployments), (1, 1));
+    let after: Vec<QueryResult> = probes.iter().map(|sql| query(&rebuilt, sql)).collect();
+    assert_eq!(before, after);
+    assert_eq!(
+        rebuilt.deployments_for("suit-a").expect("deployments"),
+        [deployment]
+    );
+    drop(rebuilt);
+
+    // From nothing but the files.
+    std::fs::remove_file(root.join("gaitcast.duckdb")).expect("remove the catalog");
+    let (rebuilt, _) = Registry::rebuild(&root).expect("rebuild from the files alone");
+    let again: Vec<QueryResult> = probes.iter().map(|sql| query(&rebuilt, sql)).collect();
+    assert_eq!(before, again);
+    let spec = rebuilt
+        .experiment("paper-loso")
+        .expect("read")
+        .expect("the experiment");
+    assert_eq!(
+        spec.spec_yaml.as_deref(),
+        Some("name: paper-loso\nseeds: [0]\n")
+    );
+    assert_eq!(
+        spec.spec_path.as_deref(),
+        Some("experiments/paper-loso.yaml")
+    );
+    drop(rebuilt);
+
+    // A catalog that is not a DuckDB file at all is replaced.
+    std::fs::write(root.join("gaitcast.duckdb"), b"not a database").expect("corrupt the catalog");
+    let (rebuilt, _) = Registry::rebuild(&root).expect("rebuild over garbage");
+    assert_eq!(query(&rebuilt, MEAN_AUROC), before[0]);
+}
+
+#[test]
+fn a_failed_run_is_indexed_with_its_error() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let root = dir.path().join("registry");
+    let mut registry = Registry::open(&root).expect("open");
+    let failed = FakeRun {
+        status: RunStatus::Failed,
+        error: Some("NaN loss at epoch 3"),
+        ..FakeRun::done("run-failed", "tcn", "tcn", 3, vec![])
+    };
+    let record = registry
+        .index_run(write_run(&root, &failed))
+        .expect("index a failed run");
+    assert_eq!(record.status, RunStatus::Failed);
+    let rows = query(&registry, "SELECT status, error, model FROM runs");
+    assert_eq!(
+        rows.rows,
+        [[
+            Value::Text("failed".into()),
+            Value::Text("NaN loss at epoch 3".into()),
+            Value::Text("tcn".into())
+        ]]
+    );
+    assert!(
+        registry.done_run_ids().expect("done runs").is_empty(),
+        "a failed run is redone on resume"
+    );
+    assert_eq!(
+        count(&registry, "run_metrics"),
+        0,
+        "no Parquet files, empty views"
+    );
+    assert_eq!(count(&registry, "models"), 0);
+    let entry = registry.run("run-failed").expect("read").expect("the run");
+    assert_eq!(entry.record.error.as_deref(), Some("NaN loss at epoch 3"));
+}
+
+#[test]
+fn half_written_tmp_folders_are_ignored() {
+    let (_dir, root, mut registry) = registry_with_two_runs();
+    let tmp = root.join("runs").join(".tmp-run-half-4242");
+    std::fs::create_dir_all(&tmp).expect("create a half-written run");
+    std::fs::write(tmp.join("run.json"), "{\"run_id\": \"run-ha").expect("half a run.json");
+    std::fs::write(tmp.join("metrics.parquet"), b"PAR1 truncated").expect("half a Parquet file");
+    for name in ["predictions", "confusion", "train_log"] {
+        std::fs::write(tmp.join(format!("{name}.parquet")), b"PAR1").expect("half a Parquet file");
+    }
+    for view in [
+        "metrics",
+        "predictions",
+        "confusion",
+        "train_log",
+        "run_metrics",
+    ] {
+        assert!(
+            count(&registry, view) > 0,
+            "{view} reads the complete runs only"
+        );
+    }
+    let error = registry
+        .index_run(&tmp)
+        .expect_err("a dot folder is not indexed");
+    assert!(matches!(error, RegistryError::InvalidRun { .. }), "{error}");
+    let report = registry.index_new().expect("index new folders");
+    assert!(
+        report.indexed.is_empty() && report.skipped.is_empty(),
+        "{report:?}"
+    );
+    assert_eq!(count(&registry, "runs"), 2);
+    drop(registry);
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.indexed.len(), 2);
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert_eq!(count(&rebuilt, "run_metrics"), 6);
+}
+
+#[test]
+fn bad_run_folders_are_reported_not_fatal() {
+    let (_dir, root, mut registry) = registry_with_two_runs();
+    let bad = root.join("runs").join("run-bad");
+    std::fs::create_dir_all(&bad).expect("create a bad run");
+    std::fs::write(bad.join("run.json"), "{\"run_id\": \"other-id\"}")
+        .expect("write a bad run.json");
+    let odd_time = FakeRun::done("run-odd-time", "tcn", "tcn", 4, vec![("u04", 0, 0.5)]);
+    let odd = write_run(&root, &odd_time);
+    let json = std::fs::read_to_string(odd.join("run.json"))
+        .expect("read")
+        .replace("2024-05-01T12:00:00+02:00", "yesterday");
+    std::fs::write(odd.join("run.json"), json).expect("write");
+    let error = registry.index_run(&odd).expect_err("not a timestamp");
+    assert!(
+        error.to_string().contains("started_at \"yesterday\""),
+        "{error}"
+    );
+    let report = registry.index_new().expect("index new folders");
+    assert!(report.indexed.is_empty());
+    assert_eq!(report.skipped.len(), 2, "{report:?}");
+    drop(registry);
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild skips bad folders");
+    assert_eq!(report.indexed, ["run-rf-1", "run-tcn-1"]);
+    assert_eq!(report.skipped.len(), 2);
+    assert_eq!(count(&rebuilt, "runs"), 2);
+}
+
+#[test]
+fn indexing_is_idempotent_and_index_new_catches_up() {
+    let (_dir, root, mut registry) = registry_with_two_runs();
+    registry
+        .index_run(root.join("runs").join("run-tcn-1"))
+        .expect("index again");
+    assert_eq!(count(&registry, "runs"), 2);
+    assert_eq!(count(&registry, "models"), 2);
+    assert_eq!(count(&registry, "run_params"), 6);
+    let late = FakeRun::done("run-tcn-2", "tcn", "tcn", 2, vec![("u02", 0, 0.5)]);
+    write_run(&root, &late);
+    assert_eq!(
+        registry.done_run_ids().expect("done").len(),
+        2,
+        "not indexed yet"
+    );
+    let report = registry.index_new().expect("catch up");
+    assert_eq!(report.indexed, ["run-tcn-2"]);
+    assert_eq!(registry.done_run_ids().expect("done").len(), 3);
+    assert_eq!(count(&registry, "run_metrics"), 7);
+    let elsewhere = tempfile::tempdir().expect("a temporary folder");
+    let error = registry
+        .index_run(elsewhere.path())
+        .expect_err("not under runs/");
+    assert!(
+        error
+            .to_string()
+            .contains("not a run folder of the registry"),
+        "{error}"
+    );
+}
+
+#[test]
+fn a_moved_registry_reads_its_runs_at_the_new_place() {
+    let (dir, root, registry) = registry_with_two_runs();
+    let before = query(&registry, PROBES[1]);
+    drop(registry);
+    let moved = dir.path().join("moved [copy]");
+    std::fs::rename(&root, &moved).expect("move the registry");
+    let registry = Registry::open_read_only(&moved).expect("open the moved registry read-only");
+    assert_eq!(query(&registry, PROBES[1]), before);
+    drop(registry);
+    let registry = Registry::open(&moved).expect("open the moved registry");
+    assert_eq!(query(&registry, PROBES[1]), before);
+    assert!(
+        registry.runs_of("paper-loso").expect("runs")[0]
+            .dir
+            .starts_with(moved.canonicalize().expect("canonical"))
+    );
+}
+
+#[test]
+fn read_only_handles_query_and_refuse_writes() {
+    let (_dir, root, registry) = registry_with_two_runs();
+    let before = query(&registry, MEAN_AUROC);
+    let error = Registry::open_read_only(&root).expect_err("a writer holds it in this process");
+    assert!(
+        matches!(error, RegistryError::AlreadyOpen { .. }),
+        "{error}"
+    );
+    drop(registry);
+    let mut reader = Registry::open_read_only(&root).expect("open read-only");
+    let second = Registry::open_read_only(&root).expect("a second reader");
+    assert_eq!(reader.access(), Access::ReadOnly);
+    assert_eq!(query(&reader, MEAN_AUROC), before);
+    assert_eq!(query(&second, MEAN_AUROC), before);
+    let error = reader
+        .index_run(root.join("runs").join("run-tcn-1"))
+        .expect_err("read-only");
+    assert!(matches!(error, RegistryError::ReadOnly { .. }), "{error}");
+    let error = reader.record_deployment(NewDeployment {
+        suit: "s",
+        model_id: "m",
+        outcome: "acked",
+        detail: None,
+    });
+    assert!(matches!(error, Err(RegistryError::ReadOnly { .. })));
+    assert!(
+        Registry::open(&root).is_err(),
+        "no writer beside readers in one process"
+    );
+    let missing = tempfile::tempdir().expect("a temporary folder");
+    let error = Registry::open_read_only(missing.path()).expect_err("no catalog");
+    assert!(matches!(error, RegistryError::NoCatalog { .. }), "{error}");
+}
+
+#[test]
+fn deployments_are_recorded_per_suit() {
+    let (_dir, root, mut registry) = registry_with_two_runs();
+    let first = registry
+        .record_deployment(NewDeployment {
+            suit: "suit-a",
+            model_id: "run-tcn-1",
+            outcome: "published",
+            detail: None,
+        })
+        .expect("record");
+    let second = registry
+        .record_deployment(NewDeployment {
+            suit: "suit-a",
+            model_id: "run-rf-1",
+            outcome: "rejected",
+            detail: Some("bad signature"),
+        })
+        .expect("record");
+    registry
+        .record_deployment(NewDeployment {
+            suit: "suit-b",
+            model_id: "run-tcn-1",
+            outcome: "acked",
+            detail: None,
+        })
+        .expect("record");
+    assert_eq!((first.id, second.id), (1, 2));
+    assert!(first.published_at.ends_with('Z'), "{}", first.published_at);
+    assert_eq!(
+        registry.deployments_for("suit-a").expect("list"),
+        [first, second]
+    );
+    assert_eq!(registry.deployments_for("suit-b").expect("list").len(), 1);
+    assert!(registry.deployments_for("suit-c").expect("list").is_empty());
+    let log = std::fs::read_to_string(root.join("deployments.jsonl")).expect("the log");
+    assert_eq!(log.lines().count(), 3);
+}
+
+#[test]
+fn results_render_as_csv_and_json() {
+    let (_dir, _root, registry) = registry_with_two_runs();
+    let result = query(
+        &registry,
+        r#"SELECT model, "user", value, n, NULL AS note, 'a, "b"' AS odd FROM run_metrics
+           WHERE "offset" = 0 ORDER BY model, "user""#,
+    );
+    assert_eq!(
+        result.to_csv(),
+        "model,user,value,n,note,odd\n\
+         rf,u01,0.7,300,,\"a, \"\"b\"\"\"\n\
+         rf,u02,0.6,300,,\"a, \"\"b\"\"\"\n\
+         tcn,u01,0.9,300,,\"a, \"\"b\"\"\"\n\
+         tcn,u02,0.8,300,,\"a, \"\"b\"\"\"\n"
+    );
+    let json: serde_json::Value = serde_json::from_str(&result.to_json()).expect("valid JSON");
+    assert_eq!(
+        json[0],
+        serde_json::json!({ "model": "rf", "user": "u01", "value": 0.7, "n": 300, "note": null, "odd": "a, \"b\"" })
+    );
+    assert_eq!(json.as_array().map(Vec::len), Some(4));
+    let table = result.to_table();
+    assert!(
+        table.starts_with("model  user  value    n  note  odd\n"),
+        "{table}"
+    );
+    assert!(table.ends_with("(4 rows)\n"), "{table}");
+}
+
+const HOLDER_ENV: &str = "GAITCAST_REGISTRY_TEST_LOCK_HOLDER";
+
+/// Not a test on its own: the child process of
+/// `open_fails_clearly_while_another_process_writes`, holding the registry open until told.
+#[test]
+fn lock_holder_child() {
+    let Ok(root) = std::env::var(HOLDER_ENV) else {
+        return;
+    };
+    let root = PathBuf::from(root);
+    let registry = Registry::open(&root).expect("the child opens the registry");
+    std::fs::write(root.join("holder-ready"), b"").expect("say ready");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !root.join("holder-release").exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(registry);
+}
+
+#[test]
+fn open_fails_clearly_while_another_process_writes() {
+    let (_dir, root, registry) = registry_with_two_runs();
+    let expected = query(&registry, MEAN_AUROC);
+    drop(registry);
+    let mut child = Command::new(std::env::current_exe().expect("this test binary"))
+        .args(["lock_holder_child", "--exact", "--test-threads=1"])
+        .env(HOLDER_ENV, &root)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("start the child");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !root.join("holder-ready").exists() {
+        assert!(
+            Instant::now() < deadline,
+            "the child never opened the registry"
+        );
+        assert!(
+            child.try_wait().expect("poll the child").is_none(),
+            "the child exited early"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let error = Registry::open(&root).expect_err("locked by the child");
+    assert!(matches!(error, RegistryError::Locked { .. }), "{error}");
+    let message = error.to_string();
+    assert!(
+        message.contains("locked by another process") && message.contains("gaitcast.duckdb"),
+        "{message}"
+    );
+    assert!(matches!(
+        Registry::open_read_only(&root),
+        Err(RegistryError::Locked { .. })
+    ));
+    let (mut snapshot, report) = Registry::snapshot(&root).expect("a snapshot needs no lock");
+    assert_eq!(report.indexed.len(), 2);
+    assert_eq!(query(&snapshot, MEAN_AUROC), expected);
+    assert!(matches!(
+        snapshot.index_new(),
+        Err(RegistryError::ReadOnly { .. })
+    ));
+    std::fs::write(root.join("holder-release"), b"").expect("release the child");
+    assert!(child.wait().expect("wait for the child").success());
+    let registry = Registry::open(&root).expect("free again");
+    assert_eq!(query(&registry, MEAN_AUROC), expected);
+}

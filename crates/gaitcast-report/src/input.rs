@@ -1,0 +1,346 @@
+//! The plain data a report is rendered from.
+//!
+//! The caller (the CLI, over the registry's SQL views) fills these structs; this crate never
+//! reads a registry itself. Every struct is `serde`-friendly: optional fields and lists default
+//! when absent, so an [`ExperimentData`] can also be written to and read back from JSON (the
+//! example binary and the tests do).
+//!
+//! Conventions:
+//! - models, users, arms and classes are identified by their names as text; the order in which a
+//!   model first appears (runs, then per-user scores, curves, confusion cells, training logs) is
+//!   the order of the table columns and of the plot colours;
+//! - offsets are target-window offsets in samples (`0` is the current time `k`, negative is the
+//!   past), converted to seconds with [`ExperimentData::rate_hz`];
+//! - AUROC values are macro one-vs-rest AUROC in `[0, 1]`; a value that is not finite is shown as
+//!   "n/a" and left out of plots and statistics;
+//! - class indices (timeline) index [`ExperimentData::classes`].
+
+use serde::{Deserialize, Serialize};
+
+/// The classes in the paper's order: stair ascent, level ground, stair descent.
+pub const DEFAULT_CLASSES: [&str; 3] = ["SA", "LG", "SD"];
+
+fn default_classes() -> Vec<String> {
+    DEFAULT_CLASSES.iter().map(|c| (*c).to_owned()).collect()
+}
+
+/// Everything one experiment's page shows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentData {
+    /// The experiment's (spec's) name; the page title.
+    pub name: String,
+    /// The spec's description, shown under the title.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The spec's YAML text as it was added to the registry.
+    #[serde(default)]
+    pub spec_yaml: String,
+    /// The code version that produced the runs (e.g. a git describe string).
+    #[serde(default)]
+    pub code_version: String,
+    /// The dataset as the spec names it (e.g. `data/hugadb-v1`).
+    #[serde(default)]
+    pub dataset: String,
+    /// The dataset's content fingerprint.
+    #[serde(default)]
+    pub dataset_fingerprint: String,
+    /// Whether the dataset is synthetic: the page then carries a banner saying its numbers are
+    /// not results.
+    #[serde(default)]
+    pub synthetic: bool,
+    /// When the page's data was read (any text, e.g. RFC 3339); the renderer never reads the
+    /// clock, so that the same data always gives the same page.
+    #[serde(default)]
+    pub generated_at: Option<String>,
+    /// Class names in index order; defaults to [`DEFAULT_CLASSES`].
+    #[serde(default = "default_classes")]
+    pub classes: Vec<String>,
+    /// Every run of the experiment, done or failed.
+    #[serde(default)]
+    pub runs: Vec<RunInfo>,
+    /// Per-user AUROC at offset 0 (one value per model and user, already aggregated over seeds).
+    #[serde(default)]
+    pub user_auroc: Vec<UserScore>,
+    /// AUROC against target-window offset, mean over users.
+    #[serde(default)]
+    pub offset_curves: Vec<CurvePoint>,
+    /// Sampling rate in Hz: converts offsets (samples) to seconds. Must be positive when there
+    /// are offset curves.
+    #[serde(default)]
+    pub rate_hz: f64,
+    /// δ, the offset (samples) with the best mean AUROC, marked on the offset plot.
+    #[serde(default)]
+    pub delta: Option<i32>,
+    /// Confusion counts at offset 0, summed over users.
+    #[serde(default)]
+    pub confusion: Vec<ConfusionCell>,
+    /// One sequence's inference, drawn as a timeline.
+    #[serde(default)]
+    pub timeline: Option<Timeline>,
+    /// The self-labelling protocol: AUROC per day and arm.
+    #[serde(default)]
+    pub days: Vec<DayPoint>,
+    /// Loss per epoch of each training run.
+    #[serde(default)]
+    pub train_curves: Vec<TrainPoint>,
+}
+
+impl Default for ExperimentData {
+    /// An empty experiment with the paper's classes and no data: every section is omitted.
+    fn default() -> Self {
+        Self {
+            name: String::new(),
+            description: None,
+            spec_yaml: String::new(),
+            code_version: String::new(),
+            dataset: String::new(),
+            dataset_fingerprint: String::new(),
+            synthetic: false,
+            generated_at: None,
+            classes: default_classes(),
+            runs: Vec::new(),
+            user_auroc: Vec::new(),
+            offset_curves: Vec::new(),
+            rate_hz: 0.0,
+            delta: None,
+            confusion: Vec::new(),
+            timeline: None,
+            days: Vec::new(),
+            train_curves: Vec::new(),
+        }
+    }
+}
+
+/// One run, as `run.json` describes it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// The run's content id.
+    pub run_id: String,
+    /// The model's name in the spec.
+    pub model: String,
+    /// The architecture (`tcn`, `transformer`, `random-forest`).
+    #[serde(default)]
+    pub arch: String,
+    /// The fold (number or name, as text).
+    #[serde(default)]
+    pub fold: Option<String>,
+    /// The test (new) user.
+    #[serde(default)]
+    pub user: Option<String>,
+    /// The seed.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// The self-labelling arm (`ground-truth`, `self-label`, `thresholded`).
+    #[serde(default)]
+    pub arm: Option<String>,
+    /// The self-labelling day.
+    #[serde(default)]
+    pub day: Option<i64>,
+    /// `done` or `failed`.
+    #[serde(default)]
+    pub status: String,
+    /// Why a failed run failed.
+    #[serde(default)]
+    pub error: Option<String>,
+    /// Wall-clock duration in seconds.
+    #[serde(default)]
+    pub wall_s: Option<f64>,
+}
+
+/// One model's AUROC on one user (offset 0, macro one-vs-rest).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UserScore {
+    /// The model's name.
+    pub model: String,
+    /// The held-out user.
+    pub user: String,
+    /// Macro one-vs-rest AUROC at offset 0.
+    pub auroc: f64,
+}
+
+/// What a point of an offset curve belongs to.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum CurveKind {
+    /// The model's own estimate at each offset of the target window (solid line).
+    #[default]
+    Model,
+    /// The baseline that repeats the model's estimate at `k` for every offset (dashed line).
+    Repeat,
+}
+
+impl CurveKind {
+    /// The spelling used in `data-kind` attributes and in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Model => "model",
+            Self::Repeat => "repeat",
+        }
+    }
+}
+
+/// One point of an AUROC-against-offset curve.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    /// The model's name.
+    pub model: String,
+    /// Target-window offset in samples.
+    pub offset: i32,
+    /// AUROC, mean over users.
+    pub auroc: f64,
+    /// The model's own estimate or the repeat baseline.
+    #[serde(default)]
+    pub kind: CurveKind,
+    /// Optional 95 % interval over users (lower end), drawn as a light band around model
+    /// curves.
+    #[serde(default)]
+    pub ci_low: Option<f64>,
+    /// Upper end of the interval.
+    #[serde(default)]
+    pub ci_high: Option<f64>,
+}
+
+/// One cell of a model's confusion matrix (rows: truth, columns: prediction).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ConfusionCell {
+    /// The model's name.
+    pub model: String,
+    /// The true class's name.
+    pub truth: String,
+    /// The predicted class's name.
+    pub predicted: String,
+    /// Samples with that truth and prediction.
+    pub count: u64,
+}
+
+/// One input signal of a [`Timeline`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Signal {
+    /// The feature's name (e.g. `left_thigh_angle`).
+    pub name: String,
+    /// The unit of its values (e.g. `deg`), shown on the axis label.
+    #[serde(default)]
+    pub unit: Option<String>,
+    /// One value per sample of [`Timeline::t`]; non-finite values break the line.
+    pub values: Vec<f64>,
+}
+
+/// The target-window probabilities produced at one step `k` (the paper's Fig. 6 heat map).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WindowProbs {
+    /// Target-window offsets in samples, relative to [`Timeline::k`].
+    pub offsets: Vec<i32>,
+    /// One row per offset, one probability per class.
+    pub probs: Vec<Vec<f64>>,
+}
+
+/// One sequence's inference: what the model saw and what it said.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timeline {
+    /// The model shown.
+    pub model: String,
+    /// The sequence's user.
+    #[serde(default)]
+    pub user: Option<String>,
+    /// The sequence's name.
+    #[serde(default)]
+    pub sequence: Option<String>,
+    /// Time of each sample in seconds.
+    pub t: Vec<f64>,
+    /// The input features, one value per sample each.
+    #[serde(default)]
+    pub signals: Vec<Signal>,
+    /// The index (into `t`) of the step `k` whose input window and target window are shown.
+    pub k: usize,
+    /// The input window's length `M + 1` in samples; it ends at `k`.
+    pub input_window: usize,
+    /// Ground-truth class index per sample (`None`: excluded or unlabelled).
+    #[serde(default)]
+    pub labels: Vec<Option<usize>>,
+    /// The model's estimate at the current time for each step (`None`: no estimate yet).
+    #[serde(default)]
+    pub estimates: Vec<Option<usize>>,
+    /// The target-window probabilities at step `k`.
+    #[serde(default)]
+    pub window_probs: Option<WindowProbs>,
+    /// Alternatively, per-step probabilities (one row per sample, one value per class; empty
+    /// rows for steps without any), drawn as a heat map over the whole sequence.
+    #[serde(default)]
+    pub step_probs: Vec<Vec<f64>>,
+}
+
+/// One day of one arm of the self-labelling protocol.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DayPoint {
+    /// `ground-truth`, `self-label` or `thresholded`.
+    pub arm: String,
+    /// The day (0: before any of the new user's data is added).
+    pub day: i64,
+    /// Mean AUROC over the runs (users × permutations) of that day.
+    pub mean: f64,
+    /// Its 95 % interval (absent for fewer than two runs).
+    #[serde(default)]
+    pub ci_low: Option<f64>,
+    /// Upper end of the interval.
+    #[serde(default)]
+    pub ci_high: Option<f64>,
+    /// The number of runs averaged.
+    #[serde(default)]
+    pub n: usize,
+}
+
+/// One epoch of one training run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainPoint {
+    /// The model's name.
+    pub model: String,
+    /// The training run.
+    pub run_id: String,
+    /// The epoch (from 1).
+    pub epoch: u32,
+    /// Mean training loss of the epoch.
+    pub train_loss: f64,
+    /// Validation loss after the epoch, where the run has a validation split.
+    #[serde(default)]
+    pub val_loss: Option<f64>,
+}
+
+/// One experiment on the index page.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IndexEntry {
+    /// The experiment's name.
+    pub name: String,
+    /// A relative link to its page (e.g. `paper-current-time/index.html`); links with a scheme
+    /// (`https:`, `file:`, …) or starting with `/` are refused, to keep the reports a portable,
+    /// self-contained folder.
+    pub href: String,
+    /// The spec's description.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The dataset as the spec names it.
+    #[serde(default)]
+    pub dataset: String,
+    /// The code version of its runs.
+    #[serde(default)]
+    pub code_version: String,
+    /// Whether its dataset is synthetic.
+    #[serde(default)]
+    pub synthetic: bool,
+    /// The models, in spec order.
+    #[serde(default)]
+    pub models: Vec<String>,
+    /// Runs in all.
+    #[serde(default)]
+    pub n_runs: usize,
+    /// Failed runs.
+    #[serde(default)]
+    pub n_failed: usize,
+    /// A one-line result (e.g. `tcn 0.962 · rf 0.925 mean AUROC`).
+    #[serde(default)]
+    pub headline: Option<String>,
+    /// When its data was read.
+    #[serde(default)]
+    pub generated_at: Option<String>,
+}

@@ -1,0 +1,784 @@
+//! The view model: what the templates show, computed and formatted here so that the templates
+//! only lay it out.
+//!
+//! Numbers reach the templates as text (AUROC with 3 decimals, p-values with 4), and SVG as
+//! markup that the templates insert unescaped: every user string in it was escaped when it was
+//! written ([`crate::format::esc`]). Everything else is escaped by minijinja's HTML auto-escape.
+
+use std::collections::BTreeMap;
+
+use gaitcast_eval::{Alternative, ConfusionMatrix, WilcoxonOptions, mean_ci, wilcoxon};
+use serde::Serialize;
+
+use crate::error::{ReportError, Result};
+use crate::format::{duration, fixed, int_label, p_value};
+use crate::input::{CurveKind, ExperimentData, IndexEntry};
+use crate::plots::{self, Colors};
+
+/// Confidence level of every interval on the page.
+pub(crate) const LEVEL: f64 = 0.95;
+
+#[derive(Serialize)]
+pub(crate) struct Section {
+    id: &'static str,
+    title: &'static str,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Cell {
+    model: String,
+    text: String,
+    /// Whether this is the best value of its row.
+    best: bool,
+}
+
+#[derive(Serialize)]
+pub(crate) struct UserRow {
+    user: String,
+    cells: Vec<Cell>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Summary {
+    model: String,
+    mean: String,
+    ci: String,
+    n: usize,
+}
+
+#[derive(Serialize)]
+pub(crate) struct UserTable {
+    models: Vec<String>,
+    rows: Vec<UserRow>,
+    summary: Vec<Summary>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct WilcoxonRow {
+    /// The model with the higher mean AUROC over the paired users.
+    better: String,
+    other: String,
+    n: usize,
+    mean_diff: String,
+    w_plus: String,
+    p_one: String,
+    p_two: String,
+    /// The unrounded values, for machines (`data-` attributes).
+    p_one_raw: String,
+    p_two_raw: String,
+    method: String,
+    note: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct ConfusionEntry {
+    predicted: String,
+    count: u64,
+    frac: String,
+    percent: String,
+    style: String,
+    dark: bool,
+    diagonal: bool,
+}
+
+#[derive(Serialize)]
+pub(crate) struct ConfusionRow {
+    truth: String,
+    total: u64,
+    cells: Vec<ConfusionEntry>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct ConfusionView {
+    model: String,
+    classes: Vec<String>,
+    rows: Vec<ConfusionRow>,
+    col_totals: Vec<u64>,
+    total: u64,
+    accuracy: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct OffsetRow {
+    model: String,
+    kind: &'static str,
+    at_zero: String,
+    at_delta: String,
+    best: String,
+    best_offset: String,
+    worst: String,
+    worst_offset: String,
+    n_offsets: usize,
+}
+
+#[derive(Serialize)]
+pub(crate) struct DayRow {
+    arm: String,
+    day: i64,
+    mean: String,
+    ci: String,
+    n: usize,
+}
+
+#[derive(Clone, Serialize)]
+pub(crate) struct RunRow {
+    run_id: String,
+    model: String,
+    arch: String,
+    fold: String,
+    user: String,
+    seed: String,
+    arm: String,
+    day: String,
+    status: String,
+    failed: bool,
+    error: String,
+    wall: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct TimelineInfo {
+    model: String,
+    user: String,
+    sequence: String,
+    k: usize,
+    t_k: String,
+    input_window: usize,
+    input_window_s: String,
+    span_s: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Meta {
+    code_version: String,
+    dataset: String,
+    dataset_fingerprint: String,
+    rate_hz: String,
+    delta: String,
+    n_runs: usize,
+    n_done: usize,
+    n_failed: usize,
+    total_wall: String,
+    generated_at: String,
+    models: Vec<String>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct ExperimentView {
+    name: String,
+    description: String,
+    synthetic: bool,
+    meta: Meta,
+    sections: Vec<Section>,
+    user_table: Option<UserTable>,
+    wilcoxon: Vec<WilcoxonRow>,
+    confusion: Vec<ConfusionView>,
+    offset_svg: Option<String>,
+    offset_rows: Vec<OffsetRow>,
+    timeline_svg: Option<String>,
+    timeline: Option<TimelineInfo>,
+    days_svg: Option<String>,
+    day_rows: Vec<DayRow>,
+    train_svg: Option<String>,
+    n_train_runs: usize,
+    runs: Vec<RunRow>,
+    failed_runs: Vec<RunRow>,
+    spec_yaml: String,
+}
+
+/// The models in order of first appearance over every input list.
+fn model_order(data: &ExperimentData) -> Vec<String> {
+    let mut models: Vec<String> = Vec::new();
+    let names = data
+        .runs
+        .iter()
+        .map(|r| &r.model)
+        .chain(data.user_auroc.iter().map(|s| &s.model))
+        .chain(data.offset_curves.iter().map(|c| &c.model))
+        .chain(data.confusion.iter().map(|c| &c.model))
+        .chain(data.train_curves.iter().map(|t| &t.model))
+        .chain(data.timeline.iter().map(|t| &t.model));
+    for name in names {
+        if !models.contains(name) {
+            models.push(name.clone());
+        }
+    }
+    models
+}
+
+fn push_unique(list: &mut Vec<String>, name: &str) {
+    if !list.iter().any(|x| x == name) {
+        list.push(name.to_owned());
+    }
+}
+
+/// Per-user table and the pairwise tests.
+fn user_table(
+    data: &ExperimentData,
+    models: &[String],
+) -> Result<(Option<UserTable>, Vec<WilcoxonRow>)> {
+    if data.user_auroc.is_empty() {
+        return Ok((None, Vec::new()));
+    }
+    let mut users: Vec<String> = Vec::new();
+    let mut table_models: Vec<String> = Vec::new();
+    let mut scores: BTreeMap<(&str, &str), f64> = BTreeMap::new();
+    for s in &data.user_auroc {
+        push_unique(&mut users, &s.user);
+        if scores
+            .insert((s.model.as_str(), s.user.as_str()), s.auroc)
+            .is_some()
+        {
+            return Err(ReportError::invalid(
+                "user_auroc",
+                format!(
+                    "model {:?} has two scores for user {:?}; aggregate seeds before rendering",
+                    s.model, s.user
+                ),
+            ));
+        }
+    }
+    for m in models {
+        if data.user_auroc.iter().any(|s| &s.model == m) {
+            table_models.push(m.clone());
+        }
+    }
+    let score = |m: &str, u: &str| scores.get(&(m, u)).copied().filter(|v| v.is_finite());
+
+    let rows = users
+        .iter()
+        .map(|u| {
+            let best = table_models
+                .iter()
+                .filter_map(|m| score(m, u))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let cells = table_models
+                .iter()
+                .map(|m| {
+                    let v = score(m, u);
+                    Cell {
+                        model: m.clone(),
+                        text: match scores.get(&(m.as_str(), u.as_str())) {
+                            Some(v) => fixed(*v, 3),
+                            None => "\u{2014}".to_owned(),
+                        },
+                        best: table_models.len() > 1 && v.is_some_and(|v| v == best),
+                    }
+                })
+                .collect();
+            UserRow {
+                user: u.clone(),
+                cells,
+            }
+        })
+        .collect();
+
+    let summary = table_models
+        .iter()
+        .map(|m| {
+            let values: Vec<f64> = users.iter().filter_map(|u| score(m, u)).collect();
+            let n = values.len();
+            let (mean, ci) = match mean_ci(&values, LEVEL) {
+                Ok(ci) => (
+                    fixed(ci.mean, 3),
+                    format!("[{}, {}]", fixed(ci.lower, 3), fixed(ci.upper, 3)),
+                ),
+                Err(_) if n == 1 => (fixed(values[0], 3), "\u{2014}".to_owned()),
+                Err(_) => ("\u{2014}".to_owned(), "\u{2014}".to_owned()),
+            };
+            Summary {
+                model: m.clone(),
+                mean,
+                ci,
+                n,
+            }
+        })
+        .collect();
+
+    let mut tests = Vec::new();
+    for (i, a) in table_models.iter().enumerate() {
+        for b in &table_models[i + 1..] {
+            let paired: Vec<(f64, f64)> = users
+                .iter()
+                .filter_map(|u| Some((score(a, u)?, score(b, u)?)))
+                .collect();
+            if paired.is_empty() {
+                continue;
+            }
+            let mean_a = paired.iter().map(|p| p.0).sum::<f64>() / paired.len() as f64;
+            let mean_b = paired.iter().map(|p| p.1).sum::<f64>() / paired.len() as f64;
+            // Orient the pair so that the one-sided alternative is "the better model is better".
+            let (better, other, x, y): (&String, &String, Vec<f64>, Vec<f64>) = if mean_a >= mean_b
+            {
+                (
+                    a,
+                    b,
+                    paired.iter().map(|p| p.0).collect(),
+                    paired.iter().map(|p| p.1).collect(),
+                )
+            } else {
+                (
+                    b,
+                    a,
+                    paired.iter().map(|p| p.1).collect(),
+                    paired.iter().map(|p| p.0).collect(),
+                )
+            };
+            let diff = (mean_a - mean_b).abs();
+            let one = wilcoxon(
+                &x,
+                &y,
+                &WilcoxonOptions {
+                    alternative: Alternative::Greater,
+                    ..Default::default()
+                },
+            );
+            let two = wilcoxon(&x, &y, &WilcoxonOptions::default());
+            let row = match (one, two) {
+                (Ok(one), Ok(two)) => WilcoxonRow {
+                    better: better.clone(),
+                    other: other.clone(),
+                    n: one.n,
+                    mean_diff: fixed(diff, 3),
+                    w_plus: format_rank(one.r_plus),
+                    p_one: p_value(one.p_value),
+                    p_two: p_value(two.p_value),
+                    p_one_raw: one.p_value.to_string(),
+                    p_two_raw: two.p_value.to_string(),
+                    method: format!("{:?}", one.method).to_lowercase(),
+                    note: if one.n_zeros > 0 {
+                        format!("{} tied user(s) dropped", one.n_zeros)
+                    } else {
+                        String::new()
+                    },
+                },
+                (Err(e), _) | (_, Err(e)) => WilcoxonRow {
+                    better: better.clone(),
+                    other: other.clone(),
+                    n: paired.len(),
+                    mean_diff: fixed(diff, 3),
+                    w_plus: "\u{2014}".to_owned(),
+                    p_one: "\u{2014}".to_owned(),
+                    p_two: "\u{2014}".to_owned(),
+                    p_one_raw: String::new(),
+                    p_two_raw: String::new(),
+                    method: String::new(),
+                    note: e.to_string(),
+                },
+            };
+            tests.push(row);
+        }
+    }
+    Ok((
+        Some(UserTable {
+            models: table_models,
+            rows,
+            summary,
+        }),
+        tests,
+    ))
+}
+
+fn format_rank(r: f64) -> String {
+    if (r - r.round()).abs() < 1e-9 {
+        format!("{}", r.round() as i64)
+    } else {
+        fixed(r, 1)
+    }
+}
+
+/// Confusion matrices per model, with a shade that grows with the row fraction.
+fn confusion(data: &ExperimentData, models: &[String]) -> Vec<ConfusionView> {
+    let mut classes: Vec<String> = data.classes.clone();
+    for c in &data.confusion {
+        push_unique(&mut classes, &c.truth);
+        push_unique(&mut classes, &c.predicted);
+    }
+    let index = |name: &str| classes.iter().position(|c| c == name).unwrap_or(0);
+    models
+        .iter()
+        .filter(|m| data.confusion.iter().any(|c| &c.model == *m))
+        .map(|m| {
+            let k = classes.len();
+            let mut cm = ConfusionMatrix {
+                counts: vec![vec![0; k]; k],
+            };
+            for c in data.confusion.iter().filter(|c| &c.model == m) {
+                cm.counts[index(&c.truth)][index(&c.predicted)] += c.count;
+            }
+            let norm = cm.row_normalized();
+            let rows = classes
+                .iter()
+                .enumerate()
+                .map(|(i, truth)| ConfusionRow {
+                    truth: truth.clone(),
+                    total: cm.counts[i].iter().sum(),
+                    cells: classes
+                        .iter()
+                        .enumerate()
+                        .map(|(j, predicted)| {
+                            let f = norm[i][j];
+                            ConfusionEntry {
+                                predicted: predicted.clone(),
+                                count: cm.counts[i][j],
+                                frac: fixed(f, 3),
+                                percent: format!("{:.1} %", f * 100.0),
+                                style: shade(f),
+                                dark: f > 0.55,
+                                diagonal: i == j,
+                            }
+                        })
+                        .collect(),
+                })
+                .collect();
+            let col_totals = (0..k)
+                .map(|j| cm.counts.iter().map(|r| r[j]).sum())
+                .collect();
+            ConfusionView {
+                model: m.clone(),
+                classes: classes.clone(),
+                rows,
+                col_totals,
+                total: cm.total(),
+                accuracy: cm
+                    .accuracy()
+                    .map_or_else(|| "n/a".to_owned(), |a| fixed(a, 3)),
+            }
+        })
+        .collect()
+}
+
+/// A blue background whose strength is the row fraction (the paper's Fig. 4 colour map).
+fn shade(f: f64) -> String {
+    let f = if f.is_finite() {
+        f.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    // From near-white (247, 251, 255) to dark blue (8, 48, 107), like Matplotlib's "Blues".
+    let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    format!(
+        "background-color: rgb({}, {}, {})",
+        mix(247.0, 8.0),
+        mix(251.0, 48.0),
+        mix(255.0, 107.0)
+    )
+}
+
+/// Headline numbers of each offset curve.
+fn offset_rows(data: &ExperimentData, models: &[String]) -> Vec<OffsetRow> {
+    let mut rows = Vec::new();
+    for kind in [CurveKind::Model, CurveKind::Repeat] {
+        for m in models {
+            let pts: Vec<_> = data
+                .offset_curves
+                .iter()
+                .filter(|p| &p.model == m && p.kind == kind && p.auroc.is_finite())
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let at = |o: i32| {
+                pts.iter()
+                    .find(|p| p.offset == o)
+                    .map_or_else(|| "\u{2014}".to_owned(), |p| fixed(p.auroc, 3))
+            };
+            let best = pts.iter().copied().max_by(|a, b| {
+                a.auroc
+                    .total_cmp(&b.auroc)
+                    .then_with(|| b.offset.abs().cmp(&a.offset.abs()))
+            });
+            let worst = pts
+                .iter()
+                .copied()
+                .min_by(|a, b| a.auroc.total_cmp(&b.auroc));
+            rows.push(OffsetRow {
+                model: m.clone(),
+                kind: kind.as_str(),
+                at_zero: at(0),
+                at_delta: data.delta.map_or_else(|| "\u{2014}".to_owned(), at),
+                best: best.map_or_else(String::new, |p| fixed(p.auroc, 3)),
+                best_offset: best.map_or_else(String::new, |p| int_label(i64::from(p.offset))),
+                worst: worst.map_or_else(String::new, |p| fixed(p.auroc, 3)),
+                worst_offset: worst.map_or_else(String::new, |p| int_label(i64::from(p.offset))),
+                n_offsets: pts.len(),
+            });
+        }
+    }
+    rows
+}
+
+fn opt<T: ToString>(v: &Option<T>) -> String {
+    v.as_ref().map_or_else(String::new, ToString::to_string)
+}
+
+fn or_unknown(s: &str) -> String {
+    if s.trim().is_empty() {
+        "(not recorded)".to_owned()
+    } else {
+        s.to_owned()
+    }
+}
+
+/// Builds the experiment page's view model.
+pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
+    let models = model_order(data);
+    let classes: Vec<String> = if data.classes.is_empty() {
+        crate::input::DEFAULT_CLASSES
+            .iter()
+            .map(|c| (*c).to_owned())
+            .collect()
+    } else {
+        data.classes.clone()
+    };
+    let colors = Colors { models: &models };
+    let (user_table, wilcoxon) = user_table(data, &models)?;
+    let confusion = confusion(data, &models);
+    let offset_svg = plots::auroc_offset(&data.offset_curves, data.rate_hz, data.delta, &colors)?;
+    let offset_rows = if offset_svg.is_some() {
+        offset_rows(data, &models)
+    } else {
+        Vec::new()
+    };
+    let (timeline_svg, timeline) = match &data.timeline {
+        Some(tl) => match plots::timeline(tl, &classes)? {
+            Some(svg) => {
+                let span = tl.t.last().copied().unwrap_or(0.0) - tl.t[0];
+                let dt = if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
+                    1.0 / data.rate_hz
+                } else if tl.t.len() > 1 {
+                    span / (tl.t.len() - 1) as f64
+                } else {
+                    0.0
+                };
+                (
+                    Some(svg),
+                    Some(TimelineInfo {
+                        model: tl.model.clone(),
+                        user: opt(&tl.user),
+                        sequence: opt(&tl.sequence),
+                        k: tl.k,
+                        t_k: fixed(tl.t[tl.k], 2),
+                        input_window: tl.input_window,
+                        input_window_s: fixed(dt * tl.input_window as f64, 2),
+                        span_s: fixed(span, 1),
+                    }),
+                )
+            }
+            None => (None, None),
+        },
+        None => (None, None),
+    };
+    let days_svg = plots::days(&data.days);
+    let mut day_rows: Vec<DayRow> = data
+        .days
+        .iter()
+        .map(|d| DayRow {
+            arm: d.arm.clone(),
+            day: d.day,
+            mean: fixed(d.mean, 3),
+            ci: match (d.ci_low, d.ci_high) {
+                (Some(lo), Some(hi)) => format!("[{}, {}]", fixed(lo, 3), fixed(hi, 3)),
+                _ => "\u{2014}".to_owned(),
+            },
+            n: d.n,
+        })
+        .collect();
+    if days_svg.is_none() {
+        day_rows.clear();
+    }
+    let train_svg = plots::train_curves(&data.train_curves, &colors);
+    let n_train_runs = {
+        let mut ids: Vec<&str> = data
+            .train_curves
+            .iter()
+            .map(|p| p.run_id.as_str())
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids.len()
+    };
+    let runs: Vec<RunRow> = data
+        .runs
+        .iter()
+        .map(|r| RunRow {
+            run_id: r.run_id.clone(),
+            model: r.model.clone(),
+            arch: r.arch.clone(),
+            fold: opt(&r.fold),
+            user: opt(&r.user),
+            seed: opt(&r.seed),
+            arm: opt(&r.arm),
+            day: opt(&r.day),
+            status: r.status.clone(),
+            failed: r.status != "done",
+            error: opt(&r.error),
+            wall: r.wall_s.map_or_else(String::new, duration),
+        })
+        .collect();
+    let n_failed = runs.iter().filter(|r| r.failed).count();
+    let total_wall: f64 = data
+        .runs
+        .iter()
+        .filter_map(|r| r.wall_s)
+        .filter(|w| w.is_finite())
+        .sum();
+
+    let mut sections = Vec::new();
+    let mut section = |present: bool, id, title| {
+        if present {
+            sections.push(Section { id, title });
+        }
+    };
+    section(user_table.is_some(), "users", "AUROC per user");
+    section(!confusion.is_empty(), "confusion", "Confusion matrices");
+    section(
+        offset_svg.is_some(),
+        "offsets",
+        "AUROC over the target window",
+    );
+    section(
+        timeline_svg.is_some(),
+        "timeline",
+        "Inference over one sequence",
+    );
+    section(days_svg.is_some(), "days", "Self-labelling days");
+    section(train_svg.is_some(), "training", "Training curves");
+    section(!runs.is_empty(), "runs", "Runs");
+    section(true, "reproduce", "Reproduce");
+
+    Ok(ExperimentView {
+        name: data.name.clone(),
+        description: data.description.clone().unwrap_or_default(),
+        synthetic: data.synthetic,
+        meta: Meta {
+            code_version: or_unknown(&data.code_version),
+            dataset: or_unknown(&data.dataset),
+            dataset_fingerprint: or_unknown(&data.dataset_fingerprint),
+            rate_hz: if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
+                format!("{} Hz", fixed(data.rate_hz, 1).trim_end_matches(".0"))
+            } else {
+                String::new()
+            },
+            delta: data.delta.map_or_else(String::new, |d| {
+                if data.rate_hz > 0.0 {
+                    format!(
+                        "{} samples ({} s)",
+                        int_label(i64::from(d)),
+                        crate::format::fixed_label(f64::from(d) / data.rate_hz, 2)
+                    )
+                } else {
+                    format!("{} samples", int_label(i64::from(d)))
+                }
+            }),
+            n_runs: runs.len(),
+            n_done: runs.len() - n_failed,
+            n_failed,
+            total_wall: if total_wall > 0.0 {
+                duration(total_wall)
+            } else {
+                String::new()
+            },
+            generated_at: opt(&data.generated_at),
+            models,
+        },
+        sections,
+        user_table,
+        wilcoxon,
+        confusion,
+        offset_svg,
+        offset_rows,
+        timeline_svg,
+        timeline,
+        days_svg,
+        day_rows,
+        train_svg,
+        n_train_runs,
+        failed_runs: runs.iter().filter(|r| r.failed).cloned().collect(),
+        runs,
+        spec_yaml: data.spec_yaml.clone(),
+    })
+}
+
+#[derive(Serialize)]
+pub(crate) struct IndexRow {
+    name: String,
+    href: String,
+    description: String,
+    dataset: String,
+    code_version: String,
+    synthetic: bool,
+    models: String,
+    n_runs: usize,
+    n_failed: usize,
+    headline: String,
+    generated_at: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct IndexView {
+    entries: Vec<IndexRow>,
+}
+
+/// Whether `href` is a relative link inside the reports folder.
+fn relative_link(href: &str) -> bool {
+    let scheme = href
+        .split(['/', '?', '#'])
+        .next()
+        .is_some_and(|first| first.contains(':'));
+    !(href.is_empty() || scheme || href.starts_with('/') || href.starts_with('\\'))
+}
+
+/// Builds the index page's view model.
+pub(crate) fn index(entries: &[IndexEntry]) -> Result<IndexView> {
+    let entries = entries
+        .iter()
+        .map(|e| {
+            if !relative_link(&e.href) {
+                return Err(ReportError::invalid(
+                    format!("index entry {:?}", e.name),
+                    format!(
+                        "href {:?} is not a relative link inside the reports folder",
+                        e.href
+                    ),
+                ));
+            }
+            Ok(IndexRow {
+                name: e.name.clone(),
+                href: e.href.clone(),
+                description: e.description.clone().unwrap_or_default(),
+                dataset: e.dataset.clone(),
+                code_version: e.code_version.clone(),
+                synthetic: e.synthetic,
+                models: e.models.join(", "),
+                n_runs: e.n_runs,
+                n_failed: e.n_failed,
+                headline: e.headline.clone().unwrap_or_default(),
+                generated_at: e.generated_at.clone().unwrap_or_default(),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(IndexView { entries })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn links() {
+        assert!(relative_link("paper-current-time/index.html"));
+        assert!(relative_link("a/b.html#users"));
+        assert!(!relative_link("https://example.org/x"));
+        assert!(!relative_link("javascript:alert(1)"));
+        assert!(!relative_link("/etc/passwd"));
+        assert!(!relative_link("//host/x"));
+        assert!(!relative_link(""));
+    }
+
+    #[test]
+    fn shades_run_from_light_to_dark() {
+        assert_eq!(shade(0.0), "background-color: rgb(247, 251, 255)");
+        assert_eq!(shade(1.0), "background-color: rgb(8, 48, 107)");
+    }
+}

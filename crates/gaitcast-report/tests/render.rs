@@ -1,0 +1,649 @@
+//! Renders hand-built experiments and checks the page's structure by string search and a tiny
+//! tag scanner: which plots are there, with how many series of which kind, whether the tables
+//! show the input, the Wilcoxon p-values, omitted sections, escaping and self-containment.
+
+use gaitcast_report::{
+    ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, ReportError,
+    RunInfo, Signal, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment, render_index,
+    write_report,
+};
+
+const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
+const TCN: [f64; 5] = [0.96, 0.97, 0.95, 0.98, 0.93];
+const RF: [f64; 5] = [0.92, 0.90, 0.94, 0.93, 0.91];
+
+fn scores(model: &str, values: &[f64]) -> Vec<UserScore> {
+    USERS
+        .iter()
+        .zip(values)
+        .map(|(user, auroc)| UserScore {
+            model: model.to_owned(),
+            user: (*user).to_owned(),
+            auroc: *auroc,
+        })
+        .collect()
+}
+
+fn curve(model: &str, kind: CurveKind, peak: f64) -> Vec<CurvePoint> {
+    (-20..=20)
+        .map(|offset| CurvePoint {
+            model: model.to_owned(),
+            offset,
+            auroc: peak - 0.001 * f64::from(offset + 5).abs(),
+            kind,
+            ci_low: None,
+            ci_high: None,
+        })
+        .collect()
+}
+
+fn confusion(model: &str, counts: [[u64; 3]; 3]) -> Vec<ConfusionCell> {
+    let classes = ["SA", "LG", "SD"];
+    let mut out = Vec::new();
+    for (i, truth) in classes.iter().enumerate() {
+        for (j, predicted) in classes.iter().enumerate() {
+            out.push(ConfusionCell {
+                model: model.to_owned(),
+                truth: (*truth).to_owned(),
+                predicted: (*predicted).to_owned(),
+                count: counts[i][j],
+            });
+        }
+    }
+    out
+}
+
+fn timeline() -> Timeline {
+    let n = 200;
+    let t: Vec<f64> = (0..n).map(|i| f64::from(i) / 20.0).collect();
+    let class = |i: usize| {
+        if i < 80 {
+            1
+        } else if i < 140 {
+            0
+        } else {
+            2
+        }
+    };
+    Timeline {
+        model: "tcn".into(),
+        user: Some("u3".into()),
+        sequence: Some("s1".into()),
+        signals: vec![
+            Signal {
+                name: "left_thigh_angle".into(),
+                unit: Some("deg".into()),
+                values: t.iter().map(|s| 30.0 * (6.0 * s).sin()).collect(),
+            },
+            Signal {
+                name: "right_thigh_angle".into(),
+                unit: Some("deg".into()),
+                values: t.iter().map(|s| 30.0 * (6.0 * s).cos()).collect(),
+            },
+        ],
+        t,
+        k: 100,
+        input_window: 40,
+        labels: (0..n as usize).map(|i| Some(class(i))).collect(),
+        estimates: (0..n as usize)
+            .map(|i| (i >= 40).then(|| class(i.saturating_sub(5))))
+            .collect(),
+        window_probs: Some(WindowProbs {
+            offsets: (-20..=20).collect(),
+            probs: (-20..=20)
+                .map(|o: i32| {
+                    let c = class((100 + o) as usize);
+                    (0..3).map(|j| if j == c { 0.8 } else { 0.1 }).collect()
+                })
+                .collect(),
+        }),
+        step_probs: Vec::new(),
+    }
+}
+
+fn run(run_id: &str, model: &str, fold: usize, status: &str) -> RunInfo {
+    RunInfo {
+        run_id: run_id.into(),
+        model: model.into(),
+        arch: model.into(),
+        fold: Some(fold.to_string()),
+        user: Some(USERS[fold].into()),
+        seed: Some(0),
+        status: status.into(),
+        error: (status == "failed").then(|| "out of memory".to_owned()),
+        wall_s: Some(12.5),
+        ..Default::default()
+    }
+}
+
+/// Two models × five users, every section filled.
+fn full() -> ExperimentData {
+    let mut runs = Vec::new();
+    for (fold, _) in USERS.iter().enumerate() {
+        runs.push(run(&format!("tcn-{fold}"), "tcn", fold, "done"));
+        runs.push(run(&format!("rf-{fold}"), "rf", fold, "done"));
+    }
+    let mut offset_curves = curve("tcn", CurveKind::Model, 0.97);
+    offset_curves.extend(curve("tcn", CurveKind::Repeat, 0.95));
+    offset_curves.extend(curve("rf", CurveKind::Repeat, 0.92));
+    let mut confusion_cells = confusion("tcn", [[90, 8, 2], [3, 95, 2], [1, 9, 90]]);
+    confusion_cells.extend(confusion("rf", [[80, 15, 5], [4, 90, 6], [2, 18, 80]]));
+    let mut user_auroc = scores("tcn", &TCN);
+    user_auroc.extend(scores("rf", &RF));
+    let days = ["ground-truth", "self-label", "thresholded"]
+        .iter()
+        .enumerate()
+        .flat_map(|(a, arm)| {
+            (0..3).map(move |day| DayPoint {
+                arm: (*arm).to_owned(),
+                day,
+                mean: 0.90 + 0.01 * day as f64 + 0.002 * a as f64,
+                ci_low: Some(0.88 + 0.01 * day as f64),
+                ci_high: Some(0.93 + 0.01 * day as f64),
+                n: 30,
+            })
+        })
+        .collect();
+    let train_curves = ["tcn-0", "tcn-1"]
+        .iter()
+        .flat_map(|run_id| {
+            (1..=10).map(move |epoch| TrainPoint {
+                model: "tcn".into(),
+                run_id: (*run_id).to_owned(),
+                epoch,
+                train_loss: 1.0 / f64::from(epoch),
+                val_loss: Some(1.2 / f64::from(epoch)),
+            })
+        })
+        .collect();
+    ExperimentData {
+        name: "paper-current-time".into(),
+        description: Some("TCN against RF".into()),
+        spec_yaml: "name: paper-current-time\nmodels:\n  tcn: {arch: tcn}\n".into(),
+        code_version: "v0.1.0-7-gabcdef0".into(),
+        dataset: "data/hugadb-v1".into(),
+        dataset_fingerprint: "sha256:0123456789abcdef".into(),
+        generated_at: Some("2025-01-01T00:00:00Z".into()),
+        runs,
+        user_auroc,
+        offset_curves,
+        rate_hz: 20.0,
+        delta: Some(-5),
+        confusion: confusion_cells,
+        timeline: Some(timeline()),
+        days,
+        train_curves,
+        ..Default::default()
+    }
+}
+
+/// A tag found by [`tags`]: its name and attributes.
+#[derive(Debug)]
+struct Tag {
+    name: String,
+    attrs: Vec<(String, String)>,
+}
+
+impl Tag {
+    fn attr(&self, name: &str) -> Option<&str> {
+        self.attrs
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// Every opening tag in `html`, in order (a tiny scanner: enough for this crate's output, whose
+/// attribute values are always double-quoted and escaped).
+fn tags(html: &str) -> Vec<Tag> {
+    let mut out = Vec::new();
+    let mut rest = html;
+    while let Some(start) = rest.find('<') {
+        rest = &rest[start + 1..];
+        if rest.starts_with('/') || rest.starts_with('!') {
+            continue;
+        }
+        let end = rest.find('>').expect("unterminated tag");
+        let inner = rest[..end].trim_end_matches('/');
+        let name_end = inner
+            .find(|c: char| c.is_whitespace())
+            .unwrap_or(inner.len());
+        let name = inner[..name_end].to_owned();
+        let mut attrs = Vec::new();
+        let mut a = &inner[name_end..];
+        while let Some(eq) = a.find("=\"") {
+            let key = a[..eq].trim().to_owned();
+            let after = &a[eq + 2..];
+            let close = after.find('"').expect("unterminated attribute");
+            attrs.push((key, after[..close].to_owned()));
+            a = &after[close + 1..];
+        }
+        out.push(Tag { name, attrs });
+        rest = &rest[end..];
+    }
+    out
+}
+
+/// The markup of the `<svg data-plot="{plot}">` element, if present.
+fn plot<'a>(html: &'a str, name: &str) -> Option<&'a str> {
+    let start = html.find(&format!("<svg data-plot=\"{name}\""))?;
+    let end = html[start..].find("</svg>")? + start;
+    Some(&html[start..end])
+}
+
+/// `(data-series, data-kind)` of every `<path>` with a `data-kind` in `svg`.
+fn series(svg: &str) -> Vec<(String, String)> {
+    tags(svg)
+        .into_iter()
+        .filter(|t| t.name == "path")
+        .filter_map(|t| {
+            Some((
+                t.attr("data-series")?.to_owned(),
+                t.attr("data-kind")?.to_owned(),
+            ))
+        })
+        .collect()
+}
+
+fn count(haystack: &str, needle: &str) -> usize {
+    haystack.matches(needle).count()
+}
+
+#[test]
+fn every_plot_is_present_with_its_series() {
+    let html = render_experiment(&full()).expect("renders");
+
+    let offsets = plot(&html, "auroc-offset").expect("offset plot");
+    let s = series(offsets);
+    assert_eq!(s.iter().filter(|(_, k)| k == "model").count(), 1, "{s:?}");
+    assert_eq!(s.iter().filter(|(_, k)| k == "repeat").count(), 2, "{s:?}");
+    assert!(s.contains(&("tcn".into(), "model".into())));
+    assert!(s.contains(&("rf".into(), "repeat".into())));
+    // The repeat baselines are dashed, the model curve solid.
+    for t in tags(offsets).iter().filter(|t| t.name == "path") {
+        match t.attr("data-kind") {
+            Some("repeat") => assert!(t.attr("stroke-dasharray").is_some()),
+            Some("model") => assert!(t.attr("stroke-dasharray").is_none()),
+            _ => {}
+        }
+    }
+    let delta: Vec<_> = tags(offsets)
+        .into_iter()
+        .filter(|t| t.attr("data-role") == Some("delta"))
+        .collect();
+    assert_eq!(delta.len(), 1);
+    assert_eq!(delta[0].attr("data-offset"), Some("-5"));
+    assert!(delta[0].attr("stroke-dasharray").is_some(), "δ is dotted");
+    assert!(offsets.contains("offset from k (samples)"));
+    assert!(offsets.contains("offset from k (s, at 20 Hz)"));
+    assert!(offsets.contains("\u{3b4} = \u{2212}5 (\u{2212}0.25 s)"));
+
+    let timeline = plot(&html, "timeline").expect("timeline");
+    let s = series(timeline);
+    assert_eq!(s.iter().filter(|(_, k)| k == "signal").count(), 2, "{s:?}");
+    assert_eq!(s.iter().filter(|(_, k)| k == "truth").count(), 1);
+    assert_eq!(s.iter().filter(|(_, k)| k == "estimate").count(), 1);
+    assert_eq!(count(timeline, "data-role=\"input-window\""), 1);
+    assert!(timeline.contains("data-start=\"61\" data-end=\"100\""));
+    assert_eq!(count(timeline, "data-heat=\"window\""), 1);
+    assert_eq!(count(timeline, "data-role=\"target-window\""), 1);
+    assert!(timeline.contains("time (s)") && timeline.contains("signal (deg)"));
+
+    let days = plot(&html, "days").expect("days plot");
+    let s = series(days);
+    assert_eq!(s.len(), 3, "{s:?}");
+    assert!(s.iter().all(|(_, k)| k == "arm"));
+    assert_eq!(
+        count(days, "data-role=\"ci\""),
+        9,
+        "an error bar per arm and day"
+    );
+
+    let train = plot(&html, "train-curves").expect("training curves");
+    let s = series(train);
+    assert_eq!(s.iter().filter(|(_, k)| k == "train").count(), 1);
+    assert_eq!(s.iter().filter(|(_, k)| k == "val").count(), 1);
+    assert_eq!(s.iter().filter(|(_, k)| k == "train-run").count(), 2);
+    assert!(train.contains(">epoch<"));
+
+    assert_eq!(count(&html, "<svg "), 4);
+    for section in [
+        "users",
+        "confusion",
+        "offsets",
+        "timeline",
+        "days",
+        "training",
+        "runs",
+        "reproduce",
+    ] {
+        assert!(
+            html.contains(&format!("data-section=\"{section}\"")),
+            "{section}"
+        );
+    }
+}
+
+#[test]
+fn user_table_shows_the_input_and_the_summary() {
+    let html = render_experiment(&full()).expect("renders");
+    for (model, values) in [("tcn", TCN), ("rf", RF)] {
+        for (user, v) in USERS.iter().zip(values) {
+            let cell = tags(&html).into_iter().find(|t| {
+                t.name == "td"
+                    && t.attr("data-user") == Some(user)
+                    && t.attr("data-model") == Some(model)
+            });
+            assert!(cell.is_some(), "{model} {user}");
+            let needle = format!("data-user=\"{user}\" data-model=\"{model}\"");
+            let at = html.find(&needle).expect("cell");
+            let text = &html[at..];
+            let text = &text[text.find('>').expect("tag end") + 1..];
+            let text = &text[..text.find('<').expect("cell end")];
+            assert_eq!(text, format!("{v:.3}"), "{model} {user}");
+        }
+    }
+    // Mean and 95 % interval of the TCN, from gaitcast_eval::mean_ci.
+    let ci = gaitcast_eval::mean_ci(&TCN, 0.95).expect("ci");
+    assert!(html.contains(&format!(
+        "data-model=\"tcn\" data-stat=\"mean\">{:.3}<",
+        ci.mean
+    )));
+    assert!(html.contains(&format!(
+        "data-model=\"tcn\" data-stat=\"ci\">[{:.3}, {:.3}]<",
+        ci.lower, ci.upper
+    )));
+}
+
+#[test]
+fn wilcoxon_of_five_users_favouring_one_model() {
+    let html = render_experiment(&full()).expect("renders");
+    let row = tags(&html)
+        .into_iter()
+        .find(|t| t.name == "tr" && t.attr("data-pair").is_some())
+        .expect("a Wilcoxon row");
+    assert_eq!(row.attr("data-pair"), Some("tcn vs rf"));
+    assert_eq!(row.attr("data-n"), Some("5"));
+    assert_eq!(row.attr("data-p-one"), Some("0.03125"));
+    assert_eq!(row.attr("data-p-two"), Some("0.0625"));
+    assert!(html.contains("data-stat=\"p-one\">0.0312<"));
+    assert!(html.contains("data-stat=\"p-two\">0.0625<"));
+    assert!(html.contains("data-stat=\"w-plus\">15<"));
+    assert!(html.contains("data-stat=\"n\">5<"));
+}
+
+#[test]
+fn confusion_matrices_show_counts_and_row_fractions() {
+    let html = render_experiment(&full()).expect("renders");
+    assert_eq!(count(&html, "data-table=\"confusion\""), 2);
+    let cells: Vec<_> = tags(&html)
+        .into_iter()
+        .filter(|t| t.name == "td" && t.attr("data-truth").is_some())
+        .collect();
+    assert_eq!(cells.len(), 18);
+    let sa_lg_rf = cells
+        .iter()
+        .filter(|t| t.attr("data-truth") == Some("SA") && t.attr("data-predicted") == Some("LG"))
+        .map(|t| (t.attr("data-count"), t.attr("data-frac")))
+        .collect::<Vec<_>>();
+    assert_eq!(
+        sa_lg_rf,
+        [(Some("8"), Some("0.080")), (Some("15"), Some("0.150"))]
+    );
+    // Shaded by the fraction.
+    assert!(cells.iter().all(|t| {
+        t.attr("style")
+            .is_some_and(|s| s.starts_with("background-color: rgb("))
+    }));
+}
+
+#[test]
+fn empty_sections_are_omitted() {
+    let data = ExperimentData {
+        name: "only-scores".into(),
+        user_auroc: scores("tcn", &TCN),
+        ..Default::default()
+    };
+    let html = render_experiment(&data).expect("renders");
+    assert!(html.contains("data-section=\"users\""));
+    assert!(html.contains("data-section=\"reproduce\""));
+    for section in [
+        "confusion",
+        "offsets",
+        "timeline",
+        "days",
+        "training",
+        "runs",
+    ] {
+        assert!(
+            !html.contains(&format!("data-section=\"{section}\"")),
+            "{section}"
+        );
+        assert!(
+            !html.contains(&format!("href=\"#{section}\"")),
+            "{section} in the contents"
+        );
+    }
+    assert!(!html.contains("<svg"));
+    // One model: no pairwise test.
+    assert!(!html.contains("data-table=\"wilcoxon\""));
+
+    let empty = render_experiment(&ExperimentData {
+        name: "nothing".into(),
+        ..Default::default()
+    })
+    .expect("renders");
+    assert!(!empty.contains("data-section=\"users\""));
+    assert!(empty.contains("(not recorded)"));
+}
+
+#[test]
+fn user_strings_are_escaped() {
+    let mut data = full();
+    for s in &mut data.user_auroc {
+        if s.model == "rf" {
+            s.model = "<script>".into();
+        }
+    }
+    for c in &mut data.offset_curves {
+        if c.model == "rf" {
+            c.model = "<script>".into();
+        }
+    }
+    for c in &mut data.confusion {
+        if c.model == "rf" {
+            c.model = "<script>".into();
+        }
+    }
+    data.runs[1].model = "<script>".into();
+    data.runs[1].error = Some("a \"quoted\" & <b>bold</b> error".into());
+    data.spec_yaml = "name: </pre><script>alert(1)</script>".into();
+    data.name = "x\" onload=\"alert(1)".into();
+    let html = render_experiment(&data).expect("renders");
+    assert!(!html.contains("<script"), "an unescaped script tag");
+    assert!(!html.contains("<b>bold"));
+    assert!(!html.contains("\" onload=\""));
+    assert!(html.contains("&lt;script&gt;"));
+    // The escaped name still labels the plot's series.
+    let offsets = plot(&html, "auroc-offset").expect("offset plot");
+    assert!(offsets.contains("data-series=\"&lt;script&gt;\""));
+}
+
+#[test]
+fn pages_are_self_contained() {
+    let html = render_experiment(&full()).expect("renders");
+    assert!(html.starts_with("<!DOCTYPE html>"));
+    for needle in [
+        "http://", "https://", "<script", "<link", "<img", "@import", "url(",
+    ] {
+        assert!(!html.contains(needle), "{needle}");
+    }
+    assert!(html.contains("<style>"));
+    assert!(html.contains("@media print"));
+    // What a reader needs to reproduce the page.
+    assert!(html.contains("v0.1.0-7-gabcdef0"));
+    assert!(html.contains("sha256:0123456789abcdef"));
+    assert!(html.contains("data-run=\"tcn-0\""));
+    assert!(html.contains("name: paper-current-time"));
+    assert!(html.contains("12.5 s"));
+    // Deterministic.
+    assert_eq!(html, render_experiment(&full()).expect("renders"));
+}
+
+#[test]
+fn failed_runs_are_listed_with_their_error() {
+    let mut data = full();
+    data.runs[3] = run("rf-1", "rf", 1, "failed");
+    let html = render_experiment(&data).expect("renders");
+    assert!(html.contains("data-table=\"failed-runs\""));
+    assert!(html.contains("out of memory"));
+    assert!(html.contains("1 failed"));
+}
+
+#[test]
+fn inconsistent_input_is_refused() {
+    let mut data = full();
+    data.user_auroc.push(UserScore {
+        model: "tcn".into(),
+        user: "u1".into(),
+        auroc: 0.5,
+    });
+    assert!(matches!(
+        render_experiment(&data),
+        Err(ReportError::InvalidInput { .. })
+    ));
+
+    let mut data = full();
+    if let Some(tl) = &mut data.timeline {
+        tl.signals[0].values.pop();
+    }
+    let err = render_experiment(&data).expect_err("short signal");
+    assert!(err.to_string().contains("left_thigh_angle"), "{err}");
+
+    let mut data = full();
+    if let Some(tl) = &mut data.timeline {
+        tl.k = 10_000;
+    }
+    assert!(render_experiment(&data).is_err());
+
+    let mut data = full();
+    data.rate_hz = 0.0;
+    assert!(render_experiment(&data).is_err());
+}
+
+#[test]
+fn serde_round_trip_renders_the_same_page() {
+    let data = full();
+    let json = serde_json::to_string(&data).expect("serialises");
+    let back: ExperimentData = serde_json::from_str(&json).expect("deserialises");
+    // serde_json may round a float's last bit, so compare what is shown, not the structs.
+    let (a, b) = (
+        render_experiment(&data).expect("renders"),
+        render_experiment(&back).expect("renders"),
+    );
+    assert!(a == b, "the page differs after a JSON round trip");
+    // Missing lists and options default.
+    let minimal: ExperimentData = serde_json::from_str(
+        r#"{"name": "m", "user_auroc": [{"model": "a", "user": "u", "auroc": 0.9}]}"#,
+    )
+    .expect("minimal");
+    assert_eq!(minimal.classes, ["SA", "LG", "SD"]);
+    render_experiment(&minimal).expect("renders");
+}
+
+#[test]
+fn index_links_every_experiment() {
+    let entries = [
+        IndexEntry {
+            name: "paper-current-time".into(),
+            href: "paper-current-time/index.html".into(),
+            models: vec!["tcn".into(), "rf".into()],
+            n_runs: 10,
+            headline: Some("tcn 0.962 · rf 0.925".into()),
+            ..Default::default()
+        },
+        IndexEntry {
+            name: "<b>odd</b>".into(),
+            href: "odd/index.html".into(),
+            synthetic: true,
+            ..Default::default()
+        },
+    ];
+    let html = render_index(&entries).expect("renders");
+    assert_eq!(count(&html, "<tr data-experiment="), 2);
+    let links: Vec<_> = tags(&html)
+        .into_iter()
+        .filter(|t| t.name == "a")
+        .filter_map(|t| t.attr("href").map(str::to_owned))
+        .collect();
+    // minijinja escapes `/` in attributes; a browser reads `&#x2f;` as `/`.
+    assert_eq!(
+        links,
+        ["paper-current-time&#x2f;index.html", "odd&#x2f;index.html"]
+    );
+    assert!(!html.contains("<b>odd"));
+    assert!(!html.contains("http"));
+
+    let empty = render_index(&[]).expect("renders");
+    assert!(empty.contains("data-empty=\"index\""));
+
+    let remote = IndexEntry {
+        name: "x".into(),
+        href: "https://example.org/report.html".into(),
+        ..Default::default()
+    };
+    assert!(matches!(
+        render_index(&[remote]),
+        Err(ReportError::InvalidInput { .. })
+    ));
+}
+
+#[test]
+fn write_report_replaces_index_html_atomically() {
+    let dir = std::env::temp_dir().join(format!("gaitcast-report-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let nested = dir.join("a/b");
+    let path = write_report(&nested, "<p>one</p>").expect("writes");
+    assert_eq!(path, nested.join("index.html"));
+    assert_eq!(std::fs::read_to_string(&path).expect("reads"), "<p>one</p>");
+    write_report(&nested, "<p>two</p>").expect("rewrites");
+    assert_eq!(std::fs::read_to_string(&path).expect("reads"), "<p>two</p>");
+    let leftovers: Vec<_> = std::fs::read_dir(&nested)
+        .expect("lists")
+        .flatten()
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(
+        leftovers,
+        ["index.html"],
+        "no temporary file is left behind"
+    );
+    std::fs::remove_dir_all(&dir).expect("cleans up");
+}
+
+#[test]
+fn per_step_heat_map_and_tied_models() {
+    let mut data = full();
+    if let Some(tl) = &mut data.timeline {
+        tl.window_probs = None;
+        tl.step_probs = (0..tl.t.len())
+            .map(|i| {
+                if i < 40 {
+                    Vec::new()
+                } else {
+                    vec![0.2, 0.7, 0.1]
+                }
+            })
+            .collect();
+    }
+    // Two models with equal scores on every user: the test is undefined and says why.
+    data.user_auroc = scores("tcn", &TCN);
+    data.user_auroc.extend(scores("rf", &TCN));
+    let html = render_experiment(&data).expect("renders");
+    let timeline = plot(&html, "timeline").expect("timeline");
+    assert_eq!(count(timeline, "data-heat=\"steps\""), 1);
+    assert_eq!(count(timeline, "data-heat=\"window\""), 0);
+    assert_eq!(count(timeline, "data-role=\"target-window\""), 0);
+    assert!(html.contains("data-stat=\"p-one\">\u{2014}<"));
+    assert!(html.contains("zero"), "the note names the zero differences");
+}

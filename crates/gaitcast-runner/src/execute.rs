@@ -1,0 +1,612 @@
+//! Executing one planned run: fit the model on the fold's training users, estimate on the test
+//! users, score; or, for the self-labelling days, the whole chain of days of one arm.
+
+use crate::error::RunnerError;
+use crate::evaluate::{Estimates, auroc_at_zero, score_user};
+use crate::results::{DayRow, PredictionRow, RunResults, TrainLogRow};
+use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
+use gaitcast_data::{Label, Sequence};
+use gaitcast_models::forest::{self, ForestParams, RandomForest};
+use gaitcast_models::{
+    Architecture, AugmentConfig, TcnConfig, TrainConfig, TrainedModel, TransformerConfig,
+    split_validation, train_with_progress,
+};
+use gaitcast_spec::{
+    Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update, WindowStat,
+};
+use std::path::Path;
+
+/// A fitted model of any architecture.
+pub enum Fitted {
+    Net(Box<TrainedModel>),
+    Forest {
+        forest: RandomForest,
+        features: Vec<usize>,
+        window: usize,
+        stats: Vec<usize>,
+    },
+}
+
+impl Fitted {
+    /// Estimates for every step of `seq`: `[t][width][3]`, with `width` = 2N + 1 for the
+    /// networks and 1 (offset 0) for the forest. Steps before the forest's first full window get
+    /// uniform probabilities; they are never scored.
+    pub fn estimate<'a>(&self, seq: &'a Sequence) -> Result<Estimates<'a>, RunnerError> {
+        match self {
+            Fitted::Net(m) => Ok(Estimates {
+                seq,
+                probs: m.predict_sequence(seq)?,
+                width: m.target_window().len(),
+            }),
+            Fitted::Forest {
+                forest,
+                features,
+                window,
+                stats,
+            } => {
+                let mut probs = vec![1.0 / 3.0; seq.len() * 3];
+                let (x, steps) = forest::window_features(seq, features, *window);
+                if !steps.is_empty() {
+                    let x = select_stats(&x, features.len(), stats);
+                    let p = forest.predict_proba(&x)?;
+                    for (i, &k) in steps.iter().enumerate() {
+                        probs[k * 3..k * 3 + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
+                    }
+                }
+                Ok(Estimates {
+                    seq,
+                    probs,
+                    width: 1,
+                })
+            }
+        }
+    }
+
+    /// Saves the model's artifacts into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<(), RunnerError> {
+        match self {
+            Fitted::Net(m) => Ok(m.save(dir)?),
+            Fitted::Forest { forest, .. } => {
+                std::fs::create_dir_all(dir).map_err(|e| RunnerError::io(dir, e))?;
+                let path = dir.join("forest.json");
+                std::fs::write(&path, forest.to_json()?).map_err(|e| RunnerError::io(&path, e))
+            }
+        }
+    }
+}
+
+/// Keeps the selected window statistics (indices into first, last, min, max, mean, std) of
+/// each signal's six.
+fn select_stats(x: &[f32], signals: usize, stats: &[usize]) -> Vec<f32> {
+    if stats.len() == 6 {
+        return x.to_vec();
+    }
+    x.chunks_exact(signals * 6)
+        .flat_map(|row| (0..signals).flat_map(move |s| stats.iter().map(move |&k| row[s * 6 + k])))
+        .collect()
+}
+
+fn train_config(t: &Training, seed: u64, base: TrainConfig) -> TrainConfig {
+    let cfg = base
+        .with_max_epochs(t.epochs)
+        .with_lr(t.lr)
+        .with_weight_decay(t.weight_decay)
+        .with_batch_size(t.batch)
+        .with_seed(seed)
+        .with_augment(
+            AugmentConfig::new()
+                .with_angle_offset_deg(t.augment.offset_deg)
+                .with_gain(t.augment.gain),
+        )
+        .with_max_steps_per_epoch(t.max_steps_per_epoch)
+        .with_crop_len(t.crop)
+        .with_grad_clip_norm(t.grad_clip)
+        .with_min_delta(t.min_delta);
+    cfg.with_patience(t.patience)
+}
+
+/// Everything a fit needs besides the model spec.
+pub struct FitInput<'a> {
+    pub dataset: &'a str,
+    pub features: &'a [String],
+    pub target_half: usize,
+    pub seed: u64,
+    pub train: Vec<&'a Sequence>,
+}
+
+/// Fits `spec` on `input.train`; returns the model and its training log.
+pub fn fit(
+    spec: &ModelSpec,
+    input: &FitInput<'_>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
+    let nf = input.features.len();
+    let (arch, training, base) = match spec {
+        ModelSpec::Tcn(t) => (
+            Architecture::Tcn(
+                TcnConfig::new(nf)
+                    .with_channels(t.channels.clone())
+                    .with_kernel_size(t.kernel)
+                    .with_dilations(t.dilations.clone())
+                    .with_dropout(t.dropout)
+                    .with_weight_norm(t.weight_norm)
+                    .with_target_half(input.target_half),
+            ),
+            &t.training,
+            TrainConfig::new(),
+        ),
+        ModelSpec::Transformer(t) => (
+            Architecture::Transformer(
+                TransformerConfig::new(nf)
+                    .with_input_window(t.input_window)
+                    .with_d_model(t.d_model)
+                    .with_n_heads(t.heads)
+                    .with_encoder_layers(t.encoder_layers)
+                    .with_decoder_layers(t.decoder_layers)
+                    .with_d_ff(t.feedforward)
+                    .with_dropout(t.dropout)
+                    .with_target_half(input.target_half),
+            ),
+            &t.training,
+            TrainConfig::transformer(),
+        ),
+        ModelSpec::RandomForest(f) => return fit_forest(f, input),
+    };
+    let cfg = train_config(training, input.seed, base);
+    let (fit_set, val_set) = if training.val_users > 0 {
+        split_validation(input.dataset, &input.train, training.val_users, input.seed)?
+    } else {
+        (input.train.clone(), Vec::new())
+    };
+    let outcome = train_with_progress(&arch, input.features, &fit_set, &val_set, &cfg, &mut |e| {
+        progress(&format!(
+            "epoch {} loss {:.4}{}",
+            e.epoch,
+            e.train_loss,
+            e.val_loss
+                .map(|v| format!(" val {v:.4}"))
+                .unwrap_or_default()
+        ))
+    })?;
+    let log = outcome
+        .log
+        .epochs
+        .iter()
+        .map(|e| TrainLogRow {
+            epoch: e.epoch as i32,
+            train_loss: e.train_loss,
+            val_loss: e.val_loss,
+            val_auroc: e.val_auroc0,
+            seconds: e.seconds,
+        })
+        .collect();
+    Ok((Fitted::Net(Box::new(outcome.model)), log))
+}
+
+fn fit_forest(
+    f: &gaitcast_spec::ForestSpec,
+    input: &FitInput<'_>,
+) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
+    let first = input
+        .train
+        .first()
+        .ok_or_else(|| RunnerError::Plan("no training sequences".into()))?;
+    let features: Vec<usize> = input
+        .features
+        .iter()
+        .map(|name| {
+            first
+                .feature_names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| {
+                    RunnerError::Plan(format!("feature {name} is not in sequence {}", first.id))
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    let stats: Vec<usize> = f
+        .features
+        .iter()
+        .map(|s| WindowStat::ALL.iter().position(|a| a == s).unwrap_or(0))
+        .collect();
+    let started = std::time::Instant::now();
+    let data = forest::labelled_windows(input.train.iter().copied(), &features, f.window)?;
+    let x = select_stats(&data.x, features.len(), &stats);
+    let params = ForestParams::default()
+        .n_trees(f.trees)
+        .min_samples_leaf(f.min_samples_leaf)
+        .min_samples_split(f.min_samples_split)
+        .max_depth(f.max_depth)
+        .bootstrap(f.bootstrap)
+        .max_features(match f.max_features {
+            gaitcast_spec::MaxFeatures::Sqrt => forest::MaxFeatures::Sqrt,
+            gaitcast_spec::MaxFeatures::Log2 => forest::MaxFeatures::Log2,
+            gaitcast_spec::MaxFeatures::All => forest::MaxFeatures::All,
+            gaitcast_spec::MaxFeatures::Count(n) => forest::MaxFeatures::Count(n),
+        })
+        .seed(input.seed)
+        .check()?;
+    let model = params.fit(&x, features.len() * stats.len(), &data.y)?;
+    let log = vec![TrainLogRow {
+        epoch: 1,
+        train_loss: f64::NAN,
+        val_loss: None,
+        val_auroc: None,
+        seconds: started.elapsed().as_secs_f64(),
+    }];
+    Ok((
+        Fitted::Forest {
+            forest: model,
+            features,
+            window: f.window,
+            stats,
+        },
+        log,
+    ))
+}
+
+/// The train and test users of a cross-validation fold.
+pub fn fold_users(
+    fold: &FoldSpec,
+    dataset: &str,
+    seqs: &[Sequence],
+) -> Result<(Vec<String>, Vec<String>), RunnerError> {
+    let all = users_of(dataset, seqs);
+    let names = |v: &[UserKey]| v.iter().map(|u| u.user.to_string()).collect::<Vec<_>>();
+    match fold {
+        FoldSpec::LeaveOneUserOut { test_user } => {
+            let train = all
+                .iter()
+                .filter(|u| u.user.as_str() != test_user)
+                .map(|u| u.user.to_string())
+                .collect();
+            Ok((train, vec![test_user.clone()]))
+        }
+        FoldSpec::KFold { k, seed, index } => {
+            let folds = k_fold_by_user(&all, *k, *seed)?;
+            let f = folds
+                .get(*index)
+                .ok_or_else(|| RunnerError::Plan(format!("fold {index} of {k}")))?;
+            Ok((names(&f.train), names(&f.test)))
+        }
+        FoldSpec::Explicit { train, test } => Ok((train.clone(), test.clone())),
+    }
+}
+
+/// What a run reads.
+pub struct RunData<'a> {
+    pub dataset: &'a str,
+    pub seqs: &'a [Sequence],
+    /// Test sequences from a second dataset (external validation), when the spec has one.
+    pub test_seqs: Option<&'a [Sequence]>,
+    /// First scored step: the largest input window of the experiment's models, minus one.
+    pub eval_start: usize,
+}
+
+fn of_users<'a>(seqs: &'a [Sequence], users: &[String]) -> Vec<&'a Sequence> {
+    seqs.iter()
+        .filter(|s| users.iter().any(|u| u == s.user.as_str()))
+        .collect()
+}
+
+fn stored_predictions(
+    plan: &RunPlan,
+    user: &str,
+    est: &[Estimates<'_>],
+    out: &mut Vec<PredictionRow>,
+) {
+    let selected: Vec<&Estimates<'_>> = match plan.store.sequences {
+        SequenceSelection::None => return,
+        SequenceSelection::All => est.iter().collect(),
+        SequenceSelection::First => {
+            let mut v: Vec<&Estimates<'_>> = est.iter().collect();
+            v.sort_by(|a, b| a.seq.id.cmp(&b.seq.id));
+            v.into_iter().take(1).collect()
+        }
+    };
+    for e in selected {
+        for &offset in &plan.store.offsets {
+            let Some(w) = e.index_of(offset as i32) else {
+                continue;
+            };
+            for t in 0..e.seq.len() {
+                let p = e.at(t, w);
+                out.push(PredictionRow {
+                    user: user.to_string(),
+                    sequence: e.seq.id.clone(),
+                    t: t as i32,
+                    offset: offset as i32,
+                    p: [p[0], p[1], p[2]],
+                    label: gaitcast_data::window::label_at(&e.seq.labels, t, offset as isize)
+                        .map_or(-1, |c| c.index() as i8),
+                });
+            }
+        }
+    }
+}
+
+/// Runs one plan; returns its results and the fitted model (the last day's, for the days).
+pub fn execute(
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(RunResults, Fitted), RunnerError> {
+    match &plan.protocol {
+        RunProtocol::CrossValidation => cross_validation(plan, data, progress),
+        RunProtocol::SelfLabellingDays {
+            days,
+            sequences_per_day,
+            ordering,
+            arm,
+            update,
+        } => {
+            let new_user = match &plan.fold {
+                FoldSpec::LeaveOneUserOut { test_user } => test_user.clone(),
+                other => {
+                    return Err(RunnerError::Plan(format!(
+                        "self-labelling needs a new user, got {other:?}"
+                    )));
+                }
+            };
+            self_labelling(
+                plan,
+                data,
+                &new_user,
+                *days,
+                *sequences_per_day,
+                *ordering,
+                arm,
+                update,
+                progress,
+            )
+        }
+    }
+}
+
+fn cross_validation(
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(RunResults, Fitted), RunnerError> {
+    let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
+    let train = of_users(data.seqs, &train_users);
+    let test_pool = data.test_seqs.unwrap_or(data.seqs);
+    let input = FitInput {
+        dataset: data.dataset,
+        features: &plan.dataset.features,
+        target_half: plan.window.target_half,
+        seed: plan.seed,
+        train,
+    };
+    let (fitted, train_log) = fit(&plan.spec, &input, progress)?;
+    let mut results = RunResults {
+        train_log,
+        ..Default::default()
+    };
+    let confusion_offsets: Vec<i32> = plan.store.offsets.iter().map(|o| *o as i32).collect();
+    for user in &test_users {
+        let seqs = of_users(test_pool, std::slice::from_ref(user));
+        let est: Vec<Estimates<'_>> = seqs
+            .iter()
+            .map(|s| fitted.estimate(s))
+            .collect::<Result<_, _>>()?;
+        let (m, c) = score_user(
+            user,
+            &est,
+            data.eval_start,
+            plan.window.target_half,
+            &confusion_offsets,
+        )?;
+        results.metrics.extend(m);
+        results.confusion.extend(c);
+        stored_predictions(plan, user, &est, &mut results.predictions);
+    }
+    Ok((results, fitted))
+}
+
+/// The `index`-th permutation (lexicographic) of `0..n`.
+fn permutation(n: usize, mut index: usize) -> Vec<usize> {
+    let mut pool: Vec<usize> = (0..n).collect();
+    let mut fact: Vec<usize> = (0..n).map(|i| (1..=i).product()).collect();
+    fact.reverse();
+    let mut out = Vec::with_capacity(n);
+    for f in fact.iter().take(n) {
+        let i = if *f == 0 {
+            0
+        } else {
+            (index / f).min(pool.len() - 1)
+        };
+        index %= (*f).max(1);
+        out.push(pool.remove(i));
+    }
+    out
+}
+
+/// The labels a day adds for `seq`, by arm: the truth, or the previous model's estimates at
+/// δ (every step `k` labels sample `k + δ`), optionally only where the estimate is confident.
+/// Returns the labels, their agreement with the truth and the fraction of samples labelled.
+fn day_labels(
+    seq: &Sequence,
+    previous: &Fitted,
+    arm: &Arm,
+) -> Result<(Vec<Label>, Option<f64>, Option<f64>), RunnerError> {
+    let (delta, threshold) = match arm {
+        Arm::GroundTruth => return Ok((seq.labels.clone(), None, None)),
+        Arm::SelfLabel { delta } => (*delta, None),
+        Arm::Thresholded { delta, threshold } => (*delta, Some(*threshold)),
+    };
+    let est = previous.estimate(seq)?;
+    let w = est
+        .index_of(delta as i32)
+        .or_else(|| est.index_of(0))
+        .unwrap_or(0);
+    let shift = if est.index_of(delta as i32).is_some() {
+        delta
+    } else {
+        0
+    };
+    let mut labels = vec![Label::Excluded; seq.len()];
+    for k in 0..seq.len() {
+        let s = k as i64 + shift;
+        if s < 0 || s >= seq.len() as i64 {
+            continue;
+        }
+        let p = est.at(k, w);
+        let (best, pmax) =
+            p.iter().enumerate().fold(
+                (0, f32::MIN),
+                |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc },
+            );
+        if threshold.is_some_and(|th| (pmax as f64) < th) {
+            continue;
+        }
+        if let Some(c) = gaitcast_data::Class::from_index(best) {
+            labels[s as usize] = Label::Class(c);
+        }
+    }
+    let labelled = labels.iter().filter(|l| **l != Label::Excluded).count();
+    let (mut agree, mut scored) = (0usize, 0usize);
+    for (l, truth) in labels.iter().zip(&seq.labels) {
+        if let (Label::Class(a), Label::Class(b)) = (l, truth) {
+            scored += 1;
+            agree += usize::from(a == b);
+        }
+    }
+    let accuracy = (scored > 0).then(|| agree as f64 / scored as f64);
+    Ok((
+        labels,
+        accuracy,
+        Some(labelled as f64 / seq.len().max(1) as f64),
+    ))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn self_labelling(
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    new_user: &str,
+    days: usize,
+    per_day: usize,
+    ordering: usize,
+    arm: &Arm,
+    update: &Update,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(RunResults, Fitted), RunnerError> {
+    let others: Vec<&Sequence> = data
+        .seqs
+        .iter()
+        .filter(|s| s.user.as_str() != new_user)
+        .collect();
+    let mut mine: Vec<&Sequence> = data
+        .seqs
+        .iter()
+        .filter(|s| s.user.as_str() == new_user)
+        .collect();
+    mine.sort_by(|a, b| a.id.cmp(&b.id));
+    let groups = mine.len() / per_day.max(1);
+    if groups < days {
+        return Err(RunnerError::Plan(format!(
+            "user {new_user} has {} sequences: {days} days of {per_day} need {}",
+            mine.len(),
+            days * per_day
+        )));
+    }
+    // Ordering i: the i-th permutation of the first `days` groups of `per_day` sequences.
+    let order = permutation(days, ordering);
+    let group = |g: usize| -> Vec<&Sequence> {
+        mine[order[g] * per_day..(order[g] + 1) * per_day].to_vec()
+    };
+    if matches!(update, Update::FineTune { .. }) {
+        return Err(RunnerError::Plan(
+            "update: fine-tune is not implemented yet (the models crate cannot resume training from weights); use update: retrain".into(),
+        ));
+    }
+    let arm_name = match arm {
+        Arm::GroundTruth => "ground-truth",
+        Arm::SelfLabel { .. } => "self-label",
+        Arm::Thresholded { .. } => "thresholded",
+    };
+    let mut added: Vec<Sequence> = Vec::new();
+    let mut results = RunResults::default();
+    let mut last: Option<Fitted> = None;
+    // The quality of the labels added for day d, measured when day d − 1 made them.
+    let mut label_quality: (Option<f64>, Option<f64>) = (None, None);
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    for day in 0..days {
+        progress(&format!(
+            "day {day}: training on {} sequences of other users and {} of {new_user}",
+            others.len(),
+            added.len()
+        ));
+        let mut train = others.clone();
+        train.extend(added.iter());
+        let input = FitInput {
+            dataset: data.dataset,
+            features: &plan.dataset.features,
+            target_half: plan.window.target_half,
+            seed: plan.seed,
+            train,
+        };
+        let (fitted, log) = fit(&plan.spec, &input, progress)?;
+        // Epochs of day d are numbered d·1000 + e, so one log holds every day.
+        results.train_log.extend(log.into_iter().map(|mut r| {
+            r.epoch += (day * 1000) as i32;
+            r
+        }));
+        let test = group(day);
+        let est: Vec<Estimates<'_>> = test
+            .iter()
+            .map(|s| fitted.estimate(s))
+            .collect::<Result<_, _>>()?;
+        let (auroc, n) = auroc_at_zero(&est, data.eval_start);
+        results.days.push(DayRow {
+            user: new_user.to_string(),
+            arm: arm_name.to_string(),
+            ordering: ordering as i32,
+            day: day as i32,
+            added_sequences: added.len() as i32,
+            pseudo_label_accuracy: label_quality.0,
+            pseudo_label_coverage: label_quality.1,
+            auroc,
+            n,
+        });
+        // Today's test sequences join tomorrow's training set, labelled by today's model.
+        let (mut accs, mut covs) = (Vec::new(), Vec::new());
+        for s in &test {
+            let (labels, acc, cov) = day_labels(s, &fitted, arm)?;
+            accs.extend(acc);
+            covs.extend(cov);
+            added.push(Sequence {
+                labels,
+                ..(*s).clone()
+            });
+        }
+        label_quality = (mean(&accs), mean(&covs));
+        last = Some(fitted);
+    }
+    let fitted = last
+        .ok_or_else(|| RunnerError::Plan("a self-labelling run needs at least one day".into()))?;
+    Ok((results, fitted))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permutations_enumerate_every_order_once() {
+        let mut seen: Vec<Vec<usize>> = (0..6).map(|i| permutation(3, i)).collect();
+        assert_eq!(seen[0], vec![0, 1, 2]);
+        assert_eq!(seen[5], vec![2, 1, 0]);
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), 6);
+    }
+
+    #[test]
+    fn stats_selection_keeps_the_chosen_columns() {
+        let x: Vec<f32> = (0..12).map(|v| v as f32).collect(); // one row, two signals
+        assert_eq!(select_stats(&x, 2, &[0, 5]), vec![0.0, 5.0, 6.0, 11.0]);
+        assert_eq!(select_stats(&x, 2, &[0, 1, 2, 3, 4, 5]), x);
+    }
+}

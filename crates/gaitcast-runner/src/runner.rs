@@ -1,0 +1,563 @@
+//! Planning an experiment against the registry, and executing its pending runs.
+//!
+//! A run's folder is written under `runs/.tmp-<id>-<pid>/` and renamed to `runs/<id>/` when
+//! complete, so a reader never sees half a run. A run is *done* when `runs/<id>/run.json` says
+//! so; planning again skips done runs. A worker claims a run with `claims/<id>` (created
+//! exclusively, holding its pid); a claim or a temporary folder left by a dead process is
+//! taken over, so a sweep killed mid-run resumes with nothing lost or duplicated.
+
+use crate::error::RunnerError;
+use crate::execute::{RunData, execute};
+use crate::results::RunIdentity;
+use gaitcast_data::{Dataset, Sequence};
+use gaitcast_registry::{Registry, RunRecord, RunStatus};
+use gaitcast_spec::{
+    DatasetFacts, DeltaSource, Edge, PlanContext, Protocol, RunPlan, RunProtocol, Spec,
+};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Where things are.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    /// The folder dataset paths in specs are relative to (the checkout root).
+    pub root: PathBuf,
+    /// The registry folder (`registry/`).
+    pub registry: PathBuf,
+    /// Part of every run id: results of another code version are not reused.
+    pub code_version: String,
+}
+
+/// The code version runs are computed with: the workspace version, or `GAITCAST_CODE_VERSION`.
+pub fn code_version() -> String {
+    std::env::var("GAITCAST_CODE_VERSION")
+        .unwrap_or_else(|_| format!("gaitcast {}", env!("CARGO_PKG_VERSION")))
+}
+
+impl Workspace {
+    /// The checkout at `root`, its registry under `root/registry`.
+    pub fn at(root: impl Into<PathBuf>) -> Self {
+        let root = root.into();
+        Self {
+            registry: root.join("registry"),
+            root,
+            code_version: code_version(),
+        }
+    }
+
+    fn runs_dir(&self) -> PathBuf {
+        self.registry.join(gaitcast_registry::RUNS_DIR)
+    }
+
+    fn claims_dir(&self) -> PathBuf {
+        self.registry.join("claims")
+    }
+}
+
+/// Facts of a dataset from its manifest.
+pub fn facts(ds: &Dataset) -> DatasetFacts {
+    let m = &ds.manifest;
+    let mut per_user = std::collections::BTreeMap::new();
+    for s in &m.sequences {
+        *per_user.entry(s.user.clone()).or_insert(0usize) += 1;
+    }
+    DatasetFacts {
+        fingerprint: m.fingerprint.clone(),
+        features: m.feature_names(),
+        users: m.users(),
+        min_sequence_len: m.sequences.iter().map(|s| s.samples).min().unwrap_or(0),
+        sequences_per_user: per_user,
+    }
+}
+
+/// An experiment planned against the registry.
+pub struct Planned {
+    pub spec: Spec,
+    pub spec_path: PathBuf,
+    pub spec_yaml: String,
+    pub dataset: Dataset,
+    pub test_dataset: Option<Dataset>,
+    pub runs: Vec<RunPlan>,
+    pub done: BTreeSet<String>,
+}
+
+impl Planned {
+    pub fn pending(&self) -> Vec<&RunPlan> {
+        self.runs
+            .iter()
+            .filter(|r| !self.done.contains(r.id.as_str()))
+            .collect()
+    }
+}
+
+/// Ids of the complete runs whose `run.json` says done (read from the folders, not DuckDB).
+pub fn done_runs(ws: &Workspace) -> BTreeSet<String> {
+    let mut done = BTreeSet::new();
+    let Ok(entries) = std::fs::read_dir(ws.runs_dir()) else {
+        return done;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with('.') {
+            continue;
+        }
+        if let Ok(r) = RunRecord::read(&e.path()) {
+            if r.status == RunStatus::Done {
+                done.insert(name);
+            }
+        }
+    }
+    done
+}
+
+/// δ of a finished target-window experiment: the offset with the best mean AUROC over users of
+/// its first network model, from the registry.
+pub fn delta_of(ws: &Workspace, experiment: &str) -> Result<i64, RunnerError> {
+    let (reg, _) = Registry::snapshot(&ws.registry)?;
+    let sql = format!(
+        "SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics \
+         WHERE experiment = '{}' AND metric = 'auroc' AND class = 'macro' AND status = 'done' \
+         AND arch <> 'random-forest' GROUP BY model, \"offset\" ORDER BY model, \"offset\"",
+        experiment.replace('\'', "''")
+    );
+    let q = reg.query(&sql)?;
+    let first_model = q
+        .rows
+        .first()
+        .and_then(|r| r[0].as_str().map(str::to_string));
+    let (mut offsets, mut curve) = (Vec::new(), Vec::new());
+    for r in &q.rows {
+        if r[0].as_str().map(str::to_string) != first_model {
+            continue;
+        }
+        if let (Some(o), Some(a)) = (r[1].as_i64(), r[2].as_f64()) {
+            offsets.push(o as i32);
+            curve.push(Some(a));
+        }
+    }
+    if offsets.is_empty() {
+        return Err(RunnerError::Plan(format!(
+            "delta comes from experiment {experiment}, which has no target-window results in the registry: run it first"
+        )));
+    }
+    Ok(gaitcast_eval::select_delta(&offsets, &curve)?.offset as i64)
+}
+
+/// Loads, validates and plans `spec_path`, marking the runs already done.
+pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
+    let spec = Spec::load(spec_path)?;
+    let spec_yaml =
+        std::fs::read_to_string(spec_path).map_err(|e| RunnerError::io(spec_path, e))?;
+    let dataset = Dataset::open(ws.root.join(&spec.dataset().path))?;
+    let test_dataset = spec
+        .test_dataset()
+        .map(|t| Dataset::open(ws.root.join(&t.path)))
+        .transpose()?;
+    let data_facts = facts(&dataset);
+    let test_facts = test_dataset.as_ref().map(facts);
+    let delta = match spec.protocol() {
+        Protocol::SelfLabellingDays(d) => match &d.delta {
+            DeltaSource::FromExperiment(name) => Some(delta_of(ws, name)?),
+            DeltaSource::Offset(_) => None,
+        },
+        Protocol::CrossValidation => None,
+    };
+    let mut ctx = PlanContext::new(&data_facts, &ws.code_version);
+    ctx.test_data = test_facts.as_ref();
+    ctx.delta = delta;
+    let runs = spec.plan(&ctx)?;
+    let done = done_runs(ws);
+    Ok(Planned {
+        spec,
+        spec_path: spec_path.to_path_buf(),
+        spec_yaml,
+        dataset,
+        test_dataset,
+        runs,
+        done,
+    })
+}
+
+/// What happened to one run.
+#[derive(Debug, Clone)]
+pub enum Outcome {
+    Done {
+        auroc0: Option<f64>,
+    },
+    Failed {
+        error: String,
+    },
+    /// Another live worker holds its claim.
+    Skipped,
+}
+
+/// Progress events for the caller to show.
+pub enum Event<'a> {
+    Start {
+        index: usize,
+        total: usize,
+        plan: &'a RunPlan,
+    },
+    Progress {
+        plan: &'a RunPlan,
+        message: &'a str,
+    },
+    Finish {
+        index: usize,
+        total: usize,
+        plan: &'a RunPlan,
+        outcome: &'a Outcome,
+        seconds: f64,
+    },
+}
+
+fn pid_alive(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Claims run `id` for this process; `false` when a live process holds it.
+fn claim(ws: &Workspace, id: &str) -> Result<bool, RunnerError> {
+    let dir = ws.claims_dir();
+    std::fs::create_dir_all(&dir).map_err(|e| RunnerError::io(&dir, e))?;
+    let path = dir.join(id);
+    let me = std::process::id().to_string();
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&path)
+    {
+        Ok(mut f) => {
+            use std::io::Write;
+            f.write_all(me.as_bytes())
+                .map_err(|e| RunnerError::io(&path, e))?;
+            Ok(true)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            let holder: Option<u32> = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|s| s.trim().parse().ok());
+            match holder {
+                Some(pid) if pid != std::process::id() && pid_alive(pid) => Ok(false),
+                _ => {
+                    // A dead worker's claim: take it over.
+                    std::fs::write(&path, &me).map_err(|e| RunnerError::io(&path, e))?;
+                    Ok(true)
+                }
+            }
+        }
+        Err(e) => Err(RunnerError::io(&path, e)),
+    }
+}
+
+fn release(ws: &Workspace, id: &str) {
+    let _ = std::fs::remove_file(ws.claims_dir().join(id));
+}
+
+/// Removes temporary run folders left by processes that are gone.
+pub fn clean_stale(ws: &Workspace) {
+    let Ok(entries) = std::fs::read_dir(ws.runs_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(rest) = name.strip_prefix(".tmp-") {
+            let pid: Option<u32> = rest.rsplit('-').next().and_then(|p| p.parse().ok());
+            if pid.is_none_or(|p| !pid_alive(p)) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+}
+
+fn now_rfc3339() -> String {
+    // Seconds since the epoch, rendered as UTC without a date library.
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    let (h, m, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
+    // Civil-from-days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if mo <= 2 { y + 1 } else { y };
+    format!("{y:04}-{mo:02}-{d:02}T{h:02}:{m:02}:{s:02}Z")
+}
+
+fn record(
+    planned: &Planned,
+    plan: &RunPlan,
+    status: RunStatus,
+    error: Option<String>,
+    started: &str,
+    wall_s: f64,
+) -> RunRecord {
+    let (protocol, arm) = match &plan.protocol {
+        RunProtocol::CrossValidation => ("cross-validation", None),
+        RunProtocol::SelfLabellingDays { arm, .. } => (
+            "self-labelling-days",
+            Some(match arm {
+                gaitcast_spec::Arm::GroundTruth => gaitcast_registry::Arm::GroundTruth,
+                gaitcast_spec::Arm::SelfLabel { .. } => gaitcast_registry::Arm::SelfLabel,
+                gaitcast_spec::Arm::Thresholded { .. } => gaitcast_registry::Arm::Thresholded,
+            }),
+        ),
+    };
+    let (fold, test_user) = match &plan.fold {
+        gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => {
+            (format!("loso-{test_user}"), Some(test_user.clone()))
+        }
+        gaitcast_spec::FoldSpec::KFold { k, index, .. } => (format!("kfold-{index}-of-{k}"), None),
+        gaitcast_spec::FoldSpec::Explicit { .. } => ("explicit".to_string(), None),
+    };
+    RunRecord {
+        run_id: plan.id.to_string(),
+        experiment: plan.experiment.clone(),
+        model: plan.model.clone(),
+        arch: plan.spec.arch().name().to_string(),
+        protocol: protocol.to_string(),
+        fold: Some(fold),
+        user: test_user,
+        seed: Some(plan.seed),
+        arm,
+        day: None,
+        params: plan.config.clone(),
+        dataset: Some(planned.spec.dataset().path.clone()),
+        dataset_fingerprint: Some(planned.dataset.manifest.fingerprint.clone()),
+        code_version: None,
+        status,
+        error,
+        started_at: Some(started.to_string()),
+        finished_at: Some(now_rfc3339()),
+        wall_s: Some(wall_s),
+    }
+}
+
+/// Executes one run and writes its folder atomically. Never panics on a failing run: the
+/// error is recorded in `run.json`.
+fn run_one(
+    ws: &Workspace,
+    planned: &Planned,
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Outcome, RunnerError> {
+    let id = plan.id.to_string();
+    let runs = ws.runs_dir();
+    std::fs::create_dir_all(&runs).map_err(|e| RunnerError::io(&runs, e))?;
+    let tmp = runs.join(format!(".tmp-{id}-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
+    let started = now_rfc3339();
+    let clock = Instant::now();
+    let result = execute(plan, data, progress).and_then(|(results, fitted)| {
+        results.write(
+            &tmp,
+            &RunIdentity {
+                run_id: &id,
+                experiment: &plan.experiment,
+                model: &plan.model,
+            },
+        )?;
+        fitted.save(&tmp.join("model"))?;
+        let auroc0 = results
+            .metrics
+            .iter()
+            .filter(|m| m.metric == "auroc" && m.class == "macro" && m.offset == 0)
+            .map(|m| m.value)
+            .collect::<Vec<_>>();
+        let days: Vec<f64> = results.days.iter().filter_map(|d| d.auroc).collect();
+        let pick = if auroc0.is_empty() { days } else { auroc0 };
+        Ok((!pick.is_empty()).then(|| pick.iter().sum::<f64>() / pick.len() as f64))
+    });
+    let wall = clock.elapsed().as_secs_f64();
+    let (outcome, rec) = match result {
+        Ok(auroc0) => (
+            Outcome::Done { auroc0 },
+            record(planned, plan, RunStatus::Done, None, &started, wall),
+        ),
+        Err(e) => {
+            let msg = e.to_string();
+            // A failed run keeps only its description; partial results are not kept.
+            let _ = std::fs::remove_dir_all(&tmp);
+            std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
+            (
+                Outcome::Failed { error: msg.clone() },
+                record(planned, plan, RunStatus::Failed, Some(msg), &started, wall),
+            )
+        }
+    };
+    let mut rec = rec;
+    rec.code_version = Some(ws.code_version.clone());
+    let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
+    let run_json = tmp.join(gaitcast_registry::RUN_JSON);
+    std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
+    let dest = runs.join(&id);
+    if dest.exists() {
+        // Only a failed run is ever replaced (done runs are not planned again).
+        std::fs::remove_dir_all(&dest).map_err(|e| RunnerError::io(&dest, e))?;
+    }
+    std::fs::rename(&tmp, &dest).map_err(|e| RunnerError::io(&dest, e))?;
+    Ok(outcome)
+}
+
+/// Loads the sequences an experiment reads.
+pub fn load_data(planned: &Planned) -> Result<(Vec<Sequence>, Option<Vec<Sequence>>), RunnerError> {
+    let seqs = planned.dataset.load_all()?;
+    let test = planned
+        .test_dataset
+        .as_ref()
+        .map(|d| d.load_all())
+        .transpose()?;
+    Ok((seqs, test))
+}
+
+/// The first scored step of an experiment: its largest input window minus one (or 0 when the
+/// edge rule pads the start).
+pub fn eval_start(spec: &Spec) -> usize {
+    match spec.window().edge {
+        Edge::PadStart => 0,
+        Edge::FullWindow => spec
+            .models()
+            .iter()
+            .map(|m| m.spec.input_window())
+            .max()
+            .unwrap_or(1)
+            .saturating_sub(1),
+    }
+}
+
+/// Summary of an execution.
+#[derive(Debug, Default, Clone)]
+pub struct Summary {
+    pub done: usize,
+    pub failed: usize,
+    pub skipped: usize,
+    pub already_done: usize,
+}
+
+/// Executes every pending run of `planned` with `jobs` worker threads, indexing each finished
+/// run into the registry (if the catalog is busy the run is indexed by the next
+/// `gaitcast registry index`; its files are complete either way).
+pub fn execute_pending(
+    ws: &Workspace,
+    planned: &Planned,
+    jobs: usize,
+    on_event: &(dyn Fn(Event<'_>) + Sync),
+) -> Result<Summary, RunnerError> {
+    clean_stale(ws);
+    std::fs::create_dir_all(&ws.registry).map_err(|e| RunnerError::io(&ws.registry, e))?;
+    {
+        let mut reg = Registry::open(&ws.registry)?;
+        let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
+        reg.add_experiment_with_runs(
+            planned.spec.name(),
+            planned.spec_path.to_string_lossy().as_ref(),
+            &planned.spec_yaml,
+            &ids,
+        )?;
+    }
+    let pending = planned.pending();
+    let total = pending.len();
+    let mut summary = Summary {
+        already_done: planned.runs.len() - total,
+        ..Default::default()
+    };
+    if total == 0 {
+        return Ok(summary);
+    }
+    let (seqs, test) = load_data(planned)?;
+    let data = RunData {
+        dataset: &planned.dataset.manifest.name,
+        seqs: &seqs,
+        test_seqs: test.as_deref(),
+        eval_start: eval_start(&planned.spec),
+    };
+    let queue = Mutex::new(
+        pending
+            .into_iter()
+            .enumerate()
+            .collect::<Vec<_>>()
+            .into_iter(),
+    );
+    let tally = Mutex::new(&mut summary);
+    let catalog = Mutex::new(());
+    let worker = || -> Result<(), RunnerError> {
+        loop {
+            let next = queue
+                .lock()
+                .map_err(|_| RunnerError::Plan("queue poisoned".into()))?
+                .next();
+            let Some((index, plan)) = next else {
+                return Ok(());
+            };
+            let id = plan.id.to_string();
+            if !claim(ws, &id)? {
+                if let Ok(mut t) = tally.lock() {
+                    t.skipped += 1;
+                }
+                on_event(Event::Finish {
+                    index,
+                    total,
+                    plan,
+                    outcome: &Outcome::Skipped,
+                    seconds: 0.0,
+                });
+                continue;
+            }
+            on_event(Event::Start { index, total, plan });
+            let clock = Instant::now();
+            let outcome = run_one(ws, planned, plan, &data, &mut |m| {
+                on_event(Event::Progress { plan, message: m })
+            });
+            release(ws, &id);
+            let outcome = outcome?;
+            {
+                let _guard = catalog.lock();
+                if let Ok(mut reg) = Registry::open(&ws.registry) {
+                    let _ = reg.index_run(ws.runs_dir().join(&id));
+                }
+            }
+            if let Ok(mut t) = tally.lock() {
+                match outcome {
+                    Outcome::Done { .. } => t.done += 1,
+                    Outcome::Failed { .. } => t.failed += 1,
+                    Outcome::Skipped => t.skipped += 1,
+                }
+            }
+            on_event(Event::Finish {
+                index,
+                total,
+                plan,
+                outcome: &outcome,
+                seconds: clock.elapsed().as_secs_f64(),
+            });
+        }
+    };
+    let jobs = jobs.max(1);
+    let results: Vec<Result<(), RunnerError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..jobs).map(|_| s.spawn(worker)).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(RunnerError::Plan("a worker panicked".into())))
+            })
+            .collect()
+    });
+    results.into_iter().collect::<Result<Vec<()>, _>>()?;
+    drop(tally);
+    Ok(summary)
+}

@@ -1,0 +1,957 @@
+//! Experiment specs end to end: the committed experiments, every kind of bad input with its
+//! exact located message, sweep expansion, and run identity.
+
+use gaitcast_spec::{
+    Arm, DatasetFacts, FoldSpec, ModelSpec, PlanContext, RunPlan, RunProtocol, Spec, SpecError,
+};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+const FILE: &str = "experiments/x.yaml";
+
+/// A valid spec with known line numbers; bad cases edit one line.
+const BASE: &str = "\
+name: t
+dataset:
+  path: data/synthetic
+  features: [left_thigh_angle, right_thigh_angle]
+window:
+  target-half: 60
+folds: leave-one-user-out
+seeds: [0, 1]
+models:
+  tcn:
+    arch: tcn
+    kernel: 5
+    channels: [16, 32, 64]
+    dilations: [1, 2, 4]
+    lr: 1.0e-3
+  rf:
+    arch: random-forest
+    trees: 10
+";
+
+fn parse(yaml: &str) -> Result<Spec, SpecError> {
+    Spec::parse(yaml, FILE)
+}
+
+/// The error text of a spec that must fail.
+fn error(yaml: &str) -> String {
+    match parse(yaml) {
+        Ok(_) => panic!("expected an error for:\n{yaml}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// `BASE` with `from` replaced by `to` (which must occur).
+fn edit(from: &str, to: &str) -> String {
+    assert!(BASE.contains(from), "BASE has no {from:?}");
+    BASE.replacen(from, to, 1)
+}
+
+fn users(n: usize) -> Vec<String> {
+    (1..=n).map(|i| format!("u{i:02}")).collect()
+}
+
+/// The synthetic paper-protocol dataset: 5 users × 6 sequences.
+fn synthetic() -> DatasetFacts {
+    let users = users(5);
+    DatasetFacts {
+        fingerprint: "synthetic-fingerprint".into(),
+        features: [
+            "left_thigh_angle",
+            "right_thigh_angle",
+            "left_thigh_velocity",
+            "right_thigh_velocity",
+        ]
+        .map(String::from)
+        .to_vec(),
+        sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+        users,
+        min_sequence_len: 2000,
+    }
+}
+
+/// HuGaDB v1 as imported: 15 participants, 4 to 14 sequences each.
+fn hugadb() -> DatasetFacts {
+    let counts = [
+        ("p01", 9),
+        ("p02", 4),
+        ("p03", 14),
+        ("p04", 8),
+        ("p05", 10),
+        ("p06", 13),
+        ("p07", 13),
+        ("p08", 11),
+        ("p09", 8),
+        ("p12", 9),
+        ("p13", 9),
+        ("p14", 9),
+        ("p15", 8),
+        ("p16", 9),
+        ("p18", 9),
+    ];
+    DatasetFacts {
+        fingerprint: "hugadb-fingerprint".into(),
+        features: ["left_thigh_angle", "right_thigh_angle"]
+            .map(String::from)
+            .to_vec(),
+        users: counts.iter().map(|(u, _)| u.to_string()).collect(),
+        min_sequence_len: 900,
+        sequences_per_user: counts.iter().map(|(u, n)| (u.to_string(), *n)).collect(),
+    }
+}
+
+fn plan(spec: &Spec, data: &DatasetFacts) -> Vec<RunPlan> {
+    spec.plan(&PlanContext::new(data, "test-version"))
+        .expect("plans")
+}
+
+fn ids(runs: &[RunPlan]) -> Vec<String> {
+    runs.iter().map(|r| r.id.to_string()).collect()
+}
+
+fn experiments_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments")
+}
+
+// ---- the committed experiments ----------------------------------------------------------
+
+#[test]
+fn every_committed_experiment_parses_validates_and_plans() {
+    let mut seen = BTreeSet::new();
+    for entry in std::fs::read_dir(experiments_dir()).expect("experiments/") {
+        let path = entry.expect("entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("yaml") {
+            continue;
+        }
+        let stem = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .expect("utf-8 name")
+            .to_string();
+        let spec = Spec::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            spec.name(),
+            stem,
+            "the name of {} is its file stem",
+            path.display()
+        );
+        let data = if spec.dataset().path == "data/synthetic" {
+            synthetic()
+        } else {
+            assert_eq!(spec.dataset().path, "data/hugadb-v1");
+            hugadb()
+        };
+        spec.validate_against(&data)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let ctx = PlanContext {
+            delta: Some(-10),
+            ..PlanContext::new(&data, "test-version")
+        };
+        let runs = spec.plan(&ctx).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!runs.is_empty(), "{stem} plans no run");
+        let unique: BTreeSet<_> = runs.iter().map(|r| r.id.clone()).collect();
+        assert_eq!(unique.len(), runs.len(), "{stem}: run ids are unique");
+        seen.insert(stem);
+    }
+    let expected = [
+        "paper-current-time",
+        "paper-self-labelling",
+        "paper-target-window",
+        "quick-current-time",
+        "quick-self-labelling",
+        "quick-target-window",
+    ];
+    assert_eq!(seen, expected.map(String::from).into_iter().collect());
+}
+
+#[test]
+fn committed_experiments_plan_the_papers_run_counts() {
+    let load = |name: &str| {
+        Spec::load(&experiments_dir().join(format!("{name}.yaml")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    // 3 models × 1 seed × 5 leave-one-user-out folds.
+    assert_eq!(plan(&load("quick-current-time"), &synthetic()).len(), 15);
+    assert_eq!(plan(&load("quick-target-window"), &synthetic()).len(), 15);
+    // 2 new users × 1 ordering × 3 arms.
+    let quick = plan(&load("quick-self-labelling"), &synthetic());
+    assert_eq!(quick.len(), 6);
+    assert!(quick.iter().any(|r| matches!(
+        &r.protocol,
+        RunProtocol::SelfLabellingDays { arm: Arm::Thresholded { delta: -10, threshold }, .. }
+            if *threshold == 0.9
+    )));
+    // 3 models × 3 seeds × 15 users.
+    assert_eq!(
+        plan(&load("paper-current-time"), &hugadb()).len(),
+        3 * 3 * 15
+    );
+    // The paper's protocol: δ from the window experiment; p02 (4 sequences) is never the new
+    // user. 14 users × 6 orderings × 2 arms.
+    let sl = load("paper-self-labelling");
+    let data = hugadb();
+    let err = sl
+        .plan(&PlanContext::new(&data, "v"))
+        .expect_err("delta is not resolved");
+    assert_eq!(
+        err.to_string(),
+        "experiments/paper-self-labelling.yaml:31:5: protocol.self-labelling-days.delta: delta comes from experiment `paper-target-window`: planning needs its value (PlanContext::delta)"
+            .replace("experiments/", &format!("{}/", experiments_dir().display()))
+    );
+    let ctx = PlanContext {
+        delta: Some(-10),
+        ..PlanContext::new(&data, "v")
+    };
+    let runs = sl.plan(&ctx).expect("plans");
+    assert_eq!(runs.len(), 14 * 6 * 2);
+    assert!(runs.iter().all(|r| r.fold
+        != FoldSpec::LeaveOneUserOut {
+            test_user: "p02".into()
+        }));
+    // On the synthetic data, 5 users: the paper's 30 runs per arm.
+    let synth = Spec::parse(
+        &std::fs::read_to_string(experiments_dir().join("paper-self-labelling.yaml"))
+            .expect("read")
+            .replace("data/hugadb-v1", "data/synthetic"),
+        "paper-self-labelling.yaml",
+    )
+    .expect("parses");
+    let synth_data = synthetic();
+    let runs = synth
+        .plan(&PlanContext {
+            delta: Some(-10),
+            ..PlanContext::new(&synth_data, "v")
+        })
+        .expect("plans");
+    assert_eq!(runs.len(), 60);
+}
+
+// ---- bad input: exact, located messages --------------------------------------------------
+
+#[test]
+fn the_base_spec_is_valid() {
+    let spec = parse(BASE).expect("valid");
+    assert_eq!(plan(&spec, &synthetic()).len(), 2 * 2 * 5);
+}
+
+#[test]
+fn unknown_fields_are_rejected_at_their_line() {
+    assert_eq!(
+        error(&edit("    kernel: 5\n", "    kernel: 5\n    kernal: 3\n")),
+        "experiments/x.yaml:13:5: models.tcn.kernal: unknown field `kernal`, expected one of `channels`, `kernel`, `dilations`, `dropout`, `weight-norm`, `lr`, `weight-decay`, `epochs`, `batch`, `crop`, `max-steps-per-epoch`, `grad-clip`, `val-users`, `patience`, `min-delta`, `augment`"
+    );
+    assert_eq!(
+        error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
+        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`"
+    );
+    assert_eq!(
+        error(&edit(
+            "  target-half: 60\n",
+            "  target-half: 60\n  target_half: 60\n"
+        )),
+        "experiments/x.yaml:7:3: window.target_half: unknown field `target_half`, expected `target-half` or `edge`"
+    );
+    assert_eq!(
+        error(&edit(
+            "folds: leave-one-user-out",
+            "folds: { k-fold: { k: 2, sede: 1 } }"
+        )),
+        "experiments/x.yaml:7:26: folds.k-fold.sede: unknown field `sede`, expected `k` or `seed`"
+    );
+}
+
+#[test]
+fn wrong_types_are_named() {
+    assert_eq!(
+        error(&edit("kernel: 5", "kernel: five")),
+        "experiments/x.yaml:12:5: models.tcn.kernel: invalid type: string \"five\", expected an integer"
+    );
+    assert_eq!(
+        error(&edit("seeds: [0, 1]", "seeds: [0, -1]")),
+        "experiments/x.yaml:8:12: seeds[1]: invalid value: integer `-1`, expected a non-negative integer"
+    );
+    assert_eq!(
+        error(&edit("folds: leave-one-user-out", "folds: leave-one-out")),
+        "experiments/x.yaml:7:1: folds: unknown variant `leave-one-out`, expected one of `leave-one-user-out`, `k-fold`, `explicit`"
+    );
+    assert_eq!(
+        error(&edit("  path: data/synthetic\n", "")),
+        "experiments/x.yaml:2:1: dataset: missing field `path`"
+    );
+}
+
+#[test]
+fn impossible_model_values() {
+    assert_eq!(
+        error(&edit("kernel: 5", "kernel: 0")),
+        "experiments/x.yaml:12:5: models.tcn.kernel: kernel must be >= 1, got 0"
+    );
+    assert_eq!(
+        error(&edit("channels: [16, 32, 64]", "channels: []")),
+        "experiments/x.yaml:13:5: models.tcn.channels: channels must not be empty"
+    );
+    assert_eq!(
+        error(&edit("dilations: [1, 2, 4]", "dilations: [1, 2]")),
+        "experiments/x.yaml:14:5: models.tcn.dilations: dilations has 2 entries but channels has 3 (one dilation per residual block)"
+    );
+    assert_eq!(
+        error(&edit("channels: [16, 32, 64]", "channels: [16, 0, 64]")),
+        "experiments/x.yaml:13:20: models.tcn.channels[1]: channels[1] must be >= 1, got 0"
+    );
+    assert_eq!(
+        error(&edit("lr: 1.0e-3", "lr: 0")),
+        "experiments/x.yaml:15:5: models.tcn.lr: lr must be > 0, got 0"
+    );
+    assert_eq!(
+        error(&edit("lr: 1.0e-3", "lr: -1.0e-3")),
+        "experiments/x.yaml:15:5: models.tcn.lr: lr must be > 0, got -0.001"
+    );
+    assert_eq!(
+        error(&edit("arch: random-forest", "arch: lstm")),
+        "experiments/x.yaml:17:5: models.rf.arch: unknown arch `lstm`, expected one of `tcn`, `transformer`, `random-forest`"
+    );
+    assert_eq!(
+        error(&edit("    arch: random-forest\n", "")),
+        "experiments/x.yaml:16:3: models.rf: missing field `arch` (one of `tcn`, `transformer`, `random-forest`)"
+    );
+}
+
+#[test]
+fn every_problem_is_reported_at_once_in_file_order() {
+    let yaml = edit("kernel: 5", "kernel: 0").replace("seeds: [0, 1]", "seeds: []");
+    assert_eq!(
+        error(&yaml),
+        "experiments/x.yaml:8:1: seeds: seeds must list at least one seed\n\
+         experiments/x.yaml:12:5: models.tcn.kernel: kernel must be >= 1, got 0"
+    );
+}
+
+#[test]
+fn impossible_window_and_seed_values() {
+    assert_eq!(
+        error(&edit("target-half: 60", "target-half: -1")),
+        "experiments/x.yaml:6:3: window.target-half: target-half must be >= 0, got -1"
+    );
+    assert_eq!(
+        error(&edit("target-half: 60", "target-half: 5000")),
+        "experiments/x.yaml:6:3: window.target-half: target-half must be <= 900, got 5000"
+    );
+    assert_eq!(
+        error(&edit("seeds: [0, 1]", "seeds: []")),
+        "experiments/x.yaml:8:1: seeds: seeds must list at least one seed"
+    );
+    assert_eq!(
+        error(&edit("seeds: [0, 1]", "seeds: [0, 1, 0]")),
+        "experiments/x.yaml:8:15: seeds[2]: seed 0 is listed twice"
+    );
+}
+
+#[test]
+fn sweep_paths_must_name_a_model_and_a_parameter() {
+    let with_sweep = |sweep: &str| format!("{BASE}sweep:\n{sweep}");
+    assert_eq!(
+        error(&with_sweep("  grid:\n    cnn.lr: [1.0e-3]\n")),
+        "experiments/x.yaml:21:5: sweep.grid.\"cnn.lr\": no model named `cnn` (models: tcn, rf)"
+    );
+    assert_eq!(
+        error(&with_sweep("  grid:\n    tcn.lrate: [1.0e-3]\n")),
+        "experiments/x.yaml:21:5: sweep.grid.\"tcn.lrate\": model `tcn` (tcn) has no parameter `lrate`"
+    );
+    assert_eq!(
+        error(&with_sweep("  grid:\n    rf.kernel: [3]\n")),
+        "experiments/x.yaml:21:5: sweep.grid.\"rf.kernel\": model `rf` (random-forest) has no parameter `kernel`"
+    );
+    assert_eq!(
+        error(&with_sweep(
+            "  random:\n    count: 3\n    seed: 0\n    params:\n      tcn.augment.gainz: { uniform: [0, 0.2] }\n"
+        )),
+        "experiments/x.yaml:24:7: sweep.random.params.\"tcn.augment.gainz\": model `tcn` (tcn) has no parameter `augment.gainz`"
+    );
+    // A swept value is checked like a written one, and reported at the value.
+    assert_eq!(
+        error(&with_sweep("  grid:\n    tcn.kernel: [3, 0]\n")),
+        "experiments/x.yaml:21:21: sweep.grid.\"tcn.kernel\"[1]: models.tcn.kernel: kernel must be >= 1, got 0"
+    );
+    assert_eq!(
+        error(&with_sweep("  grid:\n    tcn.channels: [[16, 32]]\n")),
+        "experiments/x.yaml:21:20: sweep.grid.\"tcn.channels\"[0]: models.tcn.dilations: dilations has 3 entries but channels has 2 (one dilation per residual block)"
+    );
+    assert_eq!(
+        error(&with_sweep(
+            "  random:\n    count: 3\n    seed: 0\n    params:\n      tcn.lr: { log-uniform: [0, 1.0e-2] }\n"
+        )),
+        "experiments/x.yaml:24:17: sweep.random.params.\"tcn.lr\".log-uniform: log-uniform needs low > 0, got 0"
+    );
+}
+
+const DAYS: &str = "\
+protocol:
+  self-labelling-days:
+    days: 3
+    sequences-per-day: 2
+    arms: [ground-truth, self-label, thresholded]
+    threshold: 0.9
+    delta: -10
+";
+
+fn days(edit_from: &str, edit_to: &str) -> String {
+    let base = BASE.replace("  rf:\n    arch: random-forest\n    trees: 10\n", "");
+    assert!(DAYS.contains(edit_from));
+    format!("{base}{}", DAYS.replacen(edit_from, edit_to, 1))
+}
+
+#[test]
+fn impossible_protocol_values() {
+    parse(&days("", "")).expect("the days protocol is valid");
+    assert_eq!(
+        error(&days("threshold: 0.9", "threshold: 1.5")),
+        "experiments/x.yaml:21:5: protocol.self-labelling-days.threshold: threshold must be in (0, 1], got 1.5"
+    );
+    assert_eq!(
+        error(&days("threshold: 0.9", "threshold: 0")),
+        "experiments/x.yaml:21:5: protocol.self-labelling-days.threshold: threshold must be in (0, 1], got 0"
+    );
+    assert_eq!(
+        error(&days("delta: -10", "delta: -70")),
+        "experiments/x.yaml:22:5: protocol.self-labelling-days.delta: delta must be in [-60, 60] (the target window), got -70"
+    );
+    assert_eq!(
+        error(&days("delta: -10", "delta: { from-experment: x }")),
+        "experiments/x.yaml:22:5: protocol.self-labelling-days.delta: unknown field `from-experment`, expected `from-experiment`"
+    );
+    assert_eq!(
+        error(&days(
+            "arms: [ground-truth, self-label, thresholded]",
+            "arms: [ground-truth, oracle]"
+        )),
+        "experiments/x.yaml:20:26: protocol.self-labelling-days.arms[1]: unknown variant `oracle`, expected one of `ground-truth`, `self-label`, `thresholded`"
+    );
+    // The forest cannot label at δ ≠ 0.
+    let with_rf = format!("{BASE}{DAYS}");
+    assert_eq!(
+        error(&with_rf),
+        "experiments/x.yaml:16:3: models.rf: random-forest estimates only the current step (offset 0), so it cannot self-label at delta = -10"
+    );
+}
+
+#[test]
+fn checks_against_the_dataset() {
+    let data = synthetic();
+    let check = |yaml: &str| {
+        parse(yaml)
+            .expect("valid without data")
+            .validate_against(&data)
+            .expect_err("invalid for the data")
+            .to_string()
+    };
+    assert_eq!(
+        check(&edit("right_thigh_angle]", "right_shin_angle]")),
+        "experiments/x.yaml:4:32: dataset.features[1]: feature `right_shin_angle` is not in the dataset (it has: left_thigh_angle, right_thigh_angle, left_thigh_velocity, right_thigh_velocity)"
+    );
+    assert_eq!(
+        check(&edit(
+            "folds: leave-one-user-out",
+            "folds: { k-fold: { k: 7, seed: 0 } }"
+        )),
+        "experiments/x.yaml:7:20: folds.k-fold.k: k = 7 is more than the 5 users of the dataset"
+    );
+    let short = DatasetFacts {
+        min_sequence_len: 100,
+        ..synthetic()
+    };
+    let err = parse(BASE)
+        .expect("valid")
+        .validate_against(&short)
+        .expect_err("too short")
+        .to_string();
+    assert_eq!(
+        err,
+        "experiments/x.yaml:6:3: window.target-half: the target window (2N+1 = 121 samples) is longer than the shortest sequence (100 samples)"
+    );
+    let tiny = DatasetFacts {
+        min_sequence_len: 50,
+        ..synthetic()
+    };
+    let err = parse(&edit("target-half: 60", "target-half: 10"))
+        .expect("valid")
+        .validate_against(&tiny)
+        .expect_err("windows too long")
+        .to_string();
+    assert_eq!(
+        err,
+        "experiments/x.yaml:10:3: models.tcn: the input window (57 samples) is longer than the shortest sequence (50 samples); use window.edge: pad-start or a smaller window\n\
+         experiments/x.yaml:16:3: models.rf: the input window (60 samples) is longer than the shortest sequence (50 samples); use window.edge: pad-start or a smaller window"
+    );
+    // The days protocol needs users with days × sequences-per-day sequences.
+    let few = DatasetFacts {
+        sequences_per_user: data.users.iter().map(|u| (u.clone(), 4)).collect(),
+        ..synthetic()
+    };
+    let err = parse(&days("", ""))
+        .expect("valid")
+        .validate_against(&few)
+        .expect_err("too few sequences")
+        .to_string();
+    assert_eq!(
+        err,
+        "experiments/x.yaml:18:5: protocol.self-labelling-days.days: no user has the 6 sequences that 3 days × 2 per day need (the most is 4)"
+    );
+}
+
+#[test]
+fn syntax_errors_and_duplicate_keys_are_located() {
+    assert_eq!(
+        error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\n seed: 2\n")),
+        "experiments/x.yaml:9:2: YAML syntax: did not find expected key, while parsing a block mapping"
+    );
+    assert_eq!(
+        error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseeds: [2]\n")),
+        "experiments/x.yaml:9:1: seeds: duplicate key (first written on line 8)"
+    );
+    assert_eq!(
+        error(""),
+        "experiments/x.yaml:1:1: the file is empty: an experiment needs name, dataset, seeds and models"
+    );
+}
+
+// ---- sweeps ---------------------------------------------------------------------------------
+
+fn tcn_variants(spec: &Spec) -> Vec<&gaitcast_spec::Variant> {
+    spec.variants()
+        .iter()
+        .filter(|v| v.model == "tcn")
+        .collect()
+}
+
+#[test]
+fn grid_is_the_cartesian_product() {
+    let spec = parse(&format!(
+        "{BASE}sweep:\n  grid:\n    tcn.lr: [1.0e-3, 3.0e-4]\n    tcn.channels: [[16, 32, 64], [8, 16, 32], [32, 64, 128]]\n"
+    ))
+    .expect("valid");
+    let tcn = tcn_variants(&spec);
+    assert_eq!(tcn.len(), 6);
+    let points: BTreeSet<String> = tcn
+        .iter()
+        .map(|v| format!("{} {}", v.sweep["tcn.lr"], v.sweep["tcn.channels"]))
+        .collect();
+    assert_eq!(points.len(), 6);
+    // The forest is not swept: one variant. Runs: (6 + 1) × 2 seeds × 5 folds.
+    assert_eq!(spec.variants().len(), 7);
+    assert_eq!(plan(&spec, &synthetic()).len(), 7 * 2 * 5);
+    // Axes of different models are projected per model: 2 TCN variants and 3 forests.
+    let spec = parse(&format!(
+        "{BASE}sweep:\n  grid:\n    tcn.lr: [1.0e-3, 3.0e-4]\n    rf.trees: [10, 50, 100]\n"
+    ))
+    .expect("valid");
+    assert_eq!(tcn_variants(&spec).len(), 2);
+    assert_eq!(spec.variants().len(), 5);
+    // A repeated value resolves to the same configuration and is kept once.
+    let spec = parse(&format!(
+        "{BASE}sweep:\n  grid:\n    tcn.lr: [1.0e-3, 0.001]\n"
+    ))
+    .expect("valid");
+    assert_eq!(tcn_variants(&spec).len(), 1);
+}
+
+fn random(count: usize, seed: u64) -> Spec {
+    parse(&format!(
+        "{BASE}sweep:\n  random:\n    count: {count}\n    seed: {seed}\n    params:\n      tcn.lr: {{ log-uniform: [1.0e-4, 1.0e-2] }}\n      tcn.dropout: {{ uniform: [0, 0.3] }}\n      tcn.epochs: {{ int-uniform: [5, 50] }}\n      tcn.channels: {{ choice: [[16, 32, 64], [32, 64, 128]] }}\n"
+    ))
+    .expect("valid")
+}
+
+#[test]
+fn random_sweep_is_seeded_and_honours_count() {
+    let a = random(8, 7);
+    let tcn = tcn_variants(&a);
+    assert_eq!(tcn.len(), 8);
+    for v in &tcn {
+        let ModelSpec::Tcn(t) = &v.spec else {
+            panic!("a tcn")
+        };
+        assert!(
+            (1e-4..=1e-2).contains(&t.training.lr),
+            "lr {}",
+            t.training.lr
+        );
+        assert!((0.0..=0.3).contains(&t.dropout));
+        assert!((5..=50).contains(&t.training.epochs));
+        assert!(t.channels == [16, 32, 64] || t.channels == [32, 64, 128]);
+    }
+    // Deterministic for a seed, different for another.
+    let again = random(8, 7);
+    assert_eq!(a.variants(), again.variants());
+    let other = random(8, 8);
+    assert_ne!(tcn_variants(&a), tcn_variants(&other));
+    // A larger count extends the same stream: the first samples stay.
+    let more = random(12, 7);
+    assert_eq!(tcn_variants(&more)[..8], tcn_variants(&a)[..]);
+    // Grid × random.
+    let both = parse(&format!(
+        "{BASE}sweep:\n  grid:\n    tcn.kernel: [3, 5]\n  random:\n    count: 4\n    seed: 1\n    params:\n      tcn.lr: {{ log-uniform: [1.0e-4, 1.0e-2] }}\n"
+    ))
+    .expect("valid");
+    assert_eq!(tcn_variants(&both).len(), 8);
+}
+
+// ---- run identity -----------------------------------------------------------------------
+
+#[test]
+fn run_ids_are_stable_across_parses_and_formatting() {
+    let data = synthetic();
+    let first = ids(&plan(&parse(BASE).expect("valid"), &data));
+    let second = ids(&plan(&parse(BASE).expect("valid"), &data));
+    assert_eq!(first, second);
+    // The same experiment written differently: comments, flow style, key order, description,
+    // defaults written out, even another experiment name.
+    let rewritten = "\
+# a comment
+name: renamed   # the name is not part of a run's identity
+description: the same runs, written differently
+seeds: [0, 1]
+models:
+  rf: { trees: 10, arch: random-forest, window: 60 }
+  tcn: { lr: 0.001, arch: tcn, channels: [16, 32, 64], dilations: [1, 2, 4], kernel: 5, dropout: 0.1 }
+folds: leave-one-user-out
+window: { edge: full-window }
+dataset: { features: [left_thigh_angle, right_thigh_angle], path: ./elsewhere/synthetic }
+";
+    let third: BTreeSet<String> = ids(&plan(&parse(rewritten).expect("valid"), &data))
+        .into_iter()
+        .collect();
+    assert_eq!(third, first.iter().cloned().collect::<BTreeSet<_>>());
+}
+
+#[test]
+fn run_ids_follow_every_resolved_parameter() {
+    let data = synthetic();
+    let base = plan(&parse(BASE).expect("valid"), &data);
+    let by_model = |runs: &[RunPlan], m: &str| -> BTreeSet<String> {
+        runs.iter()
+            .filter(|r| r.model == m)
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    // A TCN parameter changes the TCN's runs only.
+    let lr = plan(
+        &parse(&edit("lr: 1.0e-3", "lr: 2.0e-3")).expect("valid"),
+        &data,
+    );
+    assert!(by_model(&lr, "tcn").is_disjoint(&by_model(&base, "tcn")));
+    assert_eq!(by_model(&lr, "rf"), by_model(&base, "rf"));
+    // Window, features, seeds, store-predictions, fold scheme: all runs change.
+    for (from, to) in [
+        ("target-half: 60", "target-half: 30"),
+        (
+            "[left_thigh_angle, right_thigh_angle]",
+            "[right_thigh_angle, left_thigh_angle]",
+        ),
+        ("seeds: [0, 1]", "seeds: [2, 3]"),
+        (
+            "folds: leave-one-user-out",
+            "folds: { k-fold: { k: 5, seed: 0 } }",
+        ),
+    ] {
+        let changed: BTreeSet<String> = ids(&plan(&parse(&edit(from, to)).expect("valid"), &data))
+            .into_iter()
+            .collect();
+        let before: BTreeSet<String> = ids(&base).into_iter().collect();
+        assert!(changed.is_disjoint(&before), "{from} -> {to} keeps ids");
+    }
+    let store = plan(
+        &parse(&format!(
+            "{BASE}store-predictions: {{ offsets: [-10, 0] }}\n"
+        ))
+        .expect("valid"),
+        &data,
+    );
+    assert!(by_model(&store, "tcn").is_disjoint(&by_model(&base, "tcn")));
+    // The dataset's content and the code version are part of the id.
+    let other_data = DatasetFacts {
+        fingerprint: "another".into(),
+        ..synthetic()
+    };
+    let moved = plan(&parse(BASE).expect("valid"), &other_data);
+    assert!(ids(&moved).iter().all(|id| !ids(&base).contains(id)));
+    let spec = parse(BASE).expect("valid");
+    let v2 = spec
+        .plan(&PlanContext::new(&data, "another-version"))
+        .expect("plans");
+    assert!(ids(&v2).iter().all(|id| !ids(&base).contains(id)));
+}
+
+#[test]
+fn resolved_config_is_canonical_and_complete() {
+    let runs = plan(&parse(BASE).expect("valid"), &synthetic());
+    let run = &runs[0];
+    assert_eq!(run.model, "tcn");
+    assert_eq!(
+        run.fold,
+        FoldSpec::LeaveOneUserOut {
+            test_user: "u01".into()
+        }
+    );
+    assert_eq!(
+        run.config_text(),
+        concat!(
+            r#"{"dataset":{"features":["left_thigh_angle","right_thigh_angle"]},"#,
+            r#""fold":{"leave-one-user-out":{"test-user":"u01"}},"format":1,"#,
+            r#""model":{"arch":"tcn","augment":{"gain":0.0,"offset-deg":0.0},"batch":32,"#,
+            r#""channels":[16,32,64],"crop":512,"dilations":[1,2,4],"dropout":0.1,"#,
+            r#""epochs":30,"grad-clip":null,"kernel":5,"lr":0.001,"#,
+            r#""max-steps-per-epoch":null,"min-delta":0.0,"name":"tcn","patience":5,"#,
+            r#""val-users":1,"weight-decay":0.01,"weight-norm":false},"#,
+            r#""protocol":"cross-validation","seed":0,"#,
+            r#""store-predictions":{"offsets":[],"sequences":"none"},"#,
+            r#""window":{"edge":"full-window","target-half":60}}"#
+        )
+    );
+    // The value's own key order is the sorted one.
+    let keys: Vec<&String> = run.config.as_object().expect("object").keys().collect();
+    let mut sorted = keys.clone();
+    sorted.sort();
+    assert_eq!(keys, sorted);
+}
+
+#[test]
+fn self_labelling_runs_carry_only_what_their_arm_uses() {
+    let spec = parse(&days("", "")).expect("valid");
+    let runs = plan(&spec, &synthetic());
+    // 5 new users × 6 orderings (default) × 3 arms × 2 seeds.
+    assert_eq!(runs.len(), 5 * 6 * 3 * 2);
+    let gt: Vec<&RunPlan> = runs
+        .iter()
+        .filter(|r| {
+            matches!(
+                &r.protocol,
+                RunProtocol::SelfLabellingDays {
+                    arm: Arm::GroundTruth,
+                    ..
+                }
+            )
+        })
+        .collect();
+    assert_eq!(gt.len(), 60);
+    assert!(!gt[0].config_text().contains(r#""delta":"#));
+    assert!(!gt[0].config_text().contains(r#""threshold":"#));
+    let sl = runs
+        .iter()
+        .find(|r| {
+            matches!(
+                &r.protocol,
+                RunProtocol::SelfLabellingDays {
+                    arm: Arm::SelfLabel { .. },
+                    ..
+                }
+            )
+        })
+        .expect("a self-label run");
+    assert!(
+        sl.config_text()
+            .contains(r#""arm":"self-label","days":3,"delta":-10,"#)
+    );
+    // Changing the threshold changes the thresholded runs only.
+    let t = plan(
+        &parse(&days("threshold: 0.9", "threshold: 0.8")).expect("valid"),
+        &synthetic(),
+    );
+    let changed: Vec<bool> = runs.iter().zip(&t).map(|(a, b)| a.id != b.id).collect();
+    for (run, changed) in runs.iter().zip(changed) {
+        let thresholded = matches!(
+            &run.protocol,
+            RunProtocol::SelfLabellingDays {
+                arm: Arm::Thresholded { .. },
+                ..
+            }
+        );
+        assert_eq!(changed, thresholded);
+    }
+}
+
+#[test]
+fn explicit_folds_and_external_test_data() {
+    assert_eq!(
+        error(&edit(
+            "folds: leave-one-user-out",
+            "folds: { explicit: { train: [u01, u02], test: [u03, u01] } }"
+        )),
+        "experiments/x.yaml:7:53: folds.explicit.test[1]: user `u01` is in both train and test"
+    );
+    let spec = parse(&edit(
+        "folds: leave-one-user-out",
+        "folds: { explicit: { train: [u01, u09], test: [u03] } }",
+    ))
+    .expect("valid without data");
+    assert_eq!(
+        spec.validate_against(&synthetic())
+            .expect_err("u09 is unknown")
+            .to_string(),
+        "experiments/x.yaml:7:35: folds.explicit.train[1]: user `u09` is not in the dataset"
+    );
+    // External validation: the test dataset's fingerprint is part of every run's identity.
+    let yaml = edit(
+        "folds: leave-one-user-out\n",
+        "folds: leave-one-user-out\ntest-dataset: { path: data/hugadb-v1 }\n",
+    );
+    let spec = parse(&yaml).expect("valid");
+    let data = synthetic();
+    let err = spec
+        .plan(&PlanContext::new(&data, "v"))
+        .expect_err("needs the test facts");
+    assert_eq!(
+        err.to_string(),
+        "experiments/x.yaml:8:1: test-dataset: planning needs the test dataset's facts (PlanContext::test_data)"
+    );
+    let test = hugadb();
+    let runs = spec
+        .plan(&PlanContext {
+            test_data: Some(&test),
+            ..PlanContext::new(&data, "v")
+        })
+        .expect("plans");
+    assert!(
+        runs[0]
+            .config_text()
+            .contains(r#""test-dataset":{"fingerprint":"hugadb-fingerprint"}"#)
+    );
+    let plain = plan(&parse(BASE).expect("valid"), &data);
+    assert!(ids(&runs).iter().all(|id| !ids(&plain).contains(id)));
+    let no_angles = DatasetFacts {
+        features: vec!["left_thigh_angle".into()],
+        ..hugadb()
+    };
+    assert_eq!(
+        spec.validate_test_against(&no_angles)
+            .expect_err("feature missing")
+            .to_string(),
+        "experiments/x.yaml:8:17: test-dataset.path: feature `right_thigh_angle` is not in the test dataset (it has: left_thigh_angle)"
+    );
+}
+
+#[test]
+fn k_fold_plans_one_run_per_fold_index() {
+    let spec = parse(&edit(
+        "folds: leave-one-user-out",
+        "folds: { k-fold: { k: 3, seed: 4 } }",
+    ))
+    .expect("valid");
+    let runs = plan(&spec, &synthetic());
+    assert_eq!(runs.len(), 2 * 2 * 3);
+    assert_eq!(
+        runs[0].fold,
+        FoldSpec::KFold {
+            k: 3,
+            seed: 4,
+            index: 0
+        }
+    );
+    assert_eq!(
+        error(&edit(
+            "folds: leave-one-user-out",
+            "folds: { k-fold: { k: 1, seed: 4 } }"
+        )),
+        "experiments/x.yaml:7:20: folds.k-fold.k: k must be >= 2, got 1"
+    );
+}
+
+#[test]
+fn fine_tuning_and_the_forest() {
+    let yaml = format!("{BASE}{DAYS}").replace("delta: -10", "delta: 0\n    update: fine-tune");
+    assert_eq!(
+        error(&yaml),
+        "experiments/x.yaml:26:5: protocol.self-labelling-days.update: model `rf` is a random-forest, which cannot be fine-tuned: use update: retrain"
+    );
+    let spec = parse(&days(
+        "delta: -10",
+        "delta: -5\n    update: fine-tune\n    fine-tune-epochs: 3",
+    ))
+    .expect("valid");
+    let runs = plan(&spec, &synthetic());
+    assert!(
+        runs[0]
+            .config_text()
+            .contains(r#""update":{"fine-tune":{"epochs":3}}"#)
+    );
+}
+
+#[test]
+fn missing_files_and_run_id_text() {
+    let err = Spec::load(Path::new("/nonexistent/x.yaml")).expect_err("no file");
+    assert!(matches!(err, SpecError::Io { .. }));
+    assert!(
+        err.to_string()
+            .starts_with("cannot read /nonexistent/x.yaml: ")
+    );
+    let run = &plan(&parse(BASE).expect("valid"), &synthetic())[0];
+    let text = run.id.to_string();
+    assert_eq!(text.len(), 16);
+    assert_eq!(
+        text.parse::<gaitcast_spec::RunId>().expect("parses"),
+        run.id
+    );
+    assert!("not-an-id".parse::<gaitcast_spec::RunId>().is_err());
+}
+
+#[test]
+fn current_time_and_target_window_share_their_runs() {
+    // Sec. V-A and V-B analyse the same leave-one-user-out models: the two experiments resolve
+    // to the same configurations, so the runs are planned (and trained) once.
+    let load = |name: &str| {
+        Spec::load(&experiments_dir().join(format!("{name}.yaml")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    for (a, b, data) in [
+        ("paper-current-time", "paper-target-window", hugadb()),
+        ("quick-current-time", "quick-target-window", synthetic()),
+    ] {
+        let a: BTreeSet<String> = ids(&plan(&load(a), &data)).into_iter().collect();
+        let b: BTreeSet<String> = ids(&plan(&load(b), &data)).into_iter().collect();
+        assert_eq!(a, b);
+    }
+}
+
+#[test]
+fn nested_and_mixed_parameters_pass_through_the_spec() {
+    let yaml = edit(
+        "    lr: 1.0e-3\n",
+        "    lr: 1.0e-3\n    augment: { gain: 0.1 }\n",
+    )
+    .replace(
+        "    trees: 10\n",
+        "    trees: 10\n    max-features: 1\n    max-depth: 8\n",
+    );
+    let spec = parse(&yaml).expect("valid");
+    let ModelSpec::Tcn(t) = &spec.models()[0].spec else {
+        panic!("a tcn")
+    };
+    assert_eq!(t.training.augment.gain, 0.1);
+    let ModelSpec::RandomForest(f) = &spec.models()[1].spec else {
+        panic!("a forest")
+    };
+    assert_eq!(f.max_features, gaitcast_spec::MaxFeatures::Count(1));
+    assert_eq!(f.max_depth, Some(8));
+    // Sweeping a nested parameter.
+    let spec = parse(&format!(
+        "{BASE}sweep:\n  grid:\n    tcn.augment.offset-deg: [0, 2.5]\n"
+    ))
+    .expect("valid");
+    let offsets: Vec<String> = tcn_variants(&spec)
+        .iter()
+        .map(|v| v.sweep["tcn.augment.offset-deg"].to_string())
+        .collect();
+    assert_eq!(offsets, ["0.0", "2.5"]);
+}
+
+#[test]
+fn the_schema_in_the_experiments_readme_is_valid() {
+    let readme = std::fs::read_to_string(experiments_dir().join("README.md")).expect("README");
+    let start = readme.find("```yaml\n").expect("a yaml block") + "```yaml\n".len();
+    let end = start + readme[start..].find("```").expect("its end");
+    let spec =
+        Spec::parse(&readme[start..end], "experiments/README.md").unwrap_or_else(|e| panic!("{e}"));
+    // 2 × 2 grid points × 8 random samples for the TCN, one Transformer, one forest.
+    assert_eq!(spec.variants().len(), 2 * 2 * 8 + 2);
+}
