@@ -219,3 +219,41 @@ fn a_bad_file_is_rejected_by_line_and_the_good_ones_are_kept() {
     ds.verify().expect("what was written is intact");
     assert!(Path::new(&dir.join("sequences/p01-various-04.parquet")).is_file());
 }
+
+#[test]
+fn the_rescale_policy_keeps_the_fusion_filter_and_records_it() {
+    use gaitcast_data::hugadb::GyroDefectPolicy;
+    let r = raw("HuGaDB_v1_various_03_00.txt");
+    let accel = hugadb::convert(&r, &ImportOptions::default()).expect("convert");
+    let opts = ImportOptions {
+        gyro_defect: GyroDefectPolicy::Rescale,
+        ..ImportOptions::default()
+    };
+    let rescaled = hugadb::convert(&r, &opts).expect("convert");
+    let f = &rescaled.entry.findings;
+    assert!(
+        f.iter()
+            .any(|f| f.sensor == "right_thigh" && f.action == "gyro-rescaled"),
+        "{f:?}"
+    );
+    let (a, b) = (
+        accel.sequence.expect("kept"),
+        rescaled.sequence.expect("kept"),
+    );
+    // The clean left leg is untouched; the right leg's rate is the gyro / 10, not a derivative.
+    assert_eq!(a.columns[0], b.columns[0]);
+    assert_ne!(a.columns[3], b.columns[3]);
+    let peak = |v: &[f32]| v.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+    let p = peak(&b.columns[3]);
+    assert!(
+        (100.0..400.0).contains(&p),
+        "rescaled right-thigh rate peaks at {p} deg/s"
+    );
+    let excl = ImportOptions {
+        gyro_defect: GyroDefectPolicy::Exclude,
+        ..ImportOptions::default()
+    };
+    let dropped = hugadb::convert(&r, &excl).expect("convert");
+    assert!(dropped.sequence.is_none());
+    assert_eq!(dropped.entry.findings[0].action, "file-excluded");
+}

@@ -37,6 +37,8 @@ enum Command {
         #[arg(long, value_enum, default_value = "table")]
         format: cmd::registry::Format,
     },
+    /// Render an experiment's HTML report (or every one, with an index) from the registry.
+    Report(cmd::report::ReportArgs),
     /// Catalog upkeep.
     #[command(subcommand)]
     Registry(cmd::registry::RegistryCommand),
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Query { sql, format } => {
             cmd::registry::query(&sql, format).map(|_| ExitCode::SUCCESS)
         }
+        Command::Report(a) => cmd::report::run(&a).map(|_| ExitCode::SUCCESS),
         Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),
     };

@@ -153,6 +153,38 @@ fn run_fills_the_registry_and_a_second_run_executes_nothing() {
     );
     assert_eq!(query(dir.path(), PER_MODEL), before);
 
+    // The report is rendered from the registry alone, and its table equals the registry's.
+    let o = gaitcast(&["report", "tiny"], dir.path());
+    assert!(o.status.success(), "{}", out(&o));
+    let html = std::fs::read_to_string(dir.path().join("reports/tiny/index.html")).expect("report");
+    for plot in ["auroc-offset", "timeline", "train-curves"] {
+        assert!(
+            html.contains(&format!("data-plot=\"{plot}\"")),
+            "plot {plot} missing"
+        );
+    }
+    assert!(html.contains("data-kind=\"repeat\""), "repeat baselines");
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "self-contained"
+    );
+    let per_user = query(
+        dir.path(),
+        "SELECT \"user\", model, printf('%.3f', avg(value)) AS v FROM experiment_metrics WHERE experiment = 'tiny' \
+         AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 GROUP BY ALL ORDER BY ALL",
+    );
+    for line in per_user.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let cell = format!("data-user=\"{}\" data-model=\"{}\"", cells[0], cells[1]);
+        let at = html.find(&cell).unwrap_or_else(|| panic!("no cell {cell}"));
+        let shown = html[at..]
+            .split('>')
+            .nth(1)
+            .and_then(|t| t.split('<').next())
+            .unwrap_or_default();
+        assert_eq!(shown, cells[2], "{cell}");
+    }
+
     // A wrong query gets DuckDB's message and changes nothing.
     let o = gaitcast(&["query", "SELECT nonsense FROM runs"], dir.path());
     assert!(!o.status.success());

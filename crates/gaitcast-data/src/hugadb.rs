@@ -81,7 +81,15 @@ pub enum GyroDefectPolicy {
     AccelOnly,
     /// Leave the whole file out of the dataset.
     Exclude,
+    /// Divide the amplified gyroscope by [`AMPLIFICATION`] and keep the fusion filter; samples at
+    /// the int16 limit stay saturated (the filter's accelerometer term pulls the angle back
+    /// within about a second). Recorded as `gyro-rescaled`; an experiment can compare it with
+    /// the accelerometer-only angle.
+    Rescale,
 }
+
+/// Upstream's figure for the gyroscope defect: "amplified about ten times".
+pub const AMPLIFICATION: f64 = 10.0;
 
 /// What to do with samples that are none of SA, LG, SD (standing and others).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -457,6 +465,7 @@ pub fn convert(raw: &RawFile, opts: &ImportOptions) -> Result<Converted, DataErr
         let (angle, velocity) = if check.defective() {
             let action = match opts.gyro_defect {
                 GyroDefectPolicy::AccelOnly => "accel-only-angle",
+                GyroDefectPolicy::Rescale => "gyro-rescaled",
                 GyroDefectPolicy::Exclude => {
                     excluded = true;
                     "file-excluded"
@@ -478,10 +487,23 @@ pub fn convert(raw: &RawFile, opts: &ImportOptions) -> Result<Converted, DataErr
                 ),
                 action: action.to_string(),
             });
-            let smooth = signal::lowpass(&tilt, opts.rate_in, opts.accel_only_cutoff_hz);
-            let angle = signal::resample(&smooth, opts.rate_in, opts.rate_out);
-            let velocity = signal::derivative(&angle, opts.rate_out);
-            (angle, velocity)
+            if opts.gyro_defect == GyroDefectPolicy::Rescale && check.amplified {
+                let gyro: Vec<f64> = raw
+                    .column(base + 4)
+                    .iter()
+                    .map(|v| v / GYRO_LSB_PER_DPS / AMPLIFICATION)
+                    .collect();
+                let fused = signal::complementary(&tilt, &gyro, opts.rate_in, opts.alpha);
+                (
+                    signal::resample(&fused, opts.rate_in, opts.rate_out),
+                    signal::resample(&gyro, opts.rate_in, opts.rate_out),
+                )
+            } else {
+                let smooth = signal::lowpass(&tilt, opts.rate_in, opts.accel_only_cutoff_hz);
+                let angle = signal::resample(&smooth, opts.rate_in, opts.rate_out);
+                let velocity = signal::derivative(&angle, opts.rate_out);
+                (angle, velocity)
+            }
         } else {
             let gyro: Vec<f64> = raw
                 .column(base + 4)

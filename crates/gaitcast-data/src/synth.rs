@@ -1314,5 +1314,4 @@ mod tests {
             assert!((3.0..7.5).contains(&vsd), "{}: velocity noise {vsd}", s.id);
         }
     }
-
 }

@@ -16,9 +16,11 @@ use gaitcast_spec::{
 };
 use std::path::Path;
 
-/// A fitted model of any architecture.
+/// A fitted model of any architecture. One exists per run at a time, so the variants' sizes
+/// do not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum Fitted {
-    Net(Box<TrainedModel>),
+    Net(TrainedModel),
     Forest {
         forest: RandomForest,
         features: Vec<usize>,
@@ -180,7 +182,7 @@ pub fn fit(
             seconds: e.seconds,
         })
         .collect();
-    Ok((Fitted::Net(Box::new(outcome.model)), log))
+    Ok((Fitted::Net(outcome.model), log))
 }
 
 fn fit_forest(
@@ -425,11 +427,9 @@ fn permutation(n: usize, mut index: usize) -> Vec<usize> {
 /// The labels a day adds for `seq`, by arm: the truth, or the previous model's estimates at
 /// δ (every step `k` labels sample `k + δ`), optionally only where the estimate is confident.
 /// Returns the labels, their agreement with the truth and the fraction of samples labelled.
-fn day_labels(
-    seq: &Sequence,
-    previous: &Fitted,
-    arm: &Arm,
-) -> Result<(Vec<Label>, Option<f64>, Option<f64>), RunnerError> {
+type DayLabels = (Vec<Label>, Option<f64>, Option<f64>);
+
+fn day_labels(seq: &Sequence, previous: &Fitted, arm: &Arm) -> Result<DayLabels, RunnerError> {
     let (delta, threshold) = match arm {
         Arm::GroundTruth => return Ok((seq.labels.clone(), None, None)),
         Arm::SelfLabel { delta } => (*delta, None),

@@ -13,6 +13,7 @@ pub mod error;
 pub mod evaluate;
 pub mod execute;
 pub mod queue;
+pub mod report;
 pub mod results;
 pub mod runner;
 

@@ -103,10 +103,10 @@ pub fn done_runs(ws: &Workspace) -> BTreeSet<String> {
         if name.starts_with('.') {
             continue;
         }
-        if let Ok(r) = RunRecord::read(&e.path()) {
-            if r.status == RunStatus::Done {
-                done.insert(name);
-            }
+        if let Ok(r) = RunRecord::read(&e.path())
+            && r.status == RunStatus::Done
+        {
+            done.insert(name);
         }
     }
     done
@@ -558,6 +558,5 @@ pub fn execute_pending(
             .collect()
     });
     results.into_iter().collect::<Result<Vec<()>, _>>()?;
-    drop(tally);
     Ok(summary)
 }

@@ -39,6 +39,8 @@ pub enum DefectArg {
     AccelOnly,
     /// Leave files with a defective thigh gyroscope out.
     Exclude,
+    /// Divide an amplified gyroscope by ten (upstream's figure) and keep the fusion filter.
+    Rescale,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -109,6 +111,7 @@ pub fn import_hugadb(a: &HugadbArgs) -> Result<ExitCode> {
         gyro_defect: match a.gyro_defect {
             DefectArg::AccelOnly => GyroDefectPolicy::AccelOnly,
             DefectArg::Exclude => GyroDefectPolicy::Exclude,
+            DefectArg::Rescale => GyroDefectPolicy::Rescale,
         },
         other_activity: match a.other_activity {
             OtherArg::KeepUnscored => OtherActivityRule::KeepUnscored,

@@ -4,3 +4,4 @@ pub mod data;
 pub mod experiment;
 pub mod quickstart;
 pub mod registry;
+pub mod report;

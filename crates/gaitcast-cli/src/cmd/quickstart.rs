@@ -75,5 +75,13 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
     println!("\n{sql}");
     super::registry::query(sql, super::registry::Format::Table)?;
     println!("\nregistry: registry/gaitcast.duckdb (try: gaitcast query \"SELECT * FROM runs\")");
+    let pages = super::report::run(&super::report::ReportArgs {
+        experiment: None,
+        out: None,
+        all: true,
+    })?;
+    if let Some(index) = pages.last() {
+        println!("\nthe report is at {}", index.display());
+    }
     Ok(code)
 }

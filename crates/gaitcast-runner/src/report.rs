@@ -1,0 +1,396 @@
+//! Gathering an experiment's report from the registry alone: SQL over the views, the dataset
+//! for the timeline's signals, and the stored model of one run for its target-window
+//! probabilities. The renderer (gaitcast-report) never sees DuckDB.
+
+use crate::error::RunnerError;
+use crate::runner::Workspace;
+use gaitcast_data::{Dataset, Label};
+use gaitcast_registry::{QueryResult, Registry, Value};
+use gaitcast_report::{
+    ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, RunInfo, Signal,
+    Timeline, TrainPoint, UserScore, WindowProbs,
+};
+use std::collections::BTreeMap;
+
+fn q(reg: &Registry, sql: &str) -> Result<QueryResult, RunnerError> {
+    Ok(reg.query(sql)?)
+}
+
+fn s(v: &Value) -> Option<String> {
+    v.as_str().map(str::to_string)
+}
+
+fn lit(text: &str) -> String {
+    format!("'{}'", text.replace('\'', "''"))
+}
+
+/// Opens the registry for reading, from a snapshot when another process holds it.
+pub fn open(ws: &Workspace) -> Result<Registry, RunnerError> {
+    match Registry::open_read_only(&ws.registry) {
+        Ok(r) => Ok(r),
+        Err(gaitcast_registry::RegistryError::Locked { .. }) => {
+            Ok(Registry::snapshot(&ws.registry)?.0)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The names of the experiments in the registry.
+pub fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
+    Ok(q(reg, "SELECT name FROM experiments ORDER BY name")?
+        .rows
+        .iter()
+        .filter_map(|r| s(&r[0]))
+        .collect())
+}
+
+/// Everything the report of `experiment` shows.
+pub fn gather(
+    ws: &Workspace,
+    reg: &Registry,
+    experiment: &str,
+) -> Result<ExperimentData, RunnerError> {
+    let e = lit(experiment);
+    let exp = reg.experiment(experiment)?.ok_or_else(|| {
+        RunnerError::Plan(format!(
+            "experiment {experiment} is not in the registry ({})",
+            ws.registry.display()
+        ))
+    })?;
+    let runs_q = q(
+        reg,
+        &format!(
+            "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
+             r.code_version, r.dataset, r.dataset_fingerprint FROM experiment_runs e JOIN runs r USING (run_id) \
+             WHERE e.experiment = {e} ORDER BY r.model, r.fold, r.seed, r.arm"
+        ),
+    )?;
+    let runs: Vec<RunInfo> = runs_q
+        .rows
+        .iter()
+        .map(|r| RunInfo {
+            run_id: s(&r[0]).unwrap_or_default(),
+            model: s(&r[1]).unwrap_or_default(),
+            arch: s(&r[2]).unwrap_or_default(),
+            fold: s(&r[3]),
+            user: s(&r[4]),
+            seed: r[5].as_i64().map(|v| v as u64),
+            arm: s(&r[6]),
+            day: r[7].as_i64(),
+            status: s(&r[8]).unwrap_or_default(),
+            error: s(&r[9]),
+            wall_s: r[10].as_f64(),
+        })
+        .collect();
+    let first = runs_q.rows.first();
+    let code_version = first.and_then(|r| s(&r[11])).unwrap_or_default();
+    let dataset_path = first.and_then(|r| s(&r[12])).unwrap_or_default();
+    let fingerprint = first.and_then(|r| s(&r[13])).unwrap_or_default();
+    let dataset = Dataset::open(ws.root.join(&dataset_path)).ok();
+    let rate_hz = dataset.as_ref().map_or(30.0, |d| d.manifest.rate_hz);
+    let synthetic = dataset
+        .as_ref()
+        .is_some_and(|d| d.manifest.source.synthetic);
+
+    // Per user (seeds averaged), offset 0.
+    let user_auroc: Vec<UserScore> = q(
+        reg,
+        &format!(
+            "SELECT model, \"user\", avg(value) FROM experiment_metrics WHERE experiment = {e} AND metric = 'auroc' \
+             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' GROUP BY model, \"user\" ORDER BY model, \"user\""
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| Some(UserScore { model: s(&r[0])?, user: s(&r[1])?, auroc: r[2].as_f64()? }))
+    .collect();
+
+    // Curves: mean over users of the per-user (seed-averaged) AUROC, with a 95 % interval.
+    let curve_rows = q(
+        reg,
+        &format!(
+            "SELECT model, metric, \"offset\", list(v) FROM (SELECT model, metric, \"offset\", \"user\", avg(value) AS v \
+             FROM experiment_metrics WHERE experiment = {e} AND class = 'macro' AND status = 'done' \
+             AND metric IN ('auroc', 'auroc_repeat') GROUP BY ALL) GROUP BY model, metric, \"offset\" \
+             ORDER BY model, metric, \"offset\""
+        ),
+    )?;
+    let mut offset_curves = Vec::new();
+    let mut model_offsets: BTreeMap<String, usize> = BTreeMap::new();
+    for r in &curve_rows.rows {
+        if s(&r[1]).as_deref() == Some("auroc") {
+            *model_offsets
+                .entry(s(&r[0]).unwrap_or_default())
+                .or_default() += 1;
+        }
+    }
+    for r in &curve_rows.rows {
+        let (Some(model), Some(metric), Some(offset)) = (s(&r[0]), s(&r[1]), r[2].as_i64()) else {
+            continue;
+        };
+        let values: Vec<f64> = list_f64(&r[3]);
+        if values.is_empty() {
+            continue;
+        }
+        let kind = if metric == "auroc" {
+            CurveKind::Model
+        } else {
+            CurveKind::Repeat
+        };
+        // A current-time-only model (the forest) has a one-point "curve": only its repeat is drawn.
+        if kind == CurveKind::Model && model_offsets.get(&model).copied().unwrap_or(0) < 2 {
+            continue;
+        }
+        let ci = gaitcast_eval::mean_ci(&values, 0.95).ok();
+        offset_curves.push(CurvePoint {
+            model,
+            offset: offset as i32,
+            auroc: values.iter().sum::<f64>() / values.len() as f64,
+            kind,
+            ci_low: ci.as_ref().map(|c| c.lower),
+            ci_high: ci.as_ref().map(|c| c.upper),
+        });
+    }
+    let delta = {
+        let first_net = offset_curves
+            .iter()
+            .find(|c| c.kind == CurveKind::Model)
+            .map(|c| c.model.clone());
+        first_net.and_then(|m| {
+            let pts: Vec<&CurvePoint> = offset_curves
+                .iter()
+                .filter(|c| c.model == m && c.kind == CurveKind::Model)
+                .collect();
+            let offsets: Vec<i32> = pts.iter().map(|c| c.offset).collect();
+            let curve: Vec<Option<f64>> = pts.iter().map(|c| Some(c.auroc)).collect();
+            gaitcast_eval::select_delta(&offsets, &curve)
+                .ok()
+                .map(|d| d.offset)
+        })
+    };
+
+    let confusion: Vec<ConfusionCell> = q(
+        reg,
+        &format!(
+            "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND c.\"offset\" = 0 GROUP BY ALL ORDER BY ALL"
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| Some(ConfusionCell { model: s(&r[0])?, truth: s(&r[1])?, predicted: s(&r[2])?, count: r[3].as_f64().or(r[3].as_i64().map(|v| v as f64))? as u64 }))
+    .collect();
+
+    let days: Vec<DayPoint> = q(
+        reg,
+        &format!(
+            "SELECT arm, \"day\", list(auroc) FROM experiment_days WHERE experiment = {e} AND auroc IS NOT NULL \
+             GROUP BY arm, \"day\" ORDER BY arm, \"day\""
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| {
+        let values = list_f64(&r[2]);
+        let ci = gaitcast_eval::mean_ci(&values, 0.95).ok();
+        Some(DayPoint {
+            arm: s(&r[0])?,
+            day: r[1].as_i64()?,
+            mean: values.iter().sum::<f64>() / values.len().max(1) as f64,
+            ci_low: ci.as_ref().map(|c| c.lower),
+            ci_high: ci.as_ref().map(|c| c.upper),
+            n: values.len(),
+        })
+    })
+    .collect();
+
+    let train_curves: Vec<TrainPoint> = q(
+        reg,
+        &format!(
+            "SELECT r.model, l.run_id, l.epoch, l.train_loss, l.val_loss FROM experiment_runs e JOIN train_log l USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND r.arch <> 'random-forest' AND l.epoch < 1000 \
+             AND isfinite(l.train_loss) ORDER BY r.model, l.run_id, l.epoch"
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| Some(TrainPoint { model: s(&r[0])?, run_id: s(&r[1])?, epoch: r[2].as_i64()? as u32, train_loss: r[3].as_f64()?, val_loss: r[4].as_f64() }))
+    .collect();
+
+    // The timeline is an illustration: a run whose model cannot be replayed leaves it out, and
+    // says why.
+    let timeline = dataset
+        .as_ref()
+        .and_then(|ds| match timeline(ws, &runs, ds) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("report {experiment}: no timeline: {e}");
+                None
+            }
+        });
+    Ok(ExperimentData {
+        name: experiment.to_string(),
+        description: None,
+        spec_yaml: exp.spec_yaml.unwrap_or_default(),
+        code_version,
+        dataset: dataset_path,
+        dataset_fingerprint: fingerprint,
+        synthetic,
+        generated_at: None,
+        classes: vec!["SA".into(), "LG".into(), "SD".into()],
+        runs,
+        user_auroc,
+        offset_curves,
+        rate_hz,
+        delta,
+        confusion,
+        timeline,
+        days,
+        train_curves,
+    })
+}
+
+fn list_f64(v: &Value) -> Vec<f64> {
+    // DuckDB lists come back as text like "[0.9, 0.8]".
+    v.as_str()
+        .map(|t| {
+            t.trim_matches(|c| c == '[' || c == ']')
+                .split(',')
+                .filter_map(|x| x.trim().parse().ok())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The paper's Fig. 6: the first network run's model on its test user's first sequence, over a
+/// 14 s span around the first change of walking mode.
+fn timeline(
+    ws: &Workspace,
+    runs: &[RunInfo],
+    ds: &Dataset,
+) -> Result<Option<Timeline>, RunnerError> {
+    let Some(run) = runs.iter().find(|r| {
+        r.status == "done" && r.arch != "random-forest" && r.user.is_some() && r.arm.is_none()
+    }) else {
+        return Ok(None);
+    };
+    let user = run.user.clone().unwrap_or_default();
+    let Some(entry) = ds.manifest.sequences.iter().find(|s| s.user == user) else {
+        return Ok(None);
+    };
+    let seq = ds.load(entry)?;
+    let model = gaitcast_models::TrainedModel::load(
+        ws.registry.join("runs").join(&run.run_id).join("model"),
+    )?;
+    let probs = model.predict_sequence(&seq)?;
+    let w = model.target_window();
+    let width = w.len();
+    let half = w.half;
+    // Centre on the first labelled mode change.
+    let change = (1..seq.len())
+        .find(|&i| {
+            seq.labels[i] != seq.labels[i - 1]
+                && seq.labels[i] != Label::Excluded
+                && seq.labels[i - 1] != Label::Excluded
+        })
+        .unwrap_or(seq.len() / 2);
+    let span = (14.0 * seq.rate_hz) as usize;
+    let lo = change.saturating_sub(span / 2);
+    let hi = (lo + span).min(seq.len());
+    let k = change.min(hi.saturating_sub(1)) - lo;
+    let argmax = |p: &[f32]| {
+        p.iter()
+            .enumerate()
+            .fold((0, f32::MIN), |a, (i, &v)| if v > a.1 { (i, v) } else { a })
+            .0
+    };
+    let estimates = (lo..hi)
+        .map(|t| {
+            Some(argmax(
+                &probs[(t * width + half) * 3..(t * width + half) * 3 + 3],
+            ))
+        })
+        .collect();
+    let kk = lo + k;
+    let window = WindowProbs {
+        offsets: w.offsets().map(|o| o as i32).collect(),
+        probs: (0..width)
+            .map(|j| {
+                probs[(kk * width + j) * 3..(kk * width + j) * 3 + 3]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect()
+            })
+            .collect(),
+    };
+    let signals = model
+        .meta
+        .features
+        .iter()
+        .filter_map(|f| {
+            let col = seq.feature(f)?;
+            Some(Signal {
+                name: f.clone(),
+                unit: Some(if f.contains("velocity") {
+                    "deg/s".into()
+                } else {
+                    "deg".into()
+                }),
+                values: col[lo..hi].iter().map(|&v| v as f64).collect(),
+            })
+        })
+        .collect();
+    Ok(Some(Timeline {
+        model: run.model.clone(),
+        user: Some(user),
+        sequence: Some(seq.id.clone()),
+        t: (lo..hi).map(|t| t as f64 / seq.rate_hz).collect(),
+        signals,
+        k,
+        input_window: model.meta.architecture.input_window(),
+        labels: seq.labels[lo..hi]
+            .iter()
+            .map(|l| l.class().map(|c| c.index()))
+            .collect(),
+        estimates,
+        window_probs: Some(window),
+        step_probs: Vec::new(),
+    }))
+}
+
+/// The index page's entry of an experiment.
+pub fn index_entry(data: &ExperimentData) -> IndexEntry {
+    let models: Vec<String> = {
+        let mut m: Vec<String> = data.runs.iter().map(|r| r.model.clone()).collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    let mut means: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
+    for u in &data.user_auroc {
+        let e = means.entry(u.model.as_str()).or_default();
+        e.0 += u.auroc;
+        e.1 += 1;
+    }
+    let headline = (!means.is_empty()).then(|| {
+        means
+            .iter()
+            .map(|(m, (s, n))| format!("{m} {:.3}", s / *n as f64))
+            .collect::<Vec<_>>()
+            .join(", ")
+            + " (mean AUROC at k)"
+    });
+    IndexEntry {
+        name: data.name.clone(),
+        href: format!("{}/index.html", data.name),
+        description: data.description.clone(),
+        dataset: data.dataset.clone(),
+        code_version: data.code_version.clone(),
+        synthetic: data.synthetic,
+        models,
+        n_runs: data.runs.len(),
+        n_failed: data.runs.iter().filter(|r| r.status != "done").count(),
+        headline,
+        generated_at: None,
+    }
+}
