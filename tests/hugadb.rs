@@ -144,7 +144,7 @@ fn full_import_writes_every_file_with_findings() {
         assert!(
             e.findings.iter().any(|f| f.sensor == "right_thigh"
                 && f.kind == "gyro-amplified"
-                && f.action == "accel-only-angle"),
+                && f.action == "gyro-rescaled"),
             "{}",
             e.id
         );
@@ -221,10 +221,14 @@ fn a_bad_file_is_rejected_by_line_and_the_good_ones_are_kept() {
 }
 
 #[test]
-fn the_rescale_policy_keeps_the_fusion_filter_and_records_it() {
+fn the_defect_policies_differ_as_documented() {
     use gaitcast_data::hugadb::GyroDefectPolicy;
     let r = raw("HuGaDB_v1_various_03_00.txt");
-    let accel = hugadb::convert(&r, &ImportOptions::default()).expect("convert");
+    let accel_opts = ImportOptions {
+        gyro_defect: GyroDefectPolicy::AccelOnly,
+        ..ImportOptions::default()
+    };
+    let accel = hugadb::convert(&r, &accel_opts).expect("convert");
     let opts = ImportOptions {
         gyro_defect: GyroDefectPolicy::Rescale,
         ..ImportOptions::default()

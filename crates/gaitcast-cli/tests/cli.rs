@@ -85,7 +85,7 @@ fn import_then_describe_reports_the_gyro_defect() {
     assert!(
         out.contains("p03-various-00")
             && out.contains("gyro-amplified")
-            && out.contains("accel-only-angle"),
+            && out.contains("gyro-rescaled"),
         "{out}"
     );
     assert!(out.contains("p01") && out.contains("p03"), "{out}");

@@ -59,7 +59,7 @@ pub struct HugadbArgs {
     #[arg(long, default_value = "data/hugadb-v1")]
     pub out: PathBuf,
     /// What to do with a defective (amplified or clipped) thigh gyroscope.
-    #[arg(long, value_enum, default_value = "accel-only")]
+    #[arg(long, value_enum, default_value = "rescale")]
     pub gyro_defect: DefectArg,
     /// What to do with samples that are none of SA, LG, SD.
     #[arg(long, value_enum, default_value = "keep-unscored")]

@@ -45,7 +45,7 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         code = import_hugadb(&HugadbArgs {
             src: a.hugadb.clone(),
             out: out.clone(),
-            gyro_defect: DefectArg::AccelOnly,
+            gyro_defect: DefectArg::Rescale,
             other_activity: OtherArg::KeepUnscored,
         })?;
         print!("\n{}", describe::describe(&Dataset::open(&out)?.manifest));
