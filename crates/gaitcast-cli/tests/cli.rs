@@ -1,22 +1,9 @@
 //! The `gaitcast` binary end to end: data synth, import, describe, verify.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn gaitcast(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitcast"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("gaitcast runs")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
+use common::{gaitcast, text};
+use std::path::PathBuf;
 
 fn hugadb() -> PathBuf {
     std::env::var("GAITCAST_HUGADB")

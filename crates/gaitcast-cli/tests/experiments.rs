@@ -1,21 +1,12 @@
 //! Experiments end to end on synthetic data: run → registry → SQL, resume, kill and resume,
 //! failures, malformed specs, rebuild. Real processes, a real DuckDB file, real Parquet files.
 
+mod common;
+
+use common::{bin, gaitcast};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_gaitcast")
-}
-
-fn gaitcast(args: &[&str], cwd: &Path) -> Output {
-    Command::new(bin())
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("gaitcast runs")
-}
 
 fn out(o: &Output) -> String {
     format!(
