@@ -17,7 +17,8 @@ out="${1:-$dir/screenshot.png}"
 size="${2:-1400x3000}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gaitcast-target}"
 
-(cd "$root" && cargo run --quiet -p gaitcast-report --example sample_report -- "$dir")
+# Without -p, so that features resolve as for the whole workspace (no second build of deps).
+(cd "$root" && cargo run --quiet --example sample_report -- "$dir")
 page="$dir/index.html"
 test -s "$page"
 if grep -Eq 'https?://' "$page"; then
