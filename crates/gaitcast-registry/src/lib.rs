@@ -147,3 +147,4 @@ pub use registry::{
     Access, Experiment, IndexReport, ModelEntry, NewDeployment, Registry, RunEntry, SkippedRun,
 };
 pub use result::{QueryResult, Value};
+pub use time::now_rfc3339;

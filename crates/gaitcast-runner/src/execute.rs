@@ -452,11 +452,8 @@ fn day_labels(seq: &Sequence, previous: &Fitted, arm: &Arm) -> Result<DayLabels,
             continue;
         }
         let p = est.at(k, w);
-        let (best, pmax) =
-            p.iter().enumerate().fold(
-                (0, f32::MIN),
-                |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc },
-            );
+        let best = gaitcast_eval::argmax(p)?;
+        let pmax = p[best];
         if threshold.is_some_and(|th| (pmax as f64) < th) {
             continue;
         }
@@ -521,11 +518,7 @@ fn self_labelling(
             "update: fine-tune is not implemented yet (the models crate cannot resume training from weights); use update: retrain".into(),
         ));
     }
-    let arm_name = match arm {
-        Arm::GroundTruth => "ground-truth",
-        Arm::SelfLabel { .. } => "self-label",
-        Arm::Thresholded { .. } => "thresholded",
-    };
+    let arm_name = arm.kind().name();
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
     let mut last: Option<Fitted> = None;

@@ -298,17 +298,9 @@ fn timeline(
     let lo = change.saturating_sub(span / 2);
     let hi = (lo + span).min(seq.len());
     let k = change.min(hi.saturating_sub(1)) - lo;
-    let argmax = |p: &[f32]| {
-        p.iter()
-            .enumerate()
-            .fold((0, f32::MIN), |a, (i, &v)| if v > a.1 { (i, v) } else { a })
-            .0
-    };
     let estimates = (lo..hi)
         .map(|t| {
-            Some(argmax(
-                &probs[(t * width + half) * 3..(t * width + half) * 3 + 3],
-            ))
+            gaitcast_eval::argmax(&probs[(t * width + half) * 3..(t * width + half) * 3 + 3]).ok()
         })
         .collect();
     let kk = lo + k;

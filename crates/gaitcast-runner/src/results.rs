@@ -86,29 +86,108 @@ pub struct RunResults {
     pub days: Vec<DayRow>,
 }
 
-fn write_batch(path: &Path, fields: Vec<Field>, cols: Vec<ArrayRef>) -> Result<(), RunnerError> {
-    let schema = Arc::new(Schema::new(fields));
-    let err = |e: String| RunnerError::Write {
-        path: path.to_path_buf(),
-        message: e,
-    };
-    let batch = RecordBatch::try_new(schema.clone(), cols).map_err(|e| err(e.to_string()))?;
-    let file = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
-    let props = WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .build();
-    let mut w = ArrowWriter::try_new(file, schema, Some(props)).map_err(|e| err(e.to_string()))?;
-    w.write(&batch).map_err(|e| err(e.to_string()))?;
-    w.close().map_err(|e| err(e.to_string()))?;
-    Ok(())
+/// A Parquet file under construction: each column's field is declared beside its values, so
+/// the schema and the data cannot drift apart.
+struct Columns {
+    rows: usize,
+    fields: Vec<Field>,
+    arrays: Vec<ArrayRef>,
 }
 
-fn text(n: usize, v: &str) -> ArrayRef {
-    Arc::new(StringArray::from(vec![v; n]))
-}
+impl Columns {
+    fn new(rows: usize) -> Self {
+        Self {
+            rows,
+            fields: Vec::new(),
+            arrays: Vec::new(),
+        }
+    }
 
-fn texts<T>(rows: &[T], f: impl Fn(&T) -> &str) -> ArrayRef {
-    Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
+    fn push(mut self, name: &str, ty: DataType, nullable: bool, array: ArrayRef) -> Self {
+        self.fields.push(Field::new(name, ty, nullable));
+        self.arrays.push(array);
+        self
+    }
+
+    /// The same text in every row (the run's identity).
+    fn constant(self, name: &str, value: &str) -> Self {
+        let a = Arc::new(StringArray::from(vec![value; self.rows]));
+        self.push(name, DataType::Utf8, false, a)
+    }
+
+    fn text<'a>(self, name: &str, values: impl Iterator<Item = &'a str>) -> Self {
+        let a = Arc::new(StringArray::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Utf8, false, a)
+    }
+
+    fn i8(self, name: &str, values: impl Iterator<Item = i8>) -> Self {
+        self.push(
+            name,
+            DataType::Int8,
+            false,
+            Arc::new(Int8Array::from_iter_values(values)),
+        )
+    }
+
+    fn i32(self, name: &str, values: impl Iterator<Item = i32>) -> Self {
+        self.push(
+            name,
+            DataType::Int32,
+            false,
+            Arc::new(Int32Array::from_iter_values(values)),
+        )
+    }
+
+    fn i64(self, name: &str, values: impl Iterator<Item = i64>) -> Self {
+        self.push(
+            name,
+            DataType::Int64,
+            false,
+            Arc::new(Int64Array::from_iter_values(values)),
+        )
+    }
+
+    fn f32(self, name: &str, values: impl Iterator<Item = f32>) -> Self {
+        self.push(
+            name,
+            DataType::Float32,
+            false,
+            Arc::new(Float32Array::from_iter_values(values)),
+        )
+    }
+
+    fn f64(self, name: &str, values: impl Iterator<Item = f64>) -> Self {
+        self.push(
+            name,
+            DataType::Float64,
+            false,
+            Arc::new(Float64Array::from_iter_values(values)),
+        )
+    }
+
+    fn opt_f64(self, name: &str, values: impl Iterator<Item = Option<f64>>) -> Self {
+        let a = Arc::new(Float64Array::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Float64, true, a)
+    }
+
+    fn write(self, path: &Path) -> Result<(), RunnerError> {
+        let err = |e: String| RunnerError::Write {
+            path: path.to_path_buf(),
+            message: e,
+        };
+        let schema = Arc::new(Schema::new(self.fields));
+        let batch =
+            RecordBatch::try_new(schema.clone(), self.arrays).map_err(|e| err(e.to_string()))?;
+        let file = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
+        let props = WriterProperties::builder()
+            .set_compression(Compression::SNAPPY)
+            .build();
+        let mut w =
+            ArrowWriter::try_new(file, schema, Some(props)).map_err(|e| err(e.to_string()))?;
+        w.write(&batch).map_err(|e| err(e.to_string()))?;
+        w.close().map_err(|e| err(e.to_string()))?;
+        Ok(())
+    }
 }
 
 /// Identity columns every file repeats.
@@ -121,166 +200,78 @@ pub struct RunIdentity<'a> {
 impl RunResults {
     /// Writes the non-empty kinds into `dir` (`metrics.parquet`, …).
     pub fn write(&self, dir: &Path, id: &RunIdentity<'_>) -> Result<(), RunnerError> {
-        let s = |n: &str| Field::new(n, DataType::Utf8, false);
         if !self.metrics.is_empty() {
             let r = &self.metrics;
-            let n = r.len();
-            write_batch(
-                &dir.join("metrics.parquet"),
-                vec![
-                    s("run_id"),
-                    s("experiment"),
-                    s("model"),
-                    s("user"),
-                    Field::new("offset", DataType::Int32, false),
-                    s("metric"),
-                    s("class"),
-                    Field::new("value", DataType::Float64, false),
-                    Field::new("n", DataType::Int64, false),
-                ],
-                vec![
-                    text(n, id.run_id),
-                    text(n, id.experiment),
-                    text(n, id.model),
-                    texts(r, |x| &x.user),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.offset))),
-                    texts(r, |x| &x.metric),
-                    texts(r, |x| &x.class),
-                    Arc::new(Float64Array::from_iter_values(r.iter().map(|x| x.value))),
-                    Arc::new(Int64Array::from_iter_values(r.iter().map(|x| x.n))),
-                ],
-            )?;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .constant("experiment", id.experiment)
+                .constant("model", id.model)
+                .text("user", r.iter().map(|x| x.user.as_str()))
+                .i32("offset", r.iter().map(|x| x.offset))
+                .text("metric", r.iter().map(|x| x.metric.as_str()))
+                .text("class", r.iter().map(|x| x.class.as_str()))
+                .f64("value", r.iter().map(|x| x.value))
+                .i64("n", r.iter().map(|x| x.n))
+                .write(&dir.join("metrics.parquet"))?;
         }
         if !self.predictions.is_empty() {
             let r = &self.predictions;
-            let n = r.len();
-            let p = |k: usize| -> ArrayRef {
-                Arc::new(Float32Array::from_iter_values(r.iter().map(|x| x.p[k])))
-            };
-            write_batch(
-                &dir.join("predictions.parquet"),
-                vec![
-                    s("run_id"),
-                    s("user"),
-                    s("sequence"),
-                    Field::new("t", DataType::Int32, false),
-                    Field::new("offset", DataType::Int32, false),
-                    Field::new("p_sa", DataType::Float32, false),
-                    Field::new("p_lg", DataType::Float32, false),
-                    Field::new("p_sd", DataType::Float32, false),
-                    Field::new("label", DataType::Int8, false),
-                ],
-                vec![
-                    text(n, id.run_id),
-                    texts(r, |x| &x.user),
-                    texts(r, |x| &x.sequence),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.t))),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.offset))),
-                    p(0),
-                    p(1),
-                    p(2),
-                    Arc::new(Int8Array::from_iter_values(r.iter().map(|x| x.label))),
-                ],
-            )?;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .text("user", r.iter().map(|x| x.user.as_str()))
+                .text("sequence", r.iter().map(|x| x.sequence.as_str()))
+                .i32("t", r.iter().map(|x| x.t))
+                .i32("offset", r.iter().map(|x| x.offset))
+                .f32("p_sa", r.iter().map(|x| x.p[0]))
+                .f32("p_lg", r.iter().map(|x| x.p[1]))
+                .f32("p_sd", r.iter().map(|x| x.p[2]))
+                .i8("label", r.iter().map(|x| x.label))
+                .write(&dir.join("predictions.parquet"))?;
         }
         if !self.confusion.is_empty() {
             let r = &self.confusion;
-            let n = r.len();
-            write_batch(
-                &dir.join("confusion.parquet"),
-                vec![
-                    s("run_id"),
-                    s("user"),
-                    Field::new("offset", DataType::Int32, false),
-                    s("truth"),
-                    s("predicted"),
-                    Field::new("count", DataType::Int64, false),
-                ],
-                vec![
-                    text(n, id.run_id),
-                    texts(r, |x| &x.user),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.offset))),
-                    texts(r, |x| &x.truth),
-                    texts(r, |x| &x.predicted),
-                    Arc::new(Int64Array::from_iter_values(r.iter().map(|x| x.count))),
-                ],
-            )?;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .text("user", r.iter().map(|x| x.user.as_str()))
+                .i32("offset", r.iter().map(|x| x.offset))
+                .text("truth", r.iter().map(|x| x.truth.as_str()))
+                .text("predicted", r.iter().map(|x| x.predicted.as_str()))
+                .i64("count", r.iter().map(|x| x.count))
+                .write(&dir.join("confusion.parquet"))?;
         }
         if !self.train_log.is_empty() {
             let r = &self.train_log;
-            let n = r.len();
-            write_batch(
-                &dir.join("train_log.parquet"),
-                vec![
-                    s("run_id"),
-                    Field::new("epoch", DataType::Int32, false),
-                    Field::new("train_loss", DataType::Float64, false),
-                    Field::new("val_loss", DataType::Float64, true),
-                    Field::new("val_auroc", DataType::Float64, true),
-                    Field::new("seconds", DataType::Float64, false),
-                ],
-                vec![
-                    text(n, id.run_id),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.epoch))),
-                    Arc::new(Float64Array::from_iter_values(
-                        r.iter().map(|x| x.train_loss),
-                    )),
-                    Arc::new(Float64Array::from(
-                        r.iter().map(|x| x.val_loss).collect::<Vec<_>>(),
-                    )),
-                    Arc::new(Float64Array::from(
-                        r.iter().map(|x| x.val_auroc).collect::<Vec<_>>(),
-                    )),
-                    Arc::new(Float64Array::from_iter_values(r.iter().map(|x| x.seconds))),
-                ],
-            )?;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .i32("epoch", r.iter().map(|x| x.epoch))
+                .f64("train_loss", r.iter().map(|x| x.train_loss))
+                .opt_f64("val_loss", r.iter().map(|x| x.val_loss))
+                .opt_f64("val_auroc", r.iter().map(|x| x.val_auroc))
+                .f64("seconds", r.iter().map(|x| x.seconds))
+                .write(&dir.join("train_log.parquet"))?;
         }
         if !self.days.is_empty() {
             let r = &self.days;
-            let n = r.len();
-            write_batch(
-                &dir.join("days.parquet"),
-                vec![
-                    s("run_id"),
-                    s("experiment"),
-                    s("model"),
-                    s("user"),
-                    s("arm"),
-                    Field::new("ordering", DataType::Int32, false),
-                    Field::new("day", DataType::Int32, false),
-                    Field::new("added_sequences", DataType::Int32, false),
-                    Field::new("pseudo_label_accuracy", DataType::Float64, true),
-                    Field::new("pseudo_label_coverage", DataType::Float64, true),
-                    Field::new("auroc", DataType::Float64, true),
-                    Field::new("n", DataType::Int64, false),
-                ],
-                vec![
-                    text(n, id.run_id),
-                    text(n, id.experiment),
-                    text(n, id.model),
-                    texts(r, |x| &x.user),
-                    texts(r, |x| &x.arm),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.ordering))),
-                    Arc::new(Int32Array::from_iter_values(r.iter().map(|x| x.day))),
-                    Arc::new(Int32Array::from_iter_values(
-                        r.iter().map(|x| x.added_sequences),
-                    )),
-                    Arc::new(Float64Array::from(
-                        r.iter()
-                            .map(|x| x.pseudo_label_accuracy)
-                            .collect::<Vec<_>>(),
-                    )),
-                    Arc::new(Float64Array::from(
-                        r.iter()
-                            .map(|x| x.pseudo_label_coverage)
-                            .collect::<Vec<_>>(),
-                    )),
-                    Arc::new(Float64Array::from(
-                        r.iter().map(|x| x.auroc).collect::<Vec<_>>(),
-                    )),
-                    Arc::new(Int64Array::from_iter_values(r.iter().map(|x| x.n))),
-                ],
-            )?;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .constant("experiment", id.experiment)
+                .constant("model", id.model)
+                .text("user", r.iter().map(|x| x.user.as_str()))
+                .text("arm", r.iter().map(|x| x.arm.as_str()))
+                .i32("ordering", r.iter().map(|x| x.ordering))
+                .i32("day", r.iter().map(|x| x.day))
+                .i32("added_sequences", r.iter().map(|x| x.added_sequences))
+                .opt_f64(
+                    "pseudo_label_accuracy",
+                    r.iter().map(|x| x.pseudo_label_accuracy),
+                )
+                .opt_f64(
+                    "pseudo_label_coverage",
+                    r.iter().map(|x| x.pseudo_label_coverage),
+                )
+                .opt_f64("auroc", r.iter().map(|x| x.auroc))
+                .i64("n", r.iter().map(|x| x.n))
+                .write(&dir.join("days.parquet"))?;
         }
         Ok(())
     }

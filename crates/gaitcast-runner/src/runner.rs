@@ -271,29 +271,6 @@ pub fn clean_stale(ws: &Workspace) {
     }
 }
 
-fn now_rfc3339() -> String {
-    // Seconds since the epoch, rendered as UTC without a date library.
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0) as i64;
-    let days = secs.div_euclid(86_400);
-    let rem = secs.rem_euclid(86_400);
-    let (h, m, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
-    // Civil-from-days (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = if mo <= 2 { y + 1 } else { y };
-    format!("{y:04}-{mo:02}-{d:02}T{h:02}:{m:02}:{s:02}Z")
-}
-
 fn record(
     planned: &Planned,
     plan: &RunPlan,
@@ -338,7 +315,7 @@ fn record(
         status,
         error,
         started_at: Some(started.to_string()),
-        finished_at: Some(now_rfc3339()),
+        finished_at: Some(gaitcast_registry::now_rfc3339()),
         wall_s: Some(wall_s),
     }
 }
@@ -360,7 +337,7 @@ fn run_one(
         std::fs::remove_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
-    let started = now_rfc3339();
+    let started = gaitcast_registry::now_rfc3339();
     let clock = Instant::now();
     let result = execute(plan, data, progress).and_then(|(results, fitted)| {
         results.write(
