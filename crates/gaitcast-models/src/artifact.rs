@@ -296,6 +296,22 @@ impl TrainedModel {
                 if let Some(a) = t.best_val_auroc0 {
                     s.push_str(&format!("- validation AUROC at offset 0: {a:.3}\n"));
                 }
+                if let Some(f) = &t.fine_tuned_from {
+                    s.push_str(&format!(
+                        "- fine-tuned (AdamW state fresh, normalisation kept) from a model trained \
+                         on {}{}\n",
+                        f.training
+                            .as_ref()
+                            .map_or("unrecorded data".to_string(), |p| format!(
+                                "{} sequences (users {})",
+                                p.train_sequences,
+                                p.train_users.join(", ")
+                            )),
+                        f.val_loss
+                            .map(|l| format!("; its validation loss here {l:.4}"))
+                            .unwrap_or_default()
+                    ));
+                }
             }
         }
         s.push_str(

@@ -11,7 +11,8 @@
 //!   learned decoder queries each decode a run of target offsets;
 //! - [`forest`]: the Random Forest over handcrafted window features (offset 0 only);
 //! - [`train`](mod@train): cross-entropy over every offset of the target window on long crops,
-//!   AdamW, early stopping on held-out users, seeded and reproducible;
+//!   AdamW, early stopping on held-out users, seeded and reproducible; [`fine_tune`] continues
+//!   from a trained model's weights and keeps its normalisation;
 //! - [`model`]: [`TrainedModel`] (network + features, classes, rate, normalisation) and batch
 //!   prediction, `[t][2N+1][3]` probabilities;
 //! - [`stream`]: [`TcnStreamer`], one sample in, the target window out, with a ring buffer per
@@ -76,8 +77,9 @@ pub use norm::Normalization;
 pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{
-    ComputeDevice, EpochLog, TrainConfig, TrainLog, TrainOutcome, TrainingSummary,
-    split_validation, train, train_with_progress,
+    ComputeDevice, EpochLog, FineTuneStart, StartEval, TrainConfig, TrainLog, TrainOutcome,
+    TrainingSummary, fine_tune, fine_tune_with_progress, split_validation, train,
+    train_with_progress,
 };
 pub use transformer::{TransformerConfig, WindowTransformer};
 

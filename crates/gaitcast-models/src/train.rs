@@ -15,6 +15,14 @@
 //!   `patience` epochs without an improvement of at least `min_delta`, and the best epoch's
 //!   weights are returned. [`split_validation`] holds users out with
 //!   [`gaitcast_data::folds::hold_out`].
+//! - **Fine-tuning.** [`fine_tune`] continues from a [`TrainedModel`]'s weights instead of a
+//!   fresh initialisation: same architecture and features (checked), and the *starting model's*
+//!   normalisation, never refitted, so the fine-tuned model reads inputs exactly as the original
+//!   did. The optimiser state (AdamW's moments and step count) starts fresh; only the weights
+//!   carry over. With validation sequences the starting weights are the baseline to beat
+//!   ("epoch 0"): when no epoch improves on them by `min_delta`, they are returned unchanged. A
+//!   fine-tune may ask for 0 epochs or a learning rate of 0 (both hand back the starting
+//!   weights), which plain training refuses.
 //! - **Reproducibility.** Initialisation, crop phases, shuffling, augmentation and dropout all
 //!   draw from one [`ChaCha8Rng`](rand_chacha::ChaCha8Rng) seeded by `seed`: the same seed and
 //!   data give the same log (up to `seconds`) and the same weights.
@@ -131,12 +139,22 @@ impl TrainConfig {
     }
 
     pub fn check(&self) -> Result<()> {
+        self.check_for(false)
+    }
+
+    /// [`check`](Self::check); a fine-tune (`fine_tune`) may also have 0 epochs and a
+    /// learning rate of 0.
+    fn check_for(&self, fine_tune: bool) -> Result<()> {
         let bad = |m: &str| Err(ModelError::Config(format!("training: {m}")));
-        if self.max_epochs == 0 || self.batch_size == 0 || self.crop_len == 0 {
+        if (self.max_epochs == 0 && !fine_tune) || self.batch_size == 0 || self.crop_len == 0 {
             return bad("max_epochs, batch_size and crop_len must be positive");
         }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return bad("the learning rate must be positive");
+        if !(self.lr.is_finite() && (self.lr > 0.0 || (fine_tune && self.lr == 0.0))) {
+            return bad(if fine_tune {
+                "the learning rate must be >= 0"
+            } else {
+                "the learning rate must be positive"
+            });
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
             return bad("the weight decay must be >= 0");
@@ -177,9 +195,32 @@ pub struct EpochLog {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainLog {
     pub epochs: Vec<EpochLog>,
-    /// The epoch whose weights were returned.
+    /// The epoch whose weights were returned; `Some(0)` for a fine-tune that kept its starting
+    /// weights.
     pub best_epoch: Option<usize>,
     pub stopped_early: bool,
+    /// A fine-tune's starting weights on the validation sequences, before the first step (the
+    /// baseline its epochs must beat); `None` for training from scratch or without validation.
+    #[serde(default)]
+    pub start: Option<StartEval>,
+}
+
+/// Validation loss and AUROC at offset 0 of the weights a fine-tune starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartEval {
+    pub val_loss: Option<f64>,
+    pub val_auroc0: Option<f64>,
+}
+
+/// What a fine-tuned model started from, stored in its [`TrainingSummary`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTuneStart {
+    /// The starting model's own summary (itself fine-tuned, for a chain of fine-tunes), when it
+    /// has one.
+    pub training: Option<Box<TrainingSummary>>,
+    /// The starting weights on this fine-tune's validation sequences.
+    pub val_loss: Option<f64>,
+    pub val_auroc0: Option<f64>,
 }
 
 /// How a model was trained, stored with it.
@@ -194,6 +235,9 @@ pub struct TrainingSummary {
     pub best_epoch: Option<usize>,
     pub best_val_loss: Option<f64>,
     pub best_val_auroc0: Option<f64>,
+    /// Set when the model was fine-tuned from another one (`config` is then the fine-tune's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fine_tuned_from: Option<FineTuneStart>,
 }
 
 /// A trained model and its log.
@@ -244,7 +288,81 @@ pub fn train_with_progress(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
-    cfg.check()?;
+    run(None, arch, features, train, val, cfg, progress)
+}
+
+/// Fine-tunes `start` on `train` (early stopping on `val`, which may be empty): training as
+/// [`train`], but from `start`'s weights and with `start`'s input normalisation, which is kept,
+/// not refitted. `arch` and `features` must be `start`'s (an error otherwise), so a caller
+/// states what it expects to continue. AdamW's state starts fresh. With validation sequences,
+/// `start`'s weights count as epoch 0: they are returned when no epoch beats them. `cfg` may
+/// have 0 epochs or a learning rate of 0, which return `start`'s weights. Deterministic for
+/// `cfg.seed`, as training is.
+pub fn fine_tune(
+    start: &TrainedModel,
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+) -> Result<TrainOutcome> {
+    fine_tune_with_progress(start, arch, features, train, val, cfg, &mut |_| {})
+}
+
+/// [`fine_tune`], calling `progress` after every epoch.
+pub fn fine_tune_with_progress(
+    start: &TrainedModel,
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<TrainOutcome> {
+    let meta = &start.meta;
+    if *arch != meta.architecture {
+        return Err(ModelError::Config(format!(
+            "cannot fine-tune: the starting model is a {} {:?}, the fine-tune asks for a {} {:?}",
+            meta.architecture.name(),
+            meta.architecture,
+            arch.name(),
+            arch
+        )));
+    }
+    if features != meta.features.as_slice() {
+        return Err(ModelError::Input(format!(
+            "cannot fine-tune: the starting model reads [{}], the fine-tune names [{}]",
+            meta.features.join(", "),
+            features.join(", ")
+        )));
+    }
+    if meta.classes != Class::ALL {
+        return Err(ModelError::Config(format!(
+            "cannot fine-tune: the starting model's classes {:?} are not the data's {:?}",
+            meta.classes,
+            Class::ALL
+        )));
+    }
+    if let Some(s) = train.iter().chain(val).find(|s| s.rate_hz != meta.rate_hz) {
+        return Err(ModelError::Input(format!(
+            "cannot fine-tune: sequence {} is sampled at {} Hz, the starting model at {} Hz",
+            s.id, s.rate_hz, meta.rate_hz
+        )));
+    }
+    run(Some(start), arch, features, train, val, cfg, progress)
+}
+
+/// Training from scratch (`start` = `None`) or from `start`'s weights.
+fn run(
+    start: Option<&TrainedModel>,
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<TrainOutcome> {
+    cfg.check_for(start.is_some())?;
     arch.check()?;
     if features.len() != arch.n_features() {
         return Err(ModelError::Config(format!(
@@ -273,7 +391,11 @@ pub fn train_with_progress(
         )));
     }
     let window = TargetWindow::new(arch.target_half());
-    let normalization = Normalization::fit(train, features)?;
+    // A fine-tune reads inputs the way its starting model does.
+    let normalization = match start {
+        Some(m) => m.meta.normalization.clone(),
+        None => Normalization::fit(train, features)?,
+    };
     let ctx = Context {
         cfg,
         window,
@@ -290,19 +412,36 @@ pub fn train_with_progress(
     let device = cfg.device.device();
     let train_device = device.clone().autodiff();
     let mut rng = ModelRng::seed_from_u64(cfg.seed);
-    let (network, log) = match arch.init(&train_device, &mut rng)? {
+    let network = match start {
+        // The starting weights, trainable again, on the autodiff device (fork gives them their
+        // own graph; the start model is untouched).
+        Some(m) => match &m.network {
+            Network::Tcn(n) => Network::Tcn(n.clone().train().fork(&train_device)),
+            Network::Transformer(n) => Network::Transformer(n.clone().train().fork(&train_device)),
+        },
+        None => arch.init(&train_device, &mut rng)?,
+    };
+    let baseline = start.is_some();
+    let (network, log) = match network {
         Network::Tcn(net) => {
-            let (net, log) = fit(net, &ctx, &mut rng, progress)?;
+            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
             (Network::Tcn(net), log)
         }
         Network::Transformer(net) => {
-            let (net, log) = fit(net, &ctx, &mut rng, progress)?;
+            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
             (Network::Transformer(net), log)
         }
     };
     let best = log
         .best_epoch
         .and_then(|e| log.epochs.iter().find(|l| l.epoch == e));
+    let (best_val_loss, best_val_auroc0) = match (log.best_epoch, log.start) {
+        (Some(0), Some(s)) => (s.val_loss, s.val_auroc0),
+        _ => (
+            best.and_then(|l| l.val_loss),
+            best.and_then(|l| l.val_auroc0),
+        ),
+    };
     let users = |seqs: &[&Sequence]| {
         let mut u: Vec<String> = seqs.iter().map(|s| s.user.to_string()).collect();
         u.sort();
@@ -317,8 +456,13 @@ pub fn train_with_progress(
         val_users: users(val),
         epochs_run: log.epochs.len(),
         best_epoch: log.best_epoch,
-        best_val_loss: best.and_then(|l| l.val_loss),
-        best_val_auroc0: best.and_then(|l| l.val_auroc0),
+        best_val_loss,
+        best_val_auroc0,
+        fine_tuned_from: start.map(|m| FineTuneStart {
+            training: m.meta.training.clone().map(Box::new),
+            val_loss: log.start.and_then(|s| s.val_loss),
+            val_auroc0: log.start.and_then(|s| s.val_auroc0),
+        }),
     };
     let meta = ModelMeta {
         architecture: arch.clone(),
@@ -361,10 +505,13 @@ fn read_f32<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
 }
 
 /// The training loop over a network on the autodiff device; returns the best epoch's network
-/// on the plain device.
+/// on the plain device. With `baseline` (fine-tuning) the network's starting weights are
+/// evaluated first and count as epoch 0 (returned when no epoch beats them, or when there are
+/// no epochs).
 fn fit<N>(
     mut net: N,
     ctx: &Context<'_>,
+    baseline: bool,
     rng: &mut ModelRng,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<(N, TrainLog)>
@@ -394,9 +541,26 @@ where
         epochs: Vec::new(),
         best_epoch: None,
         stopped_early: false,
+        start: None,
     };
     let mut best: Option<(f64, N)> = None;
     let mut since_best = 0usize;
+    if baseline {
+        let start_net = net.valid();
+        let (val_loss, val_auroc0) = if val_batches.is_empty() {
+            (None, None)
+        } else {
+            evaluate(&start_net, ctx, shape, &val_batches, classes)?
+        };
+        if val_loss.is_some() {
+            log.start = Some(StartEval {
+                val_loss,
+                val_auroc0,
+            });
+        }
+        best = Some((val_loss.unwrap_or(f64::INFINITY), start_net));
+        log.best_epoch = Some(0);
+    }
     for epoch in 1..=cfg.max_epochs {
         let started = Instant::now();
         let crops = plan_crops(&ctx.train, shape, Some(rng));
@@ -827,6 +991,390 @@ mod tests {
         assert!(val_part.iter().all(|s| s.user == val_part[0].user));
         assert!(fit_part.iter().all(|s| s.user != val_part[0].user));
         assert!(split_validation("toy", &t, 2, 0).is_err());
+    }
+}
+
+#[cfg(test)]
+mod fine_tune_tests {
+    use super::*;
+    use crate::tcn::TcnConfig;
+    use crate::testutil::{features, toy_sequence};
+    use crate::transformer::TransformerConfig;
+
+    fn small_tcn() -> Architecture {
+        Architecture::Tcn(
+            TcnConfig::new(2)
+                .with_channels(vec![8, 8, 8])
+                .with_target_half(5),
+        )
+    }
+
+    fn quick() -> TrainConfig {
+        TrainConfig::new()
+            .with_crop_len(64)
+            .with_batch_size(4)
+            .with_lr(1e-2)
+            .with_max_epochs(3)
+            .with_patience(100)
+    }
+
+    fn refs(s: &[Sequence]) -> Vec<&Sequence> {
+        s.iter().collect()
+    }
+
+    /// The toy data of four users, and a start model trained on it.
+    fn start() -> (Vec<Sequence>, TrainedModel) {
+        let seqs: Vec<Sequence> = (0..4)
+            .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
+            .collect();
+        let model = train(&small_tcn(), &features(), &refs(&seqs), &[], &quick())
+            .expect("trains")
+            .model;
+        (seqs, model)
+    }
+
+    /// A new user whose signals read differently: larger swings, shifted by `offset` degrees.
+    fn new_user(user: &str, count: u64, offset: f32) -> Vec<Sequence> {
+        (0..count)
+            .map(|i| {
+                let mut s = toy_sequence(&format!("{user}-{i}"), user, 400, 100 + i);
+                for col in &mut s.columns {
+                    for v in col.iter_mut() {
+                        *v = 1.4 * *v + offset;
+                    }
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// Mean cross-entropy of `model` over every (step, offset) target of `seqs`, evaluated
+    /// without dropout or augmentation.
+    fn loss_on(model: &TrainedModel, seqs: &[Sequence]) -> f64 {
+        let half = model.meta.architecture.target_half() as isize;
+        let (mut sum, mut count) = (0f64, 0usize);
+        for s in seqs {
+            let p = model.predict_sequence(s).expect("predicts");
+            let w = (2 * half + 1) as usize;
+            for t in 0..s.len() {
+                for o in -half..=half {
+                    if let Some(c) = gaitcast_data::window::label_at(&s.labels, t, o) {
+                        let i = (t * w + (o + half) as usize) * 3 + c.index();
+                        sum -= f64::from(p[i].max(1e-12)).ln();
+                        count += 1;
+                    }
+                }
+            }
+        }
+        sum / count as f64
+    }
+
+    /// Every parameter value of a model's network, in visiting order.
+    fn weights(model: &TrainedModel) -> Vec<f32> {
+        struct Collect(Vec<f32>);
+        impl burn::module::ModuleVisitor for Collect {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+                self.0.extend(
+                    p.val()
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .expect("f32 parameters"),
+                );
+            }
+        }
+        let mut c = Collect(Vec::new());
+        match &model.network {
+            Network::Tcn(n) => n.visit(&mut c),
+            Network::Transformer(n) => n.visit(&mut c),
+        }
+        c.0
+    }
+
+    #[test]
+    fn fine_tuning_with_no_step_or_no_learning_rate_keeps_the_weights() {
+        let (_, model) = start();
+        let data = new_user("n", 2, 5.0);
+        let d = refs(&data);
+        let before = weights(&model);
+        // A learning rate of 0 (weight decay included: AdamW scales it by the rate) and no
+        // validation: the last epoch's weights, which are the start's.
+        let zero_lr = fine_tune(
+            &model,
+            &small_tcn(),
+            &features(),
+            &d,
+            &[],
+            &quick().with_lr(0.0),
+        )
+        .expect("fine-tunes");
+        assert_eq!(zero_lr.log.epochs.len(), 3);
+        assert!(zero_lr.log.epochs.iter().all(|e| e.steps > 0));
+        assert_eq!(weights(&zero_lr.model), before);
+        assert_eq!(
+            zero_lr.model.predict_sequence(&data[0]).expect("predicts"),
+            model.predict_sequence(&data[0]).expect("predicts")
+        );
+        // No epoch at all: the start, with or without validation.
+        for val in [vec![], vec![&data[1]]] {
+            let none = fine_tune(
+                &model,
+                &small_tcn(),
+                &features(),
+                &d[..1],
+                &val,
+                &quick().with_max_epochs(0),
+            )
+            .expect("fine-tunes");
+            assert!(none.log.epochs.is_empty());
+            assert_eq!(none.log.best_epoch, Some(0));
+            assert_eq!(none.log.start.is_some(), !val.is_empty());
+            assert_eq!(weights(&none.model), before);
+        }
+        // Plain training still refuses both.
+        assert!(train(&small_tcn(), &features(), &d, &[], &quick().with_lr(0.0)).is_err());
+        assert!(
+            train(
+                &small_tcn(),
+                &features(),
+                &d,
+                &[],
+                &quick().with_max_epochs(0)
+            )
+            .is_err()
+        );
+        assert!(
+            fine_tune(
+                &model,
+                &small_tcn(),
+                &features(),
+                &d,
+                &[],
+                &quick().with_lr(-1e-3)
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn fine_tuning_lowers_the_loss_on_new_data_and_keeps_the_normalisation() {
+        let (old, model) = start();
+        let data = new_user("n", 3, 12.0);
+        let cfg = quick().with_max_epochs(4).with_lr(3e-3);
+        let tuned = fine_tune(&model, &small_tcn(), &features(), &refs(&data), &[], &cfg)
+            .expect("fine-tunes");
+        let (before, after) = (loss_on(&model, &data), loss_on(&tuned.model, &data));
+        assert!(
+            after < 0.9 * before,
+            "loss on the new user {before} → {after}"
+        );
+        // The inputs are read as the start read them, not refitted on the new user.
+        assert_eq!(tuned.model.meta.normalization, model.meta.normalization);
+        assert_ne!(
+            tuned.model.meta.normalization,
+            Normalization::fit(&refs(&data), &features()).expect("fits")
+        );
+        assert_eq!(
+            model.meta.normalization,
+            Normalization::fit(&refs(&old), &features()).expect("fits")
+        );
+        // The summary says where it came from, and survives the artifact round trip.
+        let summary = tuned.model.meta.training.as_ref().expect("summary");
+        assert_eq!(summary.train_users, vec!["n"]);
+        assert_eq!(summary.config, cfg);
+        let from = summary.fine_tuned_from.as_ref().expect("fine-tuned");
+        assert_eq!(from.training.as_deref(), model.meta.training.as_ref());
+        assert!(
+            model
+                .meta
+                .training
+                .as_ref()
+                .expect("start summary")
+                .fine_tuned_from
+                .is_none()
+        );
+        let dir = tempfile::tempdir().expect("temp dir");
+        tuned.model.save(dir.path()).expect("saves");
+        let loaded = TrainedModel::load(dir.path()).expect("loads");
+        assert_eq!(loaded.meta, tuned.model.meta);
+        // A loaded model fine-tunes like the one in memory (same weights, same seed).
+        let again = fine_tune(&loaded, &small_tcn(), &features(), &refs(&data), &[], &cfg)
+            .expect("fine-tunes a loaded model");
+        let twice = fine_tune(
+            &tuned.model,
+            &small_tcn(),
+            &features(),
+            &refs(&data),
+            &[],
+            &cfg,
+        )
+        .expect("fine-tunes again");
+        assert_eq!(weights(&again.model), weights(&twice.model));
+        assert_eq!(
+            again
+                .model
+                .meta
+                .training
+                .as_ref()
+                .expect("summary")
+                .fine_tuned_from
+                .as_ref()
+                .and_then(|f| f.training.as_ref())
+                .and_then(|t| t.fine_tuned_from.as_ref())
+                .map(|f| f.training.is_some()),
+            Some(true),
+            "a chain of fine-tunes keeps its history"
+        );
+    }
+
+    #[test]
+    fn fine_tuning_is_deterministic_and_stops_early_on_the_start() {
+        let (_, model) = start();
+        let data = new_user("n", 2, 5.0);
+        let val = new_user("v", 1, 5.0);
+        let cfg = quick().with_max_epochs(2).with_augment(
+            AugmentConfig::new()
+                .with_angle_offset_deg(5.0)
+                .with_gain(0.1),
+        );
+        let run = |seed: u64| {
+            let out = fine_tune(
+                &model,
+                &small_tcn(),
+                &features(),
+                &refs(&data),
+                &refs(&val),
+                &cfg.clone().with_seed(seed),
+            )
+            .expect("fine-tunes");
+            let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
+            (losses, out.log.start, weights(&out.model))
+        };
+        let a = run(3);
+        assert_eq!(a, run(3));
+        assert_ne!(a.0, run(4).0);
+        assert!(a.1.and_then(|s| s.val_loss).is_some(), "start evaluated");
+        // No epoch can beat the start by 1e9: stop after `patience` epochs, keep the start.
+        let stopped = fine_tune(
+            &model,
+            &small_tcn(),
+            &features(),
+            &refs(&data),
+            &refs(&val),
+            &quick()
+                .with_min_delta(1e9)
+                .with_patience(2)
+                .with_max_epochs(10),
+        )
+        .expect("fine-tunes");
+        assert!(stopped.log.stopped_early);
+        assert_eq!(stopped.log.epochs.len(), 2);
+        assert_eq!(stopped.log.best_epoch, Some(0));
+        assert!(stopped.log.epochs.iter().all(|e| !e.best));
+        assert_eq!(weights(&stopped.model), weights(&model));
+        let summary = stopped.model.meta.training.as_ref().expect("summary");
+        assert_eq!(summary.best_epoch, Some(0));
+        assert_eq!(
+            summary.best_val_loss,
+            stopped.log.start.and_then(|s| s.val_loss)
+        );
+        // An improving fine-tune keeps a later epoch.
+        let improving = fine_tune(
+            &model,
+            &small_tcn(),
+            &features(),
+            &refs(&data),
+            &refs(&val),
+            &quick().with_max_epochs(3),
+        )
+        .expect("fine-tunes");
+        assert_ne!(improving.log.best_epoch, Some(0));
+    }
+
+    #[test]
+    fn fine_tuning_refuses_another_architecture_or_other_features() {
+        let (_, model) = start();
+        let data = new_user("n", 1, 0.0);
+        let d = refs(&data);
+        let other = Architecture::Tcn(
+            TcnConfig::new(2)
+                .with_channels(vec![8, 8, 16])
+                .with_target_half(5),
+        );
+        let err = fine_tune(&model, &other, &features(), &d, &[], &quick()).expect_err("arch");
+        assert!(matches!(err, ModelError::Config(_)), "{err}");
+        assert!(err.to_string().contains("cannot fine-tune"), "{err}");
+        let tf = Architecture::Transformer(TransformerConfig::new(2).with_target_half(5));
+        assert!(fine_tune(&model, &tf, &features(), &d, &[], &quick()).is_err());
+        let half = Architecture::Tcn(
+            TcnConfig::new(2)
+                .with_channels(vec![8, 8, 8])
+                .with_target_half(7),
+        );
+        assert!(fine_tune(&model, &half, &features(), &d, &[], &quick()).is_err());
+        // Same count, other order: the start would read the columns swapped.
+        let swapped: Vec<String> = features().into_iter().rev().collect();
+        let err = fine_tune(&model, &small_tcn(), &swapped, &d, &[], &quick()).expect_err("order");
+        assert!(matches!(err, ModelError::Input(_)), "{err}");
+        let one = vec!["left_thigh_angle".to_string()];
+        assert!(fine_tune(&model, &small_tcn(), &one, &d, &[], &quick()).is_err());
+        // The data lacks a feature, or runs at another rate.
+        let mut renamed = data[0].clone();
+        renamed.feature_names[1] = "right_shank_angle".into();
+        assert!(
+            fine_tune(
+                &model,
+                &small_tcn(),
+                &features(),
+                &[&renamed],
+                &[],
+                &quick()
+            )
+            .is_err()
+        );
+        let mut fast = data[0].clone();
+        fast.rate_hz = 60.0;
+        let err = fine_tune(&model, &small_tcn(), &features(), &[&fast], &[], &quick())
+            .expect_err("rate");
+        assert!(err.to_string().contains("Hz"), "{err}");
+    }
+
+    #[test]
+    fn a_transformer_fine_tunes_too() {
+        let seqs: Vec<Sequence> = (0..2)
+            .map(|i| toy_sequence(&format!("t{i}"), "u0", 300, i))
+            .collect();
+        let arch = Architecture::Transformer(
+            TransformerConfig::new(2)
+                .with_d_model(16)
+                .with_n_heads(2)
+                .with_d_ff(32)
+                .with_encoder_layers(1)
+                .with_decoder_layers(1)
+                .with_target_half(5),
+        );
+        let cfg = TrainConfig::transformer()
+            .with_batch_size(2)
+            .with_lr(3e-3)
+            .with_max_epochs(1)
+            .with_max_steps_per_epoch(Some(3));
+        let model = train(&arch, &features(), &refs(&seqs), &[], &cfg)
+            .expect("trains")
+            .model;
+        let data = new_user("n", 1, 5.0);
+        let kept = fine_tune(
+            &model,
+            &arch,
+            &features(),
+            &refs(&data),
+            &[],
+            &cfg.clone().with_lr(0.0),
+        )
+        .expect("fine-tunes");
+        assert_eq!(weights(&kept.model), weights(&model));
+        let moved =
+            fine_tune(&model, &arch, &features(), &refs(&data), &[], &cfg).expect("fine-tunes");
+        assert_ne!(weights(&moved.model), weights(&model));
+        assert_eq!(moved.model.meta.normalization, model.meta.normalization);
     }
 }
 

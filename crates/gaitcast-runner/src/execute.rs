@@ -8,8 +8,8 @@ use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::{self, ForestParams, RandomForest};
 use gaitcast_models::{
-    Architecture, AugmentConfig, TcnConfig, TrainConfig, TrainedModel, TransformerConfig,
-    split_validation, train_with_progress,
+    Architecture, AugmentConfig, TcnConfig, TrainConfig, TrainOutcome, TrainedModel,
+    TransformerConfig, fine_tune_with_progress, split_validation, train_with_progress,
 };
 use gaitcast_spec::{
     Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update, WindowStat,
@@ -122,6 +122,28 @@ pub fn fit(
     input: &FitInput<'_>,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
+    fit_from(spec, input, None, progress)
+}
+
+/// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`.
+#[derive(Clone, Copy)]
+pub struct FineTune<'a> {
+    pub start: &'a Fitted,
+    pub epochs: usize,
+    pub lr: f64,
+}
+
+/// [`fit`], or with `from` a fine-tune of `from.start` (a network of `spec`'s architecture):
+/// its weights and input normalisation, `spec`'s other training settings with `from`'s epochs
+/// and learning rate, fresh optimiser state. The log then starts with a row for the starting
+/// weights (epoch 0, training loss NaN, their validation loss) when there is a validation
+/// split.
+pub fn fit_from(
+    spec: &ModelSpec,
+    input: &FitInput<'_>,
+    from: Option<FineTune<'_>>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
     let nf = input.features.len();
     let (arch, training, base) = match spec {
         ModelSpec::Tcn(t) => (
@@ -152,15 +174,25 @@ pub fn fit(
             &t.training,
             TrainConfig::transformer(),
         ),
-        ModelSpec::RandomForest(f) => return fit_forest(f, input),
+        ModelSpec::RandomForest(f) => {
+            if from.is_some() {
+                return Err(RunnerError::Plan(
+                    "a random-forest cannot be fine-tuned: use update: retrain".into(),
+                ));
+            }
+            return fit_forest(f, input);
+        }
     };
-    let cfg = train_config(training, input.seed, base);
+    let mut cfg = train_config(training, input.seed, base);
+    if let Some(f) = &from {
+        cfg = cfg.with_max_epochs(f.epochs).with_lr(f.lr);
+    }
     let (fit_set, val_set) = if training.val_users > 0 {
         split_validation(input.dataset, &input.train, training.val_users, input.seed)?
     } else {
         (input.train.clone(), Vec::new())
     };
-    let outcome = train_with_progress(&arch, input.features, &fit_set, &val_set, &cfg, &mut |e| {
+    let mut on_epoch = |e: &gaitcast_models::EpochLog| {
         progress(&format!(
             "epoch {} loss {:.4}{}",
             e.epoch,
@@ -169,18 +201,49 @@ pub fn fit(
                 .map(|v| format!(" val {v:.4}"))
                 .unwrap_or_default()
         ))
-    })?;
-    let log = outcome
-        .log
-        .epochs
-        .iter()
-        .map(|e| TrainLogRow {
+    };
+    let outcome: TrainOutcome = match &from {
+        None => train_with_progress(
+            &arch,
+            input.features,
+            &fit_set,
+            &val_set,
+            &cfg,
+            &mut on_epoch,
+        )?,
+        Some(f) => {
+            let Fitted::Net(start) = f.start else {
+                return Err(RunnerError::Plan(
+                    "cannot fine-tune a random-forest: use update: retrain".into(),
+                ));
+            };
+            fine_tune_with_progress(
+                start,
+                &arch,
+                input.features,
+                &fit_set,
+                &val_set,
+                &cfg,
+                &mut on_epoch,
+            )?
+        }
+    };
+    let start_row = outcome.log.start.map(|s| TrainLogRow {
+        epoch: 0,
+        train_loss: f64::NAN,
+        val_loss: s.val_loss,
+        val_auroc: s.val_auroc0,
+        seconds: 0.0,
+    });
+    let log = start_row
+        .into_iter()
+        .chain(outcome.log.epochs.iter().map(|e| TrainLogRow {
             epoch: e.epoch as i32,
             train_loss: e.train_loss,
             val_loss: e.val_loss,
             val_auroc: e.val_auroc0,
             seconds: e.seconds,
-        })
+        }))
         .collect();
     Ok((Fitted::Net(outcome.model), log))
 }
@@ -513,11 +576,6 @@ fn self_labelling(
     let group = |g: usize| -> Vec<&Sequence> {
         mine[order[g] * per_day..(order[g] + 1) * per_day].to_vec()
     };
-    if matches!(update, Update::FineTune { .. }) {
-        return Err(RunnerError::Plan(
-            "update: fine-tune is not implemented yet (the models crate cannot resume training from weights); use update: retrain".into(),
-        ));
-    }
     let arm_name = arm.kind().name();
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
@@ -526,8 +584,23 @@ fn self_labelling(
     let mut label_quality: (Option<f64>, Option<f64>) = (None, None);
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     for day in 0..days {
+        // Day 0 trains from scratch on the other users; with fine-tuning, every later day
+        // continues from the previous day's model (its weights and normalisation).
+        let from = match (update, &last) {
+            (Update::FineTune { epochs, lr }, Some(previous)) => Some(FineTune {
+                start: previous,
+                epochs: *epochs,
+                lr: *lr,
+            }),
+            _ => None,
+        };
         progress(&format!(
-            "day {day}: training on {} sequences of other users and {} of {new_user}",
+            "day {day}: {} on {} sequences of other users and {} of {new_user}",
+            if from.is_some() {
+                "fine-tuning the previous day's model"
+            } else {
+                "training"
+            },
             others.len(),
             added.len()
         ));
@@ -540,8 +613,9 @@ fn self_labelling(
             seed: plan.seed,
             train,
         };
-        let (fitted, log) = fit(&plan.spec, &input, progress)?;
-        // Epochs of day d are numbered d·1000 + e, so one log holds every day.
+        let (fitted, log) = fit_from(&plan.spec, &input, from, progress)?;
+        // Epochs of day d are numbered d·1000 + e, so one log holds every day (e = 0: the
+        // starting weights of a fine-tune).
         results.train_log.extend(log.into_iter().map(|mut r| {
             r.epoch += (day * 1000) as i32;
             r

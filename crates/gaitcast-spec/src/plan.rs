@@ -21,7 +21,7 @@
 //! computes, and nothing else: `format`, `dataset.features`, `test-dataset.fingerprint` (when
 //! there is one), `window`, `model` (its name and every parameter, defaults filled in), `seed`,
 //! `fold`, `protocol` (with the ordering and arm, and δ, the threshold or the fine-tune epochs
-//! only where the arm and update use them) and `store-predictions`. It leaves out the
+//! and learning rate only where the arm and update use them) and `store-predictions`. It leaves out the
 //! experiment's name and description, comments, key order and formatting, and the dataset's
 //! path (its content is in the fingerprint): two experiments that ask for the same computation
 //! share its run.
@@ -203,7 +203,9 @@ impl RunProtocol {
                     "update".into(),
                     match update {
                         Update::Retrain => json!("retrain"),
-                        Update::FineTune { epochs } => json!({"fine-tune": {"epochs": epochs}}),
+                        Update::FineTune { epochs, lr } => {
+                            json!({"fine-tune": {"epochs": epochs, "lr": lr}})
+                        }
                     },
                 );
                 json!({ "self-labelling-days": Json::Object(m) })

@@ -130,6 +130,7 @@ pub(crate) struct RawDays {
     pub delta: RawDelta,
     pub update: RawUpdate,
     pub fine_tune_epochs: i64,
+    pub fine_tune_lr: f64,
 }
 
 impl Default for RawDays {
@@ -144,6 +145,7 @@ impl Default for RawDays {
             delta: RawDelta::Offset(-10),
             update: RawUpdate::Retrain,
             fine_tune_epochs: 5,
+            fine_tune_lr: 1e-4,
         }
     }
 }

@@ -116,12 +116,16 @@ pub enum DeltaSource {
 }
 
 /// How a day's model is obtained from the previous one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Update {
     /// Train from scratch on the training users plus the new user's data so far.
     Retrain,
-    /// Continue from the previous day's weights for `epochs` epochs on the same data.
-    FineTune { epochs: usize },
+    /// Continue from the previous day's weights (and its input normalisation) for at most
+    /// `epochs` epochs at learning rate `lr` on the same data as a retrain would use (the
+    /// training users plus the new user's data so far); the model's other training settings
+    /// (batch, crop, patience, validation users, …) apply. AdamW's state starts fresh each day.
+    /// Day 0 trains from scratch.
+    FineTune { epochs: usize, lr: f64 },
 }
 
 /// The self-labelling days protocol (paper Sec. V-C).
@@ -823,6 +827,7 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
                 d.fine_tune_epochs,
                 1,
             ),
+            lr: check::positive(p, &at.key("fine-tune-lr"), "fine-tune-lr", d.fine_tune_lr),
         },
     };
     let labels_with_model = arms.iter().any(|a| a.uses_delta());

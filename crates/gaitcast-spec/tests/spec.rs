@@ -3,6 +3,7 @@
 
 use gaitcast_spec::{
     Arm, DatasetFacts, FoldSpec, ModelSpec, PlanContext, RunPlan, RunProtocol, Spec, SpecError,
+    Update,
 };
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -162,6 +163,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "paper-target-window",
         "quick-current-time",
         "quick-self-labelling",
+        "quick-self-labelling-finetune",
         "quick-target-window",
     ];
     assert_eq!(seen, expected.map(String::from).into_iter().collect());
@@ -184,6 +186,25 @@ fn committed_experiments_plan_the_papers_run_counts() {
         RunProtocol::SelfLabellingDays { arm: Arm::Thresholded { delta: -10, threshold }, .. }
             if *threshold == 0.9
     )));
+    assert!(quick.iter().all(|r| matches!(
+        r.protocol,
+        RunProtocol::SelfLabellingDays {
+            update: Update::Retrain,
+            ..
+        }
+    )));
+    // The same with fine-tuning: as many runs, other ids, 2 epochs at 3e-4 from day 1 on.
+    let tuned = plan(&load("quick-self-labelling-finetune"), &synthetic());
+    assert_eq!(tuned.len(), 6);
+    assert!(tuned.iter().all(|r| matches!(
+        r.protocol,
+        RunProtocol::SelfLabellingDays {
+            update: Update::FineTune { epochs: 2, lr },
+            ..
+        } if lr == 3e-4
+    )));
+    let quick_ids: BTreeSet<String> = ids(&quick).into_iter().collect();
+    assert!(ids(&tuned).iter().all(|id| !quick_ids.contains(id)));
     // 3 models × 3 seeds × 15 users.
     assert_eq!(
         plan(&load("paper-current-time"), &hugadb()).len(),
@@ -867,14 +888,87 @@ fn fine_tuning_and_the_forest() {
     );
     let spec = parse(&days(
         "delta: -10",
-        "delta: -5\n    update: fine-tune\n    fine-tune-epochs: 3",
+        "delta: -5\n    update: fine-tune\n    fine-tune-epochs: 3\n    fine-tune-lr: 3.0e-4",
     ))
     .expect("valid");
     let runs = plan(&spec, &synthetic());
     assert!(
         runs[0]
             .config_text()
-            .contains(r#""update":{"fine-tune":{"epochs":3}}"#)
+            .contains(r#""update":{"fine-tune":{"epochs":3,"lr":0.0003}}"#),
+        "{}",
+        runs[0].config_text()
+    );
+    assert!(runs.iter().all(|r| matches!(
+        r.protocol,
+        RunProtocol::SelfLabellingDays {
+            update: Update::FineTune { epochs: 3, lr },
+            ..
+        } if lr == 3e-4
+    )));
+    // The defaults: 5 epochs at 1e-4.
+    let default = plan(
+        &parse(&days("delta: -10", "delta: -5\n    update: fine-tune")).expect("valid"),
+        &synthetic(),
+    );
+    assert!(
+        default[0]
+            .config_text()
+            .contains(r#""update":{"fine-tune":{"epochs":5,"lr":0.0001}}"#)
+    );
+    // The fine-tune's epochs and learning rate are part of a run's identity; retraining's
+    // runs are not touched by them.
+    let id = |edit: &str| {
+        let spec = parse(&days("delta: -10", &format!("delta: -5\n{edit}"))).expect("valid");
+        ids(&plan(&spec, &synthetic()))
+    };
+    let base = id("    update: fine-tune\n    fine-tune-epochs: 3\n    fine-tune-lr: 3.0e-4");
+    assert_eq!(
+        base,
+        id("    update: fine-tune\n    fine-tune-lr: 3.0e-4\n    fine-tune-epochs: 3")
+    );
+    assert_ne!(
+        base,
+        id("    update: fine-tune\n    fine-tune-epochs: 4\n    fine-tune-lr: 3.0e-4")
+    );
+    assert_ne!(
+        base,
+        id("    update: fine-tune\n    fine-tune-epochs: 3\n    fine-tune-lr: 1.0e-4")
+    );
+    let retrain = id("    update: retrain");
+    assert_ne!(base, retrain);
+    assert_eq!(
+        retrain,
+        id("    update: retrain\n    fine-tune-epochs: 9\n    fine-tune-lr: 1.0e-2")
+    );
+    // Impossible values, with their place in the file.
+    assert_eq!(
+        error(&days(
+            "delta: -10",
+            "delta: -5\n    update: fine-tune\n    fine-tune-epochs: 0"
+        )),
+        "experiments/x.yaml:24:5: protocol.self-labelling-days.fine-tune-epochs: fine-tune-epochs must be >= 1, got 0"
+    );
+    assert_eq!(
+        error(&days(
+            "delta: -10",
+            "delta: -5\n    update: fine-tune\n    fine-tune-lr: 0"
+        )),
+        "experiments/x.yaml:24:5: protocol.self-labelling-days.fine-tune-lr: fine-tune-lr must be > 0, got 0"
+    );
+    assert_eq!(
+        error(&days(
+            "delta: -10",
+            "delta: -5\n    update: fine-tune\n    fine-tune-lr: -1.0e-3"
+        )),
+        "experiments/x.yaml:24:5: protocol.self-labelling-days.fine-tune-lr: fine-tune-lr must be > 0, got -0.001"
+    );
+    assert_eq!(
+        error(&days(
+            "delta: -10",
+            "delta: -5\n    update: fine-tune\n    fine-tune-lr: fast"
+        )),
+        "experiments/x.yaml:24:5: protocol.self-labelling-days.fine-tune-lr: invalid type: string \"fast\", expected a number"
     );
 }
 
