@@ -795,4 +795,94 @@ pub(crate) mod tests {
         assert!(est.push(1.0, Some(f64::INFINITY)).is_err());
         assert_eq!(est.samples_seen(), 0);
     }
+
+    /// The raw HuGaDB folder beside the checkout (`GAITCAST_HUGADB` overrides it).
+    fn hugadb_dir() -> std::path::PathBuf {
+        if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
+            return p.into();
+        }
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets/hugadb-v1")
+    }
+
+    /// On real recordings: during level walking (runs of LG labels of at least 6 s, their first
+    /// and last second dropped), each leg's heel strikes come at a human cadence.
+    #[test]
+    fn phase_cadence_on_real_hugadb_walking() {
+        use gaitcast_data::hugadb::{ImportOptions, convert, parse_file};
+        use gaitcast_data::{Class, Label};
+        let dir = hugadb_dir();
+        if !dir.join("files.tsv").exists() {
+            println!("skipped: no HuGaDB recordings at {}", dir.display());
+            return;
+        }
+        let files = [
+            "HuGaDB_v1_various_01_04.txt",
+            "HuGaDB_v1_various_01_05.txt",
+            "HuGaDB_v1_various_04_04.txt",
+            "HuGaDB_v1_various_06_05.txt",
+            "HuGaDB_v1_various_07_05.txt",
+        ];
+        let mut checked = 0;
+        for file in files {
+            let raw = parse_file(&dir.join(file)).expect("a real file parses");
+            let Some(seq) = convert(&raw, &ImportOptions::default())
+                .expect("converts")
+                .sequence
+            else {
+                continue;
+            };
+            let rate = seq.rate_hz;
+            // LG runs of at least 6 s.
+            let mut runs = Vec::new();
+            let mut start = None;
+            for (i, l) in seq.labels.iter().chain([&Label::Excluded]).enumerate() {
+                match (start, *l == Label::Class(Class::LG)) {
+                    (None, true) => start = Some(i),
+                    (Some(s), false) => {
+                        if (i - s) as f64 >= 6.0 * rate {
+                            runs.push((s + rate as usize, i - rate as usize));
+                        }
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+            for side in ["left", "right"] {
+                let angle = seq.feature(&format!("{side}_thigh_angle")).expect("angle");
+                let velocity = seq.feature(&format!("{side}_thigh_velocity"));
+                for derived in [false, true] {
+                    let mut est = PhaseEstimator::new(PhaseConfig::default(), rate).expect("ok");
+                    let mut t1 = Vec::new();
+                    for (i, &a) in angle.iter().enumerate() {
+                        let v = velocity.filter(|_| !derived).map(|v| f64::from(v[i]));
+                        if let Some(GaitEvent::T1 { sample }) =
+                            est.push(f64::from(a), v).expect("finite")
+                        {
+                            t1.push(sample as usize);
+                        }
+                    }
+                    for &(a, b) in &runs {
+                        let n = t1.iter().filter(|&&s| s >= a && s < b).count();
+                        let cadence = n as f64 / ((b - a) as f64 / rate);
+                        println!(
+                            "{} {side} derived={derived} {:.1}-{:.1} s: {n} strides, {cadence:.2}/s",
+                            seq.id,
+                            a as f64 / rate,
+                            b as f64 / rate
+                        );
+                        assert!(
+                            (0.6..=1.6).contains(&cadence),
+                            "{} {side} (derived velocity: {derived}), {:.1}-{:.1} s: {cadence:.2} \
+                             strides/s",
+                            seq.id,
+                            a as f64 / rate,
+                            b as f64 / rate
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 8, "only {checked} walking runs checked");
+    }
 }
