@@ -45,6 +45,26 @@ enum Command {
     /// The main job on embedded defaults: synthetic data, the real HuGaDB import when the raw
     /// files are beside the checkout, the quick paper experiments, the registry.
     Quickstart(cmd::quickstart::QuickstartArgs),
+    /// The lab's signing keys for model bundles.
+    #[command(subcommand)]
+    Keys(cmd::bridge::KeysCommand),
+    /// Publish a model to a suit over zenoh and wait for its ack (recorded in the registry).
+    Publish(cmd::bridge::PublishArgs),
+    /// List suits, the model each serves and their deployment history.
+    Suits(cmd::bridge::SuitsArgs),
+    /// Re-publish a suit's previous model.
+    Rollback(cmd::bridge::RollbackArgs),
+    /// The lab's bridge service.
+    #[command(subcommand)]
+    Bridge(cmd::bridge::BridgeCommand),
+}
+
+fn success(ok: bool) -> ExitCode {
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 fn main() -> ExitCode {
@@ -73,6 +93,11 @@ fn main() -> ExitCode {
         Command::Report(a) => cmd::report::run(&a).map(|_| ExitCode::SUCCESS),
         Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),
+        Command::Keys(c) => cmd::bridge::keys(&c).map(|_| ExitCode::SUCCESS),
+        Command::Publish(a) => cmd::bridge::publish(&a).map(success),
+        Command::Suits(a) => cmd::bridge::suits(&a).map(|_| ExitCode::SUCCESS),
+        Command::Rollback(a) => cmd::bridge::rollback(&a).map(success),
+        Command::Bridge(c) => cmd::bridge::bridge(&c).map(|_| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod bridge;
 pub mod data;
 pub mod experiment;
 pub mod quickstart;

@@ -1,0 +1,539 @@
+//! Model bundles: one signed, self-checking byte string that carries a model to a suit.
+//!
+//! ```text
+//! "GAITCAST-BUNDLE\0"            16 bytes, the magic
+//! header length H                u32, little endian
+//! header                         H bytes of JSON: {"manifest": "<JSON text>", "public_key": hex,
+//!                                "signature": hex}
+//! config.json                    manifest.config_len bytes, the model's artifact config
+//! weights.bpk                    manifest.weights_len bytes, the burn record
+//! ```
+//!
+//! The manifest ([`Manifest`]) names the model and holds its contract (architecture, classes,
+//! features, rate, N, normalisation, δ), the sha256 of the config and of the weights, and a
+//! test input with the output the model must produce for it. The lab's ed25519 key signs the
+//! manifest's exact bytes, so the signature covers the hashes and through them every byte of
+//! the payload. The manifest travels as a JSON *string* inside the header so that the bytes
+//! verified are the bytes signed, whatever JSON library reads the header.
+//!
+//! A suit runs [`verify`] before anything else touches the model: size, framing, trusted key
+//! and signature, hashes, the input contract, loading, then the test input through the
+//! streaming TCN. Every failure is a [`Rejection`] with a stable code and a reason; the
+//! caller keeps serving its current model.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use ed25519_dalek::{Signature, VerifyingKey};
+use gaitcast_models::artifact::{ArtifactConfig, CONFIG_FILE, WEIGHTS_FILE};
+use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::error::{BridgeError, Result};
+use crate::keys::{LabKey, Trust, TrustStore, key_id};
+
+pub const MAGIC: &[u8; 16] = b"GAITCAST-BUNDLE\0";
+pub const FORMAT: &str = "gaitcast-bundle";
+pub const FORMAT_VERSION: u32 = 1;
+/// Samples in the test input a bundle carries.
+pub const TEST_SAMPLES: usize = 90;
+/// The largest difference between the suit's and the lab's test output that passes.
+pub const TEST_TOLERANCE: f32 = 1e-4;
+/// A suit's default limit on a bundle's size.
+pub const DEFAULT_MAX_BYTES: usize = 16 << 20;
+
+/// What a bundle says about the model it carries. Signed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub format: String,
+    pub format_version: u32,
+    /// The registry's model id.
+    pub model_id: String,
+    pub experiment: String,
+    /// The model's name in the experiment.
+    pub model: String,
+    /// `tcn` or `transformer`.
+    pub arch: String,
+    pub classes: Vec<String>,
+    pub features: Vec<String>,
+    pub rate_hz: f64,
+    /// N: the target window spans offsets −N..=N.
+    pub target_half: usize,
+    pub normalization: Normalization,
+    /// δ in samples: the offset whose estimates self-label new data.
+    pub delta: i64,
+    pub created_at: String,
+    /// Who signed: the id of the lab key.
+    pub key_id: String,
+    pub config_len: usize,
+    pub config_sha256: String,
+    pub weights_len: usize,
+    pub weights_sha256: String,
+    /// Raw samples `[t][feature]` in the model's feature order.
+    pub test_input: Vec<Vec<f32>>,
+    /// The probabilities at offset 0 after each test sample, `[t][class]`.
+    pub expected_now: Vec<Vec<f32>>,
+    /// The whole target window after the last test sample, `[2N+1][class]` row-major.
+    pub expected_last: Vec<f32>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    manifest: String,
+    public_key: String,
+    signature: String,
+}
+
+/// Where a bundle's model comes from, for [`build`].
+#[derive(Clone, Debug)]
+pub struct BundleSource<'a> {
+    /// The model's artifact folder (`config.json`, `weights.bpk`).
+    pub dir: &'a Path,
+    pub model_id: &'a str,
+    pub experiment: &'a str,
+    pub model: &'a str,
+    pub delta: i64,
+}
+
+/// A built bundle: its bytes and what they say.
+#[derive(Clone, Debug)]
+pub struct Bundle {
+    pub bytes: Vec<u8>,
+    pub manifest: Manifest,
+    /// The sha256 of `bytes`, hex: what acks quote.
+    pub sha256: String,
+}
+
+/// Builds and signs the bundle of the model in `source.dir`.
+pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
+    let fail = |message: String| BridgeError::Build {
+        model: source.model_id.to_string(),
+        message,
+    };
+    let config_path = source.dir.join(CONFIG_FILE);
+    let config_bytes =
+        fs::read(&config_path).map_err(BridgeError::io(&config_path, "read the model config"))?;
+    let config: ArtifactConfig = serde_json::from_slice(&config_bytes)
+        .map_err(|e| fail(format!("{}: {e}", config_path.display())))?;
+    let weights_path = source.dir.join(&config.weights);
+    let weights =
+        fs::read(&weights_path).map_err(BridgeError::io(&weights_path, "read the weights"))?;
+    let model = TrainedModel::load(source.dir)?;
+    let test_input = test_input(&model.meta.features, model.meta.rate_hz, TEST_SAMPLES);
+    let (expected_now, expected_last) = batch_outputs(&model, &test_input)?;
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        format_version: FORMAT_VERSION,
+        model_id: source.model_id.into(),
+        experiment: source.experiment.into(),
+        model: source.model.into(),
+        arch: model.meta.architecture.name().into(),
+        classes: model.meta.classes.iter().map(|c| c.name().to_string()).collect(),
+        features: model.meta.features.clone(),
+        rate_hz: model.meta.rate_hz,
+        target_half: model.meta.architecture.target_half(),
+        normalization: model.meta.normalization.clone(),
+        delta: source.delta,
+        created_at: gaitcast_registry::now_rfc3339(),
+        key_id: key.id(),
+        config_len: config_bytes.len(),
+        config_sha256: sha256_hex(&config_bytes),
+        weights_len: weights.len(),
+        weights_sha256: sha256_hex(&weights),
+        test_input,
+        expected_now,
+        expected_last,
+    };
+    let manifest_text =
+        serde_json::to_string(&manifest).map_err(|e| fail(format!("manifest: {e}")))?;
+    let header = Header {
+        public_key: hex::encode(key.public().as_bytes()),
+        signature: hex::encode(key.sign(manifest_text.as_bytes()).to_bytes()),
+        manifest: manifest_text,
+    };
+    let header = serde_json::to_vec(&header).map_err(|e| fail(format!("header: {e}")))?;
+    let header_len = u32::try_from(header.len()).map_err(|_| fail("header over 4 GiB".into()))?;
+    let mut bytes = Vec::with_capacity(MAGIC.len() + 4 + header.len() + config_bytes.len() + weights.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&header_len.to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&config_bytes);
+    bytes.extend_from_slice(&weights);
+    Ok(Bundle {
+        sha256: sha256_hex(&bytes),
+        bytes,
+        manifest,
+    })
+}
+
+/// What a suit requires of a model besides a valid signature.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Contract {
+    /// The features the suit can feed, in the order the model must read them.
+    pub features: Vec<String>,
+    pub rate_hz: f64,
+    pub classes: Vec<String>,
+}
+
+impl Default for Contract {
+    /// The paper's suit: both sagittal thigh angles at 30 Hz, SA / LG / SD.
+    fn default() -> Self {
+        Self {
+            features: vec!["left_thigh_angle".into(), "right_thigh_angle".into()],
+            rate_hz: 30.0,
+            classes: vec!["SA".into(), "LG".into(), "SD".into()],
+        }
+    }
+}
+
+/// What [`verify`] checks against.
+#[derive(Clone, Debug)]
+pub struct Policy {
+    pub trust: TrustStore,
+    pub contract: Contract,
+    pub max_bytes: usize,
+}
+
+/// Why a bundle was refused. [`Rejection::code`] is stable, for acks and the registry.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    #[error("{size} bytes is over the suit's limit of {limit}")]
+    Oversized { size: usize, limit: usize },
+    #[error("not a gaitcast bundle (the first 16 bytes are not the magic)")]
+    NotABundle,
+    #[error("truncated: {what} needs {needed} bytes, {got} are there")]
+    Truncated {
+        what: &'static str,
+        needed: usize,
+        got: usize,
+    },
+    #[error("malformed: {0}")]
+    Malformed(String),
+    #[error("signed by key {key_id}, which this suit does not trust")]
+    UntrustedKey { key_id: String },
+    #[error("the signature does not match the manifest")]
+    BadSignature,
+    #[error("{what} sha256 is {got}, the manifest says {expected}")]
+    HashMismatch {
+        what: &'static str,
+        expected: String,
+        got: String,
+    },
+    #[error("input contract: {0}")]
+    Contract(String),
+    #[error("the model does not load: {0}")]
+    Load(String),
+    #[error("test input: {0}")]
+    TestFailed(String),
+}
+
+impl Rejection {
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::Oversized { .. } => "oversized",
+            Self::NotABundle => "not-a-bundle",
+            Self::Truncated { .. } => "truncated",
+            Self::Malformed(_) => "malformed",
+            Self::UntrustedKey { .. } => "untrusted-key",
+            Self::BadSignature => "bad-signature",
+            Self::HashMismatch { .. } => "hash-mismatch",
+            Self::Contract(_) => "contract",
+            Self::Load(_) => "load",
+            Self::TestFailed(_) => "test-failed",
+        }
+    }
+}
+
+/// A bundle that passed every check, with its model loaded.
+#[derive(Debug)]
+pub struct Verified {
+    pub manifest: Manifest,
+    pub model: TrainedModel,
+    /// The sha256 of the bundle's bytes.
+    pub sha256: String,
+    /// The folder the model was unpacked into.
+    pub dir: PathBuf,
+}
+
+/// The frame of a bundle, read without trusting anything in it.
+struct Frame<'a> {
+    header: Header,
+    payload: &'a [u8],
+}
+
+fn frame(bytes: &[u8]) -> Result<Frame<'_>, Rejection> {
+    if bytes.len() < MAGIC.len() {
+        return Err(if MAGIC.starts_with(bytes) && !bytes.is_empty() {
+            Rejection::Truncated {
+                what: "the magic",
+                needed: MAGIC.len(),
+                got: bytes.len(),
+            }
+        } else {
+            Rejection::NotABundle
+        });
+    }
+    if &bytes[..MAGIC.len()] != MAGIC {
+        return Err(Rejection::NotABundle);
+    }
+    let rest = &bytes[MAGIC.len()..];
+    let Some(len_bytes) = rest.get(..4) else {
+        return Err(Rejection::Truncated {
+            what: "the header length",
+            needed: MAGIC.len() + 4,
+            got: bytes.len(),
+        });
+    };
+    let header_len = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
+    let Some(header) = rest[4..].get(..header_len) else {
+        return Err(Rejection::Truncated {
+            what: "the header",
+            needed: MAGIC.len() + 4 + header_len,
+            got: bytes.len(),
+        });
+    };
+    let header: Header = serde_json::from_slice(header)
+        .map_err(|e| Rejection::Malformed(format!("header: {e}")))?;
+    Ok(Frame {
+        header,
+        payload: &rest[4 + header_len..],
+    })
+}
+
+/// Reads a bundle's manifest without verifying it (for listing and diagnostics).
+pub fn peek(bytes: &[u8]) -> Result<Manifest, Rejection> {
+    let frame = frame(bytes)?;
+    serde_json::from_str(&frame.header.manifest)
+        .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))
+}
+
+/// Checks `bytes` against `policy`, unpacks the model into `staging` (created; the caller
+/// moves or removes it) and runs the test input through the streaming TCN.
+pub fn verify(bytes: &[u8], policy: &Policy, staging: &Path) -> Result<Verified, Rejection> {
+    if bytes.len() > policy.max_bytes {
+        return Err(Rejection::Oversized {
+            size: bytes.len(),
+            limit: policy.max_bytes,
+        });
+    }
+    let frame = frame(bytes)?;
+    let public = hex::decode(&frame.header.public_key)
+        .ok()
+        .and_then(|b| <[u8; 32]>::try_from(b).ok())
+        .and_then(|b| VerifyingKey::from_bytes(&b).ok())
+        .ok_or_else(|| Rejection::Malformed("public_key is not an ed25519 key".into()))?;
+    let signature = hex::decode(&frame.header.signature)
+        .ok()
+        .and_then(|b| <[u8; 64]>::try_from(b).ok())
+        .map(|b| Signature::from_bytes(&b))
+        .ok_or_else(|| Rejection::Malformed("signature is not 64 hex bytes".into()))?;
+    match policy
+        .trust
+        .check(&public, frame.header.manifest.as_bytes(), &signature)
+    {
+        Trust::Valid => {}
+        Trust::UnknownKey => {
+            return Err(Rejection::UntrustedKey {
+                key_id: key_id(&public),
+            });
+        }
+        Trust::BadSignature => return Err(Rejection::BadSignature),
+    }
+    let manifest: Manifest = serde_json::from_str(&frame.header.manifest)
+        .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))?;
+    if manifest.format != FORMAT || manifest.format_version != FORMAT_VERSION {
+        return Err(Rejection::Malformed(format!(
+            "format {} v{} is not {FORMAT} v{FORMAT_VERSION}",
+            manifest.format, manifest.format_version
+        )));
+    }
+    let needed = manifest.config_len + manifest.weights_len;
+    if frame.payload.len() < needed {
+        return Err(Rejection::Truncated {
+            what: "the payload",
+            needed: bytes.len() - frame.payload.len() + needed,
+            got: bytes.len(),
+        });
+    }
+    if frame.payload.len() > needed {
+        return Err(Rejection::Malformed(format!(
+            "{} bytes after the payload",
+            frame.payload.len() - needed
+        )));
+    }
+    let (config, weights) = frame.payload.split_at(manifest.config_len);
+    for (what, part, expected) in [
+        ("config", config, &manifest.config_sha256),
+        ("weights", weights, &manifest.weights_sha256),
+    ] {
+        let got = sha256_hex(part);
+        if &got != expected {
+            return Err(Rejection::HashMismatch {
+                what,
+                expected: expected.clone(),
+                got,
+            });
+        }
+    }
+    check_contract(&manifest, &policy.contract)?;
+    let model = unpack(config, weights, &manifest, staging)?;
+    run_test_input(&model, &manifest)?;
+    Ok(Verified {
+        manifest,
+        model,
+        sha256: sha256_hex(bytes),
+        dir: staging.to_path_buf(),
+    })
+}
+
+fn check_contract(m: &Manifest, c: &Contract) -> Result<(), Rejection> {
+    if m.arch != "tcn" {
+        return Err(Rejection::Contract(format!(
+            "the suit streams TCNs; this bundle holds a {}",
+            m.arch
+        )));
+    }
+    if m.features != c.features {
+        return Err(Rejection::Contract(format!(
+            "the model reads {:?}; the suit feeds {:?}",
+            m.features, c.features
+        )));
+    }
+    if (m.rate_hz - c.rate_hz).abs() > 1e-9 {
+        return Err(Rejection::Contract(format!(
+            "the model runs at {} Hz; the suit samples at {} Hz",
+            m.rate_hz, c.rate_hz
+        )));
+    }
+    if m.classes != c.classes {
+        return Err(Rejection::Contract(format!(
+            "the model emits {:?}; the suit expects {:?}",
+            m.classes, c.classes
+        )));
+    }
+    let n = m.target_half as i64;
+    if m.delta.abs() > n {
+        return Err(Rejection::Contract(format!(
+            "δ = {} lies outside the target window ±{n}",
+            m.delta
+        )));
+    }
+    Ok(())
+}
+
+fn unpack(config: &[u8], weights: &[u8], m: &Manifest, dir: &Path) -> Result<TrainedModel, Rejection> {
+    let load = |e: String| Rejection::Load(e);
+    let parsed: ArtifactConfig =
+        serde_json::from_slice(config).map_err(|e| load(format!("config.json: {e}")))?;
+    if parsed.weights != WEIGHTS_FILE {
+        return Err(load(format!("config.json names weights {:?}", parsed.weights)));
+    }
+    fs::create_dir_all(dir).map_err(|e| load(format!("{}: {e}", dir.display())))?;
+    fs::write(dir.join(WEIGHTS_FILE), weights).map_err(|e| load(e.to_string()))?;
+    fs::write(dir.join(CONFIG_FILE), config).map_err(|e| load(e.to_string()))?;
+    let model = TrainedModel::load(dir).map_err(|e| load(e.to_string()))?;
+    let meta = &model.meta;
+    let classes: Vec<String> = meta.classes.iter().map(|c| c.name().to_string()).collect();
+    if meta.features != m.features
+        || classes != m.classes
+        || meta.rate_hz != m.rate_hz
+        || meta.normalization != m.normalization
+        || meta.architecture.target_half() != m.target_half
+    {
+        return Err(Rejection::Contract(
+            "the manifest's features, classes, rate, normalisation or N disagree with the \
+             model's config.json"
+                .into(),
+        ));
+    }
+    Ok(model)
+}
+
+fn run_test_input(model: &TrainedModel, m: &Manifest) -> Result<(), Rejection> {
+    let fail = |e: String| Rejection::TestFailed(e);
+    if m.test_input.is_empty() || m.expected_now.len() != m.test_input.len() {
+        return Err(fail(format!(
+            "{} test samples but {} expected outputs",
+            m.test_input.len(),
+            m.expected_now.len()
+        )));
+    }
+    let mut stream = TcnStreamer::new(model).map_err(|e| fail(e.to_string()))?;
+    let centre = stream.window_len() / 2;
+    let c = m.classes.len();
+    let mut last = Vec::new();
+    let mut worst = 0f32;
+    for (t, (sample, expected)) in m.test_input.iter().zip(&m.expected_now).enumerate() {
+        let out = stream.push(sample).map_err(|e| fail(format!("sample {t}: {e}")))?;
+        let now = &out[centre * c..(centre + 1) * c];
+        if expected.len() != c {
+            return Err(fail(format!("expected output {t} has {} classes", expected.len())));
+        }
+        for (a, b) in now.iter().zip(expected) {
+            worst = worst.max((a - b).abs());
+        }
+        last = out.to_vec();
+    }
+    if last.len() != m.expected_last.len() {
+        return Err(fail("the last window has another length".into()));
+    }
+    for (a, b) in last.iter().zip(&m.expected_last) {
+        worst = worst.max((a - b).abs());
+    }
+    if !(worst <= TEST_TOLERANCE) {
+        return Err(fail(format!(
+            "outputs differ from the lab's by up to {worst:.3e} (tolerance {TEST_TOLERANCE:.0e})"
+        )));
+    }
+    Ok(())
+}
+
+/// The lab side's reference outputs: the batch pass over the test input.
+fn batch_outputs(model: &TrainedModel, input: &[Vec<f32>]) -> Result<(Vec<Vec<f32>>, Vec<f32>)> {
+    let n_features = model.meta.features.len();
+    let columns: Vec<Vec<f32>> = (0..n_features)
+        .map(|f| input.iter().map(|s| s[f]).collect())
+        .collect();
+    let refs: Vec<&[f32]> = columns.iter().map(Vec::as_slice).collect();
+    let probs = model.predict_columns(&refs)?;
+    let c = model.meta.classes.len();
+    let w = 2 * model.meta.architecture.target_half() + 1;
+    let centre = w / 2;
+    let now = (0..input.len())
+        .map(|t| probs[(t * w + centre) * c..(t * w + centre + 1) * c].to_vec())
+        .collect();
+    let last = probs[(input.len() - 1) * w * c..].to_vec();
+    Ok((now, last))
+}
+
+/// A deterministic gait-like test input: thigh angles swing at 1 Hz in antiphase, velocities
+/// are their derivatives, other features are small sines.
+pub fn test_input(features: &[String], rate_hz: f64, len: usize) -> Vec<Vec<f32>> {
+    (0..len)
+        .map(|t| {
+            let time = t as f64 / rate_hz;
+            features
+                .iter()
+                .map(|name| {
+                    let phase = if name.starts_with("right") { std::f64::consts::PI } else { 0.0 };
+                    let w = 2.0 * std::f64::consts::PI;
+                    let value = if name.ends_with("angle") {
+                        10.0 + 25.0 * (w * time + phase).sin()
+                    } else if name.ends_with("velocity") {
+                        25.0 * w * (w * time + phase).cos()
+                    } else {
+                        0.1 * (w * time + phase).sin()
+                    };
+                    value as f32
+                })
+                .collect()
+        })
+        .collect()
+}
+
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex::encode(Sha256::digest(bytes))
+}

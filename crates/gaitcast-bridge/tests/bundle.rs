@@ -1,0 +1,141 @@
+//! Bundles: build → verify, and every way a damaged or foreign bundle is rejected.
+
+mod common;
+
+use common::{resign, split};
+use gaitcast_bridge::bundle::{self, Rejection};
+use gaitcast_bridge::{LabKey, TrustStore};
+use serde_json::Value;
+
+#[test]
+fn a_built_bundle_verifies_and_carries_the_same_model() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let key = common::lab_key();
+    let model_dir = common::model_dir(dir.path(), "m", 1);
+    let b = common::build(&model_dir, "model-1", &key);
+    assert_eq!(b.manifest.arch, "tcn");
+    assert_eq!(b.manifest.features, common::features());
+    assert_eq!(b.manifest.classes, ["SA", "LG", "SD"]);
+    assert_eq!(b.manifest.target_half, 60);
+    assert_eq!(b.manifest.delta, -27);
+    assert_eq!(b.manifest.key_id, key.id());
+    assert_eq!(b.manifest.test_input.len(), bundle::TEST_SAMPLES);
+    assert_eq!(b.manifest.expected_last.len(), 121 * 3);
+    assert_eq!(b.sha256, bundle::sha256_hex(&b.bytes));
+    assert_eq!(bundle::peek(&b.bytes).expect("peek"), b.manifest);
+
+    let staging = dir.path().join("staging");
+    let v = bundle::verify(&b.bytes, &common::policy(&key), &staging).expect("verify");
+    assert_eq!(v.manifest, b.manifest);
+    assert_eq!(v.sha256, b.sha256);
+    // The unpacked model is the published one: same outputs on a sequence of test samples.
+    let original = common::model(1);
+    let cols: Vec<Vec<f32>> = (0..2)
+        .map(|f| b.manifest.test_input.iter().map(|s| s[f]).collect())
+        .collect();
+    let refs: Vec<&[f32]> = cols.iter().map(Vec::as_slice).collect();
+    let a = original.predict_columns(&refs).expect("a");
+    let c = v.model.predict_columns(&refs).expect("c");
+    assert_eq!(a, c);
+    // A different model gives a different bundle.
+    let other = common::build(&common::model_dir(dir.path(), "n", 2), "model-2", &key);
+    assert_ne!(other.manifest.weights_sha256, b.manifest.weights_sha256);
+}
+
+#[test]
+fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let key = common::lab_key();
+    let b = common::build(&common::model_dir(dir.path(), "m", 1), "model-1", &key);
+    let policy = common::policy(&key);
+    let staging = dir.path().join("staging");
+    let reject = |bytes: &[u8]| bundle::verify(bytes, &policy, &staging).expect_err("rejected");
+
+    // One flipped bit in the weights: the hash says so.
+    let mut altered = b.bytes.clone();
+    let last = altered.len() - 10;
+    altered[last] ^= 0x01;
+    let r = reject(&altered);
+    assert!(matches!(r, Rejection::HashMismatch { what: "weights", .. }), "{r}");
+
+    // A changed manifest (the rate) under the old signature.
+    let (header, _) = split(&b.bytes);
+    let manifest = header["manifest"].as_str().expect("manifest");
+    let needle = "\"rate_hz\":30.0";
+    assert!(manifest.contains(needle), "{manifest:.200}");
+    let text = String::from_utf8_lossy(&b.bytes).into_owned();
+    let pos = text.find("\\\"rate_hz\\\":30.0").expect("rate in header");
+    let mut forged = b.bytes.clone();
+    let digit = pos + "\\\"rate_hz\\\":".len();
+    forged[digit] = b'6'; // 30 → 60
+    let r = reject(&forged);
+    assert_eq!(r, Rejection::BadSignature, "{r}");
+
+    // Truncated anywhere: inside the magic, the header, the payload.
+    for cut in [8, 18, 200, b.bytes.len() / 2, b.bytes.len() - 1] {
+        let r = reject(&b.bytes[..cut]);
+        assert_eq!(r.code(), "truncated", "cut at {cut}: {r}");
+    }
+    assert_eq!(reject(b"hello, suit").code(), "not-a-bundle");
+    let mut longer = b.bytes.clone();
+    longer.push(0);
+    assert_eq!(reject(&longer).code(), "malformed");
+
+    // Oversized: refused before anything is parsed.
+    let small = gaitcast_bridge::Policy {
+        max_bytes: b.bytes.len() - 1,
+        ..policy.clone()
+    };
+    let r = bundle::verify(&b.bytes, &small, &staging).expect_err("oversized");
+    assert!(matches!(r, Rejection::Oversized { .. }), "{r}");
+
+    // Signed by a key the suit does not trust.
+    let stranger = LabKey::from_seed([9; 32]);
+    let foreign = common::build(&common::model_dir(dir.path(), "f", 1), "model-f", &stranger);
+    let r = reject(&foreign.bytes);
+    assert_eq!(r, Rejection::UntrustedKey { key_id: stranger.id() });
+    let both = gaitcast_bridge::Policy {
+        trust: TrustStore::new(vec![key.public(), stranger.public()]),
+        ..policy.clone()
+    };
+    bundle::verify(&foreign.bytes, &both, &staging).expect("trusted once configured");
+
+    // A wrong input contract, validly signed.
+    for (edit, expect) in [
+        (Box::new(|m: &mut Value| m["rate_hz"] = 60.0.into()) as Box<dyn Fn(&mut Value)>, "Hz"),
+        (
+            Box::new(|m: &mut Value| {
+                m["features"] = serde_json::json!(["right_thigh_angle", "left_thigh_angle"])
+            }),
+            "reads",
+        ),
+        (Box::new(|m: &mut Value| m["arch"] = "transformer".into()), "TCN"),
+        (Box::new(|m: &mut Value| m["delta"] = 99.into()), "outside"),
+    ] {
+        let r = reject(&resign(&b.bytes, &key, edit));
+        assert_eq!(r.code(), "contract", "{r}");
+        assert!(r.to_string().contains(expect), "{r}");
+    }
+    // A suit that feeds other features refuses the model.
+    let other_contract = gaitcast_bridge::Policy {
+        contract: gaitcast_bridge::Contract {
+            features: vec!["left_thigh_angle".into()],
+            ..Default::default()
+        },
+        ..policy.clone()
+    };
+    let r = bundle::verify(&b.bytes, &other_contract, &staging).expect_err("contract");
+    assert_eq!(r.code(), "contract");
+
+    // Validly signed, but the expected output is not what the weights produce.
+    let wrong = resign(&b.bytes, &key, |m| {
+        let v = m["expected_now"][5][0].as_f64().expect("f");
+        m["expected_now"][5][0] = (v + 0.01).into();
+    });
+    let r = reject(&wrong);
+    assert_eq!(r.code(), "test-failed", "{r}");
+    assert!(r.to_string().contains("differ"), "{r}");
+
+    // The untouched bundle still verifies.
+    bundle::verify(&b.bytes, &policy, &staging).expect("still fine");
+}

@@ -1,0 +1,261 @@
+//! The bridge and a suit node over real zenoh sessions on loopback: publish → ack → serve,
+//! rejections that keep the old model, rollback, late joiners, restarts.
+
+mod common;
+
+use std::time::Duration;
+
+use gaitcast_bridge::bundle::{self, Bundle};
+use gaitcast_bridge::node::{NodeConfig, Pace, SuitNode};
+use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKeys};
+use gaitcast_bridge::net::StepMessage;
+use zenoh::Wait;
+
+const ACK_TIMEOUT: Duration = Duration::from_secs(20);
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn lab(port: u16) -> Lab {
+    Lab::open(&NetConfig {
+        listen: vec![endpoint(port)],
+        connect: vec![],
+    })
+    .expect("lab session")
+}
+
+fn node(port: u16, device: &str, state: &std::path::Path, key: &LabKey) -> SuitNode {
+    node_with(port, device, state, common::policy(key))
+}
+
+fn node_with(
+    port: u16,
+    device: &str,
+    state: &std::path::Path,
+    policy: gaitcast_bridge::Policy,
+) -> SuitNode {
+    SuitNode::start(NodeConfig {
+        device: device.into(),
+        net: NetConfig {
+            listen: vec![],
+            connect: vec![endpoint(port)],
+        },
+        policy,
+        state_dir: state.to_path_buf(),
+        pipeline: Default::default(),
+    })
+    .expect("suit node")
+}
+
+fn accepted(outcome: PublishOutcome) -> gaitcast_bridge::Ack {
+    match outcome {
+        PublishOutcome::Accepted(ack) => ack,
+        other => panic!("expected an accepted ack, got {other:?}"),
+    }
+}
+
+fn rejected(outcome: PublishOutcome) -> gaitcast_bridge::Ack {
+    match outcome {
+        PublishOutcome::Rejected(ack) => ack,
+        other => panic!("expected a rejection, got {other:?}"),
+    }
+}
+
+struct Fixture {
+    dir: tempfile::TempDir,
+    key: LabKey,
+    a: Bundle,
+    b: Bundle,
+}
+
+fn fixture() -> Fixture {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let key = common::lab_key();
+    let a = common::build(&common::model_dir(dir.path(), "a", 1), "model-a", &key);
+    let b = common::build(&common::model_dir(dir.path(), "b", 2), "model-b", &key);
+    Fixture { dir, key, a, b }
+}
+
+#[test]
+fn publish_ack_serve_swap_and_roll_back() {
+    let f = fixture();
+    let port = common::free_port();
+    let lab = lab(port);
+    let suit = node(port, "suit-1", &f.dir.path().join("state"), &f.key);
+    let keys = SuitKeys::new("suit-1").expect("keys");
+
+    let ack = accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish a"));
+    assert_eq!(ack.code, "accepted");
+    assert_eq!(ack.serving.as_deref(), Some("model-a"));
+    assert_eq!(ack.bundle_sha256, f.a.sha256);
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+
+    // The suit serves it: steps are classified and published on the modes key.
+    let modes = lab
+        .session()
+        .declare_subscriber(keys.modes())
+        .wait()
+        .expect("modes");
+    std::thread::sleep(Duration::from_millis(300)); // let the subscription reach the suit
+    let mut outputs = 0;
+    let summary = suit
+        .run(common::gait_samples(300, 1.0), Pace::Max, |_| outputs += 1)
+        .expect("run");
+    assert_eq!(summary.samples, 300);
+    assert_eq!(summary.without_model, 0);
+    assert_eq!(outputs, 300);
+    assert!(summary.steps >= 10, "{summary:?}");
+    assert!(summary.latency_p50_us > 0.0);
+    let mut messages = Vec::new();
+    while let Ok(Some(sample)) = modes.recv_timeout(Duration::from_millis(500)) {
+        let m: StepMessage = serde_json::from_slice(&sample.payload().to_bytes()).expect("json");
+        messages.push(m);
+        if messages.len() as u64 == summary.steps {
+            break;
+        }
+    }
+    assert_eq!(messages.len() as u64, summary.steps);
+    assert!(messages.iter().all(|m| m.model_id == "model-a" && m.device == "suit-1"));
+    assert!(messages.iter().all(|m| m.t1 < m.t2 && m.t2 < m.t3 && m.probs.len() == 3));
+
+    // A second model replaces it; the same bundle again is answered without a swap.
+    accepted(lab.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish b"));
+    assert_eq!(suit.serving().as_deref(), Some("model-b"));
+    let again = accepted(lab.publish(&keys, &f.b, ACK_TIMEOUT).expect("again"));
+    assert_eq!(again.code, "already-serving");
+
+    // Rolling back is publishing the previous model again.
+    let back = common::build(&f.dir.path().join("a"), "model-a", &f.key);
+    accepted(lab.publish(&keys, &back, ACK_TIMEOUT).expect("rollback"));
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+
+    // The lab sees the suit's status.
+    let status = lab.suit_status(Duration::from_secs(3)).expect("status");
+    let mine = status.iter().find(|s| s.device == "suit-1").expect("suit-1 answers");
+    assert_eq!(mine.model_id.as_deref(), Some("model-a"));
+    assert_eq!(mine.accepted, 3);
+    assert_eq!(mine.rejected, 0);
+}
+
+#[test]
+fn every_bad_bundle_is_rejected_and_the_old_model_keeps_serving() {
+    let f = fixture();
+    let port = common::free_port();
+    let lab = lab(port);
+    let mut policy = common::policy(&f.key);
+    policy.max_bytes = f.a.bytes.len() + 4096;
+    let suit = node_with(port, "suit-2", &f.dir.path().join("state"), policy);
+    let keys = SuitKeys::new("suit-2").expect("keys");
+    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish a"));
+
+    let send = |bytes: &[u8]| {
+        rejected(
+            lab.publish_bytes(&keys, bytes, &bundle::sha256_hex(bytes), ACK_TIMEOUT)
+                .expect("publish"),
+        )
+    };
+    let mut altered = f.b.bytes.clone();
+    let at = altered.len() - 100;
+    altered[at] ^= 0x40;
+    let stranger = LabKey::from_seed([3; 32]);
+    let foreign = common::build(&f.dir.path().join("b"), "model-b", &stranger);
+    let mut forged = common::resign(&f.b.bytes, &stranger, |_| {});
+    forged = common::resign(&forged, &f.key, |_| {}); // validly signed by the lab …
+    let (mut header, payload) = common::split(&forged);
+    header["signature"] = serde_json::Value::String(hex::encode([7u8; 64])); // … then not
+    let header = serde_json::to_vec(&header).expect("header");
+    let mut bad_sig = bundle::MAGIC.to_vec();
+    bad_sig.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bad_sig.extend_from_slice(&header);
+    bad_sig.extend_from_slice(&payload);
+    let wrong_contract = common::resign(&f.b.bytes, &f.key, |m| m["rate_hz"] = 100.0.into());
+    let oversized = vec![0u8; f.a.bytes.len() + 8192];
+    let truncated = f.b.bytes[..f.b.bytes.len() / 2].to_vec();
+
+    for (bytes, code) in [
+        (&altered, "hash-mismatch"),
+        (&foreign.bytes, "untrusted-key"),
+        (&bad_sig, "bad-signature"),
+        (&wrong_contract, "contract"),
+        (&oversized, "oversized"),
+        (&truncated, "truncated"),
+    ] {
+        let ack = send(bytes);
+        assert_eq!(ack.code, code, "{}", ack.reason);
+        assert!(!ack.reason.is_empty());
+        assert_eq!(ack.serving.as_deref(), Some("model-a"), "{code}");
+        assert_eq!(suit.serving().as_deref(), Some("model-a"), "{code}");
+    }
+    assert_eq!(suit.status().rejected, 6);
+    // The old model still runs.
+    let summary = suit
+        .run(common::gait_samples(120, 1.0), Pace::Max, |_| {})
+        .expect("run");
+    assert_eq!(summary.without_model, 0);
+}
+
+#[test]
+fn a_suit_that_joins_late_receives_its_current_model() {
+    let f = fixture();
+    let keys = SuitKeys::new("suit-3").expect("keys");
+
+    // The lab only serves the bundle (no put): the joining suit asks for it.
+    let port = common::free_port();
+    let lab1 = lab(port);
+    let _serving = lab1.serve_one(&keys, f.a.bytes.clone()).expect("serve");
+    let suit = node(port, "suit-3", &f.dir.path().join("s1"), &f.key);
+    assert!(suit.wait_for_model("model-a", ACK_TIMEOUT), "{:?}", suit.status());
+    drop(suit);
+
+    // A publication started before the suit exists completes once it joins.
+    let port = common::free_port();
+    let lab2 = lab(port);
+    let state = f.dir.path().join("s2");
+    let key = f.key.clone();
+    let joiner = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(1500));
+        let suit = node(port, "suit-3", &state, &key);
+        assert!(suit.wait_for_model("model-b", ACK_TIMEOUT));
+        suit
+    });
+    accepted(lab2.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish"));
+    let suit = joiner.join().expect("joiner");
+    assert_eq!(suit.serving().as_deref(), Some("model-b"));
+}
+
+#[test]
+fn a_suit_that_starts_before_the_lab_connects_when_it_comes_up() {
+    let f = fixture();
+    let port = common::free_port();
+    let suit = node(port, "suit-4", &f.dir.path().join("state"), &f.key);
+    assert_eq!(suit.serving(), None);
+    std::thread::sleep(Duration::from_millis(500));
+    let lab = lab(port);
+    let keys = SuitKeys::new("suit-4").expect("keys");
+    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+}
+
+#[test]
+fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
+    let f = fixture();
+    let port = common::free_port();
+    let lab = lab(port);
+    let state = f.dir.path().join("state");
+    let keys = SuitKeys::new("suit-5").expect("keys");
+    {
+        let suit = node(port, "suit-5", &state, &f.key);
+        accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+        assert_eq!(suit.serving().as_deref(), Some("model-a"));
+    }
+    drop(lab);
+    // No lab now: the model comes from the state folder.
+    let port = common::free_port();
+    let suit = node(port, "suit-5", &state, &f.key);
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+    drop(suit);
+    // A suit that no longer trusts the key refuses the persisted model.
+    let suit = node(port, "suit-5", &state, &LabKey::from_seed([5; 32]));
+    assert_eq!(suit.serving(), None);
+}
