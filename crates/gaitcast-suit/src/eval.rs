@@ -316,9 +316,9 @@ fn median(sorted: &[f64]) -> Option<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+mod suit_tests {
     use super::*;
-    use crate::pipeline::tests::{tiny_model, walking_sequence};
+    use crate::pipeline::suit_tests::{tiny_model, walking_sequence};
     use crate::pipeline::{Controller, Leg};
     use crate::pipeline::{Output, samples_from_sequence};
 

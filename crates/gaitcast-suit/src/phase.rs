@@ -513,7 +513,7 @@ impl PhaseEstimator {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+pub(crate) mod suit_tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

@@ -433,10 +433,10 @@ pub fn samples_from_sequence(seq: &Sequence, features: &[String]) -> Result<Vec<
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+pub(crate) mod suit_tests {
     use super::*;
     use crate::phase::GaitPhase;
-    use crate::phase::tests::{RATE, sine_gait};
+    use crate::phase::suit_tests::{RATE, sine_gait};
     use gaitcast_data::{Label, UserId};
     use gaitcast_models::init::ModelRng;
     use gaitcast_models::{ComputeDevice, ModelMeta, Normalization, TcnConfig};
@@ -537,7 +537,8 @@ pub(crate) mod tests {
         let mut swapped = Pipeline::new(&model, PipelineConfig::default()).expect("a TCN");
         let other = tiny_model(3, 10);
         for (i, s) in samples.iter().enumerate() {
-            if i == 150 {
+            // Before the history fills (10 < 57 samples) and after.
+            if i == 10 || i == 150 {
                 swapped.swap_model(&model).expect("same model");
             }
             let a = plain.push(s).expect("valid");

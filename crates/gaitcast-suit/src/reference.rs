@@ -133,7 +133,7 @@ impl ReferenceGenerator {
 }
 
 #[cfg(test)]
-mod tests {
+mod suit_tests {
     use super::*;
 
     fn swing(t2: u64, t3: u64) -> LegPhase {

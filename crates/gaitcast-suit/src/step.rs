@@ -112,7 +112,7 @@ fn check_window(window: &[f32], half: usize) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+mod suit_tests {
     use super::*;
 
     /// A window of ±`half` whose row at offset `o` is `f(o)`.
