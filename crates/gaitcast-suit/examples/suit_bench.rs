@@ -1,5 +1,6 @@
 //! Per-sample latency of the suit pipeline: the time of one [`Pipeline::push`] (streaming TCN,
-//! gait phase of both legs, step estimation at T2, references), and of the TCN streamer alone.
+//! gait phase of both legs, step estimation at T2, references), of the TCN streamer alone and of
+//! the controller alone (on windows computed beforehand).
 //!
 //! ```text
 //! cargo run --example suit_bench -- [--model DIR] [--data data/hugadb-v1] [--sequence ID]
@@ -20,7 +21,7 @@ use gaitcast_models::init::ModelRng;
 use gaitcast_models::{
     Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainedModel,
 };
-use gaitcast_suit::{Pipeline, PipelineConfig, Sample, samples_from_sequence};
+use gaitcast_suit::{Controller, Pipeline, PipelineConfig, Sample, samples_from_sequence};
 use rand::SeedableRng;
 
 type Error = Box<dyn std::error::Error>;
@@ -121,6 +122,35 @@ fn main() -> Result<(), Error> {
         }
     }
     report("TcnStreamer::push", &mut times);
+
+    // The controller alone (gait phase, step estimation, references), on windows computed
+    // beforehand by the streamer.
+    let mut stream = TcnStreamer::new(&model)?;
+    let mut windows = Vec::with_capacity(samples.len());
+    for s in &samples {
+        windows.push(stream.push(&s.features)?.to_vec());
+    }
+    let mut controller = Controller::new(
+        &PipelineConfig::default(),
+        model.meta.rate_hz,
+        model.meta.architecture.target_half(),
+    )?;
+    let mut times = Vec::with_capacity(n_samples);
+    for (i, (sample, window)) in samples
+        .iter()
+        .zip(&windows)
+        .cycle()
+        .take(warmup + n_samples)
+        .enumerate()
+    {
+        let t0 = Instant::now();
+        let _ = controller.push(sample, window)?;
+        let dt = t0.elapsed();
+        if i >= warmup {
+            times.push(dt.as_secs_f64() * 1e6);
+        }
+    }
+    report("Controller::push", &mut times);
     let budget = 1e6 / model.meta.rate_hz;
     println!(
         "  (one sample at {} Hz: {budget:.0} µs)",

@@ -18,6 +18,9 @@
 //! (the TCN's output depends on its receptive field only). Gait phase and step history are not
 //! touched by a swap.
 //!
+//! A T2 without a T1 in the last `max_stride_s` (the first swing after standing, or at the start)
+//! classifies no step: that swing keeps the leg's last class (level ground when there is none).
+//!
 //! Sample indices count from the first sample pushed (0).
 
 use std::collections::VecDeque;
