@@ -54,6 +54,8 @@ enum Command {
     Suits(cmd::bridge::SuitsArgs),
     /// Re-publish a suit's previous model.
     Rollback(cmd::bridge::RollbackArgs),
+    /// The suit runtime (`--device`), or `suit eval` to replay recordings offline.
+    Suit(cmd::suit::SuitArgs),
     /// The lab's bridge service.
     #[command(subcommand)]
     Bridge(cmd::bridge::BridgeCommand),
@@ -97,6 +99,7 @@ fn main() -> ExitCode {
         Command::Publish(a) => cmd::bridge::publish(&a).map(success),
         Command::Suits(a) => cmd::bridge::suits(&a).map(|_| ExitCode::SUCCESS),
         Command::Rollback(a) => cmd::bridge::rollback(&a).map(success),
+        Command::Suit(a) => cmd::suit::run(&a).map(success),
         Command::Bridge(c) => cmd::bridge::bridge(&c).map(|_| ExitCode::SUCCESS),
     };
     match result {

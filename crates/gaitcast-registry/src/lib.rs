@@ -30,6 +30,9 @@
 //!   runs/.tmp-<run-id>-<pid>/  a run being written; renamed into place when complete
 //!   experiments/<name>.yaml    copies of the specs added, with <name>.json (origin, time)
 //!   deployments.jsonl          every deployment recorded, one JSON object a line
+//!   suit-evals/<eval-id>/      the suit pipeline replayed offline on recorded sequences:
+//!                              eval.json, suit_steps.parquet, suit_switches.parquet
+//!   suits/<device>/            the bundle last accepted by each suit (gaitcast bridge serve)
 //! ```
 //!
 //! A folder under `runs/` whose name starts with a dot is never read: not by indexing, not by
@@ -65,6 +68,15 @@
 //!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n)`: one row per day of a
 //!   self-labelling run (day 0 trains on the other users only).
 //!
+//! Over `suit-evals/[!.]*/<name>.parquet` (written by `gaitcast suit eval`):
+//!
+//! - `suit_steps(eval_id, model_id, experiment, model, sequence, "user", leg, t1, t2, t3,
+//!   detected_at, detected_s, class, truth, correct, p_sa, p_lg, p_sd)`: every step the suit
+//!   pipeline classified at its T2, with the ground truth over T1..T3 (`NULL` when excluded);
+//! - `suit_switches(eval_id, model_id, experiment, model, sequence, "user", sample, time_s,
+//!   "from", "to", detected, step_leg, latency_s, detection_latency_s)`: every ground-truth
+//!   mode switch and how late the first step of the new mode was classified as such.
+//!
 //! Joined with the run's identity from `runs`:
 //!
 //! - `run_metrics`: `metrics` + `arch, protocol, fold, seed, arm, "day", status`.
@@ -92,6 +104,12 @@
 //! SELECT model, arg_max("offset", auroc) AS delta, max(auroc) FROM (
 //!   SELECT model, "offset", avg(value) AS auroc FROM run_metrics
 //!   WHERE metric = 'auroc' AND class = 'macro' GROUP BY ALL) GROUP BY model;
+//!
+//! -- Step accuracy and median switch latency of the suit pipeline, per user.
+//! SELECT s."user", avg(CAST(correct AS DOUBLE)) AS accuracy, count(*) AS steps
+//! FROM suit_steps AS s WHERE truth IS NOT NULL GROUP BY ALL ORDER BY 1;
+//! SELECT "user", median(latency_s), count(*) FILTER (NOT detected) AS missed
+//! FROM suit_switches GROUP BY ALL ORDER BY 1;
 //!
 //! -- The self-labelling day plot: AUROC per arm and day.
 //! SELECT arm, "day", avg(value) FROM run_metrics

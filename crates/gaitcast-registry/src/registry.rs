@@ -300,7 +300,9 @@ impl Registry {
         let brings_new_kind = PARQUET_KINDS
             .iter()
             .zip(self.live)
-            .any(|(kind, live)| !live && dir.join(format!("{}.parquet", kind.name)).is_file());
+            .any(|(kind, live)| {
+                !live && kind.dir == RUNS_DIR && dir.join(format!("{}.parquet", kind.name)).is_file()
+            });
         if brings_new_kind {
             self.write_views()?;
         }
@@ -565,11 +567,17 @@ impl Registry {
             .collect())
     }
 
+    /// Writes the views again for the Parquet files present now: for a writer that added a
+    /// folder of a new kind (a suit evaluation) outside a run.
+    pub fn refresh_views(&mut self) -> Result<()> {
+        self.write_views()
+    }
+
     /// Writes every view for the root's present location and the Parquet files present now.
     fn write_views(&mut self) -> Result<()> {
         let live = PARQUET_KINDS
             .each_ref()
-            .map(|kind| views::any_file(&self.root, kind.name));
+            .map(|kind| views::any_file(&self.root, kind));
         // A read-only catalog cannot hold new views: they go to this connection's temporary
         // schema, which DuckDB searches first.
         let create = if self.access == Access::ReadOnly {

@@ -14,13 +14,16 @@ use std::path::Path;
 /// empty view has.
 pub(crate) struct ParquetKind {
     pub(crate) name: &'static str,
+    /// The folder under the root whose subfolders hold the files: `runs` or `suit-evals`.
+    pub(crate) dir: &'static str,
     pub(crate) columns: &'static [(&'static str, &'static str)],
 }
 
-/// The five Parquet kinds a run folder may hold.
-pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
+/// The five Parquet kinds a run folder may hold, and the two of a suit evaluation folder.
+pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
     ParquetKind {
         name: "metrics",
+        dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
             ("experiment", "VARCHAR"),
@@ -35,6 +38,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
     },
     ParquetKind {
         name: "predictions",
+        dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
             ("user", "VARCHAR"),
@@ -49,6 +53,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
     },
     ParquetKind {
         name: "confusion",
+        dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
             ("user", "VARCHAR"),
@@ -60,6 +65,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
     },
     ParquetKind {
         name: "train_log",
+        dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
             ("epoch", "INTEGER"),
@@ -72,6 +78,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
     // One row per day of a self-labelling run: what the day trained on and how it scored.
     ParquetKind {
         name: "days",
+        dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
             ("experiment", "VARCHAR"),
@@ -85,6 +92,52 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 5] = [
             ("pseudo_label_coverage", "DOUBLE"),
             ("auroc", "DOUBLE"),
             ("n", "BIGINT"),
+        ],
+    },
+    // The suit pipeline replayed offline (`gaitcast suit eval`): one row per classified step …
+    ParquetKind {
+        name: "suit_steps",
+        dir: "suit-evals",
+        columns: &[
+            ("eval_id", "VARCHAR"),
+            ("model_id", "VARCHAR"),
+            ("experiment", "VARCHAR"),
+            ("model", "VARCHAR"),
+            ("sequence", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("leg", "VARCHAR"),
+            ("t1", "BIGINT"),
+            ("t2", "BIGINT"),
+            ("t3", "BIGINT"),
+            ("detected_at", "BIGINT"),
+            ("detected_s", "DOUBLE"),
+            ("class", "VARCHAR"),
+            ("truth", "VARCHAR"),
+            ("correct", "BOOLEAN"),
+            ("p_sa", "FLOAT"),
+            ("p_lg", "FLOAT"),
+            ("p_sd", "FLOAT"),
+        ],
+    },
+    // … and one per ground-truth mode switch, with the suit's latency in following it.
+    ParquetKind {
+        name: "suit_switches",
+        dir: "suit-evals",
+        columns: &[
+            ("eval_id", "VARCHAR"),
+            ("model_id", "VARCHAR"),
+            ("experiment", "VARCHAR"),
+            ("model", "VARCHAR"),
+            ("sequence", "VARCHAR"),
+            ("user", "VARCHAR"),
+            ("sample", "BIGINT"),
+            ("time_s", "DOUBLE"),
+            ("from", "VARCHAR"),
+            ("to", "VARCHAR"),
+            ("detected", "BOOLEAN"),
+            ("step_leg", "VARCHAR"),
+            ("latency_s", "DOUBLE"),
+            ("detection_latency_s", "DOUBLE"),
         ],
     },
 ];
@@ -131,10 +184,10 @@ pub(crate) const JOINED_VIEWS: [(&str, &str); 7] = [
     ),
 ];
 
-/// Whether any complete run folder under `<root>/runs` holds `<name>.parquet`.
-pub(crate) fn any_file(root: &Path, name: &str) -> bool {
-    let file = format!("{name}.parquet");
-    let Ok(entries) = std::fs::read_dir(root.join("runs")) else {
+/// Whether any complete folder under `<root>/<kind.dir>` holds `<kind.name>.parquet`.
+pub(crate) fn any_file(root: &Path, kind: &ParquetKind) -> bool {
+    let file = format!("{}.parquet", kind.name);
+    let Ok(entries) = std::fs::read_dir(root.join(kind.dir)) else {
         return false;
     };
     entries.flatten().any(|entry| {
@@ -151,8 +204,9 @@ pub(crate) fn any_file(root: &Path, name: &str) -> bool {
 pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool) -> String {
     if has_files {
         let glob = format!(
-            "{}/runs/[!.]*/{}.parquet",
+            "{}/{}/[!.]*/{}.parquet",
             glob_escape(&root.to_string_lossy()),
+            kind.dir,
             kind.name
         );
         format!(

@@ -16,6 +16,8 @@ pub enum RunnerError {
     Eval(#[from] gaitcast_eval::EvalError),
     #[error(transparent)]
     Registry(#[from] gaitcast_registry::RegistryError),
+    #[error("suit pipeline: {0}")]
+    Suit(#[from] gaitcast_suit::SuitError),
     #[error("{path}: {message}")]
     Write { path: PathBuf, message: String },
     #[error("{0}")]

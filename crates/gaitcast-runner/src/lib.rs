@@ -16,6 +16,7 @@ pub mod queue;
 pub mod report;
 pub mod results;
 pub mod runner;
+pub mod suit_eval;
 
 pub use error::RunnerError;
 pub use runner::{

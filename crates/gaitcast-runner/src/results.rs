@@ -4,7 +4,7 @@
 
 use crate::error::RunnerError;
 use arrow::array::{
-    ArrayRef, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array, RecordBatch,
+    ArrayRef, BooleanArray, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array, RecordBatch,
     StringArray,
 };
 use arrow::datatypes::{DataType, Field, Schema};
@@ -88,14 +88,14 @@ pub struct RunResults {
 
 /// A Parquet file under construction: each column's field is declared beside its values, so
 /// the schema and the data cannot drift apart.
-struct Columns {
+pub(crate) struct Columns {
     rows: usize,
     fields: Vec<Field>,
     arrays: Vec<ArrayRef>,
 }
 
 impl Columns {
-    fn new(rows: usize) -> Self {
+    pub(crate) fn new(rows: usize) -> Self {
         Self {
             rows,
             fields: Vec::new(),
@@ -110,17 +110,17 @@ impl Columns {
     }
 
     /// The same text in every row (the run's identity).
-    fn constant(self, name: &str, value: &str) -> Self {
+    pub(crate) fn constant(self, name: &str, value: &str) -> Self {
         let a = Arc::new(StringArray::from(vec![value; self.rows]));
         self.push(name, DataType::Utf8, false, a)
     }
 
-    fn text<'a>(self, name: &str, values: impl Iterator<Item = &'a str>) -> Self {
+    pub(crate) fn text<'a>(self, name: &str, values: impl Iterator<Item = &'a str>) -> Self {
         let a = Arc::new(StringArray::from(values.collect::<Vec<_>>()));
         self.push(name, DataType::Utf8, false, a)
     }
 
-    fn i8(self, name: &str, values: impl Iterator<Item = i8>) -> Self {
+    pub(crate) fn i8(self, name: &str, values: impl Iterator<Item = i8>) -> Self {
         self.push(
             name,
             DataType::Int8,
@@ -129,7 +129,7 @@ impl Columns {
         )
     }
 
-    fn i32(self, name: &str, values: impl Iterator<Item = i32>) -> Self {
+    pub(crate) fn i32(self, name: &str, values: impl Iterator<Item = i32>) -> Self {
         self.push(
             name,
             DataType::Int32,
@@ -138,7 +138,7 @@ impl Columns {
         )
     }
 
-    fn i64(self, name: &str, values: impl Iterator<Item = i64>) -> Self {
+    pub(crate) fn i64(self, name: &str, values: impl Iterator<Item = i64>) -> Self {
         self.push(
             name,
             DataType::Int64,
@@ -147,7 +147,7 @@ impl Columns {
         )
     }
 
-    fn f32(self, name: &str, values: impl Iterator<Item = f32>) -> Self {
+    pub(crate) fn f32(self, name: &str, values: impl Iterator<Item = f32>) -> Self {
         self.push(
             name,
             DataType::Float32,
@@ -156,7 +156,7 @@ impl Columns {
         )
     }
 
-    fn f64(self, name: &str, values: impl Iterator<Item = f64>) -> Self {
+    pub(crate) fn f64(self, name: &str, values: impl Iterator<Item = f64>) -> Self {
         self.push(
             name,
             DataType::Float64,
@@ -165,12 +165,22 @@ impl Columns {
         )
     }
 
-    fn opt_f64(self, name: &str, values: impl Iterator<Item = Option<f64>>) -> Self {
+    pub(crate) fn opt_f64(self, name: &str, values: impl Iterator<Item = Option<f64>>) -> Self {
         let a = Arc::new(Float64Array::from(values.collect::<Vec<_>>()));
         self.push(name, DataType::Float64, true, a)
     }
 
-    fn write(self, path: &Path) -> Result<(), RunnerError> {
+    pub(crate) fn opt_text<'a>(self, name: &str, values: impl Iterator<Item = Option<&'a str>>) -> Self {
+        let a = Arc::new(StringArray::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Utf8, true, a)
+    }
+
+    pub(crate) fn opt_bool(self, name: &str, values: impl Iterator<Item = Option<bool>>) -> Self {
+        let a = Arc::new(BooleanArray::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Boolean, true, a)
+    }
+
+    pub(crate) fn write(self, path: &Path) -> Result<(), RunnerError> {
         let err = |e: String| RunnerError::Write {
             path: path.to_path_buf(),
             message: e,

@@ -120,13 +120,13 @@ pub enum BridgeCommand {
     },
 }
 
-fn registry_root() -> Result<PathBuf> {
+pub(crate) fn registry_root() -> Result<PathBuf> {
     Ok(std::env::current_dir()
         .context("the current folder")?
         .join("registry"))
 }
 
-fn open_read() -> Result<Registry> {
+pub(crate) fn open_read() -> Result<Registry> {
     let root = registry_root()?;
     anyhow::ensure!(
         root.join(gaitcast_registry::DB_FILE).exists(),
@@ -156,7 +156,7 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
     }
 }
 
-fn quote(s: &str) -> String {
+pub(crate) fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', "''"))
 }
 

@@ -6,3 +6,4 @@ pub mod experiment;
 pub mod quickstart;
 pub mod registry;
 pub mod report;
+pub mod suit;

@@ -1,0 +1,147 @@
+//! The bridge end to end across processes: `gaitcast keys generate`, a `gaitcast suit`
+//! process, `gaitcast publish` / `rollback` / `suits` over zenoh on loopback, deployments in
+//! the registry, and `gaitcast suit eval` writing the suit views.
+
+mod common;
+
+use common::{gaitcast, text};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+const SPEC: &str = r#"
+name: suit-tiny
+dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
+window: { target-half: 15 }
+folds: leave-one-user-out
+seeds: [0]
+models:
+  tcn:
+    arch: tcn
+    channels: [8, 8, 8]
+    epochs: 1
+    batch: 4
+    crop: 128
+    max-steps-per-epoch: 2
+    val-users: 0
+protocol: cross-validation
+store-predictions: { offsets: [0], sequences: first }
+"#;
+
+fn ok(args: &[&str], dir: &Path) -> String {
+    let o = gaitcast(args, dir);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "gaitcast {args:?} failed:\n{stdout}\n{stderr}");
+    stdout
+}
+
+fn fails(args: &[&str], dir: &Path) -> String {
+    let o = gaitcast(args, dir);
+    let (stdout, stderr) = text(&o);
+    assert!(!o.status.success(), "gaitcast {args:?} should fail:\n{stdout}");
+    format!("{stdout}{stderr}")
+}
+
+struct Suit(Child);
+
+impl Drop for Suit {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+#[test]
+fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    ok(&["data", "synth", "--out", "data/synthetic", "--users", "3", "--seed", "2"], d);
+    std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
+    std::fs::write(d.join("experiments/suit-tiny.yaml"), SPEC).expect("spec");
+    ok(&["run", "experiments/suit-tiny.yaml"], d);
+    let ids: Vec<String> = ok(&["query", "SELECT model_id FROM models ORDER BY 1", "--format", "csv"], d)
+        .lines()
+        .skip(1)
+        .map(str::to_string)
+        .collect();
+    assert_eq!(ids.len(), 3, "{ids:?}");
+
+    let keys = ok(&["keys", "generate"], d);
+    assert!(keys.contains("keys/lab.pub"), "{keys}");
+    assert!(fails(&["keys", "generate"], d).contains("already exists"));
+
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let _suit = Suit(
+        Command::new(common::bin())
+            .args(["suit", "--device", "suit-t", "--connect", &endpoint, "--for", "120"])
+            .current_dir(d)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("suit process"),
+    );
+    let publish = |id: &str, extra: &[&str]| {
+        let mut args = vec!["publish", id, "--suit", "suit-t", "--listen", &endpoint, "--timeout", "30"];
+        args.extend_from_slice(extra);
+        gaitcast(&args, d)
+    };
+
+    let o = publish(&ids[0], &[]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    assert!(out.contains("accepted"), "{out}");
+    let o = publish(&ids[1], &[]);
+    assert!(o.status.success(), "{}", text(&o).0);
+
+    // A bundle signed by a key the suit does not trust is rejected and recorded as such.
+    ok(&["keys", "generate", "--out", "keys/other"], d);
+    let o = publish(&ids[2], &["--key", "keys/other.key"]);
+    let (out, _) = text(&o);
+    assert!(!o.status.success(), "{out}");
+    assert!(out.contains("rejected") && out.contains("does not trust"), "{out}");
+
+    let back = ok(&["rollback", "--suit", "suit-t", "--listen", &endpoint, "--timeout", "30"], d);
+    assert!(back.contains(&format!("back from {} to {}", ids[1], ids[0])), "{back}");
+    let suits = ok(&["suits"], d);
+    assert!(suits.contains(&format!("suit-t: serves {}", ids[0])), "{suits}");
+    assert_eq!(suits.matches(" accepted ").count(), 3, "{suits}");
+    assert_eq!(suits.matches(" rejected ").count(), 1, "{suits}");
+    assert!(suits.contains("untrusted-key"), "{suits}");
+    let rows = ok(
+        &["query", "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1", "--format", "csv"],
+        d,
+    );
+    assert_eq!(rows.trim(), "outcome,count_star()\naccepted,3\nrejected,1", "{rows}");
+
+    // Nobody answers on another port: the publication times out and says so.
+    let lonely = format!("tcp/127.0.0.1:{}", free_port());
+    let out = fails(
+        &["publish", &ids[0], "--suit", "nobody", "--listen", &lonely, "--timeout", "1"],
+        d,
+    );
+    assert!(out.contains("timeout"), "{out}");
+
+    // The same pipeline offline: every fold's model on its held-out user.
+    let eval = ok(&["suit", "eval", "suit-tiny:tcn", "--data", "data/synthetic"], d);
+    assert!(eval.contains("[3/3]"), "{eval}");
+    let users = ok(
+        &[
+            "query",
+            "SELECT count(DISTINCT \"user\"), count(DISTINCT model_id), count(*) > 0 FROM suit_steps",
+            "--format",
+            "csv",
+        ],
+        d,
+    );
+    assert_eq!(users.lines().nth(1), Some("3,3,true"), "{users}");
+    let bad = fails(&["suit", "eval", "no-such:tcn"], d);
+    assert!(bad.contains("no model matches"), "{bad}");
+}

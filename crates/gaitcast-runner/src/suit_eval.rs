@@ -1,0 +1,231 @@
+//! The suit pipeline replayed offline: each model runs, sample by sample as on the suit, over
+//! the recorded sequences of the users its run held out; every classified step and every
+//! ground-truth mode switch is written as Parquet under `registry/suit-evals/<eval-id>/`,
+//! which the registry's `suit_steps` and `suit_switches` views read.
+//!
+//! The folder is written as `.tmp-<eval-id>-<pid>` and renamed into place when complete, so a
+//! half-written evaluation is never visible; evaluating the same models on the same data with
+//! the same pipeline settings again replaces it (same id).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use gaitcast_data::Dataset;
+use gaitcast_models::TrainedModel;
+use gaitcast_registry::{ModelEntry, Registry};
+use gaitcast_suit::{EvalSummary, PipelineConfig, SequenceEval, UserSummary};
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+use crate::error::RunnerError;
+use crate::results::Columns;
+use crate::runner::Workspace;
+
+/// Where suit evaluations live under the registry root.
+pub const SUIT_EVALS_DIR: &str = "suit-evals";
+
+/// One model's part of an evaluation.
+#[derive(Debug, Clone)]
+pub struct ModelEval {
+    pub model: ModelEntry,
+    /// The users replayed (the run's held-out users).
+    pub users: Vec<UserSummary>,
+    pub summary: EvalSummary,
+    /// Samples pushed through the pipeline, and the seconds it took.
+    pub samples: usize,
+    pub seconds: f64,
+}
+
+/// A finished evaluation.
+#[derive(Debug, Clone)]
+pub struct SuitEval {
+    pub eval_id: String,
+    pub dir: PathBuf,
+    pub models: Vec<ModelEval>,
+    /// Every step and switch of every model pooled.
+    pub summary: EvalSummary,
+}
+
+#[derive(Serialize)]
+struct EvalJson<'a> {
+    eval_id: &'a str,
+    dataset: String,
+    dataset_fingerprint: &'a str,
+    models: Vec<&'a str>,
+    pipeline: &'a PipelineConfig,
+    created_at: String,
+}
+
+/// Evaluates `models` on `dataset` (relative to the workspace root, or absolute) and records
+/// the result in the registry. `progress` hears one line per model.
+pub fn evaluate(
+    ws: &Workspace,
+    models: &[ModelEntry],
+    dataset: &Path,
+    config: &PipelineConfig,
+    mut progress: impl FnMut(&str),
+) -> Result<SuitEval, RunnerError> {
+    config.check()?;
+    if models.is_empty() {
+        return Err(RunnerError::Plan("no model to evaluate".into()));
+    }
+    let data = Dataset::open(ws.root.join(dataset))?;
+    let eval_id = eval_id(models, &data.manifest.fingerprint, config);
+    let mut reg = Registry::open(&ws.registry)?;
+    let mut results = Vec::new();
+    let mut all: Vec<(usize, SequenceEval)> = Vec::new();
+    for (index, entry) in models.iter().enumerate() {
+        let run = reg
+            .run(&entry.run_id)?
+            .ok_or_else(|| RunnerError::Plan(format!("run {} is not in the registry", entry.run_id)))?;
+        let user = run.record.user.clone().ok_or_else(|| {
+            RunnerError::Plan(format!(
+                "run {} holds out no single user; the suit replays a held-out user's sequences",
+                entry.run_id
+            ))
+        })?;
+        let model = TrainedModel::load(&entry.dir)?;
+        let started = Instant::now();
+        let mut evals = Vec::new();
+        let mut samples = 0;
+        for seq_entry in data.manifest.sequences.iter().filter(|s| s.user == user) {
+            let seq = data.load(seq_entry)?;
+            samples += seq.len();
+            evals.push(gaitcast_suit::evaluate_sequence(&model, &seq, config)?);
+        }
+        if evals.is_empty() {
+            return Err(RunnerError::Plan(format!(
+                "dataset {} has no sequence of user {user} (held out by run {})",
+                dataset.display(),
+                entry.run_id
+            )));
+        }
+        let summary = gaitcast_suit::pool(&evals);
+        let seconds = started.elapsed().as_secs_f64();
+        progress(&format!(
+            "[{}/{}] {} ({} {}, user {user}): {} steps, accuracy {}, median switch latency {}, {:.1} s",
+            index + 1,
+            models.len(),
+            entry.model_id,
+            entry.experiment,
+            entry.model,
+            summary.n_steps,
+            summary.accuracy.map_or("-".into(), |a| format!("{a:.3}")),
+            summary
+                .latency_median_s
+                .map_or("-".into(), |l| format!("{l:+.2} s")),
+            seconds
+        ));
+        results.push(ModelEval {
+            model: entry.clone(),
+            users: gaitcast_suit::per_user(&evals),
+            summary,
+            samples,
+            seconds,
+        });
+        all.extend(evals.into_iter().map(|e| (index, e)));
+    }
+
+    let root = ws.registry.join(SUIT_EVALS_DIR);
+    std::fs::create_dir_all(&root).map_err(|e| RunnerError::io(&root, e))?;
+    let tmp = root.join(format!(".tmp-{eval_id}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
+    write_steps(&tmp, &eval_id, models, &all)?;
+    write_switches(&tmp, &eval_id, models, &all)?;
+    let meta = EvalJson {
+        eval_id: &eval_id,
+        dataset: dataset.display().to_string(),
+        dataset_fingerprint: &data.manifest.fingerprint,
+        models: models.iter().map(|m| m.model_id.as_str()).collect(),
+        pipeline: config,
+        created_at: gaitcast_registry::now_rfc3339(),
+    };
+    let json = serde_json::to_vec_pretty(&meta).map_err(|e| RunnerError::Write {
+        path: tmp.join("eval.json"),
+        message: e.to_string(),
+    })?;
+    std::fs::write(tmp.join("eval.json"), json).map_err(|e| RunnerError::io(&tmp, e))?;
+    let dir = root.join(&eval_id);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::rename(&tmp, &dir).map_err(|e| RunnerError::io(&dir, e))?;
+    reg.refresh_views()?;
+    let pooled: Vec<SequenceEval> = all.into_iter().map(|(_, e)| e).collect();
+    Ok(SuitEval {
+        eval_id,
+        dir,
+        models: results,
+        summary: gaitcast_suit::pool(&pooled),
+    })
+}
+
+fn eval_id(models: &[ModelEntry], fingerprint: &str, config: &PipelineConfig) -> String {
+    let mut h = Sha256::new();
+    for m in models {
+        h.update(m.model_id.as_bytes());
+        h.update([0]);
+    }
+    h.update(fingerprint.as_bytes());
+    h.update(serde_json::to_vec(config).unwrap_or_default());
+    hex::encode(&h.finalize()[..8])
+}
+
+fn write_steps(
+    dir: &Path,
+    eval_id: &str,
+    models: &[ModelEntry],
+    all: &[(usize, SequenceEval)],
+) -> Result<(), RunnerError> {
+    let rows: Vec<(&ModelEntry, &gaitcast_suit::StepRecord)> = all
+        .iter()
+        .flat_map(|(i, e)| e.steps.iter().map(move |s| (&models[*i], s)))
+        .collect();
+    Columns::new(rows.len())
+        .constant("eval_id", eval_id)
+        .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
+        .text("experiment", rows.iter().map(|(m, _)| m.experiment.as_str()))
+        .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
+        .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
+        .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
+        .text("leg", rows.iter().map(|(_, s)| s.leg))
+        .i64("t1", rows.iter().map(|(_, s)| s.t1 as i64))
+        .i64("t2", rows.iter().map(|(_, s)| s.t2 as i64))
+        .i64("t3", rows.iter().map(|(_, s)| s.t3 as i64))
+        .i64("detected_at", rows.iter().map(|(_, s)| s.detected_at as i64))
+        .f64("detected_s", rows.iter().map(|(_, s)| s.detected_s))
+        .text("class", rows.iter().map(|(_, s)| s.class))
+        .opt_text("truth", rows.iter().map(|(_, s)| s.truth))
+        .opt_bool("correct", rows.iter().map(|(_, s)| s.correct))
+        .f32("p_sa", rows.iter().map(|(_, s)| s.p_sa))
+        .f32("p_lg", rows.iter().map(|(_, s)| s.p_lg))
+        .f32("p_sd", rows.iter().map(|(_, s)| s.p_sd))
+        .write(&dir.join("suit_steps.parquet"))
+}
+
+fn write_switches(
+    dir: &Path,
+    eval_id: &str,
+    models: &[ModelEntry],
+    all: &[(usize, SequenceEval)],
+) -> Result<(), RunnerError> {
+    let rows: Vec<(&ModelEntry, &gaitcast_suit::SwitchRecord)> = all
+        .iter()
+        .flat_map(|(i, e)| e.switches.iter().map(move |s| (&models[*i], s)))
+        .collect();
+    Columns::new(rows.len())
+        .constant("eval_id", eval_id)
+        .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
+        .text("experiment", rows.iter().map(|(m, _)| m.experiment.as_str()))
+        .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
+        .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
+        .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
+        .i64("sample", rows.iter().map(|(_, s)| s.sample as i64))
+        .f64("time_s", rows.iter().map(|(_, s)| s.time_s))
+        .text("from", rows.iter().map(|(_, s)| s.from))
+        .text("to", rows.iter().map(|(_, s)| s.to))
+        .opt_bool("detected", rows.iter().map(|(_, s)| Some(s.detected)))
+        .opt_text("step_leg", rows.iter().map(|(_, s)| s.step_leg))
+        .opt_f64("latency_s", rows.iter().map(|(_, s)| s.latency_s))
+        .opt_f64("detection_latency_s", rows.iter().map(|(_, s)| s.detection_latency_s))
+        .write(&dir.join("suit_switches.parquet"))
+}
