@@ -8,7 +8,12 @@ pub fn hugadb_dir() -> PathBuf {
     if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
         return PathBuf::from(p);
     }
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    // The checkout at run time (cargo test sets CARGO_MANIFEST_DIR for the test process), not
+    // only at compile time: a build cache shared by several clones may hold a binary compiled
+    // in another one.
+    let root = PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    );
     root.join("../shared/datasets/hugadb-v1")
 }
 

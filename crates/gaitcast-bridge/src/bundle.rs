@@ -131,7 +131,12 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
         experiment: source.experiment.into(),
         model: source.model.into(),
         arch: model.meta.architecture.name().into(),
-        classes: model.meta.classes.iter().map(|c| c.name().to_string()).collect(),
+        classes: model
+            .meta
+            .classes
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect(),
         features: model.meta.features.clone(),
         rate_hz: model.meta.rate_hz,
         target_half: model.meta.architecture.target_half(),
@@ -156,7 +161,8 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
     };
     let header = serde_json::to_vec(&header).map_err(|e| fail(format!("header: {e}")))?;
     let header_len = u32::try_from(header.len()).map_err(|_| fail("header over 4 GiB".into()))?;
-    let mut bytes = Vec::with_capacity(MAGIC.len() + 4 + header.len() + config_bytes.len() + weights.len());
+    let mut bytes =
+        Vec::with_capacity(MAGIC.len() + 4 + header.len() + config_bytes.len() + weights.len());
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&header_len.to_le_bytes());
     bytes.extend_from_slice(&header);
@@ -287,7 +293,8 @@ fn frame(bytes: &[u8]) -> Result<Frame<'_>, Rejection> {
             got: bytes.len(),
         });
     };
-    let header_len = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
+    let header_len =
+        u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
     let Some(header) = rest[4..].get(..header_len) else {
         return Err(Rejection::Truncated {
             what: "the header",
@@ -295,8 +302,8 @@ fn frame(bytes: &[u8]) -> Result<Frame<'_>, Rejection> {
             got: bytes.len(),
         });
     };
-    let header: Header = serde_json::from_slice(header)
-        .map_err(|e| Rejection::Malformed(format!("header: {e}")))?;
+    let header: Header =
+        serde_json::from_slice(header).map_err(|e| Rejection::Malformed(format!("header: {e}")))?;
     Ok(Frame {
         header,
         payload: &rest[4 + header_len..],
@@ -424,12 +431,20 @@ fn check_contract(m: &Manifest, c: &Contract) -> Result<(), Rejection> {
     Ok(())
 }
 
-fn unpack(config: &[u8], weights: &[u8], m: &Manifest, dir: &Path) -> Result<TrainedModel, Rejection> {
+fn unpack(
+    config: &[u8],
+    weights: &[u8],
+    m: &Manifest,
+    dir: &Path,
+) -> Result<TrainedModel, Rejection> {
     let load = |e: String| Rejection::Load(e);
     let parsed: ArtifactConfig =
         serde_json::from_slice(config).map_err(|e| load(format!("config.json: {e}")))?;
     if parsed.weights != WEIGHTS_FILE {
-        return Err(load(format!("config.json names weights {:?}", parsed.weights)));
+        return Err(load(format!(
+            "config.json names weights {:?}",
+            parsed.weights
+        )));
     }
     fs::create_dir_all(dir).map_err(|e| load(format!("{}: {e}", dir.display())))?;
     fs::write(dir.join(WEIGHTS_FILE), weights).map_err(|e| load(e.to_string()))?;
@@ -467,10 +482,15 @@ fn run_test_input(model: &TrainedModel, m: &Manifest) -> Result<(), Rejection> {
     let mut last = Vec::new();
     let mut worst = 0f32;
     for (t, (sample, expected)) in m.test_input.iter().zip(&m.expected_now).enumerate() {
-        let out = stream.push(sample).map_err(|e| fail(format!("sample {t}: {e}")))?;
+        let out = stream
+            .push(sample)
+            .map_err(|e| fail(format!("sample {t}: {e}")))?;
         let now = &out[centre * c..(centre + 1) * c];
         if expected.len() != c {
-            return Err(fail(format!("expected output {t} has {} classes", expected.len())));
+            return Err(fail(format!(
+                "expected output {t} has {} classes",
+                expected.len()
+            )));
         }
         for (a, b) in now.iter().zip(expected) {
             worst = worst.max((a - b).abs());
@@ -518,7 +538,11 @@ pub fn test_input(features: &[String], rate_hz: f64, len: usize) -> Vec<Vec<f32>
             features
                 .iter()
                 .map(|name| {
-                    let phase = if name.starts_with("right") { std::f64::consts::PI } else { 0.0 };
+                    let phase = if name.starts_with("right") {
+                        std::f64::consts::PI
+                    } else {
+                        0.0
+                    };
                     let w = 2.0 * std::f64::consts::PI;
                     let value = if name.ends_with("angle") {
                         10.0 + 25.0 * (w * time + phase).sin()

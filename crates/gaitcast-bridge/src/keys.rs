@@ -36,7 +36,9 @@ pub struct LabKey {
 
 impl std::fmt::Debug for LabKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LabKey").field("id", &self.id()).finish_non_exhaustive()
+        f.debug_struct("LabKey")
+            .field("id", &self.id())
+            .finish_non_exhaustive()
     }
 }
 
@@ -236,7 +238,10 @@ mod tests {
         let other = LabKey::from_seed([8; 32]);
         let store = TrustStore::new(vec![lab.public()]);
         let msg = b"manifest";
-        assert_eq!(store.check(&lab.public(), msg, &lab.sign(msg)), Trust::Valid);
+        assert_eq!(
+            store.check(&lab.public(), msg, &lab.sign(msg)),
+            Trust::Valid
+        );
         assert_eq!(
             store.check(&lab.public(), b"other", &lab.sign(msg)),
             Trust::BadSignature

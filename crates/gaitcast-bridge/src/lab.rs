@@ -64,7 +64,12 @@ impl Lab {
     /// Publishes `bundle` to the suit and waits up to `timeout` for its ack. While it waits,
     /// it also answers the suit's model queries with this bundle (a suit that starts now gets
     /// it on joining).
-    pub fn publish(&self, keys: &SuitKeys, bundle: &Bundle, timeout: Duration) -> Result<PublishOutcome> {
+    pub fn publish(
+        &self,
+        keys: &SuitKeys,
+        bundle: &Bundle,
+        timeout: Duration,
+    ) -> Result<PublishOutcome> {
         self.publish_bytes(keys, &bundle.bytes, &bundle.sha256, timeout)
     }
 
@@ -96,7 +101,9 @@ impl Lab {
                     .map_err(BridgeError::zenoh(format!("put {}", keys.model())))?;
                 next_put = now + REPUT_EVERY;
             }
-            let wait = deadline.min(next_put).saturating_duration_since(Instant::now());
+            let wait = deadline
+                .min(next_put)
+                .saturating_duration_since(Instant::now());
             let sample = acks
                 .recv_timeout(wait)
                 .map_err(BridgeError::zenoh(format!("receive on {}", keys.ack())))?;
@@ -148,7 +155,8 @@ impl Lab {
         let mut out = Vec::new();
         while let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result()
-                && let Ok(status) = serde_json::from_slice::<SuitStatus>(&sample.payload().to_bytes())
+                && let Ok(status) =
+                    serde_json::from_slice::<SuitStatus>(&sample.payload().to_bytes())
             {
                 out.push(status);
             }

@@ -251,7 +251,12 @@ mod tests {
             listen: vec!["udp/127.0.0.1:1".into()],
             connect: vec![],
         };
-        assert!(bad.check().expect_err("udp").to_string().contains("udp/127.0.0.1:1"));
+        assert!(
+            bad.check()
+                .expect_err("udp")
+                .to_string()
+                .contains("udp/127.0.0.1:1")
+        );
         let bad = NetConfig {
             listen: vec!["tcp/127.0.0.1".into()],
             connect: vec![],

@@ -123,8 +123,10 @@ impl SuitNode {
     /// bundles, answers status queries and asks the lab for the current bundle.
     pub fn start(config: NodeConfig) -> Result<Self> {
         let keys = SuitKeys::new(&config.device)?;
-        fs::create_dir_all(&config.state_dir)
-            .map_err(BridgeError::io(&config.state_dir, "create the suit's state folder"))?;
+        fs::create_dir_all(&config.state_dir).map_err(BridgeError::io(
+            &config.state_dir,
+            "create the suit's state folder",
+        ))?;
         let shared = Arc::new(Shared::default());
         if let Some(installed) = restore(&config.state_dir, &config.policy) {
             shared.install(installed);
@@ -145,7 +147,10 @@ impl SuitNode {
                         }
                     }
                 })
-                .map_err(BridgeError::io(&config.state_dir, "start the bundle worker"))?
+                .map_err(BridgeError::io(
+                    &config.state_dir,
+                    "start the bundle worker",
+                ))?
         };
         let sub_tx = tx.clone();
         let model_sub = session
@@ -237,9 +242,7 @@ impl SuitNode {
         mut on_output: impl FnMut(&Output),
     ) -> Result<RunSummary> {
         let start = Instant::now();
-        let rate = self
-            .current()
-            .map_or(30.0, |i| i.manifest.rate_hz);
+        let rate = self.current().map_or(30.0, |i| i.manifest.rate_hz);
         let mut summary = RunSummary::default();
         let mut latencies = Vec::new();
         let mut active: Option<(u64, Pipeline, Arc<Installed>)> = None;
@@ -312,7 +315,10 @@ impl SuitNode {
             .session
             .declare_subscriber(self.keys.imu())
             .wait()
-            .map_err(BridgeError::zenoh(format!("subscribe to {}", self.keys.imu())))?;
+            .map_err(BridgeError::zenoh(format!(
+                "subscribe to {}",
+                self.keys.imu()
+            )))?;
         let features = self.contract_features.clone();
         Ok(std::iter::from_fn(move || {
             loop {
@@ -374,7 +380,13 @@ fn fill_latency(summary: &mut RunSummary, mut us: Vec<f64>) {
 }
 
 /// Verifies and installs one bundle; the ack says what happened.
-fn handle_bundle(bytes: &[u8], policy: &Policy, state: &Path, shared: &Shared, device: &str) -> Ack {
+fn handle_bundle(
+    bytes: &[u8],
+    policy: &Policy,
+    state: &Path,
+    shared: &Shared,
+    device: &str,
+) -> Ack {
     let sha256 = bundle::sha256_hex(bytes);
     let claimed = bundle::peek(bytes).ok().map(|m| m.model_id);
     let mut ack = Ack {

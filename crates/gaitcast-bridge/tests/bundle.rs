@@ -56,7 +56,16 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
     let last = altered.len() - 10;
     altered[last] ^= 0x01;
     let r = reject(&altered);
-    assert!(matches!(r, Rejection::HashMismatch { what: "weights", .. }), "{r}");
+    assert!(
+        matches!(
+            r,
+            Rejection::HashMismatch {
+                what: "weights",
+                ..
+            }
+        ),
+        "{r}"
+    );
 
     // A changed manifest (the rate) under the old signature.
     let (header, _) = split(&b.bytes);
@@ -93,7 +102,12 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
     let stranger = LabKey::from_seed([9; 32]);
     let foreign = common::build(&common::model_dir(dir.path(), "f", 1), "model-f", &stranger);
     let r = reject(&foreign.bytes);
-    assert_eq!(r, Rejection::UntrustedKey { key_id: stranger.id() });
+    assert_eq!(
+        r,
+        Rejection::UntrustedKey {
+            key_id: stranger.id()
+        }
+    );
     let both = gaitcast_bridge::Policy {
         trust: TrustStore::new(vec![key.public(), stranger.public()]),
         ..policy.clone()
@@ -102,14 +116,20 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
 
     // A wrong input contract, validly signed.
     for (edit, expect) in [
-        (Box::new(|m: &mut Value| m["rate_hz"] = 60.0.into()) as Box<dyn Fn(&mut Value)>, "Hz"),
+        (
+            Box::new(|m: &mut Value| m["rate_hz"] = 60.0.into()) as Box<dyn Fn(&mut Value)>,
+            "Hz",
+        ),
         (
             Box::new(|m: &mut Value| {
                 m["features"] = serde_json::json!(["right_thigh_angle", "left_thigh_angle"])
             }),
             "reads",
         ),
-        (Box::new(|m: &mut Value| m["arch"] = "transformer".into()), "TCN"),
+        (
+            Box::new(|m: &mut Value| m["arch"] = "transformer".into()),
+            "TCN",
+        ),
         (Box::new(|m: &mut Value| m["delta"] = 99.into()), "outside"),
     ] {
         let r = reject(&resign(&b.bytes, &key, edit));

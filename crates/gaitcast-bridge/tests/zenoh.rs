@@ -6,9 +6,9 @@ mod common;
 use std::time::Duration;
 
 use gaitcast_bridge::bundle::{self, Bundle};
+use gaitcast_bridge::net::StepMessage;
 use gaitcast_bridge::node::{NodeConfig, Pace, SuitNode};
 use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKeys};
-use gaitcast_bridge::net::StepMessage;
 use zenoh::Wait;
 
 const ACK_TIMEOUT: Duration = Duration::from_secs(20);
@@ -116,8 +116,16 @@ fn publish_ack_serve_swap_and_roll_back() {
         }
     }
     assert_eq!(messages.len() as u64, summary.steps);
-    assert!(messages.iter().all(|m| m.model_id == "model-a" && m.device == "suit-1"));
-    assert!(messages.iter().all(|m| m.t1 < m.t2 && m.t2 < m.t3 && m.probs.len() == 3));
+    assert!(
+        messages
+            .iter()
+            .all(|m| m.model_id == "model-a" && m.device == "suit-1")
+    );
+    assert!(
+        messages
+            .iter()
+            .all(|m| m.t1 < m.t2 && m.t2 < m.t3 && m.probs.len() == 3)
+    );
 
     // A second model replaces it; the same bundle again is answered without a swap.
     accepted(lab.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish b"));
@@ -132,7 +140,10 @@ fn publish_ack_serve_swap_and_roll_back() {
 
     // The lab sees the suit's status.
     let status = lab.suit_status(Duration::from_secs(3)).expect("status");
-    let mine = status.iter().find(|s| s.device == "suit-1").expect("suit-1 answers");
+    let mine = status
+        .iter()
+        .find(|s| s.device == "suit-1")
+        .expect("suit-1 answers");
     assert_eq!(mine.model_id.as_deref(), Some("model-a"));
     assert_eq!(mine.accepted, 3);
     assert_eq!(mine.rejected, 0);
@@ -205,7 +216,11 @@ fn a_suit_that_joins_late_receives_its_current_model() {
     let lab1 = lab(port);
     let _serving = lab1.serve_one(&keys, f.a.bytes.clone()).expect("serve");
     let suit = node(port, "suit-3", &f.dir.path().join("s1"), &f.key);
-    assert!(suit.wait_for_model("model-a", ACK_TIMEOUT), "{:?}", suit.status());
+    assert!(
+        suit.wait_for_model("model-a", ACK_TIMEOUT),
+        "{:?}",
+        suit.status()
+    );
     drop(suit);
 
     // A publication started before the suit exists completes once it joins.
@@ -258,4 +273,50 @@ fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
     // A suit that no longer trusts the key refuses the persisted model.
     let suit = node(port, "suit-5", &state, &LabKey::from_seed([5; 32]));
     assert_eq!(suit.serving(), None);
+}
+
+#[test]
+fn a_suit_runs_on_imu_samples_from_its_zenoh_key() {
+    let f = fixture();
+    let port = common::free_port();
+    let lab = lab(port);
+    let suit = node(port, "suit-6", &f.dir.path().join("state"), &f.key);
+    let keys = SuitKeys::new("suit-6").expect("keys");
+    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+
+    let samples = suit.imu_samples(Duration::from_secs(3)).expect("imu");
+    std::thread::sleep(Duration::from_millis(300)); // let the subscription reach the lab
+    let sender = {
+        let session = lab.session().clone();
+        let key = keys.imu();
+        std::thread::spawn(move || {
+            for s in common::gait_samples(240, 1.0) {
+                let mut values = std::collections::BTreeMap::new();
+                values.insert("left_thigh_angle".to_string(), s.left.angle_deg);
+                values.insert("right_thigh_angle".to_string(), s.right.angle_deg);
+                values.insert(
+                    "left_thigh_velocity".to_string(),
+                    s.left.velocity_dps.unwrap_or(0.0),
+                );
+                values.insert(
+                    "right_thigh_velocity".to_string(),
+                    s.right.velocity_dps.unwrap_or(0.0),
+                );
+                let msg = gaitcast_bridge::net::ImuMessage { values };
+                session
+                    .put(&key, serde_json::to_vec(&msg).expect("json"))
+                    .wait()
+                    .expect("put");
+            }
+            // A message without a contract feature is skipped, not fatal.
+            session
+                .put(&key, b"{\"values\":{}}".to_vec())
+                .wait()
+                .expect("put");
+        })
+    };
+    let summary = suit.run(samples, Pace::Max, |_| {}).expect("run");
+    sender.join().expect("sender");
+    assert_eq!(summary.samples, 240, "{summary:?}");
+    assert!(summary.steps >= 6, "{summary:?}");
 }

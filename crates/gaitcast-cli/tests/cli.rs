@@ -9,7 +9,11 @@ fn hugadb() -> PathBuf {
     std::env::var("GAITCAST_HUGADB")
         .map(PathBuf::from)
         .unwrap_or_else(|_| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets/hugadb-v1")
+            PathBuf::from(
+                std::env::var_os("CARGO_MANIFEST_DIR")
+                    .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+            )
+            .join("../../../shared/datasets/hugadb-v1")
         })
 }
 

@@ -290,14 +290,15 @@ fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
 #[test]
 fn a_failing_run_is_recorded_and_the_others_go_on() {
     let dir = workspace();
-    // Fine-tuning is planned but not executable yet: those runs fail, the forest's succeed.
+    // A learning rate that makes the loss diverge passes validation and fails each run at
+    // training time; the error is recorded and the next run still executes.
     let spec = r#"
 name: days
 dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
 window: { target-half: 15 }
 seeds: [0]
 models:
-  tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 0 }
+  tcn: { arch: tcn, channels: [8, 8, 8], epochs: 2, batch: 4, crop: 128, max-steps-per-epoch: 3, val-users: 0, lr: 1.0e30 }
 protocol:
   self-labelling-days:
     days: 2
@@ -314,7 +315,7 @@ protocol:
     let text = out(&o);
     assert!(!o.status.success(), "{text}");
     assert!(
-        text.contains("FAILED") && text.contains("fine-tune"),
+        text.contains("FAILED") && text.contains("the loss became"),
         "{text}"
     );
     let failed = query(
@@ -323,10 +324,11 @@ protocol:
     );
     assert_eq!(failed, "status,n\nfailed,2\n");
 
-    // The same protocol with retraining runs, both arms, day by day.
+    // With a sane learning rate the same protocol runs, both arms, day by day, each day
+    // fine-tuning the day before's model.
     std::fs::write(
         dir.path().join("experiments/days.yaml"),
-        spec.replace("update: fine-tune", "update: retrain"),
+        spec.replace(", lr: 1.0e30", ""),
     )
     .expect("write");
     let o = gaitcast(&["run", "experiments/days.yaml"], dir.path());

@@ -30,14 +30,20 @@ store-predictions: { offsets: [0], sequences: first }
 fn ok(args: &[&str], dir: &Path) -> String {
     let o = gaitcast(args, dir);
     let (stdout, stderr) = text(&o);
-    assert!(o.status.success(), "gaitcast {args:?} failed:\n{stdout}\n{stderr}");
+    assert!(
+        o.status.success(),
+        "gaitcast {args:?} failed:\n{stdout}\n{stderr}"
+    );
     stdout
 }
 
 fn fails(args: &[&str], dir: &Path) -> String {
     let o = gaitcast(args, dir);
     let (stdout, stderr) = text(&o);
-    assert!(!o.status.success(), "gaitcast {args:?} should fail:\n{stdout}");
+    assert!(
+        !o.status.success(),
+        "gaitcast {args:?} should fail:\n{stdout}"
+    );
     format!("{stdout}{stderr}")
 }
 
@@ -62,15 +68,35 @@ fn free_port() -> u16 {
 fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    ok(&["data", "synth", "--out", "data/synthetic", "--users", "3", "--seed", "2"], d);
+    ok(
+        &[
+            "data",
+            "synth",
+            "--out",
+            "data/synthetic",
+            "--users",
+            "3",
+            "--seed",
+            "2",
+        ],
+        d,
+    );
     std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
     std::fs::write(d.join("experiments/suit-tiny.yaml"), SPEC).expect("spec");
     ok(&["run", "experiments/suit-tiny.yaml"], d);
-    let ids: Vec<String> = ok(&["query", "SELECT model_id FROM models ORDER BY 1", "--format", "csv"], d)
-        .lines()
-        .skip(1)
-        .map(str::to_string)
-        .collect();
+    let ids: Vec<String> = ok(
+        &[
+            "query",
+            "SELECT model_id FROM models ORDER BY 1",
+            "--format",
+            "csv",
+        ],
+        d,
+    )
+    .lines()
+    .skip(1)
+    .map(str::to_string)
+    .collect();
     assert_eq!(ids.len(), 3, "{ids:?}");
 
     let keys = ok(&["keys", "generate"], d);
@@ -81,7 +107,15 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let _suit = Suit(
         Command::new(common::bin())
-            .args(["suit", "--device", "suit-t", "--connect", &endpoint, "--for", "120"])
+            .args([
+                "suit",
+                "--device",
+                "suit-t",
+                "--connect",
+                &endpoint,
+                "--for",
+                "120",
+            ])
             .current_dir(d)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -89,7 +123,16 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
             .expect("suit process"),
     );
     let publish = |id: &str, extra: &[&str]| {
-        let mut args = vec!["publish", id, "--suit", "suit-t", "--listen", &endpoint, "--timeout", "30"];
+        let mut args = vec![
+            "publish",
+            id,
+            "--suit",
+            "suit-t",
+            "--listen",
+            &endpoint,
+            "--timeout",
+            "30",
+        ];
         args.extend_from_slice(extra);
         gaitcast(&args, d)
     };
@@ -106,31 +149,72 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let o = publish(&ids[2], &["--key", "keys/other.key"]);
     let (out, _) = text(&o);
     assert!(!o.status.success(), "{out}");
-    assert!(out.contains("rejected") && out.contains("does not trust"), "{out}");
+    assert!(
+        out.contains("rejected") && out.contains("does not trust"),
+        "{out}"
+    );
 
-    let back = ok(&["rollback", "--suit", "suit-t", "--listen", &endpoint, "--timeout", "30"], d);
-    assert!(back.contains(&format!("back from {} to {}", ids[1], ids[0])), "{back}");
+    let back = ok(
+        &[
+            "rollback",
+            "--suit",
+            "suit-t",
+            "--listen",
+            &endpoint,
+            "--timeout",
+            "30",
+        ],
+        d,
+    );
+    assert!(
+        back.contains(&format!("back from {} to {}", ids[1], ids[0])),
+        "{back}"
+    );
     let suits = ok(&["suits"], d);
-    assert!(suits.contains(&format!("suit-t: serves {}", ids[0])), "{suits}");
+    assert!(
+        suits.contains(&format!("suit-t: serves {}", ids[0])),
+        "{suits}"
+    );
     assert_eq!(suits.matches(" accepted ").count(), 3, "{suits}");
     assert_eq!(suits.matches(" rejected ").count(), 1, "{suits}");
     assert!(suits.contains("untrusted-key"), "{suits}");
     let rows = ok(
-        &["query", "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1", "--format", "csv"],
+        &[
+            "query",
+            "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1",
+            "--format",
+            "csv",
+        ],
         d,
     );
-    assert_eq!(rows.trim(), "outcome,count_star()\naccepted,3\nrejected,1", "{rows}");
+    assert_eq!(
+        rows.trim(),
+        "outcome,count_star()\naccepted,3\nrejected,1",
+        "{rows}"
+    );
 
     // Nobody answers on another port: the publication times out and says so.
     let lonely = format!("tcp/127.0.0.1:{}", free_port());
     let out = fails(
-        &["publish", &ids[0], "--suit", "nobody", "--listen", &lonely, "--timeout", "1"],
+        &[
+            "publish",
+            &ids[0],
+            "--suit",
+            "nobody",
+            "--listen",
+            &lonely,
+            "--timeout",
+            "1",
+        ],
         d,
     );
     assert!(out.contains("timeout"), "{out}");
 
     // The same pipeline offline: every fold's model on its held-out user.
-    let eval = ok(&["suit", "eval", "suit-tiny:tcn", "--data", "data/synthetic"], d);
+    let eval = ok(
+        &["suit", "eval", "suit-tiny:tcn", "--data", "data/synthetic"],
+        d,
+    );
     assert!(eval.contains("[3/3]"), "{eval}");
     let users = ok(
         &[

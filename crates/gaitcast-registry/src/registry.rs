@@ -297,12 +297,9 @@ impl Registry {
         catalog::upsert_run(&tx, &self.db, &dir, &record)?;
         tx.commit()
             .map_err(db_error(&self.db, format!("commit run {}", record.run_id)))?;
-        let brings_new_kind = PARQUET_KINDS
-            .iter()
-            .zip(self.live)
-            .any(|(kind, live)| {
-                !live && kind.dir == RUNS_DIR && dir.join(format!("{}.parquet", kind.name)).is_file()
-            });
+        let brings_new_kind = PARQUET_KINDS.iter().zip(self.live).any(|(kind, live)| {
+            !live && kind.dir == RUNS_DIR && dir.join(format!("{}.parquet", kind.name)).is_file()
+        });
         if brings_new_kind {
             self.write_views()?;
         }

@@ -4,8 +4,8 @@
 
 use crate::error::RunnerError;
 use arrow::array::{
-    ArrayRef, BooleanArray, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array, RecordBatch,
-    StringArray,
+    ArrayRef, BooleanArray, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array,
+    RecordBatch, StringArray,
 };
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -170,7 +170,11 @@ impl Columns {
         self.push(name, DataType::Float64, true, a)
     }
 
-    pub(crate) fn opt_text<'a>(self, name: &str, values: impl Iterator<Item = Option<&'a str>>) -> Self {
+    pub(crate) fn opt_text<'a>(
+        self,
+        name: &str,
+        values: impl Iterator<Item = Option<&'a str>>,
+    ) -> Self {
         let a = Arc::new(StringArray::from(values.collect::<Vec<_>>()));
         self.push(name, DataType::Utf8, true, a)
     }

@@ -75,9 +75,9 @@ pub fn evaluate(
     let mut results = Vec::new();
     let mut all: Vec<(usize, SequenceEval)> = Vec::new();
     for (index, entry) in models.iter().enumerate() {
-        let run = reg
-            .run(&entry.run_id)?
-            .ok_or_else(|| RunnerError::Plan(format!("run {} is not in the registry", entry.run_id)))?;
+        let run = reg.run(&entry.run_id)?.ok_or_else(|| {
+            RunnerError::Plan(format!("run {} is not in the registry", entry.run_id))
+        })?;
         let user = run.record.user.clone().ok_or_else(|| {
             RunnerError::Plan(format!(
                 "run {} holds out no single user; the suit replays a held-out user's sequences",
@@ -183,7 +183,10 @@ fn write_steps(
     Columns::new(rows.len())
         .constant("eval_id", eval_id)
         .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
-        .text("experiment", rows.iter().map(|(m, _)| m.experiment.as_str()))
+        .text(
+            "experiment",
+            rows.iter().map(|(m, _)| m.experiment.as_str()),
+        )
         .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
         .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
         .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
@@ -191,7 +194,10 @@ fn write_steps(
         .i64("t1", rows.iter().map(|(_, s)| s.t1 as i64))
         .i64("t2", rows.iter().map(|(_, s)| s.t2 as i64))
         .i64("t3", rows.iter().map(|(_, s)| s.t3 as i64))
-        .i64("detected_at", rows.iter().map(|(_, s)| s.detected_at as i64))
+        .i64(
+            "detected_at",
+            rows.iter().map(|(_, s)| s.detected_at as i64),
+        )
         .f64("detected_s", rows.iter().map(|(_, s)| s.detected_s))
         .text("class", rows.iter().map(|(_, s)| s.class))
         .opt_text("truth", rows.iter().map(|(_, s)| s.truth))
@@ -215,7 +221,10 @@ fn write_switches(
     Columns::new(rows.len())
         .constant("eval_id", eval_id)
         .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
-        .text("experiment", rows.iter().map(|(m, _)| m.experiment.as_str()))
+        .text(
+            "experiment",
+            rows.iter().map(|(m, _)| m.experiment.as_str()),
+        )
         .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
         .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
         .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
@@ -226,6 +235,9 @@ fn write_switches(
         .opt_bool("detected", rows.iter().map(|(_, s)| Some(s.detected)))
         .opt_text("step_leg", rows.iter().map(|(_, s)| s.step_leg))
         .opt_f64("latency_s", rows.iter().map(|(_, s)| s.latency_s))
-        .opt_f64("detection_latency_s", rows.iter().map(|(_, s)| s.detection_latency_s))
+        .opt_f64(
+            "detection_latency_s",
+            rows.iter().map(|(_, s)| s.detection_latency_s),
+        )
         .write(&dir.join("suit_switches.parquet"))
 }

@@ -113,7 +113,10 @@ fn ids(runs: &[RunPlan]) -> Vec<String> {
 }
 
 fn experiments_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments")
+    std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("../../experiments")
 }
 
 // ---- the committed experiments ----------------------------------------------------------

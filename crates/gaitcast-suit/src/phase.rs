@@ -801,7 +801,11 @@ pub(crate) mod suit_tests {
         if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
             return p.into();
         }
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets/hugadb-v1")
+        std::path::PathBuf::from(
+            std::env::var_os("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+        )
+        .join("../../../shared/datasets/hugadb-v1")
     }
 
     /// On real recordings: during level walking (runs of LG labels of at least 6 s, their first

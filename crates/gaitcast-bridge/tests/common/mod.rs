@@ -5,11 +5,13 @@
 use std::path::{Path, PathBuf};
 
 use gaitcast_bridge::bundle::{self, Bundle, BundleSource, Contract, MAGIC, Policy};
-use serde_json::Value;
 use gaitcast_bridge::{LabKey, TrustStore};
 use gaitcast_data::Class;
 use gaitcast_models::model::Network;
-use gaitcast_models::{Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TrainedModel};
+use gaitcast_models::{
+    Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TrainedModel,
+};
+use serde_json::Value;
 
 pub fn features() -> Vec<String> {
     vec!["left_thigh_angle".into(), "right_thigh_angle".into()]
@@ -100,7 +102,6 @@ pub fn resign(bytes: &[u8], key: &LabKey, edit: impl FnOnce(&mut Value)) -> Vec<
     out.extend_from_slice(&payload);
     out
 }
-
 
 /// A gait-like sample stream: thigh angles swinging at `hz` in antiphase, with velocities.
 pub fn gait_samples(len: usize, hz: f64) -> Vec<gaitcast_suit::pipeline::Sample> {

@@ -177,13 +177,19 @@ fn resolve(reg: &Registry, reference: &str, delta: Option<i64>) -> Result<Resolv
         );
         let r = reg.query(&sql)?;
         Ok(r.rows.first().and_then(|row| {
-            Some((row[0].as_str()?.to_string(), row[1].as_f64().unwrap_or(f64::NAN)))
+            Some((
+                row[0].as_str()?.to_string(),
+                row[1].as_f64().unwrap_or(f64::NAN),
+            ))
         }))
     };
     let (model_id, how) = if reference == "best" {
-        let (id, auroc) = ranked("AND m.arch = 'tcn'")?
-            .context("no TCN model with metrics in the registry")?;
-        (id, format!("best TCN in the registry (AUROC {auroc:.3} at offset 0)"))
+        let (id, auroc) =
+            ranked("AND m.arch = 'tcn'")?.context("no TCN model with metrics in the registry")?;
+        (
+            id,
+            format!("best TCN in the registry (AUROC {auroc:.3} at offset 0)"),
+        )
     } else if let Some((experiment, model)) = reference.split_once(':') {
         let filter = format!(
             "AND m.model = {} AND m.run_id IN (SELECT run_id FROM experiment_runs \
@@ -191,9 +197,13 @@ fn resolve(reg: &Registry, reference: &str, delta: Option<i64>) -> Result<Resolv
             quote(model),
             quote(experiment)
         );
-        let (id, auroc) = ranked(&filter)?
-            .with_context(|| format!("no model {model:?} with metrics in experiment {experiment:?}"))?;
-        (id, format!("best fold of {reference} (AUROC {auroc:.3} at offset 0)"))
+        let (id, auroc) = ranked(&filter)?.with_context(|| {
+            format!("no model {model:?} with metrics in experiment {experiment:?}")
+        })?;
+        (
+            id,
+            format!("best fold of {reference} (AUROC {auroc:.3} at offset 0)"),
+        )
     } else {
         let r = reg.query(&format!(
             "SELECT model_id FROM models WHERE starts_with(model_id, {}) ORDER BY 1",
@@ -206,8 +216,14 @@ fn resolve(reg: &Registry, reference: &str, delta: Option<i64>) -> Result<Resolv
             .collect();
         match ids.as_slice() {
             [id] => (id.clone(), "by id".to_string()),
-            [] => bail!("no model {reference:?} in the registry (try `gaitcast query \"SELECT * FROM models\"`)"),
-            _ => bail!("{reference:?} matches {} models: {}", ids.len(), ids.join(", ")),
+            [] => bail!(
+                "no model {reference:?} in the registry (try `gaitcast query \"SELECT * FROM models\"`)"
+            ),
+            _ => bail!(
+                "{reference:?} matches {} models: {}",
+                ids.len(),
+                ids.join(", ")
+            ),
         }
     };
     let entry = reg
@@ -237,7 +253,9 @@ fn experiment_delta(reg: &Registry, entry: &ModelEntry) -> Result<i64> {
     if offsets.is_empty() {
         return Ok(0);
     }
-    Ok(i64::from(gaitcast_eval::select_delta(&offsets, &auroc)?.offset))
+    Ok(i64::from(
+        gaitcast_eval::select_delta(&offsets, &auroc)?.offset,
+    ))
 }
 
 fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
@@ -430,9 +448,10 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
             if let Ok(entries) = std::fs::read_dir(&root) {
                 for entry in entries.flatten() {
                     let file = entry.path().join("current.bundle");
-                    if let (Some(device), Ok(bytes)) =
-                        (entry.file_name().to_str().map(str::to_string), std::fs::read(&file))
-                    {
+                    if let (Some(device), Ok(bytes)) = (
+                        entry.file_name().to_str().map(str::to_string),
+                        std::fs::read(&file),
+                    ) {
                         current.insert(device, bytes);
                     }
                 }

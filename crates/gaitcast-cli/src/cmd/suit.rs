@@ -6,9 +6,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use gaitcast_bridge::TrustStore;
 use gaitcast_bridge::bundle::{self, Contract, Policy};
 use gaitcast_bridge::node::{NodeConfig, Pace, SuitNode};
-use gaitcast_bridge::TrustStore;
 use gaitcast_data::Dataset;
 use gaitcast_registry::ModelEntry;
 use gaitcast_suit::{PipelineConfig, samples_from_sequence};
@@ -89,7 +89,8 @@ fn pipeline_config(path: Option<&PathBuf>) -> Result<PipelineConfig> {
     let Some(path) = path else {
         return Ok(PipelineConfig::default());
     };
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let config: PipelineConfig =
         serde_yaml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     config
@@ -153,7 +154,10 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
             std::thread::sleep(Duration::from_millis(100));
             let now = node.serving();
             if now != last {
-                println!("suit {device}: now serving {}", now.as_deref().unwrap_or("nothing"));
+                println!(
+                    "suit {device}: now serving {}",
+                    now.as_deref().unwrap_or("nothing")
+                );
                 last = now;
             }
         }
@@ -164,7 +168,10 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         std::thread::sleep(Duration::from_millis(50));
     }
     let Some(model) = node.serving() else {
-        bail!("suit {device}: no model within {} s (publish one with `gaitcast publish`)", a.wait_model);
+        bail!(
+            "suit {device}: no model within {} s (publish one with `gaitcast publish`)",
+            a.wait_model
+        );
     };
     println!("suit {device}: serving {model}; input starts");
     let summary = if let Some(dir) = &a.replay {
@@ -182,7 +189,11 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
                     true
                 }
             })
-            .take(if a.sequences.is_empty() && a.user.is_none() { 1 } else { usize::MAX })
+            .take(if a.sequences.is_empty() && a.user.is_none() {
+                1
+            } else {
+                usize::MAX
+            })
             .collect();
         if entries.is_empty() {
             bail!("{}: no sequence matches --sequence/--user", dir.display());
@@ -200,7 +211,11 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         );
         node.run(samples, pace, |_| {})?
     } else {
-        node.run(node.imu_samples(Duration::from_secs(10))?, Pace::Max, |_| {})?
+        node.run(
+            node.imu_samples(Duration::from_secs(10))?,
+            Pace::Max,
+            |_| {},
+        )?
     };
     println!(
         "suit {device}: {} samples ({} without a model), {} steps (SA {}, LG {}, SD {}), {} model swaps, {:.1} s",
@@ -215,7 +230,10 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
     );
     println!(
         "suit {device}: latency per sample inside the runtime: mean {:.1} µs, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
-        summary.latency_mean_us, summary.latency_p50_us, summary.latency_p99_us, summary.latency_max_us
+        summary.latency_mean_us,
+        summary.latency_p50_us,
+        summary.latency_p99_us,
+        summary.latency_max_us
     );
     Ok(true)
 }
@@ -245,7 +263,11 @@ fn models_of(reference: &str) -> Result<Vec<ModelEntry>> {
         bail!("no model matches {reference:?} in the registry");
     }
     if !reference.contains(':') && ids.len() > 1 {
-        bail!("{reference:?} matches {} models: {}", ids.len(), ids.join(", "));
+        bail!(
+            "{reference:?} matches {} models: {}",
+            ids.len(),
+            ids.join(", ")
+        );
     }
     ids.iter()
         .map(|id| {
@@ -279,8 +301,10 @@ fn eval(a: &EvalArgs) -> Result<()> {
                 s.accuracy.map_or("-".into(), |x| format!("{x:.3}")),
                 s.n_switches,
                 s.n_missed,
-                s.latency_median_s.map_or("-".into(), |x| format!("{x:+.2} s")),
-                s.latency_mean_s.map_or("-".into(), |x| format!("{x:+.2} s")),
+                s.latency_median_s
+                    .map_or("-".into(), |x| format!("{x:+.2} s")),
+                s.latency_mean_s
+                    .map_or("-".into(), |x| format!("{x:+.2} s")),
             );
         }
     }
@@ -291,8 +315,10 @@ fn eval(a: &EvalArgs) -> Result<()> {
         s.accuracy.map_or("-".into(), |x| format!("{x:.3}")),
         s.n_switches,
         s.n_missed,
-        s.latency_median_s.map_or("-".into(), |x| format!("{x:+.2} s")),
-        s.latency_mean_s.map_or("-".into(), |x| format!("{x:+.2} s")),
+        s.latency_median_s
+            .map_or("-".into(), |x| format!("{x:+.2} s")),
+        s.latency_mean_s
+            .map_or("-".into(), |x| format!("{x:+.2} s")),
     );
     let samples: usize = result.models.iter().map(|m| m.samples).sum();
     let seconds: f64 = result.models.iter().map(|m| m.seconds).sum();
