@@ -193,6 +193,43 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
         "{rows}"
     );
 
+    // A suit that joins later (fresh state, the first one gone) gets its current bundle from
+    // `gaitcast bridge serve`, which serves what each suit last accepted.
+    drop(_suit);
+    let _serve = Suit(
+        Command::new(common::bin())
+            .args(["bridge", "serve", "--listen", &endpoint, "--for", "60"])
+            .current_dir(d)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("bridge process"),
+    );
+    let late = ok(
+        &[
+            "suit",
+            "--device",
+            "suit-t",
+            "--connect",
+            &endpoint,
+            "--state",
+            "late",
+            "--replay",
+            "data/synthetic",
+            "--pace",
+            "max",
+            "--wait-model",
+            "30",
+        ],
+        d,
+    );
+    assert!(
+        late.contains(&format!("serving {}; input starts", ids[0])),
+        "{late}"
+    );
+    assert!(late.contains("steps (SA"), "{late}");
+    drop(_serve);
+
     // Nobody answers on another port: the publication times out and says so.
     let lonely = format!("tcp/127.0.0.1:{}", free_port());
     let out = fails(
