@@ -503,7 +503,7 @@ fn run_test_input(model: &TrainedModel, m: &Manifest) -> Result<(), Rejection> {
     for (a, b) in last.iter().zip(&m.expected_last) {
         worst = worst.max((a - b).abs());
     }
-    if !(worst <= TEST_TOLERANCE) {
+    if worst.is_nan() || worst > TEST_TOLERANCE {
         return Err(fail(format!(
             "outputs differ from the lab's by up to {worst:.3e} (tolerance {TEST_TOLERANCE:.0e})"
         )));

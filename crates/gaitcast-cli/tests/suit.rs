@@ -56,6 +56,24 @@ impl Drop for Suit {
     }
 }
 
+/// The rows of a CSV query, header included.
+fn csv(sql: &str, dir: &Path) -> String {
+    ok(&["query", sql, "--format", "csv"], dir)
+}
+
+/// Starts `gaitcast args…` in the background; killed when dropped.
+fn spawn(args: &[&str], dir: &Path) -> Suit {
+    Suit(
+        Command::new(common::bin())
+            .args(args)
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("gaitcast process"),
+    )
+}
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .expect("bind")
@@ -84,19 +102,11 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
     std::fs::write(d.join("experiments/suit-tiny.yaml"), SPEC).expect("spec");
     ok(&["run", "experiments/suit-tiny.yaml"], d);
-    let ids: Vec<String> = ok(
-        &[
-            "query",
-            "SELECT model_id FROM models ORDER BY 1",
-            "--format",
-            "csv",
-        ],
-        d,
-    )
-    .lines()
-    .skip(1)
-    .map(str::to_string)
-    .collect();
+    let ids: Vec<String> = csv("SELECT model_id FROM models ORDER BY 1", d)
+        .lines()
+        .skip(1)
+        .map(str::to_string)
+        .collect();
     assert_eq!(ids.len(), 3, "{ids:?}");
 
     let keys = ok(&["keys", "generate"], d);
@@ -105,22 +115,17 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
 
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _suit = Suit(
-        Command::new(common::bin())
-            .args([
-                "suit",
-                "--device",
-                "suit-t",
-                "--connect",
-                &endpoint,
-                "--for",
-                "120",
-            ])
-            .current_dir(d)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("suit process"),
+    let suit = spawn(
+        &[
+            "suit",
+            "--device",
+            "suit-t",
+            "--connect",
+            &endpoint,
+            "--for",
+            "120",
+        ],
+        d,
     );
     let publish = |id: &str, extra: &[&str]| {
         let mut args = vec![
@@ -178,13 +183,8 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     assert_eq!(suits.matches(" accepted ").count(), 3, "{suits}");
     assert_eq!(suits.matches(" rejected ").count(), 1, "{suits}");
     assert!(suits.contains("untrusted-key"), "{suits}");
-    let rows = ok(
-        &[
-            "query",
-            "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1",
-            "--format",
-            "csv",
-        ],
+    let rows = csv(
+        "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1",
         d,
     );
     assert_eq!(
@@ -195,15 +195,10 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
 
     // A suit that joins later (fresh state, the first one gone) gets its current bundle from
     // `gaitcast bridge serve`, which serves what each suit last accepted.
-    drop(_suit);
-    let _serve = Suit(
-        Command::new(common::bin())
-            .args(["bridge", "serve", "--listen", &endpoint, "--for", "60"])
-            .current_dir(d)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("bridge process"),
+    drop(suit);
+    let serve = spawn(
+        &["bridge", "serve", "--listen", &endpoint, "--for", "60"],
+        d,
     );
     let late = ok(
         &[
@@ -228,7 +223,7 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
         "{late}"
     );
     assert!(late.contains("steps (SA"), "{late}");
-    drop(_serve);
+    drop(serve);
 
     // Nobody answers on another port: the publication times out and says so.
     let lonely = format!("tcp/127.0.0.1:{}", free_port());
@@ -253,13 +248,8 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
         d,
     );
     assert!(eval.contains("[3/3]"), "{eval}");
-    let users = ok(
-        &[
-            "query",
-            "SELECT count(DISTINCT \"user\"), count(DISTINCT model_id), count(*) > 0 FROM suit_steps",
-            "--format",
-            "csv",
-        ],
+    let users = csv(
+        "SELECT count(DISTINCT \"user\"), count(DISTINCT model_id), count(*) > 0 FROM suit_steps",
         d,
     );
     assert_eq!(users.lines().nth(1), Some("3,3,true"), "{users}");

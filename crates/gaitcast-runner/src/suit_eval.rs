@@ -170,6 +170,20 @@ fn eval_id(models: &[ModelEntry], fingerprint: &str, config: &PipelineConfig) ->
     hex::encode(&h.finalize()[..8])
 }
 
+/// The columns both files open with: the evaluation, the model, the sequence and its user.
+fn identity(eval_id: &str, rows: &[(&ModelEntry, &str, &str)]) -> Columns {
+    Columns::new(rows.len())
+        .constant("eval_id", eval_id)
+        .text("model_id", rows.iter().map(|(m, _, _)| m.model_id.as_str()))
+        .text(
+            "experiment",
+            rows.iter().map(|(m, _, _)| m.experiment.as_str()),
+        )
+        .text("model", rows.iter().map(|(m, _, _)| m.model.as_str()))
+        .text("sequence", rows.iter().map(|(_, seq, _)| *seq))
+        .text("user", rows.iter().map(|(_, _, user)| *user))
+}
+
 fn write_steps(
     dir: &Path,
     eval_id: &str,
@@ -180,16 +194,11 @@ fn write_steps(
         .iter()
         .flat_map(|(i, e)| e.steps.iter().map(move |s| (&models[*i], s)))
         .collect();
-    Columns::new(rows.len())
-        .constant("eval_id", eval_id)
-        .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
-        .text(
-            "experiment",
-            rows.iter().map(|(m, _)| m.experiment.as_str()),
-        )
-        .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
-        .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
-        .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
+    let keys: Vec<_> = rows
+        .iter()
+        .map(|(m, s)| (*m, s.sequence.as_str(), s.user.as_str()))
+        .collect();
+    identity(eval_id, &keys)
         .text("leg", rows.iter().map(|(_, s)| s.leg))
         .i64("t1", rows.iter().map(|(_, s)| s.t1 as i64))
         .i64("t2", rows.iter().map(|(_, s)| s.t2 as i64))
@@ -218,16 +227,11 @@ fn write_switches(
         .iter()
         .flat_map(|(i, e)| e.switches.iter().map(move |s| (&models[*i], s)))
         .collect();
-    Columns::new(rows.len())
-        .constant("eval_id", eval_id)
-        .text("model_id", rows.iter().map(|(m, _)| m.model_id.as_str()))
-        .text(
-            "experiment",
-            rows.iter().map(|(m, _)| m.experiment.as_str()),
-        )
-        .text("model", rows.iter().map(|(m, _)| m.model.as_str()))
-        .text("sequence", rows.iter().map(|(_, s)| s.sequence.as_str()))
-        .text("user", rows.iter().map(|(_, s)| s.user.as_str()))
+    let keys: Vec<_> = rows
+        .iter()
+        .map(|(m, s)| (*m, s.sequence.as_str(), s.user.as_str()))
+        .collect();
+    identity(eval_id, &keys)
         .i64("sample", rows.iter().map(|(_, s)| s.sample as i64))
         .f64("time_s", rows.iter().map(|(_, s)| s.time_s))
         .text("from", rows.iter().map(|(_, s)| s.from))

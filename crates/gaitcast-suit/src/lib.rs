@@ -18,7 +18,7 @@
 //!   [`samples_from_sequence`];
 //! - [`eval`]: the same pipeline offline on recorded sequences: step accuracy, mode-switch
 //!   latency, per-user aggregates, as plain records;
-//! - [`error`]: [`SuitError`].
+//! - the error type, [`SuitError`] (module [`error`]).
 //!
 //! ```no_run
 //! use gaitcast_suit::{Pipeline, PipelineConfig, samples_from_sequence};

@@ -293,33 +293,10 @@ fn eval(a: &EvalArgs) -> Result<()> {
     println!("\nuser  steps  accuracy  switches  missed  median latency  mean latency");
     for m in &result.models {
         for u in &m.users {
-            let s = &u.summary;
-            println!(
-                "{:<5} {:>5}  {:>8}  {:>8}  {:>6}  {:>14}  {:>12}",
-                u.user,
-                s.n_steps,
-                s.accuracy.map_or("-".into(), |x| format!("{x:.3}")),
-                s.n_switches,
-                s.n_missed,
-                s.latency_median_s
-                    .map_or("-".into(), |x| format!("{x:+.2} s")),
-                s.latency_mean_s
-                    .map_or("-".into(), |x| format!("{x:+.2} s")),
-            );
+            println!("{}", summary_row(&u.user, &u.summary));
         }
     }
-    let s = &result.summary;
-    println!(
-        "all   {:>5}  {:>8}  {:>8}  {:>6}  {:>14}  {:>12}",
-        s.n_steps,
-        s.accuracy.map_or("-".into(), |x| format!("{x:.3}")),
-        s.n_switches,
-        s.n_missed,
-        s.latency_median_s
-            .map_or("-".into(), |x| format!("{x:+.2} s")),
-        s.latency_mean_s
-            .map_or("-".into(), |x| format!("{x:+.2} s")),
-    );
+    println!("{}", summary_row("all", &result.summary));
     let samples: usize = result.models.iter().map(|m| m.samples).sum();
     let seconds: f64 = result.models.iter().map(|m| m.seconds).sum();
     println!(
@@ -329,4 +306,18 @@ fn eval(a: &EvalArgs) -> Result<()> {
         result.dir.display()
     );
     Ok(())
+}
+
+/// One line of the evaluation table.
+fn summary_row(who: &str, s: &gaitcast_suit::EvalSummary) -> String {
+    let latency = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:+.2} s"));
+    format!(
+        "{who:<5} {:>5}  {:>8}  {:>8}  {:>6}  {:>14}  {:>12}",
+        s.n_steps,
+        s.accuracy.map_or("-".into(), |x| format!("{x:.3}")),
+        s.n_switches,
+        s.n_missed,
+        latency(s.latency_median_s),
+        latency(s.latency_mean_s),
+    )
 }
