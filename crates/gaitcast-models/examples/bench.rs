@@ -1,9 +1,20 @@
 //! Speed of the models crate on this machine: streaming inference per sample (against the
-//! batch pass, in the same process), and training time per epoch on the synthetic protocol.
+//! batch pass, in the same process), training time per epoch on the synthetic protocol, and
+//! the cost of one training step at the default `TrainConfig` shape (batch 32 × crops of
+//! 56 + 512 samples), TCN and Transformer, for comparison with `bench/pytorch_tcn.py`.
 //!
 //! ```text
-//! cargo run -p gaitcast-models --example bench [-- --users 5 --epochs 2 --stream 20000]
+//! cargo run --example bench [-- --users 5 --epochs 2 --stream 20000 --parts stream,train,steps
+//!                               --steps 10 --reps 3 --tf-shape-steps 2]
 //! ```
+//!
+//! `--parts steps` alone is what `bench/run.sh` runs. It prints `RESULT gaitcast …` lines:
+//! the median seconds per optimiser step of the TCN (no validation; the first epoch of
+//! `--steps` steps is a warm-up, then `--reps` timed epochs), one full epoch of the synthetic
+//! protocol without validation (its steps and seconds), and the Transformer at the TCN's shape
+//! (one epoch of `--tf-shape-steps` steps, no warm-up: a step takes about a minute and 12 GB on
+//! two cores; 0 skips it) and at its own default
+//! shape (batch 8 × 64) against the TCN at that shape.
 //!
 //! Prints numbers only; nothing here is asserted (see the crate's tests for behaviour).
 
@@ -28,7 +39,135 @@ fn arg(name: &str, default: usize) -> usize {
         .unwrap_or(default)
 }
 
+fn parts() -> Vec<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--parts")
+        .and_then(|i| args.get(i + 1))
+        .map_or_else(
+            || vec!["stream".into(), "train".into(), "steps".into()],
+            |v| v.split(',').map(str::to_string).collect(),
+        )
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// Seconds per optimiser step of `arch` under `cfg` (no validation): `warmup` epochs first,
+/// then the median and the minimum over the remaining epochs of seconds / steps. Returns them
+/// with the steps of one epoch.
+fn seconds_per_step(
+    arch: &Architecture,
+    features: &[String],
+    fit: &[&gaitcast_data::Sequence],
+    cfg: &TrainConfig,
+    warmup: usize,
+) -> Result<(f64, f64, usize), Box<dyn std::error::Error>> {
+    let mut per_step = Vec::new();
+    let mut steps = 0;
+    let cfg = cfg.clone().with_val_auroc(false);
+    train_with_progress(arch, features, fit, &[], &cfg, &mut |e| {
+        if e.epoch > warmup && e.steps > 0 {
+            per_step.push(e.seconds / e.steps as f64);
+        }
+        steps = e.steps;
+    })?;
+    let min = per_step.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok((median(per_step), min, steps))
+}
+
+/// The per-step figures at the default `TrainConfig` shape (see the module docs).
+fn step_bench(
+    features: &[String],
+    fit: &[&gaitcast_data::Sequence],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let steps = arg("--steps", 10);
+    let reps = arg("--reps", 3);
+    let tf_steps = arg("--tf-shape-steps", 2);
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
+    let tcn = Architecture::Tcn(TcnConfig::new(2));
+    let base = TrainConfig::new();
+    println!(
+        "training steps at the default shape: batch {} × ({} + {}) samples, RAYON_NUM_THREADS {threads}",
+        base.batch_size,
+        tcn.input_window() - 1,
+        base.crop_len
+    );
+    let capped = base
+        .clone()
+        .with_max_epochs(reps + 1)
+        .with_patience(reps + 1)
+        .with_max_steps_per_epoch(Some(steps));
+    let (tcn_step, tcn_min, _) = seconds_per_step(&tcn, features, fit, &capped, 1)?;
+    println!(
+        "  tcn: {:.1} ms/step median, {:.1} min ({reps} epochs of {steps} steps after one \
+         warm-up epoch)",
+        tcn_step * 1e3,
+        tcn_min * 1e3
+    );
+    // One whole epoch of the synthetic protocol, no validation.
+    let t0 = Instant::now();
+    let (_, _, epoch_steps) =
+        seconds_per_step(&tcn, features, fit, &base.clone().with_max_epochs(1), 0)?;
+    let epoch_s = t0.elapsed().as_secs_f64();
+    println!(
+        "  tcn: one full epoch without validation: {epoch_steps} steps in {epoch_s:.2} s \
+         (training call included)"
+    );
+    println!(
+        "RESULT gaitcast tcn step_s={tcn_step:.6} step_min_s={tcn_min:.6} \
+         steps_per_epoch={epoch_steps} epoch_s={epoch_s:.4}"
+    );
+    let tf = Architecture::Transformer(TransformerConfig::new(2));
+    if tf_steps > 0 {
+        // A step here takes about a minute on two cores: no warm-up epoch.
+        let cfg = base
+            .clone()
+            .with_max_epochs(1)
+            .with_max_steps_per_epoch(Some(tf_steps));
+        let (tf_step, _, _) = seconds_per_step(&tf, features, fit, &cfg, 0)?;
+        println!(
+            "  transformer at the same shape: {:.1} ms/step ({tf_steps} timed steps); \
+             transformer / tcn (min) = {:.1}",
+            tf_step * 1e3,
+            tf_step / tcn_min
+        );
+        println!(
+            "RESULT gaitcast transformer step_s={tf_step:.6} ratio_to_tcn_min={:.3}",
+            tf_step / tcn_min
+        );
+    }
+    // The Transformer's own default shape (batch 8 × 64), the TCN at that shape too.
+    let small = TrainConfig::transformer()
+        .with_max_epochs(reps + 1)
+        .with_patience(reps + 1)
+        .with_max_steps_per_epoch(Some(steps));
+    let (_, tf_small, _) = seconds_per_step(&tf, features, fit, &small, 1)?;
+    let (_, tcn_small, _) = seconds_per_step(&tcn, features, fit, &small, 1)?;
+    println!(
+        "  at batch {} × {}: transformer {:.1} ms/step, tcn {:.1} ms/step (min over epochs); \
+         transformer / tcn = {:.1}",
+        small.batch_size,
+        small.crop_len,
+        tf_small * 1e3,
+        tcn_small * 1e3,
+        tf_small / tcn_small
+    );
+    println!(
+        "RESULT gaitcast small-shape transformer_step_s={tf_small:.6} tcn_step_s={tcn_small:.6} ratio={:.3}",
+        tf_small / tcn_small
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let parts = parts();
     let users = arg("--users", 5);
     let epochs = arg("--epochs", 2);
     let stream_len = arg("--stream", 20_000);
@@ -38,7 +177,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "right_thigh_angle".to_string(),
     ];
 
-    // Streaming against the batch pass, default TCN (random weights; speed does not care).
+    if parts.iter().any(|p| p == "stream") {
+        stream_bench(&features, stream_len)?;
+    }
+    // The synthetic protocol: u01 validates, the others train.
+    let seqs = generate(&SynthConfig {
+        users,
+        seed: 0,
+        rate_hz: 30.0,
+    })?;
+    let samples: usize = seqs.iter().map(|s| s.len()).sum();
+    let (val, fit): (Vec<_>, Vec<_>) = seqs.iter().partition(|s| s.user.as_str() == "u01");
+    let fit_samples: usize = fit.iter().map(|s| s.len()).sum();
+    println!(
+        "synthetic: {} users, {} sequences, {samples} samples; training on {} sequences \
+         ({fit_samples} samples), validating on {}",
+        users,
+        seqs.len(),
+        fit.len(),
+        val.len()
+    );
+    if parts.iter().any(|p| p == "train") {
+        train_bench(&features, &fit, &val, epochs, tf_steps)?;
+    }
+    if parts.iter().any(|p| p == "steps") {
+        step_bench(&features, &fit)?;
+    }
+    Ok(())
+}
+
+/// Streaming against the batch pass, default TCN (random weights; speed does not care).
+fn stream_bench(features: &[String], stream_len: usize) -> Result<(), Box<dyn std::error::Error>> {
+    let features = features.to_vec();
     let arch = Architecture::Tcn(TcnConfig::new(2));
     let device = Device::flex();
     let network = arch.init(&device, &mut ModelRng::seed_from_u64(0))?;
@@ -80,24 +250,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         stream_us / batch_us,
         batch.len()
     );
+    Ok(())
+}
 
-    // Training time per epoch on the synthetic protocol.
-    let seqs = generate(&SynthConfig {
-        users,
-        seed: 0,
-        rate_hz: 30.0,
-    })?;
-    let samples: usize = seqs.iter().map(|s| s.len()).sum();
-    let (val, fit): (Vec<_>, Vec<_>) = seqs.iter().partition(|s| s.user.as_str() == "u01");
-    let fit_samples: usize = fit.iter().map(|s| s.len()).sum();
-    println!(
-        "synthetic: {} users, {} sequences, {samples} samples; training on {} sequences \
-         ({fit_samples} samples), validating on {}",
-        users,
-        seqs.len(),
-        fit.len(),
-        val.len()
-    );
+/// Training time per epoch on the synthetic protocol (validation included), TCN and a few
+/// Transformer steps at its default shape.
+fn train_bench(
+    features: &[String],
+    fit: &[&gaitcast_data::Sequence],
+    val: &[&gaitcast_data::Sequence],
+    epochs: usize,
+    tf_steps: usize,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let features = features.to_vec();
+    let (fit, val) = (fit.to_vec(), val.to_vec());
     let cfg = TrainConfig::new()
         .with_max_epochs(epochs)
         .with_patience(epochs);

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# gaitcast's TCN training step against the PyTorch reference (bench/pytorch_tcn.py), same shapes
+# (batch 32 x (56 + 512) samples, 2 features, logits [32, 512, 121, 3]), both on 2 CPU threads,
+# back to back; prints the ratio gaitcast / PyTorch per step (median and minimum over blocks of
+# steps) and per epoch, and gaitcast's Transformer / TCN per step.
+#
+#   bench/run.sh [--steps 10] [--reps 3] [--tf-shape-steps 1]
+#
+# --tf-shape-steps 0 skips the Transformer at the TCN's shape (about a minute and 12 GB per step).
+# Timing is only meaningful on a quiet machine: the script prints `uptime` before and after.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gaitcast-target}"
+THREADS="${THREADS:-2}"
+STEPS=10 REPS=3 TF_STEPS=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --steps) STEPS="$2"; shift 2 ;;
+    --reps) REPS="$2"; shift 2 ;;
+    --tf-shape-steps) TF_STEPS="$2"; shift 2 ;;
+    *) echo "unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+
+# Build first, so that compiling is not timed (no -p: see ARCHITECTURE.md, build profiles).
+cargo build --example bench --quiet
+BENCH="$CARGO_TARGET_DIR/debug/examples/bench"
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+field() { sed -E "s/.* $1=([^ ]+).*/\1/" <<<"$2"; }
+
+echo "== load before: $(uptime)"
+echo "== gaitcast (burn-flex, RAYON_NUM_THREADS=$THREADS)"
+RAYON_NUM_THREADS="$THREADS" "$BENCH" --parts steps --steps "$STEPS" --reps "$REPS" \
+  --tf-shape-steps "$TF_STEPS" >"$TMP/g" 2>&1
+cat "$TMP/g"
+G="$(grep '^RESULT gaitcast tcn ' "$TMP/g")"
+EPOCH_STEPS="$(field steps_per_epoch "$G")"
+
+echo "== PyTorch (torch.set_num_threads($THREADS))"
+python3 bench/pytorch_tcn.py --threads "$THREADS" --steps "$STEPS" --reps "$REPS" \
+  --steps-per-epoch "$EPOCH_STEPS" >"$TMP/p" 2>&1
+cat "$TMP/p"
+P="$(grep '^RESULT pytorch ' "$TMP/p")"
+echo "== load after: $(uptime)"
+
+python3 - "$(field step_s "$G")" "$(field step_min_s "$G")" "$(field epoch_s "$G")" \
+  "$(field step_s "$P")" "$(field step_min_s "$P")" "$(field epoch_s "$P")" "$EPOCH_STEPS" <<'PY'
+import sys
+g, gmin, ge, p, pmin, pe, n = map(float, sys.argv[1:])
+print(f"per step (median): gaitcast {g*1e3:7.1f} ms  pytorch {p*1e3:7.1f} ms  gaitcast/pytorch {g/p:5.2f}")
+print(f"per step (min)   : gaitcast {gmin*1e3:7.1f} ms  pytorch {pmin*1e3:7.1f} ms  gaitcast/pytorch {gmin/pmin:5.2f}")
+print(f"per epoch        : gaitcast {ge:7.2f} s   pytorch {pe:7.2f} s   gaitcast/pytorch {ge/pe:5.2f}  ({int(n)} steps, no validation)")
+PY
