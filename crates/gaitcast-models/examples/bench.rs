@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo run --example bench [-- --users 5 --epochs 2 --stream 20000 --parts stream,train,steps
-//!                               --steps 10 --reps 3 --tf-shape-steps 2]
+//!                               --steps 10 --reps 3 --tf-shape-steps 0]
 //! ```
 //!
 //! `--parts steps` alone is what `bench/run.sh` runs. It prints `RESULT gaitcast …` lines:
@@ -13,7 +13,7 @@
 //! `--steps` steps is a warm-up, then `--reps` timed epochs), one full epoch of the synthetic
 //! protocol without validation (its steps and seconds), and the Transformer at the TCN's shape
 //! (one epoch of `--tf-shape-steps` steps, no warm-up: a step takes about a minute and 12 GB on
-//! two cores; 0 skips it) and at its own default
+//! two cores; 0, the default, skips it; `bench/run.sh` asks for 1) and at its own default
 //! shape (batch 8 × 64) against the TCN at that shape.
 //!
 //! Prints numbers only; nothing here is asserted (see the crate's tests for behaviour).
@@ -89,7 +89,7 @@ fn step_bench(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let steps = arg("--steps", 10);
     let reps = arg("--reps", 3);
-    let tf_steps = arg("--tf-shape-steps", 2);
+    let tf_steps = arg("--tf-shape-steps", 0);
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     let tcn = Architecture::Tcn(TcnConfig::new(2));
     let base = TrainConfig::new();
