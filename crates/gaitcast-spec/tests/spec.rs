@@ -160,6 +160,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         seen.insert(stem);
     }
     let expected = [
+        "hugadb-current-time",
         "hugadb-current-time-short",
         "paper-current-time",
         "paper-self-labelling",
