@@ -1,6 +1,6 @@
 //! The bridge end to end across processes: `gaitcast keys generate`, a `gaitcast suit`
 //! process, `gaitcast publish` / `rollback` / `suits` over zenoh on loopback, deployments in
-//! the registry, and `gaitcast suit eval` writing the suit views.
+//! the registry, `gaitcast suit eval` writing the suit views, and the report showing them.
 
 mod common;
 
@@ -255,4 +255,27 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     assert_eq!(users.lines().nth(1), Some("3,3,true"), "{users}");
     let bad = fails(&["suit", "eval", "no-such:tcn"], d);
     assert!(bad.contains("no model matches"), "{bad}");
+
+    // The experiment's report shows the evaluation: a row per held-out user with its steps.
+    let report = ok(&["report", "suit-tiny"], d);
+    assert!(report.contains("reports/suit-tiny/index.html"), "{report}");
+    let html = std::fs::read_to_string(d.join("reports/suit-tiny/index.html")).expect("report");
+    assert!(html.contains("data-section=\"suit\""), "no suit section");
+    assert!(html.contains("<svg data-plot=\"suit\""), "no suit plot");
+    let per_user = csv(
+        "SELECT \"user\", count(*) FROM suit_steps GROUP BY 1 ORDER BY 1",
+        d,
+    );
+    for line in per_user.lines().skip(1) {
+        let (user, steps) = line.split_once(',').expect("two columns");
+        let at = html
+            .find(&format!("<tr data-model=\"tcn\" data-user=\"{user}\">"))
+            .unwrap_or_else(|| panic!("no suit row for user {user}"));
+        let row = &html[at..at + html[at..].find("</tr>").expect("row end")];
+        assert!(
+            row.contains(&format!("data-stat=\"steps\">{steps}<")),
+            "{user}: {row}"
+        );
+    }
+    assert_eq!(per_user.lines().count(), 4, "{per_user}");
 }

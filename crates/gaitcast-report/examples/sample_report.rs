@@ -1,7 +1,7 @@
 //! Renders a sample experiment page from made-up, paper-like numbers (3 models, 5 users, the
-//! whole target window, one sequence, three self-labelling days, training logs) and writes it to
-//! `/tmp/gaitcast-sample/index.html` (or the folder given as the first argument), with an index
-//! page over it in `overview/index.html` beside it.
+//! whole target window, one sequence, the suit pipeline per user, three self-labelling days,
+//! training logs) and writes it to `/tmp/gaitcast-sample/index.html` (or the folder given as the
+//! first argument), with an index page over it in `overview/index.html` beside it.
 //!
 //! ```text
 //! cargo run -p gaitcast-report --example sample_report [-- DIR]
@@ -14,7 +14,8 @@ use std::path::PathBuf;
 
 use gaitcast_report::{
     ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, RunInfo, Signal,
-    Timeline, TrainPoint, UserScore, WindowProbs, render_experiment, render_index, write_report,
+    SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment, render_index,
+    write_report,
 };
 
 /// A tiny deterministic generator (SplitMix64), so the page is the same on every run.
@@ -236,6 +237,34 @@ fn sample() -> ExperimentData {
     })
     .collect();
 
+    // The suit pipeline replayed offline (`gaitcast suit eval`): the TCN's three seeds per user.
+    let suit = users
+        .iter()
+        .zip([
+            (0.91, 0.42, 3u64),
+            (0.87, 0.61, 5),
+            (0.93, 0.35, 1),
+            (0.84, 0.78, 7),
+            (0.89, 0.50, 2),
+        ])
+        .map(|(user, (accuracy, latency, missed))| {
+            let steps = 3 * (310 + (rng.next() * 60.0) as u64);
+            SuitUserRow {
+                model: "tcn".to_owned(),
+                user: (*user).to_owned(),
+                steps,
+                scored: steps - 3 * (2 + (rng.next() * 8.0) as u64),
+                accuracy: Some(accuracy),
+                switches: 3 * 24,
+                missed,
+                latency_median_s: Some(latency),
+                latency_mean_s: Some(latency + 0.08 + rng.noise(0.03)),
+                n_models: 3,
+                eval_id: Some("5a17e0c2d41b9f08".to_owned()),
+            }
+        })
+        .collect();
+
     ExperimentData {
         name: "sample-target-window".to_owned(),
         description: Some(
@@ -259,6 +288,7 @@ fn sample() -> ExperimentData {
         timeline: Some(timeline(&mut rng, rate_hz)),
         days,
         train_curves,
+        suit,
         ..Default::default()
     }
 }

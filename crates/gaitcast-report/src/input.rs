@@ -83,6 +83,10 @@ pub struct ExperimentData {
     /// Loss per epoch of each training run.
     #[serde(default)]
     pub train_curves: Vec<TrainPoint>,
+    /// The suit pipeline replayed offline on each held-out user (`gaitcast suit eval`): one row
+    /// per model and user.
+    #[serde(default)]
+    pub suit: Vec<SuitUserRow>,
 }
 
 impl Default for ExperimentData {
@@ -107,6 +111,7 @@ impl Default for ExperimentData {
             timeline: None,
             days: Vec::new(),
             train_curves: Vec::new(),
+            suit: Vec::new(),
         }
     }
 }
@@ -305,6 +310,50 @@ pub struct TrainPoint {
     /// Validation loss after the epoch, where the run has a validation split.
     #[serde(default)]
     pub val_loss: Option<f64>,
+}
+
+/// One model's offline suit evaluation on one held-out user: the suit pipeline (streaming
+/// model, gait phase, current-step estimate) run sample by sample over the user's recorded
+/// sequences, as `gaitcast suit eval` does.
+///
+/// A step is scored against the majority ground truth over its span T1..T3 (a mostly excluded
+/// step is kept but not scored); a ground-truth mode switch's latency is the time from the first
+/// sample of the new mode to the T2 of the first step classified as the new mode (negative when
+/// the step containing the switch already is); a switch without such a step before the next
+/// one is missed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuitUserRow {
+    /// The model's name.
+    pub model: String,
+    /// The held-out user whose sequences were replayed.
+    pub user: String,
+    /// Steps classified, scored or not.
+    #[serde(default)]
+    pub steps: u64,
+    /// Steps with a ground truth.
+    #[serde(default)]
+    pub scored: u64,
+    /// Correct / scored steps; `None` without scored steps.
+    #[serde(default)]
+    pub accuracy: Option<f64>,
+    /// Ground-truth mode switches.
+    #[serde(default)]
+    pub switches: u64,
+    /// Switches the suit never followed (no step of the new mode before the next switch).
+    #[serde(default)]
+    pub missed: u64,
+    /// Median latency over the followed switches, seconds.
+    #[serde(default)]
+    pub latency_median_s: Option<f64>,
+    /// Mean latency over the followed switches, seconds.
+    #[serde(default)]
+    pub latency_mean_s: Option<f64>,
+    /// The number of evaluated models (seeds) pooled in this row; 0 or 1 is one model.
+    #[serde(default)]
+    pub n_models: u64,
+    /// The evaluation the row comes from (`registry/suit-evals/<eval-id>/`).
+    #[serde(default)]
+    pub eval_id: Option<String>,
 }
 
 /// One experiment on the index page.

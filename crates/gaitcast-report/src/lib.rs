@@ -19,6 +19,9 @@
 //!   k" baselines dashed, δ dotted; offsets in samples below and in seconds above;
 //! - **inference over one sequence** (Fig. 6): the input signals with the input window shaded;
 //!   the ground truth, the estimate at k and the target-window probabilities as a heat map;
+//! - **suit pipeline**: the offline suit evaluation per held-out user (step accuracy, mode
+//!   switches followed and missed, median and mean switch latency), the mean over users with a
+//!   95 % Student-t interval of the accuracy, and a per-user dot plot of accuracy and latency;
 //! - **self-labelling days** (Fig. 7): AUROC per day and arm with 95 % error bars;
 //! - **training curves**: loss per epoch, mean per model with each run faintly behind;
 //! - **runs and reproduction**: run ids, status, errors, wall times, the code version, the
@@ -60,7 +63,7 @@ use minijinja::{Environment, UndefinedBehavior, Value};
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
     ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayPoint, ExperimentData, IndexEntry,
-    RunInfo, Signal, Timeline, TrainPoint, UserScore, WindowProbs,
+    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

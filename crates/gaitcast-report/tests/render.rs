@@ -4,8 +4,8 @@
 
 use gaitcast_report::{
     ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, ReportError,
-    RunInfo, Signal, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment, render_index,
-    write_report,
+    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment,
+    render_index, write_report,
 };
 
 const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
@@ -101,6 +101,40 @@ fn timeline() -> Timeline {
     }
 }
 
+/// Step accuracy of the suit pipeline per user (u5: no scored step).
+const SUIT_ACC: [Option<f64>; 5] = [Some(0.78), Some(0.82), Some(0.6), Some(0.91), None];
+/// Median switch latency per user (u5: no switch).
+const SUIT_LAT: [Option<f64>; 5] = [Some(1.25), Some(-0.2), Some(0.85), Some(0.5), None];
+
+/// The suit evaluation of the TCN on each user.
+fn suit_rows() -> Vec<SuitUserRow> {
+    USERS
+        .iter()
+        .enumerate()
+        .map(|(i, user)| SuitUserRow {
+            model: "tcn".into(),
+            user: (*user).to_owned(),
+            steps: 100 + i as u64 * 10,
+            scored: if SUIT_ACC[i].is_some() {
+                95 + i as u64
+            } else {
+                0
+            },
+            accuracy: SUIT_ACC[i],
+            switches: if SUIT_LAT[i].is_some() {
+                10 + i as u64
+            } else {
+                0
+            },
+            missed: if SUIT_LAT[i].is_some() { i as u64 } else { 0 },
+            latency_median_s: SUIT_LAT[i],
+            latency_mean_s: SUIT_LAT[i].map(|l| l + 0.1),
+            n_models: 1,
+            eval_id: Some("e0123456789abcdef".into()),
+        })
+        .collect()
+}
+
 fn run(run_id: &str, model: &str, fold: usize, status: &str) -> RunInfo {
     RunInfo {
         run_id: run_id.into(),
@@ -173,6 +207,7 @@ fn full() -> ExperimentData {
         timeline: Some(timeline()),
         days,
         train_curves,
+        suit: suit_rows(),
         ..Default::default()
     }
 }
@@ -306,12 +341,37 @@ fn every_plot_is_present_with_its_series() {
     assert_eq!(s.iter().filter(|(_, k)| k == "train-run").count(), 2);
     assert!(train.contains(">epoch<"));
 
-    assert_eq!(count(&html, "<svg "), 4);
+    let suit = plot(&html, "suit").expect("suit plot");
+    let s = series(suit);
+    assert_eq!(
+        s,
+        [
+            ("tcn".to_owned(), "accuracy-mean".to_owned()),
+            ("tcn".to_owned(), "latency-mean".to_owned())
+        ]
+    );
+    let dots = |kind: &str| {
+        tags(suit)
+            .into_iter()
+            .filter(|t| t.name == "circle" && t.attr("data-kind") == Some(kind))
+            .count()
+    };
+    assert_eq!(
+        dots("accuracy"),
+        4,
+        "no dot for the user without an accuracy"
+    );
+    assert_eq!(dots("latency"), 4);
+    assert_eq!(count(suit, "data-role=\"zero\""), 1);
+    assert!(suit.contains(">held-out user<") && suit.contains(">step accuracy<"));
+
+    assert_eq!(count(&html, "<svg "), 5);
     for section in [
         "users",
         "confusion",
         "offsets",
         "timeline",
+        "suit",
         "days",
         "training",
         "runs",
@@ -353,6 +413,103 @@ fn user_table_shows_the_input_and_the_summary() {
         "data-model=\"tcn\" data-stat=\"ci\">[{:.3}, {:.3}]<",
         ci.lower, ci.upper
     )));
+}
+
+/// The text of the first element whose opening tag contains `needle` (up to the next tag).
+fn text_after<'a>(html: &'a str, needle: &str) -> &'a str {
+    let at = html
+        .find(needle)
+        .unwrap_or_else(|| panic!("{needle} not found"));
+    let text = &html[at..];
+    let text = &text[text.find('>').expect("tag end") + 1..];
+    &text[..text.find('<').expect("element end")]
+}
+
+#[test]
+fn suit_table_shows_the_input_and_the_mean_over_users() {
+    let html = render_experiment(&full()).expect("renders");
+    assert_eq!(count(&html, "data-table=\"suit\""), 1);
+    assert!(html.contains("href=\"#suit\""), "in the contents");
+    assert!(html.contains("e0123456789abcdef"), "names the evaluation");
+    let rows = suit_rows();
+    for r in &rows {
+        let at = html
+            .find(&format!("<tr data-model=\"tcn\" data-user=\"{}\">", r.user))
+            .expect("a row per user");
+        let row = &html[at..at + html[at..].find("</tr>").expect("row end")];
+        let stat = |name: &str| text_after(row, &format!("data-stat=\"{name}\""));
+        let secs = |v: Option<f64>| {
+            v.map_or("\u{2014}".to_owned(), |v| {
+                format!("{v:.2}").replace('-', "\u{2212}")
+            })
+        };
+        assert_eq!(
+            stat("accuracy"),
+            r.accuracy
+                .map_or("\u{2014}".to_owned(), |a| format!("{a:.3}")),
+            "{}",
+            r.user
+        );
+        assert_eq!(stat("steps"), r.steps.to_string());
+        assert_eq!(stat("scored"), r.scored.to_string());
+        assert_eq!(stat("switches"), r.switches.to_string());
+        assert_eq!(stat("missed"), r.missed.to_string());
+        assert_eq!(stat("latency-median"), secs(r.latency_median_s));
+        assert_eq!(stat("latency-mean"), secs(r.latency_mean_s));
+    }
+    // Mean and 95 % interval over the users with an accuracy, from gaitcast_eval::mean_ci.
+    let acc: Vec<f64> = SUIT_ACC.iter().flatten().copied().collect();
+    let ci = gaitcast_eval::mean_ci(&acc, 0.95).expect("ci");
+    let at = html
+        .find("data-row=\"mean\" data-model=\"tcn\"")
+        .expect("mean row");
+    let foot = &html[at..at + html[at..].find("</tfoot>").expect("foot end")];
+    assert_eq!(
+        text_after(foot, "data-stat=\"accuracy\""),
+        format!("{:.3}", ci.mean)
+    );
+    assert_eq!(
+        text_after(foot, "data-stat=\"accuracy-ci\""),
+        format!("[{:.3}, {:.3}]", ci.lower, ci.upper)
+    );
+    let lat: Vec<f64> = SUIT_LAT.iter().flatten().copied().collect();
+    assert_eq!(
+        text_after(foot, "data-stat=\"latency-median\""),
+        format!("{:.2}", lat.iter().sum::<f64>() / lat.len() as f64)
+    );
+    // Counts: mean over all five users, then totals.
+    let steps: u64 = rows.iter().map(|r| r.steps).sum();
+    assert_eq!(
+        text_after(foot, "data-stat=\"steps\""),
+        format!("{:.1}", steps as f64 / 5.0)
+    );
+    let total = &foot[foot.find("data-row=\"total\"").expect("total row")..];
+    assert_eq!(text_after(total, "data-stat=\"steps\""), steps.to_string());
+    let correct: f64 = rows
+        .iter()
+        .filter_map(|r| Some(r.accuracy? * r.scored as f64))
+        .sum();
+    let scored: u64 = rows.iter().map(|r| r.scored).sum();
+    assert_eq!(
+        text_after(total, "data-stat=\"pooled-accuracy\""),
+        format!("{:.3}", correct / scored as f64)
+    );
+    // One model per row: no column for pooled seeds.
+    assert!(!html.contains("data-stat=\"models\""));
+
+    // Two rows of one model and user are refused; without rows the section is absent.
+    let mut data = full();
+    data.suit.push(suit_rows()[0].clone());
+    assert!(matches!(
+        render_experiment(&data),
+        Err(ReportError::InvalidInput { .. })
+    ));
+    let mut data = full();
+    data.suit.clear();
+    let html = render_experiment(&data).expect("renders");
+    assert!(!html.contains("data-section=\"suit\""));
+    assert!(!html.contains("href=\"#suit\""));
+    assert!(plot(&html, "suit").is_none());
 }
 
 #[test]
@@ -411,6 +568,7 @@ fn empty_sections_are_omitted() {
         "confusion",
         "offsets",
         "timeline",
+        "suit",
         "days",
         "training",
         "runs",

@@ -8,7 +8,7 @@ use gaitcast_data::{Dataset, Label};
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
     ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, RunInfo, Signal,
-    Timeline, TrainPoint, UserScore, WindowProbs,
+    SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
 
@@ -217,6 +217,8 @@ pub fn gather(
     .filter_map(|r| Some(TrainPoint { model: s(&r[0])?, run_id: s(&r[1])?, epoch: r[2].as_i64()? as u32, train_loss: r[3].as_f64()?, val_loss: r[4].as_f64() }))
     .collect();
 
+    let suit = suit(ws, reg, experiment)?;
+
     // The timeline is an illustration: a run whose model cannot be replayed leaves it out, and
     // says why.
     let timeline = dataset
@@ -247,7 +249,127 @@ pub fn gather(
         timeline,
         days,
         train_curves,
+        suit,
     })
+}
+
+/// When an evaluation was written (`created_at` of its `eval.json`), if it says.
+fn eval_created_at(ws: &Workspace, eval_id: &str) -> Option<String> {
+    let path = ws
+        .registry
+        .join(crate::suit_eval::SUIT_EVALS_DIR)
+        .join(eval_id)
+        .join("eval.json");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    json.get("created_at")?.as_str().map(str::to_string)
+}
+
+/// The suit evaluations of the experiment's models, per model (its name in `runs`) and held-out
+/// user. A model belongs to the experiment when its run is in `experiment_runs` (the views'
+/// own `experiment` column is only the run's first experiment). A model evaluated more than
+/// once counts with its most recent evaluation (the latest `created_at` of `eval.json`, RFC 3339
+/// in UTC so that text order is time order; ties and evaluations without one go to the larger
+/// eval id), so a rerun with other pipeline settings replaces the old figures rather than
+/// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
+/// none of the experiment's models was evaluated.
+fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, RunnerError> {
+    let e = lit(experiment);
+    let pairs = q(
+        reg,
+        &format!(
+            "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = {e}), \
+             ev AS (SELECT model_id, eval_id FROM suit_steps UNION SELECT model_id, eval_id FROM suit_switches) \
+             SELECT m.model_id, m.model, ev.eval_id FROM m JOIN ev USING (model_id) ORDER BY 1, 3"
+        ),
+    )?;
+    // model_id -> (model, eval_id, created_at), the most recent evaluation kept.
+    let mut created: BTreeMap<String, Option<String>> = BTreeMap::new();
+    let mut pick: BTreeMap<String, (String, String, Option<String>)> = BTreeMap::new();
+    for r in &pairs.rows {
+        let (Some(model_id), Some(model), Some(eval_id)) = (s(&r[0]), s(&r[1]), s(&r[2])) else {
+            continue;
+        };
+        let at = created
+            .entry(eval_id.clone())
+            .or_insert_with(|| eval_created_at(ws, &eval_id))
+            .clone();
+        let newer = pick
+            .get(&model_id)
+            .is_none_or(|(_, old_id, old_at)| (&at, &eval_id) > (old_at, old_id));
+        if newer {
+            pick.insert(model_id, (model, eval_id, at));
+        }
+    }
+    if pick.is_empty() {
+        return Ok(Vec::new());
+    }
+    let values = pick
+        .iter()
+        .map(|(id, (model, eval_id, _))| format!("({}, {}, {})", lit(id), lit(model), lit(eval_id)))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let chosen = format!("(VALUES {values}) AS p(model_id, name, eval_id)");
+    let steps = q(
+        reg,
+        &format!(
+            "SELECT p.name, s.\"user\", count(*), count(s.truth), avg(CAST(s.correct AS DOUBLE)), \
+             count(DISTINCT s.model_id), min(s.eval_id) FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
+             GROUP BY ALL ORDER BY 1, 2"
+        ),
+    )?;
+    let switches = q(
+        reg,
+        &format!(
+            "SELECT p.name, w.\"user\", count(*), count(*) FILTER (WHERE NOT w.detected), median(w.latency_s), \
+             avg(w.latency_s), count(DISTINCT w.model_id), min(w.eval_id) FROM suit_switches w \
+             JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL ORDER BY 1, 2"
+        ),
+    )?;
+    let count = |v: &Value| {
+        v.as_i64()
+            .or(v.as_f64().map(|f| f as i64))
+            .unwrap_or(0)
+            .max(0) as u64
+    };
+    let mut rows: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
+    for r in &steps.rows {
+        let (Some(model), Some(user)) = (s(&r[0]), s(&r[1])) else {
+            continue;
+        };
+        rows.insert(
+            (model.clone(), user.clone()),
+            SuitUserRow {
+                model,
+                user,
+                steps: count(&r[2]),
+                scored: count(&r[3]),
+                accuracy: r[4].as_f64(),
+                n_models: count(&r[5]),
+                eval_id: s(&r[6]),
+                ..Default::default()
+            },
+        );
+    }
+    for r in &switches.rows {
+        let (Some(model), Some(user)) = (s(&r[0]), s(&r[1])) else {
+            continue;
+        };
+        let row = rows
+            .entry((model.clone(), user.clone()))
+            .or_insert_with(|| SuitUserRow {
+                model,
+                user,
+                eval_id: s(&r[7]),
+                ..Default::default()
+            });
+        row.switches = count(&r[2]);
+        row.missed = count(&r[3]);
+        row.latency_median_s = r[4].as_f64();
+        row.latency_mean_s = r[5].as_f64();
+        row.n_models = row.n_models.max(count(&r[6]));
+    }
+    Ok(rows.into_values().collect())
 }
 
 fn list_f64(v: &Value) -> Vec<f64> {
