@@ -32,6 +32,12 @@
 //! and adds `ComputeDevice::LibTorchCpu` / `LibTorchCuda(n)` for training and loading; it needs
 //! a libtorch install as tch-rs describes (`LIBTORCH`, or `LIBTORCH_USE_PYTORCH=1`), burn 0.22
 //! marks that backend deprecated, and nothing in the workspace enables it by default.
+//! burn-tch 0.22 uses tch 0.22, which wants libtorch **2.9.0**: with the headers and libraries of
+//! the torch 2.9.0 wheel from PyPI unpacked (`torch/include`, `torch/lib`),
+//! `LIBTORCH=<dir>/torch CARGO_TARGET_DIR=<another dir> cargo check -p gaitcast-models --features
+//! tch` passes (checked on 2026-12-12; a separate target dir keeps the default build's cache).
+//! A newer torch (2.15 from `pip install torch`) does not compile: its headers require C++20 and
+//! torch-sys builds with `-std=c++17`. Linking and running the models on libtorch was not tried.
 //!
 //! All randomness (initialisation, crops, shuffling, augmentation, dropout) comes from seeded
 //! generators owned by the caller ([`init`]), never from the backend's process-wide one, so a
