@@ -76,7 +76,10 @@ fn parse_args() -> Result<Args, Box<dyn Error>> {
 }
 
 fn load(args: &Args) -> Result<(String, Vec<Sequence>), Box<dyn Error>> {
-    let default = std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into())).join("../../data/hugadb-v1");
+    let default = std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("../../data/hugadb-v1");
     let dir = match (&args.data, args.synthetic) {
         (Some(d), _) => Some(d.clone()),
         (None, false) if default.join("manifest.yaml").exists() => Some(default),
