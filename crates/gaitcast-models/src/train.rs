@@ -726,7 +726,7 @@ mod tests {
         (train, val)
     }
 
-    fn small_tcn() -> Architecture {
+    pub(super) fn small_tcn() -> Architecture {
         Architecture::Tcn(
             TcnConfig::new(2)
                 .with_channels(vec![8, 8, 8])
@@ -734,7 +734,7 @@ mod tests {
         )
     }
 
-    fn quick() -> TrainConfig {
+    pub(super) fn quick() -> TrainConfig {
         TrainConfig::new()
             .with_crop_len(64)
             .with_batch_size(4)
@@ -743,7 +743,7 @@ mod tests {
             .with_patience(100)
     }
 
-    fn refs(s: &[Sequence]) -> Vec<&Sequence> {
+    pub(super) fn refs(s: &[Sequence]) -> Vec<&Sequence> {
         s.iter().collect()
     }
 
@@ -1001,25 +1001,11 @@ mod fine_tune_tests {
     use crate::testutil::{features, toy_sequence};
     use crate::transformer::TransformerConfig;
 
-    fn small_tcn() -> Architecture {
-        Architecture::Tcn(
-            TcnConfig::new(2)
-                .with_channels(vec![8, 8, 8])
-                .with_target_half(5),
-        )
-    }
+    use super::tests::{refs, small_tcn};
 
+    /// The unit tests' quick training settings, at 3 epochs.
     fn quick() -> TrainConfig {
-        TrainConfig::new()
-            .with_crop_len(64)
-            .with_batch_size(4)
-            .with_lr(1e-2)
-            .with_max_epochs(3)
-            .with_patience(100)
-    }
-
-    fn refs(s: &[Sequence]) -> Vec<&Sequence> {
-        s.iter().collect()
+        super::tests::quick().with_max_epochs(3)
     }
 
     /// The toy data of four users, and a start model trained on it.
