@@ -161,6 +161,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
     }
     let expected = [
         "hugadb-current-time",
+        "hugadb-epoch-cost",
         "hugadb-current-time-short",
         "paper-current-time",
         "paper-self-labelling",
