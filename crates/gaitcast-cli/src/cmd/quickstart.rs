@@ -69,6 +69,23 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
             code = ExitCode::FAILURE;
         }
     }
+    // The suit pipeline offline: each fold's TCN replayed on its held-out user, as on a suit
+    // (step accuracy, mode-switch latency; the report's "Suit pipeline" section).
+    let current = a
+        .experiments
+        .iter()
+        .any(|p| p.file_stem().is_some_and(|s| s == "quick-current-time"));
+    if current {
+        println!("\n== suit pipeline: quick-current-time's TCNs replayed on their held-out users");
+        if let Err(e) = super::suit::eval(&super::suit::EvalArgs {
+            model: "quick-current-time:tcn".into(),
+            data: synthetic.clone(),
+            pipeline: None,
+        }) {
+            eprintln!("suit evaluation failed: {e:#}");
+            code = ExitCode::FAILURE;
+        }
+    }
     let sql = "SELECT experiment, model, count(DISTINCT \"user\") AS users, round(avg(value), 3) AS mean_auroc_at_0 \
                FROM experiment_metrics WHERE metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 \
                GROUP BY experiment, model ORDER BY experiment, model";

@@ -277,7 +277,7 @@ fn models_of(reference: &str) -> Result<Vec<ModelEntry>> {
         .collect()
 }
 
-fn eval(a: &EvalArgs) -> Result<()> {
+pub(crate) fn eval(a: &EvalArgs) -> Result<()> {
     let models = models_of(&a.model)?;
     let config = pipeline_config(a.pipeline.as_ref())?;
     let ws = gaitcast_runner::Workspace::at(std::env::current_dir().context("the current folder")?);
