@@ -279,3 +279,19 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     }
     assert_eq!(per_user.lines().count(), 4, "{per_user}");
 }
+
+#[test]
+fn bad_suit_input_names_the_file_and_says_each_cause_once() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let out = fails(&["suit", "--device", "s1", "--trust", "missing.pub"], d);
+    assert!(out.contains("missing.pub: cannot read the key"), "{out}");
+    assert_eq!(out.matches("No such file or directory").count(), 1, "{out}");
+    std::fs::write(d.join("bad.pub"), "not a key\n").expect("write");
+    let out = fails(&["suit", "--device", "s1", "--trust", "bad.pub"], d);
+    assert!(out.contains("bad.pub: the first line is not"), "{out}");
+    let out = fails(&["suit", "--device", "a/b", "--trust", "bad.pub"], d);
+    assert!(out.contains("bad.pub"), "{out}");
+    let out = fails(&["publish", "best", "--suit", "s1"], d);
+    assert!(out.contains("no registry yet"), "{out}");
+}
