@@ -82,8 +82,15 @@ fn publish_ack_serve_swap_and_roll_back() {
     let f = fixture();
     let port = common::free_port();
     let lab = lab(port);
-    let suit = node(port, "suit-1", &f.dir.path().join("state"), &f.key);
     let keys = SuitKeys::new("suit-1").expect("keys");
+    // Subscribed before the suit connects: the declaration travels with the connection, ahead
+    // of the bundle and so of the ack the publication below waits for.
+    let modes = lab
+        .session()
+        .declare_subscriber(keys.modes())
+        .wait()
+        .expect("modes");
+    let suit = node(port, "suit-1", &f.dir.path().join("state"), &f.key);
 
     let ack = accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish a"));
     assert_eq!(ack.code, "accepted");
@@ -92,12 +99,6 @@ fn publish_ack_serve_swap_and_roll_back() {
     assert_eq!(suit.serving().as_deref(), Some("model-a"));
 
     // The suit serves it: steps are classified and published on the modes key.
-    let modes = lab
-        .session()
-        .declare_subscriber(keys.modes())
-        .wait()
-        .expect("modes");
-    std::thread::sleep(Duration::from_millis(300)); // let the subscription reach the suit
     let mut outputs = 0;
     let summary = suit
         .run(common::gait_samples(300, 1.0), Pace::Max, |_| outputs += 1)
@@ -282,10 +283,10 @@ fn a_suit_runs_on_imu_samples_from_its_zenoh_key() {
     let lab = lab(port);
     let suit = node(port, "suit-6", &f.dir.path().join("state"), &f.key);
     let keys = SuitKeys::new("suit-6").expect("keys");
-    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
-
+    // The suit subscribes to its IMU key first: the declaration goes out before the ack, so
+    // once the publication is acknowledged the lab knows the subscriber.
     let samples = suit.imu_samples(Duration::from_secs(3)).expect("imu");
-    std::thread::sleep(Duration::from_millis(300)); // let the subscription reach the lab
+    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
     let sender = {
         let session = lab.session().clone();
         let key = keys.imu();
