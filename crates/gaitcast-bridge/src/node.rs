@@ -26,6 +26,11 @@ use crate::bundle::{self, Manifest, Policy, Rejection};
 use crate::error::{BridgeError, Result};
 use crate::net::{Ack, ImuMessage, NetConfig, StepMessage, SuitKeys, SuitStatus};
 
+/// How long a query for the current bundle waits for answers.
+const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+/// How often a node that serves nothing asks again.
+const QUERY_EVERY: Duration = Duration::from_secs(1);
+
 /// How a suit node is set up.
 #[derive(Clone, Debug)]
 pub struct NodeConfig {
@@ -174,14 +179,24 @@ impl SuitNode {
                 .map_err(BridgeError::zenoh(format!("declare {}", keys.status())))?
         };
         // A late joiner asks for its current bundle; the answer goes through the same worker.
+        // It asks once, and again every second while it serves nothing (the lab may not be
+        // reachable yet); the thread ends with the node.
         {
             let (session, key) = (session.clone(), keys.model());
+            let shared = Arc::downgrade(&shared);
             std::thread::spawn(move || {
-                if let Ok(replies) = session.get(&key).timeout(Duration::from_secs(3)).wait() {
-                    while let Ok(reply) = replies.recv() {
-                        if let Ok(sample) = reply.result() {
-                            let _ = tx.send(sample.payload().to_bytes().into_owned());
+                loop {
+                    if let Ok(replies) = session.get(&key).timeout(QUERY_TIMEOUT).wait() {
+                        while let Ok(reply) = replies.recv() {
+                            if let Ok(sample) = reply.result() {
+                                let _ = tx.send(sample.payload().to_bytes().into_owned());
+                            }
                         }
+                    }
+                    std::thread::sleep(QUERY_EVERY);
+                    match shared.upgrade() {
+                        Some(shared) if shared.current().is_none() => continue,
+                        _ => break,
                     }
                 }
             });

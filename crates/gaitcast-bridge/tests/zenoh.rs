@@ -238,6 +238,20 @@ fn a_suit_that_joins_late_receives_its_current_model() {
     accepted(lab2.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish"));
     let suit = joiner.join().expect("joiner");
     assert_eq!(suit.serving().as_deref(), Some("model-b"));
+    drop(suit);
+
+    // A suit up before any lab keeps asking: a lab that then only serves (no put) reaches it.
+    let port = common::free_port();
+    let suit = node(port, "suit-3", &f.dir.path().join("s3"), &f.key);
+    std::thread::sleep(Duration::from_millis(1200));
+    assert_eq!(suit.serving(), None);
+    let lab3 = lab(port);
+    let _serving = lab3.serve_one(&keys, f.a.bytes.clone()).expect("serve");
+    assert!(
+        suit.wait_for_model("model-a", ACK_TIMEOUT),
+        "{:?}",
+        suit.status()
+    );
 }
 
 #[test]
