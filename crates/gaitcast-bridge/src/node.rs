@@ -480,10 +480,9 @@ fn install(
         model_id: verified.manifest.model_id.clone(),
         since: since.clone(),
     };
-    let tmp = state.join(".current.json.tmp");
     let json = serde_json::to_vec_pretty(&pointer).unwrap_or_default();
-    fs::write(&tmp, json).map_err(persist)?;
-    fs::rename(&tmp, state.join("current.json")).map_err(persist)?;
+    gaitcast_data::store::write_atomic(&state.join("current.json"), &json)
+        .map_err(|e| Rejection::Load(format!("persisting the model: {e}")))?;
     // The model was loaded from the staging folder; its weights are in memory, so the move
     // does not disturb it.
     Ok(Some(Installed {

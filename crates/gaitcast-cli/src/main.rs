@@ -90,21 +90,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Data(c) => cmd::data::run(c),
         Command::Check(a) => cmd::experiment::check(&a).map(|_| ExitCode::SUCCESS),
-        Command::Run(a) => cmd::experiment::run(&a).map(|s| {
-            if s.failed == 0 {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            }
-        }),
+        Command::Run(a) => cmd::experiment::run(&a).map(|s| success(s.failed == 0)),
         Command::Queue(c) => cmd::experiment::queue_cmd(&c).map(|_| ExitCode::SUCCESS),
-        Command::Worker(a) => cmd::experiment::worker(&a).map(|ok| {
-            if ok {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            }
-        }),
+        Command::Worker(a) => cmd::experiment::worker(&a).map(success),
         Command::Query { sql, format } => {
             cmd::registry::query(&sql, format).map(|_| ExitCode::SUCCESS)
         }

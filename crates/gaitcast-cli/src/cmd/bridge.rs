@@ -16,7 +16,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use gaitcast_bridge::bundle::{self, Bundle, BundleSource};
 use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKeys};
-use gaitcast_registry::{ModelEntry, NewDeployment, Registry, RegistryError};
+use gaitcast_registry::{ModelEntry, NewDeployment, Registry};
+
+use super::registry::open_read;
 
 /// Where a session listens and connects; the defaults are the loopback ones.
 #[derive(Args, Clone, Debug, Default)]
@@ -118,26 +120,6 @@ pub enum BridgeCommand {
         #[command(flatten)]
         net: NetArgs,
     },
-}
-
-pub(crate) fn registry_root() -> Result<PathBuf> {
-    Ok(std::env::current_dir()
-        .context("the current folder")?
-        .join("registry"))
-}
-
-pub(crate) fn open_read() -> Result<Registry> {
-    let root = registry_root()?;
-    anyhow::ensure!(
-        root.join(gaitcast_registry::DB_FILE).exists(),
-        "{}: no registry yet; run an experiment first",
-        root.display()
-    );
-    Ok(match Registry::open_read_only(&root) {
-        Ok(r) => r,
-        Err(RegistryError::Locked { .. }) => Registry::snapshot(&root)?.0,
-        Err(e) => return Err(e.into()),
-    })
 }
 
 pub fn keys(c: &KeysCommand) -> Result<()> {
@@ -275,10 +257,7 @@ fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
 fn keep_bundle(root: &Path, device: &str, bundle: &Bundle) -> Result<()> {
     let dir = root.join("suits").join(device);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let tmp = dir.join(".current.bundle.tmp");
-    std::fs::write(&tmp, &bundle.bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, dir.join("current.bundle"))
-        .with_context(|| format!("renaming into {}", dir.display()))?;
+    gaitcast_data::store::write_atomic(&dir.join("current.bundle"), &bundle.bytes)?;
     Ok(())
 }
 
@@ -324,7 +303,7 @@ fn publish_and_record(
             bundle.sha256, lab.timeout
         ),
     };
-    let root = registry_root()?;
+    let root = super::registry::root()?;
     let mut reg = Registry::open(&root)?;
     let recorded = reg.record_deployment(NewDeployment {
         suit: device,
@@ -443,7 +422,7 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
 pub fn bridge(c: &BridgeCommand) -> Result<()> {
     match c {
         BridgeCommand::Serve { for_s, net } => {
-            let root = registry_root()?.join("suits");
+            let root = super::registry::root()?.join("suits");
             let mut current = BTreeMap::new();
             if let Ok(entries) = std::fs::read_dir(&root) {
                 for entry in entries.flatten() {

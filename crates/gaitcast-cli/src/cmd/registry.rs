@@ -20,26 +20,32 @@ pub enum RegistryCommand {
     Index,
 }
 
-fn root() -> Result<PathBuf> {
+pub(crate) fn root() -> Result<PathBuf> {
     Ok(std::env::current_dir()
         .context("the current folder")?
         .join("registry"))
 }
 
-/// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from
-/// a snapshot of the files.
-pub fn query(sql: &str, format: Format) -> Result<()> {
+/// The registry for reading: read-only, or a snapshot of the files while another process
+/// writes the catalog.
+pub(crate) fn open_read() -> Result<Registry> {
     let root = root()?;
     anyhow::ensure!(
         root.join(gaitcast_registry::DB_FILE).exists(),
         "{}: no registry yet; run an experiment first",
         root.display()
     );
-    let reg = match Registry::open_read_only(&root) {
+    Ok(match Registry::open_read_only(&root) {
         Ok(r) => r,
         Err(RegistryError::Locked { .. }) => Registry::snapshot(&root)?.0,
         Err(e) => return Err(e.into()),
-    };
+    })
+}
+
+/// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from
+/// a snapshot of the files.
+pub fn query(sql: &str, format: Format) -> Result<()> {
+    let reg = open_read()?;
     let result = reg.query(sql)?;
     match format {
         Format::Table => print!("{}", result.to_table()),

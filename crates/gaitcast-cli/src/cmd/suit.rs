@@ -13,7 +13,8 @@ use gaitcast_data::Dataset;
 use gaitcast_registry::ModelEntry;
 use gaitcast_suit::{PipelineConfig, samples_from_sequence};
 
-use super::bridge::{NetArgs, open_read, quote};
+use super::bridge::{NetArgs, quote};
+use super::registry::open_read;
 
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true)]
