@@ -142,6 +142,24 @@ pub(crate) fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', "''"))
 }
 
+/// The SQL for the models whose id starts with `prefix`.
+pub(crate) fn by_id_prefix(prefix: &str) -> String {
+    format!(
+        "SELECT model_id FROM models WHERE starts_with(model_id, {}) ORDER BY 1",
+        quote(prefix)
+    )
+}
+
+/// The first column of `sql`'s rows, as model ids.
+pub(crate) fn model_ids(reg: &Registry, sql: &str) -> Result<Vec<String>> {
+    Ok(reg
+        .query(sql)?
+        .rows
+        .iter()
+        .filter_map(|row| row[0].as_str().map(str::to_string))
+        .collect())
+}
+
 /// A model resolved from the registry, with the δ its bundle carries.
 struct Resolved {
     entry: ModelEntry,
@@ -187,15 +205,7 @@ fn resolve(reg: &Registry, reference: &str, delta: Option<i64>) -> Result<Resolv
             format!("best fold of {reference} (AUROC {auroc:.3} at offset 0)"),
         )
     } else {
-        let r = reg.query(&format!(
-            "SELECT model_id FROM models WHERE starts_with(model_id, {}) ORDER BY 1",
-            quote(reference)
-        ))?;
-        let ids: Vec<String> = r
-            .rows
-            .iter()
-            .filter_map(|row| row[0].as_str().map(str::to_string))
-            .collect();
+        let ids = model_ids(reg, &by_id_prefix(reference))?;
         match ids.as_slice() {
             [id] => (id.clone(), "by id".to_string()),
             [] => bail!(

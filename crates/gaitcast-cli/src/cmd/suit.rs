@@ -13,7 +13,7 @@ use gaitcast_data::Dataset;
 use gaitcast_registry::ModelEntry;
 use gaitcast_suit::{PipelineConfig, samples_from_sequence};
 
-use super::bridge::{NetArgs, quote};
+use super::bridge::{NetArgs, by_id_prefix, model_ids, quote};
 use super::registry::open_read;
 
 #[derive(Args)]
@@ -249,17 +249,9 @@ fn models_of(reference: &str) -> Result<Vec<ModelEntry>> {
             quote(experiment),
             quote(model)
         ),
-        None => format!(
-            "SELECT model_id FROM models WHERE starts_with(model_id, {}) ORDER BY 1",
-            quote(reference)
-        ),
+        None => by_id_prefix(reference),
     };
-    let ids: Vec<String> = reg
-        .query(&sql)?
-        .rows
-        .iter()
-        .filter_map(|r| r[0].as_str().map(str::to_string))
-        .collect();
+    let ids = model_ids(&reg, &sql)?;
     if ids.is_empty() {
         bail!("no model matches {reference:?} in the registry");
     }
