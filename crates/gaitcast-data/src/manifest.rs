@@ -92,6 +92,10 @@ pub struct Finding {
     pub detail: String,
     /// What the importer did: `accel-only-angle`, `excluded`, …
     pub action: String,
+    /// How many raw samples the finding concerns, where it concerns a countable few (a run of
+    /// unreadable cells, a dropped line); absent for whole-sensor findings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples: Option<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
