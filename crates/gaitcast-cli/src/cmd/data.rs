@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
-use gaitcast_data::hugadb::{self, GyroDefectPolicy, ImportOptions, OtherActivityRule};
+use gaitcast_data::hugadb::{self, GyroDefectPolicy, ImportOptions, OtherActivityRule, Processing};
 use gaitcast_data::{Dataset, describe, synth};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -51,6 +51,15 @@ pub enum OtherArg {
     Trim,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ProcessingArg {
+    /// Centred (zero-phase) resampling and smoothing: no delay, but each sample looks ahead.
+    ZeroPhase,
+    /// One-sided filters, as on a suit: each sample depends only on the past (about 30 ms of
+    /// delay).
+    Causal,
+}
+
 #[derive(Args)]
 pub struct HugadbArgs {
     /// Folder with the raw files.
@@ -64,6 +73,9 @@ pub struct HugadbArgs {
     /// What to do with samples that are none of SA, LG, SD.
     #[arg(long, value_enum, default_value = "keep-unscored")]
     pub other_activity: OtherArg,
+    /// The resampling / filtering chain; recorded in the manifest's source settings.
+    #[arg(long, value_enum, default_value = "zero-phase")]
+    pub processing: ProcessingArg,
 }
 
 #[derive(Args)]
@@ -105,7 +117,8 @@ pub fn run(cmd: DataCommand) -> Result<ExitCode> {
     }
 }
 
-/// Imports HuGaDB; exit status 1 when any file was rejected (the good ones are written).
+/// Imports HuGaDB; exit status 1 when any file was rejected (the good ones are written). Bad
+/// cells and a line cut mid-write are repaired with findings and do not fail the import.
 pub fn import_hugadb(a: &HugadbArgs) -> Result<ExitCode> {
     let opts = ImportOptions {
         gyro_defect: match a.gyro_defect {
@@ -116,6 +129,10 @@ pub fn import_hugadb(a: &HugadbArgs) -> Result<ExitCode> {
         other_activity: match a.other_activity {
             OtherArg::KeepUnscored => OtherActivityRule::KeepUnscored,
             OtherArg::Trim => OtherActivityRule::Trim,
+        },
+        processing: match a.processing {
+            ProcessingArg::ZeroPhase => Processing::ZeroPhase,
+            ProcessingArg::Causal => Processing::Causal,
         },
         ..ImportOptions::default()
     };

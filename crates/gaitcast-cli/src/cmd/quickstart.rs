@@ -5,7 +5,9 @@
 //! experiments on the synthetic set into the registry, and prints the headline table. Run again,
 //! it recomputes nothing that is already in the registry.
 
-use super::data::{DefectArg, HugadbArgs, OtherArg, SynthArgs, import_hugadb, synthesize};
+use super::data::{
+    DefectArg, HugadbArgs, OtherArg, ProcessingArg, SynthArgs, import_hugadb, synthesize,
+};
 use anyhow::Result;
 use clap::Args;
 use gaitcast_data::{Dataset, describe};
@@ -47,6 +49,7 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
             out: out.clone(),
             gyro_defect: DefectArg::Rescale,
             other_activity: OtherArg::KeepUnscored,
+            processing: ProcessingArg::ZeroPhase,
         })?;
         print!("\n{}", describe::describe(&Dataset::open(&out)?.manifest));
     } else {
