@@ -1,0 +1,63 @@
+# The causal-input twin of hugadb-current-time: everything below is that experiment as it stood
+# when this file was written, except the dataset, `data/hugadb-v1-causal`, imported with
+# `gaitcast data import hugadb ../shared/datasets/hugadb-v1 --processing causal --out
+# data/hugadb-v1-causal`. There every input sample depends only on raw samples at or before its
+# time (one-sided Butterworth anti-alias filter, about 30 ms of group delay), as on a suit; the
+# zero-phase dataset's resampler looks up to 0.33 s ahead. Same labels, same users, same recipe:
+# the difference between the two is what causal filtering costs.
+#
+# hugadb-current-time's own notes, unchanged:
+# The headline HuGaDB experiment: the TCN against the paper's Random Forest on the real HuGaDB v1
+# recordings, leave-one-user-out over all 15 users, three seeds (per-user values are averaged
+# over the seeds before any mean, interval or test; the seed spread is shown beside them).
+#
+# The TCN's recipe was fixed before any result of it was seen, from what makes early stopping
+# represent the people a model will meet, and steered by no test user's score (nothing was tuned):
+# - validation: 20 % of every training user's sequences (at least one each), drawn per user by
+#   the seed, the validation loss averaged per user. One whole drawn user (the earlier
+#   `val-users: 1`) let an unusual user (p03, amplified gyroscope) stop every fold at epoch 2.
+# - min-epochs: 6 — no model is kept, and no training stops, before epoch 6 (the earlier runs
+#   that stopped before epoch 6 had not learned).
+# - at most 20 epochs, patience 4; angle offset ±5° and gain ±10 % augmentation.
+# A model whose kept epoch did not learn (training loss ≥ 0.9 × the constant predictor's, or
+# validation AUROC < 0.7) is flagged in the `fits` view and on the report.
+# About 80 minutes per seed of the TCN on 2 cores.
+name: hugadb-causal
+description: >-
+  Causal-input twin of hugadb-current-time: the same TCN vs Random Forest, leave-one-user-out,
+  seeds 0–2, on HuGaDB v1 imported with the causal processing chain (every input sample from
+  raw samples at or before its time, as a suit filters).
+dataset:
+  path: data/hugadb-v1-causal
+  features: [left_thigh_angle, right_thigh_angle]
+window:
+  target-half: 60
+  edge: full-window
+folds: leave-one-user-out
+seeds: [0, 1, 2]
+models:
+  rf:
+    arch: random-forest
+    trees: 100
+    window: 60
+    min-samples-leaf: 5
+  tcn:
+    arch: tcn
+    channels: [16, 32, 64]
+    kernel: 5
+    dilations: [1, 2, 4]
+    dropout: 0.1
+    lr: 1.0e-3
+    epochs: 20
+    min-epochs: 6
+    patience: 4
+    validation: { share: 0.2 }
+    augment: { offset-deg: 5.0, gain: 0.1 }
+protocol: cross-validation
+store-predictions:
+  offsets: [-10, 0]
+  sequences: first
+# Declared before the results: tested one-sided in this direction over the users both models
+# scored (Holm over this list); any other pair on the report is exploratory.
+compare:
+  - { model: tcn, against: rf, alternative: greater }
