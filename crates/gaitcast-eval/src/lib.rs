@@ -8,6 +8,7 @@
 //! - [`confusion`]: confusion matrices from argmax predictions, and their row-normalised form;
 //! - [`wilcoxon`](mod@wilcoxon): the paired signed-rank test, mirroring `scipy.stats.wilcoxon`;
 //! - [`ci`]: Student-t and percentile-bootstrap confidence intervals of a mean;
+//! - [`multitest`]: Holm's step-down adjustment of a family of p-values, as statsmodels;
 //! - [`probs`]: softmax and argmax over rows.
 //!
 //! Score matrices are flat row-major `&[f32]` with an explicit `n_classes`, or arrays of rows
@@ -32,6 +33,7 @@ pub mod auroc;
 pub mod ci;
 pub mod confusion;
 pub mod error;
+pub mod multitest;
 pub mod offsets;
 pub mod probs;
 pub mod wilcoxon;
@@ -45,6 +47,7 @@ pub use confusion::{
     confusion_matrix_rows,
 };
 pub use error::{EvalError, Result};
+pub use multitest::holm;
 pub use offsets::{
     Delta, delta_from_curves, macro_curve, mean_curve, offset_labels, per_offset_auroc,
     repeat_current_auroc, select_delta, target_window_auroc,
