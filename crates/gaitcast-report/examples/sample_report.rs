@@ -13,9 +13,9 @@ use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use gaitcast_report::{
-    ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, RunInfo, Signal,
-    SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment, render_index,
-    write_report,
+    ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
+    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment,
+    render_index, write_report,
 };
 
 /// A tiny deterministic generator (SplitMix64), so the page is the same on every run.
@@ -160,6 +160,7 @@ fn sample() -> ExperimentData {
                 model: (*model).to_owned(),
                 user: (*user).to_owned(),
                 auroc: *auroc,
+                seed: None,
             })
         })
         .collect();
@@ -226,13 +227,20 @@ fn sample() -> ExperimentData {
     ]
     .iter()
     .flat_map(|(arm, means)| {
-        means.iter().enumerate().map(|(day, mean)| DayPoint {
-            arm: (*arm).to_owned(),
-            day: day as i64,
-            mean: *mean,
-            ci_low: Some(mean - 0.018 + day as f64 * 0.003),
-            ci_high: Some(mean + 0.018 - day as f64 * 0.003),
-            n: 30,
+        // Five new users × six orderings per day, scattered around the arm's mean.
+        let users = &users;
+        means.iter().enumerate().flat_map(move |(day, mean)| {
+            users.iter().enumerate().flat_map(move |(u, user)| {
+                (0..6).map(move |ordering| DayRun {
+                    model: "tcn".to_owned(),
+                    arm: (*arm).to_owned(),
+                    day: day as i64,
+                    user: (*user).to_owned(),
+                    ordering: Some(ordering),
+                    seed: Some(0),
+                    auroc: mean + 0.006 * (u as f64 - 2.0) + 0.002 * (ordering as f64 - 2.5),
+                })
+            })
         })
     })
     .collect();
@@ -281,6 +289,22 @@ fn sample() -> ExperimentData {
         generated_at: Some("2025-01-01T00:00:00Z".to_owned()),
         runs,
         user_auroc,
+        comparisons: vec![
+            DeclaredComparison {
+                model: "tcn".to_owned(),
+                against: "rf".to_owned(),
+                alternative: gaitcast_eval::Alternative::Greater,
+                metric: "auroc".to_owned(),
+                offset: 0,
+            },
+            DeclaredComparison {
+                model: "transformer".to_owned(),
+                against: "rf".to_owned(),
+                alternative: gaitcast_eval::Alternative::Greater,
+                metric: "auroc".to_owned(),
+                offset: 0,
+            },
+        ],
         offset_curves,
         rate_hz,
         delta: Some(-10),

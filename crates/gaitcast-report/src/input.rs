@@ -58,9 +58,23 @@ pub struct ExperimentData {
     /// Every run of the experiment, done or failed.
     #[serde(default)]
     pub runs: Vec<RunInfo>,
-    /// Per-user AUROC at offset 0 (one value per model and user, already aggregated over seeds).
+    /// Per-user AUROC at offset 0: one value per model, user and seed. The renderer averages
+    /// each user's seeds before any mean, interval or test (the user is the independent unit)
+    /// and shows the spread over seeds.
     #[serde(default)]
     pub user_auroc: Vec<UserScore>,
+    /// Per-user values of the other metrics and offsets that [`ExperimentData::comparisons`]
+    /// name (AUROC at offset 0 is [`ExperimentData::user_auroc`]); one per model, user, seed.
+    #[serde(default)]
+    pub metric_scores: Vec<MetricScore>,
+    /// The comparisons the spec declared (`compare:`), in spec order: the only ones tested in
+    /// the declared direction and Holm-adjusted together.
+    #[serde(default)]
+    pub comparisons: Vec<DeclaredComparison>,
+    /// Why the declared comparisons could not be read (e.g. the stored spec does not parse);
+    /// shown above the tests, which are then all exploratory.
+    #[serde(default)]
+    pub comparisons_note: Option<String>,
     /// AUROC against target-window offset, mean over users.
     #[serde(default)]
     pub offset_curves: Vec<CurvePoint>,
@@ -77,9 +91,10 @@ pub struct ExperimentData {
     /// One sequence's inference, drawn as a timeline.
     #[serde(default)]
     pub timeline: Option<Timeline>,
-    /// The self-labelling protocol: AUROC per day and arm.
+    /// The self-labelling protocol: AUROC of every run (user × ordering × seed) per day and
+    /// arm; the page averages each user's runs before the mean and interval over users.
     #[serde(default)]
-    pub days: Vec<DayPoint>,
+    pub days: Vec<DayRun>,
     /// Loss per epoch of each training run.
     #[serde(default)]
     pub train_curves: Vec<TrainPoint>,
@@ -104,6 +119,9 @@ impl Default for ExperimentData {
             classes: default_classes(),
             runs: Vec::new(),
             user_auroc: Vec::new(),
+            metric_scores: Vec::new(),
+            comparisons: Vec::new(),
+            comparisons_note: None,
             offset_curves: Vec::new(),
             rate_hz: 0.0,
             delta: None,
@@ -161,6 +179,50 @@ pub struct UserScore {
     pub user: String,
     /// Macro one-vs-rest AUROC at offset 0.
     pub auroc: f64,
+    /// The run's seed; `None` counts as one seed of its own.
+    #[serde(default)]
+    pub seed: Option<u64>,
+}
+
+/// One model's value of a metric at an offset on one user and seed (class `macro`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MetricScore {
+    /// The model's name.
+    pub model: String,
+    /// The held-out user.
+    pub user: String,
+    /// The run's seed; `None` counts as one seed of its own.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// The metric's name in the registry (`auroc`, `accuracy`).
+    pub metric: String,
+    /// Target-window offset in samples.
+    #[serde(default)]
+    pub offset: i32,
+    /// The value.
+    pub value: f64,
+}
+
+fn auroc_name() -> String {
+    "auroc".to_owned()
+}
+
+/// A comparison declared in the spec before the results: `model` against `against`, per user
+/// (seeds averaged), paired, with the declared alternative about `model − against`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeclaredComparison {
+    /// The model tested.
+    pub model: String,
+    /// The model it is tested against.
+    pub against: String,
+    /// The declared alternative (`greater`: `model` scores higher).
+    pub alternative: gaitcast_eval::Alternative,
+    /// The metric (`auroc`, the default, or `accuracy`).
+    #[serde(default = "auroc_name")]
+    pub metric: String,
+    /// Target-window offset in samples (default 0, the current time).
+    #[serde(default)]
+    pub offset: i32,
 }
 
 /// What a point of an offset curve belongs to.
@@ -276,24 +338,27 @@ pub struct Timeline {
     pub step_probs: Vec<Vec<f64>>,
 }
 
-/// One day of one arm of the self-labelling protocol.
+/// One run's AUROC on one day of one arm of the self-labelling protocol.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct DayPoint {
+pub struct DayRun {
+    /// The model's name (the series are per arm, and per model when there are several).
+    #[serde(default)]
+    pub model: String,
     /// `ground-truth`, `self-label` or `thresholded`.
     pub arm: String,
     /// The day (0: before any of the new user's data is added).
     pub day: i64,
-    /// Mean AUROC over the runs (users × permutations) of that day.
-    pub mean: f64,
-    /// Its 95 % interval (absent for fewer than two runs).
+    /// The new user: the unit over which the mean and interval are taken.
+    pub user: String,
+    /// The ordering of the new user's sequences; orderings of one user are not independent
+    /// (they share the user, and day 0 is the same model), so they are averaged first.
     #[serde(default)]
-    pub ci_low: Option<f64>,
-    /// Upper end of the interval.
+    pub ordering: Option<i64>,
+    /// The run's seed.
     #[serde(default)]
-    pub ci_high: Option<f64>,
-    /// The number of runs averaged.
-    #[serde(default)]
-    pub n: usize,
+    pub seed: Option<u64>,
+    /// AUROC on the day's test sequences; not finite: left out.
+    pub auroc: f64,
 }
 
 /// One epoch of one training run.

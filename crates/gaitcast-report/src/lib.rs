@@ -10,9 +10,12 @@
 //! same bytes.
 //!
 //! An experiment's page shows, wherever its data exists (an empty section is left out):
-//! - **AUROC per user** — users as rows, models as columns, mean and 95 % Student-t interval
-//!   over users ([`gaitcast_eval::mean_ci`]) and, for each pair of models, the paired Wilcoxon
-//!   signed-rank test ([`gaitcast_eval::wilcoxon()`]: n, W+, one- and two-sided p);
+//! - **AUROC per user** — users as rows, models as columns (each user's seeds averaged), mean and
+//!   95 % Student-t interval over users ([`gaitcast_eval::mean_ci`]), the spread over seeds when
+//!   there are several; the **declared comparisons** ([`ExperimentData::comparisons`]), each a
+//!   paired Wilcoxon signed-rank test ([`gaitcast_eval::wilcoxon()`]) in its declared direction
+//!   with n, method, statistic, p and the Holm-adjusted p over the declared set
+//!   ([`gaitcast_eval::holm`]); every other pair of models two-sided and labelled exploratory;
 //! - **confusion matrices** per model (the paper's Fig. 4): row-normalised fractions and counts,
 //!   shaded by the fraction;
 //! - **AUROC over the target window** (Fig. 5): every model solid, the "repeat the estimate at
@@ -22,7 +25,9 @@
 //! - **suit pipeline**: the offline suit evaluation per held-out user (step accuracy, mode
 //!   switches followed and missed, median and mean switch latency), the mean over users with a
 //!   95 % Student-t interval of the accuracy, and a per-user dot plot of accuracy and latency;
-//! - **self-labelling days** (Fig. 7): AUROC per day and arm with 95 % error bars;
+//! - **self-labelling days** (Fig. 7): AUROC per day and arm, mean and 95 % Student-t interval
+//!   over new users (each user's orderings and seeds averaged first), every run a faint dot; an
+//!   interval that leaves [0, 1] is listed as computed and drawn clipped at the bound, marked;
 //! - **training curves**: loss per epoch, mean per model with each run faintly behind;
 //! - **runs and reproduction**: run ids, status, errors, wall times, the code version, the
 //!   dataset and its fingerprint, and the experiment's YAML spec.
@@ -37,8 +42,8 @@
 //! let data = ExperimentData {
 //!     name: "demo".into(),
 //!     user_auroc: vec![
-//!         UserScore { model: "tcn".into(), user: "u1".into(), auroc: 0.96 },
-//!         UserScore { model: "tcn".into(), user: "u2".into(), auroc: 0.94 },
+//!         UserScore { model: "tcn".into(), user: "u1".into(), auroc: 0.96, seed: None },
+//!         UserScore { model: "tcn".into(), user: "u2".into(), auroc: 0.94, seed: None },
 //!     ],
 //!     ..Default::default()
 //! };
@@ -62,8 +67,9 @@ use minijinja::{Environment, UndefinedBehavior, Value};
 
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
-    ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayPoint, ExperimentData, IndexEntry,
-    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
+    ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DeclaredComparison,
+    ExperimentData, IndexEntry, MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
+    UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

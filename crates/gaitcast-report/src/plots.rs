@@ -10,11 +10,12 @@ use std::fmt::Write as _;
 
 use crate::error::{ReportError, Result};
 use crate::format::{coord, esc, fixed, fixed_label, int_label};
-use crate::input::{CurveKind, CurvePoint, DayPoint, SuitUserRow, Timeline, TrainPoint};
+use crate::input::{CurveKind, CurvePoint, SuitUserRow, Timeline, TrainPoint};
 use crate::svg::{
     DASHED, DOTTED, Frame, LegendItem, Svg, Swatch, WIDTH, color, decimate, extent, labelled,
     legend_height, nice_domain, polyline, text_width, ticks, ticks_with_step,
 };
+use crate::view::DayPoint;
 
 /// Maps each model to its colour, by its position in the page's model order.
 pub(crate) struct Colors<'a> {
@@ -701,32 +702,43 @@ fn arm_color(arm: &str, index: usize) -> &'static str {
     }
 }
 
-/// The self-labelling days (the paper's Fig. 7): mean AUROC per day for each arm with 95 %
-/// error bars, arms side by side within a day.
+/// The self-labelling days (the paper's Fig. 7): per series (arm, or model and arm), the mean
+/// over new users per day with its 95 % error bar, and every run as a faint dot behind it;
+/// series side by side within a day.
+///
+/// An AUROC lies in [0, 1], but a t-interval over few users need not: such a bar is drawn clipped
+/// at the bound, without the cap on the clipped side and with `data-clipped` saying which, and the
+/// table beside the plot lists the interval as computed.
 pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
-    let mut arms: Vec<&str> = Vec::new();
+    let mut series: Vec<(&str, &str)> = Vec::new();
     for p in points.iter().filter(|p| p.mean.is_finite()) {
-        if !arms.contains(&p.arm.as_str()) {
-            arms.push(&p.arm);
+        if !series.iter().any(|(s, _)| *s == p.series) {
+            series.push((&p.series, &p.arm));
         }
     }
-    if arms.is_empty() {
+    if series.is_empty() {
         return None;
     }
+    let clamp = |v: f64| v.clamp(0.0, 1.0);
     let (d_lo, d_hi) = extent(points.iter().map(|p| p.day as f64))?;
     let (y_lo, y_hi) = extent(
         points
             .iter()
             .filter(|p| p.mean.is_finite())
-            .flat_map(|p| [Some(p.mean), p.ci_low, p.ci_high])
-            .flatten(),
+            .flat_map(|p| {
+                let ci = p.ci.map(|(lo, hi)| [clamp(lo), clamp(hi)]);
+                std::iter::once(p.mean)
+                    .chain(ci.into_iter().flatten())
+                    .chain(p.runs.iter().copied())
+            })
+            .filter(|v| v.is_finite()),
     )?;
     let y_dom = auroc_domain(y_lo, y_hi);
-    let legend: Vec<LegendItem> = arms
+    let legend: Vec<LegendItem> = series
         .iter()
         .enumerate()
-        .map(|(i, arm)| LegendItem {
-            label: (*arm).to_owned(),
+        .map(|(i, (name, arm))| LegendItem {
+            label: (*name).to_owned(),
             swatch: Swatch::Line {
                 color: arm_color(arm, i).to_owned(),
                 dash: None,
@@ -761,55 +773,89 @@ pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
         .collect();
     let (yt, yd) = ticks(y_dom.0, y_dom.1, 8);
     svg.x_axis(&frame, &xs, &x_ticks, "day", false, false);
-    svg.y_axis(&frame, &ys, &labelled(&yt, yd), "AUROC (mean, 95 % CI)");
+    svg.y_axis(
+        &frame,
+        &ys,
+        &labelled(&yt, yd),
+        "AUROC (mean over users, 95 % CI)",
+    );
     // Side-by-side offsets within a day, in day units.
-    let spread = 0.22_f64.min(0.6 / arms.len() as f64);
-    for (i, arm) in arms.iter().enumerate() {
-        let jitter = (i as f64 - (arms.len() as f64 - 1.0) / 2.0) * spread;
+    let spread = 0.22_f64.min(0.6 / series.len() as f64);
+    for (i, (name, arm)) in series.iter().enumerate() {
+        let jitter = (i as f64 - (series.len() as f64 - 1.0) / 2.0) * spread;
         let c = arm_color(arm, i);
         let mut pts: Vec<&DayPoint> = points
             .iter()
-            .filter(|p| p.arm == *arm && p.mean.is_finite())
+            .filter(|p| p.series == *name && p.mean.is_finite())
             .collect();
         pts.sort_by_key(|p| p.day);
         let x = |p: &DayPoint| xs.map(p.day as f64 + jitter);
-        svg.raw(&format!("<g data-arm=\"{}\">", esc(arm)));
+        svg.raw(&format!("<g data-arm=\"{}\">", esc(name)));
+        // The single runs first, so that the mean and its bar are drawn over them.
+        for p in &pts {
+            for v in p.runs.iter().filter(|v| v.is_finite()) {
+                svg.raw(&format!(
+                    "<circle data-role=\"run\" data-series=\"{}\" data-day=\"{}\" cx=\"{}\" cy=\"{}\" r=\"2.2\" \
+                     fill=\"{c}\" fill-opacity=\"0.35\"/>",
+                    esc(name),
+                    p.day,
+                    coord(x(p) + 9.0),
+                    coord(ys.map(*v)),
+                ));
+            }
+        }
         let d = polyline(pts.iter().map(|p| Some((x(p), ys.map(p.mean)))));
         svg.raw(&format!(
             "<path data-series=\"{}\" data-kind=\"arm\" d=\"{d}\" fill=\"none\" stroke=\"{c}\" \
              stroke-width=\"2.2\"/>",
-            esc(arm)
+            esc(name)
         ));
         for p in &pts {
             let px = x(p);
-            if let (Some(lo), Some(hi)) = (p.ci_low, p.ci_high)
+            if let Some((lo, hi)) = p.ci
                 && lo.is_finite()
                 && hi.is_finite()
             {
-                let (y0, y1) = (ys.map(lo), ys.map(hi));
+                let (y0, y1) = (ys.map(clamp(lo)), ys.map(clamp(hi)));
+                let (a, b) = (coord(px - 6.0), coord(px + 6.0));
+                // A cap marks an end of the interval; a clipped end has none.
+                let cap = |y: f64, clipped: bool| {
+                    if clipped {
+                        String::new()
+                    } else {
+                        format!("M{a},{}H{b}", coord(y))
+                    }
+                };
+                let clipped = match (lo < 0.0, hi > 1.0) {
+                    (true, true) => " data-clipped=\"both\"",
+                    (true, false) => " data-clipped=\"low\"",
+                    (false, true) => " data-clipped=\"high\"",
+                    (false, false) => "",
+                };
                 svg.raw(&format!(
-                    "<path data-role=\"ci\" data-series=\"{}\" data-day=\"{}\" d=\"M{x},{y0}V{y1}M{a},{y0}H{b}M{a},{y1}H{b}\" \
+                    "<path data-role=\"ci\" data-series=\"{}\" data-day=\"{}\"{clipped} d=\"M{x},{y0}V{y1}{c0}{c1}\" \
                      stroke=\"{c}\" stroke-width=\"1.6\" fill=\"none\"/>",
-                    esc(arm),
+                    esc(name),
                     p.day,
                     x = coord(px),
                     y0 = coord(y0),
                     y1 = coord(y1),
-                    a = coord(px - 6.0),
-                    b = coord(px + 6.0),
+                    c0 = cap(y0, lo < 0.0),
+                    c1 = cap(y1, hi > 1.0),
                 ));
             }
             svg.raw(&format!(
                 "<circle data-series=\"{}\" data-day=\"{}\" cx=\"{}\" cy=\"{}\" r=\"4.5\" fill=\"{c}\">\
-                 <title>{}, day {}: {} (n = {})</title></circle>",
-                esc(arm),
+                 <title>{}, day {}: {} (mean over {} user(s), {} run(s))</title></circle>",
+                esc(name),
                 p.day,
                 coord(px),
                 coord(ys.map(p.mean)),
-                esc(arm),
+                esc(name),
                 p.day,
                 fixed(p.mean, 3),
-                p.n
+                p.n_users,
+                p.runs.len()
             ));
         }
         svg.raw("</g>");

@@ -7,12 +7,14 @@
 
 use std::collections::BTreeMap;
 
-use gaitcast_eval::{Alternative, ConfusionMatrix, WilcoxonOptions, mean_ci, wilcoxon};
+use gaitcast_eval::{
+    Alternative, ConfusionMatrix, WilcoxonMethodUsed, WilcoxonOptions, holm, mean_ci, wilcoxon,
+};
 use serde::Serialize;
 
 use crate::error::{ReportError, Result};
 use crate::format::{duration, fixed, fixed_label, int_label, p_value};
-use crate::input::{CurveKind, ExperimentData, IndexEntry, SuitUserRow};
+use crate::input::{CurveKind, DayRun, ExperimentData, IndexEntry, SuitUserRow};
 use crate::plots::{self, Colors};
 
 /// Confidence level of every interval on the page.
@@ -53,21 +55,65 @@ pub(crate) struct UserTable {
     summary: Vec<Summary>,
 }
 
+/// One declared comparison's test, in its declared direction.
 #[derive(Serialize)]
-pub(crate) struct WilcoxonRow {
-    /// The model with the higher mean AUROC over the paired users.
-    better: String,
-    other: String,
-    n: usize,
+pub(crate) struct DeclaredRow {
+    model: String,
+    against: String,
+    /// `greater`, `less` or `two-sided`.
+    alternative: &'static str,
+    /// `>`, `<` or `≠`, between the two models' names.
+    sign: &'static str,
+    metric: String,
+    offset: i32,
+    /// Users both models scored (the pairs tested, before zero differences are dropped).
+    n_users: usize,
+    /// Non-zero differences ranked.
+    n: String,
+    /// Mean over the paired users of `model − against`.
     mean_diff: String,
-    w_plus: String,
-    p_one: String,
-    p_two: String,
-    /// The unrounded values, for machines (`data-` attributes).
-    p_one_raw: String,
-    p_two_raw: String,
     method: String,
+    statistic: String,
+    p: String,
+    p_holm: String,
+    /// The unrounded values, for machines (`data-` attributes).
+    p_raw: String,
+    p_holm_raw: String,
     note: String,
+}
+
+/// Any other pair of models: two-sided, not part of the declared family.
+#[derive(Serialize)]
+pub(crate) struct ExploratoryRow {
+    a: String,
+    b: String,
+    n_users: usize,
+    n: String,
+    /// Mean over the paired users of `a − b`.
+    mean_diff: String,
+    method: String,
+    /// SciPy's two-sided statistic, `min(W+, W−)`.
+    statistic: String,
+    p: String,
+    p_raw: String,
+    note: String,
+}
+
+/// The spread over seeds of one model: the mean over users of each seed's values.
+#[derive(Serialize)]
+pub(crate) struct SeedRow {
+    model: String,
+    /// One entry per seed of [`SeedSpread::seeds`]; a dash where the model lacks that seed.
+    means: Vec<String>,
+    min: String,
+    max: String,
+    n_seeds: usize,
+}
+
+#[derive(Serialize)]
+pub(crate) struct SeedSpread {
+    seeds: Vec<String>,
+    rows: Vec<SeedRow>,
 }
 
 #[derive(Serialize)]
@@ -117,7 +163,27 @@ pub(crate) struct DayRow {
     day: i64,
     mean: String,
     ci: String,
-    n: usize,
+    /// New users averaged (the interval's n).
+    n_users: usize,
+    /// Runs (users × orderings × seeds) behind them.
+    n_runs: usize,
+    /// Whether the interval leaves [0, 1] (drawn clipped).
+    clipped: bool,
+}
+
+/// One day of one series of the self-labelling plot, over users.
+pub(crate) struct DayPoint {
+    /// The arm, or `<model> <arm>` when several models took part.
+    pub(crate) series: String,
+    pub(crate) arm: String,
+    pub(crate) day: i64,
+    /// Mean over users of each user's mean over its runs.
+    pub(crate) mean: f64,
+    /// 95 % Student-t interval over users, as computed (it may leave [0, 1]).
+    pub(crate) ci: Option<(f64, f64)>,
+    pub(crate) n_users: usize,
+    /// Every run's value, drawn as dots.
+    pub(crate) runs: Vec<f64>,
 }
 
 #[derive(Serialize)]
@@ -227,7 +293,11 @@ pub(crate) struct ExperimentView {
     meta: Meta,
     sections: Vec<Section>,
     user_table: Option<UserTable>,
-    wilcoxon: Vec<WilcoxonRow>,
+    declared: Vec<DeclaredRow>,
+    exploratory: Vec<ExploratoryRow>,
+    /// Why declared comparisons are missing or incomplete; empty when nothing to say.
+    comparisons_note: String,
+    seed_spread: Option<SeedSpread>,
     confusion: Vec<ConfusionView>,
     offset_svg: Option<String>,
     offset_rows: Vec<OffsetRow>,
@@ -271,38 +341,299 @@ fn push_unique(list: &mut Vec<String>, name: &str) {
     }
 }
 
-/// Per-user table and the pairwise tests.
-fn user_table(
-    data: &ExperimentData,
-    models: &[String],
-) -> Result<(Option<UserTable>, Vec<WilcoxonRow>)> {
-    if data.user_auroc.is_empty() {
-        return Ok((None, Vec::new()));
-    }
-    let mut users: Vec<String> = Vec::new();
-    let mut table_models: Vec<String> = Vec::new();
-    let mut scores: BTreeMap<(&str, &str), f64> = BTreeMap::new();
-    for s in &data.user_auroc {
-        push_unique(&mut users, &s.user);
-        if scores
-            .insert((s.model.as_str(), s.user.as_str()), s.auroc)
+/// Per (model, user): the values of each seed, in seed order. `what` names the input list.
+type PerSeed<'a> = BTreeMap<(&'a str, &'a str), BTreeMap<Option<u64>, f64>>;
+
+fn per_seed<'a>(
+    rows: impl Iterator<Item = (&'a str, &'a str, Option<u64>, f64)>,
+    what: &str,
+) -> Result<PerSeed<'a>> {
+    let mut out: PerSeed<'a> = BTreeMap::new();
+    for (model, user, seed, value) in rows {
+        if out
+            .entry((model, user))
+            .or_default()
+            .insert(seed, value)
             .is_some()
         {
             return Err(ReportError::invalid(
-                "user_auroc",
+                what.to_owned(),
                 format!(
-                    "model {:?} has two scores for user {:?}; aggregate seeds before rendering",
-                    s.model, s.user
+                    "model {model:?} has two scores for user {user:?} and seed {seed:?}; \
+                     aggregate repeated runs before rendering"
                 ),
             ));
         }
     }
+    Ok(out)
+}
+
+/// The user-level value of each (model, user): the mean over its seeds. Seeds of one user share
+/// the user's data, so they are not independent: every mean, interval and test over users uses
+/// this value once per user. A user with a non-finite seed value has none.
+fn seed_means<'a>(per: &PerSeed<'a>) -> BTreeMap<(&'a str, &'a str), f64> {
+    per.iter()
+        .filter_map(|(k, seeds)| {
+            let v: Vec<f64> = seeds.values().copied().collect();
+            v.iter()
+                .all(|x| x.is_finite())
+                .then(|| (*k, v.iter().sum::<f64>() / v.len() as f64))
+        })
+        .collect()
+}
+
+/// The per-seed means over users of each model, when some model has several seeds.
+fn seed_spread(per: &PerSeed<'_>, models: &[String]) -> Option<SeedSpread> {
+    let mut seeds: Vec<Option<u64>> = per.values().flat_map(|s| s.keys().copied()).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let several = models.iter().any(|m| {
+        let mut own: Vec<Option<u64>> = per
+            .iter()
+            .filter(|((pm, _), _)| pm == m)
+            .flat_map(|(_, s)| s.keys().copied())
+            .collect();
+        own.sort_unstable();
+        own.dedup();
+        own.len() > 1
+    });
+    if !several {
+        return None;
+    }
+    let rows = models
+        .iter()
+        .map(|m| {
+            let means: Vec<Option<f64>> = seeds
+                .iter()
+                .map(|seed| {
+                    let v: Vec<f64> = per
+                        .iter()
+                        .filter(|((pm, _), _)| pm == m)
+                        .filter_map(|(_, s)| s.get(seed).copied())
+                        .filter(|v| v.is_finite())
+                        .collect();
+                    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+                })
+                .collect();
+            let present: Vec<f64> = means.iter().flatten().copied().collect();
+            let dash = || "\u{2014}".to_owned();
+            SeedRow {
+                model: m.clone(),
+                means: means
+                    .iter()
+                    .map(|v| v.map_or_else(dash, |v| fixed(v, 3)))
+                    .collect(),
+                min: present
+                    .iter()
+                    .copied()
+                    .reduce(f64::min)
+                    .map_or_else(dash, |v| fixed(v, 3)),
+                max: present
+                    .iter()
+                    .copied()
+                    .reduce(f64::max)
+                    .map_or_else(dash, |v| fixed(v, 3)),
+                n_seeds: present.len(),
+            }
+        })
+        .collect();
+    Some(SeedSpread {
+        seeds: seeds
+            .iter()
+            .map(|s| s.map_or_else(|| "(none)".to_owned(), |s| s.to_string()))
+            .collect(),
+        rows,
+    })
+}
+
+/// The users both models have a user-level value for, as `(x, y)` pairs in user order.
+fn paired(
+    values: &BTreeMap<(&str, &str), f64>,
+    users: &[String],
+    a: &str,
+    b: &str,
+) -> Vec<(f64, f64)> {
+    users
+        .iter()
+        .filter_map(|u| {
+            Some((
+                *values.get(&(a, u.as_str()))?,
+                *values.get(&(b, u.as_str()))?,
+            ))
+        })
+        .collect()
+}
+
+fn method_name(m: WilcoxonMethodUsed) -> &'static str {
+    match m {
+        WilcoxonMethodUsed::Exact => "exact",
+        WilcoxonMethodUsed::Asymptotic => "normal approximation",
+        WilcoxonMethodUsed::Permutation => "exact (permutation, ties)",
+    }
+}
+
+fn zeros_note(n_zeros: usize) -> String {
+    if n_zeros > 0 {
+        format!("{n_zeros} tied user(s) dropped")
+    } else {
+        String::new()
+    }
+}
+
+/// The declared comparisons, tested as declared and Holm-adjusted over the declared set.
+fn declared_tests(
+    data: &ExperimentData,
+    auroc: &PerSeed<'_>,
+    users: &[String],
+) -> Result<Vec<DeclaredRow>> {
+    if data.comparisons.is_empty() {
+        return Ok(Vec::new());
+    }
+    let dash = || "\u{2014}".to_owned();
+    let mut rows = Vec::new();
+    let mut ps: Vec<Option<f64>> = Vec::new();
+    for c in &data.comparisons {
+        // AUROC at the current time comes from the per-user table's own input.
+        let values = if c.metric == "auroc" && c.offset == 0 {
+            seed_means(auroc)
+        } else {
+            seed_means(&per_seed(
+                data.metric_scores
+                    .iter()
+                    .filter(|s| s.metric == c.metric && s.offset == c.offset)
+                    .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.value)),
+                "metric_scores",
+            )?)
+        };
+        let mut all_users: Vec<String> = users.to_vec();
+        for (_, u) in values.keys() {
+            push_unique(&mut all_users, u);
+        }
+        let pairs = paired(&values, &all_users, &c.model, &c.against);
+        let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+        let mean_diff = if pairs.is_empty() {
+            dash()
+        } else {
+            fixed(
+                pairs.iter().map(|(a, b)| a - b).sum::<f64>() / pairs.len() as f64,
+                3,
+            )
+        };
+        let (alternative, sign) = match c.alternative {
+            Alternative::Greater => ("greater", ">"),
+            Alternative::Less => ("less", "<"),
+            Alternative::TwoSided => ("two-sided", "\u{2260}"),
+        };
+        let test = if pairs.is_empty() {
+            Err(format!(
+                "no user has both a {} and a {} value of {} at offset {}",
+                c.model, c.against, c.metric, c.offset
+            ))
+        } else {
+            wilcoxon(
+                &x,
+                &y,
+                &WilcoxonOptions {
+                    alternative: c.alternative,
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| e.to_string())
+        };
+        ps.push(test.as_ref().ok().map(|t| t.p_value));
+        let row = match test {
+            Ok(t) => DeclaredRow {
+                model: c.model.clone(),
+                against: c.against.clone(),
+                alternative,
+                sign,
+                metric: c.metric.clone(),
+                offset: c.offset,
+                n_users: pairs.len(),
+                n: t.n.to_string(),
+                mean_diff,
+                method: method_name(t.method).to_owned(),
+                statistic: format!(
+                    "{} = {}",
+                    if c.alternative == Alternative::TwoSided {
+                        "min(W+, W\u{2212})"
+                    } else {
+                        "W+"
+                    },
+                    format_rank(t.statistic)
+                ),
+                p: p_value(t.p_value),
+                p_holm: String::new(),
+                p_raw: t.p_value.to_string(),
+                p_holm_raw: String::new(),
+                note: zeros_note(t.n_zeros),
+            },
+            Err(why) => DeclaredRow {
+                model: c.model.clone(),
+                against: c.against.clone(),
+                alternative,
+                sign,
+                metric: c.metric.clone(),
+                offset: c.offset,
+                n_users: pairs.len(),
+                n: dash(),
+                mean_diff,
+                method: String::new(),
+                statistic: dash(),
+                p: dash(),
+                p_holm: String::new(),
+                p_raw: String::new(),
+                p_holm_raw: String::new(),
+                note: format!("{why}; counted as p = 1 in the Holm family"),
+            },
+        };
+        rows.push(row);
+    }
+    // The family is the declared set: a test that could not be computed still counts, as p = 1,
+    // so that a missing result never makes the others look stronger.
+    let family: Vec<f64> = ps.iter().map(|p| p.unwrap_or(1.0)).collect();
+    let adjusted = holm(&family).map_err(|e| ReportError::invalid("comparisons", e.to_string()))?;
+    for (row, a) in rows.iter_mut().zip(adjusted) {
+        row.p_holm = p_value(a);
+        row.p_holm_raw = a.to_string();
+    }
+    Ok(rows)
+}
+
+/// Per-user table (seed means), the seed spread, and the tests: the declared comparisons and,
+/// for every other pair of models, an exploratory two-sided test.
+#[allow(clippy::type_complexity)]
+fn user_table(
+    data: &ExperimentData,
+    models: &[String],
+) -> Result<(
+    Option<UserTable>,
+    Vec<DeclaredRow>,
+    Vec<ExploratoryRow>,
+    Option<SeedSpread>,
+)> {
+    let per = per_seed(
+        data.user_auroc
+            .iter()
+            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
+        "user_auroc",
+    )?;
+    let mut users: Vec<String> = Vec::new();
+    for s in &data.user_auroc {
+        push_unique(&mut users, &s.user);
+    }
+    let declared = declared_tests(data, &per, &users)?;
+    if data.user_auroc.is_empty() {
+        return Ok((None, declared, Vec::new(), None));
+    }
+    let mut table_models: Vec<String> = Vec::new();
     for m in models {
         if data.user_auroc.iter().any(|s| &s.model == m) {
             table_models.push(m.clone());
         }
     }
-    let score = |m: &str, u: &str| scores.get(&(m, u)).copied().filter(|v| v.is_finite());
+    let scores = seed_means(&per);
+    let score = |m: &str, u: &str| scores.get(&(m, u)).copied();
 
     let rows = users
         .iter()
@@ -317,9 +648,10 @@ fn user_table(
                     let v = score(m, u);
                     Cell {
                         model: m.clone(),
-                        text: match scores.get(&(m.as_str(), u.as_str())) {
-                            Some(v) => fixed(*v, 3),
-                            None => "\u{2014}".to_owned(),
+                        text: match (v, per.contains_key(&(m.as_str(), u.as_str()))) {
+                            (Some(v), _) => fixed(v, 3),
+                            (None, true) => "n/a".to_owned(),
+                            (None, false) => "\u{2014}".to_owned(),
                         },
                         best: table_models.len() > 1 && v.is_some_and(|v| v == best),
                     }
@@ -336,106 +668,131 @@ fn user_table(
         .iter()
         .map(|m| {
             let values: Vec<f64> = users.iter().filter_map(|u| score(m, u)).collect();
-            let n = values.len();
-            let (mean, ci) = match mean_ci(&values, LEVEL) {
-                Ok(ci) => (
-                    fixed(ci.mean, 3),
-                    format!("[{}, {}]", fixed(ci.lower, 3), fixed(ci.upper, 3)),
-                ),
-                Err(_) if n == 1 => (fixed(values[0], 3), "\u{2014}".to_owned()),
-                Err(_) => ("\u{2014}".to_owned(), "\u{2014}".to_owned()),
-            };
+            let (mean, ci) = mean_and_ci(&values, |v| fixed(v, 3));
             Summary {
                 model: m.clone(),
                 mean,
                 ci,
-                n,
+                n: values.len(),
             }
         })
         .collect();
 
-    let mut tests = Vec::new();
+    // Exploratory: every pair of table models not declared (in either order) for AUROC at k.
+    let is_declared = |a: &str, b: &str| {
+        data.comparisons.iter().any(|c| {
+            c.metric == "auroc"
+                && c.offset == 0
+                && ((c.model == a && c.against == b) || (c.model == b && c.against == a))
+        })
+    };
+    let mut exploratory = Vec::new();
     for (i, a) in table_models.iter().enumerate() {
         for b in &table_models[i + 1..] {
-            let paired: Vec<(f64, f64)> = users
-                .iter()
-                .filter_map(|u| Some((score(a, u)?, score(b, u)?)))
-                .collect();
-            if paired.is_empty() {
+            if is_declared(a, b) {
                 continue;
             }
-            let mean_a = paired.iter().map(|p| p.0).sum::<f64>() / paired.len() as f64;
-            let mean_b = paired.iter().map(|p| p.1).sum::<f64>() / paired.len() as f64;
-            // Orient the pair so that the one-sided alternative is "the better model is better".
-            let (better, other, x, y): (&String, &String, Vec<f64>, Vec<f64>) = if mean_a >= mean_b
-            {
-                (
-                    a,
-                    b,
-                    paired.iter().map(|p| p.0).collect(),
-                    paired.iter().map(|p| p.1).collect(),
-                )
-            } else {
-                (
-                    b,
-                    a,
-                    paired.iter().map(|p| p.1).collect(),
-                    paired.iter().map(|p| p.0).collect(),
-                )
-            };
-            let diff = (mean_a - mean_b).abs();
-            let one = wilcoxon(
-                &x,
-                &y,
-                &WilcoxonOptions {
-                    alternative: Alternative::Greater,
-                    ..Default::default()
-                },
+            let pairs = paired(&scores, &users, a, b);
+            if pairs.is_empty() {
+                continue;
+            }
+            let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+            let mean_diff = fixed(
+                pairs.iter().map(|(p, q)| p - q).sum::<f64>() / pairs.len() as f64,
+                3,
             );
-            let two = wilcoxon(&x, &y, &WilcoxonOptions::default());
-            let row = match (one, two) {
-                (Ok(one), Ok(two)) => WilcoxonRow {
-                    better: better.clone(),
-                    other: other.clone(),
-                    n: one.n,
-                    mean_diff: fixed(diff, 3),
-                    w_plus: format_rank(one.r_plus),
-                    p_one: p_value(one.p_value),
-                    p_two: p_value(two.p_value),
-                    p_one_raw: one.p_value.to_string(),
-                    p_two_raw: two.p_value.to_string(),
-                    method: format!("{:?}", one.method).to_lowercase(),
-                    note: if one.n_zeros > 0 {
-                        format!("{} tied user(s) dropped", one.n_zeros)
-                    } else {
-                        String::new()
-                    },
+            exploratory.push(match wilcoxon(&x, &y, &WilcoxonOptions::default()) {
+                Ok(t) => ExploratoryRow {
+                    a: a.clone(),
+                    b: b.clone(),
+                    n_users: pairs.len(),
+                    n: t.n.to_string(),
+                    mean_diff,
+                    method: method_name(t.method).to_owned(),
+                    statistic: format_rank(t.statistic),
+                    p: p_value(t.p_value),
+                    p_raw: t.p_value.to_string(),
+                    note: zeros_note(t.n_zeros),
                 },
-                (Err(e), _) | (_, Err(e)) => WilcoxonRow {
-                    better: better.clone(),
-                    other: other.clone(),
-                    n: paired.len(),
-                    mean_diff: fixed(diff, 3),
-                    w_plus: "\u{2014}".to_owned(),
-                    p_one: "\u{2014}".to_owned(),
-                    p_two: "\u{2014}".to_owned(),
-                    p_one_raw: String::new(),
-                    p_two_raw: String::new(),
+                Err(e) => ExploratoryRow {
+                    a: a.clone(),
+                    b: b.clone(),
+                    n_users: pairs.len(),
+                    n: "\u{2014}".to_owned(),
+                    mean_diff,
                     method: String::new(),
+                    statistic: "\u{2014}".to_owned(),
+                    p: "\u{2014}".to_owned(),
+                    p_raw: String::new(),
                     note: e.to_string(),
                 },
-            };
-            tests.push(row);
+            });
         }
     }
+    let spread = seed_spread(&per, &table_models);
     Ok((
         Some(UserTable {
             models: table_models,
             rows,
             summary,
         }),
-        tests,
+        declared,
+        exploratory,
+        spread,
     ))
+}
+
+/// The self-labelling days over users: per series and day, each user's runs (orderings, seeds)
+/// averaged first, then the mean and 95 % t-interval over users.
+fn day_points(days: &[DayRun]) -> Vec<DayPoint> {
+    let mut models: Vec<&str> = Vec::new();
+    for d in days {
+        if !models.contains(&d.model.as_str()) {
+            models.push(&d.model);
+        }
+    }
+    let series_of = |d: &DayRun| {
+        if models.len() > 1 {
+            format!("{} {}", d.model, d.arm)
+        } else {
+            d.arm.clone()
+        }
+    };
+    // (series order, day) -> (arm, user -> values); series in order of first appearance.
+    let mut order: Vec<String> = Vec::new();
+    let mut groups: BTreeMap<(usize, i64), (String, String, BTreeMap<&str, Vec<f64>>)> =
+        BTreeMap::new();
+    for d in days.iter().filter(|d| d.auroc.is_finite()) {
+        let series = series_of(d);
+        push_unique(&mut order, &series);
+        let rank = order.iter().position(|s| *s == series).unwrap_or(0);
+        groups
+            .entry((rank, d.day))
+            .or_insert_with(|| (series, d.arm.clone(), BTreeMap::new()))
+            .2
+            .entry(d.user.as_str())
+            .or_default()
+            .push(d.auroc);
+    }
+    groups
+        .into_iter()
+        .map(|((_, day), (series, arm, users))| {
+            let per_user: Vec<f64> = users
+                .values()
+                .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+                .collect();
+            let ci = mean_ci(&per_user, LEVEL).ok();
+            DayPoint {
+                series,
+                arm,
+                day,
+                mean: per_user.iter().sum::<f64>() / per_user.len() as f64,
+                ci: ci.map(|c| (c.lower, c.upper)),
+                n_users: per_user.len(),
+                runs: users.values().flatten().copied().collect(),
+            }
+        })
+        .collect()
 }
 
 fn format_rank(r: f64) -> String {
@@ -715,7 +1072,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         data.classes.clone()
     };
     let colors = Colors { models: &models };
-    let (user_table, wilcoxon) = user_table(data, &models)?;
+    let (user_table, declared, exploratory, seed_spread) = user_table(data, &models)?;
     let confusion = confusion(data, &models);
     let offset_svg = plots::auroc_offset(&data.offset_curves, data.rate_hz, data.delta, &colors)?;
     let offset_rows = if offset_svg.is_some() {
@@ -752,19 +1109,21 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         },
         None => (None, None),
     };
-    let days_svg = plots::days(&data.days);
-    let mut day_rows: Vec<DayRow> = data
-        .days
+    let day_points = day_points(&data.days);
+    let days_svg = plots::days(&day_points);
+    let mut day_rows: Vec<DayRow> = day_points
         .iter()
         .map(|d| DayRow {
-            arm: d.arm.clone(),
+            arm: d.series.clone(),
             day: d.day,
             mean: fixed(d.mean, 3),
-            ci: match (d.ci_low, d.ci_high) {
-                (Some(lo), Some(hi)) => format!("[{}, {}]", fixed(lo, 3), fixed(hi, 3)),
-                _ => "\u{2014}".to_owned(),
+            ci: match d.ci {
+                Some((lo, hi)) => format!("[{}, {}]", fixed(lo, 3), fixed(hi, 3)),
+                None => "\u{2014}".to_owned(),
             },
-            n: d.n,
+            n_users: d.n_users,
+            n_runs: d.runs.len(),
+            clipped: d.ci.is_some_and(|(lo, hi)| lo < 0.0 || hi > 1.0),
         })
         .collect();
     if days_svg.is_none() {
@@ -819,7 +1178,11 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
             sections.push(Section { id, title });
         }
     };
-    section(user_table.is_some(), "users", "AUROC per user");
+    section(
+        user_table.is_some() || !declared.is_empty(),
+        "users",
+        "AUROC per user",
+    );
     section(!confusion.is_empty(), "confusion", "Confusion matrices");
     section(
         offset_svg.is_some(),
@@ -874,7 +1237,10 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         },
         sections,
         user_table,
-        wilcoxon,
+        declared,
+        exploratory,
+        comparisons_note: data.comparisons_note.clone().unwrap_or_default(),
+        seed_spread,
         confusion,
         offset_svg,
         offset_rows,

@@ -3,9 +3,9 @@
 //! show the input, the Wilcoxon p-values, omitted sections, escaping and self-containment.
 
 use gaitcast_report::{
-    ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, ReportError,
-    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment,
-    render_index, write_report,
+    ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
+    ReportError, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
+    render_experiment, render_index, write_report,
 };
 
 const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
@@ -20,6 +20,7 @@ fn scores(model: &str, values: &[f64]) -> Vec<UserScore> {
             model: model.to_owned(),
             user: (*user).to_owned(),
             auroc: *auroc,
+            seed: None,
         })
         .collect()
 }
@@ -164,17 +165,27 @@ fn full() -> ExperimentData {
     confusion_cells.extend(confusion("rf", [[80, 15, 5], [4, 90, 6], [2, 18, 80]]));
     let mut user_auroc = scores("tcn", &TCN);
     user_auroc.extend(scores("rf", &RF));
+    // Five new users × two orderings per arm and day.
     let days = ["ground-truth", "self-label", "thresholded"]
         .iter()
         .enumerate()
         .flat_map(|(a, arm)| {
-            (0..3).map(move |day| DayPoint {
-                arm: (*arm).to_owned(),
-                day,
-                mean: 0.90 + 0.01 * day as f64 + 0.002 * a as f64,
-                ci_low: Some(0.88 + 0.01 * day as f64),
-                ci_high: Some(0.93 + 0.01 * day as f64),
-                n: 30,
+            (0..3).flat_map(move |day| {
+                USERS.iter().enumerate().flat_map(move |(u, user)| {
+                    (0..2).map(move |ordering| DayRun {
+                        model: "tcn".into(),
+                        arm: (*arm).to_owned(),
+                        day,
+                        user: (*user).to_owned(),
+                        ordering: Some(ordering),
+                        seed: Some(0),
+                        auroc: 0.90
+                            + 0.01 * day as f64
+                            + 0.002 * a as f64
+                            + 0.004 * u as f64
+                            + 0.0013 * ordering as f64,
+                    })
+                })
             })
         })
         .collect();
@@ -208,6 +219,13 @@ fn full() -> ExperimentData {
         days,
         train_curves,
         suit: suit_rows(),
+        comparisons: vec![DeclaredComparison {
+            model: "tcn".into(),
+            against: "rf".into(),
+            alternative: gaitcast_eval::Alternative::Greater,
+            metric: "auroc".into(),
+            offset: 0,
+        }],
         ..Default::default()
     }
 }
@@ -513,20 +531,22 @@ fn suit_table_shows_the_input_and_the_mean_over_users() {
 }
 
 #[test]
-fn wilcoxon_of_five_users_favouring_one_model() {
+fn declared_comparison_of_five_users_favouring_one_model() {
     let html = render_experiment(&full()).expect("renders");
     let row = tags(&html)
         .into_iter()
-        .find(|t| t.name == "tr" && t.attr("data-pair").is_some())
-        .expect("a Wilcoxon row");
-    assert_eq!(row.attr("data-pair"), Some("tcn vs rf"));
+        .find(|t| t.name == "tr" && t.attr("data-comparison").is_some())
+        .expect("a declared comparison row");
+    assert_eq!(row.attr("data-comparison"), Some("tcn greater rf"));
     assert_eq!(row.attr("data-n"), Some("5"));
-    assert_eq!(row.attr("data-p-one"), Some("0.03125"));
-    assert_eq!(row.attr("data-p-two"), Some("0.0625"));
-    assert!(html.contains("data-stat=\"p-one\">0.0312<"));
-    assert!(html.contains("data-stat=\"p-two\">0.0625<"));
-    assert!(html.contains("data-stat=\"w-plus\">15<"));
-    assert!(html.contains("data-stat=\"n\">5<"));
+    // Five users all favouring the TCN: W+ = 15, exact p = 1/2^5; a family of one: Holm = p.
+    assert_eq!(row.attr("data-p"), Some("0.03125"));
+    assert_eq!(row.attr("data-p-holm"), Some("0.03125"));
+    assert!(html.contains("data-stat=\"p\">0.0312<"));
+    assert!(html.contains("data-stat=\"statistic\">W+ = 15<"));
+    assert!(html.contains("data-stat=\"method\">exact<"));
+    // The only pair is declared, so nothing is exploratory.
+    assert!(!html.contains("data-table=\"exploratory\""));
 }
 
 #[test]
@@ -665,6 +685,7 @@ fn inconsistent_input_is_refused() {
         model: "tcn".into(),
         user: "u1".into(),
         auroc: 0.5,
+        seed: None,
     });
     assert!(matches!(
         render_experiment(&data),
@@ -699,7 +720,14 @@ fn serde_round_trip_renders_the_same_page() {
         render_experiment(&data).expect("renders"),
         render_experiment(&back).expect("renders"),
     );
-    assert!(a == b, "the page differs after a JSON round trip");
+    if a != b {
+        let at = a.bytes().zip(b.bytes()).position(|(x, y)| x != y).unwrap_or(0);
+        panic!(
+            "the page differs after a JSON round trip: {:?} vs {:?}",
+            &a[at.saturating_sub(200)..at + 60],
+            &b[at.saturating_sub(200)..at + 60]
+        );
+    }
     // Missing lists and options default.
     let minimal: ExperimentData = serde_json::from_str(
         r#"{"name": "m", "user_auroc": [{"model": "a", "user": "u", "auroc": 0.9}]}"#,
@@ -802,6 +830,10 @@ fn per_step_heat_map_and_tied_models() {
     assert_eq!(count(timeline, "data-heat=\"steps\""), 1);
     assert_eq!(count(timeline, "data-heat=\"window\""), 0);
     assert_eq!(count(timeline, "data-role=\"target-window\""), 0);
-    assert!(html.contains("data-stat=\"p-one\">\u{2014}<"));
+    assert!(html.contains("data-stat=\"p\">\u{2014}<"));
+    assert!(
+        html.contains("counted as p = 1"),
+        "the failed declared test stays in the family"
+    );
     assert!(html.contains("zero"), "the note names the zero differences");
 }
