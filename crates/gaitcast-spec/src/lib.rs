@@ -50,6 +50,7 @@
 //! ```
 
 mod check;
+pub mod compare;
 mod de;
 pub mod error;
 pub mod model;
@@ -60,6 +61,7 @@ pub mod source;
 pub mod spec;
 pub mod sweep;
 
+pub use compare::{Alternative, CompareMetric, Comparison};
 pub use error::{Diagnostic, Diagnostics, SpecError};
 pub use model::{
     Arch, Augment, ForestSpec, MaxFeatures, ModelSpec, TcnSpec, Training, TransformerSpec,

@@ -31,6 +31,8 @@ pub(crate) struct RawSpec {
     pub protocol: Option<RawProtocol>,
     #[serde(default)]
     pub store_predictions: Option<RawStore>,
+    #[serde(default)]
+    pub compare: Vec<RawCompare>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -229,4 +231,33 @@ pub(crate) enum RawSequences {
     All,
     None,
     First,
+}
+
+/// One entry of `compare:` (see [`crate::compare`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub(crate) struct RawCompare {
+    pub model: String,
+    pub against: String,
+    pub alternative: RawAlternative,
+    #[serde(default)]
+    pub offset: i64,
+    #[serde(default)]
+    pub metric: RawMetric,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum RawAlternative {
+    Greater,
+    Less,
+    TwoSided,
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum RawMetric {
+    #[default]
+    Auroc,
+    Accuracy,
 }

@@ -7,6 +7,7 @@
 //! check itself before it expands runs. Every problem is located at its line and field.
 
 use crate::check;
+use crate::compare::{self, Comparison};
 use crate::de::{from_value, plain_message, strip_position};
 use crate::error::{self, Problems, SpecError};
 use crate::model::{Arch, ModelSpec};
@@ -232,6 +233,8 @@ pub struct Spec {
     variants: Vec<Variant>,
     protocol: Protocol,
     store: StorePredictions,
+    /// Declared comparisons; an analysis choice, not part of any run's identity.
+    compare: Vec<Comparison>,
 }
 
 impl Spec {
@@ -299,6 +302,10 @@ impl Spec {
     }
     pub fn store_predictions(&self) -> &StorePredictions {
         &self.store
+    }
+    /// The declared comparisons (`compare:`), in file order; empty when none are declared.
+    pub fn comparisons(&self) -> &[Comparison] {
+        &self.compare
     }
 
     pub(crate) fn source(&self) -> &SourceMap {
@@ -690,6 +697,14 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
             }
         }
     };
+    if !raw.compare.is_empty() && matches!(protocol, Protocol::SelfLabellingDays(_)) {
+        p.push(
+            root.key("compare"),
+            "compare is for cross-validation: the self-labelling days are compared per arm and day",
+        );
+    }
+    let compare = compare::check(&raw.compare, &models, n, &store, &mut p);
+
 
     if !p.is_empty() {
         return Err(error::located(&source, p.into_vec()));
@@ -706,6 +721,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         models,
         variants,
         protocol,
+        compare,
         store,
     })
 }

@@ -271,7 +271,7 @@ fn unknown_fields_are_rejected_at_their_line() {
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
-        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`"
+        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`"
     );
     assert_eq!(
         error(&edit(
