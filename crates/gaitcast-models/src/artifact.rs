@@ -271,6 +271,17 @@ impl TrainedModel {
                         t.val_users.join(", ")
                     }
                 ));
+                if !t.config.validation_rule.is_empty() {
+                    s.push_str(&format!(
+                        "- validation: {}; loss {}\n",
+                        t.config.validation_rule,
+                        if t.config.val_loss_per_user {
+                            "averaged per validation user"
+                        } else {
+                            "pooled over all validation targets"
+                        }
+                    ));
+                }
                 s.push_str(&format!(
                     "- AdamW lr {}, weight decay {}, batch {} × crops of {} steps, seed {}\n",
                     t.config.lr,
@@ -284,9 +295,10 @@ impl TrainedModel {
                     t.config.augment.angle_offset_deg, t.config.augment.gain
                 ));
                 s.push_str(&format!(
-                    "- {} epochs run (max {}, patience {}), best epoch {}\n",
+                    "- {} epochs run (max {}, at least {}, patience {}), best epoch {}\n",
                     t.epochs_run,
                     t.config.max_epochs,
+                    t.config.min_epochs,
                     t.config.patience,
                     t.best_epoch.map_or("-".to_string(), |e| e.to_string())
                 ));
@@ -295,6 +307,19 @@ impl TrainedModel {
                 }
                 if let Some(a) = t.best_val_auroc0 {
                     s.push_str(&format!("- validation AUROC at offset 0: {a:.3}\n"));
+                }
+                if let Some(c) = &t.fit_check {
+                    s.push_str(&format!(
+                        "- fit check: {} (kept epoch's training loss {}, constant predictor's \
+                         {:.4})\n",
+                        if c.learned {
+                            "learned".to_string()
+                        } else {
+                            format!("**NOT LEARNED**: {}", c.reasons.join("; "))
+                        },
+                        c.train_loss.map_or("-".to_string(), |l| format!("{l:.4}")),
+                        c.chance_loss
+                    ));
                 }
                 if let Some(f) = &t.fine_tuned_from {
                     s.push_str(&format!(

@@ -83,9 +83,9 @@ pub use norm::Normalization;
 pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{
-    ComputeDevice, EpochLog, FineTuneStart, StartEval, TrainConfig, TrainLog, TrainOutcome,
-    TrainingSummary, fine_tune, fine_tune_with_progress, split_validation, train,
-    train_with_progress,
+    ComputeDevice, EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO, LEARNED_VAL_AUROC,
+    StartEval, TrainConfig, TrainLog, TrainOutcome, TrainingSummary, fine_tune,
+    fine_tune_with_progress, split_validation, split_validation_share, train, train_with_progress,
 };
 pub use transformer::{TransformerConfig, WindowTransformer};
 

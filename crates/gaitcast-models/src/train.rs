@@ -53,7 +53,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::{
-    AugmentConfig, Batch, CropShape, Prepared, batches, make_batch, plan_crops, prepare,
+    AugmentConfig, Batch, Crop, CropShape, Prepared, batches, make_batch, plan_crops, prepare,
 };
 use crate::error::{ModelError, Result};
 use crate::init::ModelRng;
@@ -100,6 +100,19 @@ pub struct TrainConfig {
     /// Stop after this many epochs without a validation improvement.
     #[config(default = 5)]
     pub patience: usize,
+    /// Epochs that always run: early stopping may not stop before this epoch, and only an
+    /// epoch from this one on can be kept as the best (a fine-tune's starting weights stay a
+    /// candidate). 1 keeps every epoch eligible.
+    #[config(default = 1)]
+    pub min_epochs: usize,
+    /// Average the validation loss per validation user (each user weighs the same, whatever
+    /// their amount of data) instead of over all validation targets pooled.
+    #[config(default = false)]
+    pub val_loss_per_user: bool,
+    /// How the caller chose the validation sequences, in words, for the model card (e.g. "20 %
+    /// of every training user's sequences"); empty when not said.
+    #[config(default = "String::new()")]
+    pub validation_rule: String,
     /// The improvement of the validation loss that resets the patience.
     #[config(default = 0.0)]
     pub min_delta: f64,
@@ -167,6 +180,12 @@ impl TrainConfig {
         }
         if self.max_steps_per_epoch == Some(0) {
             return bad("max_steps_per_epoch must be positive");
+        }
+        if self.min_epochs == 0 || (self.min_epochs > self.max_epochs && self.max_epochs > 0) {
+            return bad(&format!(
+                "min_epochs must be in 1..=max_epochs ({}), got {}",
+                self.max_epochs, self.min_epochs
+            ));
         }
         self.augment.check()
     }
@@ -238,6 +257,85 @@ pub struct TrainingSummary {
     /// Set when the model was fine-tuned from another one (`config` is then the fine-tune's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fine_tuned_from: Option<FineTuneStart>,
+    /// Whether the kept weights learned anything (absent in models trained before the check).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit_check: Option<FitCheck>,
+}
+
+/// A kept model's training loss below this fraction of the constant predictor's loss counts as
+/// learning. A sanity floor, not a tuned threshold: a model that learned the walking modes sits
+/// far below it (HuGaDB TCNs end near 0.3–0.5 of it).
+pub const LEARNED_LOSS_RATIO: f64 = 0.9;
+/// A kept model's validation AUROC at offset 0 below this counts as not learned (chance is 0.5).
+pub const LEARNED_VAL_AUROC: f64 = 0.7;
+
+/// Whether a trained model learned: its kept epoch's training loss against the loss of the best
+/// constant predictor (the entropy of the training targets' class frequencies), and its
+/// validation AUROC at offset 0. A model that fails either is flagged, never silently reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitCheck {
+    /// Cross-entropy (nats) of predicting the training class frequencies everywhere.
+    pub chance_loss: f64,
+    /// The kept epoch's training loss; `None` when a fine-tune kept its starting weights.
+    pub train_loss: Option<f64>,
+    pub val_auroc0: Option<f64>,
+    pub learned: bool,
+    /// Why it is flagged (empty when learned).
+    pub reasons: Vec<String>,
+}
+
+impl FitCheck {
+    /// Judges a kept epoch: `train_loss` against `chance_loss`, and `val_auroc0`.
+    pub fn judge(chance_loss: f64, train_loss: Option<f64>, val_auroc0: Option<f64>) -> Self {
+        let mut reasons = Vec::new();
+        if let Some(l) = train_loss
+            && l >= LEARNED_LOSS_RATIO * chance_loss
+        {
+            reasons.push(format!(
+                "training loss {l:.3} is not below {LEARNED_LOSS_RATIO} × the constant \
+                 predictor's {chance_loss:.3}"
+            ));
+        }
+        if let Some(a) = val_auroc0
+            && a < LEARNED_VAL_AUROC
+        {
+            reasons.push(format!(
+                "validation AUROC at offset 0 is {a:.3} (< {LEARNED_VAL_AUROC})"
+            ));
+        }
+        Self {
+            chance_loss,
+            train_loss,
+            val_auroc0,
+            learned: reasons.is_empty(),
+            reasons,
+        }
+    }
+}
+
+/// The entropy (nats) of the class frequencies of every target: the loss of the best constant
+/// predictor. 0 when there is no target.
+fn chance_loss(prepared: &[Prepared], classes: usize) -> f64 {
+    let mut counts = vec![0usize; classes];
+    for p in prepared {
+        for &c in &p.targets {
+            if c >= 0 && (c as usize) < classes {
+                counts[c as usize] += 1;
+            }
+        }
+    }
+    let total: usize = counts.iter().sum();
+    if total == 0 {
+        return 0.0;
+    }
+    counts
+        .iter()
+        .filter(|&&n| n > 0)
+        .map(|&n| {
+            let f = n as f64 / total as f64;
+            -f * f.ln()
+        })
+        .sum()
 }
 
 /// A trained model and its log.
@@ -266,6 +364,57 @@ pub fn split_validation<'a>(
         .copied()
         .partition(|s| val.iter().any(|u| u.user == s.user));
     Ok((t, v))
+}
+
+/// Holds out a share of every user's sequences for validation, so that validation represents
+/// the whole training population instead of one drawn user: of a user's `n` sequences,
+/// `⌈share · n⌉` (at least 1, at most `n − 1`; none of a user with a single sequence) are drawn
+/// by `seed` and the user's own name, so one user's draw does not depend on which other users
+/// are present. Returns (fit, validation), each in the input order.
+pub fn split_validation_share<'a>(
+    seqs: &[&'a Sequence],
+    share: f64,
+    seed: u64,
+) -> Result<(Vec<&'a Sequence>, Vec<&'a Sequence>)> {
+    use rand::seq::SliceRandom;
+    if !(share.is_finite() && share > 0.0 && share < 1.0) {
+        return Err(ModelError::Config(format!(
+            "the validation share must be in (0, 1), got {share}"
+        )));
+    }
+    let mut by_user: std::collections::BTreeMap<&str, Vec<&str>> = Default::default();
+    for s in seqs {
+        by_user
+            .entry(s.user.as_str())
+            .or_default()
+            .push(s.id.as_str());
+    }
+    let mut held: std::collections::BTreeSet<(&str, &str)> = Default::default();
+    for (user, mut ids) in by_user {
+        let n = ids.len();
+        if n < 2 {
+            continue;
+        }
+        ids.sort_unstable();
+        let take = ((share * n as f64).ceil() as usize).clamp(1, n - 1);
+        // FNV-1a of the user's name, mixed with the seed: a stable per-user stream.
+        let h = user.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ h);
+        ids.shuffle(&mut rng);
+        held.extend(ids[..take].iter().map(|id| (user, *id)));
+    }
+    let (val, fit): (Vec<&Sequence>, Vec<&Sequence>) = seqs
+        .iter()
+        .copied()
+        .partition(|s| held.contains(&(s.user.as_str(), s.id.as_str())));
+    if fit.is_empty() {
+        return Err(ModelError::Training(
+            "the validation share leaves no sequence to train on".into(),
+        ));
+    }
+    Ok((fit, val))
 }
 
 /// Trains a network of `arch` on `train` (early stopping on `val`, which may be empty).
@@ -396,12 +545,21 @@ fn run(
         Some(m) => m.meta.normalization.clone(),
         None => Normalization::fit(train, features)?,
     };
+    // Each validation sequence's user, as an index, for the per-user validation loss.
+    let mut val_user_names: Vec<&str> = val.iter().map(|s| s.user.as_str()).collect();
+    val_user_names.sort_unstable();
+    val_user_names.dedup();
+    let val_user = val
+        .iter()
+        .map(|s| val_user_names.binary_search(&s.user.as_str()).unwrap_or(0))
+        .collect();
     let ctx = Context {
         cfg,
         window,
         norm: &normalization,
         train: prepare(train, features, window)?,
         val: prepare(val, features, window)?,
+        val_user,
         is_angle: features.iter().map(|f| f.contains("angle")).collect(),
     };
     if ctx.train.iter().all(|s| s.targets.iter().all(|&c| c < 0)) {
@@ -435,6 +593,14 @@ fn run(
     let best = log
         .best_epoch
         .and_then(|e| log.epochs.iter().find(|l| l.epoch == e));
+    let fit_check = FitCheck::judge(
+        chance_loss(&ctx.train, arch.n_classes()),
+        best.map(|l| l.train_loss),
+        match (log.best_epoch, log.start) {
+            (Some(0), Some(s)) => s.val_auroc0,
+            _ => best.and_then(|l| l.val_auroc0),
+        },
+    );
     let (best_val_loss, best_val_auroc0) = match (log.best_epoch, log.start) {
         (Some(0), Some(s)) => (s.val_loss, s.val_auroc0),
         _ => (
@@ -463,6 +629,7 @@ fn run(
             val_loss: log.start.and_then(|s| s.val_loss),
             val_auroc0: log.start.and_then(|s| s.val_auroc0),
         }),
+        fit_check: Some(fit_check),
     };
     let meta = ModelMeta {
         architecture: arch.clone(),
@@ -485,6 +652,8 @@ struct Context<'a> {
     norm: &'a Normalization,
     train: Vec<Prepared>,
     val: Vec<Prepared>,
+    /// The user (an index) of each validation sequence.
+    val_user: Vec<usize>,
     is_angle: Vec<bool>,
 }
 
@@ -536,7 +705,22 @@ where
                 .map(|g| GradientClippingConfig::Norm(g as f32)),
         )
         .init();
-    let val_batches: Vec<Vec<_>> = batches(plan_crops(&ctx.val, shape, None), cfg.batch_size, None);
+    // Validation batches, one group per user when the loss is averaged per user (a batch never
+    // mixes users then), else one group for all.
+    let val_crops = plan_crops(&ctx.val, shape, None);
+    let val_batches: Vec<Vec<Vec<Crop>>> = if cfg.val_loss_per_user {
+        let mut by_user: std::collections::BTreeMap<usize, Vec<Crop>> = Default::default();
+        for c in val_crops {
+            by_user.entry(ctx.val_user[c.seq]).or_default().push(c);
+        }
+        by_user
+            .into_values()
+            .map(|crops| batches(crops, cfg.batch_size, None))
+            .collect()
+    } else {
+        vec![batches(val_crops, cfg.batch_size, None)]
+    };
+    let no_validation = val_batches.iter().all(Vec::is_empty);
     let mut log = TrainLog {
         epochs: Vec::new(),
         best_epoch: None,
@@ -547,7 +731,7 @@ where
     let mut since_best = 0usize;
     if baseline {
         let start_net = net.valid();
-        let (val_loss, val_auroc0) = if val_batches.is_empty() {
+        let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
             evaluate(&start_net, ctx, shape, &val_batches, classes)?
@@ -616,17 +800,20 @@ where
             )));
         }
         let eval_net = net.valid();
-        let (val_loss, val_auroc0) = if val_batches.is_empty() {
+        let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
             evaluate(&eval_net, ctx, shape, &val_batches, classes)?
         };
         // Lower validation loss is better; without validation the last epoch is the best.
-        let improved = match (val_loss, &best) {
-            (None, _) => true,
-            (Some(_), None) => true,
-            (Some(v), Some((b, _))) => v < b - cfg.min_delta,
-        };
+        // Epochs before `min_epochs` are never kept.
+        let eligible = epoch >= cfg.min_epochs;
+        let improved = eligible
+            && match (val_loss, &best) {
+                (None, _) => true,
+                (Some(_), None) => true,
+                (Some(v), Some((b, _))) => v < b - cfg.min_delta,
+            };
         if improved {
             best = Some((val_loss.unwrap_or(f64::NEG_INFINITY), eval_net));
             log.best_epoch = Some(epoch);
@@ -645,7 +832,7 @@ where
         };
         progress(&entry);
         log.epochs.push(entry);
-        if val_loss.is_some() && since_best >= cfg.patience && epoch < cfg.max_epochs {
+        if eligible && val_loss.is_some() && since_best >= cfg.patience && epoch < cfg.max_epochs {
             log.stopped_early = true;
             break;
         }
@@ -655,11 +842,13 @@ where
 }
 
 /// Validation loss and AUROC at offset 0 of `net` (plain device) over `groups`.
+/// `users` holds one group of batches per user when the loss is averaged per user (the mean of
+/// the users' mean losses), else a single group (the mean over all targets).
 fn evaluate<N: SequenceNet>(
     net: &N,
     ctx: &Context<'_>,
     shape: CropShape,
-    groups: &[Vec<crate::batch::Crop>],
+    users: &[Vec<Vec<Crop>>],
     classes: usize,
 ) -> Result<(Option<f64>, Option<f64>)> {
     let device = net
@@ -667,37 +856,43 @@ fn evaluate<N: SequenceNet>(
         .first()
         .cloned()
         .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
-    let (mut loss_sum, mut count) = (0f64, 0usize);
     let mut probs0: Vec<f32> = Vec::new();
     let mut labels0: Vec<usize> = Vec::new();
     let half = ctx.window.half;
-    for group in groups {
-        let batch = make_batch(&ctx.val, group, shape, ctx.window, classes, ctx.norm, None);
-        if batch.count == 0 {
-            continue;
-        }
-        let logits = net.forward_tail(input_tensor(&batch, &device), batch.skip, None);
-        let shape = logits.dims();
-        let z = read_f32(logits)?;
-        if ctx.cfg.val_auroc {
-            let [b, t, w, c] = shape;
-            for step in 0..b * t {
-                let label = batch.targets[step * w + half];
-                if label < 0 {
-                    continue;
-                }
-                let row = &z[(step * w + half) * c..][..c];
-                let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let total: f32 = row.iter().map(|&v| (v - max).exp()).sum();
-                probs0.extend(row.iter().map(|&v| (v - max).exp() / total));
-                labels0.push(label as usize);
+    let mut means: Vec<f64> = Vec::new();
+    for groups in users {
+        let (mut loss_sum, mut count) = (0f64, 0usize);
+        for group in groups {
+            let batch = make_batch(&ctx.val, group, shape, ctx.window, classes, ctx.norm, None);
+            if batch.count == 0 {
+                continue;
             }
+            let logits = net.forward_tail(input_tensor(&batch, &device), batch.skip, None);
+            let shape = logits.dims();
+            let z = read_f32(logits)?;
+            if ctx.cfg.val_auroc {
+                let [b, t, w, c] = shape;
+                for step in 0..b * t {
+                    let label = batch.targets[step * w + half];
+                    if label < 0 {
+                        continue;
+                    }
+                    let row = &z[(step * w + half) * c..][..c];
+                    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    let total: f32 = row.iter().map(|&v| (v - max).exp()).sum();
+                    probs0.extend(row.iter().map(|&v| (v - max).exp() / total));
+                    labels0.push(label as usize);
+                }
+            }
+            let loss = window_cross_entropy(&z, &batch.targets, classes, false);
+            loss_sum += loss.sum;
+            count += loss.count;
         }
-        let loss = window_cross_entropy(&z, &batch.targets, classes, false);
-        loss_sum += loss.sum;
-        count += loss.count;
+        if count > 0 {
+            means.push(loss_sum / count as f64);
+        }
     }
-    if count == 0 {
+    if means.is_empty() {
         return Ok((None, None));
     }
     let auroc = if labels0.is_empty() {
@@ -707,7 +902,7 @@ fn evaluate<N: SequenceNet>(
             .ok()
             .map(|a| a.macro_auroc)
     };
-    Ok((Some(loss_sum / count as f64), auroc))
+    Ok((Some(means.iter().sum::<f64>() / means.len() as f64), auroc))
 }
 
 #[cfg(test)]
@@ -854,6 +1049,206 @@ mod tests {
             .fold(0u64, |h, p| h.rotate_left(5) ^ u64::from(p.to_bits()));
         let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
         println!("fingerprint {bits:016x} losses {losses:?}");
+    }
+
+    #[test]
+    fn min_epochs_keeps_no_earlier_epoch_and_does_not_stop_before() {
+        let (train_seqs, val_seqs) = toy_data();
+        // As above no epoch beats the first eligible one by 1e9; with min_epochs 4 the first
+        // eligible epoch is 4, so epochs 1..=3 always run and are never kept.
+        let cfg = quick()
+            .with_min_delta(1e9)
+            .with_patience(2)
+            .with_max_epochs(10)
+            .with_min_epochs(4);
+        let out = train(
+            &small_tcn(),
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            &cfg,
+        )
+        .expect("trains");
+        assert_eq!(out.log.best_epoch, Some(4));
+        assert!(out.log.stopped_early);
+        assert_eq!(out.log.epochs.len(), 6, "4, then patience 2");
+        assert!(out.log.epochs.iter().take(3).all(|e| !e.best));
+        let summary = out.model.meta.training.as_ref().expect("summary");
+        assert_eq!(summary.best_epoch, Some(4));
+        // min_epochs beyond max_epochs, or 0, is refused.
+        for bad in [
+            cfg.clone().with_min_epochs(11),
+            cfg.clone().with_min_epochs(0),
+        ] {
+            let e = train(&small_tcn(), &features(), &refs(&train_seqs), &[], &bad)
+                .expect_err("refused");
+            assert!(e.to_string().contains("min_epochs"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_share_of_every_users_sequences_is_held_out() {
+        let seqs: Vec<Sequence> = (0..10)
+            .map(|i| {
+                let user = match i {
+                    0..=4 => "a",
+                    5..=8 => "b",
+                    _ => "c",
+                };
+                toy_sequence(&format!("s{i}"), user, 100, i)
+            })
+            .collect();
+        let all = refs(&seqs);
+        let (fit, val) = split_validation_share(&all, 0.2, 7).expect("splits");
+        let count = |v: &[&Sequence], u: &str| v.iter().filter(|s| s.user.as_str() == u).count();
+        // ⌈0.2 · 5⌉ = 1 of a's five, ⌈0.2 · 4⌉ = 1 of b's four, none of c's only one.
+        assert_eq!(
+            (count(&val, "a"), count(&val, "b"), count(&val, "c")),
+            (1, 1, 0)
+        );
+        assert_eq!(fit.len() + val.len(), seqs.len());
+        assert!(fit.iter().all(|f| !val.iter().any(|v| v.id == f.id)));
+        // A large share still leaves every user one sequence to train on.
+        let (fit9, val9) = split_validation_share(&all, 0.9, 7).expect("splits");
+        assert_eq!((count(&val9, "a"), count(&fit9, "a")), (4, 1));
+        assert_eq!(count(&fit9, "c"), 1);
+        // Deterministic for a seed, and one user's draw ignores which other users are there.
+        let (_, again) = split_validation_share(&all, 0.2, 7).expect("splits");
+        assert_eq!(
+            val.iter().map(|s| &s.id).collect::<Vec<_>>(),
+            again.iter().map(|s| &s.id).collect::<Vec<_>>()
+        );
+        let only_a: Vec<&Sequence> = all
+            .iter()
+            .copied()
+            .filter(|s| s.user.as_str() == "a")
+            .collect();
+        let (_, val_a) = split_validation_share(&only_a, 0.2, 7).expect("splits");
+        let held_a: Vec<&String> = val
+            .iter()
+            .filter(|s| s.user.as_str() == "a")
+            .map(|s| &s.id)
+            .collect();
+        assert_eq!(val_a.iter().map(|s| &s.id).collect::<Vec<_>>(), held_a);
+        // Other seeds draw other sequences (some seed among a few must differ).
+        assert!((0..8).any(|seed| {
+            let (_, v) = split_validation_share(&all, 0.2, seed).expect("splits");
+            v.iter().map(|s| &s.id).collect::<Vec<_>>()
+                != val.iter().map(|s| &s.id).collect::<Vec<_>>()
+        }));
+        for bad in [0.0, 1.0, f64::NAN] {
+            assert!(split_validation_share(&all, bad, 0).is_err());
+        }
+    }
+
+    #[test]
+    fn the_per_user_validation_loss_is_the_mean_of_the_users_losses() {
+        let (train_seqs, _) = toy_data();
+        let model = train(&small_tcn(), &features(), &refs(&train_seqs), &[], &quick())
+            .expect("trains")
+            .model;
+        // Two validation users of very different lengths: pooled, the long one dominates.
+        let long = toy_sequence("long", "v1", 900, 41);
+        let short = toy_sequence("short", "v2", 120, 42);
+        // A fine-tune of 0 epochs only evaluates its starting weights on the validation set.
+        let loss = |val: &[&Sequence], per_user: bool| {
+            let cfg = quick().with_max_epochs(0).with_val_loss_per_user(per_user);
+            fine_tune(
+                &model,
+                &small_tcn(),
+                &features(),
+                &refs(&train_seqs),
+                val,
+                &cfg,
+            )
+            .expect("evaluates")
+            .log
+            .start
+            .and_then(|s| s.val_loss)
+            .expect("a validation loss")
+        };
+        let (l_long, l_short) = (loss(&[&long], true), loss(&[&short], true));
+        let per_user = loss(&[&long, &short], true);
+        let pooled = loss(&[&long, &short], false);
+        assert!(
+            (per_user - (l_long + l_short) / 2.0).abs() < 1e-9,
+            "{per_user} vs {l_long} {l_short}"
+        );
+        assert!((l_long - l_short).abs() > 1e-6, "the users differ");
+        assert!(
+            (pooled - per_user).abs() > 1e-9,
+            "pooling weighs by targets"
+        );
+        let (lo, hi) = if l_long < l_short {
+            (l_long, l_short)
+        } else {
+            (l_short, l_long)
+        };
+        assert!(lo <= pooled && pooled <= hi);
+    }
+
+    #[test]
+    fn a_model_that_did_not_learn_is_flagged() {
+        let (train_seqs, val_seqs) = toy_data();
+        // A learning rate far too small to move the weights: the loss stays at initialisation.
+        let stuck = train(
+            &small_tcn(),
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            &quick().with_lr(1e-12).with_max_epochs(1),
+        )
+        .expect("trains");
+        let check = stuck
+            .model
+            .meta
+            .training
+            .as_ref()
+            .and_then(|t| t.fit_check.clone())
+            .expect("a fit check");
+        assert!(!check.learned, "{check:?}");
+        assert!(!check.reasons.is_empty());
+        let learned = train(
+            &small_tcn(),
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            &quick(),
+        )
+        .expect("trains");
+        let check = learned
+            .model
+            .meta
+            .training
+            .as_ref()
+            .and_then(|t| t.fit_check.clone())
+            .expect("check");
+        assert!(check.learned, "{check:?}");
+        assert!(learned.model.model_card().contains("fit check: learned"));
+        assert!(stuck.model.model_card().contains("NOT LEARNED"));
+    }
+
+    #[test]
+    fn the_fit_check_judges_loss_against_the_constant_predictor_and_auroc() {
+        // Class frequencies 1/2, 1/4, 1/4: entropy 1.5 ln 2.
+        let p = Prepared {
+            raw: vec![vec![0.0; 4]],
+            targets: vec![1, 1, 0, 2, -1],
+            len: 4,
+        };
+        let h = chance_loss(std::slice::from_ref(&p), 3);
+        assert!((h - 1.5 * std::f64::consts::LN_2).abs() < 1e-12, "{h}");
+        assert_eq!(chance_loss(&[], 3), 0.0);
+        assert!(FitCheck::judge(h, Some(0.5 * h), Some(0.9)).learned);
+        let by_loss = FitCheck::judge(h, Some(0.95 * h), Some(0.9));
+        assert!(
+            !by_loss.learned && by_loss.reasons.len() == 1,
+            "{by_loss:?}"
+        );
+        let by_auroc = FitCheck::judge(h, Some(0.5 * h), Some(0.6));
+        assert!(!by_auroc.learned && by_auroc.reasons[0].contains("AUROC"));
+        // Nothing to judge: not flagged.
+        assert!(FitCheck::judge(h, None, None).learned);
     }
 
     #[test]

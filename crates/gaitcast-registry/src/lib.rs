@@ -59,14 +59,24 @@
 //! Over the Parquet files of every complete run folder (`runs/[!.]*/<name>.parquet`, read with
 //! `union_by_name`), with these columns when no file exists yet:
 //!
-//! - `metrics(run_id, experiment, model, "user", "offset", metric, class, value, n)`;
-//!   `metric` is `auroc`, `auroc_repeat`, `accuracy`, …; `class` `macro`, `SA`, `LG`, `SD`.
-//! - `predictions(run_id, "user", sequence, t, "offset", p_sa, p_lg, p_sd, label)`.
-//! - `confusion(run_id, "user", "offset", truth, predicted, count)`.
+//! - `metrics(run_id, experiment, model, dataset, "user", "offset", metric, class, value, n,
+//!   n_classes)`; `metric` is `auroc`, `auroc_repeat`, `accuracy`, …; `class` `macro`, `SA`,
+//!   `LG`, `SD`. A user is keyed by (`dataset`, `user`): with a `test-dataset` every model is
+//!   also scored on each user of the second dataset. `n_classes` is the number of classes a
+//!   macro AUROC averaged (fewer than 3 when the scored steps lack a class; 1 on per-class
+//!   rows); a scored set with a single class has a macro row with `value` NULL. Files written
+//!   before these columns existed read them as NULL.
+//! - `predictions(run_id, dataset, "user", sequence, t, "offset", p_sa, p_lg, p_sd, label)`.
+//! - `confusion(run_id, dataset, "user", "offset", truth, predicted, count)`.
 //! - `train_log(run_id, epoch, train_loss, val_loss, val_auroc, seconds)`.
 //! - `days(run_id, experiment, model, "user", arm, ordering, "day", added_sequences,
-//!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n)`: one row per day of a
+//!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n, n_classes)`: one row per day of a
 //!   self-labelling run (day 0 trains on the other users only).
+//! - `fits(run_id, experiment, model, "day", epochs_run, best_epoch, train_loss, chance_loss,
+//!   val_loss, val_auroc, val_sequences, val_users, validation, learned, reasons)`: one row per
+//!   model a run trained (day 0 for cross-validation): the kept epoch, its training loss
+//!   against the best constant predictor's, what it validated on, and whether it learned
+//!   (`learned` false with the `reasons` otherwise; a forest is never flagged).
 //!
 //! Over `suit-evals/[!.]*/<name>.parquet` (written by `gaitcast suit eval`):
 //!
@@ -85,6 +95,9 @@
 //! - `run_train_log`: `train_log` + `experiment, model, arch, protocol, fold, "user", seed, arm,
 //!   "day"`.
 //! - `run_days`: `days` + `arch, fold, seed, status`.
+//! - `experiment_fits`: `fits` per experiment (a shared run under each) + `arch, fold, "user",
+//!   seed, arm, status`. The runs that did not learn:
+//!   `SELECT experiment, fold, seed, reasons FROM experiment_fits WHERE NOT learned`.
 //!
 //! `offset`, `user` and `day` are SQL keywords: quote them (`"offset"`).
 //!

@@ -19,8 +19,8 @@ pub(crate) struct ParquetKind {
     pub(crate) columns: &'static [(&'static str, &'static str)],
 }
 
-/// The five Parquet kinds a run folder may hold, and the two of a suit evaluation folder.
-pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
+/// The six Parquet kinds a run folder may hold, and the two of a suit evaluation folder.
+pub(crate) const PARQUET_KINDS: [ParquetKind; 8] = [
     ParquetKind {
         name: "metrics",
         dir: "runs",
@@ -28,12 +28,14 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
             ("run_id", "VARCHAR"),
             ("experiment", "VARCHAR"),
             ("model", "VARCHAR"),
+            ("dataset", "VARCHAR"),
             ("user", "VARCHAR"),
             ("offset", "INTEGER"),
             ("metric", "VARCHAR"),
             ("class", "VARCHAR"),
             ("value", "DOUBLE"),
             ("n", "BIGINT"),
+            ("n_classes", "INTEGER"),
         ],
     },
     ParquetKind {
@@ -41,6 +43,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
         dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
+            ("dataset", "VARCHAR"),
             ("user", "VARCHAR"),
             ("sequence", "VARCHAR"),
             ("t", "INTEGER"),
@@ -56,6 +59,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
         dir: "runs",
         columns: &[
             ("run_id", "VARCHAR"),
+            ("dataset", "VARCHAR"),
             ("user", "VARCHAR"),
             ("offset", "INTEGER"),
             ("truth", "VARCHAR"),
@@ -92,6 +96,29 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
             ("pseudo_label_coverage", "DOUBLE"),
             ("auroc", "DOUBLE"),
             ("n", "BIGINT"),
+            ("n_classes", "INTEGER"),
+        ],
+    },
+    // One row per model a run trained (day 0 for cross-validation): whether it learned.
+    ParquetKind {
+        name: "fits",
+        dir: "runs",
+        columns: &[
+            ("run_id", "VARCHAR"),
+            ("experiment", "VARCHAR"),
+            ("model", "VARCHAR"),
+            ("day", "INTEGER"),
+            ("epochs_run", "INTEGER"),
+            ("best_epoch", "INTEGER"),
+            ("train_loss", "DOUBLE"),
+            ("chance_loss", "DOUBLE"),
+            ("val_loss", "DOUBLE"),
+            ("val_auroc", "DOUBLE"),
+            ("val_sequences", "BIGINT"),
+            ("val_users", "VARCHAR"),
+            ("validation", "VARCHAR"),
+            ("learned", "BOOLEAN"),
+            ("reasons", "VARCHAR"),
         ],
     },
     // The suit pipeline replayed offline (`gaitcast suit eval`): one row per classified step …
@@ -144,7 +171,7 @@ pub(crate) const PARQUET_KINDS: [ParquetKind; 7] = [
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
-pub(crate) const JOINED_VIEWS: [(&str, &str); 7] = [
+pub(crate) const JOINED_VIEWS: [(&str, &str); 8] = [
     // Per experiment (a run shared by several experiments appears under each).
     (
         "experiment_metrics",
@@ -176,6 +203,12 @@ pub(crate) const JOINED_VIEWS: [(&str, &str); 7] = [
         "run_train_log",
         "SELECT l.*, r.experiment, r.model, r.arch, r.protocol, r.fold, r.\"user\", r.seed, \
          r.arm, r.day FROM train_log AS l JOIN runs AS r USING (run_id)",
+    ),
+    (
+        "experiment_fits",
+        "SELECT e.experiment, f.* EXCLUDE (experiment), r.arch, r.fold, r.\"user\", r.seed, \
+         r.arm, r.status FROM experiment_runs AS e JOIN fits AS f USING (run_id) \
+         JOIN runs AS r USING (run_id)",
     ),
     (
         "run_days",

@@ -57,7 +57,13 @@ fn gather(
     (p, l)
 }
 
+/// The macro and per-class AUROC rows of one offset. The macro row records how many classes
+/// it averaged (`n_classes`): a scored set in which fewer than three classes occur averages
+/// fewer one-vs-rest AUROCs, and says so. A scored set with a single class (or none) has no
+/// AUROC: its macro row is an explicit missing value (`value` NULL, `n_classes` the classes
+/// present), never a silently absent row.
 fn auroc_rows(
+    dataset: &str,
     user: &str,
     offset: i32,
     metric: &str,
@@ -65,29 +71,41 @@ fn auroc_rows(
     l: &[Option<usize>],
     out: &mut Vec<MetricRow>,
 ) {
-    // An offset without two classes present has no AUROC; it is simply absent.
-    let Ok(a) = ovr_macro_auroc_masked(p, 3, l) else {
-        return;
-    };
-    let n = a.n_scored as i64;
-    out.push(MetricRow {
+    let row = |class: &str, value: Option<f64>, n: i64, n_classes: i32| MetricRow {
+        dataset: dataset.into(),
         user: user.into(),
         offset,
         metric: metric.into(),
-        class: "macro".into(),
-        value: a.macro_auroc,
+        class: class.into(),
+        value,
         n,
-    });
+        n_classes: Some(n_classes),
+    };
+    let a = match ovr_macro_auroc_masked(p, 3, l) {
+        Ok(a) => a,
+        Err(_) => {
+            let scored: Vec<usize> = l.iter().flatten().copied().collect();
+            let mut present = [false; 3];
+            for &c in &scored {
+                if c < 3 {
+                    present[c] = true;
+                }
+            }
+            let classes = present.iter().filter(|&&b| b).count() as i32;
+            out.push(row("macro", None, scored.len() as i64, classes));
+            return;
+        }
+    };
+    let n = a.n_scored as i64;
+    out.push(row(
+        "macro",
+        Some(a.macro_auroc),
+        n,
+        a.classes_used.len() as i32,
+    ));
     for c in Class::ALL {
         if let Some(Some(v)) = a.per_class.get(c.index()) {
-            out.push(MetricRow {
-                user: user.into(),
-                offset,
-                metric: metric.into(),
-                class: c.name().into(),
-                value: *v,
-                n,
-            });
+            out.push(row(c.name(), Some(*v), n, 1));
         }
     }
 }
@@ -100,6 +118,7 @@ fn auroc_rows(
 /// - `accuracy` and a confusion matrix at offset 0 and at each of `confusion_offsets` the
 ///   model estimates.
 pub fn score_user(
+    dataset: &str,
     user: &str,
     est: &[Estimates<'_>],
     start: usize,
@@ -118,11 +137,11 @@ pub fn score_user(
     for offset in -h..=h {
         let w = (offset + h) as usize;
         let (p, l) = gather(est, start, w, offset);
-        auroc_rows(user, offset, "auroc", &p, &l, &mut metrics);
+        auroc_rows(dataset, user, offset, "auroc", &p, &l, &mut metrics);
     }
     for j in 0..=half as i32 {
         let (p, l) = gather(est, start, w0, j);
-        auroc_rows(user, j, "auroc_repeat", &p, &l, &mut metrics);
+        auroc_rows(dataset, user, j, "auroc_repeat", &p, &l, &mut metrics);
     }
     let mut offsets = vec![0];
     offsets.extend(
@@ -143,16 +162,19 @@ pub fn score_user(
             continue;
         };
         metrics.push(MetricRow {
+            dataset: dataset.into(),
             user: user.into(),
             offset,
             metric: "accuracy".into(),
             class: "macro".into(),
-            value: accuracy,
+            value: Some(accuracy),
             n: cm.total() as i64,
+            n_classes: None,
         });
         for truth in Class::ALL {
             for pred in Class::ALL {
                 confusion.push(ConfusionRow {
+                    dataset: dataset.into(),
                     user: user.into(),
                     offset,
                     truth: truth.name().into(),
@@ -165,17 +187,111 @@ pub fn score_user(
     Ok((metrics, confusion))
 }
 
-/// The macro AUROC at offset 0 over `est` (for the self-labelling days), with its sample count.
-pub fn auroc_at_zero(est: &[Estimates<'_>], start: usize) -> (Option<f64>, i64) {
+/// The macro AUROC at offset 0 over `est` (for the self-labelling days), with its sample count
+/// and the number of classes it averaged (the classes present when there is no AUROC).
+pub fn auroc_at_zero(est: &[Estimates<'_>], start: usize) -> (Option<f64>, i64, Option<i32>) {
     let Some(first) = est.first() else {
-        return (None, 0);
+        return (None, 0, None);
     };
     let Some(w0) = first.index_of(0) else {
-        return (None, 0);
+        return (None, 0, None);
     };
     let (p, l) = gather(est, start, w0, 0);
     match ovr_macro_auroc_masked(&p, 3, &l) {
-        Ok(a) => (Some(a.macro_auroc), a.n_scored as i64),
-        Err(_) => (None, l.iter().filter(|x| x.is_some()).count() as i64),
+        Ok(a) => (
+            Some(a.macro_auroc),
+            a.n_scored as i64,
+            Some(a.classes_used.len() as i32),
+        ),
+        Err(_) => {
+            let mut present = [false; 3];
+            for &c in l.iter().flatten() {
+                if c < 3 {
+                    present[c] = true;
+                }
+            }
+            (
+                None,
+                l.iter().filter(|x| x.is_some()).count() as i64,
+                Some(present.iter().filter(|&&b| b).count() as i32),
+            )
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitcast_data::{Label, UserId};
+
+    /// A sequence with the given labels and a model whose offset-0 estimate ranks the true
+    /// class first except at every fourth step (so AUROCs are below 1 but defined).
+    fn scored(labels: &[Class]) -> (Sequence, Vec<f32>) {
+        let n = labels.len();
+        let seq = Sequence {
+            id: "s".into(),
+            user: UserId::new("u1").expect("id"),
+            condition: "c".into(),
+            rate_hz: 30.0,
+            feature_names: vec!["x".into()],
+            columns: vec![vec![0.0; n]],
+            labels: labels.iter().map(|&c| Label::Class(c)).collect(),
+            activity: vec![0; n],
+        };
+        let mut probs = Vec::with_capacity(n * 3);
+        for (t, c) in labels.iter().enumerate() {
+            let mut p = [0.2f32, 0.2, 0.2];
+            let k = if t % 4 == 3 {
+                (c.index() + 1) % 3
+            } else {
+                c.index()
+            };
+            p[k] = 0.6 + (t % 7) as f32 * 0.01;
+            probs.extend_from_slice(&p);
+        }
+        (seq, probs)
+    }
+
+    fn macro_rows(labels: &[Class]) -> Vec<MetricRow> {
+        let (seq, probs) = scored(labels);
+        let est = [Estimates {
+            seq: &seq,
+            probs,
+            width: 1,
+        }];
+        let (m, _) = score_user("ds", "u1", &est, 0, 0, &[]).expect("scores");
+        m.into_iter()
+            .filter(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
+            .collect()
+    }
+
+    #[test]
+    fn macro_rows_record_how_many_classes_they_average() {
+        let three: Vec<Class> = (0..60).map(|t| Class::ALL[t / 20]).collect();
+        let two: Vec<Class> = (0..60).map(|t| Class::ALL[t / 30]).collect();
+        let r3 = macro_rows(&three);
+        let r2 = macro_rows(&two);
+        assert_eq!((r3.len(), r2.len()), (1, 1));
+        assert_eq!(r3[0].n_classes, Some(3));
+        assert_eq!(r2[0].n_classes, Some(2));
+        assert!(r3[0].value.is_some_and(|v| v > 0.5 && v < 1.0));
+        assert_eq!((r3[0].dataset.as_str(), r3[0].user.as_str()), ("ds", "u1"));
+    }
+
+    #[test]
+    fn a_single_class_set_is_an_explicit_missing_value() {
+        let one = vec![Class::ALL[1]; 40];
+        let rows = macro_rows(&one);
+        assert_eq!(rows.len(), 1, "present, not skipped");
+        assert_eq!(rows[0].value, None);
+        assert_eq!(rows[0].n_classes, Some(1));
+        assert_eq!(rows[0].n, 40);
+        let (seq, probs) = scored(&one);
+        let est = [Estimates {
+            seq: &seq,
+            probs,
+            width: 1,
+        }];
+        assert_eq!(auroc_at_zero(&est, 0), (None, 40, Some(1)));
     }
 }

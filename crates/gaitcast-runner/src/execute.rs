@@ -3,16 +3,18 @@
 
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
-use crate::results::{DayRow, PredictionRow, RunResults, TrainLogRow};
+use crate::results::{DayRow, FitRow, PredictionRow, RunResults, TrainLogRow};
 use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::{self, ForestParams, RandomForest};
 use gaitcast_models::{
     Architecture, AugmentConfig, TcnConfig, TrainConfig, TrainOutcome, TrainedModel,
-    TransformerConfig, fine_tune_with_progress, split_validation, train_with_progress,
+    TransformerConfig, fine_tune_with_progress, split_validation, split_validation_share,
+    train_with_progress,
 };
 use gaitcast_spec::{
-    Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update, WindowStat,
+    Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
+    Validation, WindowStat,
 };
 use std::path::Path;
 
@@ -103,7 +105,10 @@ fn train_config(t: &Training, seed: u64, base: TrainConfig) -> TrainConfig {
         .with_max_steps_per_epoch(t.max_steps_per_epoch)
         .with_crop_len(t.crop)
         .with_grad_clip_norm(t.grad_clip)
-        .with_min_delta(t.min_delta);
+        .with_min_delta(t.min_delta)
+        .with_min_epochs(t.min_epochs)
+        .with_val_loss_per_user(t.validation.loss_per_user())
+        .with_validation_rule(t.validation.describe());
     cfg.with_patience(t.patience)
 }
 
@@ -114,6 +119,23 @@ pub struct FitInput<'a> {
     pub target_half: usize,
     pub seed: u64,
     pub train: Vec<&'a Sequence>,
+    /// A (fit, validation) split decided by the caller, overriding the spec's rule applied to
+    /// `train` (the self-labelling days keep one split of the other users for every day).
+    pub validation: Option<(Vec<&'a Sequence>, Vec<&'a Sequence>)>,
+}
+
+/// The (fit, validation) split of `train` by a network's validation rule.
+pub fn validation_split<'a>(
+    training: &Training,
+    dataset: &str,
+    train: &[&'a Sequence],
+    seed: u64,
+) -> Result<(Vec<&'a Sequence>, Vec<&'a Sequence>), RunnerError> {
+    Ok(match training.validation {
+        Validation::None => (train.to_vec(), Vec::new()),
+        Validation::Users(n) => split_validation(dataset, train, n, seed)?,
+        Validation::Share(share) => split_validation_share(train, share, seed)?,
+    })
 }
 
 /// Fits `spec` on `input.train`; returns the model and its training log.
@@ -187,10 +209,9 @@ pub fn fit_from(
     if let Some(f) = &from {
         cfg = cfg.with_max_epochs(f.epochs).with_lr(f.lr);
     }
-    let (fit_set, val_set) = if training.val_users > 0 {
-        split_validation(input.dataset, &input.train, training.val_users, input.seed)?
-    } else {
-        (input.train.clone(), Vec::new())
+    let (fit_set, val_set) = match &input.validation {
+        Some(split) => split.clone(),
+        None => validation_split(training, input.dataset, &input.train, input.seed)?,
     };
     let mut on_epoch = |e: &gaitcast_models::EpochLog| {
         progress(&format!(
@@ -310,6 +331,33 @@ fn fit_forest(
     ))
 }
 
+/// What a fitted model's training says about whether it learned (one row per model: `day` is
+/// 0 for cross-validation, the day for self-labelling).
+fn fit_row(day: i32, fitted: &Fitted, log: &[TrainLogRow]) -> FitRow {
+    let summary = match fitted {
+        Fitted::Net(m) => m.meta.training.as_ref(),
+        Fitted::Forest { .. } => None,
+    };
+    let check = summary.and_then(|s| s.fit_check.as_ref());
+    FitRow {
+        day,
+        epochs_run: summary.map_or(log.len() as i32, |s| s.epochs_run as i32),
+        best_epoch: summary.and_then(|s| s.best_epoch).map(|e| e as i32),
+        train_loss: check.and_then(|c| c.train_loss),
+        chance_loss: check.map(|c| c.chance_loss),
+        val_loss: summary.and_then(|s| s.best_val_loss),
+        val_auroc: check.and_then(|c| c.val_auroc0),
+        val_sequences: summary.map_or(0, |s| s.val_sequences as i64),
+        val_users: summary.map(|s| s.val_users.join(",")).unwrap_or_default(),
+        validation: summary
+            .map(|s| s.config.validation_rule.clone())
+            .unwrap_or_default(),
+        // A forest has no training curve to judge; it is not flagged.
+        learned: check.is_none_or(|c| c.learned),
+        reasons: check.map(|c| c.reasons.join("; ")).unwrap_or_default(),
+    }
+}
+
 /// The train and test users of a cross-validation fold.
 pub fn fold_users(
     fold: &FoldSpec,
@@ -342,8 +390,9 @@ pub fn fold_users(
 pub struct RunData<'a> {
     pub dataset: &'a str,
     pub seqs: &'a [Sequence],
-    /// Test sequences from a second dataset (external validation), when the spec has one.
-    pub test_seqs: Option<&'a [Sequence]>,
+    /// A second dataset's name and sequences (external validation), when the spec has one:
+    /// every cross-validation model is also scored on each of its users.
+    pub test: Option<(&'a str, &'a [Sequence])>,
     /// First scored step: the largest input window of the experiment's models, minus one.
     pub eval_start: usize,
 }
@@ -356,6 +405,7 @@ fn of_users<'a>(seqs: &'a [Sequence], users: &[String]) -> Vec<&'a Sequence> {
 
 fn stored_predictions(
     plan: &RunPlan,
+    dataset: &str,
     user: &str,
     est: &[Estimates<'_>],
     out: &mut Vec<PredictionRow>,
@@ -377,6 +427,7 @@ fn stored_predictions(
             for t in 0..e.seq.len() {
                 let p = e.at(t, w);
                 out.push(PredictionRow {
+                    dataset: dataset.to_string(),
                     user: user.to_string(),
                     sequence: e.seq.id.clone(),
                     t: t as i32,
@@ -435,27 +486,42 @@ fn cross_validation(
 ) -> Result<(RunResults, Fitted), RunnerError> {
     let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
     let train = of_users(data.seqs, &train_users);
-    let test_pool = data.test_seqs.unwrap_or(data.seqs);
     let input = FitInput {
         dataset: data.dataset,
         features: &plan.dataset.features,
         target_half: plan.window.target_half,
         seed: plan.seed,
         train,
+        validation: None,
     };
     let (fitted, train_log) = fit(&plan.spec, &input, progress)?;
     let mut results = RunResults {
         train_log,
         ..Default::default()
     };
+    results.fits.push(fit_row(0, &fitted, &results.train_log));
     let confusion_offsets: Vec<i32> = plan.store.offsets.iter().map(|o| *o as i32).collect();
-    for user in &test_users {
-        let seqs = of_users(test_pool, std::slice::from_ref(user));
+    // The fold's own test users in the dataset, then every user of the external test dataset:
+    // rows are keyed by (dataset, user), so equal user ids in the two never mix.
+    let mut scored: Vec<(&str, &[Sequence], String)> = test_users
+        .iter()
+        .map(|u| (data.dataset, data.seqs, u.clone()))
+        .collect();
+    if let Some((name, seqs)) = data.test {
+        scored.extend(
+            users_of(name, seqs)
+                .into_iter()
+                .map(|u| (name, seqs, u.user.to_string())),
+        );
+    }
+    for (dataset, pool, user) in &scored {
+        let seqs = of_users(pool, std::slice::from_ref(user));
         let est: Vec<Estimates<'_>> = seqs
             .iter()
             .map(|s| fitted.estimate(s))
             .collect::<Result<_, _>>()?;
         let (m, c) = score_user(
+            dataset,
             user,
             &est,
             data.eval_start,
@@ -464,7 +530,22 @@ fn cross_validation(
         )?;
         results.metrics.extend(m);
         results.confusion.extend(c);
-        stored_predictions(plan, user, &est, &mut results.predictions);
+        stored_predictions(plan, dataset, user, &est, &mut results.predictions);
+    }
+    if !results.metrics.iter().any(|m| m.value.is_some()) {
+        let names: Vec<String> = scored.iter().map(|(d, _, u)| format!("{d}/{u}")).collect();
+        return Err(RunnerError::Plan(format!(
+            "the run scored no sample: its test users [{}] have no scorable labelled steps{}",
+            names.join(", "),
+            if scored.is_empty() {
+                " (no test user at all)".to_string()
+            } else {
+                format!(
+                    " in the datasets (scoring starts at step {} of each sequence)",
+                    data.eval_start
+                )
+            }
+        )));
     }
     Ok((results, fitted))
 }
@@ -577,6 +658,13 @@ fn self_labelling(
         mine[order[g] * per_day..(order[g] + 1) * per_day].to_vec()
     };
     let arm_name = arm.kind().name();
+    // Early stopping validates on the other users only, by the model's rule, drawn once: the
+    // same validation sequences (and so the same training data of the other users) every day,
+    // and the new user's sequences always train.
+    let others_split = match plan.spec.training() {
+        Some(t) => Some(validation_split(t, data.dataset, &others, plan.seed)?),
+        None => None,
+    };
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
     let mut last: Option<Fitted> = None;
@@ -606,14 +694,21 @@ fn self_labelling(
         ));
         let mut train = others.clone();
         train.extend(added.iter());
+        let validation = others_split.as_ref().map(|(fit, val)| {
+            let mut fit = fit.clone();
+            fit.extend(added.iter());
+            (fit, val.clone())
+        });
         let input = FitInput {
             dataset: data.dataset,
             features: &plan.dataset.features,
             target_half: plan.window.target_half,
             seed: plan.seed,
             train,
+            validation,
         };
         let (fitted, log) = fit_from(&plan.spec, &input, from, progress)?;
+        results.fits.push(fit_row(day as i32, &fitted, &log));
         // Epochs of day d are numbered d·1000 + e, so one log holds every day (e = 0: the
         // starting weights of a fine-tune).
         results.train_log.extend(log.into_iter().map(|mut r| {
@@ -625,7 +720,7 @@ fn self_labelling(
             .iter()
             .map(|s| fitted.estimate(s))
             .collect::<Result<_, _>>()?;
-        let (auroc, n) = auroc_at_zero(&est, data.eval_start);
+        let (auroc, n, n_classes) = auroc_at_zero(&est, data.eval_start);
         results.days.push(DayRow {
             user: new_user.to_string(),
             arm: arm_name.to_string(),
@@ -636,6 +731,7 @@ fn self_labelling(
             pseudo_label_coverage: label_quality.1,
             auroc,
             n,
+            n_classes,
         });
         // Today's test sequences join tomorrow's training set, labelled by today's model.
         let (mut accs, mut covs) = (Vec::new(), Vec::new());

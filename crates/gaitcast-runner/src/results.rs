@@ -14,22 +14,52 @@ use parquet::file::properties::WriterProperties;
 use std::path::Path;
 use std::sync::Arc;
 
-/// One metric value: per user, offset, metric and class.
+/// One metric value: per (dataset, user), offset, metric and class.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MetricRow {
+    /// The dataset the user belongs to (the experiment's, or its external test dataset).
+    pub dataset: String,
     pub user: String,
     pub offset: i32,
     /// `auroc`, `auroc_repeat` (the estimate at k repeated for k + offset), `accuracy`.
     pub metric: String,
     /// `macro`, `SA`, `LG`, `SD`.
     pub class: String,
-    pub value: f64,
+    /// `None`: no value can be computed (a macro AUROC over a scored set with one class).
+    pub value: Option<f64>,
     pub n: i64,
+    /// For AUROC rows: the classes averaged (a macro row over fewer than three classes says
+    /// so; 1 for a per-class row; for a missing value, the classes present).
+    pub n_classes: Option<i32>,
+}
+
+/// Whether a fitted model learned (see `gaitcast_models::FitCheck`): one row per model a run
+/// trained (`day` 0 for cross-validation, each day for self-labelling).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitRow {
+    pub day: i32,
+    pub epochs_run: i32,
+    pub best_epoch: Option<i32>,
+    /// The kept epoch's training loss.
+    pub train_loss: Option<f64>,
+    /// The loss of the best constant predictor on the training targets.
+    pub chance_loss: Option<f64>,
+    pub val_loss: Option<f64>,
+    pub val_auroc: Option<f64>,
+    pub val_sequences: i64,
+    /// Comma-separated.
+    pub val_users: String,
+    /// The validation rule in words.
+    pub validation: String,
+    pub learned: bool,
+    /// Why not, `; `-separated (empty when learned).
+    pub reasons: String,
 }
 
 /// One stored prediction: the probabilities of the target-window offset at step `t`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredictionRow {
+    pub dataset: String,
     pub user: String,
     pub sequence: String,
     pub t: i32,
@@ -42,6 +72,7 @@ pub struct PredictionRow {
 /// One cell of a confusion matrix.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfusionRow {
+    pub dataset: String,
     pub user: String,
     pub offset: i32,
     pub truth: String,
@@ -74,6 +105,8 @@ pub struct DayRow {
     pub pseudo_label_coverage: Option<f64>,
     pub auroc: Option<f64>,
     pub n: i64,
+    /// The classes the day's macro AUROC averaged (the classes present when it has none).
+    pub n_classes: Option<i32>,
 }
 
 /// Everything a run produced, before it is written.
@@ -84,6 +117,7 @@ pub struct RunResults {
     pub confusion: Vec<ConfusionRow>,
     pub train_log: Vec<TrainLogRow>,
     pub days: Vec<DayRow>,
+    pub fits: Vec<FitRow>,
 }
 
 /// A Parquet file under construction: each column's field is declared beside its values, so
@@ -165,6 +199,16 @@ impl Columns {
         )
     }
 
+    pub(crate) fn bool(self, name: &str, values: impl Iterator<Item = bool>) -> Self {
+        let a = Arc::new(BooleanArray::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Boolean, false, a)
+    }
+
+    pub(crate) fn opt_i32(self, name: &str, values: impl Iterator<Item = Option<i32>>) -> Self {
+        let a = Arc::new(Int32Array::from(values.collect::<Vec<_>>()));
+        self.push(name, DataType::Int32, true, a)
+    }
+
     pub(crate) fn opt_f64(self, name: &str, values: impl Iterator<Item = Option<f64>>) -> Self {
         let a = Arc::new(Float64Array::from(values.collect::<Vec<_>>()));
         self.push(name, DataType::Float64, true, a)
@@ -220,18 +264,21 @@ impl RunResults {
                 .constant("run_id", id.run_id)
                 .constant("experiment", id.experiment)
                 .constant("model", id.model)
+                .text("dataset", r.iter().map(|x| x.dataset.as_str()))
                 .text("user", r.iter().map(|x| x.user.as_str()))
                 .i32("offset", r.iter().map(|x| x.offset))
                 .text("metric", r.iter().map(|x| x.metric.as_str()))
                 .text("class", r.iter().map(|x| x.class.as_str()))
-                .f64("value", r.iter().map(|x| x.value))
+                .opt_f64("value", r.iter().map(|x| x.value))
                 .i64("n", r.iter().map(|x| x.n))
+                .opt_i32("n_classes", r.iter().map(|x| x.n_classes))
                 .write(&dir.join("metrics.parquet"))?;
         }
         if !self.predictions.is_empty() {
             let r = &self.predictions;
             Columns::new(r.len())
                 .constant("run_id", id.run_id)
+                .text("dataset", r.iter().map(|x| x.dataset.as_str()))
                 .text("user", r.iter().map(|x| x.user.as_str()))
                 .text("sequence", r.iter().map(|x| x.sequence.as_str()))
                 .i32("t", r.iter().map(|x| x.t))
@@ -246,6 +293,7 @@ impl RunResults {
             let r = &self.confusion;
             Columns::new(r.len())
                 .constant("run_id", id.run_id)
+                .text("dataset", r.iter().map(|x| x.dataset.as_str()))
                 .text("user", r.iter().map(|x| x.user.as_str()))
                 .i32("offset", r.iter().map(|x| x.offset))
                 .text("truth", r.iter().map(|x| x.truth.as_str()))
@@ -285,7 +333,28 @@ impl RunResults {
                 )
                 .opt_f64("auroc", r.iter().map(|x| x.auroc))
                 .i64("n", r.iter().map(|x| x.n))
+                .opt_i32("n_classes", r.iter().map(|x| x.n_classes))
                 .write(&dir.join("days.parquet"))?;
+        }
+        if !self.fits.is_empty() {
+            let r = &self.fits;
+            Columns::new(r.len())
+                .constant("run_id", id.run_id)
+                .constant("experiment", id.experiment)
+                .constant("model", id.model)
+                .i32("day", r.iter().map(|x| x.day))
+                .i32("epochs_run", r.iter().map(|x| x.epochs_run))
+                .opt_i32("best_epoch", r.iter().map(|x| x.best_epoch))
+                .opt_f64("train_loss", r.iter().map(|x| x.train_loss))
+                .opt_f64("chance_loss", r.iter().map(|x| x.chance_loss))
+                .opt_f64("val_loss", r.iter().map(|x| x.val_loss))
+                .opt_f64("val_auroc", r.iter().map(|x| x.val_auroc))
+                .i64("val_sequences", r.iter().map(|x| x.val_sequences))
+                .text("val_users", r.iter().map(|x| x.val_users.as_str()))
+                .text("validation", r.iter().map(|x| x.validation.as_str()))
+                .bool("learned", r.iter().map(|x| x.learned))
+                .text("reasons", r.iter().map(|x| x.reasons.as_str()))
+                .write(&dir.join("fits.parquet"))?;
         }
         Ok(())
     }

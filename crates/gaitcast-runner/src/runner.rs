@@ -155,6 +155,17 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
         .test_dataset()
         .map(|t| Dataset::open(ws.root.join(&t.path)))
         .transpose()?;
+    if let Some(t) = &test_dataset
+        && t.manifest.name == dataset.manifest.name
+    {
+        return Err(RunnerError::Plan(format!(
+            "{}: test-dataset `{}` has the same name as dataset `{}`: metric rows key users by \
+             dataset name, so the two would collide (rename one dataset's folder)",
+            spec_path.display(),
+            t.manifest.name,
+            dataset.manifest.name
+        )));
+    }
     let data_facts = facts(&dataset);
     let test_facts = test_dataset.as_ref().map(facts);
     let delta = match spec.protocol() {
@@ -353,7 +364,7 @@ fn run_one(
             .metrics
             .iter()
             .filter(|m| m.metric == "auroc" && m.class == "macro" && m.offset == 0)
-            .map(|m| m.value)
+            .filter_map(|m| m.value)
             .collect::<Vec<_>>();
         let days: Vec<f64> = results.days.iter().filter_map(|d| d.auroc).collect();
         let pick = if auroc0.is_empty() { days } else { auroc0 };
@@ -459,7 +470,10 @@ pub fn execute_pending(
     let data = RunData {
         dataset: &planned.dataset.manifest.name,
         seqs: &seqs,
-        test_seqs: test.as_deref(),
+        test: match (&planned.test_dataset, test.as_deref()) {
+            (Some(d), Some(t)) => Some((d.manifest.name.as_str(), t)),
+            _ => None,
+        },
         eval_start: eval_start(&planned.spec),
     };
     let queue = Mutex::new(

@@ -84,7 +84,7 @@ fn fine_tune_days_continue_from_the_previous_days_model() {
     let data = RunData {
         dataset: "synthetic",
         seqs: &seqs,
-        test_seqs: None,
+        test: None,
         eval_start: 0,
     };
     let tuned = plans(FINE_TUNE, &seqs);
@@ -195,4 +195,44 @@ fn a_fine_tune_experiment_runs_through_the_runner_and_records_its_days() {
     // Done runs are not recomputed.
     let again = plan(&ws, &spec_path).expect("plans");
     assert!(again.pending().is_empty());
+}
+
+#[test]
+fn every_day_validates_on_the_same_other_users_never_the_new_one() {
+    let seqs = generate(&SynthConfig {
+        users: 4,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    for seed in 0..3u64 {
+        let yaml = spec_yaml(RETRAIN).replace("seeds: [0]", &format!("seeds: [{seed}]"));
+        let spec = Spec::parse(&yaml, "experiments/days.yaml").expect("valid spec");
+        let plans = spec
+            .plan(&PlanContext::new(&facts(&seqs), "test"))
+            .expect("plans");
+        let (results, _) = execute(&plans[0], &data, &mut |_| {}).expect("runs");
+        assert_eq!(results.fits.len(), 3, "one fit row per day");
+        let val: Vec<&str> = results.fits.iter().map(|f| f.val_users.as_str()).collect();
+        assert!(!val[0].is_empty());
+        assert!(val.iter().all(|v| *v == val[0]), "seed {seed}: {val:?}");
+        assert!(
+            !val[0].split(',').any(|u| u == "u01"),
+            "seed {seed}: {val:?}"
+        );
+        // The new user's added sequences train: the fit set grows by two each day.
+        assert_eq!(
+            results
+                .days
+                .iter()
+                .map(|d| d.added_sequences)
+                .collect::<Vec<_>>(),
+            [0, 2, 4]
+        );
+    }
 }

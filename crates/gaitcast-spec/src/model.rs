@@ -75,12 +75,55 @@ pub struct Training {
     pub max_steps_per_epoch: Option<usize>,
     /// Clip each parameter's gradient to this L2 norm; `None` does not clip.
     pub grad_clip: Option<f64>,
-    /// Training users held out for early stopping; 0 holds out none and trains all epochs.
-    pub val_users: usize,
+    /// What is held out of the training users for early stopping.
+    pub validation: Validation,
+    /// Epochs that always run; only an epoch from this one on may be kept (1: every epoch).
+    pub min_epochs: usize,
     /// Epochs without a validation improvement of at least `min_delta` before stopping.
     pub patience: usize,
     pub min_delta: f64,
     pub augment: Augment,
+}
+
+/// What a network's training holds out of its training users for early stopping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Validation {
+    /// Nothing: every epoch runs and the last is kept (`validation: none`, or `val-users: 0`).
+    None,
+    /// `count` whole training users, drawn by the seed (`validation: { users: 1 }`, or the
+    /// older `val-users: 1`). One drawn user decides when every fold stops: fragile when that
+    /// user is unusual.
+    Users(usize),
+    /// A share of every training user's sequences, drawn by the seed per user
+    /// (`validation: { share: 0.2 }`); the validation loss is averaged per user, so the
+    /// stopping point represents the training population.
+    Share(f64),
+}
+
+impl Validation {
+    /// Whether the validation loss is averaged per user (always, except over one user or
+    /// none, where it makes no difference; kept off there so older runs keep their results).
+    pub fn loss_per_user(&self) -> bool {
+        match self {
+            Validation::None => false,
+            Validation::Users(n) => *n > 1,
+            Validation::Share(_) => true,
+        }
+    }
+
+    /// In words, for model cards.
+    pub fn describe(&self) -> String {
+        match self {
+            Validation::None => "none".into(),
+            Validation::Users(1) => "one whole training user, drawn by the seed".into(),
+            Validation::Users(n) => format!("{n} whole training users, drawn by the seed"),
+            Validation::Share(s) => format!(
+                "{:.0} % of every training user's sequences (at least one of a user with two or \
+                 more), drawn by the seed",
+                s * 100.0
+            ),
+        }
+    }
 }
 
 /// Training-time augmentation; zeros switch it off.
@@ -103,7 +146,8 @@ impl Training {
             crop: 512,
             max_steps_per_epoch: None,
             grad_clip: None,
-            val_users: 1,
+            validation: Validation::Users(1),
+            min_epochs: 1,
             patience: 5,
             min_delta: 0.0,
             augment: Augment {
@@ -431,7 +475,24 @@ fn training_json(t: &Training, m: &mut Json) {
         m.insert("crop".into(), json!(t.crop));
         m.insert("max-steps-per-epoch".into(), json!(t.max_steps_per_epoch));
         m.insert("grad-clip".into(), json!(t.grad_clip));
-        m.insert("val-users".into(), json!(t.val_users));
+        // Written so that a spec that says what it said before this key existed keeps its ids.
+        match t.validation {
+            Validation::None => {
+                m.insert("val-users".into(), json!(0));
+            }
+            Validation::Users(n) => {
+                m.insert("val-users".into(), json!(n));
+                if t.validation.loss_per_user() {
+                    m.insert("val-loss".into(), json!("per-user"));
+                }
+            }
+            Validation::Share(share) => {
+                m.insert("validation".into(), json!({ "share": share }));
+            }
+        }
+        if t.min_epochs > 1 {
+            m.insert("min-epochs".into(), json!(t.min_epochs));
+        }
         m.insert("patience".into(), json!(t.patience));
         m.insert("min-delta".into(), json!(t.min_delta));
         m.insert(
@@ -488,7 +549,9 @@ macro_rules! raw_network {
             crop: i64,
             max_steps_per_epoch: Option<i64>,
             grad_clip: Option<f64>,
-            val_users: i64,
+            val_users: Option<i64>,
+            validation: Option<Yaml>,
+            min_epochs: i64,
             patience: i64,
             min_delta: f64,
             augment: RawAugment,
@@ -507,7 +570,9 @@ macro_rules! raw_network {
                     crop: t.crop as i64,
                     max_steps_per_epoch: t.max_steps_per_epoch.map(|x| x as i64),
                     grad_clip: t.grad_clip,
-                    val_users: t.val_users as i64,
+                    val_users: None,
+                    validation: None,
+                    min_epochs: t.min_epochs as i64,
                     patience: t.patience as i64,
                     min_delta: t.min_delta,
                     augment: RawAugment {
@@ -539,8 +604,15 @@ macro_rules! raw_network {
                 let grad_clip = self
                     .grad_clip
                     .map(|g| check::positive(p, &r.key("grad-clip"), "grad-clip", g));
-                let val_users =
-                    check::at_least(p, &r.key("val-users"), "val-users", self.val_users, 0);
+                let validation = check_validation(p, &r, self.val_users, self.validation.as_ref());
+                let min_epochs =
+                    check::at_least(p, &r.key("min-epochs"), "min-epochs", self.min_epochs, 1);
+                if min_epochs > epochs && epochs >= 1 {
+                    p.push(
+                        r.key("min-epochs"),
+                        format!("min-epochs = {min_epochs} exceeds epochs = {epochs}"),
+                    );
+                }
                 let patience =
                     check::at_least(p, &r.key("patience"), "patience", self.patience, 1);
                 let min_delta =
@@ -562,7 +634,8 @@ macro_rules! raw_network {
                     crop,
                     max_steps_per_epoch,
                     grad_clip,
-                    val_users,
+                    validation,
+                    min_epochs,
                     patience,
                     min_delta,
                     augment: Augment { offset_deg, gain },
@@ -589,6 +662,71 @@ raw_network!(RawTransformer {
     dropout: f64,
     input_window: i64,
 });
+
+/// `validation:` (`none`, `{ users: N }`, `{ share: S }`) or the older `val-users: N`, not both.
+fn check_validation(
+    p: &mut Problems,
+    r: &FieldPath,
+    val_users: Option<i64>,
+    validation: Option<&Yaml>,
+) -> Validation {
+    let users = |p: &mut Problems, path: &FieldPath, name: &str, n: i64| match check::at_least(
+        p, path, name, n, 0,
+    ) {
+        0 => Validation::None,
+        n => Validation::Users(n),
+    };
+    let default = Training::tcn().validation;
+    match (val_users, validation) {
+        (None, None) => default,
+        (Some(_), Some(_)) => {
+            p.push(
+                r.key("validation"),
+                "give `validation` or the older `val-users`, not both",
+            );
+            default
+        }
+        (Some(n), None) => users(p, &r.key("val-users"), "val-users", n),
+        (None, Some(v)) => {
+            let at = r.key("validation");
+            let expected = "expected `none`, `{ users: N }` or `{ share: S }` with S in (0, 1)";
+            match v {
+                Yaml::String(w) if w == "none" => Validation::None,
+                Yaml::Mapping(m) if m.len() == 1 => {
+                    let (k, value) = m.iter().next().expect("one entry");
+                    match (k.as_str(), value) {
+                        (Some("users"), Yaml::Number(n)) if n.as_i64().is_some() => users(
+                            p,
+                            &at.key("users"),
+                            "validation.users",
+                            n.as_i64().unwrap_or(0),
+                        ),
+                        (Some("share"), Yaml::Number(n)) => {
+                            let share = n.as_f64().unwrap_or(f64::NAN);
+                            if share > 0.0 && share < 1.0 {
+                                Validation::Share(share)
+                            } else {
+                                p.push(
+                                    at.key("share"),
+                                    format!("validation.share must be in (0, 1), got {share}"),
+                                );
+                                default
+                            }
+                        }
+                        _ => {
+                            p.push(at, format!("{expected}, got {}", describe(v)));
+                            default
+                        }
+                    }
+                }
+                other => {
+                    p.push(at, format!("{expected}, got {}", describe(other)));
+                    default
+                }
+            }
+        }
+    }
+}
 
 fn counts(v: &[usize]) -> Vec<i64> {
     v.iter().map(|&x| x as i64).collect()

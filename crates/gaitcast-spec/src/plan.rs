@@ -189,6 +189,9 @@ impl RunProtocol {
                 m.insert("sequences-per-day".into(), json!(sequences_per_day));
                 m.insert("ordering".into(), json!(ordering));
                 m.insert("arm".into(), json!(arm.kind().name()));
+                // Early stopping validates on a split of the other users, drawn once and kept on
+                // every day (the new user's data always trains).
+                m.insert("validation-from".into(), json!("other-users-fixed"));
                 match arm {
                     Arm::GroundTruth => {}
                     Arm::SelfLabel { delta } => {

@@ -267,7 +267,7 @@ fn the_base_spec_is_valid() {
 fn unknown_fields_are_rejected_at_their_line() {
     assert_eq!(
         error(&edit("    kernel: 5\n", "    kernel: 5\n    kernal: 3\n")),
-        "experiments/x.yaml:13:5: models.tcn.kernal: unknown field `kernal`, expected one of `channels`, `kernel`, `dilations`, `dropout`, `weight-norm`, `lr`, `weight-decay`, `epochs`, `batch`, `crop`, `max-steps-per-epoch`, `grad-clip`, `val-users`, `patience`, `min-delta`, `augment`"
+        "experiments/x.yaml:13:5: models.tcn.kernal: unknown field `kernal`, expected one of `channels`, `kernel`, `dilations`, `dropout`, `weight-norm`, `lr`, `weight-decay`, `epochs`, `batch`, `crop`, `max-steps-per-epoch`, `grad-clip`, `val-users`, `validation`, `min-epochs`, `patience`, `min-delta`, `augment`"
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
@@ -1054,4 +1054,118 @@ fn the_schema_in_the_experiments_readme_is_valid() {
         Spec::parse(&readme[start..end], "experiments/README.md").unwrap_or_else(|e| panic!("{e}"));
     // 2 × 2 grid points × 8 random samples for the TCN, one Transformer, one forest.
     assert_eq!(spec.variants().len(), 2 * 2 * 8 + 2);
+}
+
+// ---- the validation rule and min-epochs -----------------------------------------------------
+
+fn tcn_of(spec: &Spec) -> gaitcast_spec::Training {
+    spec.models()
+        .iter()
+        .find_map(|v| match &v.spec {
+            ModelSpec::Tcn(t) => Some(t.training.clone()),
+            _ => None,
+        })
+        .expect("a tcn")
+}
+
+#[test]
+fn validation_rules_parse_and_name_their_identity() {
+    use gaitcast_spec::Validation;
+    let with = |line: &str| edit("    lr: 1.0e-3\n", &format!("    lr: 1.0e-3\n{line}\n"));
+    let share = parse(&with("    validation: { share: 0.2 }\n    min-epochs: 6")).expect("valid");
+    let t = tcn_of(&share);
+    assert_eq!(t.validation, Validation::Share(0.2));
+    assert_eq!(t.min_epochs, 6);
+    assert!(t.validation.loss_per_user());
+    let text = plan(&share, &synthetic())[0].config_text();
+    assert!(text.contains(r#""validation":{"share":0.2}"#), "{text}");
+    assert!(text.contains(r#""min-epochs":6"#), "{text}");
+    assert!(!text.contains("val-users"), "{text}");
+    // The older key and the new one say the same and give the same runs.
+    let old = parse(&with("    val-users: 2")).expect("valid");
+    let new = parse(&with("    validation: { users: 2 }")).expect("valid");
+    assert_eq!(tcn_of(&old).validation, Validation::Users(2));
+    assert_eq!(
+        ids(&plan(&old, &synthetic())),
+        ids(&plan(&new, &synthetic()))
+    );
+    // The default keeps the identity it had before the key existed.
+    let base = plan(&parse(BASE).expect("valid"), &synthetic());
+    let one = parse(&with("    validation: { users: 1 }")).expect("valid");
+    assert_eq!(ids(&base), ids(&plan(&one, &synthetic())));
+    let none = parse(&with("    validation: none")).expect("valid");
+    assert_eq!(tcn_of(&none).validation, Validation::None);
+    let zero = parse(&with("    val-users: 0")).expect("valid");
+    assert_eq!(
+        ids(&plan(&none, &synthetic())),
+        ids(&plan(&zero, &synthetic()))
+    );
+    // Each rule is its own computation (the forest's runs are shared).
+    let tcn_ids = |runs: Vec<RunPlan>| -> Vec<String> {
+        runs.iter()
+            .filter(|r| r.model == "tcn")
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    let base_tcn = tcn_ids(base);
+    assert!(
+        tcn_ids(plan(&share, &synthetic()))
+            .iter()
+            .all(|i| !base_tcn.contains(i))
+    );
+}
+
+#[test]
+fn bad_validation_rules_are_located() {
+    let with = |line: &str| edit("    lr: 1.0e-3\n", &format!("    lr: 1.0e-3\n{line}\n"));
+    let e = error(&with("    validation: { share: 1.5 }"));
+    assert!(
+        e.contains("models.tcn.validation.share: validation.share must be in (0, 1), got 1.5"),
+        "{e}"
+    );
+    assert!(e.starts_with("experiments/x.yaml:16:"), "{e}");
+    let e = error(&with("    validation: { folds: 2 }"));
+    assert!(
+        e.contains("models.tcn.validation: expected `none`, `{ users: N }` or `{ share: S }`"),
+        "{e}"
+    );
+    let e = error(&with("    validation: all"));
+    assert!(e.contains("got `all`"), "{e}");
+    let e = error(&with("    validation: none\n    val-users: 1"));
+    assert!(
+        e.contains("give `validation` or the older `val-users`, not both"),
+        "{e}"
+    );
+    let e = error(&with("    epochs: 3\n    min-epochs: 4"));
+    assert!(
+        e.contains("models.tcn.min-epochs: min-epochs = 4 exceeds epochs = 3"),
+        "{e}"
+    );
+    let e = error(&with("    min-epochs: 0"));
+    assert!(e.contains("min-epochs must be >= 1, got 0"), "{e}");
+}
+
+#[test]
+fn an_explicit_split_may_leave_test_empty_only_with_a_test_dataset() {
+    let explicit = "folds: { explicit: { train: [u01, u02, u03], test: [] } }\n";
+    let e = error(&edit("folds: leave-one-user-out\n", explicit));
+    assert!(e.contains("folds.explicit.test: test must list at least one user (or the spec names a test-dataset)"), "{e}");
+    let yaml = edit(
+        "folds: leave-one-user-out\n",
+        &format!("{explicit}test-dataset: {{ path: data/hugadb-v1 }}\n"),
+    );
+    let spec = parse(&yaml).expect("valid: train on all of A, test on B");
+    let data = synthetic();
+    let test = hugadb();
+    let runs = spec
+        .plan(&PlanContext {
+            test_data: Some(&test),
+            ..PlanContext::new(&data, "v")
+        })
+        .expect("plans");
+    assert_eq!(runs.len(), 2 * 2, "one explicit fold × 2 models × 2 seeds");
+    assert!(
+        runs.iter()
+            .all(|r| matches!(&r.fold, FoldSpec::Explicit { test, .. } if test.is_empty()))
+    );
 }
