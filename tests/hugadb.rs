@@ -191,14 +191,21 @@ fn a_bad_file_is_rejected_by_line_and_the_good_ones_are_kept() {
     let bad = "HuGaDB_v1_various_01_05.txt";
     std::fs::copy(hugadb_dir().join(good), src.path().join(good)).expect("copy");
     let text = std::fs::read_to_string(hugadb_dir().join(bad)).expect("read");
-    // Cut the file in the middle of its 1001st data row (line 1005).
+    // Line 1005 (the 1001st data row) cut short with the rows after it kept: an interior
+    // malformed row rejects the file (a last line cut mid-write would be dropped with a
+    // finding instead, see tests/hugadb_robustness.rs in gaitcast-data).
     let cut: usize = text
         .split_inclusive('\n')
         .take(1004)
         .map(str::len)
         .sum::<usize>()
         + 17;
-    std::fs::write(src.path().join(bad), &text[..cut]).expect("write");
+    let end: usize = text.split_inclusive('\n').take(1005).map(str::len).sum();
+    std::fs::write(
+        src.path().join(bad),
+        format!("{}\n{}", &text[..cut], &text[end..]),
+    )
+    .expect("write");
     let out = tempfile::tempdir().expect("temp dir");
     let dir = out.path().join("partial");
     let report = hugadb::import_dir(
