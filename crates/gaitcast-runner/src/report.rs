@@ -7,8 +7,8 @@ use crate::runner::Workspace;
 use gaitcast_data::{Dataset, Label};
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
-    ConfusionCell, CurveKind, CurvePoint, DayPoint, ExperimentData, IndexEntry, RunInfo, Signal,
-    SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
+    ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
+    MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
 
@@ -92,18 +92,31 @@ pub fn gather(
         .as_ref()
         .is_some_and(|d| d.manifest.source.synthetic);
 
-    // Per user (seeds averaged), offset 0.
+    // Per user and seed, offset 0; the renderer averages each user's seeds (the user is the
+    // independent unit) and shows the spread over seeds.
     let user_auroc: Vec<UserScore> = q(
         reg,
         &format!(
-            "SELECT model, \"user\", avg(value) FROM experiment_metrics WHERE experiment = {e} AND metric = 'auroc' \
-             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' GROUP BY model, \"user\" ORDER BY model, \"user\""
+            "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} AND metric = 'auroc' \
+             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' GROUP BY model, \"user\", seed \
+             ORDER BY model, \"user\", seed"
         ),
     )?
     .rows
     .iter()
-    .filter_map(|r| Some(UserScore { model: s(&r[0])?, user: s(&r[1])?, auroc: r[2].as_f64()? }))
+    .filter_map(|r| {
+        Some(UserScore {
+            model: s(&r[0])?,
+            user: s(&r[1])?,
+            seed: r[2].as_i64().map(|v| v as u64),
+            auroc: r[3].as_f64()?,
+        })
+    })
     .collect();
+
+    let (comparisons, comparisons_note) =
+        declared_comparisons(experiment, exp.spec_yaml.as_deref());
+    let metric_scores = metric_scores(reg, experiment, &comparisons)?;
 
     // Curves: mean over users of the per-user (seed-averaged) AUROC, with a 95 % interval.
     let curve_rows = q(
@@ -181,25 +194,27 @@ pub fn gather(
     .filter_map(|r| Some(ConfusionCell { model: s(&r[0])?, truth: s(&r[1])?, predicted: s(&r[2])?, count: r[3].as_f64().or(r[3].as_i64().map(|v| v as f64))? as u64 }))
     .collect();
 
-    let days: Vec<DayPoint> = q(
+    // Every run's AUROC per day: the renderer averages each user's orderings and seeds before
+    // the mean and interval over users.
+    let days: Vec<DayRun> = q(
         reg,
         &format!(
-            "SELECT arm, \"day\", list(auroc) FROM experiment_days WHERE experiment = {e} AND auroc IS NOT NULL \
-             GROUP BY arm, \"day\" ORDER BY arm, \"day\""
+            "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc FROM experiment_days \
+             WHERE experiment = {e} AND auroc IS NOT NULL AND status = 'done' \
+             ORDER BY arm, \"day\", model, \"user\", ordering, seed"
         ),
     )?
     .rows
     .iter()
     .filter_map(|r| {
-        let values = list_f64(&r[2]);
-        let ci = gaitcast_eval::mean_ci(&values, 0.95).ok();
-        Some(DayPoint {
-            arm: s(&r[0])?,
-            day: r[1].as_i64()?,
-            mean: values.iter().sum::<f64>() / values.len().max(1) as f64,
-            ci_low: ci.as_ref().map(|c| c.lower),
-            ci_high: ci.as_ref().map(|c| c.upper),
-            n: values.len(),
+        Some(DayRun {
+            model: s(&r[0]).unwrap_or_default(),
+            arm: s(&r[1])?,
+            day: r[2].as_i64()?,
+            user: s(&r[3])?,
+            ordering: r[4].as_i64(),
+            seed: r[5].as_i64().map(|v| v as u64),
+            auroc: r[6].as_f64()?,
         })
     })
     .collect();
@@ -242,6 +257,9 @@ pub fn gather(
         classes: vec!["SA".into(), "LG".into(), "SD".into()],
         runs,
         user_auroc,
+        metric_scores,
+        comparisons,
+        comparisons_note,
         offset_curves,
         rate_hz,
         delta,
@@ -251,6 +269,90 @@ pub fn gather(
         train_curves,
         suit,
     })
+}
+
+/// The comparisons declared in the experiment's spec, read from the spec text the registry
+/// stored when the experiment was added (so the report needs no file outside the registry), and
+/// a note when they cannot be read: the tests are then all exploratory.
+fn declared_comparisons(
+    experiment: &str,
+    spec_yaml: Option<&str>,
+) -> (Vec<DeclaredComparison>, Option<String>) {
+    let Some(yaml) = spec_yaml.filter(|y| !y.trim().is_empty()) else {
+        return (
+            Vec::new(),
+            Some(format!(
+                "The registry holds no spec text for {experiment}, so no comparison was declared: every test below is exploratory."
+            )),
+        );
+    };
+    match gaitcast_spec::Spec::parse(yaml, &format!("registry:{experiment}.yaml")) {
+        Ok(spec) => (
+            spec.comparisons()
+                .iter()
+                .map(|c| DeclaredComparison {
+                    model: c.model.clone(),
+                    against: c.against.clone(),
+                    alternative: match c.alternative {
+                        gaitcast_spec::Alternative::Greater => gaitcast_eval::Alternative::Greater,
+                        gaitcast_spec::Alternative::Less => gaitcast_eval::Alternative::Less,
+                        gaitcast_spec::Alternative::TwoSided => {
+                            gaitcast_eval::Alternative::TwoSided
+                        }
+                    },
+                    metric: c.metric.name().to_string(),
+                    offset: c.offset as i32,
+                })
+                .collect(),
+            None,
+        ),
+        Err(e) => (
+            Vec::new(),
+            Some(format!(
+                "The stored spec of {experiment} does not parse with this code ({e}), so its declared comparisons are unknown: every test below is exploratory."
+            )),
+        ),
+    }
+}
+
+/// Per-user, per-seed values of the metrics and offsets that declared comparisons name other
+/// than AUROC at offset 0 (which `user_auroc` already holds).
+fn metric_scores(
+    reg: &Registry,
+    experiment: &str,
+    comparisons: &[DeclaredComparison],
+) -> Result<Vec<MetricScore>, RunnerError> {
+    let mut wanted: Vec<(&str, i32)> = comparisons
+        .iter()
+        .filter(|c| !(c.metric == "auroc" && c.offset == 0))
+        .map(|c| (c.metric.as_str(), c.offset))
+        .collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let e = lit(experiment);
+    let mut out = Vec::new();
+    for (metric, offset) in wanted {
+        let rows = q(
+            reg,
+            &format!(
+                "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
+                 AND metric = {} AND class = 'macro' AND \"offset\" = {offset} AND status = 'done' \
+                 GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed",
+                lit(metric)
+            ),
+        )?;
+        out.extend(rows.rows.iter().filter_map(|r| {
+            Some(MetricScore {
+                model: s(&r[0])?,
+                user: s(&r[1])?,
+                seed: r[2].as_i64().map(|v| v as u64),
+                metric: metric.to_string(),
+                offset,
+                value: r[3].as_f64()?,
+            })
+        }));
+    }
+    Ok(out)
 }
 
 /// When an evaluation was written (`created_at` of its `eval.json`), if it says.
@@ -480,10 +582,19 @@ pub fn index_entry(data: &ExperimentData) -> IndexEntry {
         m.dedup();
         m
     };
-    let mut means: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
-    for u in &data.user_auroc {
-        let e = means.entry(u.model.as_str()).or_default();
+    // Each user's seeds first, then the mean over users, as the page does.
+    let mut per_user: BTreeMap<(&str, &str), (f64, usize)> = BTreeMap::new();
+    for u in data.user_auroc.iter().filter(|u| u.auroc.is_finite()) {
+        let e = per_user
+            .entry((u.model.as_str(), u.user.as_str()))
+            .or_default();
         e.0 += u.auroc;
+        e.1 += 1;
+    }
+    let mut means: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
+    for ((model, _), (sum, n)) in &per_user {
+        let e = means.entry(model).or_default();
+        e.0 += sum / *n as f64;
         e.1 += 1;
     }
     let headline = (!means.is_empty()).then(|| {
