@@ -758,10 +758,10 @@ fn day_points(days: &[DayRun]) -> Vec<DayPoint> {
             d.arm.clone()
         }
     };
-    // (series order, day) -> (arm, user -> values); series in order of first appearance.
+    // (series order, day) -> (series, arm, user -> values); series in order of first appearance.
+    type Group<'a> = (String, String, BTreeMap<&'a str, Vec<f64>>);
     let mut order: Vec<String> = Vec::new();
-    let mut groups: BTreeMap<(usize, i64), (String, String, BTreeMap<&str, Vec<f64>>)> =
-        BTreeMap::new();
+    let mut groups: BTreeMap<(usize, i64), Group<'_>> = BTreeMap::new();
     for d in days.iter().filter(|d| d.auroc.is_finite()) {
         let series = series_of(d);
         push_unique(&mut order, &series);

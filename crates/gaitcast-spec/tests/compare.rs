@@ -252,7 +252,11 @@ fn committed_experiments_declare_their_comparisons() {
     let tcn_rf = ("tcn".to_owned(), "rf".to_owned(), "greater");
     let tf_rf = ("transformer".to_owned(), "rf".to_owned(), "greater");
     for name in ["hugadb-current-time", "hugadb-current-time-short"] {
-        assert_eq!(declared(&experiment(name)), [tcn_rf.clone()], "{name}");
+        assert_eq!(
+            declared(&experiment(name)),
+            std::slice::from_ref(&tcn_rf),
+            "{name}"
+        );
     }
     for name in [
         "paper-current-time",
