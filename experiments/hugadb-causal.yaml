@@ -4,7 +4,9 @@
 # data/hugadb-v1-causal`. There every input sample depends only on raw samples at or before its
 # time (one-sided Butterworth anti-alias filter, about 30 ms of group delay), as on a suit; the
 # zero-phase dataset's resampler looks up to 0.33 s ahead. Same labels, same users, same recipe:
-# the difference between the two is what causal filtering costs.
+# the difference between the two is what causal filtering costs. One seed (0) here, compared
+# per user with seed 0 of hugadb-current-time (the same seed draws the same validation
+# sequences and initial weights): seeds 1 and 2 would triple the cost on two cores.
 #
 # hugadb-current-time's own notes, unchanged:
 # The headline HuGaDB experiment: the TCN against the paper's Random Forest on the real HuGaDB v1
@@ -25,7 +27,7 @@
 name: hugadb-causal
 description: >-
   Causal-input twin of hugadb-current-time: the same TCN vs Random Forest, leave-one-user-out,
-  seeds 0–2, on HuGaDB v1 imported with the causal processing chain (every input sample from
+  seed 0, on HuGaDB v1 imported with the causal processing chain (every input sample from
   raw samples at or before its time, as a suit filters).
 dataset:
   path: data/hugadb-v1-causal
@@ -34,7 +36,7 @@ window:
   target-half: 60
   edge: full-window
 folds: leave-one-user-out
-seeds: [0, 1, 2]
+seeds: [0]
 models:
   rf:
     arch: random-forest

@@ -102,6 +102,42 @@ pub struct ExperimentData {
     /// per model and user.
     #[serde(default)]
     pub suit: Vec<SuitUserRow>,
+    /// Trained models flagged by the fit check as not learned (shown as warnings, never
+    /// hidden: their scores stay in every table).
+    #[serde(default)]
+    pub not_learned: Vec<FitFlag>,
+    /// Macro AUROC values at offset 0 that averaged fewer than three classes, or that have no
+    /// value because the scored steps hold a single class.
+    #[serde(default)]
+    pub partial_classes: Vec<ClassCount>,
+    /// External validation (`test-dataset`): per model, user of the second dataset and seed,
+    /// the macro AUROC at offset 0. Kept apart from [`ExperimentData::user_auroc`].
+    #[serde(default)]
+    pub external_auroc: Vec<UserScore>,
+    /// The external test dataset's name, when there is one.
+    #[serde(default)]
+    pub external_dataset: Option<String>,
+}
+
+/// A trained model that did not learn, by the fit check of the models crate.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FitFlag {
+    pub model: String,
+    pub fold: Option<String>,
+    pub seed: Option<u64>,
+    /// The self-labelling day (0 for cross-validation).
+    pub day: i64,
+    pub reasons: String,
+}
+
+/// How many classes a user's macro AUROC averaged (`auroc` `None`: no value, one class).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ClassCount {
+    pub model: String,
+    pub user: String,
+    pub seed: Option<u64>,
+    pub n_classes: i64,
+    pub auroc: Option<f64>,
 }
 
 impl Default for ExperimentData {
@@ -130,6 +166,10 @@ impl Default for ExperimentData {
             days: Vec::new(),
             train_curves: Vec::new(),
             suit: Vec::new(),
+            not_learned: Vec::new(),
+            partial_classes: Vec::new(),
+            external_auroc: Vec::new(),
+            external_dataset: None,
         }
     }
 }

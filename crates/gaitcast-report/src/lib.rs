@@ -67,9 +67,9 @@ use minijinja::{Environment, UndefinedBehavior, Value};
 
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
-    ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DeclaredComparison,
-    ExperimentData, IndexEntry, MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
-    UserScore, WindowProbs,
+    ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DeclaredComparison,
+    ExperimentData, FitFlag, IndexEntry, MetricScore, RunInfo, Signal, SuitUserRow, Timeline,
+    TrainPoint, UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

@@ -312,6 +312,92 @@ pub(crate) struct ExperimentView {
     runs: Vec<RunRow>,
     failed_runs: Vec<RunRow>,
     spec_yaml: String,
+    /// One line per trained model that did not learn.
+    fit_warnings: Vec<String>,
+    /// One line per user value whose macro AUROC averaged fewer than three classes.
+    class_notes: Vec<String>,
+    external: Vec<ExternalRow>,
+    external_dataset: String,
+}
+
+/// External validation: one model's mean over the second dataset's users.
+#[derive(Serialize)]
+pub(crate) struct ExternalRow {
+    model: String,
+    n_users: usize,
+    mean: String,
+    ci: String,
+}
+
+/// The warnings of the fit check, the class-count notes and the external validation rows.
+fn quality(
+    data: &ExperimentData,
+    models: &[String],
+) -> (Vec<String>, Vec<String>, Vec<ExternalRow>) {
+    let seed = |s: Option<u64>| s.map_or(String::new(), |s| format!(", seed {s}"));
+    let fit = data
+        .not_learned
+        .iter()
+        .map(|f| {
+            format!(
+                "{} {}{}{}: {}",
+                f.model,
+                f.fold.as_deref().unwrap_or("-"),
+                seed(f.seed),
+                if f.day > 0 {
+                    format!(", day {}", f.day)
+                } else {
+                    String::new()
+                },
+                f.reasons
+            )
+        })
+        .collect();
+    let classes = data
+        .partial_classes
+        .iter()
+        .map(|c| match c.auroc {
+            Some(a) => format!(
+                "{} {}{}: {a:.3} averages {} of 3 classes",
+                c.model,
+                c.user,
+                seed(c.seed),
+                c.n_classes
+            ),
+            None => format!(
+                "{} {}{}: no AUROC (the scored steps hold {} class)",
+                c.model,
+                c.user,
+                seed(c.seed),
+                c.n_classes
+            ),
+        })
+        .collect();
+    let external = models
+        .iter()
+        .filter_map(|m| {
+            // The user is the unit: each user's seeds averaged first.
+            let mut per_user: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
+            for u in data.external_auroc.iter().filter(|u| &u.model == m) {
+                per_user.entry(u.user.as_str()).or_default().push(u.auroc);
+            }
+            if per_user.is_empty() {
+                return None;
+            }
+            let values: Vec<f64> = per_user
+                .values()
+                .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+                .collect();
+            let (mean, ci) = mean_and_ci(&values, |v| format!("{v:.3}"));
+            Some(ExternalRow {
+                model: m.clone(),
+                n_users: values.len(),
+                mean,
+                ci,
+            })
+        })
+        .collect();
+    (fit, classes, external)
 }
 
 /// The models in order of first appearance over every input list.
@@ -1063,6 +1149,7 @@ fn or_unknown(s: &str) -> String {
 /// Builds the experiment page's view model.
 pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
     let models = model_order(data);
+    let (fit_warnings, class_notes, external) = quality(data, &models);
     let classes: Vec<String> = if data.classes.is_empty() {
         crate::input::DEFAULT_CLASSES
             .iter()
@@ -1255,6 +1342,10 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         failed_runs: runs.iter().filter(|r| r.failed).cloned().collect(),
         runs,
         spec_yaml: data.spec_yaml.clone(),
+        fit_warnings,
+        class_notes,
+        external,
+        external_dataset: data.external_dataset.clone().unwrap_or_default(),
     })
 }
 

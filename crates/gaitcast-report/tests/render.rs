@@ -3,9 +3,9 @@
 //! show the input, the Wilcoxon p-values, omitted sections, escaping and self-containment.
 
 use gaitcast_report::{
-    ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
-    ReportError, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
-    render_experiment, render_index, write_report,
+    ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
+    FitFlag, IndexEntry, ReportError, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
+    UserScore, WindowProbs, render_experiment, render_index, write_report,
 };
 
 const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
@@ -721,7 +721,11 @@ fn serde_round_trip_renders_the_same_page() {
         render_experiment(&back).expect("renders"),
     );
     if a != b {
-        let at = a.bytes().zip(b.bytes()).position(|(x, y)| x != y).unwrap_or(0);
+        let at = a
+            .bytes()
+            .zip(b.bytes())
+            .position(|(x, y)| x != y)
+            .unwrap_or(0);
         panic!(
             "the page differs after a JSON round trip: {:?} vs {:?}",
             &a[at.saturating_sub(200)..at + 60],
@@ -836,4 +840,85 @@ fn per_step_heat_map_and_tied_models() {
         "the failed declared test stays in the family"
     );
     assert!(html.contains("zero"), "the note names the zero differences");
+}
+
+#[test]
+fn not_learned_models_class_counts_and_external_users_are_shown() {
+    let clean = render_experiment(&ExperimentData {
+        name: "clean".into(),
+        user_auroc: scores("tcn", &TCN),
+        ..Default::default()
+    })
+    .expect("renders");
+    assert!(!clean.contains("data-role=\"not-learned\""));
+    assert!(!clean.contains("data-role=\"class-counts\""));
+    assert!(!clean.contains("data-table=\"external\""));
+
+    let data = ExperimentData {
+        name: "flagged".into(),
+        user_auroc: scores("tcn", &TCN),
+        not_learned: vec![FitFlag {
+            model: "tcn".into(),
+            fold: Some("loso-u3".into()),
+            seed: Some(1),
+            day: 0,
+            reasons: "training loss 1.038 is not below 0.9 × the constant predictor's 1.041".into(),
+        }],
+        partial_classes: vec![
+            ClassCount {
+                model: "tcn".into(),
+                user: "u2".into(),
+                seed: Some(0),
+                n_classes: 2,
+                auroc: Some(0.97),
+            },
+            ClassCount {
+                model: "tcn".into(),
+                user: "u9".into(),
+                seed: None,
+                n_classes: 1,
+                auroc: None,
+            },
+        ],
+        // Two external users, u1 with two seeds (averaged first: 0.8), u2 0.9.
+        external_auroc: [("u1", 0, 0.7), ("u1", 1, 0.9), ("u2", 0, 0.9)]
+            .iter()
+            .map(|&(user, seed, auroc)| UserScore {
+                model: "tcn".into(),
+                user: user.into(),
+                auroc,
+                seed: Some(seed),
+            })
+            .collect(),
+        external_dataset: Some("other-lab".into()),
+        ..Default::default()
+    };
+    let html = render_experiment(&data).expect("renders");
+    // The block from its marker to its end tag.
+    let block = |needle: &str, end: &str| -> String {
+        let at = html
+            .find(needle)
+            .unwrap_or_else(|| panic!("{needle} not found"));
+        let rest = &html[at..];
+        rest[..rest.find(end).expect("end tag")].to_string()
+    };
+    let warn = block("data-role=\"not-learned\"", "</div>");
+    assert!(warn.contains("1 trained model(s) did not learn"), "{warn}");
+    assert!(
+        warn.contains("tcn loso-u3, seed 1: training loss 1.038"),
+        "{warn}"
+    );
+    let notes = block("data-role=\"class-counts\"", "</div>");
+    assert!(
+        notes.contains("tcn u2, seed 0: 0.970 averages 2 of 3 classes"),
+        "{notes}"
+    );
+    assert!(
+        notes.contains("tcn u9: no AUROC (the scored steps hold 1 class)"),
+        "{notes}"
+    );
+    let ext = block("data-table=\"external\"", "</table>");
+    assert!(html.contains("External validation on other-lab"));
+    assert!(ext.contains("<td data-stat=\"n\">2</td>"), "{ext}");
+    assert!(ext.contains("<td data-stat=\"mean\">0.850</td>"), "{ext}");
 }

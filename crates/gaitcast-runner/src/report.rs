@@ -7,8 +7,9 @@ use crate::runner::Workspace;
 use gaitcast_data::{Dataset, Label};
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
-    ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
-    MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
+    ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
+    FitFlag, IndexEntry, MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
+    UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
 
@@ -91,6 +92,19 @@ pub fn gather(
     let synthetic = dataset
         .as_ref()
         .is_some_and(|d| d.manifest.source.synthetic);
+    // Rows are keyed by (dataset, user): the experiment's own users are those of its dataset
+    // (rows written before the column existed have none); a test-dataset's users are shown
+    // apart, as external validation.
+    let primary = dataset.as_ref().map_or_else(
+        || {
+            std::path::Path::new(&dataset_path)
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        },
+        |d| d.manifest.name.clone(),
+    );
+    let own = format!("(dataset IS NULL OR dataset = {})", lit(&primary));
 
     // Per user and seed, offset 0; the renderer averages each user's seeds (the user is the
     // independent unit) and shows the spread over seeds.
@@ -98,8 +112,8 @@ pub fn gather(
         reg,
         &format!(
             "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} AND metric = 'auroc' \
-             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' GROUP BY model, \"user\", seed \
-             ORDER BY model, \"user\", seed"
+             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {own} AND value IS NOT NULL \
+             GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed"
         ),
     )?
     .rows
@@ -116,14 +130,16 @@ pub fn gather(
 
     let (comparisons, comparisons_note) =
         declared_comparisons(experiment, exp.spec_yaml.as_deref());
-    let metric_scores = metric_scores(reg, experiment, &comparisons)?;
+    let metric_scores = metric_scores(reg, experiment, &own, &comparisons)?;
+    let (not_learned, partial_classes, external_auroc, external_dataset) =
+        quality(reg, experiment, &own)?;
 
     // Curves: mean over users of the per-user (seed-averaged) AUROC, with a 95 % interval.
     let curve_rows = q(
         reg,
         &format!(
             "SELECT model, metric, \"offset\", list(v) FROM (SELECT model, metric, \"offset\", \"user\", avg(value) AS v \
-             FROM experiment_metrics WHERE experiment = {e} AND class = 'macro' AND status = 'done' \
+             FROM experiment_metrics WHERE experiment = {e} AND class = 'macro' AND status = 'done' AND {own} \
              AND metric IN ('auroc', 'auroc_repeat') GROUP BY ALL) GROUP BY model, metric, \"offset\" \
              ORDER BY model, metric, \"offset\""
         ),
@@ -186,7 +202,9 @@ pub fn gather(
         reg,
         &format!(
             "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND c.\"offset\" = 0 GROUP BY ALL ORDER BY ALL"
+             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND c.\"offset\" = 0 \
+             AND (c.dataset IS NULL OR c.dataset = {}) GROUP BY ALL ORDER BY ALL",
+            lit(&primary)
         ),
     )?
     .rows
@@ -268,7 +286,86 @@ pub fn gather(
         days,
         train_curves,
         suit,
+        not_learned,
+        partial_classes,
+        external_auroc,
+        external_dataset,
     })
+}
+
+type Quality = (
+    Vec<FitFlag>,
+    Vec<ClassCount>,
+    Vec<UserScore>,
+    Option<String>,
+);
+
+/// The fit check's flags, the macro AUROCs over fewer than three classes, and the external
+/// validation scores of `experiment`.
+fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, RunnerError> {
+    let e = lit(experiment);
+    let flags = q(
+        reg,
+        &format!(
+            "SELECT model, fold, seed, \"day\", reasons FROM experiment_fits WHERE experiment = {e} \
+             AND NOT learned ORDER BY model, fold, seed, \"day\""
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| {
+        Some(FitFlag {
+            model: s(&r[0])?,
+            fold: s(&r[1]),
+            seed: r[2].as_i64().map(|v| v as u64),
+            day: r[3].as_i64().unwrap_or(0),
+            reasons: s(&r[4]).unwrap_or_default(),
+        })
+    })
+    .collect();
+    let partial = q(
+        reg,
+        &format!(
+            "SELECT model, \"user\", seed, n_classes, value FROM experiment_metrics WHERE experiment = {e} \
+             AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {own} \
+             AND n_classes < 3 ORDER BY model, \"user\", seed"
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| {
+        Some(ClassCount {
+            model: s(&r[0])?,
+            user: s(&r[1])?,
+            seed: r[2].as_i64().map(|v| v as u64),
+            n_classes: r[3].as_i64()?,
+            auroc: r[4].as_f64(),
+        })
+    })
+    .collect();
+    let external_rows = q(
+        reg,
+        &format!(
+            "SELECT model, \"user\", seed, avg(value), any_value(dataset) FROM experiment_metrics \
+             WHERE experiment = {e} AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 \
+             AND status = 'done' AND NOT {own} AND value IS NOT NULL \
+             GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed"
+        ),
+    )?;
+    let external_dataset = external_rows.rows.first().and_then(|r| s(&r[4]));
+    let external = external_rows
+        .rows
+        .iter()
+        .filter_map(|r| {
+            Some(UserScore {
+                model: s(&r[0])?,
+                user: s(&r[1])?,
+                seed: r[2].as_i64().map(|v| v as u64),
+                auroc: r[3].as_f64()?,
+            })
+        })
+        .collect();
+    Ok((flags, partial, external, external_dataset))
 }
 
 /// The comparisons declared in the experiment's spec, read from the spec text the registry
@@ -320,6 +417,7 @@ fn declared_comparisons(
 fn metric_scores(
     reg: &Registry,
     experiment: &str,
+    own: &str,
     comparisons: &[DeclaredComparison],
 ) -> Result<Vec<MetricScore>, RunnerError> {
     let mut wanted: Vec<(&str, i32)> = comparisons
@@ -336,7 +434,7 @@ fn metric_scores(
             reg,
             &format!(
                 "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
-                 AND metric = {} AND class = 'macro' AND \"offset\" = {offset} AND status = 'done' \
+                 AND metric = {} AND class = 'macro' AND \"offset\" = {offset} AND status = 'done' AND {own} \
                  GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed",
                 lit(metric)
             ),

@@ -196,6 +196,8 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
 pub enum Outcome {
     Done {
         auroc0: Option<f64>,
+        /// Why a model the run trained is flagged as not learned (empty when none is).
+        not_learned: Vec<String>,
     },
     Failed {
         error: String,
@@ -368,12 +370,24 @@ fn run_one(
             .collect::<Vec<_>>();
         let days: Vec<f64> = results.days.iter().filter_map(|d| d.auroc).collect();
         let pick = if auroc0.is_empty() { days } else { auroc0 };
-        Ok((!pick.is_empty()).then(|| pick.iter().sum::<f64>() / pick.len() as f64))
+        let not_learned: Vec<String> = results
+            .fits
+            .iter()
+            .filter(|f| !f.learned)
+            .map(|f| format!("day {}: {}", f.day, f.reasons))
+            .collect();
+        Ok((
+            (!pick.is_empty()).then(|| pick.iter().sum::<f64>() / pick.len() as f64),
+            not_learned,
+        ))
     });
     let wall = clock.elapsed().as_secs_f64();
     let (outcome, rec) = match result {
-        Ok(auroc0) => (
-            Outcome::Done { auroc0 },
+        Ok((auroc0, not_learned)) => (
+            Outcome::Done {
+                auroc0,
+                not_learned,
+            },
             record(planned, plan, RunStatus::Done, None, &started, wall),
         ),
         Err(e) => {

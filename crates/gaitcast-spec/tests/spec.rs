@@ -144,7 +144,13 @@ fn every_committed_experiment_parses_validates_and_plans() {
         let data = if spec.dataset().path == "data/synthetic" {
             synthetic()
         } else {
-            assert_eq!(spec.dataset().path, "data/hugadb-v1");
+            // The HuGaDB imports: zero-phase (default) and causal processing share the facts
+            // that planning reads (users, sequences, features).
+            assert!(
+                ["data/hugadb-v1", "data/hugadb-v1-causal"].contains(&spec.dataset().path.as_str()),
+                "{}",
+                spec.dataset().path
+            );
             hugadb()
         };
         spec.validate_against(&data)
@@ -160,9 +166,11 @@ fn every_committed_experiment_parses_validates_and_plans() {
         seen.insert(stem);
     }
     let expected = [
+        "hugadb-causal",
         "hugadb-current-time",
         "hugadb-epoch-cost",
         "hugadb-current-time-short",
+        "hugadb-self-labelling",
         "paper-current-time",
         "paper-self-labelling",
         "paper-target-window",

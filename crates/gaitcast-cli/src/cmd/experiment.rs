@@ -138,11 +138,19 @@ impl Progress {
                 let elapsed = self.started.elapsed().as_secs_f64();
                 let eta = elapsed / done as f64 * (total - done) as f64;
                 let what = match outcome {
-                    Outcome::Done { auroc0 } => format!(
-                        "done in {seconds:.1} s{}",
+                    Outcome::Done {
+                        auroc0,
+                        not_learned,
+                    } => format!(
+                        "done in {seconds:.1} s{}{}",
                         auroc0
                             .map(|a| format!(", AUROC {a:.3}"))
-                            .unwrap_or_default()
+                            .unwrap_or_default(),
+                        if not_learned.is_empty() {
+                            String::new()
+                        } else {
+                            format!(", NOT LEARNED ({})", not_learned.join("; "))
+                        }
                     ),
                     Outcome::Failed { error } => format!("FAILED in {seconds:.1} s: {error}"),
                     Outcome::Skipped => "held by another worker, skipped".to_string(),
