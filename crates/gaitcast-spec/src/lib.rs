@@ -65,7 +65,7 @@ pub use compare::{Alternative, CompareMetric, Comparison};
 pub use error::{Diagnostic, Diagnostics, SpecError};
 pub use model::{
     Arch, Augment, ForestSpec, MaxFeatures, ModelSpec, TcnSpec, Training, TransformerSpec,
-    WindowStat,
+    Validation, WindowStat,
 };
 pub use path::FieldPath;
 pub use plan::{Arm, FoldSpec, PlanContext, RUN_ID_LEN, RunId, RunPlan, RunProtocol, SPEC_FORMAT};

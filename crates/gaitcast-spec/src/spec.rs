@@ -420,14 +420,13 @@ impl Spec {
         };
         for v in &self.variants {
             if let Some(t) = v.spec.training()
-                && t.val_users > 0
-                && t.val_users >= smallest_train
+                && let crate::model::Validation::Users(n) = t.validation
+                && n >= smallest_train
             {
                 p.push(
-                    root.key("models").key(&v.model).key("val-users"),
+                    root.key("models").key(&v.model).key("validation"),
                     format!(
-                        "val-users = {} leaves no user to train on: the smallest training set has {smallest_train} users{}",
-                        t.val_users,
+                        "validation users = {n} leaves no user to train on: the smallest training set has {smallest_train} users{}",
                         sweep_note(v)
                     ),
                 );
@@ -592,7 +591,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
     };
     let n = target_half as i64;
 
-    let folds = check_folds(raw.folds.as_ref(), &mut p);
+    let folds = check_folds(raw.folds.as_ref(), raw.test_dataset.is_some(), &mut p);
 
     if raw.seeds.is_empty() {
         p.push(root.key("seeds"), "seeds must list at least one seed");
@@ -697,6 +696,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
             }
         }
     };
+
     if !raw.compare.is_empty() && matches!(protocol, Protocol::SelfLabellingDays(_)) {
         p.push(
             root.key("compare"),
@@ -704,7 +704,6 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         );
     }
     let compare = compare::check(&raw.compare, &models, n, &store, &mut p);
-
 
     if !p.is_empty() {
         return Err(error::located(&source, p.into_vec()));
@@ -721,12 +720,14 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         models,
         variants,
         protocol,
-        compare,
         store,
+        compare,
     })
 }
 
-fn check_folds(raw: Option<&RawFolds>, p: &mut Problems) -> Folds {
+/// `external`: the spec has a `test-dataset`, so an explicit split may leave `test` empty
+/// ("train on all of A, test on B").
+fn check_folds(raw: Option<&RawFolds>, external: bool, p: &mut Problems) -> Folds {
     let at = FieldPath::root().key("folds");
     match raw {
         None | Some(RawFolds::LeaveOneUserOut) => Folds::LeaveOneUserOut,
@@ -737,8 +738,16 @@ fn check_folds(raw: Option<&RawFolds>, p: &mut Problems) -> Folds {
         Some(RawFolds::Explicit { train, test }) => {
             let at = at.key("explicit");
             for (side, list) in [("train", train), ("test", test)] {
-                if list.is_empty() {
-                    p.push(at.key(side), format!("{side} must list at least one user"));
+                if list.is_empty() && !(side == "test" && external) {
+                    p.push(
+                        at.key(side),
+                        if side == "test" {
+                            "test must list at least one user (or the spec names a test-dataset)"
+                                .to_string()
+                        } else {
+                            format!("{side} must list at least one user")
+                        },
+                    );
                 }
                 if let Some((i, u)) = check::first_duplicate(list) {
                     p.push(at.key(side).index(i), format!("user `{u}` is listed twice"));
