@@ -83,32 +83,40 @@ fn import_then_describe_reports_the_gyro_defect() {
 }
 
 #[test]
-fn a_truncated_file_fails_the_import_by_name_and_line_and_keeps_the_rest() {
-    let src = tempfile::tempdir().expect("temp dir");
-    std::fs::copy(
-        hugadb().join("HuGaDB_v1_various_01_04.txt"),
-        src.path().join("HuGaDB_v1_various_01_04.txt"),
-    )
-    .expect("copy");
+fn a_malformed_file_fails_the_import_by_name_and_line_and_a_cut_recording_keeps_its_rows() {
     let text_in =
         std::fs::read_to_string(hugadb().join("HuGaDB_v1_various_01_06.txt")).expect("read");
-    let cut: usize = text_in
-        .split_inclusive('\n')
-        .take(10)
-        .map(str::len)
-        .sum::<usize>()
-        + 9;
-    std::fs::write(
-        src.path().join("HuGaDB_v1_various_01_06.txt"),
-        &text_in[..cut],
-    )
-    .expect("write");
-    let work = tempfile::tempdir().expect("temp dir");
-    let srcs = src.path().to_string_lossy().to_string();
-    let o = gaitcast(
-        &["data", "import", "hugadb", &srcs, "--out", "data/h"],
-        work.path(),
-    );
+    let upto = |lines: usize| -> usize {
+        text_in
+            .split_inclusive('\n')
+            .take(lines)
+            .map(str::len)
+            .sum::<usize>()
+    };
+    let cut = upto(10) + 9;
+    let import = |content: &str| {
+        let src = tempfile::tempdir().expect("temp dir");
+        std::fs::copy(
+            hugadb().join("HuGaDB_v1_various_01_04.txt"),
+            src.path().join("HuGaDB_v1_various_01_04.txt"),
+        )
+        .expect("copy");
+        std::fs::write(src.path().join("HuGaDB_v1_various_01_06.txt"), content).expect("write");
+        let work = tempfile::tempdir().expect("temp dir");
+        let srcs = src.path().to_string_lossy().to_string();
+        let o = gaitcast(
+            &["data", "import", "hugadb", &srcs, "--out", "data/h"],
+            work.path(),
+        );
+        let verify = gaitcast(&["data", "verify", "data/h"], work.path());
+        assert!(verify.status.success(), "{:?}", text(&verify));
+        let manifest =
+            std::fs::read_to_string(work.path().join("data/h/manifest.yaml")).expect("manifest");
+        (o, manifest)
+    };
+    // Line 11 cut short with rows after it: a malformed interior row rejects its file, names
+    // file and line, and the other file is kept.
+    let (o, _) = import(&format!("{}\n{}", &text_in[..cut], &text_in[upto(11)..]));
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(1), "{out}\n{err}");
     assert!(err.contains("HuGaDB_v1_various_01_06.txt:11:"), "{err}");
@@ -116,8 +124,16 @@ fn a_truncated_file_fails_the_import_by_name_and_line_and_keeps_the_rest() {
         out.contains("imported 1 sequences") && out.contains("1 files rejected"),
         "{out}"
     );
-    let o = gaitcast(&["data", "verify", "data/h"], work.path());
-    assert!(o.status.success(), "{:?}", text(&o));
+    // The same file cut mid-write at line 11 (a recording that stopped): the partial last line
+    // is dropped with a finding, the complete rows before it are kept.
+    let (o, manifest) = import(&text_in[..cut]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{out}\n{err}");
+    assert!(
+        out.contains("imported 2 sequences") && out.contains("0 files rejected"),
+        "{out}"
+    );
+    assert!(manifest.contains("truncated-last-line"), "{manifest}");
 }
 
 #[test]
