@@ -942,6 +942,19 @@ mod tests {
         s.iter().collect()
     }
 
+    /// The small TCN trained on the toy data with `cfg`, validated on the toy validation user.
+    fn train_toy(cfg: &TrainConfig) -> TrainOutcome {
+        let (train_seqs, val_seqs) = toy_data();
+        train(
+            &small_tcn(),
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            cfg,
+        )
+        .expect("trains")
+    }
+
     #[test]
     fn loss_falls_on_a_small_synthetic_problem() {
         let (train_seqs, val_seqs) = toy_data();
@@ -1053,22 +1066,15 @@ mod tests {
 
     #[test]
     fn min_epochs_keeps_no_earlier_epoch_and_does_not_stop_before() {
-        let (train_seqs, val_seqs) = toy_data();
-        // As above no epoch beats the first eligible one by 1e9; with min_epochs 4 the first
-        // eligible epoch is 4, so epochs 1..=3 always run and are never kept.
+        let (train_seqs, _) = toy_data();
+        // No epoch beats the first eligible one by 1e9; with min_epochs 4 the first eligible
+        // epoch is 4, so epochs 1..=3 always run and are never kept.
         let cfg = quick()
             .with_min_delta(1e9)
             .with_patience(2)
             .with_max_epochs(10)
             .with_min_epochs(4);
-        let out = train(
-            &small_tcn(),
-            &features(),
-            &refs(&train_seqs),
-            &refs(&val_seqs),
-            &cfg,
-        )
-        .expect("trains");
+        let out = train_toy(&cfg);
         assert_eq!(out.log.best_epoch, Some(4));
         assert!(out.log.stopped_early);
         assert_eq!(out.log.epochs.len(), 6, "4, then patience 2");
@@ -1189,16 +1195,8 @@ mod tests {
 
     #[test]
     fn a_model_that_did_not_learn_is_flagged() {
-        let (train_seqs, val_seqs) = toy_data();
         // A learning rate far too small to move the weights: the loss stays at initialisation.
-        let stuck = train(
-            &small_tcn(),
-            &features(),
-            &refs(&train_seqs),
-            &refs(&val_seqs),
-            &quick().with_lr(1e-12).with_max_epochs(1),
-        )
-        .expect("trains");
+        let stuck = train_toy(&quick().with_lr(1e-12).with_max_epochs(1));
         let check = stuck
             .model
             .meta
@@ -1208,14 +1206,7 @@ mod tests {
             .expect("a fit check");
         assert!(!check.learned, "{check:?}");
         assert!(!check.reasons.is_empty());
-        let learned = train(
-            &small_tcn(),
-            &features(),
-            &refs(&train_seqs),
-            &refs(&val_seqs),
-            &quick(),
-        )
-        .expect("trains");
+        let learned = train_toy(&quick());
         let check = learned
             .model
             .meta

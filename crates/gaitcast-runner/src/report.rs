@@ -108,25 +108,7 @@ pub fn gather(
 
     // Per user and seed, offset 0; the renderer averages each user's seeds (the user is the
     // independent unit) and shows the spread over seeds.
-    let user_auroc: Vec<UserScore> = q(
-        reg,
-        &format!(
-            "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} AND metric = 'auroc' \
-             AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {own} AND value IS NOT NULL \
-             GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed"
-        ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| {
-        Some(UserScore {
-            model: s(&r[0])?,
-            user: s(&r[1])?,
-            seed: r[2].as_i64().map(|v| v as u64),
-            auroc: r[3].as_f64()?,
-        })
-    })
-    .collect();
+    let user_auroc = user_scores(reg, experiment, &own)?;
 
     let (comparisons, comparisons_note) =
         declared_comparisons(experiment, exp.spec_yaml.as_deref());
@@ -343,29 +325,47 @@ fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, Runne
         })
     })
     .collect();
-    let external_rows = q(
+    let external = user_scores(reg, experiment, &format!("NOT {own}"))?;
+    let external_dataset = q(
         reg,
         &format!(
-            "SELECT model, \"user\", seed, avg(value), any_value(dataset) FROM experiment_metrics \
-             WHERE experiment = {e} AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 \
-             AND status = 'done' AND NOT {own} AND value IS NOT NULL \
-             GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed"
+            "SELECT any_value(dataset) FROM experiment_metrics WHERE experiment = {e} AND NOT {own}"
         ),
-    )?;
-    let external_dataset = external_rows.rows.first().and_then(|r| s(&r[4]));
-    let external = external_rows
-        .rows
-        .iter()
-        .filter_map(|r| {
-            Some(UserScore {
-                model: s(&r[0])?,
-                user: s(&r[1])?,
-                seed: r[2].as_i64().map(|v| v as u64),
-                auroc: r[3].as_f64()?,
-            })
-        })
-        .collect();
+    )?
+    .rows
+    .first()
+    .and_then(|r| s(&r[0]));
     Ok((flags, partial, external, external_dataset))
+}
+
+/// Macro AUROC at offset 0 per model, user and seed of `experiment`, over the rows `filter`
+/// (an SQL condition) selects.
+fn user_scores(
+    reg: &Registry,
+    experiment: &str,
+    filter: &str,
+) -> Result<Vec<UserScore>, RunnerError> {
+    let e = lit(experiment);
+    Ok(q(
+        reg,
+        &format!(
+            "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
+             AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' \
+             AND {filter} AND value IS NOT NULL GROUP BY model, \"user\", seed \
+             ORDER BY model, \"user\", seed"
+        ),
+    )?
+    .rows
+    .iter()
+    .filter_map(|r| {
+        Some(UserScore {
+            model: s(&r[0])?,
+            user: s(&r[1])?,
+            seed: r[2].as_i64().map(|v| v as u64),
+            auroc: r[3].as_f64()?,
+        })
+    })
+    .collect())
 }
 
 /// The comparisons declared in the experiment's spec, read from the spec text the registry
