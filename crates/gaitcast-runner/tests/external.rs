@@ -165,3 +165,63 @@ fn a_run_that_scores_no_sample_fails_and_says_why() {
         "{err}"
     );
 }
+
+/// The fit check reaches the registry and the run's outcome: a TCN whose learning rate cannot
+/// move its weights is flagged *not learned*, a forest never is.
+#[test]
+fn a_model_that_did_not_learn_is_flagged_in_the_registry_and_the_outcome() {
+    let (_dir, ws) = workspace();
+    let yaml = spec("leave-one-user-out", "data/synth-b").replace(
+        "validation: none }",
+        "validation: { share: 0.3 }, lr: 1.0e-12 }",
+    );
+    let spec_path = ws.root.join("experiments/external.yaml");
+    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
+    std::fs::write(&spec_path, &yaml).expect("spec");
+    let planned = plan(&ws, &spec_path).expect("plans");
+    let flagged = std::sync::Mutex::new(Vec::new());
+    execute_pending(&ws, &planned, 1, &|event| {
+        if let gaitcast_runner::Event::Finish {
+            plan,
+            outcome: gaitcast_runner::Outcome::Done { not_learned, .. },
+            ..
+        } = event
+        {
+            flagged
+                .lock()
+                .expect("lock")
+                .push((plan.model.clone(), not_learned.len()));
+        }
+    })
+    .expect("executes");
+    let flagged = flagged.into_inner().expect("lock");
+    assert_eq!(flagged.len(), 6);
+    for (model, n) in &flagged {
+        assert_eq!(*n, usize::from(model == "tcn"), "{model}");
+    }
+    let reg = Registry::open_read_only(&ws.registry).expect("opens");
+    let q = reg
+        .query(
+            "SELECT model, learned, reasons, val_sequences FROM experiment_fits \
+             ORDER BY model, fold",
+        )
+        .expect("queries");
+    assert_eq!(q.rows.len(), 6);
+    for r in &q.rows {
+        match (&r[0], &r[1]) {
+            (Value::Text(m), Value::Bool(learned)) if m == "tcn" => {
+                assert!(!learned, "{r:?}");
+                assert!(
+                    matches!(&r[2], Value::Text(t) if t.contains("constant predictor")),
+                    "{r:?}"
+                );
+                assert!(
+                    matches!(r[3], Value::Int(n) if n > 0),
+                    "validated on a share: {r:?}"
+                );
+            }
+            (Value::Text(m), Value::Bool(learned)) if m == "rf" => assert!(learned, "{r:?}"),
+            other => panic!("unexpected row {other:?}"),
+        }
+    }
+}
