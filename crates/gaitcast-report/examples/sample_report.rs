@@ -239,6 +239,7 @@ fn sample() -> ExperimentData {
                     ordering: Some(ordering),
                     seed: Some(0),
                     auroc: mean + 0.006 * (u as f64 - 2.0) + 0.002 * (ordering as f64 - 2.5),
+                    n_classes: Some(3),
                 })
             })
         })

@@ -399,6 +399,9 @@ pub struct DayRun {
     pub seed: Option<u64>,
     /// AUROC on the day's test sequences; not finite: left out.
     pub auroc: f64,
+    /// The classes that AUROC averaged (fewer than 3 when the day's test sequences lack one).
+    #[serde(default)]
+    pub n_classes: Option<i64>,
 }
 
 /// One epoch of one training run.

@@ -169,6 +169,8 @@ pub(crate) struct DayRow {
     n_runs: usize,
     /// Whether the interval leaves [0, 1] (drawn clipped).
     clipped: bool,
+    /// Runs whose macro AUROC averaged fewer than three classes.
+    partial: usize,
 }
 
 /// One day of one series of the self-labelling plot, over users.
@@ -1211,6 +1213,15 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
             n_users: d.n_users,
             n_runs: d.runs.len(),
             clipped: d.ci.is_some_and(|(lo, hi)| lo < 0.0 || hi > 1.0),
+            partial: data
+                .days
+                .iter()
+                .filter(|r| {
+                    r.day == d.day
+                        && (d.series == r.arm || d.series == format!("{} {}", r.model, r.arm))
+                        && r.n_classes.is_some_and(|n| n < 3)
+                })
+                .count(),
         })
         .collect();
     if days_svg.is_none() {

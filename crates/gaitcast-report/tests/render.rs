@@ -184,6 +184,8 @@ fn full() -> ExperimentData {
                             + 0.002 * a as f64
                             + 0.004 * u as f64
                             + 0.0013 * ordering as f64,
+                        // The first ordering's test sequences hold two classes.
+                        n_classes: Some(2 + ordering),
                     })
                 })
             })
@@ -921,4 +923,19 @@ fn not_learned_models_class_counts_and_external_users_are_shown() {
     assert!(html.contains("External validation on other-lab"));
     assert!(ext.contains("<td data-stat=\"n\">2</td>"), "{ext}");
     assert!(ext.contains("<td data-stat=\"mean\">0.850</td>"), "{ext}");
+}
+
+#[test]
+fn day_rows_count_the_runs_over_fewer_than_three_classes() {
+    let html = render_experiment(&full()).expect("renders");
+    let table = &html[html.find("data-table=\"days\"").expect("days table")..];
+    let table = &table[..table.find("</table>").expect("end")];
+    // Every arm and day: 5 users × 2 orderings, the first ordering over two classes.
+    let rows = table.matches("<tr data-arm=").count();
+    assert!(rows > 0);
+    assert_eq!(
+        table.matches("<td data-stat=\"partial\">5</td>").count(),
+        rows,
+        "{table}"
+    );
 }

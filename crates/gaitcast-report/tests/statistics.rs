@@ -294,6 +294,7 @@ fn day(user: &str, ordering: i64, day: i64, auroc: f64) -> DayRun {
         ordering: Some(ordering),
         seed: Some(0),
         auroc,
+        n_classes: Some(3),
     }
 }
 

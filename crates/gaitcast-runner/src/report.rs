@@ -199,7 +199,7 @@ pub fn gather(
     let days: Vec<DayRun> = q(
         reg,
         &format!(
-            "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc FROM experiment_days \
+            "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
              WHERE experiment = {e} AND auroc IS NOT NULL AND status = 'done' \
              ORDER BY arm, \"day\", model, \"user\", ordering, seed"
         ),
@@ -215,6 +215,7 @@ pub fn gather(
             ordering: r[4].as_i64(),
             seed: r[5].as_i64().map(|v| v as u64),
             auroc: r[6].as_f64()?,
+            n_classes: r[7].as_i64(),
         })
     })
     .collect();
