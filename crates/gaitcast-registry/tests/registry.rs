@@ -497,7 +497,7 @@ fn an_empty_registry_has_every_view_with_zero_rows() {
     }
     let typed = query(
         &registry,
-        "SELECT typeof(\"offset\"), typeof(value) FROM (SELECT * FROM metrics UNION ALL SELECT NULL, NULL, NULL, NULL, 1, NULL, NULL, 0.5, NULL)",
+        "SELECT typeof(\"offset\"), typeof(value) FROM (SELECT * FROM metrics UNION ALL SELECT NULL, NULL, NULL, NULL, NULL, 1, NULL, NULL, 0.5, NULL, NULL)",
     );
     assert_eq!(
         typed.rows[0],
