@@ -12,7 +12,7 @@
 # - at most 20 epochs, patience 4; angle offset ±5° and gain ±10 % augmentation.
 # A model whose kept epoch did not learn (training loss ≥ 0.9 × the constant predictor's, or
 # validation AUROC < 0.7) is flagged in the `fits` view and on the report.
-# About 80 minutes per seed of the TCN on 2 cores.
+# Measured: 88 min for all 90 runs on 2 cores (RAYON_NUM_THREADS=1 gaitcast run … --jobs 2).
 name: hugadb-current-time
 description: >-
   Estimation at the current time on HuGaDB v1: TCN (at most 20 epochs, early stopping on a
