@@ -443,7 +443,15 @@ fn an_empty_registry_has_every_view_with_zero_rows() {
         ),
         (
             "confusion",
-            vec!["run_id", "dataset", "user", "offset", "truth", "predicted", "count"],
+            vec![
+                "run_id",
+                "dataset",
+                "user",
+                "offset",
+                "truth",
+                "predicted",
+                "count",
+            ],
         ),
         (
             "fits",
