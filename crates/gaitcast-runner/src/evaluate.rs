@@ -84,15 +84,8 @@ fn auroc_rows(
     let a = match ovr_macro_auroc_masked(p, 3, l) {
         Ok(a) => a,
         Err(_) => {
-            let scored: Vec<usize> = l.iter().flatten().copied().collect();
-            let mut present = [false; 3];
-            for &c in &scored {
-                if c < 3 {
-                    present[c] = true;
-                }
-            }
-            let classes = present.iter().filter(|&&b| b).count() as i32;
-            out.push(row("macro", None, scored.len() as i64, classes));
+            let (scored, classes) = scored_and_classes(l);
+            out.push(row("macro", None, scored, classes));
             return;
         }
     };
@@ -204,19 +197,24 @@ pub fn auroc_at_zero(est: &[Estimates<'_>], start: usize) -> (Option<f64>, i64, 
             Some(a.classes_used.len() as i32),
         ),
         Err(_) => {
-            let mut present = [false; 3];
-            for &c in l.iter().flatten() {
-                if c < 3 {
-                    present[c] = true;
-                }
-            }
-            (
-                None,
-                l.iter().filter(|x| x.is_some()).count() as i64,
-                Some(present.iter().filter(|&&b| b).count() as i32),
-            )
+            let (scored, classes) = scored_and_classes(&l);
+            (None, scored, Some(classes))
         }
     }
+}
+
+/// The number of scored labels and of distinct classes among them.
+fn scored_and_classes(l: &[Option<usize>]) -> (i64, i32) {
+    let mut present = [false; 3];
+    for &c in l.iter().flatten() {
+        if let Some(p) = present.get_mut(c) {
+            *p = true;
+        }
+    }
+    (
+        l.iter().flatten().count() as i64,
+        present.iter().filter(|&&b| b).count() as i32,
+    )
 }
 
 #[cfg(test)]
