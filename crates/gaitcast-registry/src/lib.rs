@@ -168,14 +168,13 @@ mod error;
 mod record;
 mod registry;
 mod result;
-mod time;
 mod views;
 
 pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR};
 pub use error::{RegistryError, Result};
+pub use gaitcast_layout::now_rfc3339;
 pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};
 pub use registry::{
     Access, Experiment, IndexReport, ModelEntry, NewDeployment, Registry, RunEntry, SkippedRun,
 };
 pub use result::{QueryResult, Value};
-pub use time::now_rfc3339;

@@ -357,7 +357,7 @@ impl Registry {
         self.writable("add an experiment")?;
         check_name(name)?;
         let spec_path = spec_path.as_ref().to_string_lossy().into_owned();
-        let added_at = crate::time::now_rfc3339();
+        let added_at = gaitcast_layout::now_rfc3339();
         let folder = self.root.join(EXPERIMENTS_DIR);
         std::fs::create_dir_all(&folder).map_err(|source| RegistryError::Io {
             path: folder.clone(),
@@ -520,7 +520,7 @@ impl Registry {
             id,
             suit: new.suit.to_owned(),
             model_id: new.model_id.to_owned(),
-            published_at: crate::time::now_rfc3339(),
+            published_at: gaitcast_layout::now_rfc3339(),
             outcome: new.outcome.to_owned(),
             detail: new.detail.map(str::to_owned),
         };

@@ -15,7 +15,7 @@ use arrow::record_batch::RecordBatch;
 use arrow::util::display::{ArrayFormatter, FormatOptions};
 use serde::Serialize;
 
-use crate::time;
+use gaitcast_layout::time;
 
 /// One owned cell of a query result.
 #[derive(Clone, Debug, PartialEq, Serialize)]

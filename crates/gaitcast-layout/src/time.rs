@@ -1,6 +1,6 @@
 //! Just enough calendar arithmetic to write timestamps as RFC 3339 text in UTC, without a date
 //! crate: the registry stamps `added_at` and `published_at`, and turns DuckDB's timestamps into
-//! text for [`crate::Value`].
+//! text for the registry's query values.
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -17,7 +17,7 @@ pub fn now_rfc3339() -> String {
 /// Microseconds since the Unix epoch as `YYYY-MM-DDTHH:MM:SS[.ffffff]`, with a trailing `Z`
 /// when `zoned` (the value is an instant in UTC) and a space instead of `T` when not (a naive
 /// timestamp, as DuckDB prints it).
-pub(crate) fn format_micros(micros: i64, zoned: bool) -> String {
+pub fn format_micros(micros: i64, zoned: bool) -> String {
     let seconds = micros.div_euclid(1_000_000);
     let fraction = micros.rem_euclid(1_000_000);
     let days = seconds.div_euclid(86_400);
@@ -40,7 +40,7 @@ pub(crate) fn format_micros(micros: i64, zoned: bool) -> String {
 }
 
 /// Days since the Unix epoch as `YYYY-MM-DD` (proleptic Gregorian; H. Hinnant's algorithm).
-pub(crate) fn format_date(days: i64) -> String {
+pub fn format_date(days: i64) -> String {
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
     let day_of_era = z.rem_euclid(146_097);

@@ -1,0 +1,269 @@
+//! Path owners: the folders and files of a registry root and of a suit's state folder.
+//!
+//! Names that come from users or the wire (run ids, device names, model folders) are only
+//! joined after [`is_safe_name`] accepted them; the methods that take such a name assume it was
+//! checked (ids made by gaitcast always pass).
+
+use std::path::{Path, PathBuf};
+
+/// True for a name that is safe as one path segment: non-empty, at most 128 bytes, ASCII
+/// letters, digits, `-`, `_` and `.`, not starting with a dot (so never `.`, `..` or a
+/// temporary name).
+pub fn is_safe_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 128
+        && !name.starts_with('.')
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
+}
+
+/// The layout of a registry root.
+///
+/// ```text
+/// <root>/gaitcast.duckdb          the catalog (rebuildable from everything below)
+/// <root>/deployments.jsonl        the append-only deployment log
+/// <root>/experiments/<name>.yaml  spec copies (+ sidecars)
+/// <root>/runs/<run-id>/           complete run folders; `.tmp-<id>-<pid>` while being written
+/// <root>/claims/<run-id>          who is computing a run
+/// <root>/queue/                   queued experiment specs
+/// <root>/suit-evals/<id>/         suit replays of held-out users
+/// <root>/suits/<device>/          what the lab last published to a suit
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RegistryLayout {
+    root: PathBuf,
+}
+
+impl RegistryLayout {
+    /// The catalog's file name.
+    pub const DB_FILE: &'static str = "gaitcast.duckdb";
+    /// The deployment log's file name.
+    pub const DEPLOYMENT_LOG: &'static str = "deployments.jsonl";
+    /// The folder of complete run folders.
+    pub const RUNS_DIR: &'static str = "runs";
+    /// The folder of experiment spec copies.
+    pub const EXPERIMENTS_DIR: &'static str = "experiments";
+    /// The folder of run claims.
+    pub const CLAIMS_DIR: &'static str = "claims";
+    /// The folder of queued specs.
+    pub const QUEUE_DIR: &'static str = "queue";
+    /// The folder of suit replays.
+    pub const SUIT_EVALS_DIR: &'static str = "suit-evals";
+    /// The folder of per-suit lab state.
+    pub const SUITS_DIR: &'static str = "suits";
+    /// The file a complete run folder is marked by (written last).
+    pub const RUN_JSON: &'static str = "run.json";
+    /// The prefix of a run folder being written.
+    pub const TMP_RUN_PREFIX: &'static str = ".tmp-";
+
+    /// The registry rooted at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+
+    /// The root folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The DuckDB catalog file.
+    pub fn db(&self) -> PathBuf {
+        self.root.join(Self::DB_FILE)
+    }
+
+    /// The append-only deployment log.
+    pub fn deployment_log(&self) -> PathBuf {
+        self.root.join(Self::DEPLOYMENT_LOG)
+    }
+
+    /// The folder of experiment spec copies.
+    pub fn experiments(&self) -> PathBuf {
+        self.root.join(Self::EXPERIMENTS_DIR)
+    }
+
+    /// The folder of run folders.
+    pub fn runs(&self) -> PathBuf {
+        self.root.join(Self::RUNS_DIR)
+    }
+
+    /// A complete run's folder.
+    pub fn run(&self, run_id: &str) -> PathBuf {
+        self.runs().join(run_id)
+    }
+
+    /// The temporary folder process `pid` writes run `run_id` into before the rename.
+    pub fn run_staging(&self, run_id: &str, pid: u32) -> PathBuf {
+        self.runs()
+            .join(format!("{}{run_id}-{pid}", Self::TMP_RUN_PREFIX))
+    }
+
+    /// The run id and pid of a staging folder's name, if it is one.
+    pub fn parse_run_staging(name: &str) -> Option<(&str, u32)> {
+        let rest = name.strip_prefix(Self::TMP_RUN_PREFIX)?;
+        let (id, pid) = rest.rsplit_once('-')?;
+        Some((id, pid.parse().ok()?))
+    }
+
+    /// The folder of run claims.
+    pub fn claims(&self) -> PathBuf {
+        self.root.join(Self::CLAIMS_DIR)
+    }
+
+    /// The claim file of one run.
+    pub fn claim(&self, run_id: &str) -> PathBuf {
+        self.claims().join(run_id)
+    }
+
+    /// The folder of queued specs.
+    pub fn queue(&self) -> PathBuf {
+        self.root.join(Self::QUEUE_DIR)
+    }
+
+    /// The folder of suit replays.
+    pub fn suit_evals(&self) -> PathBuf {
+        self.root.join(Self::SUIT_EVALS_DIR)
+    }
+
+    /// One suit replay's folder.
+    pub fn suit_eval(&self, id: &str) -> PathBuf {
+        self.suit_evals().join(id)
+    }
+
+    /// The folder of per-suit lab state.
+    pub fn suits(&self) -> PathBuf {
+        self.root.join(Self::SUITS_DIR)
+    }
+
+    /// The lab's state for one suit.
+    pub fn suit(&self, device: &str) -> PathBuf {
+        self.suits().join(device)
+    }
+
+    /// The bundle bytes last published to a suit (served to late joiners).
+    pub fn suit_current_bundle(&self, device: &str) -> PathBuf {
+        self.suit(device).join("current.bundle")
+    }
+}
+
+/// The layout of a suit's state folder.
+///
+/// ```text
+/// <state>/current.json             pointer to the served model (replaced atomically)
+/// <state>/models/<sha16>/bundle    installed, verified bundles
+/// <state>/staging/<name>/          where a bundle is unpacked and verified
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SuitLayout {
+    root: PathBuf,
+}
+
+impl SuitLayout {
+    /// The pointer file's name.
+    pub const CURRENT: &'static str = "current.json";
+    /// The folder of installed models.
+    pub const MODELS_DIR: &'static str = "models";
+    /// The staging folder.
+    pub const STAGING_DIR: &'static str = "staging";
+    /// A bundle's file name inside its model folder.
+    pub const BUNDLE_FILE: &'static str = "bundle";
+
+    /// The suit state rooted at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+
+    /// The root folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The pointer to the served model.
+    pub fn current(&self) -> PathBuf {
+        self.root.join(Self::CURRENT)
+    }
+
+    /// The folder of installed models.
+    pub fn models(&self) -> PathBuf {
+        self.root.join(Self::MODELS_DIR)
+    }
+
+    /// The folder name (relative to the root) of the model whose bundle has this sha256.
+    pub fn model_folder(sha256_hex: &str) -> String {
+        let short = sha256_hex.get(..16).unwrap_or(sha256_hex);
+        format!("{}/{short}", Self::MODELS_DIR)
+    }
+
+    /// A folder relative to the root, as stored in `current.json`; `None` unless it is
+    /// `models/<safe name>` (a pointer file cannot send the suit elsewhere).
+    pub fn resolve_model_folder(&self, folder: &str) -> Option<PathBuf> {
+        let (dir, name) = folder.split_once('/')?;
+        (dir == Self::MODELS_DIR && is_safe_name(name)).then(|| self.models().join(name))
+    }
+
+    /// The staging folder called `name`.
+    pub fn staging(&self, name: &str) -> PathBuf {
+        self.root.join(Self::STAGING_DIR).join(name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn safe_names() {
+        for good in ["p01", "suit-7", "a_b.c", "f03ec72304f8f829"] {
+            assert!(is_safe_name(good), "{good}");
+        }
+        for bad in [
+            "",
+            ".",
+            "..",
+            ".tmp-x",
+            "a/b",
+            "a\\b",
+            "é",
+            &"x".repeat(129),
+        ] {
+            assert!(!is_safe_name(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn staging_names_round_trip() {
+        let layout = RegistryLayout::new("/r");
+        let staged = layout.run_staging("abc123", 42);
+        assert_eq!(staged, Path::new("/r/runs/.tmp-abc123-42"));
+        let name = staged.file_name().and_then(|n| n.to_str()).expect("name");
+        assert_eq!(
+            RegistryLayout::parse_run_staging(name),
+            Some(("abc123", 42))
+        );
+        assert_eq!(RegistryLayout::parse_run_staging("abc123"), None);
+        assert_eq!(RegistryLayout::parse_run_staging(".tmp-abc-x"), None);
+    }
+
+    #[test]
+    fn a_pointer_cannot_leave_the_models_folder() {
+        let suit = SuitLayout::new("/s");
+        assert_eq!(
+            suit.resolve_model_folder("models/0123abcd"),
+            Some(PathBuf::from("/s/models/0123abcd"))
+        );
+        for bad in [
+            "../etc",
+            "models/..",
+            "models/../x",
+            "staging/x",
+            "models/a/b",
+            "/etc",
+        ] {
+            assert_eq!(suit.resolve_model_folder(bad), None, "{bad}");
+        }
+        assert_eq!(
+            SuitLayout::model_folder("0123456789abcdef0123"),
+            "models/0123456789abcdef"
+        );
+    }
+}
