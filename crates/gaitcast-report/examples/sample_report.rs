@@ -83,7 +83,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-fn sample() -> ExperimentData {
+pub fn sample() -> ExperimentData {
     let mut rng = Rng(7);
     let models = ["tcn", "transformer", "rf"];
     let users = ["01", "02", "03", "04", "05"];

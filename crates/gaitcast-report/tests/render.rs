@@ -939,3 +939,56 @@ fn day_rows_count_the_runs_over_fewer_than_three_classes() {
         "{table}"
     );
 }
+
+/// Replaces what changes without the page changing: the code version and the time the data was
+/// read (the input's), and the crate's version in the footer.
+fn redacted(html: &str, data: &ExperimentData) -> String {
+    let mut html = html.replace(&data.code_version, "[code-version]");
+    if let Some(at) = &data.generated_at {
+        html = html.replace(at, "[generated-at]");
+    }
+    html.replace(
+        &format!("gaitcast-report {}", env!("CARGO_PKG_VERSION")),
+        "gaitcast-report [version]",
+    )
+}
+
+/// The whole page for the fixed input, byte for byte: a change of layout, a plot's geometry or
+/// a number's format shows as a snapshot diff (`cargo insta review`, or `INSTA_UPDATE=always`).
+#[test]
+fn experiment_page_snapshot() {
+    let data = full();
+    let html = render_experiment(&data).expect("renders");
+    insta::assert_snapshot!("experiment_page", redacted(&html, &data));
+}
+
+#[test]
+fn index_page_snapshot() {
+    let entries = [
+        IndexEntry {
+            name: "paper-current-time".into(),
+            href: "paper-current-time/index.html".into(),
+            models: vec!["tcn".into(), "rf".into()],
+            n_runs: 10,
+            n_failed: 1,
+            headline: Some("tcn 0.962 · rf 0.925".into()),
+            dataset: "data/hugadb-v1".into(),
+            code_version: "v0.1.0-7-gabcdef0".into(),
+            generated_at: Some("2025-01-01T00:00:00Z".into()),
+            ..Default::default()
+        },
+        IndexEntry {
+            name: "synthetic-smoke".into(),
+            href: "synthetic-smoke/index.html".into(),
+            synthetic: true,
+            models: vec!["rf".into()],
+            n_runs: 2,
+            ..Default::default()
+        },
+    ];
+    let html = render_index(&entries).expect("renders");
+    let html = html
+        .replace("v0.1.0-7-gabcdef0", "[code-version]")
+        .replace("2025-01-01T00:00:00Z", "[generated-at]");
+    insta::assert_snapshot!("index_page", html);
+}

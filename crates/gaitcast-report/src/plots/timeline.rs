@@ -1,0 +1,411 @@
+//! One sequence's inference (the paper's Fig. 6): input signals, probabilities as a heat map,
+//! ground truth and estimate.
+
+use std::fmt::Write as _;
+
+use super::{LEFT, plot_width};
+use crate::error::{ReportError, Result};
+use crate::format::{coord, esc};
+use crate::input::Timeline;
+use crate::svg::{
+    Frame, LegendItem, Svg, Swatch, decimate, extent, labelled, legend_height, nice_domain,
+    polyline, ticks,
+};
+
+/// Colour of the ground truth in the timeline (orange, as in the paper).
+const TRUTH: &str = "#ff7f0e";
+/// Colour of the estimate and of the probabilities (blue, as in the paper).
+const ESTIMATE: &str = "#0b2559";
+const HEAT: &str = "#1f77b4";
+/// Colours of the input signals.
+const SIGNALS: [&str; 6] = [
+    "#333333", "#8c8c8c", "#5b3a8c", "#2a7f62", "#a0522d", "#b03060",
+];
+
+fn check_len(what: &str, len: usize, expected: usize) -> Result<()> {
+    if len == expected {
+        Ok(())
+    } else {
+        Err(ReportError::invalid(
+            format!("timeline.{what}"),
+            format!("has {len} values, expected one per sample ({expected})"),
+        ))
+    }
+}
+
+/// One sequence's inference (the paper's Fig. 6): the input signals with the input window
+/// shaded, and below, on one row per class, the target-window probabilities as a blue heat map
+/// (darker is more probable), the ground truth and the estimate at k.
+pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<String>> {
+    let n = tl.t.len();
+    if n == 0 {
+        return Ok(None);
+    }
+    for s in &tl.signals {
+        check_len(&format!("signals[{}].values", s.name), s.values.len(), n)?;
+    }
+    if !tl.labels.is_empty() {
+        check_len("labels", tl.labels.len(), n)?;
+    }
+    if !tl.estimates.is_empty() {
+        check_len("estimates", tl.estimates.len(), n)?;
+    }
+    if !tl.step_probs.is_empty() {
+        check_len("step_probs", tl.step_probs.len(), n)?;
+    }
+    if tl.k >= n {
+        return Err(ReportError::invalid(
+            "timeline.k",
+            format!("{} is not a sample index (the sequence has {n})", tl.k),
+        ));
+    }
+    if let Some(w) = &tl.window_probs {
+        check_len("window_probs.probs", w.probs.len(), w.offsets.len())?;
+    }
+    let n_classes = classes.len().max(1);
+    let class_out_of_range = tl
+        .labels
+        .iter()
+        .chain(&tl.estimates)
+        .flatten()
+        .find(|&&c| c >= n_classes);
+    if let Some(c) = class_out_of_range {
+        return Err(ReportError::invalid(
+            "timeline",
+            format!("class index {c} names no class ({n_classes} classes)"),
+        ));
+    }
+    if tl.t.iter().any(|t| !t.is_finite()) {
+        return Err(ReportError::invalid("timeline.t", "times must be finite"));
+    }
+
+    // Sample spacing: the median step (robust to a dropped sample).
+    let mut steps: Vec<f64> = tl.t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let dt = steps.get(steps.len() / 2).copied().unwrap_or(0.01).abs();
+    let dt = if dt > 0.0 { dt } else { 0.01 };
+    let t_lo = tl.t.iter().copied().fold(f64::INFINITY, f64::min) - dt / 2.0;
+    let t_hi = tl.t.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dt / 2.0;
+
+    let mut legend: Vec<LegendItem> = tl
+        .signals
+        .iter()
+        .enumerate()
+        .map(|(i, s)| LegendItem {
+            label: s.name.clone(),
+            swatch: Swatch::Line {
+                color: SIGNALS[i % SIGNALS.len()].to_owned(),
+                dash: None,
+                width: 1.6,
+                marker: false,
+            },
+        })
+        .collect();
+    legend.push(LegendItem {
+        label: format!("input window (M+1 = {} samples)", tl.input_window),
+        swatch: Swatch::Box {
+            color: "#000".to_owned(),
+            opacity: 0.1,
+        },
+    });
+    if tl.labels.iter().any(Option::is_some) {
+        legend.push(LegendItem {
+            label: "ground truth".to_owned(),
+            swatch: Swatch::Line {
+                color: TRUTH.to_owned(),
+                dash: None,
+                width: 3.0,
+                marker: false,
+            },
+        });
+    }
+    if tl.estimates.iter().any(Option::is_some) {
+        legend.push(LegendItem {
+            label: "estimate at k".to_owned(),
+            swatch: Swatch::Line {
+                color: ESTIMATE.to_owned(),
+                dash: None,
+                width: 2.0,
+                marker: false,
+            },
+        });
+    }
+    let has_heat = tl.window_probs.is_some() || !tl.step_probs.is_empty();
+    if has_heat {
+        legend.push(LegendItem {
+            label: if tl.window_probs.is_some() {
+                "target-window probability at k (darker = higher)".to_owned()
+            } else {
+                "class probability (darker = higher)".to_owned()
+            },
+            swatch: Swatch::Box {
+                color: HEAT.to_owned(),
+                opacity: 0.7,
+            },
+        });
+    }
+    let legend_h = legend_height(&legend, plot_width());
+    let top = Frame {
+        left: LEFT,
+        top: 12.0 + legend_h + 14.0,
+        width: plot_width(),
+        height: 200.0,
+    };
+    let bottom = Frame {
+        left: LEFT,
+        top: top.bottom() + 22.0,
+        width: plot_width(),
+        height: 46.0 * n_classes as f64,
+    };
+    let height = bottom.bottom() + 56.0;
+    let mut svg = Svg::new("timeline", height, "Inference over one sequence");
+    svg.legend(&legend, LEFT, 8.0, plot_width());
+
+    let xs_top = top.x_scale((t_lo, t_hi));
+    let (xt, xd) = ticks(t_lo, t_hi, 10);
+    let x_ticks = labelled(&xt, xd);
+
+    // Top panel: the signals.
+    svg.raw("<g data-panel=\"signals\">");
+    let y_ext =
+        extent(tl.signals.iter().flat_map(|s| s.values.iter().copied())).unwrap_or((-1.0, 1.0));
+    let y_dom = nice_domain(y_ext.0, y_ext.1, 6);
+    let ys_top = top.y_scale(y_dom);
+    let (yt, yd) = ticks(y_dom.0, y_dom.1, 6);
+    let units: Vec<&str> = tl
+        .signals
+        .iter()
+        .filter_map(|s| s.unit.as_deref())
+        .collect();
+    let unit = match units.first() {
+        Some(u) if units.len() == tl.signals.len() && units.iter().all(|v| v == u) => {
+            format!("signal ({u})")
+        }
+        _ => "signal".to_owned(),
+    };
+    // The x axis of the top panel shares its ticks with the bottom one but has no labels.
+    let unlabelled: Vec<_> = x_ticks
+        .iter()
+        .map(|t| crate::svg::Tick {
+            value: t.value,
+            label: String::new(),
+        })
+        .collect();
+    svg.x_axis(&top, &xs_top, &unlabelled, "", false, true);
+    svg.y_axis(&top, &ys_top, &labelled(&yt, yd), &unit);
+    let k_lo = tl.k.saturating_sub(tl.input_window.saturating_sub(1));
+    let (w0, w1) = (tl.t[k_lo] - dt / 2.0, tl.t[tl.k] + dt / 2.0);
+    svg.rect(
+        xs_top.map(w0),
+        top.top,
+        xs_top.map(w1) - xs_top.map(w0),
+        top.height,
+        &format!(
+            " data-role=\"input-window\" data-start=\"{k_lo}\" data-end=\"{}\" fill=\"#000\" fill-opacity=\"0.1\"",
+            tl.k
+        ),
+    );
+    let buckets = (plot_width() as usize).max(1);
+    for (i, s) in tl.signals.iter().enumerate() {
+        let pts: Vec<_> = decimate(&tl.t, &s.values, buckets)
+            .into_iter()
+            .map(|p| p.map(|(x, y)| (xs_top.map(x), ys_top.map(y))))
+            .collect();
+        svg.raw(&format!(
+            "<path data-series=\"{}\" data-kind=\"signal\" d=\"{}\" fill=\"none\" stroke=\"{}\" \
+             stroke-width=\"1.6\" stroke-linejoin=\"round\"/>",
+            esc(&s.name),
+            polyline(pts),
+            SIGNALS[i % SIGNALS.len()]
+        ));
+    }
+    let xk = xs_top.map(tl.t[tl.k]);
+    svg.line(
+        (xk, top.top),
+        (xk, bottom.bottom()),
+        " data-role=\"k\" stroke=\"#000\" stroke-width=\"1\" stroke-dasharray=\"4 3\"",
+    );
+    svg.text(
+        xk + 4.0,
+        top.top + 14.0,
+        "start",
+        " font-style=\"italic\"",
+        "k",
+    );
+    svg.frame(&top);
+    svg.raw("</g>");
+
+    // Bottom panel: classes as rows, SA on top.
+    svg.raw("<g data-panel=\"classes\">");
+    let xs = bottom.x_scale((t_lo, t_hi));
+    let row_h = bottom.height / n_classes as f64;
+    let row_y = |c: usize| bottom.top + row_h * (c as f64 + 0.5);
+    svg.x_axis(&bottom, &xs, &x_ticks, "time (s)", false, true);
+    svg.raw("<g data-axis=\"classes\">");
+    for (c, name) in classes.iter().enumerate() {
+        svg.text(bottom.left - 8.0, row_y(c) + 4.5, "end", "", name);
+        if c > 0 {
+            let y = bottom.top + row_h * c as f64;
+            svg.line((bottom.left, y), (bottom.right(), y), " stroke=\"#e3e3e3\"");
+        }
+    }
+    svg.raw("</g>");
+
+    // Heat map: per-step rows first (whole sequence), then the window at k on top.
+    if !tl.step_probs.is_empty() {
+        svg.raw("<g data-role=\"heat\" data-heat=\"steps\">");
+        for c in 0..n_classes {
+            heat_row(
+                &mut svg,
+                (0..n).map(|i| (i, tl.step_probs[i].get(c).copied())),
+                &tl.t,
+                dt,
+                &xs,
+                (bottom.top + row_h * c as f64, row_h),
+            );
+        }
+        svg.raw("</g>");
+    }
+    if let Some(w) = &tl.window_probs {
+        svg.raw("<g data-role=\"heat\" data-heat=\"window\">");
+        let index = |o: i32| {
+            let i = tl.k as i64 + i64::from(o);
+            (0..n as i64).contains(&i).then_some(i as usize)
+        };
+        let mut rows: Vec<(usize, &Vec<f64>)> = w
+            .offsets
+            .iter()
+            .zip(&w.probs)
+            .filter_map(|(&o, p)| index(o).map(|i| (i, p)))
+            .collect();
+        rows.sort_by_key(|(i, _)| *i);
+        for c in 0..n_classes {
+            heat_row(
+                &mut svg,
+                rows.iter().map(|(i, p)| (*i, p.get(c).copied())),
+                &tl.t,
+                dt,
+                &xs,
+                (bottom.top + row_h * c as f64, row_h),
+            );
+        }
+        svg.raw("</g>");
+        if let (Some(lo), Some(hi)) = (
+            w.offsets.iter().filter_map(|&o| index(o)).min(),
+            w.offsets.iter().filter_map(|&o| index(o)).max(),
+        ) {
+            let (x0, x1) = (xs.map(tl.t[lo] - dt / 2.0), xs.map(tl.t[hi] + dt / 2.0));
+            svg.rect(
+                x0,
+                bottom.top,
+                x1 - x0,
+                bottom.height,
+                " data-role=\"target-window\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"1.2\" stroke-dasharray=\"4 3\"",
+            );
+        }
+    }
+    // The truth a little below each row's centre and the estimate a little above, so that both
+    // stay visible where they agree; a white halo keeps them readable over the heat map.
+    let halo = "fill=\"none\" stroke=\"#fff\" stroke-width=\"5.5\" stroke-linejoin=\"round\" stroke-opacity=\"0.9\"";
+    if tl.labels.iter().any(Option::is_some) {
+        let d = step_path(&tl.labels, &tl.t, dt, &xs, &|c| row_y(c) + 4.0);
+        svg.raw(&format!("<path data-role=\"halo\" d=\"{d}\" {halo}/>"));
+        svg.raw(&format!(
+            "<path data-series=\"truth\" data-kind=\"truth\" d=\"{d}\" fill=\"none\" stroke=\"{TRUTH}\" \
+             stroke-width=\"3\" stroke-linejoin=\"round\"/>"
+        ));
+    }
+    if tl.estimates.iter().any(Option::is_some) {
+        let d = step_path(&tl.estimates, &tl.t, dt, &xs, &|c| row_y(c) - 4.0);
+        svg.raw(&format!("<path data-role=\"halo\" d=\"{d}\" {halo}/>"));
+        svg.raw(&format!(
+            "<path data-series=\"estimate\" data-kind=\"estimate\" d=\"{d}\" fill=\"none\" \
+             stroke=\"{ESTIMATE}\" stroke-width=\"2.2\" stroke-linejoin=\"round\"/>"
+        ));
+    }
+    svg.frame(&bottom);
+    svg.raw("</g>");
+    Ok(Some(svg.finish()))
+}
+
+/// One class row of a heat map: runs of samples whose probability rounds to the same shade are
+/// merged into one rectangle.
+fn heat_row(
+    svg: &mut Svg,
+    cells: impl Iterator<Item = (usize, Option<f64>)>,
+    t: &[f64],
+    dt: f64,
+    xs: &crate::svg::Scale,
+    (y, h): (f64, f64),
+) {
+    const LEVELS: f64 = 20.0;
+    let mut run: Option<(usize, usize, u32)> = None;
+    let flush = |svg: &mut Svg, run: Option<(usize, usize, u32)>| {
+        if let Some((a, b, level)) = run.filter(|r| r.2 > 0) {
+            let (x0, x1) = (xs.map(t[a] - dt / 2.0), xs.map(t[b] + dt / 2.0));
+            svg.rect(
+                x0,
+                y,
+                x1 - x0,
+                h,
+                &format!(
+                    " fill=\"{HEAT}\" fill-opacity=\"{:.2}\"",
+                    f64::from(level) / LEVELS * 0.9
+                ),
+            );
+        }
+    };
+    for (i, p) in cells {
+        let level = p
+            .filter(|p| p.is_finite())
+            .map(|p| (p.clamp(0.0, 1.0) * LEVELS).round() as u32);
+        match (run, level) {
+            (Some((a, b, l)), Some(level)) if l == level && b + 1 == i => {
+                run = Some((a, i, l));
+            }
+            (_, Some(level)) => {
+                flush(svg, run);
+                run = Some((i, i, level));
+            }
+            (_, None) => {
+                flush(svg, run);
+                run = None;
+            }
+        }
+    }
+    flush(svg, run);
+}
+
+/// A step line through a class sequence (one row per class), broken where there is no class.
+fn step_path(
+    classes: &[Option<usize>],
+    t: &[f64],
+    dt: f64,
+    xs: &crate::svg::Scale,
+    row_y: &dyn Fn(usize) -> f64,
+) -> String {
+    let mut d = String::new();
+    let mut prev: Option<usize> = None;
+    for (i, c) in classes.iter().enumerate() {
+        match (prev, *c) {
+            (None, Some(c)) => {
+                let _ = write!(
+                    d,
+                    "M{},{}H{}",
+                    coord(xs.map(t[i] - dt / 2.0)),
+                    coord(row_y(c)),
+                    coord(xs.map(t[i] + dt / 2.0))
+                );
+            }
+            (Some(p), Some(c)) => {
+                if p != c {
+                    let _ = write!(d, "V{}", coord(row_y(c)));
+                }
+                let _ = write!(d, "H{}", coord(xs.map(t[i] + dt / 2.0)));
+            }
+            (_, None) => {}
+        }
+        prev = *c;
+    }
+    d
+}

@@ -1,0 +1,549 @@
+//! The per-user AUROC table and its tests: the seed means per user, the spread over seeds, the
+//! declared comparisons (in their declared direction, Holm-adjusted over the declared set) and
+//! the exploratory two-sided pairs.
+
+use gaitcast_eval::{Alternative, WilcoxonMethodUsed, WilcoxonOptions, holm, wilcoxon};
+use serde::Serialize;
+
+use super::push_unique;
+use super::stats::{PerSeed, mean_and_ci, paired, per_seed, seed_means};
+use crate::error::{ReportError, Result};
+use crate::format::{fixed, p_value};
+use crate::input::ExperimentData;
+
+#[derive(Serialize)]
+pub(crate) struct Cell {
+    model: String,
+    text: String,
+    /// Whether this is the best value of its row.
+    best: bool,
+}
+
+#[derive(Serialize)]
+pub(crate) struct UserRow {
+    user: String,
+    cells: Vec<Cell>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Summary {
+    model: String,
+    mean: String,
+    ci: String,
+    n: usize,
+}
+
+#[derive(Serialize)]
+pub(crate) struct UserTable {
+    models: Vec<String>,
+    rows: Vec<UserRow>,
+    summary: Vec<Summary>,
+}
+
+/// One declared comparison's test, in its declared direction.
+#[derive(Serialize)]
+pub(crate) struct DeclaredRow {
+    model: String,
+    against: String,
+    /// `greater`, `less` or `two-sided`.
+    alternative: &'static str,
+    /// `>`, `<` or `≠`, between the two models' names.
+    sign: &'static str,
+    metric: String,
+    offset: i32,
+    /// Users both models scored (the pairs tested, before zero differences are dropped).
+    n_users: usize,
+    /// Non-zero differences ranked.
+    n: String,
+    /// Mean over the paired users of `model − against`.
+    mean_diff: String,
+    method: String,
+    statistic: String,
+    p: String,
+    p_holm: String,
+    /// The unrounded values, for machines (`data-` attributes).
+    p_raw: String,
+    p_holm_raw: String,
+    note: String,
+}
+
+/// Any other pair of models: two-sided, not part of the declared family.
+#[derive(Serialize)]
+pub(crate) struct ExploratoryRow {
+    a: String,
+    b: String,
+    n_users: usize,
+    n: String,
+    /// Mean over the paired users of `a − b`.
+    mean_diff: String,
+    method: String,
+    /// SciPy's two-sided statistic, `min(W+, W−)`.
+    statistic: String,
+    p: String,
+    p_raw: String,
+    note: String,
+}
+
+/// The spread over seeds of one model: the mean over users of each seed's values.
+#[derive(Serialize)]
+pub(crate) struct SeedRow {
+    model: String,
+    /// One entry per seed of [`SeedSpread::seeds`]; a dash where the model lacks that seed.
+    means: Vec<String>,
+    min: String,
+    max: String,
+    n_seeds: usize,
+}
+
+#[derive(Serialize)]
+pub(crate) struct SeedSpread {
+    seeds: Vec<String>,
+    rows: Vec<SeedRow>,
+}
+
+/// The per-seed means over users of each model, when some model has several seeds.
+fn seed_spread(per: &PerSeed<'_>, models: &[String]) -> Option<SeedSpread> {
+    let mut seeds: Vec<Option<u64>> = per.values().flat_map(|s| s.keys().copied()).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let several = models.iter().any(|m| {
+        let mut own: Vec<Option<u64>> = per
+            .iter()
+            .filter(|((pm, _), _)| pm == m)
+            .flat_map(|(_, s)| s.keys().copied())
+            .collect();
+        own.sort_unstable();
+        own.dedup();
+        own.len() > 1
+    });
+    if !several {
+        return None;
+    }
+    let rows = models
+        .iter()
+        .map(|m| {
+            let means: Vec<Option<f64>> = seeds
+                .iter()
+                .map(|seed| {
+                    let v: Vec<f64> = per
+                        .iter()
+                        .filter(|((pm, _), _)| pm == m)
+                        .filter_map(|(_, s)| s.get(seed).copied())
+                        .filter(|v| v.is_finite())
+                        .collect();
+                    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+                })
+                .collect();
+            let present: Vec<f64> = means.iter().flatten().copied().collect();
+            let dash = || "\u{2014}".to_owned();
+            SeedRow {
+                model: m.clone(),
+                means: means
+                    .iter()
+                    .map(|v| v.map_or_else(dash, |v| fixed(v, 3)))
+                    .collect(),
+                min: present
+                    .iter()
+                    .copied()
+                    .reduce(f64::min)
+                    .map_or_else(dash, |v| fixed(v, 3)),
+                max: present
+                    .iter()
+                    .copied()
+                    .reduce(f64::max)
+                    .map_or_else(dash, |v| fixed(v, 3)),
+                n_seeds: present.len(),
+            }
+        })
+        .collect();
+    Some(SeedSpread {
+        seeds: seeds
+            .iter()
+            .map(|s| s.map_or_else(|| "(none)".to_owned(), |s| s.to_string()))
+            .collect(),
+        rows,
+    })
+}
+
+fn method_name(m: WilcoxonMethodUsed) -> &'static str {
+    match m {
+        WilcoxonMethodUsed::Exact => "exact",
+        WilcoxonMethodUsed::Asymptotic => "normal approximation",
+        WilcoxonMethodUsed::Permutation => "exact (permutation, ties)",
+    }
+}
+
+fn zeros_note(n_zeros: usize) -> String {
+    if n_zeros > 0 {
+        format!("{n_zeros} tied user(s) dropped")
+    } else {
+        String::new()
+    }
+}
+
+/// The declared comparisons, tested as declared and Holm-adjusted over the declared set.
+fn declared_tests(
+    data: &ExperimentData,
+    auroc: &PerSeed<'_>,
+    users: &[String],
+) -> Result<Vec<DeclaredRow>> {
+    if data.comparisons.is_empty() {
+        return Ok(Vec::new());
+    }
+    let dash = || "\u{2014}".to_owned();
+    let mut rows = Vec::new();
+    let mut ps: Vec<Option<f64>> = Vec::new();
+    for c in &data.comparisons {
+        // AUROC at the current time comes from the per-user table's own input.
+        let values = if c.metric == "auroc" && c.offset == 0 {
+            seed_means(auroc)
+        } else {
+            seed_means(&per_seed(
+                data.metric_scores
+                    .iter()
+                    .filter(|s| s.metric == c.metric && s.offset == c.offset)
+                    .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.value)),
+                "metric_scores",
+            )?)
+        };
+        let mut all_users: Vec<String> = users.to_vec();
+        for (_, u) in values.keys() {
+            push_unique(&mut all_users, u);
+        }
+        let pairs = paired(&values, &all_users, &c.model, &c.against);
+        let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+        let mean_diff = if pairs.is_empty() {
+            dash()
+        } else {
+            fixed(
+                pairs.iter().map(|(a, b)| a - b).sum::<f64>() / pairs.len() as f64,
+                3,
+            )
+        };
+        let (alternative, sign) = match c.alternative {
+            Alternative::Greater => ("greater", ">"),
+            Alternative::Less => ("less", "<"),
+            Alternative::TwoSided => ("two-sided", "\u{2260}"),
+        };
+        let test = if pairs.is_empty() {
+            Err(format!(
+                "no user has both a {} and a {} value of {} at offset {}",
+                c.model, c.against, c.metric, c.offset
+            ))
+        } else {
+            wilcoxon(
+                &x,
+                &y,
+                &WilcoxonOptions {
+                    alternative: c.alternative,
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| e.to_string())
+        };
+        ps.push(test.as_ref().ok().map(|t| t.p_value));
+        // The fields both outcomes share; a test that ran fills in its numbers, one that could
+        // not run says why.
+        let mut row = DeclaredRow {
+            model: c.model.clone(),
+            against: c.against.clone(),
+            alternative,
+            sign,
+            metric: c.metric.clone(),
+            offset: c.offset,
+            n_users: pairs.len(),
+            n: dash(),
+            mean_diff,
+            method: String::new(),
+            statistic: dash(),
+            p: dash(),
+            p_holm: String::new(),
+            p_raw: String::new(),
+            p_holm_raw: String::new(),
+            note: String::new(),
+        };
+        match test {
+            Ok(t) => {
+                row.n = t.n.to_string();
+                row.method = method_name(t.method).to_owned();
+                row.statistic = format!(
+                    "{} = {}",
+                    if c.alternative == Alternative::TwoSided {
+                        "min(W+, W\u{2212})"
+                    } else {
+                        "W+"
+                    },
+                    format_rank(t.statistic)
+                );
+                row.p = p_value(t.p_value);
+                row.p_raw = t.p_value.to_string();
+                row.note = zeros_note(t.n_zeros);
+            }
+            Err(why) => row.note = format!("{why}; counted as p = 1 in the Holm family"),
+        }
+        rows.push(row);
+    }
+    // The family is the declared set: a test that could not be computed still counts, as p = 1,
+    // so that a missing result never makes the others look stronger.
+    let family: Vec<f64> = ps.iter().map(|p| p.unwrap_or(1.0)).collect();
+    let adjusted = holm(&family).map_err(|e| ReportError::invalid("comparisons", e.to_string()))?;
+    for (row, a) in rows.iter_mut().zip(adjusted) {
+        row.p_holm = p_value(a);
+        row.p_holm_raw = a.to_string();
+    }
+    Ok(rows)
+}
+
+/// Per-user table (seed means), the seed spread, and the tests: the declared comparisons and,
+/// for every other pair of models, an exploratory two-sided test.
+#[allow(clippy::type_complexity)]
+pub(super) fn user_table(
+    data: &ExperimentData,
+    models: &[String],
+) -> Result<(
+    Option<UserTable>,
+    Vec<DeclaredRow>,
+    Vec<ExploratoryRow>,
+    Option<SeedSpread>,
+)> {
+    let per = per_seed(
+        data.user_auroc
+            .iter()
+            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
+        "user_auroc",
+    )?;
+    let mut users: Vec<String> = Vec::new();
+    for s in &data.user_auroc {
+        push_unique(&mut users, &s.user);
+    }
+    let declared = declared_tests(data, &per, &users)?;
+    if data.user_auroc.is_empty() {
+        return Ok((None, declared, Vec::new(), None));
+    }
+    let mut table_models: Vec<String> = Vec::new();
+    for m in models {
+        if data.user_auroc.iter().any(|s| &s.model == m) {
+            table_models.push(m.clone());
+        }
+    }
+    let scores = seed_means(&per);
+    let score = |m: &str, u: &str| scores.get(&(m, u)).copied();
+
+    let rows = users
+        .iter()
+        .map(|u| {
+            let best = table_models
+                .iter()
+                .filter_map(|m| score(m, u))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let cells = table_models
+                .iter()
+                .map(|m| {
+                    let v = score(m, u);
+                    Cell {
+                        model: m.clone(),
+                        text: match (v, per.contains_key(&(m.as_str(), u.as_str()))) {
+                            (Some(v), _) => fixed(v, 3),
+                            (None, true) => "n/a".to_owned(),
+                            (None, false) => "\u{2014}".to_owned(),
+                        },
+                        best: table_models.len() > 1 && v.is_some_and(|v| v == best),
+                    }
+                })
+                .collect();
+            UserRow {
+                user: u.clone(),
+                cells,
+            }
+        })
+        .collect();
+
+    let summary = table_models
+        .iter()
+        .map(|m| {
+            let values: Vec<f64> = users.iter().filter_map(|u| score(m, u)).collect();
+            let (mean, ci) = mean_and_ci(&values, |v| fixed(v, 3));
+            Summary {
+                model: m.clone(),
+                mean,
+                ci,
+                n: values.len(),
+            }
+        })
+        .collect();
+
+    // Exploratory: every pair of table models not declared (in either order) for AUROC at k.
+    let is_declared = |a: &str, b: &str| {
+        data.comparisons.iter().any(|c| {
+            c.metric == "auroc"
+                && c.offset == 0
+                && ((c.model == a && c.against == b) || (c.model == b && c.against == a))
+        })
+    };
+    let mut exploratory = Vec::new();
+    for (i, a) in table_models.iter().enumerate() {
+        for b in &table_models[i + 1..] {
+            if is_declared(a, b) {
+                continue;
+            }
+            let pairs = paired(&scores, &users, a, b);
+            if pairs.is_empty() {
+                continue;
+            }
+            let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+            let mean_diff = fixed(
+                pairs.iter().map(|(p, q)| p - q).sum::<f64>() / pairs.len() as f64,
+                3,
+            );
+            let mut row = ExploratoryRow {
+                a: a.clone(),
+                b: b.clone(),
+                n_users: pairs.len(),
+                n: "\u{2014}".to_owned(),
+                mean_diff,
+                method: String::new(),
+                statistic: "\u{2014}".to_owned(),
+                p: "\u{2014}".to_owned(),
+                p_raw: String::new(),
+                note: String::new(),
+            };
+            match wilcoxon(&x, &y, &WilcoxonOptions::default()) {
+                Ok(t) => {
+                    row.n = t.n.to_string();
+                    row.method = method_name(t.method).to_owned();
+                    row.statistic = format_rank(t.statistic);
+                    row.p = p_value(t.p_value);
+                    row.p_raw = t.p_value.to_string();
+                    row.note = zeros_note(t.n_zeros);
+                }
+                Err(e) => row.note = e.to_string(),
+            }
+            exploratory.push(row);
+        }
+    }
+    let spread = seed_spread(&per, &table_models);
+    Ok((
+        Some(UserTable {
+            models: table_models,
+            rows,
+            summary,
+        }),
+        declared,
+        exploratory,
+        spread,
+    ))
+}
+
+fn format_rank(r: f64) -> String {
+    if (r - r.round()).abs() < 1e-9 {
+        format!("{}", r.round() as i64)
+    } else {
+        fixed(r, 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::{DeclaredComparison, UserScore};
+
+    fn data(tcn: &[f64], rf: &[f64], declared: &[(&str, &str)]) -> ExperimentData {
+        let score = |model: &str, u: usize, auroc: f64| UserScore {
+            model: model.into(),
+            user: format!("u{u}"),
+            auroc,
+            seed: None,
+        };
+        let mut user_auroc: Vec<UserScore> = tcn
+            .iter()
+            .enumerate()
+            .map(|(u, a)| score("tcn", u, *a))
+            .collect();
+        user_auroc.extend(rf.iter().enumerate().map(|(u, a)| score("rf", u, *a)));
+        ExperimentData {
+            user_auroc,
+            comparisons: declared
+                .iter()
+                .map(|(model, against)| DeclaredComparison {
+                    model: (*model).into(),
+                    against: (*against).into(),
+                    alternative: Alternative::Greater,
+                    metric: "auroc".into(),
+                    offset: 0,
+                })
+                .collect(),
+            ..Default::default()
+        }
+    }
+
+    fn models() -> Vec<String> {
+        vec!["tcn".into(), "rf".into()]
+    }
+
+    #[test]
+    fn a_declared_test_that_ran_and_one_that_could_not() {
+        let tcn = [0.96, 0.97, 0.95, 0.98, 0.93];
+        let rf = [0.92, 0.90, 0.94, 0.93, 0.91];
+        let d = data(&tcn, &rf, &[("tcn", "rf"), ("tcn", "transformer")]);
+        let (table, declared, exploratory, spread) = user_table(&d, &models()).expect("valid");
+        assert!(table.is_some() && spread.is_none());
+        // The declared pair is not tested again as exploratory.
+        assert!(exploratory.is_empty());
+        let [ran, missing] = declared.as_slice() else {
+            panic!("two declared rows");
+        };
+        assert_eq!((ran.n_users, ran.n.as_str()), (5, "5"));
+        assert_eq!(ran.statistic, "W+ = 15");
+        assert_eq!(ran.method, "exact");
+        assert_eq!(ran.p, "0.0312");
+        assert_eq!(ran.mean_diff, "0.038");
+        assert!(ran.note.is_empty());
+        // Holm over two, the missing one counted as p = 1.
+        assert_eq!(ran.p_holm, "0.0625");
+        assert_eq!(missing.n_users, 0);
+        assert_eq!(
+            (
+                missing.n.as_str(),
+                missing.p.as_str(),
+                missing.statistic.as_str()
+            ),
+            ("\u{2014}", "\u{2014}", "\u{2014}")
+        );
+        assert!(missing.method.is_empty() && missing.p_raw.is_empty());
+        assert!(
+            missing
+                .note
+                .contains("no user has both a tcn and a transformer value")
+                && missing
+                    .note
+                    .ends_with("counted as p = 1 in the Holm family"),
+            "{}",
+            missing.note
+        );
+        assert_eq!(missing.p_holm, "1.0000");
+    }
+
+    #[test]
+    fn undeclared_pairs_are_exploratory_and_two_sided() {
+        let d = data(&[0.9, 0.8, 0.7], &[0.9, 0.7, 0.6], &[]);
+        let (_, declared, exploratory, _) = user_table(&d, &models()).expect("valid");
+        assert!(declared.is_empty());
+        let [row] = exploratory.as_slice() else {
+            panic!("one pair");
+        };
+        assert_eq!(
+            (row.a.as_str(), row.b.as_str(), row.n_users),
+            ("tcn", "rf", 3)
+        );
+        // The tied user is dropped from the ranks and said so.
+        assert_eq!(row.n, "2");
+        assert_eq!(row.note, "1 tied user(s) dropped");
+        assert!(!row.p_raw.is_empty());
+    }
+
+    #[test]
+    fn ranks_print_as_integers_when_whole() {
+        assert_eq!(format_rank(15.0), "15");
+        assert_eq!(format_rank(7.5), "7.5");
+    }
+}
