@@ -17,8 +17,56 @@ fn q(reg: &Registry, sql: &str) -> Result<QueryResult, RunnerError> {
     Ok(reg.query(sql)?)
 }
 
-fn s(v: &Value) -> Option<String> {
-    v.as_str().map(str::to_string)
+/// One result row, read by column: the one place where the report turns SQL values into the
+/// fields of the report's input structs. Every reader gives `None` for NULL (and for a value of
+/// another type), so a mapping says with `?` which columns a row cannot do without.
+#[derive(Clone, Copy)]
+struct Row<'a>(&'a [Value]);
+
+impl Row<'_> {
+    fn value(&self, i: usize) -> &Value {
+        self.0.get(i).unwrap_or(&Value::Null)
+    }
+    fn text(&self, i: usize) -> Option<String> {
+        self.value(i).as_str().map(str::to_string)
+    }
+    fn int(&self, i: usize) -> Option<i64> {
+        self.value(i).as_i64()
+    }
+    fn float(&self, i: usize) -> Option<f64> {
+        self.value(i).as_f64()
+    }
+    /// A seed: an integer column read as the unsigned seed the runner wrote.
+    fn seed(&self, i: usize) -> Option<u64> {
+        self.int(i).map(|v| v as u64)
+    }
+    /// A count: an integer, or a float where DuckDB widened a `sum` beyond 64 bits; never
+    /// negative.
+    fn count(&self, i: usize) -> Option<u64> {
+        let v = self.value(i);
+        v.as_i64()
+            .or(v.as_f64().map(|f| f as i64))
+            .map(|c| c.max(0) as u64)
+    }
+    /// A DuckDB list of numbers, which comes back as text like `[0.9, 0.8]`.
+    fn floats(&self, i: usize) -> Vec<f64> {
+        list_f64(self.value(i))
+    }
+}
+
+/// Runs `sql` and maps every row with `f`; a row that `f` maps to `None` (a NULL where the
+/// report needs a value) is left out.
+fn rows<T>(
+    reg: &Registry,
+    sql: &str,
+    f: impl FnMut(Row<'_>) -> Option<T>,
+) -> Result<Vec<T>, RunnerError> {
+    Ok(q(reg, sql)?
+        .rows
+        .iter()
+        .map(|r| Row(r))
+        .filter_map(f)
+        .collect())
 }
 
 fn lit(text: &str) -> String {
@@ -38,11 +86,9 @@ pub fn open(ws: &Workspace) -> Result<Registry, RunnerError> {
 
 /// The names of the experiments in the registry.
 pub fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
-    Ok(q(reg, "SELECT name FROM experiments ORDER BY name")?
-        .rows
-        .iter()
-        .filter_map(|r| s(&r[0]))
-        .collect())
+    rows(reg, "SELECT name FROM experiments ORDER BY name", |r| {
+        r.text(0)
+    })
 }
 
 /// Everything the report of `experiment` shows.
@@ -69,24 +115,27 @@ pub fn gather(
     let runs: Vec<RunInfo> = runs_q
         .rows
         .iter()
-        .map(|r| RunInfo {
-            run_id: s(&r[0]).unwrap_or_default(),
-            model: s(&r[1]).unwrap_or_default(),
-            arch: s(&r[2]).unwrap_or_default(),
-            fold: s(&r[3]),
-            user: s(&r[4]),
-            seed: r[5].as_i64().map(|v| v as u64),
-            arm: s(&r[6]),
-            day: r[7].as_i64(),
-            status: s(&r[8]).unwrap_or_default(),
-            error: s(&r[9]),
-            wall_s: r[10].as_f64(),
+        .map(|r| {
+            let r = Row(r);
+            RunInfo {
+                run_id: r.text(0).unwrap_or_default(),
+                model: r.text(1).unwrap_or_default(),
+                arch: r.text(2).unwrap_or_default(),
+                fold: r.text(3),
+                user: r.text(4),
+                seed: r.seed(5),
+                arm: r.text(6),
+                day: r.int(7),
+                status: r.text(8).unwrap_or_default(),
+                error: r.text(9),
+                wall_s: r.float(10),
+            }
         })
         .collect();
-    let first = runs_q.rows.first();
-    let code_version = first.and_then(|r| s(&r[11])).unwrap_or_default();
-    let dataset_path = first.and_then(|r| s(&r[12])).unwrap_or_default();
-    let fingerprint = first.and_then(|r| s(&r[13])).unwrap_or_default();
+    let first = runs_q.rows.first().map(|r| Row(r));
+    let code_version = first.and_then(|r| r.text(11)).unwrap_or_default();
+    let dataset_path = first.and_then(|r| r.text(12)).unwrap_or_default();
+    let fingerprint = first.and_then(|r| r.text(13)).unwrap_or_default();
     let dataset = Dataset::open(ws.root.join(&dataset_path)).ok();
     let rate_hz = dataset.as_ref().map_or(30.0, |d| d.manifest.rate_hz);
     let synthetic = dataset
@@ -128,18 +177,18 @@ pub fn gather(
     )?;
     let mut offset_curves = Vec::new();
     let mut model_offsets: BTreeMap<String, usize> = BTreeMap::new();
-    for r in &curve_rows.rows {
-        if s(&r[1]).as_deref() == Some("auroc") {
+    for r in curve_rows.rows.iter().map(|r| Row(r)) {
+        if r.text(1).as_deref() == Some("auroc") {
             *model_offsets
-                .entry(s(&r[0]).unwrap_or_default())
+                .entry(r.text(0).unwrap_or_default())
                 .or_default() += 1;
         }
     }
-    for r in &curve_rows.rows {
-        let (Some(model), Some(metric), Some(offset)) = (s(&r[0]), s(&r[1]), r[2].as_i64()) else {
+    for r in curve_rows.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(metric), Some(offset)) = (r.text(0), r.text(1), r.int(2)) else {
             continue;
         };
-        let values: Vec<f64> = list_f64(&r[3]);
+        let values: Vec<f64> = r.floats(3);
         if values.is_empty() {
             continue;
         }
@@ -180,7 +229,7 @@ pub fn gather(
         })
     };
 
-    let confusion: Vec<ConfusionCell> = q(
+    let confusion: Vec<ConfusionCell> = rows(
         reg,
         &format!(
             "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
@@ -188,50 +237,56 @@ pub fn gather(
              AND (c.dataset IS NULL OR c.dataset = {}) GROUP BY ALL ORDER BY ALL",
             lit(&primary)
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| Some(ConfusionCell { model: s(&r[0])?, truth: s(&r[1])?, predicted: s(&r[2])?, count: r[3].as_f64().or(r[3].as_i64().map(|v| v as f64))? as u64 }))
-    .collect();
+        |r| {
+            Some(ConfusionCell {
+                model: r.text(0)?,
+                truth: r.text(1)?,
+                predicted: r.text(2)?,
+                count: r.count(3)?,
+            })
+        },
+    )?;
 
     // Every run's AUROC per day: the renderer averages each user's orderings and seeds before
     // the mean and interval over users.
-    let days: Vec<DayRun> = q(
+    let days: Vec<DayRun> = rows(
         reg,
         &format!(
             "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
              WHERE experiment = {e} AND auroc IS NOT NULL AND status = 'done' \
              ORDER BY arm, \"day\", model, \"user\", ordering, seed"
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| {
-        Some(DayRun {
-            model: s(&r[0]).unwrap_or_default(),
-            arm: s(&r[1])?,
-            day: r[2].as_i64()?,
-            user: s(&r[3])?,
-            ordering: r[4].as_i64(),
-            seed: r[5].as_i64().map(|v| v as u64),
-            auroc: r[6].as_f64()?,
-            n_classes: r[7].as_i64(),
-        })
-    })
-    .collect();
+        |r| {
+            Some(DayRun {
+                model: r.text(0).unwrap_or_default(),
+                arm: r.text(1)?,
+                day: r.int(2)?,
+                user: r.text(3)?,
+                ordering: r.int(4),
+                seed: r.seed(5),
+                auroc: r.float(6)?,
+                n_classes: r.int(7),
+            })
+        },
+    )?;
 
-    let train_curves: Vec<TrainPoint> = q(
+    let train_curves: Vec<TrainPoint> = rows(
         reg,
         &format!(
             "SELECT r.model, l.run_id, l.epoch, l.train_loss, l.val_loss FROM experiment_runs e JOIN train_log l USING (run_id) \
              JOIN runs r USING (run_id) WHERE e.experiment = {e} AND r.arch <> 'random-forest' AND l.epoch < 1000 \
              AND isfinite(l.train_loss) ORDER BY r.model, l.run_id, l.epoch"
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| Some(TrainPoint { model: s(&r[0])?, run_id: s(&r[1])?, epoch: r[2].as_i64()? as u32, train_loss: r[3].as_f64()?, val_loss: r[4].as_f64() }))
-    .collect();
+        |r| {
+            Some(TrainPoint {
+                model: r.text(0)?,
+                run_id: r.text(1)?,
+                epoch: r.int(2)? as u32,
+                train_loss: r.float(3)?,
+                val_loss: r.float(4),
+            })
+        },
+    )?;
 
     let suit = suit(ws, reg, experiment)?;
 
@@ -287,55 +342,49 @@ type Quality = (
 /// validation scores of `experiment`.
 fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, RunnerError> {
     let e = lit(experiment);
-    let flags = q(
+    let flags = rows(
         reg,
         &format!(
             "SELECT model, fold, seed, \"day\", reasons FROM experiment_fits WHERE experiment = {e} \
              AND NOT learned ORDER BY model, fold, seed, \"day\""
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| {
-        Some(FitFlag {
-            model: s(&r[0])?,
-            fold: s(&r[1]),
-            seed: r[2].as_i64().map(|v| v as u64),
-            day: r[3].as_i64().unwrap_or(0),
-            reasons: s(&r[4]).unwrap_or_default(),
-        })
-    })
-    .collect();
-    let partial = q(
+        |r| {
+            Some(FitFlag {
+                model: r.text(0)?,
+                fold: r.text(1),
+                seed: r.seed(2),
+                day: r.int(3).unwrap_or(0),
+                reasons: r.text(4).unwrap_or_default(),
+            })
+        },
+    )?;
+    let partial = rows(
         reg,
         &format!(
             "SELECT model, \"user\", seed, n_classes, value FROM experiment_metrics WHERE experiment = {e} \
              AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {own} \
              AND n_classes < 3 ORDER BY model, \"user\", seed"
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| {
-        Some(ClassCount {
-            model: s(&r[0])?,
-            user: s(&r[1])?,
-            seed: r[2].as_i64().map(|v| v as u64),
-            n_classes: r[3].as_i64()?,
-            auroc: r[4].as_f64(),
-        })
-    })
-    .collect();
+        |r| {
+            Some(ClassCount {
+                model: r.text(0)?,
+                user: r.text(1)?,
+                seed: r.seed(2),
+                n_classes: r.int(3)?,
+                auroc: r.float(4),
+            })
+        },
+    )?;
     let external = user_scores(reg, experiment, &format!("NOT {own}"))?;
-    let external_dataset = q(
+    let external_dataset = rows(
         reg,
         &format!(
             "SELECT any_value(dataset) FROM experiment_metrics WHERE experiment = {e} AND NOT {own}"
         ),
+        |r| r.text(0),
     )?
-    .rows
-    .first()
-    .and_then(|r| s(&r[0]));
+    .into_iter()
+    .next();
     Ok((flags, partial, external, external_dataset))
 }
 
@@ -347,7 +396,7 @@ fn user_scores(
     filter: &str,
 ) -> Result<Vec<UserScore>, RunnerError> {
     let e = lit(experiment);
-    Ok(q(
+    rows(
         reg,
         &format!(
             "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
@@ -355,18 +404,15 @@ fn user_scores(
              AND {filter} AND value IS NOT NULL GROUP BY model, \"user\", seed \
              ORDER BY model, \"user\", seed"
         ),
-    )?
-    .rows
-    .iter()
-    .filter_map(|r| {
-        Some(UserScore {
-            model: s(&r[0])?,
-            user: s(&r[1])?,
-            seed: r[2].as_i64().map(|v| v as u64),
-            auroc: r[3].as_f64()?,
-        })
-    })
-    .collect())
+        |r| {
+            Some(UserScore {
+                model: r.text(0)?,
+                user: r.text(1)?,
+                seed: r.seed(2),
+                auroc: r.float(3)?,
+            })
+        },
+    )
 }
 
 /// The comparisons declared in the experiment's spec, read from the spec text the registry
@@ -431,7 +477,7 @@ fn metric_scores(
     let e = lit(experiment);
     let mut out = Vec::new();
     for (metric, offset) in wanted {
-        let rows = q(
+        out.extend(rows(
             reg,
             &format!(
                 "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
@@ -439,17 +485,17 @@ fn metric_scores(
                  GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed",
                 lit(metric)
             ),
-        )?;
-        out.extend(rows.rows.iter().filter_map(|r| {
-            Some(MetricScore {
-                model: s(&r[0])?,
-                user: s(&r[1])?,
-                seed: r[2].as_i64().map(|v| v as u64),
-                metric: metric.to_string(),
-                offset,
-                value: r[3].as_f64()?,
-            })
-        }));
+            |r| {
+                Some(MetricScore {
+                    model: r.text(0)?,
+                    user: r.text(1)?,
+                    seed: r.seed(2),
+                    metric: metric.to_string(),
+                    offset,
+                    value: r.float(3)?,
+                })
+            },
+        )?);
     }
     Ok(out)
 }
@@ -487,8 +533,8 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
     // model_id -> (model, eval_id, created_at), the most recent evaluation kept.
     let mut created: BTreeMap<String, Option<String>> = BTreeMap::new();
     let mut pick: BTreeMap<String, (String, String, Option<String>)> = BTreeMap::new();
-    for r in &pairs.rows {
-        let (Some(model_id), Some(model), Some(eval_id)) = (s(&r[0]), s(&r[1]), s(&r[2])) else {
+    for r in pairs.rows.iter().map(|r| Row(r)) {
+        let (Some(model_id), Some(model), Some(eval_id)) = (r.text(0), r.text(1), r.text(2)) else {
             continue;
         };
         let at = created
@@ -527,50 +573,45 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
              JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL ORDER BY 1, 2"
         ),
     )?;
-    let count = |v: &Value| {
-        v.as_i64()
-            .or(v.as_f64().map(|f| f as i64))
-            .unwrap_or(0)
-            .max(0) as u64
-    };
-    let mut rows: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
-    for r in &steps.rows {
-        let (Some(model), Some(user)) = (s(&r[0]), s(&r[1])) else {
+    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
+    let mut by_user: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
+    for r in steps.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
             continue;
         };
-        rows.insert(
+        by_user.insert(
             (model.clone(), user.clone()),
             SuitUserRow {
                 model,
                 user,
-                steps: count(&r[2]),
-                scored: count(&r[3]),
-                accuracy: r[4].as_f64(),
-                n_models: count(&r[5]),
-                eval_id: s(&r[6]),
+                steps: count(r, 2),
+                scored: count(r, 3),
+                accuracy: r.float(4),
+                n_models: count(r, 5),
+                eval_id: r.text(6),
                 ..Default::default()
             },
         );
     }
-    for r in &switches.rows {
-        let (Some(model), Some(user)) = (s(&r[0]), s(&r[1])) else {
+    for r in switches.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
             continue;
         };
-        let row = rows
+        let row = by_user
             .entry((model.clone(), user.clone()))
             .or_insert_with(|| SuitUserRow {
                 model,
                 user,
-                eval_id: s(&r[7]),
+                eval_id: r.text(7),
                 ..Default::default()
             });
-        row.switches = count(&r[2]);
-        row.missed = count(&r[3]);
-        row.latency_median_s = r[4].as_f64();
-        row.latency_mean_s = r[5].as_f64();
-        row.n_models = row.n_models.max(count(&r[6]));
+        row.switches = count(r, 2);
+        row.missed = count(r, 3);
+        row.latency_median_s = r.float(4);
+        row.latency_mean_s = r.float(5);
+        row.n_models = row.n_models.max(count(r, 6));
     }
-    Ok(rows.into_values().collect())
+    Ok(by_user.into_values().collect())
 }
 
 fn list_f64(v: &Value) -> Vec<f64> {
@@ -716,5 +757,153 @@ pub fn index_entry(data: &ExperimentData) -> IndexEntry {
         n_failed: data.runs.iter().filter(|r| r.status != "done").count(),
         headline,
         generated_at: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPEC: &str = "\
+name: t
+dataset: {path: data/synthetic-v1, features: [left_thigh_angle]}
+window: {target-half: 2}
+folds: leave-one-user-out
+seeds: [0]
+models:
+  rf: {arch: random-forest, trees: 2, window: 4}
+  tcn: {arch: tcn, channels: [4], kernel: 3, dilations: [1], epochs: 1}
+  wide: {arch: tcn, channels: [8], kernel: 3, dilations: [1], epochs: 1}
+protocol: cross-validation
+compare:
+  - { model: tcn, against: rf, alternative: greater }
+  - { model: wide, against: tcn, alternative: two-sided, metric: auroc, offset: 1 }
+";
+
+    #[test]
+    fn a_row_reads_its_columns_and_null_is_none() {
+        let values = [
+            Value::Text("tcn".into()),
+            Value::Int(7),
+            Value::Float(0.25),
+            Value::Null,
+            Value::Float(12.0),
+            Value::Int(-3),
+            Value::Text("[0.9, 0.8, x]".into()),
+        ];
+        let r = Row(&values);
+        assert_eq!(r.text(0).as_deref(), Some("tcn"));
+        assert_eq!(
+            (r.int(1), r.seed(1), r.float(1)),
+            (Some(7), Some(7), Some(7.0))
+        );
+        assert_eq!((r.float(2), r.int(2), r.text(2)), (Some(0.25), None, None));
+        assert_eq!(
+            (r.text(3), r.int(3), r.float(3), r.count(3)),
+            (None, None, None, None)
+        );
+        // A count widened to a float (DuckDB's `sum`) reads as an integer; never negative.
+        assert_eq!((r.count(4), r.count(5)), (Some(12), Some(0)));
+        assert_eq!(r.floats(6), [0.9, 0.8]);
+        // A column past the row's end reads as NULL rather than panicking.
+        assert_eq!(r.text(99), None);
+    }
+
+    #[test]
+    fn literals_are_quoted() {
+        assert_eq!(lit("plain"), "'plain'");
+        assert_eq!(lit("o'brien"), "'o''brien'");
+    }
+
+    #[test]
+    fn declared_comparisons_come_from_the_stored_spec() {
+        let (declared, note) = declared_comparisons("t", Some(SPEC));
+        assert_eq!(note, None);
+        let got: Vec<_> = declared
+            .iter()
+            .map(|c| {
+                (
+                    c.model.as_str(),
+                    c.against.as_str(),
+                    c.alternative,
+                    c.metric.as_str(),
+                    c.offset,
+                )
+            })
+            .collect();
+        use gaitcast_eval::Alternative::{Greater, TwoSided};
+        assert_eq!(
+            got,
+            [
+                ("tcn", "rf", Greater, "auroc", 0),
+                ("wide", "tcn", TwoSided, "auroc", 1)
+            ]
+        );
+        // Without spec text, or with one this code cannot parse, every test is exploratory and
+        // the page says why.
+        for (yaml, says) in [
+            (None, "no spec text"),
+            (Some("  "), "no spec text"),
+            (Some("name: [unclosed"), "does not parse"),
+        ] {
+            let (declared, note) = declared_comparisons("t", yaml);
+            assert!(declared.is_empty());
+            let note = note.expect("a note");
+            assert!(
+                note.contains(says) && note.contains("exploratory"),
+                "{note}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_index_headline_averages_each_users_seeds_first() {
+        let score = |model: &str, user: &str, seed, auroc| UserScore {
+            model: model.into(),
+            user: user.into(),
+            seed: Some(seed),
+            auroc,
+        };
+        let run = |model: &str, status: &str| RunInfo {
+            model: model.into(),
+            status: status.into(),
+            ..Default::default()
+        };
+        let data = ExperimentData {
+            name: "exp".into(),
+            runs: vec![run("tcn", "done"), run("rf", "failed"), run("tcn", "done")],
+            // u1's three seeds count once: (0.9 + 0.7) / 2, not (0.9·3 + 0.7) / 4.
+            user_auroc: vec![
+                score("tcn", "u1", 0, 0.9),
+                score("tcn", "u1", 1, 0.9),
+                score("tcn", "u1", 2, 0.9),
+                score("tcn", "u2", 0, 0.7),
+                score("rf", "u1", 0, f64::NAN),
+                score("rf", "u2", 0, 0.6),
+            ],
+            ..Default::default()
+        };
+        let entry = index_entry(&data);
+        assert_eq!(entry.href, "exp/index.html");
+        assert_eq!(entry.models, ["rf", "tcn"]);
+        assert_eq!((entry.n_runs, entry.n_failed), (3, 1));
+        assert_eq!(
+            entry.headline.as_deref(),
+            Some("rf 0.600, tcn 0.800 (mean AUROC at k)")
+        );
+        assert_eq!(index_entry(&ExperimentData::default()).headline, None);
+    }
+
+    #[test]
+    fn rows_skip_a_row_missing_a_required_value() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let reg = Registry::open(dir.path()).expect("registry");
+        let got = rows(
+            &reg,
+            "SELECT * FROM (VALUES ('a', 1), (NULL, 2), ('c', NULL)) AS t(name, n) ORDER BY 1",
+            |r| Some((r.text(0)?, r.int(1))),
+        )
+        .expect("query");
+        assert_eq!(got, [("a".to_owned(), Some(1)), ("c".to_owned(), None)]);
     }
 }

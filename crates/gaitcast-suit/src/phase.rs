@@ -796,16 +796,28 @@ pub(crate) mod suit_tests {
         assert_eq!(est.samples_seen(), 0);
     }
 
-    /// The raw HuGaDB folder beside the checkout (`GAITCAST_HUGADB` overrides it).
+    /// The raw HuGaDB folder beside the checkout (`../shared/datasets/hugadb-v1`;
+    /// `GAITCAST_HUGADB` overrides it). The recordings are part of the checkout's surroundings
+    /// here and in CI, so a missing folder fails the test, naming the path, rather than letting
+    /// it pass without checking anything.
     fn hugadb_dir() -> std::path::PathBuf {
-        if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
-            return p.into();
-        }
-        std::path::PathBuf::from(
-            std::env::var_os("CARGO_MANIFEST_DIR")
-                .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-        )
-        .join("../../../shared/datasets/hugadb-v1")
+        let dir = match std::env::var_os("GAITCAST_HUGADB") {
+            Some(p) => std::path::PathBuf::from(p),
+            // The checkout at run time, not only at compile time: a shared build cache may hold
+            // a test binary built in another clone.
+            None => std::path::PathBuf::from(
+                std::env::var_os("CARGO_MANIFEST_DIR")
+                    .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+            )
+            .join("../../../shared/datasets/hugadb-v1"),
+        };
+        assert!(
+            dir.join("files.tsv").is_file(),
+            "HuGaDB v1 is missing at {} (../shared/datasets/hugadb-v1 beside the workspace, or \
+             set GAITCAST_HUGADB): this test needs the real recordings",
+            dir.display()
+        );
+        dir
     }
 
     /// On real recordings: during level walking (runs of LG labels of at least 6 s, their first
@@ -815,10 +827,6 @@ pub(crate) mod suit_tests {
         use gaitcast_data::hugadb::{ImportOptions, convert, parse_file};
         use gaitcast_data::{Class, Label};
         let dir = hugadb_dir();
-        if !dir.join("files.tsv").exists() {
-            println!("skipped: no HuGaDB recordings at {}", dir.display());
-            return;
-        }
         let files = [
             "HuGaDB_v1_various_01_04.txt",
             "HuGaDB_v1_various_01_05.txt",
