@@ -130,6 +130,13 @@ impl RegistryLayout {
         self.suit_evals().join(id)
     }
 
+    /// The temporary folder process `pid` writes suit replay `id` into before the rename (the
+    /// same `.tmp-<id>-<pid>` form as a run's, so [`Self::parse_run_staging`] reads it too).
+    pub fn suit_eval_staging(&self, id: &str, pid: u32) -> PathBuf {
+        self.suit_evals()
+            .join(format!("{}{id}-{pid}", Self::TMP_RUN_PREFIX))
+    }
+
     /// The folder of per-suit lab state.
     pub fn suits(&self) -> PathBuf {
         self.root.join(Self::SUITS_DIR)
@@ -241,6 +248,14 @@ mod tests {
             Some(("abc123", 42))
         );
         assert_eq!(RegistryLayout::parse_run_staging("abc123"), None);
+        let eval = layout.suit_eval_staging("e1", 7);
+        assert_eq!(eval, Path::new("/r/suit-evals/.tmp-e1-7"));
+        assert_eq!(
+            RegistryLayout::parse_run_staging(".tmp-e1-7"),
+            Some(("e1", 7))
+        );
+        assert_eq!(layout.claim("abc"), Path::new("/r/claims/abc"));
+        assert_eq!(layout.queue(), Path::new("/r/queue"));
         assert_eq!(RegistryLayout::parse_run_staging(".tmp-abc-x"), None);
     }
 

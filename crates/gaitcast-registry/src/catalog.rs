@@ -5,9 +5,11 @@
 //! spec copies under `experiments/`, deployments from `deployments.jsonl`. That is what makes
 //! [`crate::Registry::rebuild`] possible.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use duckdb::{Connection, params};
+use gaitcast_layout::RegistryLayout;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{RegistryError, Result};
@@ -16,14 +18,16 @@ use crate::record::{self, RunRecord};
 /// The schema version this build writes; a catalog with another one must be rebuilt.
 pub(crate) const SCHEMA_VERSION: u32 = 1;
 
-/// The catalog's file name inside the registry root.
-pub const DB_FILE: &str = "gaitcast.duckdb";
-/// The folder of run folders inside the registry root.
-pub const RUNS_DIR: &str = "runs";
-/// The folder of experiment spec copies inside the registry root.
-pub const EXPERIMENTS_DIR: &str = "experiments";
-/// The append-only deployment log inside the registry root.
-pub const DEPLOYMENT_LOG: &str = "deployments.jsonl";
+/// The catalog's file name inside the registry root ([`RegistryLayout::DB_FILE`]).
+pub const DB_FILE: &str = RegistryLayout::DB_FILE;
+/// The folder of run folders inside the registry root ([`RegistryLayout::RUNS_DIR`]).
+pub const RUNS_DIR: &str = RegistryLayout::RUNS_DIR;
+/// The folder of experiment spec copies inside the registry root
+/// ([`RegistryLayout::EXPERIMENTS_DIR`]).
+pub const EXPERIMENTS_DIR: &str = RegistryLayout::EXPERIMENTS_DIR;
+/// The append-only deployment log inside the registry root
+/// ([`RegistryLayout::DEPLOYMENT_LOG`]).
+pub const DEPLOYMENT_LOG: &str = RegistryLayout::DEPLOYMENT_LOG;
 
 const SCHEMA: &str = r#"
 CREATE TABLE IF NOT EXISTS gaitcast_meta (
@@ -202,7 +206,7 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
             run.fold,
             run.user,
             seed,
-            run.arm.map(|arm| arm.as_str()),
+            run.arm.map(|arm| arm.name()),
             run.day,
             params_json,
             run.dataset,
@@ -383,7 +387,7 @@ pub(crate) fn read_deployment_log(path: &Path) -> Result<Vec<Deployment>> {
 /// The complete run folders under `<root>/runs`, sorted by name: every folder whose name does not
 /// start with a dot (those are still being written).
 pub(crate) fn run_folders(root: &Path) -> Result<Vec<PathBuf>> {
-    let runs = root.join(RUNS_DIR);
+    let runs = RegistryLayout::new(root).runs();
     let entries = match std::fs::read_dir(&runs) {
         Ok(entries) => entries,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -410,4 +414,19 @@ pub(crate) fn run_folders(root: &Path) -> Result<Vec<PathBuf>> {
     }
     folders.sort();
     Ok(folders)
+}
+
+/// The ids of the runs that are done: the complete folders under `<root>/runs` whose `run.json`
+/// reads and says `done`. This is the one meaning of *done* (what a resumed sweep must not
+/// recompute); it reads the files, not the catalog, so it answers while another process holds
+/// the catalog and counts a folder that was renamed into place but never indexed. A missing or
+/// unreadable `runs/` folder has no done run.
+pub fn done_runs(layout: &RegistryLayout) -> BTreeSet<String> {
+    run_folders(layout.root())
+        .unwrap_or_default()
+        .into_iter()
+        .filter_map(|dir| RunRecord::read(&dir).ok())
+        .filter(|run| run.status == record::RunStatus::Done)
+        .map(|run| run.run_id)
+        .collect()
 }

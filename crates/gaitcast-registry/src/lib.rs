@@ -168,9 +168,11 @@ mod error;
 mod record;
 mod registry;
 mod result;
+pub mod rows;
 mod views;
 
-pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR};
+pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
+pub use gaitcast_layout::RegistryLayout;
 pub use error::{RegistryError, Result};
 pub use gaitcast_layout::now_rfc3339;
 pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};

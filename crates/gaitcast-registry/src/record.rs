@@ -7,12 +7,13 @@
 
 use std::path::Path;
 
+use gaitcast_layout::RegistryLayout;
 use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::error::{RegistryError, Result};
 
-/// The name of the run description inside a run folder.
-pub const RUN_JSON: &str = "run.json";
+/// The name of the run description inside a run folder ([`RegistryLayout::RUN_JSON`]).
+pub const RUN_JSON: &str = RegistryLayout::RUN_JSON;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -34,28 +35,9 @@ impl RunStatus {
     }
 }
 
-/// The self-labelling protocol's arms (the paper's Fig. 6).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Arm {
-    /// Fine-tuned on the true labels of the new user's days.
-    GroundTruth,
-    /// Fine-tuned on the model's own predictions.
-    SelfLabel,
-    /// Fine-tuned on the model's own confident predictions only.
-    Thresholded,
-}
-
-impl Arm {
-    /// The spelling used in `run.json` and in the catalog.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::GroundTruth => "ground-truth",
-            Self::SelfLabel => "self-label",
-            Self::Thresholded => "thresholded",
-        }
-    }
-}
+/// The self-labelling protocol's arms (the paper's Fig. 6): the spec's one definition, stored
+/// kebab-case (`ground-truth`, `self-label`, `thresholded`).
+pub use gaitcast_spec::ArmKind as Arm;
 
 /// The contents of a run folder's `run.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

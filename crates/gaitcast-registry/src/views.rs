@@ -7,167 +7,16 @@
 //! registry folder that was moved works again on its next open. DuckDB's `read_parquet` refuses
 //! a glob that matches nothing, so a kind with no file yet gets an empty, typed `SELECT` with the
 //! contract's columns instead, and the views are written again once a run brings the first file.
+//! The kinds, their folders and their columns are [`crate::rows`]'s: the writers' contract.
 
 use std::path::Path;
 
-/// One Parquet file kind: its view name (and file stem) and the contract's columns, which the
-/// empty view has.
-pub(crate) struct ParquetKind {
-    pub(crate) name: &'static str,
-    /// The folder under the root whose subfolders hold the files: `runs` or `suit-evals`.
-    pub(crate) dir: &'static str,
-    pub(crate) columns: &'static [(&'static str, &'static str)],
-}
+/// One Parquet file kind (its name, folder and columns): the contract of [`crate::rows`].
+pub(crate) use crate::rows::Kind as ParquetKind;
 
-/// The six Parquet kinds a run folder may hold, and the two of a suit evaluation folder.
-pub(crate) const PARQUET_KINDS: [ParquetKind; 8] = [
-    ParquetKind {
-        name: "metrics",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("experiment", "VARCHAR"),
-            ("model", "VARCHAR"),
-            ("dataset", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("offset", "INTEGER"),
-            ("metric", "VARCHAR"),
-            ("class", "VARCHAR"),
-            ("value", "DOUBLE"),
-            ("n", "BIGINT"),
-            ("n_classes", "INTEGER"),
-        ],
-    },
-    ParquetKind {
-        name: "predictions",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("dataset", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("sequence", "VARCHAR"),
-            ("t", "INTEGER"),
-            ("offset", "INTEGER"),
-            ("p_sa", "FLOAT"),
-            ("p_lg", "FLOAT"),
-            ("p_sd", "FLOAT"),
-            ("label", "TINYINT"),
-        ],
-    },
-    ParquetKind {
-        name: "confusion",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("dataset", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("offset", "INTEGER"),
-            ("truth", "VARCHAR"),
-            ("predicted", "VARCHAR"),
-            ("count", "BIGINT"),
-        ],
-    },
-    ParquetKind {
-        name: "train_log",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("epoch", "INTEGER"),
-            ("train_loss", "DOUBLE"),
-            ("val_loss", "DOUBLE"),
-            ("val_auroc", "DOUBLE"),
-            ("seconds", "DOUBLE"),
-        ],
-    },
-    // One row per day of a self-labelling run: what the day trained on and how it scored.
-    ParquetKind {
-        name: "days",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("experiment", "VARCHAR"),
-            ("model", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("arm", "VARCHAR"),
-            ("ordering", "INTEGER"),
-            ("day", "INTEGER"),
-            ("added_sequences", "INTEGER"),
-            ("pseudo_label_accuracy", "DOUBLE"),
-            ("pseudo_label_coverage", "DOUBLE"),
-            ("auroc", "DOUBLE"),
-            ("n", "BIGINT"),
-            ("n_classes", "INTEGER"),
-        ],
-    },
-    // One row per model a run trained (day 0 for cross-validation): whether it learned.
-    ParquetKind {
-        name: "fits",
-        dir: "runs",
-        columns: &[
-            ("run_id", "VARCHAR"),
-            ("experiment", "VARCHAR"),
-            ("model", "VARCHAR"),
-            ("day", "INTEGER"),
-            ("epochs_run", "INTEGER"),
-            ("best_epoch", "INTEGER"),
-            ("train_loss", "DOUBLE"),
-            ("chance_loss", "DOUBLE"),
-            ("val_loss", "DOUBLE"),
-            ("val_auroc", "DOUBLE"),
-            ("val_sequences", "BIGINT"),
-            ("val_users", "VARCHAR"),
-            ("validation", "VARCHAR"),
-            ("learned", "BOOLEAN"),
-            ("reasons", "VARCHAR"),
-        ],
-    },
-    // The suit pipeline replayed offline (`gaitcast suit eval`): one row per classified step …
-    ParquetKind {
-        name: "suit_steps",
-        dir: "suit-evals",
-        columns: &[
-            ("eval_id", "VARCHAR"),
-            ("model_id", "VARCHAR"),
-            ("experiment", "VARCHAR"),
-            ("model", "VARCHAR"),
-            ("sequence", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("leg", "VARCHAR"),
-            ("t1", "BIGINT"),
-            ("t2", "BIGINT"),
-            ("t3", "BIGINT"),
-            ("detected_at", "BIGINT"),
-            ("detected_s", "DOUBLE"),
-            ("class", "VARCHAR"),
-            ("truth", "VARCHAR"),
-            ("correct", "BOOLEAN"),
-            ("p_sa", "FLOAT"),
-            ("p_lg", "FLOAT"),
-            ("p_sd", "FLOAT"),
-        ],
-    },
-    // … and one per ground-truth mode switch, with the suit's latency in following it.
-    ParquetKind {
-        name: "suit_switches",
-        dir: "suit-evals",
-        columns: &[
-            ("eval_id", "VARCHAR"),
-            ("model_id", "VARCHAR"),
-            ("experiment", "VARCHAR"),
-            ("model", "VARCHAR"),
-            ("sequence", "VARCHAR"),
-            ("user", "VARCHAR"),
-            ("sample", "BIGINT"),
-            ("time_s", "DOUBLE"),
-            ("from", "VARCHAR"),
-            ("to", "VARCHAR"),
-            ("detected", "BOOLEAN"),
-            ("step_leg", "VARCHAR"),
-            ("latency_s", "DOUBLE"),
-            ("detection_latency_s", "DOUBLE"),
-        ],
-    },
-];
+/// The six Parquet kinds a run folder may hold, and the two of a suit evaluation folder, in
+/// the order the views are written.
+pub(crate) const PARQUET_KINDS: [&ParquetKind; 8] = crate::rows::KINDS;
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
@@ -250,7 +99,13 @@ pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool
         let columns: Vec<String> = kind
             .columns
             .iter()
-            .map(|(name, ty)| format!("CAST(NULL AS {ty}) AS {}", ident(name)))
+            .map(|column| {
+                format!(
+                    "CAST(NULL AS {}) AS {}",
+                    column.ty.sql(),
+                    ident(column.name)
+                )
+            })
             .collect();
         format!("SELECT {} LIMIT 0", columns.join(", "))
     }
@@ -296,7 +151,7 @@ mod tests {
 
     #[test]
     fn empty_view_has_the_contract_columns() {
-        let body = parquet_view_body(Path::new("/nowhere"), &PARQUET_KINDS[0], false);
+        let body = parquet_view_body(Path::new("/nowhere"), PARQUET_KINDS[0], false);
         assert!(
             body.starts_with("SELECT CAST(NULL AS VARCHAR) AS \"run_id\""),
             "{body}"

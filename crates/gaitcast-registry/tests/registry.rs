@@ -11,6 +11,10 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema};
 use arrow::record_batch::RecordBatch;
+use gaitcast_registry::rows::{
+    self, ConfusionRow, DayRow, FitRow, Kind, MetricRow, OwnedCell, PredictionRow, Row, SuitKey,
+    SuitStepRow, SuitSwitchRow, TrainLogRow,
+};
 use gaitcast_registry::{
     Access, NewDeployment, QueryResult, Registry, RegistryError, RunStatus, Value,
 };
@@ -417,78 +421,17 @@ fn run_metrics_answers_the_mean_auroc_per_model() {
 fn an_empty_registry_has_every_view_with_zero_rows() {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let registry = Registry::open(dir.path().join("registry")).expect("open");
-    let expect = [
-        (
-            "metrics",
-            vec![
-                "run_id",
-                "experiment",
-                "model",
-                "dataset",
-                "user",
-                "offset",
-                "metric",
-                "class",
-                "value",
-                "n",
-                "n_classes",
-            ],
-        ),
-        (
-            "predictions",
-            vec![
-                "run_id", "dataset", "user", "sequence", "t", "offset", "p_sa", "p_lg", "p_sd",
-                "label",
-            ],
-        ),
-        (
-            "confusion",
-            vec![
-                "run_id",
-                "dataset",
-                "user",
-                "offset",
-                "truth",
-                "predicted",
-                "count",
-            ],
-        ),
-        (
-            "fits",
-            vec![
-                "run_id",
-                "experiment",
-                "model",
-                "day",
-                "epochs_run",
-                "best_epoch",
-                "train_loss",
-                "chance_loss",
-                "val_loss",
-                "val_auroc",
-                "val_sequences",
-                "val_users",
-                "validation",
-                "learned",
-                "reasons",
-            ],
-        ),
-        (
-            "train_log",
-            vec![
-                "run_id",
-                "epoch",
-                "train_loss",
-                "val_loss",
-                "val_auroc",
-                "seconds",
-            ],
-        ),
-    ];
-    for (view, columns) in expect {
-        let result = query(&registry, &format!("SELECT * FROM {view}"));
-        assert_eq!(result.columns, columns, "{view}");
-        assert!(result.rows.is_empty(), "{view}");
+    // The views' columns and types are the contract's, taken from the one place that says them.
+    for kind in rows::KINDS {
+        let result = query(&registry, &format!("SELECT * FROM {}", kind.name));
+        assert_eq!(result.columns, kind.column_names(), "{}", kind.name);
+        assert!(result.rows.is_empty(), "{}", kind.name);
+        assert_eq!(
+            view_types(&registry, kind),
+            contract_types(kind),
+            "{}",
+            kind.name
+        );
     }
     for view in [
         "run_metrics",
@@ -1019,4 +962,307 @@ fn open_fails_clearly_while_another_process_writes() {
     assert!(child.wait().expect("wait for the child").success());
     let registry = Registry::open(&root).expect("free again");
     assert_eq!(query(&registry, MEAN_AUROC), expected);
+}
+
+/// The SQL type of every column of a view, as DuckDB reports it (one row of NULLs when the view
+/// is empty, so an empty view's casts are checked too).
+fn view_types(registry: &Registry, kind: &Kind) -> Vec<String> {
+    let types: Vec<String> = kind
+        .columns
+        .iter()
+        .map(|column| format!("typeof(v.\"{}\")", column.name))
+        .collect();
+    let sql = format!(
+        "SELECT {} FROM (SELECT 1 AS one) LEFT JOIN (SELECT * FROM {} LIMIT 1) AS v ON true",
+        types.join(", "),
+        kind.name
+    );
+    query(registry, &sql).rows[0]
+        .iter()
+        .map(|value| match value {
+            Value::Text(text) => text.clone(),
+            other => panic!("typeof gave {other:?}"),
+        })
+        .collect()
+}
+
+fn contract_types(kind: &Kind) -> Vec<String> {
+    kind.columns
+        .iter()
+        .map(|column| column.ty.sql().to_owned())
+        .collect()
+}
+
+/// The value a query gives for `cell` of a column of type `ty`.
+fn value_of(cell: OwnedCell, ty: rows::ColumnType) -> Value {
+    match cell {
+        OwnedCell::Text(Some(text)) => Value::Text(text),
+        OwnedCell::Int(Some(number)) => Value::Int(number),
+        // The registry reads a FLOAT as the shortest decimal that is that f32 (0.1, not
+        // 0.10000000149011612).
+        OwnedCell::Float(Some(number)) if ty == rows::ColumnType::F32 => {
+            Value::Float((number as f32).to_string().parse().expect("a float"))
+        }
+        OwnedCell::Float(Some(number)) => Value::Float(number),
+        OwnedCell::Bool(Some(flag)) => Value::Bool(flag),
+        _ => Value::Null,
+    }
+}
+
+/// Writes `rows` as the file of their kind in `<root>/<kind dir>/<folder>/` through the
+/// contract's writer, and checks that its reader gives them back whole (NULLs included).
+fn write_and_read_back<R: Row + Clone + PartialEq + std::fmt::Debug>(
+    root: &Path,
+    folder: &str,
+    shared: &[&str],
+    rows: &[R],
+) {
+    let dir = root.join(R::KIND.dir).join(folder);
+    std::fs::create_dir_all(&dir).expect("create the folder");
+    let file = dir.join(R::KIND.file_name());
+    rows::write_file(&file, shared, rows).expect("write the rows");
+    let back = rows::read_file::<R>(&file).expect("read the rows back");
+    let expected: Vec<(Vec<String>, R)> = rows
+        .iter()
+        .map(|row| (shared.iter().map(|s| s.to_string()).collect(), row.clone()))
+        .collect();
+    assert_eq!(back, expected, "{}", R::KIND.name);
+}
+
+/// Checks that the registry's view of `R::KIND` holds exactly the cells of `rows`, in the
+/// contract's columns and types.
+fn view_holds<R: Row>(registry: &Registry, shared: &[&str], rows: &[R]) {
+    let kind = R::KIND;
+    let result = query(registry, &format!("SELECT * FROM {}", kind.name));
+    assert_eq!(result.columns, kind.column_names(), "{}", kind.name);
+    let expected: Vec<Vec<Value>> = rows
+        .iter()
+        .map(|row| {
+            rows::cells(shared, row)
+                .into_iter()
+                .zip(kind.columns)
+                .map(|(cell, column)| value_of(cell, column.ty))
+                .collect()
+        })
+        .collect();
+    assert_eq!(result.rows, expected, "{}", kind.name);
+    assert_eq!(
+        view_types(registry, kind),
+        contract_types(kind),
+        "{}",
+        kind.name
+    );
+}
+
+fn suit_key(sequence: &str) -> SuitKey {
+    SuitKey {
+        model_id: "r1".into(),
+        experiment: "paper-loso".into(),
+        model: "tcn".into(),
+        sequence: sequence.into(),
+        user: "u01".into(),
+    }
+}
+
+#[test]
+fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let root = dir.path().join("registry");
+    let run = ["r1", "paper-loso", "tcn"];
+    let metrics = vec![
+        MetricRow {
+            dataset: "hugadb".into(),
+            user: "u01".into(),
+            offset: -3,
+            metric: "auroc".into(),
+            class: "macro".into(),
+            value: Some(0.91),
+            n: 300,
+            n_classes: Some(3),
+        },
+        MetricRow {
+            dataset: "hugadb".into(),
+            user: "u02".into(),
+            offset: 0,
+            metric: "auroc".into(),
+            class: "macro".into(),
+            value: None,
+            n: 12,
+            n_classes: None,
+        },
+    ];
+    let predictions = vec![
+        PredictionRow {
+            dataset: "hugadb".into(),
+            user: "u01".into(),
+            sequence: "s1".into(),
+            t: 7,
+            offset: 2,
+            p: [0.125, 0.75, 0.125],
+            label: -1,
+        },
+        PredictionRow {
+            dataset: "hugadb".into(),
+            user: "u01".into(),
+            sequence: "s1".into(),
+            t: 8,
+            offset: 2,
+            p: [0.1, 0.2, 0.7],
+            label: 2,
+        },
+    ];
+    let confusion = vec![ConfusionRow {
+        dataset: "hugadb".into(),
+        user: "u01".into(),
+        offset: 0,
+        truth: "LG".into(),
+        predicted: "SA".into(),
+        count: 40,
+    }];
+    let train_log = vec![
+        TrainLogRow {
+            epoch: 0,
+            train_loss: 1.5,
+            val_loss: None,
+            val_auroc: None,
+            seconds: 2.0,
+        },
+        TrainLogRow {
+            epoch: 1,
+            train_loss: 0.5,
+            val_loss: Some(0.6),
+            val_auroc: Some(0.8),
+            seconds: 2.5,
+        },
+    ];
+    let days = vec![
+        DayRow {
+            user: "u01".into(),
+            arm: "self-label".into(),
+            ordering: 0,
+            day: 0,
+            added_sequences: 0,
+            pseudo_label_accuracy: None,
+            pseudo_label_coverage: None,
+            auroc: Some(0.8),
+            n: 100,
+            n_classes: Some(3),
+        },
+        DayRow {
+            user: "u01".into(),
+            arm: "self-label".into(),
+            ordering: 0,
+            day: 1,
+            added_sequences: 4,
+            pseudo_label_accuracy: Some(0.9),
+            pseudo_label_coverage: Some(0.75),
+            auroc: None,
+            n: 0,
+            n_classes: Some(2),
+        },
+    ];
+    let fits = vec![
+        FitRow {
+            day: 0,
+            epochs_run: 12,
+            best_epoch: Some(9),
+            train_loss: Some(0.4),
+            chance_loss: Some(1.0),
+            val_loss: Some(0.5),
+            val_auroc: Some(0.9),
+            val_sequences: 6,
+            val_users: "u02,u03".into(),
+            validation: "a share of every training user's sequences".into(),
+            learned: true,
+            reasons: String::new(),
+        },
+        FitRow {
+            day: 1,
+            epochs_run: 0,
+            best_epoch: None,
+            train_loss: None,
+            chance_loss: None,
+            val_loss: None,
+            val_auroc: None,
+            val_sequences: 0,
+            val_users: String::new(),
+            validation: "none".into(),
+            learned: false,
+            reasons: "training loss 0.95 x chance".into(),
+        },
+    ];
+    let steps = vec![
+        SuitStepRow {
+            key: suit_key("s1"),
+            leg: "left".into(),
+            t1: 10,
+            t2: 30,
+            t3: 55,
+            detected_at: 31,
+            detected_s: 0.31,
+            class: "LG".into(),
+            truth: Some("LG".into()),
+            correct: Some(true),
+            p_sa: 0.1,
+            p_lg: 0.8,
+            p_sd: 0.1,
+        },
+        SuitStepRow {
+            key: suit_key("s2"),
+            leg: "right".into(),
+            t1: 60,
+            t2: 80,
+            t3: 99,
+            detected_at: 81,
+            detected_s: 0.81,
+            class: "SA".into(),
+            truth: None,
+            correct: None,
+            p_sa: 0.5,
+            p_lg: 0.25,
+            p_sd: 0.25,
+        },
+    ];
+    let switches = vec![
+        SuitSwitchRow {
+            key: suit_key("s1"),
+            sample: 120,
+            time_s: 1.2,
+            from: "LG".into(),
+            to: "SA".into(),
+            detected: true,
+            step_leg: Some("left".into()),
+            latency_s: Some(0.25),
+            detection_latency_s: Some(0.3),
+        },
+        SuitSwitchRow {
+            key: suit_key("s2"),
+            sample: 400,
+            time_s: 4.0,
+            from: "SA".into(),
+            to: "SD".into(),
+            detected: false,
+            step_leg: None,
+            latency_s: None,
+            detection_latency_s: None,
+        },
+    ];
+    write_and_read_back(&root, "r1", &run[..3], &metrics);
+    write_and_read_back(&root, "r1", &run[..1], &predictions);
+    write_and_read_back(&root, "r1", &run[..1], &confusion);
+    write_and_read_back(&root, "r1", &run[..1], &train_log);
+    write_and_read_back(&root, "r1", &run[..3], &days);
+    write_and_read_back(&root, "r1", &run[..3], &fits);
+    write_and_read_back(&root, "e1", &["e1"], &steps);
+    write_and_read_back(&root, "e1", &["e1"], &switches);
+
+    let registry = Registry::open(&root).expect("open");
+    view_holds(&registry, &run[..3], &metrics);
+    view_holds(&registry, &run[..1], &predictions);
+    view_holds(&registry, &run[..1], &confusion);
+    view_holds(&registry, &run[..1], &train_log);
+    view_holds(&registry, &run[..3], &days);
+    view_holds(&registry, &run[..3], &fits);
+    view_holds(&registry, &["e1"], &steps);
+    view_holds(&registry, &["e1"], &switches);
 }

@@ -7,12 +7,12 @@
 //! [`crate::runner`]), so no run is computed twice.
 
 use crate::error::RunnerError;
-use crate::runner::{Event, Summary, Workspace, execute_pending, plan};
+use crate::runner::{Event, Summary, Workspace, execute_pending, layout_error, plan};
+use gaitcast_layout::fs;
 use std::path::{Path, PathBuf};
 
-fn queue_dir(ws: &Workspace) -> PathBuf {
-    ws.registry.join("queue")
-}
+/// The extension of a queue entry; each holds the absolute path of one spec.
+const ENTRY_EXTENSION: &str = "path";
 
 /// One queued experiment.
 #[derive(Debug, Clone, PartialEq)]
@@ -25,30 +25,39 @@ pub struct Queued {
 /// Returns the number of runs it plans and how many are pending.
 pub fn add(ws: &Workspace, spec: &Path) -> Result<(usize, usize), RunnerError> {
     let planned = plan(ws, spec)?;
-    let dir = queue_dir(ws);
-    std::fs::create_dir_all(&dir).map_err(|e| RunnerError::io(&dir, e))?;
+    let abs = std::fs::canonicalize(spec).map_err(|e| RunnerError::io(spec, e))?;
+    enqueue(ws, &abs)?;
+    Ok((planned.runs.len(), planned.pending().len()))
+}
+
+/// Appends the spec at `abs` to the queue, after everything queued before it; returns the
+/// entry's file.
+fn enqueue(ws: &Workspace, abs: &Path) -> Result<PathBuf, RunnerError> {
+    let dir = ws.layout().queue();
+    fs::create_dir_all(&dir).map_err(layout_error)?;
     let next = list(ws)?.len();
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos())
         .unwrap_or(0);
-    let file = dir.join(format!("{stamp:024}-{next:04}.path"));
-    let abs = std::fs::canonicalize(spec).map_err(|e| RunnerError::io(spec, e))?;
-    std::fs::write(&file, abs.to_string_lossy().as_bytes())
-        .map_err(|e| RunnerError::io(&file, e))?;
-    Ok((planned.runs.len(), planned.pending().len()))
+    let file = dir.join(format!("{stamp:024}-{next:04}.{ENTRY_EXTENSION}"));
+    // Written whole under a temporary dot-name and renamed: a worker listing the queue never
+    // reads half a path.
+    fs::write_atomic(&file, abs.to_string_lossy().as_bytes()).map_err(layout_error)?;
+    Ok(file)
 }
 
 /// The queued experiments, oldest first.
 pub fn list(ws: &Workspace) -> Result<Vec<Queued>, RunnerError> {
-    let dir = queue_dir(ws);
+    let dir = ws.layout().queue();
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return Ok(Vec::new());
     };
     let mut files: Vec<PathBuf> = entries
         .flatten()
+        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
         .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "path"))
+        .filter(|p| p.extension().is_some_and(|x| x == ENTRY_EXTENSION))
         .collect();
     files.sort();
     files
@@ -80,4 +89,76 @@ pub fn drain(
         out.push((q.spec, summary));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn workspace() -> (tempfile::TempDir, Workspace) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let ws = Workspace::at(dir.path());
+        (dir, ws)
+    }
+
+    #[test]
+    fn an_empty_or_missing_queue_lists_nothing() {
+        let (_dir, ws) = workspace();
+        assert_eq!(list(&ws).expect("list"), Vec::new());
+    }
+
+    #[test]
+    fn entries_keep_their_order_and_name_their_spec() {
+        let (_dir, ws) = workspace();
+        let specs = ["/x/b.yaml", "/x/a.yaml", "/x/c.yaml"];
+        let files: Vec<PathBuf> = specs
+            .iter()
+            .map(|spec| enqueue(&ws, Path::new(spec)).expect("enqueue"))
+            .collect();
+        let queued = list(&ws).expect("list");
+        assert_eq!(
+            queued,
+            files
+                .iter()
+                .zip(specs)
+                .map(|(file, spec)| Queued {
+                    file: file.clone(),
+                    spec: PathBuf::from(spec),
+                })
+                .collect::<Vec<_>>(),
+            "oldest first, whatever the spec names"
+        );
+        for file in &files {
+            assert_eq!(file.parent(), Some(ws.layout().queue().as_path()));
+        }
+    }
+
+    #[test]
+    fn temporaries_and_other_files_are_not_entries() {
+        let (_dir, ws) = workspace();
+        let file = enqueue(&ws, Path::new("/x/a.yaml")).expect("enqueue");
+        let dir = ws.layout().queue();
+        // What a writer killed mid-write leaves, and files that are not queue entries.
+        std::fs::write(dir.join(".0001-0001.path.tmp-1-0"), "/x/half").expect("write");
+        std::fs::write(dir.join(".hidden.path"), "/x/hidden.yaml").expect("write");
+        std::fs::write(dir.join("notes.txt"), "/x/notes.yaml").expect("write");
+        let queued = list(&ws).expect("list");
+        assert_eq!(
+            queued,
+            vec![Queued {
+                file,
+                spec: PathBuf::from("/x/a.yaml"),
+            }]
+        );
+    }
+
+    #[test]
+    fn a_spec_that_does_not_plan_is_never_queued() {
+        let (dir, ws) = workspace();
+        let spec = dir.path().join("broken.yaml");
+        std::fs::write(&spec, "name: broken\nmodels: [\n").expect("write");
+        assert!(add(&ws, &spec).is_err());
+        assert_eq!(list(&ws).expect("list"), Vec::new());
+        assert!(!ws.layout().queue().exists());
+    }
 }

@@ -10,6 +10,7 @@ use crate::error::RunnerError;
 use crate::execute::{RunData, execute};
 use crate::results::RunIdentity;
 use gaitcast_data::{Dataset, Sequence};
+use gaitcast_layout::{LayoutError, RegistryLayout, fs};
 use gaitcast_registry::{Registry, RunRecord, RunStatus};
 use gaitcast_spec::{
     DatasetFacts, DeltaSource, Edge, PlanContext, Protocol, RunPlan, RunProtocol, Spec,
@@ -47,12 +48,17 @@ impl Workspace {
         }
     }
 
-    fn runs_dir(&self) -> PathBuf {
-        self.registry.join(gaitcast_registry::RUNS_DIR)
+    /// The registry's on-disk layout: where every folder and file of it lives.
+    pub fn layout(&self) -> RegistryLayout {
+        RegistryLayout::new(&self.registry)
     }
+}
 
-    fn claims_dir(&self) -> PathBuf {
-        self.registry.join("claims")
+/// A failed file-system step of the layout, as the runner reports it.
+pub(crate) fn layout_error(e: LayoutError) -> RunnerError {
+    RunnerError::Write {
+        message: format!("{}: {}", e.what, e.source),
+        path: e.path,
     }
 }
 
@@ -92,24 +98,10 @@ impl Planned {
     }
 }
 
-/// Ids of the complete runs whose `run.json` says done (read from the folders, not DuckDB).
+/// Ids of the complete runs whose `run.json` says done (read from the folders, not DuckDB):
+/// [`gaitcast_registry::done_runs`], the one definition.
 pub fn done_runs(ws: &Workspace) -> BTreeSet<String> {
-    let mut done = BTreeSet::new();
-    let Ok(entries) = std::fs::read_dir(ws.runs_dir()) else {
-        return done;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with('.') {
-            continue;
-        }
-        if let Ok(r) = RunRecord::read(&e.path())
-            && r.status == RunStatus::Done
-        {
-            done.insert(name);
-        }
-    }
-    done
+    gaitcast_registry::done_runs(&ws.layout())
 }
 
 /// δ of a finished target-window experiment: the offset with the best mean AUROC over users of
@@ -232,9 +224,9 @@ fn pid_alive(pid: u32) -> bool {
 
 /// Claims run `id` for this process; `false` when a live process holds it.
 fn claim(ws: &Workspace, id: &str) -> Result<bool, RunnerError> {
-    let dir = ws.claims_dir();
-    std::fs::create_dir_all(&dir).map_err(|e| RunnerError::io(&dir, e))?;
-    let path = dir.join(id);
+    let layout = ws.layout();
+    fs::create_dir_all(&layout.claims()).map_err(layout_error)?;
+    let path = layout.claim(id);
     let me = std::process::id().to_string();
     match std::fs::OpenOptions::new()
         .write(true)
@@ -254,8 +246,8 @@ fn claim(ws: &Workspace, id: &str) -> Result<bool, RunnerError> {
             match holder {
                 Some(pid) if pid != std::process::id() && pid_alive(pid) => Ok(false),
                 _ => {
-                    // A dead worker's claim: take it over.
-                    std::fs::write(&path, &me).map_err(|e| RunnerError::io(&path, e))?;
+                    // A dead worker's claim: take it over (replaced whole, never half-written).
+                    fs::write_atomic(&path, me.as_bytes()).map_err(layout_error)?;
                     Ok(true)
                 }
             }
@@ -265,21 +257,23 @@ fn claim(ws: &Workspace, id: &str) -> Result<bool, RunnerError> {
 }
 
 fn release(ws: &Workspace, id: &str) {
-    let _ = std::fs::remove_file(ws.claims_dir().join(id));
+    let _ = std::fs::remove_file(ws.layout().claim(id));
 }
 
 /// Removes temporary run folders left by processes that are gone.
 pub fn clean_stale(ws: &Workspace) {
-    let Ok(entries) = std::fs::read_dir(ws.runs_dir()) else {
+    let Ok(entries) = std::fs::read_dir(ws.layout().runs()) else {
         return;
     };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
-        if let Some(rest) = name.strip_prefix(".tmp-") {
-            let pid: Option<u32> = rest.rsplit('-').next().and_then(|p| p.parse().ok());
-            if pid.is_none_or(|p| !pid_alive(p)) {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
+        if !name.starts_with(RegistryLayout::TMP_RUN_PREFIX) {
+            continue;
+        }
+        // A staging folder whose name carries no pid cannot be anyone's: removed too.
+        let live = RegistryLayout::parse_run_staging(&name).is_some_and(|(_, pid)| pid_alive(pid));
+        if !live {
+            let _ = std::fs::remove_dir_all(e.path());
         }
     }
 }
@@ -294,14 +288,7 @@ fn record(
 ) -> RunRecord {
     let (protocol, arm) = match &plan.protocol {
         RunProtocol::CrossValidation => ("cross-validation", None),
-        RunProtocol::SelfLabellingDays { arm, .. } => (
-            "self-labelling-days",
-            Some(match arm {
-                gaitcast_spec::Arm::GroundTruth => gaitcast_registry::Arm::GroundTruth,
-                gaitcast_spec::Arm::SelfLabel { .. } => gaitcast_registry::Arm::SelfLabel,
-                gaitcast_spec::Arm::Thresholded { .. } => gaitcast_registry::Arm::Thresholded,
-            }),
-        ),
+        RunProtocol::SelfLabellingDays { arm, .. } => ("self-labelling-days", Some(arm.kind())),
     };
     let (fold, test_user) = match &plan.fold {
         gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => {
@@ -343,9 +330,9 @@ fn run_one(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Outcome, RunnerError> {
     let id = plan.id.to_string();
-    let runs = ws.runs_dir();
-    std::fs::create_dir_all(&runs).map_err(|e| RunnerError::io(&runs, e))?;
-    let tmp = runs.join(format!(".tmp-{id}-{}", std::process::id()));
+    let layout = ws.layout();
+    fs::create_dir_all(&layout.runs()).map_err(layout_error)?;
+    let tmp = layout.run_staging(&id, std::process::id());
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
     }
@@ -406,12 +393,14 @@ fn run_one(
     let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
     let run_json = tmp.join(gaitcast_registry::RUN_JSON);
     std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
-    let dest = runs.join(&id);
+    let dest = layout.run(&id);
     if dest.exists() {
         // Only a failed run is ever replaced (done runs are not planned again).
         std::fs::remove_dir_all(&dest).map_err(|e| RunnerError::io(&dest, e))?;
     }
-    std::fs::rename(&tmp, &dest).map_err(|e| RunnerError::io(&dest, e))?;
+    // Every file and folder fsynced, then one rename: a crash leaves the staging folder (taken
+    // over by the next run) or the whole run, never a run folder with half its files.
+    fs::commit_dir(&tmp, &dest).map_err(layout_error)?;
     Ok(outcome)
 }
 
@@ -532,7 +521,7 @@ pub fn execute_pending(
             {
                 let _guard = catalog.lock();
                 if let Ok(mut reg) = Registry::open(&ws.registry) {
-                    let _ = reg.index_run(ws.runs_dir().join(&id));
+                    let _ = reg.index_run(ws.layout().run(&id));
                 }
             }
             if let Ok(mut t) = tally.lock() {

@@ -5,24 +5,26 @@
 //!
 //! The folder is written as `.tmp-<eval-id>-<pid>` and renamed into place when complete, so a
 //! half-written evaluation is never visible; evaluating the same models on the same data with
-//! the same pipeline settings again replaces it (same id).
+//! the same pipeline settings again replaces it (same id). The paths are
+//! [`RegistryLayout`]'s, the rows and columns [`gaitcast_registry::rows`]'s.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use gaitcast_data::Dataset;
 use gaitcast_models::TrainedModel;
+use gaitcast_registry::rows::{self, Row, SuitKey, SuitStepRow, SuitSwitchRow};
 use gaitcast_registry::{ModelEntry, Registry};
 use gaitcast_suit::{EvalSummary, PipelineConfig, SequenceEval, UserSummary};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::error::RunnerError;
-use crate::results::Columns;
-use crate::runner::Workspace;
+use crate::runner::{Workspace, layout_error};
+use gaitcast_layout::{RegistryLayout, fs};
 
-/// Where suit evaluations live under the registry root.
-pub const SUIT_EVALS_DIR: &str = "suit-evals";
+/// Where suit evaluations live under the registry root ([`RegistryLayout::SUIT_EVALS_DIR`]).
+pub const SUIT_EVALS_DIR: &str = RegistryLayout::SUIT_EVALS_DIR;
 
 /// One model's part of an evaluation.
 #[derive(Debug, Clone)]
@@ -126,9 +128,9 @@ pub fn evaluate(
         all.extend(evals.into_iter().map(|e| (index, e)));
     }
 
-    let root = ws.registry.join(SUIT_EVALS_DIR);
-    std::fs::create_dir_all(&root).map_err(|e| RunnerError::io(&root, e))?;
-    let tmp = root.join(format!(".tmp-{eval_id}-{}", std::process::id()));
+    let layout = ws.layout();
+    fs::create_dir_all(&layout.suit_evals()).map_err(layout_error)?;
+    let tmp = layout.suit_eval_staging(&eval_id, std::process::id());
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
     write_steps(&tmp, &eval_id, models, &all)?;
@@ -146,9 +148,9 @@ pub fn evaluate(
         message: e.to_string(),
     })?;
     std::fs::write(tmp.join("eval.json"), json).map_err(|e| RunnerError::io(&tmp, e))?;
-    let dir = root.join(&eval_id);
+    let dir = layout.suit_eval(&eval_id);
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::rename(&tmp, &dir).map_err(|e| RunnerError::io(&dir, e))?;
+    fs::commit_dir(&tmp, &dir).map_err(layout_error)?;
     reg.refresh_views()?;
     let pooled: Vec<SequenceEval> = all.into_iter().map(|(_, e)| e).collect();
     Ok(SuitEval {
@@ -170,18 +172,24 @@ fn eval_id(models: &[ModelEntry], fingerprint: &str, config: &PipelineConfig) ->
     hex::encode(&h.finalize()[..8])
 }
 
-/// The columns both files open with: the evaluation, the model, the sequence and its user.
-fn identity(eval_id: &str, rows: &[(&ModelEntry, &str, &str)]) -> Columns {
-    Columns::new(rows.len())
-        .constant("eval_id", eval_id)
-        .text("model_id", rows.iter().map(|(m, _, _)| m.model_id.as_str()))
-        .text(
-            "experiment",
-            rows.iter().map(|(m, _, _)| m.experiment.as_str()),
-        )
-        .text("model", rows.iter().map(|(m, _, _)| m.model.as_str()))
-        .text("sequence", rows.iter().map(|(_, seq, _)| *seq))
-        .text("user", rows.iter().map(|(_, _, user)| *user))
+/// Which model replayed which sequence: the columns both files open with after `eval_id`.
+fn key(model: &ModelEntry, sequence: &str, user: &str) -> SuitKey {
+    SuitKey {
+        model_id: model.model_id.to_string(),
+        experiment: model.experiment.to_string(),
+        model: model.model.clone(),
+        sequence: sequence.to_owned(),
+        user: user.to_owned(),
+    }
+}
+
+/// Writes `rows` into `dir` as the file of their kind.
+fn write_kind<R: Row>(dir: &Path, eval_id: &str, rows: &[R]) -> Result<(), RunnerError> {
+    let path = dir.join(R::KIND.file_name());
+    rows::write_file(&path, &[eval_id], rows).map_err(|e| RunnerError::Write {
+        path: e.path,
+        message: e.message,
+    })
 }
 
 fn write_steps(
@@ -190,31 +198,26 @@ fn write_steps(
     models: &[ModelEntry],
     all: &[(usize, SequenceEval)],
 ) -> Result<(), RunnerError> {
-    let rows: Vec<(&ModelEntry, &gaitcast_suit::StepRecord)> = all
+    let rows: Vec<SuitStepRow> = all
         .iter()
         .flat_map(|(i, e)| e.steps.iter().map(move |s| (&models[*i], s)))
+        .map(|(m, s)| SuitStepRow {
+            key: key(m, &s.sequence, &s.user),
+            leg: s.leg.to_owned(),
+            t1: s.t1 as i64,
+            t2: s.t2 as i64,
+            t3: s.t3 as i64,
+            detected_at: s.detected_at as i64,
+            detected_s: s.detected_s,
+            class: s.class.to_owned(),
+            truth: s.truth.map(str::to_owned),
+            correct: s.correct,
+            p_sa: s.p_sa,
+            p_lg: s.p_lg,
+            p_sd: s.p_sd,
+        })
         .collect();
-    let keys: Vec<_> = rows
-        .iter()
-        .map(|(m, s)| (*m, s.sequence.as_str(), s.user.as_str()))
-        .collect();
-    identity(eval_id, &keys)
-        .text("leg", rows.iter().map(|(_, s)| s.leg))
-        .i64("t1", rows.iter().map(|(_, s)| s.t1 as i64))
-        .i64("t2", rows.iter().map(|(_, s)| s.t2 as i64))
-        .i64("t3", rows.iter().map(|(_, s)| s.t3 as i64))
-        .i64(
-            "detected_at",
-            rows.iter().map(|(_, s)| s.detected_at as i64),
-        )
-        .f64("detected_s", rows.iter().map(|(_, s)| s.detected_s))
-        .text("class", rows.iter().map(|(_, s)| s.class))
-        .opt_text("truth", rows.iter().map(|(_, s)| s.truth))
-        .opt_bool("correct", rows.iter().map(|(_, s)| s.correct))
-        .f32("p_sa", rows.iter().map(|(_, s)| s.p_sa))
-        .f32("p_lg", rows.iter().map(|(_, s)| s.p_lg))
-        .f32("p_sd", rows.iter().map(|(_, s)| s.p_sd))
-        .write(&dir.join("suit_steps.parquet"))
+    write_kind(dir, eval_id, &rows)
 }
 
 fn write_switches(
@@ -223,25 +226,20 @@ fn write_switches(
     models: &[ModelEntry],
     all: &[(usize, SequenceEval)],
 ) -> Result<(), RunnerError> {
-    let rows: Vec<(&ModelEntry, &gaitcast_suit::SwitchRecord)> = all
+    let rows: Vec<SuitSwitchRow> = all
         .iter()
         .flat_map(|(i, e)| e.switches.iter().map(move |s| (&models[*i], s)))
+        .map(|(m, s)| SuitSwitchRow {
+            key: key(m, &s.sequence, &s.user),
+            sample: s.sample as i64,
+            time_s: s.time_s,
+            from: s.from.to_owned(),
+            to: s.to.to_owned(),
+            detected: s.detected,
+            step_leg: s.step_leg.map(str::to_owned),
+            latency_s: s.latency_s,
+            detection_latency_s: s.detection_latency_s,
+        })
         .collect();
-    let keys: Vec<_> = rows
-        .iter()
-        .map(|(m, s)| (*m, s.sequence.as_str(), s.user.as_str()))
-        .collect();
-    identity(eval_id, &keys)
-        .i64("sample", rows.iter().map(|(_, s)| s.sample as i64))
-        .f64("time_s", rows.iter().map(|(_, s)| s.time_s))
-        .text("from", rows.iter().map(|(_, s)| s.from))
-        .text("to", rows.iter().map(|(_, s)| s.to))
-        .opt_bool("detected", rows.iter().map(|(_, s)| Some(s.detected)))
-        .opt_text("step_leg", rows.iter().map(|(_, s)| s.step_leg))
-        .opt_f64("latency_s", rows.iter().map(|(_, s)| s.latency_s))
-        .opt_f64(
-            "detection_latency_s",
-            rows.iter().map(|(_, s)| s.detection_latency_s),
-        )
-        .write(&dir.join("suit_switches.parquet"))
+    write_kind(dir, eval_id, &rows)
 }

@@ -81,8 +81,14 @@ pub enum Folds {
     },
 }
 
-/// What the self-labelling days protocol does with the new user's data each day.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+/// What the self-labelling days protocol does with the new user's data each day (the paper's
+/// Fig. 6). The one definition of the arms: the plan's [`crate::Arm`] carries an arm's
+/// parameters and names its kind, and the registry stores this kind in `run.json` and the
+/// catalog with the spelling of [`ArmKind::name`].
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
 pub enum ArmKind {
     /// Adds the day's sequences with their true labels (the paper's upper reference).
     GroundTruth,
@@ -93,6 +99,7 @@ pub enum ArmKind {
 }
 
 impl ArmKind {
+    /// The spelling in specs, `run.json` and the catalog.
     pub fn name(self) -> &'static str {
         match self {
             ArmKind::GroundTruth => "ground-truth",
