@@ -1,25 +1,18 @@
-//! The bridge's error type: one enum for key files, bundles, the zenoh layer and the suit node.
+//! The bridge's error type: one enum for the zenoh layer, the suit node and the suit program;
+//! key-file and bundle-building errors come from `gaitcast-bundle` unchanged.
 
 use std::path::PathBuf;
 
-use crate::bundle::Rejection;
+use gaitcast_bundle::{BundleError, Rejection};
 
 pub type Result<T, E = BridgeError> = std::result::Result<T, E>;
 
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
-    #[error("{path}: cannot {what}: {source}")]
-    Io {
-        path: PathBuf,
-        what: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: {message}")]
-    Key { path: PathBuf, message: String },
-    /// A bundle that could not be built (the model folder is incomplete, …).
-    #[error("building the bundle of {model}: {message}")]
-    Build { model: String, message: String },
+    /// A file that could not be read or written (key, model folder, suit state, settings), a
+    /// trust store without keys, or a bundle that could not be built.
+    #[error(transparent)]
+    Bundle(#[from] BundleError),
     /// A bundle that failed verification.
     #[error("bundle rejected ({}): {}", .0.code(), .0)]
     Rejected(Rejection),
@@ -27,6 +20,12 @@ pub enum BridgeError {
     Model(#[from] gaitcast_models::ModelError),
     #[error("suit pipeline: {0}")]
     Suit(#[from] gaitcast_suit::SuitError),
+    /// A recorded dataset the suit replays.
+    #[error(transparent)]
+    Data(#[from] gaitcast_data::DataError),
+    /// A setting of the suit program that cannot be used as given.
+    #[error("{0}")]
+    Usage(String),
     /// zenoh refused a configuration value or an operation.
     #[error("zenoh: cannot {what}: {message}")]
     Zenoh { what: String, message: String },
@@ -41,8 +40,8 @@ impl BridgeError {
         path: impl Into<PathBuf>,
         what: &'static str,
     ) -> impl FnOnce(std::io::Error) -> Self {
-        let path = path.into();
-        move |source| Self::Io { path, what, source }
+        let io = BundleError::io(path, what);
+        move |source| Self::Bundle(io(source))
     }
 
     pub(crate) fn zenoh(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> Self {

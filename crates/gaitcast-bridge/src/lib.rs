@@ -1,25 +1,78 @@
 //! The bridge between the lab and its suits, over zenoh.
 //!
-//! - [`keys`]: the lab's ed25519 signing key and a suit's trusted public keys;
-//! - [`bundle`]: a model bundle (weights, config, contract, δ, test input and expected output,
-//!   sha256s, signature), how the lab builds it and how a suit verifies it;
 //! - [`net`]: zenoh sessions (peer mode, scouting off, explicit endpoints, loopback by
 //!   default), the key layout under `gaitcast/suits/<device>/`, and the wire messages;
 //! - [`lab`]: publish a bundle and wait for the ack, serve current bundles to late joiners,
 //!   ask suits for their status;
 //! - [`node`]: the suit runtime's network side: receive, verify and atomically install bundles,
 //!   answer acks and status, run the streaming pipeline on replayed or zenoh IMU samples and
-//!   publish the step classes.
+//!   publish the step classes;
+//! - [`suit`]: the suit program's one entry point ([`suit::run`]), shared by the standalone
+//!   `gaitcast-suit` binary and `gaitcast suit`;
+//! - [`bundle`], [`keys`]: re-exported from `gaitcast-bundle`, which owns the bundle format,
+//!   its verification and the lab's keys without any networking.
 //!
-//! Only this crate knows zenoh and the wire formats; the suit's signal processing lives in
-//! `gaitcast-suit`, the registry of deployments in `gaitcast-registry`.
+//! Only this crate knows zenoh; the suit's signal processing lives in `gaitcast-suit`, the
+//! registry of deployments in `gaitcast-registry`, which this crate does not link (a suit
+//! carries no database).
+//!
+//! # Wire
+//!
+//! Everything that crosses the network, in one place. Keys, per suit (`<device>`: 1 to 64
+//! letters, digits, `-` or `_`, checked by [`SuitKeys::new`]):
+//!
+//! ```text
+//! gaitcast/suits/<device>/model    lab → suit   a bundle (put, binary, below); the lab also
+//!                                               answers queries here with the suit's current
+//!                                               bundle, so a suit that joins late still gets it
+//! gaitcast/suits/<device>/ack      suit → lab   JSON Ack for every bundle received
+//! gaitcast/suits/<device>/modes    suit → lab   JSON StepMessage at every classified step
+//! gaitcast/suits/<device>/status   suit         queryable: JSON SuitStatus (model served, counts)
+//! gaitcast/suits/<device>/imu      any → suit   JSON ImuMessage, one IMU sample (input mode)
+//! gaitcast/suits/*/status          lab          the lab's query for every suit's status
+//! ```
+//!
+//! The JSON messages are the structs of [`net`], field for field (unknown fields are refused):
+//!
+//! ```text
+//! Ack         {"device", "bundle_sha256" (of the bytes received, even garbage), "model_id"
+//!              (claimed by the manifest, or null), "accepted", "code" (accepted |
+//!              already-serving | a Rejection code), "reason", "serving" (model id or null),
+//!              "at" (RFC 3339)}
+//! SuitStatus  {"device", "model_id", "bundle_sha256", "since" (each null while nothing is
+//!              served), "accepted", "rejected", "samples"}
+//! StepMessage {"device", "model_id", "k" (sample index at T2), "leg" (left | right), "t1",
+//!              "t2", "t3", "class" (SA | LG | SD), "probs" [3], "gain"}
+//! ImuMessage  {"values": {"left_thigh_angle": deg, "right_thigh_angle": deg,
+//!              "left_thigh_velocity": deg/s, "right_thigh_velocity": deg/s}}
+//! ```
+//!
+//! A bundle (built and verified by [`bundle`]) is one byte string:
+//!
+//! ```text
+//! "GAITCAST-BUNDLE\0"   16 bytes, the magic
+//! header length H       u32, little endian
+//! header                H bytes of JSON: {"manifest": "<JSON text>", "public_key": hex,
+//!                       "signature": hex}; the ed25519 signature covers the manifest's bytes
+//! config.json           manifest.config_len bytes, the model's artifact config
+//! weights.bpk           manifest.weights_len bytes, the burn record
+//! ```
+//!
+//! The manifest ([`Manifest`]) is `{"format": "gaitcast-bundle", "format_version": 1,
+//! "model_id", "experiment", "model", "arch", "classes", "features", "rate_hz",
+//! "target_half", "normalization", "delta", "created_at", "key_id", "config_len",
+//! "config_sha256", "weights_len", "weights_sha256", "test_input", "expected_now",
+//! "expected_last"}`. Rejection codes (stable; acks and the registry carry them):
+//! `oversized`, `not-a-bundle`, `truncated`, `malformed`, `untrusted-key`, `bad-signature`,
+//! `hash-mismatch`, `contract`, `load`, `test-failed`.
 
-pub mod bundle;
 pub mod error;
-pub mod keys;
 pub mod lab;
 pub mod net;
 pub mod node;
+pub mod suit;
+
+pub use gaitcast_bundle::{bundle, keys};
 
 pub use bundle::{Bundle, BundleSource, Contract, Manifest, Policy, Rejection, Verified};
 pub use error::{BridgeError, Result};
@@ -27,3 +80,127 @@ pub use keys::{LabKey, TrustStore};
 pub use lab::{Lab, PublishOutcome};
 pub use net::{Ack, NetConfig, SuitKeys, SuitStatus};
 pub use node::{NodeConfig, Pace, RunSummary, SuitNode};
+
+#[cfg(test)]
+mod tests {
+    use crate::net::{ImuMessage, StepMessage};
+    use crate::{Ack, Rejection, SuitKeys, SuitStatus};
+
+    /// The crate documentation, where the wire is described.
+    const DOCS: &str = include_str!("lib.rs");
+
+    fn fields(value: serde_json::Value) -> Vec<String> {
+        value
+            .as_object()
+            .expect("a JSON object")
+            .keys()
+            .cloned()
+            .collect()
+    }
+
+    #[test]
+    fn the_wire_documentation_names_every_key_field_and_code() {
+        let keys = SuitKeys::new("x").expect("keys");
+        for key in [
+            keys.model(),
+            keys.ack(),
+            keys.modes(),
+            keys.status(),
+            keys.imu(),
+        ] {
+            let documented = key.replace("/x/", "/<device>/");
+            assert!(DOCS.contains(&documented), "{documented} undocumented");
+        }
+        let ack = Ack {
+            device: String::new(),
+            bundle_sha256: String::new(),
+            model_id: None,
+            accepted: true,
+            code: String::new(),
+            reason: String::new(),
+            serving: None,
+            at: String::new(),
+        };
+        let status = SuitStatus {
+            device: String::new(),
+            model_id: None,
+            bundle_sha256: None,
+            since: None,
+            accepted: 0,
+            rejected: 0,
+            samples: 0,
+        };
+        let step = StepMessage {
+            device: String::new(),
+            model_id: String::new(),
+            k: 0,
+            leg: String::new(),
+            t1: 0,
+            t2: 0,
+            t3: 0,
+            class: String::new(),
+            probs: vec![],
+            gain: 0.0,
+        };
+        let imu = ImuMessage {
+            values: Default::default(),
+        };
+        let messages = [
+            ("Ack", serde_json::to_value(&ack)),
+            ("SuitStatus", serde_json::to_value(&status)),
+            ("StepMessage", serde_json::to_value(&step)),
+            ("ImuMessage", serde_json::to_value(&imu)),
+        ];
+        let start_of = |name: &str| {
+            DOCS.find(&format!("\n//! {name} "))
+                .unwrap_or_else(|| panic!("{name} undocumented"))
+        };
+        for (name, value) in &messages {
+            // A message's text runs to the next message's, or to the end of the block.
+            let start = start_of(name);
+            let end = messages
+                .iter()
+                .map(|(other, _)| start_of(other))
+                .filter(|&s| s > start)
+                .chain(DOCS[start..].find("//! ```").map(|e| start + e))
+                .min()
+                .expect("end");
+            let text = &DOCS[start..end];
+            for field in fields(value.as_ref().expect("json").clone()) {
+                assert!(
+                    text.contains(&format!("\"{field}\"")),
+                    "{name}.{field} undocumented"
+                );
+            }
+        }
+        let rejections = [
+            Rejection::Oversized { size: 0, limit: 0 },
+            Rejection::NotABundle,
+            Rejection::Truncated {
+                what: "",
+                needed: 0,
+                got: 0,
+            },
+            Rejection::Malformed(String::new()),
+            Rejection::UntrustedKey {
+                key_id: String::new(),
+            },
+            Rejection::BadSignature,
+            Rejection::HashMismatch {
+                what: "",
+                expected: String::new(),
+                got: String::new(),
+            },
+            Rejection::Contract(String::new()),
+            Rejection::Load(String::new()),
+            Rejection::TestFailed(String::new()),
+        ];
+        for r in rejections {
+            assert!(
+                DOCS.contains(&format!("`{}`", r.code())),
+                "{} undocumented",
+                r.code()
+            );
+        }
+    }
+}

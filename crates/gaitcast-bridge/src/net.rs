@@ -6,17 +6,9 @@
 //! and a suit connects there. A real lab network sets other endpoints (`--listen`,
 //! `--connect`).
 //!
-//! Keys, per suit (`<device>` is a plain name: letters, digits, `-`, `_`):
-//!
-//! ```text
-//! gaitcast/suits/<device>/model    lab → suit   a model bundle (put); the lab also answers
-//!                                               queries here with the suit's current bundle,
-//!                                               so a suit that joins late still gets it
-//! gaitcast/suits/<device>/ack      suit → lab   JSON Ack for every bundle received
-//! gaitcast/suits/<device>/modes    suit → lab   JSON StepMessage at every classified step
-//! gaitcast/suits/<device>/status   suit         queryable: JSON SuitStatus (model served, counts)
-//! gaitcast/suits/<device>/imu      any → suit   JSON ImuMessage, one IMU sample (input mode)
-//! ```
+//! The key layout ([`SuitKeys`]) and the JSON messages ([`Ack`], [`SuitStatus`],
+//! [`StepMessage`], [`ImuMessage`]) are described, with the bundle's binary format, in the
+//! crate's [wire documentation](crate#wire).
 
 use serde::{Deserialize, Serialize};
 

@@ -3,19 +3,22 @@
 //!
 //! Bundles arrive on the suit's `model` key (a put, or the answer to the query the node sends
 //! when it starts, which is how a suit that joins late gets its current model). A worker
-//! thread verifies each one ([`bundle::verify`]) and, only when every check passes, moves the
-//! unpacked model into `<state>/models/<sha>/`, points `<state>/current.json` at it (written
-//! to a temporary file and renamed) and swaps the in-memory model pointer. The inference loop
+//! thread verifies each one ([`bundle::verify`]) and, only when every check passes, commits the
+//! unpacked model folder to `<state>/models/<sha16>/` (fsynced, renamed), points
+//! `<state>/current.json` at it (an atomic, fsynced write) and swaps the in-memory model
+//! pointer. Every path of the state folder comes from [`SuitLayout`], and a `current.json`
+//! that names anything but a folder under `models/` is not followed. The inference loop
 //! picks the new model up between two samples ([`Pipeline::swap_model`], history kept). On any
 //! failure the node answers with the rejection and keeps serving what it served. A restarted
 //! node reloads `current.json` and verifies its bundle again against its present trust store.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
+use gaitcast_layout::SuitLayout;
 use gaitcast_suit::pipeline::{LegSample, Output, Pipeline, PipelineConfig, Sample};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait;
@@ -133,7 +136,7 @@ impl SuitNode {
             "create the suit's state folder",
         ))?;
         let shared = Arc::new(Shared::default());
-        if let Some(installed) = restore(&config.state_dir, &config.policy) {
+        if let Some(installed) = restore(&SuitLayout::new(&config.state_dir), &config.policy) {
             shared.install(installed);
         }
         let session = config.net.open()?;
@@ -141,7 +144,7 @@ impl SuitNode {
         let (tx, rx) = mpsc::channel::<Vec<u8>>();
         let worker = {
             let (session, shared, keys) = (session.clone(), shared.clone(), keys.clone());
-            let (policy, state) = (config.policy.clone(), config.state_dir.clone());
+            let (policy, state) = (config.policy.clone(), SuitLayout::new(&config.state_dir));
             std::thread::Builder::new()
                 .name(format!("suit-{}-bundles", keys.device()))
                 .spawn(move || {
@@ -398,7 +401,7 @@ fn fill_latency(summary: &mut RunSummary, mut us: Vec<f64>) {
 fn handle_bundle(
     bytes: &[u8],
     policy: &Policy,
-    state: &Path,
+    state: &SuitLayout,
     shared: &Shared,
     device: &str,
 ) -> Ack {
@@ -412,7 +415,7 @@ fn handle_bundle(
         code: "already-serving".into(),
         reason: String::new(),
         serving: None,
-        at: gaitcast_registry::now_rfc3339(),
+        at: gaitcast_layout::now_rfc3339(),
     };
     let current = shared.current();
     if current.as_ref().is_some_and(|c| c.sha256 == sha256) {
@@ -446,11 +449,11 @@ fn handle_bundle(
 fn install(
     bytes: &[u8],
     policy: &Policy,
-    state: &Path,
+    state: &SuitLayout,
     current: Option<&Installed>,
 ) -> Result<Option<Installed>, Rejection> {
     let sha = bundle::sha256_hex(bytes);
-    let staging = state.join("staging").join(&sha[..16]);
+    let staging = state.staging(&sha[..16]);
     let _ = fs::remove_dir_all(&staging);
     let verified = match bundle::verify(bytes, policy, &staging) {
         Ok(v) => v,
@@ -466,23 +469,24 @@ fn install(
         let _ = fs::remove_dir_all(&staging);
         return Ok(None);
     }
-    let persist = |e: std::io::Error| Rejection::Load(format!("persisting the model: {e}"));
-    let folder = format!("models/{}", &sha[..16]);
-    let dir = state.join(&folder);
+    let persist = |e: &dyn std::fmt::Display| Rejection::Load(format!("persisting the model: {e}"));
+    let folder = SuitLayout::model_folder(&sha);
+    let dir = state
+        .resolve_model_folder(&folder)
+        .ok_or_else(|| persist(&format!("{folder}: not a model folder name")))?;
     let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(state.join("models")).map_err(persist)?;
-    fs::write(staging.join("bundle"), bytes).map_err(persist)?;
-    fs::rename(&staging, &dir).map_err(persist)?;
-    let since = gaitcast_registry::now_rfc3339();
+    gaitcast_layout::fs::create_dir_all(&state.models()).map_err(|e| persist(&e))?;
+    fs::write(staging.join(SuitLayout::BUNDLE_FILE), bytes).map_err(|e| persist(&e))?;
+    gaitcast_layout::fs::commit_dir(&staging, &dir).map_err(|e| persist(&e))?;
+    let since = gaitcast_layout::now_rfc3339();
     let pointer = CurrentFile {
         folder,
         sha256: sha.clone(),
         model_id: verified.manifest.model_id.clone(),
         since: since.clone(),
     };
-    let json = serde_json::to_vec_pretty(&pointer).unwrap_or_default();
-    gaitcast_data::store::write_atomic(&state.join("current.json"), &json)
-        .map_err(|e| Rejection::Load(format!("persisting the model: {e}")))?;
+    let json = serde_json::to_vec_pretty(&pointer).map_err(|e| persist(&e))?;
+    gaitcast_layout::fs::write_atomic(&state.current(), &json).map_err(|e| persist(&e))?;
     // The model was loaded from the staging folder; its weights are in memory, so the move
     // does not disturb it.
     Ok(Some(Installed {
@@ -494,12 +498,21 @@ fn install(
 }
 
 /// The model `current.json` points at, verified again; `None` (with a message on stderr)
-/// when there is none or it no longer passes.
-fn restore(state: &Path, policy: &Policy) -> Option<Installed> {
-    let text = fs::read_to_string(state.join("current.json")).ok()?;
+/// when there is none, the pointer names a folder outside `models/`, or it no longer passes.
+fn restore(state: &SuitLayout, policy: &Policy) -> Option<Installed> {
+    let text = fs::read_to_string(state.current()).ok()?;
     let pointer: CurrentFile = serde_json::from_str(&text).ok()?;
-    let bytes = fs::read(state.join(&pointer.folder).join("bundle")).ok()?;
-    let staging = state.join("staging").join("restore");
+    let Some(folder) = state.resolve_model_folder(&pointer.folder) else {
+        eprintln!(
+            "suit: {} points at {:?}, which is not a folder under {}/; starting without a model",
+            state.current().display(),
+            pointer.folder,
+            SuitLayout::MODELS_DIR
+        );
+        return None;
+    };
+    let bytes = fs::read(folder.join(SuitLayout::BUNDLE_FILE)).ok()?;
+    let staging = state.staging("restore");
     let _ = fs::remove_dir_all(&staging);
     let result = bundle::verify(&bytes, policy, &staging);
     let _ = fs::remove_dir_all(&staging);

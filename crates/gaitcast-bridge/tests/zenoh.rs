@@ -291,6 +291,45 @@ fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
 }
 
 #[test]
+fn a_pointer_that_leaves_the_models_folder_is_not_followed() {
+    let f = fixture();
+    let port = common::free_port();
+    let lab = lab(port);
+    let state = f.dir.path().join("state");
+    let keys = SuitKeys::new("suit-7").expect("keys");
+    {
+        let suit = node(port, "suit-7", &state, &f.key);
+        accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+        assert_eq!(suit.serving().as_deref(), Some("model-a"));
+    }
+    drop(lab);
+    // The installed layout: current.json names models/<sha16>, which holds the bundle bytes.
+    let pointer: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(state.join("current.json")).expect("pointer"))
+            .expect("json");
+    let folder = format!("models/{}", &f.a.sha256[..16]);
+    assert_eq!(pointer["folder"], folder.as_str());
+    assert_eq!(
+        std::fs::read(state.join(&folder).join("bundle")).expect("bundle"),
+        f.a.bytes
+    );
+    // A valid bundle outside models/, and a pointer to it: the suit does not follow it.
+    let outside = f.dir.path().join("outside");
+    std::fs::create_dir_all(&outside).expect("mkdir");
+    std::fs::write(outside.join("bundle"), &f.a.bytes).expect("write");
+    let mut moved = pointer.clone();
+    moved["folder"] = serde_json::Value::String("../outside".into());
+    std::fs::write(state.join("current.json"), moved.to_string()).expect("write");
+    let suit = node(common::free_port(), "suit-7", &state, &f.key);
+    assert_eq!(suit.serving(), None);
+    drop(suit);
+    // The same pointer restored to models/<sha16> is followed again.
+    std::fs::write(state.join("current.json"), pointer.to_string()).expect("write");
+    let suit = node(common::free_port(), "suit-7", &state, &f.key);
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+}
+
+#[test]
 fn a_suit_runs_on_imu_samples_from_its_zenoh_key() {
     let f = fixture();
     let port = common::free_port();

@@ -18,7 +18,7 @@ use ed25519_dalek::{Signature, Signer, SigningKey, Verifier, VerifyingKey};
 use rand::RngCore;
 use sha2::{Digest, Sha256};
 
-use crate::error::{BridgeError, Result};
+use crate::error::{BundleError, Result};
 
 const SECRET_TAG: &str = "gaitcast-ed25519-secret v1";
 const PUBLIC_TAG: &str = "gaitcast-ed25519-public v1";
@@ -76,14 +76,14 @@ impl LabKey {
         let public = stem.with_extension("pub");
         for path in [&secret, &public] {
             if path.exists() {
-                return Err(BridgeError::Key {
+                return Err(BundleError::Key {
                     path: path.clone(),
                     message: "already exists; remove it first to replace the key".into(),
                 });
             }
         }
         if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
-            fs::create_dir_all(dir).map_err(BridgeError::io(dir, "create the key folder"))?;
+            fs::create_dir_all(dir).map_err(BundleError::io(dir, "create the key folder"))?;
         }
         write_private(
             &secret,
@@ -93,7 +93,7 @@ impl LabKey {
             &public,
             format!("{PUBLIC_TAG}\n{}\n", hex::encode(self.public().as_bytes())),
         )
-        .map_err(BridgeError::io(&public, "write the public key"))?;
+        .map_err(BundleError::io(&public, "write the public key"))?;
         Ok((secret, public))
     }
 
@@ -107,7 +107,7 @@ impl LabKey {
 /// Reads a `.pub` file.
 pub fn read_public(path: &Path) -> Result<VerifyingKey> {
     let bytes = read_tagged(path, PUBLIC_TAG)?;
-    VerifyingKey::from_bytes(&bytes).map_err(|e| BridgeError::Key {
+    VerifyingKey::from_bytes(&bytes).map_err(|e| BundleError::Key {
         path: path.to_path_buf(),
         message: format!("not an ed25519 public key: {e}"),
     })
@@ -130,7 +130,7 @@ impl TrustStore {
         for path in paths {
             if path.is_dir() {
                 let mut files: Vec<PathBuf> = fs::read_dir(path)
-                    .map_err(BridgeError::io(path, "list the trusted keys"))?
+                    .map_err(BundleError::io(path, "list the trusted keys"))?
                     .flatten()
                     .map(|e| e.path())
                     .filter(|p| p.extension().is_some_and(|e| e == "pub"))
@@ -144,10 +144,7 @@ impl TrustStore {
             }
         }
         if keys.is_empty() {
-            return Err(BridgeError::Config(
-                "no trusted public key: give at least one `.pub` file (gaitcast keys generate)"
-                    .into(),
-            ));
+            return Err(BundleError::NoTrustedKey);
         }
         Ok(Self { keys })
     }
@@ -177,11 +174,11 @@ pub enum Trust {
 }
 
 fn read_tagged(path: &Path, tag: &str) -> Result<[u8; 32]> {
-    let bad = |message: String| BridgeError::Key {
+    let bad = |message: String| BundleError::Key {
         path: path.to_path_buf(),
         message,
     };
-    let text = fs::read_to_string(path).map_err(BridgeError::io(path, "read the key"))?;
+    let text = fs::read_to_string(path).map_err(BundleError::io(path, "read the key"))?;
     let mut lines = text.lines();
     if lines.next().map(str::trim) != Some(tag) {
         return Err(bad(format!("the first line is not {tag:?}")));
@@ -204,9 +201,9 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     let mut file = options
         .open(path)
-        .map_err(BridgeError::io(path, "create the secret key"))?;
+        .map_err(BundleError::io(path, "create the secret key"))?;
     file.write_all(bytes)
-        .map_err(BridgeError::io(path, "write the secret key"))
+        .map_err(BundleError::io(path, "write the secret key"))
 }
 
 #[cfg(test)]

@@ -30,7 +30,7 @@ use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::error::{BridgeError, Result};
+use crate::error::{BundleError, Result};
 use crate::keys::{LabKey, Trust, TrustStore, key_id};
 
 pub const MAGIC: &[u8; 16] = b"GAITCAST-BUNDLE\0";
@@ -109,18 +109,18 @@ pub struct Bundle {
 
 /// Builds and signs the bundle of the model in `source.dir`.
 pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
-    let fail = |message: String| BridgeError::Build {
+    let fail = |message: String| BundleError::Build {
         model: source.model_id.to_string(),
         message,
     };
     let config_path = source.dir.join(CONFIG_FILE);
     let config_bytes =
-        fs::read(&config_path).map_err(BridgeError::io(&config_path, "read the model config"))?;
+        fs::read(&config_path).map_err(BundleError::io(&config_path, "read the model config"))?;
     let config: ArtifactConfig = serde_json::from_slice(&config_bytes)
         .map_err(|e| fail(format!("{}: {e}", config_path.display())))?;
     let weights_path = source.dir.join(&config.weights);
     let weights =
-        fs::read(&weights_path).map_err(BridgeError::io(&weights_path, "read the weights"))?;
+        fs::read(&weights_path).map_err(BundleError::io(&weights_path, "read the weights"))?;
     let model = TrainedModel::load(source.dir)?;
     let test_input = test_input(&model.meta.features, model.meta.rate_hz, TEST_SAMPLES);
     let (expected_now, expected_last) = batch_outputs(&model, &test_input)?;
@@ -142,7 +142,7 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
         target_half: model.meta.architecture.target_half(),
         normalization: model.meta.normalization.clone(),
         delta: source.delta,
-        created_at: gaitcast_registry::now_rfc3339(),
+        created_at: gaitcast_layout::now_rfc3339(),
         key_id: key.id(),
         config_len: config_bytes.len(),
         config_sha256: sha256_hex(&config_bytes),

@@ -3,8 +3,8 @@
 mod common;
 
 use common::{resign, split};
-use gaitcast_bridge::bundle::{self, Rejection};
-use gaitcast_bridge::{LabKey, TrustStore};
+use gaitcast_bundle::bundle::{self, Rejection};
+use gaitcast_bundle::{LabKey, TrustStore};
 use serde_json::Value;
 
 #[test]
@@ -91,7 +91,7 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
     assert_eq!(reject(&longer).code(), "malformed");
 
     // Oversized: refused before anything is parsed.
-    let small = gaitcast_bridge::Policy {
+    let small = gaitcast_bundle::Policy {
         max_bytes: b.bytes.len() - 1,
         ..policy.clone()
     };
@@ -108,7 +108,7 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
             key_id: stranger.id()
         }
     );
-    let both = gaitcast_bridge::Policy {
+    let both = gaitcast_bundle::Policy {
         trust: TrustStore::new(vec![key.public(), stranger.public()]),
         ..policy.clone()
     };
@@ -137,8 +137,8 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
         assert!(r.to_string().contains(expect), "{r}");
     }
     // A suit that feeds other features refuses the model.
-    let other_contract = gaitcast_bridge::Policy {
-        contract: gaitcast_bridge::Contract {
+    let other_contract = gaitcast_bundle::Policy {
+        contract: gaitcast_bundle::Contract {
             features: vec!["left_thigh_angle".into()],
             ..Default::default()
         },

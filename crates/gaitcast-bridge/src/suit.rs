@@ -1,0 +1,270 @@
+//! The suit program: what runs on a suit, from its settings to its last summary line.
+//!
+//! [`run`] starts a [`SuitNode`] (trusted keys, state folder, zenoh endpoints), then either
+//! serves model updates (for `for_s` seconds, or forever), or waits for a model and feeds the
+//! pipeline from a recorded dataset (`replay`) or from the suit's `imu` key, and reports what
+//! it did. The standalone `gaitcast-suit` binary and `gaitcast suit` both call it with the
+//! same settings, so the program a suit runs and the one the lab tests are one.
+//!
+//! Lines meant for the operator go to the caller's `say`; the binaries print them.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use gaitcast_data::Dataset;
+use gaitcast_suit::{PipelineConfig, samples_from_sequence};
+
+use crate::bundle::{Contract, DEFAULT_MAX_BYTES, Policy};
+use crate::error::{BridgeError, Result};
+use crate::keys::TrustStore;
+use crate::net::NetConfig;
+use crate::node::{NodeConfig, Pace, SuitNode};
+
+/// How long the IMU input waits for a sample before it ends.
+pub const IMU_IDLE: Duration = Duration::from_secs(10);
+
+/// The suit program's settings (the flags of `gaitcast-suit` and `gaitcast suit`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuitOptions {
+    /// The device name (its zenoh keys are `gaitcast/suits/<device>/…`).
+    pub device: String,
+    /// Public keys, or folders of `.pub` files, whose bundles the suit accepts.
+    pub trust: Vec<PathBuf>,
+    /// Where the suit keeps its accepted models; `None`: [`default_state`].
+    pub state: Option<PathBuf>,
+    /// A canonical dataset folder replayed as the IMU input.
+    pub replay: Option<PathBuf>,
+    /// With `replay`: only these sequences.
+    pub sequences: Vec<String>,
+    /// With `replay`: every sequence of this user.
+    pub user: Option<String>,
+    /// Read IMU samples from the suit's `imu` key instead.
+    pub imu: bool,
+    /// How replayed samples are paced (IMU input is never paced).
+    pub pace: Pace,
+    /// Seconds to wait for a model before the input starts.
+    pub wait_model_s: f64,
+    /// Without input: serve model updates for this many seconds (`None`: forever).
+    pub for_s: Option<f64>,
+    /// The largest bundle the suit accepts, in bytes.
+    pub max_bundle_bytes: usize,
+    /// The pipeline settings file (YAML with `phase:` and `reference:`).
+    pub pipeline: Option<PathBuf>,
+    pub net: NetConfig,
+}
+
+impl SuitOptions {
+    /// The defaults of the flags, for `device`.
+    pub fn new(device: impl Into<String>) -> Self {
+        Self {
+            device: device.into(),
+            trust: vec![PathBuf::from("keys/lab.pub")],
+            state: None,
+            replay: None,
+            sequences: Vec::new(),
+            user: None,
+            imu: false,
+            pace: Pace::RealTime(1.0),
+            wait_model_s: 30.0,
+            for_s: None,
+            max_bundle_bytes: DEFAULT_MAX_BYTES,
+            pipeline: None,
+            net: NetConfig::suit(),
+        }
+    }
+}
+
+/// A suit's default state folder: `.gaitcast-suit/<device>`.
+pub fn default_state(device: &str) -> PathBuf {
+    PathBuf::from(".gaitcast-suit").join(device)
+}
+
+/// `max` (as fast as possible), `real` (the data rate) or a positive speed-up factor.
+pub fn parse_pace(text: &str) -> Result<Pace> {
+    Ok(match text {
+        "max" => Pace::Max,
+        "real" => Pace::RealTime(1.0),
+        other => match other.parse::<f64>() {
+            Ok(f) if f.is_finite() && f > 0.0 => Pace::RealTime(f),
+            _ => {
+                return Err(BridgeError::Usage(format!(
+                    "--pace {other:?}: use max, real or a positive factor"
+                )));
+            }
+        },
+    })
+}
+
+/// The pipeline settings in `path` (YAML with `phase:` and `reference:`), checked; the
+/// defaults without a file.
+pub fn load_pipeline_config(path: Option<&Path>) -> Result<PipelineConfig> {
+    let Some(path) = path else {
+        return Ok(PipelineConfig::default());
+    };
+    let text = std::fs::read_to_string(path).map_err(BridgeError::io(path, "read"))?;
+    let config: PipelineConfig = serde_yaml::from_str(&text).map_err(|e| BridgeError::Message {
+        what: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    config.check().map_err(|e| BridgeError::Message {
+        what: format!("{}: invalid pipeline settings", path.display()),
+        message: e.to_string(),
+    })?;
+    Ok(config)
+}
+
+/// Runs the suit program; true when it did what it was asked.
+pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
+    let device = &options.device;
+    let trust = TrustStore::read(&options.trust)?;
+    let state = options
+        .state
+        .clone()
+        .unwrap_or_else(|| default_state(device));
+    let net = &options.net;
+    let node = SuitNode::start(NodeConfig {
+        device: device.clone(),
+        net: net.clone(),
+        policy: Policy {
+            trust: trust.clone(),
+            contract: Contract::default(),
+            max_bytes: options.max_bundle_bytes,
+        },
+        state_dir: state.clone(),
+        pipeline: load_pipeline_config(options.pipeline.as_deref())?,
+    })?;
+    say(&format!(
+        "suit {device}: trusting {}, state {}, listen {:?}, connect {:?}, serving {}",
+        trust.ids().join(", "),
+        state.display(),
+        net.listen,
+        net.connect,
+        node.serving().as_deref().unwrap_or("nothing yet")
+    ));
+    if options.replay.is_none() && !options.imu {
+        serve_updates(&node, options.for_s, say);
+        return Ok(true);
+    }
+    let waited = Instant::now();
+    while node.serving().is_none() && waited.elapsed().as_secs_f64() < options.wait_model_s {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let Some(model) = node.serving() else {
+        return Err(BridgeError::Message {
+            what: format!("suit {device}"),
+            message: format!(
+                "no model within {} s (publish one with `gaitcast publish`)",
+                options.wait_model_s
+            ),
+        });
+    };
+    say(&format!("suit {device}: serving {model}; input starts"));
+    let summary = if let Some(dir) = &options.replay {
+        let data = Dataset::open(dir)?;
+        let entries = select_sequences(&data, &options.sequences, options.user.as_deref());
+        if entries.is_empty() {
+            return Err(BridgeError::Usage(format!(
+                "{}: no sequence matches --sequence/--user",
+                dir.display()
+            )));
+        }
+        let mut samples = Vec::new();
+        for e in &entries {
+            let seq = data.load(e)?;
+            samples.extend(samples_from_sequence(&seq, node.features())?);
+        }
+        say(&format!(
+            "suit {device}: replaying {} sequences, {} samples ({:.0} s of data)",
+            entries.len(),
+            samples.len(),
+            samples.len() as f64 / data.manifest.rate_hz
+        ));
+        node.run(samples, options.pace, |_| {})?
+    } else {
+        node.run(node.imu_samples(IMU_IDLE)?, Pace::Max, |_| {})?
+    };
+    say(&format!(
+        "suit {device}: {} samples ({} without a model), {} steps (SA {}, LG {}, SD {}), {} model swaps, {:.1} s",
+        summary.samples,
+        summary.without_model,
+        summary.steps,
+        summary.step_classes[0],
+        summary.step_classes[1],
+        summary.step_classes[2],
+        summary.swaps,
+        summary.wall_s
+    ));
+    say(&format!(
+        "suit {device}: latency per sample inside the runtime: mean {:.1} µs, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        summary.latency_mean_us,
+        summary.latency_p50_us,
+        summary.latency_p99_us,
+        summary.latency_max_us
+    ));
+    Ok(true)
+}
+
+/// Serves model updates until `for_s` seconds pass (forever without), saying each change.
+fn serve_updates(node: &SuitNode, for_s: Option<f64>, say: &mut dyn FnMut(&str)) {
+    let deadline = for_s.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    let mut last = node.serving();
+    while deadline.is_none_or(|d| Instant::now() < d) {
+        std::thread::sleep(Duration::from_millis(100));
+        let now = node.serving();
+        if now != last {
+            say(&format!(
+                "suit {}: now serving {}",
+                node.device(),
+                now.as_deref().unwrap_or("nothing")
+            ));
+            last = now;
+        }
+    }
+}
+
+/// The sequences a replay feeds: the named ones, else every one of `user`, else the first.
+fn select_sequences<'a>(
+    data: &'a Dataset,
+    sequences: &[String],
+    user: Option<&str>,
+) -> Vec<&'a gaitcast_data::manifest::SequenceEntry> {
+    let all = data.manifest.sequences.iter();
+    if !sequences.is_empty() {
+        all.filter(|s| sequences.contains(&s.id)).collect()
+    } else if let Some(user) = user {
+        all.filter(|s| s.user == user).collect()
+    } else {
+        all.take(1).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pace_accepts_max_real_and_positive_factors_only() {
+        assert_eq!(parse_pace("max").expect("max"), Pace::Max);
+        assert_eq!(parse_pace("real").expect("real"), Pace::RealTime(1.0));
+        assert_eq!(parse_pace("4").expect("4"), Pace::RealTime(4.0));
+        for bad in ["0", "-1", "inf", "NaN", "fast"] {
+            let e = parse_pace(bad).expect_err(bad);
+            assert!(e.to_string().contains("--pace"), "{e}");
+        }
+    }
+
+    #[test]
+    fn pipeline_settings_name_their_file() {
+        assert_eq!(
+            load_pipeline_config(None).expect("defaults"),
+            PipelineConfig::default()
+        );
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("pipeline.yaml");
+        std::fs::write(&path, "phase: {no-such-field: 1}\n").expect("write");
+        let e = load_pipeline_config(Some(&path)).expect_err("unknown field");
+        assert!(e.to_string().contains("pipeline.yaml"), "{e}");
+        let e = load_pipeline_config(Some(&dir.path().join("none.yaml"))).expect_err("missing");
+        assert!(e.to_string().contains("none.yaml: cannot read"), "{e}");
+    }
+}

@@ -1,0 +1,96 @@
+//! Fixtures for bundle tests: untrained TCNs saved as model folders, a fixed lab key, bundles
+//! taken apart and signed again. The bridge's tests include this file too (by path), so the
+//! fixtures exist once.
+#![allow(dead_code)] // each test binary uses a part
+
+use std::path::{Path, PathBuf};
+
+use gaitcast_bundle::bundle::{self, Bundle, BundleSource, Contract, MAGIC, Policy};
+use gaitcast_bundle::{LabKey, TrustStore};
+use gaitcast_data::Class;
+use gaitcast_models::model::Network;
+use gaitcast_models::{
+    Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TrainedModel,
+};
+use serde_json::Value;
+
+pub fn features() -> Vec<String> {
+    vec!["left_thigh_angle".into(), "right_thigh_angle".into()]
+}
+
+/// An untrained paper-sized TCN (seeded) with a plausible angle normalisation.
+pub fn model(seed: u64) -> TrainedModel {
+    let device = ComputeDevice::Flex.device();
+    let config = TcnConfig::new(2);
+    let tcn = config.init_seeded(&device, seed).expect("init");
+    let mut normalization = Normalization::identity(2);
+    normalization.mean = vec![10.0, 10.0];
+    normalization.std = vec![20.0, 20.0];
+    let meta = ModelMeta {
+        architecture: Architecture::Tcn(config),
+        features: features(),
+        classes: Class::ALL.to_vec(),
+        rate_hz: 30.0,
+        normalization,
+        training: None,
+    };
+    TrainedModel::new(meta, Network::Tcn(tcn), device).expect("model")
+}
+
+/// Saves [`model`]`(seed)` under `root/<name>` and returns the folder.
+pub fn model_dir(root: &Path, name: &str, seed: u64) -> PathBuf {
+    let dir = root.join(name);
+    model(seed).save(&dir).expect("save");
+    dir
+}
+
+pub fn lab_key() -> LabKey {
+    LabKey::from_seed([42; 32])
+}
+
+pub fn build(dir: &Path, model_id: &str, key: &LabKey) -> Bundle {
+    bundle::build(
+        &BundleSource {
+            dir,
+            model_id,
+            experiment: "test",
+            model: "tcn",
+            delta: -27,
+        },
+        key,
+    )
+    .expect("build")
+}
+
+pub fn policy(key: &LabKey) -> Policy {
+    Policy {
+        trust: TrustStore::new(vec![key.public()]),
+        contract: Contract::default(),
+        max_bytes: bundle::DEFAULT_MAX_BYTES,
+    }
+}
+
+/// Splits a bundle into (header JSON, payload).
+pub fn split(bytes: &[u8]) -> (Value, Vec<u8>) {
+    let len = u32::from_le_bytes(bytes[16..20].try_into().expect("len")) as usize;
+    let header: Value = serde_json::from_slice(&bytes[20..20 + len]).expect("header");
+    (header, bytes[20 + len..].to_vec())
+}
+
+/// Rewrites the manifest with `edit` and signs it again with `key`.
+pub fn resign(bytes: &[u8], key: &LabKey, edit: impl FnOnce(&mut Value)) -> Vec<u8> {
+    let (mut header, payload) = split(bytes);
+    let mut manifest: Value =
+        serde_json::from_str(header["manifest"].as_str().expect("manifest")).expect("json");
+    edit(&mut manifest);
+    let text = manifest.to_string();
+    header["signature"] = Value::String(hex::encode(key.sign(text.as_bytes()).to_bytes()));
+    header["public_key"] = Value::String(hex::encode(key.public().as_bytes()));
+    header["manifest"] = Value::String(text);
+    let header = serde_json::to_vec(&header).expect("header");
+    let mut out = MAGIC.to_vec();
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(&header);
+    out.extend_from_slice(&payload);
+    out
+}

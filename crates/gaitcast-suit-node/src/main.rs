@@ -1,0 +1,110 @@
+//! `gaitcast-suit`: the program that runs on a suit.
+//!
+//! It is `gaitcast suit` without the lab: the same flags, the same library function
+//! ([`gaitcast_bridge::suit::run`]), and a dependency graph that holds neither DuckDB, the
+//! registry nor the runner (a test of this crate checks it), so a suit's image carries only
+//! what verifies, installs and runs a model.
+//!
+//! ```text
+//! gaitcast-suit --device suit-01 --trust keys/lab.pub --connect tcp/10.0.0.2:7447 --imu
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use gaitcast_bridge::bundle::DEFAULT_MAX_BYTES;
+use gaitcast_bridge::suit::{self, SuitOptions};
+use gaitcast_bridge::{NetConfig, Result};
+
+/// Run a suit: accept signed model bundles from the lab over zenoh, verify and install them,
+/// run the streaming pipeline on replayed or zenoh IMU samples and publish the step classes.
+#[derive(Parser)]
+#[command(name = "gaitcast-suit", version)]
+struct Args {
+    /// The suit's device name (its zenoh keys are gaitcast/suits/<device>/…).
+    #[arg(long)]
+    device: String,
+    /// Public keys (or folders of .pub files) whose bundles the suit accepts.
+    #[arg(long = "trust", default_value = "keys/lab.pub")]
+    trust: Vec<PathBuf>,
+    /// Where the suit keeps its accepted models (default .gaitcast-suit/<device>).
+    #[arg(long)]
+    state: Option<PathBuf>,
+    /// Replay a canonical dataset folder (e.g. data/hugadb-v1) as the IMU input.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// With --replay: only this sequence (repeatable; default: the first sequence).
+    #[arg(long = "sequence")]
+    sequences: Vec<String>,
+    /// With --replay: every sequence of this user.
+    #[arg(long)]
+    user: Option<String>,
+    /// Read IMU samples from gaitcast/suits/<device>/imu instead (JSON, see the bridge docs).
+    #[arg(long, conflicts_with = "replay")]
+    imu: bool,
+    /// `max` (as fast as possible), `real` (the data rate) or a speed-up factor such as 4.
+    #[arg(long, default_value = "real")]
+    pace: String,
+    /// Seconds to wait for a model before the input starts.
+    #[arg(long, default_value_t = 30.0)]
+    wait_model: f64,
+    /// Without --replay or --imu: serve model updates for this many seconds (default: forever).
+    #[arg(long = "for")]
+    for_s: Option<f64>,
+    /// The largest bundle the suit accepts, in bytes.
+    #[arg(long, default_value_t = DEFAULT_MAX_BYTES)]
+    max_bundle_bytes: usize,
+    /// The pipeline settings (YAML with `phase:` and `reference:`; defaults when absent).
+    #[arg(long)]
+    pipeline: Option<PathBuf>,
+    /// A zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447).
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    connect: Vec<String>,
+}
+
+impl Args {
+    fn options(self) -> Result<SuitOptions> {
+        let net = if self.listen.is_empty() && self.connect.is_empty() {
+            NetConfig::suit()
+        } else {
+            NetConfig {
+                listen: self.listen,
+                connect: self.connect,
+            }
+        };
+        Ok(SuitOptions {
+            pace: suit::parse_pace(&self.pace)?,
+            device: self.device,
+            trust: self.trust,
+            state: self.state,
+            replay: self.replay,
+            sequences: self.sequences,
+            user: self.user,
+            imu: self.imu,
+            wait_model_s: self.wait_model,
+            for_s: self.for_s,
+            max_bundle_bytes: self.max_bundle_bytes,
+            pipeline: self.pipeline,
+            net,
+        })
+    }
+}
+
+fn main() -> ExitCode {
+    let result = Args::parse()
+        .options()
+        .and_then(|options| suit::run(&options, &mut |line| println!("{line}")));
+    match result {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::FAILURE,
+        // The bridge's errors quote their causes in their own message.
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
