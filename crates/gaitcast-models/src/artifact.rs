@@ -14,7 +14,7 @@
 //! `config.json` is complete.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::module::Module;
 use burn::store::ModuleRecord;
@@ -135,7 +135,7 @@ impl TrainedModel {
             message: e.to_string(),
         })?;
         let card = dir.join(CARD_FILE);
-        fs::write(&card, self.model_card()).map_err(|e| ModelError::io(&card, e))?;
+        write_atomic(&card, self.model_card().as_bytes())?;
         let config = dir.join(CONFIG_FILE);
         let json = serde_json::to_string_pretty(&ArtifactConfig::from_model(self))
             .map_err(|e| ModelError::json(&config, e))?;
@@ -349,12 +349,13 @@ impl TrainedModel {
     }
 }
 
-/// Writes `bytes` to a temporary name beside `path`, then renames it into place.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = PathBuf::from(path);
-    tmp.set_extension("json.tmp");
-    fs::write(&tmp, bytes).map_err(|e| ModelError::io(&tmp, e))?;
-    fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
+/// Writes `bytes` to `path` atomically and durably (the layout crate's one atomic write: a
+/// temporary sibling, fsynced, renamed, the folder fsynced).
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    gaitcast_layout::fs::write_atomic(path, bytes).map_err(|e| ModelError::Io {
+        path: e.path,
+        source: e.source,
+    })
 }
 
 #[cfg(test)]

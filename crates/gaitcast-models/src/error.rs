@@ -41,6 +41,9 @@ pub enum ModelError {
     /// The data layer refused (for instance an impossible validation hold-out).
     #[error(transparent)]
     Data(#[from] gaitcast_data::DataError),
+    /// The Random Forest refused its input, its parameters or its stored trees.
+    #[error("random forest: {0}")]
+    Forest(#[from] crate::forest::ForestError),
     /// A metric could not be computed.
     #[error("metric: {0}")]
     Eval(#[from] gaitcast_eval::EvalError),

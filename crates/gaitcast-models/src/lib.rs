@@ -9,7 +9,10 @@
 //!   convolutions, receptive field 57) with a per-timestep head of `(2N+1) × 3` logits;
 //! - [`transformer`]: a drop-in encoder–decoder Transformer over the same input window, whose
 //!   learned decoder queries each decode a run of target offsets;
-//! - [`forest`]: the Random Forest over handcrafted window features (offset 0 only);
+//! - [`forest`]: the Random Forest over handcrafted window features (offset 0 only), and
+//!   [`ForestModel`], a fitted forest with the signals, window and statistics it reads;
+//! - [`predictor`]: [`Predictor`], the one interface over every fitted model: target-window
+//!   probabilities of a sequence, save to a model folder and load back (any architecture);
 //! - [`train`](mod@train): cross-entropy over every offset of the target window on long crops,
 //!   AdamW, early stopping on held-out users, seeded and reproducible; [`fine_tune`] continues
 //!   from a trained model's weights and keeps its normalisation;
@@ -17,7 +20,8 @@
 //!   prediction, `[t][2N+1][3]` probabilities;
 //! - [`stream`]: [`TcnStreamer`], one sample in, the target window out, with a ring buffer per
 //!   convolution (equal to the batch pass);
-//! - [`artifact`]: save and load a model folder (`weights.bpk`, `config.json`, `MODEL_CARD.md`);
+//! - [`artifact`]: save and load a network's model folder (`weights.bpk`, `config.json`,
+//!   `MODEL_CARD.md`; a forest's holds `forest.json`, `config.json`, `MODEL_CARD.md`);
 //! - [`loss`]: the target-window cross-entropy and its gradient;
 //! - [`norm`], [`batch`], [`init`], [`net`]: normalisation, crops and batches, seeded
 //!   randomness, the network contract.
@@ -69,6 +73,7 @@ pub mod loss;
 pub mod model;
 pub mod net;
 pub mod norm;
+pub mod predictor;
 pub mod stream;
 pub mod tcn;
 pub mod train;
@@ -76,10 +81,12 @@ pub mod transformer;
 
 pub use batch::AugmentConfig;
 pub use error::ModelError;
+pub use forest::ForestModel;
 pub use loss::{WindowLoss, target_window_loss, window_cross_entropy};
 pub use model::{Architecture, ModelMeta, Network, TrainedModel};
 pub use net::SequenceNet;
 pub use norm::Normalization;
+pub use predictor::Predictor;
 pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{

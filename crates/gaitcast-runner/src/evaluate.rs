@@ -10,6 +10,7 @@ use crate::results::{ConfusionRow, MetricRow};
 use gaitcast_data::window::label_at;
 use gaitcast_data::{Class, Sequence};
 use gaitcast_eval::{confusion_matrix_masked, ovr_macro_auroc_masked};
+use gaitcast_models::Predictor;
 
 /// One sequence with a model's estimates: `probs[(t · width + w) · 3 + c]`, where `w` indexes
 /// the offsets the model estimates (`2N + 1` of them, or just offset 0 for the forest).
@@ -19,7 +20,18 @@ pub struct Estimates<'a> {
     pub width: usize,
 }
 
-impl Estimates<'_> {
+impl<'a> Estimates<'a> {
+    /// `model`'s estimates of every step of `seq`: `width` = 2N + 1 for the networks, 1
+    /// (offset 0) for the forest, whose steps before its first full window are uniform (never
+    /// scored).
+    pub fn of(model: &Predictor, seq: &'a Sequence) -> Result<Self, RunnerError> {
+        Ok(Estimates {
+            seq,
+            probs: model.predict_sequence(seq)?,
+            width: model.target_window().len(),
+        })
+    }
+
     /// N of the model's window (0 for a current-time-only model).
     pub fn half(&self) -> usize {
         (self.width - 1) / 2
@@ -291,5 +303,130 @@ mod tests {
             width: 1,
         }];
         assert_eq!(auroc_at_zero(&est, 0), (None, 40, Some(1)));
+    }
+
+    /// Estimates of width `2·half + 1` that are perfect at every offset: the estimate for
+    /// offset `o` made at step `t` puts 0.8 on the label at `t + o` (uniform beyond the ends).
+    fn perfect(seq: &Sequence, half: usize) -> Estimates<'_> {
+        let width = 2 * half + 1;
+        let mut probs = Vec::with_capacity(seq.len() * width * 3);
+        for t in 0..seq.len() {
+            for w in 0..width {
+                let o = w as isize - half as isize;
+                match label_at(&seq.labels, t, o) {
+                    Some(c) => {
+                        let mut p = [0.1f32; 3];
+                        p[c.index()] = 0.8;
+                        probs.extend_from_slice(&p);
+                    }
+                    None => probs.extend_from_slice(&[1.0 / 3.0; 3]),
+                }
+            }
+        }
+        Estimates { seq, probs, width }
+    }
+
+    fn three_classes(n: usize) -> Vec<Class> {
+        (0..n).map(|t| Class::ALL[(t / 10) % 3]).collect()
+    }
+
+    #[test]
+    fn offsets_index_the_window_from_minus_n() {
+        let (seq, _) = scored(&three_classes(30));
+        let e = perfect(&seq, 2);
+        assert_eq!((e.width, e.half()), (5, 2));
+        assert_eq!(e.index_of(-2), Some(0));
+        assert_eq!(e.index_of(0), Some(2));
+        assert_eq!(e.index_of(2), Some(4));
+        assert_eq!((e.index_of(3), e.index_of(-3)), (None, None));
+        // Step 9's estimate of offset +1 is step 10's label (LG).
+        assert_eq!(e.at(9, 3), &[0.1, 0.8, 0.1]);
+        assert_eq!(e.at(9, 2), &[0.8, 0.1, 0.1]);
+    }
+
+    #[test]
+    fn a_perfect_window_scores_one_at_every_offset_and_the_repeat_baseline_less() {
+        let (seq, _) = scored(&three_classes(90));
+        let est = [perfect(&seq, 2)];
+        let (m, c) = score_user("ds", "u1", &est, 4, 2, &[1, 7]).expect("scores");
+        let value = |metric: &str, offset: i32| {
+            m.iter()
+                .find(|r| r.metric == metric && r.class == "macro" && r.offset == offset)
+                .and_then(|r| r.value)
+        };
+        for o in -2..=2 {
+            assert_eq!(value("auroc", o), Some(1.0), "offset {o}");
+        }
+        assert_eq!(value("auroc_repeat", 0), Some(1.0));
+        // Repeating the current estimate misses the changes ahead.
+        assert!(value("auroc_repeat", 2).is_some_and(|v| v < 1.0));
+        assert_eq!(
+            value("auroc_repeat", -1),
+            None,
+            "the baseline looks ahead only"
+        );
+        // Scoring starts at step 4: 86 steps at offset 0, 84 with a label two steps ahead.
+        let n = |metric: &str, offset: i32| {
+            m.iter()
+                .find(|r| r.metric == metric && r.class == "macro" && r.offset == offset)
+                .map(|r| r.n)
+        };
+        assert_eq!(n("auroc", 0), Some(86));
+        assert_eq!(n("auroc", 2), Some(84));
+        // Accuracy and confusion at offset 0 and at +1; +7 is outside the window.
+        assert_eq!(value("accuracy", 0), Some(1.0));
+        assert_eq!(value("accuracy", 1), Some(1.0));
+        assert_eq!(value("accuracy", 7), None);
+        let offsets: std::collections::BTreeSet<i32> = c.iter().map(|r| r.offset).collect();
+        assert_eq!(offsets.into_iter().collect::<Vec<_>>(), vec![0, 1]);
+        let at0: Vec<&ConfusionRow> = c.iter().filter(|r| r.offset == 0).collect();
+        assert_eq!(at0.len(), 9);
+        assert_eq!(at0.iter().map(|r| r.count).sum::<i64>(), 86);
+        assert!(
+            at0.iter()
+                .all(|r| (r.truth == r.predicted) == (r.count > 0))
+        );
+    }
+
+    #[test]
+    fn no_estimates_score_nothing() {
+        let (m, c) = score_user("ds", "u1", &[], 0, 3, &[0]).expect("scores");
+        assert!(m.is_empty() && c.is_empty());
+        assert_eq!(auroc_at_zero(&[], 0), (None, 0, None));
+    }
+
+    #[test]
+    fn auroc_at_zero_counts_the_scored_steps_after_start() {
+        let (seq, _) = scored(&three_classes(60));
+        let est = [perfect(&seq, 1)];
+        assert_eq!(auroc_at_zero(&est, 10), (Some(1.0), 50, Some(3)));
+        let (seq, probs) = scored(&three_classes(60));
+        let est = [Estimates {
+            seq: &seq,
+            probs,
+            width: 1,
+        }];
+        let (a, n, k) = auroc_at_zero(&est, 0);
+        assert!(a.is_some_and(|v| v > 0.5 && v < 1.0));
+        assert_eq!((n, k), (60, Some(3)));
+    }
+
+    #[test]
+    fn estimates_of_a_forest_have_width_one() {
+        use gaitcast_models::forest::ForestParams;
+        use gaitcast_models::{ForestModel, Predictor};
+        let (seq, _) = scored(&three_classes(90));
+        let params = ForestParams::default()
+            .n_trees(3)
+            .min_samples_leaf(1)
+            .check()
+            .expect("valid");
+        let forest =
+            ForestModel::fit(&[&seq], &["x".to_string()], 5, &[0, 4], &params).expect("fits");
+        let e = Estimates::of(&Predictor::Forest(forest), &seq).expect("estimates");
+        assert_eq!((e.width, e.probs.len()), (1, 90 * 3));
+        assert_eq!(e.index_of(0), Some(0));
+        assert_eq!(e.index_of(1), None);
+        assert_eq!(e.at(0, 0), &[1.0 / 3.0; 3], "no full window yet");
     }
 }

@@ -1,14 +1,18 @@
 //! Executing one planned run: fit the model on the fold's training users, estimate on the test
 //! users, score; or, for the self-labelling days, the whole chain of days of one arm.
+//!
+//! Models are fitted and used only through [`Predictor`] (gaitcast-models): this module maps a
+//! [`ModelSpec`] onto the models crate's configurations, and never touches a model's internals
+//! (window features, normalisation, files).
 
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
 use crate::results::{DayRow, FitRow, PredictionRow, RunResults, TrainLogRow};
 use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
-use gaitcast_models::forest::{self, ForestParams, RandomForest};
+use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
-    Architecture, AugmentConfig, TcnConfig, TrainConfig, TrainOutcome, TrainedModel,
+    Architecture, AugmentConfig, ForestModel, Predictor, TcnConfig, TrainConfig, TrainOutcome,
     TransformerConfig, fine_tune_with_progress, split_validation, split_validation_share,
     train_with_progress,
 };
@@ -16,79 +20,6 @@ use gaitcast_spec::{
     Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
     Validation, WindowStat,
 };
-use std::path::Path;
-
-/// A fitted model of any architecture. One exists per run at a time, so the variants' sizes
-/// do not matter.
-#[allow(clippy::large_enum_variant)]
-pub enum Fitted {
-    Net(TrainedModel),
-    Forest {
-        forest: RandomForest,
-        features: Vec<usize>,
-        window: usize,
-        stats: Vec<usize>,
-    },
-}
-
-impl Fitted {
-    /// Estimates for every step of `seq`: `[t][width][3]`, with `width` = 2N + 1 for the
-    /// networks and 1 (offset 0) for the forest. Steps before the forest's first full window get
-    /// uniform probabilities; they are never scored.
-    pub fn estimate<'a>(&self, seq: &'a Sequence) -> Result<Estimates<'a>, RunnerError> {
-        match self {
-            Fitted::Net(m) => Ok(Estimates {
-                seq,
-                probs: m.predict_sequence(seq)?,
-                width: m.target_window().len(),
-            }),
-            Fitted::Forest {
-                forest,
-                features,
-                window,
-                stats,
-            } => {
-                let mut probs = vec![1.0 / 3.0; seq.len() * 3];
-                let (x, steps) = forest::window_features(seq, features, *window);
-                if !steps.is_empty() {
-                    let x = select_stats(&x, features.len(), stats);
-                    let p = forest.predict_proba(&x)?;
-                    for (i, &k) in steps.iter().enumerate() {
-                        probs[k * 3..k * 3 + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
-                    }
-                }
-                Ok(Estimates {
-                    seq,
-                    probs,
-                    width: 1,
-                })
-            }
-        }
-    }
-
-    /// Saves the model's artifacts into `dir`.
-    pub fn save(&self, dir: &Path) -> Result<(), RunnerError> {
-        match self {
-            Fitted::Net(m) => Ok(m.save(dir)?),
-            Fitted::Forest { forest, .. } => {
-                std::fs::create_dir_all(dir).map_err(|e| RunnerError::io(dir, e))?;
-                let path = dir.join("forest.json");
-                std::fs::write(&path, forest.to_json()?).map_err(|e| RunnerError::io(&path, e))
-            }
-        }
-    }
-}
-
-/// Keeps the selected window statistics (indices into first, last, min, max, mean, std) of
-/// each signal's six.
-fn select_stats(x: &[f32], signals: usize, stats: &[usize]) -> Vec<f32> {
-    if stats.len() == 6 {
-        return x.to_vec();
-    }
-    x.chunks_exact(signals * 6)
-        .flat_map(|row| (0..signals).flat_map(move |s| stats.iter().map(move |&k| row[s * 6 + k])))
-        .collect()
-}
 
 fn train_config(t: &Training, seed: u64, base: TrainConfig) -> TrainConfig {
     let cfg = base
@@ -143,14 +74,14 @@ pub fn fit(
     spec: &ModelSpec,
     input: &FitInput<'_>,
     progress: &mut dyn FnMut(&str),
-) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
+) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
     fit_from(spec, input, None, progress)
 }
 
 /// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`.
 #[derive(Clone, Copy)]
 pub struct FineTune<'a> {
-    pub start: &'a Fitted,
+    pub start: &'a Predictor,
     pub epochs: usize,
     pub lr: f64,
 }
@@ -165,7 +96,7 @@ pub fn fit_from(
     input: &FitInput<'_>,
     from: Option<FineTune<'_>>,
     progress: &mut dyn FnMut(&str),
-) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
+) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
     let nf = input.features.len();
     let (arch, training, base) = match spec {
         ModelSpec::Tcn(t) => (
@@ -233,7 +164,7 @@ pub fn fit_from(
             &mut on_epoch,
         )?,
         Some(f) => {
-            let Fitted::Net(start) = f.start else {
+            let Some(start) = f.start.network() else {
                 return Err(RunnerError::Plan(
                     "cannot fine-tune a random-forest: use update: retrain".into(),
                 ));
@@ -266,53 +197,29 @@ pub fn fit_from(
             seconds: e.seconds,
         }))
         .collect();
-    Ok((Fitted::Net(outcome.model), log))
+    Ok((Predictor::Net(outcome.model), log))
 }
 
 fn fit_forest(
     f: &gaitcast_spec::ForestSpec,
     input: &FitInput<'_>,
-) -> Result<(Fitted, Vec<TrainLogRow>), RunnerError> {
-    let first = input
-        .train
-        .first()
-        .ok_or_else(|| RunnerError::Plan("no training sequences".into()))?;
-    let features: Vec<usize> = input
-        .features
-        .iter()
-        .map(|name| {
-            first
-                .feature_names
-                .iter()
-                .position(|n| n == name)
-                .ok_or_else(|| {
-                    RunnerError::Plan(format!("feature {name} is not in sequence {}", first.id))
-                })
-        })
-        .collect::<Result<_, _>>()?;
+) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
     let stats: Vec<usize> = f
         .features
         .iter()
         .map(|s| WindowStat::ALL.iter().position(|a| a == s).unwrap_or(0))
         .collect();
     let started = std::time::Instant::now();
-    let data = forest::labelled_windows(input.train.iter().copied(), &features, f.window)?;
-    let x = select_stats(&data.x, features.len(), &stats);
     let params = ForestParams::default()
         .n_trees(f.trees)
         .min_samples_leaf(f.min_samples_leaf)
         .min_samples_split(f.min_samples_split)
         .max_depth(f.max_depth)
         .bootstrap(f.bootstrap)
-        .max_features(match f.max_features {
-            gaitcast_spec::MaxFeatures::Sqrt => forest::MaxFeatures::Sqrt,
-            gaitcast_spec::MaxFeatures::Log2 => forest::MaxFeatures::Log2,
-            gaitcast_spec::MaxFeatures::All => forest::MaxFeatures::All,
-            gaitcast_spec::MaxFeatures::Count(n) => forest::MaxFeatures::Count(n),
-        })
+        .max_features(f.max_features)
         .seed(input.seed)
         .check()?;
-    let model = params.fit(&x, features.len() * stats.len(), &data.y)?;
+    let model = ForestModel::fit(&input.train, input.features, f.window, &stats, &params)?;
     let log = vec![TrainLogRow {
         epoch: 1,
         train_loss: f64::NAN,
@@ -320,24 +227,13 @@ fn fit_forest(
         val_auroc: None,
         seconds: started.elapsed().as_secs_f64(),
     }];
-    Ok((
-        Fitted::Forest {
-            forest: model,
-            features,
-            window: f.window,
-            stats,
-        },
-        log,
-    ))
+    Ok((Predictor::Forest(model), log))
 }
 
 /// What a fitted model's training says about whether it learned (one row per model: `day` is
 /// 0 for cross-validation, the day for self-labelling).
-fn fit_row(day: i32, fitted: &Fitted, log: &[TrainLogRow]) -> FitRow {
-    let summary = match fitted {
-        Fitted::Net(m) => m.meta.training.as_ref(),
-        Fitted::Forest { .. } => None,
-    };
+fn fit_row(day: i32, fitted: &Predictor, log: &[TrainLogRow]) -> FitRow {
+    let summary = fitted.training();
     let check = summary.and_then(|s| s.fit_check.as_ref());
     FitRow {
         day,
@@ -446,7 +342,7 @@ pub fn execute(
     plan: &RunPlan,
     data: &RunData<'_>,
     progress: &mut dyn FnMut(&str),
-) -> Result<(RunResults, Fitted), RunnerError> {
+) -> Result<(RunResults, Predictor), RunnerError> {
     match &plan.protocol {
         RunProtocol::CrossValidation => cross_validation(plan, data, progress),
         RunProtocol::SelfLabellingDays {
@@ -483,7 +379,7 @@ fn cross_validation(
     plan: &RunPlan,
     data: &RunData<'_>,
     progress: &mut dyn FnMut(&str),
-) -> Result<(RunResults, Fitted), RunnerError> {
+) -> Result<(RunResults, Predictor), RunnerError> {
     let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
     let train = of_users(data.seqs, &train_users);
     let input = FitInput {
@@ -518,7 +414,7 @@ fn cross_validation(
         let seqs = of_users(pool, std::slice::from_ref(user));
         let est: Vec<Estimates<'_>> = seqs
             .iter()
-            .map(|s| fitted.estimate(s))
+            .map(|s| Estimates::of(&fitted, s))
             .collect::<Result<_, _>>()?;
         let (m, c) = score_user(
             dataset,
@@ -573,13 +469,13 @@ fn permutation(n: usize, mut index: usize) -> Vec<usize> {
 /// Returns the labels, their agreement with the truth and the fraction of samples labelled.
 type DayLabels = (Vec<Label>, Option<f64>, Option<f64>);
 
-fn day_labels(seq: &Sequence, previous: &Fitted, arm: &Arm) -> Result<DayLabels, RunnerError> {
+fn day_labels(seq: &Sequence, previous: &Predictor, arm: &Arm) -> Result<DayLabels, RunnerError> {
     let (delta, threshold) = match arm {
         Arm::GroundTruth => return Ok((seq.labels.clone(), None, None)),
         Arm::SelfLabel { delta } => (*delta, None),
         Arm::Thresholded { delta, threshold } => (*delta, Some(*threshold)),
     };
-    let est = previous.estimate(seq)?;
+    let est = Estimates::of(previous, seq)?;
     let w = est
         .index_of(delta as i32)
         .or_else(|| est.index_of(0))
@@ -632,7 +528,7 @@ fn self_labelling(
     arm: &Arm,
     update: &Update,
     progress: &mut dyn FnMut(&str),
-) -> Result<(RunResults, Fitted), RunnerError> {
+) -> Result<(RunResults, Predictor), RunnerError> {
     let others: Vec<&Sequence> = data
         .seqs
         .iter()
@@ -667,7 +563,7 @@ fn self_labelling(
     };
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
-    let mut last: Option<Fitted> = None;
+    let mut last: Option<Predictor> = None;
     // The quality of the labels added for day d, measured when day d − 1 made them.
     let mut label_quality: (Option<f64>, Option<f64>) = (None, None);
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
@@ -718,7 +614,7 @@ fn self_labelling(
         let test = group(day);
         let est: Vec<Estimates<'_>> = test
             .iter()
-            .map(|s| fitted.estimate(s))
+            .map(|s| Estimates::of(&fitted, s))
             .collect::<Result<_, _>>()?;
         let (auroc, n, n_classes) = auroc_at_zero(&est, data.eval_start);
         results.days.push(DayRow {
@@ -764,12 +660,5 @@ mod tests {
         seen.sort();
         seen.dedup();
         assert_eq!(seen.len(), 6);
-    }
-
-    #[test]
-    fn stats_selection_keeps_the_chosen_columns() {
-        let x: Vec<f32> = (0..12).map(|v| v as f32).collect(); // one row, two signals
-        assert_eq!(select_stats(&x, 2, &[0, 5]), vec![0.0, 5.0, 6.0, 11.0]);
-        assert_eq!(select_stats(&x, 2, &[0, 1, 2, 3, 4, 5]), x);
     }
 }

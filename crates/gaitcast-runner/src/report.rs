@@ -643,9 +643,10 @@ fn timeline(
         return Ok(None);
     };
     let seq = ds.load(entry)?;
-    let model = gaitcast_models::TrainedModel::load(
-        ws.registry.join("runs").join(&run.run_id).join("model"),
-    )?;
+    // Any stored model replays through the one interface (the figure keeps to networks: a
+    // forest estimates offset 0 only).
+    let model =
+        gaitcast_models::Predictor::load(ws.registry.join("runs").join(&run.run_id).join("model"))?;
     let probs = model.predict_sequence(&seq)?;
     let w = model.target_window();
     let width = w.len();
@@ -680,8 +681,7 @@ fn timeline(
             .collect(),
     };
     let signals = model
-        .meta
-        .features
+        .features()
         .iter()
         .filter_map(|f| {
             let col = seq.feature(f)?;
@@ -703,7 +703,7 @@ fn timeline(
         t: (lo..hi).map(|t| t as f64 / seq.rate_hz).collect(),
         signals,
         k,
-        input_window: model.meta.architecture.input_window(),
+        input_window: model.input_window(),
         labels: seq.labels[lo..hi]
             .iter()
             .map(|l| l.class().map(|c| c.index()))

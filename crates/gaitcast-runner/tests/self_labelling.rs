@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 
 use gaitcast_data::Sequence;
 use gaitcast_data::synth::{SynthConfig, generate};
-use gaitcast_models::{Normalization, TrainedModel, TrainingSummary, split_validation};
-use gaitcast_runner::execute::{Fitted, RunData, execute};
+use gaitcast_models::{Normalization, Predictor, TrainedModel, TrainingSummary, split_validation};
+use gaitcast_runner::execute::{RunData, execute};
 use gaitcast_runner::{Workspace, execute_pending, plan};
 use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, Spec};
 
@@ -58,11 +58,8 @@ fn plans(update: &str, seqs: &[Sequence]) -> Vec<RunPlan> {
     spec.plan(&PlanContext::new(&data, "test")).expect("plans")
 }
 
-fn net(f: &Fitted) -> &TrainedModel {
-    match f {
-        Fitted::Net(m) => m,
-        Fitted::Forest { .. } => panic!("a network"),
-    }
+fn net(f: &Predictor) -> &TrainedModel {
+    f.network().expect("a network")
 }
 
 /// How many fine-tunes lie behind a model's summary.

@@ -1,0 +1,408 @@
+//! The training loop shared by training and fine-tuning: crops, batches, AdamW steps, the
+//! per-epoch validation and early stopping.
+
+use super::*;
+
+/// Training from scratch (`start` = `None`) or from `start`'s weights.
+pub(super) fn run(
+    start: Option<&TrainedModel>,
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<TrainOutcome> {
+    cfg.check_for(start.is_some())?;
+    arch.check()?;
+    if features.len() != arch.n_features() {
+        return Err(ModelError::Config(format!(
+            "the {} is configured for {} features but {} are named",
+            arch.name(),
+            arch.n_features(),
+            features.len()
+        )));
+    }
+    if arch.n_classes() != Class::ALL.len() {
+        return Err(ModelError::Config(format!(
+            "the data has {} classes, the {} {}",
+            Class::ALL.len(),
+            arch.name(),
+            arch.n_classes()
+        )));
+    }
+    if train.is_empty() {
+        return Err(ModelError::Training("no training sequences".into()));
+    }
+    let rate_hz = train[0].rate_hz;
+    if let Some(s) = train.iter().chain(val).find(|s| s.rate_hz != rate_hz) {
+        return Err(ModelError::Input(format!(
+            "sequence {} is sampled at {} Hz, the others at {rate_hz} Hz",
+            s.id, s.rate_hz
+        )));
+    }
+    let window = TargetWindow::new(arch.target_half());
+    // A fine-tune reads inputs the way its starting model does.
+    let normalization = match start {
+        Some(m) => m.meta.normalization.clone(),
+        None => Normalization::fit(train, features)?,
+    };
+    // Each validation sequence's user, as an index, for the per-user validation loss.
+    let mut val_user_names: Vec<&str> = val.iter().map(|s| s.user.as_str()).collect();
+    val_user_names.sort_unstable();
+    val_user_names.dedup();
+    let val_user = val
+        .iter()
+        .map(|s| val_user_names.binary_search(&s.user.as_str()).unwrap_or(0))
+        .collect();
+    let ctx = Context {
+        cfg,
+        window,
+        norm: &normalization,
+        train: prepare(train, features, window)?,
+        val: prepare(val, features, window)?,
+        val_user,
+        is_angle: features.iter().map(|f| f.contains("angle")).collect(),
+    };
+    if ctx.train.iter().all(|s| s.targets.iter().all(|&c| c < 0)) {
+        return Err(ModelError::Training(
+            "the training sequences have no labelled samples".into(),
+        ));
+    }
+    let device = cfg.device.device();
+    let train_device = device.clone().autodiff();
+    let mut rng = ModelRng::seed_from_u64(cfg.seed);
+    let network = match start {
+        // The starting weights, trainable again, on the autodiff device (fork gives them their
+        // own graph; the start model is untouched).
+        Some(m) => match &m.network {
+            Network::Tcn(n) => Network::Tcn(n.clone().train().fork(&train_device)),
+            Network::Transformer(n) => Network::Transformer(n.clone().train().fork(&train_device)),
+        },
+        None => arch.init(&train_device, &mut rng)?,
+    };
+    let baseline = start.is_some();
+    let (network, log) = match network {
+        Network::Tcn(net) => {
+            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
+            (Network::Tcn(net), log)
+        }
+        Network::Transformer(net) => {
+            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
+            (Network::Transformer(net), log)
+        }
+    };
+    let best = log
+        .best_epoch
+        .and_then(|e| log.epochs.iter().find(|l| l.epoch == e));
+    let fit_check = FitCheck::judge(
+        chance_loss(&ctx.train, arch.n_classes()),
+        best.map(|l| l.train_loss),
+        match (log.best_epoch, log.start) {
+            (Some(0), Some(s)) => s.val_auroc0,
+            _ => best.and_then(|l| l.val_auroc0),
+        },
+    );
+    let (best_val_loss, best_val_auroc0) = match (log.best_epoch, log.start) {
+        (Some(0), Some(s)) => (s.val_loss, s.val_auroc0),
+        _ => (
+            best.and_then(|l| l.val_loss),
+            best.and_then(|l| l.val_auroc0),
+        ),
+    };
+    let users = |seqs: &[&Sequence]| {
+        let mut u: Vec<String> = seqs.iter().map(|s| s.user.to_string()).collect();
+        u.sort();
+        u.dedup();
+        u
+    };
+    let summary = TrainingSummary {
+        config: cfg.clone(),
+        train_sequences: train.len(),
+        val_sequences: val.len(),
+        train_users: users(train),
+        val_users: users(val),
+        epochs_run: log.epochs.len(),
+        best_epoch: log.best_epoch,
+        best_val_loss,
+        best_val_auroc0,
+        fine_tuned_from: start.map(|m| FineTuneStart {
+            training: m.meta.training.clone().map(Box::new),
+            val_loss: log.start.and_then(|s| s.val_loss),
+            val_auroc0: log.start.and_then(|s| s.val_auroc0),
+        }),
+        fit_check: Some(fit_check),
+    };
+    let meta = ModelMeta {
+        architecture: arch.clone(),
+        features: features.to_vec(),
+        classes: Class::ALL.to_vec(),
+        rate_hz,
+        normalization,
+        training: Some(summary),
+    };
+    Ok(TrainOutcome {
+        model: TrainedModel::new(meta, network, device)?,
+        log,
+    })
+}
+
+/// Everything an epoch reads.
+pub(super) struct Context<'a> {
+    cfg: &'a TrainConfig,
+    window: TargetWindow,
+    norm: &'a Normalization,
+    train: Vec<Prepared>,
+    val: Vec<Prepared>,
+    /// The user (an index) of each validation sequence.
+    val_user: Vec<usize>,
+    is_angle: Vec<bool>,
+}
+
+pub(super) fn input_tensor(batch: &Batch, device: &Device) -> Tensor<3> {
+    Tensor::<3>::from_data(
+        TensorData::new(
+            batch.x.clone(),
+            [batch.size, batch.features, batch.input_len],
+        ),
+        device,
+    )
+}
+
+pub(super) fn read_f32<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| ModelError::Training(format!("reading logits: {e:?}")))
+}
+
+/// The training loop over a network on the autodiff device; returns the best epoch's network
+/// on the plain device. With `baseline` (fine-tuning) the network's starting weights are
+/// evaluated first and count as epoch 0 (returned when no epoch beats them, or when there are
+/// no epochs).
+pub(super) fn fit<N>(
+    mut net: N,
+    ctx: &Context<'_>,
+    baseline: bool,
+    rng: &mut ModelRng,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<(N, TrainLog)>
+where
+    N: SequenceNet,
+{
+    let cfg = ctx.cfg;
+    let classes = net.n_classes();
+    let shape = CropShape {
+        history: net.input_window() - 1,
+        len: cfg.crop_len,
+    };
+    let device = net
+        .devices()
+        .first()
+        .cloned()
+        .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
+    let mut optim = AdamWConfig::new()
+        .with_weight_decay(cfg.weight_decay as f32)
+        .with_grad_clipping(
+            cfg.grad_clip_norm
+                .map(|g| GradientClippingConfig::Norm(g as f32)),
+        )
+        .init();
+    // Validation batches, one group per user when the loss is averaged per user (a batch never
+    // mixes users then), else one group for all.
+    let val_crops = plan_crops(&ctx.val, shape, None);
+    let val_batches: Vec<Vec<Vec<Crop>>> = if cfg.val_loss_per_user {
+        let mut by_user: std::collections::BTreeMap<usize, Vec<Crop>> = Default::default();
+        for c in val_crops {
+            by_user.entry(ctx.val_user[c.seq]).or_default().push(c);
+        }
+        by_user
+            .into_values()
+            .map(|crops| batches(crops, cfg.batch_size, None))
+            .collect()
+    } else {
+        vec![batches(val_crops, cfg.batch_size, None)]
+    };
+    let no_validation = val_batches.iter().all(Vec::is_empty);
+    let mut log = TrainLog {
+        epochs: Vec::new(),
+        best_epoch: None,
+        stopped_early: false,
+        start: None,
+    };
+    let mut best: Option<(f64, N)> = None;
+    let mut since_best = 0usize;
+    if baseline {
+        let start_net = net.valid();
+        let (val_loss, val_auroc0) = if no_validation {
+            (None, None)
+        } else {
+            evaluate(&start_net, ctx, shape, &val_batches, classes)?
+        };
+        if val_loss.is_some() {
+            log.start = Some(StartEval {
+                val_loss,
+                val_auroc0,
+            });
+        }
+        best = Some((val_loss.unwrap_or(f64::INFINITY), start_net));
+        log.best_epoch = Some(0);
+    }
+    for epoch in 1..=cfg.max_epochs {
+        let started = Instant::now();
+        let crops = plan_crops(&ctx.train, shape, Some(rng));
+        let mut groups = batches(crops, cfg.batch_size, Some(rng));
+        if let Some(max) = cfg.max_steps_per_epoch {
+            groups.truncate(max);
+        }
+        let (mut loss_sum, mut target_sum, mut steps) = (0f64, 0usize, 0usize);
+        for group in &groups {
+            let batch = make_batch(
+                &ctx.train,
+                group,
+                shape,
+                ctx.window,
+                classes,
+                ctx.norm,
+                Some((&cfg.augment, &ctx.is_angle, rng)),
+            );
+            if batch.count == 0 {
+                continue;
+            }
+            let x = input_tensor(&batch, &device);
+            let logits = net.forward_tail(x, batch.skip, Some(rng));
+            let shape = logits.dims();
+            if shape != [batch.size, batch.output_len, ctx.window.len(), classes] {
+                return Err(ModelError::Training(format!(
+                    "the network returned logits of shape {shape:?} for a batch of {} × {} steps",
+                    batch.size, batch.output_len
+                )));
+            }
+            // The loss and its gradient in plain Rust, fed back through `Σ logits · g`.
+            let loss =
+                window_cross_entropy(&read_f32(logits.clone())?, &batch.targets, classes, true);
+            let value = loss.mean();
+            if !value.is_finite() {
+                return Err(ModelError::Training(format!(
+                    "the loss became {value} in epoch {epoch}, step {}",
+                    steps + 1
+                )));
+            }
+            let g = loss.grad.unwrap_or_default();
+            let g = Tensor::<4>::from_data(TensorData::new(g, shape), &device);
+            let surrogate = (logits * g).sum();
+            let grads = GradientsParams::from_grads(surrogate.backward(), &net);
+            net = optim.step(cfg.lr, net, grads);
+            loss_sum += value * batch.count as f64;
+            target_sum += batch.count;
+            steps += 1;
+        }
+        if target_sum == 0 {
+            return Err(ModelError::Training(format!(
+                "epoch {epoch} had no targets to train on"
+            )));
+        }
+        let eval_net = net.valid();
+        let (val_loss, val_auroc0) = if no_validation {
+            (None, None)
+        } else {
+            evaluate(&eval_net, ctx, shape, &val_batches, classes)?
+        };
+        // Lower validation loss is better; without validation the last epoch is the best.
+        // Epochs before `min_epochs` are never kept.
+        let eligible = epoch >= cfg.min_epochs;
+        let improved = eligible
+            && match (val_loss, &best) {
+                (None, _) => true,
+                (Some(_), None) => true,
+                (Some(v), Some((b, _))) => v < b - cfg.min_delta,
+            };
+        if improved {
+            best = Some((val_loss.unwrap_or(f64::NEG_INFINITY), eval_net));
+            log.best_epoch = Some(epoch);
+            since_best = 0;
+        } else {
+            since_best += 1;
+        }
+        let entry = EpochLog {
+            epoch,
+            train_loss: loss_sum / target_sum as f64,
+            val_loss,
+            val_auroc0,
+            seconds: started.elapsed().as_secs_f64(),
+            steps,
+            best: improved,
+        };
+        progress(&entry);
+        log.epochs.push(entry);
+        if eligible && val_loss.is_some() && since_best >= cfg.patience && epoch < cfg.max_epochs {
+            log.stopped_early = true;
+            break;
+        }
+    }
+    let (_, net) = best.ok_or_else(|| ModelError::Training("no epoch finished".into()))?;
+    Ok((net, log))
+}
+
+/// Validation loss and AUROC at offset 0 of `net` (plain device) over `groups`.
+/// `users` holds one group of batches per user when the loss is averaged per user (the mean of
+/// the users' mean losses), else a single group (the mean over all targets).
+pub(super) fn evaluate<N: SequenceNet>(
+    net: &N,
+    ctx: &Context<'_>,
+    shape: CropShape,
+    users: &[Vec<Vec<Crop>>],
+    classes: usize,
+) -> Result<(Option<f64>, Option<f64>)> {
+    let device = net
+        .devices()
+        .first()
+        .cloned()
+        .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
+    let mut probs0: Vec<f32> = Vec::new();
+    let mut labels0: Vec<usize> = Vec::new();
+    let half = ctx.window.half;
+    let mut means: Vec<f64> = Vec::new();
+    for groups in users {
+        let (mut loss_sum, mut count) = (0f64, 0usize);
+        for group in groups {
+            let batch = make_batch(&ctx.val, group, shape, ctx.window, classes, ctx.norm, None);
+            if batch.count == 0 {
+                continue;
+            }
+            let logits = net.forward_tail(input_tensor(&batch, &device), batch.skip, None);
+            let shape = logits.dims();
+            let z = read_f32(logits)?;
+            if ctx.cfg.val_auroc {
+                let [b, t, w, c] = shape;
+                for step in 0..b * t {
+                    let label = batch.targets[step * w + half];
+                    if label < 0 {
+                        continue;
+                    }
+                    let row = &z[(step * w + half) * c..][..c];
+                    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    let total: f32 = row.iter().map(|&v| (v - max).exp()).sum();
+                    probs0.extend(row.iter().map(|&v| (v - max).exp() / total));
+                    labels0.push(label as usize);
+                }
+            }
+            let loss = window_cross_entropy(&z, &batch.targets, classes, false);
+            loss_sum += loss.sum;
+            count += loss.count;
+        }
+        if count > 0 {
+            means.push(loss_sum / count as f64);
+        }
+    }
+    if means.is_empty() {
+        return Ok((None, None));
+    }
+    let auroc = if labels0.is_empty() {
+        None
+    } else {
+        gaitcast_eval::ovr_macro_auroc(&probs0, classes, &labels0)
+            .ok()
+            .map(|a| a.macro_auroc)
+    };
+    Ok((Some(means.iter().sum::<f64>() / means.len() as f64), auroc))
+}
