@@ -195,6 +195,13 @@ mod tests {
             Rejection::Load(String::new()),
             Rejection::TestFailed(String::new()),
         ];
+        let magic = String::from_utf8_lossy(&crate::bundle::MAGIC[..15]).into_owned();
+        assert!(DOCS.contains(&format!("\"{magic}\\0\"")), "the magic");
+        assert!(DOCS.contains(&format!("\"format\": \"{}\"", crate::bundle::FORMAT)));
+        assert!(DOCS.contains(&format!(
+            "\"format_version\": {}",
+            crate::bundle::FORMAT_VERSION
+        )));
         for r in rejections {
             assert!(
                 DOCS.contains(&format!("`{}`", r.code())),

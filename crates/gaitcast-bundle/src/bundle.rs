@@ -1,13 +1,9 @@
 //! Model bundles: one signed, self-checking byte string that carries a model to a suit.
 //!
-//! ```text
-//! "GAITCAST-BUNDLE\0"            16 bytes, the magic
-//! header length H                u32, little endian
-//! header                         H bytes of JSON: {"manifest": "<JSON text>", "public_key": hex,
-//!                                "signature": hex}
-//! config.json                    manifest.config_len bytes, the model's artifact config
-//! weights.bpk                    manifest.weights_len bytes, the burn record
-//! ```
+//! The byte layout (the magic, a little-endian `u32` header length, the JSON header, then the
+//! config and the weights) is described with the rest of the wire in one place, the crate docs
+//! of `gaitcast-bridge` (section *Wire*), whose test keeps them in step with [`MAGIC`],
+//! [`FORMAT`] and the [`Rejection`] codes defined here.
 //!
 //! The manifest ([`Manifest`]) names the model and holds its contract (architecture, classes,
 //! features, rate, N, normalisation, δ), the sha256 of the config and of the weights, and a
