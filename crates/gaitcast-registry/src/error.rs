@@ -127,14 +127,80 @@ pub enum RegistryError {
         source: serde_json::Error,
     },
 
-    /// A name (experiment) that cannot be used as a file name under the registry.
-    #[error("experiment name {name:?}: {reason}")]
-    InvalidName {
-        /// The name as given.
-        name: String,
+    /// An id or name (run, model, experiment, device) that is not a safe path segment.
+    #[error("{what} {value:?}: {reason}")]
+    InvalidId {
+        /// Which kind of id (`run id`, `model id`, `experiment name`, `device name`).
+        what: &'static str,
+        /// The value as given.
+        value: String,
         /// Why it is refused.
         reason: &'static str,
     },
+
+    /// A model reference (`id`, id prefix, `experiment:model`, `best`) matches no model.
+    #[error("no model matches {reference:?} in the registry: {detail}")]
+    NoModel {
+        /// The reference as given.
+        reference: String,
+        /// What was looked for, and where to look.
+        detail: String,
+    },
+
+    /// An id prefix matches more than one model.
+    #[error("{reference:?} matches {} models: {}", matches.len(), matches.join(", "))]
+    AmbiguousModel {
+        /// The prefix as given.
+        reference: String,
+        /// Every model id it matches, in order.
+        matches: Vec<String>,
+    },
+
+    /// δ was asked of an experiment that has no macro AUROC per offset for the model.
+    #[error(
+        "experiment {experiment:?} has no macro AUROC per target offset{} in the registry, so \
+         it gives no δ: run it first", model.as_deref().map(|m| format!(" for model {m:?}")).unwrap_or_default()
+    )]
+    NoDelta {
+        /// The experiment asked.
+        experiment: String,
+        /// The model asked, if one was.
+        model: Option<String>,
+    },
+
+    /// The catalog's row for a model has no artifact path.
+    #[error("registry {path}: model {model_id} has no artifact path in the catalog; rebuild it")]
+    NoModelPath {
+        /// The catalog file.
+        path: PathBuf,
+        /// The model.
+        model_id: String,
+    },
+
+    /// A suit has no earlier model to roll back to.
+    #[error("suit {suit:?} {reason}")]
+    NoRollback {
+        /// The suit.
+        suit: String,
+        /// Why there is nothing to roll back to.
+        reason: String,
+    },
+}
+
+impl From<gaitcast_layout::LayoutError> for RegistryError {
+    fn from(error: gaitcast_layout::LayoutError) -> Self {
+        Self::Io {
+            path: error.path,
+            what: error.what,
+            source: error.source,
+        }
+    }
+}
+
+impl From<std::convert::Infallible> for RegistryError {
+    fn from(never: std::convert::Infallible) -> Self {
+        match never {}
+    }
 }
 
 /// The registry's result type.

@@ -154,6 +154,23 @@
 //! process holds the file. A writer should hold the catalog only as long as it indexes, so that
 //! `gaitcast query` can open it read-only in between ([`Registry::open_read_only`]); to read
 //! while a writer holds it, [`Registry::snapshot`] builds an in-memory catalog from the files.
+//! Every reader (the CLI, the report) opens it with [`Registry::open_for_reading`], which does
+//! the one or, when the file is locked, the other.
+//!
+//! # The typed API
+//!
+//! Identities are validated newtypes ([`RunId`], [`ModelId`], [`ExperimentName`],
+//! [`DeviceName`]: safe path segments, checked on construction); look-ups take them (or text,
+//! checked on the way in, [`IdArg`]) and every statement with a value in it binds it as a
+//! parameter. Above the tables the registry answers the questions every caller shares:
+//!
+//! - [`ModelRef`] (`id | id prefix | experiment:model | best`) → [`Registry::resolve_model`],
+//!   [`Registry::models_matching`];
+//! - [`Registry::delta`]: δ, defined once, over an experiment's runs as `experiment_runs` lists
+//!   them (shared runs included); an experiment with no macro AUROC per offset is
+//!   [`RegistryError::NoDelta`], never a default;
+//! - [`Registry::suit_history`], [`Registry::suit_histories`] and [`Registry::rollback_target`]:
+//!   what a suit serves and what a rollback publishes again.
 //!
 //! # Moving the registry
 //!
@@ -164,19 +181,27 @@
 //! number of runs.
 
 mod catalog;
+mod deploy;
 mod error;
+mod ids;
+mod index;
+mod open;
+mod query;
 mod record;
-mod registry;
+mod resolve;
 mod result;
 pub mod rows;
 mod views;
 
 pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
-pub use gaitcast_layout::RegistryLayout;
+pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory};
 pub use error::{RegistryError, Result};
+pub use gaitcast_layout::RegistryLayout;
 pub use gaitcast_layout::now_rfc3339;
+pub use ids::{DeviceName, ExperimentName, IdArg, ModelId, RunId};
+pub use index::{IndexReport, SkippedRun};
+pub use open::{Access, Registry};
+pub use query::{Experiment, ModelEntry, RunEntry};
 pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};
-pub use registry::{
-    Access, Experiment, IndexReport, ModelEntry, NewDeployment, Registry, RunEntry, SkippedRun,
-};
+pub use resolve::{Delta, ModelRef, Resolution, Resolved};
 pub use result::{QueryResult, Value};

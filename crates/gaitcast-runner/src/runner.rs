@@ -104,37 +104,14 @@ pub fn done_runs(ws: &Workspace) -> BTreeSet<String> {
     gaitcast_registry::done_runs(&ws.layout())
 }
 
-/// δ of a finished target-window experiment: the offset with the best mean AUROC over users of
-/// its first network model, from the registry.
+/// δ of a finished target-window experiment for a self-labelling spec that takes it from
+/// there: [`Registry::delta`] over the experiment's own runs (`experiment_runs`, shared runs
+/// included) on its first network model. An experiment without target-window results is an
+/// error naming it.
 pub fn delta_of(ws: &Workspace, experiment: &str) -> Result<i64, RunnerError> {
+    // A snapshot, not the catalog file: the caller may hold the catalog for writing.
     let (reg, _) = Registry::snapshot(&ws.registry)?;
-    let sql = format!(
-        "SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics \
-         WHERE experiment = '{}' AND metric = 'auroc' AND class = 'macro' AND status = 'done' \
-         AND arch <> 'random-forest' GROUP BY model, \"offset\" ORDER BY model, \"offset\"",
-        experiment.replace('\'', "''")
-    );
-    let q = reg.query(&sql)?;
-    let first_model = q
-        .rows
-        .first()
-        .and_then(|r| r[0].as_str().map(str::to_string));
-    let (mut offsets, mut curve) = (Vec::new(), Vec::new());
-    for r in &q.rows {
-        if r[0].as_str().map(str::to_string) != first_model {
-            continue;
-        }
-        if let (Some(o), Some(a)) = (r[1].as_i64(), r[2].as_f64()) {
-            offsets.push(o as i32);
-            curve.push(Some(a));
-        }
-    }
-    if offsets.is_empty() {
-        return Err(RunnerError::Plan(format!(
-            "delta comes from experiment {experiment}, which has no target-window results in the registry: run it first"
-        )));
-    }
-    Ok(gaitcast_eval::select_delta(&offsets, &curve)?.offset as i64)
+    Ok(reg.delta(experiment, None)?.offset)
 }
 
 /// Loads, validates and plans `spec_path`, marking the runs already done.

@@ -4,7 +4,8 @@
 //! Models are named as the registry knows them: a model id (or a unique prefix of one),
 //! `experiment:model` (the best fold of that model in that experiment, by mean macro AUROC at
 //! offset 0 on its held-out users), or `best` (the best TCN in the registry by the same
-//! measure). Every publication is recorded in the registry's deployment log with its outcome;
+//! measure); [`gaitcast_registry::ModelRef`] parses the reference and the registry resolves it,
+//! chooses δ and the rollback target. Every publication is recorded in the registry's deployment log with its outcome;
 //! the bytes last published to each suit are kept under `registry/suits/<device>/` so that
 //! `gaitcast bridge serve` can hand them to suits that join later.
 
@@ -12,11 +13,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gaitcast_bridge::bundle::{self, Bundle, BundleSource};
 use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKeys};
-use gaitcast_registry::{ModelEntry, NewDeployment, Registry};
+use gaitcast_layout::RegistryLayout;
+use gaitcast_registry::{DeviceName, ModelEntry, ModelRef, NewDeployment, Registry};
 
 use super::registry::open_read;
 
@@ -138,118 +140,6 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
     }
 }
 
-pub(crate) fn quote(s: &str) -> String {
-    format!("'{}'", s.replace('\'', "''"))
-}
-
-/// The SQL for the models whose id starts with `prefix`.
-pub(crate) fn by_id_prefix(prefix: &str) -> String {
-    format!(
-        "SELECT model_id FROM models WHERE starts_with(model_id, {}) ORDER BY 1",
-        quote(prefix)
-    )
-}
-
-/// The first column of `sql`'s rows, as model ids.
-pub(crate) fn model_ids(reg: &Registry, sql: &str) -> Result<Vec<String>> {
-    Ok(reg
-        .query(sql)?
-        .rows
-        .iter()
-        .filter_map(|row| row[0].as_str().map(str::to_string))
-        .collect())
-}
-
-/// A model resolved from the registry, with the δ its bundle carries.
-struct Resolved {
-    entry: ModelEntry,
-    delta: i64,
-    how: String,
-}
-
-fn resolve(reg: &Registry, reference: &str, delta: Option<i64>) -> Result<Resolved> {
-    let ranked = |filter: &str| -> Result<Option<(String, f64)>> {
-        let sql = format!(
-            "SELECT m.model_id, avg(x.value) AS auroc FROM models AS m \
-             JOIN run_metrics AS x ON x.run_id = m.run_id \
-             WHERE x.metric = 'auroc' AND x.class = 'macro' AND x.\"offset\" = 0 {filter} \
-             GROUP BY m.model_id ORDER BY auroc DESC, m.model_id LIMIT 1"
-        );
-        let r = reg.query(&sql)?;
-        Ok(r.rows.first().and_then(|row| {
-            Some((
-                row[0].as_str()?.to_string(),
-                row[1].as_f64().unwrap_or(f64::NAN),
-            ))
-        }))
-    };
-    let (model_id, how) = if reference == "best" {
-        let (id, auroc) =
-            ranked("AND m.arch = 'tcn'")?.context("no TCN model with metrics in the registry")?;
-        (
-            id,
-            format!("best TCN in the registry (AUROC {auroc:.3} at offset 0)"),
-        )
-    } else if let Some((experiment, model)) = reference.split_once(':') {
-        let filter = format!(
-            "AND m.model = {} AND m.run_id IN (SELECT run_id FROM experiment_runs \
-             WHERE experiment = {})",
-            quote(model),
-            quote(experiment)
-        );
-        let (id, auroc) = ranked(&filter)?.with_context(|| {
-            format!("no model {model:?} with metrics in experiment {experiment:?}")
-        })?;
-        (
-            id,
-            format!("best fold of {reference} (AUROC {auroc:.3} at offset 0)"),
-        )
-    } else {
-        let ids = model_ids(reg, &by_id_prefix(reference))?;
-        match ids.as_slice() {
-            [id] => (id.clone(), "by id".to_string()),
-            [] => bail!(
-                "no model {reference:?} in the registry (try `gaitcast query \"SELECT * FROM models\"`)"
-            ),
-            _ => bail!(
-                "{reference:?} matches {} models: {}",
-                ids.len(),
-                ids.join(", ")
-            ),
-        }
-    };
-    let entry = reg
-        .model(&model_id)?
-        .with_context(|| format!("model {model_id} vanished from the catalog"))?;
-    let delta = match delta {
-        Some(d) => d,
-        None => experiment_delta(reg, &entry)?,
-    };
-    Ok(Resolved { entry, delta, how })
-}
-
-/// δ of the model's experiment: the offset with the best mean macro AUROC over its users.
-fn experiment_delta(reg: &Registry, entry: &ModelEntry) -> Result<i64> {
-    let r = reg.query(&format!(
-        "SELECT \"offset\", avg(value) FROM experiment_metrics WHERE experiment = {} \
-         AND model = {} AND metric = 'auroc' AND class = 'macro' GROUP BY 1 ORDER BY 1",
-        quote(&entry.experiment),
-        quote(&entry.model)
-    ))?;
-    let offsets: Vec<i32> = r
-        .rows
-        .iter()
-        .filter_map(|row| row[0].as_i64().map(|o| o as i32))
-        .collect();
-    let auroc: Vec<Option<f64>> = r.rows.iter().map(|row| row[1].as_f64()).collect();
-    if offsets.is_empty() {
-        return Ok(0);
-    }
-    Ok(i64::from(
-        gaitcast_eval::select_delta(&offsets, &auroc)?.offset,
-    ))
-}
-
 fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
     Ok(bundle::build(
         &BundleSource {
@@ -264,16 +154,17 @@ fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
 }
 
 /// Keeps the bytes last published to a suit, for `gaitcast bridge serve`.
-fn keep_bundle(root: &Path, device: &str, bundle: &Bundle) -> Result<()> {
-    let dir = root.join("suits").join(device);
+fn keep_bundle(root: &Path, device: &DeviceName, bundle: &Bundle) -> Result<()> {
+    let layout = RegistryLayout::new(root);
+    let dir = layout.suit(device);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    gaitcast_data::store::write_atomic(&dir.join("current.bundle"), &bundle.bytes)?;
+    gaitcast_layout::fs::write_atomic(&layout.suit_current_bundle(device), &bundle.bytes)?;
     Ok(())
 }
 
 /// Publishes, waits, records; true when the suit accepted.
 fn publish_and_record(
-    device: &str,
+    device: &DeviceName,
     entry: &ModelEntry,
     delta: i64,
     lab: &LabArgs,
@@ -334,45 +225,39 @@ fn publish_and_record(
 }
 
 pub fn publish(a: &PublishArgs) -> Result<bool> {
-    let resolved = {
+    let device = DeviceName::new(&a.suit)?;
+    let reference: ModelRef = a.model.parse()?;
+    let (resolved, delta) = {
         let reg = open_read()?;
-        resolve(&reg, &a.model, a.delta)?
+        let resolved = reg.resolve_model(&reference)?;
+        let delta = match a.delta {
+            Some(delta) => delta,
+            None => reg.delta_of_model(&resolved)?.offset,
+        };
+        (resolved, delta)
     };
     println!("model {}: {}", resolved.entry.model_id, resolved.how);
-    publish_and_record(&a.suit, &resolved.entry, resolved.delta, &a.lab, "")
-}
-
-/// The model a suit serves now (its last accepted deployment) and the one before it.
-fn accepted_history(reg: &Registry, suit: &str) -> Result<Vec<String>> {
-    Ok(reg
-        .deployments_for(suit)?
-        .into_iter()
-        .filter(|d| d.outcome == "accepted")
-        .map(|d| d.model_id)
-        .collect())
+    publish_and_record(&device, &resolved.entry, delta, &a.lab, "")
 }
 
 pub fn rollback(a: &RollbackArgs) -> Result<bool> {
-    let reg = open_read()?;
-    let history = accepted_history(&reg, &a.suit)?;
-    let Some(current) = history.last() else {
-        bail!("suit {:?} has no accepted deployment to roll back", a.suit);
+    let device = DeviceName::new(&a.suit)?;
+    let (rollback, delta) = {
+        let reg = open_read()?;
+        let rollback = reg.rollback_target(&device)?;
+        let delta = reg
+            .delta(
+                &rollback.previous.experiment,
+                Some(&rollback.previous.model),
+            )?
+            .offset;
+        (rollback, delta)
     };
-    let Some(previous) = history.iter().rev().find(|m| *m != current) else {
-        bail!(
-            "suit {:?} has only ever accepted {current}: nothing to roll back to",
-            a.suit
-        );
-    };
-    let entry = reg
-        .model(previous)?
-        .with_context(|| format!("the previous model {previous} is no longer in the registry"))?;
-    let delta = experiment_delta(&reg, &entry)?;
-    drop(reg);
-    println!("rolling {} back from {current} to {previous}", a.suit);
+    let (current, previous) = (&rollback.current, &rollback.previous.model_id);
+    println!("rolling {device} back from {current} to {previous}");
     publish_and_record(
-        &a.suit,
-        &entry,
+        &device,
+        &rollback.previous,
         delta,
         &a.lab,
         &format!("rollback from {current}; "),
@@ -380,34 +265,22 @@ pub fn rollback(a: &RollbackArgs) -> Result<bool> {
 }
 
 pub fn suits(a: &SuitsArgs) -> Result<()> {
-    let reg = open_read()?;
-    let r = reg.query(
-        "SELECT suit, id, model_id, outcome, published_at, detail FROM deployments \
-         ORDER BY suit, id",
-    )?;
-    let mut by_suit: BTreeMap<String, Vec<Vec<String>>> = BTreeMap::new();
-    for row in &r.rows {
-        let cells: Vec<String> = row
-            .iter()
-            .map(|v| match v.as_str() {
-                Some(s) => s.to_string(),
-                None => v.as_i64().map(|i| i.to_string()).unwrap_or_default(),
-            })
-            .collect();
-        by_suit.entry(cells[0].clone()).or_default().push(cells);
-    }
-    if by_suit.is_empty() {
+    let histories = open_read()?.suit_histories()?;
+    if histories.is_empty() {
         println!("no deployments yet (gaitcast publish <model> --suit <device>)");
     }
-    for (suit, rows) in &by_suit {
-        let serving = rows
-            .iter()
-            .rev()
-            .find(|c| c[3] == "accepted")
-            .map_or("nothing accepted yet", |c| c[2].as_str());
-        println!("{suit}: serves {serving}");
-        for c in rows {
-            println!("  #{:<3} {}  {:<9} {}  {}", c[1], c[4], c[3], c[2], c[5]);
+    for history in &histories {
+        let serving = history.serving().unwrap_or("nothing accepted yet");
+        println!("{}: serves {serving}", history.suit);
+        for d in &history.deployments {
+            println!(
+                "  #{:<3} {}  {:<9} {}  {}",
+                d.id,
+                d.published_at,
+                d.outcome,
+                d.model_id,
+                d.detail.as_deref().unwrap_or_default()
+            );
         }
     }
     if a.live {
@@ -432,15 +305,17 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
 pub fn bridge(c: &BridgeCommand) -> Result<()> {
     match c {
         BridgeCommand::Serve { for_s, net } => {
-            let root = super::registry::root()?.join("suits");
+            let layout = RegistryLayout::new(super::registry::root()?);
             let mut current = BTreeMap::new();
-            if let Ok(entries) = std::fs::read_dir(&root) {
+            if let Ok(entries) = std::fs::read_dir(layout.suits()) {
                 for entry in entries.flatten() {
-                    let file = entry.path().join("current.bundle");
-                    if let (Some(device), Ok(bytes)) = (
-                        entry.file_name().to_str().map(str::to_string),
-                        std::fs::read(&file),
-                    ) {
+                    let Some(device) = entry.file_name().to_str().map(str::to_string) else {
+                        continue;
+                    };
+                    if !gaitcast_layout::is_safe_name(&device) {
+                        continue;
+                    }
+                    if let Ok(bytes) = std::fs::read(layout.suit_current_bundle(&device)) {
                         current.insert(device, bytes);
                     }
                 }

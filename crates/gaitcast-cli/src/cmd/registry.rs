@@ -26,20 +26,19 @@ pub(crate) fn root() -> Result<PathBuf> {
         .join("registry"))
 }
 
-/// The registry for reading: read-only, or a snapshot of the files while another process
-/// writes the catalog.
+/// The registry for reading ([`Registry::open_for_reading`]: read-only, or a snapshot of the
+/// files while another process writes the catalog).
 pub(crate) fn open_read() -> Result<Registry> {
     let root = root()?;
-    anyhow::ensure!(
-        root.join(gaitcast_registry::DB_FILE).exists(),
-        "{}: no registry yet; run an experiment first",
-        root.display()
-    );
-    Ok(match Registry::open_read_only(&root) {
-        Ok(r) => r,
-        Err(RegistryError::Locked { .. }) => Registry::snapshot(&root)?.0,
-        Err(e) => return Err(e.into()),
-    })
+    match Registry::open_for_reading(&root) {
+        Err(RegistryError::NoCatalog { .. }) => {
+            anyhow::bail!(
+                "{}: no registry yet; run an experiment first",
+                root.display()
+            )
+        }
+        opened => Ok(opened?),
+    }
 }
 
 /// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from

@@ -1,0 +1,172 @@
+//! Deployments: recording what the bridge published to a suit, each suit's history, the model
+//! it serves now and the one a rollback goes back to.
+
+use crate::catalog::{self, DEPLOYMENT_LOG, Deployment};
+use crate::error::{RegistryError, Result};
+use crate::ids::{DeviceName, IdArg, ModelId};
+use crate::open::Registry;
+use crate::query::{ModelEntry, text};
+
+/// What [`Registry::record_deployment`] records.
+#[derive(Clone, Copy, Debug)]
+pub struct NewDeployment<'a> {
+    /// The suit (device) name.
+    pub suit: &'a str,
+    /// The model published.
+    pub model_id: &'a str,
+    /// What happened.
+    pub outcome: &'a str,
+    /// Anything more to say.
+    pub detail: Option<&'a str>,
+}
+
+/// The outcome word the bridge records for a bundle the suit verified and now serves.
+pub const ACCEPTED: &str = "accepted";
+
+/// One suit's deployments, oldest first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuitHistory {
+    /// The suit.
+    pub suit: DeviceName,
+    /// Every deployment recorded for it, oldest first.
+    pub deployments: Vec<Deployment>,
+}
+
+impl SuitHistory {
+    /// The model the suit serves now: the model of its last accepted deployment.
+    pub fn serving(&self) -> Option<&str> {
+        self.accepted().last().copied()
+    }
+
+    /// The models of the accepted deployments, oldest first.
+    fn accepted(&self) -> Vec<&str> {
+        self.deployments
+            .iter()
+            .filter(|d| d.outcome == ACCEPTED)
+            .map(|d| d.model_id.as_str())
+            .collect()
+    }
+
+    /// What a rollback publishes: the last accepted model before the current one that is a
+    /// different model (re-publishing the current one would change nothing). Fails with
+    /// [`RegistryError::NoRollback`] when nothing was accepted, or only one model ever was.
+    pub fn rollback_target(&self) -> Result<(ModelId, ModelId)> {
+        let accepted = self.accepted();
+        let refuse = |reason: String| RegistryError::NoRollback {
+            suit: self.suit.to_string(),
+            reason,
+        };
+        let Some(&current) = accepted.last() else {
+            return Err(refuse("has no accepted deployment to roll back".to_owned()));
+        };
+        let Some(&previous) = accepted.iter().rev().find(|m| **m != current) else {
+            return Err(refuse(format!(
+                "has only ever accepted {current}: nothing to roll back to"
+            )));
+        };
+        Ok((ModelId::new(current)?, ModelId::new(previous)?))
+    }
+}
+
+/// A rollback: the model a suit serves now and the earlier model to publish again.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rollback {
+    /// The model the suit serves now.
+    pub current: ModelId,
+    /// The model to publish again, as the catalog knows it.
+    pub previous: ModelEntry,
+}
+
+impl Registry {
+    /// Records a deployment (for the suit bridge): appends it to `<root>/deployments.jsonl`,
+    /// the record a rebuild restores from, then to the `deployments` table. Returns it with its
+    /// id and time.
+    pub fn record_deployment(&mut self, new: NewDeployment<'_>) -> Result<Deployment> {
+        self.writable("record a deployment")?;
+        let suit = DeviceName::new(new.suit)?;
+        let model_id = ModelId::new(new.model_id)?;
+        let next = self.select(
+            "SELECT coalesce(max(id), 0) + 1 FROM deployments",
+            &[],
+            "number a deployment",
+        )?;
+        let id = next
+            .rows
+            .first()
+            .and_then(|row| row[0].as_i64())
+            .unwrap_or(1);
+        let deployment = Deployment {
+            id,
+            suit: suit.into(),
+            model_id: model_id.into(),
+            published_at: gaitcast_layout::now_rfc3339(),
+            outcome: new.outcome.to_owned(),
+            detail: new.detail.map(str::to_owned),
+        };
+        let line = serde_json::to_string(&deployment).unwrap_or_default();
+        gaitcast_layout::fs::append_line(&self.root.join(DEPLOYMENT_LOG), &line)?;
+        catalog::insert_deployment(&self.conn, &self.db, &deployment)?;
+        Ok(deployment)
+    }
+
+    /// The deployments to one suit, oldest first.
+    pub fn deployments_for(&self, suit: impl IdArg<DeviceName>) -> Result<Vec<Deployment>> {
+        let suit = suit.into_id()?;
+        let result = self.select(
+            "SELECT id, suit, model_id, published_at, outcome, detail FROM deployments \
+             WHERE suit = ? ORDER BY id",
+            &[&suit],
+            "list deployments",
+        )?;
+        Ok(result
+            .rows
+            .into_iter()
+            .map(|row| Deployment {
+                id: row[0].as_i64().unwrap_or_default(),
+                suit: text(&row[1]).unwrap_or_default(),
+                model_id: text(&row[2]).unwrap_or_default(),
+                published_at: text(&row[3]).unwrap_or_default(),
+                outcome: text(&row[4]).unwrap_or_default(),
+                detail: text(&row[5]),
+            })
+            .collect())
+    }
+
+    /// One suit's history (empty when nothing was ever published to it).
+    pub fn suit_history(&self, suit: impl IdArg<DeviceName>) -> Result<SuitHistory> {
+        let suit = suit.into_id()?;
+        let deployments = self.deployments_for(&suit)?;
+        Ok(SuitHistory { suit, deployments })
+    }
+
+    /// Every suit that has a deployment, by name, each with its history.
+    pub fn suit_histories(&self) -> Result<Vec<SuitHistory>> {
+        let result = self.select(
+            "SELECT DISTINCT suit FROM deployments ORDER BY suit",
+            &[],
+            "list the suits",
+        )?;
+        result
+            .rows
+            .iter()
+            .filter_map(|row| text(&row[0]))
+            .map(|suit| self.suit_history(suit))
+            .collect()
+    }
+
+    /// The rollback of one suit: the model it serves now and the earlier one to publish again
+    /// ([`SuitHistory::rollback_target`]), looked up in the catalog. Fails with
+    /// [`RegistryError::NoRollback`] when there is nothing to go back to, including when the
+    /// earlier model is no longer in the registry.
+    pub fn rollback_target(&self, suit: impl IdArg<DeviceName>) -> Result<Rollback> {
+        let history = self.suit_history(suit)?;
+        let (current, previous) = history.rollback_target()?;
+        let previous = self
+            .model(&previous)?
+            .ok_or_else(|| RegistryError::NoRollback {
+                suit: history.suit.to_string(),
+                reason: format!("should go back to {previous}, which is no longer in the registry"),
+            })?;
+        Ok(Rollback { current, previous })
+    }
+}
