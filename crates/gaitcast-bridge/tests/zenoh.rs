@@ -267,19 +267,22 @@ fn a_suit_that_starts_before_the_lab_connects_when_it_comes_up() {
     assert_eq!(suit.serving().as_deref(), Some("model-a"));
 }
 
-#[test]
-fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
-    let f = fixture();
+/// A suit `device` that accepted bundle `a` from a lab, then both stopped: its state folder.
+fn installed_then_stopped(f: &Fixture, device: &str) -> std::path::PathBuf {
     let port = common::free_port();
     let lab = lab(port);
     let state = f.dir.path().join("state");
-    let keys = SuitKeys::new("suit-5").expect("keys");
-    {
-        let suit = node(port, "suit-5", &state, &f.key);
-        accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
-        assert_eq!(suit.serving().as_deref(), Some("model-a"));
-    }
-    drop(lab);
+    let suit = node(port, device, &state, &f.key);
+    let keys = SuitKeys::new(device).expect("keys");
+    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+    state
+}
+
+#[test]
+fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
+    let f = fixture();
+    let state = installed_then_stopped(&f, "suit-5");
     // No lab now: the model comes from the state folder.
     let port = common::free_port();
     let suit = node(port, "suit-5", &state, &f.key);
@@ -293,16 +296,7 @@ fn a_restarted_suit_serves_its_last_model_and_reverifies_it() {
 #[test]
 fn a_pointer_that_leaves_the_models_folder_is_not_followed() {
     let f = fixture();
-    let port = common::free_port();
-    let lab = lab(port);
-    let state = f.dir.path().join("state");
-    let keys = SuitKeys::new("suit-7").expect("keys");
-    {
-        let suit = node(port, "suit-7", &state, &f.key);
-        accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
-        assert_eq!(suit.serving().as_deref(), Some("model-a"));
-    }
-    drop(lab);
+    let state = installed_then_stopped(&f, "suit-7");
     // The installed layout: current.json names models/<sha16>, which holds the bundle bytes.
     let pointer: serde_json::Value =
         serde_json::from_slice(&std::fs::read(state.join("current.json")).expect("pointer"))
