@@ -17,7 +17,6 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -27,21 +26,10 @@ pub const SEQUENCES_DIR: &str = "sequences";
 const RATE_KEY: &str = "gaitcast.rate_hz";
 const FIXED_COLUMNS: [&str; 5] = ["dataset", "user", "sequence", "condition", "t"];
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+/// Writes `bytes` to `path` atomically and durably: [`gaitcast_layout::fs::write_atomic`] (a
+/// temporary sibling, fsynced, renamed into place, the folder fsynced).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
-    let tmp = tmp_path(path);
-    let mut f = std::fs::File::create(&tmp).map_err(|e| DataError::io(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| DataError::io(&tmp, e))?;
-    f.sync_all().map_err(|e| DataError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
-}
-
-fn tmp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    gaitcast_layout::fs::write_atomic(path, bytes).map_err(|e| DataError::io(e.path, e.source))
 }
 
 /// Encodes `seq` (of dataset `dataset`) as Parquet bytes.

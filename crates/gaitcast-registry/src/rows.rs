@@ -429,14 +429,91 @@ from_cell!(
     Option<bool>: Cell::Bool(v) => Some(v),
 );
 
-/// A row struct of one file kind.
-pub trait Row: Sized {
+/// A value that fills one or more consecutive columns: a field of a row struct, or a row.
+pub trait Cells: Sized {
+    /// Puts the value's cells, in column order.
+    fn put(&self, out: &mut RowWriter);
+    /// Reads the value back from its cells, in column order; `None` when a cell has another
+    /// type or is NULL where the value is not optional.
+    fn get(cells: &mut RowReader<'_>) -> Option<Self>;
+}
+
+/// A row struct of one file kind: its cells fill the columns after the shared ones.
+pub trait Row: Cells {
     /// The kind whose columns the row fills.
     const KIND: &'static Kind;
-    /// Puts the row's cells (the columns after the shared ones), in column order.
-    fn write(&self, out: &mut RowWriter);
-    /// Reads the row back from its cells (the columns after the shared ones), in column order.
-    fn read(cells: &mut RowReader<'_>) -> Option<Self>;
+}
+
+macro_rules! scalar_cells {
+    ($($ty:ty => $cell:expr),* $(,)?) => {$(
+        impl Cells for $ty {
+            fn put(&self, out: &mut RowWriter) {
+                out.put($cell(self));
+            }
+            fn get(cells: &mut RowReader<'_>) -> Option<Self> {
+                cells.get()
+            }
+        }
+    )*};
+}
+
+scalar_cells!(
+    String => String::as_str,
+    Option<String> => Option::as_deref,
+    i8 => Clone::clone,
+    i32 => Clone::clone,
+    i64 => Clone::clone,
+    Option<i32> => Clone::clone,
+    f32 => Clone::clone,
+    f64 => Clone::clone,
+    Option<f64> => Clone::clone,
+    bool => Clone::clone,
+    Option<bool> => Clone::clone,
+);
+
+/// Three probabilities (SA, LG, SD) in three columns.
+impl Cells for [f32; 3] {
+    fn put(&self, out: &mut RowWriter) {
+        for p in self {
+            out.put(*p);
+        }
+    }
+    fn get(cells: &mut RowReader<'_>) -> Option<Self> {
+        Some([cells.get()?, cells.get()?, cells.get()?])
+    }
+}
+
+/// Declares a struct whose fields fill consecutive columns in declaration order (so the field
+/// order is the column order, written and read alike), and with `in KIND` makes it the row
+/// struct of that kind.
+macro_rules! row_struct {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident $(in $kind:ident)? {
+            $($(#[$field_meta:meta])* pub $field:ident: $ty:ty,)*
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, PartialEq)]
+        pub struct $name {
+            $($(#[$field_meta])* pub $field: $ty,)*
+        }
+
+        impl Cells for $name {
+            fn put(&self, out: &mut RowWriter) {
+                $(Cells::put(&self.$field, out);)*
+            }
+            fn get(cells: &mut RowReader<'_>) -> Option<Self> {
+                Some(Self {
+                    $($field: Cells::get(cells)?,)*
+                })
+            }
+        }
+
+        $(impl Row for $name {
+            const KIND: &'static Kind = &$kind;
+        })?
+    };
 }
 
 enum Builder {
@@ -586,7 +663,7 @@ pub fn cells<R: Row>(shared: &[&str], row: &R) -> Vec<OwnedCell> {
     for value in shared {
         out.put(*value);
     }
-    row.write(&mut out);
+    row.put(&mut out);
     out.captured.unwrap_or_default()
 }
 
@@ -622,7 +699,7 @@ pub fn write_file<R: Row>(path: &Path, shared: &[&str], rows: &[R]) -> Result<()
         for value in shared {
             out.put(*value);
         }
-        row.write(&mut out);
+        row.put(&mut out);
         out.end_row();
     }
     if let Some(message) = out.error {
@@ -741,7 +818,7 @@ pub fn read_file<R: Row>(path: &Path) -> Result<Vec<ReadRow<R>>, RowsError> {
                     fail(format!("row {row}: a shared column is NULL or not text"))
                 })?);
             }
-            let value = R::read(&mut cells)
+            let value = R::get(&mut cells)
                 .ok_or_else(|| fail(format!("row {row} does not read as a {}", kind.name)))?;
             out.push((shared, value));
         }
@@ -749,390 +826,158 @@ pub fn read_file<R: Row>(path: &Path) -> Result<Vec<ReadRow<R>>, RowsError> {
     Ok(out)
 }
 
-/// One metric value: per (dataset, user), offset, metric and class. File kind [`METRICS`],
-/// shared columns `run_id, experiment, model`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MetricRow {
-    /// The dataset the user belongs to (the experiment's, or its external test dataset).
-    pub dataset: String,
-    pub user: String,
-    pub offset: i32,
-    /// `auroc`, `auroc_repeat` (the estimate at k repeated for k + offset), `accuracy`.
-    pub metric: String,
-    /// `macro`, `SA`, `LG`, `SD`.
-    pub class: String,
-    /// `None`: no value can be computed (a macro AUROC over a scored set with one class).
-    pub value: Option<f64>,
-    pub n: i64,
-    /// For AUROC rows: the classes averaged (a macro row over fewer than three classes says
-    /// so; 1 for a per-class row; for a missing value, the classes present).
-    pub n_classes: Option<i32>,
-}
-
-impl Row for MetricRow {
-    const KIND: &'static Kind = &METRICS;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(&self.dataset);
-        out.put(&self.user);
-        out.put(self.offset);
-        out.put(&self.metric);
-        out.put(&self.class);
-        out.put(self.value);
-        out.put(self.n);
-        out.put(self.n_classes);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            dataset: c.get()?,
-            user: c.get()?,
-            offset: c.get()?,
-            metric: c.get()?,
-            class: c.get()?,
-            value: c.get()?,
-            n: c.get()?,
-            n_classes: c.get()?,
-        })
+row_struct! {
+    /// One metric value: per (dataset, user), offset, metric and class. File kind [`METRICS`],
+    /// shared columns `run_id, experiment, model`.
+    pub struct MetricRow in METRICS {
+        /// The dataset the user belongs to (the experiment's, or its external test dataset).
+        pub dataset: String,
+        pub user: String,
+        pub offset: i32,
+        /// `auroc`, `auroc_repeat` (the estimate at k repeated for k + offset), `accuracy`.
+        pub metric: String,
+        /// `macro`, `SA`, `LG`, `SD`.
+        pub class: String,
+        /// `None`: no value can be computed (a macro AUROC over a scored set with one class).
+        pub value: Option<f64>,
+        pub n: i64,
+        /// For AUROC rows: the classes averaged (a macro row over fewer than three classes says
+        /// so; 1 for a per-class row; for a missing value, the classes present).
+        pub n_classes: Option<i32>,
     }
 }
 
-/// One stored prediction: the probabilities of the target-window offset at step `t`. File kind
-/// [`PREDICTIONS`], shared column `run_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PredictionRow {
-    pub dataset: String,
-    pub user: String,
-    pub sequence: String,
-    pub t: i32,
-    pub offset: i32,
-    /// SA, LG, SD (columns `p_sa, p_lg, p_sd`).
-    pub p: [f32; 3],
-    /// The label at `t + offset` (class index, −1 when there is none).
-    pub label: i8,
-}
-
-impl Row for PredictionRow {
-    const KIND: &'static Kind = &PREDICTIONS;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(&self.dataset);
-        out.put(&self.user);
-        out.put(&self.sequence);
-        out.put(self.t);
-        out.put(self.offset);
-        for p in self.p {
-            out.put(p);
-        }
-        out.put(self.label);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            dataset: c.get()?,
-            user: c.get()?,
-            sequence: c.get()?,
-            t: c.get()?,
-            offset: c.get()?,
-            p: [c.get()?, c.get()?, c.get()?],
-            label: c.get()?,
-        })
+row_struct! {
+    /// One stored prediction: the probabilities of the target-window offset at step `t`. File kind
+    /// [`PREDICTIONS`], shared column `run_id`.
+    pub struct PredictionRow in PREDICTIONS {
+        pub dataset: String,
+        pub user: String,
+        pub sequence: String,
+        pub t: i32,
+        pub offset: i32,
+        /// SA, LG, SD (columns `p_sa, p_lg, p_sd`).
+        pub p: [f32; 3],
+        /// The label at `t + offset` (class index, −1 when there is none).
+        pub label: i8,
     }
 }
 
-/// One cell of a confusion matrix. File kind [`CONFUSION`], shared column `run_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ConfusionRow {
-    pub dataset: String,
-    pub user: String,
-    pub offset: i32,
-    pub truth: String,
-    pub predicted: String,
-    pub count: i64,
-}
-
-impl Row for ConfusionRow {
-    const KIND: &'static Kind = &CONFUSION;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(&self.dataset);
-        out.put(&self.user);
-        out.put(self.offset);
-        out.put(&self.truth);
-        out.put(&self.predicted);
-        out.put(self.count);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            dataset: c.get()?,
-            user: c.get()?,
-            offset: c.get()?,
-            truth: c.get()?,
-            predicted: c.get()?,
-            count: c.get()?,
-        })
+row_struct! {
+    /// One cell of a confusion matrix. File kind [`CONFUSION`], shared column `run_id`.
+    pub struct ConfusionRow in CONFUSION {
+        pub dataset: String,
+        pub user: String,
+        pub offset: i32,
+        pub truth: String,
+        pub predicted: String,
+        pub count: i64,
     }
 }
 
-/// One epoch of training. File kind [`TRAIN_LOG`], shared column `run_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrainLogRow {
-    pub epoch: i32,
-    pub train_loss: f64,
-    pub val_loss: Option<f64>,
-    pub val_auroc: Option<f64>,
-    pub seconds: f64,
-}
-
-impl Row for TrainLogRow {
-    const KIND: &'static Kind = &TRAIN_LOG;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(self.epoch);
-        out.put(self.train_loss);
-        out.put(self.val_loss);
-        out.put(self.val_auroc);
-        out.put(self.seconds);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            epoch: c.get()?,
-            train_loss: c.get()?,
-            val_loss: c.get()?,
-            val_auroc: c.get()?,
-            seconds: c.get()?,
-        })
+row_struct! {
+    /// One epoch of training. File kind [`TRAIN_LOG`], shared column `run_id`.
+    pub struct TrainLogRow in TRAIN_LOG {
+        pub epoch: i32,
+        pub train_loss: f64,
+        pub val_loss: Option<f64>,
+        pub val_auroc: Option<f64>,
+        pub seconds: f64,
     }
 }
 
-/// One day of a self-labelling run. File kind [`DAYS`], shared columns `run_id, experiment,
-/// model`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DayRow {
-    pub user: String,
-    pub arm: String,
-    pub ordering: i32,
-    pub day: i32,
-    /// New-user sequences in the training set that day.
-    pub added_sequences: i32,
-    /// Agreement of the labels added that day with the ground truth (None on day 0).
-    pub pseudo_label_accuracy: Option<f64>,
-    /// Fraction of the added samples that received a label.
-    pub pseudo_label_coverage: Option<f64>,
-    pub auroc: Option<f64>,
-    pub n: i64,
-    /// The classes the day's macro AUROC averaged (the classes present when it has none).
-    pub n_classes: Option<i32>,
-}
-
-impl Row for DayRow {
-    const KIND: &'static Kind = &DAYS;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(&self.user);
-        out.put(&self.arm);
-        out.put(self.ordering);
-        out.put(self.day);
-        out.put(self.added_sequences);
-        out.put(self.pseudo_label_accuracy);
-        out.put(self.pseudo_label_coverage);
-        out.put(self.auroc);
-        out.put(self.n);
-        out.put(self.n_classes);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            user: c.get()?,
-            arm: c.get()?,
-            ordering: c.get()?,
-            day: c.get()?,
-            added_sequences: c.get()?,
-            pseudo_label_accuracy: c.get()?,
-            pseudo_label_coverage: c.get()?,
-            auroc: c.get()?,
-            n: c.get()?,
-            n_classes: c.get()?,
-        })
+row_struct! {
+    /// One day of a self-labelling run. File kind [`DAYS`], shared columns `run_id, experiment,
+    /// model`.
+    pub struct DayRow in DAYS {
+        pub user: String,
+        pub arm: String,
+        pub ordering: i32,
+        pub day: i32,
+        /// New-user sequences in the training set that day.
+        pub added_sequences: i32,
+        /// Agreement of the labels added that day with the ground truth (None on day 0).
+        pub pseudo_label_accuracy: Option<f64>,
+        /// Fraction of the added samples that received a label.
+        pub pseudo_label_coverage: Option<f64>,
+        pub auroc: Option<f64>,
+        pub n: i64,
+        /// The classes the day's macro AUROC averaged (the classes present when it has none).
+        pub n_classes: Option<i32>,
     }
 }
 
-/// Whether a fitted model learned (see `gaitcast_models::FitCheck`): one row per model a run
-/// trained (`day` 0 for cross-validation, each day for self-labelling). File kind [`FITS`],
-/// shared columns `run_id, experiment, model`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitRow {
-    pub day: i32,
-    pub epochs_run: i32,
-    pub best_epoch: Option<i32>,
-    /// The kept epoch's training loss.
-    pub train_loss: Option<f64>,
-    /// The loss of the best constant predictor on the training targets.
-    pub chance_loss: Option<f64>,
-    pub val_loss: Option<f64>,
-    pub val_auroc: Option<f64>,
-    pub val_sequences: i64,
-    /// Comma-separated.
-    pub val_users: String,
-    /// The validation rule in words.
-    pub validation: String,
-    pub learned: bool,
-    /// Why not, `; `-separated (empty when learned).
-    pub reasons: String,
-}
-
-impl Row for FitRow {
-    const KIND: &'static Kind = &FITS;
-    fn write(&self, out: &mut RowWriter) {
-        out.put(self.day);
-        out.put(self.epochs_run);
-        out.put(self.best_epoch);
-        out.put(self.train_loss);
-        out.put(self.chance_loss);
-        out.put(self.val_loss);
-        out.put(self.val_auroc);
-        out.put(self.val_sequences);
-        out.put(&self.val_users);
-        out.put(&self.validation);
-        out.put(self.learned);
-        out.put(&self.reasons);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            day: c.get()?,
-            epochs_run: c.get()?,
-            best_epoch: c.get()?,
-            train_loss: c.get()?,
-            chance_loss: c.get()?,
-            val_loss: c.get()?,
-            val_auroc: c.get()?,
-            val_sequences: c.get()?,
-            val_users: c.get()?,
-            validation: c.get()?,
-            learned: c.get()?,
-            reasons: c.get()?,
-        })
+row_struct! {
+    /// Whether a fitted model learned (see `gaitcast_models::FitCheck`): one row per model a run
+    /// trained (`day` 0 for cross-validation, each day for self-labelling). File kind [`FITS`],
+    /// shared columns `run_id, experiment, model`.
+    pub struct FitRow in FITS {
+        pub day: i32,
+        pub epochs_run: i32,
+        pub best_epoch: Option<i32>,
+        /// The kept epoch's training loss.
+        pub train_loss: Option<f64>,
+        /// The loss of the best constant predictor on the training targets.
+        pub chance_loss: Option<f64>,
+        pub val_loss: Option<f64>,
+        pub val_auroc: Option<f64>,
+        pub val_sequences: i64,
+        /// Comma-separated.
+        pub val_users: String,
+        /// The validation rule in words.
+        pub validation: String,
+        pub learned: bool,
+        /// Why not, `; `-separated (empty when learned).
+        pub reasons: String,
     }
 }
 
-/// Which model replayed which user's sequence: the columns a suit evaluation's two kinds open
-/// with after `eval_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SuitKey {
-    pub model_id: String,
-    pub experiment: String,
-    pub model: String,
-    pub sequence: String,
-    pub user: String,
-}
-
-impl SuitKey {
-    fn write(&self, out: &mut RowWriter) {
-        out.put(&self.model_id);
-        out.put(&self.experiment);
-        out.put(&self.model);
-        out.put(&self.sequence);
-        out.put(&self.user);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            model_id: c.get()?,
-            experiment: c.get()?,
-            model: c.get()?,
-            sequence: c.get()?,
-            user: c.get()?,
-        })
+row_struct! {
+    /// Which model replayed which user's sequence: the columns a suit evaluation's two kinds open
+    /// with after `eval_id`.
+    pub struct SuitKey {
+        pub model_id: String,
+        pub experiment: String,
+        pub model: String,
+        pub sequence: String,
+        pub user: String,
     }
 }
 
-/// One step the suit pipeline classified at its T2, with the ground truth over T1..T3. File
-/// kind [`SUIT_STEPS`], shared column `eval_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SuitStepRow {
-    pub key: SuitKey,
-    pub leg: String,
-    pub t1: i64,
-    pub t2: i64,
-    pub t3: i64,
-    pub detected_at: i64,
-    pub detected_s: f64,
-    pub class: String,
-    /// `None` when the step's samples are excluded.
-    pub truth: Option<String>,
-    pub correct: Option<bool>,
-    pub p_sa: f32,
-    pub p_lg: f32,
-    pub p_sd: f32,
-}
-
-impl Row for SuitStepRow {
-    const KIND: &'static Kind = &SUIT_STEPS;
-    fn write(&self, out: &mut RowWriter) {
-        self.key.write(out);
-        out.put(&self.leg);
-        out.put(self.t1);
-        out.put(self.t2);
-        out.put(self.t3);
-        out.put(self.detected_at);
-        out.put(self.detected_s);
-        out.put(&self.class);
-        out.put(self.truth.as_deref());
-        out.put(self.correct);
-        out.put(self.p_sa);
-        out.put(self.p_lg);
-        out.put(self.p_sd);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            key: SuitKey::read(c)?,
-            leg: c.get()?,
-            t1: c.get()?,
-            t2: c.get()?,
-            t3: c.get()?,
-            detected_at: c.get()?,
-            detected_s: c.get()?,
-            class: c.get()?,
-            truth: c.get()?,
-            correct: c.get()?,
-            p_sa: c.get()?,
-            p_lg: c.get()?,
-            p_sd: c.get()?,
-        })
+row_struct! {
+    /// One step the suit pipeline classified at its T2, with the ground truth over T1..T3. File
+    /// kind [`SUIT_STEPS`], shared column `eval_id`.
+    pub struct SuitStepRow in SUIT_STEPS {
+        pub key: SuitKey,
+        pub leg: String,
+        pub t1: i64,
+        pub t2: i64,
+        pub t3: i64,
+        pub detected_at: i64,
+        pub detected_s: f64,
+        pub class: String,
+        /// `None` when the step's samples are excluded.
+        pub truth: Option<String>,
+        pub correct: Option<bool>,
+        pub p_sa: f32,
+        pub p_lg: f32,
+        pub p_sd: f32,
     }
 }
 
-/// One ground-truth mode switch and how late the first step of the new mode was classified as
-/// such. File kind [`SUIT_SWITCHES`], shared column `eval_id`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SuitSwitchRow {
-    pub key: SuitKey,
-    pub sample: i64,
-    pub time_s: f64,
-    pub from: String,
-    pub to: String,
-    pub detected: bool,
-    pub step_leg: Option<String>,
-    pub latency_s: Option<f64>,
-    pub detection_latency_s: Option<f64>,
-}
-
-impl Row for SuitSwitchRow {
-    const KIND: &'static Kind = &SUIT_SWITCHES;
-    fn write(&self, out: &mut RowWriter) {
-        self.key.write(out);
-        out.put(self.sample);
-        out.put(self.time_s);
-        out.put(&self.from);
-        out.put(&self.to);
-        out.put(self.detected);
-        out.put(self.step_leg.as_deref());
-        out.put(self.latency_s);
-        out.put(self.detection_latency_s);
-    }
-    fn read(c: &mut RowReader<'_>) -> Option<Self> {
-        Some(Self {
-            key: SuitKey::read(c)?,
-            sample: c.get()?,
-            time_s: c.get()?,
-            from: c.get()?,
-            to: c.get()?,
-            detected: c.get::<Option<bool>>()?.unwrap_or(false),
-            step_leg: c.get()?,
-            latency_s: c.get()?,
-            detection_latency_s: c.get()?,
-        })
+row_struct! {
+    /// One ground-truth mode switch and how late the first step of the new mode was classified as
+    /// such. File kind [`SUIT_SWITCHES`], shared column `eval_id`.
+    pub struct SuitSwitchRow in SUIT_SWITCHES {
+        pub key: SuitKey,
+        pub sample: i64,
+        pub time_s: f64,
+        pub from: String,
+        pub to: String,
+        pub detected: bool,
+        pub step_leg: Option<String>,
+        pub latency_s: Option<f64>,
+        pub detection_latency_s: Option<f64>,
     }
 }
 
@@ -1171,16 +1016,19 @@ mod tests {
     #[derive(Debug, Clone, PartialEq)]
     struct Probe(Vec<Cell<'static>>);
 
-    impl Row for Probe {
-        const KIND: &'static Kind = &TRAIN_LOG;
-        fn write(&self, out: &mut RowWriter) {
+    impl Cells for Probe {
+        fn put(&self, out: &mut RowWriter) {
             for cell in &self.0 {
                 out.put(*cell);
             }
         }
-        fn read(_: &mut RowReader<'_>) -> Option<Self> {
+        fn get(_: &mut RowReader<'_>) -> Option<Self> {
             None
         }
+    }
+
+    impl Row for Probe {
+        const KIND: &'static Kind = &TRAIN_LOG;
     }
 
     fn probe_error(cells: Vec<Cell<'static>>) -> String {
@@ -1243,9 +1091,8 @@ mod tests {
     #[derive(Debug)]
     struct OldMetric(MetricRow);
 
-    impl Row for OldMetric {
-        const KIND: &'static Kind = &OLD_METRICS;
-        fn write(&self, out: &mut RowWriter) {
+    impl Cells for OldMetric {
+        fn put(&self, out: &mut RowWriter) {
             let row = &self.0;
             out.put(&row.dataset);
             out.put(&row.user);
@@ -1255,9 +1102,13 @@ mod tests {
             out.put(row.value);
             out.put(row.n);
         }
-        fn read(_: &mut RowReader<'_>) -> Option<Self> {
+        fn get(_: &mut RowReader<'_>) -> Option<Self> {
             None
         }
+    }
+
+    impl Row for OldMetric {
+        const KIND: &'static Kind = &OLD_METRICS;
     }
 
     #[test]
@@ -1298,14 +1149,17 @@ mod tests {
 
     struct WideOffset;
 
-    impl Row for WideOffset {
-        const KIND: &'static Kind = &WIDE_OFFSET;
-        fn write(&self, out: &mut RowWriter) {
+    impl Cells for WideOffset {
+        fn put(&self, out: &mut RowWriter) {
             out.put(5_i64);
         }
-        fn read(_: &mut RowReader<'_>) -> Option<Self> {
+        fn get(_: &mut RowReader<'_>) -> Option<Self> {
             None
         }
+    }
+
+    impl Row for WideOffset {
+        const KIND: &'static Kind = &WIDE_OFFSET;
     }
 
     #[test]

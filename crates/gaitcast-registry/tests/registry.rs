@@ -1,16 +1,11 @@
 //! The registry against a real DuckDB file in a temporary folder, over real Parquet files the
-//! tests write with the arrow and parquet crates, laid out as the runner lays them out.
+//! tests write through the contract's writer (`gaitcast_registry::rows`), laid out as the runner
+//! lays them out.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use arrow::array::{
-    ArrayRef, Float32Array, Float64Array, Int8Array, Int32Array, Int64Array, StringArray,
-};
-use arrow::datatypes::{DataType, Field, Schema};
-use arrow::record_batch::RecordBatch;
 use gaitcast_registry::rows::{
     self, ConfusionRow, DayRow, FitRow, Kind, MetricRow, OwnedCell, PredictionRow, Row, SuitKey,
     SuitStepRow, SuitSwitchRow, TrainLogRow,
@@ -18,7 +13,6 @@ use gaitcast_registry::rows::{
 use gaitcast_registry::{
     Access, NewDeployment, QueryResult, Registry, RegistryError, RunStatus, Value,
 };
-use parquet::arrow::ArrowWriter;
 
 /// One fake run: identity, and its macro AUROC per (user, offset).
 struct FakeRun {
@@ -80,28 +74,6 @@ impl FakeRun {
     }
 }
 
-fn strings(values: &[&str]) -> ArrayRef {
-    Arc::new(StringArray::from(values.to_vec()))
-}
-
-fn write_parquet(path: &Path, columns: Vec<(&str, DataType, ArrayRef)>) {
-    let schema = Arc::new(Schema::new(
-        columns
-            .iter()
-            .map(|(name, ty, _)| Field::new(*name, ty.clone(), true))
-            .collect::<Vec<_>>(),
-    ));
-    let batch = RecordBatch::try_new(
-        schema.clone(),
-        columns.into_iter().map(|(_, _, array)| array).collect(),
-    )
-    .expect("columns of one length");
-    let file = std::fs::File::create(path).expect("create a Parquet file");
-    let mut writer = ArrowWriter::try_new(file, schema, None).expect("a Parquet writer");
-    writer.write(&batch).expect("write the batch");
-    writer.close().expect("close the Parquet file");
-}
-
 /// Writes a run as the runner does: into `.tmp-<id>-<pid>`, renamed into place at the end.
 fn write_run(root: &Path, run: &FakeRun) -> PathBuf {
     let runs = root.join("runs");
@@ -116,126 +88,78 @@ fn write_run(root: &Path, run: &FakeRun) -> PathBuf {
     dir
 }
 
+/// The run's Parquet files, written through the contract's writer as the runner writes them.
 fn write_files(dir: &Path, run: &FakeRun) {
-    let n = run.auroc.len();
-    let users: Vec<&str> = run.auroc.iter().map(|(user, _, _)| *user).collect();
-    write_parquet(
-        &dir.join("metrics.parquet"),
-        vec![
-            ("run_id", DataType::Utf8, strings(&vec![run.id; n])),
-            (
-                "experiment",
-                DataType::Utf8,
-                strings(&vec!["paper-loso"; n]),
-            ),
-            ("model", DataType::Utf8, strings(&vec![run.model; n])),
-            ("user", DataType::Utf8, strings(&users)),
-            (
-                "offset",
-                DataType::Int32,
-                Arc::new(Int32Array::from(
-                    run.auroc.iter().map(|a| a.1).collect::<Vec<_>>(),
-                )),
-            ),
-            ("metric", DataType::Utf8, strings(&vec!["auroc"; n])),
-            ("class", DataType::Utf8, strings(&vec!["macro"; n])),
-            (
-                "value",
-                DataType::Float64,
-                Arc::new(Float64Array::from(
-                    run.auroc.iter().map(|a| a.2).collect::<Vec<_>>(),
-                )),
-            ),
-            (
-                "n",
-                DataType::Int64,
-                Arc::new(Int64Array::from(vec![300_i64; n])),
-            ),
-        ],
+    let metrics: Vec<MetricRow> = run
+        .auroc
+        .iter()
+        .map(|&(user, offset, value)| MetricRow {
+            dataset: "hugadb".into(),
+            user: user.into(),
+            offset,
+            metric: "auroc".into(),
+            class: "macro".into(),
+            value: Some(value),
+            n: 300,
+            n_classes: Some(3),
+        })
+        .collect();
+    let user = run.auroc[0].0;
+    let predictions: Vec<PredictionRow> = [(0, [0.1, 0.8, 0.1], 1), (1, [0.7, 0.2, 0.1], 0)]
+        .into_iter()
+        .map(|(t, p, label)| PredictionRow {
+            dataset: "hugadb".into(),
+            user: user.into(),
+            sequence: "s1".into(),
+            t,
+            offset: 0,
+            p,
+            label,
+        })
+        .collect();
+    let confusion: Vec<ConfusionRow> = [("LG", "LG", 40), ("SA", "LG", 2)]
+        .into_iter()
+        .map(|(truth, predicted, count)| ConfusionRow {
+            dataset: "hugadb".into(),
+            user: user.into(),
+            offset: 0,
+            truth: truth.into(),
+            predicted: predicted.into(),
+            count,
+        })
+        .collect();
+    let train_log: Vec<TrainLogRow> = [(0, 1.0, 1.1, 0.7, 2.0), (1, 0.5, 0.6, 0.8, 2.5)]
+        .into_iter()
+        .map(
+            |(epoch, train_loss, val_loss, val_auroc, seconds)| TrainLogRow {
+                epoch,
+                train_loss,
+                val_loss: Some(val_loss),
+                val_auroc: Some(val_auroc),
+                seconds,
+            },
+        )
+        .collect();
+    let identity = [run.id, "paper-loso", run.model];
+    let write = |file: &str, result: Result<(), rows::RowsError>| {
+        result.unwrap_or_else(|e| panic!("write {file}: {e}"));
+    };
+    let path = |kind: &Kind| dir.join(kind.file_name());
+    write(
+        "metrics",
+        rows::write_file(&path(&rows::METRICS), &identity, &metrics),
     );
-    write_parquet(
-        &dir.join("predictions.parquet"),
-        vec![
-            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
-            ("user", DataType::Utf8, strings(&[users[0], users[0]])),
-            ("sequence", DataType::Utf8, strings(&["s1", "s1"])),
-            ("t", DataType::Int32, Arc::new(Int32Array::from(vec![0, 1]))),
-            (
-                "offset",
-                DataType::Int32,
-                Arc::new(Int32Array::from(vec![0, 0])),
-            ),
-            (
-                "p_sa",
-                DataType::Float32,
-                Arc::new(Float32Array::from(vec![0.1_f32, 0.7])),
-            ),
-            (
-                "p_lg",
-                DataType::Float32,
-                Arc::new(Float32Array::from(vec![0.8_f32, 0.2])),
-            ),
-            (
-                "p_sd",
-                DataType::Float32,
-                Arc::new(Float32Array::from(vec![0.1_f32, 0.1])),
-            ),
-            (
-                "label",
-                DataType::Int8,
-                Arc::new(Int8Array::from(vec![1_i8, 0])),
-            ),
-        ],
+    write(
+        "predictions",
+        rows::write_file(&path(&rows::PREDICTIONS), &identity[..1], &predictions),
     );
-    write_parquet(
-        &dir.join("confusion.parquet"),
-        vec![
-            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
-            ("user", DataType::Utf8, strings(&[users[0], users[0]])),
-            (
-                "offset",
-                DataType::Int32,
-                Arc::new(Int32Array::from(vec![0, 0])),
-            ),
-            ("truth", DataType::Utf8, strings(&["LG", "SA"])),
-            ("predicted", DataType::Utf8, strings(&["LG", "LG"])),
-            (
-                "count",
-                DataType::Int64,
-                Arc::new(Int64Array::from(vec![40_i64, 2])),
-            ),
-        ],
+    write(
+        "confusion",
+        rows::write_file(&path(&rows::CONFUSION), &identity[..1], &confusion),
     );
-    write_parquet(
-        &dir.join("train_log.parquet"),
-        vec![
-            ("run_id", DataType::Utf8, strings(&[run.id, run.id])),
-            (
-                "epoch",
-                DataType::Int32,
-                Arc::new(Int32Array::from(vec![0, 1])),
-            ),
-            (
-                "train_loss",
-                DataType::Float64,
-                Arc::new(Float64Array::from(vec![1.0, 0.5])),
-            ),
-            (
-                "val_loss",
-                DataType::Float64,
-                Arc::new(Float64Array::from(vec![1.1, 0.6])),
-            ),
-            (
-                "val_auroc",
-                DataType::Float64,
-                Arc::new(Float64Array::from(vec![0.7, 0.8])),
-            ),
-            (
-                "seconds",
-                DataType::Float64,
-                Arc::new(Float64Array::from(vec![2.0, 2.5])),
-            ),
-        ],
+    write(
+        "train_log",
+        rows::write_file(&path(&rows::TRAIN_LOG), &identity[..1], &train_log),
     );
     std::fs::create_dir_all(dir.join("model")).expect("create the model folder");
     std::fs::write(dir.join("model").join("weights.bin"), b"w").expect("write a model file");
@@ -325,27 +249,10 @@ fn run_metrics_answers_the_mean_auroc_per_model() {
         &registry,
         "SELECT * FROM run_metrics WHERE model = 'tcn' ORDER BY \"user\", \"offset\"",
     );
-    assert_eq!(
-        joined.columns,
-        [
-            "run_id",
-            "experiment",
-            "model",
-            "user",
-            "offset",
-            "metric",
-            "class",
-            "value",
-            "n",
-            "arch",
-            "protocol",
-            "fold",
-            "seed",
-            "arm",
-            "day",
-            "status"
-        ]
-    );
+    // The file's columns, then the run's identity from `runs`.
+    let mut expected = rows::METRICS.column_names();
+    expected.extend(["arch", "protocol", "fold", "seed", "arm", "day", "status"]);
+    assert_eq!(joined.columns, expected);
     let row = &joined.rows[0];
     let at = |name: &str| &row[joined.column(name).expect("a column")];
     assert_eq!(at("offset"), &Value::Int(-10));
