@@ -179,3 +179,72 @@ pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
     svg.frame(&frame);
     Some(svg.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::read::{frames, inside};
+    use super::*;
+
+    fn point(arm: &str, day: i64, mean: f64, ci: Option<(f64, f64)>) -> DayPoint {
+        DayPoint {
+            series: arm.into(),
+            arm: arm.into(),
+            day,
+            mean,
+            ci,
+            n_users: 3,
+            runs: vec![mean - 0.01, mean + 0.01],
+        }
+    }
+
+    /// The centres of the `<circle>`s whose tag contains `marker`.
+    fn circles(svg: &str, marker: &str) -> Vec<(f64, f64)> {
+        svg.split("<circle ")
+            .skip(1)
+            .filter(|t| t[..t.find('>').unwrap_or(t.len())].contains(marker))
+            .filter_map(|t| {
+                let num = |name: &str| -> Option<f64> {
+                    let key = format!("{name}=\"");
+                    let at = t.find(&key)? + key.len();
+                    t[at..].split('"').next()?.parse().ok()
+                };
+                Some((num("cx")?, num("cy")?))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn means_and_runs_land_inside_the_frame() {
+        let points = [
+            point("ground-truth", 0, 0.90, Some((0.85, 0.95))),
+            point("ground-truth", 1, 0.92, Some((0.88, 0.96))),
+            point("self-label", 0, 0.90, Some((0.84, 0.96))),
+            point("self-label", 1, 0.93, Some((0.90, 0.97))),
+        ];
+        let svg = days(&points).expect("drawn");
+        let frame = frames(&svg)[0];
+        let runs = circles(&svg, "data-role=\"run\"");
+        assert_eq!(runs.len(), 8, "every run a dot");
+        assert!(inside(&runs, frame), "{runs:?} outside {frame:?}");
+        assert!(svg.contains("data-series=\"self-label\" data-kind=\"arm\""));
+        assert!(!svg.contains("data-clipped"));
+    }
+
+    #[test]
+    fn an_interval_beyond_one_is_clipped_and_marked() {
+        let points = [
+            point("self-label", 0, 0.97, Some((0.90, 1.04))),
+            point("self-label", 1, 0.98, Some((-0.1, 1.2))),
+        ];
+        let svg = days(&points).expect("drawn");
+        assert!(svg.contains("data-clipped=\"high\""));
+        assert!(svg.contains("data-clipped=\"both\""));
+        assert!(!svg.contains("NaN"));
+    }
+
+    #[test]
+    fn nothing_finite_draws_nothing() {
+        assert_eq!(days(&[]), None);
+        assert_eq!(days(&[point("self-label", 0, f64::NAN, None)]), None);
+    }
+}

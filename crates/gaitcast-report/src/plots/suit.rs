@@ -217,3 +217,80 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
     }
     Some(svg.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::read::{frames, inside};
+    use super::*;
+
+    fn row(model: &str, user: &str, accuracy: Option<f64>, latency: Option<f64>) -> SuitUserRow {
+        SuitUserRow {
+            model: model.into(),
+            user: user.into(),
+            steps: 100,
+            scored: 90,
+            accuracy,
+            switches: 4,
+            missed: 1,
+            latency_median_s: latency,
+            latency_mean_s: latency,
+            n_models: 1,
+            eval_id: None,
+        }
+    }
+
+    /// The `(cx, cy)` of the dots of panel `kind`.
+    fn dots(svg: &str, kind: &str) -> Vec<(f64, f64)> {
+        let marker = format!("data-kind=\"{kind}\"");
+        svg.split("<circle ")
+            .skip(1)
+            .filter(|t| t[..t.find('>').unwrap_or(t.len())].contains(&marker))
+            .filter_map(|t| {
+                let num = |name: &str| -> Option<f64> {
+                    let key = format!("{name}=\"");
+                    let at = t.find(&key)? + key.len();
+                    t[at..].split('"').next()?.parse().ok()
+                };
+                Some((num("cx")?, num("cy")?))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_dot_per_model_and_user_inside_its_panel() {
+        let rows = [
+            row("tcn", "u1", Some(0.95), Some(0.4)),
+            row("tcn", "u2", Some(0.90), Some(-0.2)),
+            row("rf", "u1", Some(0.85), Some(1.1)),
+            row("rf", "u2", None, None),
+        ];
+        let models = vec!["tcn".to_owned(), "rf".to_owned()];
+        let svg = suit(&rows, &Colors { models: &models }).expect("drawn");
+        let frames = frames(&svg);
+        assert_eq!(frames.len(), 2, "accuracy and latency panels");
+        let accuracy = dots(&svg, "accuracy");
+        assert_eq!(accuracy.len(), 3, "no dot for a missing accuracy");
+        assert!(
+            inside(&accuracy, frames[0]),
+            "{accuracy:?} outside {:?}",
+            frames[0]
+        );
+        let latency = dots(&svg, "latency");
+        assert_eq!(latency.len(), 3);
+        assert!(
+            inside(&latency, frames[1]),
+            "{latency:?} outside {:?}",
+            frames[1]
+        );
+        assert!(svg.contains("data-role=\"zero\""));
+    }
+
+    #[test]
+    fn no_rows_or_no_values_draw_nothing() {
+        let models = vec!["tcn".to_owned()];
+        let colors = Colors { models: &models };
+        assert_eq!(suit(&[], &colors), None);
+        let nan = [row("tcn", "u1", Some(f64::NAN), Some(f64::NAN))];
+        assert_eq!(suit(&nan, &colors), None);
+    }
+}

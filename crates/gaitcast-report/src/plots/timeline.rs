@@ -409,3 +409,84 @@ fn step_path(
     }
     d
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::read::{frames, inside, path_points};
+    use super::*;
+    use crate::input::Signal;
+
+    fn classes() -> Vec<String> {
+        ["SA", "LG", "SD"].map(String::from).to_vec()
+    }
+
+    fn sequence(n: usize) -> Timeline {
+        let class = |i: usize| Some(i * 3 / n);
+        Timeline {
+            model: "tcn".into(),
+            t: (0..n).map(|i| i as f64 / 20.0).collect(),
+            signals: vec![Signal {
+                name: "left_thigh_angle".into(),
+                unit: Some("deg".into()),
+                values: (0..n).map(|i| 30.0 * (i as f64 / 7.0).sin()).collect(),
+            }],
+            k: n / 2,
+            input_window: 20,
+            labels: (0..n).map(class).collect(),
+            estimates: (0..n).map(|i| class((i + 3).min(n - 1))).collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn signals_and_classes_land_inside_their_panels() {
+        let svg = timeline(&sequence(120), &classes())
+            .expect("valid")
+            .expect("drawn");
+        let frames = frames(&svg);
+        assert_eq!(frames.len(), 2, "a signal panel and a class panel");
+        let signal = path_points(&svg, "data-kind=\"signal\"");
+        assert_eq!(signal.len(), 1);
+        assert!(inside(&signal[0], frames[0]), "{:?}", frames[0]);
+        for kind in ["truth", "estimate"] {
+            let paths = path_points(&svg, &format!("data-kind=\"{kind}\""));
+            assert_eq!(paths.len(), 1, "{kind}");
+            assert!(inside(&paths[0], frames[1]), "{kind}: {:?}", paths[0]);
+        }
+        // The input window ends at k.
+        assert!(svg.contains("data-role=\"input-window\""));
+        assert!(svg.contains("data-role=\"k\""));
+    }
+
+    #[test]
+    fn an_empty_sequence_draws_nothing_and_bad_lengths_are_refused() {
+        assert_eq!(timeline(&Timeline::default(), &classes()).ok(), Some(None));
+        let mut short = sequence(50);
+        short.signals[0].values.pop();
+        let err = timeline(&short, &classes()).expect_err("short signal");
+        assert!(err.to_string().contains("left_thigh_angle"), "{err}");
+        let mut labels = sequence(50);
+        labels.labels.truncate(10);
+        assert!(timeline(&labels, &classes()).is_err());
+    }
+
+    #[test]
+    fn nan_samples_are_gaps_not_text() {
+        let mut tl = sequence(80);
+        for v in &mut tl.signals[0].values[30..35] {
+            *v = f64::NAN;
+        }
+        let svg = timeline(&tl, &classes()).expect("valid").expect("drawn");
+        assert!(!svg.contains("NaN"));
+        // The gap splits the signal's path: a second `M`.
+        let at = svg.find("data-kind=\"signal\"").expect("signal");
+        let d = &svg[at..];
+        let d = &d[d.find(" d=\"").expect("d") + 4..];
+        let d = &d[..d.find('"').expect("end")];
+        assert_eq!(d.matches('M').count(), 2, "{d}");
+        assert!(inside(
+            &path_points(&svg, "data-kind=\"signal\"")[0],
+            frames(&svg)[0]
+        ));
+    }
+}

@@ -152,3 +152,59 @@ pub(crate) fn train_curves(points: &[TrainPoint], colors: &Colors<'_>) -> Option
     svg.frame(&frame);
     Some(svg.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::read::{frames, inside, path_points};
+    use super::*;
+
+    fn log(model: &str, run: &str, losses: &[f64]) -> Vec<TrainPoint> {
+        losses
+            .iter()
+            .enumerate()
+            .map(|(i, &loss)| TrainPoint {
+                model: model.into(),
+                run_id: run.into(),
+                epoch: i as u32 + 1,
+                train_loss: loss,
+                val_loss: Some(loss * 1.2),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn mean_and_run_curves_land_inside_the_frame() {
+        let mut points = log("tcn", "a", &[1.0, 0.6, 0.4, 0.3]);
+        points.extend(log("tcn", "b", &[1.2, 0.7, 0.5, 0.35]));
+        let models = vec!["tcn".to_owned()];
+        let svg = train_curves(&points, &Colors { models: &models }).expect("drawn");
+        let frame = frames(&svg)[0];
+        for kind in ["train", "val", "train-run", "val-run"] {
+            let paths = path_points(&svg, &format!("data-kind=\"{kind}\""));
+            assert!(!paths.is_empty(), "{kind}");
+            for p in &paths {
+                assert_eq!(p.len(), 4, "{kind}: one vertex per epoch");
+                assert!(inside(p, frame), "{kind}: {p:?} outside {frame:?}");
+            }
+        }
+        assert_eq!(path_points(&svg, "data-kind=\"train-run\"").len(), 2);
+    }
+
+    #[test]
+    fn empty_or_non_finite_logs_draw_nothing() {
+        let models = vec!["tcn".to_owned()];
+        let colors = Colors { models: &models };
+        assert_eq!(train_curves(&[], &colors), None);
+        assert_eq!(
+            train_curves(&log("tcn", "a", &[f64::NAN, f64::INFINITY]), &colors),
+            None
+        );
+        // One non-finite epoch is left out of an otherwise finite log.
+        let svg = train_curves(&log("tcn", "a", &[1.0, f64::NAN, 0.5]), &colors).expect("drawn");
+        assert!(!svg.contains("NaN"));
+        assert!(inside(
+            &path_points(&svg, "data-kind=\"train\"")[0],
+            frames(&svg)[0]
+        ));
+    }
+}
