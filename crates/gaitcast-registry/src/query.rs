@@ -12,7 +12,6 @@ use crate::ids::{ExperimentName, IdArg, ModelId, RunId};
 use crate::open::Registry;
 use crate::record::{Arm, RUN_JSON, RunRecord, RunStatus};
 use crate::result::{QueryResult, Value};
-use crate::views;
 
 /// A run as the catalog knows it: its `run.json` and where its folder is now.
 #[derive(Clone, Debug, PartialEq)]
@@ -85,7 +84,8 @@ impl Registry {
         let statement = sql
             .trim()
             .trim_end_matches(|c: char| c == ';' || c.is_whitespace());
-        let wrapped = format!("SELECT * FROM query({})", views::sql_string(statement));
+        // The statement is bound as a parameter of `query()`, never spliced into SQL text.
+        let wrapped = "SELECT * FROM query(?)";
         let refused = |message: String| RegistryError::Query {
             sql: sql.to_owned(),
             message,
@@ -94,7 +94,7 @@ impl Registry {
             .conn
             .unchecked_transaction()
             .map_err(|error| refused(error.to_string()))?;
-        let result = collect(&tx, &wrapped, &[]).map_err(|error| {
+        let result = collect(&tx, wrapped, &[&statement]).map_err(|error| {
             let mut message = error.to_string();
             // DuckDB's "LINE 1: …" excerpt would quote the wrapper, and its caret would point
             // into it rather than into the user's text.
@@ -114,6 +114,31 @@ impl Registry {
         let rolled_back = tx
             .rollback()
             .map_err(db_error(&self.db, "roll back a user query"));
+        let result = result?;
+        rolled_back?;
+        Ok(result)
+    }
+
+    /// Runs one read-only statement written by code, with `?` placeholders bound to `params`
+    /// in order (text; DuckDB casts where the column wants another type): the way a caller
+    /// (the report) puts an experiment's or a model's name into its SQL without quoting it.
+    ///
+    /// Like [`Registry::query`] it runs in a transaction that is always rolled back, and DuckDB
+    /// prepares one statement only; errors carry DuckDB's message and the SQL.
+    pub fn query_with(&self, sql: &str, params: &[&str]) -> Result<QueryResult> {
+        let refused = |message: String| RegistryError::Query {
+            sql: sql.to_owned(),
+            message,
+        };
+        let params: Vec<&dyn ToSql> = params.iter().map(|p| p as &dyn ToSql).collect();
+        let tx = self
+            .conn
+            .unchecked_transaction()
+            .map_err(|error| refused(error.to_string()))?;
+        let result = collect(&tx, sql, &params).map_err(|error| refused(error.to_string()));
+        let rolled_back = tx
+            .rollback()
+            .map_err(db_error(&self.db, "roll back a query"));
         let result = result?;
         rolled_back?;
         Ok(result)

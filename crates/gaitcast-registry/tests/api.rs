@@ -372,3 +372,32 @@ fn readers_open_one_way() {
     assert_eq!(reader.access(), Access::ReadOnly);
     assert_eq!(reader.delta("exp-b", None).expect("δ").offset, -5);
 }
+
+#[test]
+fn code_written_sql_binds_its_values() {
+    let (_dir, registry) = registry();
+    let result = registry
+        .query_with(
+            "SELECT count(*) FROM experiment_runs WHERE experiment = ? AND run_id <> ?",
+            &["exp-a", "bb33"],
+        )
+        .expect("a bound query");
+    assert_eq!(result.rows[0][0].as_i64(), Some(2));
+    // A quote in a value is a value, not SQL.
+    let result = registry
+        .query_with(
+            "SELECT count(*) FROM experiments WHERE name = ?",
+            &["x' OR '1' = '1"],
+        )
+        .expect("bound");
+    assert_eq!(result.rows[0][0].as_i64(), Some(0));
+    // Nothing a statement does stays.
+    let _ = registry.query_with(
+        "DELETE FROM experiment_runs WHERE experiment = ?",
+        &["exp-a"],
+    );
+    let left = registry
+        .query("SELECT count(*) FROM experiment_runs")
+        .expect("count");
+    assert_eq!(left.rows[0][0].as_i64(), Some(4));
+}

@@ -73,15 +73,10 @@ fn lit(text: &str) -> String {
     format!("'{}'", text.replace('\'', "''"))
 }
 
-/// Opens the registry for reading, from a snapshot when another process holds it.
+/// Opens the registry for reading, from a snapshot when another process holds it
+/// ([`Registry::open_for_reading`]).
 pub fn open(ws: &Workspace) -> Result<Registry, RunnerError> {
-    match Registry::open_read_only(&ws.registry) {
-        Ok(r) => Ok(r),
-        Err(gaitcast_registry::RegistryError::Locked { .. }) => {
-            Ok(Registry::snapshot(&ws.registry)?.0)
-        }
-        Err(e) => Err(e.into()),
-    }
+    Ok(Registry::open_for_reading(&ws.registry)?)
 }
 
 /// The names of the experiments in the registry.
