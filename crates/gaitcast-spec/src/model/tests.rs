@@ -1,0 +1,107 @@
+//! Tests of model entries: defaults, located errors, the canonical round trip.
+
+use super::*;
+use serde_yaml::Value as Yaml;
+
+fn parse(yaml: &str) -> Result<ModelSpec, Vec<(String, String)>> {
+    let v: Yaml = serde_yaml::from_str(yaml).expect("yaml");
+    ModelSpec::parse(&v).map_err(|p| {
+        p.into_vec()
+            .into_iter()
+            .map(|(path, m)| (path.to_string(), m))
+            .collect()
+    })
+}
+
+#[test]
+fn defaults_are_the_papers() {
+    let ModelSpec::Tcn(t) = parse("arch: tcn").expect("tcn") else {
+        panic!("not a tcn")
+    };
+    assert_eq!(t, TcnSpec::default());
+    assert_eq!(t.channels, vec![16, 32, 64]);
+    assert_eq!(t.kernel, 5);
+    assert_eq!(t.dilations, vec![1, 2, 4]);
+    assert_eq!(t.receptive_field(), 57);
+    let ModelSpec::RandomForest(f) = parse("arch: random-forest").expect("rf") else {
+        panic!("not a forest")
+    };
+    assert_eq!((f.trees, f.window, f.min_samples_leaf), (100, 60, 5));
+    assert_eq!(f.features, WindowStat::ALL.to_vec());
+    assert!(parse("arch: transformer").is_ok());
+}
+
+#[test]
+fn canonical_form_reads_back_as_the_same_spec() {
+    let specs = [
+        parse("arch: tcn\nchannels: [8, 8]\ndilations: [1, 3]\ncrop: 200\npatience: 3\nval-users: 0\ngrad-clip: 1.5\nmax-steps-per-epoch: 9\naugment: {gain: 0.1}").expect("tcn"),
+        parse("arch: transformer\nd-model: 16\nheads: 2\nlr: 3.0e-4").expect("tf"),
+        parse("arch: random-forest\nmax-depth: 12\nmax-features: 4\nfeatures: [mean, std]").expect("rf"),
+        parse("arch: random-forest\nmax-features: log2").expect("rf"),
+    ];
+    for spec in specs {
+        let back: Yaml = serde_yaml::to_value(spec.to_json()).expect("to yaml");
+        assert_eq!(ModelSpec::parse(&back).expect("reads back"), spec);
+    }
+}
+
+#[test]
+fn impossible_values_are_named() {
+    let e = parse("arch: tcn\nkernel: 0\nchannels: []\nlr: 0").expect_err("bad");
+    assert!(e.contains(&("kernel".into(), "kernel must be >= 1, got 0".into())));
+    assert!(e.contains(&("channels".into(), "channels must not be empty".into())));
+    assert!(e.contains(&("lr".into(), "lr must be > 0, got 0".into())));
+    let e = parse("arch: tcn\nchannels: [16, 0]\ndilations: [1]").expect_err("bad");
+    assert!(e.contains(&(
+        "channels[1]".into(),
+        "channels[1] must be >= 1, got 0".into()
+    )));
+    assert!(e.contains(&(
+        "dilations".into(),
+        "dilations has 1 entries but channels has 2 (one dilation per residual block)".into()
+    )));
+    let e = parse("arch: transformer\nd-model: 30\nheads: 4").expect_err("bad");
+    assert_eq!(
+        e,
+        vec![(
+            "heads".into(),
+            "d-model (30) must be a multiple of heads (4)".into()
+        )]
+    );
+    let e =
+        parse("arch: random-forest\nfeatures: [mean, mean]\nmax-features: half").expect_err("bad");
+    assert!(e.contains(&(
+        "features[1]".into(),
+        "statistic `mean` is listed twice".into()
+    )));
+    let e = parse("arch: tcn\npatience: 0\ncrop: 0\ngrad-clip: -1").expect_err("bad");
+    assert_eq!(
+        e,
+        vec![
+            ("crop".into(), "crop must be >= 1, got 0".into()),
+            ("grad-clip".into(), "grad-clip must be > 0, got -1".into()),
+            ("patience".into(), "patience must be >= 1, got 0".into()),
+        ]
+    );
+}
+
+#[test]
+fn arch_problems() {
+    assert_eq!(
+        parse("kernel: 5").expect_err("no arch"),
+        vec![(
+            "".into(),
+            "missing field `arch` (one of `tcn`, `transformer`, `random-forest`)".into()
+        )]
+    );
+    assert_eq!(
+        parse("arch: lstm").expect_err("unknown arch"),
+        vec![(
+            "arch".into(),
+            "unknown arch `lstm`, expected one of `tcn`, `transformer`, `random-forest`".into()
+        )]
+    );
+    let e = parse("arch: random-forest\nkernel: 5").expect_err("tcn field on a forest");
+    assert_eq!(e[0].0, "kernel");
+    assert!(e[0].1.starts_with("unknown field `kernel`"), "{}", e[0].1);
+}
