@@ -29,8 +29,9 @@ models:
 protocol: cross-validation
 "#;
 
-/// Standard output then standard error, and the exit status, as one text.
-fn shown(o: &Output) -> String {
+/// Standard output then standard error, and the exit status, as one text, with the temporary
+/// folder `dir` (as given and as resolved) written `[tmp]`.
+fn shown(o: &Output, dir: &Path) -> String {
     let mut text = String::from_utf8_lossy(&o.stdout).into_owned();
     let err = String::from_utf8_lossy(&o.stderr);
     if !err.is_empty() {
@@ -41,26 +42,16 @@ fn shown(o: &Output) -> String {
         "--- exit: {} ---\n",
         o.status.code().unwrap_or(-1)
     ));
+    for path in [dir.to_path_buf(), dir.canonicalize().expect("canonical")] {
+        text = text.replace(&path.display().to_string(), "[tmp]");
+    }
     text
 }
 
 fn ok(args: &[&str], dir: &Path) -> String {
     let o = gaitcast(args, dir);
-    assert!(o.status.success(), "gaitcast {args:?}: {}", shown(&o));
-    shown(&o)
-}
-
-/// Escapes a literal for the regular expressions of insta's filters.
-fn regex_escape(text: &str) -> String {
-    text.chars()
-        .flat_map(|c| {
-            let special = "\\.+*?()|[]{}^$#&-~".contains(c);
-            special
-                .then_some('\\')
-                .into_iter()
-                .chain(std::iter::once(c))
-        })
-        .collect()
+    assert!(o.status.success(), "gaitcast {args:?}: {}", shown(&o, dir));
+    shown(&o, dir)
 }
 
 /// Seeded data, the tiny experiment run, and the filters for what changes between runs.
@@ -85,12 +76,6 @@ fn workspace() -> (tempfile::TempDir, insta::Settings) {
 
     let mut settings = insta::Settings::clone_current();
     settings.set_prepend_module_to_snapshot(false);
-    for path in [
-        dir.path().to_path_buf(),
-        dir.path().canonicalize().expect("canonical"),
-    ] {
-        settings.add_filter(&regex_escape(&path.display().to_string()), "[tmp]");
-    }
     // A run id hashes the code version with the config and the data.
     // (The placeholder keeps the id's 16 characters, so that table columns stay aligned.)
     settings.add_filter(r"\b[0-9a-f]{16}\b", "[run id: 16 hex]");
@@ -163,12 +148,12 @@ fn cli_output_snapshots() {
         // Wrong queries: DuckDB's message, a non-zero exit, and nothing changed.
         let o = gaitcast(&["query", "SELECT nonsense FROM (SELECT 1 AS one)"], dir);
         assert!(!o.status.success());
-        insta::assert_snapshot!("query_unknown_column", shown(&o));
+        insta::assert_snapshot!("query_unknown_column", shown(&o, dir));
         let o = gaitcast(&["query", "SELEC 1"], dir);
         assert!(!o.status.success());
-        insta::assert_snapshot!("query_syntax_error", shown(&o));
+        insta::assert_snapshot!("query_syntax_error", shown(&o, dir));
         let o = gaitcast(&["query", "DELETE FROM runs"], dir);
         assert!(!o.status.success());
-        insta::assert_snapshot!("query_write_refused", shown(&o));
+        insta::assert_snapshot!("query_write_refused", shown(&o, dir));
     });
 }

@@ -13,27 +13,15 @@ use gaitcast_report::render_experiment;
 fn sample_page_snapshot() {
     let data = sample_report::sample();
     let html = render_experiment(&data).expect("renders");
-    let mut settings = insta::Settings::clone_current();
-    settings.add_filter(&regex_escape(&data.code_version), "[code-version]");
+    // The input's own volatile values, replaced literally; the crate's version by pattern.
+    let mut html = html.replace(&data.code_version, "[code-version]");
     if let Some(at) = &data.generated_at {
-        settings.add_filter(&regex_escape(at), "[generated-at]");
+        html = html.replace(at, "[generated-at]");
     }
+    let mut settings = insta::Settings::clone_current();
     settings.add_filter(
         r"gaitcast-report \d+\.\d+\.\d+\S*",
         "gaitcast-report [version]",
     );
     settings.bind(|| insta::assert_snapshot!("sample_page", html));
-}
-
-/// Escapes a literal for the regular expressions of insta's filters.
-fn regex_escape(text: &str) -> String {
-    text.chars()
-        .flat_map(|c| {
-            let special = "\\.+*?()|[]{}^$#&-~".contains(c);
-            special
-                .then_some('\\')
-                .into_iter()
-                .chain(std::iter::once(c))
-        })
-        .collect()
 }

@@ -1,9 +1,9 @@
 //! The self-labelling days (the paper's Fig. 7).
 
-use super::{LEFT, auroc_domain, plot_width};
+use super::{LEFT, auroc_domain, frame_at, plot_width};
 use crate::format::{coord, esc, fixed, int_label};
 use crate::svg::{
-    Frame, LegendItem, Svg, Swatch, color, extent, labelled, legend_height, polyline, ticks,
+    LegendItem, Svg, Swatch, color, extent, labelled, legend_height, polyline, ticks,
     ticks_with_step,
 };
 use crate::view::DayPoint;
@@ -64,12 +64,7 @@ pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
         })
         .collect();
     let legend_h = legend_height(&legend, plot_width());
-    let frame = Frame {
-        left: LEFT,
-        top: 12.0 + legend_h + 14.0,
-        width: plot_width(),
-        height: 300.0,
-    };
+    let frame = frame_at(12.0 + legend_h + 14.0, 300.0);
     let mut svg = Svg::new(
         "days",
         frame.bottom() + 56.0,
@@ -182,7 +177,7 @@ pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::read::{frames, inside};
+    use super::super::read::{circles, frames, inside};
     use super::*;
 
     fn point(arm: &str, day: i64, mean: f64, ci: Option<(f64, f64)>) -> DayPoint {
@@ -195,22 +190,6 @@ mod tests {
             n_users: 3,
             runs: vec![mean - 0.01, mean + 0.01],
         }
-    }
-
-    /// The centres of the `<circle>`s whose tag contains `marker`.
-    fn circles(svg: &str, marker: &str) -> Vec<(f64, f64)> {
-        svg.split("<circle ")
-            .skip(1)
-            .filter(|t| t[..t.find('>').unwrap_or(t.len())].contains(marker))
-            .filter_map(|t| {
-                let num = |name: &str| -> Option<f64> {
-                    let key = format!("{name}=\"");
-                    let at = t.find(&key)? + key.len();
-                    t[at..].split('"').next()?.parse().ok()
-                };
-                Some((num("cx")?, num("cy")?))
-            })
-            .collect()
     }
 
     #[test]

@@ -17,7 +17,7 @@ pub(crate) use suit::suit;
 pub(crate) use timeline::timeline;
 pub(crate) use training::train_curves;
 
-use crate::svg::{WIDTH, color, nice_domain};
+use crate::svg::{Frame, WIDTH, color, nice_domain};
 
 /// Maps each model to its colour, by its position in the page's model order.
 pub(crate) struct Colors<'a> {
@@ -35,6 +35,16 @@ const RIGHT: f64 = 24.0;
 
 fn plot_width() -> f64 {
     WIDTH - LEFT - RIGHT
+}
+
+/// A plot area with the page's left margin and full plot width, from `top`, `height` tall.
+fn frame_at(top: f64, height: f64) -> Frame {
+    Frame {
+        left: LEFT,
+        top,
+        width: plot_width(),
+        height,
+    }
 }
 
 /// A y domain for AUROC values: padded by 4 % of their span so that no mark sits on the frame,
@@ -106,6 +116,16 @@ pub(super) mod read {
                 }
                 Some(points)
             })
+            .collect()
+    }
+
+    /// The centres `(cx, cy)` of the `<circle>`s whose tag contains `marker`.
+    pub(crate) fn circles(svg: &str, marker: &str) -> Vec<(f64, f64)> {
+        svg.split("<circle ")
+            .skip(1)
+            .map(|t| &t[..t.find('>').unwrap_or(t.len())])
+            .filter(|t| t.contains(marker))
+            .filter_map(|t| Some((attr(t, "cx")?, attr(t, "cy")?)))
             .collect()
     }
 

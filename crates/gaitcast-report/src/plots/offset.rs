@@ -3,13 +3,12 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use super::{Colors, LEFT, auroc_domain, plot_width};
+use super::{Colors, LEFT, auroc_domain, frame_at, plot_width};
 use crate::error::{ReportError, Result};
 use crate::format::{coord, esc, fixed, fixed_label, int_label};
 use crate::input::{CurveKind, CurvePoint};
 use crate::svg::{
-    DASHED, DOTTED, Frame, LegendItem, Svg, Swatch, extent, labelled, legend_height, polyline,
-    ticks,
+    DASHED, DOTTED, LegendItem, Svg, Swatch, extent, labelled, legend_height, polyline, ticks,
 };
 
 /// The model curves and repeat baselines of one model, points sorted by offset.
@@ -102,12 +101,7 @@ pub(crate) fn auroc_offset(
         })
         .collect();
     let legend_h = legend_height(&legend, plot_width());
-    let frame = Frame {
-        left: LEFT,
-        top: 14.0 + legend_h + 50.0,
-        width: plot_width(),
-        height: 330.0,
-    };
+    let frame = frame_at(14.0 + legend_h + 50.0, 330.0);
     let height = frame.bottom() + 56.0;
     let mut svg = Svg::new("auroc-offset", height, "AUROC against target-window offset");
     svg.legend(&legend, LEFT, 10.0, plot_width());

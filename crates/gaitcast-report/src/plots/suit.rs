@@ -1,6 +1,6 @@
 //! The suit pipeline per held-out user: step accuracy and switch latency.
 
-use super::{Colors, LEFT, auroc_domain, plot_width};
+use super::{Colors, LEFT, auroc_domain, frame_at, plot_width};
 use crate::format::{coord, esc, fixed_label};
 use crate::input::SuitUserRow;
 use crate::svg::{
@@ -68,18 +68,8 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
         },
     });
     let legend_h = legend_height(&legend, plot_width());
-    let top = Frame {
-        left: LEFT,
-        top: 12.0 + legend_h + 14.0,
-        width: plot_width(),
-        height: 210.0,
-    };
-    let bottom = Frame {
-        left: LEFT,
-        top: top.bottom() + 44.0,
-        width: plot_width(),
-        height: 210.0,
-    };
+    let top = frame_at(12.0 + legend_h + 14.0, 210.0);
+    let bottom = frame_at(top.bottom() + 44.0, 210.0);
     let height = bottom.bottom() + 56.0;
     let mut svg = Svg::new(
         "suit",
@@ -220,7 +210,7 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
 
 #[cfg(test)]
 mod tests {
-    use super::super::read::{frames, inside};
+    use super::super::read::{circles, frames, inside};
     use super::*;
 
     fn row(model: &str, user: &str, accuracy: Option<f64>, latency: Option<f64>) -> SuitUserRow {
@@ -239,23 +229,6 @@ mod tests {
         }
     }
 
-    /// The `(cx, cy)` of the dots of panel `kind`.
-    fn dots(svg: &str, kind: &str) -> Vec<(f64, f64)> {
-        let marker = format!("data-kind=\"{kind}\"");
-        svg.split("<circle ")
-            .skip(1)
-            .filter(|t| t[..t.find('>').unwrap_or(t.len())].contains(&marker))
-            .filter_map(|t| {
-                let num = |name: &str| -> Option<f64> {
-                    let key = format!("{name}=\"");
-                    let at = t.find(&key)? + key.len();
-                    t[at..].split('"').next()?.parse().ok()
-                };
-                Some((num("cx")?, num("cy")?))
-            })
-            .collect()
-    }
-
     #[test]
     fn one_dot_per_model_and_user_inside_its_panel() {
         let rows = [
@@ -268,14 +241,14 @@ mod tests {
         let svg = suit(&rows, &Colors { models: &models }).expect("drawn");
         let frames = frames(&svg);
         assert_eq!(frames.len(), 2, "accuracy and latency panels");
-        let accuracy = dots(&svg, "accuracy");
+        let accuracy = circles(&svg, "data-kind=\"accuracy\"");
         assert_eq!(accuracy.len(), 3, "no dot for a missing accuracy");
         assert!(
             inside(&accuracy, frames[0]),
             "{accuracy:?} outside {:?}",
             frames[0]
         );
-        let latency = dots(&svg, "latency");
+        let latency = circles(&svg, "data-kind=\"latency\"");
         assert_eq!(latency.len(), 3);
         assert!(
             inside(&latency, frames[1]),

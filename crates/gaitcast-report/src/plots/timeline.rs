@@ -3,13 +3,13 @@
 
 use std::fmt::Write as _;
 
-use super::{LEFT, plot_width};
+use super::{LEFT, frame_at, plot_width};
 use crate::error::{ReportError, Result};
 use crate::format::{coord, esc};
 use crate::input::Timeline;
 use crate::svg::{
-    Frame, LegendItem, Svg, Swatch, decimate, extent, labelled, legend_height, nice_domain,
-    polyline, ticks,
+    LegendItem, Svg, Swatch, decimate, extent, labelled, legend_height, nice_domain, polyline,
+    ticks,
 };
 
 /// Colour of the ground truth in the timeline (orange, as in the paper).
@@ -145,18 +145,8 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
         });
     }
     let legend_h = legend_height(&legend, plot_width());
-    let top = Frame {
-        left: LEFT,
-        top: 12.0 + legend_h + 14.0,
-        width: plot_width(),
-        height: 200.0,
-    };
-    let bottom = Frame {
-        left: LEFT,
-        top: top.bottom() + 22.0,
-        width: plot_width(),
-        height: 46.0 * n_classes as f64,
-    };
+    let top = frame_at(12.0 + legend_h + 14.0, 200.0);
+    let bottom = frame_at(top.bottom() + 22.0, 46.0 * n_classes as f64);
     let height = bottom.bottom() + 56.0;
     let mut svg = Svg::new("timeline", height, "Inference over one sequence");
     svg.legend(&legend, LEFT, 8.0, plot_width());

@@ -2,12 +2,12 @@
 
 use std::collections::BTreeMap;
 
-use super::{Colors, LEFT, plot_width};
+use super::{Colors, LEFT, frame_at, plot_width};
 use crate::format::esc;
 use crate::input::TrainPoint;
 use crate::svg::{
-    DASHED, Frame, LegendItem, Svg, Swatch, extent, labelled, legend_height, nice_domain, polyline,
-    ticks, ticks_with_step,
+    DASHED, LegendItem, Svg, Swatch, extent, labelled, legend_height, nice_domain, polyline, ticks,
+    ticks_with_step,
 };
 
 /// Training curves: per model, the mean training loss per epoch (solid) and validation loss
@@ -75,12 +75,7 @@ pub(crate) fn train_curves(points: &[TrainPoint], colors: &Colors<'_>) -> Option
         }
     }
     let legend_h = legend_height(&legend, plot_width());
-    let frame = Frame {
-        left: LEFT,
-        top: 12.0 + legend_h + 14.0,
-        width: plot_width(),
-        height: 280.0,
-    };
+    let frame = frame_at(12.0 + legend_h + 14.0, 280.0);
     let mut svg = Svg::new("train-curves", frame.bottom() + 56.0, "Loss per epoch");
     svg.legend(&legend, LEFT, 8.0, plot_width());
     let xs = frame.x_scale((e_lo, e_hi.max(e_lo + 1.0)));

@@ -2,7 +2,9 @@
 //! declared comparisons (in their declared direction, Holm-adjusted over the declared set) and
 //! the exploratory two-sided pairs.
 
-use gaitcast_eval::{Alternative, WilcoxonMethodUsed, WilcoxonOptions, holm, wilcoxon};
+use gaitcast_eval::{
+    Alternative, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, holm, wilcoxon,
+};
 use serde::Serialize;
 
 use super::push_unique;
@@ -51,20 +53,12 @@ pub(crate) struct DeclaredRow {
     sign: &'static str,
     metric: String,
     offset: i32,
-    /// Users both models scored (the pairs tested, before zero differences are dropped).
-    n_users: usize,
-    /// Non-zero differences ranked.
-    n: String,
-    /// Mean over the paired users of `model − against`.
-    mean_diff: String,
-    method: String,
-    statistic: String,
-    p: String,
+    /// Mean over the paired users of `model − against`, and the test.
+    #[serde(flatten)]
+    test: TestCells,
     p_holm: String,
-    /// The unrounded values, for machines (`data-` attributes).
-    p_raw: String,
+    /// The unrounded Holm-adjusted p, for machines (`data-` attributes).
     p_holm_raw: String,
-    note: String,
 }
 
 /// Any other pair of models: two-sided, not part of the declared family.
@@ -72,16 +66,53 @@ pub(crate) struct DeclaredRow {
 pub(crate) struct ExploratoryRow {
     a: String,
     b: String,
+    /// Mean over the paired users of `a − b`, and the test (SciPy's two-sided statistic,
+    /// `min(W+, W−)`).
+    #[serde(flatten)]
+    test: TestCells,
+}
+
+/// The cells of one paired Wilcoxon test, declared or exploratory: dashes until a test ran
+/// ([`TestCells::ran`]), and a note that says why when it could not.
+#[derive(Serialize)]
+struct TestCells {
+    /// Users both models scored (the pairs tested, before zero differences are dropped).
     n_users: usize,
+    /// Non-zero differences ranked.
     n: String,
-    /// Mean over the paired users of `a − b`.
     mean_diff: String,
     method: String,
-    /// SciPy's two-sided statistic, `min(W+, W−)`.
     statistic: String,
     p: String,
+    /// The unrounded p, for machines (`data-` attributes).
     p_raw: String,
     note: String,
+}
+
+impl TestCells {
+    fn new(n_users: usize, mean_diff: String) -> Self {
+        let dash = || "\u{2014}".to_owned();
+        Self {
+            n_users,
+            n: dash(),
+            mean_diff,
+            method: String::new(),
+            statistic: dash(),
+            p: dash(),
+            p_raw: String::new(),
+            note: String::new(),
+        }
+    }
+
+    /// Fills in a test that ran; `statistic` is its statistic as shown.
+    fn ran(&mut self, t: &WilcoxonResult, statistic: String) {
+        self.n = t.n.to_string();
+        self.method = method_name(t.method).to_owned();
+        self.statistic = statistic;
+        self.p = p_value(t.p_value);
+        self.p_raw = t.p_value.to_string();
+        self.note = zeros_note(t.n_zeros);
+    }
 }
 
 /// The spread over seeds of one model: the mean over users of each seed's values.
@@ -242,46 +273,29 @@ fn declared_tests(
             .map_err(|e| e.to_string())
         };
         ps.push(test.as_ref().ok().map(|t| t.p_value));
-        // The fields both outcomes share; a test that ran fills in its numbers, one that could
-        // not run says why.
-        let mut row = DeclaredRow {
+        let mut cells = TestCells::new(pairs.len(), mean_diff);
+        match test {
+            Ok(t) => {
+                let name = if c.alternative == Alternative::TwoSided {
+                    "min(W+, W\u{2212})"
+                } else {
+                    "W+"
+                };
+                cells.ran(&t, format!("{name} = {}", format_rank(t.statistic)));
+            }
+            Err(why) => cells.note = format!("{why}; counted as p = 1 in the Holm family"),
+        }
+        rows.push(DeclaredRow {
             model: c.model.clone(),
             against: c.against.clone(),
             alternative,
             sign,
             metric: c.metric.clone(),
             offset: c.offset,
-            n_users: pairs.len(),
-            n: dash(),
-            mean_diff,
-            method: String::new(),
-            statistic: dash(),
-            p: dash(),
+            test: cells,
             p_holm: String::new(),
-            p_raw: String::new(),
             p_holm_raw: String::new(),
-            note: String::new(),
-        };
-        match test {
-            Ok(t) => {
-                row.n = t.n.to_string();
-                row.method = method_name(t.method).to_owned();
-                row.statistic = format!(
-                    "{} = {}",
-                    if c.alternative == Alternative::TwoSided {
-                        "min(W+, W\u{2212})"
-                    } else {
-                        "W+"
-                    },
-                    format_rank(t.statistic)
-                );
-                row.p = p_value(t.p_value);
-                row.p_raw = t.p_value.to_string();
-                row.note = zeros_note(t.n_zeros);
-            }
-            Err(why) => row.note = format!("{why}; counted as p = 1 in the Holm family"),
-        }
-        rows.push(row);
+        });
     }
     // The family is the declared set: a test that could not be computed still counts, as p = 1,
     // so that a missing result never makes the others look stronger.
@@ -395,30 +409,16 @@ pub(super) fn user_table(
                 pairs.iter().map(|(p, q)| p - q).sum::<f64>() / pairs.len() as f64,
                 3,
             );
-            let mut row = ExploratoryRow {
+            let mut cells = TestCells::new(pairs.len(), mean_diff);
+            match wilcoxon(&x, &y, &WilcoxonOptions::default()) {
+                Ok(t) => cells.ran(&t, format_rank(t.statistic)),
+                Err(e) => cells.note = e.to_string(),
+            }
+            exploratory.push(ExploratoryRow {
                 a: a.clone(),
                 b: b.clone(),
-                n_users: pairs.len(),
-                n: "\u{2014}".to_owned(),
-                mean_diff,
-                method: String::new(),
-                statistic: "\u{2014}".to_owned(),
-                p: "\u{2014}".to_owned(),
-                p_raw: String::new(),
-                note: String::new(),
-            };
-            match wilcoxon(&x, &y, &WilcoxonOptions::default()) {
-                Ok(t) => {
-                    row.n = t.n.to_string();
-                    row.method = method_name(t.method).to_owned();
-                    row.statistic = format_rank(t.statistic);
-                    row.p = p_value(t.p_value);
-                    row.p_raw = t.p_value.to_string();
-                    row.note = zeros_note(t.n_zeros);
-                }
-                Err(e) => row.note = e.to_string(),
-            }
-            exploratory.push(row);
+                test: cells,
+            });
         }
     }
     let spread = seed_spread(&per, &table_models);
@@ -492,33 +492,35 @@ mod tests {
         let [ran, missing] = declared.as_slice() else {
             panic!("two declared rows");
         };
-        assert_eq!((ran.n_users, ran.n.as_str()), (5, "5"));
-        assert_eq!(ran.statistic, "W+ = 15");
-        assert_eq!(ran.method, "exact");
-        assert_eq!(ran.p, "0.0312");
-        assert_eq!(ran.mean_diff, "0.038");
-        assert!(ran.note.is_empty());
+        assert_eq!((ran.test.n_users, ran.test.n.as_str()), (5, "5"));
+        assert_eq!(ran.test.statistic, "W+ = 15");
+        assert_eq!(ran.test.method, "exact");
+        assert_eq!(ran.test.p, "0.0312");
+        assert_eq!(ran.test.mean_diff, "0.038");
+        assert!(ran.test.note.is_empty());
         // Holm over two, the missing one counted as p = 1.
         assert_eq!(ran.p_holm, "0.0625");
-        assert_eq!(missing.n_users, 0);
+        assert_eq!(missing.test.n_users, 0);
         assert_eq!(
             (
-                missing.n.as_str(),
-                missing.p.as_str(),
-                missing.statistic.as_str()
+                missing.test.n.as_str(),
+                missing.test.p.as_str(),
+                missing.test.statistic.as_str()
             ),
             ("\u{2014}", "\u{2014}", "\u{2014}")
         );
-        assert!(missing.method.is_empty() && missing.p_raw.is_empty());
+        assert!(missing.test.method.is_empty() && missing.test.p_raw.is_empty());
         assert!(
             missing
+                .test
                 .note
                 .contains("no user has both a tcn and a transformer value")
                 && missing
+                    .test
                     .note
                     .ends_with("counted as p = 1 in the Holm family"),
             "{}",
-            missing.note
+            missing.test.note
         );
         assert_eq!(missing.p_holm, "1.0000");
     }
@@ -532,13 +534,13 @@ mod tests {
             panic!("one pair");
         };
         assert_eq!(
-            (row.a.as_str(), row.b.as_str(), row.n_users),
+            (row.a.as_str(), row.b.as_str(), row.test.n_users),
             ("tcn", "rf", 3)
         );
         // The tied user is dropped from the ranks and said so.
-        assert_eq!(row.n, "2");
-        assert_eq!(row.note, "1 tied user(s) dropped");
-        assert!(!row.p_raw.is_empty());
+        assert_eq!(row.test.n, "2");
+        assert_eq!(row.test.note, "1 tied user(s) dropped");
+        assert!(!row.test.p_raw.is_empty());
     }
 
     #[test]
