@@ -72,6 +72,12 @@ impl RegistryLayout {
         self.root.join(Self::DB_FILE)
     }
 
+    /// The fresh catalog process `pid` builds during a rebuild, renamed over [`Self::db`] when
+    /// complete (a dot-name, so nothing lists it).
+    pub fn db_rebuild(&self, pid: u32) -> PathBuf {
+        self.root.join(format!(".{}.rebuild-{pid}", Self::DB_FILE))
+    }
+
     /// The append-only deployment log.
     pub fn deployment_log(&self) -> PathBuf {
         self.root.join(Self::DEPLOYMENT_LOG)
@@ -256,6 +262,10 @@ mod tests {
         );
         assert_eq!(layout.claim("abc"), Path::new("/r/claims/abc"));
         assert_eq!(layout.queue(), Path::new("/r/queue"));
+        assert_eq!(
+            layout.db_rebuild(9),
+            Path::new("/r/.gaitcast.duckdb.rebuild-9")
+        );
         assert_eq!(RegistryLayout::parse_run_staging(".tmp-abc-x"), None);
     }
 

@@ -1,7 +1,7 @@
 //! Deployments: recording what the bridge published to a suit, each suit's history, the model
 //! it serves now and the one a rollback goes back to.
 
-use crate::catalog::{self, DEPLOYMENT_LOG, Deployment};
+use crate::catalog::{self, Deployment};
 use crate::error::{RegistryError, Result};
 use crate::ids::{DeviceName, IdArg, ModelId};
 use crate::open::Registry;
@@ -104,7 +104,8 @@ impl Registry {
             detail: new.detail.map(str::to_owned),
         };
         let line = serde_json::to_string(&deployment).unwrap_or_default();
-        gaitcast_layout::fs::append_line(&self.root.join(DEPLOYMENT_LOG), &line)?;
+        let log = gaitcast_layout::RegistryLayout::new(&self.root).deployment_log();
+        gaitcast_layout::fs::append_line(&log, &line)?;
         catalog::insert_deployment(&self.conn, &self.db, &deployment)?;
         Ok(deployment)
     }

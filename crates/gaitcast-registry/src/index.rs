@@ -6,15 +6,14 @@ use std::path::{Path, PathBuf};
 
 use duckdb::Connection;
 
-use crate::catalog::{
-    self, DEPLOYMENT_LOG, EXPERIMENTS_DIR, ExperimentSidecar, RUNS_DIR, db_error,
-};
+use crate::catalog::{self, ExperimentSidecar, RUNS_DIR, db_error};
 use crate::error::{RegistryError, Result};
 use crate::ids::ExperimentName;
 use crate::open::{Access, Registry};
 use crate::query::text;
 use crate::record::RunRecord;
 use crate::views::{self, JOINED_VIEWS, PARQUET_KINDS};
+use gaitcast_layout::RegistryLayout;
 
 /// A run folder that could not be indexed, and why.
 #[derive(Debug)]
@@ -115,7 +114,7 @@ impl Registry {
         let name = name.as_str();
         let spec_path = spec_path.as_ref().to_string_lossy().into_owned();
         let added_at = gaitcast_layout::now_rfc3339();
-        let folder = self.root.join(EXPERIMENTS_DIR);
+        let folder = RegistryLayout::new(&self.root).experiments();
         std::fs::create_dir_all(&folder).map_err(|source| RegistryError::Io {
             path: folder.clone(),
             what: "create the experiments folder",
@@ -187,12 +186,13 @@ impl Registry {
             what: "find the run folder",
             source,
         })?;
-        if dir.parent() != Some(self.root.join(RUNS_DIR).as_path()) {
+        let runs = RegistryLayout::new(&self.root).runs();
+        if dir.parent() != Some(runs.as_path()) {
             return Err(RegistryError::InvalidRun {
                 path: dir.clone(),
                 reason: format!(
                     "not a run folder of the registry (expected it in {})",
-                    self.root.join(RUNS_DIR).display()
+                    runs.display()
                 ),
             });
         }
@@ -239,7 +239,7 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
     for dir in catalog::run_folders(root)? {
         index_into(&tx, db, dir, &mut report)?;
     }
-    for deployment in catalog::read_deployment_log(&root.join(DEPLOYMENT_LOG))? {
+    for deployment in catalog::read_deployment_log(&RegistryLayout::new(root).deployment_log())? {
         catalog::insert_deployment(&tx, db, &deployment)?;
         report.deployments += 1;
     }
@@ -265,7 +265,7 @@ fn index_into(conn: &Connection, db: &Path, dir: PathBuf, report: &mut IndexRepo
 
 /// The spec copies under `<root>/experiments/`: name, text and side file (if readable).
 fn experiment_copies(root: &Path) -> Result<Vec<(String, String, Option<ExperimentSidecar>)>> {
-    let folder = root.join(EXPERIMENTS_DIR);
+    let folder = RegistryLayout::new(root).experiments();
     let entries = match std::fs::read_dir(&folder) {
         Ok(entries) => entries,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),

@@ -9,10 +9,11 @@ use std::sync::Mutex;
 
 use duckdb::{AccessMode, Config, Connection};
 
-use crate::catalog::{self, DB_FILE, RUNS_DIR, db_error};
+use crate::catalog::{self, DB_FILE, db_error};
 use crate::error::{RegistryError, Result};
 use crate::index::{IndexReport, load_all};
 use crate::views;
+use gaitcast_layout::RegistryLayout;
 
 /// How a [`Registry`] holds its catalog.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,7 +69,7 @@ impl Registry {
     /// Fails with [`RegistryError::Locked`] when another process holds the catalog.
     pub fn open(root: impl AsRef<Path>) -> Result<Self> {
         let root = prepare_root(root.as_ref(), true)?;
-        let db = root.join(DB_FILE);
+        let db = RegistryLayout::new(&root).db();
         let guard = OpenGuard::acquire(&db, true)?;
         Self::open_inner(root, Access::ReadWrite, Some(guard))
     }
@@ -78,7 +79,7 @@ impl Registry {
     /// so a registry folder that was moved reads correctly.
     pub fn open_read_only(root: impl AsRef<Path>) -> Result<Self> {
         let root = prepare_root(root.as_ref(), false)?;
-        let db = root.join(DB_FILE);
+        let db = RegistryLayout::new(&root).db();
         if !db.is_file() {
             return Err(RegistryError::NoCatalog { path: db });
         }
@@ -94,7 +95,7 @@ impl Registry {
     /// ever run or rebuilt there).
     pub fn open_for_reading(root: impl AsRef<Path>) -> Result<Self> {
         let root = root.as_ref();
-        let db = root.join(DB_FILE);
+        let db = RegistryLayout::new(root).db();
         if !db.is_file() {
             return Err(RegistryError::NoCatalog { path: db });
         }
@@ -124,7 +125,7 @@ impl Registry {
     /// [`RegistryError::Locked`] while another process holds the catalog.
     pub fn rebuild(root: impl AsRef<Path>) -> Result<(Self, IndexReport)> {
         let root = prepare_root(root.as_ref(), true)?;
-        let db = root.join(DB_FILE);
+        let db = RegistryLayout::new(&root).db();
         let guard = OpenGuard::acquire(&db, true)?;
         // Hold the old catalog (and so its lock) while the new one is built; a catalog that
         // cannot be opened at all (corrupt, another version) is simply replaced.
@@ -139,7 +140,7 @@ impl Registry {
         } else {
             None
         };
-        let fresh = root.join(format!(".{DB_FILE}.rebuild-{}", std::process::id()));
+        let fresh = RegistryLayout::new(&root).db_rebuild(std::process::id());
         remove_if_exists(&fresh)?;
         remove_if_exists(&wal_of(&fresh))?;
         let built = (|| -> Result<IndexReport> {
@@ -173,7 +174,7 @@ impl Registry {
     }
 
     fn open_inner(root: PathBuf, access: Access, guard: Option<OpenGuard>) -> Result<Self> {
-        let db = root.join(DB_FILE);
+        let db = RegistryLayout::new(&root).db();
         let conn = match access {
             Access::Snapshot => Connection::open_in_memory_with_flags(config(access)?),
             Access::ReadWrite | Access::ReadOnly => {
@@ -272,7 +273,7 @@ fn open_error(db: &Path, error: duckdb::Error) -> RegistryError {
 /// The root as an absolute path, created (with `runs/`) when `create`.
 fn prepare_root(root: &Path, create: bool) -> Result<PathBuf> {
     if create {
-        let runs = root.join(RUNS_DIR);
+        let runs = RegistryLayout::new(root).runs();
         std::fs::create_dir_all(&runs).map_err(|source| RegistryError::Io {
             path: runs,
             what: "create the registry folder",

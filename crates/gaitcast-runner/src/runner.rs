@@ -325,7 +325,7 @@ fn run_one(
                 model: &plan.model,
             },
         )?;
-        fitted.save(&tmp.join("model"))?;
+        fitted.save(tmp.join("model"))?;
         let auroc0 = results
             .metrics
             .iter()
