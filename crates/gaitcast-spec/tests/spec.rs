@@ -121,6 +121,35 @@ fn experiments_dir() -> PathBuf {
 
 // ---- the committed experiments ----------------------------------------------------------
 
+/// A documented subset (fewer new users, fewer orderings) plans the very runs of the full
+/// experiment: running the full one later recomputes none of the subset's.
+#[test]
+fn the_self_labelling_subset_plans_runs_of_the_full_experiment() {
+    let plan = |stem: &str| -> BTreeSet<_> {
+        let spec = Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let data = hugadb();
+        let ctx = PlanContext {
+            delta: Some(-23),
+            ..PlanContext::new(&data, "test-version")
+        };
+        spec.plan(&ctx)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .into_iter()
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    let subset = plan("hugadb-self-labelling-first");
+    let full = plan("hugadb-self-labelling");
+    assert_eq!(subset.len(), 12);
+    assert_eq!(full.len(), 252);
+    let missing: Vec<_> = subset.difference(&full).collect();
+    assert!(
+        missing.is_empty(),
+        "subset runs not in the full plan: {missing:?}"
+    );
+}
+
 #[test]
 fn every_committed_experiment_parses_validates_and_plans() {
     let mut seen = BTreeSet::new();
@@ -171,6 +200,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-epoch-cost",
         "hugadb-current-time-short",
         "hugadb-self-labelling",
+        "hugadb-self-labelling-first",
         "paper-current-time",
         "paper-self-labelling",
         "paper-target-window",
