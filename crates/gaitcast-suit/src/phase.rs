@@ -633,22 +633,28 @@ pub(crate) mod suit_tests {
         }
     }
 
+    /// The events alternate, T1 at every maximum of the sine gait and T2 at every minimum,
+    /// within a sample.
+    fn assert_at_the_extremes(events: &[(u64, GaitEvent)], n: usize, period: f64, phase0: f64) {
+        assert_alternate(events);
+        assert_matches(
+            &t1s(events),
+            &true_extremes(n, period, phase0, true),
+            n,
+            1.0,
+            "T1",
+        );
+        let t2: Vec<u64> = t2s(events).iter().map(|p| p.0).collect();
+        assert_matches(&t2, &true_extremes(n, period, phase0, false), n, 1.0, "T2");
+    }
+
     #[test]
     fn phase_events_at_the_sine_extremes_and_alternating() {
         let (n, period, phase0) = (600, 1.1, 0.3);
         let (angle, velocity) = sine_gait(n, period, 20.0, 8.0, phase0);
         let mut est = PhaseEstimator::new(PhaseConfig::default(), RATE).expect("valid");
         let events = run(&mut est, &angle, Some(&velocity));
-        assert_alternate(&events);
-        assert_matches(
-            &t1s(&events),
-            &true_extremes(n, period, phase0, true),
-            n,
-            1.0,
-            "T1",
-        );
-        let t2: Vec<u64> = t2s(&events).iter().map(|p| p.0).collect();
-        assert_matches(&t2, &true_extremes(n, period, phase0, false), n, 1.0, "T2");
+        assert_at_the_extremes(&events, n, period, phase0);
         // Detected soon after the event.
         for (at, e) in &events {
             let s = match e {
@@ -717,16 +723,7 @@ pub(crate) mod suit_tests {
         let (angle, _) = sine_gait(n, period, 20.0, 0.0, phase0);
         let mut est = PhaseEstimator::new(PhaseConfig::default(), RATE).expect("valid");
         let events = run(&mut est, &angle, None);
-        assert_alternate(&events);
-        assert_matches(
-            &t1s(&events),
-            &true_extremes(n, period, phase0, true),
-            n,
-            1.0,
-            "T1",
-        );
-        let t2: Vec<u64> = t2s(&events).iter().map(|p| p.0).collect();
-        assert_matches(&t2, &true_extremes(n, period, phase0, false), n, 1.0, "T2");
+        assert_at_the_extremes(&events, n, period, phase0);
     }
 
     #[test]
