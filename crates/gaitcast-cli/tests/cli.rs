@@ -20,21 +20,7 @@ fn hugadb() -> PathBuf {
 #[test]
 fn synth_then_describe_prints_per_user_durations() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = gaitcast(
-        &[
-            "data",
-            "synth",
-            "--out",
-            "data/synthetic",
-            "--users",
-            "2",
-            "--seed",
-            "3",
-        ],
-        dir.path(),
-    );
-    let (out, err) = text(&o);
-    assert!(o.status.success(), "{out}\n{err}");
+    let out = common::synth(dir.path(), 2, 3);
     assert!(out.contains("generated 12 sequences of 2 users"), "{out}");
     let o = gaitcast(&["data", "describe", "data/synthetic"], dir.path());
     let (out, err) = text(&o);

@@ -9,55 +9,25 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 fn out(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    common::output(o)
 }
 
-const TINY: &str = r#"
-name: tiny
-description: a seconds-long experiment for the tests
-dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
-window: { target-half: 15 }
-folds: leave-one-user-out
-seeds: [0]
-models:
-  tcn:
-    arch: tcn
-    channels: [8, 8, 8]
-    epochs: 1
-    batch: 4
-    crop: 128
-    max-steps-per-epoch: 3
-    val-users: 0
-  rf:
-    arch: random-forest
-    trees: 4
-protocol: cross-validation
-store-predictions: { offsets: [0], sequences: first }
-"#;
+/// The tiny experiment: a TCN and a forest, leave-one-user-out on three synthetic users.
+fn tiny() -> String {
+    common::tiny_spec(
+        "tiny",
+        Some("a seconds-long experiment for the tests"),
+        3,
+        true,
+    )
+}
 
 /// A workspace with 3 synthetic users and the tiny experiment.
 fn workspace() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("temp dir");
-    let o = gaitcast(
-        &[
-            "data",
-            "synth",
-            "--out",
-            "data/synthetic",
-            "--users",
-            "3",
-            "--seed",
-            "1",
-        ],
-        dir.path(),
-    );
-    assert!(o.status.success(), "{}", out(&o));
+    common::synth(dir.path(), 3, 1);
     std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
-    std::fs::write(dir.path().join("experiments/tiny.yaml"), TINY).expect("write spec");
+    std::fs::write(dir.path().join("experiments/tiny.yaml"), tiny()).expect("write spec");
     dir
 }
 
@@ -256,7 +226,7 @@ fn a_killed_run_resumes_with_nothing_lost_or_duplicated() {
 #[test]
 fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
     let dir = workspace();
-    let bad = TINY.replace("epochs: 1", "epochs: 1\n    kernel: 0");
+    let bad = tiny().replace("epochs: 1", "epochs: 1\n    kernel: 0");
     std::fs::write(dir.path().join("experiments/bad.yaml"), bad).expect("write");
     let o = gaitcast(&["run", "experiments/bad.yaml"], dir.path());
     assert!(!o.status.success());
@@ -267,7 +237,7 @@ fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
     );
     assert!(!dir.path().join("registry/runs").exists(), "nothing ran");
 
-    let unknown = TINY.replace("trees: 4", "trees: 4\n    colour: blue");
+    let unknown = tiny().replace("trees: 4", "trees: 4\n    colour: blue");
     std::fs::write(dir.path().join("experiments/unknown.yaml"), unknown).expect("write");
     let text = out(&gaitcast(
         &["check", "experiments/unknown.yaml"],
@@ -278,7 +248,7 @@ fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
         "{text}"
     );
 
-    let missing = TINY.replace("right_thigh_angle]", "right_thigh_angle, heart_rate]");
+    let missing = tiny().replace("right_thigh_angle]", "right_thigh_angle, heart_rate]");
     std::fs::write(dir.path().join("experiments/missing.yaml"), missing).expect("write");
     let text = out(&gaitcast(
         &["check", "experiments/missing.yaml"],

@@ -4,48 +4,9 @@
 
 mod common;
 
-use common::{gaitcast, text};
+use common::{fails, gaitcast, ok, text};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-
-const SPEC: &str = r#"
-name: suit-tiny
-dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
-window: { target-half: 15 }
-folds: leave-one-user-out
-seeds: [0]
-models:
-  tcn:
-    arch: tcn
-    channels: [8, 8, 8]
-    epochs: 1
-    batch: 4
-    crop: 128
-    max-steps-per-epoch: 2
-    val-users: 0
-protocol: cross-validation
-store-predictions: { offsets: [0], sequences: first }
-"#;
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let o = gaitcast(args, dir);
-    let (stdout, stderr) = text(&o);
-    assert!(
-        o.status.success(),
-        "gaitcast {args:?} failed:\n{stdout}\n{stderr}"
-    );
-    stdout
-}
-
-fn fails(args: &[&str], dir: &Path) -> String {
-    let o = gaitcast(args, dir);
-    let (stdout, stderr) = text(&o);
-    assert!(
-        !o.status.success(),
-        "gaitcast {args:?} should fail:\n{stdout}"
-    );
-    format!("{stdout}{stderr}")
-}
 
 struct Suit(Child);
 
@@ -86,21 +47,13 @@ fn free_port() -> u16 {
 fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    ok(
-        &[
-            "data",
-            "synth",
-            "--out",
-            "data/synthetic",
-            "--users",
-            "3",
-            "--seed",
-            "2",
-        ],
-        d,
-    );
+    common::synth(d, 3, 2);
     std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
-    std::fs::write(d.join("experiments/suit-tiny.yaml"), SPEC).expect("spec");
+    std::fs::write(
+        d.join("experiments/suit-tiny.yaml"),
+        common::tiny_spec("suit-tiny", None, 2, false),
+    )
+    .expect("spec");
     ok(&["run", "experiments/suit-tiny.yaml"], d);
     let ids: Vec<String> = csv("SELECT model_id FROM models ORDER BY 1", d)
         .lines()

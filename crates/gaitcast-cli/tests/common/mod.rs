@@ -1,4 +1,7 @@
-//! Helpers shared by the binary's end-to-end tests.
+//! Helpers shared by the binary's end-to-end tests: running `gaitcast`, checking that it
+//! succeeded or failed, a synthetic dataset and a seconds-long experiment spec.
+// Each test binary uses its own subset of these helpers.
+#![allow(dead_code)]
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -18,10 +21,88 @@ pub fn gaitcast(args: &[&str], cwd: &Path) -> Output {
 }
 
 /// Standard output and standard error, as text.
-#[allow(dead_code)] // each test binary uses its own subset of these helpers
 pub fn text(o: &Output) -> (String, String) {
     (
         String::from_utf8_lossy(&o.stdout).into_owned(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Standard output followed by standard error, as one text.
+pub fn output(o: &Output) -> String {
+    let (stdout, stderr) = text(o);
+    format!("{stdout}{stderr}")
+}
+
+/// Runs `gaitcast args…`, asserts that it succeeded, and returns its standard output.
+pub fn ok(args: &[&str], dir: &Path) -> String {
+    let o = gaitcast(args, dir);
+    let (stdout, stderr) = text(&o);
+    assert!(
+        o.status.success(),
+        "gaitcast {args:?} failed:\n{stdout}\n{stderr}"
+    );
+    stdout
+}
+
+/// Runs `gaitcast args…`, asserts that it failed, and returns its output and errors.
+pub fn fails(args: &[&str], dir: &Path) -> String {
+    let o = gaitcast(args, dir);
+    let (stdout, stderr) = text(&o);
+    assert!(
+        !o.status.success(),
+        "gaitcast {args:?} should fail:\n{stdout}"
+    );
+    format!("{stdout}{stderr}")
+}
+
+/// `gaitcast data synth` of `users` users with `seed` into `dir/data/synthetic`; its output.
+pub fn synth(dir: &Path, users: u32, seed: u64) -> String {
+    let (users, seed) = (users.to_string(), seed.to_string());
+    ok(
+        &[
+            "data",
+            "synth",
+            "--out",
+            "data/synthetic",
+            "--users",
+            &users,
+            "--seed",
+            &seed,
+        ],
+        dir,
+    )
+}
+
+/// A seconds-long cross-validation spec on `data/synthetic`: a tiny TCN that trains
+/// `max_steps` steps per epoch and, with `forest`, a four-tree Random Forest.
+pub fn tiny_spec(name: &str, description: Option<&str>, max_steps: u32, forest: bool) -> String {
+    let description = description
+        .map(|d| format!("description: {d}\n"))
+        .unwrap_or_default();
+    let forest = if forest {
+        "  rf:\n    arch: random-forest\n    trees: 4\n"
+    } else {
+        ""
+    };
+    format!(
+        r#"
+name: {name}
+{description}dataset: {{ path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }}
+window: {{ target-half: 15 }}
+folds: leave-one-user-out
+seeds: [0]
+models:
+  tcn:
+    arch: tcn
+    channels: [8, 8, 8]
+    epochs: 1
+    batch: 4
+    crop: 128
+    max-steps-per-epoch: {max_steps}
+    val-users: 0
+{forest}protocol: cross-validation
+store-predictions: {{ offsets: [0], sequences: first }}
+"#
     )
 }
