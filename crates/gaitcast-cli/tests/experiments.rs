@@ -318,3 +318,66 @@ protocol:
     assert_eq!(quality, "n\n1\n");
     let _ = PathBuf::new();
 }
+
+/// A self-labelling spec on the synthetic users that takes δ from experiment `from`.
+fn days_spec(from: &str) -> String {
+    format!(
+        "\
+name: days
+dataset: {{ path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }}
+window: {{ target-half: 15 }}
+seeds: [0]
+models:
+  tcn: {{ arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 1 }}
+protocol:
+  self-labelling-days:
+    days: 1
+    sequences-per-day: 2
+    orderings: 1
+    new-users: [u01]
+    arms: [self-label]
+    delta: {{ from-experiment: {from} }}
+"
+    )
+}
+
+#[test]
+fn delta_from_an_experiment_counts_the_runs_it_shares() {
+    let dir = workspace();
+    let d = dir.path();
+    common::ok(&["run", "experiments/tiny.yaml"], d);
+    // The same computation under another name: it shares every run of `tiny` and computes
+    // none, so no metric row names it as the experiment that computed the run.
+    let again = tiny().replace("name: tiny\n", "name: tiny-again\n");
+    std::fs::write(d.join("experiments/tiny-again.yaml"), again).expect("write spec");
+    common::ok(&["run", "experiments/tiny-again.yaml"], d);
+    assert_eq!(
+        query(
+            d,
+            "SELECT count(*) FILTER (experiment = 'tiny-again') FROM run_metrics"
+        )
+        .lines()
+        .nth(1),
+        Some("0")
+    );
+    assert_eq!(
+        query(
+            d,
+            "SELECT count(*) FROM experiment_runs WHERE experiment = 'tiny-again'"
+        )
+        .lines()
+        .nth(1),
+        Some("6")
+    );
+    // δ goes through experiment_runs: the shared runs count for tiny-again.
+    std::fs::write(d.join("experiments/days.yaml"), days_spec("tiny-again")).expect("write");
+    let checked = common::ok(&["check", "experiments/days.yaml"], d);
+    assert!(checked.contains("experiments/days.yaml: "), "{checked}");
+    // An experiment with no results gives no δ, and the error names it.
+    std::fs::write(d.join("experiments/days.yaml"), days_spec("never-run")).expect("write");
+    let error = common::fails(&["check", "experiments/days.yaml"], d);
+    assert!(
+        error.contains("never-run") && error.contains("no macro AUROC"),
+        "{error}"
+    );
+}

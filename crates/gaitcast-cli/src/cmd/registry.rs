@@ -20,10 +20,12 @@ pub enum RegistryCommand {
     Index,
 }
 
+/// The registry of the checkout in the current folder (the runner's [`Workspace`] says where).
+///
+/// [`Workspace`]: gaitcast_runner::Workspace
 pub(crate) fn root() -> Result<PathBuf> {
-    Ok(std::env::current_dir()
-        .context("the current folder")?
-        .join("registry"))
+    let here = std::env::current_dir().context("the current folder")?;
+    Ok(gaitcast_runner::Workspace::at(here).registry)
 }
 
 /// The registry for reading ([`Registry::open_for_reading`]: read-only, or a snapshot of the
