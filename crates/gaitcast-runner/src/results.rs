@@ -45,10 +45,15 @@ fn write_kind<R: Row>(dir: &Path, id: &RunIdentity<'_>, rows: &[R]) -> Result<()
         return Ok(());
     }
     let path = dir.join(R::KIND.file_name());
-    rows::write_file(&path, &id.shared(R::KIND), rows).map_err(|e| RunnerError::Write {
+    rows::write_file(&path, &id.shared(R::KIND), rows).map_err(rows_error)
+}
+
+/// A Parquet file that could not be written, as the runner reports it.
+pub(crate) fn rows_error(e: rows::RowsError) -> RunnerError {
+    RunnerError::Write {
         path: e.path,
         message: e.message,
-    })
+    }
 }
 
 impl RunResults {

@@ -20,6 +20,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::error::RunnerError;
+use crate::results::rows_error;
 use crate::runner::{Workspace, layout_error};
 use gaitcast_layout::{RegistryLayout, fs};
 
@@ -133,8 +134,46 @@ pub fn evaluate(
     let tmp = layout.suit_eval_staging(&eval_id, std::process::id());
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
-    write_steps(&tmp, &eval_id, models, &all)?;
-    write_switches(&tmp, &eval_id, models, &all)?;
+    write_kind(
+        &tmp,
+        &eval_id,
+        models,
+        &all,
+        |e| &e.steps,
+        |m, s| SuitStepRow {
+            key: key(m, &s.sequence, &s.user),
+            leg: s.leg.to_owned(),
+            t1: s.t1 as i64,
+            t2: s.t2 as i64,
+            t3: s.t3 as i64,
+            detected_at: s.detected_at as i64,
+            detected_s: s.detected_s,
+            class: s.class.to_owned(),
+            truth: s.truth.map(str::to_owned),
+            correct: s.correct,
+            p_sa: s.p_sa,
+            p_lg: s.p_lg,
+            p_sd: s.p_sd,
+        },
+    )?;
+    write_kind(
+        &tmp,
+        &eval_id,
+        models,
+        &all,
+        |e| &e.switches,
+        |m, s| SuitSwitchRow {
+            key: key(m, &s.sequence, &s.user),
+            sample: s.sample as i64,
+            time_s: s.time_s,
+            from: s.from.to_owned(),
+            to: s.to.to_owned(),
+            detected: s.detected,
+            step_leg: s.step_leg.map(str::to_owned),
+            latency_s: s.latency_s,
+            detection_latency_s: s.detection_latency_s,
+        },
+    )?;
     let meta = EvalJson {
         eval_id: &eval_id,
         dataset: dataset.display().to_string(),
@@ -183,63 +222,20 @@ fn key(model: &ModelEntry, sequence: &str, user: &str) -> SuitKey {
     }
 }
 
-/// Writes `rows` into `dir` as the file of their kind.
-fn write_kind<R: Row>(dir: &Path, eval_id: &str, rows: &[R]) -> Result<(), RunnerError> {
+/// Writes one file of a suit kind into `dir`: a row per record (`records` picks a sequence's
+/// steps or switches), each with the model that produced it.
+fn write_kind<T, R: Row>(
+    dir: &Path,
+    eval_id: &str,
+    models: &[ModelEntry],
+    all: &[(usize, SequenceEval)],
+    records: impl Fn(&SequenceEval) -> &[T],
+    row: impl Fn(&ModelEntry, &T) -> R,
+) -> Result<(), RunnerError> {
+    let rows: Vec<R> = all
+        .iter()
+        .flat_map(|(i, e)| records(e).iter().map(|s| row(&models[*i], s)))
+        .collect();
     let path = dir.join(R::KIND.file_name());
-    rows::write_file(&path, &[eval_id], rows).map_err(|e| RunnerError::Write {
-        path: e.path,
-        message: e.message,
-    })
-}
-
-fn write_steps(
-    dir: &Path,
-    eval_id: &str,
-    models: &[ModelEntry],
-    all: &[(usize, SequenceEval)],
-) -> Result<(), RunnerError> {
-    let rows: Vec<SuitStepRow> = all
-        .iter()
-        .flat_map(|(i, e)| e.steps.iter().map(move |s| (&models[*i], s)))
-        .map(|(m, s)| SuitStepRow {
-            key: key(m, &s.sequence, &s.user),
-            leg: s.leg.to_owned(),
-            t1: s.t1 as i64,
-            t2: s.t2 as i64,
-            t3: s.t3 as i64,
-            detected_at: s.detected_at as i64,
-            detected_s: s.detected_s,
-            class: s.class.to_owned(),
-            truth: s.truth.map(str::to_owned),
-            correct: s.correct,
-            p_sa: s.p_sa,
-            p_lg: s.p_lg,
-            p_sd: s.p_sd,
-        })
-        .collect();
-    write_kind(dir, eval_id, &rows)
-}
-
-fn write_switches(
-    dir: &Path,
-    eval_id: &str,
-    models: &[ModelEntry],
-    all: &[(usize, SequenceEval)],
-) -> Result<(), RunnerError> {
-    let rows: Vec<SuitSwitchRow> = all
-        .iter()
-        .flat_map(|(i, e)| e.switches.iter().map(move |s| (&models[*i], s)))
-        .map(|(m, s)| SuitSwitchRow {
-            key: key(m, &s.sequence, &s.user),
-            sample: s.sample as i64,
-            time_s: s.time_s,
-            from: s.from.to_owned(),
-            to: s.to.to_owned(),
-            detected: s.detected,
-            step_leg: s.step_leg.map(str::to_owned),
-            latency_s: s.latency_s,
-            detection_latency_s: s.detection_latency_s,
-        })
-        .collect();
-    write_kind(dir, eval_id, &rows)
+    rows::write_file(&path, &[eval_id], &rows).map_err(rows_error)
 }
