@@ -531,3 +531,95 @@ pub fn execute_pending(
     results.into_iter().collect::<Result<Vec<()>, _>>()?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pid no process has (above Linux's `pid_max`).
+    const DEAD: u32 = u32::MAX;
+    /// init: alive for as long as the machine is.
+    const ALIVE: u32 = 1;
+
+    fn workspace() -> (tempfile::TempDir, Workspace) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let ws = Workspace::at(dir.path());
+        (dir, ws)
+    }
+
+    fn claim_holder(ws: &Workspace, id: &str) -> String {
+        std::fs::read_to_string(ws.layout().claim(id)).expect("read the claim")
+    }
+
+    #[test]
+    fn a_claim_is_exclusive_while_its_holder_lives() {
+        let (_dir, ws) = workspace();
+        let me = std::process::id().to_string();
+        assert!(claim(&ws, "fresh").expect("claim"));
+        assert_eq!(claim_holder(&ws, "fresh"), me);
+        assert!(claim(&ws, "fresh").expect("claim again"), "our own claim");
+        release(&ws, "fresh");
+        assert!(!ws.layout().claim("fresh").exists());
+
+        std::fs::write(ws.layout().claim("held"), ALIVE.to_string()).expect("write");
+        assert!(
+            !claim(&ws, "held").expect("claim"),
+            "a live holder keeps it"
+        );
+        assert_eq!(claim_holder(&ws, "held"), ALIVE.to_string());
+
+        for (id, holder) in [("dead", DEAD.to_string()), ("garbled", "x".to_owned())] {
+            std::fs::write(ws.layout().claim(id), holder).expect("write");
+            assert!(claim(&ws, id).expect("claim"), "{id}: taken over");
+            assert_eq!(claim_holder(&ws, id), me, "{id}");
+        }
+        let names: Vec<String> = std::fs::read_dir(ws.layout().claims())
+            .expect("list")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .filter(|name| name.starts_with('.'))
+            .collect();
+        assert!(names.is_empty(), "no temporary left: {names:?}");
+    }
+
+    #[test]
+    fn only_staging_folders_of_dead_processes_are_cleaned() {
+        let (_dir, ws) = workspace();
+        let layout = ws.layout();
+        let live = layout.run_staging("a", ALIVE);
+        let dead = layout.run_staging("b", DEAD);
+        let garbled = layout.runs().join(".tmp-c");
+        let complete = layout.run("d");
+        for dir in [&live, &dead, &garbled, &complete] {
+            std::fs::create_dir_all(dir).expect("mkdir");
+        }
+        clean_stale(&ws);
+        assert!(live.is_dir());
+        assert!(!dead.exists());
+        assert!(!garbled.exists());
+        assert!(complete.is_dir());
+    }
+
+    #[test]
+    fn done_runs_are_complete_folders_whose_run_json_says_done() {
+        let (dir, ws) = workspace();
+        let layout = ws.layout();
+        let write = |dir: PathBuf, id: &str, status: &str| {
+            std::fs::create_dir_all(&dir).expect("mkdir");
+            let json = format!(
+                r#"{{"run_id":"{id}","experiment":"e","model":"m","arch":"tcn",
+                "protocol":"cross-validation","status":"{status}","error":"x"}}"#
+            );
+            std::fs::write(dir.join(RegistryLayout::RUN_JSON), json).expect("write");
+        };
+        write(layout.run("r-done"), "r-done", "done");
+        write(layout.run("r-failed"), "r-failed", "failed");
+        write(layout.run_staging("r-half", ALIVE), "r-half", "done");
+        write(layout.run("r-renamed"), "r-other", "done");
+        assert!(done_runs(&Workspace::at(dir.path().join("none"))).is_empty());
+        assert_eq!(
+            done_runs(&ws).into_iter().collect::<Vec<_>>(),
+            ["r-done"],
+            "not failed, not being written, not a folder whose run.json names another run"
+        );
+    }
+}
