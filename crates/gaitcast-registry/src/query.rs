@@ -10,7 +10,7 @@ use crate::catalog::db_error;
 use crate::error::{RegistryError, Result};
 use crate::ids::{ExperimentName, IdArg, ModelId, RunId};
 use crate::open::Registry;
-use crate::record::{Arm, RUN_JSON, RunRecord, RunStatus};
+use crate::record::{Arm, RunRecord, RunStatus};
 use crate::result::{QueryResult, Value};
 
 /// A run as the catalog knows it: its `run.json` and where its folder is now.
@@ -144,24 +144,13 @@ impl Registry {
         Ok(result)
     }
 
-    /// The ids of the runs that finished (`status = 'done'`) and whose folder is still there:
-    /// what a resumed sweep must not recompute. Call [`Registry::index_new`] first to pick up
-    /// folders a crashed process renamed into place but never indexed.
+    /// The ids of the runs that are done: [`crate::done_runs`] on this registry's root, the
+    /// one definition of *done* (read from the run folders, not the catalog, so a folder a
+    /// crashed process renamed into place but never indexed counts too).
     pub fn done_run_ids(&self) -> Result<BTreeSet<String>> {
-        let result = self.select(
-            "SELECT run_id, path FROM runs WHERE status = 'done' ORDER BY run_id",
-            &[],
-            "list the finished runs",
-        )?;
-        Ok(result
-            .rows
-            .into_iter()
-            .filter_map(|row| {
-                let id = text(&row[0])?;
-                let path = text(&row[1])?;
-                self.root.join(path).join(RUN_JSON).is_file().then_some(id)
-            })
-            .collect())
+        Ok(crate::catalog::done_runs(
+            &gaitcast_layout::RegistryLayout::new(&self.root),
+        ))
     }
 
     /// The runs an experiment first computed (`runs.experiment`), ordered by id. A run it

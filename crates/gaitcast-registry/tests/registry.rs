@@ -661,13 +661,15 @@ fn indexing_is_idempotent_and_index_new_catches_up() {
     assert_eq!(count(&registry, "run_params"), 6);
     let late = FakeRun::done("run-tcn-2", "tcn", "tcn", 2, vec![("u02", 0, 0.5)]);
     write_run(&root, &late);
+    assert_eq!(count(&registry, "runs"), 2, "not indexed yet");
     assert_eq!(
         registry.done_run_ids().expect("done").len(),
-        2,
-        "not indexed yet"
+        3,
+        "done is what the folders say, indexed or not"
     );
     let report = registry.index_new().expect("catch up");
     assert_eq!(report.indexed, ["run-tcn-2"]);
+    assert_eq!(count(&registry, "runs"), 3);
     assert_eq!(registry.done_run_ids().expect("done").len(), 3);
     assert_eq!(count(&registry, "run_metrics"), 7);
     let elsewhere = tempfile::tempdir().expect("a temporary folder");
