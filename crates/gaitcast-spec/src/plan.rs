@@ -141,7 +141,8 @@ impl FoldSpec {
     }
 }
 
-/// One arm of one self-labelling run, with the values it uses.
+/// One arm of one self-labelling run, with the values it uses. Its name is [`Arm::kind`], an
+/// [`ArmKind`]: the one arm vocabulary, which `run.json` and the registry store as well.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Arm {
     GroundTruth,
@@ -150,6 +151,7 @@ pub enum Arm {
 }
 
 impl Arm {
+    /// The arm without its values.
     pub fn kind(&self) -> ArmKind {
         match self {
             Arm::GroundTruth => ArmKind::GroundTruth,
