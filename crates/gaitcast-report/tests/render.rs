@@ -2,28 +2,17 @@
 //! tag scanner: which plots are there, with how many series of which kind, whether the tables
 //! show the input, the Wilcoxon p-values, omitted sections, escaping and self-containment.
 
+mod common;
+
+use common::{USERS, scores};
 use gaitcast_report::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
     FitFlag, IndexEntry, ReportError, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
     UserScore, WindowProbs, render_experiment, render_index, write_report,
 };
 
-const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
 const TCN: [f64; 5] = [0.96, 0.97, 0.95, 0.98, 0.93];
 const RF: [f64; 5] = [0.92, 0.90, 0.94, 0.93, 0.91];
-
-fn scores(model: &str, values: &[f64]) -> Vec<UserScore> {
-    USERS
-        .iter()
-        .zip(values)
-        .map(|(user, auroc)| UserScore {
-            model: model.to_owned(),
-            user: (*user).to_owned(),
-            auroc: *auroc,
-            seed: None,
-        })
-        .collect()
-}
 
 fn curve(model: &str, kind: CurveKind, peak: f64) -> Vec<CurvePoint> {
     (-20..=20)
@@ -163,8 +152,8 @@ fn full() -> ExperimentData {
     offset_curves.extend(curve("rf", CurveKind::Repeat, 0.92));
     let mut confusion_cells = confusion("tcn", [[90, 8, 2], [3, 95, 2], [1, 9, 90]]);
     confusion_cells.extend(confusion("rf", [[80, 15, 5], [4, 90, 6], [2, 18, 80]]));
-    let mut user_auroc = scores("tcn", &TCN);
-    user_auroc.extend(scores("rf", &RF));
+    let mut user_auroc = scores("tcn", &TCN, None);
+    user_auroc.extend(scores("rf", &RF, None));
     // Five new users × two orderings per arm and day.
     let days = ["ground-truth", "self-label", "thresholded"]
         .iter()
@@ -580,7 +569,7 @@ fn confusion_matrices_show_counts_and_row_fractions() {
 fn empty_sections_are_omitted() {
     let data = ExperimentData {
         name: "only-scores".into(),
-        user_auroc: scores("tcn", &TCN),
+        user_auroc: scores("tcn", &TCN, None),
         ..Default::default()
     };
     let html = render_experiment(&data).expect("renders");
@@ -829,8 +818,8 @@ fn per_step_heat_map_and_tied_models() {
             .collect();
     }
     // Two models with equal scores on every user: the test is undefined and says why.
-    data.user_auroc = scores("tcn", &TCN);
-    data.user_auroc.extend(scores("rf", &TCN));
+    data.user_auroc = scores("tcn", &TCN, None);
+    data.user_auroc.extend(scores("rf", &TCN, None));
     let html = render_experiment(&data).expect("renders");
     let timeline = plot(&html, "timeline").expect("timeline");
     assert_eq!(count(timeline, "data-heat=\"steps\""), 1);
@@ -848,7 +837,7 @@ fn per_step_heat_map_and_tied_models() {
 fn not_learned_models_class_counts_and_external_users_are_shown() {
     let clean = render_experiment(&ExperimentData {
         name: "clean".into(),
-        user_auroc: scores("tcn", &TCN),
+        user_auroc: scores("tcn", &TCN, None),
         ..Default::default()
     })
     .expect("renders");
@@ -858,7 +847,7 @@ fn not_learned_models_class_counts_and_external_users_are_shown() {
 
     let data = ExperimentData {
         name: "flagged".into(),
-        user_auroc: scores("tcn", &TCN),
+        user_auroc: scores("tcn", &TCN, None),
         not_learned: vec![FitFlag {
             model: "tcn".into(),
             fold: Some("loso-u3".into()),

@@ -6,25 +6,13 @@
 //! Expected p-values are worked out by hand from the exact signed-rank distribution of five
 //! untied ranks (2^5 = 32 equally likely sign patterns), not read from the code's output.
 
+mod common;
+
+use common::{USERS, scores};
 use gaitcast_eval::Alternative;
 use gaitcast_report::{
     DayRun, DeclaredComparison, ExperimentData, MetricScore, UserScore, render_experiment,
 };
-
-const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
-
-fn scores(model: &str, values: [f64; 5], seed: Option<u64>) -> Vec<UserScore> {
-    USERS
-        .iter()
-        .zip(values)
-        .map(|(user, auroc)| UserScore {
-            model: model.into(),
-            user: (*user).into(),
-            auroc,
-            seed,
-        })
-        .collect()
-}
 
 fn declare(model: &str, against: &str, alternative: Alternative) -> DeclaredComparison {
     DeclaredComparison {
@@ -69,9 +57,9 @@ fn text_after<'a>(html: &'a str, from: &str, needle: &str) -> &'a str {
 /// Transformer better on four, worse on the user with rank 2: W+ = 13.
 fn three_models() -> ExperimentData {
     let rf = [0.90, 0.90, 0.90, 0.90, 0.90];
-    let mut user_auroc = scores("tcn", [0.91, 0.92, 0.93, 0.94, 0.95], None);
-    user_auroc.extend(scores("transformer", [0.91, 0.88, 0.93, 0.94, 0.95], None));
-    user_auroc.extend(scores("rf", rf, None));
+    let mut user_auroc = scores("tcn", &[0.91, 0.92, 0.93, 0.94, 0.95], None);
+    user_auroc.extend(scores("transformer", &[0.91, 0.88, 0.93, 0.94, 0.95], None));
+    user_auroc.extend(scores("rf", &rf, None));
     ExperimentData {
         name: "declared".into(),
         user_auroc,
@@ -208,10 +196,10 @@ fn other_metrics_come_from_metric_scores() {
 fn seeds_are_averaged_per_user_before_means_intervals_and_tests() {
     // Seed 0 favours the TCN on every user, seed 1 only on u1..u3; their per-user means favour
     // it on every user. Pooling the ten runs as if independent would claim n = 10.
-    let mut user_auroc = scores("tcn", [0.95, 0.95, 0.95, 0.95, 0.95], Some(0));
-    user_auroc.extend(scores("tcn", [0.93, 0.93, 0.93, 0.89, 0.89], Some(1)));
-    user_auroc.extend(scores("rf", [0.90, 0.91, 0.92, 0.895, 0.905], Some(0)));
-    user_auroc.extend(scores("rf", [0.90, 0.91, 0.92, 0.895, 0.905], Some(1)));
+    let mut user_auroc = scores("tcn", &[0.95, 0.95, 0.95, 0.95, 0.95], Some(0));
+    user_auroc.extend(scores("tcn", &[0.93, 0.93, 0.93, 0.89, 0.89], Some(1)));
+    user_auroc.extend(scores("rf", &[0.90, 0.91, 0.92, 0.895, 0.905], Some(0)));
+    user_auroc.extend(scores("rf", &[0.90, 0.91, 0.92, 0.895, 0.905], Some(1)));
     let data = ExperimentData {
         name: "seeds".into(),
         user_auroc,

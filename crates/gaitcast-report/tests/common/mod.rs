@@ -1,0 +1,20 @@
+//! Fixtures shared by the report's integration tests.
+
+use gaitcast_report::UserScore;
+
+/// The five users of the fixtures.
+pub const USERS: [&str; 5] = ["u1", "u2", "u3", "u4", "u5"];
+
+/// One AUROC per user of [`USERS`], in order, for `model` (and `seed`).
+pub fn scores(model: &str, values: &[f64], seed: Option<u64>) -> Vec<UserScore> {
+    USERS
+        .iter()
+        .zip(values)
+        .map(|(user, auroc)| UserScore {
+            model: model.into(),
+            user: (*user).into(),
+            auroc: *auroc,
+            seed,
+        })
+        .collect()
+}
