@@ -48,7 +48,8 @@ fn shown(o: &Output, dir: &Path) -> String {
     text
 }
 
-fn ok(args: &[&str], dir: &Path) -> String {
+/// Runs `gaitcast args…` in `dir`, asserts that it succeeded, and returns what it showed.
+fn ok_shown(args: &[&str], dir: &Path) -> String {
     let o = gaitcast(args, dir);
     assert!(o.status.success(), "gaitcast {args:?}: {}", shown(&o, dir));
     shown(&o, dir)
@@ -57,22 +58,10 @@ fn ok(args: &[&str], dir: &Path) -> String {
 /// Seeded data, the tiny experiment run, and the filters for what changes between runs.
 fn workspace() -> (tempfile::TempDir, insta::Settings) {
     let dir = tempfile::tempdir().expect("temp dir");
-    ok(
-        &[
-            "data",
-            "synth",
-            "--out",
-            "data/synthetic",
-            "--users",
-            "3",
-            "--seed",
-            "1",
-        ],
-        dir.path(),
-    );
+    common::synth(dir.path(), 3, 1);
     std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
     std::fs::write(dir.path().join("experiments/tiny.yaml"), TINY).expect("write spec");
-    ok(&["run", "experiments/tiny.yaml"], dir.path());
+    ok_shown(&["run", "experiments/tiny.yaml"], dir.path());
 
     let mut settings = insta::Settings::clone_current();
     settings.set_prepend_module_to_snapshot(false);
@@ -94,12 +83,12 @@ fn cli_output_snapshots() {
     settings.bind(|| {
         insta::assert_snapshot!(
             "data_describe",
-            ok(&["data", "describe", "data/synthetic"], dir)
+            ok_shown(&["data", "describe", "data/synthetic"], dir)
         );
-        insta::assert_snapshot!("check_done", ok(&["check", "experiments/tiny.yaml"], dir));
+        insta::assert_snapshot!("check_done", ok_shown(&["check", "experiments/tiny.yaml"], dir));
         insta::assert_snapshot!(
             "query_auroc_table",
-            ok(
+            ok_shown(
                 &[
                     "query",
                     "SELECT model, \"user\", round(value, 3) AS auroc FROM experiment_metrics \
@@ -111,7 +100,7 @@ fn cli_output_snapshots() {
         );
         insta::assert_snapshot!(
             "query_runs_table",
-            ok(
+            ok_shown(
                 &[
                     "query",
                     "SELECT run_id, model, arch, fold, \"user\", seed, status FROM runs ORDER BY fold",
@@ -121,7 +110,7 @@ fn cli_output_snapshots() {
         );
         insta::assert_snapshot!(
             "query_confusion_csv",
-            ok(
+            ok_shown(
                 &[
                     "query",
                     "SELECT truth, predicted, sum(count) AS n FROM confusion WHERE \"offset\" = 0 \
@@ -134,7 +123,7 @@ fn cli_output_snapshots() {
         );
         insta::assert_snapshot!(
             "query_models_json",
-            ok(
+            ok_shown(
                 &[
                     "query",
                     "SELECT model, count(*) AS runs FROM experiment_runs JOIN runs USING (run_id) \
