@@ -6,7 +6,7 @@
 
 use std::fmt::Write as _;
 
-use crate::format::{coord, esc, fixed_label};
+use crate::format::{coord, esc, fixed_label, int_label};
 
 /// Width of every plot's view box, in user units (≈ CSS pixels at 100 %).
 pub(crate) const WIDTH: f64 = 880.0;
@@ -206,6 +206,17 @@ pub(crate) fn labelled(values: &[f64], decimals: usize) -> Vec<Tick> {
         .map(|&value| Tick {
             value,
             label: fixed_label(value, decimals),
+        })
+        .collect()
+}
+
+/// Ticks at whole numbers (samples, days), labelled as integers with a typographic minus.
+pub(crate) fn labelled_int(values: &[f64]) -> Vec<Tick> {
+    values
+        .iter()
+        .map(|&value| Tick {
+            value,
+            label: int_label(value.round() as i64),
         })
         .collect()
 }

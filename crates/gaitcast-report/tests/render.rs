@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{USERS, scores};
+use common::{USERS, scores, text_after};
 use gaitcast_report::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
     FitFlag, IndexEntry, ReportError, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
@@ -422,16 +422,6 @@ fn user_table_shows_the_input_and_the_summary() {
         "data-model=\"tcn\" data-stat=\"ci\">[{:.3}, {:.3}]<",
         ci.lower, ci.upper
     )));
-}
-
-/// The text of the first element whose opening tag contains `needle` (up to the next tag).
-fn text_after<'a>(html: &'a str, needle: &str) -> &'a str {
-    let at = html
-        .find(needle)
-        .unwrap_or_else(|| panic!("{needle} not found"));
-    let text = &html[at..];
-    let text = &text[text.find('>').expect("tag end") + 1..];
-    &text[..text.find('<').expect("element end")]
 }
 
 #[test]

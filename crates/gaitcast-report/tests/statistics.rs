@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{USERS, scores};
+use common::{USERS, scores, text_after};
 use gaitcast_eval::Alternative;
 use gaitcast_report::{
     DayRun, DeclaredComparison, ExperimentData, MetricScore, UserScore, render_experiment,
@@ -41,16 +41,11 @@ fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
 }
 
 /// The text of the first element whose opening tag contains `needle`, after `from`.
-fn text_after<'a>(html: &'a str, from: &str, needle: &str) -> &'a str {
-    let html = &html[html
-        .find(from)
-        .unwrap_or_else(|| panic!("{from} not found"))..];
+fn text_after_in<'a>(html: &'a str, from: &str, needle: &str) -> &'a str {
     let at = html
-        .find(needle)
-        .unwrap_or_else(|| panic!("{needle} not found"));
-    let text = &html[at..];
-    let text = &text[text.find('>').expect("tag end") + 1..];
-    &text[..text.find('<').expect("element end")]
+        .find(from)
+        .unwrap_or_else(|| panic!("{from} not found"));
+    text_after(&html[at..], needle)
 }
 
 /// TCN better than RF on all five users (differences 0.01..0.05, ranks 1..5): W+ = 15;
@@ -101,7 +96,7 @@ fn declared_comparisons_are_holm_adjusted_and_other_pairs_are_exploratory() {
     // Differences tcn − transformer: 0, +0.04, 0, 0, 0 → one ranked difference, two-sided 1.0.
     assert_eq!(attr(row, "data-p-two"), Some("1"));
     assert_eq!(
-        text_after(
+        text_after_in(
             exploratory,
             "data-pair=\"tcn vs transformer\"",
             "data-stat=\"ranked\""
@@ -209,7 +204,7 @@ fn seeds_are_averaged_per_user_before_means_intervals_and_tests() {
     let html = render_experiment(&data).expect("renders");
     // u4: (0.95 + 0.89) / 2 = 0.92.
     assert_eq!(
-        text_after(
+        text_after_in(
             &html,
             "data-table=\"user-auroc\"",
             "data-user=\"u4\" data-model=\"tcn\""
@@ -217,7 +212,7 @@ fn seeds_are_averaged_per_user_before_means_intervals_and_tests() {
         "0.920"
     );
     assert_eq!(
-        text_after(
+        text_after_in(
             &html,
             "data-table=\"user-auroc\"",
             "data-model=\"tcn\" data-stat=\"n\""
@@ -228,7 +223,7 @@ fn seeds_are_averaged_per_user_before_means_intervals_and_tests() {
     let user_means = [0.94, 0.94, 0.94, 0.92, 0.92];
     let ci = gaitcast_eval::mean_ci(&user_means, 0.95).expect("ci");
     assert_eq!(
-        text_after(
+        text_after_in(
             &html,
             "data-table=\"user-auroc\"",
             "data-model=\"tcn\" data-stat=\"ci\""
@@ -310,17 +305,17 @@ fn day_intervals_are_over_users_and_clipping_is_marked() {
     let day0 = tag(table, "data-day=\"0\"");
     assert_eq!(attr(day0, "data-n"), Some("2"));
     assert_eq!(
-        text_after(table, "data-day=\"0\"", "data-stat=\"mean\""),
+        text_after_in(table, "data-day=\"0\"", "data-stat=\"mean\""),
         "0.510"
     );
     assert_eq!(
-        text_after(table, "data-day=\"0\"", "data-stat=\"runs\""),
+        text_after_in(table, "data-day=\"0\"", "data-stat=\"runs\""),
         "4"
     );
     // Half-width t(0.975, 1) · sd / sqrt(2) with sd of (0.50, 0.52) = 0.02 / sqrt(2): 0.01 · 12.7062.
     let half = 12.706_204_736_174_698 * 0.01;
     assert_eq!(
-        text_after(table, "data-day=\"0\"", "data-stat=\"ci\""),
+        text_after_in(table, "data-day=\"0\"", "data-stat=\"ci\""),
         format!("[{:.3}, {:.3}]", 0.51 - half, 0.51 + half)
     );
     assert_eq!(attr(day0, "data-clipped"), None);
@@ -329,7 +324,7 @@ fn day_intervals_are_over_users_and_clipping_is_marked() {
     assert_eq!(attr(day1, "data-clipped"), Some("true"));
     let half = 12.706_204_736_174_698 * 0.14;
     assert!(
-        text_after(table, "data-day=\"1\"", "data-stat=\"ci\"").starts_with(&format!(
+        text_after_in(table, "data-day=\"1\"", "data-stat=\"ci\"").starts_with(&format!(
             "[{:.3}, {:.3}]",
             0.84 - half,
             0.84 + half

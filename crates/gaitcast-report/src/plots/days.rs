@@ -1,9 +1,9 @@
 //! The self-labelling days (the paper's Fig. 7).
 
 use super::{LEFT, auroc_domain, frame_at, plot_width};
-use crate::format::{coord, esc, fixed, int_label};
+use crate::format::{coord, esc, fixed};
 use crate::svg::{
-    LegendItem, Svg, Swatch, color, extent, labelled, legend_height, polyline, ticks,
+    LegendItem, Svg, Swatch, color, extent, labelled, labelled_int, legend_height, polyline, ticks,
     ticks_with_step,
 };
 use crate::view::DayPoint;
@@ -75,13 +75,7 @@ pub(crate) fn days(points: &[DayPoint]) -> Option<String> {
     let ys = frame.y_scale(y_dom);
     let step = crate::svg::nice_step(d_hi - d_lo + 1.0, 8).max(1.0);
     let (xt, _) = ticks_with_step(d_lo, d_hi, step);
-    let x_ticks: Vec<_> = xt
-        .iter()
-        .map(|&v| crate::svg::Tick {
-            value: v,
-            label: int_label(v.round() as i64),
-        })
-        .collect();
+    let x_ticks = labelled_int(&xt);
     let (yt, yd) = ticks(y_dom.0, y_dom.1, 8);
     svg.x_axis(&frame, &xs, &x_ticks, "day", false, false);
     svg.y_axis(

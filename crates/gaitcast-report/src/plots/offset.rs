@@ -8,7 +8,8 @@ use crate::error::{ReportError, Result};
 use crate::format::{coord, esc, fixed, fixed_label, int_label};
 use crate::input::{CurveKind, CurvePoint};
 use crate::svg::{
-    DASHED, DOTTED, LegendItem, Svg, Swatch, extent, labelled, legend_height, polyline, ticks,
+    DASHED, DOTTED, LegendItem, Svg, Swatch, extent, labelled, labelled_int, legend_height,
+    polyline, ticks,
 };
 
 /// The model curves and repeat baselines of one model, points sorted by offset.
@@ -110,13 +111,7 @@ pub(crate) fn auroc_offset(
     let xs = frame.x_scale(x_dom);
     let ys = frame.y_scale(y_dom);
     let (xt, _) = ticks(x_lo, x_hi, 10);
-    let x_ticks: Vec<_> = xt
-        .iter()
-        .map(|&v| crate::svg::Tick {
-            value: v,
-            label: int_label(v.round() as i64),
-        })
-        .collect();
+    let x_ticks = labelled_int(&xt);
     let (yt, yd) = ticks(y_dom.0, y_dom.1, 8);
     svg.x_axis(
         &frame,

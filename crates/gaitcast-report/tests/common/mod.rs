@@ -18,3 +18,13 @@ pub fn scores(model: &str, values: &[f64], seed: Option<u64>) -> Vec<UserScore> 
         })
         .collect()
 }
+
+/// The text of the first element whose opening tag contains `needle` (up to the next tag).
+pub fn text_after<'a>(html: &'a str, needle: &str) -> &'a str {
+    let at = html
+        .find(needle)
+        .unwrap_or_else(|| panic!("{needle} not found"));
+    let text = &html[at..];
+    let text = &text[text.find('>').expect("tag end") + 1..];
+    &text[..text.find('<').expect("element end")]
+}
