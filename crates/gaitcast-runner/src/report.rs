@@ -13,9 +13,15 @@ use gaitcast_report::{
 };
 use std::collections::BTreeMap;
 
-fn q(reg: &Registry, sql: &str) -> Result<QueryResult, RunnerError> {
-    Ok(reg.query(sql)?)
+/// Runs `sql` with its `?` placeholders bound to `params` in order: names (of experiments,
+/// datasets, metrics, models) reach the SQL as parameters, never spliced into its text.
+fn q(reg: &Registry, sql: &str, params: &[&str]) -> Result<QueryResult, RunnerError> {
+    Ok(reg.query_with(sql, params)?)
 }
+
+/// The rows of the experiment's own dataset (bound to one parameter, the dataset's name);
+/// rows written before the column existed have no dataset and count as the experiment's own.
+const OWN: &str = "(dataset IS NULL OR dataset = ?)";
 
 /// One result row, read by column: the one place where the report turns SQL values into the
 /// fields of the report's input structs. Every reader gives `None` for NULL (and for a value of
@@ -54,23 +60,20 @@ impl Row<'_> {
     }
 }
 
-/// Runs `sql` and maps every row with `f`; a row that `f` maps to `None` (a NULL where the
+/// Runs `sql` (with `params`, as [`q`]) and maps every row with `f`; a row that `f` maps to `None` (a NULL where the
 /// report needs a value) is left out.
 fn rows<T>(
     reg: &Registry,
     sql: &str,
+    params: &[&str],
     f: impl FnMut(Row<'_>) -> Option<T>,
 ) -> Result<Vec<T>, RunnerError> {
-    Ok(q(reg, sql)?
+    Ok(q(reg, sql, params)?
         .rows
         .iter()
         .map(|r| Row(r))
         .filter_map(f)
         .collect())
-}
-
-fn lit(text: &str) -> String {
-    format!("'{}'", text.replace('\'', "''"))
 }
 
 /// Opens the registry for reading, from a snapshot when another process holds it
@@ -81,9 +84,12 @@ pub fn open(ws: &Workspace) -> Result<Registry, RunnerError> {
 
 /// The names of the experiments in the registry.
 pub fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
-    rows(reg, "SELECT name FROM experiments ORDER BY name", |r| {
-        r.text(0)
-    })
+    rows(
+        reg,
+        "SELECT name FROM experiments ORDER BY name",
+        &[],
+        |r| r.text(0),
+    )
 }
 
 /// Everything the report of `experiment` shows.
@@ -92,7 +98,6 @@ pub fn gather(
     reg: &Registry,
     experiment: &str,
 ) -> Result<ExperimentData, RunnerError> {
-    let e = lit(experiment);
     let exp = reg.experiment(experiment)?.ok_or_else(|| {
         RunnerError::Plan(format!(
             "experiment {experiment} is not in the registry ({})",
@@ -101,11 +106,10 @@ pub fn gather(
     })?;
     let runs_q = q(
         reg,
-        &format!(
-            "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
+        "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
              r.code_version, r.dataset, r.dataset_fingerprint FROM experiment_runs e JOIN runs r USING (run_id) \
-             WHERE e.experiment = {e} ORDER BY r.model, r.fold, r.seed, r.arm"
-        ),
+             WHERE e.experiment = ? ORDER BY r.model, r.fold, r.seed, r.arm",
+        &[experiment],
     )?;
     let runs: Vec<RunInfo> = runs_q
         .rows
@@ -148,27 +152,27 @@ pub fn gather(
         },
         |d| d.manifest.name.clone(),
     );
-    let own = format!("(dataset IS NULL OR dataset = {})", lit(&primary));
 
     // Per user and seed, offset 0; the renderer averages each user's seeds (the user is the
     // independent unit) and shows the spread over seeds.
-    let user_auroc = user_scores(reg, experiment, &own)?;
+    let user_auroc = user_scores(reg, experiment, &primary, true)?;
 
     let (comparisons, comparisons_note) =
         declared_comparisons(experiment, exp.spec_yaml.as_deref());
-    let metric_scores = metric_scores(reg, experiment, &own, &comparisons)?;
+    let metric_scores = metric_scores(reg, experiment, &primary, &comparisons)?;
     let (not_learned, partial_classes, external_auroc, external_dataset) =
-        quality(reg, experiment, &own)?;
+        quality(reg, experiment, &primary)?;
 
     // Curves: mean over users of the per-user (seed-averaged) AUROC, with a 95 % interval.
     let curve_rows = q(
         reg,
         &format!(
             "SELECT model, metric, \"offset\", list(v) FROM (SELECT model, metric, \"offset\", \"user\", avg(value) AS v \
-             FROM experiment_metrics WHERE experiment = {e} AND class = 'macro' AND status = 'done' AND {own} \
+             FROM experiment_metrics WHERE experiment = ? AND class = 'macro' AND status = 'done' AND {OWN} \
              AND metric IN ('auroc', 'auroc_repeat') GROUP BY ALL) GROUP BY model, metric, \"offset\" \
              ORDER BY model, metric, \"offset\""
         ),
+        &[experiment, &primary],
     )?;
     let mut offset_curves = Vec::new();
     let mut model_offsets: BTreeMap<String, usize> = BTreeMap::new();
@@ -226,12 +230,10 @@ pub fn gather(
 
     let confusion: Vec<ConfusionCell> = rows(
         reg,
-        &format!(
-            "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND c.\"offset\" = 0 \
-             AND (c.dataset IS NULL OR c.dataset = {}) GROUP BY ALL ORDER BY ALL",
-            lit(&primary)
-        ),
+        "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = ? AND c.\"offset\" = 0 \
+             AND (c.dataset IS NULL OR c.dataset = ?) GROUP BY ALL ORDER BY ALL",
+        &[experiment, &primary],
         |r| {
             Some(ConfusionCell {
                 model: r.text(0)?,
@@ -246,11 +248,10 @@ pub fn gather(
     // the mean and interval over users.
     let days: Vec<DayRun> = rows(
         reg,
-        &format!(
-            "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
-             WHERE experiment = {e} AND auroc IS NOT NULL AND status = 'done' \
-             ORDER BY arm, \"day\", model, \"user\", ordering, seed"
-        ),
+        "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
+             WHERE experiment = ? AND auroc IS NOT NULL AND status = 'done' \
+             ORDER BY arm, \"day\", model, \"user\", ordering, seed",
+        &[experiment],
         |r| {
             Some(DayRun {
                 model: r.text(0).unwrap_or_default(),
@@ -267,11 +268,10 @@ pub fn gather(
 
     let train_curves: Vec<TrainPoint> = rows(
         reg,
-        &format!(
-            "SELECT r.model, l.run_id, l.epoch, l.train_loss, l.val_loss FROM experiment_runs e JOIN train_log l USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = {e} AND r.arch <> 'random-forest' AND l.epoch < 1000 \
-             AND isfinite(l.train_loss) ORDER BY r.model, l.run_id, l.epoch"
-        ),
+        "SELECT r.model, l.run_id, l.epoch, l.train_loss, l.val_loss FROM experiment_runs e JOIN train_log l USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = ? AND r.arch <> 'random-forest' AND l.epoch < 1000 \
+             AND isfinite(l.train_loss) ORDER BY r.model, l.run_id, l.epoch",
+        &[experiment],
         |r| {
             Some(TrainPoint {
                 model: r.text(0)?,
@@ -335,14 +335,12 @@ type Quality = (
 
 /// The fit check's flags, the macro AUROCs over fewer than three classes, and the external
 /// validation scores of `experiment`.
-fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, RunnerError> {
-    let e = lit(experiment);
+fn quality(reg: &Registry, experiment: &str, primary: &str) -> Result<Quality, RunnerError> {
     let flags = rows(
         reg,
-        &format!(
-            "SELECT model, fold, seed, \"day\", reasons FROM experiment_fits WHERE experiment = {e} \
-             AND NOT learned ORDER BY model, fold, seed, \"day\""
-        ),
+        "SELECT model, fold, seed, \"day\", reasons FROM experiment_fits WHERE experiment = ? \
+             AND NOT learned ORDER BY model, fold, seed, \"day\"",
+        &[experiment],
         |r| {
             Some(FitFlag {
                 model: r.text(0)?,
@@ -356,10 +354,11 @@ fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, Runne
     let partial = rows(
         reg,
         &format!(
-            "SELECT model, \"user\", seed, n_classes, value FROM experiment_metrics WHERE experiment = {e} \
-             AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {own} \
+            "SELECT model, \"user\", seed, n_classes, value FROM experiment_metrics WHERE experiment = ? \
+             AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' AND {OWN} \
              AND n_classes < 3 ORDER BY model, \"user\", seed"
         ),
+        &[experiment, primary],
         |r| {
             Some(ClassCount {
                 model: r.text(0)?,
@@ -370,12 +369,13 @@ fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, Runne
             })
         },
     )?;
-    let external = user_scores(reg, experiment, &format!("NOT {own}"))?;
+    let external = user_scores(reg, experiment, primary, false)?;
     let external_dataset = rows(
         reg,
         &format!(
-            "SELECT any_value(dataset) FROM experiment_metrics WHERE experiment = {e} AND NOT {own}"
+            "SELECT any_value(dataset) FROM experiment_metrics WHERE experiment = ? AND NOT {OWN}"
         ),
+        &[experiment, primary],
         |r| r.text(0),
     )?
     .into_iter()
@@ -383,22 +383,28 @@ fn quality(reg: &Registry, experiment: &str, own: &str) -> Result<Quality, Runne
     Ok((flags, partial, external, external_dataset))
 }
 
-/// Macro AUROC at offset 0 per model, user and seed of `experiment`, over the rows `filter`
-/// (an SQL condition) selects.
+/// Macro AUROC at offset 0 per model, user and seed of `experiment`: on the users of its own
+/// dataset `primary` (`own`), or on every other dataset's (external validation).
 fn user_scores(
     reg: &Registry,
     experiment: &str,
-    filter: &str,
+    primary: &str,
+    own: bool,
 ) -> Result<Vec<UserScore>, RunnerError> {
-    let e = lit(experiment);
+    let filter = if own {
+        OWN.to_owned()
+    } else {
+        format!("NOT {OWN}")
+    };
     rows(
         reg,
         &format!(
-            "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
+            "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = ? \
              AND metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 AND status = 'done' \
              AND {filter} AND value IS NOT NULL GROUP BY model, \"user\", seed \
              ORDER BY model, \"user\", seed"
         ),
+        &[experiment, primary],
         |r| {
             Some(UserScore {
                 model: r.text(0)?,
@@ -459,7 +465,7 @@ fn declared_comparisons(
 fn metric_scores(
     reg: &Registry,
     experiment: &str,
-    own: &str,
+    primary: &str,
     comparisons: &[DeclaredComparison],
 ) -> Result<Vec<MetricScore>, RunnerError> {
     let mut wanted: Vec<(&str, i32)> = comparisons
@@ -469,17 +475,16 @@ fn metric_scores(
         .collect();
     wanted.sort_unstable();
     wanted.dedup();
-    let e = lit(experiment);
     let mut out = Vec::new();
     for (metric, offset) in wanted {
         out.extend(rows(
             reg,
             &format!(
-                "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = {e} \
-                 AND metric = {} AND class = 'macro' AND \"offset\" = {offset} AND status = 'done' AND {own} \
-                 GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed",
-                lit(metric)
+                "SELECT model, \"user\", seed, avg(value) FROM experiment_metrics WHERE experiment = ? \
+                 AND metric = ? AND class = 'macro' AND \"offset\" = {offset} AND status = 'done' AND {OWN} \
+                 GROUP BY model, \"user\", seed ORDER BY model, \"user\", seed"
             ),
+            &[experiment, metric, primary],
             |r| {
                 Some(MetricScore {
                     model: r.text(0)?,
@@ -515,15 +520,13 @@ fn eval_created_at(ws: &Workspace, eval_id: &str) -> Option<String> {
 /// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
 /// none of the experiment's models was evaluated.
 fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, RunnerError> {
-    let e = lit(experiment);
     let pairs = q(
         reg,
-        &format!(
-            "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = {e}), \
+        "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = ?), \
              ev AS (SELECT model_id, eval_id FROM suit_steps UNION SELECT model_id, eval_id FROM suit_switches) \
-             SELECT m.model_id, m.model, ev.eval_id FROM m JOIN ev USING (model_id) ORDER BY 1, 3"
-        ),
+             SELECT m.model_id, m.model, ev.eval_id FROM m JOIN ev USING (model_id) ORDER BY 1, 3",
+        &[experiment],
     )?;
     // model_id -> (model, eval_id, created_at), the most recent evaluation kept.
     let mut created: BTreeMap<String, Option<String>> = BTreeMap::new();
@@ -546,12 +549,13 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
     if pick.is_empty() {
         return Ok(Vec::new());
     }
-    let values = pick
-        .iter()
-        .map(|(id, (model, eval_id, _))| format!("({}, {}, {})", lit(id), lit(model), lit(eval_id)))
-        .collect::<Vec<_>>()
-        .join(", ");
+    // The chosen (model, evaluation) pairs as a VALUES list of parameters, three per pair.
+    let values = vec!["(?, ?, ?)"; pick.len()].join(", ");
     let chosen = format!("(VALUES {values}) AS p(model_id, name, eval_id)");
+    let params: Vec<&str> = pick
+        .iter()
+        .flat_map(|(id, (model, eval_id, _))| [id.as_str(), model.as_str(), eval_id.as_str()])
+        .collect();
     let steps = q(
         reg,
         &format!(
@@ -559,6 +563,7 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
              count(DISTINCT s.model_id), min(s.eval_id) FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
              GROUP BY ALL ORDER BY 1, 2"
         ),
+        &params,
     )?;
     let switches = q(
         reg,
@@ -567,6 +572,7 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
              avg(w.latency_s), count(DISTINCT w.model_id), min(w.eval_id) FROM suit_switches w \
              JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL ORDER BY 1, 2"
         ),
+        &params,
     )?;
     let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let mut by_user: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
@@ -805,12 +811,6 @@ compare:
     }
 
     #[test]
-    fn literals_are_quoted() {
-        assert_eq!(lit("plain"), "'plain'");
-        assert_eq!(lit("o'brien"), "'o''brien'");
-    }
-
-    #[test]
     fn declared_comparisons_come_from_the_stored_spec() {
         let (declared, note) = declared_comparisons("t", Some(SPEC));
         assert_eq!(note, None);
@@ -896,9 +896,36 @@ compare:
         let got = rows(
             &reg,
             "SELECT * FROM (VALUES ('a', 1), (NULL, 2), ('c', NULL)) AS t(name, n) ORDER BY 1",
+            &[],
             |r| Some((r.text(0)?, r.int(1))),
         )
         .expect("query");
         assert_eq!(got, [("a".to_owned(), Some(1)), ("c".to_owned(), None)]);
+    }
+
+    #[test]
+    fn names_reach_the_sql_as_parameters() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let reg = Registry::open(dir.path()).expect("registry");
+        // A quote in a name is data, not SQL; the VALUES list of the suit query binds the same way.
+        let sql = format!(
+            "SELECT name, n FROM (VALUES {}) AS t(name, n) WHERE name <> ? ORDER BY name",
+            ["(?, ?)"; 2].join(", ")
+        );
+        let got = rows(&reg, &sql, &["o'brien", "1", "x", "2", "x"], |r| {
+            Some((r.text(0)?, r.text(1)?))
+        })
+        .expect("query");
+        assert_eq!(got, [("o'brien".to_owned(), "1".to_owned())]);
+        let own = rows(
+            &reg,
+            &format!(
+                "SELECT count(*) FROM (VALUES ('d''s'), (NULL), ('e')) AS t(dataset) WHERE {OWN}"
+            ),
+            &["d's"],
+            |r| r.int(0),
+        )
+        .expect("query");
+        assert_eq!(own, [2], "the dataset's rows and those without one");
     }
 }
