@@ -4,6 +4,11 @@
 //! Every `<svg>` carries `data-plot`, every data series `data-series` (the model, arm or signal)
 //! and `data-kind`, and marks such as δ or the input window `data-role`, so that the structure
 //! can be checked without a browser.
+//!
+//! One module per plot family: `offset` (Fig. 5), `timeline` (Fig. 6), `days` (Fig. 7),
+//! `training`, `suit`; the primitives (scales, ticks, axes, legends, paths) are in
+//! [`crate::svg`]. The unit tests read the SVG back (`read`): marks inside their frames, axis
+//! ticks covering the data, no drawing for empty or non-finite input.
 
 mod days;
 mod offset;

@@ -4,6 +4,12 @@
 //! Numbers reach the templates as text (AUROC with 3 decimals, p-values with 4), and SVG as
 //! markup that the templates insert unescaped: every user string in it was escaped when it was
 //! written ([`crate::format::esc`]). Everything else is escaped by minijinja's HTML auto-escape.
+//!
+//! One module per page section — `users` (the per-user table, declared and exploratory tests,
+//! seed spread), `confusion`, `offsets`, `suit`, `quality` (fit warnings, class counts, external
+//! validation), `index` (the index page) — and `stats`, the numbers they share apart from their
+//! shaping: user-level values (each user's seeds or runs averaged first), pairing, intervals.
+//! This module assembles the page: sections, runs, metadata, the plots.
 
 mod confusion;
 mod index;
