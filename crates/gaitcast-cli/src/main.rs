@@ -26,6 +26,14 @@ enum Command {
     Check(cmd::experiment::CheckArgs),
     /// Plan and execute an experiment; finished runs are never recomputed.
     Run(cmd::experiment::RunArgs),
+    /// Where every run of an experiment stands: done / failed / running / pending, with the
+    /// Slurm state and log of its newest array task.
+    Status(cmd::slurm::StatusArgs),
+    /// Cancel the live Slurm tasks of an experiment's submissions.
+    Cancel(cmd::slurm::StatusArgs),
+    /// One Slurm array task: exactly one run of a submission's manifest (used by job.sh).
+    #[command(hide = true)]
+    SlurmTask(cmd::slurm::TaskArgs),
     /// Queue experiments for `gaitcast worker`.
     #[command(subcommand)]
     Queue(cmd::experiment::QueueCommand),
@@ -91,6 +99,9 @@ fn main() -> ExitCode {
         Command::Data(c) => cmd::data::run(c),
         Command::Check(a) => cmd::experiment::check(&a).map(|_| ExitCode::SUCCESS),
         Command::Run(a) => cmd::experiment::run(&a).map(|s| success(s.failed == 0)),
+        Command::Status(a) => cmd::slurm::status(&a).map(success),
+        Command::Cancel(a) => cmd::slurm::cancel(&a).map(|_| ExitCode::SUCCESS),
+        Command::SlurmTask(a) => cmd::slurm::task(&a).map(success),
         Command::Queue(c) => cmd::experiment::queue_cmd(&c).map(|_| ExitCode::SUCCESS),
         Command::Worker(a) => cmd::experiment::worker(&a).map(success),
         Command::Query { sql, format } => {

@@ -52,6 +52,10 @@ impl RegistryLayout {
     pub const SUIT_EVALS_DIR: &'static str = "suit-evals";
     /// The folder of per-suit lab state.
     pub const SUITS_DIR: &'static str = "suits";
+    /// The execution log's file name.
+    pub const EXECUTIONS_LOG: &'static str = "executions.jsonl";
+    /// The folder of Slurm submissions.
+    pub const SLURM_DIR: &'static str = "slurm";
     /// The file a complete run folder is marked by (written last).
     pub const RUN_JSON: &'static str = "run.json";
     /// The prefix of a run folder being written.
@@ -109,6 +113,17 @@ impl RegistryLayout {
         let rest = name.strip_prefix(Self::TMP_RUN_PREFIX)?;
         let (id, pid) = rest.rsplit_once('-')?;
         Some((id, pid.parse().ok()?))
+    }
+
+    /// The append-only log of run executions (start, commit, discard; host, pid): what was
+    /// computed where, and how often.
+    pub fn executions_log(&self) -> PathBuf {
+        self.root.join(Self::EXECUTIONS_LOG)
+    }
+
+    /// The folder of Slurm submissions (manifest, batch script, task logs).
+    pub fn slurm(&self) -> PathBuf {
+        self.root.join(Self::SLURM_DIR)
     }
 
     /// The folder of run claims.

@@ -9,6 +9,7 @@
 //! - [`results`]: the Parquet files of a run (the registry's contract);
 //! - [`queue`]: `queue add` and `worker`.
 
+pub mod claims;
 pub mod error;
 pub mod evaluate;
 pub mod execute;
@@ -16,6 +17,7 @@ pub mod queue;
 pub mod report;
 pub mod results;
 pub mod runner;
+pub mod slurm;
 pub mod suit_eval;
 
 pub use error::RunnerError;

@@ -6,6 +6,7 @@
 //! exclusively, holding its pid); a claim or a temporary folder left by a dead process is
 //! taken over, so a sweep killed mid-run resumes with nothing lost or duplicated.
 
+use crate::claims;
 use crate::error::RunnerError;
 use crate::execute::{RunData, execute};
 use crate::results::RunIdentity;
@@ -171,8 +172,10 @@ pub enum Outcome {
     Failed {
         error: String,
     },
-    /// Another live worker holds its claim.
+    /// Another live worker holds its claim (or took it over before this one could commit).
     Skipped,
+    /// Found done once claimed: another worker finished it after it was planned here.
+    AlreadyDone,
 }
 
 /// Progress events for the caller to show.
@@ -195,64 +198,61 @@ pub enum Event<'a> {
     },
 }
 
-fn pid_alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
-}
-
-/// Claims run `id` for this process; `false` when a live process holds it.
-fn claim(ws: &Workspace, id: &str) -> Result<bool, RunnerError> {
-    let layout = ws.layout();
-    fs::create_dir_all(&layout.claims()).map_err(layout_error)?;
-    let path = layout.claim(id);
-    let me = std::process::id().to_string();
-    match std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&path)
-    {
-        Ok(mut f) => {
-            use std::io::Write;
-            f.write_all(me.as_bytes())
-                .map_err(|e| RunnerError::io(&path, e))?;
-            Ok(true)
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            let holder: Option<u32> = std::fs::read_to_string(&path)
-                .ok()
-                .and_then(|s| s.trim().parse().ok());
-            match holder {
-                Some(pid) if pid != std::process::id() && pid_alive(pid) => Ok(false),
-                _ => {
-                    // A dead worker's claim: take it over (replaced whole, never half-written).
-                    fs::write_atomic(&path, me.as_bytes()).map_err(layout_error)?;
-                    Ok(true)
-                }
-            }
-        }
-        Err(e) => Err(RunnerError::io(&path, e)),
-    }
-}
-
-fn release(ws: &Workspace, id: &str) {
-    let _ = std::fs::remove_file(ws.layout().claim(id));
-}
-
-/// Removes temporary run folders left by processes that are gone.
+/// Removes staging folders of runs nobody holds a live claim on (their worker died or was
+/// killed mid-run): a worker only writes a staging folder while it holds the run's claim.
 pub fn clean_stale(ws: &Workspace) {
-    let Ok(entries) = std::fs::read_dir(ws.layout().runs()) else {
+    let layout = ws.layout();
+    let Ok(entries) = std::fs::read_dir(layout.runs()) else {
         return;
     };
+    let lease = claims::lease();
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
         if !name.starts_with(RegistryLayout::TMP_RUN_PREFIX) {
             continue;
         }
-        // A staging folder whose name carries no pid cannot be anyone's: removed too.
-        let live = RegistryLayout::parse_run_staging(&name).is_some_and(|(_, pid)| pid_alive(pid));
+        // A staging folder whose name carries no run id cannot be anyone's: removed too.
+        let live = RegistryLayout::parse_run_staging(&name)
+            .is_some_and(|(id, _)| claims::is_claimed(&layout, id, lease));
         if !live {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }
+}
+
+/// One line of the execution log (`registry/executions.jsonl`).
+fn log_execution(ws: &Workspace, run_id: &str, event: &str, claim: &claims::Claim) {
+    let line = serde_json::json!({
+        "run_id": run_id,
+        "event": event,
+        "host": claim.info().host,
+        "pid": claim.info().pid,
+        "token": claim.info().token,
+        "at": gaitcast_registry::now_rfc3339(),
+    });
+    // The log is an audit trail; a failure to append never fails a run.
+    let _ = fs::append_line(&ws.layout().executions_log(), &line.to_string());
+}
+
+/// Opens the catalog for writing, waiting while another process holds it (workers, tasks
+/// and `query` snapshots hold it for moments): up to about 30 s, then the lock error.
+pub fn open_catalog(ws: &Workspace) -> Result<Registry, RunnerError> {
+    let mut wait = std::time::Duration::from_millis(25);
+    let deadline = Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        match Registry::open(&ws.registry) {
+            Err(gaitcast_registry::RegistryError::Locked { .. }) if Instant::now() < deadline => {
+                std::thread::sleep(wait);
+                wait = (wait * 2).min(std::time::Duration::from_millis(1000));
+            }
+            other => return Ok(other?),
+        }
+    }
+}
+
+/// True when run `id`'s complete folder says done.
+fn is_done(ws: &Workspace, id: &str) -> bool {
+    RunRecord::read(&ws.layout().run(id)).is_ok_and(|r| r.status == RunStatus::Done)
 }
 
 fn record(
@@ -304,6 +304,7 @@ fn run_one(
     planned: &Planned,
     plan: &RunPlan,
     data: &RunData<'_>,
+    claim: &claims::Claim,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Outcome, RunnerError> {
     let id = plan.id.to_string();
@@ -371,13 +372,122 @@ fn run_one(
     let run_json = tmp.join(gaitcast_registry::RUN_JSON);
     std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
     let dest = layout.run(&id);
+    // Exactly one commit per run: not if another worker took the claim over (this one was
+    // suspended past its lease) or a finished folder is there (a finished run is never removed).
+    if !claim.still_held() || is_done(ws, &id) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        log_execution(ws, &id, "discard", claim);
+        return Ok(Outcome::Skipped);
+    }
+    let aside = layout.run_staging(&format!("replaced-{id}"), std::process::id());
     if dest.exists() {
-        // Only a failed run is ever replaced (done runs are not planned again).
-        std::fs::remove_dir_all(&dest).map_err(|e| RunnerError::io(&dest, e))?;
+        // Only a failed run's folder gets here: moved aside whole, removed after the commit.
+        std::fs::rename(&dest, &aside).map_err(|e| RunnerError::io(&dest, e))?;
     }
     // Every file and folder fsynced, then one rename: a crash leaves the staging folder (taken
     // over by the next run) or the whole run, never a run folder with half its files.
     fs::commit_dir(&tmp, &dest).map_err(layout_error)?;
+    let _ = std::fs::remove_dir_all(&aside);
+    // A staging folder of this run left by a worker that died in it is nobody's now.
+    if let Ok(entries) = std::fs::read_dir(layout.runs()) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if RegistryLayout::parse_run_staging(&name).is_some_and(|(run, _)| run == id) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    log_execution(ws, &id, "commit", claim);
+    Ok(outcome)
+}
+
+/// Claims and executes one run, then indexes it: `Skipped` when another worker holds a live
+/// claim, `AlreadyDone` when it is done by the time the claim is held.
+fn claim_and_run(
+    ws: &Workspace,
+    planned: &Planned,
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    catalog: &Mutex<()>,
+    on_start: &mut dyn FnMut(),
+    progress: &mut dyn FnMut(&str),
+) -> Result<Outcome, RunnerError> {
+    let id = plan.id.to_string();
+    let Some(claim) = claims::try_claim(&ws.layout(), &id, claims::lease())? else {
+        return Ok(Outcome::Skipped);
+    };
+    // Planned earlier, finished by another worker since: never computed again.
+    if is_done(ws, &id) {
+        return Ok(Outcome::AlreadyDone);
+    }
+    on_start();
+    log_execution(ws, &id, "start", &claim);
+    let outcome = run_one(ws, planned, plan, data, &claim, progress)?;
+    drop(claim);
+    if matches!(outcome, Outcome::Done { .. } | Outcome::Failed { .. }) {
+        let _guard = catalog.lock();
+        // Another process (a concurrent worker or task, a `query` snapshot) may hold the
+        // catalog for a moment: `open_catalog` waits for it.
+        let indexed = open_catalog(ws).and_then(|mut reg| Ok(reg.index_run(ws.layout().run(&id))?));
+        if let Err(e) = indexed {
+            // The folder is complete; the catalog was busy or failed. Said, never dropped: the
+            // next `gaitcast registry index` (or `run`) indexes it.
+            progress(&format!(
+                "run {id} is complete but not indexed ({e}); `gaitcast registry index` will index it"
+            ));
+        }
+    }
+    Ok(outcome)
+}
+
+/// Executes exactly one planned run (a Slurm array task's job): claimed, checked for done after
+/// the claim, committed and indexed as in [`execute_pending`].
+pub fn execute_one(
+    ws: &Workspace,
+    planned: &Planned,
+    run_id: &str,
+    on_event: &(dyn Fn(Event<'_>) + Sync),
+) -> Result<Outcome, RunnerError> {
+    let plan = planned
+        .runs
+        .iter()
+        .find(|p| p.id.to_string() == run_id)
+        .ok_or_else(|| {
+            RunnerError::Plan(format!(
+                "run {run_id} is not in the plan of {}",
+                planned.spec_path.display()
+            ))
+        })?;
+    if is_done(ws, run_id) {
+        return Ok(Outcome::AlreadyDone);
+    }
+    clean_stale(ws);
+    let (seqs, test) = load_data(planned)?;
+    let data = run_data(planned, &seqs, test.as_deref());
+    let clock = Instant::now();
+    let catalog = Mutex::new(());
+    let outcome = claim_and_run(
+        ws,
+        planned,
+        plan,
+        &data,
+        &catalog,
+        &mut || {
+            on_event(Event::Start {
+                index: 0,
+                total: 1,
+                plan,
+            })
+        },
+        &mut |m| on_event(Event::Progress { plan, message: m }),
+    )?;
+    on_event(Event::Finish {
+        index: 0,
+        total: 1,
+        plan,
+        outcome: &outcome,
+        seconds: clock.elapsed().as_secs_f64(),
+    });
     Ok(outcome)
 }
 
@@ -390,6 +500,23 @@ pub fn load_data(planned: &Planned) -> Result<(Vec<Sequence>, Option<Vec<Sequenc
         .map(|d| d.load_all())
         .transpose()?;
     Ok((seqs, test))
+}
+
+/// What every run of `planned` reads, over the loaded sequences.
+fn run_data<'a>(
+    planned: &'a Planned,
+    seqs: &'a [Sequence],
+    test: Option<&'a [Sequence]>,
+) -> RunData<'a> {
+    RunData {
+        dataset: &planned.dataset.manifest.name,
+        seqs,
+        test: match (&planned.test_dataset, test) {
+            (Some(d), Some(t)) => Some((d.manifest.name.as_str(), t)),
+            _ => None,
+        },
+        eval_start: eval_start(&planned.spec),
+    }
 }
 
 /// The first scored step of an experiment: its largest input window minus one (or 0 when the
@@ -428,7 +555,10 @@ pub fn execute_pending(
     clean_stale(ws);
     std::fs::create_dir_all(&ws.registry).map_err(|e| RunnerError::io(&ws.registry, e))?;
     {
-        let mut reg = Registry::open(&ws.registry)?;
+        let mut reg = open_catalog(ws)?;
+        // Runs completed while the catalog was busy (a finished folder is never left
+        // unindexed for long): indexed now, before planning what is pending.
+        reg.index_new()?;
         let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
         reg.add_experiment_with_runs(
             planned.spec.name(),
@@ -447,15 +577,7 @@ pub fn execute_pending(
         return Ok(summary);
     }
     let (seqs, test) = load_data(planned)?;
-    let data = RunData {
-        dataset: &planned.dataset.manifest.name,
-        seqs: &seqs,
-        test: match (&planned.test_dataset, test.as_deref()) {
-            (Some(d), Some(t)) => Some((d.manifest.name.as_str(), t)),
-            _ => None,
-        },
-        eval_start: eval_start(&planned.spec),
-    };
+    let data = run_data(planned, &seqs, test.as_deref());
     let queue = Mutex::new(
         pending
             .into_iter()
@@ -474,38 +596,22 @@ pub fn execute_pending(
             let Some((index, plan)) = next else {
                 return Ok(());
             };
-            let id = plan.id.to_string();
-            if !claim(ws, &id)? {
-                if let Ok(mut t) = tally.lock() {
-                    t.skipped += 1;
-                }
-                on_event(Event::Finish {
-                    index,
-                    total,
-                    plan,
-                    outcome: &Outcome::Skipped,
-                    seconds: 0.0,
-                });
-                continue;
-            }
-            on_event(Event::Start { index, total, plan });
             let clock = Instant::now();
-            let outcome = run_one(ws, planned, plan, &data, &mut |m| {
-                on_event(Event::Progress { plan, message: m })
-            });
-            release(ws, &id);
-            let outcome = outcome?;
-            {
-                let _guard = catalog.lock();
-                if let Ok(mut reg) = Registry::open(&ws.registry) {
-                    let _ = reg.index_run(ws.layout().run(&id));
-                }
-            }
+            let outcome = claim_and_run(
+                ws,
+                planned,
+                plan,
+                &data,
+                &catalog,
+                &mut || on_event(Event::Start { index, total, plan }),
+                &mut |m| on_event(Event::Progress { plan, message: m }),
+            )?;
             if let Ok(mut t) = tally.lock() {
                 match outcome {
                     Outcome::Done { .. } => t.done += 1,
                     Outcome::Failed { .. } => t.failed += 1,
                     Outcome::Skipped => t.skipped += 1,
+                    Outcome::AlreadyDone => t.already_done += 1,
                 }
             }
             on_event(Event::Finish {
@@ -536,9 +642,7 @@ pub fn execute_pending(
 mod tests {
     use super::*;
 
-    /// A pid no process has (above Linux's `pid_max`).
-    const DEAD: u32 = u32::MAX;
-    /// init: alive for as long as the machine is.
+    /// Any pid: staging folders are judged by their run's claim, not by a pid.
     const ALIVE: u32 = 1;
 
     fn workspace() -> (tempfile::TempDir, Workspace) {
@@ -547,56 +651,26 @@ mod tests {
         (dir, ws)
     }
 
-    fn claim_holder(ws: &Workspace, id: &str) -> String {
-        std::fs::read_to_string(ws.layout().claim(id)).expect("read the claim")
-    }
-
     #[test]
-    fn a_claim_is_exclusive_while_its_holder_lives() {
-        let (_dir, ws) = workspace();
-        let me = std::process::id().to_string();
-        assert!(claim(&ws, "fresh").expect("claim"));
-        assert_eq!(claim_holder(&ws, "fresh"), me);
-        assert!(claim(&ws, "fresh").expect("claim again"), "our own claim");
-        release(&ws, "fresh");
-        assert!(!ws.layout().claim("fresh").exists());
-
-        std::fs::write(ws.layout().claim("held"), ALIVE.to_string()).expect("write");
-        assert!(
-            !claim(&ws, "held").expect("claim"),
-            "a live holder keeps it"
-        );
-        assert_eq!(claim_holder(&ws, "held"), ALIVE.to_string());
-
-        for (id, holder) in [("dead", DEAD.to_string()), ("garbled", "x".to_owned())] {
-            std::fs::write(ws.layout().claim(id), holder).expect("write");
-            assert!(claim(&ws, id).expect("claim"), "{id}: taken over");
-            assert_eq!(claim_holder(&ws, id), me, "{id}");
-        }
-        let names: Vec<String> = std::fs::read_dir(ws.layout().claims())
-            .expect("list")
-            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
-            .filter(|name| name.starts_with('.'))
-            .collect();
-        assert!(names.is_empty(), "no temporary left: {names:?}");
-    }
-
-    #[test]
-    fn only_staging_folders_of_dead_processes_are_cleaned() {
+    fn only_staging_folders_of_runs_without_a_live_claim_are_cleaned() {
         let (_dir, ws) = workspace();
         let layout = ws.layout();
-        let live = layout.run_staging("a", ALIVE);
-        let dead = layout.run_staging("b", DEAD);
+        let held = layout.run_staging("a", ALIVE);
+        let orphan = layout.run_staging("b", ALIVE);
         let garbled = layout.runs().join(".tmp-c");
         let complete = layout.run("d");
-        for dir in [&live, &dead, &garbled, &complete] {
+        for dir in [&held, &orphan, &garbled, &complete] {
             std::fs::create_dir_all(dir).expect("mkdir");
         }
+        let claim = claims::try_claim(&layout, "a", claims::DEFAULT_LEASE)
+            .expect("claim")
+            .expect("free");
         clean_stale(&ws);
-        assert!(live.is_dir());
-        assert!(!dead.exists());
+        assert!(held.is_dir(), "its run is claimed: someone is writing it");
+        assert!(!orphan.exists());
         assert!(!garbled.exists());
         assert!(complete.is_dir());
+        drop(claim);
     }
 
     #[test]

@@ -16,13 +16,18 @@ pub struct CheckArgs {
     pub specs: Vec<PathBuf>,
 }
 
-#[derive(Args)]
+#[derive(Args, Default)]
 pub struct RunArgs {
     /// The experiment spec.
     pub spec: PathBuf,
-    /// Runs executed at once.
+    /// Runs executed at once (local executor).
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    /// Where the runs execute: here, or as a Slurm job array.
+    #[arg(long, value_enum, default_value_t)]
+    pub executor: super::slurm::Executor,
+    #[command(flatten)]
+    pub slurm: super::slurm::SlurmArgs,
 }
 
 #[derive(Subcommand)]
@@ -43,7 +48,7 @@ pub struct WorkerArgs {
     pub jobs: usize,
 }
 
-fn workspace() -> Result<Workspace> {
+pub(crate) fn workspace() -> Result<Workspace> {
     Ok(Workspace::at(
         std::env::current_dir().context("the current folder")?,
     ))
@@ -154,6 +159,7 @@ impl Progress {
                     ),
                     Outcome::Failed { error } => format!("FAILED in {seconds:.1} s: {error}"),
                     Outcome::Skipped => "held by another worker, skipped".to_string(),
+                    Outcome::AlreadyDone => "finished by another worker meanwhile".to_string(),
                 };
                 println!(
                     "[{done}/{total}] {} {}: {what} (ETA {})",
@@ -204,6 +210,10 @@ pub fn run(a: &RunArgs) -> Result<Summary> {
     let ws = workspace()?;
     let planned = plan(&ws, &a.spec)?;
     describe_plan(&planned);
+    if a.executor == super::slurm::Executor::Slurm {
+        super::slurm::submit(&ws, &planned, &a.slurm)?;
+        return Ok(Summary::default());
+    }
     let progress = Progress::new();
     let clock = Instant::now();
     let summary = execute_pending(&ws, &planned, a.jobs, &|e| progress.event(e))?;

@@ -6,4 +6,5 @@ pub mod experiment;
 pub mod quickstart;
 pub mod registry;
 pub mod report;
+pub mod slurm;
 pub mod suit;

@@ -67,6 +67,7 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         let s = super::experiment::run(&super::experiment::RunArgs {
             spec: spec.clone(),
             jobs: 1,
+            ..Default::default()
         })?;
         if s.failed > 0 {
             code = ExitCode::FAILURE;

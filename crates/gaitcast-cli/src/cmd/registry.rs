@@ -45,8 +45,39 @@ pub(crate) fn open_read() -> Result<Registry> {
 
 /// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from
 /// a snapshot of the files.
+/// Says on stderr when complete run folders are missing from the catalog (a run finished while
+/// the catalog was busy): queries joining `runs` would silently miss them.
+fn warn_unindexed(reg: &Registry) {
+    let layout = gaitcast_layout::RegistryLayout::new(reg.root());
+    let Ok(entries) = std::fs::read_dir(layout.runs()) else {
+        return;
+    };
+    let folders = entries
+        .flatten()
+        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
+        .count() as i64;
+    let indexed = reg
+        .query("SELECT count(*) FROM runs")
+        .ok()
+        .and_then(|r| {
+            r.rows
+                .first()
+                .and_then(|row| row.first())
+                .and_then(|v| v.as_i64())
+        })
+        .unwrap_or(folders);
+    if folders > indexed {
+        eprintln!(
+            "warning: {} run folder(s) under {} are not in the catalog yet; run `gaitcast registry index`",
+            folders - indexed,
+            layout.runs().display()
+        );
+    }
+}
+
 pub fn query(sql: &str, format: Format) -> Result<()> {
     let reg = open_read()?;
+    warn_unindexed(&reg);
     let result = reg.query(sql)?;
     match format {
         Format::Table => print!("{}", result.to_table()),
