@@ -15,9 +15,13 @@
 //!
 //! # δ
 //!
-//! [`Registry::delta`] is the one definition of δ: over the experiment's runs as
-//! `experiment_runs` lists them (view `experiment_metrics`, done runs only), the macro AUROC is
-//! averaged per target offset over every row (users, folds, seeds) of one model, and
+//! [`Registry::delta`] is the one definition of δ, used by the planner (self-labelling's
+//! `delta: { from-experiment }`), `publish`/`rollback` and the report alike: over the
+//! experiment's runs as `experiment_runs` lists them (view `experiment_metrics`, done runs
+//! only), on the users of the experiment's own dataset (a `test-dataset`'s users are external
+//! validation, not what δ is chosen on; the own dataset is the folder the run's spec names,
+//! which is the dataset's name), the macro AUROC of one model is averaged per target offset
+//! over each user's seeds first and then over users (the user is the independent unit), and
 //! `gaitcast_eval::select_delta` picks the offset. An experiment without such rows gives no δ:
 //! that is [`RegistryError::NoDelta`], naming the experiment, never a default offset.
 
@@ -250,19 +254,23 @@ impl Registry {
         model: Option<&str>,
     ) -> Result<Delta> {
         let experiment = experiment.into_id()?;
-        const CURVE: &str = "SELECT model, \"offset\", avg(value) AS auroc \
-             FROM experiment_metrics WHERE experiment = ? AND metric = 'auroc' \
-             AND class = 'macro' AND status = 'done'";
+        // Per (model, offset, user): the mean over that user's seeds; then over users.
+        const CURVE: &str = "SELECT model, \"offset\", avg(v) AS auroc FROM (\
+             SELECT m.model, m.\"offset\", m.\"user\", avg(m.value) AS v \
+             FROM experiment_metrics m JOIN runs r USING (run_id) \
+             WHERE m.experiment = ? AND m.metric = 'auroc' AND m.class = 'macro' \
+             AND m.status = 'done' AND m.value IS NOT NULL \
+             AND (m.dataset IS NULL OR r.dataset IS NULL \
+                  OR m.dataset = regexp_extract(rtrim(r.dataset, '/'), '[^/]+$')) {filter} \
+             GROUP BY ALL) GROUP BY model, \"offset\" ORDER BY model, \"offset\"";
         let result = match model {
             Some(model) => self.select(
-                &format!("{CURVE} AND model = ? GROUP BY ALL ORDER BY model, \"offset\""),
+                &CURVE.replace("{filter}", "AND m.model = ?"),
                 &[&experiment, &model],
                 "read an experiment's AUROC curve",
             )?,
             None => self.select(
-                &format!(
-                    "{CURVE} AND arch <> 'random-forest' GROUP BY ALL ORDER BY model, \"offset\""
-                ),
+                &CURVE.replace("{filter}", "AND m.arch <> 'random-forest'"),
                 &[&experiment],
                 "read an experiment's AUROC curve",
             )?,

@@ -81,34 +81,36 @@ pub(crate) fn any_file(root: &Path, kind: &ParquetKind) -> bool {
     })
 }
 
-/// The body of a Parquet view: the files under `root` when there are any, else the empty,
-/// typed rows of the contract.
+/// The body of a Parquet view: the empty, typed rows of the contract, with the files under
+/// `root` (when there are any) appended by column name. Every contract column is in the view
+/// even when no file has it yet (files written before a column was added read it as NULL), and
+/// the column order is the contract's.
 pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool) -> String {
-    if has_files {
-        let glob = format!(
-            "{}/{}/[!.]*/{}.parquet",
-            glob_escape(&root.to_string_lossy()),
-            kind.dir,
-            kind.name
-        );
-        format!(
-            "SELECT * FROM read_parquet({}, union_by_name = true, hive_partitioning = false)",
-            sql_string(&glob)
-        )
-    } else {
-        let columns: Vec<String> = kind
-            .columns
-            .iter()
-            .map(|column| {
-                format!(
-                    "CAST(NULL AS {}) AS {}",
-                    column.ty.sql(),
-                    ident(column.name)
-                )
-            })
-            .collect();
-        format!("SELECT {} LIMIT 0", columns.join(", "))
+    let columns: Vec<String> = kind
+        .columns
+        .iter()
+        .map(|column| {
+            format!(
+                "CAST(NULL AS {}) AS {}",
+                column.ty.sql(),
+                ident(column.name)
+            )
+        })
+        .collect();
+    let empty = format!("SELECT {} WHERE false", columns.join(", "));
+    if !has_files {
+        return empty;
     }
+    let glob = format!(
+        "{}/{}/[!.]*/{}.parquet",
+        glob_escape(&root.to_string_lossy()),
+        kind.dir,
+        kind.name
+    );
+    format!(
+        "{empty} UNION ALL BY NAME SELECT * FROM read_parquet({}, union_by_name = true, hive_partitioning = false)",
+        sql_string(&glob)
+    )
 }
 
 /// A SQL string literal (single quotes doubled; DuckDB does not treat backslashes specially).

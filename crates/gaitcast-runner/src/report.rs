@@ -210,23 +210,12 @@ pub fn gather(
             ci_high: ci.as_ref().map(|c| c.upper),
         });
     }
-    let delta = {
-        let first_net = offset_curves
-            .iter()
-            .find(|c| c.kind == CurveKind::Model)
-            .map(|c| c.model.clone());
-        first_net.and_then(|m| {
-            let pts: Vec<&CurvePoint> = offset_curves
-                .iter()
-                .filter(|c| c.model == m && c.kind == CurveKind::Model)
-                .collect();
-            let offsets: Vec<i32> = pts.iter().map(|c| c.offset).collect();
-            let curve: Vec<Option<f64>> = pts.iter().map(|c| Some(c.auroc)).collect();
-            gaitcast_eval::select_delta(&offsets, &curve)
-                .ok()
-                .map(|d| d.offset)
-        })
-    };
+    // δ has one definition (`Registry::delta`), on the first network's curve drawn here.
+    let delta = offset_curves
+        .iter()
+        .find(|c| c.kind == CurveKind::Model)
+        .and_then(|c| reg.delta(experiment, Some(&c.model)).ok())
+        .and_then(|d| i32::try_from(d.offset).ok());
 
     let confusion: Vec<ConfusionCell> = rows(
         reg,
