@@ -33,10 +33,7 @@ pub enum BundleError {
 
 impl BundleError {
     /// Turns an I/O error on `path` while doing `what` into an [`Io`](Self::Io) error.
-    pub fn io(
-        path: impl Into<PathBuf>,
-        what: &'static str,
-    ) -> impl FnOnce(std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, what: &'static str) -> impl FnOnce(std::io::Error) -> Self {
         let path = path.into();
         move |source| Self::Io { path, what, source }
     }

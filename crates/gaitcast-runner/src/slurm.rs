@@ -437,7 +437,7 @@ pub fn cancel(ws: &Workspace, experiment: &str) -> Result<Vec<String>, RunnerErr
     for (_, manifest) in submissions(ws, experiment)? {
         let Some(job) = manifest.job_id else { continue };
         if task_states(&job)?.values().any(|s| is_live(s)) {
-            run_tool("scancel", &[job.clone()])?;
+            run_tool("scancel", std::slice::from_ref(&job))?;
             cancelled.push(job);
         }
     }
