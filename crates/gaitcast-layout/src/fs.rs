@@ -121,6 +121,9 @@ pub fn commit_dir(staged: &Path, target: &Path) -> Result<()> {
 /// last line (a crash mid-append); every earlier line is whole.
 pub fn append_line(path: &Path, line: &str) -> Result<()> {
     let created = !path.exists();
+    if !created {
+        drop_torn_tail(path)?;
+    }
     let mut file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -134,6 +137,36 @@ pub fn append_line(path: &Path, line: &str) -> Result<()> {
         sync_dir(parent_of(path))?;
     }
     Ok(())
+}
+
+/// Cuts a last line that lacks its newline (an append a crash cut short, never a whole
+/// record) so that the next append starts on a line of its own.
+fn drop_torn_tail(path: &Path) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(err(path, "open"))?;
+    let len = file.metadata().map_err(err(path, "stat"))?.len();
+    if len == 0 {
+        return Ok(());
+    }
+    let mut last = [0u8; 1];
+    file.seek(SeekFrom::Start(len - 1))
+        .and_then(|_| file.read_exact(&mut last))
+        .map_err(err(path, "read"))?;
+    if last[0] == b'\n' {
+        return Ok(());
+    }
+    let mut text = Vec::new();
+    file.seek(SeekFrom::Start(0))
+        .and_then(|_| file.read_to_end(&mut text))
+        .map_err(err(path, "read"))?;
+    let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    file.set_len(keep as u64)
+        .map_err(err(path, "cut a torn last line"))?;
+    file.sync_all().map_err(err(path, "fsync"))
 }
 
 /// Creates `dir` and its missing parents.
@@ -197,6 +230,18 @@ mod tests {
         assert_eq!(
             std::fs::read(target.join("run.json")).expect("read"),
             b"finished"
+        );
+    }
+
+    #[test]
+    fn append_line_drops_a_torn_last_line_first() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let log = dir.path().join("log.jsonl");
+        std::fs::write(&log, "{\"a\":1}\n{\"a\":2, \"cut").expect("a torn log");
+        append_line(&log, "{\"a\":3}").expect("append");
+        assert_eq!(
+            std::fs::read_to_string(&log).expect("read"),
+            "{\"a\":1}\n{\"a\":3}\n"
         );
     }
 

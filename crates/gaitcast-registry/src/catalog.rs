@@ -371,17 +371,35 @@ pub(crate) fn read_deployment_log(path: &Path) -> Result<Vec<Deployment>> {
             });
         }
     };
-    text.lines()
-        .enumerate()
-        .filter(|(_, line)| !line.trim().is_empty())
-        .map(|(index, line)| {
-            serde_json::from_str(line).map_err(|source| RegistryError::DeploymentLog {
-                path: path.to_path_buf(),
-                line: index + 1,
-                source,
-            })
-        })
-        .collect()
+    // A last line without its newline is an append cut by a crash: that deployment was never
+    // durably recorded (the append fsyncs the whole line), so it is dropped, with a word. Any
+    // other line that does not parse is an error naming it.
+    let torn_tail = !text.is_empty() && !text.ends_with('\n');
+    let count = text.lines().count();
+    let mut out = Vec::new();
+    for (index, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(deployment) => out.push(deployment),
+            Err(_) if torn_tail && index + 1 == count => {
+                eprintln!(
+                    "warning: {}: line {} was cut mid-write (no newline) and is ignored",
+                    path.display(),
+                    index + 1
+                );
+            }
+            Err(source) => {
+                return Err(RegistryError::DeploymentLog {
+                    path: path.to_path_buf(),
+                    line: index + 1,
+                    source,
+                });
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The complete run folders under `<root>/runs`, sorted by name: every folder whose name does not

@@ -115,6 +115,23 @@ pub enum RegistryError {
         reason: String,
     },
 
+    /// A complete run folder holds a Parquet file that cannot be read (torn by a crash, or
+    /// damaged on disk): the folder was moved aside so the views never read it and the next
+    /// `run` recomputes it.
+    #[error(
+        "run {run_id}: {file} is damaged ({detail}); moved aside to {aside}, the next `gaitcast run` recomputes it"
+    )]
+    DamagedRun {
+        /// The run's id.
+        run_id: String,
+        /// The damaged file.
+        file: PathBuf,
+        /// The Parquet reader's message.
+        detail: String,
+        /// Where the folder is now (a dot-name, outside the views and the done runs).
+        aside: PathBuf,
+    },
+
     /// A line of the deployment log is not a deployment record.
     #[error("{path}: line {line}: not a deployment record: {source}")]
     DeploymentLog {

@@ -45,6 +45,7 @@ impl Registry {
         self.writable("index a run")?;
         let dir = self.run_folder(dir.as_ref())?;
         let record = RunRecord::read(&dir)?;
+        quarantine_if_damaged(&dir, &record.run_id)?;
         let tx = self
             .conn
             .transaction()
@@ -172,11 +173,53 @@ impl Registry {
         for (name, body) in JOINED_VIEWS {
             sql.push_str(&format!("{create} {} AS {body};\n", views::ident(name)));
         }
-        self.conn
-            .execute_batch(&sql)
-            .map_err(db_error(&self.db, "write the views"))?;
+        if let Err(error) = self.conn.execute_batch(&sql) {
+            // DuckDB reads every file's footer to build a view: one torn file fails them all.
+            // Find the damaged runs, move them aside (said on stderr), forget them, and try once
+            // more; a failure then is the real error.
+            let moved = self.quarantine_damaged_runs()?;
+            if moved.is_empty() {
+                return Err(db_error(&self.db, "write the views")(error));
+            }
+            return self.write_views();
+        }
         self.live = live;
         Ok(())
+    }
+
+    /// Checks every complete run folder's Parquet files; each damaged run is moved aside
+    /// ([`RegistryError::DamagedRun`], said on stderr) and, in a writable catalog, removed from
+    /// its tables so that nothing lists a run whose results are gone. Returns the moved ids.
+    fn quarantine_damaged_runs(&mut self) -> Result<Vec<String>> {
+        let mut moved = Vec::new();
+        for dir in catalog::run_folders(&self.root)? {
+            let run_id = dir
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
+            match quarantine_if_damaged(&dir, &run_id) {
+                Ok(()) => {}
+                Err(error @ RegistryError::DamagedRun { .. }) => {
+                    eprintln!("registry: {error}");
+                    moved.push(run_id);
+                }
+                Err(error) => return Err(error),
+            }
+        }
+        if self.access != Access::ReadOnly {
+            for run_id in &moved {
+                for table in ["run_params", "models", "runs"] {
+                    self.conn
+                        .execute(&format!("DELETE FROM {table} WHERE run_id = ?"), [run_id])
+                        .map_err(db_error(
+                            &self.db,
+                            format!("forget the damaged run {run_id}"),
+                        ))?;
+                }
+            }
+        }
+        Ok(moved)
     }
 
     /// Checks that `dir` is a complete run folder of this registry and returns it absolute.
@@ -250,8 +293,46 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
 
 /// Indexes one run folder as part of a bulk load: a folder that breaks the contract is
 /// reported in `report` and skipped; only a catalog failure is an error.
+/// Checks that every Parquet file of a complete run folder reads (its footer and metadata);
+/// a damaged one moves the whole folder aside to `runs/.damaged-<id>-<pid>` (a dot-name: no
+/// view reads it, no plan counts it done) and is an error that says so.
+pub(crate) fn quarantine_if_damaged(dir: &Path, run_id: &str) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let file = entry.path();
+        if file.extension().and_then(|e| e.to_str()) != Some("parquet") {
+            continue;
+        }
+        let checked = std::fs::File::open(&file)
+            .map_err(|e| e.to_string())
+            .and_then(|f| {
+                parquet::file::reader::SerializedFileReader::new(f)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            });
+        if let Err(detail) = checked {
+            let aside = dir.with_file_name(format!(".damaged-{run_id}-{}", std::process::id()));
+            std::fs::rename(dir, &aside).map_err(|source| RegistryError::Io {
+                path: dir.to_path_buf(),
+                what: "move a damaged run aside",
+                source,
+            })?;
+            return Err(RegistryError::DamagedRun {
+                run_id: run_id.to_string(),
+                file,
+                detail,
+                aside,
+            });
+        }
+    }
+    Ok(())
+}
+
 fn index_into(conn: &Connection, db: &Path, dir: PathBuf, report: &mut IndexReport) -> Result<()> {
     let indexed = RunRecord::read(&dir).and_then(|record| {
+        quarantine_if_damaged(&dir, &record.run_id)?;
         catalog::upsert_run(conn, db, &dir, &record)?;
         Ok(record.run_id)
     });

@@ -72,21 +72,37 @@ pub fn list(ws: &Workspace) -> Result<Vec<Queued>, RunnerError> {
         .collect()
 }
 
+/// What draining did to one queued experiment.
+#[derive(Debug)]
+pub struct Drained {
+    pub spec: PathBuf,
+    /// The execution summary, or why the entry could not be planned (it stays queued and the
+    /// other entries are drained).
+    pub result: Result<Summary, RunnerError>,
+}
+
 /// Drains the queue: each experiment is planned and its pending runs executed; an experiment
-/// leaves the queue once none of its runs is pending. Returns per-experiment summaries.
+/// leaves the queue once none of its runs is pending. An entry that cannot be planned (its spec
+/// was deleted or broken since it was queued, its data is missing) is reported and left in the
+/// queue; it never stops the others.
 pub fn drain(
     ws: &Workspace,
     jobs: usize,
     on_event: &(dyn Fn(Event<'_>) + Sync),
-) -> Result<Vec<(PathBuf, Summary)>, RunnerError> {
+) -> Result<Vec<Drained>, RunnerError> {
     let mut out = Vec::new();
     for q in list(ws)? {
-        let planned = plan(ws, &q.spec)?;
-        let summary = execute_pending(ws, &planned, jobs, on_event)?;
-        if summary.skipped == 0 {
+        let result =
+            plan(ws, &q.spec).and_then(|planned| execute_pending(ws, &planned, jobs, on_event));
+        if let Ok(summary) = &result
+            && summary.skipped == 0
+        {
             let _ = std::fs::remove_file(&q.file);
         }
-        out.push((q.spec, summary));
+        out.push(Drained {
+            spec: q.spec,
+            result,
+        });
     }
     Ok(out)
 }

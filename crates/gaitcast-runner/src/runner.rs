@@ -558,7 +558,11 @@ pub fn execute_pending(
         let mut reg = open_catalog(ws)?;
         // Runs completed while the catalog was busy (a finished folder is never left
         // unindexed for long): indexed now, before planning what is pending.
-        reg.index_new()?;
+        let report = reg.index_new()?;
+        for skipped in &report.skipped {
+            // A damaged run is moved aside by indexing and computed again below.
+            eprintln!("registry: {}: {}", skipped.dir.display(), skipped.error);
+        }
         let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
         reg.add_experiment_with_runs(
             planned.spec.name(),
@@ -567,7 +571,14 @@ pub fn execute_pending(
             &ids,
         )?;
     }
-    let pending = planned.pending();
+    // Done as the run folders say now: indexing may have moved a damaged run aside since the
+    // plan was made, and another worker may have finished runs meanwhile.
+    let done = done_runs(ws);
+    let pending: Vec<&RunPlan> = planned
+        .runs
+        .iter()
+        .filter(|r| !done.contains(&r.id.to_string()))
+        .collect();
     let total = pending.len();
     let mut summary = Summary {
         already_done: planned.runs.len() - total,

@@ -247,10 +247,18 @@ pub fn worker(a: &WorkerArgs) -> Result<bool> {
     let clock = Instant::now();
     let done = queue::drain(&ws, a.jobs, &|e| progress.event(e))?;
     let mut failed = 0;
-    for (spec, s) in &done {
-        println!("{}:", spec.display());
-        print_summary(s, clock.elapsed().as_secs_f64());
-        failed += s.failed;
+    for d in &done {
+        println!("{}:", d.spec.display());
+        match &d.result {
+            Ok(s) => {
+                print_summary(s, clock.elapsed().as_secs_f64());
+                failed += s.failed;
+            }
+            Err(e) => {
+                eprintln!("  not run (left in the queue): {e}");
+                failed += 1;
+            }
+        }
     }
     if done.is_empty() {
         println!("the queue is empty");
