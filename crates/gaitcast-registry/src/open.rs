@@ -182,6 +182,7 @@ impl Registry {
             }
         }
         .map_err(|error| open_error(&db, error))?;
+        confine(&conn, &root, &db)?;
         match access {
             Access::ReadWrite | Access::Snapshot => catalog::ensure_schema(&conn, &db)?,
             Access::ReadOnly => match catalog::stored_version(&conn, &db)? {
@@ -233,6 +234,25 @@ impl Registry {
             })
         }
     }
+}
+
+/// Confines every SQL statement of this connection to the registry's own files: DuckDB's
+/// external access is switched off except below the registry root (its run folders, suit
+/// evaluations and the catalog itself), and the configuration is locked so that no statement
+/// can switch it back. So `read_text('keys/lab.key')`, `read_csv('/etc/passwd')` or
+/// `glob('/etc/*')` are refused with DuckDB's permission error: the lab's keys live outside
+/// the registry (`keys/` beside it), and nothing else on the machine is reachable through SQL.
+fn confine(conn: &Connection, root: &Path, db: &Path) -> Result<()> {
+    let mut root = root.to_string_lossy().into_owned();
+    if !root.ends_with('/') {
+        root.push('/');
+    }
+    let sql = format!(
+        "SET allowed_directories = [{}]; SET enable_external_access = false; SET lock_configuration = true;",
+        crate::views::sql_string(&root)
+    );
+    conn.execute_batch(&sql)
+        .map_err(db_error(db, "confine SQL to the registry's files"))
 }
 
 /// The DuckDB configuration: the access mode, and no extension downloads (the registry works
