@@ -353,7 +353,14 @@ pub fn verify(bytes: &[u8], policy: &Policy, staging: &Path) -> Result<Verified,
             manifest.format, manifest.format_version
         )));
     }
-    let needed = manifest.config_len + manifest.weights_len;
+    // Lengths come from the (signed) manifest, but are checked as if hostile: their sum may
+    // not overflow.
+    let Some(needed) = manifest.config_len.checked_add(manifest.weights_len) else {
+        return Err(Rejection::Malformed(format!(
+            "config_len {} + weights_len {} overflows",
+            manifest.config_len, manifest.weights_len
+        )));
+    };
     if frame.payload.len() < needed {
         return Err(Rejection::Truncated {
             what: "the payload",

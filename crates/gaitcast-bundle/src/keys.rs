@@ -14,7 +14,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use ed25519_dalek::{Signature, Signer, SigningKey, Verifier, VerifyingKey};
+use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
 use rand::RngCore;
 use sha2::{Digest, Sha256};
 
@@ -158,7 +158,9 @@ impl TrustStore {
         if !self.keys.contains(public) {
             return Trust::UnknownKey;
         }
-        match public.verify(message, signature) {
+        // Strict verification: rejects weak public keys and non-canonical signatures (the
+        // malleable forms plain `verify` accepts).
+        match public.verify_strict(message, signature) {
             Ok(()) => Trust::Valid,
             Err(_) => Trust::BadSignature,
         }

@@ -130,3 +130,19 @@ fn describe_of_a_missing_dataset_names_the_path() {
     assert!(!o.status.success());
     assert!(err.contains("data/nothing/manifest.yaml"), "{err}");
 }
+
+#[test]
+fn a_nan_or_negative_timeout_is_refused_by_name_not_a_panic() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for bad in ["NaN", "-1", "inf", "1e9", "soon"] {
+        let flag = format!("--timeout={bad}");
+        let o = common::gaitcast(&["suits", "--live", &flag], dir.path());
+        let (_, stderr) = common::text(&o);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {stderr}");
+        assert!(
+            stderr.contains("--timeout") && stderr.contains(bad),
+            "{bad}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{bad}: {stderr}");
+    }
+}

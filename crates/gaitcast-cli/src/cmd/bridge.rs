@@ -85,11 +85,27 @@ pub struct LabArgs {
     /// The lab's secret key.
     #[arg(long, default_value = "keys/lab.key")]
     pub key: PathBuf,
-    /// Seconds to wait for the suit's ack.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds to wait for the suit's ack (finite, 0 to 3600).
+    #[arg(long, default_value_t = 10.0, value_parser = seconds)]
     pub timeout: f64,
     #[command(flatten)]
     pub net: NetArgs,
+}
+
+/// A number of seconds a user may ask to wait: finite and within 0..=3600 (a NaN or negative
+/// value used to panic inside `Duration::from_secs_f64`).
+fn seconds(text: &str) -> std::result::Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+    if value.is_finite() && (0.0..=3600.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!(
+            "`{text}`: seconds must be a finite number from 0 to 3600"
+        ))
+    }
 }
 
 #[derive(Args)]
@@ -97,8 +113,8 @@ pub struct SuitsArgs {
     /// Also ask the suits on the network for their status.
     #[arg(long)]
     pub live: bool,
-    /// Seconds to wait for live answers.
-    #[arg(long, default_value_t = 2.0)]
+    /// Seconds to wait for live answers (finite, 0 to 3600).
+    #[arg(long, default_value_t = 2.0, value_parser = seconds)]
     pub timeout: f64,
     #[command(flatten)]
     pub net: NetArgs,
