@@ -358,6 +358,31 @@ pub(crate) fn insert_deployment(
     Ok(())
 }
 
+/// Indexes the log's deployments that the table lacks (appended while the catalog was busy);
+/// returns how many.
+pub(crate) fn sync_deployments(conn: &Connection, db: &Path, root: &Path) -> Result<usize> {
+    let log = read_deployment_log(&RegistryLayout::new(root).deployment_log())?;
+    if log.is_empty() {
+        return Ok(0);
+    }
+    let mut known = std::collections::BTreeSet::new();
+    let mut statement = conn
+        .prepare("SELECT id FROM deployments")
+        .map_err(db_error(db, "list deployments"))?;
+    let ids = statement
+        .query_map([], |row| row.get::<_, i64>(0))
+        .map_err(db_error(db, "list deployments"))?;
+    for id in ids {
+        known.insert(id.map_err(db_error(db, "list deployments"))?);
+    }
+    let mut added = 0;
+    for deployment in log.iter().filter(|d| !known.contains(&d.id)) {
+        insert_deployment(conn, db, deployment)?;
+        added += 1;
+    }
+    Ok(added)
+}
+
 /// Reads the deployment log; a missing log is an empty one.
 pub(crate) fn read_deployment_log(path: &Path) -> Result<Vec<Deployment>> {
     let text = match std::fs::read_to_string(path) {

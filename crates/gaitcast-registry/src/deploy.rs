@@ -6,6 +6,7 @@ use crate::error::{RegistryError, Result};
 use crate::ids::{DeviceName, IdArg, ModelId};
 use crate::open::Registry;
 use crate::query::{ModelEntry, text};
+use std::path::Path;
 
 /// What [`Registry::record_deployment`] records.
 #[derive(Clone, Copy, Debug)]
@@ -77,35 +78,40 @@ pub struct Rollback {
     pub previous: ModelEntry,
 }
 
+/// Appends a deployment to `<root>/deployments.jsonl` (fsynced) without touching the catalog:
+/// what a suit serves is never lost because the catalog was busy. The id is one more than the
+/// log's highest. Every writable open of the catalog indexes log entries it lacks
+/// ([`Registry::open`]), so a deployment appended while a `query` held the catalog shows up at
+/// the next open.
+pub fn append_deployment(root: &Path, new: NewDeployment<'_>) -> Result<Deployment> {
+    let suit = DeviceName::new(new.suit)?;
+    let model_id = ModelId::new(new.model_id)?;
+    let log = gaitcast_layout::RegistryLayout::new(root).deployment_log();
+    let id = catalog::read_deployment_log(&log)?
+        .iter()
+        .map(|d| d.id)
+        .max()
+        .unwrap_or(0)
+        + 1;
+    let deployment = Deployment {
+        id,
+        suit: suit.into(),
+        model_id: model_id.into(),
+        published_at: gaitcast_layout::now_rfc3339(),
+        outcome: new.outcome.to_owned(),
+        detail: new.detail.map(str::to_owned),
+    };
+    let line = serde_json::to_string(&deployment).unwrap_or_default();
+    gaitcast_layout::fs::append_line(&log, &line)?;
+    Ok(deployment)
+}
+
 impl Registry {
-    /// Records a deployment (for the suit bridge): appends it to `<root>/deployments.jsonl`,
-    /// the record a rebuild restores from, then to the `deployments` table. Returns it with its
-    /// id and time.
+    /// Records a deployment (for the suit bridge): [`append_deployment`] to the log, then the
+    /// `deployments` table. Returns it with its id and time.
     pub fn record_deployment(&mut self, new: NewDeployment<'_>) -> Result<Deployment> {
         self.writable("record a deployment")?;
-        let suit = DeviceName::new(new.suit)?;
-        let model_id = ModelId::new(new.model_id)?;
-        let next = self.select(
-            "SELECT coalesce(max(id), 0) + 1 FROM deployments",
-            &[],
-            "number a deployment",
-        )?;
-        let id = next
-            .rows
-            .first()
-            .and_then(|row| row[0].as_i64())
-            .unwrap_or(1);
-        let deployment = Deployment {
-            id,
-            suit: suit.into(),
-            model_id: model_id.into(),
-            published_at: gaitcast_layout::now_rfc3339(),
-            outcome: new.outcome.to_owned(),
-            detail: new.detail.map(str::to_owned),
-        };
-        let line = serde_json::to_string(&deployment).unwrap_or_default();
-        let log = gaitcast_layout::RegistryLayout::new(&self.root).deployment_log();
-        gaitcast_layout::fs::append_line(&log, &line)?;
+        let deployment = append_deployment(&self.root, new)?;
         catalog::insert_deployment(&self.conn, &self.db, &deployment)?;
         Ok(deployment)
     }

@@ -194,7 +194,7 @@ pub mod rows;
 mod views;
 
 pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
-pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory};
+pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory, append_deployment};
 pub use error::{RegistryError, Result};
 pub use gaitcast_layout::RegistryLayout;
 pub use gaitcast_layout::now_rfc3339;

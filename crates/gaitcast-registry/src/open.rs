@@ -184,7 +184,11 @@ impl Registry {
         .map_err(|error| open_error(&db, error))?;
         confine(&conn, &root, &db)?;
         match access {
-            Access::ReadWrite | Access::Snapshot => catalog::ensure_schema(&conn, &db)?,
+            Access::ReadWrite => {
+                catalog::ensure_schema(&conn, &db)?;
+                catalog::sync_deployments(&conn, &db, &root)?;
+            }
+            Access::Snapshot => catalog::ensure_schema(&conn, &db)?,
             Access::ReadOnly => match catalog::stored_version(&conn, &db)? {
                 Some(found) => catalog::check_version(&db, found)?,
                 None => {

@@ -401,3 +401,36 @@ fn code_written_sql_binds_its_values() {
         .expect("count");
     assert_eq!(left.rows[0][0].as_i64(), Some(4));
 }
+
+#[test]
+fn a_deployment_appended_while_the_catalog_was_busy_is_indexed_at_the_next_open() {
+    let (dir, reg) = registry();
+    let root = reg.root().to_path_buf();
+    drop(reg);
+    // As `publish` does when the catalog is held: the log only.
+    let appended = gaitcast_registry::append_deployment(
+        &root,
+        gaitcast_registry::NewDeployment {
+            suit: "suit-07",
+            model_id: "aa11",
+            outcome: gaitcast_registry::ACCEPTED,
+            detail: Some("while a query held the catalog"),
+        },
+    )
+    .expect("appended without the catalog");
+    let log = std::fs::read_to_string(root.join("deployments.jsonl")).expect("log");
+    assert_eq!(log.lines().count(), 1, "{log}");
+    let reg = Registry::open(&root).expect("the next writable open");
+    let listed = reg.deployments_for("suit-07").expect("list");
+    assert_eq!(listed.len(), 1);
+    assert_eq!(listed[0].id, appended.id);
+    assert_eq!(
+        listed[0].detail.as_deref(),
+        Some("while a query held the catalog")
+    );
+    drop(reg);
+    // Opening again does not index it twice.
+    let reg = Registry::open(&root).expect("open again");
+    assert_eq!(reg.deployments_for("suit-07").expect("list").len(), 1);
+    drop(dir);
+}

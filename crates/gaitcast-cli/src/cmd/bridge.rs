@@ -221,13 +221,26 @@ fn publish_and_record(
         ),
     };
     let root = super::registry::root()?;
-    let mut reg = Registry::open(&root)?;
-    let recorded = reg.record_deployment(NewDeployment {
-        suit: device,
-        model_id: &entry.model_id,
-        outcome: outcome.name(),
-        detail: Some(&detail),
-    })?;
+    // The log first, without the catalog: what the suit now serves is recorded even when a
+    // `query` holds the catalog; the next writable open indexes it.
+    let recorded = gaitcast_registry::append_deployment(
+        &root,
+        NewDeployment {
+            suit: device,
+            model_id: &entry.model_id,
+            outcome: outcome.name(),
+            detail: Some(&detail),
+        },
+    )?;
+    if let Err(e) = Registry::open(&root) {
+        eprintln!(
+            "deployment {} is in {} but not in the catalog yet ({e}); the next open of the catalog indexes it",
+            recorded.id,
+            gaitcast_layout::RegistryLayout::new(&root)
+                .deployment_log()
+                .display()
+        );
+    }
     if matches!(outcome, PublishOutcome::Accepted(_)) {
         keep_bundle(&root, device, &bundle)?;
     }
