@@ -251,9 +251,16 @@ fn confine(conn: &Connection, root: &Path, db: &Path) -> Result<()> {
     if !root.ends_with('/') {
         root.push('/');
     }
+    // The views name their files by a glob of the root with glob characters escaped
+    // (`[[]copy]` for `[copy]`): DuckDB checks that text too, so both spellings are allowed.
+    let mut allowed = vec![crate::views::sql_string(&root)];
+    let escaped = crate::views::glob_escape(&root);
+    if escaped != root {
+        allowed.push(crate::views::sql_string(&escaped));
+    }
     let sql = format!(
         "SET allowed_directories = [{}]; SET enable_external_access = false; SET lock_configuration = true;",
-        crate::views::sql_string(&root)
+        allowed.join(", ")
     );
     conn.execute_batch(&sql)
         .map_err(db_error(db, "confine SQL to the registry's files"))

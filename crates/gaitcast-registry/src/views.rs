@@ -126,7 +126,7 @@ pub(crate) fn ident(name: &str) -> String {
 /// Escapes DuckDB's glob characters in a literal path, so that a registry under a folder named
 /// like `exp[1]` still globs its own runs only. Each becomes a one-character bracket (`[[]`):
 /// a backslash escape would not do, since DuckDB splits paths at backslashes too.
-fn glob_escape(path: &str) -> String {
+pub(crate) fn glob_escape(path: &str) -> String {
     let mut out = String::with_capacity(path.len());
     for c in path.chars() {
         if matches!(c, '*' | '?' | '[') {
@@ -162,6 +162,12 @@ mod tests {
             body.contains("CAST(NULL AS INTEGER) AS \"offset\""),
             "{body}"
         );
-        assert!(body.ends_with("LIMIT 0"), "{body}");
+        assert!(body.ends_with("WHERE false"), "{body}");
+        let with_files = parquet_view_body(Path::new("/r"), PARQUET_KINDS[0], true);
+        assert!(
+            with_files.starts_with(&body.replace("/nowhere", "/r"))
+                && with_files.contains(" UNION ALL BY NAME SELECT * FROM read_parquet('/r/"),
+            "the contract's typed columns first, the files by name: {with_files}"
+        );
     }
 }
