@@ -12,6 +12,7 @@
 pub mod claims;
 pub mod error;
 pub mod evaluate;
+pub mod executor;
 pub mod execute;
 pub mod queue;
 pub mod report;

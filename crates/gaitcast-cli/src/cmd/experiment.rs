@@ -2,8 +2,9 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
+use gaitcast_runner::executor::{Execution, Executor, Local, Slurm};
 use gaitcast_runner::runner::{Event, Outcome, Planned};
-use gaitcast_runner::{Summary, Workspace, execute_pending, plan, queue};
+use gaitcast_runner::{Summary, Workspace, plan, queue};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -210,15 +211,24 @@ pub fn run(a: &RunArgs) -> Result<Summary> {
     let ws = workspace()?;
     let planned = plan(&ws, &a.spec)?;
     describe_plan(&planned);
-    if a.executor == super::slurm::Executor::Slurm {
-        super::slurm::submit(&ws, &planned, &a.slurm)?;
-        return Ok(Summary::default());
-    }
+    let executor: Box<dyn Executor> = match a.executor {
+        super::slurm::Executor::Local => Box::new(Local { jobs: a.jobs }),
+        super::slurm::Executor::Slurm => Box::new(Slurm {
+            options: a.slurm.options(),
+        }),
+    };
     let progress = Progress::new();
     let clock = Instant::now();
-    let summary = execute_pending(&ws, &planned, a.jobs, &|e| progress.event(e))?;
-    print_summary(&summary, clock.elapsed().as_secs_f64());
-    Ok(summary)
+    match executor.execute(&ws, &planned, &|e| progress.event(e))? {
+        Execution::Finished(summary) => {
+            print_summary(&summary, clock.elapsed().as_secs_f64());
+            Ok(summary)
+        }
+        Execution::Submitted(submission) => {
+            super::slurm::print_submission(&planned, submission.as_ref());
+            Ok(Summary::default())
+        }
+    }
 }
 
 pub fn queue_cmd(c: &QueueCommand) -> Result<()> {

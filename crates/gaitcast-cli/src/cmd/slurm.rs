@@ -47,7 +47,7 @@ pub struct SlurmArgs {
 }
 
 impl SlurmArgs {
-    fn options(&self) -> SlurmOptions {
+    pub fn options(&self) -> SlurmOptions {
         SlurmOptions {
             throttle: self.throttle,
             partition: self.partition.clone(),
@@ -61,9 +61,9 @@ impl SlurmArgs {
     }
 }
 
-/// Submits the pending runs; true when there was nothing to do or the job was accepted.
-pub fn submit(ws: &Workspace, planned: &Planned, a: &SlurmArgs) -> Result<()> {
-    match slurm::submit(ws, planned, &a.options())? {
+/// Prints what a submission did.
+pub fn print_submission(planned: &Planned, submission: Option<&slurm::Submission>) {
+    match submission {
         None => println!(
             "nothing to submit: every run of {} is done or in a live task of an earlier submission",
             planned.spec.name()
@@ -83,7 +83,6 @@ pub fn submit(ws: &Workspace, planned: &Planned, a: &SlurmArgs) -> Result<()> {
             );
         }
     }
-    Ok(())
 }
 
 #[derive(Args)]
