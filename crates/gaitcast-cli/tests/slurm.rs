@@ -150,6 +150,9 @@ models:
     trees: 4
 protocol: cross-validation
 store-predictions: { offsets: [0], sequences: first }
+resources:
+  tcn: { mem-mb: 600, time-min: 7 }
+  rf: { time-min: 3 }
 "#;
 
 fn manifests(dir: &Path) -> Vec<serde_json::Value> {
@@ -226,6 +229,9 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
     let first = manifests(dir);
     assert_eq!(first.len(), 1);
     assert_eq!(runs_of(&first[0]).len(), 12);
+    // Flags win over the spec's `resources:`.
+    assert_eq!(first[0]["resources"]["mem_mb"], 400, "{}", first[0]);
+    assert_eq!(first[0]["resources"]["time_min"], 5, "{}", first[0]);
     std::thread::sleep(Duration::from_millis(1500));
     let out = ok(&cluster, &["cancel", "sweep"], dir);
     assert!(out.contains("cancelled job"), "{out}");
@@ -261,14 +267,17 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
             "slurm",
             "--mem-mb",
             "400",
-            "--time-min",
-            "5",
         ],
         dir,
     );
     assert!(out.contains("submitted job"), "{out}");
     let both = manifests(dir);
     assert_eq!(both.len(), 2);
+    assert_eq!(both[1]["resources"]["mem_mb"], 400, "flag: {}", both[1]);
+    // Without --time-min the spec's per-model times apply (tcn 7, rf 3; the largest of the
+    // models submitted), never the architecture defaults (60 / 30).
+    let minutes = both[1]["resources"]["time_min"].as_u64().expect("time");
+    assert!(minutes == 7 || minutes == 3, "{}", both[1]);
     let resubmitted = runs_of(&both[1]);
     let mut expected: Vec<String> = after_cancel
         .iter()

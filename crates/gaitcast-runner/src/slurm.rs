@@ -97,6 +97,9 @@ pub struct Manifest {
     pub submitted_at: String,
     /// The scheduler's job id, once `sbatch` answered.
     pub job_id: Option<String>,
+    /// What each array task asked for.
+    #[serde(default)]
+    pub resources: Option<Resources>,
 }
 
 /// The result of [`submit`].
@@ -286,20 +289,37 @@ pub fn submit(
     if pending.is_empty() {
         return Ok(None);
     }
-    let arch: BTreeSet<&str> = pending.iter().map(|p| p.spec.arch().name()).collect();
-    // One array per submission: the largest default over its architectures, unless overridden.
-    let defaults = arch.iter().map(|a| Resources::for_arch(a)).fold(
-        Resources {
-            cpus: 1,
-            mem_mb: 0,
-            time_min: 0,
-        },
-        |acc, r| Resources {
-            cpus: acc.cpus.max(r.cpus),
-            mem_mb: acc.mem_mb.max(r.mem_mb),
-            time_min: acc.time_min.max(r.time_min),
-        },
-    );
+    // One array per submission: per model the spec's `resources:` over the architecture's
+    // defaults, then the largest over the submission's models; flags override all.
+    let models: BTreeSet<(&str, &str)> = pending
+        .iter()
+        .map(|p| (p.model.as_str(), p.spec.arch().name()))
+        .collect();
+    let defaults = models
+        .iter()
+        .map(|(model, arch)| {
+            let base = Resources::for_arch(arch);
+            match planned.spec.resources(model) {
+                Some(r) => Resources {
+                    cpus: r.cpus.unwrap_or(base.cpus),
+                    mem_mb: r.mem_mb.unwrap_or(base.mem_mb),
+                    time_min: r.time_min.unwrap_or(base.time_min),
+                },
+                None => base,
+            }
+        })
+        .fold(
+            Resources {
+                cpus: 1,
+                mem_mb: 0,
+                time_min: 0,
+            },
+            |acc, r| Resources {
+                cpus: acc.cpus.max(r.cpus),
+                mem_mb: acc.mem_mb.max(r.mem_mb),
+                time_min: acc.time_min.max(r.time_min),
+            },
+        );
     let resources = Resources {
         cpus: options.cpus.unwrap_or(defaults.cpus),
         mem_mb: options.mem_mb.unwrap_or(defaults.mem_mb),
@@ -323,6 +343,7 @@ pub fn submit(
         runs: pending.iter().map(|p| p.id.to_string()).collect(),
         submitted_at,
         job_id: None,
+        resources: Some(resources.clone()),
     };
     let manifest_path = dir.join(MANIFEST);
     write_manifest(&manifest_path, &manifest)?;
@@ -561,6 +582,7 @@ mod tests {
             runs: vec!["a".into(), "b".into()],
             submitted_at: "2026-01-01T00:00:00Z".into(),
             job_id: Some("7".into()),
+            resources: None,
         };
         write_manifest(&path, &manifest).expect("write");
         let (read, run) = task_run(&path, 1).expect("task 1");
@@ -584,6 +606,7 @@ mod tests {
             runs: vec!["a".into()],
             submitted_at: "t".into(),
             job_id: None,
+            resources: None,
         };
         let text = script(
             Path::new("/w/registry/slurm/s/manifest.json"),

@@ -71,6 +71,7 @@ pub use path::FieldPath;
 pub use plan::{Arm, FoldSpec, PlanContext, RUN_ID_LEN, RunId, RunPlan, RunProtocol, SPEC_FORMAT};
 pub use spec::{
     ArmKind, DatasetFacts, DatasetRef, DaysProtocol, DeltaSource, Edge, Folds, MAX_TARGET_HALF,
-    Model, Protocol, SequenceSelection, Spec, StorePredictions, TestDatasetRef, Update, Window,
+    Model, Protocol, Resources, SequenceSelection, Spec, StorePredictions, TestDatasetRef, Update,
+    Window,
 };
 pub use sweep::Variant;

@@ -33,6 +33,20 @@ pub(crate) struct RawSpec {
     pub store_predictions: Option<RawStore>,
     #[serde(default)]
     pub compare: Vec<RawCompare>,
+    #[serde(default)]
+    pub resources: BTreeMap<String, RawResources>,
+}
+
+/// One entry of `resources:` (what a cluster task of a model asks for).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub(crate) struct RawResources {
+    #[serde(default)]
+    pub cpus: Option<i64>,
+    #[serde(default)]
+    pub mem_mb: Option<i64>,
+    #[serde(default)]
+    pub time_min: Option<i64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

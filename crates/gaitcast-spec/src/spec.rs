@@ -242,6 +242,18 @@ pub struct Spec {
     store: StorePredictions,
     /// Declared comparisons; an analysis choice, not part of any run's identity.
     compare: Vec<Comparison>,
+    /// What a cluster task of each model asks for; an execution choice, not part of any run's
+    /// identity.
+    resources: BTreeMap<String, Resources>,
+}
+
+/// What one cluster task of a model asks the scheduler for (`resources: { tcn: { cpus: 2,
+/// mem-mb: 4096, time-min: 90 } }`); unset fields take the executor's per-architecture default.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Resources {
+    pub cpus: Option<u32>,
+    pub mem_mb: Option<u64>,
+    pub time_min: Option<u64>,
 }
 
 impl Spec {
@@ -310,6 +322,11 @@ impl Spec {
     pub fn store_predictions(&self) -> &StorePredictions {
         &self.store
     }
+    /// The resources a cluster task of `model` asks for (`resources:`), if the spec says.
+    pub fn resources(&self, model: &str) -> Option<&Resources> {
+        self.resources.get(model)
+    }
+
     /// The declared comparisons (`compare:`), in file order; empty when none are declared.
     pub fn comparisons(&self) -> &[Comparison] {
         &self.compare
@@ -711,6 +728,27 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         );
     }
     let compare = compare::check(&raw.compare, &models, n, &store, &mut p);
+    let mut resources = BTreeMap::new();
+    for (model, r) in &raw.resources {
+        let at = root.key("resources").key(model);
+        if !models.iter().any(|m| &m.name == model) {
+            p.push(
+                at.clone(),
+                format!("resources for `{model}`, which is not a model of this spec"),
+            );
+        }
+        let count = |p: &mut Problems, key: &str, v: Option<i64>| {
+            v.map(|v| check::at_least(p, &at.key(key), key, v, 1) as u64)
+        };
+        resources.insert(
+            model.clone(),
+            Resources {
+                cpus: count(&mut p, "cpus", r.cpus).map(|v| u32::try_from(v).unwrap_or(u32::MAX)),
+                mem_mb: count(&mut p, "mem-mb", r.mem_mb),
+                time_min: count(&mut p, "time-min", r.time_min),
+            },
+        );
+    }
 
     if !p.is_empty() {
         return Err(error::located(&source, p.into_vec()));
@@ -729,6 +767,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         protocol,
         store,
         compare,
+        resources,
     })
 }
 

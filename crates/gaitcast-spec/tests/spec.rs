@@ -309,7 +309,7 @@ fn unknown_fields_are_rejected_at_their_line() {
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
-        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`"
+        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`, `resources`"
     );
     assert_eq!(
         error(&edit(
@@ -1206,4 +1206,43 @@ fn an_explicit_split_may_leave_test_empty_only_with_a_test_dataset() {
         runs.iter()
             .all(|r| matches!(&r.fold, FoldSpec::Explicit { test, .. } if test.is_empty()))
     );
+}
+
+#[test]
+fn resources_are_checked_and_never_part_of_a_run_id() {
+    let base = "name: r\ndataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }\n\
+                seeds: [0]\nmodels:\n  rf: { arch: random-forest, trees: 4 }\n";
+    let with = format!("{base}resources:\n  rf: {{ cpus: 2, mem-mb: 512 }}\n");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let load = |name: &str, text: &str| {
+        let path = dir.path().join(format!("{name}.yaml"));
+        std::fs::write(&path, text.replace("name: r", &format!("name: {name}"))).expect("write");
+        Spec::load(&path)
+    };
+    let plain = load("plain", base).expect("plain");
+    let asked = load("asked", &with).expect("with resources");
+    let r = asked.resources("rf").expect("rf's resources");
+    assert_eq!((r.cpus, r.mem_mb, r.time_min), (Some(2), Some(512), None));
+    assert!(plain.resources("rf").is_none());
+    let data = synthetic();
+    let ids = |s: &Spec| -> Vec<String> {
+        s.plan(&PlanContext::new(&data, "v"))
+            .expect("plan")
+            .into_iter()
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    assert_eq!(
+        ids(&plain),
+        ids(&asked),
+        "resources are an execution choice"
+    );
+    let e = load("bad", &format!("{base}resources:\n  tcn: {{ cpus: 0 }}\n"))
+        .expect_err("unknown model and a zero count")
+        .to_string();
+    assert!(
+        e.contains("resources.tcn") && e.contains("not a model"),
+        "{e}"
+    );
+    assert!(e.contains("cpus must be >= 1, got 0"), "{e}");
 }
