@@ -232,7 +232,18 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
     // Flags win over the spec's `resources:`.
     assert_eq!(first[0]["resources"]["mem_mb"], 400, "{}", first[0]);
     assert_eq!(first[0]["resources"]["time_min"], 5, "{}", first[0]);
-    std::thread::sleep(Duration::from_millis(1500));
+    // Cancel once the first run is done (one task at a time: the rest still wait).
+    let clock = Instant::now();
+    while !status(&cluster, dir)
+        .values()
+        .any(|(state, _)| state == "done")
+    {
+        assert!(
+            clock.elapsed() < Duration::from_secs(180),
+            "no task finished in 3 minutes"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
     let out = ok(&cluster, &["cancel", "sweep"], dir);
     assert!(out.contains("cancelled job"), "{out}");
     let after_cancel = settle(&cluster, dir);
@@ -243,8 +254,8 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
         .map(|(id, _)| id)
         .collect();
     assert!(
-        done_first.len() < 12,
-        "the cancel came before every task had run: {after_cancel:?}"
+        !done_first.is_empty() && done_first.len() < 12,
+        "the cancel came after the first run and before the last: {after_cancel:?}"
     );
     assert!(
         after_cancel.values().any(|(_, sched)| sched == "CANCELLED"),
@@ -290,6 +301,9 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
     assert_eq!(got, expected, "nothing finished is ever resubmitted");
 
     let end = settle(&cluster, dir);
+    // For the CI log: what a user sees.
+    let shown = gaitcast(&cluster, &["status", "sweep.yaml"], dir);
+    println!("{}", text(&shown).0);
     assert!(
         end.values().all(|(s, _)| s == "done"),
         "every run done: {end:?}"
