@@ -122,6 +122,17 @@ impl Lab {
         }
     }
 
+    /// Puts `bytes` on the suit's model key once, waiting for room on the link rather than
+    /// dropping them (zenoh's `Block` congestion control), and waits for no answer: what any
+    /// client on the network can do, and how the tests flood a suit.
+    pub fn put_model(&self, keys: &SuitKeys, bytes: Vec<u8>) -> Result<()> {
+        self.session
+            .put(keys.model(), bytes)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(BridgeError::zenoh(format!("put {}", keys.model())))
+    }
+
     /// Answers queries on the suit's model key with `bytes` until the returned handle drops.
     pub fn serve_one(&self, keys: &SuitKeys, bytes: Vec<u8>) -> Result<Queryable<()>> {
         let key = keys.model();

@@ -40,7 +40,10 @@
 //!              already-serving | a Rejection code), "reason", "serving" (model id or null),
 //!              "at" (RFC 3339)}
 //! SuitStatus  {"device", "model_id", "bundle_sha256", "since" (each null while nothing is
-//!              served), "accepted", "rejected", "samples"}
+//!              served), "accepted", "rejected", "samples", "highest_sequence" (the highest
+//!              bundle sequence accepted, or null), "oversized" (payloads over the bundle
+//!              limit, also in "rejected"), "dropped" (payloads dropped unanswered: the
+//!              receive queue was full)}
 //! StepMessage {"device", "model_id", "k" (sample index at T2), "leg" (left | right), "t1",
 //!              "t2", "t3", "class" (SA | LG | SD), "probs" [3], "gain"}
 //! ImuMessage  {"values": {"left_thigh_angle": deg, "right_thigh_angle": deg,
@@ -58,13 +61,29 @@
 //! weights.bpk           manifest.weights_len bytes, the burn record
 //! ```
 //!
-//! The manifest ([`Manifest`]) is `{"format": "gaitcast-bundle", "format_version": 1,
+//! The manifest ([`Manifest`]) is `{"format": "gaitcast-bundle", "format_version": 2,
 //! "model_id", "experiment", "model", "arch", "classes", "features", "rate_hz",
-//! "target_half", "normalization", "delta", "created_at", "key_id", "config_len",
+//! "target_half", "normalization", "delta", "created_at", "devices" (the suits it is for),
+//! "sequence" (u64, issued by the lab per device, one higher at every publication),
+//! "expires_at_unix" (u64, seconds since the Unix epoch, UTC), "key_id", "config_len",
 //! "config_sha256", "weights_len", "weights_sha256", "test_input", "expected_now",
 //! "expected_last"}`. Rejection codes (stable; acks and the registry carry them):
 //! `oversized`, `not-a-bundle`, `truncated`, `malformed`, `untrusted-key`, `bad-signature`,
-//! `hash-mismatch`, `contract`, `load`, `test-failed`.
+//! `unsupported-format` (a format other than `gaitcast-bundle` v2: version 1 bundles, which
+//! have no devices, sequence or expiry, are refused so), `wrong-device` (`devices` does not
+//! name the suit), `expired` (now ≥ `expires_at_unix`), `rollback` (`sequence` ≤ the highest
+//! the suit accepted: a replay or an older bundle), `hash-mismatch`, `contract`, `load`,
+//! `test-failed`. The checks run in that order after the size and the frame; the suit
+//! persists the highest sequence it accepted. The exact bytes of the bundle the suit serves,
+//! received again, are answered `already-serving` (accepted, nothing changes) without being
+//! checked again; a newer bundle of the same model is recorded (its sequence) and answered
+//! `already-serving` too.
+//!
+//! Bounds on what a suit receives: its zenoh session reassembles no message over the bundle
+//! limit plus 64 KiB (`transport/link/rx/max_message_size`; larger ones are dropped by zenoh,
+//! unanswered); a payload over the limit is answered `oversized` from its size alone, never
+//! copied or parsed; at most two bundles wait to be verified, and a payload that finds the
+//! queue full is dropped unanswered and counted (`dropped`).
 
 pub mod error;
 pub mod lab;
@@ -74,7 +93,9 @@ pub mod suit;
 
 pub use gaitcast_bundle::{bundle, keys};
 
-pub use bundle::{Bundle, BundleSource, Contract, Manifest, Policy, Rejection, Verified};
+pub use bundle::{
+    Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
+};
 pub use error::{BridgeError, Result};
 pub use keys::{LabKey, TrustStore};
 pub use lab::{Lab, PublishOutcome};
@@ -129,6 +150,9 @@ mod tests {
             accepted: 0,
             rejected: 0,
             samples: 0,
+            highest_sequence: None,
+            oversized: 0,
+            dropped: 0,
         };
         let step = StepMessage {
             device: String::new(),
@@ -186,6 +210,22 @@ mod tests {
                 key_id: String::new(),
             },
             Rejection::BadSignature,
+            Rejection::UnsupportedFormat {
+                format: String::new(),
+                version: 0,
+            },
+            Rejection::WrongDevice {
+                device: String::new(),
+                devices: vec![],
+            },
+            Rejection::Expired {
+                expires_at_unix: 0,
+                now_unix: 0,
+            },
+            Rejection::Rollback {
+                sequence: 0,
+                highest: 0,
+            },
             Rejection::HashMismatch {
                 what: "",
                 expected: String::new(),

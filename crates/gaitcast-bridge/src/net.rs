@@ -69,6 +69,13 @@ impl NetConfig {
 
     /// The zenoh configuration: peer mode, no multicast or gossip scouting, these endpoints.
     pub fn zenoh_config(&self) -> Result<zenoh::Config> {
+        self.zenoh_config_with(None)
+    }
+
+    /// [`zenoh_config`](Self::zenoh_config) with the largest message zenoh reassembles
+    /// (`transport/link/rx/max_message_size`, 1 GiB by default) set to `max_message` bytes:
+    /// a larger message is dropped by zenoh before it reaches the application.
+    pub fn zenoh_config_with(&self, max_message: Option<usize>) -> Result<zenoh::Config> {
         self.check()?;
         let mut config = zenoh::Config::default();
         let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
@@ -89,7 +96,8 @@ impl NetConfig {
                     .to_string(),
             ),
         ];
-        for (key, value) in settings {
+        let limit = max_message.map(|m| ("transport/link/rx/max_message_size", m.to_string()));
+        for (key, value) in settings.into_iter().chain(limit) {
             config
                 .insert_json5(key, &value)
                 .map_err(|e| BridgeError::Config(format!("zenoh {key} = {value}: {e}")))?;
@@ -99,8 +107,18 @@ impl NetConfig {
 
     /// Opens a zenoh session with [`zenoh_config`](Self::zenoh_config).
     pub fn open(&self) -> Result<zenoh::Session> {
+        self.open_config(self.zenoh_config()?)
+    }
+
+    /// Opens a session that receives no message over `max_message` bytes (a suit: its bundle
+    /// limit and some slack).
+    pub fn open_with_max_message(&self, max_message: usize) -> Result<zenoh::Session> {
+        self.open_config(self.zenoh_config_with(Some(max_message))?)
+    }
+
+    fn open_config(&self, config: zenoh::Config) -> Result<zenoh::Session> {
         use zenoh::Wait;
-        zenoh::open(self.zenoh_config()?)
+        zenoh::open(config)
             .wait()
             .map_err(BridgeError::zenoh(format!(
                 "open a session (listen {:?}, connect {:?})",
@@ -190,6 +208,15 @@ pub struct SuitStatus {
     pub accepted: u64,
     pub rejected: u64,
     pub samples: u64,
+    /// The highest bundle sequence accepted (null while none was).
+    #[serde(default)]
+    pub highest_sequence: Option<u64>,
+    /// Payloads over the bundle limit (refused before any parsing; counted in `rejected`).
+    #[serde(default)]
+    pub oversized: u64,
+    /// Payloads dropped unanswered because the receive queue was full.
+    #[serde(default)]
+    pub dropped: u64,
 }
 
 /// A classified step, published on the modes key.
@@ -235,6 +262,14 @@ mod tests {
         }
         let lab = NetConfig::lab().zenoh_config().expect("lab");
         assert_eq!(lab.get_json("connect/endpoints").expect("connect"), "[]");
+        // A suit's session reassembles no message over its limit (zenoh's key, checked here
+        // against the zenoh version built; its default is 1 GiB).
+        let key = "transport/link/rx/max_message_size";
+        assert_eq!(lab.get_json(key).expect(key), (1usize << 30).to_string());
+        let suit = NetConfig::suit()
+            .zenoh_config_with(Some(16 << 20))
+            .expect("suit");
+        assert_eq!(suit.get_json(key).expect(key), (16usize << 20).to_string());
     }
 
     #[test]

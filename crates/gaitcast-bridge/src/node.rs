@@ -11,6 +11,24 @@
 //! picks the new model up between two samples ([`Pipeline::swap_model`], history kept). On any
 //! failure the node answers with the rejection and keeps serving what it served. A restarted
 //! node reloads `current.json` and verifies its bundle again against its present trust store.
+//!
+//! Freshness: the node keeps the highest bundle sequence it accepted in
+//! `<state>/sequence.json` (written atomically after the pointer; a restart takes the larger
+//! of it and the restored bundle's own number) and refuses a bundle that is not for its
+//! device, has expired, or whose sequence is not above that (`wrong-device`, `expired`,
+//! `rollback`). The bytes of the bundle it serves, received again (the lab repeats a
+//! publication until it is answered, and serves it to late joiners), are answered
+//! `already-serving` without any check: nothing changes. A restored bundle is not checked
+//! against the clock: a suit that reboots keeps assisting with its model after the model's
+//! expiry, and only refuses expired *new* bundles.
+//!
+//! The receive path is bounded: the session's zenoh `transport/link/rx/max_message_size` is
+//! the bundle limit plus [`FRAME_SLACK`] (larger messages are dropped by zenoh before they
+//! are reassembled), the subscriber checks a payload's size before copying or parsing it
+//! (over the limit: counted as `oversized`, answered `oversized`), and bundles wait for the
+//! worker in a queue of [`QUEUE_BUNDLES`]; what does not fit is dropped without an answer and
+//! counted (`dropped` in the status). Memory held by the receive path is thus at most a few
+//! bundles, whatever arrives.
 
 use std::fs;
 use std::path::PathBuf;
@@ -33,6 +51,21 @@ use crate::net::{Ack, ImuMessage, NetConfig, StepMessage, SuitKeys, SuitStatus};
 const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often a node that serves nothing asks again.
 const QUERY_EVERY: Duration = Duration::from_secs(1);
+/// Bundles waiting for the worker, at most (each at most the policy's `max_bytes`).
+pub const QUEUE_BUNDLES: usize = 2;
+/// What zenoh may receive beyond the bundle limit in one message (so that a bundle just over
+/// the limit still reaches the node's own check and is answered `oversized`).
+pub const FRAME_SLACK: usize = 64 << 10;
+
+/// What the subscriber hands the worker.
+enum Incoming {
+    Bundle(Vec<u8>),
+    /// A payload over the limit: its size and sha256 only, for the ack.
+    Oversized {
+        size: usize,
+        sha256: String,
+    },
+}
 
 /// How a suit node is set up.
 #[derive(Clone, Debug)]
@@ -61,11 +94,21 @@ struct Shared {
     accepted: AtomicU64,
     rejected: AtomicU64,
     samples: AtomicU64,
+    /// The highest sequence accepted; 0 while none was (the lab's numbers start at 1).
+    highest: AtomicU64,
+    /// Payloads over the bundle limit.
+    oversized: AtomicU64,
+    /// Payloads dropped because the queue was full.
+    dropped: AtomicU64,
 }
 
 impl Shared {
     fn current(&self) -> Option<Arc<Installed>> {
         self.current.lock().map(|c| c.clone()).unwrap_or(None)
+    }
+
+    fn highest(&self) -> Option<u64> {
+        Some(self.highest.load(Ordering::SeqCst)).filter(|&h| h > 0)
     }
 
     fn install(&self, installed: Installed) {
@@ -84,6 +127,16 @@ struct CurrentFile {
     sha256: String,
     model_id: String,
     since: String,
+}
+
+/// `<state>/sequence.json`: the highest sequence accepted.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SequenceFile {
+    highest: u64,
+    /// The bundle that carried it.
+    bundle_sha256: String,
+    at: String,
 }
 
 /// A running suit node.
@@ -136,20 +189,39 @@ impl SuitNode {
             "create the suit's state folder",
         ))?;
         let shared = Arc::new(Shared::default());
-        if let Some(installed) = restore(&SuitLayout::new(&config.state_dir), &config.policy) {
+        let layout = SuitLayout::new(&config.state_dir);
+        let persisted = fs::read(layout.sequence())
+            .ok()
+            .and_then(|b| serde_json::from_slice::<SequenceFile>(&b).ok())
+            .map_or(0, |s| s.highest);
+        shared.highest.store(persisted, Ordering::SeqCst);
+        if let Some(installed) = restore(&layout, &config.policy, keys.device()) {
+            shared
+                .highest
+                .fetch_max(installed.manifest.sequence, Ordering::SeqCst);
             shared.install(installed);
         }
-        let session = config.net.open()?;
+        let max_bytes = config.policy.max_bytes;
+        let session = config
+            .net
+            .open_with_max_message(max_bytes.saturating_add(FRAME_SLACK))?;
 
-        let (tx, rx) = mpsc::channel::<Vec<u8>>();
+        let (tx, rx) = mpsc::sync_channel::<Incoming>(QUEUE_BUNDLES);
         let worker = {
             let (session, shared, keys) = (session.clone(), shared.clone(), keys.clone());
-            let (policy, state) = (config.policy.clone(), SuitLayout::new(&config.state_dir));
+            let policy = config.policy.clone();
             std::thread::Builder::new()
                 .name(format!("suit-{}-bundles", keys.device()))
                 .spawn(move || {
-                    for bytes in rx {
-                        let ack = handle_bundle(&bytes, &policy, &state, &shared, keys.device());
+                    for incoming in rx {
+                        let ack = match incoming {
+                            Incoming::Bundle(bytes) => {
+                                handle_bundle(&bytes, &policy, &layout, &shared, keys.device())
+                            }
+                            Incoming::Oversized { size, sha256 } => {
+                                oversized_ack(size, sha256, &policy, &shared, keys.device())
+                            }
+                        };
                         if let Ok(json) = serde_json::to_vec(&ack) {
                             let _ = session.put(keys.ack(), json).wait();
                         }
@@ -161,10 +233,25 @@ impl SuitNode {
                 ))?
         };
         let sub_tx = tx.clone();
+        let sub_shared = shared.clone();
         let model_sub = session
             .declare_subscriber(keys.model())
             .callback(move |sample| {
-                let _ = sub_tx.send(sample.payload().to_bytes().into_owned());
+                // The size first, before any copy or parse; then a queue that never waits.
+                let payload = sample.payload();
+                let incoming = if payload.len() > max_bytes {
+                    sub_shared.oversized.fetch_add(1, Ordering::Relaxed);
+                    sub_shared.rejected.fetch_add(1, Ordering::Relaxed);
+                    Incoming::Oversized {
+                        size: payload.len(),
+                        sha256: bundle::sha256_hex_of_parts(payload.slices()),
+                    }
+                } else {
+                    Incoming::Bundle(payload.to_bytes().into_owned())
+                };
+                if let Err(mpsc::TrySendError::Full(_)) = sub_tx.try_send(incoming) {
+                    sub_shared.dropped.fetch_add(1, Ordering::Relaxed);
+                }
             })
             .wait()
             .map_err(BridgeError::zenoh(format!("subscribe to {}", keys.model())))?;
@@ -191,8 +278,12 @@ impl SuitNode {
                 loop {
                     if let Ok(replies) = session.get(&key).timeout(QUERY_TIMEOUT).wait() {
                         while let Ok(reply) = replies.recv() {
-                            if let Ok(sample) = reply.result() {
-                                let _ = tx.send(sample.payload().to_bytes().into_owned());
+                            // The node's own question: its answers wait for room in the queue.
+                            if let Ok(sample) = reply.result()
+                                && sample.payload().len() <= max_bytes
+                            {
+                                let bytes = sample.payload().to_bytes().into_owned();
+                                let _ = tx.send(Incoming::Bundle(bytes));
                             }
                         }
                     }
@@ -382,6 +473,9 @@ fn status_of(shared: &Shared, device: &str) -> SuitStatus {
         accepted: shared.accepted.load(Ordering::Relaxed),
         rejected: shared.rejected.load(Ordering::Relaxed),
         samples: shared.samples.load(Ordering::Relaxed),
+        highest_sequence: shared.highest(),
+        oversized: shared.oversized.load(Ordering::Relaxed),
+        dropped: shared.dropped.load(Ordering::Relaxed),
     }
 }
 
@@ -406,7 +500,10 @@ fn handle_bundle(
     device: &str,
 ) -> Ack {
     let sha256 = bundle::sha256_hex(bytes);
-    let claimed = bundle::peek(bytes).ok().map(|m| m.model_id);
+    // The subscriber already refused oversized payloads; a payload reaching here is in size.
+    let claimed = (bytes.len() <= policy.max_bytes)
+        .then(|| bundle::peek(bytes).ok().map(|m| m.model_id))
+        .flatten();
     let mut ack = Ack {
         device: device.to_string(),
         bundle_sha256: sha256.clone(),
@@ -421,18 +518,26 @@ fn handle_bundle(
     if current.as_ref().is_some_and(|c| c.sha256 == sha256) {
         ack.reason = "this bundle is the one served".into();
     } else {
-        match install(bytes, policy, state, current.as_deref()) {
-            Ok(Some(installed)) => {
+        let freshness = bundle::Freshness::now(device, shared.highest());
+        match install(bytes, policy, &freshness, state, current.as_deref()) {
+            Ok(InstallOutcome::New(installed)) => {
+                shared
+                    .highest
+                    .fetch_max(installed.manifest.sequence, Ordering::SeqCst);
                 ack.code = "accepted".into();
                 ack.reason = format!(
                     "verified (key {}, test input within {:.0e}) and installed",
                     installed.manifest.key_id,
                     bundle::TEST_TOLERANCE
                 );
-                shared.install(installed);
+                shared.install(*installed);
                 shared.accepted.fetch_add(1, Ordering::Relaxed);
             }
-            Ok(None) => ack.reason = "verified; the same model is already served".into(),
+            Ok(InstallOutcome::Same { sequence }) => {
+                shared.highest.fetch_max(sequence, Ordering::SeqCst);
+                ack.reason =
+                    format!("verified (sequence {sequence}); the same model is already served");
+            }
             Err(rejection) => {
                 shared.rejected.fetch_add(1, Ordering::Relaxed);
                 ack.accepted = false;
@@ -445,17 +550,64 @@ fn handle_bundle(
     ack
 }
 
-/// Verifies `bytes` and persists the model; `None` when it is the model already served.
+/// The answer to a payload over the limit, which was never copied or parsed.
+fn oversized_ack(
+    size: usize,
+    sha256: String,
+    policy: &Policy,
+    shared: &Shared,
+    device: &str,
+) -> Ack {
+    // Counted as rejected by the subscriber, whether or not this answer found room.
+    let rejection = Rejection::Oversized {
+        size,
+        limit: policy.max_bytes,
+    };
+    Ack {
+        device: device.to_string(),
+        bundle_sha256: sha256,
+        model_id: None,
+        accepted: false,
+        code: rejection.code().into(),
+        reason: rejection.to_string(),
+        serving: shared.current().map(|c| c.manifest.model_id.clone()),
+        at: gaitcast_layout::now_rfc3339(),
+    }
+}
+
+/// What [`install`] did with a bundle that verified.
+enum InstallOutcome {
+    /// A new model, persisted and to be swapped in.
+    New(Box<Installed>),
+    /// A newer bundle of the model already served: only its sequence was recorded.
+    Same { sequence: u64 },
+}
+
+/// Records `sequence` as the highest accepted (atomically, after the pointer it belongs to).
+fn persist_sequence(state: &SuitLayout, sequence: u64, sha256: &str) -> Result<(), Rejection> {
+    let persist =
+        |e: &dyn std::fmt::Display| Rejection::Load(format!("persisting the sequence number: {e}"));
+    let file = SequenceFile {
+        highest: sequence,
+        bundle_sha256: sha256.to_string(),
+        at: gaitcast_layout::now_rfc3339(),
+    };
+    let json = serde_json::to_vec_pretty(&file).map_err(|e| persist(&e))?;
+    gaitcast_layout::fs::write_atomic(&state.sequence(), &json).map_err(|e| persist(&e))
+}
+
+/// Verifies `bytes` and persists the model and its sequence.
 fn install(
     bytes: &[u8],
     policy: &Policy,
+    freshness: &bundle::Freshness,
     state: &SuitLayout,
     current: Option<&Installed>,
-) -> Result<Option<Installed>, Rejection> {
+) -> Result<InstallOutcome, Rejection> {
     let sha = bundle::sha256_hex(bytes);
     let staging = state.staging(&sha[..16]);
     let _ = fs::remove_dir_all(&staging);
-    let verified = match bundle::verify(bytes, policy, &staging) {
+    let verified = match bundle::verify(bytes, policy, freshness, &staging) {
         Ok(v) => v,
         Err(e) => {
             let _ = fs::remove_dir_all(&staging);
@@ -467,7 +619,10 @@ fn install(
             && c.manifest.weights_sha256 == verified.manifest.weights_sha256
     }) {
         let _ = fs::remove_dir_all(&staging);
-        return Ok(None);
+        persist_sequence(state, verified.manifest.sequence, &sha)?;
+        return Ok(InstallOutcome::Same {
+            sequence: verified.manifest.sequence,
+        });
     }
     let persist = |e: &dyn std::fmt::Display| Rejection::Load(format!("persisting the model: {e}"));
     let folder = SuitLayout::model_folder(&sha);
@@ -487,19 +642,22 @@ fn install(
     };
     let json = serde_json::to_vec_pretty(&pointer).map_err(|e| persist(&e))?;
     gaitcast_layout::fs::write_atomic(&state.current(), &json).map_err(|e| persist(&e))?;
+    // After the pointer: a crash between the two leaves the old number, and a restart takes
+    // the larger of it and the pointed bundle's own.
+    persist_sequence(state, verified.manifest.sequence, &sha)?;
     // The model was loaded from the staging folder; its weights are in memory, so the move
     // does not disturb it.
-    Ok(Some(Installed {
+    Ok(InstallOutcome::New(Box::new(Installed {
         manifest: verified.manifest,
         model: verified.model,
         sha256: sha,
         since,
-    }))
+    })))
 }
 
 /// The model `current.json` points at, verified again; `None` (with a message on stderr)
 /// when there is none, the pointer names a folder outside `models/`, or it no longer passes.
-fn restore(state: &SuitLayout, policy: &Policy) -> Option<Installed> {
+fn restore(state: &SuitLayout, policy: &Policy, device: &str) -> Option<Installed> {
     let text = fs::read_to_string(state.current()).ok()?;
     let pointer: CurrentFile = serde_json::from_str(&text).ok()?;
     let Some(folder) = state.resolve_model_folder(&pointer.folder) else {
@@ -514,7 +672,13 @@ fn restore(state: &SuitLayout, policy: &Policy) -> Option<Installed> {
     let bytes = fs::read(folder.join(SuitLayout::BUNDLE_FILE)).ok()?;
     let staging = state.staging("restore");
     let _ = fs::remove_dir_all(&staging);
-    let result = bundle::verify(&bytes, policy, &staging);
+    // Its own bundle again: no sequence to be above, no clock (see the module docs).
+    let freshness = bundle::Freshness {
+        device: device.to_string(),
+        highest: None,
+        now_unix: None,
+    };
+    let result = bundle::verify(&bytes, policy, &freshness, &staging);
     let _ = fs::remove_dir_all(&staging);
     match result {
         Ok(v) => Some(Installed {

@@ -12,9 +12,17 @@
 //! the payload. The manifest travels as a JSON *string* inside the header so that the bytes
 //! verified are the bytes signed, whatever JSON library reads the header.
 //!
+//! The manifest also binds the bundle to its place in time and space (after TUF and Uptane):
+//! the devices it is for (`devices`), a per-device sequence number the lab issues, one higher
+//! at every publication (`sequence`), and an expiry (`expires_at_unix`). A suit refuses a
+//! bundle for another device (`wrong-device`), one whose sequence is not above the highest it
+//! accepted (`rollback`: a replayed older bundle cannot bring an old model back) and an expired
+//! one (`expired`: a bundle held back and delivered late). Bundles of format version 1, which
+//! carry none of this, are refused as `unsupported-format`.
+//!
 //! A suit runs [`verify`] before anything else touches the model: size, framing, trusted key
-//! and signature, hashes, the input contract, loading, then the test input through the
-//! streaming TCN. Every failure is a [`Rejection`] with a stable code and a reason; the
+//! and signature, format version, device, expiry and sequence ([`Freshness`]), hashes, the
+//! input contract, loading, then the test input through the streaming TCN. Every failure is a [`Rejection`] with a stable code and a reason; the
 //! caller keeps serving its current model.
 
 use std::fs;
@@ -31,7 +39,10 @@ use crate::keys::{LabKey, Trust, TrustStore, key_id};
 
 pub const MAGIC: &[u8; 16] = b"GAITCAST-BUNDLE\0";
 pub const FORMAT: &str = "gaitcast-bundle";
-pub const FORMAT_VERSION: u32 = 1;
+/// Version 2 added `devices`, `sequence` and `expires_at_unix`; version 1 is refused.
+pub const FORMAT_VERSION: u32 = 2;
+/// How long a bundle is valid by default: seven days from its creation.
+pub const DEFAULT_VALID_FOR_S: u64 = 7 * 24 * 3600;
 /// Samples in the test input a bundle carries.
 pub const TEST_SAMPLES: usize = 90;
 /// The largest difference between the suit's and the lab's test output that passes.
@@ -61,6 +72,13 @@ pub struct Manifest {
     /// δ in samples: the offset whose estimates self-label new data.
     pub delta: i64,
     pub created_at: String,
+    /// The devices (suit names) this bundle is for; a suit not named refuses it.
+    pub devices: Vec<String>,
+    /// The lab's sequence number for these devices, one higher at every publication; a suit
+    /// refuses one not above the highest it accepted.
+    pub sequence: u64,
+    /// Seconds since the Unix epoch (UTC) after which a suit refuses the bundle.
+    pub expires_at_unix: u64,
     /// Who signed: the id of the lab key.
     pub key_id: String,
     pub config_len: usize,
@@ -92,6 +110,12 @@ pub struct BundleSource<'a> {
     pub experiment: &'a str,
     pub model: &'a str,
     pub delta: i64,
+    /// The devices the bundle is for.
+    pub devices: &'a [String],
+    /// The sequence number the lab issued for this publication.
+    pub sequence: u64,
+    /// Seconds from now until the bundle expires.
+    pub valid_for_s: u64,
 }
 
 /// A built bundle: its bytes and what they say.
@@ -120,6 +144,9 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
     let model = TrainedModel::load(source.dir)?;
     let test_input = test_input(&model.meta.features, model.meta.rate_hz, TEST_SAMPLES);
     let (expected_now, expected_last) = batch_outputs(&model, &test_input)?;
+    if source.devices.is_empty() {
+        return Err(fail("a bundle names at least one device".into()));
+    }
     let manifest = Manifest {
         format: FORMAT.into(),
         format_version: FORMAT_VERSION,
@@ -139,6 +166,9 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
         normalization: model.meta.normalization.clone(),
         delta: source.delta,
         created_at: gaitcast_layout::now_rfc3339(),
+        devices: source.devices.to_vec(),
+        sequence: source.sequence,
+        expires_at_unix: unix_now().saturating_add(source.valid_for_s),
         key_id: key.id(),
         config_len: config_bytes.len(),
         config_sha256: sha256_hex(&config_bytes),
@@ -199,6 +229,37 @@ pub struct Policy {
     pub max_bytes: usize,
 }
 
+/// What [`verify`] checks a bundle's place against: the suit's device, the highest sequence
+/// it accepted, and the time now.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Freshness {
+    /// The suit's device name: the manifest must name it.
+    pub device: String,
+    /// The highest sequence accepted so far (`None`: nothing yet); the bundle's must be above.
+    pub highest: Option<u64>,
+    /// Seconds since the Unix epoch; `None` skips the expiry check (a suit restoring the
+    /// bundle it already serves keeps it past its expiry rather than stop assisting).
+    pub now_unix: Option<u64>,
+}
+
+impl Freshness {
+    /// A bundle arriving now at `device`, which accepted up to `highest`.
+    pub fn now(device: &str, highest: Option<u64>) -> Self {
+        Self {
+            device: device.to_string(),
+            highest,
+            now_unix: Some(unix_now()),
+        }
+    }
+}
+
+/// Seconds since the Unix epoch, now.
+pub fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
 /// Why a bundle was refused. [`Rejection::code`] is stable, for acks and the registry.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum Rejection {
@@ -218,6 +279,20 @@ pub enum Rejection {
     UntrustedKey { key_id: String },
     #[error("the signature does not match the manifest")]
     BadSignature,
+    #[error("format {format} v{version} is not {FORMAT} v{FORMAT_VERSION}")]
+    UnsupportedFormat { format: String, version: u32 },
+    #[error("the bundle is for {devices:?}, not {device}")]
+    WrongDevice {
+        device: String,
+        devices: Vec<String>,
+    },
+    #[error("the bundle expired at {expires_at_unix} (Unix seconds); it is {now_unix}")]
+    Expired { expires_at_unix: u64, now_unix: u64 },
+    #[error(
+        "sequence {sequence} is not above {highest}, the highest this suit accepted (a replay \
+         or an older bundle)"
+    )]
+    Rollback { sequence: u64, highest: u64 },
     #[error("{what} sha256 is {got}, the manifest says {expected}")]
     HashMismatch {
         what: &'static str,
@@ -241,6 +316,10 @@ impl Rejection {
             Self::Malformed(_) => "malformed",
             Self::UntrustedKey { .. } => "untrusted-key",
             Self::BadSignature => "bad-signature",
+            Self::UnsupportedFormat { .. } => "unsupported-format",
+            Self::WrongDevice { .. } => "wrong-device",
+            Self::Expired { .. } => "expired",
+            Self::Rollback { .. } => "rollback",
             Self::HashMismatch { .. } => "hash-mismatch",
             Self::Contract(_) => "contract",
             Self::Load(_) => "load",
@@ -313,9 +392,16 @@ pub fn peek(bytes: &[u8]) -> Result<Manifest, Rejection> {
         .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))
 }
 
-/// Checks `bytes` against `policy`, unpacks the model into `staging` (created; the caller
-/// moves or removes it) and runs the test input through the streaming TCN.
-pub fn verify(bytes: &[u8], policy: &Policy, staging: &Path) -> Result<Verified, Rejection> {
+/// Checks `bytes` against `policy` and `freshness`, unpacks the model into `staging`
+/// (created; the caller moves or removes it) and runs the test input through the streaming
+/// TCN. The device, expiry and sequence are checked right after the signature, before any
+/// byte of the model is unpacked.
+pub fn verify(
+    bytes: &[u8],
+    policy: &Policy,
+    freshness: &Freshness,
+    staging: &Path,
+) -> Result<Verified, Rejection> {
     if bytes.len() > policy.max_bytes {
         return Err(Rejection::Oversized {
             size: bytes.len(),
@@ -345,14 +431,19 @@ pub fn verify(bytes: &[u8], policy: &Policy, staging: &Path) -> Result<Verified,
         }
         Trust::BadSignature => return Err(Rejection::BadSignature),
     }
+    // The format first, read leniently, so that an older bundle (whose manifest lacks this
+    // version's fields) is named as such rather than as malformed.
+    let format: FormatOnly = serde_json::from_str(&frame.header.manifest)
+        .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))?;
+    if format.format != FORMAT || format.format_version != FORMAT_VERSION {
+        return Err(Rejection::UnsupportedFormat {
+            format: format.format,
+            version: format.format_version,
+        });
+    }
     let manifest: Manifest = serde_json::from_str(&frame.header.manifest)
         .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))?;
-    if manifest.format != FORMAT || manifest.format_version != FORMAT_VERSION {
-        return Err(Rejection::Malformed(format!(
-            "format {} v{} is not {FORMAT} v{FORMAT_VERSION}",
-            manifest.format, manifest.format_version
-        )));
-    }
+    check_freshness(&manifest, freshness)?;
     // Lengths come from the (signed) manifest, but are checked as if hostile: their sum may
     // not overflow.
     let Some(needed) = manifest.config_len.checked_add(manifest.weights_len) else {
@@ -397,6 +488,40 @@ pub fn verify(bytes: &[u8], policy: &Policy, staging: &Path) -> Result<Verified,
         sha256: sha256_hex(bytes),
         dir: staging.to_path_buf(),
     })
+}
+
+#[derive(Deserialize)]
+struct FormatOnly {
+    format: String,
+    format_version: u32,
+}
+
+/// Device, expiry, then sequence: a bundle for another suit is `wrong-device` whatever its
+/// number, and an expired one is `expired` even when it is also old.
+pub fn check_freshness(m: &Manifest, f: &Freshness) -> Result<(), Rejection> {
+    if !m.devices.iter().any(|d| d == &f.device) {
+        return Err(Rejection::WrongDevice {
+            device: f.device.clone(),
+            devices: m.devices.clone(),
+        });
+    }
+    if let Some(now) = f.now_unix
+        && now >= m.expires_at_unix
+    {
+        return Err(Rejection::Expired {
+            expires_at_unix: m.expires_at_unix,
+            now_unix: now,
+        });
+    }
+    if let Some(highest) = f.highest
+        && m.sequence <= highest
+    {
+        return Err(Rejection::Rollback {
+            sequence: m.sequence,
+            highest,
+        });
+    }
+    Ok(())
 }
 
 fn check_contract(m: &Manifest, c: &Contract) -> Result<(), Rejection> {
@@ -563,4 +688,14 @@ pub fn test_input(features: &[String], rate_hz: f64, len: usize) -> Vec<Vec<f32>
 
 pub fn sha256_hex(bytes: &[u8]) -> String {
     hex::encode(Sha256::digest(bytes))
+}
+
+/// The sha256 of the concatenation of `parts`, hex, without copying them together (a suit
+/// hashes an oversized payload in the slices it arrived in).
+pub fn sha256_hex_of_parts<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
+    let mut hasher = Sha256::new();
+    for part in parts {
+        hasher.update(part);
+    }
+    hex::encode(hasher.finalize())
 }

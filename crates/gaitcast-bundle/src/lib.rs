@@ -5,8 +5,9 @@
 //!   ([`TrustStore`]), both as small text files;
 //! - [`bundle`]: the bundle format (magic, signed JSON manifest, config, weights), how the lab
 //!   [`build`](bundle::build)s one from a model folder and how a suit
-//!   [`verify`](bundle::verify)s one (size, framing, trusted key and signature, sha256s, input
-//!   contract, loading, the test input through the streaming TCN), each failure a
+//!   [`verify`](bundle::verify)s one (size, framing, trusted key and signature, format
+//!   version, target device, expiry and sequence against the suit's [`Freshness`], sha256s,
+//!   input contract, loading, the test input through the streaming TCN), each failure a
 //!   [`Rejection`] with a stable code;
 //! - [`error`]: [`BundleError`], for key files and building.
 //!
@@ -15,7 +16,7 @@
 //! ← `bundle`.
 //!
 //! ```no_run
-//! use gaitcast_bundle::bundle::{self, BundleSource, Contract, Policy};
+//! use gaitcast_bundle::bundle::{self, BundleSource, Contract, Freshness, Policy};
 //! use gaitcast_bundle::{LabKey, TrustStore};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let key = LabKey::read("keys/lab.key".as_ref())?;
@@ -25,6 +26,9 @@
 //!     experiment: "hugadb",
 //!     model: "tcn",
 //!     delta: -27,
+//!     devices: &["suit-01".to_string()],
+//!     sequence: 1,
+//!     valid_for_s: bundle::DEFAULT_VALID_FOR_S,
 //! };
 //! let built = bundle::build(&source, &key)?;
 //! let policy = Policy {
@@ -32,7 +36,9 @@
 //!     contract: Contract::default(),
 //!     max_bytes: bundle::DEFAULT_MAX_BYTES,
 //! };
-//! let verified = bundle::verify(&built.bytes, &policy, "staging".as_ref())?;
+//! // The suit `suit-01`, which has accepted nothing yet.
+//! let freshness = Freshness::now("suit-01", None);
+//! let verified = bundle::verify(&built.bytes, &policy, &freshness, "staging".as_ref())?;
 //! assert_eq!(verified.manifest.model_id, "abc");
 //! # Ok(())
 //! # }
@@ -42,6 +48,8 @@ pub mod bundle;
 pub mod error;
 pub mod keys;
 
-pub use bundle::{Bundle, BundleSource, Contract, Manifest, Policy, Rejection, Verified};
+pub use bundle::{
+    Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
+};
 pub use error::{BundleError, Result};
 pub use keys::{LabKey, TrustStore};

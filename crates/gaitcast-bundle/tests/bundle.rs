@@ -25,7 +25,8 @@ fn a_built_bundle_verifies_and_carries_the_same_model() {
     assert_eq!(bundle::peek(&b.bytes).expect("peek"), b.manifest);
 
     let staging = dir.path().join("staging");
-    let v = bundle::verify(&b.bytes, &common::policy(&key), &staging).expect("verify");
+    let v = bundle::verify(&b.bytes, &common::policy(&key), &common::fresh(), &staging)
+        .expect("verify");
     assert_eq!(v.manifest, b.manifest);
     assert_eq!(v.sha256, b.sha256);
     // The unpacked model is the published one: same outputs on a sequence of test samples.
@@ -49,7 +50,9 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
     let b = common::build(&common::model_dir(dir.path(), "m", 1), "model-1", &key);
     let policy = common::policy(&key);
     let staging = dir.path().join("staging");
-    let reject = |bytes: &[u8]| bundle::verify(bytes, &policy, &staging).expect_err("rejected");
+    let reject = |bytes: &[u8]| {
+        bundle::verify(bytes, &policy, &common::fresh(), &staging).expect_err("rejected")
+    };
 
     // One flipped bit in the weights: the hash says so.
     let mut altered = b.bytes.clone();
@@ -95,7 +98,7 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
         max_bytes: b.bytes.len() - 1,
         ..policy.clone()
     };
-    let r = bundle::verify(&b.bytes, &small, &staging).expect_err("oversized");
+    let r = bundle::verify(&b.bytes, &small, &common::fresh(), &staging).expect_err("oversized");
     assert!(matches!(r, Rejection::Oversized { .. }), "{r}");
 
     // Signed by a key the suit does not trust.
@@ -112,7 +115,8 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
         trust: TrustStore::new(vec![key.public(), stranger.public()]),
         ..policy.clone()
     };
-    bundle::verify(&foreign.bytes, &both, &staging).expect("trusted once configured");
+    bundle::verify(&foreign.bytes, &both, &common::fresh(), &staging)
+        .expect("trusted once configured");
 
     // A wrong input contract, validly signed.
     for (edit, expect) in [
@@ -144,7 +148,8 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
         },
         ..policy.clone()
     };
-    let r = bundle::verify(&b.bytes, &other_contract, &staging).expect_err("contract");
+    let r = bundle::verify(&b.bytes, &other_contract, &common::fresh(), &staging)
+        .expect_err("contract");
     assert_eq!(r.code(), "contract");
 
     // Validly signed, but the expected output is not what the weights produce.
@@ -157,5 +162,83 @@ fn damaged_and_foreign_bundles_are_rejected_with_their_reason() {
     assert!(r.to_string().contains("differ"), "{r}");
 
     // The untouched bundle still verifies.
-    bundle::verify(&b.bytes, &policy, &staging).expect("still fine");
+    bundle::verify(&b.bytes, &policy, &common::fresh(), &staging).expect("still fine");
+}
+
+#[test]
+fn a_bundle_is_bound_to_its_devices_its_sequence_and_its_expiry() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let key = common::lab_key();
+    let model = common::model_dir(dir.path(), "m", 1);
+    let devices = vec!["suit-a".to_string(), "suit-b".to_string()];
+    let b = common::build_for(&model, "model-1", &key, &devices, 7);
+    assert_eq!(b.manifest.devices, devices);
+    assert_eq!(b.manifest.sequence, 7);
+    assert_eq!(b.manifest.format_version, 2);
+    let now = bundle::unix_now();
+    assert!(b.manifest.expires_at_unix >= now + bundle::DEFAULT_VALID_FOR_S - 60);
+    let policy = common::policy(&key);
+    let staging = dir.path().join("staging");
+    let at = |device: &str, highest: Option<u64>| bundle::Freshness::now(device, highest);
+    let check = |bytes: &[u8], f: &bundle::Freshness| bundle::verify(bytes, &policy, f, &staging);
+
+    // Every named device takes it while its sequence is new.
+    for (device, highest) in [("suit-a", None), ("suit-b", Some(6)), ("suit-a", Some(0))] {
+        check(&b.bytes, &at(device, highest)).expect("fresh");
+    }
+    // Another device, an equal or higher sequence already accepted: refused, with the numbers.
+    let r = check(&b.bytes, &at("suit-c", None)).expect_err("wrong device");
+    assert_eq!(r.code(), "wrong-device");
+    assert!(r.to_string().contains("suit-c"), "{r}");
+    for highest in [7, 8, 1000] {
+        let r = check(&b.bytes, &at("suit-a", Some(highest))).expect_err("rollback");
+        assert_eq!(
+            r,
+            Rejection::Rollback {
+                sequence: 7,
+                highest
+            }
+        );
+        assert_eq!(r.code(), "rollback");
+    }
+    // Expired: validly signed by the lab, but its time is over; a restore (no clock) keeps it.
+    let expired = resign(&b.bytes, &key, |m| m["expires_at_unix"] = (now - 1).into());
+    let r = check(&expired, &at("suit-a", None)).expect_err("expired");
+    assert_eq!(r.code(), "expired", "{r}");
+    let restore = bundle::Freshness {
+        now_unix: None,
+        ..at("suit-a", None)
+    };
+    check(&expired, &restore).expect("a restore does not check the clock");
+    // Changing the devices, the sequence or the expiry breaks the signature.
+    for (field, value) in [
+        ("devices", serde_json::json!(["suit-c"])),
+        ("sequence", serde_json::json!(99)),
+        ("expires_at_unix", serde_json::json!(u64::MAX)),
+    ] {
+        let (mut header, payload) = split(&b.bytes);
+        let mut manifest: Value =
+            serde_json::from_str(header["manifest"].as_str().expect("manifest")).expect("json");
+        manifest[field] = value;
+        header["manifest"] = Value::String(manifest.to_string());
+        let header = serde_json::to_vec(&header).expect("header");
+        let mut bytes = bundle::MAGIC.to_vec();
+        bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        bytes.extend_from_slice(&header);
+        bytes.extend_from_slice(&payload);
+        let r = check(&bytes, &at("suit-c", None)).expect_err("forged");
+        assert_eq!(r, Rejection::BadSignature, "{field}");
+    }
+    // A bundle of format version 1 (no devices, sequence or expiry), validly signed: refused
+    // with its own code, before its missing fields are looked for.
+    let old = resign(&b.bytes, &key, |m| {
+        let m = m.as_object_mut().expect("object");
+        for field in ["devices", "sequence", "expires_at_unix"] {
+            m.remove(field);
+        }
+        m.insert("format_version".into(), 1.into());
+    });
+    let r = check(&old, &at("suit-a", None)).expect_err("old format");
+    assert_eq!(r.code(), "unsupported-format", "{r}");
+    assert!(r.to_string().contains("v1"), "{r}");
 }

@@ -128,6 +128,15 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
         back.contains(&format!("back from {} to {}", ids[1], ids[0])),
         "{back}"
     );
+    // The rollback is a new bundle of the earlier model, numbered above every bundle before
+    // it (1 and 2 accepted, 3 refused): the suit takes it, where a replay of bundle 1 would be
+    // refused as `rollback`. The counter lives beside the suit's state, outside the catalog.
+    assert!(back.contains("for suit-t, sequence 4,"), "{back}");
+    let counter = d.join("registry/suits/suit-t/sequence");
+    assert_eq!(
+        std::fs::read_to_string(&counter).expect("counter").trim(),
+        "4"
+    );
     let suits = ok(&["suits"], d);
     assert!(
         suits.contains(&format!("suit-t: serves {}", ids[0])),
@@ -177,6 +186,28 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     );
     assert!(late.contains("steps (SA"), "{late}");
     drop(serve);
+
+    // A rebuilt catalog does not reset the numbers (they live outside it); a bad validity
+    // is refused before anything is built.
+    ok(&["registry", "rebuild"], d);
+    assert_eq!(
+        std::fs::read_to_string(&counter).expect("counter").trim(),
+        "4"
+    );
+    assert!(
+        fails(
+            &["publish", &ids[0], "--suit", "suit-t", "--valid-for", "0d"],
+            d
+        )
+        .contains("above 0")
+    );
+    assert!(
+        fails(
+            &["publish", &ids[0], "--suit", "suit-t", "--valid-for", "2w"],
+            d
+        )
+        .contains("s, m, h or d")
+    );
 
     // Nobody answers on another port: the publication times out and says so.
     let lonely = format!("tcp/127.0.0.1:{}", free_port());

@@ -172,12 +172,24 @@ impl RegistryLayout {
     pub fn suit_current_bundle(&self, device: &str) -> PathBuf {
         self.suit(device).join("current.bundle")
     }
+
+    /// The last bundle sequence number issued to a suit (a decimal integer, replaced
+    /// atomically); outside the catalog, so a rebuild never resets it.
+    pub fn suit_sequence(&self, device: &str) -> PathBuf {
+        self.suit(device).join("sequence")
+    }
+
+    /// The lock taken while a suit's next sequence number is issued.
+    pub fn suit_sequence_lock(&self, device: &str) -> PathBuf {
+        self.suit(device).join("sequence.lock")
+    }
 }
 
 /// The layout of a suit's state folder.
 ///
 /// ```text
 /// <state>/current.json             pointer to the served model (replaced atomically)
+/// <state>/sequence.json            the highest bundle sequence accepted (replaced atomically)
 /// <state>/models/<sha16>/bundle    installed, verified bundles
 /// <state>/staging/<name>/          where a bundle is unpacked and verified
 /// ```
@@ -189,6 +201,8 @@ pub struct SuitLayout {
 impl SuitLayout {
     /// The pointer file's name.
     pub const CURRENT: &'static str = "current.json";
+    /// The file of the highest accepted sequence number.
+    pub const SEQUENCE: &'static str = "sequence.json";
     /// The folder of installed models.
     pub const MODELS_DIR: &'static str = "models";
     /// The staging folder.
@@ -214,6 +228,11 @@ impl SuitLayout {
     /// The folder of installed models.
     pub fn models(&self) -> PathBuf {
         self.root.join(Self::MODELS_DIR)
+    }
+
+    /// The highest bundle sequence number the suit accepted: lower or equal ones are refused.
+    pub fn sequence(&self) -> PathBuf {
+        self.root.join(Self::SEQUENCE)
     }
 
     /// The folder name (relative to the root) of the model whose bundle has this sha256.

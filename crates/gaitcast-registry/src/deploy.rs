@@ -177,3 +177,77 @@ impl Registry {
         Ok(Rollback { current, previous })
     }
 }
+
+impl Registry {
+    /// Issues the next bundle sequence number for `suit`: one more than the last issued, kept
+    /// in `<root>/suits/<device>/sequence` ([`RegistryLayout::suit_sequence`]) outside the
+    /// catalog, so a rebuild never resets it. An exclusive lock on `sequence.lock` is held
+    /// from reading the last number to committing the next (`write_atomic`), so two
+    /// publications, in one process or several, never get the same number. A suit refuses
+    /// any bundle whose number is not above the highest it accepted.
+    ///
+    /// [`RegistryLayout::suit_sequence`]: gaitcast_layout::RegistryLayout::suit_sequence
+    pub fn next_sequence(root: &Path, suit: impl IdArg<DeviceName>) -> Result<u64> {
+        let suit = suit.into_id()?;
+        let layout = gaitcast_layout::RegistryLayout::new(root);
+        let dir = layout.suit(suit.as_ref());
+        gaitcast_layout::fs::create_dir_all(&dir)?;
+        let io = |path: std::path::PathBuf, what: &'static str| {
+            move |source: std::io::Error| RegistryError::Io { path, what, source }
+        };
+        let lock_path = layout.suit_sequence_lock(suit.as_ref());
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(io(lock_path.clone(), "open the sequence lock"))?;
+        lock.lock()
+            .map_err(io(lock_path.clone(), "lock the sequence"))?;
+        let path = layout.suit_sequence(suit.as_ref());
+        let last = match std::fs::read_to_string(&path) {
+            Ok(text) => text.trim().parse::<u64>().map_err(|e| RegistryError::Io {
+                path: path.clone(),
+                what: "read the last sequence number",
+                source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
+            Err(e) => return Err(io(path, "read the last sequence number")(e)),
+        };
+        let next = last + 1;
+        gaitcast_layout::fs::write_atomic(&path, format!("{next}\n").as_bytes())?;
+        drop(lock);
+        Ok(next)
+    }
+}
+
+#[cfg(test)]
+mod sequence_tests {
+    use super::*;
+
+    #[test]
+    fn sequences_rise_per_suit_and_are_never_reused_across_threads() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let root = dir.path().to_path_buf();
+        assert_eq!(Registry::next_sequence(&root, "suit-a").expect("a"), 1);
+        assert_eq!(Registry::next_sequence(&root, "suit-a").expect("a"), 2);
+        assert_eq!(Registry::next_sequence(&root, "suit-b").expect("b"), 1);
+        let threads: Vec<_> = (0..8)
+            .map(|_| {
+                let root = root.clone();
+                std::thread::spawn(move || {
+                    (0..10)
+                        .map(|_| Registry::next_sequence(&root, "suit-a").expect("seq"))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut all: Vec<u64> = threads
+            .into_iter()
+            .flat_map(|t| t.join().expect("thread"))
+            .collect();
+        all.sort_unstable();
+        assert_eq!(all, (3..83).collect::<Vec<u64>>());
+        assert!(Registry::next_sequence(&root, "../x").is_err());
+    }
+}

@@ -5,7 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use gaitcast_bundle::bundle::{self, Bundle, BundleSource, Contract, MAGIC, Policy};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use gaitcast_bundle::bundle::{self, Bundle, BundleSource, Contract, Freshness, MAGIC, Policy};
 use gaitcast_bundle::{LabKey, TrustStore};
 use gaitcast_data::Class;
 use gaitcast_models::model::Network;
@@ -48,7 +50,36 @@ pub fn lab_key() -> LabKey {
     LabKey::from_seed([42; 32])
 }
 
+/// The devices the tests' suits are called; [`build`] targets all of them.
+pub const TEST_DEVICES: &[&str] = &[
+    "suit-1", "suit-2", "suit-3", "suit-4", "suit-5", "suit-6", "suit-7", "suit-8", "suit-9",
+    "suit-e2e",
+];
+
+/// The lab's sequence counter of a test process: every [`build`] takes the next number, so
+/// bundles built later are newer, as the lab's registry would number them.
+static SEQUENCE: AtomicU64 = AtomicU64::new(0);
+
+/// The next sequence number of this process.
+pub fn next_sequence() -> u64 {
+    SEQUENCE.fetch_add(1, Ordering::SeqCst) + 1
+}
+
+/// A bundle of the model in `dir` for every test device, with the next sequence number, valid
+/// for the default time.
 pub fn build(dir: &Path, model_id: &str, key: &LabKey) -> Bundle {
+    let devices: Vec<String> = TEST_DEVICES.iter().map(|d| d.to_string()).collect();
+    build_for(dir, model_id, key, &devices, next_sequence())
+}
+
+/// A bundle for `devices` with this `sequence`.
+pub fn build_for(
+    dir: &Path,
+    model_id: &str,
+    key: &LabKey,
+    devices: &[String],
+    sequence: u64,
+) -> Bundle {
     bundle::build(
         &BundleSource {
             dir,
@@ -56,10 +87,18 @@ pub fn build(dir: &Path, model_id: &str, key: &LabKey) -> Bundle {
             experiment: "test",
             model: "tcn",
             delta: -27,
+            devices,
+            sequence,
+            valid_for_s: bundle::DEFAULT_VALID_FOR_S,
         },
         key,
     )
     .expect("build")
+}
+
+/// A first bundle arriving now at `suit-1`.
+pub fn fresh() -> Freshness {
+    Freshness::now("suit-1", None)
 }
 
 pub fn policy(key: &LabKey) -> Policy {

@@ -8,6 +8,12 @@
 //! chooses δ and the rollback target. Every publication is recorded in the registry's deployment log with its outcome;
 //! the bytes last published to each suit are kept under `registry/suits/<device>/` so that
 //! `gaitcast bridge serve` can hand them to suits that join later.
+//!
+//! Every bundle names its suit, expires (`--valid-for`, seven days by default) and carries
+//! the suit's next sequence number, issued by the registry
+//! ([`Registry::next_sequence`], a counter under `registry/suits/<device>/`): a suit refuses
+//! any bundle not above the highest it accepted, so `gaitcast rollback` publishes the earlier
+//! model as a new, higher-numbered bundle, and a captured old bundle cannot be replayed.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -88,6 +94,10 @@ pub struct LabArgs {
     /// Seconds to wait for the suit's ack (finite, 0 to 3600).
     #[arg(long, default_value_t = 10.0, value_parser = seconds)]
     pub timeout: f64,
+    /// How long the bundle stays valid: a number with s, m, h or d (e.g. 12h, 7d; at most
+    /// 365d). A suit refuses it afterwards (`expired`).
+    #[arg(long = "valid-for", default_value = "7d", value_parser = validity)]
+    pub valid_for_s: u64,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -106,6 +116,32 @@ fn seconds(text: &str) -> std::result::Result<f64, String> {
             "`{text}`: seconds must be a finite number from 0 to 3600"
         ))
     }
+}
+
+/// A validity such as `90s`, `30m`, `12h` or `7d`, in seconds: above 0, at most 365 days.
+fn validity(text: &str) -> std::result::Result<u64, String> {
+    let text = text.trim();
+    let (number, unit) = text.split_at(text.len().saturating_sub(1));
+    let scale = match unit {
+        "s" => 1,
+        "m" => 60,
+        "h" => 3600,
+        "d" => 86_400,
+        _ => {
+            return Err(format!(
+                "`{text}`: expected a number with s, m, h or d, e.g. 7d"
+            ));
+        }
+    };
+    let seconds = number
+        .parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(scale))
+        .ok_or_else(|| format!("`{text}`: expected a whole number before the unit"))?;
+    if seconds == 0 || seconds > 365 * 86_400 {
+        return Err(format!("`{text}`: a validity is above 0 and at most 365d"));
+    }
+    Ok(seconds)
 }
 
 #[derive(Args)]
@@ -156,7 +192,14 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
     }
 }
 
-fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
+fn build(
+    entry: &ModelEntry,
+    delta: i64,
+    key: &LabKey,
+    device: &DeviceName,
+    sequence: u64,
+    valid_for_s: u64,
+) -> Result<Bundle> {
     Ok(bundle::build(
         &BundleSource {
             dir: &entry.dir,
@@ -164,6 +207,9 @@ fn build(entry: &ModelEntry, delta: i64, key: &LabKey) -> Result<Bundle> {
             experiment: &entry.experiment,
             model: &entry.model,
             delta,
+            devices: &[device.to_string()],
+            sequence,
+            valid_for_s,
         },
         key,
     )?)
@@ -189,12 +235,17 @@ fn publish_and_record(
     let keys = SuitKeys::new(device)?;
     let key = LabKey::read(&lab.key)
         .with_context(|| "the lab key (create one with `gaitcast keys generate`)".to_string())?;
-    let bundle = build(entry, delta, &key)?;
+    let root = super::registry::root()?;
+    // A fresh number for every bundle built, published or not: numbers are never reused.
+    let sequence = Registry::next_sequence(&root, device)?;
+    let bundle = build(entry, delta, &key, device, sequence, lab.valid_for_s)?;
     println!(
-        "bundle of {} ({} {}, δ = {delta}): {} bytes, sha256 {}…, signed by {}",
+        "bundle of {} ({} {}, δ = {delta}) for {device}, sequence {sequence}, valid for {} s: \
+         {} bytes, sha256 {}…, signed by {}",
         entry.model_id,
         entry.experiment,
         entry.model,
+        lab.valid_for_s,
         bundle.bytes.len(),
         &bundle.sha256[..16],
         key.id()
@@ -212,15 +263,14 @@ fn publish_and_record(
     drop(session);
     let detail = match outcome.ack() {
         Some(ack) => format!(
-            "{note}sha256={}; {}: {}",
+            "{note}sequence={sequence}; sha256={}; {}: {}",
             bundle.sha256, ack.code, ack.reason
         ),
         None => format!(
-            "{note}sha256={}; no ack within {} s",
+            "{note}sequence={sequence}; sha256={}; no ack within {} s",
             bundle.sha256, lab.timeout
         ),
     };
-    let root = super::registry::root()?;
     // The log first, without the catalog: what the suit now serves is recorded even when a
     // `query` holds the catalog; the next writable open indexes it.
     let recorded = gaitcast_registry::append_deployment(
