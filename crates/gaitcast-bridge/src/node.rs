@@ -20,7 +20,9 @@
 //! publication until it is answered, and serves it to late joiners), are answered
 //! `already-serving` without any check: nothing changes. A restored bundle is not checked
 //! against the clock: a suit that reboots keeps assisting with its model after the model's
-//! expiry, and only refuses expired *new* bundles.
+//! expiry, and only refuses expired *new* bundles. A suit upgraded from format version 1
+//! finds its persisted bundle `unsupported-format`, starts without a model and asks the lab
+//! for its current one, as a new suit does: the lab must publish (a v2 bundle) once.
 //!
 //! The receive path is bounded: the session's zenoh `transport/link/rx/max_message_size` is
 //! the bundle limit plus [`FRAME_SLACK`] (larger messages are dropped by zenoh before they

@@ -368,13 +368,18 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
         println!("live ({} answering):", live.len());
         for s in live {
             println!(
-                "  {}: model {} since {} — {} samples, {} accepted, {} rejected",
+                "  {}: model {} since {} — {} samples, {} accepted, {} rejected ({} oversized), \
+                 {} dropped unanswered; highest sequence {}",
                 s.device,
                 s.model_id.as_deref().unwrap_or("none"),
                 s.since.as_deref().unwrap_or("-"),
                 s.samples,
                 s.accepted,
-                s.rejected
+                s.rejected,
+                s.oversized,
+                s.dropped,
+                s.highest_sequence
+                    .map_or_else(|| "none".to_string(), |h| h.to_string())
             );
         }
     }
