@@ -19,7 +19,10 @@ models:
     channels: [16, 32, 64]
     kernel: 5
     dilations: [1, 2, 4]
-    epochs: 2
+    epochs: 8                 # enough for the TCN to learn here (2 epochs stayed at chance)
+    min-epochs: 4
+    patience: 3
+    validation: { share: 0.2 }
   transformer:
     arch: transformer
     d-model: 16

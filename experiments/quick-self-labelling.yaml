@@ -14,7 +14,9 @@ seeds: [0]
 models:
   tcn:
     arch: tcn
-    epochs: 2
+    epochs: 6                 # 2 epochs stayed at chance; each day retrains from scratch
+    min-epochs: 4
+    patience: 3
 protocol:
   self-labelling-days:
     days: 3

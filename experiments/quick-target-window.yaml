@@ -13,7 +13,10 @@ seeds: [0]
 models:
   tcn:
     arch: tcn
-    epochs: 2
+    epochs: 8                 # enough for the TCN to learn here (2 epochs stayed at chance)
+    min-epochs: 4
+    patience: 3
+    validation: { share: 0.2 }
   transformer:
     arch: transformer
     d-model: 16

@@ -66,7 +66,9 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         println!("\n== {}", spec.display());
         let s = super::experiment::run(&super::experiment::RunArgs {
             spec: spec.clone(),
-            jobs: 1,
+            // Two cores are the least a lab machine has; one-thread runs two at a time are
+            // faster than one two-thread run for these small models.
+            jobs: 2,
             ..Default::default()
         })?;
         if s.failed > 0 {
