@@ -10,13 +10,7 @@ fn sql_reads_the_registry_and_nothing_outside_it() {
     let work = tempfile::tempdir().expect("tempdir");
     let dir = work.path();
     synth(dir, 3, 0);
-    std::fs::write(
-        dir.join("forests.yaml"),
-        "name: forests\ndataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }\n\
-         window: { target-half: 15 }\nfolds: leave-one-user-out\nseeds: [0]\n\
-         models:\n  rf:\n    arch: random-forest\n    trees: 4\nprotocol: cross-validation\n",
-    )
-    .expect("spec");
+    std::fs::write(dir.join("forests.yaml"), common::forest_spec("forests")).expect("spec");
     ok(&["run", "forests.yaml"], dir);
     ok(&["keys", "generate"], dir);
     let key = std::fs::read(dir.join("keys/lab.key")).expect("the lab's secret key");

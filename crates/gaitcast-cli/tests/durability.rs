@@ -4,21 +4,8 @@
 
 mod common;
 
-use common::{fails, gaitcast, ok, output, synth};
+use common::{fails, forest_spec, gaitcast, ok, output, synth};
 use std::path::Path;
-
-const SPEC: &str = r#"
-name: forests
-dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
-window: { target-half: 15 }
-folds: leave-one-user-out
-seeds: [0]
-models:
-  rf:
-    arch: random-forest
-    trees: 4
-protocol: cross-validation
-"#;
 
 fn run_ids(dir: &Path) -> Vec<String> {
     let mut ids: Vec<String> = std::fs::read_dir(dir.join("registry/runs"))
@@ -43,7 +30,7 @@ fn a_torn_parquet_file_in_a_complete_run_is_moved_aside_and_recomputed() {
     let work = tempfile::tempdir().expect("tempdir");
     let dir = work.path();
     synth(dir, 3, 0);
-    std::fs::write(dir.join("forests.yaml"), SPEC).expect("spec");
+    std::fs::write(dir.join("forests.yaml"), forest_spec("forests")).expect("spec");
     ok(&["run", "forests.yaml"], dir);
     let ids = run_ids(dir);
     assert_eq!(ids.len(), 3);
@@ -161,8 +148,8 @@ fn a_queue_entry_that_cannot_be_planned_is_reported_and_the_others_run() {
     let work = tempfile::tempdir().expect("tempdir");
     let dir = work.path();
     synth(dir, 3, 0);
-    std::fs::write(dir.join("broken.yaml"), SPEC.replace("forests", "broken")).expect("spec");
-    std::fs::write(dir.join("forests.yaml"), SPEC).expect("spec");
+    std::fs::write(dir.join("broken.yaml"), forest_spec("broken")).expect("spec");
+    std::fs::write(dir.join("forests.yaml"), forest_spec("forests")).expect("spec");
     ok(&["queue", "add", "broken.yaml"], dir);
     ok(&["queue", "add", "forests.yaml"], dir);
     // Broken after it was queued.

@@ -11,7 +11,7 @@
 
 mod common;
 
-use common::{synth, text};
+use common::{synth, text, tiny_spec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -130,30 +130,18 @@ fn settle(cluster: &Cluster, dir: &Path) -> BTreeMap<String, (String, String)> {
     }
 }
 
-const SWEEP: &str = r#"
-name: sweep
-dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
-window: { target-half: 15 }
-folds: leave-one-user-out
-seeds: [0, 1]
-models:
-  tcn:
-    arch: tcn
-    channels: [8, 8, 8]
-    epochs: 1
-    batch: 4
-    crop: 128
-    max-steps-per-epoch: 2
-    val-users: 0
-  rf:
-    arch: random-forest
-    trees: 4
-protocol: cross-validation
-store-predictions: { offsets: [0], sequences: first }
-resources:
-  tcn: { mem-mb: 600, time-min: 7 }
-  rf: { time-min: 3 }
-"#;
+/// Twelve runs (a tiny TCN and a four-tree forest, 3 users × 2 seeds) with per-model resources.
+fn sweep() -> String {
+    tiny_spec("sweep", None, 2, true).replace("seeds: [0]", "seeds: [0, 1]")
+        + "resources:\n  tcn: { mem-mb: 600, time-min: 7 }\n  rf: { time-min: 3 }\n"
+}
+
+/// `gaitcast run sweep.yaml --executor slurm` with `extra` flags; its output.
+fn submit(cluster: &Cluster, dir: &Path, extra: &[&str]) -> String {
+    let mut args = vec!["run", "sweep.yaml", "--executor", "slurm"];
+    args.extend_from_slice(extra);
+    ok(cluster, &args, dir)
+}
 
 fn manifests(dir: &Path) -> Vec<serde_json::Value> {
     let mut out: Vec<(String, serde_json::Value)> = std::fs::read_dir(dir.join("registry/slurm"))
@@ -203,24 +191,13 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
     let work = tempfile::tempdir().expect("tempdir");
     let dir = work.path();
     synth(dir, 3, 0);
-    std::fs::write(dir.join("sweep.yaml"), SWEEP).expect("spec");
+    std::fs::write(dir.join("sweep.yaml"), sweep()).expect("spec");
 
     // First submission, one task at a time, cancelled almost at once.
-    let out = ok(
+    let out = submit(
         &cluster,
-        &[
-            "run",
-            "sweep.yaml",
-            "--executor",
-            "slurm",
-            "--throttle",
-            "1",
-            "--mem-mb",
-            "400",
-            "--time-min",
-            "5",
-        ],
         dir,
+        &["--throttle", "1", "--mem-mb", "400", "--time-min", "5"],
     );
     assert!(
         out.contains("submitted job") && out.contains("12 array tasks"),
@@ -269,18 +246,7 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
     );
 
     // Second submission: only the runs that are not done.
-    let out = ok(
-        &cluster,
-        &[
-            "run",
-            "sweep.yaml",
-            "--executor",
-            "slurm",
-            "--mem-mb",
-            "400",
-        ],
-        dir,
-    );
+    let out = submit(&cluster, dir, &["--mem-mb", "400"]);
     assert!(out.contains("submitted job"), "{out}");
     let both = manifests(dir);
     assert_eq!(both.len(), 2);
@@ -308,7 +274,7 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
         end.values().all(|(s, _)| s == "done"),
         "every run done: {end:?}"
     );
-    let out = ok(&cluster, &["run", "sweep.yaml", "--executor", "slurm"], dir);
+    let out = submit(&cluster, dir, &[]);
     assert!(out.contains("nothing to submit"), "{out}");
 
     // Each run committed exactly once (executions, not folders).

@@ -12,8 +12,8 @@
 pub mod claims;
 pub mod error;
 pub mod evaluate;
-pub mod executor;
 pub mod execute;
+pub mod executor;
 pub mod queue;
 pub mod report;
 pub mod results;

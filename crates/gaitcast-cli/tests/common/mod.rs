@@ -106,3 +106,22 @@ store-predictions: {{ offsets: [0], sequences: first }}
 "#
     )
 }
+
+/// A seconds-long cross-validation spec named `name` on `data/synthetic`: a four-tree Random
+/// Forest only, leave-one-user-out, seed 0.
+pub fn forest_spec(name: &str) -> String {
+    format!(
+        r#"
+name: {name}
+dataset: {{ path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }}
+window: {{ target-half: 15 }}
+folds: leave-one-user-out
+seeds: [0]
+models:
+  rf:
+    arch: random-forest
+    trees: 4
+protocol: cross-validation
+"#
+    )
+}
