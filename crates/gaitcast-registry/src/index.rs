@@ -155,6 +155,14 @@ impl Registry {
         let live = PARQUET_KINDS
             .each_ref()
             .map(|kind| views::any_file(&self.root, kind));
+        // A reader reuses the views the last writer stored when they read this root's files
+        // for exactly the kinds that have files: creating a view binds it, which reads the
+        // footer of every file it globs, so rebuilding them made every read-only open cost
+        // grow with the number of runs.
+        if self.access == Access::ReadOnly && self.stored_views_fit(&live) {
+            self.live = live;
+            return Ok(());
+        }
         // A read-only catalog cannot hold new views: they go to this connection's temporary
         // schema, which DuckDB searches first.
         let create = if self.access == Access::ReadOnly {
@@ -185,6 +193,37 @@ impl Registry {
         }
         self.live = live;
         Ok(())
+    }
+
+    /// True when the catalog's stored views exist and each Parquet view reads this root's
+    /// files exactly for the kinds in `live` (a moved registry, or a kind whose first file
+    /// appeared since, does not fit).
+    fn stored_views_fit(&self, live: &[bool]) -> bool {
+        let Ok(mut statement) = self.conn.prepare(
+            "SELECT view_name, sql FROM duckdb_views() WHERE NOT temporary AND NOT internal",
+        ) else {
+            return false;
+        };
+        let Ok(rows) = statement.query_map([], |row| {
+            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
+        }) else {
+            return false;
+        };
+        let stored: std::collections::BTreeMap<String, String> = rows.flatten().collect();
+        let kinds_fit = PARQUET_KINDS.iter().zip(live).all(|(kind, &has_files)| {
+            stored.get(kind.name).is_some_and(|sql| {
+                let body = views::parquet_view_body(&self.root, kind, has_files);
+                match body.split_once("read_parquet(") {
+                    // The glob literal of this root and kind.
+                    Some((_, files)) => sql.contains(files.split(',').next().unwrap_or(files)),
+                    None => !sql.contains("read_parquet"),
+                }
+            })
+        });
+        kinds_fit
+            && JOINED_VIEWS
+                .iter()
+                .all(|(name, _)| stored.contains_key(*name))
     }
 
     /// Checks every complete run folder's Parquet files; each damaged run is moved aside

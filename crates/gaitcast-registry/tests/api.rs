@@ -434,3 +434,42 @@ fn a_deployment_appended_while_the_catalog_was_busy_is_indexed_at_the_next_open(
     assert_eq!(reg.deployments_for("suit-07").expect("list").len(), 1);
     drop(dir);
 }
+
+#[test]
+fn a_reader_reuses_the_stored_views_unless_they_read_another_place() {
+    let (dir, reg) = registry();
+    let root = reg.root().to_path_buf();
+    drop(reg);
+    let temporary_views = |reg: &Registry| -> i64 {
+        reg.query("SELECT count(*) FROM duckdb_views() WHERE temporary AND NOT internal")
+            .expect("views")
+            .rows[0][0]
+            .as_i64()
+            .expect("count")
+    };
+    let metrics = |reg: &Registry| -> i64 {
+        reg.query("SELECT count(*) FROM metrics")
+            .expect("metrics")
+            .rows[0][0]
+            .as_i64()
+            .expect("count")
+    };
+    let reader = Registry::open_read_only(&root).expect("read-only");
+    assert_eq!(
+        temporary_views(&reader),
+        0,
+        "the writer's views fit: reused"
+    );
+    let rows = metrics(&reader);
+    assert!(rows > 0);
+    drop(reader);
+    // Moved: the stored views name the old place, so the reader makes its own.
+    let moved = dir.path().join("moved");
+    std::fs::rename(&root, &moved).expect("move the registry");
+    let reader = Registry::open_read_only(&moved).expect("read-only at the new place");
+    assert!(
+        temporary_views(&reader) > 0,
+        "its own views over the new place"
+    );
+    assert_eq!(metrics(&reader), rows);
+}
