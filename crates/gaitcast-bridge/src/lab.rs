@@ -1,5 +1,12 @@
 //! The lab side: publish a bundle to a suit and wait for its answer; serve the current bundles
 //! to suits that join later; ask suits for their status.
+//!
+//! An answer counts only when it is authenticated: signed by the suit's enrolled key over the
+//! device, the sha256 and the sequence this lab published ([`crate::ack`]). Any client on the
+//! network can put a JSON ack on a suit's `ack` key; one that is unsigned, signed by another
+//! key, or bound to another bundle, sequence or device is kept as the reason of an
+//! [`PublishOutcome::Unverified`] outcome, and the lab goes on waiting for the suit's own
+//! answer until the timeout (so a forged ack cannot hide the real one either).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -7,8 +14,10 @@ use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::query::Queryable;
 
+use crate::ack::AckClaim;
 use crate::bundle::Bundle;
 use crate::error::{BridgeError, Result};
+use crate::keys::VerifyingKey;
 use crate::net::{ALL_STATUS, Ack, NetConfig, SuitKeys, SuitStatus};
 
 /// How often a publication is repeated until the suit answers: a suit whose subscription has
@@ -23,26 +32,75 @@ pub enum PublishOutcome {
     Accepted(Ack),
     /// The suit refused it and keeps its model; the ack says why.
     Rejected(Ack),
+    /// Only answers that are not authenticated came (unsigned, another key, another bundle,
+    /// sequence or device; or no suit key was enrolled): never counted as accepted. The first
+    /// such ack and why it does not count.
+    Unverified { ack: Ack, why: String },
     /// No answer within the timeout.
     Timeout,
 }
 
 impl PublishOutcome {
-    /// `accepted`, `rejected` or `timeout`: what the registry records.
+    /// `accepted`, `rejected`, `unverified-ack` or `timeout`: what the registry records.
     pub fn name(&self) -> &'static str {
         match self {
             Self::Accepted(_) => "accepted",
             Self::Rejected(_) => "rejected",
+            Self::Unverified { .. } => UNVERIFIED_ACK,
             Self::Timeout => "timeout",
         }
     }
 
     pub fn ack(&self) -> Option<&Ack> {
         match self {
-            Self::Accepted(a) | Self::Rejected(a) => Some(a),
+            Self::Accepted(a) | Self::Rejected(a) | Self::Unverified { ack: a, .. } => Some(a),
             Self::Timeout => None,
         }
     }
+}
+
+/// The outcome word for an answer that is not authenticated.
+pub const UNVERIFIED_ACK: &str = "unverified-ack";
+
+/// Why `ack` does not authenticate the suit's answer to the bundle `sha256` with `sequence`
+/// for `device`, checked against the enrolled suit key (`None`: none is enrolled).
+pub fn check_ack(
+    ack: &Ack,
+    device: &str,
+    sha256: &str,
+    sequence: Option<u64>,
+    enrolled: Option<&VerifyingKey>,
+) -> std::result::Result<(), String> {
+    let Some(enrolled) = enrolled else {
+        return Err(format!(
+            "no suit key is enrolled for {device}, so no ack can be authenticated (enroll the \
+             suit's public key: gaitcast keys enroll --suit {device} <suit.pub>)"
+        ));
+    };
+    if ack.device != device {
+        return Err(format!(
+            "the ack names device {:?}, not {device}",
+            ack.device
+        ));
+    }
+    if ack.sequence != sequence {
+        let show = |s: Option<u64>| s.map_or_else(|| "none".to_string(), |s| s.to_string());
+        return Err(format!(
+            "the ack names sequence {}, not the {} published",
+            show(ack.sequence),
+            show(sequence)
+        ));
+    }
+    let claim = AckClaim {
+        device,
+        bundle_sha256: sha256,
+        sequence,
+        accepted: ack.accepted,
+        code: &ack.code,
+    };
+    claim
+        .verify(enrolled, ack.key_id.as_deref(), ack.signature.as_deref())
+        .map_err(|e| e.to_string())
 }
 
 /// A lab session.
@@ -61,26 +119,35 @@ impl Lab {
         &self.session
     }
 
-    /// Publishes `bundle` to the suit and waits up to `timeout` for its ack. While it waits,
-    /// it also answers the suit's model queries with this bundle (a suit that starts now gets
-    /// it on joining).
+    /// Publishes `bundle` to the suit and waits up to `timeout` for its authenticated ack:
+    /// signed by `suit_key` (the suit's enrolled public key; `None`: none is enrolled, and no
+    /// answer can count) over this bundle's sha256 and sequence ([`check_ack`]). While it
+    /// waits, it also answers the suit's model queries with this bundle (a suit that starts
+    /// now gets it on joining).
     pub fn publish(
         &self,
         keys: &SuitKeys,
         bundle: &Bundle,
+        suit_key: Option<&VerifyingKey>,
         timeout: Duration,
     ) -> Result<PublishOutcome> {
-        self.publish_bytes(keys, &bundle.bytes, &bundle.sha256, timeout)
+        self.publish_bytes(keys, &bundle.bytes, &bundle.sha256, suit_key, timeout)
     }
 
-    /// [`publish`](Self::publish) of raw bytes (tests send damaged bundles this way).
+    /// [`publish`](Self::publish) of raw bytes (tests send damaged bundles this way). The
+    /// sequence the ack must name is the one these bytes' manifest carries, as the suit
+    /// reads it ([`bundle::peek`](crate::bundle::peek); none for bytes without a readable
+    /// manifest).
     pub fn publish_bytes(
         &self,
         keys: &SuitKeys,
         bytes: &[u8],
         sha256: &str,
+        suit_key: Option<&VerifyingKey>,
         timeout: Duration,
     ) -> Result<PublishOutcome> {
+        let sequence = crate::bundle::peek(bytes).ok().map(|m| m.sequence);
+        let mut unverified = None;
         let acks = self
             .session
             .declare_subscriber(keys.ack())
@@ -92,7 +159,10 @@ impl Lab {
         loop {
             let now = Instant::now();
             if now >= deadline {
-                return Ok(PublishOutcome::Timeout);
+                return Ok(match unverified {
+                    Some((ack, why)) => PublishOutcome::Unverified { ack, why },
+                    None => PublishOutcome::Timeout,
+                });
             }
             if now >= next_put {
                 self.session
@@ -114,6 +184,15 @@ impl Lab {
             if ack.bundle_sha256 != sha256 {
                 continue; // an answer to another publication
             }
+            if let Err(why) = check_ack(&ack, keys.device(), sha256, sequence, suit_key) {
+                if suit_key.is_none() {
+                    // Nothing could ever authenticate an answer: the first one is the outcome.
+                    return Ok(PublishOutcome::Unverified { ack, why });
+                }
+                // Kept (the first one) and said if nothing better comes; keep waiting.
+                unverified.get_or_insert((ack, why));
+                continue;
+            }
             return Ok(if ack.accepted {
                 PublishOutcome::Accepted(ack)
             } else {
@@ -131,6 +210,29 @@ impl Lab {
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(BridgeError::zenoh(format!("put {}", keys.model())))
+    }
+
+    /// Puts `bytes` on any key once: what any client on the network can do (the tests put
+    /// hand-written acks this way, as an attacker would).
+    pub fn put_raw(&self, key: &str, bytes: Vec<u8>) -> Result<()> {
+        self.session
+            .put(key, bytes)
+            .wait()
+            .map_err(BridgeError::zenoh(format!("put {key}")))
+    }
+
+    /// The next payload put on `key` within `timeout` (`None`: nothing came): how a client
+    /// that is not the suit sees a publication.
+    pub fn receive_one(&self, key: &str, timeout: Duration) -> Result<Option<Vec<u8>>> {
+        let sub = self
+            .session
+            .declare_subscriber(key)
+            .wait()
+            .map_err(BridgeError::zenoh(format!("subscribe to {key}")))?;
+        let sample = sub
+            .recv_timeout(timeout)
+            .map_err(BridgeError::zenoh(format!("receive on {key}")))?;
+        Ok(sample.map(|s| s.payload().to_bytes().into_owned()))
     }
 
     /// Answers queries on the suit's model key with `bytes` until the returned handle drops.

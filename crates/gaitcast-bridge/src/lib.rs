@@ -9,8 +9,9 @@
 //!   publish the step classes;
 //! - [`suit`]: the suit program's one entry point ([`suit::run`]), shared by the standalone
 //!   `gaitcast-suit` binary and `gaitcast suit`;
-//! - [`bundle`], [`keys`]: re-exported from `gaitcast-bundle`, which owns the bundle format,
-//!   its verification and the lab's keys without any networking.
+//! - [`bundle`], [`keys`], [`ack`]: re-exported from `gaitcast-bundle`, which owns the bundle
+//!   format, its verification, the lab's and the suits' keys and what an ack signature covers,
+//!   without any networking.
 //!
 //! Only this crate knows zenoh; the suit's signal processing lives in `gaitcast-suit`, the
 //! registry of deployments in `gaitcast-registry`, which this crate does not link (a suit
@@ -38,7 +39,10 @@
 //! Ack         {"device", "bundle_sha256" (of the bytes received, even garbage), "model_id"
 //!              (claimed by the manifest, or null), "accepted", "code" (accepted |
 //!              already-serving | a Rejection code), "reason", "serving" (model id or null),
-//!              "at" (RFC 3339)}
+//!              "at" (RFC 3339), "sequence" (the manifest's sequence, or null when no
+//!              manifest could be read), "key_id" (the signing suit key's id, or null),
+//!              "signature" (hex, 64 bytes: the suit key's ed25519 signature of the ack
+//!              claim below, or null: unsigned)}
 //! SuitStatus  {"device", "model_id", "bundle_sha256", "since" (each null while nothing is
 //!              served), "accepted", "rejected", "samples", "highest_sequence" (the highest
 //!              bundle sequence accepted, or null), "oversized" (payloads over the bundle
@@ -79,6 +83,28 @@
 //! checked again; a newer bundle of the same model is recorded (its sequence) and answered
 //! `already-serving` too.
 //!
+//! An ack is signed by the suit's own key (`gaitcast keys generate --suit <device>`,
+//! `gaitcast-suit --key`), never the lab's. The signature covers these bytes, the ack claim
+//! ([`ack`]), each line ending in `\n`:
+//!
+//! ```text
+//! gaitcast-ack v1
+//! device <device>
+//! bundle_sha256 <hex sha256 of the bytes received>
+//! sequence <the manifest's sequence, decimal, or none>
+//! accepted <true | false>
+//! code <the ack's code>
+//! ```
+//!
+//! The lab records a deployment `accepted` only when the ack's signature verifies (ed25519
+//! `verify_strict`) under the suit key enrolled at the lab (`gaitcast keys enroll`,
+//! `registry/suits/<device>/suit.pub`) over the claim built from the device, sha256 and
+//! sequence the lab published and the ack's `accepted` and `code`. `reason`, `serving`,
+//! `model_id` and `at` are not signed and are only shown. An ack for the bundle published
+//! that is unsigned (`signature` null or absent), names another key, or whose signature does
+//! not verify is recorded `unverified-ack` (why in the detail) and never counts; the lab goes
+//! on waiting for an authenticated one until its timeout.
+//!
 //! Bounds on what a suit receives: its zenoh session reassembles no message over the bundle
 //! limit plus 64 KiB (`transport/link/rx/max_message_size`; larger ones are dropped by zenoh,
 //! unanswered); a payload over the limit is answered `oversized` from its size alone, never
@@ -91,13 +117,13 @@ pub mod net;
 pub mod node;
 pub mod suit;
 
-pub use gaitcast_bundle::{bundle, keys};
+pub use gaitcast_bundle::{ack, bundle, keys};
 
 pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BridgeError, Result};
-pub use keys::{LabKey, TrustStore};
+pub use keys::{LabKey, SuitKey, TrustStore};
 pub use lab::{Lab, PublishOutcome};
 pub use net::{Ack, NetConfig, SuitKeys, SuitStatus};
 pub use node::{NodeConfig, Pace, RunSummary, SuitNode};
@@ -141,6 +167,9 @@ mod tests {
             reason: String::new(),
             serving: None,
             at: String::new(),
+            sequence: None,
+            key_id: None,
+            signature: None,
         };
         let status = SuitStatus {
             device: String::new(),
@@ -235,6 +264,16 @@ mod tests {
             Rejection::Load(String::new()),
             Rejection::TestFailed(String::new()),
         ];
+        // The ack claim's lines, as signed.
+        let claim = String::from_utf8(ack.claim().message()).expect("utf-8");
+        assert!(DOCS.contains(crate::ack::ACK_TAG), "the ack tag");
+        for line in claim.lines().skip(1) {
+            let word = line.split(' ').next().expect("a word");
+            assert!(
+                DOCS.contains(&format!("\n//! {word} <")),
+                "the ack claim's {word} line undocumented"
+            );
+        }
         let magic = String::from_utf8_lossy(&crate::bundle::MAGIC[..15]).into_owned();
         assert!(DOCS.contains(&format!("\"{magic}\\0\"")), "the magic");
         assert!(DOCS.contains(&format!("\"format\": \"{}\"", crate::bundle::FORMAT)));

@@ -13,6 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BridgeError, Result};
+use gaitcast_bundle::{AckClaim, SuitKey};
 
 /// The lab's default listening endpoint, and a suit's default peer.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -195,6 +196,34 @@ pub struct Ack {
     /// The model the suit serves after handling the bundle.
     pub serving: Option<String>,
     pub at: String,
+    /// The sequence of the manifest received (null when none could be read).
+    #[serde(default)]
+    pub sequence: Option<u64>,
+    /// The id of the suit key that signed the ack (null: unsigned).
+    #[serde(default)]
+    pub key_id: Option<String>,
+    /// The suit key's ed25519 signature, hex, of [`Ack::claim`] (null: unsigned).
+    #[serde(default)]
+    pub signature: Option<String>,
+}
+
+impl Ack {
+    /// What the signature covers: device, bundle sha256, sequence, `accepted` and `code`.
+    pub fn claim(&self) -> AckClaim<'_> {
+        AckClaim {
+            device: &self.device,
+            bundle_sha256: &self.bundle_sha256,
+            sequence: self.sequence,
+            accepted: self.accepted,
+            code: &self.code,
+        }
+    }
+
+    /// Signs the ack with the suit's key (sets `key_id` and `signature`).
+    pub fn sign(&mut self, key: &SuitKey) {
+        self.signature = Some(self.claim().sign(key));
+        self.key_id = Some(key.id());
+    }
 }
 
 /// A suit's state, answered on its status key.

@@ -24,6 +24,11 @@
 //! finds its persisted bundle `unsupported-format`, starts without a model and asks the lab
 //! for its current one, as a new suit does: the lab must publish (a v2 bundle) once.
 //!
+//! Every ack names the sequence of the manifest it answers (when one could be read) and, when
+//! the node has its own key ([`NodeConfig::identity`]), is signed by it over the device, the
+//! bundle's sha256, that sequence and the answer ([`crate::ack`]), so the
+//! lab can tell the suit's answer from anyone else's.
+//!
 //! The receive path is bounded: the session's zenoh `transport/link/rx/max_message_size` is
 //! the bundle limit plus [`FRAME_SLACK`] (larger messages are dropped by zenoh before they
 //! are reassembled), the subscriber checks a payload's size before copying or parsing it
@@ -47,6 +52,7 @@ use zenoh::query::Queryable;
 
 use crate::bundle::{self, Manifest, Policy, Rejection};
 use crate::error::{BridgeError, Result};
+use crate::keys::SuitKey;
 use crate::net::{Ack, ImuMessage, NetConfig, StepMessage, SuitKeys, SuitStatus};
 
 /// How long a query for the current bundle waits for answers.
@@ -78,6 +84,9 @@ pub struct NodeConfig {
     /// Where accepted models are kept across restarts.
     pub state_dir: PathBuf,
     pub pipeline: PipelineConfig,
+    /// The suit's own key, which signs every ack (`None`: acks go unsigned, and a lab that
+    /// checks them records them `unverified-ack`, never `accepted`).
+    pub identity: Option<SuitKey>,
 }
 
 /// A model the node serves.
@@ -212,11 +221,12 @@ impl SuitNode {
         let worker = {
             let (session, shared, keys) = (session.clone(), shared.clone(), keys.clone());
             let policy = config.policy.clone();
+            let identity = config.identity.clone();
             std::thread::Builder::new()
                 .name(format!("suit-{}-bundles", keys.device()))
                 .spawn(move || {
                     for incoming in rx {
-                        let ack = match incoming {
+                        let mut ack = match incoming {
                             Incoming::Bundle(bytes) => {
                                 handle_bundle(&bytes, &policy, &layout, &shared, keys.device())
                             }
@@ -224,6 +234,9 @@ impl SuitNode {
                                 oversized_ack(size, sha256, &policy, &shared, keys.device())
                             }
                         };
+                        if let Some(identity) = &identity {
+                            ack.sign(identity);
+                        }
                         if let Ok(json) = serde_json::to_vec(&ack) {
                             let _ = session.put(keys.ack(), json).wait();
                         }
@@ -504,17 +517,20 @@ fn handle_bundle(
     let sha256 = bundle::sha256_hex(bytes);
     // The subscriber already refused oversized payloads; a payload reaching here is in size.
     let claimed = (bytes.len() <= policy.max_bytes)
-        .then(|| bundle::peek(bytes).ok().map(|m| m.model_id))
+        .then(|| bundle::peek(bytes).ok())
         .flatten();
     let mut ack = Ack {
         device: device.to_string(),
         bundle_sha256: sha256.clone(),
-        model_id: claimed,
+        model_id: claimed.as_ref().map(|m| m.model_id.clone()),
         accepted: true,
         code: "already-serving".into(),
         reason: String::new(),
         serving: None,
         at: gaitcast_layout::now_rfc3339(),
+        sequence: claimed.as_ref().map(|m| m.sequence),
+        key_id: None,
+        signature: None,
     };
     let current = shared.current();
     if current.as_ref().is_some_and(|c| c.sha256 == sha256) {
@@ -574,6 +590,9 @@ fn oversized_ack(
         reason: rejection.to_string(),
         serving: shared.current().map(|c| c.manifest.model_id.clone()),
         at: gaitcast_layout::now_rfc3339(),
+        sequence: None,
+        key_id: None,
+        signature: None,
     }
 }
 

@@ -16,7 +16,7 @@ use gaitcast_suit::{PipelineConfig, samples_from_sequence};
 
 use crate::bundle::{Contract, DEFAULT_MAX_BYTES, Policy};
 use crate::error::{BridgeError, Result};
-use crate::keys::TrustStore;
+use crate::keys::{SuitKey, TrustStore};
 use crate::net::NetConfig;
 use crate::node::{NodeConfig, Pace, SuitNode};
 
@@ -30,6 +30,9 @@ pub struct SuitOptions {
     pub device: String,
     /// Public keys, or folders of `.pub` files, whose bundles the suit accepts.
     pub trust: Vec<PathBuf>,
+    /// The suit's own secret key (`gaitcast keys generate --suit <device>`), which signs its
+    /// acks; `None`: acks go unsigned and the lab never records them as accepted.
+    pub key: Option<PathBuf>,
     /// Where the suit keeps its accepted models; `None`: [`default_state`].
     pub state: Option<PathBuf>,
     /// A canonical dataset folder replayed as the IMU input.
@@ -59,6 +62,7 @@ impl SuitOptions {
         Self {
             device: device.into(),
             trust: vec![PathBuf::from("keys/lab.pub")],
+            key: None,
             state: None,
             replay: None,
             sequences: Vec::new(),
@@ -117,6 +121,7 @@ pub fn load_pipeline_config(path: Option<&Path>) -> Result<PipelineConfig> {
 pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
     let device = &options.device;
     let trust = TrustStore::read(&options.trust)?;
+    let identity = options.key.as_deref().map(SuitKey::read).transpose()?;
     let state = options
         .state
         .clone()
@@ -132,9 +137,14 @@ pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
         },
         state_dir: state.clone(),
         pipeline: load_pipeline_config(options.pipeline.as_deref())?,
+        identity: identity.clone(),
     })?;
+    let signing = match &identity {
+        Some(key) => format!("acks signed by suit key {}", key.id()),
+        None => "acks UNSIGNED (no --key): the lab records none of them as accepted".to_string(),
+    };
     say(&format!(
-        "suit {device}: trusting {}, state {}, listen {:?}, connect {:?}, serving {}",
+        "suit {device}: trusting {}, {signing}, state {}, listen {:?}, connect {:?}, serving {}",
         trust.ids().join(", "),
         state.display(),
         net.listen,

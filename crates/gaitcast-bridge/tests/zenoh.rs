@@ -44,6 +44,7 @@ fn node_with(
         policy,
         state_dir: state.to_path_buf(),
         pipeline: Default::default(),
+        identity: Some(common::suit_key()),
     })
     .expect("suit node")
 }
@@ -92,7 +93,10 @@ fn publish_ack_serve_swap_and_roll_back() {
         .expect("modes");
     let suit = node(port, "suit-1", &f.dir.path().join("state"), &f.key);
 
-    let ack = accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish a"));
+    let ack = accepted(
+        lab.publish(&keys, &f.a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish a"),
+    );
     assert_eq!(ack.code, "accepted");
     assert_eq!(ack.serving.as_deref(), Some("model-a"));
     assert_eq!(ack.bundle_sha256, f.a.sha256);
@@ -129,14 +133,28 @@ fn publish_ack_serve_swap_and_roll_back() {
     );
 
     // A second model replaces it; the same bundle again is answered without a swap.
-    accepted(lab.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish b"));
+    accepted(
+        lab.publish(&keys, &f.b, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish b"),
+    );
     assert_eq!(suit.serving().as_deref(), Some("model-b"));
-    let again = accepted(lab.publish(&keys, &f.b, ACK_TIMEOUT).expect("again"));
+    let again = accepted(
+        lab.publish(&keys, &f.b, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("again"),
+    );
     assert_eq!(again.code, "already-serving");
 
     // Rolling back is publishing the previous model again.
     let back = common::build(&f.dir.path().join("a"), "model-a", &f.key);
-    accepted(lab.publish(&keys, &back, ACK_TIMEOUT).expect("rollback"));
+    accepted(
+        lab.publish(
+            &keys,
+            &back,
+            Some(&common::suit_key().public()),
+            ACK_TIMEOUT,
+        )
+        .expect("rollback"),
+    );
     assert_eq!(suit.serving().as_deref(), Some("model-a"));
 
     // The lab sees the suit's status.
@@ -159,12 +177,21 @@ fn every_bad_bundle_is_rejected_and_the_old_model_keeps_serving() {
     policy.max_bytes = f.a.bytes.len() + 4096;
     let suit = node_with(port, "suit-2", &f.dir.path().join("state"), policy);
     let keys = SuitKeys::new("suit-2").expect("keys");
-    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish a"));
+    accepted(
+        lab.publish(&keys, &f.a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish a"),
+    );
 
     let send = |bytes: &[u8]| {
         rejected(
-            lab.publish_bytes(&keys, bytes, &bundle::sha256_hex(bytes), ACK_TIMEOUT)
-                .expect("publish"),
+            lab.publish_bytes(
+                &keys,
+                bytes,
+                &bundle::sha256_hex(bytes),
+                Some(&common::suit_key().public()),
+                ACK_TIMEOUT,
+            )
+            .expect("publish"),
         )
     };
     let mut altered = f.b.bytes.clone();
@@ -235,7 +262,10 @@ fn a_suit_that_joins_late_receives_its_current_model() {
         assert!(suit.wait_for_model("model-b", ACK_TIMEOUT));
         suit
     });
-    accepted(lab2.publish(&keys, &f.b, ACK_TIMEOUT).expect("publish"));
+    accepted(
+        lab2.publish(&keys, &f.b, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish"),
+    );
     let suit = joiner.join().expect("joiner");
     assert_eq!(suit.serving().as_deref(), Some("model-b"));
     drop(suit);
@@ -263,7 +293,10 @@ fn a_suit_that_starts_before_the_lab_connects_when_it_comes_up() {
     std::thread::sleep(Duration::from_millis(500));
     let lab = lab(port);
     let keys = SuitKeys::new("suit-4").expect("keys");
-    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+    accepted(
+        lab.publish(&keys, &f.a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish"),
+    );
     assert_eq!(suit.serving().as_deref(), Some("model-a"));
 }
 
@@ -274,7 +307,10 @@ fn installed_then_stopped(f: &Fixture, device: &str) -> std::path::PathBuf {
     let state = f.dir.path().join("state");
     let suit = node(port, device, &state, &f.key);
     let keys = SuitKeys::new(device).expect("keys");
-    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+    accepted(
+        lab.publish(&keys, &f.a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish"),
+    );
     assert_eq!(suit.serving().as_deref(), Some("model-a"));
     state
 }
@@ -333,7 +369,10 @@ fn a_suit_runs_on_imu_samples_from_its_zenoh_key() {
     // The suit subscribes to its IMU key first: the declaration goes out before the ack, so
     // once the publication is acknowledged the lab knows the subscriber.
     let samples = suit.imu_samples(Duration::from_secs(3)).expect("imu");
-    accepted(lab.publish(&keys, &f.a, ACK_TIMEOUT).expect("publish"));
+    accepted(
+        lab.publish(&keys, &f.a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish"),
+    );
     let sender = {
         let session = lab.session().clone();
         let key = keys.imu();

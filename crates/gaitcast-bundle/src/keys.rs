@@ -8,13 +8,18 @@
 //! ```
 //!
 //! A suit trusts exactly the public keys it is configured with ([`TrustStore`]); a bundle
-//! signed by any other key is rejected. A key is named by its id, the first 16 hex digits of
+//! signed by any other key is rejected.
+//!
+//! Each suit has a key pair of its own in the same format ([`SuitKey`]; `gaitcast keys
+//! generate --suit <device>` writes `keys/suits/<device>.key` and `.pub`): the suit signs its
+//! acks with the secret half ([`crate::ack`]), the lab enrolls the public half. A key is named by its id, the first 16 hex digits of
 //! the sha256 of its 32 public bytes, which is what bundles and error messages quote.
 
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
+pub use ed25519_dalek::VerifyingKey;
+use ed25519_dalek::{Signature, Signer, SigningKey};
 use rand::RngCore;
 use sha2::{Digest, Sha256};
 
@@ -28,7 +33,8 @@ pub fn key_id(key: &VerifyingKey) -> String {
     hex::encode(&Sha256::digest(key.as_bytes())[..8])
 }
 
-/// The lab's signing key.
+/// The lab's signing key, or (as [`SuitKey`]) a suit's: an ed25519 secret key in a small text
+/// file.
 #[derive(Clone)]
 pub struct LabKey {
     key: SigningKey,
@@ -40,6 +46,16 @@ impl std::fmt::Debug for LabKey {
             .field("id", &self.id())
             .finish_non_exhaustive()
     }
+}
+
+/// A suit's own signing key, which signs its acks: the same key type and file format as the
+/// lab's.
+pub type SuitKey = LabKey;
+
+/// Where `gaitcast keys generate --suit <device>` writes a suit's key pair by default:
+/// `keys/suits/<device>` (`.key`, `.pub`).
+pub fn default_suit_key_stem(device: &str) -> PathBuf {
+    Path::new("keys").join("suits").join(device)
 }
 
 impl LabKey {

@@ -9,11 +9,13 @@
 //!   version, target device, expiry and sequence against the suit's [`Freshness`], sha256s,
 //!   input contract, loading, the test input through the streaming TCN), each failure a
 //!   [`Rejection`] with a stable code;
+//! - [`ack`]: what a suit's ack signature covers ([`AckClaim`]: device, bundle sha256,
+//!   sequence, answer) and how the lab checks it against the enrolled suit key;
 //! - [`error`]: [`BundleError`], for key files and building.
 //!
 //! This crate knows neither zenoh nor DuckDB: the transport is `gaitcast-bridge`'s, the
-//! registry of deployments `gaitcast-registry`'s. The module graph is a line: `error` ← `keys`
-//! ← `bundle`.
+//! registry of deployments `gaitcast-registry`'s. The module graph: `error` ← `keys` ← `bundle`,
+//! and `keys` ← `ack`.
 //!
 //! ```no_run
 //! use gaitcast_bundle::bundle::{self, BundleSource, Contract, Freshness, Policy};
@@ -44,12 +46,14 @@
 //! # }
 //! ```
 
+pub mod ack;
 pub mod bundle;
 pub mod error;
 pub mod keys;
 
+pub use ack::{AckClaim, AckProblem};
 pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BundleError, Result};
-pub use keys::{LabKey, TrustStore};
+pub use keys::{LabKey, SuitKey, TrustStore};

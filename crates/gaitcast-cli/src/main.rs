@@ -55,7 +55,7 @@ enum Command {
     /// The main job on embedded defaults: synthetic data, the real HuGaDB import when the raw
     /// files are beside the checkout, the quick paper experiments, the registry.
     Quickstart(cmd::quickstart::QuickstartArgs),
-    /// The lab's signing keys for model bundles.
+    /// The lab's signing keys for model bundles, suits' own keys and their enrollment.
     #[command(subcommand)]
     Keys(cmd::bridge::KeysCommand),
     /// Publish a model to a suit over zenoh and wait for its ack (recorded in the registry).

@@ -65,6 +65,20 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let keys = ok(&["keys", "generate"], d);
     assert!(keys.contains("keys/lab.pub"), "{keys}");
     assert!(fails(&["keys", "generate"], d).contains("already exists"));
+    // The suit's own key, enrolled at the lab: only acks it signs count as accepted.
+    let suit_keys = ok(&["keys", "generate", "--suit", "suit-t"], d);
+    assert!(suit_keys.contains("keys/suits/suit-t.key"), "{suit_keys}");
+    let enrolled = ok(
+        &[
+            "keys",
+            "enroll",
+            "--suit",
+            "suit-t",
+            "keys/suits/suit-t.pub",
+        ],
+        d,
+    );
+    assert!(enrolled.contains("enrolled suit key"), "{enrolled}");
 
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -73,6 +87,8 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
             "suit",
             "--device",
             "suit-t",
+            "--key",
+            "keys/suits/suit-t.key",
             "--connect",
             &endpoint,
             "--for",
@@ -209,10 +225,12 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
         .contains("s, m, h or d")
     );
 
-    // Nobody answers on another port: the publication times out and says so.
+    // A suit without an enrolled key is refused before anything is numbered or sent, saying
+    // how to enroll one; with --allow-unenrolled it is published, and nobody answers on
+    // another port: the publication times out and says so.
     let lonely = format!("tcp/127.0.0.1:{}", free_port());
-    let out = fails(
-        &[
+    let publish_nobody = |extra: &[&str]| {
+        let mut args = vec![
             "publish",
             &ids[0],
             "--suit",
@@ -221,10 +239,19 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
             &lonely,
             "--timeout",
             "1",
-        ],
-        d,
+        ];
+        args.extend_from_slice(extra);
+        fails(&args, d)
+    };
+    let out = publish_nobody(&[]);
+    assert!(
+        out.contains("no suit key is enrolled for nobody") && out.contains("gaitcast keys enroll"),
+        "{out}"
     );
+    assert!(!d.join("registry/suits/nobody/sequence").exists());
+    let out = publish_nobody(&["--allow-unenrolled"]);
     assert!(out.contains("timeout"), "{out}");
+    assert!(out.contains("never accepted"), "{out}");
 
     // The same pipeline offline: every fold's model on its held-out user.
     let eval = ok(

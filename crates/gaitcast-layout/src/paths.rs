@@ -28,7 +28,8 @@ pub fn is_safe_name(name: &str) -> bool {
 /// <root>/claims/<run-id>          who is computing a run
 /// <root>/queue/                   queued experiment specs
 /// <root>/suit-evals/<id>/         suit replays of held-out users
-/// <root>/suits/<device>/          what the lab last published to a suit
+/// <root>/suits/<device>/          what the lab last published to a suit, its sequence counter
+///                                 and its enrolled public key (suit.pub)
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RegistryLayout {
@@ -182,6 +183,12 @@ impl RegistryLayout {
     /// The lock taken while a suit's next sequence number is issued.
     pub fn suit_sequence_lock(&self, device: &str) -> PathBuf {
         self.suit(device).join("sequence.lock")
+    }
+
+    /// The suit's enrolled public key (`gaitcast keys enroll`): the only key whose signature
+    /// makes the lab record an ack as accepted.
+    pub fn suit_public_key(&self, device: &str) -> PathBuf {
+        self.suit(device).join("suit.pub")
     }
 }
 

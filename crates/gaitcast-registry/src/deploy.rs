@@ -251,3 +251,36 @@ mod sequence_tests {
         assert!(Registry::next_sequence(&root, "../x").is_err());
     }
 }
+
+#[cfg(test)]
+mod unverified_tests {
+    use super::*;
+
+    /// An ack the bridge could not authenticate is recorded `unverified-ack` (the bridge's
+    /// word): neither what a suit serves nor a rollback ever rests on it.
+    #[test]
+    fn unverified_acks_never_count_as_served_or_as_a_rollback_target() {
+        let deployment = |id: i64, model: &str, outcome: &str| Deployment {
+            id,
+            suit: "suit-a".into(),
+            model_id: model.into(),
+            published_at: String::new(),
+            outcome: outcome.into(),
+            detail: None,
+        };
+        let history = SuitHistory {
+            suit: DeviceName::new("suit-a").expect("name"),
+            deployments: vec![
+                deployment(1, "m1", ACCEPTED),
+                deployment(2, "m2", "unverified-ack"),
+                deployment(3, "m3", "unverified-ack"),
+            ],
+        };
+        assert_eq!(history.serving(), Some("m1"));
+        let refused = history.rollback_target().expect_err("only m1 was accepted");
+        assert!(
+            refused.to_string().contains("only ever accepted m1"),
+            "{refused}"
+        );
+    }
+}

@@ -6,7 +6,8 @@
 //! what verifies, installs and runs a model.
 //!
 //! ```text
-//! gaitcast-suit --device suit-01 --trust keys/lab.pub --connect tcp/10.0.0.2:7447 --imu
+//! gaitcast-suit --device suit-01 --trust keys/lab.pub --key keys/suits/suit-01.key \
+//!     --connect tcp/10.0.0.2:7447 --imu
 //! ```
 
 use std::path::PathBuf;
@@ -28,6 +29,10 @@ struct Args {
     /// Public keys (or folders of .pub files) whose bundles the suit accepts.
     #[arg(long = "trust", default_value = "keys/lab.pub")]
     trust: Vec<PathBuf>,
+    /// The suit's own secret key (gaitcast keys generate --suit <device>), which signs every
+    /// ack; without it acks go unsigned and the lab never records them as accepted.
+    #[arg(long)]
+    key: Option<PathBuf>,
     /// Where the suit keeps its accepted models (default .gaitcast-suit/<device>).
     #[arg(long)]
     state: Option<PathBuf>,
@@ -80,6 +85,7 @@ impl Args {
             pace: suit::parse_pace(&self.pace)?,
             device: self.device,
             trust: self.trust,
+            key: self.key,
             state: self.state,
             replay: self.replay,
             sequences: self.sequences,

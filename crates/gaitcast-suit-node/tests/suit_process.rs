@@ -27,8 +27,16 @@ impl Drop for Suit {
 }
 
 fn spawn(args: &[&str], dir: &Path) -> Suit {
+    // Every suit signs its acks with the tests' suit key, which the tests' labs enroll.
+    let key = dir.join("keys/suit.key");
+    if !key.exists() {
+        common::suit_key()
+            .write(&dir.join("keys/suit"))
+            .expect("suit key");
+    }
     let child = Command::new(env!("CARGO_BIN_EXE_gaitcast-suit"))
         .args(args)
+        .args(["--key", "keys/suit.key"])
         .current_dir(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -74,7 +82,15 @@ fn the_suit_binary_accepts_a_trusted_bundle_and_rejects_a_foreign_one() {
     );
     let keys = SuitKeys::new("suit-e2e").expect("keys");
 
-    let ack = match lab.publish(&keys, &good, ACK_TIMEOUT).expect("publish") {
+    let ack = match lab
+        .publish(
+            &keys,
+            &good,
+            Some(&common::suit_key().public()),
+            ACK_TIMEOUT,
+        )
+        .expect("publish")
+    {
         PublishOutcome::Accepted(ack) => ack,
         other => panic!("expected an accepted ack, got {other:?}"),
     };
@@ -96,7 +112,15 @@ fn the_suit_binary_accepts_a_trusted_bundle_and_rejects_a_foreign_one() {
     assert_eq!(pointer["model_id"], "model-e2e");
 
     // A bundle signed by a key the suit does not trust is refused; the old model stays.
-    let ack = match lab.publish(&keys, &foreign, ACK_TIMEOUT).expect("publish") {
+    let ack = match lab
+        .publish(
+            &keys,
+            &foreign,
+            Some(&common::suit_key().public()),
+            ACK_TIMEOUT,
+        )
+        .expect("publish")
+    {
         PublishOutcome::Rejected(ack) => ack,
         other => panic!("expected a rejection, got {other:?}"),
     };
@@ -156,8 +180,14 @@ fn spawn_suit(dir: &Path, device: &str, port: u16) -> Suit {
 
 fn send(lab: &Lab, keys: &SuitKeys, bytes: &[u8]) -> PublishOutcome {
     let sha = gaitcast_bridge::bundle::sha256_hex(bytes);
-    lab.publish_bytes(keys, bytes, &sha, ACK_TIMEOUT)
-        .expect("publish")
+    lab.publish_bytes(
+        keys,
+        bytes,
+        &sha,
+        Some(&common::suit_key().public()),
+        ACK_TIMEOUT,
+    )
+    .expect("publish")
 }
 
 fn accepted(outcome: PublishOutcome) -> Ack {
@@ -212,8 +242,14 @@ fn the_suit_process_refuses_a_replayed_an_expired_and_a_foreign_device_bundle() 
     let lab = lab_on(port);
     let keys = SuitKeys::new(device).expect("keys");
     let suit = spawn_suit(d, device, port);
-    accepted(lab.publish(&keys, &a, ACK_TIMEOUT).expect("publish a"));
-    let ack = accepted(lab.publish(&keys, &b, ACK_TIMEOUT).expect("publish b"));
+    accepted(
+        lab.publish(&keys, &a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish a"),
+    );
+    let ack = accepted(
+        lab.publish(&keys, &b, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish b"),
+    );
     assert_eq!(ack.serving.as_deref(), Some("model-b"));
 
     // The attacks, each validly signed by the lab: a captured older bundle, an expired one,
@@ -281,7 +317,15 @@ fn the_suit_process_refuses_a_replayed_an_expired_and_a_foreign_device_bundle() 
     // Going back to model A is a new, higher-numbered bundle of it (what `gaitcast rollback`
     // publishes): accepted.
     let back = bundle_for(&dir_a, "model-a", &key, device);
-    let ack = accepted(lab.publish(&keys, &back, ACK_TIMEOUT).expect("rollback"));
+    let ack = accepted(
+        lab.publish(
+            &keys,
+            &back,
+            Some(&common::suit_key().public()),
+            ACK_TIMEOUT,
+        )
+        .expect("rollback"),
+    );
     assert_eq!(ack.serving.as_deref(), Some("model-a"));
     table.push(format!(
         "model A as a new bundle (sequence {}) → {}",
@@ -317,7 +361,10 @@ fn a_flood_of_oversized_and_garbage_payloads_leaves_the_suit_process_serving_in_
     let lab = lab_on(port);
     let keys = SuitKeys::new(device).expect("keys");
     let suit = spawn_suit(d, device, port);
-    accepted(lab.publish(&keys, &a, ACK_TIMEOUT).expect("publish a"));
+    accepted(
+        lab.publish(&keys, &a, Some(&common::suit_key().public()), ACK_TIMEOUT)
+            .expect("publish a"),
+    );
     let (before, _) = rss_kib(suit.0.id());
 
     // Bundles that pass every cheap check and fail only after loading and running the model
@@ -367,8 +414,13 @@ fn a_flood_of_oversized_and_garbage_payloads_leaves_the_suit_process_serving_in_
     // flood, and is accepted.
     let next = bundle_for(&dir_a, "model-a2", &key, device);
     let ack = accepted(
-        lab.publish(&keys, &next, ACK_TIMEOUT)
-            .expect("publish after"),
+        lab.publish(
+            &keys,
+            &next,
+            Some(&common::suit_key().public()),
+            ACK_TIMEOUT,
+        )
+        .expect("publish after"),
     );
     assert_eq!(ack.serving.as_deref(), Some("model-a2"));
     let status = status_of(&lab, device);

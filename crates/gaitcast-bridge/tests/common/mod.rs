@@ -7,6 +7,11 @@ mod bundles;
 
 pub use bundles::*;
 
+/// The tests' suits' own key (signs their acks; the tests' labs enroll its public half).
+pub fn suit_key() -> gaitcast_bridge::SuitKey {
+    gaitcast_bridge::SuitKey::from_seed([77; 32])
+}
+
 /// A loopback TCP port nobody listens on right now.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

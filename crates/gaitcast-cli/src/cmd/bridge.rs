@@ -14,6 +14,16 @@
 //! ([`Registry::next_sequence`], a counter under `registry/suits/<device>/`): a suit refuses
 //! any bundle not above the highest it accepted, so `gaitcast rollback` publishes the earlier
 //! model as a new, higher-numbered bundle, and a captured old bundle cannot be replayed.
+//!
+//! A deployment is recorded `accepted` only on an ack signed by the suit's enrolled key over
+//! the sha256 and sequence published (`gaitcast keys generate --suit <device>` on the suit's
+//! side, `gaitcast keys enroll --suit <device> <suit.pub>` at the lab, into
+//! `registry/suits/<device>/suit.pub`). Any other answer (unsigned, another key, another
+//! bundle or sequence) is recorded `unverified-ack` with the reason in its detail, and never
+//! counts: not for what a suit serves, not for `rollback`. Without an enrolled key, `publish`
+//! and `rollback` refuse to start and say how to enroll one; `--allow-unenrolled` publishes
+//! anyway (to a suit that cannot sign yet), and its answer is then recorded `unverified-ack`
+//! too, never `accepted`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,7 +32,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gaitcast_bridge::bundle::{self, Bundle, BundleSource};
-use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKeys};
+use gaitcast_bridge::keys::{self, VerifyingKey};
+use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKey, SuitKeys};
 use gaitcast_layout::RegistryLayout;
 use gaitcast_registry::{DeviceName, ModelEntry, ModelRef, NewDeployment, Registry};
 
@@ -64,10 +75,28 @@ impl NetArgs {
 
 #[derive(Subcommand)]
 pub enum KeysCommand {
-    /// Generate the lab's ed25519 key pair: <OUT>.key (secret, mode 0600) and <OUT>.pub.
+    /// Generate the lab's ed25519 key pair: <OUT>.key (secret, mode 0600) and <OUT>.pub; with
+    /// --suit, a suit's own key pair (default keys/suits/<device>.key and .pub).
     Generate {
-        #[arg(long, default_value = "keys/lab")]
-        out: PathBuf,
+        /// Where to write the pair (default keys/lab, or keys/suits/<device> with --suit).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// A suit's key pair, for the suit named: its secret key signs the suit's acks
+        /// (`gaitcast-suit --key`), its public key is enrolled at the lab.
+        #[arg(long, value_name = "DEVICE")]
+        suit: Option<String>,
+    },
+    /// Enroll a suit's public key at the lab (registry/suits/<device>/suit.pub): only acks
+    /// signed by it are recorded as accepted.
+    Enroll {
+        /// The suit's device name.
+        #[arg(long, value_name = "DEVICE")]
+        suit: String,
+        /// The suit's public key file (from `gaitcast keys generate --suit <device>`).
+        public: PathBuf,
+        /// Replace a different key already enrolled for the suit.
+        #[arg(long)]
+        replace: bool,
     },
 }
 
@@ -94,6 +123,10 @@ pub struct LabArgs {
     /// Seconds to wait for the suit's ack (finite, 0 to 3600).
     #[arg(long, default_value_t = 10.0, value_parser = seconds)]
     pub timeout: f64,
+    /// Publish even though no suit key is enrolled for the suit (a suit that cannot sign
+    /// yet): its answer is then recorded `unverified-ack`, never `accepted`.
+    #[arg(long)]
+    pub allow_unenrolled: bool,
     /// How long the bundle stays valid: a number with s, m, h or d (e.g. 12h, 7d; at most
     /// 365d). A suit refuses it afterwards (`expired`).
     #[arg(long = "valid-for", default_value = "7d", value_parser = validity)]
@@ -178,9 +211,9 @@ pub enum BridgeCommand {
 
 pub fn keys(c: &KeysCommand) -> Result<()> {
     match c {
-        KeysCommand::Generate { out } => {
+        KeysCommand::Generate { out, suit: None } => {
             let key = LabKey::generate();
-            let (secret, public) = key.write(out)?;
+            let (secret, public) = key.write(out.as_deref().unwrap_or("keys/lab".as_ref()))?;
             println!(
                 "key {}: secret {} (keep it in the lab), public {} (give it to the suits)",
                 key.id(),
@@ -189,7 +222,98 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             );
             Ok(())
         }
+        KeysCommand::Generate {
+            out,
+            suit: Some(device),
+        } => {
+            let device = DeviceName::new(device)?;
+            let stem = out
+                .clone()
+                .unwrap_or_else(|| keys::default_suit_key_stem(device.as_ref()));
+            let key = SuitKey::generate();
+            let (secret, public) = key.write(&stem)?;
+            println!(
+                "suit key {} for {device}: secret {} (keep it on the suit: gaitcast-suit --key), \
+                 public {} (enroll it at the lab: gaitcast keys enroll --suit {device} {})",
+                key.id(),
+                secret.display(),
+                public.display(),
+                public.display()
+            );
+            Ok(())
+        }
+        KeysCommand::Enroll {
+            suit,
+            public,
+            replace,
+        } => {
+            let device = DeviceName::new(suit)?;
+            let key = keys::read_public(public)?;
+            let layout = RegistryLayout::new(super::registry::root()?);
+            let path = layout.suit_public_key(device.as_ref());
+            if let Ok(old) = keys::read_public(&path) {
+                if old == key {
+                    println!(
+                        "suit key {} is already enrolled for {device}",
+                        keys::key_id(&key)
+                    );
+                    return Ok(());
+                }
+                if !replace {
+                    anyhow::bail!(
+                        "{}: {device} already has suit key {} enrolled; give --replace to \
+                         enroll {} instead",
+                        path.display(),
+                        keys::key_id(&old),
+                        keys::key_id(&key)
+                    );
+                }
+            }
+            gaitcast_layout::fs::create_dir_all(&layout.suit(device.as_ref()))?;
+            let text =
+                std::fs::read(public).with_context(|| format!("reading {}", public.display()))?;
+            gaitcast_layout::fs::write_atomic(&path, &text)?;
+            println!(
+                "enrolled suit key {} for {device} ({}): acks signed by it can be recorded as \
+                 accepted",
+                keys::key_id(&key),
+                path.display()
+            );
+            Ok(())
+        }
     }
+}
+
+/// The suit key enrolled for `device`, or `None` when `allow_unenrolled` lets a publication
+/// go ahead without one; otherwise an error that says how to enroll.
+fn enrolled_key(
+    root: &Path,
+    device: &DeviceName,
+    allow_unenrolled: bool,
+) -> Result<Option<VerifyingKey>> {
+    let path = RegistryLayout::new(root).suit_public_key(device.as_ref());
+    if path.exists() {
+        return Ok(Some(
+            keys::read_public(&path)
+                .with_context(|| format!("the suit key enrolled for {device}"))?,
+        ));
+    }
+    if allow_unenrolled {
+        eprintln!(
+            "warning: no suit key is enrolled for {device} ({}); publishing anyway \
+             (--allow-unenrolled): its answer will be recorded unverified-ack, never accepted",
+            path.display()
+        );
+        return Ok(None);
+    }
+    anyhow::bail!(
+        "no suit key is enrolled for {device} ({}), so its ack could not be authenticated and \
+         nothing would be recorded as accepted: on the suit, `gaitcast keys generate --suit \
+         {device}` and run it with `--key keys/suits/{device}.key`; at the lab, `gaitcast keys \
+         enroll --suit {device} <suit.pub>` (or give --allow-unenrolled to publish anyway, \
+         recorded unverified-ack)",
+        path.display()
+    )
 }
 
 fn build(
@@ -236,6 +360,8 @@ fn publish_and_record(
     let key = LabKey::read(&lab.key)
         .with_context(|| "the lab key (create one with `gaitcast keys generate`)".to_string())?;
     let root = super::registry::root()?;
+    // Before any number is issued or anything is sent.
+    let suit_key = enrolled_key(&root, device, lab.allow_unenrolled)?;
     // A fresh number for every bundle built, published or not: numbers are never reused.
     let sequence = Registry::next_sequence(&root, device)?;
     let bundle = build(entry, delta, &key, device, sequence, lab.valid_for_s)?;
@@ -259,17 +385,29 @@ fn publish_and_record(
         net.connect,
         lab.timeout
     );
-    let outcome = session.publish(&keys, &bundle, Duration::from_secs_f64(lab.timeout))?;
+    let outcome = session.publish(
+        &keys,
+        &bundle,
+        suit_key.as_ref(),
+        Duration::from_secs_f64(lab.timeout),
+    )?;
     drop(session);
-    let detail = match outcome.ack() {
-        Some(ack) => format!(
-            "{note}sequence={sequence}; sha256={}; {}: {}",
-            bundle.sha256, ack.code, ack.reason
+    let detail = match &outcome {
+        PublishOutcome::Unverified { ack, why } => format!(
+            "{note}sequence={sequence}; sha256={}; not authenticated: {why}; the ack claimed \
+             {} (accepted={}): {}",
+            bundle.sha256, ack.code, ack.accepted, ack.reason
         ),
-        None => format!(
-            "{note}sequence={sequence}; sha256={}; no ack within {} s",
-            bundle.sha256, lab.timeout
-        ),
+        _ => match outcome.ack() {
+            Some(ack) => format!(
+                "{note}sequence={sequence}; sha256={}; {}: {}",
+                bundle.sha256, ack.code, ack.reason
+            ),
+            None => format!(
+                "{note}sequence={sequence}; sha256={}; no ack within {} s",
+                bundle.sha256, lab.timeout
+            ),
+        },
     };
     // The log first, without the catalog: what the suit now serves is recorded even when a
     // `query` holds the catalog; the next writable open indexes it.
@@ -294,12 +432,13 @@ fn publish_and_record(
     if matches!(outcome, PublishOutcome::Accepted(_)) {
         keep_bundle(&root, device, &bundle)?;
     }
-    println!(
-        "deployment {}: {} — {}",
-        recorded.id,
-        outcome.name(),
-        outcome.ack().map_or("no answer", |a| a.reason.as_str())
-    );
+    let said = match &outcome {
+        PublishOutcome::Unverified { why, .. } => format!("not counted: {why}"),
+        _ => outcome
+            .ack()
+            .map_or("no answer".to_string(), |a| a.reason.clone()),
+    };
+    println!("deployment {}: {} — {said}", recorded.id, outcome.name());
     Ok(matches!(outcome, PublishOutcome::Accepted(_)))
 }
 

@@ -37,6 +37,10 @@ pub struct RunArgs {
     /// Public keys (or folders of .pub files) whose bundles the suit accepts.
     #[arg(long = "trust", default_value = "keys/lab.pub")]
     pub trust: Vec<PathBuf>,
+    /// The suit's own secret key (gaitcast keys generate --suit <device>), which signs every
+    /// ack; without it acks go unsigned and the lab never records them as accepted.
+    #[arg(long)]
+    pub key: Option<PathBuf>,
     /// Where the suit keeps its accepted models (default .gaitcast-suit/<device>).
     #[arg(long)]
     pub state: Option<PathBuf>,
@@ -104,6 +108,7 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
     let options = SuitOptions {
         device,
         trust: a.trust.clone(),
+        key: a.key.clone(),
         state: a.state.clone(),
         replay: a.replay.clone(),
         sequences: a.sequences.clone(),
