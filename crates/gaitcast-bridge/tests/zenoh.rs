@@ -407,3 +407,52 @@ fn a_suit_runs_on_imu_samples_from_its_zenoh_key() {
     assert_eq!(summary.samples, 240, "{summary:?}");
     assert!(summary.steps >= 6, "{summary:?}");
 }
+
+#[test]
+fn a_forged_ack_that_arrives_first_neither_counts_nor_hides_the_suits_own() {
+    let f = fixture();
+    let port = common::free_port();
+    let keys = SuitKeys::new("suit-1").expect("keys");
+    let enrolled = common::suit_key().public();
+    let publisher = {
+        let (keys, bundle) = (keys.clone(), f.a.clone());
+        std::thread::spawn(move || lab(port).publish(&keys, &bundle, Some(&enrolled), ACK_TIMEOUT))
+    };
+    // The attacker answers first, with the suit's real key id and a signature of its own
+    // key over the right claim; only then does the suit join.
+    let attacker = Lab::open(&NetConfig {
+        listen: vec![],
+        connect: vec![endpoint(port)],
+    })
+    .expect("attacker");
+    let bytes = attacker
+        .receive_one(&keys.model(), ACK_TIMEOUT)
+        .expect("receive")
+        .expect("the bundle reached the attacker");
+    let mut forged = gaitcast_bridge::Ack {
+        device: "suit-1".into(),
+        bundle_sha256: bundle::sha256_hex(&bytes),
+        model_id: Some("model-a".into()),
+        accepted: true,
+        code: "accepted".into(),
+        reason: "forged".into(),
+        serving: Some("model-a".into()),
+        at: String::new(),
+        sequence: Some(f.a.manifest.sequence),
+        key_id: None,
+        signature: None,
+    };
+    forged.sign(&LabKey::from_seed([13; 32]));
+    forged.key_id = Some(LabKey::id(&common::suit_key()));
+    for _ in 0..3 {
+        attacker
+            .put_raw(&keys.ack(), serde_json::to_vec(&forged).expect("json"))
+            .expect("put");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let suit = node(port, "suit-1", &f.dir.path().join("state"), &f.key);
+    let ack = accepted(publisher.join().expect("publisher").expect("publish"));
+    assert!(!ack.reason.contains("forged"), "{}", ack.reason);
+    assert_eq!(ack.key_id, Some(common::suit_key().id()));
+    assert!(suit.wait_for_model("model-a", ACK_TIMEOUT));
+}
