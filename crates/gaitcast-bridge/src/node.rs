@@ -435,6 +435,26 @@ impl SuitNode {
     /// IMU samples from the suit's `imu` key, for [`run`](Self::run): yields until `idle`
     /// passes without a sample. Messages that lack a contract feature are skipped.
     pub fn imu_samples(&self, idle: Duration) -> Result<impl Iterator<Item = Sample> + use<>> {
+        self.imu_samples_at(idle, None)
+    }
+
+    /// [`Self::imu_samples`] for an IMU that publishes at `rate_in` Hz instead of the model's
+    /// rate: every channel goes through a [`ImuResampler`] (the causal anti-alias filter and
+    /// resampler the causal import uses), so the pipeline sees samples at the model's rate that
+    /// depend only on samples at or before their time. `None`: samples arrive at the model's
+    /// rate and pass as they are.
+    pub fn imu_samples_at(
+        &self,
+        idle: Duration,
+        rate_in: Option<f64>,
+    ) -> Result<impl Iterator<Item = Sample> + use<>> {
+        let rate_out = self.current().map_or(30.0, |i| i.manifest.rate_hz);
+        let mut resampler = match rate_in {
+            Some(rate) if (rate - rate_out).abs() > 1e-9 => {
+                Some(ImuResampler::new(rate, rate_out)?)
+            }
+            _ => None,
+        };
         let sub = self
             .session
             .declare_subscriber(self.keys.imu())
@@ -451,11 +471,60 @@ impl SuitNode {
                 else {
                     continue;
                 };
+                let msg = match &mut resampler {
+                    Some(r) => match r.push(&msg) {
+                        Some(resampled) => resampled,
+                        None => continue,
+                    },
+                    None => msg,
+                };
                 if let Some(s) = sample_from_imu(&msg, &features) {
                     return Some(s);
                 }
             }
         }))
+    }
+}
+
+/// Causal resampling of a live IMU stream, channel by channel: one
+/// [`gaitcast_data::signal::CausalResampler`] per value name, fed one message at a time; a
+/// message at the output rate comes out whenever an output instant is reached. A channel that
+/// first appears later starts its own filter then.
+#[derive(Debug)]
+pub struct ImuResampler {
+    rate_in: f64,
+    rate_out: f64,
+    channels: std::collections::BTreeMap<String, gaitcast_data::signal::CausalResampler>,
+}
+
+impl ImuResampler {
+    /// From `rate_in` Hz to `rate_out` Hz (`rate_out <= rate_in`).
+    pub fn new(rate_in: f64, rate_out: f64) -> Result<Self> {
+        // Checked once here, so that `push` cannot fail.
+        gaitcast_data::signal::CausalResampler::new(rate_in, rate_out)
+            .map_err(|e| BridgeError::Usage(format!("--imu-rate-hz {rate_in}: {e}")))?;
+        Ok(Self {
+            rate_in,
+            rate_out,
+            channels: std::collections::BTreeMap::new(),
+        })
+    }
+
+    /// Feeds one input message; the resampled message when an output instant was reached.
+    pub fn push(&mut self, msg: &ImuMessage) -> Option<ImuMessage> {
+        let mut out = std::collections::BTreeMap::new();
+        let mut due = false;
+        for (name, value) in &msg.values {
+            let channel = self.channels.entry(name.clone()).or_insert_with(|| {
+                gaitcast_data::signal::CausalResampler::new(self.rate_in, self.rate_out)
+                    .expect("rates checked in ImuResampler::new")
+            });
+            if let Some(y) = channel.push(f64::from(*value)) {
+                out.insert(name.clone(), y as f32);
+                due = true;
+            }
+        }
+        due.then_some(ImuMessage { values: out })
     }
 }
 
@@ -714,6 +783,69 @@ fn restore(state: &SuitLayout, policy: &Policy, device: &str) -> Option<Installe
                 pointer.model_id
             );
             None
+        }
+    }
+}
+
+#[cfg(test)]
+mod imu_resampler_tests {
+    use super::*;
+
+    fn message(values: &[(&str, f32)]) -> ImuMessage {
+        ImuMessage {
+            values: values.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+        }
+    }
+
+    #[test]
+    fn a_60_hz_stream_comes_out_at_30_hz_as_the_causal_import_computes_it() {
+        let n = 600;
+        let angle: Vec<f64> = (0..n)
+            .map(|i| 30.0 * (i as f64 / 60.0 * std::f64::consts::TAU * 0.9).sin())
+            .collect();
+        let velocity: Vec<f64> = (0..n).map(|i| (i % 17) as f64 - 8.0).collect();
+        let mut live = ImuResampler::new(60.0, 30.0).expect("rates");
+        let mut out = Vec::new();
+        for i in 0..n {
+            let msg = message(&[
+                ("left_thigh_angle", angle[i] as f32),
+                ("left_thigh_velocity", velocity[i] as f32),
+            ]);
+            if let Some(m) = live.push(&msg) {
+                out.push(m);
+            }
+        }
+        // Input is f32 on the wire, as the live stream carries it.
+        let wire = |x: &[f64]| x.iter().map(|v| f64::from(*v as f32)).collect::<Vec<_>>();
+        let batch_angle =
+            gaitcast_data::signal::resample_causal(&wire(&angle), 60.0, 30.0).expect("batch");
+        let batch_velocity =
+            gaitcast_data::signal::resample_causal(&wire(&velocity), 60.0, 30.0).expect("batch");
+        assert_eq!(
+            out.len(),
+            batch_angle.len(),
+            "one output per output instant"
+        );
+        assert_eq!(out.len(), n / 2);
+        for (k, m) in out.iter().enumerate() {
+            assert_eq!(
+                m.values["left_thigh_angle"], batch_angle[k] as f32,
+                "sample {k}"
+            );
+            assert_eq!(
+                m.values["left_thigh_velocity"], batch_velocity[k] as f32,
+                "sample {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_upsampling_or_invalid_rate_is_refused_by_the_flag_name() {
+        for bad in [10.0, 0.0, f64::NAN, -60.0] {
+            let error = ImuResampler::new(bad, 30.0)
+                .expect_err("refused")
+                .to_string();
+            assert!(error.contains("--imu-rate-hz"), "{bad}: {error}");
         }
     }
 }

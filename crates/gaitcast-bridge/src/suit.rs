@@ -43,6 +43,9 @@ pub struct SuitOptions {
     pub user: Option<String>,
     /// Read IMU samples from the suit's `imu` key instead.
     pub imu: bool,
+    /// With `imu`: the rate the IMU publishes at, when it is not the model's; samples are then
+    /// resampled causally to the model's rate (`None`: they arrive at the model's rate).
+    pub imu_rate_hz: Option<f64>,
     /// How replayed samples are paced (IMU input is never paced).
     pub pace: Pace,
     /// Seconds to wait for a model before the input starts.
@@ -68,6 +71,7 @@ impl SuitOptions {
             sequences: Vec::new(),
             user: None,
             imu: false,
+            imu_rate_hz: None,
             pace: Pace::RealTime(1.0),
             wait_model_s: 30.0,
             for_s: None,
@@ -191,7 +195,11 @@ pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
         ));
         node.run(samples, options.pace, |_| {})?
     } else {
-        node.run(node.imu_samples(IMU_IDLE)?, Pace::Max, |_| {})?
+        node.run(
+            node.imu_samples_at(IMU_IDLE, options.imu_rate_hz)?,
+            Pace::Max,
+            |_| {},
+        )?
     };
     say(&format!(
         "suit {device}: {} samples ({} without a model), {} steps (SA {}, LG {}, SD {}), {} model swaps, {:.1} s",

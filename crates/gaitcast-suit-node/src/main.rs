@@ -48,6 +48,11 @@ struct Args {
     /// Read IMU samples from gaitcast/suits/<device>/imu instead (JSON, see the bridge docs).
     #[arg(long, conflicts_with = "replay")]
     imu: bool,
+    /// With --imu: the rate the IMU publishes at, when it is not the model's (e.g. 60); each
+    /// channel is then filtered and resampled causally to the model's rate, as the causal import
+    /// does.
+    #[arg(long, requires = "imu")]
+    imu_rate_hz: Option<f64>,
     /// `max` (as fast as possible), `real` (the data rate) or a speed-up factor such as 4.
     #[arg(long, default_value = "real")]
     pace: String,
@@ -91,6 +96,7 @@ impl Args {
             sequences: self.sequences,
             user: self.user,
             imu: self.imu,
+            imu_rate_hz: self.imu_rate_hz,
             wait_model_s: self.wait_model,
             for_s: self.for_s,
             max_bundle_bytes: self.max_bundle_bytes,

@@ -56,6 +56,11 @@ pub struct RunArgs {
     /// Read IMU samples from gaitcast/suits/<device>/imu instead (JSON, see the bridge docs).
     #[arg(long, conflicts_with = "replay")]
     pub imu: bool,
+    /// With --imu: the rate the IMU publishes at, when it is not the model's (e.g. 60); each
+    /// channel is then filtered and resampled causally to the model's rate, as the causal import
+    /// does.
+    #[arg(long, requires = "imu")]
+    pub imu_rate_hz: Option<f64>,
     /// `max` (as fast as possible), `real` (the data rate) or a speed-up factor such as 4.
     #[arg(long, default_value = "real")]
     pub pace: String,
@@ -114,6 +119,7 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         sequences: a.sequences.clone(),
         user: a.user.clone(),
         imu: a.imu,
+        imu_rate_hz: a.imu_rate_hz,
         pace: gaitcast_bridge::suit::parse_pace(&a.pace)?,
         wait_model_s: a.wait_model,
         for_s: a.for_s,
