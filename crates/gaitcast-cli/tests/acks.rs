@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{gaitcast, ok, text};
+use common::{csv, free_port, gaitcast, ok, text};
 use gaitcast_bridge::{Ack, Lab, NetConfig, SuitKey, SuitKeys, bundle};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -20,18 +20,6 @@ impl Drop for Killed {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .expect("bind")
-        .local_addr()
-        .expect("addr")
-        .port()
-}
-
-fn csv(sql: &str, dir: &Path) -> String {
-    ok(&["query", sql, "--format", "csv"], dir)
 }
 
 /// Starts `gaitcast publish <model> --suit <device>` as the lab, listening on `endpoint`.
@@ -109,14 +97,7 @@ fn hand_written(device: &str, sha: &str, sequence: Option<u64>) -> Ack {
 fn forged_acks_never_record_an_accepted_deployment_and_a_signed_one_does() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    common::synth(d, 3, 2);
-    std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
-    std::fs::write(
-        d.join("experiments/acks.yaml"),
-        common::tiny_spec("acks", None, 2, false),
-    )
-    .expect("spec");
-    ok(&["run", "experiments/acks.yaml"], d);
+    common::run_tiny(d, "acks");
     let model = csv("SELECT model_id FROM models ORDER BY 1 LIMIT 1", d)
         .lines()
         .nth(1)

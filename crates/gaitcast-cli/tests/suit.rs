@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{fails, gaitcast, ok, text};
+use common::{csv, fails, free_port, gaitcast, ok, text};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
@@ -15,11 +15,6 @@ impl Drop for Suit {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
-}
-
-/// The rows of a CSV query, header included.
-fn csv(sql: &str, dir: &Path) -> String {
-    ok(&["query", sql, "--format", "csv"], dir)
 }
 
 /// Starts `gaitcast args…` in the background; killed when dropped.
@@ -35,26 +30,11 @@ fn spawn(args: &[&str], dir: &Path) -> Suit {
     )
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .expect("bind")
-        .local_addr()
-        .expect("addr")
-        .port()
-}
-
 #[test]
 fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    common::synth(d, 3, 2);
-    std::fs::create_dir_all(d.join("experiments")).expect("mkdir");
-    std::fs::write(
-        d.join("experiments/suit-tiny.yaml"),
-        common::tiny_spec("suit-tiny", None, 2, false),
-    )
-    .expect("spec");
-    ok(&["run", "experiments/suit-tiny.yaml"], d);
+    common::run_tiny(d, "suit-tiny");
     let ids: Vec<String> = csv("SELECT model_id FROM models ORDER BY 1", d)
         .lines()
         .skip(1)

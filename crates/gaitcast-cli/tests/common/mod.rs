@@ -125,3 +125,27 @@ protocol: cross-validation
 "#
     )
 }
+
+/// A free TCP port on 127.0.0.1 (bound, read, released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+/// `gaitcast query sql --format csv` in `dir`, asserted to succeed; its output.
+pub fn csv(sql: &str, dir: &Path) -> String {
+    ok(&["query", sql, "--format", "csv"], dir)
+}
+
+/// Synthesizes 3 users (seed 2) into `dir`, writes `experiments/<name>.yaml` as the tiny
+/// TCN-only spec and runs it: a registry with three small trained models.
+pub fn run_tiny(dir: &Path, name: &str) {
+    synth(dir, 3, 2);
+    std::fs::create_dir_all(dir.join("experiments")).expect("mkdir");
+    let spec = format!("experiments/{name}.yaml");
+    std::fs::write(dir.join(&spec), tiny_spec(name, None, 2, false)).expect("spec");
+    ok(&["run", &spec], dir);
+}
