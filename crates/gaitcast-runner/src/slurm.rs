@@ -279,13 +279,14 @@ pub fn submit(
         )?;
     }
     let live = in_flight(ws, &experiment)?;
-    let pending: Vec<_> = planned
-        .pending()
-        .into_iter()
+    let not_done = planned.pending();
+    let done = planned.runs.len() - not_done.len();
+    let pending: Vec<_> = not_done
+        .iter()
+        .copied()
         .filter(|plan| !live.contains_key(&plan.id.to_string()))
         .collect();
-    let done = planned.runs.len() - planned.pending().len();
-    let in_flight = planned.pending().len() - pending.len();
+    let in_flight = not_done.len() - pending.len();
     if pending.is_empty() {
         return Ok(None);
     }
