@@ -2,6 +2,7 @@
 //! messages and exit codes; all the work lives in the library crates.
 
 mod cmd;
+mod progress;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -11,6 +12,9 @@ use std::process::ExitCode;
 #[derive(Parser)]
 #[command(name = "gaitcast", version, about, long_about = None)]
 struct Cli {
+    /// Progress bars: on a terminal (auto), never (plain lines, as in a log), or always.
+    #[arg(long, value_enum, global = true, default_value_t)]
+    progress: progress::ProgressMode,
     #[command(subcommand)]
     command: Command,
 }
@@ -95,6 +99,7 @@ fn message(e: &anyhow::Error) -> String {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    progress::set_mode(cli.progress);
     let result = match cli.command {
         Command::Data(c) => cmd::data::run(c),
         Command::Check(a) => cmd::experiment::check(&a).map(|_| ExitCode::SUCCESS),

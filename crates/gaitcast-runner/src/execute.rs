@@ -7,6 +7,7 @@
 
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
+use crate::progress::{EpochProgress, RunEvent};
 use crate::results::{DayRow, FitRow, PredictionRow, RunResults, TrainLogRow};
 use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
@@ -73,7 +74,7 @@ pub fn validation_split<'a>(
 pub fn fit(
     spec: &ModelSpec,
     input: &FitInput<'_>,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
     fit_from(spec, input, None, progress)
 }
@@ -95,7 +96,7 @@ pub fn fit_from(
     spec: &ModelSpec,
     input: &FitInput<'_>,
     from: Option<FineTune<'_>>,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
     let nf = input.features.len();
     let (arch, training, base) = match spec {
@@ -144,15 +145,17 @@ pub fn fit_from(
         Some(split) => split.clone(),
         None => validation_split(training, input.dataset, &input.train, input.seed)?,
     };
+    let max_epochs = cfg.max_epochs;
     let mut on_epoch = |e: &gaitcast_models::EpochLog| {
-        progress(&format!(
-            "epoch {} loss {:.4}{}",
-            e.epoch,
-            e.train_loss,
-            e.val_loss
-                .map(|v| format!(" val {v:.4}"))
-                .unwrap_or_default()
-        ))
+        progress(RunEvent::Epoch(EpochProgress {
+            epoch: e.epoch,
+            max_epochs,
+            train_loss: e.train_loss,
+            val_loss: e.val_loss,
+            val_auroc: e.val_auroc0,
+            best: e.best,
+            seconds: e.seconds,
+        }))
     };
     let outcome: TrainOutcome = match &from {
         None => train_with_progress(
@@ -341,7 +344,7 @@ fn stored_predictions(
 pub fn execute(
     plan: &RunPlan,
     data: &RunData<'_>,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     match &plan.protocol {
         RunProtocol::CrossValidation => cross_validation(plan, data, progress),
@@ -378,7 +381,7 @@ pub fn execute(
 fn cross_validation(
     plan: &RunPlan,
     data: &RunData<'_>,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
     let train = of_users(data.seqs, &train_users);
@@ -527,7 +530,7 @@ fn self_labelling(
     ordering: usize,
     arm: &Arm,
     update: &Update,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let others: Vec<&Sequence> = data
         .seqs
@@ -578,16 +581,20 @@ fn self_labelling(
             }),
             _ => None,
         };
-        progress(&format!(
-            "day {day}: {} on {} sequences of other users and {} of {new_user}",
-            if from.is_some() {
-                "fine-tuning the previous day's model"
-            } else {
-                "training"
-            },
-            others.len(),
-            added.len()
-        ));
+        progress(RunEvent::Day {
+            day,
+            days,
+            what: &format!(
+                "{} on {} sequences of other users and {} of {new_user}",
+                if from.is_some() {
+                    "fine-tuning the previous day's model"
+                } else {
+                    "training"
+                },
+                others.len(),
+                added.len()
+            ),
+        });
         let mut train = others.clone();
         train.extend(added.iter());
         let validation = others_split.as_ref().map(|(fit, val)| {

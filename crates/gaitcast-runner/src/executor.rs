@@ -5,7 +5,7 @@
 //! check, the commit and indexing.
 
 use crate::error::RunnerError;
-use crate::runner::{Event, Planned, Summary, Workspace, execute_pending};
+use crate::runner::{OnProgress, Planned, Summary, Workspace, execute_pending};
 use crate::slurm::{self, SlurmOptions, Submission};
 
 /// What an executor did with an experiment's pending runs.
@@ -27,7 +27,7 @@ pub trait Executor {
         &self,
         ws: &Workspace,
         planned: &Planned,
-        on_event: &(dyn Fn(Event<'_>) + Sync),
+        on_event: &OnProgress<'_>,
     ) -> Result<Execution, RunnerError>;
 }
 
@@ -46,7 +46,7 @@ impl Executor for Local {
         &self,
         ws: &Workspace,
         planned: &Planned,
-        on_event: &(dyn Fn(Event<'_>) + Sync),
+        on_event: &OnProgress<'_>,
     ) -> Result<Execution, RunnerError> {
         execute_pending(ws, planned, self.jobs, on_event).map(Execution::Finished)
     }
@@ -67,7 +67,7 @@ impl Executor for Slurm {
         &self,
         ws: &Workspace,
         planned: &Planned,
-        _on_event: &(dyn Fn(Event<'_>) + Sync),
+        _on_event: &OnProgress<'_>,
     ) -> Result<Execution, RunnerError> {
         slurm::submit(ws, planned, &self.options).map(Execution::Submitted)
     }

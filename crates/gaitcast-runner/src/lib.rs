@@ -7,6 +7,8 @@
 //!   days);
 //! - [`evaluate`]: AUROC per target-window offset, the repeat baseline, accuracy, confusion;
 //! - [`results`]: the Parquet files of a run (the registry's contract);
+//! - [`progress`]: the typed events an execution reports ([`Progress`], the one-line
+//!   [`RunSummary`] of a finished run); the runner never prints;
 //! - [`queue`]: `queue add` and `worker`.
 
 pub mod claims;
@@ -14,6 +16,7 @@ pub mod error;
 pub mod evaluate;
 pub mod execute;
 pub mod executor;
+pub mod progress;
 pub mod queue;
 pub mod report;
 pub mod results;
@@ -22,6 +25,5 @@ pub mod slurm;
 pub mod suit_eval;
 
 pub use error::RunnerError;
-pub use runner::{
-    Event, Outcome, Planned, Summary, Workspace, code_version, execute_pending, plan,
-};
+pub use progress::{EpochProgress, Progress, RunEvent, RunSummary, SkipReason};
+pub use runner::{Outcome, Planned, Summary, Workspace, code_version, execute_pending, plan};

@@ -7,7 +7,7 @@
 //! [`crate::runner`]), so no run is computed twice.
 
 use crate::error::RunnerError;
-use crate::runner::{Event, Summary, Workspace, execute_pending, layout_error, plan};
+use crate::runner::{OnProgress, Summary, Workspace, execute_pending, layout_error, plan};
 use gaitcast_layout::fs;
 use std::path::{Path, PathBuf};
 
@@ -88,7 +88,7 @@ pub struct Drained {
 pub fn drain(
     ws: &Workspace,
     jobs: usize,
-    on_event: &(dyn Fn(Event<'_>) + Sync),
+    on_event: &OnProgress<'_>,
 ) -> Result<Vec<Drained>, RunnerError> {
     let mut out = Vec::new();
     for q in list(ws)? {

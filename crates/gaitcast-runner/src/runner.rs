@@ -9,7 +9,8 @@
 use crate::claims;
 use crate::error::RunnerError;
 use crate::execute::{RunData, execute};
-use crate::results::RunIdentity;
+use crate::progress::{Progress, RunEvent, RunSummary, SkipReason};
+use crate::results::{RunIdentity, RunResults};
 use gaitcast_data::{Dataset, Sequence};
 use gaitcast_layout::{LayoutError, RegistryLayout, fs};
 use gaitcast_registry::{Registry, RunRecord, RunStatus};
@@ -164,11 +165,8 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
 /// What happened to one run.
 #[derive(Debug, Clone)]
 pub enum Outcome {
-    Done {
-        auroc0: Option<f64>,
-        /// Why a model the run trained is flagged as not learned (empty when none is).
-        not_learned: Vec<String>,
-    },
+    /// Done and committed: what its registry rows say, in one line's worth.
+    Done(RunSummary),
     Failed {
         error: String,
     },
@@ -178,24 +176,45 @@ pub enum Outcome {
     AlreadyDone,
 }
 
-/// Progress events for the caller to show.
-pub enum Event<'a> {
-    Start {
-        index: usize,
-        total: usize,
-        plan: &'a RunPlan,
-    },
-    Progress {
-        plan: &'a RunPlan,
-        message: &'a str,
-    },
-    Finish {
-        index: usize,
-        total: usize,
-        plan: &'a RunPlan,
-        outcome: &'a Outcome,
-        seconds: f64,
-    },
+/// The caller's view of an execution: every [`Progress`] event, from any worker thread.
+pub type OnProgress<'f> = dyn Fn(Progress<'_>) + Sync + 'f;
+
+/// Reports how a run ended: [`Progress::RunFinished`], `RunFailed` or `RunSkipped`.
+fn report_outcome(
+    on_event: &OnProgress<'_>,
+    plan: &RunPlan,
+    index: usize,
+    pending: usize,
+    outcome: &Outcome,
+    seconds: f64,
+) {
+    on_event(match outcome {
+        Outcome::Done(summary) => Progress::RunFinished {
+            plan,
+            index,
+            pending,
+            summary,
+        },
+        Outcome::Failed { error } => Progress::RunFailed {
+            plan,
+            index,
+            pending,
+            error,
+            seconds,
+        },
+        Outcome::Skipped => Progress::RunSkipped {
+            plan,
+            index,
+            pending,
+            reason: SkipReason::HeldElsewhere,
+        },
+        Outcome::AlreadyDone => Progress::RunSkipped {
+            plan,
+            index,
+            pending,
+            reason: SkipReason::AlreadyDone,
+        },
+    });
 }
 
 /// Removes staging folders of runs nobody holds a live claim on (their worker died or was
@@ -255,6 +274,61 @@ fn is_done(ws: &Workspace, id: &str) -> bool {
     RunRecord::read(&ws.layout().run(id)).is_ok_and(|r| r.status == RunStatus::Done)
 }
 
+/// A run's fold as the `runs` row names it, and its held-out user (leave-one-user-out).
+fn fold_of(plan: &RunPlan) -> (String, Option<String>) {
+    match &plan.fold {
+        gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => {
+            (format!("loso-{test_user}"), Some(test_user.clone()))
+        }
+        gaitcast_spec::FoldSpec::KFold { k, index, .. } => (format!("kfold-{index}-of-{k}"), None),
+        gaitcast_spec::FoldSpec::Explicit { .. } => ("explicit".to_string(), None),
+    }
+}
+
+/// The summary of a finished run from the rows it wrote (the same values the registry
+/// indexes) and its wall time.
+fn summarize(plan: &RunPlan, results: &RunResults, wall_s: f64) -> RunSummary {
+    let auroc0: Vec<f64> = results
+        .metrics
+        .iter()
+        .filter(|m| m.metric == "auroc" && m.class == "macro" && m.offset == 0)
+        .filter_map(|m| m.value)
+        .collect();
+    // A self-labelling run scores each day instead of a fold's test users.
+    let days: Vec<f64> = results.days.iter().filter_map(|d| d.auroc).collect();
+    let pick = if auroc0.is_empty() { days } else { auroc0 };
+    let fits = &results.fits;
+    let (fold, user) = fold_of(plan);
+    RunSummary {
+        run_id: plan.id.to_string(),
+        experiment: plan.experiment.clone(),
+        model: plan.model.clone(),
+        arch: plan.spec.arch().name().to_string(),
+        fold,
+        user,
+        seed: plan.seed,
+        // A forest has one "epoch" row in its log but no epochs to speak of.
+        epochs: plan
+            .spec
+            .training()
+            .map(|_| fits.iter().map(|f| f.epochs_run.max(0) as usize).sum()),
+        best_val_loss: fits.last().and_then(|f| f.val_loss),
+        auroc_offset: 0,
+        auroc: (!pick.is_empty()).then(|| pick.iter().sum::<f64>() / pick.len() as f64),
+        // Only a fit with a check (a network's: it has a chance loss) can be judged.
+        learned: fits
+            .iter()
+            .any(|f| f.chance_loss.is_some())
+            .then(|| fits.iter().all(|f| f.learned)),
+        not_learned: fits
+            .iter()
+            .filter(|f| !f.learned)
+            .map(|f| format!("day {}: {}", f.day, f.reasons))
+            .collect(),
+        wall_s,
+    }
+}
+
 fn record(
     planned: &Planned,
     plan: &RunPlan,
@@ -267,13 +341,7 @@ fn record(
         RunProtocol::CrossValidation => ("cross-validation", None),
         RunProtocol::SelfLabellingDays { arm, .. } => ("self-labelling-days", Some(arm.kind())),
     };
-    let (fold, test_user) = match &plan.fold {
-        gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => {
-            (format!("loso-{test_user}"), Some(test_user.clone()))
-        }
-        gaitcast_spec::FoldSpec::KFold { k, index, .. } => (format!("kfold-{index}-of-{k}"), None),
-        gaitcast_spec::FoldSpec::Explicit { .. } => ("explicit".to_string(), None),
-    };
+    let (fold, test_user) = fold_of(plan);
     RunRecord {
         run_id: plan.id.to_string(),
         experiment: plan.experiment.clone(),
@@ -305,7 +373,7 @@ fn run_one(
     plan: &RunPlan,
     data: &RunData<'_>,
     claim: &claims::Claim,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<Outcome, RunnerError> {
     let id = plan.id.to_string();
     let layout = ws.layout();
@@ -327,32 +395,12 @@ fn run_one(
             },
         )?;
         fitted.save(tmp.join("model"))?;
-        let auroc0 = results
-            .metrics
-            .iter()
-            .filter(|m| m.metric == "auroc" && m.class == "macro" && m.offset == 0)
-            .filter_map(|m| m.value)
-            .collect::<Vec<_>>();
-        let days: Vec<f64> = results.days.iter().filter_map(|d| d.auroc).collect();
-        let pick = if auroc0.is_empty() { days } else { auroc0 };
-        let not_learned: Vec<String> = results
-            .fits
-            .iter()
-            .filter(|f| !f.learned)
-            .map(|f| format!("day {}: {}", f.day, f.reasons))
-            .collect();
-        Ok((
-            (!pick.is_empty()).then(|| pick.iter().sum::<f64>() / pick.len() as f64),
-            not_learned,
-        ))
+        Ok(results)
     });
     let wall = clock.elapsed().as_secs_f64();
     let (outcome, rec) = match result {
-        Ok((auroc0, not_learned)) => (
-            Outcome::Done {
-                auroc0,
-                not_learned,
-            },
+        Ok(results) => (
+            Outcome::Done(summarize(plan, &results, wall)),
             record(planned, plan, RunStatus::Done, None, &started, wall),
         ),
         Err(e) => {
@@ -401,16 +449,24 @@ fn run_one(
     Ok(outcome)
 }
 
+/// Where a run stands among the runs one execution takes on.
+#[derive(Clone, Copy)]
+struct Slot {
+    index: usize,
+    pending: usize,
+}
+
 /// Claims and executes one run, then indexes it: `Skipped` when another worker holds a live
-/// claim, `AlreadyDone` when it is done by the time the claim is held.
+/// claim, `AlreadyDone` when it is done by the time the claim is held. Reports
+/// [`Progress::RunStarted`] once the claim is held, then the run's own events.
 fn claim_and_run(
     ws: &Workspace,
     planned: &Planned,
     plan: &RunPlan,
     data: &RunData<'_>,
     catalog: &Mutex<()>,
-    on_start: &mut dyn FnMut(),
-    progress: &mut dyn FnMut(&str),
+    slot: Slot,
+    on_event: &OnProgress<'_>,
 ) -> Result<Outcome, RunnerError> {
     let id = plan.id.to_string();
     let Some(claim) = claims::try_claim(&ws.layout(), &id, claims::lease())? else {
@@ -420,9 +476,15 @@ fn claim_and_run(
     if is_done(ws, &id) {
         return Ok(Outcome::AlreadyDone);
     }
-    on_start();
+    on_event(Progress::RunStarted {
+        plan,
+        index: slot.index,
+        pending: slot.pending,
+    });
     log_execution(ws, &id, "start", &claim);
-    let outcome = run_one(ws, planned, plan, data, &claim, progress)?;
+    let outcome = run_one(ws, planned, plan, data, &claim, &mut |e| {
+        on_event(Progress::of_run(plan, e))
+    })?;
     drop(claim);
     if matches!(outcome, Outcome::Done { .. } | Outcome::Failed { .. }) {
         let _guard = catalog.lock();
@@ -432,9 +494,13 @@ fn claim_and_run(
         if let Err(e) = indexed {
             // The folder is complete; the catalog was busy or failed. Said, never dropped: the
             // next `gaitcast registry index` (or `run`) indexes it.
-            progress(&format!(
-                "run {id} is complete but not indexed ({e}); `gaitcast registry index` will index it"
-            ));
+            on_event(Progress::Warning {
+                plan: Some(plan),
+                message: &format!(
+                    "run {id} is complete but not indexed ({e}); `gaitcast registry index` will \
+                     index it"
+                ),
+            });
         }
     }
     Ok(outcome)
@@ -446,7 +512,7 @@ pub fn execute_one(
     ws: &Workspace,
     planned: &Planned,
     run_id: &str,
-    on_event: &(dyn Fn(Event<'_>) + Sync),
+    on_event: &OnProgress<'_>,
 ) -> Result<Outcome, RunnerError> {
     let plan = planned
         .runs
@@ -458,7 +524,14 @@ pub fn execute_one(
                 planned.spec_path.display()
             ))
         })?;
-    if is_done(ws, run_id) {
+    let done = is_done(ws, run_id);
+    on_event(Progress::Planned {
+        experiment: planned.spec.name(),
+        total: 1,
+        done: usize::from(done),
+        pending: usize::from(!done),
+    });
+    if done {
         return Ok(Outcome::AlreadyDone);
     }
     clean_stale(ws);
@@ -466,28 +539,13 @@ pub fn execute_one(
     let data = run_data(planned, &seqs, test.as_deref());
     let clock = Instant::now();
     let catalog = Mutex::new(());
-    let outcome = claim_and_run(
-        ws,
-        planned,
-        plan,
-        &data,
-        &catalog,
-        &mut || {
-            on_event(Event::Start {
-                index: 0,
-                total: 1,
-                plan,
-            })
-        },
-        &mut |m| on_event(Event::Progress { plan, message: m }),
-    )?;
-    on_event(Event::Finish {
+    let slot = Slot {
         index: 0,
-        total: 1,
-        plan,
-        outcome: &outcome,
-        seconds: clock.elapsed().as_secs_f64(),
-    });
+        pending: 1,
+    };
+    let outcome = claim_and_run(ws, planned, plan, &data, &catalog, slot, on_event)?;
+    let seconds = clock.elapsed().as_secs_f64();
+    report_outcome(on_event, plan, 0, 1, &outcome, seconds);
     Ok(outcome)
 }
 
@@ -550,7 +608,7 @@ pub fn execute_pending(
     ws: &Workspace,
     planned: &Planned,
     jobs: usize,
-    on_event: &(dyn Fn(Event<'_>) + Sync),
+    on_event: &OnProgress<'_>,
 ) -> Result<Summary, RunnerError> {
     clean_stale(ws);
     std::fs::create_dir_all(&ws.registry).map_err(|e| RunnerError::io(&ws.registry, e))?;
@@ -561,7 +619,10 @@ pub fn execute_pending(
         let report = reg.index_new()?;
         for skipped in &report.skipped {
             // A damaged run is moved aside by indexing and computed again below.
-            eprintln!("registry: {}: {}", skipped.dir.display(), skipped.error);
+            on_event(Progress::Warning {
+                plan: None,
+                message: &format!("registry: {}: {}", skipped.dir.display(), skipped.error),
+            });
         }
         let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
         reg.add_experiment_with_runs(
@@ -584,6 +645,12 @@ pub fn execute_pending(
         already_done: planned.runs.len() - total,
         ..Default::default()
     };
+    on_event(Progress::Planned {
+        experiment: planned.spec.name(),
+        total: planned.runs.len(),
+        done: summary.already_done,
+        pending: total,
+    });
     if total == 0 {
         return Ok(summary);
     }
@@ -608,30 +675,21 @@ pub fn execute_pending(
                 return Ok(());
             };
             let clock = Instant::now();
-            let outcome = claim_and_run(
-                ws,
-                planned,
-                plan,
-                &data,
-                &catalog,
-                &mut || on_event(Event::Start { index, total, plan }),
-                &mut |m| on_event(Event::Progress { plan, message: m }),
-            )?;
+            let slot = Slot {
+                index,
+                pending: total,
+            };
+            let outcome = claim_and_run(ws, planned, plan, &data, &catalog, slot, on_event)?;
             if let Ok(mut t) = tally.lock() {
                 match outcome {
-                    Outcome::Done { .. } => t.done += 1,
+                    Outcome::Done(_) => t.done += 1,
                     Outcome::Failed { .. } => t.failed += 1,
                     Outcome::Skipped => t.skipped += 1,
                     Outcome::AlreadyDone => t.already_done += 1,
                 }
             }
-            on_event(Event::Finish {
-                index,
-                total,
-                plan,
-                outcome: &outcome,
-                seconds: clock.elapsed().as_secs_f64(),
-            });
+            let seconds = clock.elapsed().as_secs_f64();
+            report_outcome(on_event, plan, index, total, &outcome, seconds);
         }
     };
     let jobs = jobs.max(1);

@@ -181,16 +181,11 @@ fn a_model_that_did_not_learn_is_flagged_in_the_registry_and_the_outcome() {
     let planned = plan(&ws, &spec_path).expect("plans");
     let flagged = std::sync::Mutex::new(Vec::new());
     execute_pending(&ws, &planned, 1, &|event| {
-        if let gaitcast_runner::Event::Finish {
-            plan,
-            outcome: gaitcast_runner::Outcome::Done { not_learned, .. },
-            ..
-        } = event
-        {
+        if let gaitcast_runner::Progress::RunFinished { plan, summary, .. } = event {
             flagged
                 .lock()
                 .expect("lock")
-                .push((plan.model.clone(), not_learned.len()));
+                .push((plan.model.clone(), summary.not_learned.len()));
         }
     })
     .expect("executes");

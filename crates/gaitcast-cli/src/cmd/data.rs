@@ -4,7 +4,6 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use gaitcast_data::hugadb::{self, GyroDefectPolicy, ImportOptions, OtherActivityRule, Processing};
 use gaitcast_data::{Dataset, describe, synth};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -137,11 +136,7 @@ pub fn import_hugadb(a: &HugadbArgs) -> Result<ExitCode> {
         ..ImportOptions::default()
     };
     let name = dataset_name(&a.out)?;
-    let bar = ProgressBar::new(0);
-    bar.set_style(
-        ProgressStyle::with_template("importing {bar:30} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = crate::progress::file_bar("importing");
     let report = hugadb::import_dir(&a.src, &a.out, &name, &opts, &mut |i, n, p| {
         bar.set_length(n as u64);
         bar.set_position(i as u64);

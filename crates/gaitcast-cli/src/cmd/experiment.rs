@@ -1,13 +1,14 @@
-//! `gaitcast check`, `run`, `queue`, `worker`: experiments from YAML to registry.
+//! `gaitcast check`, `run`, `queue`, `worker`: experiments from YAML to registry. Their
+//! progress (bars on a terminal, plain lines in a log) is [`crate::progress::Reporter`]'s.
 
+use crate::progress::Reporter;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gaitcast_runner::executor::{Execution, Executor, Local, Slurm};
-use gaitcast_runner::runner::{Event, Outcome, Planned};
+use gaitcast_runner::runner::Planned;
 use gaitcast_runner::{Summary, Workspace, plan, queue};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::Mutex;
 use std::time::Instant;
 
 #[derive(Args)]
@@ -100,101 +101,6 @@ pub fn check(a: &CheckArgs) -> Result<()> {
     Ok(())
 }
 
-/// A printer of per-run lines with an ETA, safe to call from worker threads.
-pub struct Progress {
-    started: Instant,
-    finished: Mutex<usize>,
-}
-
-impl Progress {
-    pub fn new() -> Self {
-        Self {
-            started: Instant::now(),
-            finished: Mutex::new(0),
-        }
-    }
-
-    pub fn event(&self, e: Event<'_>) {
-        match e {
-            Event::Start { index, total, plan } => {
-                println!(
-                    "[{}/{total}] {} {} seed {} {} …",
-                    index + 1,
-                    plan.model,
-                    fold_name(plan),
-                    plan.seed,
-                    plan.id
-                );
-            }
-            Event::Progress { plan, message } => {
-                println!("        {} {}: {message}", plan.model, fold_name(plan))
-            }
-            Event::Finish {
-                total,
-                plan,
-                outcome,
-                seconds,
-                ..
-            } => {
-                let done = {
-                    let mut f = self.finished.lock().unwrap_or_else(|p| p.into_inner());
-                    *f += 1;
-                    *f
-                };
-                let elapsed = self.started.elapsed().as_secs_f64();
-                let eta = elapsed / done as f64 * (total - done) as f64;
-                let what = match outcome {
-                    Outcome::Done {
-                        auroc0,
-                        not_learned,
-                    } => format!(
-                        "done in {seconds:.1} s{}{}",
-                        auroc0
-                            .map(|a| format!(", AUROC {a:.3}"))
-                            .unwrap_or_default(),
-                        if not_learned.is_empty() {
-                            String::new()
-                        } else {
-                            format!(", NOT LEARNED ({})", not_learned.join("; "))
-                        }
-                    ),
-                    Outcome::Failed { error } => format!("FAILED in {seconds:.1} s: {error}"),
-                    Outcome::Skipped => "held by another worker, skipped".to_string(),
-                    Outcome::AlreadyDone => "finished by another worker meanwhile".to_string(),
-                };
-                println!(
-                    "[{done}/{total}] {} {}: {what} (ETA {})",
-                    plan.model,
-                    fold_name(plan),
-                    eta_text(eta)
-                );
-            }
-        }
-    }
-}
-
-impl Default for Progress {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-fn eta_text(s: f64) -> String {
-    if s >= 60.0 {
-        format!("{}m{:02}s", (s / 60.0) as u64, (s % 60.0) as u64)
-    } else {
-        format!("{s:.0}s")
-    }
-}
-
-fn fold_name(plan: &gaitcast_spec::RunPlan) -> String {
-    match &plan.fold {
-        gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => format!("user {test_user}"),
-        gaitcast_spec::FoldSpec::KFold { k, index, .. } => format!("fold {index}/{k}"),
-        gaitcast_spec::FoldSpec::Explicit { .. } => "explicit split".into(),
-    }
-}
-
 pub fn print_summary(s: &Summary, secs: f64) {
     println!(
         "{} runs executed ({} done, {} failed, {} skipped), {} already done; {:.1} s",
@@ -217,9 +123,16 @@ pub fn run(a: &RunArgs) -> Result<Summary> {
             options: a.slurm.options(),
         }),
     };
-    let progress = Progress::new();
+    // A submission executes nothing here: no bars to draw.
+    let progress = match a.executor {
+        super::slurm::Executor::Local => Reporter::new(),
+        super::slurm::Executor::Slurm => Reporter::plain(),
+    };
     let clock = Instant::now();
-    match executor.execute(&ws, &planned, &|e| progress.event(e))? {
+    let execution = executor.execute(&ws, &planned, &|e| progress.event(e));
+    // The bars go before the closing lines (and before an error's message).
+    progress.finish();
+    match execution? {
         Execution::Finished(summary) => {
             print_summary(&summary, clock.elapsed().as_secs_f64());
             Ok(summary)
@@ -253,9 +166,11 @@ pub fn queue_cmd(c: &QueueCommand) -> Result<()> {
 
 pub fn worker(a: &WorkerArgs) -> Result<bool> {
     let ws = workspace()?;
-    let progress = Progress::new();
+    let progress = Reporter::new().announcing_plans();
     let clock = Instant::now();
-    let done = queue::drain(&ws, a.jobs, &|e| progress.event(e))?;
+    let done = queue::drain(&ws, a.jobs, &|e| progress.event(e));
+    progress.finish();
+    let done = done?;
     let mut failed = 0;
     for d in &done {
         println!("{}:", d.spec.display());

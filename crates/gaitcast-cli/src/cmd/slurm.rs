@@ -1,7 +1,8 @@
 //! `gaitcast run --executor slurm`, `gaitcast status`, `gaitcast cancel` and the array task
 //! entry point `gaitcast slurm-task`: output and exit codes over `gaitcast_runner::slurm`.
 
-use super::experiment::{Progress, describe_plan, workspace};
+use super::experiment::{describe_plan, workspace};
+use crate::progress::Reporter;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use gaitcast_runner::runner::{Outcome, execute_one, plan};
@@ -183,10 +184,11 @@ pub fn task(a: &TaskArgs) -> Result<bool> {
     let planned = plan(&ws, &manifest.spec)?;
     slurm::check_task(&manifest, &planned, &run)?;
     describe_plan(&planned);
-    let progress = Progress::new();
+    // A task's output is its log: plain lines, the same summary line as `gaitcast run`.
+    let progress = Reporter::plain();
     let outcome = execute_one(&ws, &planned, &run, &|e| progress.event(e))?;
     Ok(match outcome {
-        Outcome::Done { .. } | Outcome::AlreadyDone => true,
+        Outcome::Done(_) | Outcome::AlreadyDone => true,
         Outcome::Skipped => {
             println!("run {run}: held by another worker; this task leaves it to that one");
             true
