@@ -18,7 +18,7 @@ use crate::ack::AckClaim;
 use crate::bundle::Bundle;
 use crate::error::{BridgeError, Result};
 use crate::keys::VerifyingKey;
-use crate::net::{ALL_STATUS, Ack, NetConfig, SuitKeys, SuitStatus};
+use crate::net::{ALL_STATUS, Ack, NetConfig, Security, SuitKeys, SuitStatus};
 
 /// How often a publication is repeated until the suit answers: a suit whose subscription has
 /// not reached this session yet gets the next copy (suits answer a repeat of the bundle they
@@ -109,9 +109,15 @@ pub struct Lab {
 }
 
 impl Lab {
+    /// A lab session over loopback tcp, without TLS.
     pub fn open(net: &NetConfig) -> Result<Self> {
+        Self::open_with(net, &Security::default())
+    }
+
+    /// A lab session with `security` (TLS identity, access control, the plain-tcp exception).
+    pub fn open_with(net: &NetConfig, security: &Security) -> Result<Self> {
         Ok(Self {
-            session: net.open()?,
+            session: net.open_secure(security, None)?,
         })
     }
 
@@ -257,14 +263,41 @@ impl Lab {
             .collect()
     }
 
-    /// The status of every suit that answers within `timeout`, by device.
+    /// The status of every suit that answers within `timeout`, by device, as received
+    /// (signed or not; see [`suit_status_verified`](Self::suit_status_verified)).
     pub fn suit_status(&self, timeout: Duration) -> Result<Vec<SuitStatus>> {
+        Ok(self.query_status(timeout)?.1)
+    }
+
+    /// The status of every suit that answers within `timeout`, each with whether it is
+    /// authenticated ([`check_status`]: signed by the suit key `enrolled` returns for its
+    /// device, over this query's fresh nonce) or why not.
+    pub fn suit_status_verified(
+        &self,
+        timeout: Duration,
+        enrolled: &dyn Fn(&str) -> Option<VerifyingKey>,
+    ) -> Result<Vec<(SuitStatus, std::result::Result<(), String>)>> {
+        let (nonce, statuses) = self.query_status(timeout)?;
+        Ok(statuses
+            .into_iter()
+            .map(|status| {
+                let key = enrolled(&status.device);
+                let check = check_status(&status, &nonce, key.as_ref());
+                (status, check)
+            })
+            .collect())
+    }
+
+    /// Asks every suit's status key with a fresh random nonce (`?nonce=<32 hex digits>`).
+    fn query_status(&self, timeout: Duration) -> Result<(String, Vec<SuitStatus>)> {
+        let nonce = fresh_nonce();
+        let selector = format!("{ALL_STATUS}?nonce={nonce}");
         let replies = self
             .session
-            .get(ALL_STATUS)
+            .get(selector.as_str())
             .timeout(timeout)
             .wait()
-            .map_err(BridgeError::zenoh(format!("query {ALL_STATUS}")))?;
+            .map_err(BridgeError::zenoh(format!("query {selector}")))?;
         let mut out = Vec::new();
         while let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result()
@@ -275,6 +308,41 @@ impl Lab {
             }
         }
         out.sort_by(|a, b| a.device.cmp(&b.device));
-        Ok(out)
+        Ok((nonce, out))
     }
+}
+
+/// 16 random bytes from the operating system's randomness (rand's thread RNG), hex.
+fn fresh_nonce() -> String {
+    hex::encode(rand::random::<[u8; 16]>())
+}
+
+/// Why `status` does not authenticate as the answer of its suit to the query with `nonce`,
+/// checked against the enrolled suit key (`None`: none is enrolled).
+pub fn check_status(
+    status: &SuitStatus,
+    nonce: &str,
+    enrolled: Option<&VerifyingKey>,
+) -> std::result::Result<(), String> {
+    let Some(enrolled) = enrolled else {
+        return Err(format!(
+            "no suit key is enrolled for {}, so its status cannot be authenticated",
+            status.device
+        ));
+    };
+    if status.nonce.as_deref() != Some(nonce) {
+        return Err(format!(
+            "the status answers another query (nonce {}, not this query's): a replay, or a \
+             suit that does not sign its status",
+            status.nonce.as_deref().unwrap_or("none")
+        ));
+    }
+    status
+        .claim()
+        .verify(
+            enrolled,
+            status.key_id.as_deref(),
+            status.signature.as_deref(),
+        )
+        .map_err(|e| e.for_status())
 }

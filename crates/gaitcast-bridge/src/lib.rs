@@ -1,9 +1,11 @@
 //! The bridge between the lab and its suits, over zenoh.
 //!
 //! - [`net`]: zenoh sessions (peer mode, scouting off, explicit endpoints, loopback by
-//!   default), the key layout under `gaitcast/suits/<device>/`, and the wire messages;
+//!   default; off loopback TLS with mutual authentication and zenoh access control by
+//!   certificate name, [`Security`]), the key layout under `gaitcast/suits/<device>/`, and the
+//!   wire messages;
 //! - [`lab`]: publish a bundle and wait for the ack, serve current bundles to late joiners,
-//!   ask suits for their status;
+//!   ask suits for their signed status;
 //! - [`node`]: the suit runtime's network side: receive, verify and atomically install bundles,
 //!   answer acks and status, run the streaming pipeline on replayed or zenoh IMU samples and
 //!   publish the step classes;
@@ -28,9 +30,12 @@
 //!                                               bundle, so a suit that joins late still gets it
 //! gaitcast/suits/<device>/ack      suit → lab   JSON Ack for every bundle received
 //! gaitcast/suits/<device>/modes    suit → lab   JSON StepMessage at every classified step
-//! gaitcast/suits/<device>/status   suit         queryable: JSON SuitStatus (model served, counts)
+//! gaitcast/suits/<device>/status   suit         queryable: JSON SuitStatus (model served, counts),
+//!                                               signed; the query's `nonce` parameter (up to
+//!                                               64 hex digits) is echoed and signed over
 //! gaitcast/suits/<device>/imu      any → suit   JSON ImuMessage, one IMU sample (input mode)
-//! gaitcast/suits/*/status          lab          the lab's query for every suit's status
+//! gaitcast/suits/*/status          lab          the lab's query for every suit's status, as
+//!                                               gaitcast/suits/*/status?nonce=<32 hex digits>
 //! ```
 //!
 //! The JSON messages are the structs of [`net`], field for field (unknown fields are refused):
@@ -47,7 +52,9 @@
 //!              served), "accepted", "rejected", "samples", "highest_sequence" (the highest
 //!              bundle sequence accepted, or null), "oversized" (payloads over the bundle
 //!              limit, also in "rejected"), "dropped" (payloads dropped unanswered: the
-//!              receive queue was full)}
+//!              receive queue was full), "nonce" (the query's nonce parameter, or null),
+//!              "key_id" (the signing suit key's id, or null), "signature" (hex, 64 bytes:
+//!              the suit key's ed25519 signature of the status claim below, or null)}
 //! StepMessage {"device", "model_id", "k" (sample index at T2), "leg" (left | right), "t1",
 //!              "t2", "t3", "class" (SA | LG | SD), "probs" [3], "gain"}
 //! ImuMessage  {"values": {"left_thigh_angle": deg, "right_thigh_angle": deg,
@@ -105,6 +112,41 @@
 //! not verify is recorded `unverified-ack` (why in the detail) and never counts; the lab goes
 //! on waiting for an authenticated one until its timeout.
 //!
+//! A status is signed by the same suit key over these lines (every field of the status but
+//! `key_id` and `signature`; `none` for a null), each ending in `\n`:
+//!
+//! ```text
+//! gaitcast-status v1
+//! device <device>
+//! nonce <the query's nonce, or none>
+//! model_id <the model served, or none>
+//! bundle_sha256 <hex sha256 of the bundle served, or none>
+//! since <RFC 3339, or none>
+//! highest_sequence <decimal, or none>
+//! accepted <decimal>
+//! rejected <decimal>
+//! samples <decimal>
+//! oversized <decimal>
+//! dropped <decimal>
+//! ```
+//!
+//! The lab (`gaitcast suits --live`) asks with a fresh random nonce and shows a status as
+//! authenticated only when its nonce is that one and its signature verifies (`verify_strict`)
+//! under the suit key enrolled for its device; anything else is shown with the reason
+//! (unsigned, another key, a replayed answer to an older query).
+//!
+//! Transport: endpoints are `tcp/<host>:<port>` (loopback only, unless
+//! `--insecure-plain-tcp`, which warns at every start) or `tls/<host>:<port>`: TLS 1.3 with
+//! mutual authentication by certificates of the lab's CA (zenoh's `enable_mtls`; the
+//! connecting side checks the listener's certificate against the endpoint's host). The
+//! certificate common names are `gaitcast-lab` and `gaitcast-suit-<device>`, and with TLS each
+//! session runs zenoh's access control on them ([`net::Access`]): at the lab, a suit's
+//! certificate may only put on (and answer for) its own `ack`, `modes` and `status` and
+//! declare or ask under its own `gaitcast/suits/<device>/**`, and is sent no data but its own
+//! `model`; at a suit, only the lab's certificate may put on (or answer for) its `model`.
+//! Everything else is denied, links without a certificate included; what is denied is dropped
+//! by zenoh, silently.
+//!
 //! Bounds on what a suit receives: its zenoh session reassembles no message over the bundle
 //! limit plus 64 KiB (`transport/link/rx/max_message_size`; larger ones are dropped by zenoh,
 //! unanswered); a payload over the limit is answered `oversized` from its size alone, never
@@ -123,9 +165,10 @@ pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BridgeError, Result};
+pub use gaitcast_bundle::{TlsIdentity, tls};
 pub use keys::{LabKey, SuitKey, TrustStore};
-pub use lab::{Lab, PublishOutcome};
-pub use net::{Ack, NetConfig, SuitKeys, SuitStatus};
+pub use lab::{Lab, PublishOutcome, check_status};
+pub use net::{Access, Ack, Endpoint, NetConfig, Security, SuitKeys, SuitStatus};
 pub use node::{NodeConfig, Pace, RunSummary, SuitNode};
 
 #[cfg(test)]
@@ -182,6 +225,9 @@ mod tests {
             highest_sequence: None,
             oversized: 0,
             dropped: 0,
+            nonce: None,
+            key_id: None,
+            signature: None,
         };
         let step = StepMessage {
             device: String::new(),
@@ -272,6 +318,16 @@ mod tests {
             assert!(
                 DOCS.contains(&format!("\n//! {word} <")),
                 "the ack claim's {word} line undocumented"
+            );
+        }
+        // The status claim's lines, as signed.
+        let claim = String::from_utf8(status.claim().message()).expect("utf-8");
+        assert!(DOCS.contains(crate::ack::STATUS_TAG), "the status tag");
+        for line in claim.lines().skip(1) {
+            let word = line.split(' ').next().expect("a word");
+            assert!(
+                DOCS.contains(&format!("\n//! {word} <")),
+                "the status claim's {word} line undocumented"
             );
         }
         let magic = String::from_utf8_lossy(&crate::bundle::MAGIC[..15]).into_owned();

@@ -24,6 +24,9 @@
 //! finds its persisted bundle `unsupported-format`, starts without a model and asks the lab
 //! for its current one, as a new suit does: the lab must publish (a v2 bundle) once.
 //!
+//! Status answers are signed too (when the node has its key), over every counter and the
+//! `nonce` parameter of the query they answer ([`crate::ack::StatusClaim`]).
+//!
 //! Every ack names the sequence of the manifest it answers (when one could be read) and, when
 //! the node has its own key ([`NodeConfig::identity`]), is signed by it over the device, the
 //! bundle's sha256, that sequence and the answer ([`crate::ack`]), so the
@@ -53,7 +56,7 @@ use zenoh::query::Queryable;
 use crate::bundle::{self, Manifest, Policy, Rejection};
 use crate::error::{BridgeError, Result};
 use crate::keys::SuitKey;
-use crate::net::{Ack, ImuMessage, NetConfig, StepMessage, SuitKeys, SuitStatus};
+use crate::net::{Ack, ImuMessage, NetConfig, Security, StepMessage, SuitKeys, SuitStatus};
 
 /// How long a query for the current bundle waits for answers.
 const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
@@ -80,6 +83,9 @@ enum Incoming {
 pub struct NodeConfig {
     pub device: String,
     pub net: NetConfig,
+    /// TLS identity and access control of the node's session (default: none, loopback tcp
+    /// only).
+    pub security: Security,
     pub policy: Policy,
     /// Where accepted models are kept across restarts.
     pub state_dir: PathBuf,
@@ -213,9 +219,10 @@ impl SuitNode {
             shared.install(installed);
         }
         let max_bytes = config.policy.max_bytes;
-        let session = config
-            .net
-            .open_with_max_message(max_bytes.saturating_add(FRAME_SLACK))?;
+        let session = config.net.open_secure(
+            &config.security,
+            Some(max_bytes.saturating_add(FRAME_SLACK)),
+        )?;
 
         let (tx, rx) = mpsc::sync_channel::<Incoming>(QUEUE_BUNDLES);
         let worker = {
@@ -272,10 +279,24 @@ impl SuitNode {
             .map_err(BridgeError::zenoh(format!("subscribe to {}", keys.model())))?;
         let status = {
             let (shared, device, key) = (shared.clone(), keys.device().to_string(), keys.status());
+            let identity = config.identity.clone();
             session
                 .declare_queryable(keys.status())
                 .callback(move |query| {
-                    let status = status_of(&shared, &device);
+                    let mut status = status_of(&shared, &device);
+                    // The asker's nonce goes into the signed claim, so an answer captured
+                    // earlier does not pass for a fresh one; only short hex is echoed.
+                    status.nonce = query
+                        .parameters()
+                        .get("nonce")
+                        .filter(|n| {
+                            n.len() <= crate::net::MAX_NONCE_LEN
+                                && n.chars().all(|c| c.is_ascii_hexdigit())
+                        })
+                        .map(str::to_string);
+                    if let Some(identity) = &identity {
+                        status.sign(identity);
+                    }
                     if let Ok(json) = serde_json::to_vec(&status) {
                         let _ = query.reply(&key, json).wait();
                     }
@@ -560,6 +581,9 @@ fn status_of(shared: &Shared, device: &str) -> SuitStatus {
         highest_sequence: shared.highest(),
         oversized: shared.oversized.load(Ordering::Relaxed),
         dropped: shared.dropped.load(Ordering::Relaxed),
+        nonce: None,
+        key_id: None,
+        signature: None,
     }
 }
 

@@ -17,8 +17,9 @@ use gaitcast_suit::{PipelineConfig, samples_from_sequence};
 use crate::bundle::{Contract, DEFAULT_MAX_BYTES, Policy};
 use crate::error::{BridgeError, Result};
 use crate::keys::{SuitKey, TrustStore};
-use crate::net::NetConfig;
+use crate::net::{Access, NetConfig, Security};
 use crate::node::{NodeConfig, Pace, SuitNode};
+use gaitcast_bundle::TlsIdentity;
 
 /// How long the IMU input waits for a sample before it ends.
 pub const IMU_IDLE: Duration = Duration::from_secs(10);
@@ -57,6 +58,12 @@ pub struct SuitOptions {
     /// The pipeline settings file (YAML with `phase:` and `reference:`).
     pub pipeline: Option<PathBuf>,
     pub net: NetConfig,
+    /// The suit's TLS identity (the lab's CA, the suit's certificate and key) for `tls/`
+    /// endpoints; with it the session also runs the suit's access control
+    /// ([`Access::Suit`]).
+    pub tls: Option<TlsIdentity>,
+    /// Accept `tcp/` endpoints off loopback (warned about at every start).
+    pub insecure_plain_tcp: bool,
 }
 
 impl SuitOptions {
@@ -78,6 +85,19 @@ impl SuitOptions {
             max_bundle_bytes: DEFAULT_MAX_BYTES,
             pipeline: None,
             net: NetConfig::suit(),
+            tls: None,
+            insecure_plain_tcp: false,
+        }
+    }
+
+    /// The session's security: TLS with the suit's access control when an identity is given.
+    pub fn security(&self) -> Security {
+        Security {
+            tls: self.tls.clone(),
+            access: self.tls.as_ref().map(|_| Access::Suit {
+                device: self.device.clone(),
+            }),
+            insecure_plain_tcp: self.insecure_plain_tcp,
         }
     }
 }
@@ -131,9 +151,13 @@ pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
         .clone()
         .unwrap_or_else(|| default_state(device));
     let net = &options.net;
+    let security = options.security();
+    // Before anything is loaded: a refused endpoint says so at once.
+    net.check_with(&security)?;
     let node = SuitNode::start(NodeConfig {
         device: device.clone(),
         net: net.clone(),
+        security: security.clone(),
         policy: Policy {
             trust: trust.clone(),
             contract: Contract::default(),
@@ -144,11 +168,20 @@ pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
         identity: identity.clone(),
     })?;
     let signing = match &identity {
-        Some(key) => format!("acks signed by suit key {}", key.id()),
+        Some(key) => format!("acks and status signed by suit key {}", key.id()),
         None => "acks UNSIGNED (no --key): the lab records none of them as accepted".to_string(),
     };
+    let transport = match &security.tls {
+        Some(tls) => format!(
+            "TLS as {} (CA {}), access control on",
+            gaitcast_bundle::tls::suit_common_name(device),
+            tls.ca.display()
+        ),
+        None => "no TLS".to_string(),
+    };
     say(&format!(
-        "suit {device}: trusting {}, {signing}, state {}, listen {:?}, connect {:?}, serving {}",
+        "suit {device}: trusting {}, {signing}, {transport}, state {}, listen {:?}, connect {:?}, \
+         serving {}",
         trust.ids().join(", "),
         state.display(),
         net.listen,

@@ -41,6 +41,7 @@ fn node_with(
             listen: vec![],
             connect: vec![endpoint(port)],
         },
+        security: Default::default(),
         policy,
         state_dir: state.to_path_buf(),
         pipeline: Default::default(),

@@ -42,7 +42,8 @@ pub struct AckClaim<'a> {
     pub code: &'a str,
 }
 
-/// Why an ack's signature does not authenticate it.
+/// Why an ack's (or a status's) signature does not authenticate it; the texts speak of the
+/// ack, the lab's status check says its own ([`AckProblem::for_status`]).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum AckProblem {
     #[error("the ack is unsigned")]
@@ -56,6 +57,23 @@ pub enum AckProblem {
          device, bundle, sequence or answer)"
     )]
     BadSignature { enrolled: String },
+}
+
+impl AckProblem {
+    /// The problem said of a status instead of an ack.
+    pub fn for_status(&self) -> String {
+        match self {
+            Self::Unsigned => "the status is unsigned".into(),
+            Self::Malformed(m) => format!("the status's signature is malformed: {m}"),
+            Self::ForeignKey { key_id, enrolled } => format!(
+                "the status is signed by key {key_id}, not by the enrolled suit key {enrolled}"
+            ),
+            Self::BadSignature { enrolled } => format!(
+                "the signature is not the enrolled suit key {enrolled}'s over this status (another \
+                 key, device, counter or query nonce)"
+            ),
+        }
+    }
 }
 
 impl AckClaim<'_> {
@@ -84,30 +102,118 @@ impl AckClaim<'_> {
         key_id_claimed: Option<&str>,
         signature: Option<&str>,
     ) -> Result<(), AckProblem> {
-        let enrolled_id = key_id(enrolled);
-        let Some(signature) = signature else {
-            return Err(AckProblem::Unsigned);
-        };
-        if let Some(claimed) = key_id_claimed
-            && claimed != enrolled_id
-        {
-            return Err(AckProblem::ForeignKey {
-                key_id: claimed.to_string(),
-                enrolled: enrolled_id,
-            });
-        }
-        let bytes = hex::decode(signature).map_err(|e| AckProblem::Malformed(e.to_string()))?;
-        let bytes: [u8; 64] = bytes
-            .try_into()
-            .map_err(|b: Vec<u8>| AckProblem::Malformed(format!("{} bytes, not 64", b.len())))?;
-        let signature = Signature::from_bytes(&bytes);
-        // Strict verification, as for bundles (no weak keys, no malleable signatures).
-        match TrustStore::new(vec![*enrolled]).check(enrolled, &self.message(), &signature) {
-            Trust::Valid => Ok(()),
-            Trust::UnknownKey | Trust::BadSignature => Err(AckProblem::BadSignature {
-                enrolled: enrolled_id,
-            }),
-        }
+        verify_message(&self.message(), enrolled, key_id_claimed, signature)
+    }
+}
+
+/// The first line of every signed status message.
+pub const STATUS_TAG: &str = "gaitcast-status v1";
+
+/// What a suit's status signature covers: every counter of its status, and the nonce of the
+/// query it answers (so that a status captured earlier cannot be replayed as today's).
+///
+/// ```text
+/// gaitcast-status v1
+/// device <device>
+/// nonce <the query's nonce parameter, or none>
+/// model_id <the model served, or none>
+/// bundle_sha256 <hex sha256 of the bundle served, or none>
+/// since <RFC 3339 time it is served since, or none>
+/// highest_sequence <decimal, or none>
+/// accepted <decimal>
+/// rejected <decimal>
+/// samples <decimal>
+/// oversized <decimal>
+/// dropped <decimal>
+/// ```
+///
+/// each line ending in `\n`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatusClaim<'a> {
+    pub device: &'a str,
+    pub nonce: Option<&'a str>,
+    pub model_id: Option<&'a str>,
+    pub bundle_sha256: Option<&'a str>,
+    pub since: Option<&'a str>,
+    pub highest_sequence: Option<u64>,
+    pub accepted: u64,
+    pub rejected: u64,
+    pub samples: u64,
+    pub oversized: u64,
+    pub dropped: u64,
+}
+
+impl StatusClaim<'_> {
+    /// The bytes signed (see the type's docs).
+    pub fn message(&self) -> Vec<u8> {
+        let text = |v: Option<&str>| v.unwrap_or("none").to_string();
+        let number = |v: Option<u64>| v.map_or_else(|| "none".to_string(), |n| n.to_string());
+        format!(
+            "{STATUS_TAG}\ndevice {}\nnonce {}\nmodel_id {}\nbundle_sha256 {}\nsince {}\n\
+             highest_sequence {}\naccepted {}\nrejected {}\nsamples {}\noversized {}\n\
+             dropped {}\n",
+            self.device,
+            text(self.nonce),
+            text(self.model_id),
+            text(self.bundle_sha256),
+            text(self.since),
+            number(self.highest_sequence),
+            self.accepted,
+            self.rejected,
+            self.samples,
+            self.oversized,
+            self.dropped
+        )
+        .into_bytes()
+    }
+
+    /// The suit's signature of the claim, hex (128 digits).
+    pub fn sign(&self, key: &LabKey) -> String {
+        hex::encode(key.sign(&self.message()).to_bytes())
+    }
+
+    /// As [`AckClaim::verify`], for a status.
+    pub fn verify(
+        &self,
+        enrolled: &VerifyingKey,
+        key_id_claimed: Option<&str>,
+        signature: Option<&str>,
+    ) -> Result<(), AckProblem> {
+        verify_message(&self.message(), enrolled, key_id_claimed, signature)
+    }
+}
+
+/// Checks that `signature` (hex), said to be by `key_id_claimed`, is `enrolled`'s strict
+/// signature of `message`.
+fn verify_message(
+    message: &[u8],
+    enrolled: &VerifyingKey,
+    key_id_claimed: Option<&str>,
+    signature: Option<&str>,
+) -> Result<(), AckProblem> {
+    let enrolled_id = key_id(enrolled);
+    let Some(signature) = signature else {
+        return Err(AckProblem::Unsigned);
+    };
+    if let Some(claimed) = key_id_claimed
+        && claimed != enrolled_id
+    {
+        return Err(AckProblem::ForeignKey {
+            key_id: claimed.to_string(),
+            enrolled: enrolled_id,
+        });
+    }
+    let bytes = hex::decode(signature).map_err(|e| AckProblem::Malformed(e.to_string()))?;
+    let bytes: [u8; 64] = bytes
+        .try_into()
+        .map_err(|b: Vec<u8>| AckProblem::Malformed(format!("{} bytes, not 64", b.len())))?;
+    let signature = Signature::from_bytes(&bytes);
+    // Strict verification, as for bundles (no weak keys, no malleable signatures).
+    match TrustStore::new(vec![*enrolled]).check(enrolled, message, &signature) {
+        Trust::Valid => Ok(()),
+        Trust::UnknownKey | Trust::BadSignature => Err(AckProblem::BadSignature {
+            enrolled: enrolled_id,
+        }),
     }
 }
 
@@ -186,6 +292,70 @@ mod tests {
             c.verify(&suit.public(), Some(&id), Some("abcd")),
             Err(AckProblem::Malformed(_))
         ));
+    }
+
+    #[test]
+    fn a_status_signature_covers_every_counter_and_the_nonce() {
+        let suit = LabKey::from_seed([3; 32]);
+        let status = StatusClaim {
+            device: "suit-01",
+            nonce: Some("00ff"),
+            model_id: Some("abc"),
+            bundle_sha256: Some("ab"),
+            since: Some("2026-01-01T00:00:00Z"),
+            highest_sequence: Some(4),
+            accepted: 2,
+            rejected: 1,
+            samples: 100,
+            oversized: 0,
+            dropped: 0,
+        };
+        let sig = status.sign(&suit);
+        assert_eq!(
+            status.verify(&suit.public(), Some(&suit.id()), Some(&sig)),
+            Ok(())
+        );
+        let changed = [
+            StatusClaim {
+                nonce: Some("00fe"),
+                ..status
+            },
+            StatusClaim {
+                nonce: None,
+                ..status
+            },
+            StatusClaim {
+                accepted: 3,
+                ..status
+            },
+            StatusClaim {
+                model_id: Some("abd"),
+                ..status
+            },
+            StatusClaim {
+                device: "suit-02",
+                ..status
+            },
+            StatusClaim {
+                dropped: 1,
+                ..status
+            },
+        ];
+        for c in changed {
+            assert!(
+                matches!(
+                    c.verify(&suit.public(), None, Some(&sig)),
+                    Err(AckProblem::BadSignature { .. })
+                ),
+                "{c:?}"
+            );
+        }
+        let text = String::from_utf8(status.message()).expect("utf-8");
+        assert!(
+            text.starts_with("gaitcast-status v1\ndevice suit-01\nnonce 00ff\n"),
+            "{text}"
+        );
+        assert!(text.ends_with("oversized 0\ndropped 0\n"), "{text}");
     }
 
     #[test]

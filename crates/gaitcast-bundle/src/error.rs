@@ -21,6 +21,10 @@ pub enum BundleError {
     /// A key file that is missing, damaged or in the way.
     #[error("{path}: {message}")]
     Key { path: PathBuf, message: String },
+    /// A TLS certificate or its key that is missing, damaged or in the way, or that could
+    /// not be made.
+    #[error("{path}: {message}")]
+    Certificate { path: PathBuf, message: String },
     /// A trust store without any key.
     #[error("no trusted public key: give at least one `.pub` file (gaitcast keys generate)")]
     NoTrustedKey,

@@ -208,7 +208,8 @@ fn read_tagged(path: &Path, tag: &str) -> Result<[u8; 32]> {
         .map_err(|b: Vec<u8>| bad(format!("line 2 holds {} bytes, not 32", b.len())))
 }
 
-fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
+/// Creates `path` (never overwriting) with mode 0600 and writes `bytes` into it.
+pub(crate) fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
     let mut options = fs::OpenOptions::new();
     options.write(true).create_new(true);

@@ -11,11 +11,13 @@
 //!   [`Rejection`] with a stable code;
 //! - [`ack`]: what a suit's ack signature covers ([`AckClaim`]: device, bundle sha256,
 //!   sequence, answer) and how the lab checks it against the enrolled suit key;
-//! - [`error`]: [`BundleError`], for key files and building.
+//! - [`tls`]: the lab's TLS certificate authority and the certificates it signs for the lab
+//!   and each suit (rcgen), which zenoh's TLS transport uses for mutual authentication;
+//! - [`error`]: [`BundleError`], for key files, certificates and building.
 //!
 //! This crate knows neither zenoh nor DuckDB: the transport is `gaitcast-bridge`'s, the
 //! registry of deployments `gaitcast-registry`'s. The module graph: `error` ← `keys` ← `bundle`,
-//! and `keys` ← `ack`.
+//! `keys` ← `ack`, and `keys` ← `tls`.
 //!
 //! ```no_run
 //! use gaitcast_bundle::bundle::{self, BundleSource, Contract, Freshness, Policy};
@@ -50,10 +52,12 @@ pub mod ack;
 pub mod bundle;
 pub mod error;
 pub mod keys;
+pub mod tls;
 
-pub use ack::{AckClaim, AckProblem};
+pub use ack::{AckClaim, AckProblem, StatusClaim};
 pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BundleError, Result};
 pub use keys::{LabKey, SuitKey, TrustStore};
+pub use tls::TlsIdentity;

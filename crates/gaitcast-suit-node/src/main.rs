@@ -7,8 +7,12 @@
 //!
 //! ```text
 //! gaitcast-suit --device suit-01 --trust keys/lab.pub --key keys/suits/suit-01.key \
-//!     --connect tcp/10.0.0.2:7447 --imu
+//!     --connect tls/10.0.0.2:7447 --tls-dir keys/tls --imu
 //! ```
+//!
+//! Off loopback the link is TLS with mutual authentication (`--tls-dir` holds `ca.crt` and
+//! `suits/<device>.crt` and `.key` from `gaitcast keys tls-cert --suit <device>`); a plain
+//! `tcp/` endpoint off loopback is refused unless `--insecure-plain-tcp` is given.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -16,7 +20,8 @@ use std::process::ExitCode;
 use clap::Parser;
 use gaitcast_bridge::bundle::DEFAULT_MAX_BYTES;
 use gaitcast_bridge::suit::{self, SuitOptions};
-use gaitcast_bridge::{NetConfig, Result};
+use gaitcast_bridge::tls::Holder;
+use gaitcast_bridge::{NetConfig, Result, TlsIdentity};
 
 /// Run a suit: accept signed model bundles from the lab over zenoh, verify and install them,
 /// run the streaming pipeline on replayed or zenoh IMU samples and publish the step classes.
@@ -71,9 +76,28 @@ struct Args {
     /// A zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
     #[arg(long = "listen", value_name = "ENDPOINT")]
     listen: Vec<String>,
-    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447).
+    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447). Off
+    /// loopback use tls/<host>:<port> with the suit's TLS identity.
     #[arg(long = "connect", value_name = "ENDPOINT")]
     connect: Vec<String>,
+    /// The folder of the suit's TLS files (ca.crt, suits/<device>.crt and .key, from
+    /// `gaitcast keys tls-cert --suit <device>`): mutual TLS and access control for tls/
+    /// endpoints.
+    #[arg(long, value_name = "DIR")]
+    tls_dir: Option<PathBuf>,
+    /// The lab's CA certificate (instead of <tls-dir>/ca.crt).
+    #[arg(long, value_name = "PEM")]
+    tls_ca: Option<PathBuf>,
+    /// The suit's certificate (instead of <tls-dir>/suits/<device>.crt).
+    #[arg(long, value_name = "PEM")]
+    tls_cert: Option<PathBuf>,
+    /// The suit's certificate key (instead of <tls-dir>/suits/<device>.key).
+    #[arg(long, value_name = "PEM")]
+    tls_key: Option<PathBuf>,
+    /// Accept plain tcp endpoints off loopback: unencrypted and unauthenticated (warned about
+    /// at every start).
+    #[arg(long)]
+    insecure_plain_tcp: bool,
 }
 
 impl Args {
@@ -86,8 +110,17 @@ impl Args {
                 connect: self.connect,
             }
         };
+        let tls = TlsIdentity::from_flags(
+            self.tls_dir.as_deref(),
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+            &Holder::Suit(self.device.clone()),
+        )?;
         Ok(SuitOptions {
             pace: suit::parse_pace(&self.pace)?,
+            tls,
+            insecure_plain_tcp: self.insecure_plain_tcp,
             device: self.device,
             trust: self.trust,
             key: self.key,

@@ -149,6 +149,68 @@ fn the_suit_binary_names_a_bad_trust_file_and_fails() {
     );
 }
 
+#[test]
+fn the_suit_binary_refuses_plain_tcp_off_loopback_unless_told_and_then_warns() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    common::lab_key().write(&d.join("keys/lab")).expect("keys");
+    // Listening on every interface: off loopback, and nothing is sent anywhere.
+    let open = format!("tcp/0.0.0.0:{}", common::free_port());
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_gaitcast-suit"))
+            .args(["--device", "s1", "--listen", &open, "--for", "0.5"])
+            .args(extra)
+            .current_dir(d)
+            .output()
+            .expect("run gaitcast-suit")
+    };
+    let refused = run(&[]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&open) && stderr.contains("--insecure-plain-tcp"),
+        "{stderr}"
+    );
+    let allowed = run(&["--insecure-plain-tcp"]);
+    let stderr = String::from_utf8_lossy(&allowed.stderr);
+    assert!(allowed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning:") && stderr.contains(&open),
+        "{stderr}"
+    );
+    // A tls endpoint without the suit's TLS files, and half of the file flags.
+    let tls = format!("tls/127.0.0.1:{}", common::free_port());
+    let out = Command::new(env!("CARGO_BIN_EXE_gaitcast-suit"))
+        .args(["--device", "s1", "--connect", &tls, "--for", "0"])
+        .current_dir(d)
+        .output()
+        .expect("run gaitcast-suit");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("needs a TLS identity"),
+        "{stderr}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_gaitcast-suit"))
+        .args([
+            "--device",
+            "s1",
+            "--connect",
+            &tls,
+            "--tls-ca",
+            "ca.crt",
+            "--for",
+            "0",
+        ])
+        .current_dir(d)
+        .output()
+        .expect("run gaitcast-suit");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("--tls-cert, --tls-key"),
+        "{stderr}"
+    );
+}
+
 fn lab_on(port: u16) -> Lab {
     Lab::open(&NetConfig {
         listen: vec![format!("tcp/127.0.0.1:{port}")],

@@ -33,21 +33,44 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gaitcast_bridge::bundle::{self, Bundle, BundleSource};
 use gaitcast_bridge::keys::{self, VerifyingKey};
-use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKey, SuitKeys};
+use gaitcast_bridge::tls::{self, Holder};
+use gaitcast_bridge::{
+    Access, Lab, LabKey, NetConfig, PublishOutcome, Security, SuitKey, SuitKeys, TlsIdentity,
+};
 use gaitcast_layout::RegistryLayout;
 use gaitcast_registry::{DeviceName, ModelEntry, ModelRef, NewDeployment, Registry};
 
 use super::registry::open_read;
 
-/// Where a session listens and connects; the defaults are the loopback ones.
+/// Where a session listens and connects, and how it is secured; the defaults are the
+/// loopback ones, without TLS.
 #[derive(Args, Clone, Debug, Default)]
 pub struct NetArgs {
-    /// A zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    /// A zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447; off loopback
+    /// tls/<host>:<port> with a TLS identity.
     #[arg(long = "listen", value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// A zenoh endpoint to connect to (repeatable).
     #[arg(long = "connect", value_name = "ENDPOINT")]
     pub connect: Vec<String>,
+    /// The folder of the TLS files (from `gaitcast keys tls-ca` and `tls-cert`): ca.crt and
+    /// this side's certificate and key (lab.crt/.key, or suits/<device>.crt/.key for a suit);
+    /// mutual TLS and zenoh access control for tls/ endpoints.
+    #[arg(long, value_name = "DIR")]
+    pub tls_dir: Option<PathBuf>,
+    /// The lab's CA certificate (instead of <tls-dir>/ca.crt).
+    #[arg(long, value_name = "PEM")]
+    pub tls_ca: Option<PathBuf>,
+    /// This side's certificate (instead of the one under --tls-dir).
+    #[arg(long, value_name = "PEM")]
+    pub tls_cert: Option<PathBuf>,
+    /// This side's certificate key (instead of the one under --tls-dir).
+    #[arg(long, value_name = "PEM")]
+    pub tls_key: Option<PathBuf>,
+    /// Accept plain tcp endpoints off loopback: unencrypted and unauthenticated (warned about
+    /// at every start).
+    #[arg(long)]
+    pub insecure_plain_tcp: bool,
 }
 
 impl NetArgs {
@@ -71,6 +94,45 @@ impl NetArgs {
     pub fn suit(&self) -> NetConfig {
         self.or(NetConfig::suit())
     }
+
+    /// The TLS identity the flags name for `holder` (`None`: no TLS).
+    pub fn tls(&self, holder: &Holder) -> Result<Option<TlsIdentity>> {
+        Ok(TlsIdentity::from_flags(
+            self.tls_dir.as_deref(),
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+            holder,
+        )?)
+    }
+
+    /// The lab's security: with a TLS identity, access control for the `suits` named (only
+    /// they may say anything, each about itself).
+    pub fn lab_security(&self, suits: Vec<String>) -> Result<Security> {
+        let tls = self.tls(&Holder::Lab)?;
+        Ok(Security {
+            access: tls.as_ref().map(|_| Access::Lab { suits }),
+            tls,
+            insecure_plain_tcp: self.insecure_plain_tcp,
+        })
+    }
+}
+
+/// The suits enrolled in the registry (those with `registry/suits/<device>/suit.pub`).
+fn enrolled_suits(root: &Path) -> Vec<String> {
+    let layout = RegistryLayout::new(root);
+    let mut out: Vec<String> = std::fs::read_dir(layout.suits())
+        .map(|entries| {
+            entries
+                .flatten()
+                .filter_map(|e| e.file_name().to_str().map(str::to_string))
+                .filter(|d| gaitcast_layout::is_safe_name(d))
+                .filter(|d| layout.suit_public_key(d).exists())
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    out
 }
 
 #[derive(Subcommand)]
@@ -97,6 +159,38 @@ pub enum KeysCommand {
         /// Replace a different key already enrolled for the suit.
         #[arg(long)]
         replace: bool,
+    },
+    /// Create the lab's TLS certificate authority: <DIR>/ca.crt (copy it to every suit) and
+    /// <DIR>/ca.key (mode 0600; it stays in the lab).
+    TlsCa {
+        /// The TLS folder.
+        #[arg(long, default_value = tls::DEFAULT_TLS_DIR)]
+        dir: PathBuf,
+        /// Days the CA certificate is valid.
+        #[arg(long, default_value_t = tls::DEFAULT_CA_DAYS, value_parser = clap::value_parser!(u32).range(1..=36500))]
+        valid_days: u32,
+    },
+    /// Sign a TLS certificate with the lab's CA: --lab writes <DIR>/lab.crt and .key (common
+    /// name gaitcast-lab), --suit <device> writes <DIR>/suits/<device>.crt and .key (common
+    /// name gaitcast-suit-<device>; copy them and ca.crt to the suit). Both name localhost,
+    /// 127.0.0.1 and ::1, and every --san.
+    TlsCert {
+        /// The lab's certificate.
+        #[arg(long, conflicts_with = "suit")]
+        lab: bool,
+        /// A suit's certificate, for the suit named.
+        #[arg(long, value_name = "DEVICE")]
+        suit: Option<String>,
+        /// Another name or IP address the certificate holds (repeatable): the host a suit
+        /// connects to, e.g. the lab's name or address on its network.
+        #[arg(long = "san", value_name = "NAME")]
+        san: Vec<String>,
+        /// The TLS folder (with the CA from `gaitcast keys tls-ca`).
+        #[arg(long, default_value = tls::DEFAULT_TLS_DIR)]
+        dir: PathBuf,
+        /// Days the certificate is valid.
+        #[arg(long, default_value_t = tls::DEFAULT_CERT_DAYS, value_parser = clap::value_parser!(u32).range(1..=3650))]
+        valid_days: u32,
     },
 }
 
@@ -211,6 +305,50 @@ pub enum BridgeCommand {
 
 pub fn keys(c: &KeysCommand) -> Result<()> {
     match c {
+        KeysCommand::TlsCa { dir, valid_days } => {
+            let (cert, key) = tls::create_ca(dir, *valid_days)?;
+            println!(
+                "TLS CA: certificate {} (copy it to every suit), key {} (mode 0600; keep it in \
+                 the lab), valid {valid_days} days",
+                cert.display(),
+                key.display()
+            );
+            Ok(())
+        }
+        KeysCommand::TlsCert {
+            lab,
+            suit,
+            san,
+            dir,
+            valid_days,
+        } => {
+            let holder = match (suit, lab) {
+                (Some(device), _) => Holder::Suit(device.clone()),
+                (None, true) => Holder::Lab,
+                (None, false) => anyhow::bail!("whose certificate? give --lab or --suit <device>"),
+            };
+            let identity = tls::issue(dir, &holder, san, *valid_days)?;
+            let info = identity.check()?;
+            println!(
+                "TLS certificate for {}: {} and key {} (mode 0600), signed by {}, names {}, \
+                 valid {valid_days} days",
+                info.common_name,
+                identity.cert.display(),
+                identity.key.display(),
+                identity.ca.display(),
+                info.names.join(", ")
+            );
+            if matches!(holder, Holder::Suit(_)) {
+                println!(
+                    "copy {}, {} and {} to the suit and run it with --tls-dir (or --tls-ca, \
+                     --tls-cert, --tls-key) and --connect tls/<lab host>:<port>",
+                    identity.ca.display(),
+                    identity.cert.display(),
+                    identity.key.display()
+                );
+            }
+            Ok(())
+        }
         KeysCommand::Generate { out, suit: None } => {
             let key = LabKey::generate();
             let (secret, public) = key.write(out.as_deref().unwrap_or("keys/lab".as_ref()))?;
@@ -360,7 +498,11 @@ fn publish_and_record(
     let key = LabKey::read(&lab.key)
         .with_context(|| "the lab key (create one with `gaitcast keys generate`)".to_string())?;
     let root = super::registry::root()?;
-    // Before any number is issued or anything is sent.
+    // Before any number is issued or anything is sent: the endpoints and the TLS files, and
+    // the suit's enrolled key.
+    let net = lab.net.lab();
+    let security = lab.net.lab_security(vec![device.to_string()])?;
+    net.zenoh_config_secure(&security, None)?;
     let suit_key = enrolled_key(&root, device, lab.allow_unenrolled)?;
     // A fresh number for every bundle built, published or not: numbers are never reused.
     let sequence = Registry::next_sequence(&root, device)?;
@@ -376,13 +518,17 @@ fn publish_and_record(
         &bundle.sha256[..16],
         key.id()
     );
-    let net = lab.net.lab();
-    let session = Lab::open(&net)?;
+    let session = Lab::open_with(&net, &security)?;
     println!(
-        "publishing to {} (listen {:?}, connect {:?}); waiting up to {} s for the ack",
+        "publishing to {} (listen {:?}, connect {:?}, {}); waiting up to {} s for the ack",
         keys.model(),
         net.listen,
         net.connect,
+        if security.tls.is_some() {
+            "mutual TLS, access control on"
+        } else {
+            "no TLS"
+        },
         lab.timeout
     );
     let outcome = session.publish(
@@ -502,13 +648,25 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
         }
     }
     if a.live {
-        let lab = Lab::open(&a.net.lab())?;
-        let live = lab.suit_status(Duration::from_secs_f64(a.timeout))?;
+        let root = super::registry::root()?;
+        let security = a.net.lab_security(enrolled_suits(&root))?;
+        let lab = Lab::open_with(&a.net.lab(), &security)?;
+        let layout = RegistryLayout::new(&root);
+        let enrolled = |device: &str| {
+            gaitcast_layout::is_safe_name(device)
+                .then(|| keys::read_public(&layout.suit_public_key(device)).ok())
+                .flatten()
+        };
+        let live = lab.suit_status_verified(Duration::from_secs_f64(a.timeout), &enrolled)?;
         println!("live ({} answering):", live.len());
-        for s in live {
+        for (s, check) in live {
+            let trust = match check {
+                Ok(()) => "authenticated".to_string(),
+                Err(why) => format!("NOT AUTHENTICATED ({why})"),
+            };
             println!(
-                "  {}: model {} since {} — {} samples, {} accepted, {} rejected ({} oversized), \
-                 {} dropped unanswered; highest sequence {}",
+                "  {} [{trust}]: model {} since {} — {} samples, {} accepted, {} rejected ({} \
+                 oversized), {} dropped unanswered; highest sequence {}",
                 s.device,
                 s.model_id.as_deref().unwrap_or("none"),
                 s.since.as_deref().unwrap_or("-"),
@@ -544,7 +702,10 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
                 }
             }
             let config = net.lab();
-            let lab = Lab::open(&config)?;
+            let lab = Lab::open_with(
+                &config,
+                &net.lab_security(current.keys().cloned().collect())?,
+            )?;
             let _handles = lab.serve(current.clone())?;
             println!(
                 "serving the current bundles of {} suits ({}) on {:?}",

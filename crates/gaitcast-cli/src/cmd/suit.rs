@@ -111,7 +111,6 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         bail!("give --device <name> (or `gaitcast suit eval …`)");
     };
     let options = SuitOptions {
-        device,
         trust: a.trust.clone(),
         key: a.key.clone(),
         state: a.state.clone(),
@@ -126,6 +125,11 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         max_bundle_bytes: a.max_bundle_bytes,
         pipeline: a.pipeline.clone(),
         net: a.net.suit(),
+        tls: a
+            .net
+            .tls(&gaitcast_bridge::tls::Holder::Suit(device.clone()))?,
+        insecure_plain_tcp: a.net.insecure_plain_tcp,
+        device,
     };
     Ok(gaitcast_bridge::suit::run(&options, &mut |line| {
         println!("{line}")
