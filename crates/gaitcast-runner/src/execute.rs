@@ -5,6 +5,7 @@
 //! [`ModelSpec`] onto the models crate's configurations, and never touches a model's internals
 //! (window features, normalisation, files).
 
+use crate::day0::{Day0Store, Source, day0_inputs};
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
 use crate::progress::{EpochProgress, RunEvent};
@@ -341,9 +342,22 @@ fn stored_predictions(
 }
 
 /// Runs one plan; returns its results and the fitted model (the last day's, for the days).
+/// Every model is trained here: [`execute_with`] shares the self-labelling day 0 instead.
 pub fn execute(
     plan: &RunPlan,
     data: &RunData<'_>,
+    progress: &mut dyn FnMut(RunEvent<'_>),
+) -> Result<(RunResults, Predictor), RunnerError> {
+    execute_with(plan, data, None, progress)
+}
+
+/// [`execute`], with a self-labelling run's day-0 model taken from `day0` (the registry's
+/// shared models: loaded when checked, else trained once and shared, see [`crate::day0`]).
+/// The results are the same as [`execute`]'s.
+pub fn execute_with(
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    day0: Option<&Day0Store>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     match &plan.protocol {
@@ -372,6 +386,7 @@ pub fn execute(
                 *ordering,
                 arm,
                 update,
+                day0,
                 progress,
             )
         }
@@ -520,6 +535,37 @@ fn day_labels(seq: &Sequence, previous: &Predictor, arm: &Arm) -> Result<DayLabe
     ))
 }
 
+/// Day 0 of a self-labelling run from the shared store: loaded, or fitted on `input` (the other
+/// users, as [`self_labelling`] sets it up) and shared.
+fn shared_day0(
+    store: &Day0Store,
+    plan: &RunPlan,
+    dataset: &str,
+    days: usize,
+    input: &FitInput<'_>,
+    progress: &mut dyn FnMut(RunEvent<'_>),
+) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
+    let Some(inputs) = day0_inputs(plan, dataset) else {
+        return fit(&plan.spec, input, progress);
+    };
+    let key = store.key(&inputs);
+    let (fitted, source) = store.obtain(
+        &key,
+        &inputs,
+        progress,
+        |p, what| p(RunEvent::Day { day: 0, days, what }),
+        |p| fit(&plan.spec, input, p),
+    )?;
+    if source == Source::Reused {
+        progress(RunEvent::Day {
+            day: 0,
+            days,
+            what: &format!("reusing the shared day-0 model {key} (trained by an earlier run)"),
+        });
+    }
+    Ok(fitted)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn self_labelling(
     plan: &RunPlan,
@@ -530,6 +576,7 @@ fn self_labelling(
     ordering: usize,
     arm: &Arm,
     update: &Update,
+    day0: Option<&Day0Store>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let others: Vec<&Sequence> = data
@@ -610,7 +657,11 @@ fn self_labelling(
             train,
             validation,
         };
-        let (fitted, log) = fit_from(&plan.spec, &input, from, progress)?;
+        let (fitted, log) = match (day, day0) {
+            // Day 0 reads neither the arm nor the ordering: one model for all of them.
+            (0, Some(store)) => shared_day0(store, plan, data.dataset, days, &input, progress)?,
+            _ => fit_from(&plan.spec, &input, from, progress)?,
+        };
         results.fits.push(fit_row(day as i32, &fitted, &log));
         // Epochs of day d are numbered d·1000 + e, so one log holds every day (e = 0: the
         // starting weights of a fine-tune).

@@ -5,6 +5,8 @@
 //! - [`execute`]: one run — cross-validation (fit on the fold's training users, estimate and
 //!   score the test users) or the self-labelling days (paper Algorithm 1, one arm's chain of
 //!   days);
+//! - [`day0`]: the self-labelling day-0 model, trained once per new user and shared by
+//!   every arm and ordering (content-addressed under `registry/shared/day0/`);
 //! - [`evaluate`]: AUROC per target-window offset, the repeat baseline, accuracy, confusion;
 //! - [`results`]: the Parquet files of a run (the registry's contract);
 //! - [`progress`]: the typed events an execution reports ([`Progress`], the one-line
@@ -12,6 +14,7 @@
 //! - [`queue`]: `queue add` and `worker`.
 
 pub mod claims;
+pub mod day0;
 pub mod error;
 pub mod evaluate;
 pub mod execute;

@@ -7,8 +7,9 @@
 //! taken over, so a sweep killed mid-run resumes with nothing lost or duplicated.
 
 use crate::claims;
+use crate::day0::Day0Store;
 use crate::error::RunnerError;
-use crate::execute::{RunData, execute};
+use crate::execute::{RunData, execute_with};
 use crate::progress::{Progress, RunEvent, RunSummary, SkipReason};
 use crate::results::{RunIdentity, RunResults};
 use gaitcast_data::{Dataset, Sequence};
@@ -385,7 +386,13 @@ fn run_one(
     std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
     let started = gaitcast_registry::now_rfc3339();
     let clock = Instant::now();
-    let result = execute(plan, data, progress).and_then(|(results, fitted)| {
+    // A self-labelling day 0 is trained once per new user and shared through the registry.
+    let day0 = Day0Store::new(
+        layout.clone(),
+        &planned.dataset.manifest.fingerprint,
+        &ws.code_version,
+    );
+    let result = execute_with(plan, data, Some(&day0), progress).and_then(|(results, fitted)| {
         results.write(
             &tmp,
             &RunIdentity {

@@ -1,14 +1,20 @@
 //! The self-labelling days with `update: fine-tune` on tiny synthetic data: each day continues
 //! from the previous day's model (weights and input normalisation), day 0 trains from scratch
 //! exactly as a retrain does, and a whole experiment runs through the runner into its files.
+//! The day-0 model shared through the registry (`gaitcast_runner::day0`) gives every run the
+//! same rows as training it in the run, is retrained when damaged, and is trained once per new
+//! user by two workers.
 
 use std::collections::BTreeMap;
 
 use gaitcast_data::Sequence;
 use gaitcast_data::synth::{SynthConfig, generate};
+use gaitcast_layout::RegistryLayout;
 use gaitcast_models::{Normalization, Predictor, TrainedModel, TrainingSummary, split_validation};
-use gaitcast_runner::execute::{RunData, execute};
-use gaitcast_runner::{Workspace, execute_pending, plan};
+use gaitcast_runner::day0::{Day0Store, day0_inputs};
+use gaitcast_runner::execute::{RunData, execute, execute_with};
+use gaitcast_runner::results::{RunIdentity, RunResults};
+use gaitcast_runner::{Progress, Workspace, execute_pending, plan};
 use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, Spec};
 
 const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
@@ -232,4 +238,373 @@ fn every_day_validates_on_the_same_other_users_never_the_new_one() {
             [0, 2, 4]
         );
     }
+}
+
+// --- The shared day-0 model (gaitcast_runner::day0) -------------------------------------------
+
+fn shared_spec(update: &str) -> String {
+    spec_yaml(update).replace("orderings: 1", "orderings: 2")
+}
+
+fn shared_plans(update: &str, seqs: &[Sequence]) -> Vec<RunPlan> {
+    let spec = Spec::parse(&shared_spec(update), "experiments/days.yaml").expect("valid spec");
+    spec.plan(&PlanContext::new(&facts(seqs), "test"))
+        .expect("plans")
+}
+
+/// A run's rows as files, and what of them is not a timing: the days' and fits' Parquet bytes,
+/// and the training log without its seconds (bit patterns, so NaN compares).
+fn comparable(
+    results: &RunResults,
+) -> (Vec<u8>, Vec<u8>, Vec<(i32, u64, Option<u64>, Option<u64>)>) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    results
+        .write(
+            dir.path(),
+            &RunIdentity {
+                run_id: "r",
+                experiment: "e",
+                model: "tcn",
+            },
+        )
+        .expect("writes");
+    let read = |name: &str| std::fs::read(dir.path().join(name)).expect(name);
+    let log = results
+        .train_log
+        .iter()
+        .map(|r| {
+            (
+                r.epoch,
+                r.train_loss.to_bits(),
+                r.val_loss.map(f64::to_bits),
+                r.val_auroc.map(f64::to_bits),
+            )
+        })
+        .collect();
+    (read("days.parquet"), read("fits.parquet"), log)
+}
+
+fn prediction_bits(model: &Predictor, seq: &Sequence) -> Vec<u32> {
+    model
+        .predict_sequence(seq)
+        .expect("predicts")
+        .iter()
+        .map(|p| p.to_bits())
+        .collect()
+}
+
+fn said(messages: &[String], what: &str) -> usize {
+    messages.iter().filter(|m| m.contains(what)).count()
+}
+
+#[test]
+fn a_shared_day0_model_gives_every_run_exactly_the_results_of_training_it() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let dir = tempfile::tempdir().expect("temp dir");
+    let store = Day0Store::new(
+        RegistryLayout::new(dir.path().join("registry")),
+        "test",
+        "test",
+    );
+    let probe = seqs.iter().find(|s| s.user.as_str() == "u01").expect("u01");
+    // Fine-tune continues from the day-0 model's weights and normalisation; retrain's
+    // self-label arm labels day 1 with its estimates: both read the stored model.
+    let mut keys = std::collections::BTreeSet::new();
+    for update in [FINE_TUNE, RETRAIN] {
+        let plans = shared_plans(update, &seqs);
+        assert_eq!(plans.len(), 4, "two orderings × two arms");
+        for (i, plan) in plans.iter().enumerate() {
+            let (old, old_model) = execute(plan, &data, &mut |_| {}).expect("trains every day");
+            let mut messages = Vec::new();
+            let (new, new_model) = execute_with(plan, &data, Some(&store), &mut |m| {
+                messages.push(m.to_string())
+            })
+            .expect("shares day 0");
+            let first = i == 0 && update == FINE_TUNE;
+            assert_eq!(
+                said(&messages, "shared as day-0 model"),
+                usize::from(first),
+                "{messages:?}"
+            );
+            assert_eq!(
+                said(&messages, "reusing the shared day-0 model"),
+                usize::from(!first)
+            );
+            assert_eq!(comparable(&old), comparable(&new), "run {i}");
+            assert_eq!(old.days, new.days);
+            assert_eq!(
+                prediction_bits(&old_model, probe),
+                prediction_bits(&new_model, probe)
+            );
+            keys.insert(store.key(&day0_inputs(plan, "synthetic").expect("days")));
+        }
+    }
+    assert_eq!(
+        keys.len(),
+        1,
+        "one day 0 for both updates, both arms and both orderings"
+    );
+    let folders: Vec<String> = std::fs::read_dir(store.dir())
+        .expect("the store")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        folders,
+        keys.into_iter().collect::<Vec<_>>(),
+        "no staging folder left"
+    );
+}
+
+#[test]
+fn a_damaged_or_incomplete_shared_day0_model_is_trained_again_never_used() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let dir = tempfile::tempdir().expect("temp dir");
+    let store = Day0Store::new(
+        RegistryLayout::new(dir.path().join("registry")),
+        "test",
+        "test",
+    );
+    let plan = &shared_plans(RETRAIN, &seqs)[1];
+    let key = store.key(&day0_inputs(plan, "synthetic").expect("days"));
+    let (reference, _) = execute(plan, &data, &mut |_| {}).expect("runs");
+    let run = |messages: &mut Vec<String>| {
+        execute_with(plan, &data, Some(&store), &mut |m| {
+            messages.push(m.to_string())
+        })
+        .expect("runs")
+        .0
+    };
+    let mut messages = Vec::new();
+    run(&mut messages);
+    let folder = store.folder(&key);
+    let weights = folder.join("model/weights.bpk");
+    // One flipped byte of the weights: its sha256 no longer matches day0.json's.
+    let mut bytes = std::fs::read(&weights).expect("weights");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x01;
+    std::fs::write(&weights, &bytes).expect("damages");
+    // A folder without its manifest (day0.json is written last): never complete.
+    let damages: [(&str, Box<dyn Fn()>); 2] = [
+        ("sha256", Box::new(|| {})),
+        (
+            "day0.json",
+            Box::new(|| std::fs::remove_file(folder.join("day0.json")).expect("removes")),
+        ),
+    ];
+    for (what, damage) in damages {
+        damage();
+        let mut messages = Vec::new();
+        let results = run(&mut messages);
+        assert_eq!(
+            said(&messages, "fails its check"),
+            1,
+            "{what}: {messages:?}"
+        );
+        assert!(
+            messages.iter().any(|m| m.contains(what)),
+            "{what}: {messages:?}"
+        );
+        assert_eq!(said(&messages, "shared as day-0 model"), 1, "{messages:?}");
+        assert_eq!(comparable(&results), comparable(&reference), "{what}");
+        // Moved aside for a look, a good folder in its place, used by the next run.
+        let aside = std::fs::read_dir(store.dir())
+            .expect("the store")
+            .filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.file_name().to_string_lossy().starts_with(".damaged-"))
+            })
+            .count();
+        assert_eq!(aside, 1);
+        let mut messages = Vec::new();
+        run(&mut messages);
+        assert_eq!(
+            said(&messages, "reusing the shared day-0 model"),
+            1,
+            "{messages:?}"
+        );
+    }
+}
+
+#[test]
+fn two_workers_train_each_distinct_day0_model_once() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    gaitcast_data::synth::write(
+        &dir.path().join("data/synthetic"),
+        "synthetic",
+        &SynthConfig {
+            users: 3,
+            ..SynthConfig::default()
+        },
+    )
+    .expect("writes the synthetic data");
+    let spec_path = dir.path().join("experiments/days.yaml");
+    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
+    let two_users = shared_spec(RETRAIN).replace("new-users: [u01]", "new-users: [u01, u02]");
+    std::fs::write(&spec_path, two_users).expect("writes the spec");
+    let ws = Workspace::at(dir.path());
+    let planned = plan(&ws, &spec_path).expect("plans");
+    assert_eq!(
+        planned.pending().len(),
+        8,
+        "two users × two orderings × two arms"
+    );
+    let messages = std::sync::Mutex::new(Vec::new());
+    let summary = execute_pending(&ws, &planned, 2, &|p| {
+        if let Progress::Note { event, .. } = p {
+            messages.lock().expect("lock").push(event.to_string());
+        }
+    })
+    .expect("executes");
+    assert_eq!((summary.done, summary.failed), (8, 0));
+    let messages = messages.into_inner().expect("lock");
+    // Two distinct day-0 models (one per new user), each trained once by one of the workers.
+    assert_eq!(said(&messages, "shared as day-0 model"), 2, "{messages:?}");
+    assert_eq!(
+        said(&messages, "reusing the shared day-0 model"),
+        6,
+        "{messages:?}"
+    );
+    let store = Day0Store::new(
+        ws.layout(),
+        &planned.dataset.manifest.fingerprint,
+        &ws.code_version,
+    );
+    for run in &planned.runs {
+        let key = store.key(&day0_inputs(run, "synthetic").expect("days"));
+        assert!(store.folder(&key).join("day0.json").is_file());
+    }
+    assert!(
+        !ws.layout()
+            .claims()
+            .read_dir()
+            .expect("claims")
+            .any(|e| e.is_ok_and(|e| e.file_name().to_string_lossy().starts_with("day0-"))),
+        "every day-0 claim released"
+    );
+}
+
+/// The trainings of the HuGaDB self-labelling experiments before and after sharing day 0, by
+/// planning the committed spec files on HuGaDB's users (sequences counted from the raw file
+/// names: `HuGaDB_v1_<activity>_<user>_<n>.txt`). Printed for the record (`--nocapture`).
+#[test]
+fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let raw = std::env::var_os("GAITCAST_HUGADB")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| root.join("../shared/datasets/hugadb-v1"));
+    let entries = std::fs::read_dir(&raw).unwrap_or_else(|e| {
+        panic!(
+            "HuGaDB v1 is needed at {} (or GAITCAST_HUGADB): {e}",
+            raw.display()
+        )
+    });
+    let mut per_user: BTreeMap<String, usize> = BTreeMap::new();
+    for e in entries {
+        let name = e.expect("entry").file_name().to_string_lossy().into_owned();
+        let Some(stem) = name
+            .strip_prefix("HuGaDB_v1_")
+            .and_then(|n| n.strip_suffix(".txt"))
+        else {
+            continue;
+        };
+        let parts: Vec<&str> = stem.rsplitn(3, '_').collect();
+        assert_eq!(parts.len(), 3, "{name}");
+        *per_user.entry(format!("p{}", parts[1])).or_insert(0) += 1;
+    }
+    let facts = DatasetFacts {
+        fingerprint: "hugadb".into(),
+        features: FEATURES.map(String::from).to_vec(),
+        users: per_user.keys().cloned().collect(),
+        min_sequence_len: 10_000,
+        sequences_per_user: per_user.clone(),
+    };
+    let new_users = per_user.values().filter(|n| **n >= 6).count();
+    for name in [
+        "paper-self-labelling",
+        "hugadb-self-labelling",
+        "hugadb-self-labelling-first",
+    ] {
+        let spec = Spec::load(&root.join(format!("experiments/{name}.yaml"))).expect("loads");
+        let mut ctx = PlanContext::new(&facts, "test");
+        ctx.delta = Some(-10);
+        let plans = spec.plan(&ctx).expect("plans");
+        let (before, after) = gaitcast_runner::day0::trainings(&plans, "hugadb-v1");
+        let users: std::collections::BTreeSet<String> =
+            plans.iter().map(|p| format!("{:?}", p.fold)).collect();
+        println!(
+            "{name}: {} runs, {} new users: {before} trainings, {after} with day 0 shared",
+            plans.len(),
+            users.len()
+        );
+        assert!(users.len() <= new_users);
+        assert_eq!(before, plans.len() * 3, "{name}: three days per run");
+        assert_eq!(after, users.len() + plans.len() * 2, "{name}");
+    }
+}
+
+/// What could be shared beyond day 0 (reported, not shared yet): day `d`'s model depends on the
+/// arm and on the ordering's first `d` groups only, so day 1 of orderings 0 = (0, 1, 2) and
+/// 1 = (0, 2, 1) is one model in every arm (the same fit row, and the same estimates of the
+/// same sequence), while day 2 (other groups added, or the same ones in another order) differs.
+#[test]
+fn day1_models_coincide_for_orderings_that_begin_with_the_same_group() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let spec = Spec::parse(
+        &spec_yaml(RETRAIN).replace("orderings: 1", "orderings: 3"),
+        "experiments/days.yaml",
+    )
+    .expect("valid spec");
+    let plans = spec
+        .plan(&PlanContext::new(&facts(&seqs), "test"))
+        .expect("plans");
+    // Orderings 0, 1, 2 × arms ground-truth, self-label.
+    assert_eq!(plans.len(), 6);
+    let fits: Vec<Vec<String>> = plans
+        .iter()
+        .map(|p| {
+            let (r, _) = execute(p, &data, &mut |_| {}).expect("runs");
+            r.fits.iter().map(|f| format!("{f:?}")).collect()
+        })
+        .collect();
+    for arm in 0..2 {
+        let (o0, o1, o2) = (&fits[arm], &fits[2 + arm], &fits[4 + arm]);
+        assert_eq!(o0[0], o2[0], "day 0 is shared by every ordering");
+        assert_eq!(
+            o0[1], o1[1],
+            "arm {arm}: orderings 0 and 1 begin with group 0"
+        );
+        assert_ne!(o0[1], o2[1], "arm {arm}: ordering 2 begins with group 1");
+        assert_ne!(o0[2], o1[2], "arm {arm}: day 2 adds another group");
+    }
+    assert_ne!(fits[0][1], fits[1][1], "day 1 of the two arms differ");
 }

@@ -1,0 +1,518 @@
+//! The day-0 model of the self-labelling days, trained once and shared by every run that needs
+//! it.
+//!
+//! # Why day 0 can be shared
+//!
+//! Day 0 of a self-labelling run ([`crate::execute`]) trains from scratch on the *other* users'
+//! sequences only, with the validation split of those users drawn from the plan's seed; no
+//! sequence of the new user, no label of an arm and nothing of the ordering has been added yet,
+//! and with `update: fine-tune` day 0 is still a training from scratch. So the day-0 model of
+//! one new user is the same computation for every arm, every ordering, either update rule and
+//! any number of days: with six orderings and three arms it used to be trained 18 times. The
+//! ordering only decides which of the new user's sequences day 0 *scores* and labels, which each
+//! run still does itself.
+//!
+//! # Identity
+//!
+//! [`day0_inputs`] is the run's resolved config (see `gaitcast_spec::plan`) with what day 0 does
+//! not read taken out — the protocol's arm, ordering, δ, threshold, update, days and
+//! sequences per day, the stored predictions, the external test dataset and the model's name —
+//! and the new user and the validation rule of the days kept. Its key is
+//!
+//! ```text
+//! sha256( "gaitcast-day0\0" ‖ len ‖ canonical JSON of the inputs
+//!                           ‖ len ‖ dataset fingerprint ‖ len ‖ code version )
+//! key = the first 32 hex digits
+//! ```
+//!
+//! so another seed, user, model parameter, window, feature set, dataset content or code version
+//! is another model, and two experiments asking for the same day 0 share it.
+//!
+//! # On disk
+//!
+//! ```text
+//! registry/shared/day0/<key>/model/              the fitted model (Predictor::save)
+//! registry/shared/day0/<key>/train_log.parquet   its training log (the registry's row contract)
+//! registry/shared/day0/<key>/day0.json           key, inputs, sha256 of every file; written last
+//! registry/shared/day0/.tmp-<key>-<pid>/         while being written
+//! registry/shared/day0/.damaged-<key>-<pid>/     a folder that failed its check, kept for a look
+//! registry/claims/day0-<key>                     who is training it (a lease, as for runs)
+//! ```
+//!
+//! A folder is committed whole (`commit_dir`) while its trainer holds the claim, like a run
+//! folder. A reader trusts it only when every file `day0.json` lists has the sha256 recorded at
+//! commit and the model loads; a missing, damaged or unreadable folder is moved aside (under the
+//! claim, so no worker moves aside what another just committed) and the model trained again. A
+//! worker that finds the claim held by a live worker waits for its folder; a dead worker's lease
+//! goes stale and the next one takes it over.
+//!
+//! A model that was loaded predicts exactly what it predicted before saving (the models crate's
+//! contract), so a run that reuses day 0 writes the same rows as one that trained it
+//! (`tests/self_labelling.rs` checks the Parquet files byte for byte).
+
+use crate::claims;
+use crate::error::RunnerError;
+use crate::results::{TrainLogRow, rows_error};
+use crate::runner::layout_error;
+use gaitcast_layout::{RegistryLayout, fs};
+use gaitcast_models::Predictor;
+use gaitcast_registry::rows;
+use gaitcast_spec::{RunPlan, RunProtocol};
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Version of [`day0_inputs`]' format; part of every key.
+pub const DAY0_FORMAT: u32 = 1;
+
+/// Hex digits of a day-0 key.
+pub const KEY_LEN: usize = 32;
+
+const MANIFEST: &str = "day0.json";
+const MODEL_DIR: &str = "model";
+const LOG_FILE: &str = "train_log.parquet";
+
+/// What the day-0 model of `plan` depends on, or `None` when `plan` is not a self-labelling
+/// run. `dataset` is the dataset's name (the validation split keys users by it).
+pub fn day0_inputs(plan: &RunPlan, dataset: &str) -> Option<Json> {
+    let RunProtocol::SelfLabellingDays { .. } = plan.protocol else {
+        return None;
+    };
+    let config = plan.config.as_object()?;
+    let mut m = serde_json::Map::new();
+    m.insert("day0-format".into(), Json::from(DAY0_FORMAT));
+    m.insert("dataset-name".into(), Json::from(dataset));
+    // Every resolved field day 0 reads; the others (protocol, store-predictions,
+    // test-dataset) change only what is done after day 0 or with its model.
+    for key in ["format", "dataset", "window", "seed", "fold"] {
+        if let Some(v) = config.get(key) {
+            m.insert(key.into(), v.clone());
+        }
+    }
+    let mut model = config.get("model")?.clone();
+    if let Json::Object(fields) = &mut model {
+        // The model's name in the spec is a label; its parameters are what trains.
+        fields.remove("name");
+    }
+    m.insert("model".into(), model);
+    // How the days validate (a split of the other users, drawn once): a different rule would
+    // be a different day 0.
+    let validation = config
+        .get("protocol")
+        .and_then(|p| p.get("self-labelling-days"))
+        .and_then(|d| d.get("validation-from"))
+        .cloned()
+        .unwrap_or(Json::Null);
+    m.insert("validation-from".into(), validation);
+    Some(Json::Object(m))
+}
+
+/// The key of day-0 inputs on a dataset with a code version (see the module docs).
+pub fn day0_key(inputs: &Json, fingerprint: &str, code_version: &str) -> String {
+    let mut h = Sha256::new();
+    h.update(b"gaitcast-day0\0");
+    let text = gaitcast_spec::plan::canonical_string(inputs);
+    for part in [
+        text.as_bytes(),
+        fingerprint.as_bytes(),
+        code_version.as_bytes(),
+    ] {
+        h.update((part.len() as u64).to_le_bytes());
+        h.update(part);
+    }
+    hex::encode(h.finalize())[..KEY_LEN].to_string()
+}
+
+/// Trainings of `plans` without and with the shared day 0, by planning: every self-labelling
+/// run trains once per day; shared, each distinct day-0 key is trained once and every run
+/// trains its later days. Cross-validation runs count one training each in both.
+pub fn trainings(plans: &[RunPlan], dataset: &str) -> (usize, usize) {
+    let mut keys = std::collections::BTreeSet::new();
+    let (mut before, mut after) = (0, 0);
+    for plan in plans {
+        match (&plan.protocol, day0_inputs(plan, dataset)) {
+            (RunProtocol::SelfLabellingDays { days, .. }, Some(inputs)) => {
+                before += days;
+                after += days.saturating_sub(1);
+                // Fingerprint and code version are the same for one experiment's plans.
+                keys.insert(day0_key(&inputs, "", ""));
+            }
+            _ => {
+                before += 1;
+                after += 1;
+            }
+        }
+    }
+    (before, after + keys.len())
+}
+
+/// What `day0.json` holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Manifest {
+    key: String,
+    inputs: Json,
+    dataset_fingerprint: String,
+    code_version: String,
+    /// Path below the folder (`/`-separated) → sha256 (hex) of the file's bytes.
+    files: BTreeMap<String, String>,
+    trained_at: String,
+    host: String,
+}
+
+/// How a run got its day-0 model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// Trained by this run (and shared, unless the commit was said to fail).
+    Trained,
+    /// Loaded from the registry, trained by an earlier run.
+    Reused,
+}
+
+/// A fitted day-0 model with its training log.
+pub type Fitted = (Predictor, Vec<TrainLogRow>);
+
+/// The registry's store of shared day-0 models.
+#[derive(Debug, Clone)]
+pub struct Day0Store {
+    layout: RegistryLayout,
+    fingerprint: String,
+    code_version: String,
+    /// How often a worker waiting for another's training looks again.
+    poll: Duration,
+}
+
+/// The result of looking at a committed folder.
+enum Found {
+    Missing,
+    Valid(Fitted),
+    Damaged(String),
+}
+
+fn sha256_file(path: &Path) -> Result<String, RunnerError> {
+    let bytes = std::fs::read(path).map_err(|e| RunnerError::io(path, e))?;
+    Ok(hex::encode(Sha256::digest(&bytes)))
+}
+
+/// Every file below `dir`, as `/`-separated relative paths.
+fn files_below(dir: &Path, prefix: &str, out: &mut Vec<String>) -> Result<(), RunnerError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| RunnerError::io(dir, e))?;
+    for e in entries {
+        let e = e.map_err(|e| RunnerError::io(dir, e))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let rel = if prefix.is_empty() {
+            name.clone()
+        } else {
+            format!("{prefix}/{name}")
+        };
+        let kind = e
+            .file_type()
+            .map_err(|err| RunnerError::io(e.path(), err))?;
+        if kind.is_dir() {
+            files_below(&e.path(), &rel, out)?;
+        } else {
+            out.push(rel);
+        }
+    }
+    Ok(())
+}
+
+impl Day0Store {
+    /// The store of the registry at `layout`, for runs on a dataset with `fingerprint` computed
+    /// with `code_version`.
+    pub fn new(layout: RegistryLayout, fingerprint: &str, code_version: &str) -> Self {
+        Self {
+            layout,
+            fingerprint: fingerprint.to_string(),
+            code_version: code_version.to_string(),
+            poll: Duration::from_millis(500),
+        }
+    }
+
+    /// `registry/shared/day0`.
+    pub fn dir(&self) -> PathBuf {
+        self.layout.root().join("shared").join("day0")
+    }
+
+    /// The committed folder of `key`.
+    pub fn folder(&self, key: &str) -> PathBuf {
+        self.dir().join(key)
+    }
+
+    /// The key of day-0 inputs ([`day0_inputs`]) on this store's dataset and code version.
+    pub fn key(&self, inputs: &Json) -> String {
+        day0_key(inputs, &self.fingerprint, &self.code_version)
+    }
+
+    fn claim_id(key: &str) -> String {
+        format!("day0-{key}")
+    }
+
+    /// Reads and checks the committed folder of `key`.
+    fn look(&self, key: &str) -> Found {
+        let dir = self.folder(key);
+        let manifest_path = dir.join(MANIFEST);
+        if !dir.exists() {
+            return Found::Missing;
+        }
+        let text = match std::fs::read_to_string(&manifest_path) {
+            Ok(t) => t,
+            Err(e) => return Found::Damaged(format!("{}: {e}", manifest_path.display())),
+        };
+        let manifest: Manifest = match serde_json::from_str(&text) {
+            Ok(m) => m,
+            Err(e) => return Found::Damaged(format!("{}: {e}", manifest_path.display())),
+        };
+        if manifest.key != key || manifest.files.is_empty() {
+            return Found::Damaged(format!(
+                "{}: names key {:?} and {} files",
+                manifest_path.display(),
+                manifest.key,
+                manifest.files.len()
+            ));
+        }
+        for (rel, want) in &manifest.files {
+            let path = dir.join(rel);
+            match sha256_file(&path) {
+                Ok(got) if &got == want => {}
+                Ok(got) => {
+                    return Found::Damaged(format!(
+                        "{}: sha256 {got}, {MANIFEST} recorded {want}",
+                        path.display()
+                    ));
+                }
+                Err(e) => return Found::Damaged(e.to_string()),
+            }
+        }
+        let model = match Predictor::load(dir.join(MODEL_DIR)) {
+            Ok(m) => m,
+            Err(e) => return Found::Damaged(format!("{}: {e}", dir.join(MODEL_DIR).display())),
+        };
+        let log = match rows::read_file::<TrainLogRow>(&dir.join(LOG_FILE)) {
+            Ok(rows) => rows.into_iter().map(|(_, r)| r).collect(),
+            Err(e) => return Found::Damaged(format!("{}: {}", e.path.display(), e.message)),
+        };
+        Found::Valid((model, log))
+    }
+
+    /// Moves a folder that failed its check aside (kept for a look), with the store's claim held.
+    fn move_aside(&self, key: &str) -> Result<(), RunnerError> {
+        let from = self.folder(key);
+        let to = self
+            .dir()
+            .join(format!(".damaged-{key}-{}", std::process::id()));
+        if to.exists() {
+            std::fs::remove_dir_all(&to).map_err(|e| RunnerError::io(&to, e))?;
+        }
+        std::fs::rename(&from, &to).map_err(|e| RunnerError::io(&from, e))
+    }
+
+    /// Writes `fitted` as the folder of `key` and commits it, with the claim held.
+    fn commit(
+        &self,
+        key: &str,
+        inputs: &Json,
+        fitted: &Fitted,
+        claim: &claims::Claim,
+    ) -> Result<bool, RunnerError> {
+        let dir = self.dir();
+        fs::create_dir_all(&dir).map_err(layout_error)?;
+        // A staging folder of this key left by a worker that died in it is nobody's now (its
+        // claim is ours).
+        let stale = format!(".tmp-{key}-");
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&stale) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let tmp = dir.join(format!("{stale}{}", std::process::id()));
+        std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
+        let written = (|| {
+            let (model, log) = fitted;
+            model.save(tmp.join(MODEL_DIR))?;
+            rows::write_file(&tmp.join(LOG_FILE), &[Self::claim_id(key).as_str()], log)
+                .map_err(rows_error)?;
+            let mut names = Vec::new();
+            files_below(&tmp, "", &mut names)?;
+            let files = names
+                .into_iter()
+                .map(|rel| Ok((rel.clone(), sha256_file(&tmp.join(&rel))?)))
+                .collect::<Result<BTreeMap<_, _>, RunnerError>>()?;
+            let manifest = Manifest {
+                key: key.to_string(),
+                inputs: inputs.clone(),
+                dataset_fingerprint: self.fingerprint.clone(),
+                code_version: self.code_version.clone(),
+                files,
+                trained_at: gaitcast_layout::now_rfc3339(),
+                host: claims::host_name(),
+            };
+            let json = serde_json::to_vec_pretty(&manifest)
+                .map_err(|e| RunnerError::Plan(e.to_string()))?;
+            fs::write_atomic(&tmp.join(MANIFEST), &json).map_err(layout_error)
+        })();
+        let dest = self.folder(key);
+        // Exactly one commit per key: not if another worker took the claim over (this one was
+        // suspended past its lease) or a folder is there.
+        if written.is_err() || !claim.still_held() || dest.exists() {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return written.map(|()| false);
+        }
+        fs::commit_dir(&tmp, &dest).map_err(layout_error)?;
+        Ok(true)
+    }
+
+    /// The day-0 model of `key`: loaded when a checked folder is there, else trained with
+    /// `train` (once per key across workers and processes: under the claim `day0-<key>`) and
+    /// committed for the next run. `inputs` is recorded in the folder for a reader; `say`
+    /// tells `progress` what happened (waiting, moved aside, shared).
+    pub fn obtain<P: ?Sized>(
+        &self,
+        key: &str,
+        inputs: &Json,
+        progress: &mut P,
+        say: impl Fn(&mut P, &str),
+        train: impl FnOnce(&mut P) -> Result<Fitted, RunnerError>,
+    ) -> Result<(Fitted, Source), RunnerError> {
+        let mut said_waiting = false;
+        let claim = loop {
+            if let Found::Valid(f) = self.look(key) {
+                return Ok((f, Source::Reused));
+            }
+            let claim_id = Self::claim_id(key);
+            if let Some(claim) = claims::try_claim(&self.layout, &claim_id, claims::lease())? {
+                break claim;
+            }
+            if !said_waiting {
+                say(
+                    progress,
+                    &format!("waiting for another worker training the shared day-0 model {key}"),
+                );
+                said_waiting = true;
+            }
+            std::thread::sleep(self.poll);
+        };
+        // Under the claim: committed meanwhile, or damaged (moved aside now, so no worker moves
+        // aside a folder another one just committed).
+        match self.look(key) {
+            Found::Valid(f) => return Ok((f, Source::Reused)),
+            Found::Missing => {}
+            Found::Damaged(why) => {
+                say(
+                    progress,
+                    &format!(
+                        "the shared day-0 model {key} fails its check ({why}): moved aside, training it again"
+                    ),
+                );
+                self.move_aside(key)?;
+            }
+        }
+        let fitted = train(progress)?;
+        match self.commit(key, inputs, &fitted, &claim) {
+            Ok(true) => say(progress, &format!("shared as day-0 model {key}")),
+            Ok(false) => {}
+            // Sharing is an economy: a run whose model could not be shared is still right.
+            Err(e) => say(
+                progress,
+                &format!(
+                    "the day-0 model {key} could not be shared ({e}); the next run trains it again"
+                ),
+            ),
+        }
+        drop(claim);
+        Ok((fitted, Source::Trained))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitcast_spec::{DatasetFacts, PlanContext, Spec};
+
+    fn facts() -> DatasetFacts {
+        let users: Vec<String> = ["u01", "u02", "u03"].map(String::from).to_vec();
+        DatasetFacts {
+            fingerprint: "fp".into(),
+            features: vec!["left_thigh_angle".into(), "right_thigh_angle".into()],
+            sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+            users,
+            min_sequence_len: 1000,
+        }
+    }
+
+    fn plans(protocol: &str, model: &str) -> Vec<RunPlan> {
+        let yaml = format!(
+            "\
+name: days
+dataset: {{ path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }}
+window: {{ target-half: 15 }}
+seeds: [0, 1]
+models:
+  {model}
+protocol:
+  self-labelling-days:
+{protocol}"
+        );
+        let spec = Spec::parse(&yaml, "experiments/days.yaml").expect("valid spec");
+        spec.plan(&PlanContext::new(&facts(), "test"))
+            .expect("plans")
+    }
+
+    const TCN: &str = "tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, val-users: 1 }";
+    const PROTOCOL: &str = "    days: 3\n    sequences-per-day: 2\n    orderings: 6\n    arms: [ground-truth, self-label, thresholded]\n    delta: -5\n";
+
+    fn keys(plans: &[RunPlan]) -> Vec<(String, u64, String)> {
+        plans
+            .iter()
+            .map(|p| {
+                let user = match &p.fold {
+                    gaitcast_spec::FoldSpec::LeaveOneUserOut { test_user } => test_user.clone(),
+                    other => panic!("{other:?}"),
+                };
+                let inputs = day0_inputs(p, "synthetic").expect("self-labelling");
+                (user, p.seed, day0_key(&inputs, "fp", "test"))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_day0_per_user_and_seed_whatever_the_arm_ordering_or_update() {
+        let plans = plans(PROTOCOL, TCN);
+        // 3 users × 2 seeds × 6 orderings × 3 arms.
+        assert_eq!(plans.len(), 108);
+        let keys = keys(&plans);
+        let distinct: std::collections::BTreeSet<&String> = keys.iter().map(|k| &k.2).collect();
+        assert_eq!(distinct.len(), 6, "one per user and seed");
+        for a in &keys {
+            for b in &keys {
+                assert_eq!((a.0 == b.0 && a.1 == b.1), a.2 == b.2, "{a:?} {b:?}");
+            }
+        }
+        // The update rule, the number of days, the sequences per day, δ, the threshold and
+        // the model's name do not change day 0.
+        let other = "    days: 2\n    sequences-per-day: 3\n    orderings: 2\n    arms: [thresholded]\n    threshold: 0.7\n    delta: 3\n    update: fine-tune\n";
+        let renamed = TCN.replacen("tcn:", "mine:", 1);
+        let again = keys(&self::plans(other, &renamed));
+        for k in &again {
+            assert!(keys.contains(k), "{k:?}");
+        }
+        // A model parameter, the window, the dataset or the code version do.
+        let wider = keys(&self::plans(
+            PROTOCOL,
+            &TCN.replace("[8, 8, 8]", "[8, 8, 16]"),
+        ));
+        assert!(wider.iter().all(|k| !distinct.contains(&k.2)));
+        let inputs = day0_inputs(&plans[0], "synthetic").expect("inputs");
+        assert_ne!(day0_key(&inputs, "fp2", "test"), keys[0].2);
+        assert_ne!(day0_key(&inputs, "fp", "test2"), keys[0].2);
+        let renamed_data = day0_inputs(&plans[0], "other").expect("inputs");
+        assert_ne!(day0_key(&renamed_data, "fp", "test"), keys[0].2);
+        assert_eq!(keys[0].2.len(), KEY_LEN);
+        // 108 runs of 3 days: 324 trainings; shared, 6 day-0 models and 2 days per run.
+        assert_eq!(trainings(&plans, "synthetic"), (108 * 3, 6 + 108 * 2));
+    }
+}
