@@ -14,9 +14,39 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{RegistryError, Result};
 use crate::record::{self, RunRecord};
+use crate::views;
 
-/// The schema version this build writes; a catalog with another one must be rebuilt.
-pub(crate) const SCHEMA_VERSION: u32 = 1;
+/// The schema version this build writes; a catalog with another one must be rebuilt, except
+/// [`LEGACY_SCHEMA_VERSION`], which is upgraded.
+pub(crate) const SCHEMA_VERSION: u32 = 2;
+
+/// The schema before the result kinds were ingested into tables: each was a view globbing the
+/// run folders' files. A writable open upgrades it (the tables filled from the files); a
+/// read-only open answers from temporary views of that kind.
+pub(crate) const LEGACY_SCHEMA_VERSION: u32 = 1;
+
+/// What [`ensure_schema`] found in the catalog.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SchemaState {
+    /// No schema version yet: a new catalog (or one whose first fill was interrupted).
+    Fresh,
+    /// Schema 1, upgraded to tables that are still empty.
+    Legacy,
+    /// This build's schema.
+    Current,
+}
+
+/// The catalog's own settings (`gaitcast_meta`), read in one statement at every open.
+#[derive(Debug, Default)]
+pub(crate) struct Meta {
+    pub(crate) schema_version: Option<String>,
+    /// The column contract the result tables were made for ([`crate::views::contract_fingerprint`]).
+    pub(crate) contract: Option<String>,
+    /// The absolute root the stored `predictions` view globs.
+    pub(crate) views_root: Option<String>,
+    /// Whether that view reads files (`1`) or is the typed empty `SELECT` (`0`).
+    pub(crate) predictions_live: bool,
+}
 
 /// The catalog's file name inside the registry root ([`RegistryLayout::DB_FILE`]).
 pub const DB_FILE: &str = RegistryLayout::DB_FILE;
@@ -82,6 +112,10 @@ CREATE TABLE IF NOT EXISTS models (
     path VARCHAR NOT NULL,
     created_at TIMESTAMPTZ
 );
+CREATE TABLE IF NOT EXISTS ingested (
+    folder VARCHAR PRIMARY KEY,
+    signature VARCHAR NOT NULL
+);
 CREATE TABLE IF NOT EXISTS deployments (
     id BIGINT PRIMARY KEY,
     suit VARCHAR NOT NULL,
@@ -106,42 +140,171 @@ pub(crate) fn db_error(
     }
 }
 
-/// Creates the tables where missing and checks (or stamps) the schema version.
-pub(crate) fn ensure_schema(conn: &Connection, db: &Path) -> Result<()> {
+/// Creates the tables where missing and says what the catalog held: a fresh catalog (and one
+/// of schema 1, whose views over the files are dropped here) gets the result tables, empty, for
+/// the caller to fill and then stamp ([`finish_schema`]). A catalog of this schema whose column
+/// contract differs from this build's gets the missing columns and its views again.
+pub(crate) fn ensure_schema(conn: &Connection, db: &Path) -> Result<SchemaState> {
     conn.execute_batch(SCHEMA)
         .map_err(db_error(db, "create the catalog tables"))?;
-    let found = stored_version(conn, db)?;
-    match found {
-        None => {
-            conn.execute(
-                "INSERT INTO gaitcast_meta VALUES ('schema_version', ?)",
-                params![SCHEMA_VERSION.to_string()],
-            )
-            .map_err(db_error(db, "stamp the schema version"))?;
-            Ok(())
+    let meta = read_meta(conn, db)?;
+    let state = match meta.schema_version.as_deref() {
+        None => SchemaState::Fresh,
+        Some(found) if found == LEGACY_SCHEMA_VERSION.to_string() => {
+            drop_legacy_views(conn, db)?;
+            SchemaState::Legacy
         }
-        Some(found) => check_version(db, found),
+        Some(found) => {
+            check_version(db, found.to_owned())?;
+            if meta.contract.as_deref() != Some(views::contract_fingerprint().as_str()) {
+                add_missing_columns(conn, db)?;
+                conn.execute_batch(&views::joined_views_sql())
+                    .map_err(db_error(
+                        db,
+                        "write the views again for a new column contract",
+                    ))?;
+                set_meta(conn, db, "contract", &views::contract_fingerprint())?;
+            }
+            return Ok(SchemaState::Current);
+        }
+    };
+    let mut tables = String::new();
+    for kind in views::ingested_kinds() {
+        tables.push_str(&views::table_sql(kind));
     }
+    conn.execute_batch(&tables)
+        .map_err(db_error(db, "create the result tables"))?;
+    Ok(state)
 }
 
-/// The schema version stored in the catalog, if any.
-pub(crate) fn stored_version(conn: &Connection, db: &Path) -> Result<Option<String>> {
+/// Writes the views over a filled catalog and stamps its schema version, contract and root:
+/// the last step of a fresh catalog, an upgrade, a rebuild and a snapshot.
+pub(crate) fn finish_schema(
+    conn: &Connection,
+    db: &Path,
+    root: &Path,
+    predictions_live: bool,
+) -> Result<()> {
+    let sql = format!(
+        "{}{}",
+        views::joined_views_sql(),
+        views::predictions_views_sql(root, predictions_live, false)
+    );
+    conn.execute_batch(&sql)
+        .map_err(db_error(db, "write the views"))?;
+    set_meta(conn, db, "contract", &views::contract_fingerprint())?;
+    set_meta(conn, db, "views_root", &root.to_string_lossy())?;
+    set_meta(
+        conn,
+        db,
+        "predictions_live",
+        if predictions_live { "1" } else { "0" },
+    )?;
+    set_meta(conn, db, "schema_version", &SCHEMA_VERSION.to_string())
+}
+
+/// Points the stored `predictions` view (and `run_predictions`) at `root`, reading files or
+/// not, and records it.
+pub(crate) fn store_predictions_views(
+    conn: &Connection,
+    db: &Path,
+    root: &Path,
+    live: bool,
+) -> Result<()> {
+    conn.execute_batch(&views::predictions_views_sql(root, live, false))
+        .map_err(db_error(db, "write the predictions view"))?;
+    set_meta(conn, db, "views_root", &root.to_string_lossy())?;
+    set_meta(conn, db, "predictions_live", if live { "1" } else { "0" })
+}
+
+/// Reads `gaitcast_meta`.
+pub(crate) fn read_meta(conn: &Connection, db: &Path) -> Result<Meta> {
+    let what = "read the catalog's settings";
     let mut statement = conn
-        .prepare("SELECT \"value\" FROM gaitcast_meta WHERE \"key\" = 'schema_version'")
-        .map_err(db_error(db, "read the schema version"))?;
-    let mut rows = statement
-        .query([])
-        .map_err(db_error(db, "read the schema version"))?;
-    match rows
-        .next()
-        .map_err(db_error(db, "read the schema version"))?
-    {
-        Some(row) => Ok(Some(
-            row.get::<_, String>(0)
-                .map_err(db_error(db, "read the schema version"))?,
-        )),
-        None => Ok(None),
+        .prepare("SELECT \"key\", \"value\" FROM gaitcast_meta")
+        .map_err(db_error(db, what))?;
+    let rows = statement
+        .query_map([], |row| {
+            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
+        })
+        .map_err(db_error(db, what))?;
+    let mut meta = Meta::default();
+    for row in rows {
+        let (key, value) = row.map_err(db_error(db, what))?;
+        match key.as_str() {
+            "schema_version" => meta.schema_version = Some(value),
+            "contract" => meta.contract = Some(value),
+            "views_root" => meta.views_root = Some(value),
+            "predictions_live" => meta.predictions_live = value == "1",
+            _ => {}
+        }
     }
+    Ok(meta)
+}
+
+fn set_meta(conn: &Connection, db: &Path, key: &str, value: &str) -> Result<()> {
+    conn.execute(
+        "INSERT OR REPLACE INTO gaitcast_meta VALUES (?, ?)",
+        params![key, value],
+    )
+    .map_err(db_error(db, format!("record the catalog's {key}")))?;
+    Ok(())
+}
+
+/// Drops the views a schema-1 catalog kept under the names the result tables take (and the
+/// joined views over them): only objects that are views, so an interrupted upgrade resumes.
+fn drop_legacy_views(conn: &Connection, db: &Path) -> Result<()> {
+    let what = "drop the views of schema 1";
+    let mut statement = conn
+        .prepare("SELECT view_name FROM duckdb_views() WHERE NOT temporary AND NOT internal")
+        .map_err(db_error(db, what))?;
+    let stored: BTreeSet<String> = statement
+        .query_map([], |row| row.get::<_, String>(0))
+        .map_err(db_error(db, what))?
+        .collect::<duckdb::Result<_>>()
+        .map_err(db_error(db, what))?;
+    let mut sql = String::new();
+    let names = views::JOINED_VIEWS
+        .iter()
+        .map(|(name, _)| *name)
+        .chain(views::PARQUET_KINDS.iter().map(|kind| kind.name));
+    for name in names.filter(|name| stored.contains(*name)) {
+        sql.push_str(&format!("DROP VIEW {};\n", views::ident(name)));
+    }
+    conn.execute_batch(&sql).map_err(db_error(db, what))
+}
+
+/// Adds to each result table the contract's columns it lacks (a column added to [`crate::rows`]
+/// since the catalog was made); its old rows read NULL there, as their files would.
+fn add_missing_columns(conn: &Connection, db: &Path) -> Result<()> {
+    let what = "add the contract's new columns";
+    for kind in views::ingested_kinds() {
+        let mut statement = conn
+            .prepare(
+                "SELECT column_name FROM duckdb_columns() WHERE table_name = ? AND NOT internal",
+            )
+            .map_err(db_error(db, what))?;
+        let present: BTreeSet<String> = statement
+            .query_map(params![kind.name], |row| row.get::<_, String>(0))
+            .map_err(db_error(db, what))?
+            .collect::<duckdb::Result<_>>()
+            .map_err(db_error(db, what))?;
+        if present.is_empty() {
+            conn.execute_batch(&views::table_sql(kind))
+                .map_err(db_error(db, what))?;
+            continue;
+        }
+        for column in kind.columns.iter().filter(|c| !present.contains(c.name)) {
+            conn.execute_batch(&format!(
+                "ALTER TABLE {} ADD COLUMN {} {}",
+                views::ident(kind.name),
+                views::ident(column.name),
+                column.ty.sql()
+            ))
+            .map_err(db_error(db, what))?;
+        }
+    }
+    Ok(())
 }
 
 /// Fails unless `found` is this build's schema version.
@@ -256,6 +419,169 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
     Ok(())
 }
 
+/// Removes a run's row, parameters and model from the catalog.
+pub(crate) fn forget_run(conn: &Connection, db: &Path, run_id: &str) -> Result<()> {
+    for table in ["run_params", "models", "runs"] {
+        conn.execute(&format!("DELETE FROM {table} WHERE run_id = ?"), [run_id])
+            .map_err(db_error(db, format!("forget the run {run_id}")))?;
+    }
+    Ok(())
+}
+
+/// Writes many runs at once into a fresh catalog (a rebuild, a snapshot): what [`upsert_run`]
+/// does for one, through DuckDB's appender into staging tables and a few set statements, so
+/// that a rebuild's cost is not thousands of statements per thousand runs. A run with a
+/// timestamp that is not RFC 3339 is returned with its error instead, as [`upsert_run`] would
+/// refuse it; the rest are written.
+pub(crate) fn insert_runs_bulk(
+    conn: &Connection,
+    db: &Path,
+    runs: &[(PathBuf, RunRecord)],
+) -> Result<Vec<(PathBuf, RegistryError)>> {
+    let what = "index the runs in bulk";
+    conn.execute_batch(
+        "CREATE OR REPLACE TABLE gaitcast_stage_runs AS SELECT * EXCLUDE (started_at, finished_at), \
+         CAST(NULL AS VARCHAR) AS started_at, CAST(NULL AS VARCHAR) AS finished_at FROM runs LIMIT 0;
+         CREATE OR REPLACE TABLE gaitcast_stage_params AS SELECT * FROM run_params LIMIT 0;
+         CREATE OR REPLACE TABLE gaitcast_stage_models AS SELECT * EXCLUDE (created_at), \
+         CAST(NULL AS VARCHAR) AS created_at FROM models LIMIT 0;",
+    )
+    .map_err(db_error(db, what))?;
+    {
+        let mut stage = conn
+            .appender("gaitcast_stage_runs")
+            .map_err(db_error(db, what))?;
+        let mut params_stage = conn
+            .appender("gaitcast_stage_params")
+            .map_err(db_error(db, what))?;
+        let mut models_stage = conn
+            .appender("gaitcast_stage_models")
+            .map_err(db_error(db, what))?;
+        for (dir, run) in runs {
+            let relative = format!("{RUNS_DIR}/{}", run.run_id);
+            let params_json = (!run.params.is_null()).then(|| run.params.to_string());
+            let seed = run.seed.and_then(|seed| i64::try_from(seed).ok());
+            stage
+                .append_row(params![
+                    run.run_id,
+                    run.experiment,
+                    run.model,
+                    run.arch,
+                    run.protocol,
+                    run.fold,
+                    run.user,
+                    seed,
+                    run.arm.map(|arm| arm.name()),
+                    run.day,
+                    params_json,
+                    run.dataset,
+                    run.dataset_fingerprint,
+                    run.code_version,
+                    run.status.as_str(),
+                    run.error,
+                    run.wall_s,
+                    relative,
+                    run.started_at,
+                    run.finished_at,
+                ])
+                .map_err(db_error(db, what))?;
+            for (key, value, number) in record::flatten_params(&run.params) {
+                params_stage
+                    .append_row(params![run.run_id, key, value, number])
+                    .map_err(db_error(db, what))?;
+            }
+            if dir.join("model").is_dir() {
+                models_stage
+                    .append_row(params![
+                        run.run_id,
+                        run.run_id,
+                        run.experiment,
+                        run.model,
+                        run.arch,
+                        format!("{relative}/model"),
+                        run.finished_at,
+                    ])
+                    .map_err(db_error(db, what))?;
+            }
+        }
+        for appender in [&mut stage, &mut params_stage, &mut models_stage] {
+            appender.flush().map_err(db_error(db, what))?;
+        }
+    }
+    // The timestamps that do not parse, as `upsert_run` checks them one by one.
+    let mut refused = Vec::new();
+    {
+        let mut statement = conn
+            .prepare(
+                "SELECT run_id, started_at, finished_at FROM gaitcast_stage_runs \
+                 WHERE (started_at IS NOT NULL AND TRY_CAST(started_at AS TIMESTAMPTZ) IS NULL) \
+                 OR (finished_at IS NOT NULL AND TRY_CAST(finished_at AS TIMESTAMPTZ) IS NULL)",
+            )
+            .map_err(db_error(db, what))?;
+        let bad = statement
+            .query_map([], |row| {
+                Ok((
+                    row.get::<_, String>(0)?,
+                    row.get::<_, Option<String>>(1)?,
+                    row.get::<_, Option<String>>(2)?,
+                ))
+            })
+            .map_err(db_error(db, what))?
+            .collect::<duckdb::Result<Vec<_>>>()
+            .map_err(db_error(db, what))?;
+        for (run_id, started, finished) in bad {
+            let Some((dir, _)) = runs.iter().find(|(_, run)| run.run_id == run_id) else {
+                continue;
+            };
+            let parses = |stamp: &str| -> Result<bool> {
+                conn.query_row(
+                    "SELECT TRY_CAST(? AS TIMESTAMPTZ) IS NOT NULL",
+                    params![stamp],
+                    |row| row.get(0),
+                )
+                .map_err(db_error(db, what))
+            };
+            let mut reason = None;
+            for (field, stamp) in [("started_at", started), ("finished_at", finished)] {
+                if let Some(stamp) = stamp
+                    && reason.is_none()
+                    && !parses(&stamp)?
+                {
+                    reason = Some(format!("{field} {stamp:?} is not an RFC 3339 timestamp"));
+                }
+            }
+            conn.execute(
+                "DELETE FROM gaitcast_stage_runs WHERE run_id = ?",
+                params![run_id],
+            )
+            .map_err(db_error(db, what))?;
+            refused.push((
+                dir.clone(),
+                RegistryError::InvalidRun {
+                    path: dir.join(record::RUN_JSON),
+                    reason: reason.unwrap_or_default(),
+                },
+            ));
+        }
+    }
+    conn.execute_batch(
+        "INSERT OR IGNORE INTO experiments (name) SELECT DISTINCT experiment FROM gaitcast_stage_runs;
+         INSERT INTO runs SELECT run_id, experiment, model, arch, protocol, fold, \"user\", seed, \
+         arm, \"day\", params, dataset, dataset_fingerprint, code_version, status, error, \
+         CAST(started_at AS TIMESTAMPTZ), CAST(finished_at AS TIMESTAMPTZ), wall_s, path \
+         FROM gaitcast_stage_runs;
+         INSERT INTO run_params SELECT * FROM gaitcast_stage_params \
+         WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
+         INSERT INTO models SELECT model_id, run_id, experiment, model, arch, path, \
+         CAST(created_at AS TIMESTAMPTZ) FROM gaitcast_stage_models \
+         WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
+         DROP TABLE gaitcast_stage_runs; DROP TABLE gaitcast_stage_params; \
+         DROP TABLE gaitcast_stage_models;",
+    )
+    .map_err(db_error(db, what))?;
+    Ok(refused)
+}
+
 /// The side file kept beside an experiment's spec copy, so a rebuild restores where the spec
 /// came from and when it was added.
 #[derive(Debug, Serialize, Deserialize)]
@@ -284,17 +610,19 @@ pub(crate) fn set_experiment_runs(
         db,
         format!("clear the runs of experiment {name:?}"),
     ))?;
-    for id in runs {
-        conn.execute(
-            "INSERT OR REPLACE INTO experiment_runs VALUES (?, ?)",
-            params![name, id],
-        )
-        .map_err(db_error(
-            db,
-            format!("link run {id} to experiment {name:?}"),
-        ))?;
+    // Through the appender: a sweep lists thousands of runs, and one statement each made
+    // adding an experiment cost seconds. A run listed twice is linked once.
+    let unique: BTreeSet<&String> = runs.iter().collect();
+    let what = || format!("link the runs of experiment {name:?}");
+    let mut appender = conn
+        .appender("experiment_runs")
+        .map_err(db_error(db, what()))?;
+    for id in unique {
+        appender
+            .append_row(params![name, id])
+            .map_err(db_error(db, what()))?;
     }
-    Ok(())
+    appender.flush().map_err(db_error(db, what()))
 }
 
 /// Inserts or replaces an experiment row.

@@ -64,6 +64,18 @@ pub enum RegistryError {
         expected: u32,
     },
 
+    /// A read-only open found a catalog that only a writable open can bring up to date.
+    #[error(
+        "registry {path}: {reason}; open it once for writing (`gaitcast registry index`) and read \
+         it again"
+    )]
+    NeedsWriter {
+        /// The catalog file.
+        path: PathBuf,
+        /// What is out of date.
+        reason: String,
+    },
+
     /// DuckDB failed at one of the registry's own statements.
     #[error("registry {path}: {what}: {message}")]
     Db {

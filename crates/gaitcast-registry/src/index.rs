@@ -1,5 +1,6 @@
-//! Filling the catalog: indexing run folders, adding experiments, loading everything the files
-//! hold (rebuilds and snapshots), and writing the views for the files present now.
+//! Filling the catalog: indexing run folders (their row, parameters and model, and their
+//! result rows, [`crate::ingest`]), adding experiments, and loading everything the files hold
+//! in bulk (rebuilds, snapshots, a fresh or upgraded catalog).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -9,10 +10,11 @@ use duckdb::Connection;
 use crate::catalog::{self, ExperimentSidecar, RUNS_DIR, db_error};
 use crate::error::{RegistryError, Result};
 use crate::ids::ExperimentName;
+use crate::ingest::{self, IngestError};
 use crate::open::{Access, Registry};
 use crate::query::text;
 use crate::record::RunRecord;
-use crate::views::{self, JOINED_VIEWS, PARQUET_KINDS};
+use crate::views;
 use gaitcast_layout::RegistryLayout;
 
 /// A run folder that could not be indexed, and why.
@@ -39,52 +41,135 @@ pub struct IndexReport {
 
 impl Registry {
     /// Indexes one complete run folder `<root>/runs/<run-id>`: reads its `run.json`, replaces
-    /// the run's row, parameters and model (when `model/` exists), and adds the experiment's
-    /// name if the catalog does not know it yet. Returns the run's record.
+    /// the run's row, parameters and model (when `model/` exists), copies the rows of its
+    /// Parquet files into the result tables (replacing any it had), and adds the experiment's
+    /// name if the catalog does not know it yet, in one transaction whose cost does not depend
+    /// on how many runs the catalog holds. Returns the run's record.
+    ///
+    /// A run with a Parquet file that cannot be read is moved aside and forgotten
+    /// ([`RegistryError::DamagedRun`]).
     pub fn index_run(&mut self, dir: impl AsRef<Path>) -> Result<RunRecord> {
         self.writable("index a run")?;
         let dir = self.run_folder(dir.as_ref())?;
         let record = RunRecord::read(&dir)?;
-        quarantine_if_damaged(&dir, &record.run_id)?;
+        let key = ingest::folder_key(RUNS_DIR, &record.run_id);
+        if let Err(error) = quarantine_if_damaged(&dir, &record.run_id) {
+            if matches!(error, RegistryError::DamagedRun { .. }) {
+                self.forget(RUNS_DIR, &record.run_id)?;
+            }
+            return Err(error);
+        }
+        let known = ingest::was_ingested(&self.conn, &self.db, &key)?;
         let tx = self
             .conn
             .transaction()
             .map_err(db_error(&self.db, "begin indexing"))?;
         catalog::upsert_run(&tx, &self.db, &dir, &record)?;
+        match ingest::ingest_folder(&tx, &self.db, RUNS_DIR, &dir, known) {
+            Ok(()) => {}
+            Err(IngestError::Catalog(error)) => return Err(error),
+            Err(IngestError::File { file, message }) => {
+                drop(tx);
+                let error = ingest::move_aside(&dir, file, message);
+                self.forget(RUNS_DIR, &record.run_id)?;
+                return Err(error);
+            }
+        }
         tx.commit()
             .map_err(db_error(&self.db, format!("commit run {}", record.run_id)))?;
-        let brings_new_kind = PARQUET_KINDS.iter().zip(self.live).any(|(kind, live)| {
-            !live && kind.dir == RUNS_DIR && dir.join(format!("{}.parquet", kind.name)).is_file()
-        });
-        if brings_new_kind {
-            self.write_views()?;
+        if !self.predictions_live && dir.join(crate::rows::PREDICTIONS.file_name()).is_file() {
+            // The first predictions file: the view reads files from now on.
+            catalog::store_predictions_views(&self.conn, &self.db, &self.root, true)?;
+            self.predictions_live = true;
         }
         Ok(record)
     }
 
-    /// Indexes every complete run folder the catalog does not know yet: the way to catch up
+    /// Indexes every complete run folder the catalog does not know yet, and again every one
+    /// whose files changed since it was indexed (each folder's files are compared by size and
+    /// modification time: a run recomputed, or a file torn on disk, which moves the run aside
+    /// as [`RegistryError::DamagedRun`] in the report's skipped folders); forgets the rows of
+    /// folders that are gone; ingests new or changed suit evaluations. The way to catch up
     /// after a crash between a run's rename and its indexing, before planning a resume.
     pub fn index_new(&mut self) -> Result<IndexReport> {
         self.writable("index runs")?;
-        let known = self.run_ids()?;
         let mut report = IndexReport::default();
-        let tx = self
-            .conn
-            .transaction()
-            .map_err(db_error(&self.db, "begin indexing"))?;
-        for dir in catalog::run_folders(&self.root)? {
-            let name = dir
-                .file_name()
-                .and_then(|name| name.to_str())
-                .unwrap_or_default();
-            if known.contains(name) {
+        // A file DuckDB cannot read aborts the transaction: its folder is moved aside and the
+        // batch done again without it (at most once per damaged folder).
+        loop {
+            let known = self.run_ids()?;
+            let signatures = ingest::stored_signatures(&self.conn, &self.db)?;
+            let folders = catalog::run_folders(&self.root)?;
+            let tx = self
+                .conn
+                .transaction()
+                .map_err(db_error(&self.db, "begin indexing"))?;
+            let mut failed = None;
+            let mut batch = IndexReport::default();
+            let mut present = BTreeSet::new();
+            for dir in folders {
+                let name = dir
+                    .file_name()
+                    .and_then(|name| name.to_str())
+                    .unwrap_or_default()
+                    .to_owned();
+                let key = ingest::folder_key(RUNS_DIR, &name);
+                let stored = signatures.get(&key);
+                present.insert(key);
+                if known.contains(&name) && stored.is_some_and(|s| *s == ingest::signature(&dir)) {
+                    continue;
+                }
+                if let Some(failure) = index_into(&tx, &self.db, dir, stored.is_some(), &mut batch)?
+                {
+                    failed = Some(failure);
+                    break;
+                }
+            }
+            if let Some((dir, file, message)) = failed {
+                drop(tx);
+                // The folders moved aside in this attempt are gone from the next one.
+                report.skipped.extend(
+                    batch
+                        .skipped
+                        .into_iter()
+                        .filter(|s| matches!(s.error, RegistryError::DamagedRun { .. })),
+                );
+                let name = dir
+                    .file_name()
+                    .and_then(|name| name.to_str())
+                    .unwrap_or_default()
+                    .to_owned();
+                let error = ingest::move_aside(&dir, file, message);
+                if let RegistryError::Io { .. } = error {
+                    return Err(error);
+                }
+                self.forget(RUNS_DIR, &name)?;
+                report.skipped.push(SkippedRun { dir, error });
                 continue;
             }
-            index_into(&tx, &self.db, dir, &mut report)?;
+            // A folder that is gone (moved aside, deleted) keeps no rows in the result tables.
+            let runs_prefix = format!("{RUNS_DIR}/");
+            for key in signatures.keys() {
+                if let Some(name) = key.strip_prefix(&runs_prefix)
+                    && !present.contains(key)
+                {
+                    ingest::forget_folder(&tx, &self.db, RUNS_DIR, name)?;
+                }
+            }
+            tx.commit()
+                .map_err(db_error(&self.db, "commit the new runs"))?;
+            report.indexed.extend(batch.indexed);
+            report.skipped.extend(batch.skipped);
+            break;
         }
-        tx.commit()
-            .map_err(db_error(&self.db, "commit the new runs"))?;
-        self.write_views()?;
+        // A run moved aside keeps nothing in the catalog: not its rows, not its run.
+        for skipped in &report.skipped {
+            if let RegistryError::DamagedRun { .. } = skipped.error {
+                self.forget_if_indexed(&skipped.dir)?;
+            }
+        }
+        self.sync_suit_evals()?;
+        self.sync_predictions_view()?;
         Ok(report)
     }
 
@@ -144,86 +229,120 @@ impl Registry {
         catalog::set_experiment_runs(&self.conn, &self.db, name, runs)
     }
 
-    /// Writes the views again for the Parquet files present now: for a writer that added a
-    /// folder of a new kind (a suit evaluation) outside a run.
+    /// Ingests the suit evaluation folders that are new or changed since they were read (and
+    /// forgets the rows of those that are gone), and points the `predictions` view at files
+    /// once a run has some: for a writer that added a folder outside a run's indexing (a suit
+    /// evaluation).
+    /// A reader has nothing to refresh: it reads what the writer ingested.
     pub fn refresh_views(&mut self) -> Result<()> {
-        self.write_views()
-    }
-
-    /// Writes every view for the root's present location and the Parquet files present now.
-    pub(crate) fn write_views(&mut self) -> Result<()> {
-        let live = PARQUET_KINDS
-            .each_ref()
-            .map(|kind| views::any_file(&self.root, kind));
-        // A reader reuses the views the last writer stored when they read this root's files
-        // for exactly the kinds that have files: creating a view binds it, which reads the
-        // footer of every file it globs, so rebuilding them made every read-only open cost
-        // grow with the number of runs.
-        if self.access == Access::ReadOnly && self.stored_views_fit(&live) {
-            self.live = live;
+        if self.access != Access::ReadWrite {
             return Ok(());
         }
-        // A read-only catalog cannot hold new views: they go to this connection's temporary
-        // schema, which DuckDB searches first.
-        let create = if self.access == Access::ReadOnly {
-            "CREATE OR REPLACE TEMP VIEW"
-        } else {
-            "CREATE OR REPLACE VIEW"
-        };
-        let mut sql = String::new();
-        for (kind, has_files) in PARQUET_KINDS.iter().zip(live) {
-            let body = views::parquet_view_body(&self.root, kind, has_files);
-            sql.push_str(&format!(
-                "{create} {} AS {body};\n",
-                views::ident(kind.name)
-            ));
+        self.sync_suit_evals()?;
+        self.sync_predictions_view()
+    }
+
+    /// Ingests the suit evaluation folders not read yet or changed since, in one transaction;
+    /// an evaluation folder DuckDB cannot read is an error naming its file (the folder stays).
+    fn sync_suit_evals(&mut self) -> Result<()> {
+        let dir = gaitcast_layout::RegistryLayout::SUIT_EVALS_DIR;
+        let signatures = ingest::stored_signatures(&self.conn, &self.db)?;
+        let folders = ingest::complete_folders(&self.root, dir)?;
+        let tx = self
+            .conn
+            .transaction()
+            .map_err(db_error(&self.db, "begin reading the suit evaluations"))?;
+        let mut present = BTreeSet::new();
+        for folder in folders {
+            let name = folder
+                .file_name()
+                .and_then(|name| name.to_str())
+                .unwrap_or_default()
+                .to_owned();
+            let key = ingest::folder_key(dir, &name);
+            let stored = signatures.get(&key);
+            present.insert(key);
+            if stored.is_some_and(|s| *s == ingest::signature(&folder)) {
+                continue;
+            }
+            match ingest::ingest_folder(&tx, &self.db, dir, &folder, stored.is_some()) {
+                Ok(()) => {}
+                Err(IngestError::Catalog(error)) => return Err(error),
+                Err(IngestError::File { file, message }) => {
+                    return Err(RegistryError::Db {
+                        path: file,
+                        what: "read a suit evaluation's file".to_owned(),
+                        message,
+                    });
+                }
+            }
         }
-        for (name, body) in JOINED_VIEWS {
-            sql.push_str(&format!("{create} {} AS {body};\n", views::ident(name)));
+        let prefix = format!("{dir}/");
+        for key in signatures.keys() {
+            if let Some(name) = key.strip_prefix(&prefix)
+                && !present.contains(key)
+            {
+                ingest::forget_folder(&tx, &self.db, dir, name)?;
+            }
         }
+        tx.commit()
+            .map_err(db_error(&self.db, "commit the suit evaluations"))
+    }
+
+    /// Makes the stored `predictions` view read files once any run has one (a run indexed
+    /// through [`Registry::index_new`] may bring the first).
+    fn sync_predictions_view(&mut self) -> Result<()> {
+        if self.predictions_live {
+            return Ok(());
+        }
+        let file = crate::rows::PREDICTIONS.file_name();
+        let any = catalog::run_folders(&self.root)?
+            .iter()
+            .any(|dir| dir.join(&file).is_file());
+        if any {
+            catalog::store_predictions_views(&self.conn, &self.db, &self.root, true)?;
+            self.predictions_live = true;
+        }
+        Ok(())
+    }
+
+    /// Deletes a folder's rows from the result tables and, for a run, its row, parameters and
+    /// model, in one transaction.
+    fn forget(&mut self, dir: &str, name: &str) -> Result<()> {
+        let tx = self
+            .conn
+            .transaction()
+            .map_err(db_error(&self.db, format!("begin forgetting {dir}/{name}")))?;
+        ingest::forget_folder(&tx, &self.db, dir, name)?;
+        if dir == RUNS_DIR {
+            catalog::forget_run(&tx, &self.db, name)?;
+        }
+        tx.commit()
+            .map_err(db_error(&self.db, format!("forget {dir}/{name}")))
+    }
+
+    fn forget_if_indexed(&mut self, dir: &Path) -> Result<()> {
+        let name = dir
+            .file_name()
+            .and_then(|name| name.to_str())
+            .unwrap_or_default()
+            .to_owned();
+        self.forget(RUNS_DIR, &name)
+    }
+
+    /// For a reader of a schema-1 catalog: every kind as a temporary view over the files, as
+    /// that schema read them. One torn file fails them all: the damaged runs are moved aside
+    /// (said on stderr) and the views written once more.
+    pub(crate) fn write_legacy_views(&mut self) -> Result<()> {
+        let sql = views::legacy_views_sql(&self.root);
         if let Err(error) = self.conn.execute_batch(&sql) {
-            // DuckDB reads every file's footer to build a view: one torn file fails them all.
-            // Find the damaged runs, move them aside (said on stderr), forget them, and try once
-            // more; a failure then is the real error.
             let moved = self.quarantine_damaged_runs()?;
             if moved.is_empty() {
                 return Err(db_error(&self.db, "write the views")(error));
             }
-            return self.write_views();
+            return self.write_legacy_views();
         }
-        self.live = live;
         Ok(())
-    }
-
-    /// True when the catalog's stored views exist and each Parquet view reads this root's
-    /// files exactly for the kinds in `live` (a moved registry, or a kind whose first file
-    /// appeared since, does not fit).
-    fn stored_views_fit(&self, live: &[bool]) -> bool {
-        let Ok(mut statement) = self.conn.prepare(
-            "SELECT view_name, sql FROM duckdb_views() WHERE NOT temporary AND NOT internal",
-        ) else {
-            return false;
-        };
-        let Ok(rows) = statement.query_map([], |row| {
-            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
-        }) else {
-            return false;
-        };
-        let stored: std::collections::BTreeMap<String, String> = rows.flatten().collect();
-        let kinds_fit = PARQUET_KINDS.iter().zip(live).all(|(kind, &has_files)| {
-            stored.get(kind.name).is_some_and(|sql| {
-                let body = views::parquet_view_body(&self.root, kind, has_files);
-                match body.split_once("read_parquet(") {
-                    // The glob literal of this root and kind.
-                    Some((_, files)) => sql.contains(files.split(',').next().unwrap_or(files)),
-                    None => !sql.contains("read_parquet"),
-                }
-            })
-        });
-        kinds_fit
-            && JOINED_VIEWS
-                .iter()
-                .all(|(name, _)| stored.contains_key(*name))
     }
 
     /// Checks every complete run folder's Parquet files; each damaged run is moved aside
@@ -299,12 +418,15 @@ impl Registry {
     }
 }
 
-/// Loads everything the files under `root` hold into a fresh catalog, in one transaction.
+/// Loads everything the files under `root` hold into a fresh catalog, in bulk: the experiments
+/// from their copies, every complete run folder's `run.json` (through the appender, a few
+/// statements for all of them), every folder's result rows (one statement per kind,
+/// [`ingest::ingest_all`]) and the deployment log; then writes the views and stamps the
+/// schema. The catalog is fresh (a rebuild's new file, a snapshot, a new or upgraded catalog
+/// whose tables start empty), so a failure part-way leaves nothing that a new load would not
+/// redo.
 pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<IndexReport> {
     let mut report = IndexReport::default();
-    let tx = conn
-        .unchecked_transaction()
-        .map_err(db_error(db, "begin loading"))?;
     for (name, yaml, sidecar) in experiment_copies(root)? {
         let spec_path = sidecar
             .as_ref()
@@ -312,26 +434,62 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
         let added_at = sidecar
             .as_ref()
             .and_then(|sidecar| sidecar.added_at.as_deref());
-        catalog::upsert_experiment(&tx, db, &name, spec_path, Some(&yaml), added_at)?;
+        catalog::upsert_experiment(conn, db, &name, spec_path, Some(&yaml), added_at)?;
         if let Some(sidecar) = &sidecar {
-            catalog::set_experiment_runs(&tx, db, &name, &sidecar.runs)?;
+            catalog::set_experiment_runs(conn, db, &name, &sidecar.runs)?;
         }
         report.experiments += 1;
     }
+    let mut records = Vec::new();
     for dir in catalog::run_folders(root)? {
-        index_into(&tx, db, dir, &mut report)?;
+        let read = RunRecord::read(&dir).and_then(|record| {
+            quarantine_if_damaged(&dir, &record.run_id)?;
+            Ok(record)
+        });
+        match read {
+            Ok(record) => records.push((dir, record)),
+            Err(error) => report.skipped.push(SkippedRun { dir, error }),
+        }
     }
+    let refused = catalog::insert_runs_bulk(conn, db, &records)?;
+    for (dir, record) in &records {
+        if !refused.iter().any(|(refused, _)| refused == dir) {
+            report.indexed.push(record.run_id.clone());
+        }
+    }
+    report.skipped.extend(
+        refused
+            .into_iter()
+            .map(|(dir, error)| SkippedRun { dir, error }),
+    );
+    let predictions_live = ingest::ingest_all(conn, db, root, &mut report)?;
+    let damaged: BTreeSet<&str> = report
+        .skipped
+        .iter()
+        .filter_map(|skipped| match &skipped.error {
+            RegistryError::DamagedRun { run_id, .. } => Some(run_id.as_str()),
+            _ => None,
+        })
+        .collect();
+    report.indexed.retain(|id| !damaged.contains(id.as_str()));
     for deployment in catalog::read_deployment_log(&RegistryLayout::new(root).deployment_log())? {
-        catalog::insert_deployment(&tx, db, &deployment)?;
+        catalog::insert_deployment(conn, db, &deployment)?;
         report.deployments += 1;
     }
-    tx.commit()
-        .map_err(db_error(db, "commit the loaded catalog"))?;
+    catalog::finish_schema(conn, db, root, predictions_live)?;
     Ok(report)
 }
 
-/// Indexes one run folder as part of a bulk load: a folder that breaks the contract is
-/// reported in `report` and skipped; only a catalog failure is an error.
+/// Fills the result tables of a catalog that has none yet (a new catalog over existing folders,
+/// or one upgraded from schema 1) from the files, and stamps the schema. The runs a schema-1
+/// catalog indexed stay as they were.
+pub(crate) fn load_rows(conn: &Connection, db: &Path, root: &Path) -> Result<IndexReport> {
+    let mut report = IndexReport::default();
+    let predictions_live = ingest::ingest_all(conn, db, root, &mut report)?;
+    catalog::finish_schema(conn, db, root, predictions_live)?;
+    Ok(report)
+}
+
 /// Checks that every Parquet file of a complete run folder reads (its footer and metadata);
 /// a damaged one moves the whole folder aside to `runs/.damaged-<id>-<pid>` (a dot-name: no
 /// view reads it, no plan counts it done) and is an error that says so.
@@ -369,18 +527,48 @@ pub(crate) fn quarantine_if_damaged(dir: &Path, run_id: &str) -> Result<()> {
     Ok(())
 }
 
-fn index_into(conn: &Connection, db: &Path, dir: PathBuf, report: &mut IndexReport) -> Result<()> {
+/// Indexes one run folder inside a batch ([`Registry::index_new`]): a folder that breaks the
+/// contract (or whose Parquet footer is torn, moved aside) is reported in `report` and skipped;
+/// a catalog failure is an error. A file DuckDB cannot read while its rows are ingested is
+/// returned (folder, file, message): it has aborted the transaction, and the caller moves the
+/// folder aside and does the batch again.
+fn index_into(
+    conn: &Connection,
+    db: &Path,
+    dir: PathBuf,
+    known: bool,
+    report: &mut IndexReport,
+) -> Result<Option<(PathBuf, PathBuf, String)>> {
     let indexed = RunRecord::read(&dir).and_then(|record| {
         quarantine_if_damaged(&dir, &record.run_id)?;
         catalog::upsert_run(conn, db, &dir, &record)?;
         Ok(record.run_id)
     });
-    match indexed {
-        Ok(run_id) => report.indexed.push(run_id),
+    let run_id = match indexed {
+        Ok(run_id) => Some(run_id),
         Err(error @ RegistryError::Db { .. }) => return Err(error),
-        Err(error) => report.skipped.push(SkippedRun { dir, error }),
+        Err(error @ RegistryError::DamagedRun { .. }) => {
+            report.skipped.push(SkippedRun { dir, error });
+            return Ok(None);
+        }
+        Err(error) => {
+            report.skipped.push(SkippedRun {
+                dir: dir.clone(),
+                error,
+            });
+            // Its rows are still read, as the views over the files showed them.
+            None
+        }
+    };
+    match ingest::ingest_folder(conn, db, RUNS_DIR, &dir, known) {
+        Ok(()) => {}
+        Err(IngestError::Catalog(error)) => return Err(error),
+        Err(IngestError::File { file, message }) => return Ok(Some((dir, file, message))),
     }
-    Ok(())
+    if let Some(run_id) = run_id {
+        report.indexed.push(run_id);
+    }
+    Ok(None)
 }
 
 /// The spec copies under `<root>/experiments/`: name, text and side file (if readable).

@@ -1,9 +1,10 @@
 //! The registry: a DuckDB catalog of runs and SQL views over their Parquet results.
 //!
 //! Runs write their results as Parquet files into their own folder; the Parquet files are the
-//! source of truth. The registry indexes those folders in a DuckDB file (the *catalog*) and
-//! defines views over the Parquet files, so that a question about a sweep is one SQL query. The
-//! catalog can be rebuilt from the folders at any time ([`Registry::rebuild`]).
+//! source of truth. The registry indexes those folders in a DuckDB file (the *catalog*), copying
+//! their rows into its tables, so that a question about a sweep is one SQL query that does not
+//! open thousands of files. The catalog can be rebuilt from the folders at any time
+//! ([`Registry::rebuild`]).
 //!
 //! ```no_run
 //! use gaitcast_registry::Registry;
@@ -54,10 +55,15 @@
 //!   with a `model/` folder; the model id is the run id.
 //! - `deployments(id, suit, model_id, published_at, outcome, detail)`: what the bridge recorded.
 //!
-//! # Views
+//! # Result tables and views
 //!
-//! Over the Parquet files of every complete run folder (`runs/[!.]*/<name>.parquet`, read with
-//! `union_by_name`), with these columns when no file exists yet:
+//! The rows of every run folder's Parquet files are copied into tables of the catalog when the
+//! run is indexed (one `INSERT … SELECT FROM read_parquet` of that run's file per kind, in the
+//! indexing transaction; see *Ingestion* below), so a query reads DuckDB's own storage,
+//! whatever the number of runs. `predictions` alone stays a view over the files
+//! (`runs/[!.]*/predictions.parquet`, read with `union_by_name`): a run keeps every stored step at
+//! each stored offset, too much to copy. Each has the contract's columns (a file written before a
+//! column existed reads it as NULL):
 //!
 //! - `metrics(run_id, experiment, model, dataset, "user", "offset", metric, class, value, n,
 //!   n_classes)`; `metric` is `auroc`, `auroc_repeat`, `accuracy`, …; `class` `macro`, `SA`,
@@ -78,7 +84,8 @@
 //!   against the best constant predictor's, what it validated on, and whether it learned
 //!   (`learned` false with the `reasons` otherwise; a forest is never flagged).
 //!
-//! Over `suit-evals/[!.]*/<name>.parquet` (written by `gaitcast suit eval`):
+//! From `suit-evals/<eval-id>/<name>.parquet` (written by `gaitcast suit eval`, ingested when it
+//! calls [`Registry::refresh_views`] and by [`Registry::index_new`]):
 //!
 //! - `suit_steps(eval_id, model_id, experiment, model, sequence, "user", leg, t1, t2, t3,
 //!   detected_at, detected_s, class, truth, correct, p_sa, p_lg, p_sd)`: every step the suit
@@ -172,19 +179,47 @@
 //! - [`Registry::suit_history`], [`Registry::suit_histories`] and [`Registry::rollback_target`]:
 //!   what a suit serves and what a rollback publishes again.
 //!
+//! # Ingestion
+//!
+//! The Parquet files stay the source of truth; the tables are a copy the catalog keeps in step:
+//!
+//! - [`Registry::index_run`] replaces one run's rows (deleting them first only when the run was
+//!   ingested before, so a new run's cost does not depend on the history);
+//! - [`Registry::index_new`] indexes the runs the catalog lacks and again those whose files
+//!   changed since (`ingested(folder, signature)`: names, sizes, times and inodes of a folder's
+//!   files), and forgets the rows of folders that are gone;
+//! - [`Registry::rebuild`] and [`Registry::snapshot`] read everything in bulk: one statement per
+//!   kind over the list of every folder's file, `run.json` through DuckDB's appender;
+//! - a run with a Parquet file that cannot be read is moved aside to `runs/.damaged-<id>-<pid>`
+//!   ([`RegistryError::DamagedRun`]) and forgotten, on each of those paths, so the next `run`
+//!   recomputes it.
+//!
+//! Rows appear once their folder is indexed (a finished run the catalog was too busy to index
+//! is in `runs/` but not yet in `metrics`: `gaitcast query` says so).
+//!
+//! # Schema versions
+//!
+//! `gaitcast_meta` holds the schema version (2), the column contract the tables were made for,
+//! and the root the `predictions` view reads; an open reads it in one statement and nothing else,
+//! so opening costs the same at ten runs and at ten thousand. A catalog of schema 1 (every kind a
+//! view over the files) is upgraded by its first writable open (the tables filled from the
+//! files once); read-only, it still answers, from temporary views over the files, and says that
+//! one writable open makes it fast. A build whose column contract adds a column adds it to the
+//! tables on a writable open.
+//!
 //! # Moving the registry
 //!
-//! The catalog stores run folders relative to the root, and the views are written with the
-//! root's absolute path each time the registry is opened (for a read-only open, as temporary
-//! views of that connection), so a moved registry folder works on its next open. Each view
-//! reads every matching file's schema when bound (`union_by_name`); that cost grows with the
-//! number of runs.
+//! The catalog stores run folders relative to the root; the tables name no path. The
+//! `predictions` view names the root it was written for: a writable open at another place
+//! writes it again, and a read-only one makes its own temporary `predictions` and
+//! `run_predictions` for the new place, so a moved registry folder works on its next open.
 
 mod catalog;
 mod deploy;
 mod error;
 mod ids;
 mod index;
+mod ingest;
 mod open;
 mod query;
 mod record;

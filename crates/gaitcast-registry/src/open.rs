@@ -9,9 +9,10 @@ use std::sync::Mutex;
 
 use duckdb::{AccessMode, Config, Connection};
 
+use crate::catalog::SchemaState;
 use crate::catalog::{self, DB_FILE, db_error};
 use crate::error::{RegistryError, Result};
-use crate::index::{IndexReport, load_all};
+use crate::index::{IndexReport, load_all, load_rows};
 use crate::views;
 use gaitcast_layout::RegistryLayout;
 
@@ -47,8 +48,9 @@ pub struct Registry {
     pub(crate) root: PathBuf,
     pub(crate) db: PathBuf,
     pub(crate) access: Access,
-    /// Which Parquet kinds had a file when the views were last written.
-    pub(crate) live: [bool; views::PARQUET_KINDS.len()],
+    /// Whether the `predictions` view reads files (it is the typed empty `SELECT` until a run
+    /// brings the first).
+    pub(crate) predictions_live: bool,
     _guard: Option<OpenGuard>,
 }
 
@@ -110,10 +112,10 @@ impl Registry {
     /// its write lock. The snapshot refuses writes.
     pub fn snapshot(root: impl AsRef<Path>) -> Result<(Self, IndexReport)> {
         let root = prepare_root(root.as_ref(), false)?;
-        let registry = Self::open_inner(root, Access::Snapshot, None)?;
+        let mut registry = Self::open_inner(root, Access::Snapshot, None)?;
         let report = load_all(&registry.conn, &registry.db, &registry.root)?;
-        let mut registry = registry;
-        registry.write_views()?;
+        registry.predictions_live =
+            catalog::read_meta(&registry.conn, &registry.db)?.predictions_live;
         Ok((registry, report))
     }
 
@@ -147,6 +149,9 @@ impl Registry {
             let conn = Connection::open_with_flags(&fresh, config(Access::ReadWrite)?)
                 .map_err(|error| open_error(&fresh, error))?;
             catalog::ensure_schema(&conn, &fresh)?;
+            // Statement by statement, not one transaction: the new file is only moved into
+            // place once it is complete, and a bulk read that meets a damaged file must leave
+            // the connection usable to read that kind folder by folder.
             let report = load_all(&conn, &fresh, &root)?;
             conn.execute_batch("CHECKPOINT")
                 .map_err(db_error(&fresh, "checkpoint the rebuilt catalog"))?;
@@ -183,33 +188,83 @@ impl Registry {
         }
         .map_err(|error| open_error(&db, error))?;
         confine(&conn, &root, &db)?;
-        match access {
-            Access::ReadWrite => {
-                catalog::ensure_schema(&conn, &db)?;
-                catalog::sync_deployments(&conn, &db, &root)?;
-            }
-            Access::Snapshot => catalog::ensure_schema(&conn, &db)?,
-            Access::ReadOnly => match catalog::stored_version(&conn, &db)? {
-                Some(found) => catalog::check_version(&db, found)?,
-                None => {
-                    return Err(RegistryError::SchemaVersion {
-                        path: db,
-                        found: "none".to_owned(),
-                        expected: catalog::SCHEMA_VERSION,
-                    });
-                }
-            },
-        }
         let mut registry = Self {
             conn,
             root,
             db,
             access,
-            live: [false; views::PARQUET_KINDS.len()],
+            predictions_live: false,
             _guard: guard,
         };
-        registry.write_views()?;
+        registry.prepare(access)?;
         Ok(registry)
+    }
+
+    /// Brings the catalog to this build's schema (a writer) or checks it answers (a reader).
+    /// Constant cost for a catalog of this schema: one read of its settings, and the
+    /// `predictions` view written again only when the registry was moved. A new catalog over
+    /// existing folders, and one of schema 1, are filled from the files once.
+    fn prepare(&mut self, access: Access) -> Result<()> {
+        let (conn, db, root) = (&self.conn, &self.db, &self.root);
+        let here = root.to_string_lossy();
+        match access {
+            Access::ReadWrite => {
+                match catalog::ensure_schema(conn, db)? {
+                    SchemaState::Fresh | SchemaState::Legacy => {
+                        load_rows(conn, db, root)?;
+                    }
+                    SchemaState::Current => {
+                        let meta = catalog::read_meta(conn, db)?;
+                        if meta.views_root.as_deref() != Some(here.as_ref()) {
+                            // Moved: the view names the old place.
+                            catalog::store_predictions_views(
+                                conn,
+                                db,
+                                root,
+                                meta.predictions_live,
+                            )?;
+                        }
+                    }
+                }
+                self.predictions_live = catalog::read_meta(conn, db)?.predictions_live;
+                catalog::sync_deployments(conn, db, root)?;
+            }
+            Access::Snapshot => {
+                catalog::ensure_schema(conn, db)?;
+            }
+            Access::ReadOnly => {
+                let meta = catalog::read_meta(conn, db)?;
+                let found = meta
+                    .schema_version
+                    .clone()
+                    .unwrap_or_else(|| "none".to_owned());
+                if found == catalog::LEGACY_SCHEMA_VERSION.to_string() {
+                    eprintln!(
+                        "registry: {} was written before the result tables (schema {found}): it \
+                         answers from the run folders' files, slowly; one writable open (`gaitcast \
+                         registry index`) upgrades it",
+                        db.display()
+                    );
+                    return self.write_legacy_views();
+                }
+                catalog::check_version(db, found)?;
+                if meta.contract.as_deref() != Some(views::contract_fingerprint().as_str()) {
+                    return Err(RegistryError::NeedsWriter {
+                        path: db.clone(),
+                        reason: "its result tables were made for another column contract"
+                            .to_owned(),
+                    });
+                }
+                self.predictions_live = meta.predictions_live;
+                if meta.views_root.as_deref() != Some(here.as_ref()) {
+                    // Moved: this connection's own views over the new place.
+                    let sql = views::predictions_views_sql(root, meta.predictions_live, true);
+                    conn.execute_batch(&sql)
+                        .map_err(db_error(db, "write the views for the moved registry"))?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The registry's root folder (absolute).

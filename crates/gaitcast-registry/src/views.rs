@@ -1,15 +1,18 @@
-//! The SQL views: one per Parquet file kind, read straight from the run folders, and the
-//! convenience views that join them with the `runs` table.
+//! The SQL views and the SQL that reads Parquet files: the convenience views that join the
+//! result tables with the `runs` table, the one view still read straight from the run folders
+//! (`predictions`), and the typed `SELECT` over a list of files that ingestion inserts.
 //!
-//! The Parquet views glob `<root>/runs/[!.]*/<name>.parquet`: the `[!.]` keeps DuckDB out of the
-//! `.tmp-*` folders that runs are still being written to (DuckDB's `*` matches a leading dot).
-//! The root is written into the view as an absolute path when the registry is opened, so a
-//! registry folder that was moved works again on its next open. DuckDB's `read_parquet` refuses
-//! a glob that matches nothing, so a kind with no file yet gets an empty, typed `SELECT` with the
-//! contract's columns instead, and the views are written again once a run brings the first file.
-//! The kinds, their folders and their columns are [`crate::rows`]'s: the writers' contract.
+//! Every kind but `predictions` is a table filled when a run is indexed ([`crate::ingest`]), so
+//! no view names a path except `predictions`: it globs `<root>/runs/[!.]*/predictions.parquet`
+//! (the `[!.]` keeps DuckDB out of the `.tmp-*` folders runs are still being written to; DuckDB's
+//! `*` matches a leading dot). Its root is the absolute path the catalog was last opened for
+//! writing at; a reader of a moved registry makes its own temporary `predictions` (and
+//! `run_predictions`) for the new place. DuckDB's `read_parquet` refuses a glob that matches
+//! nothing, so before the first predictions file the view is an empty, typed `SELECT` with the
+//! contract's columns, written again by the indexing that brings the first file. The kinds,
+//! their folders and their columns are [`crate::rows`]'s: the writers' contract.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One Parquet file kind (its name, folder and columns): the contract of [`crate::rows`].
 pub(crate) use crate::rows::Kind as ParquetKind;
@@ -17,6 +20,21 @@ pub(crate) use crate::rows::Kind as ParquetKind;
 /// The six Parquet kinds a run folder may hold, and the two of a suit evaluation folder, in
 /// the order the views are written.
 pub(crate) const PARQUET_KINDS: [&ParquetKind; 8] = crate::rows::KINDS;
+
+/// Whether a kind is ingested into a table of its name (every kind but `predictions`, whose
+/// files are too large to copy into the catalog: a run keeps every stored step at each stored
+/// offset, hundreds of thousands of rows).
+pub(crate) fn is_ingested(kind: &ParquetKind) -> bool {
+    kind.name != crate::rows::PREDICTIONS.name
+}
+
+/// The kinds ingested into tables, in [`PARQUET_KINDS`] order.
+pub(crate) fn ingested_kinds() -> impl Iterator<Item = &'static ParquetKind> {
+    PARQUET_KINDS.into_iter().filter(|kind| is_ingested(kind))
+}
+
+/// The one joined view that names a path (through `predictions`).
+pub(crate) const RUN_PREDICTIONS: &str = "run_predictions";
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
@@ -86,6 +104,20 @@ pub(crate) fn any_file(root: &Path, kind: &ParquetKind) -> bool {
 /// even when no file has it yet (files written before a column was added read it as NULL), and
 /// the column order is the contract's.
 pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool) -> String {
+    if !has_files {
+        return typed_empty(kind);
+    }
+    let glob = format!(
+        "{}/{}/[!.]*/{}.parquet",
+        glob_escape(&root.to_string_lossy()),
+        kind.dir,
+        kind.name
+    );
+    typed_union(kind, &sql_string(&glob))
+}
+
+/// The contract's columns of `kind` as one typed `SELECT` that yields no row.
+fn typed_empty(kind: &ParquetKind) -> String {
     let columns: Vec<String> = kind
         .columns
         .iter()
@@ -97,20 +129,123 @@ pub(crate) fn parquet_view_body(root: &Path, kind: &ParquetKind, has_files: bool
             )
         })
         .collect();
-    let empty = format!("SELECT {} WHERE false", columns.join(", "));
-    if !has_files {
-        return empty;
-    }
-    let glob = format!(
-        "{}/{}/[!.]*/{}.parquet",
-        glob_escape(&root.to_string_lossy()),
-        kind.dir,
-        kind.name
-    );
+    format!("SELECT {} WHERE false", columns.join(", "))
+}
+
+/// The typed empty rows with the files `source` names (a glob or a list literal) appended by
+/// column name.
+fn typed_union(kind: &ParquetKind, source: &str) -> String {
     format!(
-        "{empty} UNION ALL BY NAME SELECT * FROM read_parquet({}, union_by_name = true, hive_partitioning = false)",
-        sql_string(&glob)
+        "{} UNION ALL BY NAME SELECT * FROM read_parquet({source}, union_by_name = true, hive_partitioning = false)",
+        typed_empty(kind)
     )
+}
+
+/// The `SELECT` that ingestion inserts into the kind's table: exactly the contract's columns,
+/// in its order, of the rows of `files` (a column a file lacks reads NULL; one the contract
+/// does not name is dropped). One statement reads them all, however many.
+pub(crate) fn select_files(kind: &ParquetKind, files: &[PathBuf]) -> String {
+    let list: Vec<String> = files
+        .iter()
+        .map(|file| sql_string(&glob_escape(&file.to_string_lossy())))
+        .collect();
+    let columns: Vec<String> = kind.columns.iter().map(|c| ident(c.name)).collect();
+    format!(
+        "SELECT {} FROM ({})",
+        columns.join(", "),
+        typed_union(kind, &format!("[{}]", list.join(", ")))
+    )
+}
+
+/// The table a kind is ingested into: the contract's columns and types. No column is `NOT
+/// NULL`: files written before a column was added read it as NULL.
+pub(crate) fn table_sql(kind: &ParquetKind) -> String {
+    let columns: Vec<String> = kind
+        .columns
+        .iter()
+        .map(|column| format!("{} {}", ident(column.name), column.ty.sql()))
+        .collect();
+    format!(
+        "CREATE TABLE IF NOT EXISTS {} ({});\n",
+        ident(kind.name),
+        columns.join(", ")
+    )
+}
+
+/// The joined views that name no path, created once with the schema (and again when the
+/// contract changes): DuckDB binds a view when it is queried, so they follow the tables.
+pub(crate) fn joined_views_sql() -> String {
+    let mut sql = String::new();
+    for (name, body) in JOINED_VIEWS {
+        if name != RUN_PREDICTIONS {
+            sql.push_str(&format!(
+                "CREATE OR REPLACE VIEW {} AS {body};\n",
+                ident(name)
+            ));
+        }
+    }
+    sql
+}
+
+/// `predictions` over the files under `root` (typed and empty unless `live`) and
+/// `run_predictions` over it, stored in the catalog or, for a reader, temporary.
+pub(crate) fn predictions_views_sql(root: &Path, live: bool, temporary: bool) -> String {
+    let create = if temporary {
+        "CREATE OR REPLACE TEMP VIEW"
+    } else {
+        "CREATE OR REPLACE VIEW"
+    };
+    let predictions = &crate::rows::PREDICTIONS;
+    let joined = JOINED_VIEWS
+        .iter()
+        .find(|(name, _)| *name == RUN_PREDICTIONS)
+        .map_or("", |(_, body)| *body);
+    format!(
+        "{create} {} AS {};\n{create} {} AS {joined};\n",
+        ident(predictions.name),
+        parquet_view_body(root, predictions, live),
+        ident(RUN_PREDICTIONS)
+    )
+}
+
+/// For a reader of a catalog written before ingestion (schema 1): every kind as a temporary
+/// view over the files present now, and the joined views over them, as that schema had them.
+pub(crate) fn legacy_views_sql(root: &Path) -> String {
+    let mut sql = String::new();
+    for kind in PARQUET_KINDS {
+        let body = parquet_view_body(root, kind, any_file(root, kind));
+        sql.push_str(&format!(
+            "CREATE OR REPLACE TEMP VIEW {} AS {body};\n",
+            ident(kind.name)
+        ));
+    }
+    for (name, body) in JOINED_VIEWS {
+        sql.push_str(&format!(
+            "CREATE OR REPLACE TEMP VIEW {} AS {body};\n",
+            ident(name)
+        ));
+    }
+    sql
+}
+
+/// A fingerprint of the column contract (every kind's name, folder, columns and types): a
+/// catalog stores the one its tables were made for, so a build with another contract notices
+/// at open, by comparing one text.
+pub(crate) fn contract_fingerprint() -> String {
+    let mut text = String::new();
+    for kind in PARQUET_KINDS {
+        text.push_str(kind.name);
+        text.push('@');
+        text.push_str(kind.dir);
+        for column in kind.columns {
+            text.push(' ');
+            text.push_str(column.name);
+            text.push(':');
+            text.push_str(column.ty.sql());
+        }
+        text.push(';');
+    }
+    text
 }
 
 /// A SQL string literal (single quotes doubled; DuckDB does not treat backslashes specially).

@@ -1,0 +1,428 @@
+//! Ingestion against a real DuckDB catalog over real Parquet files written through the
+//! contract's writers: re-indexing never duplicates rows, a rebuild from the folders gives the
+//! rows incremental indexing gave, a changed or torn file is noticed by `index_new`, a torn
+//! file moves its run aside on every path, a catalog of schema 1 (views over the files only)
+//! still answers read-only and is upgraded by a writer, and the SQL stays confined.
+
+use std::path::{Path, PathBuf};
+
+use gaitcast_registry::rows::{self, ConfusionRow, FitRow, MetricRow, PredictionRow, TrainLogRow};
+use gaitcast_registry::{QueryResult, Registry, RegistryError, Value};
+
+/// Writes run `id` (model `model`, macro AUROC `auroc` at offsets 0 and 5 for user `user`) as
+/// the runner does: into a dot-folder, renamed into place (over the old one, if any).
+fn write_run(root: &Path, id: &str, model: &str, user: &str, auroc: f64) -> PathBuf {
+    let runs = root.join("runs");
+    let tmp = runs.join(format!(".tmp-{id}"));
+    std::fs::create_dir_all(tmp.join("model")).expect("create the run folder");
+    let json = serde_json::json!({
+        "run_id": id, "experiment": "exp", "model": model, "arch": "tcn",
+        "protocol": "cross-validation", "fold": user, "user": user, "seed": 1, "arm": null,
+        "day": null, "params": { "lr": 0.001 }, "dataset": "data/synthetic",
+        "dataset_fingerprint": "fp", "code_version": "test", "status": "done", "error": null,
+        "started_at": "2024-05-01T10:00:00Z", "finished_at": "2024-05-01T10:01:00Z",
+        "wall_s": 60.0
+    });
+    std::fs::write(tmp.join("run.json"), json.to_string()).expect("run.json");
+    write_files(&tmp, id, model, user, auroc);
+    let dir = runs.join(id);
+    // A recomputed run replaces the old folder whole, as the runner does.
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).expect("remove the old folder");
+    }
+    std::fs::rename(&tmp, &dir).expect("rename into place");
+    dir
+}
+
+/// The run's result files (every run kind).
+fn write_files(dir: &Path, id: &str, model: &str, user: &str, auroc: f64) {
+    let metrics: Vec<MetricRow> = [0, 5]
+        .into_iter()
+        .map(|offset| MetricRow {
+            dataset: "synthetic".into(),
+            user: user.into(),
+            offset,
+            metric: "auroc".into(),
+            class: "macro".into(),
+            value: Some(auroc - 0.01 * f64::from(offset)),
+            n: 100,
+            n_classes: Some(3),
+        })
+        .collect();
+    let confusion = vec![ConfusionRow {
+        dataset: "synthetic".into(),
+        user: user.into(),
+        offset: 0,
+        truth: "LG".into(),
+        predicted: "LG".into(),
+        count: 90,
+    }];
+    let train_log: Vec<TrainLogRow> = (0..3)
+        .map(|epoch| TrainLogRow {
+            epoch,
+            train_loss: 1.0 / f64::from(epoch + 1),
+            val_loss: None,
+            val_auroc: Some(auroc),
+            seconds: 1.5,
+        })
+        .collect();
+    let fits = vec![FitRow {
+        day: 0,
+        epochs_run: 3,
+        best_epoch: Some(2),
+        train_loss: Some(0.3),
+        chance_loss: Some(1.0),
+        val_loss: None,
+        val_auroc: Some(auroc),
+        val_sequences: 2,
+        val_users: "u9".into(),
+        validation: "held-out users".into(),
+        learned: true,
+        reasons: String::new(),
+    }];
+    let predictions = vec![PredictionRow {
+        dataset: "synthetic".into(),
+        user: user.into(),
+        sequence: "s1".into(),
+        t: 3,
+        offset: 0,
+        p: [0.25, 0.5, 0.25],
+        label: 1,
+    }];
+    let identity = [id, "exp", model];
+    let file = |kind: &rows::Kind| dir.join(kind.file_name());
+    rows::write_file(&file(&rows::METRICS), &identity, &metrics).expect("metrics");
+    rows::write_file(&file(&rows::CONFUSION), &identity[..1], &confusion).expect("confusion");
+    rows::write_file(&file(&rows::TRAIN_LOG), &identity[..1], &train_log).expect("train_log");
+    rows::write_file(&file(&rows::FITS), &identity, &fits).expect("fits");
+    rows::write_file(&file(&rows::PREDICTIONS), &identity[..1], &predictions).expect("predictions");
+}
+
+/// Every kind and joined view, each in a stable order: what must not change across indexing
+/// paths.
+const PROBES: [&str; 13] = [
+    "SELECT * FROM metrics ORDER BY ALL",
+    "SELECT * FROM confusion ORDER BY ALL",
+    "SELECT * FROM train_log ORDER BY ALL",
+    "SELECT * FROM fits ORDER BY ALL",
+    "SELECT * FROM days ORDER BY ALL",
+    "SELECT * FROM predictions ORDER BY ALL",
+    "SELECT * FROM run_metrics ORDER BY ALL",
+    "SELECT * FROM experiment_metrics ORDER BY ALL",
+    "SELECT * FROM run_predictions ORDER BY ALL",
+    "SELECT * FROM run_train_log ORDER BY ALL",
+    "SELECT * FROM experiment_fits ORDER BY ALL",
+    "SELECT * FROM runs ORDER BY ALL",
+    "SELECT model, avg(value) FROM run_metrics WHERE \"offset\" = 0 GROUP BY ALL ORDER BY ALL",
+];
+
+fn query(registry: &Registry, sql: &str) -> QueryResult {
+    registry
+        .query(sql)
+        .unwrap_or_else(|error| panic!("{sql}: {error}"))
+}
+
+fn answers(registry: &Registry) -> Vec<QueryResult> {
+    PROBES.iter().map(|sql| query(registry, sql)).collect()
+}
+
+fn count(registry: &Registry, sql: &str) -> i64 {
+    query(registry, sql).rows[0][0].as_i64().expect("a count")
+}
+
+/// A registry with three runs indexed one by one, and the experiment listing them.
+fn three_runs() -> (tempfile::TempDir, PathBuf, Registry) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let root = dir.path().join("registry");
+    let mut registry = Registry::open(&root).expect("open");
+    for (id, model, user, auroc) in [
+        ("r1", "tcn", "u1", 0.9),
+        ("r2", "tcn", "u2", 0.8),
+        ("r3", "rf", "u1", 0.7),
+    ] {
+        let run = write_run(&root, id, model, user, auroc);
+        registry.index_run(&run).expect("index");
+    }
+    let ids: Vec<String> = ["r1", "r2", "r3"].map(String::from).to_vec();
+    registry
+        .add_experiment_with_runs("exp", "exp.yaml", "name: exp\n", &ids)
+        .expect("experiment");
+    (dir, root, registry)
+}
+
+#[test]
+fn indexing_a_run_again_replaces_its_rows_and_never_duplicates_them() {
+    let (_dir, root, mut registry) = three_runs();
+    let before = answers(&registry);
+    assert_eq!(count(&registry, "SELECT count(*) FROM metrics"), 6);
+    for _ in 0..2 {
+        registry
+            .index_run(root.join("runs/r2"))
+            .expect("index again");
+    }
+    assert_eq!(answers(&registry), before, "the same rows, once each");
+    let report = registry.index_new().expect("index_new");
+    assert!(
+        report.indexed.is_empty(),
+        "nothing new: {:?}",
+        report.indexed
+    );
+    assert_eq!(answers(&registry), before);
+
+    // The run is recomputed with other results: indexing it replaces its rows.
+    write_files(&root.join("runs/r2"), "r2", "tcn", "u2", 0.6);
+    registry.index_run(root.join("runs/r2")).expect("reindex");
+    let values = query(
+        &registry,
+        "SELECT value FROM metrics WHERE run_id = 'r2' ORDER BY \"offset\"",
+    );
+    assert_eq!(
+        values.rows,
+        [[Value::Float(0.6)], [Value::Float(0.6 - 0.01 * 5.0)]],
+        "the new file's rows only"
+    );
+    assert_eq!(count(&registry, "SELECT count(*) FROM metrics"), 6);
+    assert_eq!(count(&registry, "SELECT count(*) FROM train_log"), 9);
+}
+
+#[test]
+fn index_new_reads_again_the_runs_whose_files_changed() {
+    let (_dir, root, mut registry) = three_runs();
+    // Recomputed behind the catalog's back (the catalog was busy when it finished).
+    write_run(&root, "r3", "rf", "u1", 0.5);
+    let report = registry.index_new().expect("index_new");
+    assert_eq!(report.indexed, ["r3"], "only the changed run");
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    let value = query(
+        &registry,
+        "SELECT value FROM metrics WHERE run_id = 'r3' AND \"offset\" = 0",
+    );
+    assert_eq!(value.rows, [[Value::Float(0.5)]]);
+    assert_eq!(count(&registry, "SELECT count(*) FROM metrics"), 6);
+    // A new run, and a folder removed by hand: the one is read, the other's rows go.
+    write_run(&root, "r4", "rf", "u2", 0.65);
+    std::fs::remove_dir_all(root.join("runs/r1")).expect("remove r1");
+    let report = registry.index_new().expect("index_new");
+    assert_eq!(report.indexed, ["r4"]);
+    assert_eq!(
+        count(
+            &registry,
+            "SELECT count(*) FROM metrics WHERE run_id = 'r1'"
+        ),
+        0
+    );
+    assert_eq!(count(&registry, "SELECT count(*) FROM metrics"), 6);
+}
+
+#[test]
+fn a_rebuild_and_a_snapshot_give_the_rows_incremental_indexing_gave() {
+    let (_dir, root, registry) = three_runs();
+    let incremental = answers(&registry);
+    assert!(
+        incremental
+            .iter()
+            .take(6)
+            .all(|r| !r.rows.is_empty() || r.columns.contains(&"arm".to_owned())),
+        "every kind but days has rows"
+    );
+    drop(registry);
+    let (snapshot, report) = Registry::snapshot(&root).expect("snapshot");
+    assert_eq!(report.indexed, ["r1", "r2", "r3"]);
+    assert_eq!(answers(&snapshot), incremental, "a snapshot");
+    drop(snapshot);
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.indexed, ["r1", "r2", "r3"]);
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    assert_eq!(answers(&rebuilt), incremental, "a rebuild");
+    drop(rebuilt);
+    let reader = Registry::open_read_only(&root).expect("read-only");
+    assert_eq!(answers(&reader), incremental, "read back from the file");
+}
+
+/// Keeps the first half of a file: its footer is gone.
+fn tear(file: &Path) {
+    let bytes = std::fs::read(file).expect("read");
+    std::fs::write(file, &bytes[..bytes.len() / 2]).expect("tear");
+}
+
+fn damaged_folders(root: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(root.join("runs"))
+        .expect("runs")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with(".damaged-"))
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn a_torn_file_moves_its_run_aside_on_every_path() {
+    let (_dir, root, mut registry) = three_runs();
+    // Torn after it was indexed: `index_new` (what `gaitcast run` does first) notices.
+    tear(&root.join("runs/r2/metrics.parquet"));
+    let report = registry.index_new().expect("index_new");
+    assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
+    let error = &report.skipped[0].error;
+    assert!(
+        matches!(error, RegistryError::DamagedRun { run_id, .. } if run_id == "r2"),
+        "{error}"
+    );
+    assert!(error.to_string().contains("metrics.parquet"), "{error}");
+    assert_eq!(damaged_folders(&root).len(), 1);
+    assert!(damaged_folders(&root)[0].starts_with(".damaged-r2-"));
+    assert_eq!(
+        count(
+            &registry,
+            "SELECT count(*) FROM metrics WHERE run_id = 'r2'"
+        ),
+        0,
+        "its rows are forgotten"
+    );
+    assert_eq!(
+        count(&registry, "SELECT count(*) FROM runs WHERE run_id = 'r2'"),
+        0,
+        "and its run"
+    );
+    assert_eq!(count(&registry, "SELECT count(*) FROM metrics"), 4);
+
+    // Torn before it is indexed: `index_run` refuses it and moves it aside.
+    let late = write_run(&root, "r5", "tcn", "u3", 0.9);
+    tear(&late.join("train_log.parquet"));
+    let error = registry.index_run(&late).expect_err("a damaged run");
+    assert!(
+        matches!(&error, RegistryError::DamagedRun { run_id, .. } if run_id == "r5"),
+        "{error}"
+    );
+    assert!(!late.exists());
+    assert_eq!(
+        count(
+            &registry,
+            "SELECT count(*) FROM train_log WHERE run_id = 'r5'"
+        ),
+        0
+    );
+    drop(registry);
+
+    // And a rebuild: the torn run is reported and moved aside, the others are whole.
+    let torn = write_run(&root, "r6", "tcn", "u4", 0.9);
+    tear(&torn.join("fits.parquet"));
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.indexed, ["r1", "r3"]);
+    assert!(
+        report.skipped.iter().any(
+            |s| matches!(&s.error, RegistryError::DamagedRun { run_id, .. } if run_id == "r6")
+        ),
+        "{:?}",
+        report.skipped
+    );
+    assert_eq!(damaged_folders(&root).len(), 3);
+    assert_eq!(count(&rebuilt, "SELECT count(*) FROM metrics"), 4);
+    assert_eq!(
+        count(&rebuilt, "SELECT count(DISTINCT run_id) FROM fits"),
+        2
+    );
+}
+
+/// Turns a catalog of this build back into what schema 1 wrote: no result tables, each kind a
+/// view over the run folders' files (the joined views over those), schema version 1.
+fn downgrade_to_schema_1(root: &Path) {
+    let db = root.join("gaitcast.duckdb");
+    let conn = duckdb::Connection::open(&db).expect("open the catalog directly");
+    let glob = |name: &str| format!("{}/runs/[!.]*/{name}.parquet", root.display());
+    let mut sql = String::from(
+        "DROP VIEW run_metrics; DROP VIEW experiment_metrics; DROP VIEW experiment_days; \
+         DROP VIEW run_predictions; DROP VIEW run_confusion; DROP VIEW run_train_log; \
+         DROP VIEW experiment_fits; DROP VIEW run_days; DROP VIEW predictions; \
+         DROP TABLE ingested;\n",
+    );
+    for kind in rows::KINDS {
+        if kind.name != "predictions" {
+            sql.push_str(&format!("DROP TABLE {};\n", kind.name));
+        }
+    }
+    for kind in rows::KINDS
+        .iter()
+        .filter(|k| k.dir == "runs" && k.name != "days")
+    {
+        sql.push_str(&format!(
+            "CREATE VIEW {} AS SELECT * FROM read_parquet('{}', union_by_name = true);\n",
+            kind.name,
+            glob(kind.name)
+        ));
+    }
+    sql.push_str(
+        "CREATE VIEW run_metrics AS SELECT m.*, r.arch FROM metrics AS m JOIN runs AS r USING (run_id);\n\
+         DELETE FROM gaitcast_meta;\n\
+         INSERT INTO gaitcast_meta VALUES ('schema_version', '1');\n",
+    );
+    conn.execute_batch(&sql).expect("write a schema-1 catalog");
+}
+
+#[test]
+fn a_schema_1_catalog_answers_read_only_and_a_writer_upgrades_it() {
+    let (_dir, root, registry) = three_runs();
+    let expected = answers(&registry);
+    drop(registry);
+    downgrade_to_schema_1(&root);
+
+    let reader = Registry::open_read_only(&root).expect("a reader of schema 1");
+    assert_eq!(
+        answers(&reader),
+        expected,
+        "the views over the files, as schema 1 answered"
+    );
+    let tables = |registry: &Registry| {
+        count(
+            registry,
+            "SELECT count(*) FROM duckdb_tables() WHERE table_name = 'metrics'",
+        )
+    };
+    assert_eq!(tables(&reader), 0, "a reader changes nothing");
+    drop(reader);
+
+    let writer = Registry::open(&root).expect("a writer upgrades it");
+    assert_eq!(tables(&writer), 1, "metrics is a table now");
+    assert_eq!(
+        answers(&writer),
+        expected,
+        "the same answers from the tables"
+    );
+    drop(writer);
+    let reader = Registry::open_read_only(&root).expect("read-only again");
+    assert_eq!(answers(&reader), expected);
+    assert_eq!(
+        count(
+            &reader,
+            "SELECT count(*) FROM duckdb_views() WHERE temporary AND NOT internal"
+        ),
+        0,
+        "an upgraded catalog needs no views of the reader's own"
+    );
+}
+
+#[test]
+fn ingestion_and_the_predictions_view_stay_confined_to_the_registry() {
+    let (dir, root, registry) = three_runs();
+    // Another registry beside it: its files are outside this one's root.
+    let other = dir.path().join("other");
+    write_run(&other, "x1", "tcn", "u1", 0.5);
+    let inside = format!(
+        "SELECT count(*) FROM read_parquet('{}/runs/*/metrics.parquet')",
+        root.display()
+    );
+    assert_eq!(count(&registry, &inside), 6);
+    let outside = format!(
+        "SELECT count(*) FROM read_parquet('{}/runs/*/metrics.parquet')",
+        other.display()
+    );
+    let error = registry.query(&outside).expect_err("outside the root");
+    assert!(error.to_string().contains("Permission Error"), "{error}");
+    // The catalog was filled under that confinement, and the predictions view reads files.
+    assert_eq!(count(&registry, "SELECT count(*) FROM predictions"), 3);
+    drop(registry);
+    let moved = dir.path().join("moved [x]");
+    std::fs::rename(&root, &moved).expect("move");
+    let reader = Registry::open_read_only(&moved).expect("the moved registry");
+    assert_eq!(count(&reader, "SELECT count(*) FROM predictions"), 3);
+    assert_eq!(count(&reader, "SELECT count(*) FROM run_predictions"), 3);
+}
