@@ -23,6 +23,8 @@
 //! - [`artifact`]: save and load a network's model folder (`weights.bpk`, `config.json`,
 //!   `MODEL_CARD.md`; a forest's holds `forest.json`, `config.json`, `MODEL_CARD.md`);
 //! - [`loss`]: the target-window cross-entropy and its gradient;
+//! - [`fast`]: the fused TCN training step (forward, loss, backward and AdamW over plain
+//!   buffers, burn-flex GEMMs), the default `TrainKernel`; checked against burn's autodiff;
 //! - [`norm`], [`batch`], [`init`], [`net`]: normalisation, crops and batches, seeded
 //!   randomness, the network contract.
 //!
@@ -67,6 +69,7 @@
 pub mod artifact;
 pub mod batch;
 pub mod error;
+pub mod fast;
 pub mod forest;
 pub mod init;
 pub mod loss;
@@ -91,7 +94,7 @@ pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{
     ComputeDevice, EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO, LEARNED_VAL_AUROC,
-    StartEval, TrainConfig, TrainLog, TrainOutcome, TrainingSummary, fine_tune,
+    StartEval, TrainConfig, TrainKernel, TrainLog, TrainOutcome, TrainingSummary, fine_tune,
     fine_tune_with_progress, split_validation, split_validation_share, train, train_with_progress,
 };
 pub use transformer::{TransformerConfig, WindowTransformer};

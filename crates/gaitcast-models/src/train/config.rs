@@ -31,6 +31,20 @@ impl ComputeDevice {
     }
 }
 
+/// How a TCN's training step is computed. Both give the same training up to float rounding
+/// (same initialisation, crops, shuffles and dropout masks from the seed); see
+/// [`crate::fast`] for what the fused step does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainKernel {
+    /// burn's autodiff over the `Tcn` module and burn's AdamW (the reference).
+    Burn,
+    /// The fused step over plain buffers (burn-flex GEMMs), the TCN on burn-flex only; the
+    /// Transformer and other devices always train through burn.
+    #[default]
+    Fused,
+}
+
 /// How to train. Defaults suit the TCN; see [`TrainConfig::transformer`].
 #[derive(Config, Debug, PartialEq)]
 pub struct TrainConfig {
@@ -82,6 +96,10 @@ pub struct TrainConfig {
     pub seed: u64,
     #[config(default = "ComputeDevice::Flex")]
     pub device: ComputeDevice,
+    /// How the TCN's step is computed. `None` is the burn path: it is what a configuration
+    /// written before this field existed (a saved model's card) was trained with.
+    #[config(default = "Some(TrainKernel::Fused)")]
+    pub kernel: Option<TrainKernel>,
 }
 
 impl TrainConfig {
@@ -93,6 +111,14 @@ impl TrainConfig {
 
     pub fn check(&self) -> Result<()> {
         self.check_for(false)
+    }
+
+    /// The kernel a TCN trains with under this configuration.
+    pub fn tcn_kernel(&self) -> TrainKernel {
+        match (self.kernel, self.device) {
+            (Some(TrainKernel::Fused), ComputeDevice::Flex) => TrainKernel::Fused,
+            _ => TrainKernel::Burn,
+        }
     }
 
     /// [`check`](Self::check); a fine-tune (`fine_tune`) may also have 0 epochs and a

@@ -84,11 +84,21 @@ pub(super) fn run(
     let baseline = start.is_some();
     let (network, log) = match network {
         Network::Tcn(net) => {
-            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
+            let (net, log) = match cfg.tcn_kernel() {
+                TrainKernel::Fused => {
+                    let mut stepper = FusedStepper::new(&net, cfg);
+                    fit(&mut stepper, &ctx, baseline, &mut rng, progress)?
+                }
+                TrainKernel::Burn => {
+                    let mut stepper = BurnStepper::new(net, cfg);
+                    fit(&mut stepper, &ctx, baseline, &mut rng, progress)?
+                }
+            };
             (Network::Tcn(net), log)
         }
         Network::Transformer(net) => {
-            let (net, log) = fit(net, &ctx, baseline, &mut rng, progress)?;
+            let mut stepper = BurnStepper::new(net, cfg);
+            let (net, log) = fit(&mut stepper, &ctx, baseline, &mut rng, progress)?;
             (Network::Transformer(net), log)
         }
     };
@@ -179,8 +189,8 @@ pub(super) fn read_f32<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
 /// on the plain device. With `baseline` (fine-tuning) the network's starting weights are
 /// evaluated first and count as epoch 0 (returned when no epoch beats them, or when there are
 /// no epochs).
-pub(super) fn fit<N>(
-    mut net: N,
+pub(super) fn fit<N, S>(
+    stepper: &mut S,
     ctx: &Context<'_>,
     baseline: bool,
     rng: &mut ModelRng,
@@ -188,25 +198,14 @@ pub(super) fn fit<N>(
 ) -> Result<(N, TrainLog)>
 where
     N: SequenceNet,
+    S: Stepper<N>,
 {
     let cfg = ctx.cfg;
-    let classes = net.n_classes();
+    let (classes, input_window) = stepper.geometry();
     let shape = CropShape {
-        history: net.input_window() - 1,
+        history: input_window - 1,
         len: cfg.crop_len,
     };
-    let device = net
-        .devices()
-        .first()
-        .cloned()
-        .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
-    let mut optim = AdamWConfig::new()
-        .with_weight_decay(cfg.weight_decay as f32)
-        .with_grad_clipping(
-            cfg.grad_clip_norm
-                .map(|g| GradientClippingConfig::Norm(g as f32)),
-        )
-        .init();
     // Validation batches, one group per user when the loss is averaged per user (a batch never
     // mixes users then), else one group for all.
     let val_crops = plan_crops(&ctx.val, shape, None);
@@ -232,7 +231,7 @@ where
     let mut best: Option<(f64, N)> = None;
     let mut since_best = 0usize;
     if baseline {
-        let start_net = net.valid();
+        let start_net = stepper.current();
         let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
@@ -268,30 +267,13 @@ where
             if batch.count == 0 {
                 continue;
             }
-            let x = input_tensor(&batch, &device);
-            let logits = net.forward_tail(x, batch.skip, Some(rng));
-            let shape = logits.dims();
-            if shape != [batch.size, batch.output_len, ctx.window.len(), classes] {
-                return Err(ModelError::Training(format!(
-                    "the network returned logits of shape {shape:?} for a batch of {} × {} steps",
-                    batch.size, batch.output_len
-                )));
-            }
-            // The loss and its gradient in plain Rust, fed back through `Σ logits · g`.
-            let loss =
-                window_cross_entropy(&read_f32(logits.clone())?, &batch.targets, classes, true);
-            let value = loss.mean();
+            let value = stepper.step(&batch, ctx.window.len(), cfg.lr, rng)?;
             if !value.is_finite() {
                 return Err(ModelError::Training(format!(
                     "the loss became {value} in epoch {epoch}, step {}",
                     steps + 1
                 )));
             }
-            let g = loss.grad.unwrap_or_default();
-            let g = Tensor::<4>::from_data(TensorData::new(g, shape), &device);
-            let surrogate = (logits * g).sum();
-            let grads = GradientsParams::from_grads(surrogate.backward(), &net);
-            net = optim.step(cfg.lr, net, grads);
             loss_sum += value * batch.count as f64;
             target_sum += batch.count;
             steps += 1;
@@ -301,7 +283,7 @@ where
                 "epoch {epoch} had no targets to train on"
             )));
         }
-        let eval_net = net.valid();
+        let eval_net = stepper.current();
         let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
@@ -341,6 +323,124 @@ where
     }
     let (_, net) = best.ok_or_else(|| ModelError::Training("no epoch finished".into()))?;
     Ok((net, log))
+}
+
+/// One optimiser step at a time, over whatever computes it; [`fit`] drives it.
+pub(super) trait Stepper<N> {
+    /// `(classes, input window M + 1)` of the network.
+    fn geometry(&self) -> (usize, usize);
+    /// One optimiser step on `batch` (dropout from `rng`); the batch's mean loss. A non-finite
+    /// loss is returned (the caller stops), the weights may or may not have moved.
+    fn step(&mut self, batch: &Batch, window: usize, lr: f64, rng: &mut ModelRng) -> Result<f64>;
+    /// The current weights as a network on the plain device.
+    fn current(&self) -> N;
+}
+
+/// burn's autodiff and burn's AdamW over the module itself: every architecture, every device.
+pub(super) struct BurnStepper<N> {
+    /// On the autodiff device; `None` only inside a step.
+    net: Option<N>,
+    optim: burn::optim::ModuleOptimizer,
+    device: Device,
+}
+
+impl<N: SequenceNet> BurnStepper<N> {
+    pub(super) fn new(net: N, cfg: &TrainConfig) -> Self {
+        let device = net
+            .devices()
+            .first()
+            .cloned()
+            .unwrap_or_else(|| cfg.device.device());
+        let optim = AdamWConfig::new()
+            .with_weight_decay(cfg.weight_decay as f32)
+            .with_grad_clipping(
+                cfg.grad_clip_norm
+                    .map(|g| GradientClippingConfig::Norm(g as f32)),
+            )
+            .init();
+        Self {
+            net: Some(net),
+            optim,
+            device,
+        }
+    }
+
+    fn net(&self) -> &N {
+        self.net
+            .as_ref()
+            .expect("the network is back after every step")
+    }
+}
+
+impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
+    fn geometry(&self) -> (usize, usize) {
+        (self.net().n_classes(), self.net().input_window())
+    }
+
+    fn step(&mut self, batch: &Batch, window: usize, lr: f64, rng: &mut ModelRng) -> Result<f64> {
+        let net = self
+            .net
+            .take()
+            .ok_or_else(|| ModelError::Training("a failed step lost the network".into()))?;
+        let classes = net.n_classes();
+        let x = input_tensor(batch, &self.device);
+        let logits = net.forward_tail(x, batch.skip, Some(rng));
+        let shape = logits.dims();
+        if shape != [batch.size, batch.output_len, window, classes] {
+            return Err(ModelError::Training(format!(
+                "the network returned logits of shape {shape:?} for a batch of {} × {} steps",
+                batch.size, batch.output_len
+            )));
+        }
+        // The loss and its gradient in plain Rust, fed back through `Σ logits · g`.
+        let loss = window_cross_entropy(&read_f32(logits.clone())?, &batch.targets, classes, true);
+        let value = loss.mean();
+        if !value.is_finite() {
+            self.net = Some(net);
+            return Ok(value);
+        }
+        let g = loss.grad.unwrap_or_default();
+        let g = Tensor::<4>::from_data(TensorData::new(g, shape), &self.device);
+        let surrogate = (logits * g).sum();
+        let grads = GradientsParams::from_grads(surrogate.backward(), &net);
+        self.net = Some(self.optim.step(lr, net, grads));
+        Ok(value)
+    }
+
+    fn current(&self) -> N {
+        self.net().valid()
+    }
+}
+
+/// The fused TCN step ([`crate::fast`]).
+pub(super) struct FusedStepper {
+    fast: crate::fast::FastTcn,
+}
+
+impl FusedStepper {
+    pub(super) fn new(net: &crate::tcn::Tcn, cfg: &TrainConfig) -> Self {
+        let adam = crate::fast::AdamW::new(
+            cfg.weight_decay as f32,
+            cfg.grad_clip_norm.map(|g| g as f32),
+        );
+        Self {
+            fast: crate::fast::FastTcn::new(net, adam),
+        }
+    }
+}
+
+impl Stepper<crate::tcn::Tcn> for FusedStepper {
+    fn geometry(&self) -> (usize, usize) {
+        self.fast.geometry()
+    }
+
+    fn step(&mut self, batch: &Batch, _window: usize, lr: f64, rng: &mut ModelRng) -> Result<f64> {
+        Ok(self.fast.step(batch, lr, rng))
+    }
+
+    fn current(&self) -> crate::tcn::Tcn {
+        self.fast.to_tcn()
+    }
 }
 
 /// Validation loss and AUROC at offset 0 of `net` (plain device) over `groups`.

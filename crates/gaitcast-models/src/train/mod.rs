@@ -72,7 +72,7 @@ mod fit;
 mod split;
 mod summary;
 
-pub use config::{ComputeDevice, TrainConfig};
+pub use config::{ComputeDevice, TrainConfig, TrainKernel};
 pub use split::{split_validation, split_validation_share};
 pub use summary::{
     EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO, LEARNED_VAL_AUROC, StartEval, TrainLog,
