@@ -51,8 +51,12 @@ enum Command {
         #[arg(long, value_enum, default_value = "table")]
         format: cmd::registry::Format,
     },
-    /// Render an experiment's HTML report (or every one, with an index) from the registry.
-    Report(cmd::report::ReportArgs),
+    /// Render an experiment's HTML report (or every one, with an index), or a page comparing
+    /// experiments, models or runs side by side (`--compare A B …`), from the registry.
+    Report(cmd::report::ReportCmd),
+    /// Two runs key by key: config keys that differ, dataset and fingerprint, code version,
+    /// metrics.
+    Diff(cmd::diff::DiffArgs),
     /// Catalog upkeep.
     #[command(subcommand)]
     Registry(cmd::registry::RegistryCommand),
@@ -112,7 +116,8 @@ fn main() -> ExitCode {
         Command::Query { sql, format } => {
             cmd::registry::query(&sql, format).map(|_| ExitCode::SUCCESS)
         }
-        Command::Report(a) => cmd::report::run(&a).map(|_| ExitCode::SUCCESS),
+        Command::Report(a) => cmd::report::run_cmd(&a).map(|_| ExitCode::SUCCESS),
+        Command::Diff(a) => cmd::diff::run(&a).map(|_| ExitCode::SUCCESS),
         Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),
         Command::Keys(c) => cmd::bridge::keys(&c).map(|_| ExitCode::SUCCESS),

@@ -9,6 +9,11 @@
 //! JavaScript. The renderer reads no clock and no environment, so the same data always gives the
 //! same bytes.
 //!
+//! Two more pages compare: [`render_compare`] puts experiments, models, sweep variants or runs
+//! side by side ([`CompareData`]: per-user table, paired tests over users, offset curves
+//! overlaid, parameter differences), and [`render_sweep`] shows a sweep's variants
+//! ([`SweepData`]: AUROC against each swept parameter, parallel coordinates of every variant).
+//!
 //! An experiment's page shows, wherever its data exists (an empty section is left out):
 //! - **AUROC per user** — users as rows, models as columns (each user's seeds averaged), mean and
 //!   95 % Student-t interval over users ([`gaitcast_eval::mean_ci`]), the spread over seeds when
@@ -52,6 +57,7 @@
 //! # Ok::<(), gaitcast_report::ReportError>(())
 //! ```
 
+mod compare;
 mod error;
 mod format;
 mod input;
@@ -65,6 +71,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use minijinja::{Environment, UndefinedBehavior, Value};
 
+pub use crate::compare::{CompareData, CompareItem, ParamRow, SweepData, SweepVariant};
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DeclaredComparison,
@@ -78,6 +85,8 @@ pub const INDEX_HTML: &str = "index.html";
 const LAYOUT: &str = include_str!("../templates/layout.html");
 const EXPERIMENT: &str = include_str!("../templates/experiment.html");
 const INDEX: &str = include_str!("../templates/index.html");
+const COMPARE: &str = include_str!("../templates/compare.html");
+const SWEEP: &str = include_str!("../templates/sweep.html");
 const CSS: &str = include_str!("../templates/style.css");
 
 fn environment() -> Result<Environment<'static>> {
@@ -88,6 +97,8 @@ fn environment() -> Result<Environment<'static>> {
         ("layout.html", LAYOUT),
         ("experiment.html", EXPERIMENT),
         ("index.html", INDEX),
+        ("compare.html", COMPARE),
+        ("sweep.html", SWEEP),
     ] {
         env.add_template(name, source)
             .map_err(|source| ReportError::Template { name, source })?;
@@ -149,21 +160,52 @@ pub fn render_index(entries: &[IndexEntry]) -> Result<String> {
     render("index.html", view::index(entries)?)
 }
 
+/// Renders the comparison page of items side by side (see [`CompareData`]): the items, the
+/// per-user table, a paired Wilcoxon test per pair of items (Holm-adjusted and labelled
+/// exploratory when there are several pairs), the offset curves overlaid and the configuration
+/// keys that differ.
+///
+/// Errors when two items share a label, a score names no item, an item scores one user and
+/// seed twice, or there are curves without a positive `rate_hz`.
+pub fn render_compare(data: &CompareData) -> Result<String> {
+    render("compare.html", view::compare(data)?)
+}
+
+/// Renders a sweep's page (see [`SweepData`]): every variant's mean AUROC over users, a plot of
+/// AUROC against each swept parameter and the parallel coordinates of each swept model.
+///
+/// Errors when a variant scores one user and seed twice.
+pub fn render_sweep(data: &SweepData) -> Result<String> {
+    render("sweep.html", view::sweep(data)?)
+}
+
 /// Writes `html` to `<dir>/index.html` atomically: the folder is created if needed, the page is
 /// written to a temporary file in it, flushed to disk and renamed over `index.html`, so a reader
 /// sees the old page or the new one, never a part. Returns the page's path.
 pub fn write_report(dir: impl AsRef<Path>, html: &str) -> Result<PathBuf> {
+    write_page(dir, INDEX_HTML, html)
+}
+
+/// Writes `html` to `<dir>/<name>` atomically, as [`write_report`] does for `index.html`.
+/// `name` must be a plain file name (no separator, no leading dot).
+pub fn write_page(dir: impl AsRef<Path>, name: &str, html: &str) -> Result<PathBuf> {
     let dir = dir.as_ref();
+    if name.is_empty() || name.starts_with('.') || name.contains(['/', '\\']) {
+        return Err(ReportError::invalid(
+            "page name",
+            format!("{name:?} is not a plain file name"),
+        ));
+    }
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| ReportError::Io { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let target = dir.join(INDEX_HTML);
+    let target = dir.join(name);
     // Unique per process and call, so that concurrent writers never share a temporary file.
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let tmp = dir.join(format!(
-        ".{INDEX_HTML}.tmp-{}-{}",
+        ".{name}.tmp-{}-{}",
         std::process::id(),
         COUNTER.fetch_add(1, Ordering::Relaxed)
     ));

@@ -14,6 +14,7 @@
 //! - [`queue`]: `queue add` and `worker`.
 
 pub mod claims;
+pub mod compare;
 pub mod day0;
 pub mod error;
 pub mod evaluate;

@@ -2,6 +2,7 @@
 
 pub mod bridge;
 pub mod data;
+pub mod diff;
 pub mod experiment;
 pub mod quickstart;
 pub mod registry;

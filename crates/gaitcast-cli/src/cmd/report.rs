@@ -1,34 +1,95 @@
-//! `gaitcast report`: the HTML report of an experiment, from the registry alone.
+//! `gaitcast report`: the HTML report of an experiment (and its sweep page, when it sweeps), or
+//! a page comparing items side by side, from the registry alone.
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use gaitcast_runner::Workspace;
+use gaitcast_runner::compare::{
+    Alternative, compare_index_entries, compare_slug, gather_compare, gather_sweep,
+    sweep_index_entry,
+};
 use gaitcast_runner::report::{experiments, gather, index_entry, open};
 use std::path::PathBuf;
+
+/// The direction of the paired tests of `--compare`, about the earlier item minus the later.
+#[derive(Clone, Copy, Default, ValueEnum)]
+pub enum AlternativeArg {
+    /// No direction: the default.
+    #[default]
+    TwoSided,
+    /// The earlier item scores higher.
+    Greater,
+    /// The earlier item scores lower.
+    Less,
+}
+
+impl From<AlternativeArg> for Alternative {
+    fn from(a: AlternativeArg) -> Self {
+        match a {
+            AlternativeArg::TwoSided => Self::TwoSided,
+            AlternativeArg::Greater => Self::Greater,
+            AlternativeArg::Less => Self::Less,
+        }
+    }
+}
+
+/// `gaitcast report`'s arguments: an experiment's page (or `--all`), or `--compare`.
+#[derive(Args)]
+pub struct ReportCmd {
+    #[command(flatten)]
+    pub pages: ReportArgs,
+    /// Compare two or more items side by side: experiments (`name`), models of experiments
+    /// (`experiment:model`) or runs (an id or a prefix of one).
+    #[arg(long, num_args = 2.., value_name = "ITEM", conflicts_with_all = ["experiment", "all"])]
+    pub compare: Vec<String>,
+    /// The direction of the paired tests of --compare, about each earlier item minus each
+    /// later one in the order given.
+    #[arg(long, value_enum, default_value_t)]
+    pub alternative: AlternativeArg,
+}
 
 #[derive(Args)]
 pub struct ReportArgs {
     /// The experiment (its name in the registry).
-    #[arg(required_unless_present = "all")]
+    #[arg(required_unless_present_any = ["all", "compare"])]
     pub experiment: Option<String>,
-    /// Output folder; default reports/<experiment>.
+    /// Output folder; default reports/<experiment> (reports/compare-<items> with --compare).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Refresh every experiment's report and the index page under reports/.
+    /// Refresh every experiment's report, its sweep page, and the index page under reports/.
     #[arg(long)]
     pub all: bool,
 }
 
-/// Renders the requested reports; returns the pages written.
+/// Renders what the command asks for; returns the pages written.
+pub fn run_cmd(c: &ReportCmd) -> Result<Vec<PathBuf>> {
+    if c.compare.is_empty() {
+        return run(&c.pages);
+    }
+    let ws = Workspace::at(std::env::current_dir().context("the current folder")?);
+    let reg = open(&ws)?;
+    let data = gather_compare(&ws, &reg, &c.compare, c.alternative.into())?;
+    let html = gaitcast_report::render_compare(&data)?;
+    let dir = c
+        .pages
+        .out
+        .clone()
+        .unwrap_or_else(|| ws.root.join("reports").join(compare_slug(&c.compare)));
+    let page = gaitcast_report::write_report(&dir, &html)?;
+    println!("compare: {}", page.display());
+    Ok(vec![page])
+}
+
+/// Renders the requested experiment pages (and their sweep pages); returns the pages written.
 pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
     let ws = Workspace::at(std::env::current_dir().context("the current folder")?);
     let reg = open(&ws)?;
+    let base = ws.root.join("reports");
     let names = if a.all {
         experiments(&reg)?
     } else {
         a.experiment.clone().into_iter().collect()
     };
-    let base = ws.root.join("reports");
     let mut pages = Vec::new();
     let mut entries = Vec::new();
     for name in &names {
@@ -42,8 +103,16 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
         println!("report: {}", page.display());
         entries.push(index_entry(&data));
         pages.push(page);
+        if let Some(sweep) = gather_sweep(&ws, &reg, name)? {
+            let html = gaitcast_report::render_sweep(&sweep)?;
+            let page = gaitcast_report::write_page(&dir, "sweep.html", &html)?;
+            println!("sweep: {}", page.display());
+            entries.push(sweep_index_entry(&sweep));
+            pages.push(page);
+        }
     }
     if a.all {
+        entries.extend(compare_index_entries(&base));
         let html = gaitcast_report::render_index(&entries)?;
         let page = gaitcast_report::write_report(&base, &html)?;
         println!("index: {}", page.display());

@@ -6,18 +6,20 @@
 //! can be checked without a browser.
 //!
 //! One module per plot family: `offset` (Fig. 5), `timeline` (Fig. 6), `days` (Fig. 7),
-//! `training`, `suit`; the primitives (scales, ticks, axes, legends, paths) are in
-//! [`crate::svg`]. The unit tests read the SVG back (`read`): marks inside their frames, axis
+//! `training`, `suit`, `parallel` (the sweep page); the primitives (scales, ticks, axes,
+//! legends, paths) are in [`crate::svg`]. The unit tests read the SVG back (`read`): marks inside their frames, axis
 //! ticks covering the data, no drawing for empty or non-finite input.
 
 mod days;
 mod offset;
+mod parallel;
 mod suit;
 mod timeline;
 mod training;
 
 pub(crate) use days::days;
 pub(crate) use offset::auroc_offset;
+pub(crate) use parallel::{VariantPoint, parallel, param_plot, value_text};
 pub(crate) use suit::suit;
 pub(crate) use timeline::timeline;
 pub(crate) use training::train_curves;

@@ -7,10 +7,12 @@
 //!
 //! One module per page section — `users` (the per-user table, declared and exploratory tests,
 //! seed spread), `confusion`, `offsets`, `suit`, `quality` (fit warnings, class counts, external
-//! validation), `index` (the index page) — and `stats`, the numbers they share apart from their
-//! shaping: user-level values (each user's seeds or runs averaged first), pairing, intervals.
+//! validation), `index` (the index page), `compare` (the comparison and sweep pages) — and
+//! `stats`, the numbers they share apart from their shaping: user-level values (each user's
+//! seeds or runs averaged first), pairing, intervals.
 //! This module assembles the page: sections, runs, metadata, the plots.
 
+mod compare;
 mod confusion;
 mod index;
 mod offsets;
@@ -19,6 +21,7 @@ mod stats;
 mod suit;
 mod users;
 
+pub(crate) use compare::{compare, sweep};
 pub(crate) use index::index;
 pub(crate) use stats::DayPoint;
 
