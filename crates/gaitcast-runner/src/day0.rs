@@ -496,12 +496,12 @@ protocol:
         // the model's name do not change day 0.
         let other = "    days: 2\n    sequences-per-day: 3\n    orderings: 2\n    arms: [thresholded]\n    threshold: 0.7\n    delta: 3\n    update: fine-tune\n";
         let renamed = TCN.replacen("tcn:", "mine:", 1);
-        let again = keys(&self::plans(other, &renamed));
+        let again = self::keys(&self::plans(other, &renamed));
         for k in &again {
             assert!(keys.contains(k), "{k:?}");
         }
         // A model parameter, the window, the dataset or the code version do.
-        let wider = keys(&self::plans(
+        let wider = self::keys(&self::plans(
             PROTOCOL,
             &TCN.replace("[8, 8, 8]", "[8, 8, 16]"),
         ));
