@@ -128,7 +128,8 @@ impl TrainedModel {
         let weights = dir.join(WEIGHTS_FILE);
         let record = match &self.network {
             Network::Tcn(n) => n.clone().into_record(),
-            Network::Transformer(n) => n.clone().into_record(),
+            // The inner network's record, without the design as a name prefix.
+            Network::Transformer(n) => n.clone().into_weights(),
         };
         record.save(&weights).map_err(|e| ModelError::Record {
             path: weights.clone(),
@@ -172,10 +173,9 @@ impl TrainedModel {
                 n.try_load_record(record)
                     .map_err(|e| record_err(e.to_string()))?,
             ),
-            Network::Transformer(n) => Network::Transformer(
-                n.try_load_record(record)
-                    .map_err(|e| record_err(e.to_string()))?,
-            ),
+            Network::Transformer(n) => {
+                Network::Transformer(n.load_weights(record).map_err(record_err)?)
+            }
         };
         if network.parameter_count() != expected_params {
             return Err(ModelError::Artifact {
@@ -250,11 +250,7 @@ impl TrainedModel {
                 c.weight_norm,
                 c.receptive_field()
             )),
-            Architecture::Transformer(c) => s.push_str(&format!(
-                "- Transformer: d_model {}, {} heads, {} encoder + {} decoder layers, d_ff {}, \
-                 dropout {}; one decoder query per target offset\n",
-                c.d_model, c.n_heads, c.encoder_layers, c.decoder_layers, c.d_ff, c.dropout
-            )),
+            Architecture::Transformer(c) => s.push_str(&crate::transformer::card_line(c)),
         }
         s.push_str("\n## Training\n\n");
         match &m.training {

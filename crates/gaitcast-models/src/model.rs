@@ -19,7 +19,7 @@ use crate::net::SequenceNet;
 use crate::norm::{Normalization, select_columns};
 use crate::tcn::{Tcn, TcnConfig};
 use crate::train::TrainingSummary;
-use crate::transformer::{TransformerConfig, WindowTransformer};
+use crate::transformer::{TransformerConfig, TransformerNet};
 
 /// Which network, with its hyper-parameters. Serialised with an `arch` tag:
 /// `{"arch": "tcn", "n_features": 2, ...}`.
@@ -91,7 +91,7 @@ impl Architecture {
 #[derive(Debug, Clone)]
 pub enum Network {
     Tcn(Tcn),
-    Transformer(WindowTransformer),
+    Transformer(TransformerNet),
 }
 
 impl Network {

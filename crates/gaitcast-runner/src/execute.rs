@@ -124,7 +124,15 @@ pub fn fit_from(
                     .with_decoder_layers(t.decoder_layers)
                     .with_d_ff(t.feedforward)
                     .with_dropout(t.dropout)
-                    .with_target_half(input.target_half),
+                    .with_target_half(input.target_half)
+                    // None for the per-window design: the form models trained before the key
+                    // existed hold, so they compare equal when a fine-tune continues them.
+                    .with_design(match t.design {
+                        gaitcast_spec::model::TransformerDesign::PerWindow => None,
+                        gaitcast_spec::model::TransformerDesign::Banded => {
+                            Some(gaitcast_models::transformer::TransformerDesign::Banded)
+                        }
+                    }),
             ),
             &t.training,
             TrainConfig::transformer(),

@@ -31,6 +31,10 @@ impl ModelSpec {
                     "dropout": t.dropout,
                     "input-window": t.input_window,
                 });
+                // Absent for the per-window design, so older specs keep their ids.
+                if t.design != TransformerDesign::PerWindow {
+                    m["design"] = json!(t.design.name());
+                }
                 training_json(&t.training, &mut m);
                 m
             }

@@ -15,8 +15,12 @@
 //! the six statistics first, last, min, max, mean, std per signal. The Transformer is sized to
 //! roughly the TCN's parameter count. Training defaults are the models crate's `TrainConfig`
 //! (AdamW, lr 1e-3, weight decay 1e-2, crops of 512 steps in batches of 32, at most 30 epochs
-//! with early stopping after 5 on one held-out user; the Transformer: crops of 64, batches
-//! of 8), so that a spec maps onto it field by field.
+//! with early stopping after 5 on one held-out user; the per-window Transformer: crops of 64,
+//! batches of 8; the banded one the TCN's), so that a spec maps onto it field by field.
+//!
+//! The Transformer's `design` (`per-window`, the default, or `banded`) is written into the
+//! canonical form only when it is `banded`, so specs written before the key existed keep their
+//! run ids; with `design: banded`, `batch` and `crop` default to the TCN's 32 and 512.
 //!
 //! The validated types live here; [`ModelSpec::to_json`] (the canonical form) in `canonical`,
 //! and [`ModelSpec::parse`](ModelSpec) with the raw structs and their checks in `raw`.
@@ -161,8 +165,8 @@ impl Training {
         }
     }
 
-    /// The Transformer's defaults: it encodes one input window per step, so shorter crops
-    /// and smaller batches.
+    /// The per-window Transformer's defaults: it encodes one input window per step, so
+    /// shorter crops and smaller batches. The banded design takes [`Training::tcn`]'s.
     pub fn transformer() -> Self {
         Self {
             batch: 8,
@@ -205,9 +209,40 @@ impl TcnSpec {
     }
 }
 
+/// How the Transformer computes its steps (the models crate's `TransformerDesign`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TransformerDesign {
+    /// Every step encodes its own input window (the original design; the default, so that a
+    /// spec written before `design` existed keeps its meaning and its run ids).
+    #[default]
+    PerWindow,
+    /// Causal banded attention over the whole crop, shared by neighbouring steps; trains at
+    /// the TCN's batch and crop by default.
+    Banded,
+}
+
+impl TransformerDesign {
+    pub const ALL: [TransformerDesign; 2] =
+        [TransformerDesign::PerWindow, TransformerDesign::Banded];
+
+    /// The name used in YAML.
+    pub fn name(self) -> &'static str {
+        match self {
+            TransformerDesign::PerWindow => "per-window",
+            TransformerDesign::Banded => "banded",
+        }
+    }
+
+    pub(crate) fn parse(s: &str) -> Option<TransformerDesign> {
+        Self::ALL.into_iter().find(|d| d.name() == s)
+    }
+}
+
 /// The encoder–decoder Transformer, a drop-in replacement of the TCN (Sec. IV-E).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TransformerSpec {
+    /// `design: per-window | banded`.
+    pub design: TransformerDesign,
     pub d_model: usize,
     pub heads: usize,
     pub encoder_layers: usize,
@@ -223,6 +258,7 @@ pub struct TransformerSpec {
 impl Default for TransformerSpec {
     fn default() -> Self {
         Self {
+            design: TransformerDesign::PerWindow,
             d_model: 32,
             heads: 4,
             encoder_layers: 2,

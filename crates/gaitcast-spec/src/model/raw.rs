@@ -56,6 +56,9 @@ impl ModelSpec {
                 return Err(p);
             }
         };
+        if arch == Arch::Transformer {
+            banded_training_defaults(&mut rest);
+        }
         let body = Yaml::Mapping(rest);
         let spec = match arch {
             Arch::Tcn => from_value::<RawTcn>(body, &root).map(|r| ModelSpec::Tcn(r.check(&mut p))),
@@ -71,6 +74,21 @@ impl ModelSpec {
             }
             Ok(_) if !p.is_empty() => Err(p),
             Ok(spec) => Ok(spec),
+        }
+    }
+}
+
+/// The banded Transformer trains at the TCN's batch and crop unless the entry says otherwise:
+/// the defaults are filled into the mapping before it is read, so the checks and the canonical
+/// form see them as if written.
+fn banded_training_defaults(entry: &mut serde_yaml::Mapping) {
+    let banded = matches!(entry.get("design"), Some(Yaml::String(d)) if d == TransformerDesign::Banded.name());
+    if banded {
+        let tcn = Training::tcn();
+        for (key, value) in [("batch", tcn.batch), ("crop", tcn.crop)] {
+            if !entry.contains_key(key) {
+                entry.insert(Yaml::from(key), Yaml::from(value as u64));
+            }
         }
     }
 }
@@ -227,6 +245,7 @@ raw_network!(RawTcn {
 });
 
 raw_network!(RawTransformer {
+    design: Option<String>,
     d_model: i64,
     heads: i64,
     encoder_layers: i64,
@@ -323,6 +342,7 @@ impl Default for RawTransformer {
     fn default() -> Self {
         let d = TransformerSpec::default();
         RawTransformer::build(
+            None,
             d.d_model as i64,
             d.heads as i64,
             d.encoder_layers as i64,
@@ -379,6 +399,16 @@ impl RawTcn {
 impl RawTransformer {
     fn check(self, p: &mut Problems) -> TransformerSpec {
         let r = FieldPath::root();
+        let design = match self.design.as_deref() {
+            None => TransformerDesign::default(),
+            Some(name) => TransformerDesign::parse(name).unwrap_or_else(|| {
+                p.push(
+                    r.key("design"),
+                    format!("design must be `per-window` or `banded`, got `{name}`"),
+                );
+                TransformerDesign::default()
+            }),
+        };
         let d_model = check::at_least(p, &r.key("d-model"), "d-model", self.d_model, 1);
         let heads = check::at_least(p, &r.key("heads"), "heads", self.heads, 1);
         if d_model > 0 && heads > 0 && !d_model.is_multiple_of(heads) {
@@ -413,6 +443,7 @@ impl RawTransformer {
         );
         let training = self.check_training(p);
         TransformerSpec {
+            design,
             d_model,
             heads,
             encoder_layers,

@@ -105,3 +105,52 @@ fn arch_problems() {
     assert_eq!(e[0].0, "kernel");
     assert!(e[0].1.starts_with("unknown field `kernel`"), "{}", e[0].1);
 }
+
+#[test]
+fn the_transformer_design_defaults_to_per_window_and_keeps_old_ids() {
+    let ModelSpec::Transformer(t) = parse("arch: transformer").expect("tf") else {
+        panic!("not a transformer")
+    };
+    assert_eq!(t.design, TransformerDesign::PerWindow);
+    assert_eq!((t.training.batch, t.training.crop), (8, 64));
+    // The canonical form of a spec without `design` has no such key: its run ids are what
+    // they were before the key existed; saying `per-window` is the same spec.
+    let plain = parse("arch: transformer").expect("tf").to_json();
+    assert!(plain.get("design").is_none(), "{plain}");
+    assert_eq!(
+        parse("arch: transformer\ndesign: per-window")
+            .expect("tf")
+            .to_json(),
+        plain
+    );
+}
+
+#[test]
+fn the_banded_design_trains_at_the_tcn_shape_unless_told() {
+    let ModelSpec::Transformer(t) = parse("arch: transformer\ndesign: banded").expect("tf") else {
+        panic!("not a transformer")
+    };
+    assert_eq!(t.design, TransformerDesign::Banded);
+    let tcn = Training::tcn();
+    assert_eq!((t.training.batch, t.training.crop), (tcn.batch, tcn.crop));
+    let json = ModelSpec::Transformer(t).to_json();
+    assert_eq!(json["design"], "banded");
+    assert_ne!(json, parse("arch: transformer").expect("tf").to_json());
+    let ModelSpec::Transformer(t) =
+        parse("arch: transformer\ndesign: banded\nbatch: 4\ncrop: 100").expect("tf")
+    else {
+        panic!("not a transformer")
+    };
+    assert_eq!((t.training.batch, t.training.crop), (4, 100));
+    // Reads back as the same spec.
+    let spec = ModelSpec::Transformer(t);
+    let back: Yaml = serde_yaml::to_value(spec.to_json()).expect("to yaml");
+    assert_eq!(ModelSpec::parse(&back).expect("reads back"), spec);
+    assert_eq!(
+        parse("arch: transformer\ndesign: sliding").expect_err("bad"),
+        vec![(
+            "design".into(),
+            "design must be `per-window` or `banded`, got `sliding`".into()
+        )]
+    );
+}

@@ -1,12 +1,10 @@
-//! The encoder–decoder Transformer, a drop-in replacement for the TCN (paper Sec. IV-E).
+//! The per-window design: every step encodes its own input window (the original Transformer).
 //!
-//! Same input and output as the TCN: at step `t` it reads the input window `f[t−M ..= t]`
-//! (M + 1 = 57 samples, zeros before the sequence start) and emits logits for every offset of
-//! the target window `−N ..= N`. The encoder sees the window as M + 1 tokens (a linear embedding
-//! of the features plus a learned position embedding); the decoder has `decoder_queries` learned
-//! queries that attend over the encoded window, each standing for a run of consecutive target
-//! offsets (11 queries of 11 offsets for N = 60); a linear head turns each decoded query into the
-//! class logits of its offsets. Layers are burn-nn's pre-norm Transformer layers.
+//! The encoder sees the window as M + 1 tokens (a linear embedding of the features plus a
+//! learned position embedding); the decoder has `decoder_queries` learned queries that attend
+//! over the encoded window, each standing for a run of consecutive target offsets (11 queries
+//! of 11 offsets for N = 60); a linear head turns each decoded query into the class logits of
+//! its offsets. Layers are burn-nn's pre-norm Transformer layers.
 //!
 //! One query per offset (`decoder_queries` = 2N + 1) is the literal design, but it makes the
 //! decoder, not the encoder, the cost of every step: 121 tokens of self-attention per window
@@ -17,19 +15,7 @@
 //! TCN's parameter count (62 753 against 66 363 for two features).
 //!
 //! Dropout is applied, from the caller's seeded generator, to the embedded input tokens, the
-//! decoder queries and the decoded outputs; burn's in-layer dropout (which draws from the
-//! backend's process-wide generator) is set to zero so that training stays reproducible.
-//!
-//! ```
-//! use burn::prelude::*;
-//! use gaitcast_models::transformer::TransformerConfig;
-//!
-//! let device = Device::flex();
-//! let tf = TransformerConfig::new(2).with_target_half(4).init_seeded(&device, 0)?;
-//! let x = Tensor::<3>::zeros([2, 2, 10], &device); // [batch, features, time]
-//! assert_eq!(tf.forward(x).dims(), [2, 10, 9, 3]); // [batch, time, 2N+1, classes]
-//! # Ok::<(), gaitcast_models::ModelError>(())
-//! ```
+//! decoder queries and the decoded outputs.
 
 use burn::module::Param;
 use burn::nn::transformer::{
@@ -39,131 +25,57 @@ use burn::nn::transformer::{
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::ops::PadMode;
-use rand::SeedableRng;
 
-use crate::error::{ModelError, Result};
+use super::TransformerConfig;
 use crate::init::{ModelRng, SeededInit, dropout, uniform_param};
 use crate::net::SequenceNet;
 
-/// Hyper-parameters of the [`WindowTransformer`].
-#[derive(Config, Debug, PartialEq)]
-pub struct TransformerConfig {
-    /// Number of input features.
-    pub n_features: usize,
-    /// M + 1, the input window (57, the TCN's receptive field).
-    #[config(default = 57)]
-    pub input_window: usize,
-    #[config(default = 32)]
-    pub d_model: usize,
-    #[config(default = 4)]
-    pub n_heads: usize,
-    #[config(default = 2)]
-    pub encoder_layers: usize,
-    #[config(default = 2)]
-    pub decoder_layers: usize,
-    /// Width of the position-wise feed-forward block.
-    #[config(default = 128)]
-    pub d_ff: usize,
-    #[config(default = 0.1)]
-    pub dropout: f64,
-    /// N, the half-width of the target window.
-    #[config(default = 60)]
-    pub target_half: usize,
-    #[config(default = 3)]
-    pub n_classes: usize,
-    /// Learned decoder queries; each decodes `ceil((2N+1) / queries)` consecutive offsets.
-    #[config(default = 11)]
-    pub decoder_queries: usize,
-    /// Steps per forward pass in batch prediction (each step encodes its own window).
-    #[config(default = 256)]
-    pub predict_chunk: usize,
-}
-
-impl TransformerConfig {
-    /// Checks the hyper-parameters.
-    pub fn check(&self) -> Result<()> {
-        let bad = |m: String| Err(ModelError::Config(format!("transformer: {m}")));
-        if self.n_features == 0 || self.input_window == 0 {
-            return bad("needs at least one feature and a non-empty input window".into());
-        }
-        if self.d_model == 0 || self.n_heads == 0 || !self.d_model.is_multiple_of(self.n_heads) {
-            return bad(format!(
-                "d_model ({}) must be a positive multiple of the head count ({})",
-                self.d_model, self.n_heads
-            ));
-        }
-        if self.encoder_layers == 0 || self.decoder_layers == 0 || self.d_ff == 0 {
-            return bad("needs at least one encoder layer, one decoder layer and d_ff > 0".into());
-        }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return bad(format!("dropout must be in [0, 1), got {}", self.dropout));
-        }
-        if self.n_classes < 2 || self.predict_chunk == 0 || self.decoder_queries == 0 {
-            return bad(
-                "needs at least 2 classes, a decoder query and a positive prediction chunk".into(),
-            );
-        }
-        Ok(())
-    }
-
-    /// Decoder queries actually used (at most one per offset) and offsets per query.
-    pub fn query_layout(&self) -> (usize, usize) {
-        let window = 2 * self.target_half + 1;
-        let queries = self.decoder_queries.clamp(1, window);
-        (queries, window.div_ceil(queries))
-    }
-
-    /// Builds the network with parameters drawn from `rng`, on `device`.
-    pub fn init(&self, device: &Device, rng: &mut ModelRng) -> Result<WindowTransformer> {
-        self.check()?;
-        let d = self.d_model;
-        let (queries, per_query) = self.query_layout();
-        // Built with constant initialisers (no backend randomness), then re-drawn from `rng`.
-        let encoder =
-            TransformerEncoderConfig::new(d, self.d_ff, self.n_heads, self.encoder_layers)
-                .with_dropout(0.0)
-                .with_norm_first(true)
-                .with_initializer(Initializer::Zeros)
-                .init(device);
-        let decoder =
-            TransformerDecoderConfig::new(d, self.d_ff, self.n_heads, self.decoder_layers)
-                .with_dropout(0.0)
-                .with_norm_first(true)
-                .with_initializer(Initializer::Zeros)
-                .init(device);
-        let embed = LinearConfig::new(self.n_features, d)
-            .with_initializer(Initializer::Zeros)
-            .init(device);
-        let head = LinearConfig::new(d, per_query * self.n_classes)
-            .with_initializer(Initializer::Zeros)
-            .init(device);
-        let mut init = SeededInit::new(rng);
-        let encoder = encoder.map(&mut init);
-        let decoder = decoder.map(&mut init);
-        let embed = embed.map(&mut init);
-        let head = head.map(&mut init);
-        // Learned embeddings start small, like BERT's (uniform ±0.02).
-        let input_pos = uniform_param([self.input_window, d], 0.02, rng, device);
-        let queries = uniform_param([queries, d], 0.02, rng, device);
-        Ok(WindowTransformer {
-            embed,
-            input_pos,
-            queries,
-            encoder,
-            decoder,
-            head,
-            input_window: self.input_window,
-            target_half: self.target_half,
-            n_classes: self.n_classes,
-            dropout: self.dropout,
-            predict_chunk: self.predict_chunk,
-            offsets_per_query: per_query,
-        })
-    }
-
-    /// [`init`](Self::init) with a generator seeded by `seed`.
-    pub fn init_seeded(&self, device: &Device, seed: u64) -> Result<WindowTransformer> {
-        self.init(device, &mut ModelRng::seed_from_u64(seed))
+/// Builds the per-window network of `cfg` (checked) with parameters drawn from `rng`.
+pub(super) fn init(
+    cfg: &TransformerConfig,
+    device: &Device,
+    rng: &mut ModelRng,
+) -> WindowTransformer {
+    let d = cfg.d_model;
+    let (queries, per_query) = cfg.query_layout();
+    // Built with constant initialisers (no backend randomness), then re-drawn from `rng`.
+    let encoder = TransformerEncoderConfig::new(d, cfg.d_ff, cfg.n_heads, cfg.encoder_layers)
+        .with_dropout(0.0)
+        .with_norm_first(true)
+        .with_initializer(Initializer::Zeros)
+        .init(device);
+    let decoder = TransformerDecoderConfig::new(d, cfg.d_ff, cfg.n_heads, cfg.decoder_layers)
+        .with_dropout(0.0)
+        .with_norm_first(true)
+        .with_initializer(Initializer::Zeros)
+        .init(device);
+    let embed = LinearConfig::new(cfg.n_features, d)
+        .with_initializer(Initializer::Zeros)
+        .init(device);
+    let head = LinearConfig::new(d, per_query * cfg.n_classes)
+        .with_initializer(Initializer::Zeros)
+        .init(device);
+    let mut init = SeededInit::new(rng);
+    let encoder = encoder.map(&mut init);
+    let decoder = decoder.map(&mut init);
+    let embed = embed.map(&mut init);
+    let head = head.map(&mut init);
+    // Learned embeddings start small, like BERT's (uniform ±0.02).
+    let input_pos = uniform_param([cfg.input_window, d], 0.02, rng, device);
+    let queries = uniform_param([queries, d], 0.02, rng, device);
+    WindowTransformer {
+        embed,
+        input_pos,
+        queries,
+        encoder,
+        decoder,
+        head,
+        input_window: cfg.input_window,
+        target_half: cfg.target_half,
+        n_classes: cfg.n_classes,
+        dropout: cfg.dropout,
+        predict_chunk: cfg.predict_chunk,
+        offsets_per_query: per_query,
     }
 }
 
