@@ -15,6 +15,7 @@
 #
 #   bench/registry.sh                 # SIZES="1000 10000" REPS=5 WORK=<fresh temp folder>
 #   SIZES="1000" REPS=3 bench/registry.sh
+#   SKIP_BUILD=1 bench/registry.sh    # with the binaries already in $CARGO_TARGET_DIR
 #
 # Nothing here asserts a time: it prints figures and ratios measured back to back in one run.
 set -euo pipefail
@@ -26,8 +27,11 @@ REPS="${REPS:-5}"
 WORK="${WORK:-$(mktemp -d /tmp/gaitcast-registry-bench.XXXXXX)}"
 mkdir -p "$WORK"
 
-cargo build --workspace --quiet
-cargo build --example registry_bench --quiet
+# SKIP_BUILD=1 uses the binaries already built (another build may hold cargo's lock).
+if [ "${SKIP_BUILD:-0}" != 1 ]; then
+    cargo build --workspace --quiet
+    cargo build --example registry_bench --quiet
+fi
 GAITCAST="$CARGO_TARGET_DIR/debug/gaitcast"
 TOOL="$CARGO_TARGET_DIR/debug/examples/registry_bench"
 
