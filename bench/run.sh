@@ -2,7 +2,8 @@
 # gaitcast's TCN training step against the PyTorch reference (bench/pytorch_tcn.py), same shapes
 # (batch 32 x (56 + 512) samples, 2 features, logits [32, 512, 121, 3]), both on 2 CPU threads,
 # back to back; prints the ratio gaitcast / PyTorch per step (median and minimum over blocks of
-# steps) and per epoch, and gaitcast's Transformer / TCN per step.
+# steps) and per epoch for both of gaitcast's TCN kernels (fused, the default, and burn's
+# autodiff), the fused step's parts and GFLOP/s, and gaitcast's Transformer / TCN per step.
 #
 #   bench/run.sh [--steps 10] [--reps 3] [--tf-shape-steps 1]
 #
@@ -36,6 +37,7 @@ RAYON_NUM_THREADS="$THREADS" "$BENCH" --parts steps --steps "$STEPS" --reps "$RE
   --tf-shape-steps "$TF_STEPS" >"$TMP/g" 2>&1
 cat "$TMP/g"
 G="$(grep '^RESULT gaitcast tcn ' "$TMP/g")"
+B="$(grep '^RESULT gaitcast tcn-burn ' "$TMP/g")"
 EPOCH_STEPS="$(field steps_per_epoch "$G")"
 
 echo "== PyTorch (torch.set_num_threads($THREADS))"
@@ -46,10 +48,14 @@ P="$(grep '^RESULT pytorch ' "$TMP/p")"
 echo "== load after: $(uptime)"
 
 python3 - "$(field step_s "$G")" "$(field step_min_s "$G")" "$(field epoch_s "$G")" \
-  "$(field step_s "$P")" "$(field step_min_s "$P")" "$(field epoch_s "$P")" "$EPOCH_STEPS" <<'PY'
+  "$(field step_s "$B")" "$(field step_min_s "$B")" "$(field epoch_s "$B")" \
+  "$(field step_s "$P")" "$(field step_min_s "$P")" "$(field epoch_s "$P")" "$EPOCH_STEPS" \
+  "$(field gflop_per_step "$G")" <<'PY'
 import sys
-g, gmin, ge, p, pmin, pe, n = map(float, sys.argv[1:])
-print(f"per step (median): gaitcast {g*1e3:7.1f} ms  pytorch {p*1e3:7.1f} ms  gaitcast/pytorch {g/p:5.2f}")
-print(f"per step (min)   : gaitcast {gmin*1e3:7.1f} ms  pytorch {pmin*1e3:7.1f} ms  gaitcast/pytorch {gmin/pmin:5.2f}")
-print(f"per epoch        : gaitcast {ge:7.2f} s   pytorch {pe:7.2f} s   gaitcast/pytorch {ge/pe:5.2f}  ({int(n)} steps, no validation)")
+g, gmin, ge, b, bmin, be, p, pmin, pe, n, gflop = map(float, sys.argv[1:])
+for name, x, xmin, xe in [("fused", g, gmin, ge), ("burn ", b, bmin, be)]:
+    print(f"{name} per step (median): gaitcast {x*1e3:7.1f} ms  pytorch {p*1e3:7.1f} ms  gaitcast/pytorch {x/p:5.2f}")
+    print(f"{name} per step (min)   : gaitcast {xmin*1e3:7.1f} ms  pytorch {pmin*1e3:7.1f} ms  gaitcast/pytorch {xmin/pmin:5.2f}")
+    print(f"{name} per epoch        : gaitcast {xe:7.2f} s   pytorch {pe:7.2f} s   gaitcast/pytorch {xe/pe:5.2f}  ({int(n)} steps, no validation)")
+print(f"fused / burn per step (median): {g/b:5.2f}; {gflop:.2f} GFLOP per step: fused {gflop/gmin:.1f} GFLOP/s, pytorch {gflop/pmin:.1f} GFLOP/s (at the min)")
 PY

@@ -11,7 +11,10 @@
 //! `--parts steps` alone is what `bench/run.sh` runs. It prints `RESULT gaitcast …` lines:
 //! the median seconds per optimiser step of the TCN (no validation; the first epoch of
 //! `--steps` steps is a warm-up, then `--reps` timed epochs), one full epoch of the synthetic
-//! protocol without validation (its steps and seconds), and the Transformer at the TCN's shape
+//! protocol without validation (its steps and seconds) — once with the fused kernel
+//! (`RESULT gaitcast tcn`, the default `TrainKernel::Fused`) and once through burn's autodiff
+//! (`RESULT gaitcast tcn-burn`), back to back, each with its GFLOP per step — then the fused
+//! step's parts (`--parts fused-parts` prints only those, for a profiler), the Transformer at the TCN's shape
 //! (one epoch of `--tf-shape-steps` steps, no warm-up: a step takes about a minute and 12 GB on
 //! two cores; 0, the default, skips it; `bench/run.sh` asks for 1) and at its own default
 //! shape (batch 8 × 64) against the TCN at that shape.
@@ -23,10 +26,11 @@ use std::time::Instant;
 use burn::prelude::*;
 use gaitcast_data::Class;
 use gaitcast_data::synth::{SynthConfig, generate};
+use gaitcast_models::fast::profile_steps;
 use gaitcast_models::init::ModelRng;
 use gaitcast_models::{
-    Architecture, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainConfig, TrainedModel,
-    TransformerConfig, train_with_progress,
+    Architecture, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainConfig, TrainKernel,
+    TrainedModel, TransformerConfig, train_with_progress,
 };
 use rand::SeedableRng;
 
@@ -82,6 +86,25 @@ fn seconds_per_step(
     Ok((median(per_step), min, steps))
 }
 
+/// Floating-point operations of one TCN training step at `batch × (M + crop)`: forward
+/// `2·MAC` (every convolution over all M + crop steps, the head over the crop's steps),
+/// backward twice that.
+fn step_gflop(tcn: &TcnConfig, batch: usize, crop: usize) -> f64 {
+    let rows = (batch * (tcn.receptive_field() - 1 + crop)) as f64;
+    let mut conv_mac = 0usize;
+    let mut c_in = tcn.n_features;
+    for &c in &tcn.channels {
+        conv_mac += tcn.kernel_size * c_in * c + tcn.kernel_size * c * c;
+        if c != c_in {
+            conv_mac += c_in * c;
+        }
+        c_in = c;
+    }
+    let head_mac = c_in * (2 * tcn.target_half + 1) * tcn.n_classes;
+    let forward = 2.0 * (rows * conv_mac as f64 + (batch * crop) as f64 * head_mac as f64);
+    3.0 * forward / 1e9
+}
+
 /// The per-step figures at the default `TrainConfig` shape (see the module docs).
 fn step_bench(
     features: &[String],
@@ -104,26 +127,49 @@ fn step_bench(
         .with_max_epochs(reps + 1)
         .with_patience(reps + 1)
         .with_max_steps_per_epoch(Some(steps));
-    let (tcn_step, tcn_min, _) = seconds_per_step(&tcn, features, fit, &capped, 1)?;
+    let gflop = step_gflop(&TcnConfig::new(2), base.batch_size, base.crop_len);
+    // The fused kernel (the default) and burn's autodiff, back to back in this process.
+    let mut fused_min = f64::NAN;
+    for (label, kernel) in [("tcn", TrainKernel::Fused), ("tcn-burn", TrainKernel::Burn)] {
+        let capped = capped.clone().with_kernel(Some(kernel));
+        let (step, min, _) = seconds_per_step(&tcn, features, fit, &capped, 1)?;
+        println!(
+            "  {label} ({kernel:?}): {:.1} ms/step median, {:.1} min ({reps} epochs of {steps} \
+             steps after one warm-up epoch); {gflop:.2} GFLOP/step = {:.1} GFLOP/s at the min",
+            step * 1e3,
+            min * 1e3,
+            gflop / min
+        );
+        // One whole epoch of the synthetic protocol, no validation.
+        let t0 = Instant::now();
+        let one = base.clone().with_max_epochs(1).with_kernel(Some(kernel));
+        let (_, _, epoch_steps) = seconds_per_step(&tcn, features, fit, &one, 0)?;
+        let epoch_s = t0.elapsed().as_secs_f64();
+        println!(
+            "  {label}: one full epoch without validation: {epoch_steps} steps in {epoch_s:.2} s \
+             (training call included)"
+        );
+        println!(
+            "RESULT gaitcast {label} step_s={step:.6} step_min_s={min:.6} \
+             steps_per_epoch={epoch_steps} epoch_s={epoch_s:.4} gflop_per_step={gflop:.4}"
+        );
+        if kernel == TrainKernel::Fused {
+            fused_min = min;
+        }
+    }
+    // Where the fused step's time goes (real batches of the same data).
+    let (parts, batch_time) = profile_steps(&TcnConfig::new(2), features, fit, &base, 2, steps)?;
+    let per_step: Vec<String> = parts
+        .per_step_ms()
+        .iter()
+        .map(|(l, ms)| format!("{l} {ms:.1}"))
+        .collect();
     println!(
-        "  tcn: {:.1} ms/step median, {:.1} min ({reps} epochs of {steps} steps after one \
-         warm-up epoch)",
-        tcn_step * 1e3,
-        tcn_min * 1e3
+        "  fused step parts, ms/step over {steps} steps: batch building {:.1}, {}",
+        batch_time.as_secs_f64() * 1e3 / steps as f64,
+        per_step.join(", ")
     );
-    // One whole epoch of the synthetic protocol, no validation.
-    let t0 = Instant::now();
-    let (_, _, epoch_steps) =
-        seconds_per_step(&tcn, features, fit, &base.clone().with_max_epochs(1), 0)?;
-    let epoch_s = t0.elapsed().as_secs_f64();
-    println!(
-        "  tcn: one full epoch without validation: {epoch_steps} steps in {epoch_s:.2} s \
-         (training call included)"
-    );
-    println!(
-        "RESULT gaitcast tcn step_s={tcn_step:.6} step_min_s={tcn_min:.6} \
-         steps_per_epoch={epoch_steps} epoch_s={epoch_s:.4}"
-    );
+    let tcn_min = fused_min;
     let tf = Architecture::Transformer(TransformerConfig::new(2));
     if tf_steps > 0 {
         // A step here takes about a minute on two cores: no warm-up epoch.
@@ -202,6 +248,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if parts.iter().any(|p| p == "steps") {
         step_bench(&features, &fit)?;
+    }
+    if parts.iter().any(|p| p == "fused-parts") {
+        // The fused step's parts alone (for a profiler): --steps steps after 2 warm-up steps.
+        let steps = arg("--steps", 10);
+        let (parts, batch_time) = profile_steps(
+            &TcnConfig::new(2),
+            &features,
+            &fit,
+            &TrainConfig::new(),
+            2,
+            steps,
+        )?;
+        let per_step: Vec<String> = parts
+            .per_step_ms()
+            .iter()
+            .map(|(l, ms)| format!("{l} {ms:.1}"))
+            .collect();
+        println!(
+            "fused step parts, ms/step over {steps} steps: batch building {:.1}, {}",
+            batch_time.as_secs_f64() * 1e3 / steps as f64,
+            per_step.join(", ")
+        );
     }
     Ok(())
 }
