@@ -211,9 +211,12 @@ pub(crate) fn head_loss(
     dbias: &mut [f32],
 ) -> HeadLoss {
     let width = bias.len();
-    assert!(classes > 0 && width % classes == 0, "bias of whole rows");
+    assert!(
+        classes > 0 && width.is_multiple_of(classes),
+        "bias of whole rows"
+    );
     assert_eq!(z.len(), targets.len() * classes, "one target per row");
-    assert_eq!(z.len() % width, 0, "whole head rows");
+    assert!(z.len().is_multiple_of(width), "whole head rows");
     let count = targets.iter().filter(|&&y| y >= 0).count();
     let scale = if count == 0 { 0.0 } else { 1.0 / count as f32 };
     let per_head_row = width / classes;
