@@ -478,38 +478,3 @@ fn thresholds_are_midpoints_rounded_down() {
     assert!(f64::from(t) <= mid && f64::from(t.next_up()) > mid);
     assert!(lo <= t && t < hi);
 }
-
-/// Timing on a HuGaDB-sized problem: `cargo test -p gaitcast-models --release forest_speed
-/// -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn forest_speed() {
-    let n = 200_000;
-    let f = 24;
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut x = Vec::with_capacity(n * f);
-    let mut y = Vec::with_capacity(n);
-    for _ in 0..n {
-        let c = rng.random_range(0..3usize);
-        for j in 0..f {
-            let signal = if j % 3 == 0 { c as f32 * 0.3 } else { 0.0 };
-            x.push(signal + rng.random_range(-1.0f32..1.0));
-        }
-        y.push(c);
-    }
-    let t = std::time::Instant::now();
-    let forest = ForestParams::default()
-        .check()
-        .expect("valid")
-        .fit(&x, f, &y)
-        .expect("fits");
-    let fit = t.elapsed();
-    let t = std::time::Instant::now();
-    let p = forest.predict_proba(&x[..20_000 * f]).expect("predicts");
-    eprintln!(
-        "fit {fit:?}, predict 20k rows {:?}, nodes per tree {}, {}",
-        t.elapsed(),
-        forest.trees()[0].n_nodes(),
-        p[0]
-    );
-}

@@ -178,6 +178,4 @@ pub fn fine_tune_with_progress(
 #[cfg(test)]
 mod fine_tune_tests;
 #[cfg(test)]
-mod profile;
-#[cfg(test)]
 mod tests;

@@ -134,29 +134,6 @@ fn training_is_deterministic_for_a_seed() {
     assert_ne!(a.0, run(4).0);
 }
 
-/// Prints a fingerprint of a short training run, to compare across processes and thread
-/// counts: `RAYON_NUM_THREADS=1 cargo test -p gaitcast-models fingerprint -- --ignored
-/// --nocapture`, then with 2.
-#[test]
-#[ignore]
-fn training_fingerprint() {
-    let (train_seqs, val_seqs) = toy_data();
-    let out = train(
-        &small_tcn(),
-        &features(),
-        &refs(&train_seqs),
-        &refs(&val_seqs),
-        &quick().with_max_epochs(2),
-    )
-    .expect("trains");
-    let probs = out.model.predict_sequence(&val_seqs[0]).expect("predicts");
-    let bits = probs
-        .iter()
-        .fold(0u64, |h, p| h.rotate_left(5) ^ u64::from(p.to_bits()));
-    let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
-    println!("fingerprint {bits:016x} losses {losses:?}");
-}
-
 #[test]
 fn min_epochs_keeps_no_earlier_epoch_and_does_not_stop_before() {
     let (train_seqs, _) = toy_data();
