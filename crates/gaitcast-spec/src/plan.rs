@@ -5,8 +5,9 @@
 //!
 //! - Cross-validation: one run per model variant × seed × fold. Folds are descriptors
 //!   ([`FoldSpec`]); the runner turns them into users with the data crate's splits
-//!   (leave-one-user-out: one fold per user of the dataset; k-fold: `k` folds by index;
-//!   explicit: one fold).
+//!   (leave-one-user-out: one fold per user of the dataset; leave-one-user-out-subset: those
+//!   of its folds that hold out a listed user, the same descriptors and so the same runs;
+//!   k-fold: `k` folds by index; explicit: one fold).
 //! - Self-labelling days: one run per model variant × seed × new user × ordering × arm. The
 //!   days are *inside* a run, because day `d`'s training set holds what day `d − 1`'s model
 //!   labelled, so the days of one arm form a chain that cannot be split; the run stores one row
@@ -403,6 +404,15 @@ impl Spec {
                 let folds: Vec<FoldSpec> = match self.folds() {
                     Folds::LeaveOneUserOut => users
                         .iter()
+                        .map(|u| FoldSpec::LeaveOneUserOut {
+                            test_user: u.clone(),
+                        })
+                        .collect(),
+                    // The dataset's order, so that a subset plans its runs as the full
+                    // leave-one-user-out does.
+                    Folds::LeaveOneUserOutSubset { test_users } => users
+                        .iter()
+                        .filter(|u| test_users.contains(*u))
                         .map(|u| FoldSpec::LeaveOneUserOut {
                             test_user: u.clone(),
                         })

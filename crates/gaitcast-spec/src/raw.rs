@@ -97,6 +97,10 @@ pub(crate) enum RawFolds {
         train: Vec<String>,
         test: Vec<String>,
     },
+    #[serde(rename_all = "kebab-case")]
+    LeaveOneUserOutSubset {
+        test_users: Vec<String>,
+    },
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -79,6 +79,12 @@ pub enum Folds {
         train: Vec<String>,
         test: Vec<String>,
     },
+    /// Some of leave-one-user-out's folds: one per listed user, each trained on every other
+    /// user of the dataset. Its runs are the very runs of `LeaveOneUserOut` for those users
+    /// (same fold descriptor, same ids), so a subset computed first is never computed again.
+    LeaveOneUserOutSubset {
+        test_users: Vec<String>,
+    },
 }
 
 /// What the self-labelling days protocol does with the new user's data each day (the paper's
@@ -414,6 +420,18 @@ impl Spec {
         // The smallest number of training users any run of this protocol has.
         let smallest_train = match (&self.protocol, &self.folds) {
             (Protocol::SelfLabellingDays(_), _) | (_, Folds::LeaveOneUserOut) => n - 1,
+            (_, Folds::LeaveOneUserOutSubset { test_users }) => {
+                let at = root
+                    .key("folds")
+                    .key("leave-one-user-out-subset")
+                    .key("test-users");
+                for (i, u) in test_users.iter().enumerate() {
+                    if !users.contains(u.as_str()) {
+                        p.push(at.index(i), format!("user `{u}` is not in the dataset"));
+                    }
+                }
+                n - 1
+            }
             (_, Folds::KFold { k, .. }) => {
                 let at = root.key("folds").key("k-fold").key("k");
                 if *k > n {
@@ -781,6 +799,18 @@ fn check_folds(raw: Option<&RawFolds>, external: bool, p: &mut Problems) -> Fold
             k: check::at_least(p, &at.key("k-fold").key("k"), "k", *k, 2),
             seed: *seed,
         },
+        Some(RawFolds::LeaveOneUserOutSubset { test_users }) => {
+            let at = at.key("leave-one-user-out-subset").key("test-users");
+            if test_users.is_empty() {
+                p.push(at.clone(), "test-users must list at least one user");
+            }
+            if let Some((i, u)) = check::first_duplicate(test_users) {
+                p.push(at.index(i), format!("user `{u}` is listed twice"));
+            }
+            Folds::LeaveOneUserOutSubset {
+                test_users: test_users.clone(),
+            }
+        }
         Some(RawFolds::Explicit { train, test }) => {
             let at = at.key("explicit");
             for (side, list) in [("train", train), ("test", test)] {

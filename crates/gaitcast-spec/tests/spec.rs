@@ -150,6 +150,40 @@ fn the_self_labelling_subset_plans_runs_of_the_full_experiment() {
     );
 }
 
+/// The quickstart's real-data experiment plans exactly the four folds it names (the first users
+/// in id order), two models each, and every one of its runs is a run of the headline experiment:
+/// the full run later recomputes none of them.
+#[test]
+fn the_quick_hugadb_folds_are_runs_of_the_headline_experiment() {
+    let load = |stem: &str| {
+        Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let data = hugadb();
+    let quick = plan(&load("quick-hugadb"), &data);
+    let full = plan(&load("hugadb-current-time"), &data);
+    assert_eq!(quick.len(), 2 * 4);
+    let folds: BTreeSet<String> = quick
+        .iter()
+        .map(|r| match &r.fold {
+            FoldSpec::LeaveOneUserOut { test_user } => test_user.clone(),
+            other => panic!("not a leave-one-user-out fold: {other:?}"),
+        })
+        .collect();
+    assert_eq!(folds, ["p01", "p02", "p03", "p04"].map(String::from).into());
+    let models: BTreeSet<_> = quick.iter().map(|r| r.model.as_str()).collect();
+    assert_eq!(models, ["rf", "tcn"].into_iter().collect());
+    let full_ids: BTreeSet<String> = ids(&full).into_iter().collect();
+    let missing: Vec<_> = ids(&quick)
+        .into_iter()
+        .filter(|id| !full_ids.contains(id))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "quick-hugadb runs not in hugadb-current-time: {missing:?}"
+    );
+}
+
 #[test]
 fn every_committed_experiment_parses_validates_and_plans() {
     let mut seen = BTreeSet::new();
@@ -205,6 +239,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "paper-self-labelling",
         "paper-target-window",
         "quick-current-time",
+        "quick-hugadb",
         "quick-self-labelling",
         "quick-self-labelling-finetune",
         "quick-target-window",
@@ -339,7 +374,7 @@ fn wrong_types_are_named() {
     );
     assert_eq!(
         error(&edit("folds: leave-one-user-out", "folds: leave-one-out")),
-        "experiments/x.yaml:7:1: folds: unknown variant `leave-one-out`, expected one of `leave-one-user-out`, `k-fold`, `explicit`"
+        "experiments/x.yaml:7:1: folds: unknown variant `leave-one-out`, expected one of `leave-one-user-out`, `k-fold`, `explicit`, `leave-one-user-out-subset`"
     );
     assert_eq!(
         error(&edit("  path: data/synthetic\n", "")),
@@ -893,6 +928,75 @@ fn explicit_folds_and_external_test_data() {
             .expect_err("feature missing")
             .to_string(),
         "experiments/x.yaml:8:17: test-dataset.path: feature `right_thigh_angle` is not in the test dataset (it has: left_thigh_angle)"
+    );
+}
+
+/// `leave-one-user-out-subset` plans those runs of the full leave-one-user-out (same ids, in the
+/// dataset's user order) that hold out a listed user; bad lists are named where they are.
+#[test]
+fn a_leave_one_user_out_subset_plans_runs_of_the_full_one() {
+    let subset = "folds: { leave-one-user-out-subset: { test-users: [u04, u02] } }";
+    let spec = parse(&edit("folds: leave-one-user-out", subset)).expect("valid");
+    let data = synthetic();
+    let runs = plan(&spec, &data);
+    let full = plan(&parse(BASE).expect("valid"), &data);
+    // 2 models × 2 seeds × 2 listed users.
+    assert_eq!(runs.len(), 2 * 2 * 2);
+    let held = |r: &RunPlan| match &r.fold {
+        FoldSpec::LeaveOneUserOut { test_user } => test_user.clone(),
+        other => panic!("not a leave-one-user-out fold: {other:?}"),
+    };
+    let expected: Vec<String> = full
+        .iter()
+        .filter(|r| ["u02", "u04"].contains(&held(r).as_str()))
+        .map(|r| r.id.to_string())
+        .collect();
+    assert_eq!(ids(&runs), expected);
+    assert_eq!(held(&runs[0]), "u02", "the dataset's order, not the list's");
+
+    let e = error(&edit(
+        "folds: leave-one-user-out",
+        "folds: { leave-one-user-out-subset: { test-users: [] } }",
+    ));
+    assert!(
+        e.starts_with("experiments/x.yaml:7:")
+            && e.ends_with(
+                "folds.leave-one-user-out-subset.test-users: test-users must list at least one user"
+            ),
+        "{e}"
+    );
+    let e = error(&edit(
+        "folds: leave-one-user-out",
+        "folds: { leave-one-user-out-subset: { test-users: [u01, u01] } }",
+    ));
+    assert!(
+        e.ends_with("folds.leave-one-user-out-subset.test-users[1]: user `u01` is listed twice"),
+        "{e}"
+    );
+    let unknown = parse(&edit(
+        "folds: leave-one-user-out",
+        "folds: { leave-one-user-out-subset: { test-users: [u01, u09] } }",
+    ))
+    .expect("valid without data");
+    let e = unknown
+        .validate_against(&data)
+        .expect_err("u09 is unknown")
+        .to_string();
+    assert!(
+        e.ends_with(
+            "folds.leave-one-user-out-subset.test-users[1]: user `u09` is not in the dataset"
+        ),
+        "{e}"
+    );
+    // The self-labelling days choose their users with new-users, not folds.
+    let days = days("", "").replace(
+        "folds: leave-one-user-out",
+        "folds: { leave-one-user-out-subset: { test-users: [u01] } }",
+    );
+    let e = error(&days);
+    assert!(
+        e.contains("folds: self-labelling-days makes each new user the test user in turn"),
+        "{e}"
     );
 }
 
