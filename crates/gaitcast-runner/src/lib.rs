@@ -11,7 +11,9 @@
 //! - [`results`]: the Parquet files of a run (the registry's contract);
 //! - [`progress`]: the typed events an execution reports ([`Progress`], the one-line
 //!   [`RunSummary`] of a finished run); the runner never prints;
-//! - [`queue`]: `queue add` and `worker`.
+//! - [`queue`]: `queue add` and `worker`;
+//! - [`headline`]: an experiment's headline numbers and whether they show the paper's effects
+//!   (what `gaitcast quickstart` prints).
 
 pub mod claims;
 pub mod compare;
@@ -20,6 +22,7 @@ pub mod error;
 pub mod evaluate;
 pub mod execute;
 pub mod executor;
+pub mod headline;
 pub mod progress;
 pub mod queue;
 pub mod report;
