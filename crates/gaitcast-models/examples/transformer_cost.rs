@@ -1,0 +1,246 @@
+//! What a Transformer costs against the TCN, both designs side by side in one run (issue 14,
+//! item 2): seconds per optimiser step at the TCN's shape (batch 32 × (56 + 512) samples) and
+//! seconds per training epoch at each design's default shape, on the HuGaDB fold that holds out
+//! one user (`--data`) or on the synthetic protocol.
+//!
+//! ```text
+//! cargo run --example transformer_cost -- [--data data/hugadb-v1 --hold-out p01]
+//!     [--steps 5 --reps 2 --old-steps 1 --old-epoch-steps 10 --epochs 1]
+//!     [--queries 11 --decoder-layers 2]
+//! ```
+//!
+//! - step: the TCN and the banded design run one warm-up epoch of `--steps` steps, then
+//!   `--reps` timed epochs of `--steps` (median and minimum of seconds per step); the
+//!   per-window design runs `--old-steps` steps without a warm-up (a step at this shape takes
+//!   about a minute and 12 GB on two cores; 0 skips it).
+//! - epoch: one whole epoch without validation of the TCN (32 × 512) and of the banded design
+//!   (32 × 512); the per-window design at its own default (8 × 64) for `--old-epoch-steps`
+//!   steps, its epoch extrapolated from the steps a whole epoch holds (the crops of that shape
+//!   over the training sequences, grouped eight at a time).
+//!
+//! The load average is printed first and last: other work on the machine slows every figure,
+//! which is why only ratios measured in the same run are compared. Prints numbers only.
+
+use std::time::Instant;
+
+use gaitcast_data::Sequence;
+use gaitcast_data::store::Dataset;
+use gaitcast_data::synth::{SynthConfig, generate};
+use gaitcast_models::transformer::TransformerDesign;
+use gaitcast_models::{
+    Architecture, TcnConfig, TrainConfig, TransformerConfig, train_with_progress,
+};
+
+fn arg(name: &str, default: usize) -> usize {
+    text_arg(name)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn text_arg(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// Per-step seconds of the epochs after `warmup` (median, min), the steps of the last epoch,
+/// and the seconds of each epoch.
+fn timed(
+    arch: &Architecture,
+    features: &[String],
+    fit: &[&Sequence],
+    cfg: &TrainConfig,
+    warmup: usize,
+) -> Result<(f64, f64, usize, Vec<f64>), Box<dyn std::error::Error>> {
+    let mut per_step = Vec::new();
+    let mut seconds = Vec::new();
+    let mut steps = 0;
+    let cfg = cfg.clone().with_val_auroc(false);
+    train_with_progress(arch, features, fit, &[], &cfg, &mut |e| {
+        if e.epoch > warmup && e.steps > 0 {
+            per_step.push(e.seconds / e.steps as f64);
+        }
+        seconds.push(e.seconds);
+        steps = e.steps;
+    })?;
+    let min = per_step.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok((median(per_step), min, steps, seconds))
+}
+
+/// Optimiser steps in one epoch at batch × crop over `fit` for input window M + 1: the first
+/// crop of a sequence scores M + crop steps, the others crop each (the random phase moves the
+/// count by at most one per sequence); crops at a sequence start and the others batch apart.
+fn epoch_steps(fit: &[&Sequence], m: usize, crop: usize, batch: usize) -> usize {
+    let (mut starts, mut rest) = (0usize, 0usize);
+    for s in fit {
+        if s.is_empty() {
+            continue;
+        }
+        starts += 1;
+        rest += s.len().saturating_sub(m + crop).div_ceil(crop);
+    }
+    starts.div_ceil(batch) + rest.div_ceil(batch)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let steps = arg("--steps", 5);
+    let reps = arg("--reps", 2);
+    let old_steps = arg("--old-steps", 1);
+    let old_epoch_steps = arg("--old-epoch-steps", 10);
+    let features = vec![
+        "left_thigh_angle".to_string(),
+        "right_thigh_angle".to_string(),
+    ];
+    println!("load average at the start: {}", load_average());
+    let seqs = match text_arg("--data") {
+        Some(dir) => Dataset::open(&dir)?.load_all()?,
+        None => generate(&SynthConfig {
+            users: 5,
+            seed: 0,
+            rate_hz: 30.0,
+        })?,
+    };
+    let hold_out = text_arg("--hold-out").unwrap_or_else(|| "u01".into());
+    let fit: Vec<&Sequence> = seqs
+        .iter()
+        .filter(|s| s.user.as_str() != hold_out)
+        .collect();
+    let samples: usize = fit.iter().map(|s| s.len()).sum();
+    println!(
+        "training on {} sequences ({samples} samples), every user but {hold_out}; RAYON_NUM_THREADS {}",
+        fit.len(),
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into())
+    );
+    let tcn = Architecture::Tcn(TcnConfig::new(2));
+    // `--queries` and `--decoder-layers` try other decoder sizes of the banded design.
+    let defaults = TransformerConfig::new(2);
+    let banded = Architecture::Transformer(
+        defaults
+            .clone()
+            .with_design(Some(TransformerDesign::Banded))
+            .with_decoder_queries(arg("--queries", defaults.decoder_queries))
+            .with_decoder_layers(arg("--decoder-layers", defaults.decoder_layers)),
+    );
+    println!("banded: {banded:?}");
+    let old = Architecture::Transformer(TransformerConfig::new(2));
+
+    // Per step at the TCN's shape.
+    let base = TrainConfig::new();
+    let capped = base
+        .clone()
+        .with_max_epochs(reps + 1)
+        .with_patience(reps + 1)
+        .with_max_steps_per_epoch(Some(steps));
+    println!(
+        "per step at batch {} × ({} + {}):",
+        base.batch_size,
+        tcn.input_window() - 1,
+        base.crop_len
+    );
+    let (tcn_step, tcn_min, _, _) = timed(&tcn, &features, &fit, &capped, 1)?;
+    println!(
+        "  tcn     {:8.1} ms median, {:8.1} min",
+        tcn_step * 1e3,
+        tcn_min * 1e3
+    );
+    let (banded_step, banded_min, _, _) = timed(&banded, &features, &fit, &capped, 1)?;
+    println!(
+        "  banded  {:8.1} ms median, {:8.1} min; banded / tcn = {:.2} (min {:.2})",
+        banded_step * 1e3,
+        banded_min * 1e3,
+        banded_step / tcn_step,
+        banded_min / tcn_min
+    );
+    let old_step = if old_steps > 0 {
+        let cfg = base
+            .clone()
+            .with_max_epochs(1)
+            .with_max_steps_per_epoch(Some(old_steps));
+        let (s, _, _, _) = timed(&old, &features, &fit, &cfg, 0)?;
+        println!(
+            "  window  {:8.1} ms ({old_steps} steps, no warm-up); per-window / tcn = {:.1}, \
+             per-window / banded = {:.1}",
+            s * 1e3,
+            s / tcn_step,
+            s / banded_step
+        );
+        s
+    } else {
+        f64::NAN
+    };
+    println!(
+        "RESULT step tcn_s={tcn_step:.6} banded_s={banded_step:.6} window_s={old_step:.6} \
+         banded_over_tcn={:.3} window_over_tcn={:.3}",
+        banded_step / tcn_step,
+        old_step / tcn_step
+    );
+
+    if arg("--epochs", 1) == 0 {
+        println!("load average at the end: {}", load_average());
+        return Ok(());
+    }
+    // Per epoch at each design's default shape, no validation.
+    println!("per epoch (no validation):");
+    let one = base.clone().with_max_epochs(1);
+    let t0 = Instant::now();
+    let (_, _, tcn_steps, s) = timed(&tcn, &features, &fit, &one, 0)?;
+    let tcn_epoch = s[0];
+    println!(
+        "  tcn     {tcn_epoch:8.2} s, {tcn_steps} steps of 32 × 512 ({:.2} s with the call)",
+        t0.elapsed().as_secs_f64()
+    );
+    let (_, _, banded_steps, s) = timed(&banded, &features, &fit, &one, 0)?;
+    let banded_epoch = s[0];
+    println!(
+        "  banded  {banded_epoch:8.2} s, {banded_steps} steps of 32 × 512; banded / tcn = {:.2}",
+        banded_epoch / tcn_epoch
+    );
+    let old_epoch = if old_epoch_steps > 0 {
+        let small = TrainConfig::transformer();
+        let cfg = small
+            .clone()
+            .with_max_epochs(1)
+            .with_max_steps_per_epoch(Some(old_epoch_steps));
+        let (per_step, _, done, _) = timed(&old, &features, &fit, &cfg, 0)?;
+        let full = epoch_steps(&fit, 56, small.crop_len, small.batch_size);
+        let epoch = per_step * full as f64;
+        println!(
+            "  window  {epoch:8.2} s extrapolated: {done} steps of {} × {} at {:.1} ms, × {full} \
+             steps in a whole epoch; per-window / tcn = {:.1}, per-window / banded = {:.1}",
+            small.batch_size,
+            small.crop_len,
+            per_step * 1e3,
+            epoch / tcn_epoch,
+            epoch / banded_epoch
+        );
+        epoch
+    } else {
+        f64::NAN
+    };
+    println!(
+        "RESULT epoch tcn_s={tcn_epoch:.4} banded_s={banded_epoch:.4} window_s={old_epoch:.4} \
+         banded_over_tcn={:.3} window_over_tcn={:.3} window_over_banded={:.3}",
+        banded_epoch / tcn_epoch,
+        old_epoch / tcn_epoch,
+        old_epoch / banded_epoch
+    );
+    println!("load average at the end: {}", load_average());
+    Ok(())
+}
