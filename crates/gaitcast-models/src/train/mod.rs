@@ -80,8 +80,6 @@ pub use summary::{
 };
 
 use fit::run;
-#[cfg(test)]
-use fit::{input_tensor, read_f32};
 use summary::chance_loss;
 
 /// A trained model and its log.
