@@ -627,7 +627,7 @@ mod tests {
         };
         assert!(
             compare(&data)
-                .expect_err("twice")
+                .err().expect("twice")
                 .to_string()
                 .contains("unique")
         );
