@@ -627,7 +627,8 @@ mod tests {
         };
         assert!(
             compare(&data)
-                .err().expect("twice")
+                .err()
+                .expect("twice")
                 .to_string()
                 .contains("unique")
         );
