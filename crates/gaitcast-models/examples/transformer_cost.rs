@@ -60,6 +60,9 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Per-step seconds (median, min), steps of the last epoch, seconds of each epoch.
+type Timing = (f64, f64, usize, Vec<f64>);
+
 /// Per-step seconds of the epochs after `warmup` (median, min), the steps of the last epoch,
 /// and the seconds of each epoch.
 fn timed(
@@ -68,7 +71,7 @@ fn timed(
     fit: &[&Sequence],
     cfg: &TrainConfig,
     warmup: usize,
-) -> Result<(f64, f64, usize, Vec<f64>), Box<dyn std::error::Error>> {
+) -> Result<Timing, Box<dyn std::error::Error>> {
     let mut per_step = Vec::new();
     let mut seconds = Vec::new();
     let mut steps = 0;
