@@ -55,7 +55,7 @@ pub fn bars_enabled() -> bool {
         ProgressMode::Auto => {
             std::io::stdout().is_terminal()
                 && std::io::stderr().is_terminal()
-                && std::env::var("TERM").map_or(true, |t| t != "dumb")
+                && std::env::var("TERM").ok().is_none_or(|t| t != "dumb")
         }
     }
 }

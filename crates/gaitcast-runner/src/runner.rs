@@ -167,7 +167,7 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
 #[derive(Debug, Clone)]
 pub enum Outcome {
     /// Done and committed: what its registry rows say, in one line's worth.
-    Done(RunSummary),
+    Done(Box<RunSummary>),
     Failed {
         error: String,
     },
@@ -194,7 +194,7 @@ fn report_outcome(
             plan,
             index,
             pending,
-            summary,
+            summary: summary.as_ref(),
         },
         Outcome::Failed { error } => Progress::RunFailed {
             plan,
@@ -407,7 +407,7 @@ fn run_one(
     let wall = clock.elapsed().as_secs_f64();
     let (outcome, rec) = match result {
         Ok(results) => (
-            Outcome::Done(summarize(plan, &results, wall)),
+            Outcome::Done(Box::new(summarize(plan, &results, wall))),
             record(planned, plan, RunStatus::Done, None, &started, wall),
         ),
         Err(e) => {

@@ -33,7 +33,7 @@ enum Seen {
     },
     Finished {
         run: String,
-        summary: RunSummary,
+        summary: Box<RunSummary>,
     },
     Other(String),
 }
@@ -70,7 +70,7 @@ impl Seen {
             },
             Progress::RunFinished { plan, summary, .. } => Seen::Finished {
                 run: plan.id.to_string(),
-                summary: summary.clone(),
+                summary: Box::new(summary.clone()),
             },
             other => Seen::Other(format!("{other:?}")),
         }
