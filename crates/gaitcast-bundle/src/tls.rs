@@ -294,6 +294,15 @@ pub fn issue(
 
     let mut names: Vec<String> = LOOPBACK_NAMES.iter().map(|n| n.to_string()).collect();
     for name in extra_names {
+        if !is_san(name) {
+            return Err(BundleError::Certificate {
+                path: dir.to_path_buf(),
+                message: format!(
+                    "subject alternative name {name:?}: give an IP address or a DNS name \
+                     (labels of letters, digits and '-', separated by dots)"
+                ),
+            });
+        }
         if !names.contains(name) {
             names.push(name.clone());
         }
@@ -325,6 +334,24 @@ pub fn issue(
     fs::write(&identity.cert, cert.pem())
         .map_err(BundleError::io(&identity.cert, "write the certificate"))?;
     Ok(identity)
+}
+
+/// An IP address, or a DNS name: dot-separated labels of 1 to 63 letters, digits and '-' that
+/// neither start nor end with '-', 253 characters at most. rcgen would take any string and
+/// write it as a DNS name no TLS client can ever match.
+fn is_san(name: &str) -> bool {
+    if name.parse::<std::net::IpAddr>().is_ok() {
+        return true;
+    }
+    !name.is_empty()
+        && name.len() <= 253
+        && name.split('.').all(|label| {
+            !label.is_empty()
+                && label.len() <= 63
+                && !label.starts_with('-')
+                && !label.ends_with('-')
+                && label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+        })
 }
 
 /// From a minute ago (clocks differ a little) to `days` from now.

@@ -60,8 +60,10 @@ enum Command {
     /// Catalog upkeep.
     #[command(subcommand)]
     Registry(cmd::registry::RegistryCommand),
-    /// The main job on embedded defaults: synthetic data, the real HuGaDB import when the raw
-    /// files are beside the checkout, the quick paper experiments, the registry.
+    /// The main job on embedded defaults: with the HuGaDB files beside the checkout, their
+    /// import, the real-data quick experiment (4 leave-one-user-out folds, TCN vs RF), its suit
+    /// replay, the reports and a printed headline; without them (or with --synthetic) the
+    /// synthetic quick experiments.
     Quickstart(cmd::quickstart::QuickstartArgs),
     /// The lab's signing keys for model bundles, suits' own keys and their enrollment.
     #[command(subcommand)]

@@ -19,17 +19,24 @@ const FORBIDDEN: [&str; 4] = [
 
 fn metadata() -> Value {
     let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
-    let out = Command::new(env!("CARGO"))
-        .args([
-            "metadata",
-            "--format-version",
-            "1",
-            "--offline",
-            "--manifest-path",
-        ])
-        .arg(manifest)
-        .output()
-        .expect("run cargo metadata");
+    let run = |offline: bool| {
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["metadata", "--format-version", "1"]);
+        if offline {
+            cmd.arg("--offline");
+        }
+        cmd.arg("--manifest-path")
+            .arg(manifest)
+            .output()
+            .expect("run cargo metadata")
+    };
+    // Offline first (no network in the common case); `cargo metadata` needs the manifests of
+    // every platform's packages, and a build only downloads the host's, so a fresh cache may lack
+    // some (e.g. android_system_properties): then ask the registry once.
+    let mut out = run(true);
+    if !out.status.success() {
+        out = run(false);
+    }
     assert!(
         out.status.success(),
         "cargo metadata failed: {}",
