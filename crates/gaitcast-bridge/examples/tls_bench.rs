@@ -15,7 +15,6 @@
 //! suit starts, to accepted.
 
 #[path = "../../gaitcast-bundle/tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use std::time::{Duration, Instant};

@@ -187,7 +187,7 @@ pub struct Day0Store {
 /// The result of looking at a committed folder.
 enum Found {
     Missing,
-    Valid(Fitted),
+    Valid(Box<Fitted>),
     Damaged(String),
 }
 
@@ -294,7 +294,7 @@ impl Day0Store {
             Ok(rows) => rows.into_iter().map(|(_, r)| r).collect(),
             Err(e) => return Found::Damaged(format!("{}: {}", e.path.display(), e.message)),
         };
-        Found::Valid((model, log))
+        Found::Valid(Box::new((model, log)))
     }
 
     /// Moves a folder that failed its check aside (kept for a look), with the store's claim held.
@@ -381,6 +381,7 @@ impl Day0Store {
         let mut said_waiting = false;
         let claim = loop {
             if let Found::Valid(f) = self.look(key) {
+                let f = *f;
                 return Ok((f, Source::Reused));
             }
             let claim_id = Self::claim_id(key);
@@ -399,7 +400,7 @@ impl Day0Store {
         // Under the claim: committed meanwhile, or damaged (moved aside now, so no worker moves
         // aside a folder another one just committed).
         match self.look(key) {
-            Found::Valid(f) => return Ok((f, Source::Reused)),
+            Found::Valid(f) => return Ok((*f, Source::Reused)),
             Found::Missing => {}
             Found::Damaged(why) => {
                 say(

@@ -254,9 +254,10 @@ fn shared_plans(update: &str, seqs: &[Sequence]) -> Vec<RunPlan> {
 
 /// A run's rows as files, and what of them is not a timing: the days' and fits' Parquet bytes,
 /// and the training log without its seconds (bit patterns, so NaN compares).
-fn comparable(
-    results: &RunResults,
-) -> (Vec<u8>, Vec<u8>, Vec<(i32, u64, Option<u64>, Option<u64>)>) {
+/// A training-log row without its seconds: epoch and the bits of its losses.
+type LogBits = (i32, u64, Option<u64>, Option<u64>);
+
+fn comparable(results: &RunResults) -> (Vec<u8>, Vec<u8>, Vec<LogBits>) {
     let dir = tempfile::tempdir().expect("temp dir");
     results
         .write(
@@ -404,7 +405,8 @@ fn a_damaged_or_incomplete_shared_day0_model_is_trained_again_never_used() {
     bytes[last] ^= 0x01;
     std::fs::write(&weights, &bytes).expect("damages");
     // A folder without its manifest (day0.json is written last): never complete.
-    let damages: [(&str, Box<dyn Fn()>); 2] = [
+    type Damage<'a> = (&'a str, Box<dyn Fn() + 'a>);
+    let damages: [Damage; 2] = [
         ("sha256", Box::new(|| {})),
         (
             "day0.json",

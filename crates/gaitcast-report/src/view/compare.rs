@@ -427,7 +427,9 @@ pub(crate) fn sweep(data: &SweepData) -> Result<SweepView> {
     for ((label, _), v) in &scores {
         by_variant.entry(label).or_default().push(*v);
     }
-    let stats: Vec<(usize, f64, Option<(f64, f64)>)> = data
+    // (runs, mean, 95 % interval) per variant.
+    type VariantStats = (usize, f64, Option<(f64, f64)>);
+    let stats: Vec<VariantStats> = data
         .variants
         .iter()
         .map(|v| {
