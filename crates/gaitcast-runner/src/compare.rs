@@ -300,6 +300,40 @@ fn one_run(reg: &Registry, what: &str, reference: &str) -> Result<RunRow, Runner
     }
 }
 
+/// An experiment's runs (all, or one model's) as the columns of one item: one column per
+/// sweep variant, or one column named after the reference when nothing is swept.
+fn columns_of(
+    reference: &str,
+    experiment: &str,
+    plain_kind: &'static str,
+    runs: Vec<RunRow>,
+    spec_yaml: Option<&str>,
+) -> Resolved {
+    let keys = sweep_keys(spec_yaml, experiment);
+    let groups = group_runs(runs, &keys);
+    let single = groups.len() == 1;
+    Resolved {
+        reference: reference.to_owned(),
+        kind: if keys.is_empty() {
+            plain_kind
+        } else {
+            "sweep variant"
+        },
+        experiment: experiment.to_owned(),
+        columns: groups
+            .into_iter()
+            .map(|g| {
+                let label = if single && g.values.is_empty() {
+                    reference.to_owned()
+                } else {
+                    format!("{experiment}:{}", variant_name(&g.model, &g.values))
+                };
+                (label, g)
+            })
+            .collect(),
+    }
+}
+
 fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
     let what = "compare item";
     let known = |reg: &Registry| -> Result<String, RunnerError> {
@@ -335,29 +369,13 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
                 }
             )));
         }
-        let keys = sweep_keys(spec_of(exp)?.as_deref(), exp);
-        let groups = group_runs(runs, &keys);
-        let single = groups.len() == 1;
-        return Ok(Resolved {
-            reference: reference.to_owned(),
-            kind: if keys.is_empty() {
-                "experiment:model"
-            } else {
-                "sweep variant"
-            },
-            experiment: exp.to_owned(),
-            columns: groups
-                .into_iter()
-                .map(|g| {
-                    let label = if single && g.values.is_empty() {
-                        reference.to_owned()
-                    } else {
-                        format!("{exp}:{}", variant_name(&g.model, &g.values))
-                    };
-                    (label, g)
-                })
-                .collect(),
-        });
+        return Ok(columns_of(
+            reference,
+            exp,
+            "experiment:model",
+            runs,
+            spec_of(exp)?.as_deref(),
+        ));
     }
     if ExperimentName::new(reference).is_ok() && reg.experiment(reference)?.is_some() {
         let runs = experiment_runs(reg, reference)?;
@@ -366,29 +384,13 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
                 "{what} `{reference}`: experiment `{reference}` has no runs yet (`gaitcast run` it first)"
             )));
         }
-        let keys = sweep_keys(spec_of(reference)?.as_deref(), reference);
-        let groups = group_runs(runs, &keys);
-        let single = groups.len() == 1;
-        return Ok(Resolved {
-            reference: reference.to_owned(),
-            kind: if keys.is_empty() {
-                "experiment"
-            } else {
-                "sweep variant"
-            },
-            experiment: reference.to_owned(),
-            columns: groups
-                .into_iter()
-                .map(|g| {
-                    let label = if single && g.values.is_empty() {
-                        reference.to_owned()
-                    } else {
-                        format!("{reference}:{}", variant_name(&g.model, &g.values))
-                    };
-                    (label, g)
-                })
-                .collect(),
-        });
+        return Ok(columns_of(
+            reference,
+            reference,
+            "experiment",
+            runs,
+            spec_of(reference)?.as_deref(),
+        ));
     }
     let runs = if reference.is_empty() {
         Vec::new()
