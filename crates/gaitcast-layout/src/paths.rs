@@ -30,6 +30,7 @@ pub fn is_safe_name(name: &str) -> bool {
 /// <root>/suit-evals/<id>/         suit replays of held-out users
 /// <root>/suits/<device>/          what the lab last published to a suit, its sequence counter
 ///                                 and its enrolled public key (suit.pub)
+/// <root>/shared/day0/<key>/       day-0 models shared by the self-labelling runs that train them
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RegistryLayout {
@@ -57,6 +58,8 @@ impl RegistryLayout {
     pub const EXECUTIONS_LOG: &'static str = "executions.jsonl";
     /// The folder of Slurm submissions.
     pub const SLURM_DIR: &'static str = "slurm";
+    /// The folder of what runs share (outside `runs/`, so no catalog walk lists it).
+    pub const SHARED_DIR: &'static str = "shared";
     /// The file a complete run folder is marked by (written last).
     pub const RUN_JSON: &'static str = "run.json";
     /// The prefix of a run folder being written.
@@ -157,6 +160,16 @@ impl RegistryLayout {
     pub fn suit_eval_staging(&self, id: &str, pid: u32) -> PathBuf {
         self.suit_evals()
             .join(format!("{}{id}-{pid}", Self::TMP_RUN_PREFIX))
+    }
+
+    /// The folder of what runs share (day-0 models, ...).
+    pub fn shared(&self) -> PathBuf {
+        self.root.join(Self::SHARED_DIR)
+    }
+
+    /// The store of shared day-0 models of the self-labelling runs (one folder per key).
+    pub fn shared_day0(&self) -> PathBuf {
+        self.shared().join("day0")
     }
 
     /// The folder of per-suit lab state.
@@ -282,6 +295,12 @@ mod tests {
         ] {
             assert!(!is_safe_name(bad), "{bad}");
         }
+    }
+
+    #[test]
+    fn shared_day0_is_under_the_root() {
+        let layout = RegistryLayout::new("/r");
+        assert_eq!(layout.shared_day0(), Path::new("/r/shared/day0"));
     }
 
     #[test]

@@ -233,7 +233,7 @@ impl Day0Store {
 
     /// `registry/shared/day0`.
     pub fn dir(&self) -> PathBuf {
-        self.layout.root().join("shared").join("day0")
+        self.layout.shared_day0()
     }
 
     /// The committed folder of `key`.
