@@ -13,9 +13,16 @@
 # over `read_parquet` of every run's `metrics.parquet`; for the rebuild, the same kinds read into
 # tables of a fresh file) where `import duckdb` works, and against the 1,000-run figure.
 #
-#   bench/registry.sh                 # SIZES="1000 10000" REPS=5 WORK=<fresh temp folder>
+#   bench/registry.sh                 # SIZES="1000 10000" REPS=5 WORK=<fresh folder under /tmp>
 #   SIZES="1000" REPS=3 bench/registry.sh
 #   SKIP_BUILD=1 bench/registry.sh    # with the binaries already in $CARGO_TARGET_DIR
+#   REUSE=1 WORK=/tmp/reg bench/registry.sh   # keep the run folders a previous run generated
+#   BASELINE_BIN=/tmp/old bench/registry.sh   # also time another build's `gaitcast` and
+#                                             # `registry_bench` (say, DuckDB at -O0) on the
+#                                             # same catalogs, back to back
+#
+# The run folders are generated on every core (10,000 runs: 50,000 Parquet files, about 0.6 GB
+# and a minute or two); the rebuild then makes the catalog they are timed on.
 #
 # Nothing here asserts a time: it prints figures and ratios measured back to back in one run.
 set -euo pipefail
@@ -28,12 +35,20 @@ WORK="${WORK:-$(mktemp -d /tmp/gaitcast-registry-bench.XXXXXX)}"
 mkdir -p "$WORK"
 
 # SKIP_BUILD=1 uses the binaries already built (another build may hold cargo's lock).
-if [ "${SKIP_BUILD:-0}" != 1 ]; then
+if [ "${SKIP_BUILD:-0}" != 1 ] && [ "$GAITCAST" != none ]; then
     cargo build --workspace --quiet
     cargo build --example registry_bench --quiet
 fi
-GAITCAST="$CARGO_TARGET_DIR/debug/gaitcast"
-TOOL="$CARGO_TARGET_DIR/debug/examples/registry_bench"
+# GAITCAST=none: no CLI (the rebuild and the `query` process through the tool alone), for a
+# build of the registry crate on its own, e.g. against another DuckDB library.
+GAITCAST="${GAITCAST:-$CARGO_TARGET_DIR/debug/gaitcast}"
+TOOL="${TOOL:-$CARGO_TARGET_DIR/debug/examples/registry_bench}"
+
+BASELINE_BIN="${BASELINE_BIN:-}"
+if [ -n "$BASELINE_BIN" ] && { ! [ -x "$BASELINE_BIN/gaitcast" ] || ! [ -x "$BASELINE_BIN/registry_bench" ]; }; then
+    echo "BASELINE_BIN=$BASELINE_BIN needs gaitcast and registry_bench in it" >&2
+    exit 2
+fi
 
 HAVE_PY_DUCKDB=0
 if python3 -c "import duckdb" 2>/dev/null; then
@@ -42,7 +57,7 @@ if python3 -c "import duckdb" 2>/dev/null; then
 else
     echo "baseline: no duckdb module for Python (pip install duckdb); ratios against 1,000 runs only"
 fi
-echo "work folder: $WORK; load: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "work folder: $WORK; load: $(cut -d' ' -f1-3 /proc/loadavg); $(nproc) cores"
 
 # Median wall time in ms of a command run REPS times (in its own process each time).
 wall_ms() {
@@ -121,29 +136,58 @@ record() { echo "$1 $2 $3" | tee -a "$RESULTS"; }
 
 for N in $SIZES; do
     DIR="$WORK/n$N"
-    rm -rf "$DIR"
-    mkdir -p "$DIR"
-    echo "== $N runs =="
-    "$TOOL" generate "$DIR/registry" --runs "$N" | sed 's/^/  /'
+    echo "== $N runs (load $(cut -d' ' -f1-3 /proc/loadavg)) =="
+    # The run `index-one` adds (bench<N>) is taken out again, so a reused folder holds N runs.
+    have=$(find "$DIR/registry/runs" -mindepth 1 -maxdepth 1 -name 'bench*' ! -name "bench$(printf %06d "$N")" 2>/dev/null | wc -l)
+    if [ "${REUSE:-0}" = 1 ] && [ "$have" = "$N" ]; then
+        rm -rf "$DIR/registry/runs/bench$(printf %06d "$N")"
+        echo "  reusing the $N run folders under $DIR/registry/runs"
+    else
+        rm -rf "$DIR"
+        mkdir -p "$DIR"
+        "$TOOL" generate "$DIR/registry" --runs "$N" | sed 's/^/  /'
+    fi
     du -sh "$DIR/registry/runs" | sed 's/^/  on disk: /'
-    start=$(date +%s.%N)
-    (cd "$DIR" && "$GAITCAST" registry rebuild) | sed 's/^/  /'
-    end=$(date +%s.%N)
-    record "$N" rebuild_ms "$(python3 -c "print(f'{($end - $start) * 1e3:.1f}')")"
+    if [ "$GAITCAST" != none ]; then
+        start=$(date +%s.%N)
+        (cd "$DIR" && "$GAITCAST" registry rebuild) | sed 's/^/  /'
+        end=$(date +%s.%N)
+        record "$N" rebuild_ms "$(python3 -c "print(f'{($end - $start) * 1e3:.1f}')")"
+    else
+        start=$(date +%s.%N)
+        "$TOOL" rebuild "$DIR/registry" | sed 's/^/  /'
+        end=$(date +%s.%N)
+        record "$N" rebuild_ms "$(python3 -c "print(f'{($end - $start) * 1e3:.1f}')")"
+    fi
     du -h "$DIR/registry/gaitcast.duckdb" | sed 's/^/  catalog: /'
     "$TOOL" time "$DIR/registry" --reps "$REPS" | while read -r name median _min rest; do
         record "$N" "${name}_ms" "$median"
     done
-    record "$N" cli_select_1_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "SELECT 1")"
-    record "$N" cli_auroc_curve_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query \
-        "SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics WHERE metric = 'auroc' AND class = 'macro' GROUP BY ALL ORDER BY model, \"offset\"")"
+    AUROC_SQL="SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics WHERE metric = 'auroc' AND class = 'macro' GROUP BY ALL ORDER BY model, \"offset\""
+    if [ "$GAITCAST" != none ]; then
+        record "$N" cli_select_1_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "SELECT 1")"
+        record "$N" cli_auroc_curve_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "$AUROC_SQL")"
+    fi
+    record "$N" tool_select_1_ms "$(wall_ms "$TOOL" query "$DIR/registry" "SELECT 1")"
+    record "$N" tool_auroc_curve_ms "$(wall_ms "$TOOL" query "$DIR/registry" "$AUROC_SQL")"
     if [ "$HAVE_PY_DUCKDB" = 1 ]; then
         python_baseline "$DIR/registry" | while read -r name median _rest; do
             record "$N" "${name}_ms" "$median"
         done
     fi
+    if [ -n "$BASELINE_BIN" ]; then
+        # The other build on the same catalog, right after this one's figures.
+        "$BASELINE_BIN/registry_bench" time "$DIR/registry" --reps "$REPS" | while read -r name median _min rest; do
+            record "$N" "base_${name}_ms" "$median"
+        done
+        record "$N" base_cli_select_1_ms "$(cd "$DIR" && wall_ms "$BASELINE_BIN/gaitcast" query "SELECT 1")"
+    fi
     record "$N" index_run_ms "$("$TOOL" index-one "$DIR/registry" --index "$N" | cut -d' ' -f2)"
-    record "$N" cli_registry_index_ms "$(cd "$DIR" && wall_ms "$GAITCAST" registry index)"
+    if [ "$GAITCAST" != none ]; then
+        record "$N" cli_registry_index_ms "$(cd "$DIR" && wall_ms "$GAITCAST" registry index)"
+    fi
+    record "$N" index_new_ms "$("$TOOL" index-new "$DIR/registry" | cut -d' ' -f2)"
+    echo "  load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 done
 
 echo
@@ -157,16 +201,26 @@ for line in open(path):
     fig[(int(n), name)] = float(value)
 rows = [
     ("gaitcast query \"SELECT 1\" (process)", "cli_select_1_ms", None),
+    ("registry_bench query \"SELECT 1\" (process, registry crate alone)", "tool_select_1_ms", None),
     ("Registry::open_read_only", "open_read_only_ms", None),
     ("SELECT 1 on an open registry", "select_1_ms", None),
     ("AUROC curve over run_metrics", "auroc_curve_run_metrics_ms", "py_auroc_curve_run_metrics_ms"),
     ("  the same through gaitcast query (process)", "cli_auroc_curve_ms", "py_auroc_curve_run_metrics_ms"),
+    ("  the same through registry_bench query (process)", "tool_auroc_curve_ms", "py_auroc_curve_run_metrics_ms"),
     ("per-user AUROC over experiment_metrics", "per_user_experiment_metrics_ms", "py_per_user_experiment_metrics_ms"),
-    ("gaitcast registry rebuild", "rebuild_ms", "py_bulk_load_ms"),
+    ("registry rebuild (gaitcast registry rebuild; in-process with GAITCAST=none)", "rebuild_ms", "py_bulk_load_ms"),
     ("AUROC curve, gaitcast's catalog read by optimised DuckDB (Python)", "auroc_curve_run_metrics_ms", "pycat_auroc_curve_run_metrics_ms"),
     ("per-user AUROC, gaitcast's catalog read by optimised DuckDB (Python)", "per_user_experiment_metrics_ms", "pycat_per_user_experiment_metrics_ms"),
     ("index one new run (index_run)", "index_run_ms", None),
     ("gaitcast registry index, nothing new (process)", "cli_registry_index_ms", None),
+    ("open for writing + index_new, nothing new (in-process)", "index_new_ms", None),
+]
+base_rows = [
+    ("gaitcast query \"SELECT 1\" (process)", "cli_select_1_ms", "base_cli_select_1_ms"),
+    ("Registry::open_read_only", "open_read_only_ms", "base_open_read_only_ms"),
+    ("SELECT 1 on an open registry", "select_1_ms", "base_select_1_ms"),
+    ("AUROC curve over run_metrics", "auroc_curve_run_metrics_ms", "base_auroc_curve_run_metrics_ms"),
+    ("per-user AUROC over experiment_metrics", "per_user_experiment_metrics_ms", "base_per_user_experiment_metrics_ms"),
 ]
 first = sizes[0]
 head = "| figure | " + " | ".join(f"{n:,} runs" for n in sizes)
@@ -188,5 +242,15 @@ for label, key, base in rows:
     else:
         line += " | - | - |"
     print(line)
+if any(n == m and k.startswith("base_") for (m, k) in fig for n in sizes):
+    print()
+    print("| figure | " + " | ".join(f"{n:,} runs: this build / baseline build = ratio" for n in sizes) + " |")
+    print("|" + "---|" * (len(sizes) + 1))
+    for label, key, base in base_rows:
+        cells = []
+        for n in sizes:
+            a, b = fig.get((n, key)), fig.get((n, base))
+            cells.append(f"{a:.1f} / {b:.1f} = {a / b:.2f}" if a and b else "-")
+        print(f"| {label} | " + " | ".join(cells) + " |")
 EOF
 echo "raw figures: $RESULTS"

@@ -4,13 +4,23 @@
 //! ```text
 //! registry_bench generate <root> --runs N [--from K] [--seed S]
 //!     writes runs K..K+N under <root>/runs (each from one seeded template: run.json, metrics,
-//!     confusion, train_log, fits, predictions, model/) and the experiment `bench` listing runs
-//!     0..K+N (experiments/bench.yaml and .json), as the runner leaves them; prints the seconds
+//!     confusion, train_log, fits, predictions, model/; on every core) and the experiment
+//!     `bench` listing runs 0..K+N (experiments/bench.yaml and .json), as the runner leaves
+//!     them; prints the seconds
 //! registry_bench time <root> [--reps R]
 //!     opens the catalog read-only R times and runs the benchmark's queries R times each;
 //!     prints `<figure> <median ms> <min ms>` lines
 //! registry_bench index-one <root> --index K
 //!     writes run K and times `Registry::index_run` on it (the runner's per-run indexing)
+//! registry_bench index-new <root>
+//!     times opening the catalog for writing, `Registry::index_new` and closing it (what
+//!     `gaitcast registry index` does; with nothing new, its walk over the folders)
+//! registry_bench rebuild <root>
+//!     times `Registry::rebuild` in-process (what `gaitcast registry rebuild` does)
+//! registry_bench query <root> <sql>
+//!     what `gaitcast query` does in a small process: open for reading, compare the run folders
+//!     with the catalog's runs, run the statement, print its table (for timing the whole process
+//!     of a binary without the CLI's models and network stack linked in)
 //! ```
 //!
 //! A run of the template: one user of 15 (`u01`..`u15`), one of three models, 121 target-window
@@ -252,7 +262,8 @@ fn flag(args: &[String], name: &str) -> Option<usize> {
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: registry_bench generate|time|index-one <root> [options]";
+    let usage =
+        "usage: registry_bench generate|time|index-one|index-new|rebuild|query <root> [options]";
     let (Some(command), Some(root)) = (args.first(), args.get(1)) else {
         return Err(usage.to_owned());
     };
@@ -263,9 +274,26 @@ fn main() -> Result<(), String> {
             let runs = flag(&args, "--runs").ok_or("generate needs --runs N")?;
             let from = flag(&args, "--from").unwrap_or(0);
             let start = Instant::now();
-            for index in from..from + runs {
-                write_run(&root, index, seed)?;
-            }
+            // Every run is seeded by its index alone, so the cores can share the work (10,000
+            // runs are 50,000 Parquet files) without changing a byte of what is written.
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            std::thread::scope(|scope| {
+                let workers: Vec<_> = (0..threads)
+                    .map(|worker| {
+                        let root = &root;
+                        scope.spawn(move || {
+                            (from + worker..from + runs)
+                                .step_by(threads)
+                                .try_for_each(|index| write_run(root, index, seed).map(|_| ()))
+                        })
+                    })
+                    .collect();
+                workers.into_iter().try_for_each(|worker| {
+                    worker
+                        .join()
+                        .map_err(|_| "a generating thread panicked".to_owned())?
+                })
+            })?;
             write_experiment(&root, from + runs)?;
             println!("generate {:.3} s", start.elapsed().as_secs_f64());
         }
@@ -301,6 +329,50 @@ fn main() -> Result<(), String> {
             let start = Instant::now();
             registry.index_run(&dir).map_err(|e| e.to_string())?;
             println!("index_run {:.3}", ms_since(start));
+        }
+        "index-new" => {
+            let start = Instant::now();
+            let mut registry = Registry::open(&root).map_err(|e| e.to_string())?;
+            let report = registry.index_new().map_err(|e| e.to_string())?;
+            drop(registry);
+            println!(
+                "index_new {:.3} indexed={}",
+                ms_since(start),
+                report.indexed.len()
+            );
+        }
+        "rebuild" => {
+            let start = Instant::now();
+            let (_, report) = Registry::rebuild(&root).map_err(|e| e.to_string())?;
+            println!(
+                "rebuild {:.3} runs={} skipped={}",
+                ms_since(start),
+                report.indexed.len(),
+                report.skipped.len()
+            );
+        }
+        "query" => {
+            let sql = args.get(2).ok_or("query needs the SQL")?;
+            let registry = Registry::open_for_reading(&root).map_err(|e| e.to_string())?;
+            // `gaitcast query`'s check that every run folder is in the catalog.
+            let folders = std::fs::read_dir(root.join("runs"))
+                .map_err(|e| e.to_string())?
+                .flatten()
+                .filter(|entry| !entry.file_name().to_string_lossy().starts_with('.'))
+                .count();
+            let indexed = registry
+                .query("SELECT count(*) FROM runs")
+                .map_err(|e| e.to_string())?;
+            let indexed = indexed
+                .rows
+                .first()
+                .and_then(|row| row.first())
+                .and_then(|count| count.as_i64());
+            if indexed != i64::try_from(folders).ok() {
+                eprintln!("warning: run folders not in the catalog yet");
+            }
+            let result = registry.query(sql).map_err(|e| e.to_string())?;
+            print!("{}", result.to_table());
         }
         _ => return Err(usage.to_owned()),
     }

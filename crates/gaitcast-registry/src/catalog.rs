@@ -8,7 +8,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use duckdb::{Connection, params};
+use duckdb::{Connection, ToSql, params};
 use gaitcast_layout::RegistryLayout;
 use serde::{Deserialize, Serialize};
 
@@ -242,7 +242,20 @@ pub(crate) fn read_meta(conn: &Connection, db: &Path) -> Result<Meta> {
     Ok(meta)
 }
 
-fn set_meta(conn: &Connection, db: &Path, key: &str, value: &str) -> Result<()> {
+/// One value of `gaitcast_meta`, if set.
+pub(crate) fn read_meta_value(conn: &Connection, db: &Path, key: &str) -> Result<Option<String>> {
+    let what = "read the catalog's settings";
+    let mut statement = conn
+        .prepare("SELECT \"value\" FROM gaitcast_meta WHERE \"key\" = ?")
+        .map_err(db_error(db, what))?;
+    let mut rows = statement
+        .query_map(params![key], |row| row.get::<_, String>(0))
+        .map_err(db_error(db, what))?;
+    rows.next().transpose().map_err(db_error(db, what))
+}
+
+/// Sets one value of `gaitcast_meta`.
+pub(crate) fn set_meta(conn: &Connection, db: &Path, key: &str, value: &str) -> Result<()> {
     conn.execute(
         "INSERT OR REPLACE INTO gaitcast_meta VALUES (?, ?)",
         params![key, value],
@@ -320,17 +333,81 @@ pub(crate) fn check_version(db: &Path, found: String) -> Result<()> {
     }
 }
 
+/// One run's values as the catalog stores them: the row of `runs` (in the table's column order,
+/// timestamps as their RFC 3339 text for the statement or staging table to cast) and the row of
+/// `models`. [`upsert_run`] and [`insert_runs_bulk`] write exactly these, so a rebuilt catalog
+/// holds what indexing run by run would have.
+struct RunValues<'a> {
+    run: &'a RunRecord,
+    relative: String,
+    params_json: Option<String>,
+    seed: Option<i64>,
+    arm: Option<&'static str>,
+    status: &'static str,
+    model_path: String,
+}
+
+impl<'a> RunValues<'a> {
+    fn new(run: &'a RunRecord) -> Self {
+        let relative = format!("{RUNS_DIR}/{}", run.run_id);
+        Self {
+            run,
+            model_path: format!("{relative}/model"),
+            relative,
+            params_json: (!run.params.is_null()).then(|| run.params.to_string()),
+            // A seed beyond i64 is stored as NULL rather than wrapped.
+            seed: run.seed.and_then(|seed| i64::try_from(seed).ok()),
+            arm: run.arm.map(|arm| arm.name()),
+            status: run.status.as_str(),
+        }
+    }
+
+    /// The row of `runs`.
+    fn run_row(&self) -> [&dyn ToSql; 20] {
+        let run = self.run;
+        [
+            &run.run_id,
+            &run.experiment,
+            &run.model,
+            &run.arch,
+            &run.protocol,
+            &run.fold,
+            &run.user,
+            &self.seed,
+            &self.arm,
+            &run.day,
+            &self.params_json,
+            &run.dataset,
+            &run.dataset_fingerprint,
+            &run.code_version,
+            &self.status,
+            &run.error,
+            &run.started_at,
+            &run.finished_at,
+            &run.wall_s,
+            &self.relative,
+        ]
+    }
+
+    /// The row of `models`, for a run folder with a `model/` folder.
+    fn model_row(&self) -> [&dyn ToSql; 7] {
+        let run = self.run;
+        [
+            &run.run_id,
+            &run.run_id,
+            &run.experiment,
+            &run.model,
+            &run.arch,
+            &self.model_path,
+            &run.finished_at,
+        ]
+    }
+}
+
 /// Writes one run (its row, its flattened parameters, its model) into the catalog, replacing
 /// what was there for its id. `dir` is the run folder.
 pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunRecord) -> Result<()> {
     let what = format!("index run {}", dir.display());
-    let relative = format!("{RUNS_DIR}/{}", run.run_id);
-    let params_json = if run.params.is_null() {
-        None
-    } else {
-        Some(run.params.to_string())
-    };
-    let seed = run.seed.and_then(|seed| i64::try_from(seed).ok());
     // Checked with TRY_CAST first: a failed statement would abort the whole transaction (a
     // rebuild's included), where a bad run should only be skipped.
     for (field, stamp) in [
@@ -338,20 +415,11 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
         ("finished_at", &run.finished_at),
     ] {
         let Some(stamp) = stamp else { continue };
-        let parses: bool = conn
-            .query_row(
-                "SELECT TRY_CAST(? AS TIMESTAMPTZ) IS NOT NULL",
-                params![stamp],
-                |row| row.get(0),
-            )
-            .map_err(db_error(db, what.clone()))?;
-        if !parses {
-            return Err(RegistryError::InvalidRun {
-                path: dir.join(record::RUN_JSON),
-                reason: format!("{field} {stamp:?} is not an RFC 3339 timestamp"),
-            });
+        if !timestamp_parses(conn, db, stamp)? {
+            return Err(bad_timestamp(dir, field, stamp));
         }
     }
+    let values = RunValues::new(run);
     conn.execute(
         "INSERT OR IGNORE INTO experiments (name) VALUES (?)",
         params![run.experiment],
@@ -360,28 +428,7 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
     conn.execute(
         "INSERT OR REPLACE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, \
          CAST(? AS TIMESTAMPTZ), CAST(? AS TIMESTAMPTZ), ?, ?)",
-        params![
-            run.run_id,
-            run.experiment,
-            run.model,
-            run.arch,
-            run.protocol,
-            run.fold,
-            run.user,
-            seed,
-            run.arm.map(|arm| arm.name()),
-            run.day,
-            params_json,
-            run.dataset,
-            run.dataset_fingerprint,
-            run.code_version,
-            run.status.as_str(),
-            run.error,
-            run.started_at,
-            run.finished_at,
-            run.wall_s,
-            relative,
-        ],
+        &values.run_row()[..],
     )
     .map_err(|error| RegistryError::InvalidRun {
         path: dir.join(record::RUN_JSON),
@@ -404,19 +451,28 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
     if dir.join("model").is_dir() {
         conn.execute(
             "INSERT OR REPLACE INTO models VALUES (?, ?, ?, ?, ?, ?, CAST(? AS TIMESTAMPTZ))",
-            params![
-                run.run_id,
-                run.run_id,
-                run.experiment,
-                run.model,
-                run.arch,
-                format!("{relative}/model"),
-                run.finished_at,
-            ],
+            &values.model_row()[..],
         )
         .map_err(db_error(db, what))?;
     }
     Ok(())
+}
+
+/// Whether DuckDB reads `stamp` as a `TIMESTAMPTZ` (the cast the tables' columns make).
+fn timestamp_parses(conn: &Connection, db: &Path, stamp: &str) -> Result<bool> {
+    conn.query_row(
+        "SELECT TRY_CAST(? AS TIMESTAMPTZ) IS NOT NULL",
+        params![stamp],
+        |row| row.get(0),
+    )
+    .map_err(db_error(db, "check a run's timestamps"))
+}
+
+fn bad_timestamp(dir: &Path, field: &str, stamp: &str) -> RegistryError {
+    RegistryError::InvalidRun {
+        path: dir.join(record::RUN_JSON),
+        reason: format!("{field} {stamp:?} is not an RFC 3339 timestamp"),
+    }
 }
 
 /// Removes a run's row, parameters and model from the catalog.
@@ -429,10 +485,10 @@ pub(crate) fn forget_run(conn: &Connection, db: &Path, run_id: &str) -> Result<(
 }
 
 /// Writes many runs at once into a fresh catalog (a rebuild, a snapshot): what [`upsert_run`]
-/// does for one, through DuckDB's appender into staging tables and a few set statements, so
-/// that a rebuild's cost is not thousands of statements per thousand runs. A run with a
-/// timestamp that is not RFC 3339 is returned with its error instead, as [`upsert_run`] would
-/// refuse it; the rest are written.
+/// does for one, through DuckDB's appender into staging tables (the tables' columns, the
+/// timestamps as text) and a few set statements, so that a rebuild's cost is not thousands of
+/// statements per thousand runs. A run with a timestamp that is not RFC 3339 is returned with
+/// its error instead, as [`upsert_run`] would refuse it; the rest are written.
 pub(crate) fn insert_runs_bulk(
     conn: &Connection,
     db: &Path,
@@ -440,11 +496,12 @@ pub(crate) fn insert_runs_bulk(
 ) -> Result<Vec<(PathBuf, RegistryError)>> {
     let what = "index the runs in bulk";
     conn.execute_batch(
-        "CREATE OR REPLACE TABLE gaitcast_stage_runs AS SELECT * EXCLUDE (started_at, finished_at), \
-         CAST(NULL AS VARCHAR) AS started_at, CAST(NULL AS VARCHAR) AS finished_at FROM runs LIMIT 0;
+        "CREATE OR REPLACE TABLE gaitcast_stage_runs AS SELECT * REPLACE \
+         (CAST(started_at AS VARCHAR) AS started_at, CAST(finished_at AS VARCHAR) AS finished_at) \
+         FROM runs LIMIT 0;
          CREATE OR REPLACE TABLE gaitcast_stage_params AS SELECT * FROM run_params LIMIT 0;
-         CREATE OR REPLACE TABLE gaitcast_stage_models AS SELECT * EXCLUDE (created_at), \
-         CAST(NULL AS VARCHAR) AS created_at FROM models LIMIT 0;",
+         CREATE OR REPLACE TABLE gaitcast_stage_models AS SELECT * REPLACE \
+         (CAST(created_at AS VARCHAR) AS created_at) FROM models LIMIT 0;",
     )
     .map_err(db_error(db, what))?;
     {
@@ -458,32 +515,9 @@ pub(crate) fn insert_runs_bulk(
             .appender("gaitcast_stage_models")
             .map_err(db_error(db, what))?;
         for (dir, run) in runs {
-            let relative = format!("{RUNS_DIR}/{}", run.run_id);
-            let params_json = (!run.params.is_null()).then(|| run.params.to_string());
-            let seed = run.seed.and_then(|seed| i64::try_from(seed).ok());
+            let values = RunValues::new(run);
             stage
-                .append_row(params![
-                    run.run_id,
-                    run.experiment,
-                    run.model,
-                    run.arch,
-                    run.protocol,
-                    run.fold,
-                    run.user,
-                    seed,
-                    run.arm.map(|arm| arm.name()),
-                    run.day,
-                    params_json,
-                    run.dataset,
-                    run.dataset_fingerprint,
-                    run.code_version,
-                    run.status.as_str(),
-                    run.error,
-                    run.wall_s,
-                    relative,
-                    run.started_at,
-                    run.finished_at,
-                ])
+                .append_row(&values.run_row()[..])
                 .map_err(db_error(db, what))?;
             for (key, value, number) in record::flatten_params(&run.params) {
                 params_stage
@@ -492,15 +526,7 @@ pub(crate) fn insert_runs_bulk(
             }
             if dir.join("model").is_dir() {
                 models_stage
-                    .append_row(params![
-                        run.run_id,
-                        run.run_id,
-                        run.experiment,
-                        run.model,
-                        run.arch,
-                        format!("{relative}/model"),
-                        run.finished_at,
-                    ])
+                    .append_row(&values.model_row()[..])
                     .map_err(db_error(db, what))?;
             }
         }
@@ -533,21 +559,13 @@ pub(crate) fn insert_runs_bulk(
             let Some((dir, _)) = runs.iter().find(|(_, run)| run.run_id == run_id) else {
                 continue;
             };
-            let parses = |stamp: &str| -> Result<bool> {
-                conn.query_row(
-                    "SELECT TRY_CAST(? AS TIMESTAMPTZ) IS NOT NULL",
-                    params![stamp],
-                    |row| row.get(0),
-                )
-                .map_err(db_error(db, what))
-            };
             let mut reason = None;
             for (field, stamp) in [("started_at", started), ("finished_at", finished)] {
                 if let Some(stamp) = stamp
                     && reason.is_none()
-                    && !parses(&stamp)?
+                    && !timestamp_parses(conn, db, &stamp)?
                 {
-                    reason = Some(format!("{field} {stamp:?} is not an RFC 3339 timestamp"));
+                    reason = Some(bad_timestamp(dir, field, &stamp));
                 }
             }
             conn.execute(
@@ -555,26 +573,21 @@ pub(crate) fn insert_runs_bulk(
                 params![run_id],
             )
             .map_err(db_error(db, what))?;
-            refused.push((
-                dir.clone(),
-                RegistryError::InvalidRun {
-                    path: dir.join(record::RUN_JSON),
-                    reason: reason.unwrap_or_default(),
-                },
-            ));
+            let error = reason.unwrap_or_else(|| RegistryError::InvalidRun {
+                path: dir.join(record::RUN_JSON),
+                reason: "a timestamp the catalog cannot read".to_owned(),
+            });
+            refused.push((dir.clone(), error));
         }
     }
     conn.execute_batch(
         "INSERT OR IGNORE INTO experiments (name) SELECT DISTINCT experiment FROM gaitcast_stage_runs;
-         INSERT INTO runs SELECT run_id, experiment, model, arch, protocol, fold, \"user\", seed, \
-         arm, \"day\", params, dataset, dataset_fingerprint, code_version, status, error, \
-         CAST(started_at AS TIMESTAMPTZ), CAST(finished_at AS TIMESTAMPTZ), wall_s, path \
-         FROM gaitcast_stage_runs;
+         INSERT INTO runs SELECT * REPLACE (CAST(started_at AS TIMESTAMPTZ) AS started_at, \
+         CAST(finished_at AS TIMESTAMPTZ) AS finished_at) FROM gaitcast_stage_runs;
          INSERT INTO run_params SELECT * FROM gaitcast_stage_params \
          WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
-         INSERT INTO models SELECT model_id, run_id, experiment, model, arch, path, \
-         CAST(created_at AS TIMESTAMPTZ) FROM gaitcast_stage_models \
-         WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
+         INSERT INTO models SELECT * REPLACE (CAST(created_at AS TIMESTAMPTZ) AS created_at) \
+         FROM gaitcast_stage_models WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
          DROP TABLE gaitcast_stage_runs; DROP TABLE gaitcast_stage_params; \
          DROP TABLE gaitcast_stage_models;",
     )
@@ -758,33 +771,7 @@ pub(crate) fn read_deployment_log(path: &Path) -> Result<Vec<Deployment>> {
 /// The complete run folders under `<root>/runs`, sorted by name: every folder whose name does not
 /// start with a dot (those are still being written).
 pub(crate) fn run_folders(root: &Path) -> Result<Vec<PathBuf>> {
-    let runs = RegistryLayout::new(root).runs();
-    let entries = match std::fs::read_dir(&runs) {
-        Ok(entries) => entries,
-        Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => {
-            return Err(RegistryError::Io {
-                path: runs,
-                what: "list the run folders",
-                source,
-            });
-        }
-    };
-    let mut folders = Vec::new();
-    for entry in entries {
-        let entry = entry.map_err(|source| RegistryError::Io {
-            path: runs.clone(),
-            what: "list the run folders",
-            source,
-        })?;
-        let name = entry.file_name();
-        let complete = name.to_str().is_some_and(|name| !name.starts_with('.'));
-        if complete && entry.path().is_dir() {
-            folders.push(entry.path());
-        }
-    }
-    folders.sort();
-    Ok(folders)
+    crate::ingest::complete_folders(root, RUNS_DIR)
 }
 
 /// The ids of the runs that are done: the complete folders under `<root>/runs` whose `run.json`

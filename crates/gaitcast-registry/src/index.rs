@@ -44,7 +44,9 @@ impl Registry {
     /// the run's row, parameters and model (when `model/` exists), copies the rows of its
     /// Parquet files into the result tables (replacing any it had), and adds the experiment's
     /// name if the catalog does not know it yet, in one transaction whose cost does not depend
-    /// on how many runs the catalog holds. Returns the run's record.
+    /// on how many runs the catalog holds. Returns the run's record. Once the rows appended
+    /// since `metrics` was last sorted exceed a fifth of it, it is sorted again afterwards
+    /// (a second transaction; see the crate's *Ingestion*).
     ///
     /// A run with a Parquet file that cannot be read is moved aside and forgotten
     /// ([`RegistryError::DamagedRun`]).
@@ -82,6 +84,7 @@ impl Registry {
             catalog::store_predictions_views(&self.conn, &self.db, &self.root, true)?;
             self.predictions_live = true;
         }
+        ingest::recluster_if_grown(&mut self.conn, &self.db)?;
         Ok(record)
     }
 
@@ -100,6 +103,9 @@ impl Registry {
             let known = self.run_ids()?;
             let signatures = ingest::stored_signatures(&self.conn, &self.db)?;
             let folders = catalog::run_folders(&self.root)?;
+            // One `stat` per file of every folder: the cost of catching up that grows with the
+            // history, spread over the cores.
+            let current = in_parallel(&folders, |dir| ingest::signature(dir));
             let tx = self
                 .conn
                 .transaction()
@@ -107,16 +113,12 @@ impl Registry {
             let mut failed = None;
             let mut batch = IndexReport::default();
             let mut present = BTreeSet::new();
-            for dir in folders {
-                let name = dir
-                    .file_name()
-                    .and_then(|name| name.to_str())
-                    .unwrap_or_default()
-                    .to_owned();
+            for (dir, signature) in folders.into_iter().zip(current) {
+                let name = ingest::folder_name(&dir).to_owned();
                 let key = ingest::folder_key(RUNS_DIR, &name);
                 let stored = signatures.get(&key);
                 present.insert(key);
-                if known.contains(&name) && stored.is_some_and(|s| *s == ingest::signature(&dir)) {
+                if known.contains(&name) && stored.is_some_and(|s| *s == signature) {
                     continue;
                 }
                 if let Some(failure) = index_into(&tx, &self.db, dir, stored.is_some(), &mut batch)?
@@ -134,11 +136,7 @@ impl Registry {
                         .into_iter()
                         .filter(|s| matches!(s.error, RegistryError::DamagedRun { .. })),
                 );
-                let name = dir
-                    .file_name()
-                    .and_then(|name| name.to_str())
-                    .unwrap_or_default()
-                    .to_owned();
+                let name = ingest::folder_name(&dir).to_owned();
                 let error = ingest::move_aside(&dir, file, message);
                 if let RegistryError::Io { .. } = error {
                     return Err(error);
@@ -170,6 +168,7 @@ impl Registry {
         }
         self.sync_suit_evals()?;
         self.sync_predictions_view()?;
+        ingest::recluster_if_grown(&mut self.conn, &self.db)?;
         Ok(report)
     }
 
@@ -254,11 +253,7 @@ impl Registry {
             .map_err(db_error(&self.db, "begin reading the suit evaluations"))?;
         let mut present = BTreeSet::new();
         for folder in folders {
-            let name = folder
-                .file_name()
-                .and_then(|name| name.to_str())
-                .unwrap_or_default()
-                .to_owned();
+            let name = ingest::folder_name(&folder).to_owned();
             let key = ingest::folder_key(dir, &name);
             let stored = signatures.get(&key);
             present.insert(key);
@@ -322,11 +317,7 @@ impl Registry {
     }
 
     fn forget_if_indexed(&mut self, dir: &Path) -> Result<()> {
-        let name = dir
-            .file_name()
-            .and_then(|name| name.to_str())
-            .unwrap_or_default()
-            .to_owned();
+        let name = ingest::folder_name(dir).to_owned();
         self.forget(RUNS_DIR, &name)
     }
 
@@ -351,11 +342,7 @@ impl Registry {
     fn quarantine_damaged_runs(&mut self) -> Result<Vec<String>> {
         let mut moved = Vec::new();
         for dir in catalog::run_folders(&self.root)? {
-            let run_id = dir
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default()
-                .to_string();
+            let run_id = ingest::folder_name(&dir).to_owned();
             match quarantine_if_damaged(&dir, &run_id) {
                 Ok(()) => {}
                 Err(error @ RegistryError::DamagedRun { .. }) => {
@@ -367,14 +354,7 @@ impl Registry {
         }
         if self.access != Access::ReadOnly {
             for run_id in &moved {
-                for table in ["run_params", "models", "runs"] {
-                    self.conn
-                        .execute(&format!("DELETE FROM {table} WHERE run_id = ?"), [run_id])
-                        .map_err(db_error(
-                            &self.db,
-                            format!("forget the damaged run {run_id}"),
-                        ))?;
-                }
+                catalog::forget_run(&self.conn, &self.db, run_id)?;
             }
         }
         Ok(moved)
@@ -397,10 +377,7 @@ impl Registry {
                 ),
             });
         }
-        let name = dir
-            .file_name()
-            .and_then(|name| name.to_str())
-            .unwrap_or_default();
+        let name = ingest::folder_name(&dir);
         if name.starts_with('.') {
             return Err(RegistryError::InvalidRun {
                 path: dir.clone(),
@@ -441,11 +418,14 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
         report.experiments += 1;
     }
     let mut records = Vec::new();
-    for dir in catalog::run_folders(root)? {
-        let read = RunRecord::read(&dir).and_then(|record| {
-            quarantine_if_damaged(&dir, &record.run_id)?;
+    let folders = catalog::run_folders(root)?;
+    let read = in_parallel(&folders, |dir| {
+        RunRecord::read(dir).and_then(|record| {
+            quarantine_if_damaged(dir, &record.run_id)?;
             Ok(record)
-        });
+        })
+    });
+    for (dir, read) in folders.into_iter().zip(read) {
         match read {
             Ok(record) => records.push((dir, record)),
             Err(error) => report.skipped.push(SkippedRun { dir, error }),
@@ -478,6 +458,33 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
     }
     catalog::finish_schema(conn, db, root, predictions_live)?;
     Ok(report)
+}
+
+/// `work` on every item, spread over the machine's cores (a rebuild reads and checks 10,000 run
+/// folders: a `run.json` and five Parquet footers each, independent of one another); the
+/// results in the items' order.
+pub(crate) fn in_parallel<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // Below a few hundred items a thread costs more than it saves.
+    if threads < 2 || items.len() < 256 {
+        return items.iter().map(work).collect();
+    }
+    let chunk = items.len().div_ceil(threads);
+    let work = &work;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = items
+            .chunks(chunk)
+            .map(|part| scope.spawn(move || part.iter().map(work).collect::<Vec<R>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|handle| match handle.join() {
+                Ok(results) => results,
+                // A panic in `work` is a bug: carry it on in this thread.
+                Err(panic) => std::panic::resume_unwind(panic),
+            })
+            .collect()
+    })
 }
 
 /// Fills the result tables of a catalog that has none yet (a new catalog over existing folders,

@@ -24,7 +24,7 @@ use gaitcast_layout::RegistryLayout;
 
 use crate::catalog::{RUNS_DIR, db_error};
 use crate::error::{RegistryError, Result};
-use crate::index::{IndexReport, SkippedRun};
+use crate::index::{IndexReport, SkippedRun, in_parallel};
 use crate::views::{self, ParquetKind, ident, ingested_kinds};
 
 /// How many files one bulk statement reads: one statement per kind in practice (a registry of
@@ -33,6 +33,15 @@ const FILES_PER_STATEMENT: usize = 2_000;
 
 /// The two folders of the registry root whose complete subfolders hold Parquet files.
 pub(crate) const FOLDER_DIRS: [&str; 2] = [RUNS_DIR, RegistryLayout::SUIT_EVALS_DIR];
+
+/// A folder's name (its run or evaluation id); empty for a path that has none, which no
+/// complete folder is.
+pub(crate) fn folder_name(folder: &Path) -> &str {
+    folder
+        .file_name()
+        .and_then(|name| name.to_str())
+        .unwrap_or_default()
+}
 
 /// The catalog's key of a folder: `runs/<id>` or `suit-evals/<id>`.
 pub(crate) fn folder_key(dir: &str, name: &str) -> String {
@@ -167,29 +176,18 @@ pub(crate) fn ingest_folder(
     folder: &Path,
     known: bool,
 ) -> std::result::Result<(), IngestError> {
-    let name = folder
-        .file_name()
-        .and_then(|name| name.to_str())
-        .unwrap_or_default();
+    let name = folder_name(folder);
     let key = folder_key(dir, name);
+    if known {
+        delete_rows(conn, db, dir, name, "replace the rows of")?;
+    }
     for kind in ingested_kinds().filter(|kind| kind.dir == dir) {
-        if known {
-            conn.execute(
-                &format!(
-                    "DELETE FROM {} WHERE {} = ?",
-                    ident(kind.name),
-                    ident(first_column(kind))
-                ),
-                params![name],
-            )
-            .map_err(db_error(db, format!("replace the rows of {key}")))?;
-        }
         let file = folder.join(kind.file_name());
         if file.is_file() {
             let sql = format!(
                 "INSERT INTO {} {}",
                 ident(kind.name),
-                views::select_files(kind, std::slice::from_ref(&file))
+                views::select_files(kind, std::slice::from_ref(&file), true)
             );
             conn.execute_batch(&sql)
                 .map_err(|error| IngestError::File {
@@ -206,10 +204,9 @@ pub(crate) fn ingest_folder(
     Ok(())
 }
 
-/// Deletes the rows of the folder `name` under `<root>/<dir>` from the kinds' tables and
-/// forgets that it was ingested.
-pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str) -> Result<()> {
-    let key = folder_key(dir, name);
+/// Deletes the rows of the folder `name` under `<root>/<dir>` from each of its kinds' tables
+/// (keyed by the kind's first column); `what` names the step in an error (`… <dir>/<name>`).
+fn delete_rows(conn: &Connection, db: &Path, dir: &str, name: &str, what: &str) -> Result<()> {
     for kind in ingested_kinds().filter(|kind| kind.dir == dir) {
         conn.execute(
             &format!(
@@ -219,8 +216,16 @@ pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str)
             ),
             params![name],
         )
-        .map_err(db_error(db, format!("forget the rows of {key}")))?;
+        .map_err(db_error(db, format!("{what} {}", folder_key(dir, name))))?;
     }
+    Ok(())
+}
+
+/// Deletes the rows of the folder `name` under `<root>/<dir>` from the kinds' tables and
+/// forgets that it was ingested.
+pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str) -> Result<()> {
+    let key = folder_key(dir, name);
+    delete_rows(conn, db, dir, name, "forget the rows of")?;
     conn.execute("DELETE FROM ingested WHERE folder = ?", params![key])
         .map_err(db_error(db, format!("forget the ingested folder {key}")))?;
     Ok(())
@@ -229,11 +234,7 @@ pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str)
 /// Moves a damaged folder aside to `.damaged-<name>-<pid>` beside it (a dot-name: nothing
 /// reads it, no plan counts it done) and returns the error that says so.
 pub(crate) fn move_aside(folder: &Path, file: PathBuf, detail: String) -> RegistryError {
-    let name = folder
-        .file_name()
-        .and_then(|name| name.to_str())
-        .unwrap_or_default()
-        .to_owned();
+    let name = folder_name(folder).to_owned();
     let aside = folder.with_file_name(format!(".damaged-{name}-{}", std::process::id()));
     if let Err(source) = std::fs::rename(folder, &aside) {
         return RegistryError::Io {
@@ -277,16 +278,34 @@ pub(crate) fn ingest_all(
                 .iter()
                 .filter(|folder| folder.join(kind.file_name()).is_file())
                 .collect();
+            // The files grouped by their Parquet schema (in practice one group: every writer of
+            // this build writes the contract's), each group read without DuckDB unifying its
+            // schemas file by file. A file whose footer does not read is a group of its own.
+            let schemas = in_parallel(&with_file, |folder| {
+                schema_key(&folder.join(kind.file_name()))
+            });
+            let mut groups: BTreeMap<Option<String>, Vec<&PathBuf>> = BTreeMap::new();
+            for (folder, schema) in with_file.iter().zip(schemas) {
+                groups.entry(schema).or_default().push(folder);
+            }
             let mut damaged: Vec<PathBuf> = Vec::new();
-            for chunk in with_file.chunks(FILES_PER_STATEMENT) {
+            let chunks = groups.iter().flat_map(|(schema, group)| {
+                group
+                    .chunks(FILES_PER_STATEMENT)
+                    .map(move |chunk| (schema.is_some(), chunk))
+            });
+            for (one_schema, chunk) in chunks {
                 let files: Vec<PathBuf> = chunk
                     .iter()
                     .map(|folder| folder.join(kind.file_name()))
                     .collect();
+                let order = views::cluster_key(kind)
+                    .map(|key| format!(" ORDER BY {key}"))
+                    .unwrap_or_default();
                 let sql = format!(
-                    "INSERT INTO {} {}",
+                    "INSERT INTO {} {}{order}",
                     ident(kind.name),
-                    views::select_files(kind, &files)
+                    views::select_files(kind, &files, one_schema)
                 );
                 if conn.execute_batch(&sql).is_ok() {
                     continue;
@@ -297,10 +316,7 @@ pub(crate) fn ingest_all(
                     match ingest_one_kind(conn, kind, folder) {
                         Ok(()) => {}
                         Err((file, message)) => {
-                            let name = folder
-                                .file_name()
-                                .and_then(|name| name.to_str())
-                                .unwrap_or_default();
+                            let name = folder_name(folder);
                             forget_folder(conn, db, dir, name)?;
                             if dir == RUNS_DIR {
                                 crate::catalog::forget_run(conn, db, name)?;
@@ -320,6 +336,9 @@ pub(crate) fn ingest_all(
                 }
             }
             folders.retain(|folder| !damaged.contains(folder));
+            if views::cluster_key(kind).is_some() {
+                record_clustered(conn, db, kind)?;
+            }
         }
         if dir == RUNS_DIR {
             predictions_live = folders
@@ -329,13 +348,11 @@ pub(crate) fn ingest_all(
         let mut appender = conn
             .appender("ingested")
             .map_err(db_error(db, "record the ingested folders"))?;
-        for folder in &folders {
-            let name = folder
-                .file_name()
-                .and_then(|name| name.to_str())
-                .unwrap_or_default();
+        let signatures = in_parallel(&folders, |folder| signature(folder));
+        for (folder, signature) in folders.iter().zip(signatures) {
+            let name = folder_name(folder);
             appender
-                .append_row(params![folder_key(dir, name), signature(folder)])
+                .append_row(params![folder_key(dir, name), signature])
                 .map_err(db_error(db, "record the ingested folders"))?;
         }
         appender
@@ -343,6 +360,84 @@ pub(crate) fn ingest_all(
             .map_err(db_error(db, "record the ingested folders"))?;
     }
     Ok(predictions_live)
+}
+
+/// The least number of rows appended unsorted to a clustered table before
+/// [`recluster_if_grown`] sorts it again (about 140 runs of `metrics`).
+const RECLUSTER_MIN_TAIL: i64 = 100_000;
+
+/// The `gaitcast_meta` key holding how many rows of `kind`'s table were in its cluster order
+/// when it was last sorted.
+fn clustered_key(kind: &ParquetKind) -> String {
+    format!("clustered_rows.{}", kind.name)
+}
+
+fn row_count(conn: &Connection, db: &Path, kind: &ParquetKind) -> Result<i64> {
+    conn.query_row(
+        &format!("SELECT count(*) FROM {}", ident(kind.name)),
+        [],
+        |row| row.get(0),
+    )
+    .map_err(db_error(db, format!("count the rows of {}", kind.name)))
+}
+
+/// Records that every row of `kind`'s table is in its cluster order (after a bulk load or a
+/// sort).
+fn record_clustered(conn: &Connection, db: &Path, kind: &ParquetKind) -> Result<()> {
+    let rows = row_count(conn, db, kind)?;
+    crate::catalog::set_meta(conn, db, &clustered_key(kind), &rows.to_string())
+}
+
+/// Sorts each clustered table ([`views::cluster_key`]) again once the rows appended since its
+/// last sort exceed a fifth of it (and [`RECLUSTER_MIN_TAIL`]): the runs indexed one by one
+/// append their rows unsorted, and a table built that way would be read whole by every curve.
+/// Sorting when the tail has grown by a fixed fraction keeps the cost per indexed row constant
+/// on average (the table is sorted about twenty times on the way to 10,000 runs), while a
+/// single run's indexing stays independent of the history. The sort is one transaction that
+/// swaps in a sorted copy, so a reader never sees the table half sorted. Returns whether it
+/// sorted.
+pub(crate) fn recluster_if_grown(conn: &mut Connection, db: &Path) -> Result<bool> {
+    recluster_beyond(conn, db, RECLUSTER_MIN_TAIL)
+}
+
+/// [`recluster_if_grown`] with its least tail `min_tail`.
+fn recluster_beyond(conn: &mut Connection, db: &Path, min_tail: i64) -> Result<bool> {
+    let mut sorted = false;
+    for kind in ingested_kinds() {
+        let Some(key) = views::cluster_key(kind) else {
+            continue;
+        };
+        let rows = row_count(conn, db, kind)?;
+        let clustered: i64 = crate::catalog::read_meta_value(conn, db, &clustered_key(kind))?
+            .and_then(|value| value.parse().ok())
+            .unwrap_or(0);
+        if rows - clustered <= min_tail.max(clustered / 5) {
+            continue;
+        }
+        let table = ident(kind.name);
+        let what = format!("sort the table {} again", kind.name);
+        let tx = conn.transaction().map_err(db_error(db, what.clone()))?;
+        tx.execute_batch(&format!(
+            "CREATE OR REPLACE TABLE gaitcast_recluster AS SELECT * FROM {table} ORDER BY {key};
+             DROP TABLE {table};
+             ALTER TABLE gaitcast_recluster RENAME TO {table};"
+        ))
+        .map_err(db_error(db, what.clone()))?;
+        crate::catalog::set_meta(&tx, db, &clustered_key(kind), &rows.to_string())?;
+        tx.commit().map_err(db_error(db, what))?;
+        sorted = true;
+    }
+    Ok(sorted)
+}
+
+/// The Parquet schema of `file` as text (names, types, repetition, in order): files with equal
+/// keys can be read as one schema. `None` when the footer does not read (the bulk statement
+/// will then fail and the folder be found and moved aside).
+fn schema_key(file: &Path) -> Option<String> {
+    use parquet::file::reader::FileReader;
+    let reader =
+        parquet::file::reader::SerializedFileReader::new(std::fs::File::open(file).ok()?).ok()?;
+    Some(format!("{:?}", reader.metadata().file_metadata().schema()))
 }
 
 /// Inserts one folder's file of one kind; the file and DuckDB's message when it cannot be read.
@@ -355,8 +450,84 @@ fn ingest_one_kind(
     let sql = format!(
         "INSERT INTO {} {}",
         ident(kind.name),
-        views::select_files(kind, std::slice::from_ref(&file))
+        views::select_files(kind, std::slice::from_ref(&file), true)
     );
     conn.execute_batch(&sql)
         .map_err(|error| (file, error.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `(metric, class)` of every row of `metrics`, in storage order.
+    fn stored_order(conn: &Connection) -> Vec<(String, String)> {
+        let mut statement = conn
+            .prepare("SELECT metric, class FROM metrics ORDER BY rowid")
+            .expect("prepare");
+        statement
+            .query_map([], |row| Ok((row.get(0)?, row.get(1)?)))
+            .expect("query")
+            .collect::<duckdb::Result<_>>()
+            .expect("rows")
+    }
+
+    /// Appends `n` rows of run `run`, alternating metrics so that the appended order is not the
+    /// cluster order.
+    fn append(conn: &Connection, run: &str, n: i64) {
+        conn.execute(
+            "INSERT INTO metrics (run_id, metric, class, \"offset\", value) \
+             SELECT ?, CASE WHEN i % 2 = 0 THEN 'auroc' ELSE 'accuracy' END, \
+             CASE WHEN i % 3 = 0 THEN 'macro' ELSE 'SA' END, i, 0.5 FROM range(?) AS t(i)",
+            params![run, n],
+        )
+        .expect("append rows");
+    }
+
+    fn is_sorted(order: &[(String, String)]) -> bool {
+        order.windows(2).all(|pair| pair[0] <= pair[1])
+    }
+
+    #[test]
+    fn a_grown_tail_is_sorted_again_and_a_small_one_is_left() {
+        let db = Path::new("memory");
+        let mut conn = Connection::open_in_memory().expect("DuckDB in memory");
+        crate::catalog::ensure_schema(&conn, db).expect("schema");
+        conn.execute_batch(&views::joined_views_sql())
+            .expect("the joined views");
+        conn.execute(
+            "INSERT INTO runs (run_id, experiment, model, arch, protocol, status, path) \
+             VALUES ('r1', 'e', 'm', 'tcn', 'cross-validation', 'done', 'runs/r1')",
+            [],
+        )
+        .expect("a run");
+        append(&conn, "r1", 30);
+        assert!(!is_sorted(&stored_order(&conn)), "appended out of order");
+
+        assert!(
+            recluster_beyond(&mut conn, db, 10).expect("sort"),
+            "30 > 10"
+        );
+        let order = stored_order(&conn);
+        assert_eq!(order.len(), 30);
+        assert!(is_sorted(&order), "{order:?}");
+        let recorded = crate::catalog::read_meta_value(&conn, db, "clustered_rows.metrics");
+        assert_eq!(recorded.expect("meta").as_deref(), Some("30"));
+
+        // A tail of 5 rows is below the least tail: left as appended.
+        append(&conn, "r1", 5);
+        assert!(!recluster_beyond(&mut conn, db, 10).expect("no sort"));
+        assert!(!is_sorted(&stored_order(&conn)));
+
+        // 15 appended rows exceed it: sorted again, and the views still read the swapped table.
+        append(&conn, "r1", 10);
+        assert!(recluster_beyond(&mut conn, db, 10).expect("sort again"));
+        assert!(is_sorted(&stored_order(&conn)));
+        let joined: i64 = conn
+            .query_row("SELECT count(*) FROM run_metrics", [], |row| row.get(0))
+            .expect("the joined view over the sorted table");
+        assert_eq!(joined, 45);
+        // A table already sorted, with no tail, is not sorted once more.
+        assert!(!recluster_beyond(&mut conn, db, 0).expect("nothing to do"));
+    }
 }

@@ -189,7 +189,14 @@
 //!   changed since (`ingested(folder, signature)`: names, sizes, times and inodes of a folder's
 //!   files), and forgets the rows of folders that are gone;
 //! - [`Registry::rebuild`] and [`Registry::snapshot`] read everything in bulk: one statement per
-//!   kind over the list of every folder's file, `run.json` through DuckDB's appender;
+//!   kind over the list of every folder's file (files of one Parquet schema read as one, without
+//!   DuckDB unifying their schemas file by file; no insertion order kept), `run.json` through
+//!   DuckDB's appender, the folders read and checked on every core;
+//! - `metrics` is kept sorted by metric and class, so that a curve (the macro AUROC per offset)
+//!   reads only the row groups of its metric: a bulk load inserts in that order, and the runs
+//!   indexed one by one append unsorted until the tail exceeds a fifth of the table (and 100,000
+//!   rows), when the next indexing sorts the table again in one transaction (about twenty times
+//!   on the way to 10,000 runs: a constant cost per run on average);
 //! - a run with a Parquet file that cannot be read is moved aside to `runs/.damaged-<id>-<pid>`
 //!   ([`RegistryError::DamagedRun`]) and forgotten, on each of those paths, so the next `run`
 //!   recomputes it.

@@ -146,7 +146,13 @@ impl Registry {
         remove_if_exists(&fresh)?;
         remove_if_exists(&wal_of(&fresh))?;
         let built = (|| -> Result<IndexReport> {
-            let conn = Connection::open_with_flags(&fresh, config(Access::ReadWrite)?)
+            // The rows of a fresh catalog have no order to keep: without it DuckDB inserts the
+            // files' rows in parallel instead of one ordered batch per file (a rebuild reads
+            // thousands of small files).
+            let bulk = config(Access::ReadWrite)?
+                .with("preserve_insertion_order", "false")
+                .map_err(|error| config_error(&fresh, error))?;
+            let conn = Connection::open_with_flags(&fresh, bulk)
                 .map_err(|error| open_error(&fresh, error))?;
             catalog::ensure_schema(&conn, &fresh)?;
             // Statement by statement, not one transaction: the new file is only moved into
@@ -331,11 +337,15 @@ fn config(access: Access) -> Result<Config> {
     Config::default()
         .access_mode(mode)
         .and_then(|config| config.enable_autoload_extension(false))
-        .map_err(|error| RegistryError::Db {
-            path: PathBuf::from(DB_FILE),
-            what: "configure DuckDB".to_owned(),
-            message: error.to_string(),
-        })
+        .map_err(|error| config_error(Path::new(DB_FILE), error))
+}
+
+fn config_error(db: &Path, error: duckdb::Error) -> RegistryError {
+    RegistryError::Db {
+        path: db.to_path_buf(),
+        what: "configure DuckDB".to_owned(),
+        message: error.to_string(),
+    }
 }
 
 /// Turns DuckDB's failure to open a file into [`RegistryError::Locked`] when another process

@@ -33,6 +33,17 @@ pub(crate) fn ingested_kinds() -> impl Iterator<Item = &'static ParquetKind> {
     PARQUET_KINDS.into_iter().filter(|kind| is_ingested(kind))
 }
 
+/// The order a kind's table is kept in, where its queries read a small part of a large table:
+/// `metrics` (726 rows a run, 7 million at 10,000 runs) sorted by metric and class puts the
+/// macro AUROC rows every curve reads in their own row groups, whose zone maps let DuckDB skip
+/// the rest (several times faster than a scan of the whole table). A bulk load inserts in this
+/// order; runs indexed one by one append, and [`crate::Registry::index_run`] sorts the table
+/// again once the unsorted tail has grown ([`crate::ingest::recluster_if_grown`]).
+pub(crate) fn cluster_key(kind: &ParquetKind) -> Option<&'static str> {
+    (kind.name == crate::rows::METRICS.name)
+        .then_some("\"metric\", \"class\", \"run_id\", \"offset\"")
+}
+
 /// The one joined view that names a path (through `predictions`).
 pub(crate) const RUN_PREDICTIONS: &str = "run_predictions";
 
@@ -135,25 +146,34 @@ fn typed_empty(kind: &ParquetKind) -> String {
 /// The typed empty rows with the files `source` names (a glob or a list literal) appended by
 /// column name.
 fn typed_union(kind: &ParquetKind, source: &str) -> String {
+    typed_union_of(kind, source, true)
+}
+
+/// [`typed_union`]; `union_by_name` false when every file has one schema, which spares DuckDB
+/// reading each file's schema before the scan (it reads the first one's).
+fn typed_union_of(kind: &ParquetKind, source: &str, union_by_name: bool) -> String {
     format!(
-        "{} UNION ALL BY NAME SELECT * FROM read_parquet({source}, union_by_name = true, hive_partitioning = false)",
+        "{} UNION ALL BY NAME SELECT * FROM read_parquet({source}, union_by_name = {union_by_name}, hive_partitioning = false)",
         typed_empty(kind)
     )
 }
 
 /// The `SELECT` that ingestion inserts into the kind's table: exactly the contract's columns,
 /// in its order, of the rows of `files` (a column a file lacks reads NULL; one the contract
-/// does not name is dropped). One statement reads them all, however many.
-pub(crate) fn select_files(kind: &ParquetKind, files: &[PathBuf]) -> String {
+/// does not name is dropped). One statement reads them all, however many. `one_schema`: the
+/// caller knows the files share one Parquet schema (one file does), so DuckDB need not unify
+/// theirs.
+pub(crate) fn select_files(kind: &ParquetKind, files: &[PathBuf], one_schema: bool) -> String {
     let list: Vec<String> = files
         .iter()
         .map(|file| sql_string(&glob_escape(&file.to_string_lossy())))
         .collect();
     let columns: Vec<String> = kind.columns.iter().map(|c| ident(c.name)).collect();
+    let union_by_name = !one_schema && files.len() > 1;
     format!(
         "SELECT {} FROM ({})",
         columns.join(", "),
-        typed_union(kind, &format!("[{}]", list.join(", ")))
+        typed_union_of(kind, &format!("[{}]", list.join(", ")), union_by_name)
     )
 }
 

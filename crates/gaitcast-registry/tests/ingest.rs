@@ -426,3 +426,57 @@ fn ingestion_and_the_predictions_view_stay_confined_to_the_registry() {
     assert_eq!(count(&reader, "SELECT count(*) FROM predictions"), 3);
     assert_eq!(count(&reader, "SELECT count(*) FROM run_predictions"), 3);
 }
+
+/// A rebuild stores `metrics` sorted by metric and class (the order that lets a curve read only
+/// the row groups of its metric), whatever the order of the files' rows, and the rows are the
+/// ones indexing run by run gave.
+#[test]
+fn a_rebuild_stores_metrics_in_their_cluster_order() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let root = dir.path().join("registry");
+    let mut registry = Registry::open(&root).expect("open a new registry");
+    for (id, user) in [("r3", "u3"), ("r1", "u1"), ("r2", "u2")] {
+        let folder = write_run(&root, id, "tcn", user, 0.9);
+        // Accuracy and AUROC rows alternate in each file: not the cluster order.
+        let metrics: Vec<MetricRow> = (0..4)
+            .map(|offset| MetricRow {
+                dataset: "synthetic".into(),
+                user: user.into(),
+                offset,
+                metric: if offset % 2 == 0 { "accuracy" } else { "auroc" }.into(),
+                class: "macro".into(),
+                value: Some(0.5 + 0.1 * f64::from(offset)),
+                n: 100,
+                n_classes: Some(3),
+            })
+            .collect();
+        rows::write_file(
+            &folder.join(rows::METRICS.file_name()),
+            &[id, "exp", "tcn"],
+            &metrics,
+        )
+        .expect("metrics");
+        registry.index_run(&folder).expect("index the run");
+    }
+    let columns = "metric, class, run_id, \"offset\", value";
+    let stored = |registry: &Registry| {
+        query(
+            registry,
+            &format!("SELECT {columns} FROM metrics ORDER BY rowid"),
+        )
+    };
+    let sorted = query(
+        &registry,
+        &format!("SELECT {columns} FROM metrics ORDER BY metric, class, run_id, \"offset\""),
+    );
+    assert_eq!(sorted.rows.len(), 12);
+    assert_ne!(
+        stored(&registry),
+        sorted,
+        "indexed run by run, the rows are stored as the files hold them"
+    );
+    drop(registry);
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.indexed, ["r1", "r2", "r3"]);
+    assert_eq!(stored(&rebuilt), sorted);
+}
