@@ -1,0 +1,543 @@
+//! The arithmetic of the fast streaming path, written once over a [`Lanes`] instruction set.
+//!
+//! Every layer of the streamer is a matrix–vector product `out = b + Σⱼ xⱼ · W[j]` whose input
+//! `x` is gathered from ring buffers (a convolution's `k` taps) and whose weights are laid out
+//! once, at load time, as a [`Panel`]: the outputs padded to whole vectors of [`LANES`] and cut
+//! into groups of at most [`MAX_GROUP`] vectors, each group stored input-major (`[j][vector]`),
+//! all panels of a network back to back in one arena in the order a push reads them. A group's
+//! pass keeps its outputs in registers, broadcasts one input at a time and reads its weights as
+//! one contiguous stream: one FMA per weight, each weight read once per sample. The network's
+//! 66 k weights (265 KB) do not fit the L1 cache, so the stream from L2 sets the floor.
+//!
+//! The workspace forbids `unsafe`, and the crate is compiled for baseline x86-64 (SSE2), so the
+//! AVX2 + FMA code comes from `pulp`: [`Avx2`] carries pulp's `V3` token (detected at run time)
+//! and [`Avx2::run`] executes a closure inside `V3::vectorize`, which compiles it with those
+//! target features enabled. Everything the closure calls is `#[inline(always)]`, so it is
+//! compiled in that context too: the explicit vector operations and the plain loops (ReLU, the
+//! softmax, [`exp`]) that LLVM vectorises there. [`Portable`] is the same code over `[f32; 8]`
+//! with separate multiply and add, for machines without AVX2 (and to test the layouts against).
+//! (pulp's own `Arch::new()` only ever picks `V3` with pulp's `x86-v3` feature, which the tree
+//! builds without; enabling it would rebuild gemm and burn-flex, so the token is used directly.)
+
+use std::array;
+
+/// f32 lanes per vector: the tile the layouts are cut by (one AVX register).
+pub(super) const LANES: usize = 8;
+/// The most output vectors one pass keeps in registers: 8 accumulators of the 16 ymm registers.
+pub(super) const MAX_GROUP: usize = 8;
+
+/// One vector of the layouts.
+pub(super) type Tile = [f32; LANES];
+
+/// An instruction set for the kernels: vectors of [`LANES`] f32 and a scalar multiply-add.
+pub(super) trait Lanes: Copy {
+    type V: Copy;
+    fn splat(self, x: f32) -> Self::V;
+    fn load(self, x: &Tile) -> Self::V;
+    fn store(self, v: Self::V, out: &mut Tile);
+    fn add(self, a: Self::V, b: Self::V) -> Self::V;
+    /// `a · b + c`.
+    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    /// `a · b + c` on scalars (fused where the instruction set has FMA).
+    fn madd1(self, a: f32, b: f32, c: f32) -> f32;
+}
+
+/// AVX2 + FMA through pulp's `V3` token.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Avx2(pulp::x86::V3);
+
+#[cfg(target_arch = "x86_64")]
+impl Avx2 {
+    /// The token, when this CPU has AVX2 and FMA.
+    pub(super) fn detect() -> Option<Self> {
+        pulp::x86::V3::try_new().map(Self)
+    }
+
+    /// Runs `f` compiled with AVX2 and FMA enabled (see the module docs). `f` must be an
+    /// `#[inline(always)]` closure: LLVM inlines a target-feature intrinsic only into a function
+    /// that has the feature, so every function between `vectorize`'s and the kernels' must be
+    /// inlined first (measured: without the attribute a push took 120 µs, every vector
+    /// operation a call).
+    #[inline(always)]
+    pub(super) fn run<R>(self, f: impl FnOnce(Self) -> R) -> R {
+        self.0.vectorize(
+            #[inline(always)]
+            move || f(self),
+        )
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes for Avx2 {
+    type V = pulp::f32x8;
+
+    #[inline(always)]
+    fn splat(self, x: f32) -> Self::V {
+        pulp::Simd::splat_f32s(self.0, x)
+    }
+
+    #[inline(always)]
+    fn load(self, x: &Tile) -> Self::V {
+        pulp::cast(*x)
+    }
+
+    #[inline(always)]
+    fn store(self, v: Self::V, out: &mut Tile) {
+        *out = pulp::cast(v);
+    }
+
+    #[inline(always)]
+    fn add(self, a: Self::V, b: Self::V) -> Self::V {
+        pulp::Simd::add_f32s(self.0, a, b)
+    }
+
+    #[inline(always)]
+    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        pulp::Simd::mul_add_f32s(self.0, a, b, c)
+    }
+
+    #[inline(always)]
+    fn madd1(self, a: f32, b: f32, c: f32) -> f32 {
+        // Inside `run` this is one vfmadd (and vectorises); outside it would be a libm call.
+        a.mul_add(b, c)
+    }
+}
+
+/// Plain Rust over `[f32; 8]`: what SSE2 gives, without FMA.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Portable;
+
+impl Lanes for Portable {
+    type V = Tile;
+
+    #[inline(always)]
+    fn splat(self, x: f32) -> Self::V {
+        [x; LANES]
+    }
+
+    #[inline(always)]
+    fn load(self, x: &Tile) -> Self::V {
+        *x
+    }
+
+    #[inline(always)]
+    fn store(self, v: Self::V, out: &mut Tile) {
+        *out = v;
+    }
+
+    #[inline(always)]
+    fn add(self, a: Self::V, b: Self::V) -> Self::V {
+        array::from_fn(|i| a[i] + b[i])
+    }
+
+    #[inline(always)]
+    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        array::from_fn(|i| a[i] * b[i] + c[i])
+    }
+
+    #[inline(always)]
+    fn madd1(self, a: f32, b: f32, c: f32) -> f32 {
+        // Not `mul_add`: without FMA in the target that is a call into libm per value.
+        a * b + c
+    }
+}
+
+/// One group of a panel: `vecs` output vectors from vector `first` on, weights at `at`.
+#[derive(Debug, Clone)]
+struct Group {
+    first: usize,
+    vecs: usize,
+    at: usize,
+}
+
+/// A matrix–vector product laid out for the kernel (see the module docs). The weights live in
+/// the network's arena; the panel holds where, and its padded bias.
+#[derive(Debug, Clone)]
+pub(super) struct Panel {
+    n_in: usize,
+    n_out: usize,
+    bias: Vec<Tile>,
+    groups: Vec<Group>,
+}
+
+impl Panel {
+    /// Lays out `W` (`weight(j, o)` for input `j`, output `o`) and `bias` at the end of `arena`.
+    pub(super) fn build(
+        arena: &mut Vec<Tile>,
+        n_in: usize,
+        n_out: usize,
+        weight: impl Fn(usize, usize) -> f32,
+        bias: &[f32],
+    ) -> Self {
+        let vecs = n_out.div_ceil(LANES);
+        let mut padded = vec![[0f32; LANES]; vecs];
+        for (o, &b) in bias.iter().enumerate().take(n_out) {
+            padded[o / LANES][o % LANES] = b;
+        }
+        let mut groups = Vec::with_capacity(vecs.div_ceil(MAX_GROUP));
+        let mut first = 0;
+        while first < vecs {
+            let width = (vecs - first).min(MAX_GROUP);
+            let at = arena.len();
+            for j in 0..n_in {
+                for v in first..first + width {
+                    arena.push(array::from_fn(|l| {
+                        let o = v * LANES + l;
+                        if o < n_out { weight(j, o) } else { 0.0 }
+                    }));
+                }
+            }
+            groups.push(Group {
+                first,
+                vecs: width,
+                at,
+            });
+            first += width;
+        }
+        Self {
+            n_in,
+            n_out,
+            bias: padded,
+            groups,
+        }
+    }
+
+    pub(super) fn n_out(&self) -> usize {
+        self.n_out
+    }
+
+    /// Output vectors (the padded output length over [`LANES`]).
+    pub(super) fn vecs(&self) -> usize {
+        self.bias.len()
+    }
+}
+
+/// A panel's input: `starts.len()` segments of `len` values of `base`, one after the other
+/// (a convolution's taps in its ring, oldest first; a dense layer's one vector).
+#[derive(Clone, Copy)]
+pub(super) struct Segments<'a> {
+    pub base: &'a [f32],
+    pub starts: &'a [usize],
+    pub len: usize,
+}
+
+/// `out = bias + W · x` over all of `panel`'s groups; `out` has [`Panel::vecs`] vectors.
+#[inline(always)]
+pub(super) fn gemv<L: Lanes>(
+    l: L,
+    arena: &[Tile],
+    panel: &Panel,
+    x: Segments<'_>,
+    out: &mut [Tile],
+) {
+    debug_assert_eq!(x.starts.len() * x.len, panel.n_in);
+    for g in &panel.groups {
+        let w = &arena[g.at..g.at + g.vecs * panel.n_in];
+        let b = &panel.bias[g.first..g.first + g.vecs];
+        let o = &mut out[g.first..g.first + g.vecs];
+        // Narrow groups take inputs S at a time into S sets of accumulators, so about eight
+        // FMA chains are in flight whatever the width (FMA latency 4 × 2 pipes).
+        match g.vecs {
+            8 => group::<L, 8, 1>(l, w, b, x, o),
+            7 => group::<L, 7, 1>(l, w, b, x, o),
+            6 => group::<L, 6, 1>(l, w, b, x, o),
+            5 => group::<L, 5, 1>(l, w, b, x, o),
+            4 => group::<L, 4, 2>(l, w, b, x, o),
+            3 => group::<L, 3, 2>(l, w, b, x, o),
+            2 => group::<L, 2, 4>(l, w, b, x, o),
+            _ => group::<L, 1, 8>(l, w, b, x, o),
+        }
+    }
+}
+
+/// One group: `N` output vectors, `S` sets of accumulators.
+#[inline(always)]
+fn group<L: Lanes, const N: usize, const S: usize>(
+    l: L,
+    w: &[Tile],
+    bias: &[Tile],
+    x: Segments<'_>,
+    out: &mut [Tile],
+) {
+    let (rows, _) = w.as_chunks::<N>();
+    let mut acc = [[l.splat(0.0); N]; S];
+    for (k, &start) in x.starts.iter().enumerate() {
+        let xs = &x.base[start..start + x.len];
+        let rs = &rows[k * x.len..(k + 1) * x.len];
+        let (xq, xr) = xs.as_chunks::<S>();
+        let (rq, rr) = rs.as_chunks::<S>();
+        for (xq, rq) in xq.iter().zip(rq) {
+            for s in 0..S {
+                let b = l.splat(xq[s]);
+                for v in 0..N {
+                    acc[s][v] = l.madd(b, l.load(&rq[s][v]), acc[s][v]);
+                }
+            }
+        }
+        for (&xv, r) in xr.iter().zip(rr) {
+            let b = l.splat(xv);
+            for v in 0..N {
+                acc[0][v] = l.madd(b, l.load(&r[v]), acc[0][v]);
+            }
+        }
+    }
+    for v in 0..N {
+        let mut sum = l.load(&bias[v]);
+        for set in &acc {
+            sum = l.add(sum, set[v]);
+        }
+        l.store(sum, &mut out[v]);
+    }
+}
+
+/// `x ← max(x, 0)`.
+#[inline(always)]
+pub(super) fn relu(x: &mut [f32]) {
+    for v in x {
+        *v = v.max(0.0);
+    }
+}
+
+/// `out ← max(a + b, 0)`: a residual block's output.
+#[inline(always)]
+pub(super) fn add_relu(a: &[f32], b: &[f32], out: &mut [f32]) {
+    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+        *o = (a + b).max(0.0);
+    }
+}
+
+/// `eˣ` for `x ≤ 0` (a softmax's shifted logits) to about one ulp: Cephes' `expf` — `x = n·ln 2
+/// + r`, a degree-7 polynomial in `r`, `2ⁿ` put together from its bits. Plain arithmetic, so a
+/// loop of it vectorises, where `f32::exp` is a libm call per value. Below −87 the result is
+/// e⁻⁸⁷ (≈ 1.6e-38: a probability that is zero to any caller); NaN stays NaN.
+#[inline(always)]
+pub(super) fn exp<L: Lanes>(l: L, x: f32) -> f32 {
+    // 1.5 · 2²³: adding it rounds to an integer held in the low mantissa bits.
+    const ROUND: f32 = 12_582_912.0;
+    const LN2_HI: f32 = 0.693_359_375;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // written so that NaN passes through
+    let x = if x < -87.0 { -87.0 } else { x };
+    let t = l.madd1(x, std::f32::consts::LOG2_E, ROUND);
+    let n = t - ROUND;
+    let k = t.to_bits() as i32 - ROUND.to_bits() as i32;
+    let r = l.madd1(n, -LN2_HI, x);
+    let r = l.madd1(n, -LN2_LO, r);
+    let mut p = 1.987_569_2e-4;
+    p = l.madd1(p, r, 1.398_199_9e-3);
+    p = l.madd1(p, r, 8.333_452e-3);
+    p = l.madd1(p, r, 4.166_579_6e-2);
+    p = l.madd1(p, r, 1.666_666_5e-1);
+    p = l.madd1(p, r, 5.000_000_1e-1);
+    let p = l.madd1(p, r * r, r) + 1.0;
+    // 2ᵏ: k ≥ −126 for x ≥ −87, so the exponent field k + 127 is that of a normal number.
+    p * f32::from_bits(((k + 127) << 23) as u32)
+}
+
+/// Probabilities `[offset][class]` of class-major logits `[class][offset]` (`window` offsets
+/// each): per offset the shifted exponentials over their sum. `scratch` holds `window` values,
+/// `e` `classes · window`.
+#[inline(always)]
+pub(super) fn softmax_class_major<L: Lanes>(
+    l: L,
+    logits: &[f32],
+    window: usize,
+    scratch: &mut [f32],
+    e: &mut [f32],
+    probs: &mut [f32],
+) {
+    let classes = probs.len() / window;
+    let rows = || logits.chunks_exact(window).take(classes);
+    let max = &mut scratch[..window];
+    max.fill(f32::NEG_INFINITY);
+    for row in rows() {
+        for (m, &v) in max.iter_mut().zip(row) {
+            *m = m.max(v);
+        }
+    }
+    for (row, e) in rows().zip(e.chunks_exact_mut(window)) {
+        for ((e, &v), &m) in e.iter_mut().zip(row).zip(max.iter()) {
+            *e = exp(l, v - m);
+        }
+    }
+    // The maxima are spent: the same buffer takes the sums' reciprocals.
+    let inv = max;
+    inv.fill(0.0);
+    for e in e.chunks_exact(window) {
+        for (s, &v) in inv.iter_mut().zip(e) {
+            *s += v;
+        }
+    }
+    for s in inv.iter_mut() {
+        *s = 1.0 / *s;
+    }
+    // Class-major to offset-major. With the class count a constant this is a gather LLVM
+    // vectorises; the plain scatter over `o · classes + c` took 0.3 µs, most of the softmax.
+    match classes {
+        3 => interleave::<3>(e, inv, window, probs),
+        2 => interleave::<2>(e, inv, window, probs),
+        _ => {
+            for (o, (row, &s)) in probs.chunks_exact_mut(classes).zip(inv.iter()).enumerate() {
+                for (c, p) in row.iter_mut().enumerate() {
+                    *p = e[c * window + o] * s;
+                }
+            }
+        }
+    }
+}
+
+/// `probs[o][c] = e[c][o] · inv[o]` for `C` classes.
+#[inline(always)]
+fn interleave<const C: usize>(e: &[f32], inv: &[f32], window: usize, probs: &mut [f32]) {
+    let (rows, _) = probs.as_chunks_mut::<C>();
+    for (o, (row, &s)) in rows.iter_mut().zip(inv).enumerate() {
+        for (c, p) in row.iter_mut().enumerate() {
+            *p = e[c * window + o] * s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn exp_is_within_two_ulp_of_libm_on_both_instruction_sets() {
+        let xs: Vec<f32> = (0..=200_000)
+            .map(|i| -90.0 * i as f32 / 200_000.0)
+            .chain([0.0, -0.0, -1e-30, -87.0, -86.999])
+            .collect();
+        let check = |name: &str, got: &[f32]| {
+            for (&x, &y) in xs.iter().zip(got) {
+                let want = x.max(-87.0).exp();
+                let rel = ((y - want) / want).abs();
+                assert!(
+                    rel < 2.5e-7,
+                    "{name}: exp({x}) = {y}, libm {want}, rel {rel}"
+                );
+            }
+        };
+        let portable: Vec<f32> = xs.iter().map(|&x| exp(Portable, x)).collect();
+        check("portable", &portable);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx2::detect() {
+            let fused: Vec<f32> = avx.run(
+                #[inline(always)]
+                |l| xs.iter().map(|&x| exp(l, x)).collect(),
+            );
+            check("avx2", &fused);
+        }
+        assert!(exp(Portable, f32::NAN).is_nan());
+    }
+
+    /// A dense layer of random weights through a panel, against the plain sum.
+    fn panel_matches_the_plain_product<L: Lanes>(l: L, n_in: usize, n_out: usize, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let w: Vec<f32> = (0..n_in * n_out)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let b: Vec<f32> = (0..n_out).map(|_| rng.random_range(-1.0..1.0)).collect();
+        // Three segments at scattered places of a larger buffer, like a ring's taps.
+        let seg = n_in / 3;
+        let base: Vec<f32> = (0..10 * seg + 7)
+            .map(|_| rng.random_range(-2.0..2.0))
+            .collect();
+        let starts = [5 * seg + 3, 2, 9 * seg + 1];
+        let mut arena = vec![[7.0; LANES]; 3]; // a panel need not start the arena
+        let panel = Panel::build(&mut arena, n_in, n_out, |j, o| w[o * n_in + j], &b);
+        assert_eq!(panel.vecs(), n_out.div_ceil(LANES));
+        let mut out = vec![[f32::NAN; LANES]; panel.vecs()];
+        let x = Segments {
+            base: &base,
+            starts: &starts,
+            len: seg,
+        };
+        gemv(l, &arena, &panel, x, &mut out);
+        let xs: Vec<f32> = starts
+            .iter()
+            .flat_map(|&s| base[s..s + seg].iter().copied())
+            .collect();
+        let flat = out.as_flattened();
+        for o in 0..n_out {
+            let want = b[o] + (0..n_in).map(|j| w[o * n_in + j] * xs[j]).sum::<f32>();
+            assert!(
+                (flat[o] - want).abs() < 1e-4,
+                "{n_in}→{n_out}, output {o}: {} vs {want}",
+                flat[o]
+            );
+        }
+        assert!(flat[n_out..].iter().all(|&v| v == 0.0), "padding is zero");
+    }
+
+    #[test]
+    fn panels_compute_the_product_at_every_group_width() {
+        // Output widths that give every group width 1..=8 and several groups (363 = the head).
+        for (i, &(n_in, n_out)) in [
+            (3, 5),
+            (6, 16),
+            (9, 24),
+            (30, 32),
+            (12, 40),
+            (15, 48),
+            (21, 56),
+            (60, 64),
+            (3 * 64, 363),
+            (6, 65),
+        ]
+        .iter()
+        .enumerate()
+        {
+            panel_matches_the_plain_product(Portable, n_in, n_out, i as u64);
+            #[cfg(target_arch = "x86_64")]
+            if let Some(avx) = Avx2::detect() {
+                avx.run(
+                    #[inline(always)]
+                    |l| panel_matches_the_plain_product(l, n_in, n_out, i as u64),
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn softmax_of_class_major_logits_is_the_per_offset_softmax() {
+        for classes in [2, 3, 4] {
+            softmax_matches_f64(Portable, 13, classes);
+            #[cfg(target_arch = "x86_64")]
+            if let Some(avx) = Avx2::detect() {
+                avx.run(
+                    #[inline(always)]
+                    |l| softmax_matches_f64(l, 13, classes),
+                );
+            }
+        }
+    }
+
+    fn softmax_matches_f64<L: Lanes>(l: L, window: usize, classes: usize) {
+        let mut rng = ChaCha8Rng::seed_from_u64(classes as u64);
+        let logits: Vec<f32> = (0..window * classes)
+            .map(|_| rng.random_range(-30.0..30.0))
+            .collect();
+        let mut scratch = vec![0.0; window];
+        let mut e = vec![0.0; window * classes];
+        let mut probs = vec![0.0; window * classes];
+        softmax_class_major(l, &logits, window, &mut scratch, &mut e, &mut probs);
+        for o in 0..window {
+            let l: Vec<f64> = (0..classes)
+                .map(|c| logits[c * window + o] as f64)
+                .collect();
+            let m = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let sum: f64 = l.iter().map(|v| (v - m).exp()).sum();
+            for c in 0..classes {
+                let want = (l[c] - m).exp() / sum;
+                let got = probs[o * classes + c] as f64;
+                assert!(
+                    (got - want).abs() < 1e-6,
+                    "offset {o} class {c}: {got} vs {want}"
+                );
+            }
+        }
+    }
+}
