@@ -1,95 +1,13 @@
-//! The plain-buffer kernels of the fused TCN step: matrix products on burn-flex, the dilated
-//! causal im2col and its adjoint, and the target-window loss fused with the head's bias.
+//! The memory-bound helpers of the fused TCN step: the thread split of elementwise passes,
+//! deterministic column sums, and the target-window loss fused with the head's bias (the
+//! matrix products are in [`super::gemm`]).
 //!
 //! Activations are channels-last, `[rows][channels]` with `rows = batch · time`, so a causal
 //! tap is a contiguous slice of the row `shift` steps earlier and the head's rows need no
-//! transpose. The products go through burn-flex's `matmul` on plain (non-autodiff) tensors:
-//! it calls the `gemm` crate (runtime-dispatched AVX2/AVX-512 microkernels, rayon across
-//! threads) with the operands' strides, so a transposed operand is a view, not a copy, and the
-//! workspace keeps `unsafe_code = "forbid"`. The buffers are moved into the tensors and taken
-//! back out, so a product copies nothing but its result.
+//! transpose.
 //!
-//! These would belong in burn-flex as a fused causal conv1d (channels-last im2col) and a
-//! softmax-cross-entropy-with-bias kernel; they are kept separate from the network code and
-//! tested on their own for that reason.
-
-use burn::prelude::*;
-
-/// A row-major matrix operand: its buffer and `[rows, cols]` as stored.
-pub(crate) struct Mat<'a> {
-    pub data: &'a mut Vec<f32>,
-    pub rows: usize,
-    pub cols: usize,
-    /// Use the transpose of the stored matrix.
-    pub t: bool,
-}
-
-impl<'a> Mat<'a> {
-    pub fn new(data: &'a mut Vec<f32>, rows: usize, cols: usize) -> Self {
-        Self {
-            data,
-            rows,
-            cols,
-            t: false,
-        }
-    }
-
-    pub fn t(data: &'a mut Vec<f32>, rows: usize, cols: usize) -> Self {
-        Self {
-            data,
-            rows,
-            cols,
-            t: true,
-        }
-    }
-
-    /// `[rows, cols]` of the operand as used.
-    fn dims(&self) -> [usize; 2] {
-        if self.t {
-            [self.cols, self.rows]
-        } else {
-            [self.rows, self.cols]
-        }
-    }
-}
-
-/// Lends `m`'s buffer to a tensor (no copy), transposed as asked.
-fn lend(m: &mut Mat<'_>, device: &Device) -> Tensor<2> {
-    assert_eq!(
-        m.data.len(),
-        m.rows * m.cols,
-        "matrix buffer of {} for [{}, {}]",
-        m.data.len(),
-        m.rows,
-        m.cols
-    );
-    let data = std::mem::take(m.data);
-    let t = Tensor::<2>::from_data(TensorData::new(data, [m.rows, m.cols]), device);
-    if m.t { t.transpose() } else { t }
-}
-
-/// Takes a tensor's buffer back (no copy when the tensor is the only owner and contiguous).
-fn take_back(t: Tensor<2>) -> Vec<f32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .expect("an f32 tensor built from f32 data")
-}
-
-/// `a · b` (each possibly transposed); the operands' buffers are returned to them.
-pub(crate) fn matmul(device: &Device, mut a: Mat<'_>, mut b: Mat<'_>) -> Vec<f32> {
-    let [m, k] = a.dims();
-    let [k2, n] = b.dims();
-    assert_eq!(k, k2, "matmul: inner dimensions {k} and {k2}");
-    let ta = lend(&mut a, device);
-    let tb = lend(&mut b, device);
-    let out = ta.clone().matmul(tb.clone());
-    // Undo the transposes so the buffers come back in their stored layout.
-    *a.data = take_back(if a.t { ta.transpose() } else { ta });
-    *b.data = take_back(if b.t { tb.transpose() } else { tb });
-    let out = take_back(out);
-    debug_assert_eq!(out.len(), m * n);
-    out
-}
+//! The loss would belong in burn-flex as a softmax-cross-entropy-with-bias kernel; it is kept
+//! separate from the network code and tested on its own for that reason.
 
 /// Worker threads for the memory-bound passes: `RAYON_NUM_THREADS` when set (the cap burn's
 /// pool and the GEMMs obey), else the machine's parallelism.
@@ -117,59 +35,15 @@ where
     }
     let per = units.div_ceil(n);
     std::thread::scope(|scope| {
-        for (i, chunk) in data.chunks_mut(per * unit).enumerate() {
+        let mut chunks = data.chunks_mut(per * unit).enumerate();
+        // The first chunk on this thread, the others on new ones.
+        let first = chunks.next();
+        for (i, chunk) in chunks {
             let f = &f;
             scope.spawn(move || f(i * per, chunk));
         }
-    });
-}
-
-/// The causal taps of a dilated convolution over crops of `time` steps: row `r = b·time + t`
-/// of the result holds, for each tap `j` in `0..k`, the `c` channels of input row
-/// `r − (k−1−j)·d` (zeros when that step lies before the crop's start). Layout
-/// `[rows][k][c]`, written into `out` (resized).
-pub(crate) fn im2col(x: &[f32], time: usize, c: usize, k: usize, d: usize, out: &mut Vec<f32>) {
-    let rows = x.len() / c;
-    let ck = c * k;
-    out.clear();
-    out.resize(rows * ck, 0.0);
-    par_units(out, ck, |r0, part| {
-        for (i, dst) in part.chunks_exact_mut(ck).enumerate() {
-            let r = r0 + i;
-            let t = r % time;
-            for j in 0..k {
-                let shift = (k - 1 - j) * d;
-                if t >= shift {
-                    let src = (r - shift) * c;
-                    dst[j * c..(j + 1) * c].copy_from_slice(&x[src..src + c]);
-                }
-            }
-        }
-    });
-}
-
-/// The adjoint of [`im2col`]: adds each tap's column block back onto the row it was read from.
-/// `dx` is overwritten (`rows × c`). Crops are independent, so threads split at crop bounds.
-pub(crate) fn col2im(dcol: &[f32], time: usize, c: usize, k: usize, d: usize, dx: &mut Vec<f32>) {
-    let ck = c * k;
-    let rows = dcol.len() / ck;
-    dx.clear();
-    dx.resize(rows * c, 0.0);
-    par_units(dx, time * c, |crop0, part| {
-        let r0 = crop0 * time;
-        for local in 0..part.len() / c {
-            let r = r0 + local;
-            let t = r % time;
-            let src = &dcol[r * ck..(r + 1) * ck];
-            for j in 0..k {
-                let shift = (k - 1 - j) * d;
-                if t >= shift {
-                    let dst = &mut part[(local - shift) * c..(local - shift + 1) * c];
-                    for (o, &g) in dst.iter_mut().zip(&src[j * c..(j + 1) * c]) {
-                        *o += g;
-                    }
-                }
-            }
+        if let Some((_, chunk)) = first {
+            f(0, chunk);
         }
     });
 }
@@ -188,9 +62,11 @@ pub(crate) fn col_sums(m: &[f32], cols: usize, out: &mut [f32]) {
 }
 
 /// Rows per unit of work of [`head_loss`]; blocks are summed in order whatever the threads.
+#[cfg(test)]
 const LOSS_BLOCK_ROWS: usize = 8192;
 
 /// Loss sum and count of a batch, from [`head_loss`].
+#[cfg(test)]
 pub(crate) struct HeadLoss {
     pub sum: f64,
     pub count: usize,
@@ -202,7 +78,10 @@ pub(crate) struct HeadLoss {
 ///
 /// The same arithmetic as [`crate::loss::window_cross_entropy`], but in place (the logits are
 /// never held twice) and with the head's bias folded in, so the head's product needs no
-/// separate bias pass and its bias gradient no separate reduction.
+/// separate bias pass and its bias gradient no separate reduction. The fused step runs
+/// [`loss_block`] tile by tile instead; this whole-batch form is the reference the tests check
+/// it against.
+#[cfg(test)]
 pub(crate) fn head_loss(
     z: &mut [f32],
     bias: &[f32],
@@ -239,8 +118,9 @@ pub(crate) fn head_loss(
             scope.spawn(move || {
                 let zb = zt.chunks_mut(block_rows * classes);
                 let yb = yt.chunks(block_rows);
+                let mut scratch = Vec::new();
                 for (((s, db), zb), yb) in part_sums.iter_mut().zip(part_dbs).zip(zb).zip(yb) {
-                    *s = loss_block(zb, yb, bias, classes, scale, db);
+                    *s = loss_tile(zb, width, yb, bias, classes, scale, db, &mut scratch);
                 }
             });
         }
@@ -260,7 +140,9 @@ pub(crate) fn head_loss(
     }
 }
 
-fn loss_block(
+/// The loss of [`head_loss`] over whole head rows of `z` (row width `bias.len()`), in place;
+/// returns the loss sum and adds the bias gradient into `db`.
+pub(crate) fn loss_block(
     z: &mut [f32],
     y: &[i8],
     bias: &[f32],
@@ -306,6 +188,254 @@ fn loss_block(
     sum
 }
 
+/// `ln 2` split in two for the range reductions of [`exp_neg`] and [`ln_pos`] (Cephes).
+const LN2_HI: f32 = 0.693_359_4;
+const LN2_LO: f32 = -2.121_944_4e-4;
+
+/// `exp(x)` for `x <= 0` (clamped at −87, where it is below 2⁻¹²⁵), Cephes' `expf`
+/// polynomial: within 2 ulp of libm's, in plain arithmetic LLVM vectorises across lanes.
+#[inline(always)]
+fn exp_neg(x: f32) -> f32 {
+    let x = fmax(x, -87.0);
+    let n = (x * std::f32::consts::LOG2_E).round_ties_even();
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let mut p = 1.987_569_1e-4f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let y = p * r * r + r + 1.0;
+    // 2ⁿ from the integer-valued n without a (saturating, hence scalar) float-to-int cast:
+    // adding 1.5·2²³ puts n in the low mantissa bits.
+    let n_bits = (n + 12_582_912.0).to_bits().wrapping_sub(0x4b40_0000);
+    y * f32::from_bits(n_bits.wrapping_add(127) << 23)
+}
+
+/// `max(a, b)` as a compare and select (no NaN handling, which `f32::max`'s costs a scalar
+/// fallback in vector code); the loss's inputs are finite.
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// `ln(x)` for a positive normal `x`, Cephes' `logf` polynomial (branch-free).
+#[inline(always)]
+fn ln_pos(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let mut e = ((bits >> 23) & 0xff) as i32 - 126;
+    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f00_0000);
+    let small = m < std::f32::consts::FRAC_1_SQRT_2;
+    e -= i32::from(small);
+    m = if small { m + m - 1.0 } else { m - 1.0 };
+    let z = m * m;
+    let mut y = 7.037_683_6e-2f32;
+    y = y * m - 1.151_461e-1;
+    y = y * m + 1.167_699_9e-1;
+    y = y * m - 1.242_014_1e-1;
+    y = y * m + 1.424_932_3e-1;
+    y = y * m - 1.666_805_8e-1;
+    y = y * m + 2.000_071_4e-1;
+    y = y * m - 2.499_999_4e-1;
+    y = y * m + 3.333_333_1e-1;
+    y = y * m * z;
+    let ef = e as f32;
+    y += ef * LN2_LO;
+    y -= 0.5 * z;
+    m + y + ef * LN2_HI
+}
+
+/// One target of three classes (`z` with the bias added): the loss and, in `z`, the gradient
+/// `(softmax − onehot) · scale`; zeros and no loss without a target.
+#[inline(always)]
+fn target3(z: &mut [f32; 3], y: i8, scale: f32) -> f32 {
+    let m = fmax(fmax(z[0], z[1]), z[2]);
+    let e = [exp_neg(z[0] - m), exp_neg(z[1] - m), exp_neg(z[2] - m)];
+    let total = e[0] + e[1] + e[2];
+    let zt = match y {
+        0 => z[0],
+        1 => z[1],
+        _ => z[2],
+    };
+    let loss = if y >= 0 { m + ln_pos(total) - zt } else { 0.0 };
+    let inv = if y >= 0 { scale / total } else { 0.0 };
+    for (c, (g, &ec)) in z.iter_mut().zip(&e).enumerate() {
+        let hit = if y >= 0 && y as usize == c {
+            scale
+        } else {
+            0.0
+        };
+        *g = ec * inv - hit;
+    }
+    loss
+}
+
+/// [`loss_block`] for three classes over one head row, eight targets at a time; the bias
+/// gradient is added into `db` (f32, one tile's worth).
+#[inline(always)]
+fn loss_row3(row: &mut [f32], ys: &[i8], bias: &[f32], scale: f32, db: &mut [f32]) -> f64 {
+    let mut sum = 0f64;
+    let full = ys.len() / 8 * 8;
+    for q0 in (0..full).step_by(8) {
+        let zr = &mut row[q0 * 3..q0 * 3 + 24];
+        let br = &bias[q0 * 3..q0 * 3 + 24];
+        let dr = &mut db[q0 * 3..q0 * 3 + 24];
+        let yr = &ys[q0..q0 + 8];
+        // Eight targets in lanes (classes apart), so that every step below is one vector op.
+        let mut a = [[0f32; 8]; 3];
+        for (l, (zl, bl)) in zr.chunks_exact(3).zip(br.chunks_exact(3)).enumerate() {
+            for c in 0..3 {
+                a[c][l] = zl[c] + bl[c];
+            }
+        }
+        // Plain loops: closures (`array::from_fn`) would not inherit the vector context.
+        let mut m = [0f32; 8];
+        let mut e = [[0f32; 8]; 3];
+        let mut total = [0f32; 8];
+        let mut ln = [0f32; 8];
+        let mut y = [0i32; 8];
+        for l in 0..8 {
+            m[l] = fmax(fmax(a[0][l], a[1][l]), a[2][l]);
+        }
+        for c in 0..3 {
+            for l in 0..8 {
+                e[c][l] = exp_neg(a[c][l] - m[l]);
+            }
+        }
+        for l in 0..8 {
+            total[l] = e[0][l] + e[1][l] + e[2][l];
+            ln[l] = ln_pos(total[l]);
+            y[l] = i32::from(yr[l]);
+        }
+        let mut loss = [0f32; 8];
+        let mut inv = [0f32; 8];
+        for l in 0..8 {
+            let zt = if y[l] == 0 {
+                a[0][l]
+            } else if y[l] == 1 {
+                a[1][l]
+            } else {
+                a[2][l]
+            };
+            let valid = y[l] >= 0;
+            loss[l] = if valid { m[l] + ln[l] - zt } else { 0.0 };
+            inv[l] = if valid { scale / total[l] } else { 0.0 };
+        }
+        let mut g = [[0f32; 8]; 3];
+        for (c, gc) in g.iter_mut().enumerate() {
+            for l in 0..8 {
+                let hit = if y[l] == c as i32 { scale } else { 0.0 };
+                gc[l] = e[c][l] * inv[l] - hit;
+            }
+        }
+        for (l, (zl, dl)) in zr
+            .chunks_exact_mut(3)
+            .zip(dr.chunks_exact_mut(3))
+            .enumerate()
+        {
+            for c in 0..3 {
+                zl[c] = g[c][l];
+                dl[c] += g[c][l];
+            }
+        }
+        for &v in &loss {
+            sum += f64::from(v);
+        }
+    }
+    for q in full..ys.len() {
+        let zr = &mut row[q * 3..q * 3 + 3];
+        let mut z = [
+            zr[0] + bias[q * 3],
+            zr[1] + bias[q * 3 + 1],
+            zr[2] + bias[q * 3 + 2],
+        ];
+        sum += f64::from(target3(&mut z, ys[q], scale));
+        zr.copy_from_slice(&z);
+        for c in 0..3 {
+            db[q * 3 + c] += z[c];
+        }
+    }
+    sum
+}
+
+struct LossTile<'a> {
+    z: &'a mut [f32],
+    stride: usize,
+    ys: &'a [i8],
+    bias: &'a [f32],
+    classes: usize,
+    scale: f32,
+    db: &'a mut [f64],
+    scratch: &'a mut Vec<f32>,
+}
+
+impl super::gemm::Op for LossTile<'_> {
+    type Out = f64;
+    #[inline(always)]
+    fn run<L: super::gemm::Lanes>(self, _l: L) -> f64 {
+        let width = self.bias.len();
+        let per_row = width / self.classes;
+        let mut sum = 0f64;
+        if self.classes == 3 {
+            self.scratch.clear();
+            self.scratch.resize(width, 0.0);
+            for (zr, yr) in self
+                .z
+                .chunks_exact_mut(self.stride)
+                .zip(self.ys.chunks_exact(per_row))
+            {
+                sum += loss_row3(&mut zr[..width], yr, self.bias, self.scale, self.scratch);
+            }
+            for (d, &v) in self.db.iter_mut().zip(self.scratch.iter()) {
+                *d += f64::from(v);
+            }
+        } else {
+            for (zr, yr) in self
+                .z
+                .chunks_exact_mut(self.stride)
+                .zip(self.ys.chunks_exact(per_row))
+            {
+                sum += loss_block(
+                    &mut zr[..width],
+                    yr,
+                    self.bias,
+                    self.classes,
+                    self.scale,
+                    self.db,
+                );
+            }
+        }
+        sum
+    }
+}
+
+/// The loss over a tile of head rows (`z` rows of `stride` values, the first `bias.len()` of
+/// them logits without the bias), in place as [`loss_block`] does; the bias gradient is added
+/// into `db`. Three classes take a vectorised path (polynomial exp and ln, the tile's bias
+/// gradient summed in f32 before it joins `db`). Returns the loss sum.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn loss_tile(
+    z: &mut [f32],
+    stride: usize,
+    ys: &[i8],
+    bias: &[f32],
+    classes: usize,
+    scale: f32,
+    db: &mut [f64],
+    scratch: &mut Vec<f32>,
+) -> f64 {
+    super::gemm::dispatch(LossTile {
+        z,
+        stride,
+        ys,
+        bias,
+        classes,
+        scale,
+        db,
+        scratch,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -315,107 +445,6 @@ mod tests {
 
     fn random(n: usize, rng: &mut ModelRng) -> Vec<f32> {
         (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
-    }
-
-    #[test]
-    fn matmul_of_every_transpose_matches_the_naive_product() {
-        let device = Device::flex();
-        let mut rng = ModelRng::seed_from_u64(4);
-        let (m, k, n) = (37, 19, 23);
-        let a = random(m * k, &mut rng);
-        let b = random(k * n, &mut rng);
-        let naive: Vec<f32> = (0..m * n)
-            .map(|i| (0..k).map(|p| a[i / n * k + p] * b[p * n + i % n]).sum())
-            .collect();
-        let transpose = |v: &[f32], r: usize, c: usize| -> Vec<f32> {
-            (0..r * c).map(|i| v[(i % r) * c + i / r]).collect()
-        };
-        for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
-            let mut av = if ta { transpose(&a, m, k) } else { a.clone() };
-            let mut bv = if tb { transpose(&b, k, n) } else { b.clone() };
-            let (a0, b0) = (av.clone(), bv.clone());
-            let am = if ta {
-                Mat::t(&mut av, k, m)
-            } else {
-                Mat::new(&mut av, m, k)
-            };
-            let bm = if tb {
-                Mat::t(&mut bv, n, k)
-            } else {
-                Mat::new(&mut bv, k, n)
-            };
-            let out = matmul(&device, am, bm);
-            let d = out
-                .iter()
-                .zip(&naive)
-                .map(|(x, y)| (x - y).abs())
-                .fold(0.0, f32::max);
-            assert!(d < 1e-5, "transposes {ta} {tb}: off by {d}");
-            assert_eq!((av, bv), (a0, b0), "operands handed back unchanged");
-        }
-    }
-
-    #[test]
-    fn col2im_is_the_adjoint_of_im2col() {
-        // <im2col(x), y> = <x, col2im(y)> for random x, y: the two are transposes.
-        let mut rng = ModelRng::seed_from_u64(5);
-        let (time, c, k, d) = (11, 3, 4, 2);
-        let rows = 2 * time;
-        let x = random(rows * c, &mut rng);
-        let y = random(rows * c * k, &mut rng);
-        let mut col = Vec::new();
-        im2col(&x, time, c, k, d, &mut col);
-        let mut back = Vec::new();
-        col2im(&y, time, c, k, d, &mut back);
-        let lhs: f64 = col.iter().zip(&y).map(|(a, b)| f64::from(a * b)).sum();
-        let rhs: f64 = x.iter().zip(&back).map(|(a, b)| f64::from(a * b)).sum();
-        assert!((lhs - rhs).abs() < 1e-4, "{lhs} vs {rhs}");
-        // The last tap is the row itself; the first reaches (k−1)·d back, within the crop.
-        assert_eq!(&col[(k - 1) * c..k * c], &x[0..c]);
-        let r = time + 7; // step 7 of crop 1
-        assert_eq!(
-            &col[r * c * k..r * c * k + c],
-            &x[(r - 6) * c..(r - 6) * c + c]
-        );
-        let r0 = time + 5; // step 5 of crop 1: 6 back is before the crop, zeros
-        assert!(col[r0 * c * k..r0 * c * k + c].iter().all(|&v| v == 0.0));
-    }
-
-    #[test]
-    fn threaded_im2col_and_col2im_equal_the_plain_loops() {
-        // Large enough for par_units to split across threads.
-        let mut rng = ModelRng::seed_from_u64(7);
-        let (crops, time, c, k, d) = (5, 300, 16, 5, 4);
-        let rows = crops * time;
-        let x = random(rows * c, &mut rng);
-        let mut col = Vec::new();
-        im2col(&x, time, c, k, d, &mut col);
-        let mut want = vec![0f32; rows * c * k];
-        for r in 0..rows {
-            for j in 0..k {
-                let shift = (k - 1 - j) * d;
-                if r % time >= shift {
-                    for ch in 0..c {
-                        want[(r * k + j) * c + ch] = x[(r - shift) * c + ch];
-                    }
-                }
-            }
-        }
-        assert_eq!(col, want);
-        let mut dx = Vec::new();
-        col2im(&want, time, c, k, d, &mut dx);
-        let mut back = vec![0f32; rows * c];
-        for r in 0..rows {
-            for j in 0..k {
-                let shift = (k - 1 - j) * d;
-                if r % time >= shift {
-                    for ch in 0..c {
-                        back[(r - shift) * c + ch] += want[(r * k + j) * c + ch];
-                    }
-                }
-            }
-        }
-        assert_eq!(dx, back);
     }
 
     #[test]
@@ -449,6 +478,69 @@ mod tests {
         for (i, &v) in db.iter().enumerate() {
             let want: f32 = g.iter().skip(i).step_by(width).sum();
             assert!((v - want).abs() < 1e-5, "bias {i}: {v} vs {want}");
+        }
+    }
+
+    #[test]
+    fn the_vector_loss_over_padded_rows_equals_the_reference_loss() {
+        // 21 offsets: two runs of eight targets and five on their own per row; rows padded
+        // from 63 to 64 values, as the fused head stores them. Logits far apart (up to ±30)
+        // reach deep into exp's range.
+        let mut rng = ModelRng::seed_from_u64(8);
+        let (classes, offsets, steps, stride) = (3, 21, 301, 64);
+        let width = classes * offsets;
+        let bias = random(width, &mut rng);
+        let z: Vec<f32> = (0..steps * width)
+            .map(|_| 30.0 * rng.random_range(-1.0f32..1.0))
+            .collect();
+        let targets: Vec<i8> = (0..steps * offsets)
+            .map(|_| rng.random_range(-1i8..3))
+            .collect();
+        let with_bias: Vec<f32> = z
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + bias[i % width])
+            .collect();
+        let reference = window_cross_entropy(&with_bias, &targets, classes, true);
+        let scale = 1.0 / reference.count as f32;
+        let mut padded = vec![f32::NAN; steps * stride];
+        for (dst, src) in padded.chunks_exact_mut(stride).zip(z.chunks_exact(width)) {
+            dst[..width].copy_from_slice(src);
+        }
+        let mut db = vec![0f64; width];
+        let mut scratch = Vec::new();
+        let sum = loss_tile(
+            &mut padded,
+            stride,
+            &targets,
+            &bias,
+            classes,
+            scale,
+            &mut db,
+            &mut scratch,
+        );
+        assert!(
+            (sum - reference.sum).abs() < 1e-5 * reference.sum.abs(),
+            "{sum} vs {}",
+            reference.sum
+        );
+        let g = reference.grad.expect("asked for");
+        for (row, (got, want)) in padded
+            .chunks_exact(stride)
+            .zip(g.chunks_exact(width))
+            .enumerate()
+        {
+            let d = got[..width]
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(d < 1e-5 * scale, "row {row}: gradients differ by {d}");
+            assert!(got[width].is_nan(), "the padding is not touched");
+        }
+        for (i, &v) in db.iter().enumerate() {
+            let want: f32 = g.iter().skip(i).step_by(width).sum();
+            assert!((v as f32 - want).abs() < 1e-6, "bias {i}: {v} vs {want}");
         }
     }
 }

@@ -1,19 +1,26 @@
 //! The fused TCN training step: forward, target-window loss, backward and AdamW of the
-//! [`Tcn`] written out over plain buffers, with burn-flex doing only the matrix products.
+//! [`Tcn`] written out over plain buffers that live across steps.
 //!
 //! burn's autodiff path (`TrainKernel::Burn`) records every tensor operation of a step,
 //! materialises the `[batch, steps, 2N+1, classes]` logits and their gradient as separate
 //! tensors, allocates every intermediate afresh and runs AdamW as a dozen tensor operations per
 //! parameter. This path computes the same step by hand:
 //!
-//! - each dilated causal convolution is one channels-last im2col and one GEMM (its backward two
-//!   GEMMs and the adjoint col2im), bias, ReLU and the dropout mask fused in one pass;
-//! - the head's product is followed by the loss *in place*: the logits buffer becomes the
-//!   gradient, the head's bias is added and its gradient summed in the same pass
-//!   ([`kernels::head_loss`]);
+//! - each dilated causal convolution is one register-blocked product whose A rows are the
+//!   taps read straight from the channels-last input ([`gemm::Taps`], no im2col); its
+//!   backward is the weight gradient summed crop by crop ([`gemm::conv_weight_grad`]) and the
+//!   input gradient as the adjoint taps (a transposed convolution, no col2im); bias, ReLU and
+//!   the dropout mask are one pass;
+//! - the head runs tile by tile, 64 scored steps of one crop at a time: the tile's logits,
+//!   the loss *in place* (the logits become their gradient, the head's bias added and its
+//!   gradient summed in the same pass, [`kernels::loss_block`]), then the tile's input
+//!   gradient and its share of the head's weight gradient, so the `[batch · steps, 363]`
+//!   logits never exist whole and stay in L2;
 //! - weight normalisation and its backward, per-parameter gradient clipping and AdamW run on
 //!   flat buffers with burn's formulas (`burn-optim`'s `AdamW`, `GradientClippingConfig::Norm`);
-//! - buffers live across steps.
+//! - the products ([`gemm`]) write into buffers kept across steps, use AVX2+FMA through
+//!   `pulp`'s runtime dispatch in safe code, and sum every output in a fixed order, so the
+//!   result does not depend on the number of threads.
 //!
 //! It draws the dropout masks from the caller's generator in exactly the order and element
 //! order of [`crate::tcn::TemporalBlock::forward`] (`[batch][channel][time]`), so a seed gives
@@ -22,6 +29,7 @@
 //! caller's burn [`Tcn`] (same parameter ids, same record), so saving, streaming and bundles
 //! see a `Tcn` like any other.
 
+mod gemm;
 pub(crate) mod kernels;
 mod profile;
 
@@ -38,7 +46,7 @@ use rand::Rng;
 use crate::batch::Batch;
 use crate::init::ModelRng;
 use crate::tcn::{CausalConv, Tcn};
-use kernels::{Mat, col_sums, col2im, head_loss, im2col, matmul, par_units};
+use kernels::{col_sums, par_units};
 
 /// AdamW's settings, as burn's `AdamWConfig` has them (β₁ 0.9, β₂ 0.999, ε 1e-5).
 #[derive(Debug, Clone, Copy)]
@@ -68,17 +76,14 @@ impl AdamW {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StepTimings {
     pub steps: usize,
-    /// Input transpose, im2col, convolution GEMMs, residuals (forward).
+    /// Input transpose, convolution products, residuals (forward).
     pub conv_forward: Duration,
     /// Bias, ReLU and dropout masks of the convolutions (forward).
     pub dropout_bias_relu: Duration,
-    /// The head's GEMM (forward).
-    pub head_forward: Duration,
-    /// The fused loss (softmax, cross-entropy, gradient, bias gradient).
-    pub loss: Duration,
-    /// The head's two GEMMs (backward).
-    pub head_backward: Duration,
-    /// The convolutions' backward (GEMMs, col2im, masks).
+    /// The head fused with the loss, tile by tile: its product, softmax, cross-entropy and
+    /// gradient, the bias gradient, and its two gradient products.
+    pub head_and_loss: Duration,
+    /// The convolutions' backward (products, masks).
     pub conv_backward: Duration,
     /// Weight norm backward, clipping and AdamW.
     pub optimizer: Duration,
@@ -92,9 +97,7 @@ impl StepTimings {
         vec![
             ("conv forward", ms(self.conv_forward)),
             ("bias+relu+dropout", ms(self.dropout_bias_relu)),
-            ("head forward", ms(self.head_forward)),
-            ("loss", ms(self.loss)),
-            ("head backward", ms(self.head_backward)),
+            ("head+loss+head backward", ms(self.head_and_loss)),
             ("conv backward", ms(self.conv_backward)),
             ("optimizer", ms(self.optimizer)),
         ]
@@ -145,21 +148,68 @@ struct BlockSpec {
     dropout: f64,
 }
 
-/// What the forward pass keeps for the backward pass, per block.
+/// What the forward pass keeps for the backward pass, per block (buffers reused every step).
 #[derive(Debug, Default)]
 struct BlockActs {
-    col1: Vec<f32>,
     h1: Vec<f32>,
-    col2: Vec<f32>,
     h2: Vec<f32>,
     out: Vec<f32>,
     /// The factor a kept activation was scaled by (1 / keep, or 1 without dropout).
     scale: f32,
 }
 
+/// A convolution's effective weight (`g · v / ‖v‖` or `v`) of the current step, in the two
+/// layouts its products read.
+#[derive(Debug, Default, Clone)]
+struct ConvWeights {
+    /// `[c_out][k][c_in]`, the slot layout.
+    w: Vec<f32>,
+    /// `[k·c_in][c_out]`: B of the forward product (rows = the taps' input channels).
+    fwd: Vec<f32>,
+    /// `[k·c_out][c_in]`: B of the input gradient (rows = the adjoint taps' channels).
+    bwd: Vec<f32>,
+}
+
+#[derive(Debug, Default, Clone)]
+struct BlockWeights {
+    conv1: ConvWeights,
+    conv2: ConvWeights,
+    /// The 1×1 residual convolution's weight as `[c_in][c_out]` (its slot is `[c_out][c_in]`).
+    down_fwd: Vec<f32>,
+}
+
+/// One row group's share of the fused head: its head-weight and bias gradients and loss sum.
+#[derive(Debug, Default)]
+struct HeadPart {
+    /// `[head_in][padded head_out]`.
+    dw: Vec<f32>,
+    db: Vec<f64>,
+    loss: f64,
+}
+
+/// The head runs over tiles of this many scored steps of one crop: the tile's logits
+/// (`64 × 368` values, 94 kB) stay in L2 from their product through the loss to the two
+/// gradient products, so the `[batch · steps, 363]` logits never exist whole.
+const HEAD_TILE: usize = 64;
+/// Row groups of the fused head. Fixed (not the number of threads), so the head's gradient
+/// sums in the same order however many threads there are.
+const HEAD_GROUPS: usize = 8;
+
+/// Reused gradient buffers of the backward pass.
+#[derive(Debug, Default)]
+struct GradBufs {
+    /// The gradient at the current block's output, then at its input.
+    out: Vec<f32>,
+    a2: Vec<f32>,
+    h1: Vec<f32>,
+    a1: Vec<f32>,
+    x: Vec<f32>,
+    /// A weight gradient in its forward layout, `[k·c_in][c_out]`.
+    wt: Vec<f32>,
+}
+
 /// The fused trainer of one [`Tcn`] (see the module docs).
 pub(crate) struct FastTcn {
-    device: Device,
     /// The network the weights go back into (plain device).
     template: Tcn,
     blocks: Vec<BlockSpec>,
@@ -168,19 +218,26 @@ pub(crate) struct FastTcn {
     /// Channels into the head and its outputs, `(2N+1) · classes`.
     head_in: usize,
     head_out: usize,
+    /// `head_out` rounded up to whole 16-column micro-tiles (the padding is zero weights).
+    head_pad: usize,
     classes: usize,
     slots: Vec<Slot>,
-    /// Effective convolution weights of the current step (`g · v / ‖v‖` or `v`), by slot.
-    effective: Vec<Option<Vec<f32>>>,
+    /// Effective weights of the current step, by block.
+    weights: Vec<BlockWeights>,
+    /// The head's weight `[head_in][head_pad]` and its transpose `[head_pad][head_in]`.
+    head_fwd: Vec<f32>,
+    head_bwd: Vec<f32>,
     adam: AdamW,
     /// AdamW's step count.
     time: i32,
     input: Vec<f32>,
     acts: Vec<BlockActs>,
-    /// The head's input rows (the scored steps of the last block's output).
-    hs: Vec<f32>,
-    /// The head's logits, then their gradient.
-    z: Vec<f32>,
+    grads: GradBufs,
+    head_parts: Vec<HeadPart>,
+    /// Zeros standing in for the taps before a crop's start (as long as the widest layer).
+    zeros: Vec<f32>,
+    /// The dropout mask's random words of one layer.
+    words: Vec<u32>,
     pub timings: StepTimings,
 }
 
@@ -218,6 +275,44 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 fn tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// `dst[j][i] = src[i][j]` for a row-major `[rows][cols]` `src`, into `dst` (resized).
+fn transpose_into(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+    dst.clear();
+    dst.resize(rows * cols, 0.0);
+    for i in 0..rows {
+        for j in 0..cols {
+            dst[j * rows + i] = src[i * cols + j];
+        }
+    }
+}
+
+impl ConvWeights {
+    /// The effective weight of `spec` from the slots, and its two product layouts.
+    fn refresh(&mut self, spec: &ConvSpec, slots: &[Slot]) {
+        let (c_out, c_in, k) = (spec.c_out, spec.c_in, spec.k);
+        let row = k * c_in;
+        self.w.clear();
+        self.w.extend_from_slice(&slots[spec.w].value);
+        if let Some(gi) = spec.g {
+            let g = &slots[gi].value;
+            for (o, r) in self.w.chunks_exact_mut(row).enumerate() {
+                let n = r.iter().map(|&x| x * x).sum::<f32>().sqrt();
+                let s = g[o] / n;
+                r.iter_mut().for_each(|x| *x *= s);
+            }
+        }
+        transpose_into(&self.w, c_out, row, &mut self.fwd);
+        self.bwd.clear();
+        self.bwd.resize(k * c_out * c_in, 0.0);
+        for o in 0..c_out {
+            for j in 0..k {
+                let src = &self.w[(o * k + j) * c_in..(o * k + j + 1) * c_in];
+                self.bwd[(j * c_out + o) * c_in..(j * c_out + o + 1) * c_in].copy_from_slice(src);
+            }
+        }
+    }
 }
 
 impl FastTcn {
@@ -276,25 +371,33 @@ impl FastTcn {
             Some(b) => values(b.val()),
             None => vec![0.0; head_out],
         });
-        let n_slots = slots.len();
+        let widest = blocks
+            .iter()
+            .flat_map(|b| [b.conv1.c_in, b.conv1.c_out, b.conv2.c_out])
+            .max()
+            .unwrap_or(1);
         let acts = (0..blocks.len()).map(|_| BlockActs::default()).collect();
         Self {
-            device,
             classes: template.n_classes,
             template,
+            weights: vec![BlockWeights::default(); blocks.len()],
             blocks,
             head_w,
             head_b,
             head_in,
             head_out,
+            head_pad: head_out.div_ceil(gemm::NR) * gemm::NR,
             slots,
-            effective: vec![None; n_slots],
+            head_fwd: Vec::new(),
+            head_bwd: Vec::new(),
             adam,
             time: 0,
             input: Vec::new(),
             acts,
-            hs: Vec::new(),
-            z: Vec::new(),
+            grads: GradBufs::default(),
+            head_parts: Vec::new(),
+            zeros: vec![0.0; widest],
+            words: Vec::new(),
             timings: StepTimings::default(),
         }
     }
@@ -308,7 +411,7 @@ impl FastTcn {
     /// structure and parameter ids).
     pub fn to_tcn(&self) -> Tcn {
         let mut net = self.template.clone();
-        let dev = &self.device;
+        let dev = &Device::flex();
         let conv_out = |spec: &ConvSpec, c: &mut CausalConv, slots: &[Slot]| {
             let (c_out, c_in, k) = (spec.c_out, spec.c_in, spec.k);
             let w = to_channel_major(&slots[spec.w].value, c_out, c_in, k);
@@ -350,42 +453,31 @@ impl FastTcn {
         net
     }
 
-    /// Effective weights of every convolution for this step.
-    fn refresh_effective(&mut self) {
-        for block in &self.blocks {
-            for spec in [&block.conv1, &block.conv2] {
-                let v = &self.slots[spec.w].value;
-                self.effective[spec.w] = Some(match spec.g {
-                    None => v.clone(),
-                    Some(gi) => {
-                        let g = &self.slots[gi].value;
-                        let row = spec.k * spec.c_in;
-                        let mut w = v.clone();
-                        for (o, r) in w.chunks_exact_mut(row).enumerate() {
-                            let n = r.iter().map(|&x| x * x).sum::<f32>().sqrt();
-                            let s = g[o] / n;
-                            r.iter_mut().for_each(|x| *x *= s);
-                        }
-                        w
-                    }
-                });
+    /// Effective weights of every convolution and the head's padded layouts for this step.
+    fn refresh_weights(&mut self) {
+        for (spec, w) in self.blocks.iter().zip(self.weights.iter_mut()) {
+            w.conv1.refresh(&spec.conv1, &self.slots);
+            w.conv2.refresh(&spec.conv2, &self.slots);
+            if let Some((wi, _)) = spec.down {
+                let (c_out, c_in) = (spec.conv2.c_out, spec.conv1.c_in);
+                transpose_into(&self.slots[wi].value, c_out, c_in, &mut w.down_fwd);
             }
         }
+        let (hi, ho, hp) = (self.head_in, self.head_out, self.head_pad);
+        let wh = &self.slots[self.head_w].value;
+        self.head_fwd.clear();
+        self.head_fwd.resize(hi * hp, 0.0);
+        for (dst, src) in self.head_fwd.chunks_exact_mut(hp).zip(wh.chunks_exact(ho)) {
+            dst[..ho].copy_from_slice(src);
+        }
+        transpose_into(&self.head_fwd, hi, hp, &mut self.head_bwd);
     }
 
-    /// Forward pass over a batch `[size][features][time]` (normalised inputs); leaves the head's
-    /// logits without bias, `[size · (time − skip)][head_out]`, in `self.z`. Dropout only with
-    /// `rng`.
-    fn forward(
-        &mut self,
-        x: &[f32],
-        size: usize,
-        time: usize,
-        skip: usize,
-        mut rng: Option<&mut ModelRng>,
-    ) {
+    /// Forward pass of the blocks over a batch `[size][features][time]` (normalised inputs);
+    /// the last block's output stays in `self.acts`. Dropout only with `rng`.
+    fn forward(&mut self, x: &[f32], size: usize, time: usize, mut rng: Option<&mut ModelRng>) {
         let t0 = Instant::now();
-        self.refresh_effective();
+        self.refresh_weights();
         let features = self.blocks[0].conv1.c_in;
         assert_eq!(
             x.len(),
@@ -407,28 +499,37 @@ impl FastTcn {
         let mut drop_time = Duration::ZERO;
         for i in 0..self.blocks.len() {
             let spec = self.blocks[i].clone();
-            let mut x_in = if i == 0 {
+            let x_in = if i == 0 {
                 std::mem::take(&mut self.input)
             } else {
                 std::mem::take(&mut self.acts[i - 1].out)
             };
             let mut acts = std::mem::take(&mut self.acts[i]);
+            let weights = &self.weights[i];
             let drop = if rng.is_some() && spec.dropout > 0.0 {
                 Some(spec.dropout)
             } else {
                 None
             };
             acts.scale = drop.map_or(1.0, |p| 1.0 / (1.0 - p) as f32);
-            // conv1
+            // conv1: its taps read straight from the input (no im2col).
             let c1 = &spec.conv1;
-            im2col(&x_in, time, c1.c_in, c1.k, c1.d, &mut acts.col1);
-            let mut w1 = self.effective[c1.w].take().unwrap_or_default();
-            acts.h1 = matmul(
-                &self.device,
-                Mat::new(&mut acts.col1, rows, c1.k * c1.c_in),
-                Mat::t(&mut w1, c1.c_out, c1.k * c1.c_in),
+            acts.h1.resize(rows * c1.c_out, 0.0);
+            gemm::rows_product(
+                &mut acts.h1,
+                c1.c_out,
+                &gemm::Taps {
+                    x: &x_in,
+                    c: c1.c_in,
+                    time,
+                    k: c1.k,
+                    d: c1.d,
+                    causal: true,
+                    zeros: &self.zeros,
+                },
+                &weights.conv1.fwd,
+                false,
             );
-            self.effective[c1.w] = Some(w1);
             let td = Instant::now();
             bias_relu_dropout(
                 &mut acts.h1,
@@ -437,18 +538,27 @@ impl FastTcn {
                 time,
                 drop,
                 rng.as_deref_mut(),
+                &mut self.words,
             );
             drop_time += td.elapsed();
             // conv2
             let c2 = &spec.conv2;
-            im2col(&acts.h1, time, c2.c_in, c2.k, c2.d, &mut acts.col2);
-            let mut w2 = self.effective[c2.w].take().unwrap_or_default();
-            acts.h2 = matmul(
-                &self.device,
-                Mat::new(&mut acts.col2, rows, c2.k * c2.c_in),
-                Mat::t(&mut w2, c2.c_out, c2.k * c2.c_in),
+            acts.h2.resize(rows * c2.c_out, 0.0);
+            gemm::rows_product(
+                &mut acts.h2,
+                c2.c_out,
+                &gemm::Taps {
+                    x: &acts.h1,
+                    c: c2.c_in,
+                    time,
+                    k: c2.k,
+                    d: c2.d,
+                    causal: true,
+                    zeros: &self.zeros,
+                },
+                &weights.conv2.fwd,
+                false,
             );
-            self.effective[c2.w] = Some(w2);
             let td = Instant::now();
             bias_relu_dropout(
                 &mut acts.h2,
@@ -457,29 +567,43 @@ impl FastTcn {
                 time,
                 drop,
                 rng.as_deref_mut(),
+                &mut self.words,
             );
             drop_time += td.elapsed();
             // residual and the ReLU after the sum
             let c_out = c2.c_out;
-            acts.out = match spec.down {
-                Some((wi, bi)) => {
-                    let mut wd = std::mem::take(&mut self.slots[wi].value);
-                    let mut r = matmul(
-                        &self.device,
-                        Mat::new(&mut x_in, rows, c1.c_in),
-                        Mat::t(&mut wd, c_out, c1.c_in),
+            acts.out.resize(rows * c_out, 0.0);
+            let h2 = &acts.h2;
+            match spec.down {
+                Some((_, bi)) => {
+                    gemm::rows_product(
+                        &mut acts.out,
+                        c_out,
+                        &gemm::Dense {
+                            a: &x_in,
+                            k: c1.c_in,
+                        },
+                        &weights.down_fwd,
+                        false,
                     );
-                    self.slots[wi].value = wd;
                     let bd = &self.slots[bi].value;
-                    for row in r.chunks_exact_mut(c_out) {
-                        row.iter_mut().zip(bd).for_each(|(v, &b)| *v += b);
-                    }
-                    r
+                    par_units(&mut acts.out, c_out, |r0, part| {
+                        let h = &h2[r0 * c_out..];
+                        for (row, hr) in part.chunks_exact_mut(c_out).zip(h.chunks_exact(c_out)) {
+                            for ((o, &b), &hv) in row.iter_mut().zip(bd).zip(hr) {
+                                *o = (*o + b + hv).max(0.0);
+                            }
+                        }
+                    });
                 }
-                None => x_in.clone(),
-            };
-            for (o, &h) in acts.out.iter_mut().zip(&acts.h2) {
-                *o = (*o + h).max(0.0);
+                None => {
+                    let xr = &x_in;
+                    par_units(&mut acts.out, 1, |i0, part| {
+                        for ((o, &xv), &hv) in part.iter_mut().zip(&xr[i0..]).zip(&h2[i0..]) {
+                            *o = (xv + hv).max(0.0);
+                        }
+                    });
+                }
             }
             if i == 0 {
                 self.input = x_in;
@@ -488,41 +612,36 @@ impl FastTcn {
             }
             self.acts[i] = acts;
         }
-        let t1 = Instant::now();
-        // The scored steps' rows of the last block's output.
-        let steps = time - skip;
-        let c = self.head_in;
-        let last = &self.acts[self.blocks.len() - 1].out;
-        self.hs.clear();
-        self.hs.reserve(size * steps * c);
-        for b in 0..size {
-            self.hs
-                .extend_from_slice(&last[(b * time + skip) * c..(b + 1) * time * c]);
-        }
-        let mut wh = std::mem::take(&mut self.slots[self.head_w].value);
-        self.z = matmul(
-            &self.device,
-            Mat::new(&mut self.hs, size * steps, c),
-            Mat::new(&mut wh, c, self.head_out),
-        );
-        self.slots[self.head_w].value = wh;
-        let t2 = Instant::now();
-        self.timings.conv_forward += (t1 - t0).saturating_sub(drop_time);
+        self.timings.conv_forward += t0.elapsed().saturating_sub(drop_time);
         self.timings.dropout_bias_relu += drop_time;
-        self.timings.head_forward += t2 - t1;
     }
 
     /// Logits `[size][time − skip][head_out]` (bias included) without dropout: the network's
     /// inference forward, for the tests.
     #[cfg(test)]
     fn logits(&mut self, x: &[f32], size: usize, time: usize, skip: usize) -> Vec<f32> {
-        self.forward(x, size, time, skip, None);
-        let bias = &self.slots[self.head_b].value;
-        let mut z = self.z.clone();
-        for row in z.chunks_exact_mut(self.head_out) {
-            row.iter_mut().zip(bias).for_each(|(v, &b)| *v += b);
+        self.forward(x, size, time, None);
+        let (c, hp, ho) = (self.head_in, self.head_pad, self.head_out);
+        let last = &self.acts[self.blocks.len() - 1].out;
+        let steps = time - skip;
+        let mut hs = Vec::with_capacity(size * steps * c);
+        for b in 0..size {
+            hs.extend_from_slice(&last[(b * time + skip) * c..(b + 1) * time * c]);
         }
-        z
+        let mut z = vec![0f32; size * steps * hp];
+        gemm::rows_product(
+            &mut z,
+            hp,
+            &gemm::Dense { a: &hs, k: c },
+            &self.head_fwd,
+            false,
+        );
+        let bias = &self.slots[self.head_b].value;
+        let mut out = Vec::with_capacity(size * steps * ho);
+        for row in z.chunks_exact(hp) {
+            out.extend(row[..ho].iter().zip(bias).map(|(v, &b)| v + b));
+        }
+        out
     }
 
     /// Forward, loss and backward of a batch; gradients land in the slots. Returns the loss sum
@@ -536,170 +655,230 @@ impl FastTcn {
         skip: usize,
         rng: Option<&mut ModelRng>,
     ) -> (f64, usize) {
-        self.forward(x, size, time, skip, rng);
-        let t0 = Instant::now();
-        let hb = self.head_b;
-        let mut db = std::mem::take(&mut self.slots[hb].grad);
-        let loss = head_loss(
-            &mut self.z,
-            &self.slots[hb].value,
-            targets,
-            self.classes,
-            &mut db,
-        );
-        self.slots[hb].grad = db;
-        let t1 = Instant::now();
-        self.backward(size, time, skip);
-        self.timings.loss += t1 - t0;
-        (loss.sum, loss.count)
+        self.forward(x, size, time, rng);
+        let loss = self.head(targets, size, time, skip);
+        self.backward(size, time);
+        loss
     }
 
-    /// Backward from the logits' gradient in `self.z`.
-    fn backward(&mut self, size: usize, time: usize, skip: usize) {
+    /// The head fused with the loss, tile by tile (see [`HEAD_TILE`]): logits, softmax
+    /// cross-entropy with the bias (the logits become their own gradient in place), the
+    /// gradient at the last block's output into `self.grads.out` and the head's weight and bias
+    /// gradients into their slots. Returns the loss sum and count.
+    fn head(&mut self, targets: &[i8], size: usize, time: usize, skip: usize) -> (f64, usize) {
         let t0 = Instant::now();
         let steps = time - skip;
-        let (c, width) = (self.head_in, self.head_out);
-        let rows = size * time;
-        let dev = self.device.clone();
-        let gwh = matmul(
-            &dev,
-            Mat::t(&mut self.hs, size * steps, c),
-            Mat::new(&mut self.z, size * steps, width),
+        let (c, hp, ho, classes) = (self.head_in, self.head_pad, self.head_out, self.classes);
+        let per_row = ho / classes;
+        assert_eq!(
+            targets.len(),
+            size * steps * per_row,
+            "one target per scored step and offset"
         );
-        self.slots[self.head_w].grad = gwh;
-        let mut wh = std::mem::take(&mut self.slots[self.head_w].value);
-        let dhs = matmul(
-            &dev,
-            Mat::new(&mut self.z, size * steps, width),
-            Mat::t(&mut wh, c, width),
-        );
-        self.slots[self.head_w].value = wh;
-        let mut d_out = vec![0f32; rows * c];
-        for b in 0..size {
-            d_out[(b * time + skip) * c..(b + 1) * time * c]
-                .copy_from_slice(&dhs[b * steps * c..(b + 1) * steps * c]);
+        let count = targets.iter().filter(|&&y| y >= 0).count();
+        let scale = if count == 0 { 0.0 } else { 1.0 / count as f32 };
+        let groups = HEAD_GROUPS.min(size).max(1);
+        self.head_parts.resize_with(groups, HeadPart::default);
+        for part in &mut self.head_parts {
+            part.dw.clear();
+            part.dw.resize(c * hp, 0.0);
+            part.db.clear();
+            part.db.resize(ho, 0.0);
+            part.loss = 0.0;
         }
-        let t1 = Instant::now();
+        let bounds: Vec<usize> = (0..=groups).map(|g| g * size / groups).collect();
+        let rows = size * time;
+        self.grads.out.clear();
+        self.grads.out.resize(rows * c, 0.0);
+        // Each group's crops, gradient rows and share, handed to threads round-robin.
+        let mut work: Vec<Vec<(usize, &mut HeadPart, &mut [f32])>> = Vec::new();
+        let threads = kernels::threads().clamp(1, groups);
+        work.resize_with(threads, Vec::new);
+        let mut rest: &mut [f32] = &mut self.grads.out;
+        for (g, part) in self.head_parts.iter_mut().enumerate() {
+            let (mine, tail) =
+                std::mem::take(&mut rest).split_at_mut((bounds[g + 1] - bounds[g]) * time * c);
+            rest = tail;
+            work[g % threads].push((g, part, mine));
+        }
+        let last = &self.acts[self.blocks.len() - 1].out;
+        let (head_fwd, head_bwd) = (&self.head_fwd, &self.head_bwd);
+        let bias = &self.slots[self.head_b].value;
+        let bounds = &bounds;
+        let run = |list: Vec<(usize, &mut HeadPart, &mut [f32])>| {
+            let mut z = vec![0f32; HEAD_TILE * hp];
+            let mut scratch = Vec::new();
+            for (g, part, out) in list {
+                for b in bounds[g]..bounds[g + 1] {
+                    for t0 in (0..steps).step_by(HEAD_TILE) {
+                        let t1 = (t0 + HEAD_TILE).min(steps);
+                        let n = t1 - t0;
+                        let row0 = b * time + skip + t0;
+                        let zt = &mut z[..n * hp];
+                        let hs = &last[row0 * c..(row0 + n) * c];
+                        gemm::rows_block(zt, hp, 0, &gemm::Dense { a: hs, k: c }, head_fwd, false);
+                        let ys = &targets[(b * steps + t0) * per_row..(b * steps + t1) * per_row];
+                        part.loss += kernels::loss_tile(
+                            zt,
+                            hp,
+                            ys,
+                            bias,
+                            classes,
+                            scale,
+                            &mut part.db,
+                            &mut scratch,
+                        );
+                        gemm::tn_block(&mut part.dw, hp, (0, c), hs, c, zt, hp, &[(0, 0, n)], true);
+                        let local = (b - bounds[g]) * time + skip + t0;
+                        gemm::rows_block(
+                            &mut out[local * c..(local + n) * c],
+                            c,
+                            0,
+                            &gemm::Dense { a: zt, k: hp },
+                            head_bwd,
+                            false,
+                        );
+                    }
+                }
+            }
+        };
+        if threads == 1 {
+            for list in work {
+                run(list);
+            }
+        } else {
+            std::thread::scope(|scope| {
+                let mut lists = work.into_iter();
+                let first = lists.next();
+                for list in lists {
+                    let run = &run;
+                    scope.spawn(move || run(list));
+                }
+                if let Some(list) = first {
+                    run(list);
+                }
+            });
+        }
+        // The groups' shares, summed in group order.
+        let mut loss = 0f64;
+        let mut db = vec![0f64; ho];
+        let gw = &mut self.slots[self.head_w].grad;
+        gw.clear();
+        gw.resize(c * ho, 0.0);
+        for part in &self.head_parts {
+            loss += part.loss;
+            for (a, &v) in db.iter_mut().zip(&part.db) {
+                *a += v;
+            }
+            for (dst, src) in gw.chunks_exact_mut(ho).zip(part.dw.chunks_exact(hp)) {
+                for (d, &s) in dst.iter_mut().zip(&src[..ho]) {
+                    *d += s;
+                }
+            }
+        }
+        for (o, a) in self.slots[self.head_b].grad.iter_mut().zip(db) {
+            *o = a as f32;
+        }
+        self.timings.head_and_loss += t0.elapsed();
+        (loss, count)
+    }
+
+    /// Backward through the blocks from the gradient at the last block's output in
+    /// `self.grads.out`.
+    fn backward(&mut self, size: usize, time: usize) {
+        let t0 = Instant::now();
+        let rows = size * time;
+        let mut g = std::mem::take(&mut self.grads);
         for i in (0..self.blocks.len()).rev() {
             let spec = self.blocks[i].clone();
             let (c1, c2) = (&spec.conv1, &spec.conv2);
             let c_out = c2.c_out;
-            let mut acts = std::mem::take(&mut self.acts[i]);
-            let mut x_in = if i == 0 {
-                std::mem::take(&mut self.input)
+            let acts = &self.acts[i];
+            let x_in: &[f32] = if i == 0 {
+                &self.input
             } else {
-                std::mem::take(&mut self.acts[i - 1].out)
+                &self.acts[i - 1].out
             };
+            let w = &self.weights[i];
+            let zeros = &self.zeros;
             // Through the ReLU after the sum.
-            for (g, &o) in d_out.iter_mut().zip(&acts.out) {
-                if o <= 0.0 {
-                    *g = 0.0;
+            let out = &acts.out;
+            par_units(&mut g.out, 1, |i0, part| {
+                for (gv, &o) in part.iter_mut().zip(&out[i0..]) {
+                    if o <= 0.0 {
+                        *gv = 0.0;
+                    }
                 }
-            }
-            // conv2: through dropout and ReLU.
-            let mut da2 = masked(&d_out, &acts.h2, acts.scale);
-            let g2 = matmul(
-                &dev,
-                Mat::t(&mut da2, rows, c_out),
-                Mat::new(&mut acts.col2, rows, c2.k * c2.c_in),
-            );
-            col_sums(&da2, c_out, &mut self.slots[c2.b].grad);
-            let mut w2 = self.effective[c2.w].take().unwrap_or_default();
-            let dcol2 = matmul(
-                &dev,
-                Mat::new(&mut da2, rows, c_out),
-                Mat::new(&mut w2, c_out, c2.k * c2.c_in),
-            );
-            self.effective[c2.w] = Some(w2);
-            self.weight_grad(c2, g2);
-            let mut dh1 = Vec::new();
-            col2im(&dcol2, time, c2.c_in, c2.k, c2.d, &mut dh1);
-            drop(dcol2);
+            });
+            // conv2: through dropout and ReLU; weight gradient from its input's taps, input
+            // gradient through the adjoint taps (a transposed convolution, no col2im).
+            masked_into(&g.out, &acts.h2, acts.scale, &mut g.a2);
+            g.wt.resize(c2.k * c2.c_in * c_out, 0.0);
+            gemm::conv_weight_grad(&mut g.wt, &acts.h1, c2.c_in, &g.a2, c_out, time, c2.k, c2.d);
+            weight_grad(&mut self.slots, c2, &g.wt);
+            col_sums(&g.a2, c_out, &mut self.slots[c2.b].grad);
+            g.h1.resize(rows * c2.c_in, 0.0);
+            let adjoint = gemm::Taps {
+                x: &g.a2,
+                c: c_out,
+                time,
+                k: c2.k,
+                d: c2.d,
+                causal: false,
+                zeros,
+            };
+            gemm::rows_product(&mut g.h1, c2.c_in, &adjoint, &w.conv2.bwd, false);
             // conv1
-            let mut da1 = masked(&dh1, &acts.h1, acts.scale);
-            let g1 = matmul(
-                &dev,
-                Mat::t(&mut da1, rows, c1.c_out),
-                Mat::new(&mut acts.col1, rows, c1.k * c1.c_in),
-            );
-            col_sums(&da1, c1.c_out, &mut self.slots[c1.b].grad);
-            let mut dx = Vec::new();
+            masked_into(&g.h1, &acts.h1, acts.scale, &mut g.a1);
+            g.wt.resize(c1.k * c1.c_in * c1.c_out, 0.0);
+            gemm::conv_weight_grad(&mut g.wt, x_in, c1.c_in, &g.a1, c1.c_out, time, c1.k, c1.d);
+            weight_grad(&mut self.slots, c1, &g.wt);
+            col_sums(&g.a1, c1.c_out, &mut self.slots[c1.b].grad);
             if i > 0 {
-                let mut w1 = self.effective[c1.w].take().unwrap_or_default();
-                let dcol1 = matmul(
-                    &dev,
-                    Mat::new(&mut da1, rows, c1.c_out),
-                    Mat::new(&mut w1, c1.c_out, c1.k * c1.c_in),
-                );
-                self.effective[c1.w] = Some(w1);
-                col2im(&dcol1, time, c1.c_in, c1.k, c1.d, &mut dx);
+                g.x.resize(rows * c1.c_in, 0.0);
+                let adjoint = gemm::Taps {
+                    x: &g.a1,
+                    c: c1.c_out,
+                    time,
+                    k: c1.k,
+                    d: c1.d,
+                    causal: false,
+                    zeros,
+                };
+                gemm::rows_product(&mut g.x, c1.c_in, &adjoint, &w.conv1.bwd, false);
             }
-            self.weight_grad(c1, g1);
             // The residual path.
             match spec.down {
                 Some((wi, bi)) => {
-                    self.slots[wi].grad = matmul(
-                        &dev,
-                        Mat::t(&mut d_out, rows, c_out),
-                        Mat::new(&mut x_in, rows, c1.c_in),
-                    );
-                    col_sums(&d_out, c_out, &mut self.slots[bi].grad);
+                    let c_in = c1.c_in;
+                    g.wt.resize(c_in * c_out, 0.0);
+                    gemm::conv_weight_grad(&mut g.wt, x_in, c_in, &g.out, c_out, time, 1, 1);
+                    transpose_into(&g.wt, c_in, c_out, &mut self.slots[wi].grad);
+                    col_sums(&g.out, c_out, &mut self.slots[bi].grad);
                     if i > 0 {
-                        let mut wd = std::mem::take(&mut self.slots[wi].value);
-                        let dr = matmul(
-                            &dev,
-                            Mat::new(&mut d_out, rows, c_out),
-                            Mat::new(&mut wd, c_out, c1.c_in),
-                        );
-                        self.slots[wi].value = wd;
-                        dx.iter_mut().zip(&dr).for_each(|(a, &b)| *a += b);
+                        let dense = gemm::Dense {
+                            a: &g.out,
+                            k: c_out,
+                        };
+                        gemm::rows_product(&mut g.x, c_in, &dense, &self.slots[wi].value, true);
                     }
                 }
                 None => {
                     if i > 0 {
-                        dx.iter_mut().zip(&d_out).for_each(|(a, &b)| *a += b);
+                        let go = &g.out;
+                        par_units(&mut g.x, 1, |i0, part| {
+                            for (a, &b) in part.iter_mut().zip(&go[i0..]) {
+                                *a += b;
+                            }
+                        });
                     }
                 }
             }
-            if i == 0 {
-                self.input = x_in;
-            } else {
-                self.acts[i - 1].out = x_in;
-            }
-            self.acts[i] = acts;
-            d_out = dx;
+            // The gradient at this block's input is the previous block's output gradient.
+            std::mem::swap(&mut g.out, &mut g.x);
         }
-        let t2 = Instant::now();
-        self.timings.head_backward += t1 - t0;
-        self.timings.conv_backward += t2 - t1;
-    }
-
-    /// Stores the gradient of a convolution's parameters from that of its effective weight
-    /// (through the weight normalisation when there is one).
-    fn weight_grad(&mut self, spec: &ConvSpec, g_eff: Vec<f32>) {
-        match spec.g {
-            None => self.slots[spec.w].grad = g_eff,
-            Some(gi) => {
-                // w = g·v/n: dg = (dw·v)/n, dv = (g/n)·(dw − (dw·v)/n²·v).
-                let row = spec.k * spec.c_in;
-                let mut gv = vec![0f32; g_eff.len()];
-                let mut gg = vec![0f32; spec.c_out];
-                for o in 0..spec.c_out {
-                    let v = &self.slots[spec.w].value[o * row..(o + 1) * row];
-                    let dw = &g_eff[o * row..(o + 1) * row];
-                    let g = self.slots[gi].value[o];
-                    let n2: f32 = v.iter().map(|&x| x * x).sum();
-                    let n = n2.sqrt();
-                    let dot: f32 = dw.iter().zip(v).map(|(a, b)| a * b).sum();
-                    gg[o] = dot / n;
-                    for ((out, &d), &x) in gv[o * row..(o + 1) * row].iter_mut().zip(dw).zip(v) {
-                        *out = g / n * (d - dot / n2 * x);
-                    }
-                }
-                self.slots[spec.w].grad = gv;
-                self.slots[gi].grad = gg;
-            }
-        }
+        self.grads = g;
+        self.timings.conv_backward += t0.elapsed();
     }
 
     /// Per-parameter gradient clipping and AdamW, burn's arithmetic.
@@ -757,6 +936,10 @@ impl FastTcn {
 
 /// `x + bias` per channel, ReLU, and the dropout mask drawn in burn's `[batch][channel][time]`
 /// order, in place on channels-last rows `[batch][time][channel]`.
+///
+/// The mask's random words are drawn first, all at once (`Rng::fill` takes the generator's
+/// 32-bit words in the order `random::<f32>()` calls would, `crate::init::dropout_mask`'s
+/// order), then applied by crops on every thread.
 fn bias_relu_dropout(
     x: &mut [f32],
     bias: &[f32],
@@ -764,27 +947,35 @@ fn bias_relu_dropout(
     time: usize,
     drop: Option<f64>,
     rng: Option<&mut ModelRng>,
+    words: &mut Vec<u32>,
 ) {
     let c = bias.len();
     match (drop, rng) {
         (Some(p), Some(rng)) => {
-            // The mask of `crate::init::dropout_mask`: keep when u < 1 − p, scaled by 1/(1 − p).
+            // The mask of `crate::init::dropout_mask`: keep when u < 1 − p, scaled by 1/(1 − p),
+            // u = (word >> 8) · 2⁻²⁴ as rand's `StandardUniform` for f32 computes it.
             let keep = (1.0 - p) as f32;
             let scale = 1.0 / keep;
-            for b in 0..size {
-                let block = &mut x[b * time * c..(b + 1) * time * c];
-                for (ch, &bc) in bias.iter().enumerate() {
-                    for t in 0..time {
-                        let v = &mut block[t * c + ch];
-                        let kept = rng.random::<f32>() < keep;
-                        *v = if kept {
-                            (*v + bc).max(0.0) * scale
-                        } else {
-                            0.0
-                        };
+            let unit = 1.0 / ((1u32 << 24) as f32);
+            words.clear();
+            words.resize(size * c * time, 0);
+            rng.fill(&mut words[..]);
+            let words = &words[..];
+            par_units(x, time * c, |b0, part| {
+                for (bl, block) in part.chunks_exact_mut(time * c).enumerate() {
+                    let w = &words[(b0 + bl) * c * time..(b0 + bl + 1) * c * time];
+                    for (t, row) in block.chunks_exact_mut(c).enumerate() {
+                        for (ch, (v, &bc)) in row.iter_mut().zip(bias).enumerate() {
+                            let u = unit * (w[ch * time + t] >> 8) as f32;
+                            *v = if u < keep {
+                                (*v + bc).max(0.0) * scale
+                            } else {
+                                0.0
+                            };
+                        }
                     }
                 }
-            }
+            });
         }
         _ => par_units(x, c, |_, part| {
             for row in part.chunks_exact_mut(c) {
@@ -796,15 +987,46 @@ fn bias_relu_dropout(
     }
 }
 
-/// The gradient through `h = relu(a) · mask`: `g · scale` where `h > 0`, else 0.
-fn masked(g: &[f32], h: &[f32], scale: f32) -> Vec<f32> {
-    let mut out = g.to_vec();
-    par_units(&mut out, 1, |i0, part| {
-        for (o, &h) in part.iter_mut().zip(&h[i0..]) {
-            *o = if h > 0.0 { *o * scale } else { 0.0 };
+/// The gradient through `h = relu(a) · mask` into `out`: `g · scale` where `h > 0`, else 0.
+fn masked_into(g: &[f32], h: &[f32], scale: f32, out: &mut Vec<f32>) {
+    out.resize(g.len(), 0.0);
+    par_units(out, 1, |i0, part| {
+        for ((o, &gv), &hv) in part.iter_mut().zip(&g[i0..]).zip(&h[i0..]) {
+            *o = if hv > 0.0 { gv * scale } else { 0.0 };
         }
     });
-    out
+}
+
+/// Stores the gradient of a convolution's parameters from that of its effective weight,
+/// given in the forward layout `[k·c_in][c_out]` (through the weight normalisation when there
+/// is one).
+fn weight_grad(slots: &mut [Slot], spec: &ConvSpec, g_fwd: &[f32]) {
+    let row = spec.k * spec.c_in;
+    // [k·c_in][c_out] → [c_out][k·c_in], the slot layout.
+    let mut g_eff = std::mem::take(&mut slots[spec.w].grad);
+    transpose_into(g_fwd, row, spec.c_out, &mut g_eff);
+    match spec.g {
+        None => slots[spec.w].grad = g_eff,
+        Some(gi) => {
+            // w = g·v/n: dg = (dw·v)/n, dv = (g/n)·(dw − (dw·v)/n²·v).
+            let mut gv = vec![0f32; g_eff.len()];
+            let mut gg = vec![0f32; spec.c_out];
+            for o in 0..spec.c_out {
+                let v = &slots[spec.w].value[o * row..(o + 1) * row];
+                let dw = &g_eff[o * row..(o + 1) * row];
+                let g = slots[gi].value[o];
+                let n2: f32 = v.iter().map(|&x| x * x).sum();
+                let n = n2.sqrt();
+                let dot: f32 = dw.iter().zip(v).map(|(a, b)| a * b).sum();
+                gg[o] = dot / n;
+                for ((out, &d), &x) in gv[o * row..(o + 1) * row].iter_mut().zip(dw).zip(v) {
+                    *out = g / n * (d - dot / n2 * x);
+                }
+            }
+            slots[spec.w].grad = gv;
+            slots[gi].grad = gg;
+        }
+    }
 }
 
 /// Slot gradients as burn-layout vectors, in the order of [`Tcn`]'s parameters, for the tests.

@@ -31,8 +31,11 @@ struct Case {
 }
 
 fn case(net: &Tcn, seed: u64, skip: usize) -> Case {
+    case_sized(net, seed, skip, 3, 29)
+}
+
+fn case_sized(net: &Tcn, seed: u64, skip: usize, size: usize, time: usize) -> Case {
     let mut rng = ModelRng::seed_from_u64(seed);
-    let (size, time) = (3, 29);
     let w = net.window_len();
     let x = (0..size * 2 * time)
         .map(|_| rng.random_range(-2.0f32..2.0))
@@ -174,6 +177,44 @@ fn every_gradient_equals_burns_autodiff_with_the_same_dropout() {
             }
         }
     }
+}
+
+/// The default widths (16/32/64 channels, kernel 5, dilations 1/2/4) run the vector kernels'
+/// full 6 × 16 tiles, and more crops than the head has row groups; a head of 63 outputs is
+/// padded to 64 columns.
+#[test]
+fn every_gradient_equals_burns_at_the_default_widths() {
+    let net = TcnConfig::new(2)
+        .with_target_half(10)
+        .init_seeded(&Device::flex(), 8)
+        .expect("valid");
+    let c = case_sized(&net, 12, 20, 10, 90);
+    let (want_loss, want) = burn_grads(&net, &c, 13);
+    let mut fast = FastTcn::new(&net, AdamW::new(0.0, None));
+    let mut rng = ModelRng::seed_from_u64(13);
+    let (sum, count) =
+        fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
+    let got_loss = sum / count as f64;
+    assert!(
+        (got_loss - want_loss).abs() < 1e-5,
+        "loss {got_loss} vs {want_loss}"
+    );
+    let got = fast.burn_layout_grads();
+    assert_eq!(got.len(), want.len(), "one gradient per parameter");
+    for ((name, g), (wname, w)) in got.iter().zip(&want) {
+        assert_eq!(name, wname);
+        assert!(
+            w.iter().any(|&v| v != 0.0),
+            "{name}: burn's gradient is all zero"
+        );
+        let d = rel_diff(g, w);
+        assert!(d < 1e-4, "{name}: off by {d} (relative)");
+    }
+    // The same step again gives the same bits (buffers reused across steps start clean).
+    let mut rng = ModelRng::seed_from_u64(13);
+    let again = fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
+    assert_eq!(again.0.to_bits(), sum.to_bits());
+    assert_eq!(fast.burn_layout_grads(), got);
 }
 
 #[test]
