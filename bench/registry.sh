@@ -137,10 +137,13 @@ record() { echo "$1 $2 $3" | tee -a "$RESULTS"; }
 for N in $SIZES; do
     DIR="$WORK/n$N"
     echo "== $N runs (load $(cut -d' ' -f1-3 /proc/loadavg)) =="
-    # The run `index-one` adds (bench<N>) is taken out again, so a reused folder holds N runs.
-    have=$(find "$DIR/registry/runs" -mindepth 1 -maxdepth 1 -name 'bench*' ! -name "bench$(printf %06d "$N")" 2>/dev/null | wc -l)
+    # The runs `index-one` adds (bench<N>, bench<N+1>) are taken out again, so a reused folder
+    # holds N runs.
+    extra1="bench$(printf %06d "$N")"
+    extra2="bench$(printf %06d "$((N + 1))")"
+    have=$(find "$DIR/registry/runs" -mindepth 1 -maxdepth 1 -name 'bench*' ! -name "$extra1" ! -name "$extra2" 2>/dev/null | wc -l)
     if [ "${REUSE:-0}" = 1 ] && [ "$have" = "$N" ]; then
-        rm -rf "$DIR/registry/runs/bench$(printf %06d "$N")"
+        rm -rf "${DIR:?}/registry/runs/$extra1" "${DIR:?}/registry/runs/$extra2"
         echo "  reusing the $N run folders under $DIR/registry/runs"
     else
         rm -rf "$DIR"
@@ -182,7 +185,9 @@ for N in $SIZES; do
         done
         record "$N" base_cli_select_1_ms "$(cd "$DIR" && wall_ms "$BASELINE_BIN/gaitcast" query "SELECT 1")"
     fi
-    record "$N" index_run_ms "$("$TOOL" index-one "$DIR/registry" --index "$N" | cut -d' ' -f2)"
+    "$TOOL" index-one "$DIR/registry" --index "$N" >"$WORK/index-one.txt"
+    record "$N" index_run_ms "$(cut -d' ' -f2 "$WORK/index-one.txt")"
+    record "$N" index_run_first_ms "$(cut -d' ' -f4 "$WORK/index-one.txt")"
     if [ "$GAITCAST" != none ]; then
         record "$N" cli_registry_index_ms "$(cd "$DIR" && wall_ms "$GAITCAST" registry index)"
     fi
@@ -211,7 +216,8 @@ rows = [
     ("registry rebuild (gaitcast registry rebuild; in-process with GAITCAST=none)", "rebuild_ms", "py_bulk_load_ms"),
     ("AUROC curve, gaitcast's catalog read by optimised DuckDB (Python)", "auroc_curve_run_metrics_ms", "pycat_auroc_curve_run_metrics_ms"),
     ("per-user AUROC, gaitcast's catalog read by optimised DuckDB (Python)", "per_user_experiment_metrics_ms", "pycat_per_user_experiment_metrics_ms"),
-    ("index one new run (index_run)", "index_run_ms", None),
+    ("index one new run (index_run, the next in a process)", "index_run_ms", None),
+    ("  the first index_run of a process (reads the tables it touches)", "index_run_first_ms", None),
     ("gaitcast registry index, nothing new (process)", "cli_registry_index_ms", None),
     ("open for writing + index_new, nothing new (in-process)", "index_new_ms", None),
 ]

@@ -11,7 +11,8 @@
 //!     opens the catalog read-only R times and runs the benchmark's queries R times each;
 //!     prints `<figure> <median ms> <min ms>` lines
 //! registry_bench index-one <root> --index K
-//!     writes run K and times `Registry::index_run` on it (the runner's per-run indexing)
+//!     writes runs K and K+1 and times `Registry::index_run` on each in one process (the
+//!     runner's per-run indexing); prints the second's time and the first's
 //! registry_bench index-new <root>
 //!     times opening the catalog for writing, `Registry::index_new` and closing it (what
 //!     `gaitcast registry index` does; with nothing new, its walk over the folders)
@@ -324,11 +325,21 @@ fn main() -> Result<(), String> {
         }
         "index-one" => {
             let index = flag(&args, "--index").ok_or("index-one needs --index K")?;
-            let dir = write_run(&root, index, seed)?;
+            let first = write_run(&root, index, seed)?;
+            let second = write_run(&root, index + 1, seed)?;
             let mut registry = Registry::open(&root).map_err(|e| e.to_string())?;
+            // The first indexing in a process also reads the tables it touches from the file
+            // (their indexes and column segments); the runner's coordinator indexes run after
+            // run in one process, as the second one here is.
             let start = Instant::now();
-            registry.index_run(&dir).map_err(|e| e.to_string())?;
-            println!("index_run {:.3}", ms_since(start));
+            registry.index_run(&first).map_err(|e| e.to_string())?;
+            let first_ms = ms_since(start);
+            let start = Instant::now();
+            registry.index_run(&second).map_err(|e| e.to_string())?;
+            println!(
+                "index_run {:.3} first_in_process {first_ms:.3}",
+                ms_since(start)
+            );
         }
         "index-new" => {
             let start = Instant::now();
