@@ -33,7 +33,6 @@ use burn::tensor::ops::PadMode;
 
 use super::TransformerConfig;
 use crate::init::{ModelRng, SeededInit, dropout, uniform_param};
-use crate::net::SequenceNet;
 
 /// What the band mask adds outside the band: far below any score, finite so that no
 /// `−inf − (−inf)` can appear.
@@ -155,7 +154,61 @@ impl BandedAttention {
     /// - `memory`: `[batch, time, d_model]`;
     /// - output: `[batch, time, queries, d_model]`; step `t` attends to `memory[t − band ..= t]`
     ///   (positions before 0 hold zero keys and values: callers never read those steps).
+    ///
+    /// One query per step (the encoder) runs [`forward_blocked`](Self::forward_blocked): its
+    /// products are few and large, where the shifted layout's are one tiny product per step
+    /// and head (2.6× slower forward and backward at the TCN's batch, `banded_profile`).
+    /// Several queries per step (the decoder) run [`forward_shifted`](Self::forward_shifted):
+    /// it scores only the band, half the blocked layout's scores, and is about 10 % faster.
     pub fn forward(&self, queries: Tensor<4>, memory: Tensor<3>) -> Tensor<4> {
+        if queries.dims()[2] == 1 {
+            self.forward_blocked(queries, memory)
+        } else {
+            self.forward_shifted(queries, memory)
+        }
+    }
+
+    /// [`forward`](Self::forward) with the keys and values of each step's band stacked by lag:
+    /// `band + 1` shifted views of the projected memory give every step exactly the keys it
+    /// may see, so the scores are `[batch, time, heads, queries, band + 1]` with no mask and
+    /// no key outside the band.
+    pub fn forward_shifted(&self, queries: Tensor<4>, memory: Tensor<3>) -> Tensor<4> {
+        let [batch, time, d] = memory.dims();
+        let [qb, qt, g, _] = queries.dims();
+        let (h, r) = (self.heads, self.band);
+        let dh = d / h;
+        let lags = r + 1;
+        // The score scale goes on the queries, the smallest tensor it can multiply; queries
+        // broadcast over batch or time (the decoder's first layer) stay broadcast: the matrix
+        // product expands them.
+        let scale = 1.0 / (dh as f64).sqrt();
+        let q = (self.query.forward(queries) * scale)
+            .reshape([qb, qt, g, h, dh])
+            .swap_dims(2, 3); // [B or 1, T or 1, H, G, dh]
+        // [B, T, H, lags, dh]: lag l of step t is memory[t − l] (zeros before the start).
+        let by_lag = |x: Tensor<3>| -> Tensor<5> {
+            let x = x.pad([(0, 0), (r, 0), (0, 0)], PadMode::Constant(0.0));
+            let views = (0..lags)
+                .map(|lag| x.clone().narrow(1, r - lag, time))
+                .collect::<Vec<_>>();
+            Tensor::stack::<4>(views, 2)
+                .reshape([batch, time, lags, h, dh])
+                .swap_dims(2, 3)
+        };
+        let k = by_lag(self.key.forward(memory.clone()));
+        let v = by_lag(self.value.forward(memory));
+        let scores = q.matmul(k.swap_dims(3, 4)) + self.lag_bias.val().unsqueeze::<5>();
+        let attended = softmax(scores, 4)
+            .matmul(v) // [B, T, H, G, dh]
+            .swap_dims(2, 3)
+            .reshape([batch, time, g, d]);
+        self.output.forward(attended)
+    }
+
+    /// [`forward`](Self::forward) in blocks of `block` query steps (the first layout): each
+    /// block's queries attend to the `band + block` keys around it and a constant additive
+    /// band masks the keys outside each query's band.
+    pub fn forward_blocked(&self, queries: Tensor<4>, memory: Tensor<3>) -> Tensor<4> {
         let [batch, time, d] = memory.dims();
         let g = queries.dims()[2];
         let (h, r, bk) = (self.heads, self.band, self.block);
@@ -311,9 +364,17 @@ impl BandedTransformer {
     }
 }
 
-impl SequenceNet for BandedTransformer {
-    fn forward_tail(&self, x: Tensor<3>, skip: usize, mut rng: Option<&mut ModelRng>) -> Tensor<4> {
-        let [batch, _, time] = x.dims();
+impl BandedTransformer {
+    /// Logits `[batch, time − skip, 2N+1, classes]` of the steps `skip..` of `[batch, features,
+    /// time]` (the [`SequenceNet`](crate::net::SequenceNet) contract [`super::TransformerNet`]
+    /// implements).
+    pub fn forward_tail(
+        &self,
+        x: Tensor<3>,
+        skip: usize,
+        mut rng: Option<&mut ModelRng>,
+    ) -> Tensor<4> {
+        let time = x.dims()[2];
         let m = self.input_window - 1;
         let steps = time.saturating_sub(skip);
         let w = 2 * self.target_half + 1;
@@ -360,33 +421,7 @@ impl SequenceNet for BandedTransformer {
         // `q` is [B, mem_len, G, d] (memory from `first − r_d`): the last `steps` are outputs.
         let q = q.narrow(1, mem_len - steps, steps);
         let q = dropout(self.head_norm.forward(q), self.dropout, rng);
-        let logits = self.head.forward(q).reshape([
-            batch,
-            steps,
-            g * self.offsets_per_query,
-            self.n_classes,
-        ]);
-        if g * self.offsets_per_query == w {
-            logits
-        } else {
-            logits.narrow(2, 0, w)
-        }
-    }
-
-    fn input_window(&self) -> usize {
-        self.input_window
-    }
-
-    fn target_half(&self) -> usize {
-        self.target_half
-    }
-
-    fn n_classes(&self) -> usize {
-        self.n_classes
-    }
-
-    fn chunk_len(&self) -> usize {
-        self.predict_chunk
+        super::offset_logits(&self.head, q, self.offsets_per_query, w, self.n_classes)
     }
 }
 
@@ -394,13 +429,11 @@ impl SequenceNet for BandedTransformer {
 mod tests {
     use super::*;
     use crate::model::Architecture;
+    use crate::net::SequenceNet;
     use crate::testutil::{toy_sequence, untrained};
+    use crate::transformer::testing::{device, max_diff, values};
     use crate::transformer::{TransformerDesign, TransformerNet};
     use rand::SeedableRng;
-
-    fn device() -> Device {
-        Device::flex()
-    }
 
     /// Input window 9 (M = 8): bands 3 and 3 in the encoder, 2 in the decoder; 3 queries of 3
     /// offsets cover 9 ≥ 7 offsets (exercises the cut to the window).
@@ -429,18 +462,6 @@ mod tests {
         (0..features * time)
             .map(|_| rand::Rng::random_range(&mut rng, -1.5f32..1.5))
             .collect()
-    }
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data().try_to_vec::<f32>().expect("f32")
-    }
-
-    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
     }
 
     #[test]
@@ -549,10 +570,10 @@ mod tests {
         }
     }
 
-    /// The block layout against a plain loop over the band (per batch, step, query and head),
-    /// with queries broadcast over batch and time as the decoder's first layer sends them.
+    /// Both layouts against a plain loop over the band (per batch, step, query and head), with
+    /// queries broadcast over batch and time as the decoder's first layer sends them.
     #[test]
-    fn blocked_attention_equals_a_plain_loop() {
+    fn both_attention_layouts_equal_a_plain_loop() {
         let (batch, time, d, heads, g) = (2, 23, 8, 2, 3);
         let dh = d / heads;
         for band in [0, 3, 5, 11] {
@@ -565,7 +586,8 @@ mod tests {
             att.lag_bias = uniform_param([heads, g, band + 1], 1.0, &mut rng, &device());
             let memory = crate::init::uniform_tensor([batch, time, d], 1.0, &mut rng, &device());
             let queries = crate::init::uniform_tensor([1, 1, g, d], 1.0, &mut rng, &device());
-            let got = values(att.forward(queries.clone(), memory.clone()));
+            let shifted = values(att.forward_shifted(queries.clone(), memory.clone()));
+            let blocked = values(att.forward_blocked(queries.clone(), memory.clone()));
             // The reference: projections, then per (b, t, query, head) a softmax over the band.
             let q = values(att.query.forward(queries)); // [g][d]
             let k = values(att.key.forward(memory.clone())); // [b][t][d]
@@ -607,11 +629,13 @@ mod tests {
                 &device(),
             )));
             // Steps before `band` see zero keys by design; callers never read them.
-            for b in 0..batch {
-                for t in band..time {
-                    let at = ((b * time + t) * g) * d;
-                    let dd = max_diff(&got[at..at + g * d], &want[at..at + g * d]);
-                    assert!(dd < 1e-5, "band {band}, b {b}, t {t}: {dd}");
+            for (layout, got) in [("shifted", &shifted), ("blocked", &blocked)] {
+                for b in 0..batch {
+                    for t in band..time {
+                        let at = ((b * time + t) * g) * d;
+                        let dd = max_diff(&got[at..at + g * d], &want[at..at + g * d]);
+                        assert!(dd < 1e-5, "{layout}: band {band}, b {b}, t {t}: {dd}");
+                    }
                 }
             }
         }
@@ -639,18 +663,10 @@ mod tests {
     }
 
     #[test]
-    fn saved_models_predict_the_same_in_chunks_and_after_loading() {
+    fn saved_models_predict_the_same_after_loading() {
         let seq = toy_sequence("s", "u1", 150, 4);
-        let one = untrained(
-            Architecture::Transformer(small().with_predict_chunk(1000)),
-            9,
-        );
-        let chunked = untrained(Architecture::Transformer(small().with_predict_chunk(7)), 9);
+        let one = untrained(Architecture::Transformer(small()), 9);
         let a = one.predict_sequence(&seq).expect("predicts");
-        let b = chunked.predict_sequence(&seq).expect("predicts");
-        assert_eq!(a.len(), 150 * 7 * 3);
-        let d = max_diff(&a, &b);
-        assert!(d < 1e-5, "chunks differ from one pass by {d}");
 
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("model");

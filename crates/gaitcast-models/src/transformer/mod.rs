@@ -45,6 +45,7 @@
 //! ```
 
 use burn::module::Module;
+use burn::nn::Linear;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use rand::SeedableRng;
@@ -218,6 +219,37 @@ pub(crate) fn card_line(c: &TransformerConfig) -> String {
     }
 }
 
+/// The class logits of every target offset from the decoded queries, the end of both designs:
+/// the head maps each query to its run of `per_query` offsets, `[a, b, queries, d_model]` →
+/// `[a, b, 2N+1, classes]` (the last run cut at the window's end).
+fn offset_logits(
+    head: &Linear,
+    decoded: Tensor<4>,
+    per_query: usize,
+    window: usize,
+    n_classes: usize,
+) -> Tensor<4> {
+    let [a, b, queries, _] = decoded.dims();
+    let logits = head
+        .forward(decoded)
+        .reshape([a, b, queries * per_query, n_classes]);
+    if queries * per_query == window {
+        logits
+    } else {
+        logits.narrow(2, 0, window)
+    }
+}
+
+/// `$body` with `$n` bound to the inner network, whichever design it is.
+macro_rules! inner {
+    ($net:expr, $n:ident => $body:expr) => {
+        match $net {
+            TransformerNet::PerWindow($n) => $body,
+            TransformerNet::Banded($n) => $body,
+        }
+    };
+}
+
 /// A Transformer of either design.
 ///
 /// Its weight record is the inner network's own (see [`TransformerNet::into_weights`]), so a
@@ -252,19 +284,13 @@ impl TransformerNet {
     /// classes]`. For the banded design this is the per-window reference the crop pass must
     /// equal.
     pub fn forward_windows(&self, windows: Tensor<3>, rng: Option<&mut ModelRng>) -> Tensor<3> {
-        match self {
-            TransformerNet::PerWindow(n) => n.forward_windows(windows, rng),
-            TransformerNet::Banded(n) => n.forward_windows(windows, rng),
-        }
+        inner!(self, n => n.forward_windows(windows, rng))
     }
 
     /// The weight record of the inner network, under its own parameter names (no variant
     /// prefix): what `weights.bpk` holds.
     pub fn into_weights(self) -> ModuleRecord {
-        match self {
-            TransformerNet::PerWindow(n) => n.into_record(),
-            TransformerNet::Banded(n) => n.into_record(),
-        }
+        inner!(self, n => n.into_record())
     }
 
     /// Loads a record written by [`into_weights`](Self::into_weights) into a network of the
@@ -283,38 +309,45 @@ impl TransformerNet {
 
 impl SequenceNet for TransformerNet {
     fn forward_tail(&self, x: Tensor<3>, skip: usize, rng: Option<&mut ModelRng>) -> Tensor<4> {
-        match self {
-            TransformerNet::PerWindow(n) => n.forward_tail(x, skip, rng),
-            TransformerNet::Banded(n) => n.forward_tail(x, skip, rng),
-        }
+        inner!(self, n => n.forward_tail(x, skip, rng))
     }
 
     fn input_window(&self) -> usize {
-        match self {
-            TransformerNet::PerWindow(n) => n.input_window(),
-            TransformerNet::Banded(n) => n.input_window(),
-        }
+        inner!(self, n => n.input_window)
     }
 
     fn target_half(&self) -> usize {
-        match self {
-            TransformerNet::PerWindow(n) => n.target_half(),
-            TransformerNet::Banded(n) => n.target_half(),
-        }
+        inner!(self, n => n.target_half)
     }
 
     fn n_classes(&self) -> usize {
-        match self {
-            TransformerNet::PerWindow(n) => n.n_classes(),
-            TransformerNet::Banded(n) => n.n_classes(),
-        }
+        inner!(self, n => n.n_classes)
     }
 
     fn chunk_len(&self) -> usize {
-        match self {
-            TransformerNet::PerWindow(n) => n.chunk_len(),
-            TransformerNet::Banded(n) => n.chunk_len(),
-        }
+        inner!(self, n => n.predict_chunk)
+    }
+}
+
+/// What the tests of both designs share.
+#[cfg(test)]
+pub(crate) mod testing {
+    use burn::prelude::*;
+
+    pub fn device() -> Device {
+        Device::flex()
+    }
+
+    pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().expect("f32")
+    }
+
+    pub fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
     }
 }
 
@@ -338,6 +371,35 @@ mod tests {
                 "{window} {layers}"
             );
             assert!(enc.iter().all(|&r| r == dec || r == dec + 1));
+        }
+    }
+
+    /// Batch prediction in chunks (each with its M steps of history) equals one pass, for both
+    /// designs; 3 queries of 3 offsets cover 9 ≥ 7 offsets (exercises the cut to the window).
+    #[test]
+    fn chunked_prediction_equals_one_pass() {
+        use crate::model::Architecture;
+        use crate::testutil::{toy_sequence, untrained};
+        let seq = toy_sequence("s", "u1", 150, 4);
+        for design in [TransformerDesign::PerWindow, TransformerDesign::Banded] {
+            let cfg = TransformerConfig::new(2)
+                .with_input_window(9)
+                .with_d_model(8)
+                .with_n_heads(2)
+                .with_d_ff(16)
+                .with_target_half(3)
+                .with_decoder_queries(3)
+                .with_design(Some(design));
+            let one = untrained(
+                Architecture::Transformer(cfg.clone().with_predict_chunk(1000)),
+                9,
+            );
+            let chunked = untrained(Architecture::Transformer(cfg.with_predict_chunk(7)), 9);
+            let a = one.predict_sequence(&seq).expect("predicts");
+            let b = chunked.predict_sequence(&seq).expect("predicts");
+            assert_eq!(a.len(), 150 * 7 * 3);
+            let d = testing::max_diff(&a, &b);
+            assert!(d < 1e-5, "{design:?}: chunks differ from one pass by {d}");
         }
     }
 

@@ -28,7 +28,6 @@ use burn::tensor::ops::PadMode;
 
 use super::TransformerConfig;
 use crate::init::{ModelRng, SeededInit, dropout, uniform_param};
-use crate::net::SequenceNet;
 
 /// Builds the per-window network of `cfg` (checked) with parameters drawn from `rng`.
 pub(super) fn init(
@@ -122,17 +121,14 @@ impl WindowTransformer {
             .decoder
             .forward(TransformerDecoderInput::new(queries_in, memory));
         let decoded = dropout(decoded, self.dropout, rng);
-        // [n, queries, per_query · classes] → [n, queries · per_query, classes] → the window.
-        let logits = self.head.forward(decoded).reshape([
-            n,
-            queries * self.offsets_per_query,
+        super::offset_logits(
+            &self.head,
+            decoded.unsqueeze::<4>(),
+            self.offsets_per_query,
+            w,
             self.n_classes,
-        ]);
-        if queries * self.offsets_per_query == w {
-            logits
-        } else {
-            logits.narrow(1, 0, w)
-        }
+        )
+        .reshape([n, w, self.n_classes])
     }
 
     /// Logits of the target window at every step, the TCN's contract.
@@ -155,8 +151,11 @@ impl WindowTransformer {
     }
 }
 
-impl SequenceNet for WindowTransformer {
-    fn forward_tail(&self, x: Tensor<3>, skip: usize, rng: Option<&mut ModelRng>) -> Tensor<4> {
+impl WindowTransformer {
+    /// Logits `[batch, time − skip, 2N+1, classes]` of the steps `skip..` of `[batch, features,
+    /// time]` (the [`SequenceNet`](crate::net::SequenceNet) contract [`super::TransformerNet`]
+    /// implements).
+    pub fn forward_tail(&self, x: Tensor<3>, skip: usize, rng: Option<&mut ModelRng>) -> Tensor<4> {
         let [batch, features, time] = x.dims();
         let m = self.input_window - 1;
         let steps = time.saturating_sub(skip);
@@ -171,31 +170,13 @@ impl SequenceNet for WindowTransformer {
         self.forward_windows(windows, rng)
             .reshape([batch, steps, w, self.n_classes])
     }
-
-    fn input_window(&self) -> usize {
-        self.input_window
-    }
-
-    fn target_half(&self) -> usize {
-        self.target_half
-    }
-
-    fn n_classes(&self) -> usize {
-        self.n_classes
-    }
-
-    fn chunk_len(&self) -> usize {
-        self.predict_chunk
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn device() -> Device {
-        Device::flex()
-    }
+    use crate::net::SequenceNet;
+    use crate::transformer::testing::{device, max_diff, values};
 
     fn small() -> TransformerConfig {
         TransformerConfig::new(2)
@@ -225,27 +206,6 @@ mod tests {
         assert_eq!(tf.forward_tail(x, 5, None).dims(), [1, 15, 7, 3]);
         let windows = Tensor::<3>::zeros([4, 9, 2], &device());
         assert_eq!(tf.forward_windows(windows, None).dims(), [4, 7, 3]);
-    }
-
-    #[test]
-    fn chunked_prediction_equals_one_pass() {
-        use crate::model::Architecture;
-        use crate::testutil::{toy_sequence, untrained};
-        let seq = toy_sequence("s", "u1", 40, 2);
-        let one = untrained(
-            Architecture::Transformer(small().with_predict_chunk(1000)),
-            3,
-        );
-        let chunked = untrained(Architecture::Transformer(small().with_predict_chunk(6)), 3);
-        let a = one.predict_sequence(&seq).expect("predicts");
-        let b = chunked.predict_sequence(&seq).expect("predicts");
-        assert_eq!(a.len(), 40 * 7 * 3);
-        let d = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0f32, f32::max);
-        assert!(d < 1e-5, "chunks differ from one pass by {d}");
     }
 
     #[test]
@@ -287,29 +247,17 @@ mod tests {
         let n = 24;
         let base = ramp(2, n);
         let x = Tensor::<3>::from_data(TensorData::new(base.clone(), [1, 2, n]), &device());
-        let full = tf
-            .forward(x.clone())
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32");
-        let tail = tf
-            .forward_tail(x, 10, None)
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32");
+        let full = values(tf.forward(x.clone()));
+        let tail = values(tf.forward_tail(x, 10, None));
         // [1, T, 7, 3]: steps 10.. of the full pass are the tail.
-        let d = full[10 * 21..]
-            .iter()
-            .zip(&tail)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
         assert_eq!(tail.len(), (n - 10) * 21);
+        let d = max_diff(&full[10 * 21..], &tail);
         assert!(d < 1e-5, "tail differs from the full pass by {d}");
         // Changing input at t = 15 leaves steps < 15 alone.
         let mut changed = base;
         changed[15] += 2.0;
         let y = Tensor::<3>::from_data(TensorData::new(changed, [1, 2, n]), &device());
-        let other = tf.forward(y).into_data().try_to_vec::<f32>().expect("f32");
+        let other = values(tf.forward(y));
         assert_eq!(full[..15 * 21], other[..15 * 21]);
         assert_ne!(full[15 * 21..16 * 21], other[15 * 21..16 * 21]);
     }
