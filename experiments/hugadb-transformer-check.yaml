@@ -14,12 +14,12 @@
 #   banded become the default?). It also means the per-window design takes 32 times as many
 #   optimiser steps per epoch: if the banded design matches it anyway, that favours banded.
 # - transformer-banded-1dec: the banded design with one decoder layer, its cheaper variant.
-# - transformer-banded-8x64 and tcn-8x64: the banded design and the TCN at the per-window
+# - transformer-banded-8x64, transformer-banded-1dec-8x64 and tcn-8x64: the banded design and the TCN at the per-window
 #   design's 8 x 64, so that all three take the same optimiser steps (3 epochs at 32 x 512 are
 #   about 37 steps: too few for any of the networks to learn much).
 # - p01 is the first user in id order, fixed before any result was seen.
-# Query the result:
-#   gaitcast query "SELECT model, value FROM run_metrics WHERE experiment = 'hugadb-transformer-check' AND metric = 'auroc_at_k'"
+# Query the result (AUROC at k is the macro AUROC at offset 0):
+#   gaitcast query "SELECT model, \"offset\", value FROM run_metrics WHERE experiment = 'hugadb-transformer-check' AND metric = 'auroc' AND class = 'macro' AND \"offset\" IN (0, 10, 30, 60)"
 name: hugadb-transformer-check
 description: >-
   The Transformer's per-window and banded designs against each other and the TCN on the HuGaDB
@@ -63,6 +63,42 @@ models:
   transformer-banded-8x64:
     arch: transformer
     design: banded
+    batch: 8
+    crop: 64
+    lr: 1.0e-3
+    epochs: 3
+    min-epochs: 3
+    validation: { share: 0.2 }
+    augment: { offset-deg: 5.0, gain: 0.1 }
+  # The matched pair that fits a session on the shared cores: the per-window design's 3 epochs
+  # above take hours there (about 400 steps an epoch, each encoding 512 windows of 57 samples),
+  # so both designs also run exactly 120 optimiser steps at 8 x 64 (a third of an epoch, the
+  # same crops in the same order: same seed), without a validation split, and are scored on
+  # p01 like the others. An early-training comparison, not a trained model's AUROC.
+  transformer-per-window-120:
+    arch: transformer
+    design: per-window
+    lr: 1.0e-3
+    epochs: 1
+    min-epochs: 1
+    max-steps-per-epoch: 120
+    validation: none
+    augment: { offset-deg: 5.0, gain: 0.1 }
+  transformer-banded-120:
+    arch: transformer
+    design: banded
+    batch: 8
+    crop: 64
+    lr: 1.0e-3
+    epochs: 1
+    min-epochs: 1
+    max-steps-per-epoch: 120
+    validation: none
+    augment: { offset-deg: 5.0, gain: 0.1 }
+  transformer-banded-1dec-8x64:
+    arch: transformer
+    design: banded
+    decoder-layers: 1
     batch: 8
     crop: 64
     lr: 1.0e-3
