@@ -158,7 +158,7 @@ impl TrainedModel {
         let weights = dir.join(&config.weights);
         let expected_params = config.parameter_count;
         let meta = config.into_meta(&config_path)?;
-        let device = device.device();
+        let device = device.try_device()?;
         // The initial values are overwritten by the record; any seed will do.
         let fresh = meta
             .architecture
@@ -420,6 +420,45 @@ mod tests {
             loaded.save(&again).expect("saves");
             let read = |p: &Path| fs::read_to_string(p.join(CONFIG_FILE)).expect("config");
             assert_eq!(read(&path), read(&again));
+        }
+    }
+
+    /// `config.json` records the training device; a model trained on LibTorch must load in a
+    /// build without the `tch` feature (the suit's), which only refuses to *run* on LibTorch.
+    #[test]
+    fn a_model_trained_on_libtorch_loads_in_every_build() {
+        let mut model = untrained(Architecture::Tcn(TcnConfig::new(2).with_target_half(3)), 2);
+        let config = crate::train::TrainConfig::new().with_device(ComputeDevice::LibTorchCpu);
+        model.meta.training = Some(TrainingSummary {
+            config: config.clone(),
+            train_sequences: 1,
+            val_sequences: 0,
+            train_users: vec!["u1".into()],
+            val_users: vec![],
+            epochs_run: 1,
+            best_epoch: Some(1),
+            best_val_loss: None,
+            best_val_auroc0: None,
+            fine_tuned_from: None,
+            fit_check: None,
+        });
+        let dir = tempfile::tempdir().expect("temp dir");
+        model.save(dir.path()).expect("saves");
+        let text = fs::read_to_string(dir.path().join(CONFIG_FILE)).expect("config");
+        assert!(text.contains("\"lib-torch-cpu\""), "{text}");
+        let loaded = TrainedModel::load(dir.path()).expect("loads on burn-flex in any build");
+        assert_eq!(loaded.meta, model.meta);
+        let on_torch = TrainedModel::load_on(dir.path(), ComputeDevice::LibTorchCpu);
+        if cfg!(feature = "tch") {
+            assert!(on_torch.is_ok(), "{:?}", on_torch.err());
+            assert!(config.check().is_ok());
+        } else {
+            for err in [on_torch.err(), config.check().err()] {
+                match err {
+                    Some(ModelError::Config(m)) => assert!(m.contains("`tch` feature"), "{m}"),
+                    other => panic!("expected a refusal naming the feature, got {other:?}"),
+                }
+            }
         }
     }
 

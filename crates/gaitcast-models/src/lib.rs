@@ -33,17 +33,30 @@
 //! only, with zeros before the first sample.
 //!
 //! Only this crate knows burn. Tensors live on burn-flex (pure Rust, CPU, its SIMD kernels and
-//! rayon pool on; `RAYON_NUM_THREADS` caps the threads) by default. The optional `tch` cargo
-//! feature (`cargo build -p gaitcast-models --features tch`) forwards to burn's LibTorch backend
-//! and adds `ComputeDevice::LibTorchCpu` / `LibTorchCuda(n)` for training and loading; it needs
-//! a libtorch install as tch-rs describes (`LIBTORCH`, or `LIBTORCH_USE_PYTORCH=1`), burn 0.22
-//! marks that backend deprecated, and nothing in the workspace enables it by default.
-//! burn-tch 0.22 uses tch 0.22, which wants libtorch **2.9.0**: with the headers and libraries of
-//! the torch 2.9.0 wheel from PyPI unpacked (`torch/include`, `torch/lib`),
-//! `LIBTORCH=<dir>/torch CARGO_TARGET_DIR=<another dir> cargo check -p gaitcast-models --features
-//! tch` passes (checked on 2026-12-12; a separate target dir keeps the default build's cache).
-//! A newer torch (2.15 from `pip install torch`) does not compile: its headers require C++20 and
-//! torch-sys builds with `-std=c++17`. Linking and running the models on libtorch was not tried.
+//! rayon pool on; `RAYON_NUM_THREADS` caps the threads) by default.
+//!
+//! **LibTorch (optional).** The `tch` cargo feature, off by default and enabled by nothing in
+//! the workspace, forwards to burn's LibTorch backend (burn-tch, which burn 0.22 marks
+//! deprecated) and makes [`ComputeDevice::LibTorchCpu`] / [`ComputeDevice::LibTorchCuda`] usable
+//! for training ([`TrainConfig::device`]: the TCN then trains through burn's autodiff, the fused
+//! kernel being burn-flex's) and loading ([`TrainedModel::load_on`]). Every build knows the
+//! device names, so a model trained on LibTorch loads in a build without the feature, which
+//! only refuses to run on LibTorch (a [`ModelError::Config`] naming the feature). burn-tch 0.22
+//! uses tch 0.22, which wants libtorch **2.9.0**: the torch 2.9.0 wheel from PyPI ships it
+//! (`torch/lib`, `torch/include`; its CUDA build runs on the CPU device without a GPU):
+//!
+//! ```text
+//! export LIBTORCH_USE_PYTORCH=1 LD_LIBRARY_PATH="$(python3 -c 'import torch, os; print(os.path.dirname(torch.__file__))')/lib"
+//! CARGO_TARGET_DIR=~/.cache/gaitcast-tch cargo test --workspace --features gaitcast-models/tch --test tch
+//! ```
+//!
+//! (`LIBTORCH=<dir>` instead of `LIBTORCH_USE_PYTORCH=1` for an unpacked libtorch; the binaries
+//! carry no rpath, hence `LD_LIBRARY_PATH`.) `bench/tch.sh` does this, `tests/tch.rs` is the
+//! test, `examples/tch_bench.rs` times the step beside the burn-flex kernels. The feature
+//! changes the features of crates under burn-flex (tch's own dependencies), so it gets its own
+//! target dir rather than a second burn stack in the default one. A newer torch (2.15) does not
+//! build: its headers need C++20 and torch-sys compiles with `-std=c++17`. `LibTorchCuda` is
+//! untested (no GPU here).
 //!
 //! All randomness (initialisation, crops, shuffling, augmentation, dropout) comes from seeded
 //! generators owned by the caller ([`init`]), never from the backend's process-wide one, so a

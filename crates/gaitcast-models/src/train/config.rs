@@ -2,31 +2,58 @@
 
 use super::*;
 
-/// Where tensors live. The default build knows only burn-flex (pure Rust, CPU); the `tch`
-/// feature adds LibTorch.
+/// Where tensors live. The default build runs on burn-flex (pure Rust, CPU) only; the LibTorch
+/// devices need the `tch` feature. Every build knows all the names, so that a model trained on
+/// LibTorch (its `config.json` records the training device) loads in a build without the
+/// feature; only running on them is refused there ([`try_device`](Self::try_device)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ComputeDevice {
     #[default]
     Flex,
     /// LibTorch on the CPU (feature `tch`).
-    #[cfg(feature = "tch")]
     LibTorchCpu,
-    /// LibTorch on CUDA device `n` (feature `tch`).
-    #[cfg(feature = "tch")]
+    /// LibTorch on CUDA device `n` (feature `tch`, a CUDA libtorch and a GPU).
     LibTorchCuda(usize),
 }
 
 impl ComputeDevice {
-    /// The burn device, without autodiff.
+    /// Whether this build can run on the device (LibTorch needs the `tch` feature).
+    pub fn available(&self) -> bool {
+        matches!(self, ComputeDevice::Flex) || cfg!(feature = "tch")
+    }
+
+    /// The burn device, without autodiff; an error naming the feature for a LibTorch device in
+    /// a build without `tch`.
     #[allow(deprecated)] // burn 0.22 marks its LibTorch devices deprecated; the feature is opt-in.
-    pub fn device(&self) -> Device {
+    pub fn try_device(&self) -> Result<Device> {
         match self {
-            ComputeDevice::Flex => Device::flex(),
+            ComputeDevice::Flex => Ok(Device::flex()),
             #[cfg(feature = "tch")]
-            ComputeDevice::LibTorchCpu => Device::libtorch(),
+            ComputeDevice::LibTorchCpu => Ok(Device::libtorch()),
             #[cfg(feature = "tch")]
-            ComputeDevice::LibTorchCuda(i) => Device::libtorch_cuda(*i),
+            ComputeDevice::LibTorchCuda(i) => Ok(Device::libtorch_cuda(*i)),
+            #[cfg(not(feature = "tch"))]
+            ComputeDevice::LibTorchCpu | ComputeDevice::LibTorchCuda(_) => {
+                Err(ModelError::Config(format!(
+                    "device {self:?} needs gaitcast-models built with the `tch` feature \
+                     (LibTorch); this build runs on burn-flex only"
+                )))
+            }
+        }
+    }
+
+    /// The burn device, without autodiff.
+    ///
+    /// # Panics
+    ///
+    /// For a LibTorch device in a build without the `tch` feature; [`try_device`](Self::try_device)
+    /// returns that as an error (training and loading go through it, or through
+    /// [`TrainConfig::check`], which refuses such a device).
+    pub fn device(&self) -> Device {
+        match self.try_device() {
+            Ok(device) => device,
+            Err(e) => panic!("{e}"),
         }
     }
 }
@@ -147,6 +174,8 @@ impl TrainConfig {
         if self.max_steps_per_epoch == Some(0) {
             return bad("max_steps_per_epoch must be positive");
         }
+        // Before any tensor exists: the training loop takes the device from here.
+        self.device.try_device()?;
         if self.min_epochs == 0 || (self.min_epochs > self.max_epochs && self.max_epochs > 0) {
             return bad(&format!(
                 "min_epochs must be in 1..=max_epochs ({}), got {}",
