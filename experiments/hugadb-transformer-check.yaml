@@ -13,7 +13,8 @@
 #   TCN) 32 x 512. That is what a spec naming only `design:` gets, which is the question (should
 #   banded become the default?). It also means the per-window design takes 32 times as many
 #   optimiser steps per epoch: if the banded design matches it anyway, that favours banded.
-# - transformer-banded-1dec: the banded design with one decoder layer, its cheaper variant.
+# - transformer-banded-1dec: the banded design with one decoder layer, its cheaper variant (the
+#   banded design's default since this experiment; the others name their 2 layers).
 # - transformer-banded-8x64, transformer-banded-1dec-8x64 and tcn-8x64: the banded design and the TCN at the per-window
 #   design's 8 x 64, so that all three take the same optimiser steps (3 epochs at 32 x 512 are
 #   about 37 steps: too few for any of the networks to learn much).
@@ -44,6 +45,7 @@ models:
   transformer-banded:
     arch: transformer
     design: banded
+    decoder-layers: 2
     lr: 1.0e-3
     epochs: 3
     min-epochs: 3
@@ -63,6 +65,7 @@ models:
   transformer-banded-8x64:
     arch: transformer
     design: banded
+    decoder-layers: 2
     batch: 8
     crop: 64
     lr: 1.0e-3
@@ -87,6 +90,7 @@ models:
   transformer-banded-120:
     arch: transformer
     design: banded
+    decoder-layers: 2
     batch: 8
     crop: 64
     lr: 1.0e-3

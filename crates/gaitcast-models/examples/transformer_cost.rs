@@ -6,7 +6,7 @@
 //! ```text
 //! cargo run --example transformer_cost -- [--data data/hugadb-v1 --hold-out p01]
 //!     [--steps 5 --reps 2 --old-steps 1 --old-epoch-steps 10 --epochs 1]
-//!     [--queries 11 --decoder-layers 2]
+//!     [--queries 11 --decoder-layers 2,1]
 //! ```
 //!
 //! - step: the TCN and the banded design run one warm-up epoch of `--steps` steps, then
@@ -132,16 +132,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into())
     );
     let tcn = Architecture::Tcn(TcnConfig::new(2));
-    // `--queries` and `--decoder-layers` try other decoder sizes of the banded design.
+    // `--queries` and `--decoder-layers` try other decoder sizes of the banded design;
+    // `--decoder-layers 2,1` measures each in the same run.
     let defaults = TransformerConfig::new(2);
-    let banded = Architecture::Transformer(
-        defaults
-            .clone()
-            .with_design(Some(TransformerDesign::Banded))
-            .with_decoder_queries(arg("--queries", defaults.decoder_queries))
-            .with_decoder_layers(arg("--decoder-layers", defaults.decoder_layers)),
-    );
-    println!("banded: {banded:?}");
+    let layer_counts: Vec<usize> = text_arg("--decoder-layers")
+        .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
+        .filter(|v: &Vec<usize>| !v.is_empty())
+        .unwrap_or_else(|| vec![defaults.decoder_layers]);
+    let banded: Vec<(String, Architecture)> = layer_counts
+        .iter()
+        .map(|&layers| {
+            let cfg = defaults
+                .clone()
+                .with_design(Some(TransformerDesign::Banded))
+                .with_decoder_queries(arg("--queries", defaults.decoder_queries))
+                .with_decoder_layers(layers);
+            (
+                format!("banded-{layers}dec"),
+                Architecture::Transformer(cfg),
+            )
+        })
+        .collect();
+    for (name, arch) in &banded {
+        println!("{name}: {arch:?}");
+    }
     let old = Architecture::Transformer(TransformerConfig::new(2));
 
     // Per step at the TCN's shape.
@@ -159,18 +173,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let (tcn_step, tcn_min, _, _) = timed(&tcn, &features, &fit, &capped, 1)?;
     println!(
-        "  tcn     {:8.1} ms median, {:8.1} min",
+        "  tcn          {:8.1} ms median, {:8.1} min",
         tcn_step * 1e3,
         tcn_min * 1e3
     );
-    let (banded_step, banded_min, _, _) = timed(&banded, &features, &fit, &capped, 1)?;
-    println!(
-        "  banded  {:8.1} ms median, {:8.1} min; banded / tcn = {:.2} (min {:.2})",
-        banded_step * 1e3,
-        banded_min * 1e3,
-        banded_step / tcn_step,
-        banded_min / tcn_min
-    );
+    let mut banded_steps = Vec::new();
+    for (name, arch) in &banded {
+        let (step, min, _, _) = timed(arch, &features, &fit, &capped, 1)?;
+        println!(
+            "  {name:<12} {:8.1} ms median, {:8.1} min; {name} / tcn = {:.2} (min {:.2})",
+            step * 1e3,
+            min * 1e3,
+            step / tcn_step,
+            min / tcn_min
+        );
+        banded_steps.push(step);
+    }
     let old_step = if old_steps > 0 {
         let cfg = base
             .clone()
@@ -178,20 +196,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .with_max_steps_per_epoch(Some(old_steps));
         let (s, _, _, _) = timed(&old, &features, &fit, &cfg, 0)?;
         println!(
-            "  window  {:8.1} ms ({old_steps} steps, no warm-up); per-window / tcn = {:.1}, \
-             per-window / banded = {:.1}",
+            "  per-window   {:8.1} ms ({old_steps} steps, no warm-up); per-window / tcn = {:.1}",
             s * 1e3,
             s / tcn_step,
-            s / banded_step
         );
         s
     } else {
         f64::NAN
     };
+    let ratios = |xs: &[f64], base: f64| -> String {
+        banded
+            .iter()
+            .zip(xs)
+            .map(|((name, _), x)| format!("{name}_s={x:.4} {name}_over_tcn={:.3}", x / base))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     println!(
-        "RESULT step tcn_s={tcn_step:.6} banded_s={banded_step:.6} window_s={old_step:.6} \
-         banded_over_tcn={:.3} window_over_tcn={:.3}",
-        banded_step / tcn_step,
+        "RESULT step tcn_s={tcn_step:.6} {} window_s={old_step:.6} window_over_tcn={:.3}",
+        ratios(&banded_steps, tcn_step),
         old_step / tcn_step
     );
 
@@ -206,15 +229,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (_, _, tcn_steps, s) = timed(&tcn, &features, &fit, &one, 0)?;
     let tcn_epoch = s[0];
     println!(
-        "  tcn     {tcn_epoch:8.2} s, {tcn_steps} steps of 32 × 512 ({:.2} s with the call)",
+        "  tcn          {tcn_epoch:8.2} s, {tcn_steps} steps of 32 × 512 ({:.2} s with the call)",
         t0.elapsed().as_secs_f64()
     );
-    let (_, _, banded_steps, s) = timed(&banded, &features, &fit, &one, 0)?;
-    let banded_epoch = s[0];
-    println!(
-        "  banded  {banded_epoch:8.2} s, {banded_steps} steps of 32 × 512; banded / tcn = {:.2}",
-        banded_epoch / tcn_epoch
-    );
+    let mut banded_epochs = Vec::new();
+    for (name, arch) in &banded {
+        let (_, _, n, s) = timed(arch, &features, &fit, &one, 0)?;
+        println!(
+            "  {name:<12} {:8.2} s, {n} steps of 32 × 512; {name} / tcn = {:.2}",
+            s[0],
+            s[0] / tcn_epoch
+        );
+        banded_epochs.push(s[0]);
+    }
     let old_epoch = if old_epoch_steps > 0 {
         let small = TrainConfig::transformer();
         let cfg = small
@@ -225,24 +252,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let full = epoch_steps(&fit, 56, small.crop_len, small.batch_size);
         let epoch = per_step * full as f64;
         println!(
-            "  window  {epoch:8.2} s extrapolated: {done} steps of {} × {} at {:.1} ms, × {full} \
-             steps in a whole epoch; per-window / tcn = {:.1}, per-window / banded = {:.1}",
+            "  per-window   {epoch:8.2} s extrapolated: {done} steps of {} × {} at {:.1} ms, × \
+             {full} steps in a whole epoch; per-window / tcn = {:.1}",
             small.batch_size,
             small.crop_len,
             per_step * 1e3,
             epoch / tcn_epoch,
-            epoch / banded_epoch
         );
         epoch
     } else {
         f64::NAN
     };
     println!(
-        "RESULT epoch tcn_s={tcn_epoch:.4} banded_s={banded_epoch:.4} window_s={old_epoch:.4} \
-         banded_over_tcn={:.3} window_over_tcn={:.3} window_over_banded={:.3}",
-        banded_epoch / tcn_epoch,
+        "RESULT epoch tcn_s={tcn_epoch:.4} {} window_s={old_epoch:.4} window_over_tcn={:.3}",
+        ratios(&banded_epochs, tcn_epoch),
         old_epoch / tcn_epoch,
-        old_epoch / banded_epoch
     );
     println!("load average at the end: {}", load_average());
     Ok(())

@@ -20,7 +20,8 @@
 //!
 //! The Transformer's `design` (`per-window`, the default, or `banded`) is written into the
 //! canonical form only when it is `banded`, so specs written before the key existed keep their
-//! run ids; with `design: banded`, `batch` and `crop` default to the TCN's 32 and 512.
+//! run ids; with `design: banded`, `batch` and `crop` default to the TCN's 32 and 512 and
+//! `decoder-layers` to 1.
 //!
 //! The validated types live here; [`ModelSpec::to_json`] (the canonical form) in `canonical`,
 //! and [`ModelSpec::parse`](ModelSpec) with the raw structs and their checks in `raw`.

@@ -78,14 +78,22 @@ impl ModelSpec {
     }
 }
 
-/// The banded Transformer trains at the TCN's batch and crop unless the entry says otherwise:
-/// the defaults are filled into the mapping before it is read, so the checks and the canonical
-/// form see them as if written.
+/// The banded Transformer trains at the TCN's batch and crop and has one decoder layer unless
+/// the entry says otherwise: the defaults are filled into the mapping before it is read, so the
+/// checks and the canonical form see them as if written. One decoder layer because a second
+/// made the training step 1.4 to 2.6 times as long (the models crate's `banded_profile` and
+/// `transformer_cost` examples, loaded 2-core machine) and did not raise the AUROC at k on
+/// HuGaDB's p01 fold (`experiments/hugadb-transformer-check.yaml`: 0.951 against 0.955 with
+/// one layer at 8 × 64, 0.845 against 0.878 at 32 × 512).
 fn banded_training_defaults(entry: &mut serde_yaml::Mapping) {
     let banded = matches!(entry.get("design"), Some(Yaml::String(d)) if d == TransformerDesign::Banded.name());
     if banded {
         let tcn = Training::tcn();
-        for (key, value) in [("batch", tcn.batch), ("crop", tcn.crop)] {
+        for (key, value) in [
+            ("batch", tcn.batch),
+            ("crop", tcn.crop),
+            ("decoder-layers", 1),
+        ] {
             if !entry.contains_key(key) {
                 entry.insert(Yaml::from(key), Yaml::from(value as u64));
             }

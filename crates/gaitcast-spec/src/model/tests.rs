@@ -125,6 +125,10 @@ fn the_transformer_design_defaults_to_per_window_and_keeps_old_ids() {
     );
 }
 
+fn json_of(yaml: &str) -> serde_json::Value {
+    parse(yaml).expect("valid").to_json()
+}
+
 #[test]
 fn the_banded_design_trains_at_the_tcn_shape_unless_told() {
     let ModelSpec::Transformer(t) = parse("arch: transformer\ndesign: banded").expect("tf") else {
@@ -133,15 +137,19 @@ fn the_banded_design_trains_at_the_tcn_shape_unless_told() {
     assert_eq!(t.design, TransformerDesign::Banded);
     let tcn = Training::tcn();
     assert_eq!((t.training.batch, t.training.crop), (tcn.batch, tcn.crop));
+    assert_eq!(t.decoder_layers, 1);
+    assert_eq!(json_of("arch: transformer")["decoder-layers"], 2);
     let json = ModelSpec::Transformer(t).to_json();
     assert_eq!(json["design"], "banded");
     assert_ne!(json, parse("arch: transformer").expect("tf").to_json());
     let ModelSpec::Transformer(t) =
-        parse("arch: transformer\ndesign: banded\nbatch: 4\ncrop: 100").expect("tf")
+        parse("arch: transformer\ndesign: banded\nbatch: 4\ncrop: 100\ndecoder-layers: 2")
+            .expect("tf")
     else {
         panic!("not a transformer")
     };
     assert_eq!((t.training.batch, t.training.crop), (4, 100));
+    assert_eq!(t.decoder_layers, 2);
     // Reads back as the same spec.
     let spec = ModelSpec::Transformer(t);
     let back: Yaml = serde_yaml::to_value(spec.to_json()).expect("to yaml");
