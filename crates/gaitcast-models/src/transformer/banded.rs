@@ -13,13 +13,26 @@
 //! `t − M ..= t`, and a step's output does not depend on where its crop starts: the crop pass
 //! equals encoding each step's window on its own ([`BandedTransformer::forward_windows`]).
 //!
-//! Banded attention is computed in blocks of `b ≥ r` consecutive query steps: block `i`'s
-//! queries attend to the `r + b` keys from `i·b − r` to `i·b + b − 1` (the `r` before the block
-//! and the block itself) through one batched matrix product, and a constant additive band
-//! (0 inside, −1e9 outside) plus the lag bias, gathered by a constant one-hot matrix, select
-//! the `r + 1` keys each query may see. The work per query is `r + b` keys instead of `r + 1`
-//! (about twice for `b = r`), but every operation is a dense burn tensor op that autodiff
-//! knows, and the cost is linear in the crop length.
+//! Banded attention has two layouts, both dense burn tensor operations that autodiff knows,
+//! both linear in the crop length ([`BandedAttention::forward`] picks one):
+//!
+//! - blocked ([`BandedAttention::forward_blocked`]), for the encoder's one query per step:
+//!   blocks of `b ≥ r` consecutive query steps; block `i`'s queries attend to the `r + b` keys
+//!   from `i·b − r` to `i·b + b − 1` through one batched matrix product, and a constant additive
+//!   band (0 inside, −1e9 outside) plus the lag bias, gathered by a constant one-hot matrix,
+//!   select the `r + 1` keys each query may see. About twice the needed scores, in few large
+//!   products.
+//! - shifted ([`BandedAttention::forward_shifted`]), for the decoder's several queries per
+//!   step: the keys and values of every step's band stacked by lag (`r + 1` shifted views of
+//!   the projected memory), so the scores are exactly `[batch, time, heads, queries, r + 1]`,
+//!   with no mask. With 11 queries per step the scores are most of the step's memory traffic,
+//!   and halving them beats the blocked layout; with one query its one tiny product per step
+//!   and head loses (`examples/banded_profile.rs`).
+//!
+//! Where a training step goes (`banded_profile`, batch 32 × (56 + 512), 2 + 2 layers, 11
+//! queries, forward and backward, loaded machine): the decoder layers about half of it, the
+//! two encoder layers a sixth, the head and loss a twentieth. The spec therefore gives the
+//! banded design one decoder layer unless told otherwise (`gaitcast-spec`'s model docs).
 //!
 //! A stretch that does not start with M samples of history gets zeros in front (the TCN's
 //! causal padding); layer by layer only the tokens the next stage still needs are kept.
@@ -435,19 +448,9 @@ mod tests {
     use crate::transformer::{TransformerDesign, TransformerNet};
     use rand::SeedableRng;
 
-    /// Input window 9 (M = 8): bands 3 and 3 in the encoder, 2 in the decoder; 3 queries of 3
-    /// offsets cover 9 ≥ 7 offsets (exercises the cut to the window).
+    /// Input window 9 (M = 8): bands 3 and 3 in the encoder, 2 in the decoder.
     fn small() -> TransformerConfig {
-        TransformerConfig::new(2)
-            .with_input_window(9)
-            .with_d_model(8)
-            .with_n_heads(2)
-            .with_encoder_layers(2)
-            .with_decoder_layers(2)
-            .with_d_ff(16)
-            .with_target_half(3)
-            .with_decoder_queries(3)
-            .with_design(Some(TransformerDesign::Banded))
+        crate::transformer::testing::small(Some(TransformerDesign::Banded), 2)
     }
 
     fn banded(cfg: &TransformerConfig, seed: u64) -> BandedTransformer {

@@ -334,8 +334,26 @@ impl SequenceNet for TransformerNet {
 pub(crate) mod testing {
     use burn::prelude::*;
 
+    use super::{TransformerConfig, TransformerDesign};
+
     pub fn device() -> Device {
         Device::flex()
+    }
+
+    /// The tests' small Transformer: input window 9 (M = 8), d_model 8, 2 heads, d_ff 16,
+    /// N = 3, and 3 queries of 3 offsets (9 ≥ 7 offsets: exercises the cut to the window),
+    /// with `layers` encoder and decoder layers.
+    pub fn small(design: Option<TransformerDesign>, layers: usize) -> TransformerConfig {
+        TransformerConfig::new(2)
+            .with_input_window(9)
+            .with_d_model(8)
+            .with_n_heads(2)
+            .with_encoder_layers(layers)
+            .with_decoder_layers(layers)
+            .with_d_ff(16)
+            .with_target_half(3)
+            .with_decoder_queries(3)
+            .with_design(design)
     }
 
     pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -375,21 +393,14 @@ mod tests {
     }
 
     /// Batch prediction in chunks (each with its M steps of history) equals one pass, for both
-    /// designs; 3 queries of 3 offsets cover 9 ≥ 7 offsets (exercises the cut to the window).
+    /// designs.
     #[test]
     fn chunked_prediction_equals_one_pass() {
         use crate::model::Architecture;
         use crate::testutil::{toy_sequence, untrained};
         let seq = toy_sequence("s", "u1", 150, 4);
         for design in [TransformerDesign::PerWindow, TransformerDesign::Banded] {
-            let cfg = TransformerConfig::new(2)
-                .with_input_window(9)
-                .with_d_model(8)
-                .with_n_heads(2)
-                .with_d_ff(16)
-                .with_target_half(3)
-                .with_decoder_queries(3)
-                .with_design(Some(design));
+            let cfg = testing::small(Some(design), 2);
             let one = untrained(
                 Architecture::Transformer(cfg.clone().with_predict_chunk(1000)),
                 9,

@@ -179,16 +179,7 @@ mod tests {
     use crate::transformer::testing::{device, max_diff, values};
 
     fn small() -> TransformerConfig {
-        TransformerConfig::new(2)
-            .with_input_window(9)
-            .with_d_model(8)
-            .with_n_heads(2)
-            .with_encoder_layers(1)
-            .with_decoder_layers(1)
-            .with_d_ff(16)
-            .with_target_half(3)
-            // 3 queries of 3 offsets cover 9 ≥ 7 offsets: exercises the cut to the window.
-            .with_decoder_queries(3)
+        crate::transformer::testing::small(None, 1)
     }
 
     fn ramp(features: usize, time: usize) -> Vec<f32> {
