@@ -1,5 +1,7 @@
-//! Streaming TCN inference per sample against the batch pass per sample, measured in the same
-//! run (issue 14: the suit runtime's 9–10 µs per sample today, goal ≤ 3 µs mean, p99 ≤ 10 µs).
+//! Streaming TCN inference per sample: the fast path ([`TcnStreamer`], AVX2 + FMA where the CPU
+//! has them) against the first streamer ([`ReferenceStreamer`], the baseline) and the portable
+//! kernel, measured side by side in the same run; the batch pass per sample for scale (issue 14:
+//! the suit runtime's 9–10 µs per sample before, goal ≤ 3 µs mean, p99 ≤ 10 µs).
 //!
 //! ```text
 //! cargo bench --workspace --bench stream               # the bench profile (release, cold build)
@@ -8,47 +10,28 @@
 //!
 //! The network is the paper's TCN (channels 16, 32, 64, kernel 5, dilations 1, 2, 4, N = 60:
 //! 121 offsets × 3 classes per step), untrained: the cost does not depend on the weights' values.
-//! After criterion's figures a `RATIO` line gives the streaming mean and p99 per sample (each
-//! push timed alone), the batch pass per sample and their ratio. Nothing here is asserted.
+//! After criterion's figures a `RATIO` line gives, per streamer, mean, p50 and p99 per sample
+//! (each push timed alone; the streamers take turns, 20 rounds of 1,000 pushes each, so the
+//! machine's load falls on all of them alike) and fast / reference; then the batch pass per
+//! sample. Nothing here is asserted.
 
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, Throughput};
+use gaitcast_data::Sequence;
 use gaitcast_data::synth::{SynthConfig, generate};
-use gaitcast_data::{Class, Sequence};
-use gaitcast_models::init::ModelRng;
-use gaitcast_models::{
-    Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainedModel,
-};
-use rand::SeedableRng;
+use gaitcast_models::stream::timing::{side_by_side, untrained_paper_tcn};
+use gaitcast_models::stream::{ReferenceStreamer, StreamKernel};
+use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
 
 const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
 
-/// The paper's TCN over the two thigh angles, untrained.
 fn paper_tcn() -> TrainedModel {
-    let arch = Architecture::Tcn(
-        TcnConfig::new(2)
-            .with_channels(vec![16, 32, 64])
-            .with_kernel_size(5)
-            .with_dilations(vec![1, 2, 4])
-            .with_target_half(60),
-    );
-    let device = ComputeDevice::Flex.device();
-    let network = arch
-        .init(&device, &mut ModelRng::seed_from_u64(0))
-        .expect("a valid architecture");
-    let meta = ModelMeta {
-        architecture: arch,
-        features: FEATURES.map(String::from).to_vec(),
-        classes: Class::ALL.to_vec(),
-        rate_hz: 30.0,
-        normalization: Normalization {
-            mean: vec![0.0, 0.0],
-            std: vec![20.0, 20.0],
-        },
-        training: None,
+    let norm = Normalization {
+        mean: vec![0.0, 0.0],
+        std: vec![20.0, 20.0],
     };
-    TrainedModel::new(meta, network, device).expect("a consistent model")
+    untrained_paper_tcn(&FEATURES.map(String::from), norm, 0).expect("the paper's TCN")
 }
 
 /// One synthetic walking sequence (its thigh angles are the inputs).
@@ -72,11 +55,24 @@ fn bench(c: &mut Criterion, model: &TrainedModel, seq: &Sequence) {
     let samples = samples(seq);
     let mut group = c.benchmark_group("tcn_per_sample");
     group.throughput(Throughput::Elements(1));
-    let mut stream = TcnStreamer::new(model).expect("a TCN streams");
+    for kernel in [StreamKernel::Avx2Fma, StreamKernel::Portable] {
+        let Ok(mut stream) = TcnStreamer::with_kernel(model, kernel) else {
+            continue;
+        };
+        let mut i = 0usize;
+        group.bench_function(format!("streaming_push/{}", kernel.name()), |b| {
+            b.iter(|| {
+                let out = stream.push(&samples[i % samples.len()]).expect("pushes");
+                i += 1;
+                std::hint::black_box(out[0])
+            })
+        });
+    }
+    let mut reference = ReferenceStreamer::new(model).expect("a TCN streams");
     let mut i = 0usize;
-    group.bench_function("streaming_push", |b| {
+    group.bench_function("reference_push", |b| {
         b.iter(|| {
-            let out = stream.push(&samples[i % samples.len()]).expect("pushes");
+            let out = reference.push(&samples[i % samples.len()]).expect("pushes");
             i += 1;
             std::hint::black_box(out[0])
         })
@@ -89,42 +85,59 @@ fn bench(c: &mut Criterion, model: &TrainedModel, seq: &Sequence) {
     group.finish();
 }
 
-/// Streaming per push (each timed alone) and batch per sample, side by side.
+/// The streamers per push, side by side, and the batch pass per sample.
 fn ratio(model: &TrainedModel, seq: &Sequence) {
     let samples = samples(seq);
-    let mut stream = TcnStreamer::new(model).expect("a TCN streams");
-    for s in samples.iter().take(1000) {
-        stream.push(s).expect("pushes");
-    }
-    let pushes = 20_000;
-    let mut each: Vec<Duration> = Vec::with_capacity(pushes);
-    for k in 0..pushes {
-        let s = &samples[k % samples.len()];
-        let t = Instant::now();
-        let out = stream.push(s).expect("pushes");
-        std::hint::black_box(out[0]);
-        each.push(t.elapsed());
-    }
-    each.sort();
-    let us = |d: Duration| d.as_secs_f64() * 1e6;
-    let mean = each.iter().map(|d| us(*d)).sum::<f64>() / pushes as f64;
-    let p50 = us(each[pushes / 2]);
-    let p99 = us(each[pushes * 99 / 100]);
+    let at = |k: usize| &samples[k % samples.len()];
+    let mut fast = TcnStreamer::new(model).expect("a TCN streams");
+    let kernel = fast.kernel();
+    let mut portable =
+        TcnStreamer::with_kernel(model, StreamKernel::Portable).expect("a TCN streams");
+    let mut reference = ReferenceStreamer::new(model).expect("a TCN streams");
+    let mut push_fast = |k: usize| {
+        std::hint::black_box(fast.push(at(k)).expect("pushes")[0]);
+    };
+    let mut push_portable = |k: usize| {
+        std::hint::black_box(portable.push(at(k)).expect("pushes")[0]);
+    };
+    let mut push_reference = |k: usize| {
+        std::hint::black_box(reference.push(at(k)).expect("pushes")[0]);
+    };
+    let summaries = side_by_side(
+        1000,
+        20,
+        1000,
+        &mut [
+            &mut push_fast as &mut dyn FnMut(usize),
+            &mut push_portable,
+            &mut push_reference,
+        ],
+    );
+    let [f, p, r] = summaries[..] else {
+        unreachable!("one summary per streamer")
+    };
     let mut batch: Vec<f64> = (0..5)
         .map(|_| {
             let t = Instant::now();
             std::hint::black_box(model.predict_sequence(seq).expect("predicts").len());
-            us(t.elapsed()) / seq.len() as f64
+            t.elapsed().as_secs_f64() * 1e6 / seq.len() as f64
         })
         .collect();
     batch.sort_by(f64::total_cmp);
     let batch = batch[batch.len() / 2];
     println!(
-        "RATIO streaming TCN per sample: mean {mean:.2} µs, p50 {p50:.2} µs, p99 {p99:.2} µs \
-         over {pushes} pushes (goal: mean ≤ 3 µs, p99 ≤ 10 µs); batch pass {batch:.3} µs per \
-         sample over {} samples (median of 5); streaming / batch = {:.1}×",
+        "RATIO streaming TCN per sample, {} kernel: {} (goal: mean ≤ 3 µs, p99 ≤ 10 µs); \
+         reference streamer (baseline): {}; fast / reference = {:.2}× (mean), {:.2}× (p99); \
+         portable kernel: {}; batch pass {batch:.3} µs per sample over {} samples (median of \
+         5), fast / batch = {:.1}×",
+        kernel.name(),
+        f.describe(),
+        r.describe(),
+        f.mean_us / r.mean_us,
+        f.p99_us / r.p99_us,
+        p.describe(),
         seq.len(),
-        mean / batch
+        f.mean_us / batch
     );
 }
 

@@ -77,14 +77,17 @@ impl Lanes for Avx2 {
         pulp::Simd::splat_f32s(self.0, x)
     }
 
+    // By reference, not `pulp::cast` by value: with debug assertions on (the dev profile) the
+    // by-value cast goes through a stack slot, a store and a reload per vector of weights
+    // (measured: the products took 5.6 µs a push instead of 3.2).
     #[inline(always)]
     fn load(self, x: &Tile) -> Self::V {
-        pulp::cast(*x)
+        *pulp::bytemuck::cast_ref(x)
     }
 
     #[inline(always)]
     fn store(self, v: Self::V, out: &mut Tile) {
-        *out = pulp::cast(v);
+        *pulp::bytemuck::cast_mut(out) = v;
     }
 
     #[inline(always)]
@@ -321,7 +324,8 @@ pub(super) fn exp<L: Lanes>(l: L, x: f32) -> f32 {
     let x = if x < -87.0 { -87.0 } else { x };
     let t = l.madd1(x, std::f32::consts::LOG2_E, ROUND);
     let n = t - ROUND;
-    let k = t.to_bits() as i32 - ROUND.to_bits() as i32;
+    // Wrapping, so that overflow checks (on in the dev profile) add no branch to the loop.
+    let k = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
     let r = l.madd1(n, -LN2_HI, x);
     let r = l.madd1(n, -LN2_LO, r);
     let mut p = 1.987_569_2e-4;
@@ -332,7 +336,7 @@ pub(super) fn exp<L: Lanes>(l: L, x: f32) -> f32 {
     p = l.madd1(p, r, 5.000_000_1e-1);
     let p = l.madd1(p, r * r, r) + 1.0;
     // 2ᵏ: k ≥ −126 for x ≥ −87, so the exponent field k + 127 is that of a normal number.
-    p * f32::from_bits(((k + 127) << 23) as u32)
+    p * f32::from_bits((k.wrapping_add(127) << 23) as u32)
 }
 
 /// Probabilities `[offset][class]` of class-major logits `[class][offset]` (`window` offsets
@@ -372,28 +376,32 @@ pub(super) fn softmax_class_major<L: Lanes>(
     for s in inv.iter_mut() {
         *s = 1.0 / *s;
     }
-    // Class-major to offset-major. With the class count a constant this is a gather LLVM
-    // vectorises; the plain scatter over `o · classes + c` took 0.3 µs, most of the softmax.
+    // Class-major to offset-major: a zip over each class's row, which LLVM turns into vector
+    // shuffles; the plain scatter over `o · classes + c` took 0.3 µs, most of the softmax (and
+    // with the dev profile's overflow checks on its index arithmetic more).
     match classes {
-        3 => interleave::<3>(e, inv, window, probs),
-        2 => interleave::<2>(e, inv, window, probs),
-        _ => {
-            for (o, (row, &s)) in probs.chunks_exact_mut(classes).zip(inv.iter()).enumerate() {
-                for (c, p) in row.iter_mut().enumerate() {
-                    *p = e[c * window + o] * s;
-                }
+        3 => {
+            let (rows, _) = probs.as_chunks_mut::<3>();
+            let (a, rest) = e.split_at(window);
+            let (b, c) = rest.split_at(window);
+            for ((((row, &a), &b), &c), &s) in rows.iter_mut().zip(a).zip(b).zip(c).zip(inv.iter())
+            {
+                *row = [a * s, b * s, c * s];
             }
         }
-    }
-}
-
-/// `probs[o][c] = e[c][o] · inv[o]` for `C` classes.
-#[inline(always)]
-fn interleave<const C: usize>(e: &[f32], inv: &[f32], window: usize, probs: &mut [f32]) {
-    let (rows, _) = probs.as_chunks_mut::<C>();
-    for (o, (row, &s)) in rows.iter_mut().zip(inv).enumerate() {
-        for (c, p) in row.iter_mut().enumerate() {
-            *p = e[c * window + o] * s;
+        2 => {
+            let (rows, _) = probs.as_chunks_mut::<2>();
+            let (a, b) = e.split_at(window);
+            for (((row, &a), &b), &s) in rows.iter_mut().zip(a).zip(b).zip(inv.iter()) {
+                *row = [a * s, b * s];
+            }
+        }
+        _ => {
+            for (c, e) in e.chunks_exact(window).enumerate() {
+                for ((row, &v), &s) in probs.chunks_exact_mut(classes).zip(e).zip(inv.iter()) {
+                    row[c] = v * s;
+                }
+            }
         }
     }
 }
