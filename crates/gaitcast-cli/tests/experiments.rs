@@ -373,6 +373,39 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
     std::fs::write(d.join("experiments/days.yaml"), days_spec("tiny-again")).expect("write");
     let checked = common::ok(&["check", "experiments/days.yaml"], d);
     assert!(checked.contains("experiments/days.yaml: "), "{checked}");
+    // One run of one day: one training. Its estimate comes from tiny's three TCN runs (another
+    // TCN recipe: the same architecture), at the median of their training seconds.
+    assert!(
+        checked.contains("trainings: 1 planned, 1 with day 0 shared, 1 distinct"),
+        "{checked}"
+    );
+    let line = checked
+        .lines()
+        .find(|l| l.trim_start().starts_with("tcn ") && l.contains("trainings ×"))
+        .unwrap_or_else(|| panic!("an estimate line for tcn: {checked}"));
+    assert!(
+        line.contains("1 trainings × ")
+            && line
+                .contains("(median of 3 trainings in 3 runs, same architecture, another recipe)"),
+        "{line}"
+    );
+    let printed: f64 = line
+        .split("1 trainings × ")
+        .nth(1)
+        .and_then(|rest| rest.split(" s ").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("seconds in {line}"));
+    let median: f64 = query(
+        d,
+        "SELECT median(s) FROM (SELECT run_id, sum(seconds) AS s FROM run_train_log \
+         WHERE arch = 'tcn' GROUP BY run_id)",
+    )
+    .lines()
+    .nth(1)
+    .and_then(|v| v.parse().ok())
+    .expect("a median");
+    assert!((printed - median).abs() <= 0.051, "{printed} vs {median}");
+    assert!(checked.contains("  total "), "{checked}");
     // An experiment with no results gives no δ, and the error names it.
     std::fs::write(d.join("experiments/days.yaml"), days_spec("never-run")).expect("write");
     let error = common::fails(&["check", "experiments/days.yaml"], d);

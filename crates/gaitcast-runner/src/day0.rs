@@ -1,5 +1,6 @@
-//! The day-0 model of the self-labelling days, trained once and shared by every run that needs
-//! it.
+//! The trainings of the self-labelling days, each computed once and shared by every run that
+//! needs it: the day-0 model of a new user, and every later day whose training inputs two runs
+//! have in common.
 //!
 //! # Why day 0 can be shared
 //!
@@ -11,6 +12,31 @@
 //! any number of days: with six orderings and three arms it used to be trained 18 times. The
 //! ordering only decides which of the new user's sequences day 0 *scores* and labels, which each
 //! run still does itself.
+//!
+//! # When a later day can be shared
+//!
+//! Day `d ≥ 1` trains on the same other users and validation split as day 0, plus the new
+//! user's sequences tested on days `0..d`, in that order, each with labels that depend on the
+//! arm only: the truth (`ground-truth`), or the estimates at δ of the model of the day that
+//! tested it (`self-label`), kept where their probability reaches the threshold
+//! (`thresholded`). With `update: fine-tune` it also starts from day `d − 1`'s model with the
+//! fine-tune's epochs and learning rate. Its inputs ([`day_trainings`]) are exactly that:
+//!
+//! ```text
+//! { days-format, day0: <day-0 key>,
+//!   added: [ { sequence: <index among the new user's sequences sorted by id>,
+//!              labels: "truth" | { model: <key of the day that labelled it>, delta[, threshold] } }, … ],
+//!   fine-tune: null | { model: <key of day d − 1>, epochs, lr } }
+//! ```
+//!
+//! The day-0 key already holds the dataset fingerprint, the new user, the model, window, seed,
+//! validation rule and code version, and a labelling model is named by its own key, so two
+//! runs get the same key only when every input of the training is the same. Orderings that
+//! begin with the same group share day 1 in every arm (orderings 0 = (0, 1, 2) and
+//! 1 = (0, 2, 1)); the ground-truth arm's days do not depend on δ or the threshold; the
+//! self-label and thresholded arms differ from day 1 on (their labels differ); day 2 of three
+//! days adds two groups in an order only one ordering has. `paper-self-labelling` on HuGaDB:
+//! 504 trainings planned, 350 with day 0 shared, 266 distinct.
 //!
 //! # Identity
 //!
@@ -26,7 +52,8 @@
 //! ```
 //!
 //! so another seed, user, model parameter, window, feature set, dataset content or code version
-//! is another model, and two experiments asking for the same day 0 share it.
+//! is another model, and two experiments asking for the same day 0 share it. A later day's key
+//! is `sha256("gaitcast-day\0" ‖ len ‖ canonical JSON of its inputs)`, first 32 hex digits.
 //!
 //! # On disk
 //!
@@ -37,18 +64,20 @@
 //! registry/shared/day0/.tmp-<key>-<pid>/         while being written
 //! registry/shared/day0/.damaged-<key>-<pid>/     a folder that failed its check, kept for a look
 //! registry/claims/day0-<key>                     who is training it (a lease, as for runs)
+//! registry/shared/days/<key>/…, day.json         a later day's training, the same contract
+//! registry/claims/day-<key>                      who is training that
 //! ```
 //!
 //! A folder is committed whole (`commit_dir`) while its trainer holds the claim, like a run
-//! folder. A reader trusts it only when every file `day0.json` lists has the sha256 recorded at
-//! commit and the model loads; a missing, damaged or unreadable folder is moved aside (under the
-//! claim, so no worker moves aside what another just committed) and the model trained again. A
-//! worker that finds the claim held by a live worker waits for its folder; a dead worker's lease
-//! goes stale and the next one takes it over.
+//! folder. A reader trusts it only when every file the manifest lists has the sha256 recorded
+//! at commit and the model loads; a missing, damaged or unreadable folder is moved aside (under
+//! the claim, so no worker moves aside what another just committed) and the model trained
+//! again. A worker that finds the claim held by a live worker waits for its folder; a dead
+//! worker's lease goes stale and the next one takes it over.
 //!
 //! A model that was loaded predicts exactly what it predicted before saving (the models crate's
-//! contract), so a run that reuses day 0 writes the same rows as one that trained it
-//! (`tests/self_labelling.rs` checks the Parquet files byte for byte).
+//! contract), so a run that reuses a shared training writes the same rows as one that trained
+//! it (`tests/self_labelling.rs` checks the Parquet files byte for byte).
 
 use crate::claims;
 use crate::error::RunnerError;
@@ -57,9 +86,9 @@ use crate::runner::layout_error;
 use gaitcast_layout::{RegistryLayout, fs};
 use gaitcast_models::Predictor;
 use gaitcast_registry::rows;
-use gaitcast_spec::{RunPlan, RunProtocol};
+use gaitcast_spec::{Arm, RunPlan, RunProtocol, Update};
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
+use serde_json::{Value as Json, json};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -68,10 +97,15 @@ use std::time::Duration;
 /// Version of [`day0_inputs`]' format; part of every key.
 pub const DAY0_FORMAT: u32 = 1;
 
+/// Version of a later day's inputs ([`day_trainings`]); part of every later day's key.
+pub const DAYS_FORMAT: u32 = 1;
+
 /// Hex digits of a day-0 key.
 pub const KEY_LEN: usize = 32;
 
 const MANIFEST: &str = "day0.json";
+/// A later day's manifest (the same contract as `day0.json`).
+const DAY_MANIFEST: &str = "day.json";
 const MODEL_DIR: &str = "model";
 const LOG_FILE: &str = "train_log.parquet";
 
@@ -126,33 +160,148 @@ pub fn day0_key(inputs: &Json, fingerprint: &str, code_version: &str) -> String 
     hex::encode(h.finalize())[..KEY_LEN].to_string()
 }
 
-/// Trainings of `plans` without and with the shared day 0, by planning: every self-labelling
-/// run trains once per day; shared, each distinct day-0 key is trained once and every run
-/// trains its later days. Cross-validation runs count one training each in both.
-pub fn trainings(plans: &[RunPlan], dataset: &str) -> (usize, usize) {
-    let mut keys = std::collections::BTreeSet::new();
-    let (mut before, mut after) = (0, 0);
-    for plan in plans {
-        match (&plan.protocol, day0_inputs(plan, dataset)) {
-            (RunProtocol::SelfLabellingDays { days, .. }, Some(inputs)) => {
-                before += days;
-                after += days.saturating_sub(1);
-                // Fingerprint and code version are the same for one experiment's plans.
-                keys.insert(day0_key(&inputs, "", ""));
+/// The key of a later day's inputs ([`day_trainings`]): the day-0 key in them already holds
+/// the dataset fingerprint and the code version.
+pub fn day_key(inputs: &Json) -> String {
+    let mut h = Sha256::new();
+    h.update(b"gaitcast-day\0");
+    let text = gaitcast_spec::plan::canonical_string(inputs);
+    h.update((text.len() as u64).to_le_bytes());
+    h.update(text.as_bytes());
+    hex::encode(h.finalize())[..KEY_LEN].to_string()
+}
+
+/// One training of a self-labelling run: its day, its key and what the key hashes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DayTraining {
+    pub day: usize,
+    pub key: String,
+    pub inputs: Json,
+}
+
+/// The training of every day of `plan`, day 0 first, on a dataset with `fingerprint` computed
+/// with `code_version`; `None` when `plan` is not a self-labelling run. Two runs share a day's
+/// training exactly when its key is the same (see the module docs for what goes in).
+///
+/// This is the one description of what a day adds: [`crate::execute`] trains under these keys
+/// and adds the sequences named here (the same permutation, the same groups), and the plan's
+/// count of distinct trainings ([`trainings`]) counts these keys.
+pub fn day_trainings(
+    plan: &RunPlan,
+    dataset: &str,
+    fingerprint: &str,
+    code_version: &str,
+) -> Option<Vec<DayTraining>> {
+    let RunProtocol::SelfLabellingDays {
+        days,
+        sequences_per_day,
+        ordering,
+        arm,
+        update,
+    } = &plan.protocol
+    else {
+        return None;
+    };
+    let inputs = day0_inputs(plan, dataset)?;
+    let key0 = day0_key(&inputs, fingerprint, code_version);
+    let mut out = vec![DayTraining {
+        day: 0,
+        key: key0.clone(),
+        inputs,
+    }];
+    let order = crate::execute::permutation(*days, *ordering);
+    let mut added: Vec<Json> = Vec::new();
+    for day in 1..*days {
+        let previous = out[day - 1].key.clone();
+        // The sequences day − 1 tested join today's training set, labelled by the arm (with
+        // the estimates of day − 1's model for the self-labelling arms).
+        for i in 0..*sequences_per_day {
+            let labels = match arm {
+                Arm::GroundTruth => Json::from("truth"),
+                Arm::SelfLabel { delta } => json!({ "model": previous, "delta": delta }),
+                Arm::Thresholded { delta, threshold } => {
+                    json!({ "model": previous, "delta": delta, "threshold": threshold })
+                }
+            };
+            added.push(json!({
+                "sequence": order[day - 1] * sequences_per_day + i,
+                "labels": labels,
+            }));
+        }
+        // A retrain starts from scratch: what it starts from is not an input.
+        let start = match update {
+            Update::Retrain => Json::Null,
+            Update::FineTune { epochs, lr } => {
+                json!({ "model": previous, "epochs": epochs, "lr": lr })
             }
-            _ => {
-                before += 1;
-                after += 1;
+        };
+        let inputs = json!({
+            "days-format": DAYS_FORMAT,
+            "day0": key0,
+            "added": added,
+            "fine-tune": start,
+        });
+        out.push(DayTraining {
+            day,
+            key: day_key(&inputs),
+            inputs,
+        });
+    }
+    Some(out)
+}
+
+/// How many trainings a set of plans asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Trainings {
+    /// One per cross-validation run, one per day of a self-labelling run.
+    pub planned: usize,
+    /// With only day 0 shared (one per distinct day-0 key).
+    pub day0_shared: usize,
+    /// Each distinct training once (cross-validation runs count one each).
+    pub distinct: usize,
+}
+
+/// The trainings of `plans`, by planning ([`day_trainings`]'s keys; the fingerprint and code
+/// version are the same for one experiment's plans, so they are left out here).
+pub fn trainings(plans: &[RunPlan], dataset: &str) -> Trainings {
+    let mut day0 = std::collections::BTreeSet::new();
+    let mut all = std::collections::BTreeSet::new();
+    let mut t = Trainings::default();
+    let mut later = 0;
+    for plan in plans {
+        match day_trainings(plan, dataset, "", "") {
+            Some(days) => {
+                t.planned += days.len();
+                later += days.len().saturating_sub(1);
+                for d in days {
+                    if d.day == 0 {
+                        day0.insert(d.key.clone());
+                    }
+                    all.insert(d.key);
+                }
+            }
+            None => {
+                t.planned += 1;
+                later += 1;
             }
         }
     }
-    (before, after + keys.len())
+    let cross_validation = plans
+        .iter()
+        .filter(|p| matches!(p.protocol, RunProtocol::CrossValidation))
+        .count();
+    t.day0_shared = day0.len() + later;
+    t.distinct = all.len() + cross_validation;
+    t
 }
 
-/// What `day0.json` holds.
+/// What `day0.json` (and a later day's `day.json`) holds.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Manifest {
     key: String,
+    /// The day trained (0 in folders written before later days were shared).
+    #[serde(default)]
+    day: usize,
     inputs: Json,
     dataset_fingerprint: String,
     code_version: String,
@@ -162,7 +311,7 @@ struct Manifest {
     host: String,
 }
 
-/// How a run got its day-0 model.
+/// How a run got a day's model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Source {
     /// Trained by this run (and shared, unless the commit was said to fail).
@@ -236,9 +385,19 @@ impl Day0Store {
         self.layout.shared_day0()
     }
 
-    /// The committed folder of `key`.
+    /// `registry/shared/days`: the shared trainings of the days after day 0.
+    pub fn days_dir(&self) -> PathBuf {
+        self.layout.shared().join("days")
+    }
+
+    /// The committed folder of the day-0 model `key`.
     pub fn folder(&self, key: &str) -> PathBuf {
         self.dir().join(key)
+    }
+
+    /// The committed folder of a day's training.
+    pub fn day_folder(&self, day: usize, key: &str) -> PathBuf {
+        self.slot_dir(day).join(key)
     }
 
     /// The key of day-0 inputs ([`day0_inputs`]) on this store's dataset and code version.
@@ -246,14 +405,43 @@ impl Day0Store {
         day0_key(inputs, &self.fingerprint, &self.code_version)
     }
 
-    fn claim_id(key: &str) -> String {
-        format!("day0-{key}")
+    /// Every day's training of `plan` on this store's dataset and code version
+    /// ([`day_trainings`]).
+    pub fn trainings(&self, plan: &RunPlan, dataset: &str) -> Option<Vec<DayTraining>> {
+        day_trainings(plan, dataset, &self.fingerprint, &self.code_version)
     }
 
-    /// Reads and checks the committed folder of `key`.
-    fn look(&self, key: &str) -> Found {
-        let dir = self.folder(key);
-        let manifest_path = dir.join(MANIFEST);
+    /// Whether a folder of this training is committed (not checked: that is done on use).
+    pub fn has(&self, t: &DayTraining) -> bool {
+        self.day_folder(t.day, &t.key)
+            .join(Self::manifest(t.day))
+            .is_file()
+    }
+
+    fn slot_dir(&self, day: usize) -> PathBuf {
+        if day == 0 {
+            self.dir()
+        } else {
+            self.days_dir()
+        }
+    }
+
+    fn manifest(day: usize) -> &'static str {
+        if day == 0 { MANIFEST } else { DAY_MANIFEST }
+    }
+
+    fn claim_id(day: usize, key: &str) -> String {
+        if day == 0 {
+            format!("day0-{key}")
+        } else {
+            format!("day-{key}")
+        }
+    }
+
+    /// Reads and checks the committed folder of a day's training.
+    fn look(&self, day: usize, key: &str) -> Found {
+        let dir = self.day_folder(day, key);
+        let manifest_path = dir.join(Self::manifest(day));
         if !dir.exists() {
             return Found::Missing;
         }
@@ -265,11 +453,12 @@ impl Day0Store {
             Ok(m) => m,
             Err(e) => return Found::Damaged(format!("{}: {e}", manifest_path.display())),
         };
-        if manifest.key != key || manifest.files.is_empty() {
+        if manifest.key != key || manifest.day != day || manifest.files.is_empty() {
             return Found::Damaged(format!(
-                "{}: names key {:?} and {} files",
+                "{}: names key {:?}, day {} and {} files",
                 manifest_path.display(),
                 manifest.key,
+                manifest.day,
                 manifest.files.len()
             ));
         }
@@ -279,8 +468,9 @@ impl Day0Store {
                 Ok(got) if &got == want => {}
                 Ok(got) => {
                     return Found::Damaged(format!(
-                        "{}: sha256 {got}, {MANIFEST} recorded {want}",
-                        path.display()
+                        "{}: sha256 {got}, {} recorded {want}",
+                        path.display(),
+                        Self::manifest(day)
                     ));
                 }
                 Err(e) => return Found::Damaged(e.to_string()),
@@ -298,10 +488,10 @@ impl Day0Store {
     }
 
     /// Moves a folder that failed its check aside (kept for a look), with the store's claim held.
-    fn move_aside(&self, key: &str) -> Result<(), RunnerError> {
-        let from = self.folder(key);
+    fn move_aside(&self, day: usize, key: &str) -> Result<(), RunnerError> {
+        let from = self.day_folder(day, key);
         let to = self
-            .dir()
+            .slot_dir(day)
             .join(format!(".damaged-{key}-{}", std::process::id()));
         if to.exists() {
             std::fs::remove_dir_all(&to).map_err(|e| RunnerError::io(&to, e))?;
@@ -309,15 +499,15 @@ impl Day0Store {
         std::fs::rename(&from, &to).map_err(|e| RunnerError::io(&from, e))
     }
 
-    /// Writes `fitted` as the folder of `key` and commits it, with the claim held.
+    /// Writes `fitted` as the folder of `t` and commits it, with the claim held.
     fn commit(
         &self,
-        key: &str,
-        inputs: &Json,
+        t: &DayTraining,
         fitted: &Fitted,
         claim: &claims::Claim,
     ) -> Result<bool, RunnerError> {
-        let dir = self.dir();
+        let (day, key) = (t.day, t.key.as_str());
+        let dir = self.slot_dir(day);
         fs::create_dir_all(&dir).map_err(layout_error)?;
         // A staging folder of this key left by a worker that died in it is nobody's now (its
         // claim is ours).
@@ -334,8 +524,12 @@ impl Day0Store {
         let written = (|| {
             let (model, log) = fitted;
             model.save(tmp.join(MODEL_DIR))?;
-            rows::write_file(&tmp.join(LOG_FILE), &[Self::claim_id(key).as_str()], log)
-                .map_err(rows_error)?;
+            rows::write_file(
+                &tmp.join(LOG_FILE),
+                &[Self::claim_id(day, key).as_str()],
+                log,
+            )
+            .map_err(rows_error)?;
             let mut names = Vec::new();
             files_below(&tmp, "", &mut names)?;
             let files = names
@@ -344,7 +538,8 @@ impl Day0Store {
                 .collect::<Result<BTreeMap<_, _>, RunnerError>>()?;
             let manifest = Manifest {
                 key: key.to_string(),
-                inputs: inputs.clone(),
+                day,
+                inputs: t.inputs.clone(),
                 dataset_fingerprint: self.fingerprint.clone(),
                 code_version: self.code_version.clone(),
                 files,
@@ -353,9 +548,9 @@ impl Day0Store {
             };
             let json = serde_json::to_vec_pretty(&manifest)
                 .map_err(|e| RunnerError::Plan(e.to_string()))?;
-            fs::write_atomic(&tmp.join(MANIFEST), &json).map_err(layout_error)
+            fs::write_atomic(&tmp.join(Self::manifest(day)), &json).map_err(layout_error)
         })();
-        let dest = self.folder(key);
+        let dest = self.day_folder(day, key);
         // Exactly one commit per key: not if another worker took the claim over (this one was
         // suspended past its lease) or a folder is there.
         if written.is_err() || !claim.still_held() || dest.exists() {
@@ -366,10 +561,7 @@ impl Day0Store {
         Ok(true)
     }
 
-    /// The day-0 model of `key`: loaded when a checked folder is there, else trained with
-    /// `train` (once per key across workers and processes: under the claim `day0-<key>`) and
-    /// committed for the next run. `inputs` is recorded in the folder for a reader; `say`
-    /// tells `progress` what happened (waiting, moved aside, shared).
+    /// The model of the day-0 training `key` ([`Day0Store::obtain_day`] for day 0).
     pub fn obtain<P: ?Sized>(
         &self,
         key: &str,
@@ -378,20 +570,43 @@ impl Day0Store {
         say: impl Fn(&mut P, &str),
         train: impl FnOnce(&mut P) -> Result<Fitted, RunnerError>,
     ) -> Result<(Fitted, Source), RunnerError> {
+        let t = DayTraining {
+            day: 0,
+            key: key.to_string(),
+            inputs: inputs.clone(),
+        };
+        self.obtain_day(&t, progress, say, train)
+    }
+
+    /// The model of the training `t`: loaded when a checked folder is there, else trained with
+    /// `train` (once per key across workers and processes: under the claim `day0-<key>`, or
+    /// `day-<key>` for a later day) and committed for the next run. `t.inputs` is recorded in
+    /// the folder for a reader; `say` tells `progress` what happened (waiting, moved aside,
+    /// shared).
+    pub fn obtain_day<P: ?Sized>(
+        &self,
+        t: &DayTraining,
+        progress: &mut P,
+        say: impl Fn(&mut P, &str),
+        train: impl FnOnce(&mut P) -> Result<Fitted, RunnerError>,
+    ) -> Result<(Fitted, Source), RunnerError> {
+        let (day, key) = (t.day, t.key.as_str());
         let mut said_waiting = false;
         let claim = loop {
-            if let Found::Valid(f) = self.look(key) {
+            if let Found::Valid(f) = self.look(day, key) {
                 let f = *f;
                 return Ok((f, Source::Reused));
             }
-            let claim_id = Self::claim_id(key);
+            let claim_id = Self::claim_id(day, key);
             if let Some(claim) = claims::try_claim(&self.layout, &claim_id, claims::lease())? {
                 break claim;
             }
             if !said_waiting {
                 say(
                     progress,
-                    &format!("waiting for another worker training the shared day-0 model {key}"),
+                    &format!(
+                        "waiting for another worker training the shared day-{day} model {key}"
+                    ),
                 );
                 said_waiting = true;
             }
@@ -399,28 +614,28 @@ impl Day0Store {
         };
         // Under the claim: committed meanwhile, or damaged (moved aside now, so no worker moves
         // aside a folder another one just committed).
-        match self.look(key) {
+        match self.look(day, key) {
             Found::Valid(f) => return Ok((*f, Source::Reused)),
             Found::Missing => {}
             Found::Damaged(why) => {
                 say(
                     progress,
                     &format!(
-                        "the shared day-0 model {key} fails its check ({why}): moved aside, training it again"
+                        "the shared day-{day} model {key} fails its check ({why}): moved aside, training it again"
                     ),
                 );
-                self.move_aside(key)?;
+                self.move_aside(day, key)?;
             }
         }
         let fitted = train(progress)?;
-        match self.commit(key, inputs, &fitted, &claim) {
-            Ok(true) => say(progress, &format!("shared as day-0 model {key}")),
+        match self.commit(t, &fitted, &claim) {
+            Ok(true) => say(progress, &format!("shared as day-{day} model {key}")),
             Ok(false) => {}
             // Sharing is an economy: a run whose model could not be shared is still right.
             Err(e) => say(
                 progress,
                 &format!(
-                    "the day-0 model {key} could not be shared ({e}); the next run trains it again"
+                    "the day-{day} model {key} could not be shared ({e}); the next run trains it again"
                 ),
             ),
         }
@@ -513,7 +728,105 @@ protocol:
         let renamed_data = day0_inputs(&plans[0], "other").expect("inputs");
         assert_ne!(day0_key(&renamed_data, "fp", "test"), keys[0].2);
         assert_eq!(keys[0].2.len(), KEY_LEN);
-        // 108 runs of 3 days: 324 trainings; shared, 6 day-0 models and 2 days per run.
-        assert_eq!(trainings(&plans, "synthetic"), (108 * 3, 6 + 108 * 2));
+        // 108 runs of 3 days: 324 trainings; with day 0 shared, 6 day-0 models and 2 days per
+        // run.
+        let t = trainings(&plans, "synthetic");
+        assert_eq!((t.planned, t.day0_shared), (108 * 3, 6 + 108 * 2));
+    }
+
+    /// The key of each day of `plan`, day 0 first.
+    fn day_keys(plan: &RunPlan) -> Vec<String> {
+        day_trainings(plan, "synthetic", "fp", "test")
+            .expect("self-labelling")
+            .into_iter()
+            .map(|t| t.key)
+            .collect()
+    }
+
+    fn protocol_of(plan: &RunPlan) -> (usize, &'static str) {
+        match &plan.protocol {
+            RunProtocol::SelfLabellingDays { ordering, arm, .. } => (*ordering, arm.kind().name()),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn later_days_share_exactly_when_they_add_the_same_sequences_with_the_same_labels() {
+        let plans = plans(PROTOCOL, TCN);
+        let user_seed = |p: &RunPlan| (format!("{:?}", p.fold), p.seed);
+        for a in &plans {
+            let (ka, (oa, arm_a)) = (day_keys(a), protocol_of(a));
+            assert_eq!(ka.len(), 3);
+            // Day 0 keeps the day-0 key.
+            let inputs = day0_inputs(a, "synthetic").expect("inputs");
+            assert_eq!(ka[0], day0_key(&inputs, "fp", "test"));
+            for b in &plans {
+                let (kb, (ob, arm_b)) = (day_keys(b), protocol_of(b));
+                let same_base = user_seed(a) == user_seed(b);
+                // Orderings 2i and 2i + 1 begin with group i (lexicographic permutations of 3).
+                let day1 = same_base && arm_a == arm_b && oa / 2 == ob / 2;
+                assert_eq!(ka[1] == kb[1], day1, "day 1: {oa} {arm_a} vs {ob} {arm_b}");
+                let day2 = same_base && arm_a == arm_b && oa == ob;
+                assert_eq!(ka[2] == kb[2], day2, "day 2: {oa} {arm_a} vs {ob} {arm_b}");
+                // No key of one day is another day's.
+                assert!(ka[0] != kb[1] && ka[1] != kb[2] && ka[0] != kb[2]);
+            }
+        }
+        // 6 (user, seed) pairs: 6 day-0 models, 3 first groups × 3 arms on day 1, 6 orderings ×
+        // 3 arms on day 2.
+        let t = trainings(&plans, "synthetic");
+        assert_eq!(t.distinct, 6 + 6 * 9 + 6 * 18);
+
+        // The ground-truth arm's labels do not depend on δ or the threshold; the others' do.
+        let other_delta = self::plans(&PROTOCOL.replace("delta: -5", "delta: -7"), TCN);
+        for (a, b) in plans.iter().zip(&other_delta) {
+            assert_eq!(protocol_of(a), protocol_of(b));
+            let same = protocol_of(a).1 == "ground-truth";
+            assert_eq!(
+                day_keys(a)[1..] == day_keys(b)[1..],
+                same,
+                "{:?}",
+                protocol_of(a)
+            );
+            assert_eq!(day_keys(a)[0], day_keys(b)[0]);
+        }
+        let thresholds = |th: &str| {
+            self::plans(&format!("{PROTOCOL}    threshold: {th}\n"), TCN)
+                .into_iter()
+                .filter(|p| protocol_of(p).1 == "thresholded")
+                .map(|p| day_keys(&p))
+                .collect::<Vec<_>>()
+        };
+        let (th7, th8) = (thresholds("0.7"), thresholds("0.8"));
+        assert!(
+            th7.iter()
+                .zip(&th8)
+                .all(|(a, b)| a[0] == b[0] && a[1] != b[1])
+        );
+
+        // A fine-tune starts from the previous day's model: another training than a retrain's,
+        // and another one for other fine-tune epochs or learning rate.
+        let fine_tune = |extra: &str| {
+            self::plans(&format!("{PROTOCOL}    update: fine-tune\n{extra}"), TCN)
+                .iter()
+                .map(day_keys)
+                .collect::<Vec<_>>()
+        };
+        let (ft, ft_lr) = (fine_tune(""), fine_tune("    fine-tune-lr: 5.0e-4\n"));
+        for ((r, f), g) in plans.iter().map(day_keys).zip(&ft).zip(&ft_lr) {
+            assert_eq!(r[0], f[0], "day 0 is the same training");
+            assert!(r[1] != f[1] && r[2] != f[2] && f[1] != g[1]);
+        }
+        // Other sequences per day add other sequences.
+        let per_day = self::plans(
+            &PROTOCOL.replace("sequences-per-day: 2", "sequences-per-day: 1"),
+            TCN,
+        );
+        assert!(
+            plans
+                .iter()
+                .zip(&per_day)
+                .all(|(a, b)| day_keys(a)[1] != day_keys(b)[1])
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! [`ModelSpec`] onto the models crate's configurations, and never touches a model's internals
 //! (window features, normalisation, files).
 
-use crate::day0::{Day0Store, Source, day0_inputs};
+use crate::day0::{Day0Store, DayTraining, Fitted, Source};
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
 use crate::progress::{EpochProgress, RunEvent};
@@ -472,8 +472,9 @@ fn cross_validation(
     Ok((results, fitted))
 }
 
-/// The `index`-th permutation (lexicographic) of `0..n`.
-fn permutation(n: usize, mut index: usize) -> Vec<usize> {
+/// The `index`-th permutation (lexicographic) of `0..n`: the order in which ordering `index`
+/// tests the new user's groups of sequences (also what [`crate::day0::day_trainings`] keys).
+pub(crate) fn permutation(n: usize, mut index: usize) -> Vec<usize> {
     let mut pool: Vec<usize> = (0..n).collect();
     let mut fact: Vec<usize> = (0..n).map(|i| (1..=i).product()).collect();
     fact.reverse();
@@ -543,32 +544,31 @@ fn day_labels(seq: &Sequence, previous: &Predictor, arm: &Arm) -> Result<DayLabe
     ))
 }
 
-/// Day 0 of a self-labelling run from the shared store: loaded, or fitted on `input` (the other
-/// users, as [`self_labelling`] sets it up) and shared.
-fn shared_day0(
+/// A day of a self-labelling run from the shared store: loaded, or fitted (`fit`, on the
+/// inputs [`self_labelling`] set up for the day, which `training` names) and shared.
+fn shared_day(
     store: &Day0Store,
-    plan: &RunPlan,
-    dataset: &str,
+    training: &DayTraining,
     days: usize,
-    input: &FitInput<'_>,
     progress: &mut dyn FnMut(RunEvent<'_>),
-) -> Result<(Predictor, Vec<TrainLogRow>), RunnerError> {
-    let Some(inputs) = day0_inputs(plan, dataset) else {
-        return fit(&plan.spec, input, progress);
-    };
-    let key = store.key(&inputs);
-    let (fitted, source) = store.obtain(
-        &key,
-        &inputs,
+    fit: impl FnOnce(&mut dyn FnMut(RunEvent<'_>)) -> Result<Fitted, RunnerError>,
+) -> Result<Fitted, RunnerError> {
+    let day = training.day;
+    let (fitted, source) = store.obtain_day(
+        training,
         progress,
-        |p, what| p(RunEvent::Day { day: 0, days, what }),
-        |p| fit(&plan.spec, input, p),
+        |p, what| p(RunEvent::Day { day, days, what }),
+        // A closure, not `fit` itself: it gives the progress borrow its own lifetime.
+        |p| fit(p),
     )?;
     if source == Source::Reused {
         progress(RunEvent::Day {
-            day: 0,
+            day,
             days,
-            what: &format!("reusing the shared day-0 model {key} (trained by an earlier run)"),
+            what: &format!(
+                "reusing the shared day-{day} model {} (trained by an earlier run)",
+                training.key
+            ),
         });
     }
     Ok(fitted)
@@ -619,6 +619,15 @@ fn self_labelling(
         Some(t) => Some(validation_split(t, data.dataset, &others, plan.seed)?),
         None => None,
     };
+    // The key of every day's training (the same groups as `group`, the same labels as
+    // `day_labels`), when a store shares them.
+    let shared = day0.and_then(|store| store.trainings(plan, data.dataset));
+    if shared.as_ref().is_some_and(|t| t.len() != days) {
+        return Err(RunnerError::Plan(format!(
+            "planned {days} days, keyed {}",
+            shared.as_ref().map_or(0, Vec::len)
+        )));
+    }
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
     let mut last: Option<Predictor> = None;
@@ -665,9 +674,14 @@ fn self_labelling(
             train,
             validation,
         };
-        let (fitted, log) = match (day, day0) {
-            // Day 0 reads neither the arm nor the ordering: one model for all of them.
-            (0, Some(store)) => shared_day0(store, plan, data.dataset, days, &input, progress)?,
+        // Day 0 reads neither the arm nor the ordering: one model for all of them; a later day
+        // is shared with every run that adds the same sequences with the same labels.
+        let (fitted, log) = match (&shared, day0) {
+            (Some(trainings), Some(store)) => {
+                shared_day(store, &trainings[day], days, progress, |p| {
+                    fit_from(&plan.spec, &input, from, p)
+                })?
+            }
             _ => fit_from(&plan.spec, &input, from, progress)?,
         };
         results.fits.push(fit_row(day as i32, &fitted, &log));

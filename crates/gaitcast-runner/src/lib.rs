@@ -5,8 +5,10 @@
 //! - [`execute`]: one run — cross-validation (fit on the fold's training users, estimate and
 //!   score the test users) or the self-labelling days (paper Algorithm 1, one arm's chain of
 //!   days);
-//! - [`day0`]: the self-labelling day-0 model, trained once per new user and shared by
-//!   every arm and ordering (content-addressed under `registry/shared/day0/`);
+//! - [`day0`]: the trainings of the self-labelling days, each distinct one computed once and
+//!   shared (content-addressed under `registry/shared/day0/` and `registry/shared/days/`);
+//! - [`estimate`]: the expected run time of an experiment's pending runs, from what the
+//!   registry measured (`gaitcast check`);
 //! - [`evaluate`]: AUROC per target-window offset, the repeat baseline, accuracy, confusion;
 //! - [`results`]: the Parquet files of a run (the registry's contract);
 //! - [`progress`]: the typed events an execution reports ([`Progress`], the one-line
@@ -19,6 +21,7 @@ pub mod claims;
 pub mod compare;
 pub mod day0;
 pub mod error;
+pub mod estimate;
 pub mod evaluate;
 pub mod execute;
 pub mod executor;

@@ -3,9 +3,10 @@
 //! exactly as a retrain does, and a whole experiment runs through the runner into its files.
 //! The day-0 model shared through the registry (`gaitcast_runner::day0`) gives every run the
 //! same rows as training it in the run, is retrained when damaged, and is trained once per new
-//! user by two workers.
+//! user by two workers; so are the later days two runs have in common. The estimate of
+//! `gaitcast check` (`gaitcast_runner::estimate`) is read off a registry's finished runs.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use gaitcast_data::Sequence;
 use gaitcast_data::synth::{SynthConfig, generate};
@@ -15,7 +16,7 @@ use gaitcast_runner::day0::{Day0Store, day0_inputs};
 use gaitcast_runner::execute::{RunData, execute, execute_with};
 use gaitcast_runner::results::{RunIdentity, RunResults};
 use gaitcast_runner::{Progress, Workspace, execute_pending, plan};
-use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, Spec};
+use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, RunProtocol, Spec};
 
 const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
 
@@ -550,24 +551,44 @@ fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
         let mut ctx = PlanContext::new(&facts, "test");
         ctx.delta = Some(-10);
         let plans = spec.plan(&ctx).expect("plans");
-        let (before, after) = gaitcast_runner::day0::trainings(&plans, "hugadb-v1");
+        let t = gaitcast_runner::day0::trainings(&plans, "hugadb-v1");
         let users: std::collections::BTreeSet<String> =
             plans.iter().map(|p| format!("{:?}", p.fold)).collect();
+        let (mut arms, mut orderings) = (BTreeSet::new(), BTreeSet::new());
+        for p in &plans {
+            if let RunProtocol::SelfLabellingDays { arm, ordering, .. } = &p.protocol {
+                arms.insert(arm.kind().name());
+                orderings.insert(*ordering);
+            }
+        }
+        // Lexicographic permutations of three groups: orderings 2i and 2i + 1 begin with i.
+        let first_groups: BTreeSet<usize> = orderings.iter().map(|o| o / 2).collect();
         println!(
-            "{name}: {} runs, {} new users: {before} trainings, {after} with day 0 shared",
+            "{name}: {} runs, {} new users: {} trainings, {} with day 0 shared, {} distinct",
             plans.len(),
-            users.len()
+            users.len(),
+            t.planned,
+            t.day0_shared,
+            t.distinct
         );
         assert!(users.len() <= new_users);
-        assert_eq!(before, plans.len() * 3, "{name}: three days per run");
-        assert_eq!(after, users.len() + plans.len() * 2, "{name}");
+        assert_eq!(t.planned, plans.len() * 3, "{name}: three days per run");
+        assert_eq!(t.day0_shared, users.len() + plans.len() * 2, "{name}");
+        // Per new user: one day 0, one day 1 per arm and first group, one day 2 per arm and
+        // ordering.
+        assert_eq!(
+            t.distinct,
+            users.len() * (1 + arms.len() * first_groups.len() + arms.len() * orderings.len()),
+            "{name}"
+        );
     }
 }
 
-/// What could be shared beyond day 0 (reported, not shared yet): day `d`'s model depends on the
-/// arm and on the ordering's first `d` groups only, so day 1 of orderings 0 = (0, 1, 2) and
-/// 1 = (0, 2, 1) is one model in every arm (the same fit row, and the same estimates of the
-/// same sequence), while day 2 (other groups added, or the same ones in another order) differs.
+/// Why later days can be shared (`gaitcast_runner::day0::day_trainings`), trained without the
+/// store: day `d`'s model depends on the arm and on the ordering's first `d` groups only, so
+/// day 1 of orderings 0 = (0, 1, 2) and 1 = (0, 2, 1) is one model in every arm (the same fit
+/// row, and the same estimates of the same sequence), while day 2 (other groups added, or the
+/// same ones in another order) differs.
 #[test]
 fn day1_models_coincide_for_orderings_that_begin_with_the_same_group() {
     let seqs = generate(&SynthConfig {
@@ -609,4 +630,274 @@ fn day1_models_coincide_for_orderings_that_begin_with_the_same_group() {
         assert_ne!(o0[2], o1[2], "arm {arm}: day 2 adds another group");
     }
     assert_ne!(fits[0][1], fits[1][1], "day 1 of the two arms differ");
+}
+
+// --- Later days shared, and the estimate -------------------------------------------------------
+
+fn three_arms(orderings: usize) -> String {
+    spec_yaml(RETRAIN)
+        .replace("orderings: 1", &format!("orderings: {orderings}"))
+        .replace(
+            "arms: [ground-truth, self-label]",
+            "arms: [ground-truth, self-label, thresholded]\n    threshold: 0.6",
+        )
+}
+
+#[test]
+fn every_distinct_later_day_is_trained_once_and_reusing_it_changes_no_row() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let spec = Spec::parse(&three_arms(3), "experiments/days.yaml").expect("valid spec");
+    let plans = spec
+        .plan(&PlanContext::new(&facts(&seqs), "test"))
+        .expect("plans");
+    assert_eq!(plans.len(), 9, "three orderings × three arms");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let store = Day0Store::new(
+        RegistryLayout::new(dir.path().join("registry")),
+        "test",
+        "test",
+    );
+    let references: Vec<_> = plans
+        .iter()
+        .map(|p| {
+            let (r, m) = execute(p, &data, &mut |_| {}).expect("trains every day");
+            (comparable(&r), r.days, m)
+        })
+        .collect();
+    let probe = seqs.iter().find(|s| s.user.as_str() == "u01").expect("u01");
+    let mut messages = Vec::new();
+    for (plan, (rows, days, model)) in plans.iter().zip(&references) {
+        let (shared, shared_model) = execute_with(plan, &data, Some(&store), &mut |m| {
+            messages.push(m.to_string())
+        })
+        .expect("shares");
+        assert_eq!(&comparable(&shared), rows, "{:?}", plan.protocol);
+        assert_eq!(&shared.days, days);
+        assert_eq!(
+            prediction_bits(model, probe),
+            prediction_bits(&shared_model, probe)
+        );
+    }
+    // One day 0; day 1: orderings 0 and 1 begin with group 0, ordering 2 with group 1, in each
+    // of the three arms; day 2: one per ordering and arm.
+    let count = |what: &str, day: usize| said(&messages, &format!("{what} day-{day} model"));
+    assert_eq!(
+        (count("shared as", 0), count("reusing the shared", 0)),
+        (1, 8)
+    );
+    assert_eq!(
+        (count("shared as", 1), count("reusing the shared", 1)),
+        (6, 3)
+    );
+    assert_eq!(
+        (count("shared as", 2), count("reusing the shared", 2)),
+        (9, 0)
+    );
+    // The folders are the planned keys, nothing else (no staging folder left).
+    let mut planned: BTreeSet<String> = BTreeSet::new();
+    for p in &plans {
+        let days = store.trainings(p, "synthetic").expect("days");
+        planned.extend(days.into_iter().filter(|t| t.day > 0).map(|t| t.key));
+    }
+    let folders: BTreeSet<String> = std::fs::read_dir(store.days_dir())
+        .expect("the store")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(folders, planned);
+    assert_eq!(
+        gaitcast_runner::day0::trainings(&plans, "synthetic").distinct,
+        1 + 6 + 9
+    );
+
+    // A damaged day-1 folder (one flipped byte of its weights) is moved aside and trained
+    // again, with the same rows; the next run reuses the new one.
+    let plan = &plans[0];
+    let day1 = &store.trainings(plan, "synthetic").expect("days")[1];
+    let weights = store.day_folder(1, &day1.key).join("model/weights.bpk");
+    let mut bytes = std::fs::read(&weights).expect("weights");
+    bytes[0] ^= 0x01;
+    std::fs::write(&weights, &bytes).expect("damages");
+    for expect_retrain in [true, false] {
+        let mut messages = Vec::new();
+        let (again, _) = execute_with(plan, &data, Some(&store), &mut |m| {
+            messages.push(m.to_string())
+        })
+        .expect("runs");
+        assert_eq!(comparable(&again), references[0].0);
+        assert_eq!(
+            said(&messages, "fails its check"),
+            usize::from(expect_retrain),
+            "{messages:?}"
+        );
+        assert_eq!(
+            said(&messages, "shared as day-1 model"),
+            usize::from(expect_retrain),
+            "{messages:?}"
+        );
+        assert_eq!(said(&messages, "shared as"), usize::from(expect_retrain));
+    }
+    let aside = std::fs::read_dir(store.days_dir())
+        .expect("the store")
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.file_name().to_string_lossy().starts_with(".damaged-"))
+        })
+        .count();
+    assert_eq!(aside, 1);
+}
+
+/// The seconds column of a Parquet file, read with the parquet crate (not the registry's rows).
+fn seconds_column(path: &std::path::Path) -> Vec<(i32, f64)> {
+    use parquet::file::reader::FileReader;
+    let file = std::fs::File::open(path).expect("train_log.parquet");
+    let reader = parquet::file::reader::SerializedFileReader::new(file).expect("Parquet");
+    let mut out = Vec::new();
+    for row in reader.get_row_iter(None).expect("rows") {
+        let row = row.expect("row");
+        let (mut epoch, mut seconds) = (None, None);
+        for (name, field) in row.get_column_iter() {
+            match (name.as_str(), field) {
+                ("epoch", parquet::record::Field::Int(e)) => epoch = Some(*e),
+                ("seconds", parquet::record::Field::Double(s)) => seconds = Some(*s),
+                _ => {}
+            }
+        }
+        out.push((epoch.expect("epoch"), seconds.expect("seconds")));
+    }
+    out
+}
+
+#[test]
+fn the_estimate_counts_distinct_trainings_at_the_registrys_median_training_time() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    gaitcast_data::synth::write(
+        &dir.path().join("data/synthetic"),
+        "synthetic",
+        &SynthConfig {
+            users: 3,
+            ..SynthConfig::default()
+        },
+    )
+    .expect("writes the synthetic data");
+    std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
+    let ws = Workspace::at(dir.path());
+    let tcn = "tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 1 }";
+    // A cross-validation experiment with the self-labelling spec's TCN recipe, run first.
+    let cv = format!(
+        "name: measure\ndataset: {{ path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }}\n\
+         window: {{ target-half: 15 }}\nseeds: [0]\nfolds: leave-one-user-out\nmodels:\n  {tcn}\n\
+         protocol: cross-validation\n"
+    );
+    let cv_path = dir.path().join("experiments/measure.yaml");
+    std::fs::write(&cv_path, cv).expect("writes");
+    let days_path = dir.path().join("experiments/days.yaml");
+    let days = three_arms(3).replace(
+        "models:\n",
+        "models:\n  other: { arch: tcn, channels: [4, 4, 4], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 1 }\n",
+    );
+    std::fs::write(&days_path, &days).expect("writes");
+
+    // Nothing finished yet: no estimate, and it says which models.
+    let planned = plan(&ws, &days_path).expect("plans");
+    let e = gaitcast_runner::estimate::estimate(&ws, &planned).expect("estimates");
+    assert!(e.models.iter().all(|m| m.measured.is_none()));
+    assert_eq!(e.total_s(), (0.0, false));
+    let tcn_model = |e: &gaitcast_runner::estimate::Estimate| {
+        e.models
+            .iter()
+            .find(|m| m.model == "tcn")
+            .expect("tcn")
+            .clone()
+    };
+    let before = tcn_model(&e);
+    assert_eq!(before.pending_runs, 9);
+    assert_eq!(before.planned_trainings, 27);
+    assert_eq!(before.trainings, 1 + 6 + 9, "distinct trainings");
+
+    let measured = plan(&ws, &cv_path).expect("plans");
+    let summary = execute_pending(&ws, &measured, 1, &|_| {}).expect("executes");
+    assert_eq!((summary.done, summary.failed), (3, 0));
+    // What the estimate must have read: each run's training seconds and wall time.
+    let (mut trainings, mut overheads) = (Vec::new(), Vec::new());
+    for run in &measured.runs {
+        let folder = ws.registry.join("runs").join(run.id.to_string());
+        let secs: f64 = seconds_column(&folder.join("train_log.parquet"))
+            .iter()
+            .map(|(_, s)| s)
+            .sum();
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(folder.join("run.json")).expect("run.json"),
+        )
+        .expect("json");
+        let wall = json["wall_s"].as_f64().expect("wall_s");
+        trainings.push(secs);
+        overheads.push((wall - secs).max(0.0));
+    }
+    trainings.sort_by(f64::total_cmp);
+    overheads.sort_by(f64::total_cmp);
+
+    let planned = plan(&ws, &days_path).expect("plans");
+    let e = gaitcast_runner::estimate::estimate(&ws, &planned).expect("estimates");
+    let m = tcn_model(&e);
+    let x = m.measured.clone().expect("measured");
+    assert!(x.same_recipe);
+    assert_eq!((x.runs, x.trainings), (3, 3));
+    assert_eq!(x.training_s, trainings[1], "the median of three");
+    // Cross-validation runs are another protocol: no overhead measured for the days.
+    assert_eq!(x.overhead_s, 0.0);
+    assert_eq!(m.seconds(), Some(16.0 * trainings[1]));
+    // The other TCN recipe learns from the same architecture.
+    let other = e.models.iter().find(|m| m.model == "other").expect("other");
+    assert!(!other.measured.as_ref().expect("measured").same_recipe);
+    assert!(e.total_s().1);
+
+    // With the cross-validation spec itself pending again under another seed, its own
+    // protocol's overhead counts.
+    let cv_again = std::fs::read_to_string(&cv_path)
+        .expect("reads")
+        .replace("seeds: [0]", "seeds: [1]");
+    std::fs::write(&cv_path, cv_again).expect("writes");
+    let planned = plan(&ws, &cv_path).expect("plans");
+    let e = gaitcast_runner::estimate::estimate(&ws, &planned).expect("estimates");
+    let m = tcn_model(&e);
+    assert_eq!((m.pending_runs, m.trainings), (3, 3));
+    let x = m.measured.clone().expect("measured");
+    assert_eq!(x.overhead_s, overheads[1]);
+    assert_eq!(m.seconds(), Some(3.0 * trainings[1] + 3.0 * overheads[1]));
+
+    // Half of the days run: the shared trainings already committed are not counted again.
+    let planned = plan(&ws, &days_path).expect("plans");
+    let store = Day0Store::new(
+        ws.layout(),
+        &planned.dataset.manifest.fingerprint,
+        &ws.code_version,
+    );
+    let tcn_runs: Vec<&RunPlan> = planned.runs.iter().filter(|r| r.model == "tcn").collect();
+    let seqs = gaitcast_data::Dataset::open(dir.path().join("data/synthetic"))
+        .expect("opens")
+        .load_all()
+        .expect("loads");
+    let data = RunData {
+        dataset: &planned.dataset.manifest.name,
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    execute_with(tcn_runs[0], &data, Some(&store), &mut |_| {}).expect("runs");
+    let e = gaitcast_runner::estimate::estimate(&ws, &planned).expect("estimates");
+    assert_eq!(
+        tcn_model(&e).trainings,
+        16 - 3,
+        "its three trainings are in the store"
+    );
 }

@@ -79,6 +79,84 @@ pub fn describe_plan(p: &Planned) {
     for (model, (n, done)) in per_model {
         println!("  {model:<14} {n:>4} runs, {done:>4} done");
     }
+    // The self-labelling days share every distinct training (gaitcast_runner::day0).
+    if p.runs.iter().any(|r| {
+        matches!(
+            r.protocol,
+            gaitcast_spec::RunProtocol::SelfLabellingDays { .. }
+        )
+    }) {
+        let t = gaitcast_runner::day0::trainings(&p.runs, &p.dataset.manifest.name);
+        println!(
+            "  trainings: {} planned, {} with day 0 shared, {} distinct (each trained once, shared through registry/shared/)",
+            t.planned, t.day0_shared, t.distinct
+        );
+    }
+}
+
+fn duration(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else if s >= 60.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{s:.1} s")
+    }
+}
+
+/// Prints the expected run time of the pending runs from what the registry measured
+/// ([`gaitcast_runner::estimate`]); nothing when no run is pending.
+pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
+    if p.pending().is_empty() {
+        return Ok(());
+    }
+    let e = gaitcast_runner::estimate::estimate(ws, p)?;
+    println!(
+        "estimate from this registry's finished runs on {} (median per training, same dataset):",
+        p.spec.dataset().path
+    );
+    let mut missing = Vec::new();
+    for m in &e.models {
+        if m.pending_runs == 0 {
+            continue;
+        }
+        match (&m.measured, m.seconds()) {
+            (Some(x), Some(secs)) => println!(
+                "  {:<14} {} trainings × {:.1} s (median of {} trainings in {} runs, {}) + {} runs × {:.1} s = {}",
+                m.model,
+                m.trainings,
+                x.training_s,
+                x.trainings,
+                x.runs,
+                if x.same_recipe {
+                    "same recipe"
+                } else {
+                    "same architecture, another recipe"
+                },
+                m.pending_runs,
+                x.overhead_s,
+                duration(secs)
+            ),
+            _ => {
+                missing.push(m.model.as_str());
+                println!(
+                    "  {:<14} {} trainings: no finished {} run on this dataset in this registry, not estimated",
+                    m.model, m.trainings, m.arch
+                );
+            }
+        }
+    }
+    let (total, _) = e.total_s();
+    println!(
+        "  total {} of run time as measured (at --jobs N on N free cores about 1/N of it){}",
+        duration(total),
+        if missing.is_empty() {
+            String::new()
+        } else {
+            format!(", without {}", missing.join(", "))
+        }
+    );
+    Ok(())
 }
 
 pub fn check(a: &CheckArgs) -> Result<()> {
@@ -86,7 +164,10 @@ pub fn check(a: &CheckArgs) -> Result<()> {
     let mut failed = 0;
     for spec in &a.specs {
         match plan(&ws, spec) {
-            Ok(p) => describe_plan(&p),
+            Ok(p) => {
+                describe_plan(&p);
+                describe_estimate(&ws, &p)?;
+            }
             Err(e) => {
                 failed += 1;
                 eprintln!("{e}");
