@@ -1,5 +1,6 @@
 //! The suit pipeline per sample (streaming TCN + gait phase + step estimate + reference)
-//! against the streaming TCN alone per sample, measured in the same run.
+//! against the streaming TCN alone per sample, measured side by side in the same run, with the
+//! first streamer (`ReferenceStreamer`, what the pipeline ran before issue 14) beside them.
 //!
 //! ```text
 //! cargo bench --workspace --bench pipeline               # the bench profile (release)
@@ -9,47 +10,27 @@
 //! The network is the paper's TCN (channels 16, 32, 64, kernel 5, dilations 1, 2, 4, N = 60),
 //! untrained; the samples are a synthetic walking sequence with its thigh velocities, so the
 //! phase estimator detects steps and the pipeline classifies them as on a suit. After
-//! criterion's figures a `RATIO` line gives mean and p99 per sample of both (each push timed
-//! alone) and the pipeline's cost over the TCN's. Nothing here is asserted.
+//! criterion's figures a `RATIO` line gives mean, p50 and p99 per sample of each (each push
+//! timed alone; they take turns, 20 rounds of 1,000 pushes) and the pipeline's cost over the
+//! TCN's. Nothing here is asserted.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use criterion::{Criterion, Throughput};
-use gaitcast_data::Class;
 use gaitcast_data::synth::{SynthConfig, generate};
-use gaitcast_models::init::ModelRng;
-use gaitcast_models::{
-    Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainedModel,
-};
+use gaitcast_models::stream::ReferenceStreamer;
+use gaitcast_models::stream::timing::{side_by_side, untrained_paper_tcn};
+use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
 use gaitcast_suit::{Pipeline, PipelineConfig, Sample, samples_from_sequence};
-use rand::SeedableRng;
 
 const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
 
 fn paper_tcn() -> TrainedModel {
-    let arch = Architecture::Tcn(
-        TcnConfig::new(2)
-            .with_channels(vec![16, 32, 64])
-            .with_kernel_size(5)
-            .with_dilations(vec![1, 2, 4])
-            .with_target_half(60),
-    );
-    let device = ComputeDevice::Flex.device();
-    let network = arch
-        .init(&device, &mut ModelRng::seed_from_u64(0))
-        .expect("a valid architecture");
-    let meta = ModelMeta {
-        architecture: arch,
-        features: FEATURES.map(String::from).to_vec(),
-        classes: Class::ALL.to_vec(),
-        rate_hz: 30.0,
-        normalization: Normalization {
-            mean: vec![0.0, 0.0],
-            std: vec![20.0, 20.0],
-        },
-        training: None,
+    let norm = Normalization {
+        mean: vec![0.0, 0.0],
+        std: vec![20.0, 20.0],
     };
-    TrainedModel::new(meta, network, device).expect("a consistent model")
+    untrained_paper_tcn(&FEATURES.map(String::from), norm, 0).expect("the paper's TCN")
 }
 
 fn walking_samples() -> Vec<Sample> {
@@ -88,46 +69,49 @@ fn bench(c: &mut Criterion, model: &TrainedModel, samples: &[Sample]) {
     group.finish();
 }
 
-/// Mean and p99 in µs of `n` pushes, each timed alone, after 1000 untimed ones.
-fn per_push(n: usize, mut push: impl FnMut(usize)) -> (f64, f64) {
-    for k in 0..1000 {
-        push(k);
-    }
-    let mut each: Vec<f64> = (0..n)
-        .map(|k| {
-            let t = Instant::now();
-            push(1000 + k);
-            t.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    let mean = each.iter().sum::<f64>() / n as f64;
-    each.sort_by(f64::total_cmp);
-    (mean, each[n * 99 / 100])
-}
-
 fn ratio(model: &TrainedModel, samples: &[Sample]) {
-    let n = 20_000;
+    let at = |k: usize| &samples[k % samples.len()];
     let mut pipeline = Pipeline::new(model, PipelineConfig::default()).expect("a pipeline");
-    let mut steps = 0usize;
-    let (p_mean, p_p99) = per_push(n, |k| {
-        let out = pipeline.push(&samples[k % samples.len()]).expect("pushes");
-        steps += out.steps.len();
-    });
     let mut stream = TcnStreamer::new(model).expect("a TCN streams");
-    let (s_mean, s_p99) = per_push(n, |k| {
-        std::hint::black_box(
-            stream
-                .push(&samples[k % samples.len()].features)
-                .expect("pushes")[0],
-        );
-    });
+    let kernel = stream.kernel();
+    let mut reference = ReferenceStreamer::new(model).expect("a TCN streams");
+    let mut steps = 0usize;
+    let mut push_pipeline = |k: usize| {
+        steps += pipeline.push(at(k)).expect("pushes").steps.len();
+    };
+    let mut push_tcn = |k: usize| {
+        std::hint::black_box(stream.push(&at(k).features).expect("pushes")[0]);
+    };
+    let mut push_reference = |k: usize| {
+        std::hint::black_box(reference.push(&at(k).features).expect("pushes")[0]);
+    };
+    let (warmup, rounds, per_round) = (1000, 20, 1000);
+    let summaries = side_by_side(
+        warmup,
+        rounds,
+        per_round,
+        &mut [
+            &mut push_pipeline as &mut dyn FnMut(usize),
+            &mut push_tcn,
+            &mut push_reference,
+        ],
+    );
+    let [p, s, r] = summaries[..] else {
+        unreachable!("one summary per function")
+    };
     println!(
-        "RATIO suit pipeline per sample: mean {p_mean:.2} µs, p99 {p_p99:.2} µs ({steps} steps \
-         classified in {} samples); streaming TCN alone: mean {s_mean:.2} µs, p99 {s_p99:.2} µs; \
-         pipeline / TCN = {:.2}× (mean), controller ≈ {:.2} µs per sample",
-        n + 1000,
-        p_mean / s_mean,
-        p_mean - s_mean
+        "RATIO suit pipeline per sample: {} ({steps} steps classified in {} samples); streaming \
+         TCN alone ({} kernel): {}; pipeline / TCN = {:.2}× (mean), controller ≈ {:.2} µs per \
+         sample; the reference streamer alone: {} (the pipeline's TCN before issue 14: \
+         fast / reference = {:.2}× mean)",
+        p.describe(),
+        warmup + rounds * per_round,
+        kernel.name(),
+        s.describe(),
+        p.mean_us / s.mean_us,
+        p.mean_us - s.mean_us,
+        r.describe(),
+        s.mean_us / r.mean_us
     );
 }
 

@@ -319,10 +319,16 @@ impl Pipeline {
         self.controller.check_sample(sample)?;
         let window = self.stream.push(&sample.features)?;
         let out = self.controller.push(sample, window)?;
-        if self.history.len() == self.history_len {
-            self.history.pop_front();
-        }
-        self.history.push_back(sample.features.clone());
+        // The oldest entry's buffer takes the new features: no allocation per sample once the
+        // history is full (the TCN itself allocates nothing).
+        let mut kept = if self.history.len() == self.history_len {
+            self.history.pop_front().unwrap_or_default()
+        } else {
+            Vec::with_capacity(sample.features.len())
+        };
+        kept.clear();
+        kept.extend_from_slice(&sample.features);
+        self.history.push_back(kept);
         Ok(out)
     }
 
