@@ -14,14 +14,14 @@
 //! pushes (default 20 000) have been timed, after 500 untimed warm-up pushes.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use gaitcast_data::{Dataset, Sequence};
 use gaitcast_models::init::ModelRng;
+use gaitcast_models::stream::timing::{Latency, time_each};
 use gaitcast_models::{
     Architecture, ComputeDevice, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainedModel,
 };
-use gaitcast_suit::{Controller, Pipeline, PipelineConfig, Sample, samples_from_sequence};
+use gaitcast_suit::{Controller, Pipeline, PipelineConfig, samples_from_sequence};
 use rand::SeedableRng;
 
 type Error = Box<dyn std::error::Error>;
@@ -92,36 +92,35 @@ fn main() -> Result<(), Error> {
         return Err("the sequence is empty".into());
     }
     let warmup = 500usize;
+    let at = |k: usize| &samples[k % samples.len()];
 
     // The whole pipeline.
     let mut pipeline = Pipeline::new(&model, PipelineConfig::default())?;
-    let mut times = Vec::with_capacity(n_samples);
     let mut steps = 0usize;
-    for (i, sample) in samples.iter().cycle().take(warmup + n_samples).enumerate() {
-        let t0 = Instant::now();
-        let out = pipeline.push(sample)?;
-        let dt = t0.elapsed();
-        steps += out.steps.len();
-        if i >= warmup {
-            times.push(dt.as_secs_f64() * 1e6);
-        }
+    let mut failed = None;
+    let latency = time_each(warmup, n_samples, |k| match pipeline.push(at(k)) {
+        Ok(out) => steps += out.steps.len(),
+        Err(e) => failed = Some(e),
+    });
+    if let Some(e) = failed {
+        return Err(e.into());
     }
-    report("Pipeline::push", &mut times);
+    report("Pipeline::push", &latency);
     println!("  ({steps} steps classified)");
 
     // The streamer alone, for comparison.
     let mut stream = TcnStreamer::new(&model)?;
-    let mut times = Vec::with_capacity(n_samples);
-    for (i, sample) in samples.iter().cycle().take(warmup + n_samples).enumerate() {
-        let s: &Sample = sample;
-        let t0 = Instant::now();
-        let _ = stream.push(&s.features)?;
-        let dt = t0.elapsed();
-        if i >= warmup {
-            times.push(dt.as_secs_f64() * 1e6);
+    println!("  (TCN kernel: {})", stream.kernel().name());
+    let mut failed = None;
+    let latency = time_each(warmup, n_samples, |k| {
+        if let Err(e) = stream.push(&at(k).features) {
+            failed = Some(e);
         }
+    });
+    if let Some(e) = failed {
+        return Err(e.into());
     }
-    report("TcnStreamer::push", &mut times);
+    report("TcnStreamer::push", &latency);
 
     // The controller alone (gait phase, step estimation, references), on windows computed
     // beforehand by the streamer.
@@ -135,22 +134,17 @@ fn main() -> Result<(), Error> {
         model.meta.rate_hz,
         model.meta.architecture.target_half(),
     )?;
-    let mut times = Vec::with_capacity(n_samples);
-    for (i, (sample, window)) in samples
-        .iter()
-        .zip(&windows)
-        .cycle()
-        .take(warmup + n_samples)
-        .enumerate()
-    {
-        let t0 = Instant::now();
-        let _ = controller.push(sample, window)?;
-        let dt = t0.elapsed();
-        if i >= warmup {
-            times.push(dt.as_secs_f64() * 1e6);
+    let mut failed = None;
+    let latency = time_each(warmup, n_samples, |k| {
+        let i = k % samples.len();
+        if let Err(e) = controller.push(&samples[i], &windows[i]) {
+            failed = Some(e);
         }
+    });
+    if let Some(e) = failed {
+        return Err(e.into());
     }
-    report("Controller::push", &mut times);
+    report("Controller::push", &latency);
     let budget = 1e6 / model.meta.rate_hz;
     println!(
         "  (one sample at {} Hz: {budget:.0} µs)",
@@ -159,17 +153,8 @@ fn main() -> Result<(), Error> {
     Ok(())
 }
 
-fn report(what: &str, times: &mut [f64]) {
-    times.sort_by(f64::total_cmp);
-    let n = times.len();
-    let q = |p: f64| times[((p * (n - 1) as f64).round() as usize).min(n - 1)];
-    let mean = times.iter().sum::<f64>() / n as f64;
-    println!(
-        "{what:<18} n {n}  mean {mean:.1} µs  p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs",
-        q(0.5),
-        q(0.99),
-        times[n - 1]
-    );
+fn report(what: &str, latency: &Latency) {
+    println!("{what:<18} {}", latency.describe());
 }
 
 /// The paper's TCN, freshly initialised, normalised on `seq`.
