@@ -310,11 +310,12 @@ pub(super) fn add_relu(a: &[f32], b: &[f32], out: &mut [f32]) {
     }
 }
 
-/// `eˣ` for `x ≤ 0` (a softmax's shifted logits) to about one ulp: Cephes' `expf` — `x = n·ln 2
-/// + r`, a degree-7 polynomial in `r`, `2ⁿ` put together from its bits. Plain arithmetic, so a
-/// loop of it vectorises, where `f32::exp` is a libm call per value. Below −87 the result is
-/// e⁻⁸⁷ (≈ 1.6e-38: a probability that is zero to any caller); NaN stays NaN.
+/// `eˣ` for `x ≤ 0` (a softmax's shifted logits) to about one ulp: Cephes' `expf` — `x` split
+/// as `n·ln 2 + r`, a degree-7 polynomial in `r`, `2ⁿ` put together from its bits. Plain
+/// arithmetic, so a loop of it vectorises, where `f32::exp` is a libm call per value. Below −87
+/// the result is e⁻⁸⁷ (≈ 1.6e-38: a probability that is zero to any caller); NaN stays NaN.
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // Cephes' constants as published (ln 2's high part is exact)
 pub(super) fn exp<L: Lanes>(l: L, x: f32) -> f32 {
     // 1.5 · 2²³: adding it rounds to an integer held in the low mantissa bits.
     const ROUND: f32 = 12_582_912.0;
@@ -333,7 +334,7 @@ pub(super) fn exp<L: Lanes>(l: L, x: f32) -> f32 {
     p = l.madd1(p, r, 8.333_452e-3);
     p = l.madd1(p, r, 4.166_579_6e-2);
     p = l.madd1(p, r, 1.666_666_5e-1);
-    p = l.madd1(p, r, 5.000_000_1e-1);
+    p = l.madd1(p, r, 0.5); // Cephes' 5.0000001201e-1, which is 0.5 in f32
     let p = l.madd1(p, r * r, r) + 1.0;
     // 2ᵏ: k ≥ −126 for x ≥ −87, so the exponent field k + 127 is that of a normal number.
     p * f32::from_bits((k.wrapping_add(127) << 23) as u32)
