@@ -165,7 +165,8 @@ fn step_bench(
         .map(|(l, ms)| format!("{l} {ms:.1}"))
         .collect();
     println!(
-        "  fused step parts, ms/step over {steps} steps: batch building {:.1}, {}",
+        "  fused step parts ({} kernels), ms/step over {steps} steps: batch building {:.1}, {}",
+        gaitcast_models::fast::kernel_lanes(),
         batch_time.as_secs_f64() * 1e3 / steps as f64,
         per_step.join(", ")
     );

@@ -234,6 +234,8 @@ impl RowSource for Taps<'_> {
 /// row stride `n`), columns `j0..j0+8·NV`; A's values for those rows packed as `[q][i]`
 /// (`q` over every segment's values in order), B `[q][n]`.
 #[inline(always)]
+// Lane and row indices address several arrays at once: index loops read clearer here.
+#[allow(clippy::needless_range_loop)]
 fn rows_tile<L: Lanes, const M: usize, const NV: usize>(
     l: L,
     packed: &[f32],
@@ -444,7 +446,7 @@ pub(crate) fn rows_product<S: RowSource>(
 /// One micro-tile of [`tn_block`]: C rows `i0..i0+M` (relative to `c`'s first row), columns
 /// `j0..j0+8·NV`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn tn_tile<L: Lanes, const M: usize, const NV: usize>(
     l: L,
     a: &[f32],

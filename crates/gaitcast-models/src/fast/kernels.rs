@@ -273,6 +273,8 @@ fn target3(z: &mut [f32; 3], y: i8, scale: f32) -> f32 {
 /// [`loss_block`] for three classes over one head row, eight targets at a time; the bias
 /// gradient is added into `db` (f32, one tile's worth).
 #[inline(always)]
+// The lane index addresses several arrays at once: index loops read clearer here.
+#[allow(clippy::needless_range_loop)]
 fn loss_row3(row: &mut [f32], ys: &[i8], bias: &[f32], scale: f32, db: &mut [f32]) -> f64 {
     let mut sum = 0f64;
     let full = ys.len() / 8 * 8;

@@ -35,13 +35,23 @@ mod profile;
 
 pub use profile::profile_steps;
 
+/// What the fused step's products and loss run on here: AVX2+FMA when the CPU has them
+/// (detected at run time), else plain arithmetic.
+pub fn kernel_lanes() -> &'static str {
+    if gemm::vectorised() {
+        "AVX2+FMA"
+    } else {
+        "plain (no AVX2+FMA)"
+    }
+}
+
 #[cfg(test)]
 mod tests;
 
 use std::time::{Duration, Instant};
 
 use burn::prelude::*;
-use rand::Rng;
+use rand::RngCore;
 
 use crate::batch::Batch;
 use crate::init::ModelRng;
@@ -937,9 +947,10 @@ impl FastTcn {
 /// `x + bias` per channel, ReLU, and the dropout mask drawn in burn's `[batch][channel][time]`
 /// order, in place on channels-last rows `[batch][time][channel]`.
 ///
-/// The mask's random words are drawn first, all at once (`Rng::fill` takes the generator's
-/// 32-bit words in the order `random::<f32>()` calls would, `crate::init::dropout_mask`'s
-/// order), then applied by crops on every thread.
+/// The mask's random words are drawn first, all at once (`next_u32`, the one word per value
+/// that `random::<f32>()` takes, in `crate::init::dropout_mask`'s order; not `Rng::fill`,
+/// whose byte conversion runs unoptimised in the dev profile), then applied by crops on every
+/// thread.
 fn bias_relu_dropout(
     x: &mut [f32],
     bias: &[f32],
@@ -958,8 +969,7 @@ fn bias_relu_dropout(
             let scale = 1.0 / keep;
             let unit = 1.0 / ((1u32 << 24) as f32);
             words.clear();
-            words.resize(size * c * time, 0);
-            rng.fill(&mut words[..]);
+            words.extend((0..size * c * time).map(|_| rng.next_u32()));
             let words = &words[..];
             par_units(x, time * c, |b0, part| {
                 for (bl, block) in part.chunks_exact_mut(time * c).enumerate() {
