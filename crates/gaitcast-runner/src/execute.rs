@@ -14,9 +14,9 @@ use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
-    Architecture, AugmentConfig, ForestModel, Predictor, TcnConfig, TrainConfig, TrainOutcome,
-    TransformerConfig, fine_tune_with_progress, split_validation, split_validation_share,
-    train_with_progress,
+    Architecture, AugmentConfig, ForestModel, Predictor, TcnConfig, TrainConfig, TrainKernel,
+    TrainOutcome, TransformerConfig, fine_tune_with_progress, split_validation,
+    split_validation_share, train_with_progress,
 };
 use gaitcast_spec::{
     Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -112,7 +112,10 @@ pub fn fit_from(
                     .with_target_half(input.target_half),
             ),
             &t.training,
-            TrainConfig::new(),
+            TrainConfig::new().with_kernel(Some(match t.train_kernel {
+                gaitcast_spec::model::TrainKernel::Fused => TrainKernel::Fused,
+                gaitcast_spec::model::TrainKernel::Burn => TrainKernel::Burn,
+            })),
         ),
         ModelSpec::Transformer(t) => (
             Architecture::Transformer(

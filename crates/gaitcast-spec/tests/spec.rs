@@ -232,6 +232,8 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-causal",
         "hugadb-current-time",
         "hugadb-epoch-cost",
+        "hugadb-kernel-check",
+        "hugadb-transformer-check",
         "hugadb-current-time-short",
         "hugadb-self-labelling",
         "hugadb-self-labelling-first",
@@ -340,7 +342,7 @@ fn the_base_spec_is_valid() {
 fn unknown_fields_are_rejected_at_their_line() {
     assert_eq!(
         error(&edit("    kernel: 5\n", "    kernel: 5\n    kernal: 3\n")),
-        "experiments/x.yaml:13:5: models.tcn.kernal: unknown field `kernal`, expected one of `channels`, `kernel`, `dilations`, `dropout`, `weight-norm`, `lr`, `weight-decay`, `epochs`, `batch`, `crop`, `max-steps-per-epoch`, `grad-clip`, `val-users`, `validation`, `min-epochs`, `patience`, `min-delta`, `augment`"
+        "experiments/x.yaml:13:5: models.tcn.kernal: unknown field `kernal`, expected one of `channels`, `kernel`, `dilations`, `dropout`, `weight-norm`, `train-kernel`, `lr`, `weight-decay`, `epochs`, `batch`, `crop`, `max-steps-per-epoch`, `grad-clip`, `val-users`, `validation`, `min-epochs`, `patience`, `min-delta`, `augment`"
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
@@ -416,6 +418,34 @@ fn impossible_model_values() {
         error(&edit("    arch: random-forest\n", "")),
         "experiments/x.yaml:16:3: models.rf: missing field `arch` (one of `tcn`, `transformer`, `random-forest`)"
     );
+}
+
+#[test]
+fn the_train_kernel_is_checked_at_its_line_and_only_burn_changes_run_ids() {
+    assert_eq!(
+        error(&edit("kernel: 5", "kernel: 5\n    train-kernel: tch")),
+        "experiments/x.yaml:13:5: models.tcn.train-kernel: train-kernel must be `fused` or `burn`, got `tch`"
+    );
+    let data = synthetic();
+    let base = ids(&plan(&parse(BASE).expect("valid"), &data));
+    let fused = ids(&plan(
+        &parse(&edit("kernel: 5", "kernel: 5\n    train-kernel: fused")).expect("valid"),
+        &data,
+    ));
+    assert_eq!(fused, base, "the default kernel written out keeps every id");
+    let burn = plan(
+        &parse(&edit("kernel: 5", "kernel: 5\n    train-kernel: burn")).expect("valid"),
+        &data,
+    );
+    let base_runs = plan(&parse(BASE).expect("valid"), &data);
+    for (b, r) in burn.iter().zip(&base_runs) {
+        assert_eq!(b.model, r.model);
+        if b.model == "tcn" {
+            assert_ne!(b.id, r.id, "burn's TCN runs are runs of their own");
+        } else {
+            assert_eq!(b.id, r.id, "the forest's runs are unchanged");
+        }
+    }
 }
 
 #[test]

@@ -17,6 +17,10 @@ impl ModelSpec {
                     "dropout": t.dropout,
                     "weight-norm": t.weight_norm,
                 });
+                // Absent for the default kernel, so older specs keep their ids.
+                if t.train_kernel != TrainKernel::Fused {
+                    m["train-kernel"] = json!(t.train_kernel.name());
+                }
                 training_json(&t.training, &mut m);
                 m
             }

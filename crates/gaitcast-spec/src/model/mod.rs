@@ -23,6 +23,11 @@
 //! run ids; with `design: banded`, `batch` and `crop` default to the TCN's 32 and 512 and
 //! `decoder-layers` to 1.
 //!
+//! The TCN's `train-kernel` (`fused`, the default, or `burn`: the models crate's
+//! `TrainKernel`) is likewise written only when it is `burn`: the two kernels train the same
+//! network from the same seed and differ only by float rounding, so the default keeps the ids
+//! of specs written before the key existed, and `burn` gets runs of its own.
+//!
 //! The validated types live here; [`ModelSpec::to_json`] (the canonical form) in `canonical`,
 //! and [`ModelSpec::parse`](ModelSpec) with the raw structs and their checks in `raw`.
 
@@ -187,6 +192,8 @@ pub struct TcnSpec {
     pub dilations: Vec<usize>,
     pub dropout: f64,
     pub weight_norm: bool,
+    /// `train-kernel: fused | burn`: how a training step is computed.
+    pub train_kernel: TrainKernel,
     pub training: Training,
 }
 
@@ -198,8 +205,35 @@ impl Default for TcnSpec {
             dilations: vec![1, 2, 4],
             dropout: 0.1,
             weight_norm: false,
+            train_kernel: TrainKernel::default(),
             training: Training::tcn(),
         }
+    }
+}
+
+/// How a TCN's training step is computed (the models crate's `TrainKernel`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrainKernel {
+    /// The fused step over plain buffers (the default).
+    #[default]
+    Fused,
+    /// burn's autodiff: the reference the fused step is checked against.
+    Burn,
+}
+
+impl TrainKernel {
+    pub const ALL: [TrainKernel; 2] = [TrainKernel::Fused, TrainKernel::Burn];
+
+    /// The name used in YAML.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrainKernel::Fused => "fused",
+            TrainKernel::Burn => "burn",
+        }
+    }
+
+    pub(crate) fn parse(s: &str) -> Option<TrainKernel> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
     }
 }
 

@@ -250,6 +250,7 @@ raw_network!(RawTcn {
     dilations: Vec<i64>,
     dropout: f64,
     weight_norm: bool,
+    train_kernel: Option<String>,
 });
 
 raw_network!(RawTransformer {
@@ -341,6 +342,7 @@ impl Default for RawTcn {
             counts(&d.dilations),
             d.dropout,
             d.weight_norm,
+            None,
             &d.training,
         )
     }
@@ -392,6 +394,16 @@ impl RawTcn {
             );
         }
         let dropout = check::probability(p, &r.key("dropout"), "dropout", self.dropout);
+        let train_kernel = match self.train_kernel.as_deref() {
+            None => TrainKernel::default(),
+            Some(name) => TrainKernel::parse(name).unwrap_or_else(|| {
+                p.push(
+                    r.key("train-kernel"),
+                    format!("train-kernel must be `fused` or `burn`, got `{name}`"),
+                );
+                TrainKernel::default()
+            }),
+        };
         let training = self.check_training(p);
         TcnSpec {
             channels,
@@ -399,6 +411,7 @@ impl RawTcn {
             dilations,
             dropout,
             weight_norm: self.weight_norm,
+            train_kernel,
             training,
         }
     }
