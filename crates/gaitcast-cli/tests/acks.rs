@@ -7,20 +7,11 @@
 
 mod common;
 
-use common::{csv, free_port, gaitcast, ok, text};
+use common::{csv, free_port, gaitcast, ok, spawn, text};
 use gaitcast_bridge::{Ack, Lab, NetConfig, SuitKey, SuitKeys, bundle};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// Starts `gaitcast publish <model> --suit <device>` as the lab, listening on `endpoint`.
 fn lab_process(dir: &Path, model: &str, device: &str, endpoint: &str, timeout: &str) -> Child {
@@ -197,24 +188,19 @@ fn forged_acks_never_record_an_accepted_deployment_and_a_signed_one_does() {
 
     // The real suit with its enrolled key: accepted.
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let _suit = Killed(
-        Command::new(common::bin())
-            .args([
-                "suit",
-                "--device",
-                device,
-                "--key",
-                "keys/suits/suit-f.key",
-                "--connect",
-                &endpoint,
-                "--for",
-                "120",
-            ])
-            .current_dir(d)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("gaitcast suit"),
+    let _suit = spawn(
+        &[
+            "suit",
+            "--device",
+            device,
+            "--key",
+            "keys/suits/suit-f.key",
+            "--connect",
+            &endpoint,
+            "--for",
+            "120",
+        ],
+        d,
     );
     let o = gaitcast(
         &[

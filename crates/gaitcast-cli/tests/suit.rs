@@ -4,31 +4,7 @@
 
 mod common;
 
-use common::{csv, fails, free_port, gaitcast, ok, text};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-
-struct Suit(Child);
-
-impl Drop for Suit {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `gaitcast args…` in the background; killed when dropped.
-fn spawn(args: &[&str], dir: &Path) -> Suit {
-    Suit(
-        Command::new(common::bin())
-            .args(args)
-            .current_dir(dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("gaitcast process"),
-    )
-}
+use common::{csv, fails, free_port, gaitcast, ok, spawn, text};
 
 #[test]
 fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {

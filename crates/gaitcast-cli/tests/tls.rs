@@ -8,18 +8,8 @@
 
 mod common;
 
-use common::{csv, fails, free_port, gaitcast, ok, text};
-use std::process::{Child, Command, Stdio};
+use common::{csv, fails, free_port, gaitcast, ok, spawn, text};
 use std::time::{Duration, Instant};
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[test]
 fn certificates_publish_over_mutual_tls_and_a_signed_status() {
@@ -110,26 +100,21 @@ fn certificates_publish_over_mutual_tls_and_a_signed_status() {
     );
 
     // The suit listens over TLS with its certificate; the lab connects with its own.
-    let _suit = Killed(
-        Command::new(common::bin())
-            .args([
-                "suit",
-                "--device",
-                device,
-                "--key",
-                "keys/suits/suit-t.key",
-                "--tls-dir",
-                "keys/tls",
-                "--listen",
-                &tls_endpoint,
-                "--for",
-                "120",
-            ])
-            .current_dir(d)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("gaitcast suit"),
+    let _suit = spawn(
+        &[
+            "suit",
+            "--device",
+            device,
+            "--key",
+            "keys/suits/suit-t.key",
+            "--tls-dir",
+            "keys/tls",
+            "--listen",
+            &tls_endpoint,
+            "--for",
+            "120",
+        ],
+        d,
     );
     let o = gaitcast(
         &[

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 /// The `gaitcast` binary under test.
 pub fn bin() -> &'static str {
@@ -18,6 +18,30 @@ pub fn gaitcast(args: &[&str], cwd: &Path) -> Output {
         .current_dir(cwd)
         .output()
         .expect("gaitcast runs")
+}
+
+/// A `gaitcast` process running in the background (a suit, a bridge); killed and reaped when
+/// dropped, so a failing test leaves no process behind.
+pub struct Background(pub Child);
+
+impl Drop for Background {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `gaitcast args…` in `dir` in the background, its output discarded.
+pub fn spawn(args: &[&str], dir: &Path) -> Background {
+    Background(
+        Command::new(bin())
+            .args(args)
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("gaitcast process"),
+    )
 }
 
 /// Standard output and standard error, as text.
