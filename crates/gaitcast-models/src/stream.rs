@@ -500,7 +500,7 @@ mod tests {
     use super::*;
     use crate::model::Architecture;
     use crate::tcn::TcnConfig;
-    use crate::testutil::{toy_sequence, untrained};
+    use crate::testutil::{max_diff, toy_sequence, untrained};
     use crate::transformer::TransformerConfig;
 
     /// The kernels this machine runs (the portable one everywhere).
@@ -518,14 +518,6 @@ mod tests {
             out.extend_from_slice(stream.push(&sample).expect("two features"));
         }
         out
-    }
-
-    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
     }
 
     #[test]

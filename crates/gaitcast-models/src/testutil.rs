@@ -78,3 +78,17 @@ pub(crate) fn untrained(arch: Architecture, seed: u64) -> TrainedModel {
     };
     TrainedModel::new(meta, network, device).expect("consistent model")
 }
+
+/// `n` values drawn uniformly from [-1, 1).
+pub(crate) fn random(n: usize, rng: &mut ModelRng) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+}
+
+/// The largest absolute elementwise difference of two equally long slices.
+pub(crate) fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}

@@ -707,19 +707,8 @@ pub(crate) fn conv_weight_grad(
 mod tests {
     use super::*;
     use crate::init::ModelRng;
-    use rand::{Rng, SeedableRng};
-
-    fn random(n: usize, rng: &mut ModelRng) -> Vec<f32> {
-        (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
-    }
-
-    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
-    }
+    use crate::testutil::{max_diff, random};
+    use rand::SeedableRng;
 
     #[test]
     fn rows_product_matches_the_naive_product_at_every_remainder() {

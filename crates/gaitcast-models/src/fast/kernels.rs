@@ -443,11 +443,8 @@ mod tests {
     use super::*;
     use crate::init::ModelRng;
     use crate::loss::window_cross_entropy;
+    use crate::testutil::{max_diff, random};
     use rand::{Rng, SeedableRng};
-
-    fn random(n: usize, rng: &mut ModelRng) -> Vec<f32> {
-        (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
-    }
 
     #[test]
     fn head_loss_equals_the_reference_loss_with_the_bias_added() {
@@ -471,11 +468,7 @@ mod tests {
         assert_eq!(got.count, reference.count);
         assert!((got.sum - reference.sum).abs() < 1e-6 * reference.sum.abs().max(1.0));
         let g = reference.grad.expect("asked for");
-        let d = ours
-            .iter()
-            .zip(&g)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f32::max);
+        let d = max_diff(&ours, &g);
         assert!(d < 1e-7, "gradients differ by {d}");
         for (i, &v) in db.iter().enumerate() {
             let want: f32 = g.iter().skip(i).step_by(width).sum();
@@ -532,11 +525,7 @@ mod tests {
             .zip(g.chunks_exact(width))
             .enumerate()
         {
-            let d = got[..width]
-                .iter()
-                .zip(want)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f32::max);
+            let d = max_diff(&got[..width], want);
             assert!(d < 1e-5 * scale, "row {row}: gradients differ by {d}");
             assert!(got[width].is_nan(), "the padding is not touched");
         }

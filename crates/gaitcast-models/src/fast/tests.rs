@@ -10,6 +10,7 @@ use crate::init::ModelRng;
 use crate::loss::window_cross_entropy;
 use crate::net::SequenceNet;
 use crate::tcn::TcnConfig;
+use crate::testutil::max_diff;
 
 /// A small TCN with every kind of block: channel changes (1×1 residual) and not.
 fn config(weight_norm: bool) -> TcnConfig {
@@ -56,11 +57,7 @@ fn case_sized(net: &Tcn, seed: u64, skip: usize, size: usize, time: usize) -> Ca
 fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
     let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
-        / scale
+    max_diff(a, b) / scale
 }
 
 fn burn_grads(net: &Tcn, c: &Case, dropout_seed: u64) -> (f64, Vec<(String, Vec<f32>)>) {
@@ -119,6 +116,40 @@ fn burn_grads(net: &Tcn, c: &Case, dropout_seed: u64) -> (f64, Vec<(String, Vec<
     (loss.mean(), out)
 }
 
+/// Runs one fused loss-and-gradient pass of `net` on `c` with dropout drawn from `seed` and
+/// asserts that the loss (within 1e-5) and every parameter's gradient (within 1e-4 relative,
+/// none of burn's all zero) equal burn's autodiff with the same masks; returns the fused
+/// network, its loss sum and its gradients for further checks.
+fn grads_equal_burns(
+    net: &Tcn,
+    c: &Case,
+    seed: u64,
+    what: &str,
+) -> (FastTcn, f64, Vec<(String, Vec<f32>)>) {
+    let (want_loss, want) = burn_grads(net, c, seed);
+    let mut fast = FastTcn::new(net, AdamW::new(0.0, None));
+    let mut rng = ModelRng::seed_from_u64(seed);
+    let (sum, count) =
+        fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
+    let got_loss = sum / count as f64;
+    assert!(
+        (got_loss - want_loss).abs() < 1e-5,
+        "{what}: loss {got_loss} vs {want_loss}"
+    );
+    let got = fast.burn_layout_grads();
+    assert_eq!(got.len(), want.len(), "one gradient per parameter");
+    for ((name, g), (wname, w)) in got.iter().zip(&want) {
+        assert_eq!(name, wname);
+        assert!(
+            w.iter().any(|&v| v != 0.0),
+            "{what}, {name}: burn's gradient is all zero"
+        );
+        let d = rel_diff(g, w);
+        assert!(d < 1e-4, "{what}, {name}: off by {d} (relative)");
+    }
+    (fast, sum, got)
+}
+
 #[test]
 fn forward_equals_burns_forward() {
     for wn in [false, true] {
@@ -151,30 +182,7 @@ fn every_gradient_equals_burns_autodiff_with_the_same_dropout() {
         let net = config(wn).init_seeded(&Device::flex(), 3).expect("valid");
         for skip in [0, 5] {
             let c = case(&net, 4, skip);
-            let (want_loss, want) = burn_grads(&net, &c, 9);
-            let mut fast = FastTcn::new(&net, AdamW::new(0.0, None));
-            let mut rng = ModelRng::seed_from_u64(9);
-            let (sum, count) =
-                fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
-            let got_loss = sum / count as f64;
-            assert!(
-                (got_loss - want_loss).abs() < 1e-5,
-                "loss {got_loss} vs {want_loss}"
-            );
-            let got = fast.burn_layout_grads();
-            assert_eq!(got.len(), want.len(), "one gradient per parameter");
-            for ((name, g), (wname, w)) in got.iter().zip(&want) {
-                assert_eq!(name, wname);
-                assert!(
-                    w.iter().any(|&v| v != 0.0),
-                    "{name}: burn's gradient is all zero"
-                );
-                let d = rel_diff(g, w);
-                assert!(
-                    d < 1e-4,
-                    "weight norm {wn}, skip {skip}, {name}: off by {d} (relative)"
-                );
-            }
+            grads_equal_burns(&net, &c, 9, &format!("weight norm {wn}, skip {skip}"));
         }
     }
 }
@@ -189,27 +197,7 @@ fn every_gradient_equals_burns_at_the_default_widths() {
         .init_seeded(&Device::flex(), 8)
         .expect("valid");
     let c = case_sized(&net, 12, 20, 10, 90);
-    let (want_loss, want) = burn_grads(&net, &c, 13);
-    let mut fast = FastTcn::new(&net, AdamW::new(0.0, None));
-    let mut rng = ModelRng::seed_from_u64(13);
-    let (sum, count) =
-        fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
-    let got_loss = sum / count as f64;
-    assert!(
-        (got_loss - want_loss).abs() < 1e-5,
-        "loss {got_loss} vs {want_loss}"
-    );
-    let got = fast.burn_layout_grads();
-    assert_eq!(got.len(), want.len(), "one gradient per parameter");
-    for ((name, g), (wname, w)) in got.iter().zip(&want) {
-        assert_eq!(name, wname);
-        assert!(
-            w.iter().any(|&v| v != 0.0),
-            "{name}: burn's gradient is all zero"
-        );
-        let d = rel_diff(g, w);
-        assert!(d < 1e-4, "{name}: off by {d} (relative)");
-    }
+    let (mut fast, sum, got) = grads_equal_burns(&net, &c, 13, "default widths");
     // The same step again gives the same bits (buffers reused across steps start clean).
     let mut rng = ModelRng::seed_from_u64(13);
     let again = fast.loss_and_grads(&c.x, &c.targets, c.size, c.time, c.skip, Some(&mut rng));
@@ -295,11 +283,7 @@ fn one_adamw_step_equals_burns_with_decay_and_clipping() {
     for (i, (a, b)) in pairs.into_iter().enumerate() {
         let a = a.into_data().try_to_vec::<f32>().expect("f32");
         let b = b.into_data().try_to_vec::<f32>().expect("f32");
-        let d = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max);
+        let d = max_diff(&a, &b);
         // Three steps of lr 3e-3 move a weight by up to ~1e-2; the paths agree far closer.
         assert!(d < 2e-5, "tensor {i}: weights differ by {d} after 3 steps");
     }
@@ -381,11 +365,7 @@ fn fused_training_is_reproducible_and_follows_the_burn_kernel() {
             r.0
         );
     }
-    let d =
-        a.1.iter()
-            .zip(&r.1)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max);
+    let d = max_diff(&a.1, &r.1);
     assert!(
         d < 1e-2,
         "probabilities differ from the burn kernel's by {d}"

@@ -335,6 +335,7 @@ pub(crate) mod testing {
     use burn::prelude::*;
 
     use super::{TransformerConfig, TransformerDesign};
+    pub(crate) use crate::testutil::max_diff;
 
     pub fn device() -> Device {
         Device::flex()
@@ -358,14 +359,6 @@ pub(crate) mod testing {
 
     pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().try_to_vec::<f32>().expect("f32")
-    }
-
-    pub fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
     }
 }
 
