@@ -166,8 +166,9 @@ fn fine_tune_days_continue_from_the_previous_days_model() {
     assert_eq!(again.days, first.days);
 }
 
-#[test]
-fn a_fine_tune_experiment_runs_through_the_runner_and_records_its_days() {
+/// A temporary workspace with three synthetic users in `data/synthetic` and an empty
+/// `experiments/`, as the runner's end-to-end tests start from.
+fn synthetic_workspace() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("temp dir");
     gaitcast_data::synth::write(
         &dir.path().join("data/synthetic"),
@@ -178,8 +179,14 @@ fn a_fine_tune_experiment_runs_through_the_runner_and_records_its_days() {
         },
     )
     .expect("writes the synthetic data");
+    std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
+    dir
+}
+
+#[test]
+fn a_fine_tune_experiment_runs_through_the_runner_and_records_its_days() {
+    let dir = synthetic_workspace();
     let spec_path = dir.path().join("experiments/days.yaml");
-    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec_path, spec_yaml(FINE_TUNE)).expect("writes the spec");
     let ws = Workspace::at(dir.path());
     let planned = plan(&ws, &spec_path).expect("plans");
@@ -450,18 +457,8 @@ fn a_damaged_or_incomplete_shared_day0_model_is_trained_again_never_used() {
 
 #[test]
 fn two_workers_train_each_distinct_day0_model_once() {
-    let dir = tempfile::tempdir().expect("temp dir");
-    gaitcast_data::synth::write(
-        &dir.path().join("data/synthetic"),
-        "synthetic",
-        &SynthConfig {
-            users: 3,
-            ..SynthConfig::default()
-        },
-    )
-    .expect("writes the synthetic data");
+    let dir = synthetic_workspace();
     let spec_path = dir.path().join("experiments/days.yaml");
-    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
     let two_users = shared_spec(RETRAIN).replace("new-users: [u01]", "new-users: [u01, u02]");
     std::fs::write(&spec_path, two_users).expect("writes the spec");
     let ws = Workspace::at(dir.path());
@@ -779,17 +776,7 @@ fn seconds_column(path: &std::path::Path) -> Vec<(i32, f64)> {
 
 #[test]
 fn the_estimate_counts_distinct_trainings_at_the_registrys_median_training_time() {
-    let dir = tempfile::tempdir().expect("temp dir");
-    gaitcast_data::synth::write(
-        &dir.path().join("data/synthetic"),
-        "synthetic",
-        &SynthConfig {
-            users: 3,
-            ..SynthConfig::default()
-        },
-    )
-    .expect("writes the synthetic data");
-    std::fs::create_dir_all(dir.path().join("experiments")).expect("mkdir");
+    let dir = synthetic_workspace();
     let ws = Workspace::at(dir.path());
     let tcn = "tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 1 }";
     // A cross-validation experiment with the self-labelling spec's TCN recipe, run first.
