@@ -172,6 +172,11 @@ impl RegistryLayout {
         self.shared().join("day0")
     }
 
+    /// The store of shared later-day trainings of the self-labelling runs (one folder per key).
+    pub fn shared_days(&self) -> PathBuf {
+        self.shared().join("days")
+    }
+
     /// The folder of per-suit lab state.
     pub fn suits(&self) -> PathBuf {
         self.root.join(Self::SUITS_DIR)
@@ -301,6 +306,7 @@ mod tests {
     fn shared_day0_is_under_the_root() {
         let layout = RegistryLayout::new("/r");
         assert_eq!(layout.shared_day0(), Path::new("/r/shared/day0"));
+        assert_eq!(layout.shared_days(), Path::new("/r/shared/days"));
     }
 
     #[test]

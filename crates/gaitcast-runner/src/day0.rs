@@ -387,7 +387,7 @@ impl Day0Store {
 
     /// `registry/shared/days`: the shared trainings of the days after day 0.
     pub fn days_dir(&self) -> PathBuf {
-        self.layout.shared().join("days")
+        self.layout.shared_days()
     }
 
     /// The committed folder of the day-0 model `key`.
