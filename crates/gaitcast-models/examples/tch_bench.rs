@@ -121,7 +121,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "  {label} ({device:?}, {:?}): {:.1} ms/step median, {:.1} min ({reps} epochs of \
              {steps} steps after one warm-up epoch), {:.1} GFLOP/s at the min; one full epoch \
              without validation: {epoch_steps} steps in {epoch_s:.2} s",
-            cfg.tcn_kernel(),
+            cfg.effective_kernel(),
             step * 1e3,
             min * 1e3,
             gflop / min

@@ -6,8 +6,13 @@
 //! ```text
 //! cargo run --example transformer_cost -- [--data data/hugadb-v1 --hold-out p01]
 //!     [--steps 5 --reps 2 --old-steps 1 --old-epoch-steps 10 --epochs 1]
-//!     [--queries 11 --decoder-layers 2,1]
+//!     [--queries 11 --decoder-layers 2,1 --banded-kernels fused,burn]
 //! ```
+//!
+//! `--banded-kernels` trains each banded variant with each kernel named: `fused` (the default
+//! kernel: one decoder layer computes its decoder, head and loss by hand, deeper decoders
+//! train through burn anyway) and `burn` (burn's autodiff for the whole network), so the two
+//! are compared in the same run.
 //!
 //! - step: the TCN and the banded design run one warm-up epoch of `--steps` steps, then
 //!   `--reps` timed epochs of `--steps` (median and minimum of seconds per step); the
@@ -28,7 +33,7 @@ use gaitcast_data::store::Dataset;
 use gaitcast_data::synth::{SynthConfig, generate};
 use gaitcast_models::transformer::TransformerDesign;
 use gaitcast_models::{
-    Architecture, TcnConfig, TrainConfig, TransformerConfig, train_with_progress,
+    Architecture, TcnConfig, TrainConfig, TrainKernel, TransformerConfig, train_with_progress,
 };
 
 fn arg(name: &str, default: usize) -> usize {
@@ -139,21 +144,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
         .filter(|v: &Vec<usize>| !v.is_empty())
         .unwrap_or_else(|| vec![defaults.decoder_layers]);
-    let banded: Vec<(String, Architecture)> = layer_counts
+    let kernels: Vec<TrainKernel> = text_arg("--banded-kernels")
+        .unwrap_or_else(|| "fused,burn".into())
+        .split(',')
+        .filter_map(|k| match k.trim() {
+            "fused" => Some(TrainKernel::Fused),
+            "burn" => Some(TrainKernel::Burn),
+            _ => None,
+        })
+        .collect();
+    let banded: Vec<(String, Architecture, TrainKernel)> = layer_counts
         .iter()
-        .map(|&layers| {
+        .flat_map(|&layers| kernels.iter().map(move |&k| (layers, k)))
+        .map(|(layers, kernel)| {
             let cfg = defaults
                 .clone()
                 .with_design(Some(TransformerDesign::Banded))
                 .with_decoder_queries(arg("--queries", defaults.decoder_queries))
                 .with_decoder_layers(layers);
+            let suffix = match kernel {
+                TrainKernel::Fused => "",
+                TrainKernel::Burn => "-burn",
+            };
             (
-                format!("banded-{layers}dec"),
+                format!("banded-{layers}dec{suffix}"),
                 Architecture::Transformer(cfg),
+                kernel,
             )
         })
         .collect();
-    for (name, arch) in &banded {
+    for (name, arch, _) in &banded {
         println!("{name}: {arch:?}");
     }
     let old = Architecture::Transformer(TransformerConfig::new(2));
@@ -178,8 +198,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tcn_min * 1e3
     );
     let mut banded_steps = Vec::new();
-    for (name, arch) in &banded {
-        let (step, min, _, _) = timed(arch, &features, &fit, &capped, 1)?;
+    for (name, arch, kernel) in &banded {
+        let cfg = capped.clone().with_kernel(Some(*kernel));
+        let (step, min, _, _) = timed(arch, &features, &fit, &cfg, 1)?;
         println!(
             "  {name:<12} {:8.1} ms median, {:8.1} min; {name} / tcn = {:.2} (min {:.2})",
             step * 1e3,
@@ -208,7 +229,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         banded
             .iter()
             .zip(xs)
-            .map(|((name, _), x)| format!("{name}_s={x:.4} {name}_over_tcn={:.3}", x / base))
+            .map(|((name, _, _), x)| format!("{name}_s={x:.4} {name}_over_tcn={:.3}", x / base))
             .collect::<Vec<_>>()
             .join(" ")
     };
@@ -233,8 +254,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t0.elapsed().as_secs_f64()
     );
     let mut banded_epochs = Vec::new();
-    for (name, arch) in &banded {
-        let (_, _, n, s) = timed(arch, &features, &fit, &one, 0)?;
+    for (name, arch, kernel) in &banded {
+        let cfg = one.clone().with_kernel(Some(*kernel));
+        let (_, _, n, s) = timed(arch, &features, &fit, &cfg, 0)?;
         println!(
             "  {name:<12} {:8.2} s, {n} steps of 32 × 512; {name} / tcn = {:.2}",
             s[0],

@@ -29,4 +29,10 @@ pub trait SequenceNet: Module + Sized {
 
     /// How many steps batch prediction computes per forward pass (memory bound).
     fn chunk_len(&self) -> usize;
+
+    /// The banded Transformer inside, whose training step has a fused form
+    /// ([`crate::transformer`]'s `fused` module); `None` for every other network.
+    fn banded(&self) -> Option<&crate::transformer::BandedTransformer> {
+        None
+    }
 }

@@ -139,7 +139,7 @@ fn a_tcn_trains_on_libtorch_as_on_burn_flex_and_its_model_saves_and_loads() {
         .with_seed(5);
     let on_torch_cfg = cfg.clone().with_device(ComputeDevice::LibTorchCpu);
     // The fused kernel is burn-flex's own; on LibTorch the TCN trains through burn's autodiff.
-    assert_eq!(on_torch_cfg.tcn_kernel(), TrainKernel::Burn);
+    assert_eq!(on_torch_cfg.effective_kernel(), TrainKernel::Burn);
     let on_torch = train(&arch, &features(), &fit, &[], &on_torch_cfg).expect("trains on LibTorch");
     let on_flex = train(
         &arch,

@@ -80,6 +80,14 @@ pub fn fit(
     fit_from(spec, input, None, progress)
 }
 
+/// The spec's training kernel as the models crate names it.
+fn train_kernel(k: gaitcast_spec::model::TrainKernel) -> TrainKernel {
+    match k {
+        gaitcast_spec::model::TrainKernel::Fused => TrainKernel::Fused,
+        gaitcast_spec::model::TrainKernel::Burn => TrainKernel::Burn,
+    }
+}
+
 /// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`.
 #[derive(Clone, Copy)]
 pub struct FineTune<'a> {
@@ -112,10 +120,7 @@ pub fn fit_from(
                     .with_target_half(input.target_half),
             ),
             &t.training,
-            TrainConfig::new().with_kernel(Some(match t.train_kernel {
-                gaitcast_spec::model::TrainKernel::Fused => TrainKernel::Fused,
-                gaitcast_spec::model::TrainKernel::Burn => TrainKernel::Burn,
-            })),
+            TrainConfig::new().with_kernel(Some(train_kernel(t.train_kernel))),
         ),
         ModelSpec::Transformer(t) => (
             Architecture::Transformer(
@@ -138,7 +143,7 @@ pub fn fit_from(
                     }),
             ),
             &t.training,
-            TrainConfig::transformer(),
+            TrainConfig::transformer().with_kernel(Some(train_kernel(t.train_kernel))),
         ),
         ModelSpec::RandomForest(f) => {
             if from.is_some() {

@@ -29,7 +29,7 @@
 //! caller's burn [`Tcn`] (same parameter ids, same record), so saving, streaming and bundles
 //! see a `Tcn` like any other.
 
-mod gemm;
+pub(crate) mod gemm;
 pub(crate) mod kernels;
 mod profile;
 

@@ -381,6 +381,6 @@ fn an_old_training_config_reads_as_the_burn_kernel() {
     json.as_object_mut().expect("object").remove("kernel");
     let old: TrainConfig = serde_json::from_value(json).expect("old configs still load");
     assert_eq!(old.kernel, None);
-    assert_eq!(old.tcn_kernel(), TrainKernel::Burn);
-    assert_eq!(TrainConfig::new().tcn_kernel(), TrainKernel::Fused);
+    assert_eq!(old.effective_kernel(), TrainKernel::Burn);
+    assert_eq!(TrainConfig::new().effective_kernel(), TrainKernel::Fused);
 }

@@ -58,16 +58,18 @@ impl ComputeDevice {
     }
 }
 
-/// How a TCN's training step is computed. Both give the same training up to float rounding
-/// (same initialisation, crops, shuffles and dropout masks from the seed); see
-/// [`crate::fast`] for what the fused step does.
+/// How a training step is computed. Both give the same training up to float rounding (same
+/// initialisation, crops, shuffles and dropout masks from the seed); see [`crate::fast`] for
+/// the TCN's fused step and [`crate::transformer`] for the banded Transformer's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrainKernel {
     /// burn's autodiff over the `Tcn` module and burn's AdamW (the reference).
     Burn,
-    /// The fused step over plain buffers (burn-flex GEMMs), the TCN on burn-flex only; the
-    /// Transformer and other devices always train through burn.
+    /// On burn-flex only: the TCN's whole step over plain buffers, and the banded
+    /// Transformer's decoder, head and loss (one decoder layer; its encoder stays with burn's
+    /// autodiff). The per-window Transformer, deeper banded decoders and other devices train
+    /// through burn.
     #[default]
     Fused,
 }
@@ -123,7 +125,7 @@ pub struct TrainConfig {
     pub seed: u64,
     #[config(default = "ComputeDevice::Flex")]
     pub device: ComputeDevice,
-    /// How the TCN's step is computed. `None` is the burn path: it is what a configuration
+    /// How a step is computed. `None` is the burn path: it is what a configuration
     /// written before this field existed (a saved model's card) was trained with.
     #[config(default = "Some(TrainKernel::Fused)")]
     pub kernel: Option<TrainKernel>,
@@ -140,8 +142,8 @@ impl TrainConfig {
         self.check_for(false)
     }
 
-    /// The kernel a TCN trains with under this configuration.
-    pub fn tcn_kernel(&self) -> TrainKernel {
+    /// The kernel a network trains with under this configuration: fused only on burn-flex.
+    pub fn effective_kernel(&self) -> TrainKernel {
         match (self.kernel, self.device) {
             (Some(TrainKernel::Fused), ComputeDevice::Flex) => TrainKernel::Fused,
             _ => TrainKernel::Burn,

@@ -84,7 +84,7 @@ pub(super) fn run(
     let baseline = start.is_some();
     let (network, log) = match network {
         Network::Tcn(net) => {
-            let (net, log) = match cfg.tcn_kernel() {
+            let (net, log) = match cfg.effective_kernel() {
                 TrainKernel::Fused => {
                     let mut stepper = FusedStepper::new(&net, cfg);
                     fit(&mut stepper, &ctx, baseline, &mut rng, progress)?
@@ -97,7 +97,9 @@ pub(super) fn run(
             (Network::Tcn(net), log)
         }
         Network::Transformer(net) => {
-            let mut stepper = BurnStepper::new(net, cfg);
+            // The banded design's decoder, head and loss run fused under the fused kernel.
+            let mut stepper = BurnStepper::new(net, cfg)
+                .with_fused_banded(cfg.effective_kernel() == TrainKernel::Fused);
             let (net, log) = fit(&mut stepper, &ctx, baseline, &mut rng, progress)?;
             (Network::Transformer(net), log)
         }
@@ -342,6 +344,9 @@ pub(super) struct BurnStepper<N> {
     net: Option<N>,
     optim: burn::optim::ModuleOptimizer,
     device: Device,
+    /// Compute a banded Transformer's loss and gradients with its fused decoder
+    /// ([`crate::transformer`]) where it fits.
+    fused_banded: bool,
 }
 
 impl<N: SequenceNet> BurnStepper<N> {
@@ -362,7 +367,13 @@ impl<N: SequenceNet> BurnStepper<N> {
             net: Some(net),
             optim,
             device,
+            fused_banded: false,
         }
+    }
+
+    pub(super) fn with_fused_banded(mut self, fused: bool) -> Self {
+        self.fused_banded = fused;
+        self
     }
 
     fn net(&self) -> &N {
@@ -384,6 +395,17 @@ impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
             .ok_or_else(|| ModelError::Training("a failed step lost the network".into()))?;
         let classes = net.n_classes();
         let x = input_tensor(batch, &self.device);
+        let fused = net.banded().filter(|b| self.fused_banded && b.fused_fits());
+        if let Some(banded) = fused {
+            let loss = banded.fused_loss(x, batch.skip, &batch.targets, Some(rng))?;
+            let Some(surrogate) = loss.surrogate else {
+                self.net = Some(net);
+                return Ok(loss.mean);
+            };
+            let grads = GradientsParams::from_grads(surrogate.backward(), &net);
+            self.net = Some(self.optim.step(lr, net, grads));
+            return Ok(loss.mean);
+        }
         let logits = net.forward_tail(x, batch.skip, Some(rng));
         let shape = logits.dims();
         if shape != [batch.size, batch.output_len, window, classes] {

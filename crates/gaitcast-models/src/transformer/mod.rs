@@ -18,6 +18,10 @@
 //!   (`r_1 + … + r_L + r_d = M`, see [`TransformerConfig::bands`]), so step `t` depends on
 //!   exactly `t−M ..= t`, as in the other designs; a crop of 512 scored steps encodes 568 tokens.
 //!
+//! Training the banded design with one decoder layer under `TrainKernel::Fused` (the default)
+//! computes its decoder, head and loss by hand and leaves the embedding and the encoder to
+//! burn's autodiff (the `fused` module); every other Transformer trains through burn.
+//!
 //! Both are wrapped in [`TransformerNet`], the network the rest of the crate holds. A model
 //! folder written before the banded design existed has no `design` in its `config.json` and
 //! loads as the per-window design with its weights unchanged.
@@ -56,6 +60,7 @@ use crate::init::ModelRng;
 use crate::net::SequenceNet;
 
 mod banded;
+mod fused;
 mod window;
 
 pub use banded::{BandedAttention, BandedLayer, BandedTransformer, QueryLayer};
@@ -326,6 +331,13 @@ impl SequenceNet for TransformerNet {
 
     fn chunk_len(&self) -> usize {
         inner!(self, n => n.predict_chunk)
+    }
+
+    fn banded(&self) -> Option<&BandedTransformer> {
+        match self {
+            TransformerNet::Banded(n) => Some(n),
+            TransformerNet::PerWindow(_) => None,
+        }
     }
 }
 

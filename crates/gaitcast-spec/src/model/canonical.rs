@@ -39,6 +39,10 @@ impl ModelSpec {
                 if t.design != TransformerDesign::PerWindow {
                     m["design"] = json!(t.design.name());
                 }
+                // Absent for the default kernel, as for the TCN.
+                if t.train_kernel != TrainKernel::Fused {
+                    m["train-kernel"] = json!(t.train_kernel.name());
+                }
                 training_json(&t.training, &mut m);
                 m
             }

@@ -278,6 +278,10 @@ impl TransformerDesign {
 pub struct TransformerSpec {
     /// `design: per-window | banded`.
     pub design: TransformerDesign,
+    /// `train-kernel: fused | burn`: the banded design with one decoder layer computes its
+    /// decoder, head and loss by hand under `fused`; every other Transformer trains through
+    /// burn whatever this says.
+    pub train_kernel: TrainKernel,
     pub d_model: usize,
     pub heads: usize,
     pub encoder_layers: usize,
@@ -294,6 +298,7 @@ impl Default for TransformerSpec {
     fn default() -> Self {
         Self {
             design: TransformerDesign::PerWindow,
+            train_kernel: TrainKernel::default(),
             d_model: 32,
             heads: 4,
             encoder_layers: 2,

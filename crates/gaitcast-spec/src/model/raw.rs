@@ -262,6 +262,7 @@ raw_network!(RawTransformer {
     feedforward: i64,
     dropout: f64,
     input_window: i64,
+    train_kernel: Option<String>,
 });
 
 /// `validation:` (`none`, `{ users: N }`, `{ share: S }`) or the older `val-users: N`, not both.
@@ -360,6 +361,7 @@ impl Default for RawTransformer {
             d.feedforward as i64,
             d.dropout,
             d.input_window as i64,
+            None,
             &d.training,
         )
     }
@@ -375,6 +377,20 @@ fn positive_list(p: &mut Problems, name: &str, v: &[i64]) -> Vec<usize> {
         .enumerate()
         .map(|(i, &x)| check::at_least(p, &path.index(i), &format!("{name}[{i}]"), x, 1))
         .collect()
+}
+
+/// `train-kernel: fused | burn` (absent: fused).
+fn train_kernel(p: &mut Problems, r: &FieldPath, name: Option<&str>) -> TrainKernel {
+    match name {
+        None => TrainKernel::default(),
+        Some(name) => TrainKernel::parse(name).unwrap_or_else(|| {
+            p.push(
+                r.key("train-kernel"),
+                format!("train-kernel must be `fused` or `burn`, got `{name}`"),
+            );
+            TrainKernel::default()
+        }),
+    }
 }
 
 impl RawTcn {
@@ -394,16 +410,7 @@ impl RawTcn {
             );
         }
         let dropout = check::probability(p, &r.key("dropout"), "dropout", self.dropout);
-        let train_kernel = match self.train_kernel.as_deref() {
-            None => TrainKernel::default(),
-            Some(name) => TrainKernel::parse(name).unwrap_or_else(|| {
-                p.push(
-                    r.key("train-kernel"),
-                    format!("train-kernel must be `fused` or `burn`, got `{name}`"),
-                );
-                TrainKernel::default()
-            }),
-        };
+        let train_kernel = train_kernel(p, &r, self.train_kernel.as_deref());
         let training = self.check_training(p);
         TcnSpec {
             channels,
@@ -462,9 +469,11 @@ impl RawTransformer {
             self.input_window,
             1,
         );
+        let train_kernel = train_kernel(p, &r, self.train_kernel.as_deref());
         let training = self.check_training(p);
         TransformerSpec {
             design,
+            train_kernel,
             d_model,
             heads,
             encoder_layers,

@@ -197,7 +197,31 @@ fn the_train_kernel_defaults_to_fused_and_only_burn_changes_the_identity() {
             "train-kernel must be `fused` or `burn`, got `autodiff`".into()
         )]
     );
-    // A Transformer has no such key.
-    let e = parse("arch: transformer\ntrain-kernel: burn").expect_err("not a transformer key");
+    // A Random Forest has no such key.
+    let e = parse("arch: random-forest\ntrain-kernel: burn").expect_err("not a forest key");
     assert_eq!(e[0].0, "train-kernel");
+}
+
+#[test]
+fn a_transformer_names_its_train_kernel_the_same_way() {
+    let spec = parse("arch: transformer\ndesign: banded").expect("transformer");
+    let ModelSpec::Transformer(t) = &spec else {
+        panic!("not a transformer")
+    };
+    assert_eq!(t.train_kernel, TrainKernel::Fused);
+    let plain = spec.to_json();
+    assert!(plain.get("train-kernel").is_none(), "{plain}");
+    let burn = parse("arch: transformer\ndesign: banded\ntrain-kernel: burn").expect("burn");
+    let json = burn.to_json();
+    assert_eq!(json["train-kernel"], "burn");
+    assert_ne!(json, plain);
+    let back: Yaml = serde_yaml::to_value(json).expect("to yaml");
+    assert_eq!(ModelSpec::parse(&back).expect("reads back"), burn);
+    assert_eq!(
+        parse("arch: transformer\ntrain-kernel: tch").expect_err("bad"),
+        vec![(
+            "train-kernel".into(),
+            "train-kernel must be `fused` or `burn`, got `tch`".into()
+        )]
+    );
 }

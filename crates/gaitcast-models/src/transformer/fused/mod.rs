@@ -1,0 +1,1047 @@
+//! The banded design's training step with its decoder, head and loss written out by hand
+//! (`TrainKernel::Fused`, one decoder layer): burn's autodiff keeps the embedding and the
+//! encoder, the rest is computed here, forward and backward, over plain buffers.
+//!
+//! Where burn spends a banded step (`examples/banded_profile.rs`, batch 32 × (56 + 512)):
+//! the decoder layer and the head with the loss are about half of it. Their tensors are
+//! `[batch, steps, heads, queries, lags]`, 15 M scores at the TCN's shape, and burn computes
+//! them as a batched product of 72 k tiny matrices (11 × 8 by 8 × 19), each materialised with
+//! its softmax, its backward and the shifted key and value stacks. By hand:
+//!
+//! - The first decoder layer's queries are learned constants, the same at every step, so each
+//!   (head, query) score of a key is a fixed linear function of the memory token:
+//!   `q_{g,h} · (W_k m + b_k)_h = m · A_{(h,g)} + c_{(h,g)}`. One product of the memory with
+//!   `A` (`[d_model, heads · queries]`) gives every token's scores once; a step's scores are
+//!   those of the `r_d + 1` tokens of its band plus the lag bias. No key is ever formed, and
+//!   the backward goes through `A` and `c` back to `W_k`, `b_k` and the queries.
+//! - The softmax, the weighted sum of the values and its backward run per step over the band
+//!   (19 lags × 8 values a head), vectorised with AVX2+FMA where the CPU has them.
+//! - The output projection, the head and their gradients are products over all the batch
+//!   element's (step, query) rows ([`crate::fast`]'s register-blocked kernels); the loss is
+//!   taken in place on the logits, which become their gradient.
+//!
+//! The result goes back into burn as a surrogate scalar, `Σ memory · ∂L/∂memory + Σ_p p ·
+//! ∂L/∂p` over the decoder's and head's parameters `p`: its gradient is exactly the loss's, so
+//! burn's backward finishes the encoder and burn's AdamW steps every parameter as before.
+//!
+//! Dropout masks are drawn from the caller's generator in the burn path's order and element
+//! order (`[batch][memory position][query][d_model]` after the attention, then
+//! `[batch][step][query][d_model]` after the head's norm), so a seed gives the same training on
+//! both kernels up to float rounding. Batch elements run on their own threads and their
+//! parameter gradients are added in batch order: the result does not depend on the number of
+//! threads.
+
+use burn::prelude::*;
+use rand::Rng;
+
+use super::banded::BandedTransformer;
+
+mod encoder;
+use crate::error::{ModelError, Result};
+use crate::fast::gemm::{self, Dense, Lanes, Op};
+use crate::fast::kernels::{col_sums, threads};
+use crate::init::ModelRng;
+
+/// burn's `LayerNormConfig` default, which the banded design's norms are built with.
+const LN_EPSILON: f32 = 1e-5;
+
+/// The loss of one batch and the surrogate whose gradient is the loss's gradient.
+pub(crate) struct FusedLoss {
+    /// Mean cross-entropy over the batch's targets (0 without targets).
+    pub mean: f64,
+    /// `Σ memory · g_memory + Σ_p p · g_p` on the autodiff device; `None` without targets.
+    pub surrogate: Option<Tensor<1>>,
+}
+
+fn values<const D: usize>(t: Tensor<D>, what: &str) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| ModelError::Training(format!("reading {what}: {e:?}")))
+}
+
+fn optional<const D: usize>(p: Option<Tensor<D>>, len: usize, what: &str) -> Result<Vec<f32>> {
+    match p {
+        Some(t) => values(t, what),
+        None => Ok(vec![0.0; len]),
+    }
+}
+
+/// `Σ p · g`, the surrogate term of one parameter.
+fn term<const D: usize>(p: Tensor<D>, g: Vec<f32>) -> Tensor<1> {
+    let dims = p.dims();
+    let device = p.device();
+    (p * Tensor::<D>::from_data(TensorData::new(g, dims), &device)).sum()
+}
+
+/// The surrogate terms of a linear layer.
+fn linear_terms(terms: &mut Vec<Tensor<1>>, l: &burn::nn::Linear, dw: Vec<f32>, db: Vec<f32>) {
+    terms.push(term(l.weight.val(), dw));
+    if let Some(b) = &l.bias {
+        terms.push(term(b.val(), db));
+    }
+}
+
+/// The surrogate terms of a layer norm.
+fn norm_terms(terms: &mut Vec<Tensor<1>>, n: &burn::nn::LayerNorm, dg: Vec<f32>, db: Vec<f32>) {
+    terms.push(term(n.gamma.val(), dg));
+    if let Some(b) = &n.beta {
+        terms.push(term(b.val(), db));
+    }
+}
+
+/// Keep flags of a dropout mask, drawn as [`crate::init::dropout_mask`] draws them.
+fn keep_flags(n: usize, keep: f32, rng: &mut ModelRng) -> Vec<u8> {
+    (0..n)
+        .map(|_| u8::from(rng.random::<f32>() < keep))
+        .collect()
+}
+
+/// Row-major transpose of a `[rows][cols]` matrix.
+fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0f32; m.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = m[r * cols + c];
+        }
+    }
+    t
+}
+
+/// Layer norm of each row of `x` (`d` wide): `(x̂, 1/σ)` per row.
+fn norm_rows(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut xhat = vec![0f32; x.len()];
+    let mut rstd = Vec::with_capacity(x.len() / d);
+    for (row, out) in x.chunks_exact(d).zip(xhat.chunks_exact_mut(d)) {
+        let (_, r) = norm_row(row, out);
+        rstd.push(r);
+    }
+    (xhat, rstd)
+}
+
+/// One row's layer norm into `out` (x̂); returns `(mean, 1/σ)`.
+#[inline(always)]
+fn norm_row(row: &[f32], out: &mut [f32]) -> (f32, f32) {
+    let d = row.len() as f32;
+    let mean = row.iter().sum::<f32>() / d;
+    let var = row.iter().map(|&v| (v - mean) * (v - mean)).sum::<f32>() / d;
+    let rstd = 1.0 / (var + LN_EPSILON).sqrt();
+    for (o, &v) in out.iter_mut().zip(row) {
+        *o = (v - mean) * rstd;
+    }
+    (mean, rstd)
+}
+
+/// The input gradient of a layer norm row from `dx̂` (already multiplied by γ), in place.
+#[inline(always)]
+fn norm_row_backward(dxhat: &mut [f32], xhat: &[f32], rstd: f32) {
+    let d = dxhat.len() as f32;
+    let m1 = dxhat.iter().sum::<f32>() / d;
+    let m2 = dxhat.iter().zip(xhat).map(|(a, b)| a * b).sum::<f32>() / d;
+    for (g, &x) in dxhat.iter_mut().zip(xhat) {
+        *g = rstd * (*g - m1 - x * m2);
+    }
+}
+
+/// What every batch element reads: sizes and the parameters in the layouts the loops want.
+struct Shared {
+    d: usize,
+    heads: usize,
+    dh: usize,
+    queries: usize,
+    lags: usize,
+    /// Offsets × classes a query's head row holds.
+    pc: usize,
+    window: usize,
+    classes: usize,
+    /// Memory positions and output steps per batch element; outputs are the last `steps`.
+    mem_len: usize,
+    steps: usize,
+    /// Dropout's scale for kept values.
+    scale: f32,
+    /// `[d][heads · queries]` and `[heads · queries]`: a token's scores per (head, query).
+    a: Vec<f32>,
+    a_t: Vec<f32>,
+    c: Vec<f32>,
+    wv: Vec<f32>,
+    wv_t: Vec<f32>,
+    bv: Vec<f32>,
+    wo: Vec<f32>,
+    wo_t: Vec<f32>,
+    bo: Vec<f32>,
+    /// `[heads][queries][lags]`.
+    lag_bias: Vec<f32>,
+    /// The learned queries `[queries][d]` (the residual stream before the layer).
+    q0: Vec<f32>,
+    gamma_h: Vec<f32>,
+    beta_h: Vec<f32>,
+    wh: Vec<f32>,
+    wh_t: Vec<f32>,
+    bh: Vec<f32>,
+}
+
+/// One batch element's loss sum and parameter gradients.
+struct Partial {
+    loss: f64,
+    d_a: Vec<f32>,
+    d_c: Vec<f32>,
+    d_wv: Vec<f32>,
+    d_bv: Vec<f32>,
+    d_wo: Vec<f32>,
+    d_bo: Vec<f32>,
+    d_bias: Vec<f32>,
+    /// Residual-path gradient of the learned queries.
+    d_q0: Vec<f32>,
+    d_gamma_h: Vec<f32>,
+    d_beta_h: Vec<f32>,
+    d_wh: Vec<f32>,
+    d_bh: Vec<f32>,
+}
+
+impl Partial {
+    fn add(&mut self, o: &Partial) {
+        self.loss += o.loss;
+        for (a, b) in [
+            (&mut self.d_a, &o.d_a),
+            (&mut self.d_c, &o.d_c),
+            (&mut self.d_wv, &o.d_wv),
+            (&mut self.d_bv, &o.d_bv),
+            (&mut self.d_wo, &o.d_wo),
+            (&mut self.d_bo, &o.d_bo),
+            (&mut self.d_bias, &o.d_bias),
+            (&mut self.d_q0, &o.d_q0),
+            (&mut self.d_gamma_h, &o.d_gamma_h),
+            (&mut self.d_beta_h, &o.d_beta_h),
+            (&mut self.d_wh, &o.d_wh),
+            (&mut self.d_bh, &o.d_bh),
+        ] {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+    }
+}
+
+/// One batch element, forward and backward through the encoder ([`encoder`]) and the
+/// decoder, head and loss ([`element`]), on the best lanes.
+struct ElementOp<'a> {
+    s: &'a Shared,
+    encoder: &'a encoder::Encoder,
+    /// Channels-last input `[steps + reach][features]`.
+    input: Vec<f32>,
+    encoder_masks: encoder::Masks<'a>,
+    targets: &'a [i8],
+    mask_a: Option<&'a [u8]>,
+    mask_h: Option<&'a [u8]>,
+    inv_count: f32,
+}
+
+impl Op for ElementOp<'_> {
+    type Out = (Partial, encoder::EncoderGrad);
+    #[inline(always)]
+    fn run<L: Lanes>(self, _l: L) -> Self::Out {
+        let (memory, cache) = self.encoder.forward(self.input, &self.encoder_masks);
+        let mut d_memory = vec![0f32; memory.len()];
+        let part = element(
+            self.s,
+            &memory,
+            self.targets,
+            self.mask_a,
+            self.mask_h,
+            self.inv_count,
+            &mut d_memory,
+        );
+        let grads = self.encoder.backward(&cache, d_memory, &self.encoder_masks);
+        (part, grads)
+    }
+}
+
+/// Mask value of flag `i` (1 without a mask).
+#[inline(always)]
+fn mask_at(mask: Option<&[u8]>, i: usize, scale: f32) -> f32 {
+    match mask {
+        Some(m) => f32::from(m[i]) * scale,
+        None => 1.0,
+    }
+}
+
+/// Forward and backward of the decoder layer, the head and the loss for one batch element:
+/// `memory` `[mem_len][d]`, `targets` `[steps][window]`, the masks of this element
+/// (`[mem_len][queries][d]` and `[steps][queries][d]`). Writes `∂L/∂memory` into `d_memory`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn element(
+    s: &Shared,
+    memory: &[f32],
+    targets: &[i8],
+    mask_a: Option<&[u8]>,
+    mask_h: Option<&[u8]>,
+    inv_count: f32,
+    d_memory: &mut [f32],
+) -> Partial {
+    let (d, heads, dh, g, lags) = (s.d, s.heads, s.dh, s.queries, s.lags);
+    let (l_len, steps) = (s.mem_len, s.steps);
+    let s0 = l_len - steps;
+    let hg = heads * g;
+    let rows = steps * g;
+    let mem = Dense { a: memory, k: d };
+
+    // Every token's score per (head, query), and its values.
+    let mut t = vec![0f32; l_len * hg];
+    gemm::rows_block(&mut t, hg, 0, &mem, &s.a, false);
+    for row in t.chunks_exact_mut(hg) {
+        for (v, c) in row.iter_mut().zip(&s.c) {
+            *v += c;
+        }
+    }
+    let mut v = vec![0f32; l_len * d];
+    gemm::rows_block(&mut v, d, 0, &mem, &s.wv, false);
+    for row in v.chunks_exact_mut(d) {
+        for (x, b) in row.iter_mut().zip(&s.bv) {
+            *x += b;
+        }
+    }
+
+    // Attention: probabilities `[steps][heads][queries][lags]`, attended `[steps · queries][d]`.
+    let mut p = vec![0f32; steps * hg * lags];
+    let mut att = vec![0f32; rows * d];
+    for o in 0..steps {
+        let pos = s0 + o;
+        for h in 0..heads {
+            for q in 0..g {
+                let col = h * g + q;
+                let bias = &s.lag_bias[col * lags..(col + 1) * lags];
+                let pr = &mut p[((o * heads + h) * g + q) * lags..][..lags];
+                let mut max = f32::NEG_INFINITY;
+                for l in 0..lags {
+                    let z = t[(pos - l) * hg + col] + bias[l];
+                    pr[l] = z;
+                    max = max.max(z);
+                }
+                let mut total = 0f32;
+                for z in pr.iter_mut() {
+                    *z = (*z - max).exp();
+                    total += *z;
+                }
+                let inv = 1.0 / total;
+                let out = &mut att[(o * g + q) * d + h * dh..][..dh];
+                for l in 0..lags {
+                    pr[l] *= inv;
+                    let w = pr[l];
+                    let vr = &v[(pos - l) * d + h * dh..][..dh];
+                    for (a, &x) in out.iter_mut().zip(vr) {
+                        *a += w * x;
+                    }
+                }
+            }
+        }
+    }
+
+    // Output projection, residual, the head's norm and dropout.
+    let mut a = vec![0f32; rows * d];
+    gemm::rows_block(&mut a, d, 0, &Dense { a: &att, k: d }, &s.wo, false);
+    let mut x1 = vec![0f32; rows * d];
+    for o in 0..steps {
+        for q in 0..g {
+            let r = o * g + q;
+            let base_a = ((s0 + o) * g + q) * d;
+            for j in 0..d {
+                let ma = mask_at(mask_a, base_a + j, s.scale);
+                x1[r * d + j] = s.q0[q * d + j] + (a[r * d + j] + s.bo[j]) * ma;
+            }
+        }
+    }
+    let (xhat, rstd) = norm_rows(&x1, d);
+    let mut hd = vec![0f32; rows * d];
+    for r in 0..rows {
+        for j in 0..d {
+            let mh = mask_at(mask_h, r * d + j, s.scale);
+            hd[r * d + j] = (xhat[r * d + j] * s.gamma_h[j] + s.beta_h[j]) * mh;
+        }
+    }
+
+    // The head, and the loss in place: the logits become their gradient.
+    let mut z = vec![0f32; rows * s.pc];
+    gemm::rows_block(&mut z, s.pc, 0, &Dense { a: &hd, k: d }, &s.wh, false);
+    let per_step = g * s.pc;
+    let (c, w) = (s.classes, s.window);
+    let mut loss = 0f64;
+    let mut e = vec![0f32; c];
+    for o in 0..steps {
+        let zs = &mut z[o * per_step..(o + 1) * per_step];
+        for (k, row) in zs.chunks_exact_mut(c).enumerate() {
+            // The head's bias, per query row of `pc` values.
+            let b0 = (k * c) % s.pc;
+            for (x, b) in row.iter_mut().zip(&s.bh[b0..b0 + c]) {
+                *x += b;
+            }
+            let y = if k < w { targets[o * w + k] } else { -1 };
+            if y < 0 {
+                row.fill(0.0);
+                continue;
+            }
+            let y = y as usize;
+            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let mut total = 0f32;
+            for (ec, &x) in e.iter_mut().zip(row.iter()) {
+                *ec = (x - max).exp();
+                total += *ec;
+            }
+            loss += f64::from(max + total.ln() - row[y]);
+            let inv = inv_count / total;
+            for (x, &ec) in row.iter_mut().zip(&e) {
+                *x = ec * inv;
+            }
+            row[y] -= inv_count;
+        }
+    }
+    let dz = z;
+
+    // Head backward.
+    let mut d_bh = vec![0f32; s.pc];
+    col_sums(&dz, s.pc, &mut d_bh);
+    let mut d_wh = vec![0f32; d * s.pc];
+    gemm::tn_block(
+        &mut d_wh,
+        s.pc,
+        (0, d),
+        &hd,
+        d,
+        &dz,
+        s.pc,
+        &[(0, 0, rows)],
+        false,
+    );
+    let mut dx = vec![0f32; rows * d];
+    gemm::rows_block(&mut dx, d, 0, &Dense { a: &dz, k: s.pc }, &s.wh_t, false);
+
+    // Norm backward, residual, dropout: `dx` becomes ∂L/∂x1, then ∂L/∂a.
+    let mut d_gamma_h = vec![0f32; d];
+    let mut d_beta_h = vec![0f32; d];
+    let mut d_q0 = vec![0f32; g * d];
+    for o in 0..steps {
+        for q in 0..g {
+            let r = o * g + q;
+            let row = &mut dx[r * d..(r + 1) * d];
+            let xh = &xhat[r * d..(r + 1) * d];
+            for j in 0..d {
+                let dhn = row[j] * mask_at(mask_h, r * d + j, s.scale);
+                d_gamma_h[j] += dhn * xh[j];
+                d_beta_h[j] += dhn;
+                row[j] = dhn * s.gamma_h[j];
+            }
+            norm_row_backward(row, xh, rstd[r]);
+            let base_a = ((s0 + o) * g + q) * d;
+            for j in 0..d {
+                d_q0[q * d + j] += row[j];
+                row[j] *= mask_at(mask_a, base_a + j, s.scale);
+            }
+        }
+    }
+    let da = dx;
+    let mut d_bo = vec![0f32; d];
+    col_sums(&da, d, &mut d_bo);
+    let mut d_wo = vec![0f32; d * d];
+    gemm::tn_block(
+        &mut d_wo,
+        d,
+        (0, d),
+        &att,
+        d,
+        &da,
+        d,
+        &[(0, 0, rows)],
+        false,
+    );
+    let mut datt = vec![0f32; rows * d];
+    gemm::rows_block(&mut datt, d, 0, &Dense { a: &da, k: d }, &s.wo_t, false);
+
+    // Attention backward into the tokens' scores and values.
+    let mut dt = vec![0f32; l_len * hg];
+    let mut dv = vec![0f32; l_len * d];
+    let mut d_bias = vec![0f32; hg * lags];
+    let mut dp = vec![0f32; lags];
+    for o in 0..steps {
+        let pos = s0 + o;
+        for h in 0..heads {
+            for q in 0..g {
+                let col = h * g + q;
+                let pr = &p[((o * heads + h) * g + q) * lags..][..lags];
+                let dat = &datt[(o * g + q) * d + h * dh..][..dh];
+                let mut dot = 0f32;
+                for l in 0..lags {
+                    let at = (pos - l) * d + h * dh;
+                    let vr = &v[at..at + dh];
+                    let mut acc = 0f32;
+                    for (x, y) in dat.iter().zip(vr) {
+                        acc += x * y;
+                    }
+                    dp[l] = acc;
+                    dot += pr[l] * acc;
+                    let w = pr[l];
+                    for (gv, &x) in dv[at..at + dh].iter_mut().zip(dat) {
+                        *gv += w * x;
+                    }
+                }
+                let db = &mut d_bias[col * lags..(col + 1) * lags];
+                for l in 0..lags {
+                    let ds = pr[l] * (dp[l] - dot);
+                    db[l] += ds;
+                    dt[(pos - l) * hg + col] += ds;
+                }
+            }
+        }
+    }
+
+    // Back through the token products to the memory and their weights.
+    let mut d_c = vec![0f32; hg];
+    col_sums(&dt, hg, &mut d_c);
+    let mut d_a = vec![0f32; d * hg];
+    gemm::tn_block(
+        &mut d_a,
+        hg,
+        (0, d),
+        memory,
+        d,
+        &dt,
+        hg,
+        &[(0, 0, l_len)],
+        false,
+    );
+    let mut d_bv = vec![0f32; d];
+    col_sums(&dv, d, &mut d_bv);
+    let mut d_wv = vec![0f32; d * d];
+    gemm::tn_block(
+        &mut d_wv,
+        d,
+        (0, d),
+        memory,
+        d,
+        &dv,
+        d,
+        &[(0, 0, l_len)],
+        false,
+    );
+    gemm::rows_block(d_memory, d, 0, &Dense { a: &dt, k: hg }, &s.a_t, false);
+    gemm::rows_block(d_memory, d, 0, &Dense { a: &dv, k: d }, &s.wv_t, true);
+
+    Partial {
+        loss,
+        d_a,
+        d_c,
+        d_wv,
+        d_bv,
+        d_wo,
+        d_bo,
+        d_bias,
+        d_q0,
+        d_gamma_h,
+        d_beta_h,
+        d_wh,
+        d_bh,
+    }
+}
+
+impl BandedTransformer {
+    /// Whether [`fused_loss`](Self::fused_loss) computes this network's step: one decoder
+    /// layer (the design's default). Deeper decoders train through burn.
+    pub(crate) fn fused_fits(&self) -> bool {
+        self.decoder.len() == 1
+    }
+
+    /// The training loss of `x` (`[batch, features, time]`, outputs from `skip`) against
+    /// `targets` (`[batch][steps][2N+1]`, −1 for none), with dropout from `rng`, and its
+    /// surrogate (see the module docs). The network must be on the autodiff device and
+    /// [`fused_fits`](Self::fused_fits).
+    pub(crate) fn fused_loss(
+        &self,
+        x: Tensor<3>,
+        skip: usize,
+        targets: &[i8],
+        mut rng: Option<&mut ModelRng>,
+    ) -> Result<FusedLoss> {
+        let layer = match self.decoder.as_slice() {
+            [layer] => layer,
+            _ => {
+                return Err(ModelError::Config(
+                    "the fused banded step needs exactly one decoder layer".into(),
+                ));
+            }
+        };
+        let [batch, features, time] = x.dims();
+        let encoder = encoder::Encoder::read(self)?;
+        let d = self.embed.weight.dims()[1];
+        let steps = time.saturating_sub(skip);
+        let m = self.input_window - 1;
+        let reach = encoder.reach() + layer.attention.band;
+        // As `encode` does: zeros in front where the stretch has less than M samples of
+        // history, tokens from `reach` positions before the first output step.
+        let pad = m.saturating_sub(skip);
+        let first = pad + skip;
+        if reach > first {
+            return Err(ModelError::Training(format!(
+                "the bands reach {reach} samples back, the input holds {first} before its first step"
+            )));
+        }
+        let start = first - reach;
+        let n0 = pad + time - start;
+        let mem_len = n0 - encoder.reach();
+        let window = 2 * self.target_half + 1;
+        if targets.len() != batch * steps * window {
+            return Err(ModelError::Training(format!(
+                "{} targets for a batch of {batch} × {steps} steps × {window} offsets",
+                targets.len()
+            )));
+        }
+        let count = targets.iter().filter(|&&y| y >= 0).count();
+        let attn = &layer.attention;
+        let heads = attn.heads;
+        let dh = d / heads;
+        let lags = attn.band + 1;
+        let [g, _] = self.queries.dims();
+        let classes = self.n_classes;
+        let pc = self.offsets_per_query * classes;
+        if mem_len < steps + attn.band {
+            return Err(ModelError::Training(format!(
+                "memory of {mem_len} positions for {steps} steps and a band of {}",
+                attn.band
+            )));
+        }
+
+        // Dropout masks, in the burn path's order: the embedding, each encoder layer's
+        // attention and feed-forward block (over that layer's input positions), the decoder's
+        // attention, the head's norm.
+        let keep = (1.0 - self.dropout) as f32;
+        let layer_lens: Vec<usize> = encoder
+            .bands()
+            .scan(n0, |n, r| {
+                let here = *n;
+                *n -= r;
+                Some(here)
+            })
+            .collect();
+        let drawn = match rng.as_deref_mut() {
+            Some(rng) if self.dropout > 0.0 => {
+                let embed = keep_flags(batch * n0 * d, keep, rng);
+                let layers: Vec<(Vec<u8>, Vec<u8>)> = layer_lens
+                    .iter()
+                    .map(|&n| {
+                        let a = keep_flags(batch * n * d, keep, rng);
+                        (a, keep_flags(batch * n * d, keep, rng))
+                    })
+                    .collect();
+                let a = keep_flags(batch * mem_len * g * d, keep, rng);
+                let h = keep_flags(batch * steps * g * d, keep, rng);
+                Some((embed, layers, a, h))
+            }
+            _ => None,
+        };
+        let (mask_a, mask_h) = match &drawn {
+            Some((_, _, a, h)) => (Some(a.as_slice()), Some(h.as_slice())),
+            None => (None, None),
+        };
+        let encoder_masks = |b: usize| encoder::Masks {
+            embed: drawn
+                .as_ref()
+                .map(|(e, _, _, _)| &e[b * n0 * d..(b + 1) * n0 * d]),
+            layers: layer_lens
+                .iter()
+                .enumerate()
+                .map(|(l, &n)| match &drawn {
+                    Some((_, layers, _, _)) => (
+                        Some(&layers[l].0[b * n * d..(b + 1) * n * d]),
+                        Some(&layers[l].1[b * n * d..(b + 1) * n * d]),
+                    ),
+                    None => (None, None),
+                })
+                .collect(),
+            scale: 1.0 / keep,
+        };
+        // Each batch element's input, channels-last, zeros before the stretch.
+        let xv = values(x, "the input")?;
+        let input = |b: usize| {
+            let mut v = vec![0f32; n0 * features];
+            for p in 0..n0 {
+                let Some(t) = (start + p).checked_sub(pad) else {
+                    continue;
+                };
+                for f in 0..features {
+                    v[p * features + f] = xv[(b * features + f) * time + t];
+                }
+            }
+            v
+        };
+
+        // Parameters.
+        let q0 = values(self.queries.val(), "the decoder queries")?;
+        let gamma_q = values(layer.norm.gamma.val(), "the decoder norm")?;
+        let beta_q = optional(layer.norm.beta.as_ref().map(|b| b.val()), d, "norm")?;
+        let linear = |l: &burn::nn::Linear, what: &str| -> Result<(Vec<f32>, Vec<f32>)> {
+            let w = values(l.weight.val(), what)?;
+            let n = l.weight.dims()[1];
+            let b = optional(l.bias.as_ref().map(|b| b.val()), n, what)?;
+            Ok((w, b))
+        };
+        let (wq, bq) = linear(&attn.query, "the decoder's query projection")?;
+        let (wk, bk) = linear(&attn.key, "the decoder's key projection")?;
+        let (wv, bv) = linear(&attn.value, "the decoder's value projection")?;
+        let (wo, bo) = linear(&attn.output, "the decoder's output projection")?;
+        let lag_bias = values(attn.lag_bias.val(), "the decoder's lag bias")?;
+        let gamma_h = values(self.head_norm.gamma.val(), "the head norm")?;
+        let beta_h = optional(self.head_norm.beta.as_ref().map(|b| b.val()), d, "norm")?;
+        let (wh, bh) = linear(&self.head, "the head")?;
+
+        // The queries' constant half: normalised, projected, and folded into the keys.
+        let (qhat, qrstd) = norm_rows(&q0, d);
+        let qn: Vec<f32> = qhat
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x * gamma_q[i % d] + beta_q[i % d])
+            .collect();
+        let att_scale = 1.0 / (dh as f32).sqrt();
+        let mut qp = vec![0f32; g * d];
+        gemm::rows_block(&mut qp, d, 0, &Dense { a: &qn, k: d }, &wq, false);
+        for row in qp.chunks_exact_mut(d) {
+            for (x, b) in row.iter_mut().zip(&bq) {
+                *x = (*x + b) * att_scale;
+            }
+        }
+        let hg = heads * g;
+        let mut a = vec![0f32; d * hg];
+        let mut c = vec![0f32; hg];
+        for h in 0..heads {
+            for q in 0..g {
+                let col = h * g + q;
+                let qv = &qp[q * d + h * dh..][..dh];
+                for i in 0..d {
+                    let kr = &wk[i * d + h * dh..][..dh];
+                    a[i * hg + col] = kr.iter().zip(qv).map(|(x, y)| x * y).sum();
+                }
+                c[col] = bk[h * dh..(h + 1) * dh]
+                    .iter()
+                    .zip(qv)
+                    .map(|(x, y)| x * y)
+                    .sum();
+            }
+        }
+        let shared = Shared {
+            d,
+            heads,
+            dh,
+            queries: g,
+            lags,
+            pc,
+            window,
+            classes,
+            mem_len,
+            steps,
+            scale: 1.0 / keep,
+            a_t: transpose(&a, d, hg),
+            a,
+            c,
+            wv_t: transpose(&wv, d, d),
+            wv,
+            bv,
+            wo_t: transpose(&wo, d, d),
+            wo,
+            bo,
+            lag_bias,
+            q0: q0.clone(),
+            gamma_h,
+            beta_h,
+            wh_t: transpose(&wh, d, pc),
+            wh,
+            bh,
+        };
+
+        // Every batch element on its own, threads over contiguous runs of them; their
+        // gradients are added in batch order.
+        let inv_count = if count == 0 { 0.0 } else { 1.0 / count as f32 };
+        let n_threads = threads().clamp(1, batch.max(1));
+        let per = batch.div_ceil(n_threads).max(1);
+        let (shared, encoder_ref) = (&shared, &encoder);
+        let run = |b: usize| {
+            gemm::dispatch(ElementOp {
+                s: shared,
+                encoder: encoder_ref,
+                input: input(b),
+                encoder_masks: encoder_masks(b),
+                targets: &targets[b * steps * window..(b + 1) * steps * window],
+                mask_a: mask_a.map(|m| &m[b * mem_len * g * d..(b + 1) * mem_len * g * d]),
+                mask_h: mask_h.map(|m| &m[b * steps * g * d..(b + 1) * steps * g * d]),
+                inv_count,
+            })
+        };
+        let parts: Vec<(Partial, encoder::EncoderGrad)> = std::thread::scope(|scope| {
+            let run = &run;
+            let handles: Vec<_> = (0..batch)
+                .step_by(per)
+                .map(|b0| {
+                    scope.spawn(move || (b0..(b0 + per).min(batch)).map(run).collect::<Vec<_>>())
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("a batch element's thread panicked"))
+                .collect()
+        });
+        let mut parts = parts.into_iter();
+        let Some((mut total, mut enc)) = parts.next() else {
+            return Err(ModelError::Training("an empty batch".into()));
+        };
+        for (part, e) in parts {
+            total.add(&part);
+            enc.add(&e);
+        }
+        let mean = if count == 0 {
+            0.0
+        } else {
+            total.loss / count as f64
+        };
+        // Without targets every gradient is zero and AdamW still steps (its weight decay), as
+        // on the burn path.
+        if !mean.is_finite() {
+            return Ok(FusedLoss {
+                mean,
+                surrogate: None,
+            });
+        }
+
+        // Back through A and c to W_k, b_k and the projected queries.
+        let mut d_wk = vec![0f32; d * d];
+        let mut d_bk = vec![0f32; d];
+        let mut d_qp = vec![0f32; g * d];
+        for h in 0..heads {
+            for q in 0..g {
+                let col = h * g + q;
+                for k in 0..dh {
+                    let j = h * dh + k;
+                    let mut acc = total.d_c[col] * bk[j];
+                    for i in 0..d {
+                        let dai = total.d_a[i * hg + col];
+                        d_wk[i * d + j] += dai * qp[q * d + j];
+                        acc += dai * wk[i * d + j];
+                    }
+                    d_qp[q * d + j] = acc;
+                    d_bk[j] += total.d_c[col] * qp[q * d + j];
+                }
+            }
+        }
+        // qp = (qn W_q + b_q) · scale.
+        for x in d_qp.iter_mut() {
+            *x *= att_scale;
+        }
+        let mut d_wq = vec![0f32; d * d];
+        gemm::tn_block(&mut d_wq, d, (0, d), &qn, d, &d_qp, d, &[(0, 0, g)], false);
+        let mut d_bq = vec![0f32; d];
+        col_sums(&d_qp, d, &mut d_bq);
+        let mut d_qn = vec![0f32; g * d];
+        let wq_t = transpose(&wq, d, d);
+        gemm::rows_block(&mut d_qn, d, 0, &Dense { a: &d_qp, k: d }, &wq_t, false);
+        // The queries' norm, then the residual path.
+        let mut d_gamma_q = vec![0f32; d];
+        let mut d_beta_q = vec![0f32; d];
+        let mut d_q = total.d_q0.clone();
+        for q in 0..g {
+            let row = &mut d_qn[q * d..(q + 1) * d];
+            let xh = &qhat[q * d..(q + 1) * d];
+            for j in 0..d {
+                d_gamma_q[j] += row[j] * xh[j];
+                d_beta_q[j] += row[j];
+                row[j] *= gamma_q[j];
+            }
+            norm_row_backward(row, xh, qrstd[q]);
+            for j in 0..d {
+                d_q[q * d + j] += row[j];
+            }
+        }
+
+        // The surrogate: every parameter times its gradient.
+        let mut terms = Vec::new();
+        norm_terms(&mut terms, &layer.norm, d_gamma_q, d_beta_q);
+        linear_terms(&mut terms, &attn.query, d_wq, d_bq);
+        linear_terms(&mut terms, &attn.key, d_wk, d_bk);
+        linear_terms(&mut terms, &attn.value, total.d_wv, total.d_bv);
+        linear_terms(&mut terms, &attn.output, total.d_wo, total.d_bo);
+        terms.push(term(attn.lag_bias.val(), total.d_bias));
+        norm_terms(&mut terms, &self.head_norm, total.d_gamma_h, total.d_beta_h);
+        linear_terms(&mut terms, &self.head, total.d_wh, total.d_bh);
+        linear_terms(&mut terms, &self.embed, enc.embed.w, enc.embed.b);
+        for (l, g) in self.encoder.iter().zip(enc.layers) {
+            let a = &l.attention;
+            norm_terms(
+                &mut terms,
+                &l.norm_attention,
+                g.norm_attention.gamma,
+                g.norm_attention.beta,
+            );
+            linear_terms(&mut terms, &a.query, g.query.w, g.query.b);
+            linear_terms(&mut terms, &a.key, g.key.w, g.key.b);
+            linear_terms(&mut terms, &a.value, g.value.w, g.value.b);
+            linear_terms(&mut terms, &a.output, g.output.w, g.output.b);
+            terms.push(term(a.lag_bias.val(), g.lag_bias));
+            norm_terms(&mut terms, &l.norm_ff, g.norm_ff.gamma, g.norm_ff.beta);
+            linear_terms(&mut terms, &l.ff.linear_inner, g.inner.w, g.inner.b);
+            linear_terms(&mut terms, &l.ff.linear_outer, g.outer.w, g.outer.b);
+        }
+        norm_terms(
+            &mut terms,
+            &self.encoder_norm,
+            enc.norm.gamma,
+            enc.norm.beta,
+        );
+        let sur = term(self.queries.val(), d_q);
+        Ok(FusedLoss {
+            mean,
+            surrogate: Some(terms.into_iter().fold(sur, |a, b| a + b)),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::tensor::Gradients;
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+    use crate::loss::window_cross_entropy;
+    use crate::transformer::testing::{small, values as read};
+    use crate::transformer::{TransformerDesign, TransformerNet};
+
+    /// Every float parameter's gradient, in the module's visiting order.
+    struct Collect<'a> {
+        grads: &'a Gradients,
+        out: Vec<Vec<f32>>,
+    }
+
+    impl ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+            self.out
+                .push(p.val().grad(self.grads).map(read).unwrap_or_default());
+        }
+    }
+
+    fn gradients(net: &BandedTransformer, grads: &Gradients) -> Vec<Vec<f32>> {
+        let mut c = Collect {
+            grads,
+            out: Vec::new(),
+        };
+        net.visit(&mut c);
+        c.out
+    }
+
+    fn banded(dropout: f64, decoder_layers: usize) -> BandedTransformer {
+        let cfg = small(Some(TransformerDesign::Banded), 2)
+            .with_decoder_layers(decoder_layers)
+            .with_dropout(dropout);
+        match cfg
+            .init_seeded(&Device::flex().autodiff(), 1)
+            .expect("valid")
+        {
+            TransformerNet::Banded(n) => n,
+            TransformerNet::PerWindow(_) => panic!("asked for the banded design"),
+        }
+    }
+
+    /// Inputs `[batch, 2, time]` and targets `[batch][time − skip][7]` (about a sixth missing).
+    fn case(batch: usize, time: usize, skip: usize, seed: u64) -> (Tensor<3>, Vec<i8>) {
+        let mut rng = ModelRng::seed_from_u64(seed);
+        let x: Vec<f32> = (0..batch * 2 * time)
+            .map(|_| rng.random_range(-1.5f32..1.5))
+            .collect();
+        let targets = (0..batch * (time - skip) * 7)
+            .map(|_| rng.random_range(-1i8..5).min(2))
+            .collect();
+        let x = Tensor::<3>::from_data(
+            TensorData::new(x, [batch, 2, time]),
+            &Device::flex().autodiff(),
+        );
+        (x, targets)
+    }
+
+    fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        crate::testutil::max_diff(a, b) / scale
+    }
+
+    /// The fused decoder, head and loss give burn's loss and every parameter's gradient (the
+    /// encoder's through the memory), with the same dropout masks from the same seed, for
+    /// stretches with and without zeros in front, and draw exactly as many random numbers.
+    #[test]
+    fn the_fused_step_equals_burns_loss_and_gradients() {
+        for (dropout, time, skip) in [(0.0, 30, 8), (0.3, 30, 8), (0.3, 25, 3), (0.2, 20, 0)] {
+            let what = format!("dropout {dropout}, time {time}, skip {skip}");
+            let net = banded(dropout, 1);
+            assert!(net.fused_fits());
+            let (x, targets) = case(3, time, skip, 11);
+
+            let mut rng = ModelRng::seed_from_u64(5);
+            let logits = net.forward_tail(x.clone(), skip, Some(&mut rng));
+            let dims = logits.dims();
+            let want = window_cross_entropy(&read(logits.clone()), &targets, 3, true);
+            let g = Tensor::<4>::from_data(
+                TensorData::new(want.grad.clone().expect("grad"), dims),
+                &logits.device(),
+            );
+            let want_grads = gradients(&net, &(logits * g).sum().backward());
+            let want_next: u64 = rng.random();
+
+            let mut rng = ModelRng::seed_from_u64(5);
+            let got = net
+                .fused_loss(x, skip, &targets, Some(&mut rng))
+                .expect("fused");
+            assert!(
+                (got.mean - want.mean()).abs() < 1e-5,
+                "{what}: loss {} vs {}",
+                got.mean,
+                want.mean()
+            );
+            assert_eq!(
+                rng.random::<u64>(),
+                want_next,
+                "{what}: random draws differ"
+            );
+            let sur = got.surrogate.expect("targets");
+            let got_grads = gradients(&net, &sur.backward());
+            assert_eq!(got_grads.len(), want_grads.len());
+            for (i, (g, w)) in got_grads.iter().zip(&want_grads).enumerate() {
+                assert!(
+                    w.iter().any(|&v| v != 0.0),
+                    "{what}: burn's gradient of parameter {i} is all zero"
+                );
+                let d = rel_diff(g, w);
+                assert!(d < 1e-4, "{what}: parameter {i} off by {d} (relative)");
+            }
+        }
+    }
+
+    /// Two decoder layers do not fit the fused step, and it says so instead of computing
+    /// something else.
+    #[test]
+    fn a_deeper_decoder_is_refused() {
+        let net = banded(0.1, 2);
+        assert!(!net.fused_fits());
+        let (x, targets) = case(1, 20, 8, 3);
+        let err = net
+            .fused_loss(x, 8, &targets, None)
+            .err()
+            .expect("two decoder layers");
+        assert!(err.to_string().contains("one decoder layer"), "{err}");
+    }
+
+    /// Targets that do not match the batch are an error naming the shapes.
+    #[test]
+    fn mismatched_targets_are_an_error() {
+        let net = banded(0.1, 1);
+        let (x, targets) = case(2, 20, 8, 3);
+        let err = net
+            .fused_loss(x, 8, &targets[1..], None)
+            .err()
+            .expect("short targets");
+        assert!(
+            err.to_string().contains("targets for a batch of 2"),
+            "{err}"
+        );
+    }
+}
