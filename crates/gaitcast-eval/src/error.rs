@@ -100,6 +100,11 @@ pub enum EvalError {
         source: Box<EvalError>,
     },
 
+    /// Two models to be compared over users have no user in common (both scored), so nothing can
+    /// be paired; `a` and `b` are the models' names.
+    #[error("no user has both a {a} and a {b} value")]
+    NoPairs { a: String, b: String },
+
     /// No offset of a curve has a defined value for every user, so δ cannot be chosen.
     #[error("{what}: no offset has a defined AUROC for all {n_curves} curve(s)")]
     NoEligibleOffset { what: &'static str, n_curves: usize },

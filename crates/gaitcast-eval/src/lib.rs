@@ -9,6 +9,8 @@
 //! - [`wilcoxon`](mod@wilcoxon): the paired signed-rank test, mirroring `scipy.stats.wilcoxon`;
 //! - [`ci`]: Student-t and percentile-bootstrap confidence intervals of a mean;
 //! - [`multitest`]: Holm's step-down adjustment of a family of p-values, as statsmodels;
+//! - [`paired`]: two models' user-level values paired by user, a declared comparison's test in
+//!   its declared direction and Holm over the declared family (the headline and the report);
 //! - [`probs`]: softmax and argmax over rows.
 //!
 //! Score matrices are flat row-major `&[f32]` with an explicit `n_classes`, or arrays of rows
@@ -35,6 +37,7 @@ pub mod confusion;
 pub mod error;
 pub mod multitest;
 pub mod offsets;
+pub mod paired;
 pub mod probs;
 pub mod wilcoxon;
 
@@ -52,6 +55,7 @@ pub use offsets::{
     Delta, delta_from_curves, macro_curve, mean_curve, offset_labels, per_offset_auroc,
     repeat_current_auroc, select_delta, target_window_auroc,
 };
+pub use paired::{Paired, PairedTest, declared_test, holm_declared, paired_by_user};
 pub use probs::{argmax, argmax_rows, softmax, softmax_rows};
 pub use wilcoxon::{
     Alternative, WilcoxonMethod, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, wilcoxon,

@@ -18,9 +18,10 @@
 //! - **AUROC per user** — users as rows, models as columns (each user's seeds averaged), mean and
 //!   95 % Student-t interval over users ([`gaitcast_eval::mean_ci`]), the spread over seeds when
 //!   there are several; the **declared comparisons** ([`ExperimentData::comparisons`]), each a
-//!   paired Wilcoxon signed-rank test ([`gaitcast_eval::wilcoxon()`]) in its declared direction
-//!   with n, method, statistic, p and the Holm-adjusted p over the declared set
-//!   ([`gaitcast_eval::holm`]); every other pair of models two-sided and labelled exploratory;
+//!   paired Wilcoxon signed-rank test in its declared direction ([`gaitcast_eval::declared_test`],
+//!   which the quickstart's headline uses too) with n, method, statistic, p and the
+//!   Holm-adjusted p over the declared set ([`gaitcast_eval::holm_declared`]); every other pair
+//!   of models two-sided and labelled exploratory;
 //! - **confusion matrices** per model (the paper's Fig. 4): row-normalised fractions and counts,
 //!   shaded by the fraction;
 //! - **AUROC over the target window** (Fig. 5): every model solid, the "repeat the estimate at

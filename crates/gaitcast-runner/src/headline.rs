@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-use gaitcast_eval::{Alternative, WilcoxonOptions, holm, mean_ci, wilcoxon};
+use gaitcast_eval::{Alternative, declared_test, holm_declared, mean_ci};
 use gaitcast_registry::Registry;
 use gaitcast_report::{CurveKind, ExperimentData};
 
@@ -230,8 +230,9 @@ pub fn from_report(data: &ExperimentData, suit: Option<SuitLine>) -> Headline {
     headline
 }
 
-/// The declared comparisons as the report tests them: per user the seed mean, paired over the
-/// users both models scored, Wilcoxon in the declared direction, Holm over the declared list.
+/// The declared comparisons as the report tests them, through the same functions
+/// ([`declared_test`], [`holm_declared`]): per user the seed mean, paired over the users both
+/// models scored, Wilcoxon in the declared direction, Holm over the declared list.
 fn declared_tests(
     data: &ExperimentData,
     auroc: &BTreeMap<(&str, &str), f64>,
@@ -259,39 +260,9 @@ fn declared_tests(
                 .collect();
             &other
         };
-        let mut all: Vec<&str> = users.iter().map(String::as_str).collect();
-        for (_, u) in values.keys() {
-            if !all.contains(u) {
-                all.push(u);
-            }
-        }
-        let pairs: Vec<(f64, f64)> = all
-            .iter()
-            .filter_map(|u| {
-                Some((
-                    *values.get(&(c.model.as_str(), *u))?,
-                    *values.get(&(c.against.as_str(), *u))?,
-                ))
-            })
-            .collect();
-        let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
-        let n = pairs.len();
-        let test = if n == 0 {
-            Err(format!(
-                "no user has both a {} and a {} value",
-                c.model, c.against
-            ))
-        } else {
-            wilcoxon(
-                &x,
-                &y,
-                &WilcoxonOptions {
-                    alternative: c.alternative,
-                    ..Default::default()
-                },
-            )
-            .map_err(|e| e.to_string())
-        };
+        let t = declared_test(values, users, &c.model, &c.against, c.alternative);
+        let n = t.paired.len();
+        let test = t.result.map_err(|e| e.to_string());
         let sides = if c.alternative == Alternative::TwoSided {
             2.0
         } else {
@@ -304,7 +275,7 @@ fn declared_tests(
             metric: c.metric.clone(),
             offset: c.offset,
             n,
-            higher: pairs.iter().filter(|(a, b)| a > b).count(),
+            higher: t.paired.x_higher(),
             statistic: test.as_ref().ok().map(|t| t.statistic),
             p: test.as_ref().ok().map(|t| t.p_value),
             p_holm: 1.0,
@@ -312,9 +283,9 @@ fn declared_tests(
             note: test.err(),
         });
     }
-    // The family is the declared list; a test that could not run counts as p = 1.
-    let family: Vec<f64> = lines.iter().map(|l| l.p.unwrap_or(1.0)).collect();
-    if let Ok(adjusted) = holm(&family) {
+    // The family is the declared list; a test that could not run counts as p = 1 there.
+    let family: Vec<Option<f64>> = lines.iter().map(|l| l.p).collect();
+    if let Ok(adjusted) = holm_declared(&family) {
         for (l, a) in lines.iter_mut().zip(adjusted) {
             l.p_holm = a;
         }

@@ -11,10 +11,12 @@
 
 use std::collections::BTreeMap;
 
-use gaitcast_eval::{Alternative, WilcoxonMethodUsed, WilcoxonOptions, holm, mean_ci, wilcoxon};
+use gaitcast_eval::{
+    Alternative, WilcoxonMethodUsed, WilcoxonOptions, holm, mean_ci, paired_by_user, wilcoxon,
+};
 use serde::Serialize;
 
-use super::stats::{paired, per_seed, seed_means};
+use super::stats::{per_seed, seed_means};
 use super::{LEVEL, push_unique};
 use crate::compare::{CompareData, SweepData, SweepVariant};
 use crate::error::{ReportError, Result};
@@ -214,31 +216,17 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
     let mut ps = Vec::new();
     for (i, a) in labels.iter().enumerate() {
         for b in &labels[i + 1..] {
-            let both: Vec<&String> = users
-                .iter()
-                .filter(|u| score(a, u).is_some() && score(b, u).is_some())
-                .collect();
-            let pairs = paired(&scores, &users, a, b);
-            let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+            let pairs = paired_by_user(&scores, &users, a, b);
             let mut row = TestRow {
                 a: a.clone(),
                 b: b.clone(),
                 sign,
                 n_users: pairs.len(),
-                users: both
-                    .iter()
-                    .map(|u| u.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                users: pairs.users.join(", "),
                 n: DASH.to_owned(),
-                mean_diff: if pairs.is_empty() {
-                    DASH.to_owned()
-                } else {
-                    fixed(
-                        pairs.iter().map(|(p, q)| p - q).sum::<f64>() / pairs.len() as f64,
-                        3,
-                    )
-                },
+                mean_diff: pairs
+                    .mean_difference()
+                    .map_or_else(|| DASH.to_owned(), |d| fixed(d, 3)),
                 method: String::new(),
                 statistic: DASH.to_owned(),
                 statistic_raw: String::new(),
@@ -252,8 +240,8 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
                 Err(format!("no user was scored by both {a} and {b}"))
             } else {
                 wilcoxon(
-                    &x,
-                    &y,
+                    &pairs.x,
+                    &pairs.y,
                     &WilcoxonOptions {
                         alternative: data.alternative,
                         ..Default::default()

@@ -1,6 +1,7 @@
 //! The view model's statistics, apart from its shaping: user-level values (each user's seeds
-//! or runs averaged first, the user being the unit of inference), pairing of two models' users,
-//! and means with their 95 % Student-t interval.
+//! or runs averaged first, the user being the unit of inference) and means with their 95 %
+//! Student-t interval. Pairing two models' users and the declared tests are
+//! [`gaitcast_eval::paired`]'s, shared with the quickstart's headline.
 
 use std::collections::BTreeMap;
 
@@ -62,24 +63,6 @@ pub(super) fn seed_means<'a>(per: &PerSeed<'a>) -> BTreeMap<(&'a str, &'a str), 
             v.iter()
                 .all(|x| x.is_finite())
                 .then(|| (*k, v.iter().sum::<f64>() / v.len() as f64))
-        })
-        .collect()
-}
-
-/// The users both models have a user-level value for, as `(x, y)` pairs in user order.
-pub(super) fn paired(
-    values: &BTreeMap<(&str, &str), f64>,
-    users: &[String],
-    a: &str,
-    b: &str,
-) -> Vec<(f64, f64)> {
-    users
-        .iter()
-        .filter_map(|u| {
-            Some((
-                *values.get(&(a, u.as_str()))?,
-                *values.get(&(b, u.as_str()))?,
-            ))
         })
         .collect()
 }
@@ -183,22 +166,6 @@ mod tests {
         let twice = [("tcn", "u1", Some(0), 0.9), ("tcn", "u1", Some(0), 0.8)];
         let err = per_seed(twice.into_iter(), "user_auroc").expect_err("duplicate");
         assert!(err.to_string().contains("two scores"), "{err}");
-    }
-
-    #[test]
-    fn pairs_keep_the_users_both_models_have_in_user_order() {
-        let values: BTreeMap<(&str, &str), f64> = [
-            (("a", "u1"), 0.9),
-            (("b", "u1"), 0.8),
-            (("a", "u2"), 0.7),
-            (("b", "u3"), 0.6),
-            (("a", "u4"), 0.5),
-            (("b", "u4"), 0.4),
-        ]
-        .into_iter()
-        .collect();
-        let users: Vec<String> = ["u4", "u1", "u2", "u3"].map(String::from).to_vec();
-        assert_eq!(paired(&values, &users, "a", "b"), [(0.5, 0.4), (0.9, 0.8)]);
     }
 
     #[test]

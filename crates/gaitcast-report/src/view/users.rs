@@ -3,12 +3,13 @@
 //! the exploratory two-sided pairs.
 
 use gaitcast_eval::{
-    Alternative, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, holm, wilcoxon,
+    Alternative, EvalError, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, declared_test,
+    holm_declared, paired_by_user, wilcoxon,
 };
 use serde::Serialize;
 
 use super::push_unique;
-use super::stats::{PerSeed, mean_and_ci, paired, per_seed, seed_means};
+use super::stats::{PerSeed, mean_and_ci, per_seed, seed_means};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, p_value};
 use crate::input::ExperimentData;
@@ -237,43 +238,25 @@ fn declared_tests(
                 "metric_scores",
             )?)
         };
-        let mut all_users: Vec<String> = users.to_vec();
-        for (_, u) in values.keys() {
-            push_unique(&mut all_users, u);
-        }
-        let pairs = paired(&values, &all_users, &c.model, &c.against);
-        let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
-        let mean_diff = if pairs.is_empty() {
-            dash()
-        } else {
-            fixed(
-                pairs.iter().map(|(a, b)| a - b).sum::<f64>() / pairs.len() as f64,
-                3,
-            )
-        };
+        let t = declared_test(&values, users, &c.model, &c.against, c.alternative);
+        let mean_diff = t
+            .paired
+            .mean_difference()
+            .map_or_else(dash, |d| fixed(d, 3));
         let (alternative, sign) = match c.alternative {
             Alternative::Greater => ("greater", ">"),
             Alternative::Less => ("less", "<"),
             Alternative::TwoSided => ("two-sided", "\u{2260}"),
         };
-        let test = if pairs.is_empty() {
-            Err(format!(
+        let test = match t.result {
+            Err(EvalError::NoPairs { .. }) => Err(format!(
                 "no user has both a {} and a {} value of {} at offset {}",
                 c.model, c.against, c.metric, c.offset
-            ))
-        } else {
-            wilcoxon(
-                &x,
-                &y,
-                &WilcoxonOptions {
-                    alternative: c.alternative,
-                    ..Default::default()
-                },
-            )
-            .map_err(|e| e.to_string())
+            )),
+            r => r.map_err(|e| e.to_string()),
         };
         ps.push(test.as_ref().ok().map(|t| t.p_value));
-        let mut cells = TestCells::new(pairs.len(), mean_diff);
+        let mut cells = TestCells::new(t.paired.len(), mean_diff);
         match test {
             Ok(t) => {
                 let name = if c.alternative == Alternative::TwoSided {
@@ -299,8 +282,8 @@ fn declared_tests(
     }
     // The family is the declared set: a test that could not be computed still counts, as p = 1,
     // so that a missing result never makes the others look stronger.
-    let family: Vec<f64> = ps.iter().map(|p| p.unwrap_or(1.0)).collect();
-    let adjusted = holm(&family).map_err(|e| ReportError::invalid("comparisons", e.to_string()))?;
+    let adjusted =
+        holm_declared(&ps).map_err(|e| ReportError::invalid("comparisons", e.to_string()))?;
     for (row, a) in rows.iter_mut().zip(adjusted) {
         row.p_holm = p_value(a);
         row.p_holm_raw = a.to_string();
@@ -400,17 +383,12 @@ pub(super) fn user_table(
             if is_declared(a, b) {
                 continue;
             }
-            let pairs = paired(&scores, &users, a, b);
-            if pairs.is_empty() {
+            let pairs = paired_by_user(&scores, &users, a, b);
+            let Some(mean_diff) = pairs.mean_difference() else {
                 continue;
-            }
-            let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
-            let mean_diff = fixed(
-                pairs.iter().map(|(p, q)| p - q).sum::<f64>() / pairs.len() as f64,
-                3,
-            );
-            let mut cells = TestCells::new(pairs.len(), mean_diff);
-            match wilcoxon(&x, &y, &WilcoxonOptions::default()) {
+            };
+            let mut cells = TestCells::new(pairs.len(), fixed(mean_diff, 3));
+            match wilcoxon(&pairs.x, &pairs.y, &WilcoxonOptions::default()) {
                 Ok(t) => cells.ran(&t, format_rank(t.statistic)),
                 Err(e) => cells.note = e.to_string(),
             }
