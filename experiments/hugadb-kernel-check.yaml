@@ -1,15 +1,19 @@
-# Issue 14's check that the fused TCN training kernel leaves the results where burn's autodiff
-# puts them: the headline TCN recipe (hugadb-current-time's, unchanged) trained twice on the
-# HuGaDB fold that holds out p01, seed 0 -- once with the fused step (`tcn`, the default kernel:
-# these are runs of hugadb-current-time, same ids) and once through burn's autodiff
-# (`tcn-burn`, `train-kernel: burn`: runs of their own). Same seed, same crops, shuffles,
-# augmentation and dropout masks; the two differ only by float rounding in the sums, which
-# early stopping may amplify. The check: AUROC at k and across the target window within 0.005.
+# Issue 14's check that the fused training kernels leave the results where burn's autodiff
+# puts them, on the HuGaDB fold that holds out p01, seed 0:
+# - the headline TCN recipe (hugadb-current-time's, unchanged) trained twice -- once with the
+#   fused step (`tcn`, the default kernel: these are runs of hugadb-current-time, same ids) and
+#   once through burn's autodiff (`tcn-burn`, `train-kernel: burn`: runs of their own);
+# - the banded Transformer (one decoder layer, batch 32 x 512, exactly 6 epochs) trained with
+#   its fused step (`transformer-banded`, the default kernel) and through burn's autodiff
+#   (`transformer-banded-burn`).
+# Same seed, same crops, shuffles, augmentation and dropout masks; each pair differs only by
+# float rounding in the sums, which early stopping may amplify. The check: AUROC at k and
+# across the target window within 0.005.
 # p01 is the first user in id order, fixed before any result of this file was seen.
 name: hugadb-kernel-check
 description: >-
-  The fused TCN training kernel against burn's autodiff: hugadb-current-time's TCN on the
-  leave-one-user-out fold holding out p01, seed 0, trained with each kernel.
+  The fused training kernels against burn's autodiff: hugadb-current-time's TCN and the banded
+  Transformer on the leave-one-user-out fold holding out p01, seed 0, trained with each kernel.
 dataset:
   path: data/hugadb-v1
   features: [left_thigh_angle, right_thigh_angle]
@@ -42,6 +46,23 @@ models:
     epochs: 20
     min-epochs: 6
     patience: 4
+    validation: { share: 0.2 }
+    augment: { offset-deg: 5.0, gain: 0.1 }
+  transformer-banded:
+    arch: transformer
+    design: banded
+    lr: 1.0e-3
+    epochs: 6
+    min-epochs: 6
+    validation: { share: 0.2 }
+    augment: { offset-deg: 5.0, gain: 0.1 }
+  transformer-banded-burn:
+    arch: transformer
+    design: banded
+    train-kernel: burn
+    lr: 1.0e-3
+    epochs: 6
+    min-epochs: 6
     validation: { share: 0.2 }
     augment: { offset-deg: 5.0, gain: 0.1 }
 protocol: cross-validation

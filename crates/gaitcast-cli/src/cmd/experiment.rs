@@ -147,6 +147,11 @@ pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
         }
     }
     let (total, _) = e.total_s();
+    if total <= 0.0 {
+        // Nothing measured to go by (a fresh registry): no figure rather than a zero.
+        println!("  total: not estimated, this registry has no finished run of these architectures");
+        return Ok(());
+    }
     println!(
         "  total {} of run time as measured (at --jobs N on N free cores about 1/N of it){}",
         duration(total),
