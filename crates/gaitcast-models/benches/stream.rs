@@ -15,33 +15,17 @@
 //! machine's load falls on all of them alike) and fast / reference; then the batch pass per
 //! sample. Nothing here is asserted.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use criterion::{BenchmarkId, Criterion, Throughput};
 use gaitcast_data::Sequence;
-use gaitcast_data::synth::{SynthConfig, generate};
-use gaitcast_models::stream::timing::{side_by_side, untrained_paper_tcn};
+use gaitcast_models::stream::timing::side_by_side;
 use gaitcast_models::stream::{ReferenceStreamer, StreamKernel};
-use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
+use gaitcast_models::{TcnStreamer, TrainedModel};
 
-const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
-
-fn paper_tcn() -> TrainedModel {
-    let norm = Normalization {
-        mean: vec![0.0, 0.0],
-        std: vec![20.0, 20.0],
-    };
-    untrained_paper_tcn(&FEATURES.map(String::from), norm, 0).expect("the paper's TCN")
-}
-
-/// One synthetic walking sequence (its thigh angles are the inputs).
-fn sequence() -> Sequence {
-    generate(&SynthConfig::default())
-        .expect("synthetic data")
-        .into_iter()
-        .max_by_key(|s| s.len())
-        .expect("a sequence")
-}
+// The paper's TCN, the synthetic walk and `main`'s run, shared with the suit pipeline's bench.
+mod common;
+use common::FEATURES;
 
 fn samples(seq: &Sequence) -> Vec<[f32; 2]> {
     let cols: Vec<&[f32]> = FEATURES
@@ -142,13 +126,5 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
 }
 
 fn main() {
-    let model = paper_tcn();
-    let seq = sequence();
-    let mut c = Criterion::default()
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
-    bench(&mut c, &model, &seq);
-    c.final_summary();
-    ratio(&model, &seq);
+    common::run(&common::walking_sequence(), bench, ratio);
 }

@@ -14,31 +14,19 @@
 //! timed alone; they take turns, 20 rounds of 1,000 pushes) and the pipeline's cost over the
 //! TCN's. Nothing here is asserted.
 
-use std::time::Duration;
-
 use criterion::{Criterion, Throughput};
-use gaitcast_data::synth::{SynthConfig, generate};
 use gaitcast_models::stream::ReferenceStreamer;
-use gaitcast_models::stream::timing::{side_by_side, untrained_paper_tcn};
-use gaitcast_models::{Normalization, TcnStreamer, TrainedModel};
+use gaitcast_models::stream::timing::side_by_side;
+use gaitcast_models::{TcnStreamer, TrainedModel};
 use gaitcast_suit::{Pipeline, PipelineConfig, Sample, samples_from_sequence};
 
-const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
-
-fn paper_tcn() -> TrainedModel {
-    let norm = Normalization {
-        mean: vec![0.0, 0.0],
-        std: vec![20.0, 20.0],
-    };
-    untrained_paper_tcn(&FEATURES.map(String::from), norm, 0).expect("the paper's TCN")
-}
+// The paper's TCN, the synthetic walk and `main`'s run, as the streaming TCN's bench has them.
+#[path = "../../gaitcast-models/benches/common/mod.rs"]
+mod common;
+use common::FEATURES;
 
 fn walking_samples() -> Vec<Sample> {
-    let seq = generate(&SynthConfig::default())
-        .expect("synthetic data")
-        .into_iter()
-        .max_by_key(|s| s.len())
-        .expect("a sequence");
+    let seq = common::walking_sequence();
     let features = FEATURES.map(String::from).to_vec();
     samples_from_sequence(&seq, &features).expect("the synthetic set has angles and velocities")
 }
@@ -116,13 +104,5 @@ fn ratio(model: &TrainedModel, samples: &[Sample]) {
 }
 
 fn main() {
-    let model = paper_tcn();
-    let samples = walking_samples();
-    let mut c = Criterion::default()
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
-    bench(&mut c, &model, &samples);
-    c.final_summary();
-    ratio(&model, &samples);
+    common::run(walking_samples().as_slice(), bench, ratio);
 }
