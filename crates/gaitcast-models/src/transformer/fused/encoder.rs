@@ -14,17 +14,17 @@ use crate::transformer::banded::{BandedLayer, BandedTransformer};
 /// `1/√2` and `1/√(2π)`, as burn-flex's GELU and its backward write them.
 const SQRT_2: f32 = core::f32::consts::SQRT_2;
 
+/// `Φ(x)`, the normal CDF GELU multiplies by (`gelu(x) = x · Φ(x)`), as burn-flex computes it.
 #[inline(always)]
-fn gelu(x: f32) -> f32 {
-    0.5 * x * (1.0 + libm::erff(x / SQRT_2))
+fn normal_cdf(x: f32) -> f32 {
+    0.5 * (1.0 + libm::erff(x / SQRT_2))
 }
 
+/// GELU's derivative from `Φ(x)` kept from the forward: `Φ(x) + x · φ(x)`.
 #[inline(always)]
-fn gelu_grad(x: f32) -> f32 {
+fn gelu_grad(x: f32, cdf: f32) -> f32 {
     let inv_sqrt_2pi: f32 = 1.0 / (2.0 * core::f32::consts::PI).sqrt();
-    let cdf = 0.5 * (1.0 + libm::erff(x / SQRT_2));
-    let pdf = inv_sqrt_2pi * (-0.5 * x * x).exp();
-    cdf + x * pdf
+    cdf + x * inv_sqrt_2pi * (-0.5 * x * x).exp()
 }
 
 /// `C = A·B + bias` over `rows` rows of A (`k` wide).
@@ -292,6 +292,8 @@ struct LayerCache {
     rstd2: Vec<f32>,
     z: Vec<f32>,
     u: Vec<f32>,
+    /// `Φ(u)` (the backward reuses it) and `gelu(u) = u · Φ(u)`.
+    cdf: Vec<f32>,
     gu: Vec<f32>,
 }
 
@@ -378,7 +380,8 @@ impl Encoder {
             }
             let (xhat2, rstd2, z) = layer.norm_ff.forward(&xm);
             let u = layer.inner.forward(&z);
-            let gu: Vec<f32> = u.iter().map(|&v| gelu(v)).collect();
+            let cdf: Vec<f32> = u.iter().map(|&v| normal_cdf(v)).collect();
+            let gu: Vec<f32> = u.iter().zip(&cdf).map(|(&v, &c)| 0.5 * v * (2.0 * c)).collect();
             let f = layer.outer.forward(&gu);
             for j in 0..n_out {
                 let pos = j + r;
@@ -401,6 +404,7 @@ impl Encoder {
                 rstd2,
                 z,
                 u,
+                cdf,
                 gu,
             });
             x = xm;
@@ -456,8 +460,8 @@ impl Encoder {
             let (w2, b2) = weight_grads(&c.gu, layer.outer.n_in, 0, &df, d);
             let mut du = vec![0f32; c.u.len()];
             layer.outer.back(&df, &mut du, false);
-            for (g, &u) in du.iter_mut().zip(&c.u) {
-                *g *= gelu_grad(u);
+            for ((g, &u), &cdf) in du.iter_mut().zip(&c.u).zip(&c.cdf) {
+                *g *= gelu_grad(u, cdf);
             }
             let (w1, b1) = weight_grads(&c.z, d, 0, &du, layer.inner.n_out);
             let mut dz = vec![0f32; n_out * d];
