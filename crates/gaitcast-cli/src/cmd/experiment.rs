@@ -149,7 +149,9 @@ pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
     let (total, _) = e.total_s();
     if total <= 0.0 {
         // Nothing measured to go by (a fresh registry): no figure rather than a zero.
-        println!("  total: not estimated, this registry has no finished run of these architectures");
+        println!(
+            "  total: not estimated, this registry has no finished run of these architectures"
+        );
         return Ok(());
     }
     println!(

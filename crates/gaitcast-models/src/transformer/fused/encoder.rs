@@ -306,11 +306,14 @@ pub(super) struct Cache {
     rstd: Vec<f32>,
 }
 
+/// One dropout mask's keep flags (`None`: no dropout).
+pub(super) type Mask<'a> = Option<&'a [u8]>;
+
 /// Dropout masks of one batch element: the embedding's `[n0][d]`, then per layer the
 /// attention's and the feed-forward block's `[n_in][d]`.
 pub(super) struct Masks<'a> {
-    pub embed: Option<&'a [u8]>,
-    pub layers: Vec<(Option<&'a [u8]>, Option<&'a [u8]>)>,
+    pub embed: Mask<'a>,
+    pub layers: Vec<(Mask<'a>, Mask<'a>)>,
     pub scale: f32,
 }
 
@@ -381,7 +384,11 @@ impl Encoder {
             let (xhat2, rstd2, z) = layer.norm_ff.forward(&xm);
             let u = layer.inner.forward(&z);
             let cdf: Vec<f32> = u.iter().map(|&v| normal_cdf(v)).collect();
-            let gu: Vec<f32> = u.iter().zip(&cdf).map(|(&v, &c)| 0.5 * v * (2.0 * c)).collect();
+            let gu: Vec<f32> = u
+                .iter()
+                .zip(&cdf)
+                .map(|(&v, &c)| 0.5 * v * (2.0 * c))
+                .collect();
             let f = layer.outer.forward(&gu);
             for j in 0..n_out {
                 let pos = j + r;

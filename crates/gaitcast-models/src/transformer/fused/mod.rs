@@ -557,7 +557,7 @@ impl BandedTransformer {
         x: Tensor<3>,
         skip: usize,
         targets: &[i8],
-        mut rng: Option<&mut ModelRng>,
+        rng: Option<&mut ModelRng>,
     ) -> Result<FusedLoss> {
         let layer = match self.decoder.as_slice() {
             [layer] => layer,
@@ -619,7 +619,7 @@ impl BandedTransformer {
                 Some(here)
             })
             .collect();
-        let drawn = match rng.as_deref_mut() {
+        let drawn = match rng {
             Some(rng) if self.dropout > 0.0 => {
                 let embed = keep_flags(batch * n0 * d, keep, rng);
                 let layers: Vec<(Vec<u8>, Vec<u8>)> = layer_lens
