@@ -11,13 +11,11 @@
 
 use std::collections::BTreeMap;
 
-use gaitcast_eval::{
-    Alternative, WilcoxonMethodUsed, WilcoxonOptions, holm, mean_ci, paired_by_user, wilcoxon,
-};
+use gaitcast_eval::{WilcoxonOptions, holm, mean_ci, paired_by_user, wilcoxon};
 use serde::Serialize;
 
 use super::stats::{per_seed, seed_means};
-use super::{LEVEL, push_unique};
+use super::{LEVEL, alternative_name, method_name, push_unique, statistic_text};
 use crate::compare::{CompareData, SweepData, SweepVariant};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, p_value};
@@ -109,30 +107,6 @@ pub(crate) struct CompareView {
     family: bool,
     offset_svg: Option<String>,
     params: Vec<ParamView>,
-}
-
-fn method_name(m: WilcoxonMethodUsed) -> &'static str {
-    match m {
-        WilcoxonMethodUsed::Exact => "exact",
-        WilcoxonMethodUsed::Asymptotic => "normal approximation",
-        WilcoxonMethodUsed::Permutation => "exact (permutation, ties)",
-    }
-}
-
-fn rank_text(r: f64) -> String {
-    if (r - r.round()).abs() < 1e-9 {
-        format!("{}", r.round() as i64)
-    } else {
-        fixed(r, 1)
-    }
-}
-
-fn alternative_name(a: Alternative) -> (&'static str, &'static str) {
-    match a {
-        Alternative::Greater => ("greater", ">"),
-        Alternative::Less => ("less", "<"),
-        Alternative::TwoSided => ("two-sided", "\u{2260}"),
-    }
 }
 
 /// Builds the comparison page's view model.
@@ -252,14 +226,9 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
             ps.push(test.as_ref().ok().map(|t| t.p_value));
             match test {
                 Ok(t) => {
-                    let name = if data.alternative == Alternative::TwoSided {
-                        "min(W+, W\u{2212})"
-                    } else {
-                        "W+"
-                    };
                     row.n = t.n.to_string();
                     row.method = method_name(t.method).to_owned();
-                    row.statistic = format!("{name} = {}", rank_text(t.statistic));
+                    row.statistic = statistic_text(data.alternative, t.statistic);
                     row.statistic_raw = t.statistic.to_string();
                     row.p = p_value(t.p_value);
                     row.p_raw = t.p_value.to_string();
@@ -535,6 +504,7 @@ mod tests {
     use super::*;
     use crate::compare::CompareItem;
     use crate::input::UserScore;
+    use gaitcast_eval::Alternative;
 
     fn item(label: &str) -> CompareItem {
         CompareItem {

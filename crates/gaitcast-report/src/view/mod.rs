@@ -9,8 +9,11 @@
 //! seed spread), `confusion`, `offsets`, `suit`, `quality` (fit warnings, class counts, external
 //! validation), `index` (the index page), `compare` (the comparison and sweep pages) — and
 //! `stats`, the numbers they share apart from their shaping: user-level values (each user's
-//! seeds or runs averaged first), pairing, intervals.
-//! This module assembles the page: sections, runs, metadata, the plots.
+//! seeds or runs averaged first), intervals (pairing by user and the declared tests are
+//! [`gaitcast_eval::paired`]'s, which the quickstart's headline uses too).
+//! This module assembles the page: sections, runs, metadata, the plots, and the words every
+//! Wilcoxon test is shown in (method, direction, statistic), on the experiment and comparison
+//! pages alike.
 
 mod compare;
 mod confusion;
@@ -25,6 +28,7 @@ pub(crate) use compare::{compare, sweep};
 pub(crate) use index::index;
 pub(crate) use stats::DayPoint;
 
+use gaitcast_eval::{Alternative, WilcoxonMethodUsed};
 use serde::Serialize;
 
 use self::confusion::{ConfusionView, confusion};
@@ -160,6 +164,45 @@ fn model_order(data: &ExperimentData) -> Vec<String> {
         }
     }
     models
+}
+
+/// How a Wilcoxon test's p was computed, in words (the experiment and comparison pages' tests).
+fn method_name(m: WilcoxonMethodUsed) -> &'static str {
+    match m {
+        WilcoxonMethodUsed::Exact => "exact",
+        WilcoxonMethodUsed::Asymptotic => "normal approximation",
+        WilcoxonMethodUsed::Permutation => "exact (permutation, ties)",
+    }
+}
+
+/// A direction's name and the sign written between the two models: `greater` and `>`, `less`
+/// and `<`, `two-sided` and `≠`.
+fn alternative_name(a: Alternative) -> (&'static str, &'static str) {
+    match a {
+        Alternative::Greater => ("greater", ">"),
+        Alternative::Less => ("less", "<"),
+        Alternative::TwoSided => ("two-sided", "\u{2260}"),
+    }
+}
+
+/// A rank sum as text: whole, or with one decimal when ties made it a half.
+fn format_rank(r: f64) -> String {
+    if (r - r.round()).abs() < 1e-9 {
+        format!("{}", r.round() as i64)
+    } else {
+        fixed(r, 1)
+    }
+}
+
+/// A signed-rank statistic as shown, named as SciPy defines it for the direction:
+/// `min(W+, W−) = …` two-sided, `W+ = …` one-sided.
+fn statistic_text(a: Alternative, statistic: f64) -> String {
+    let name = if a == Alternative::TwoSided {
+        "min(W+, W\u{2212})"
+    } else {
+        "W+"
+    };
+    format!("{name} = {}", format_rank(statistic))
 }
 
 fn push_unique(list: &mut Vec<String>, name: &str) {

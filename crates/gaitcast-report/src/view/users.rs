@@ -3,13 +3,13 @@
 //! the exploratory two-sided pairs.
 
 use gaitcast_eval::{
-    Alternative, EvalError, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, declared_test,
-    holm_declared, paired_by_user, wilcoxon,
+    EvalError, WilcoxonOptions, WilcoxonResult, declared_test, holm_declared, paired_by_user,
+    wilcoxon,
 };
 use serde::Serialize;
 
-use super::push_unique;
 use super::stats::{PerSeed, mean_and_ci, per_seed, seed_means};
+use super::{alternative_name, format_rank, method_name, push_unique, statistic_text};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, p_value};
 use crate::input::ExperimentData;
@@ -197,14 +197,6 @@ fn seed_spread(per: &PerSeed<'_>, models: &[String]) -> Option<SeedSpread> {
     })
 }
 
-fn method_name(m: WilcoxonMethodUsed) -> &'static str {
-    match m {
-        WilcoxonMethodUsed::Exact => "exact",
-        WilcoxonMethodUsed::Asymptotic => "normal approximation",
-        WilcoxonMethodUsed::Permutation => "exact (permutation, ties)",
-    }
-}
-
 fn zeros_note(n_zeros: usize) -> String {
     if n_zeros > 0 {
         format!("{n_zeros} tied user(s) dropped")
@@ -243,11 +235,7 @@ fn declared_tests(
             .paired
             .mean_difference()
             .map_or_else(dash, |d| fixed(d, 3));
-        let (alternative, sign) = match c.alternative {
-            Alternative::Greater => ("greater", ">"),
-            Alternative::Less => ("less", "<"),
-            Alternative::TwoSided => ("two-sided", "\u{2260}"),
-        };
+        let (alternative, sign) = alternative_name(c.alternative);
         let test = match t.result {
             Err(EvalError::NoPairs { .. }) => Err(format!(
                 "no user has both a {} and a {} value of {} at offset {}",
@@ -258,14 +246,7 @@ fn declared_tests(
         ps.push(test.as_ref().ok().map(|t| t.p_value));
         let mut cells = TestCells::new(t.paired.len(), mean_diff);
         match test {
-            Ok(t) => {
-                let name = if c.alternative == Alternative::TwoSided {
-                    "min(W+, W\u{2212})"
-                } else {
-                    "W+"
-                };
-                cells.ran(&t, format!("{name} = {}", format_rank(t.statistic)));
-            }
+            Ok(t) => cells.ran(&t, statistic_text(c.alternative, t.statistic)),
             Err(why) => cells.note = format!("{why}; counted as p = 1 in the Holm family"),
         }
         rows.push(DeclaredRow {
@@ -412,18 +393,11 @@ pub(super) fn user_table(
     ))
 }
 
-fn format_rank(r: f64) -> String {
-    if (r - r.round()).abs() < 1e-9 {
-        format!("{}", r.round() as i64)
-    } else {
-        fixed(r, 1)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::input::{DeclaredComparison, UserScore};
+    use gaitcast_eval::Alternative;
 
     fn data(tcn: &[f64], rf: &[f64], declared: &[(&str, &str)]) -> ExperimentData {
         let score = |model: &str, u: usize, auroc: f64| UserScore {
