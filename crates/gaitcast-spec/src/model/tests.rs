@@ -163,65 +163,51 @@ fn the_banded_design_trains_at_the_tcn_shape_unless_told() {
     );
 }
 
-#[test]
-fn the_train_kernel_defaults_to_fused_and_only_burn_changes_the_identity() {
-    let ModelSpec::Tcn(t) = parse("arch: tcn").expect("tcn") else {
-        panic!("not a tcn")
-    };
-    assert_eq!(t.train_kernel, TrainKernel::Fused);
-    // The default is not written into the canonical form (the run's identity), so specs from
-    // before the key keep their ids; saying `fused` is the same spec.
-    let plain = parse("arch: tcn").expect("tcn").to_json();
-    assert!(plain.get("train-kernel").is_none(), "{plain}");
-    assert_eq!(
-        parse("arch: tcn\ntrain-kernel: fused")
-            .expect("tcn")
-            .to_json(),
-        plain
-    );
-    let burn = parse("arch: tcn\ntrain-kernel: burn").expect("tcn");
-    let ModelSpec::Tcn(b) = &burn else {
-        panic!("not a tcn")
-    };
-    assert_eq!(b.train_kernel, TrainKernel::Burn);
-    let json = burn.to_json();
-    assert_eq!(json["train-kernel"], "burn");
-    assert_ne!(json, plain);
-    // Reads back as the same spec.
-    let back: Yaml = serde_yaml::to_value(json).expect("to yaml");
-    assert_eq!(ModelSpec::parse(&back).expect("reads back"), burn);
-    assert_eq!(
-        parse("arch: tcn\ntrain-kernel: autodiff").expect_err("bad"),
-        vec![(
-            "train-kernel".into(),
-            "train-kernel must be `fused` or `burn`, got `autodiff`".into()
-        )]
-    );
-    // A Random Forest has no such key.
-    let e = parse("arch: random-forest\ntrain-kernel: burn").expect_err("not a forest key");
-    assert_eq!(e[0].0, "train-kernel");
+/// The spec's `train-kernel`, whatever the network says it is.
+fn train_kernel_of(spec: &ModelSpec) -> TrainKernel {
+    match spec {
+        ModelSpec::Tcn(t) => t.train_kernel,
+        ModelSpec::Transformer(t) => t.train_kernel,
+        ModelSpec::RandomForest(_) => panic!("a forest has no train kernel"),
+    }
 }
 
 #[test]
-fn a_transformer_names_its_train_kernel_the_same_way() {
-    let spec = parse("arch: transformer\ndesign: banded").expect("transformer");
-    let ModelSpec::Transformer(t) = &spec else {
-        panic!("not a transformer")
-    };
-    assert_eq!(t.train_kernel, TrainKernel::Fused);
-    let plain = spec.to_json();
-    assert!(plain.get("train-kernel").is_none(), "{plain}");
-    let burn = parse("arch: transformer\ndesign: banded\ntrain-kernel: burn").expect("burn");
-    let json = burn.to_json();
-    assert_eq!(json["train-kernel"], "burn");
-    assert_ne!(json, plain);
-    let back: Yaml = serde_yaml::to_value(json).expect("to yaml");
-    assert_eq!(ModelSpec::parse(&back).expect("reads back"), burn);
-    assert_eq!(
-        parse("arch: transformer\ntrain-kernel: tch").expect_err("bad"),
-        vec![(
-            "train-kernel".into(),
-            "train-kernel must be `fused` or `burn`, got `tch`".into()
-        )]
-    );
+fn the_train_kernel_defaults_to_fused_and_only_burn_changes_the_identity() {
+    for base in [
+        "arch: tcn",
+        "arch: transformer\ndesign: banded",
+        "arch: transformer",
+    ] {
+        let spec = parse(base).expect("valid");
+        assert_eq!(train_kernel_of(&spec), TrainKernel::Fused, "{base}");
+        // The default is not written into the canonical form (the run's identity), so specs
+        // from before the key keep their ids; saying `fused` is the same spec.
+        let plain = spec.to_json();
+        assert!(plain.get("train-kernel").is_none(), "{plain}");
+        assert_eq!(
+            parse(&format!("{base}\ntrain-kernel: fused"))
+                .expect("fused")
+                .to_json(),
+            plain
+        );
+        let burn = parse(&format!("{base}\ntrain-kernel: burn")).expect("burn");
+        assert_eq!(train_kernel_of(&burn), TrainKernel::Burn, "{base}");
+        let json = burn.to_json();
+        assert_eq!(json["train-kernel"], "burn");
+        assert_ne!(json, plain);
+        // Reads back as the same spec.
+        let back: Yaml = serde_yaml::to_value(json).expect("to yaml");
+        assert_eq!(ModelSpec::parse(&back).expect("reads back"), burn);
+        assert_eq!(
+            parse(&format!("{base}\ntrain-kernel: autodiff")).expect_err("bad"),
+            vec![(
+                "train-kernel".into(),
+                "train-kernel must be `fused` or `burn`, got `autodiff`".into()
+            )]
+        );
+    }
+    // A Random Forest has no such key.
+    let e = parse("arch: random-forest\ntrain-kernel: burn").expect_err("not a forest key");
+    assert_eq!(e[0].0, "train-kernel");
 }

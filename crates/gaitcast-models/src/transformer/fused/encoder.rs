@@ -7,7 +7,7 @@
 //! front, and drops them before the next stage: nothing downstream reads them). Position `j`
 //! of a layer's output is position `j + r` of its input.
 
-use super::{Dense, gemm, mask_at, norm_row, norm_row_backward, transpose};
+use super::{Dense, affine, gemm, mask_at, norm_row, norm_row_backward, transpose, weight_grads};
 use crate::error::Result;
 use crate::transformer::banded::{BandedLayer, BandedTransformer};
 
@@ -25,30 +25,6 @@ fn normal_cdf(x: f32) -> f32 {
 fn gelu_grad(x: f32, cdf: f32) -> f32 {
     let inv_sqrt_2pi: f32 = 1.0 / (2.0 * core::f32::consts::PI).sqrt();
     cdf + x * inv_sqrt_2pi * (-0.5 * x * x).exp()
-}
-
-/// `C = A·B + bias` over `rows` rows of A (`k` wide).
-fn affine(a: &[f32], k: usize, w: &[f32], bias: &[f32], n: usize) -> Vec<f32> {
-    let rows = a.len() / k;
-    let mut c = vec![0f32; rows * n];
-    gemm::rows_block(&mut c, n, 0, &Dense { a, k }, w, false);
-    for row in c.chunks_exact_mut(n) {
-        for (x, b) in row.iter_mut().zip(bias) {
-            *x += b;
-        }
-    }
-    c
-}
-
-/// `dW = Aᵀ·G` over rows `a0..a0 + len` of A and the first `len` rows of G; `db` the column
-/// sums of those rows of G.
-fn weight_grads(a: &[f32], k: usize, a0: usize, g: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
-    let len = g.len() / n;
-    let mut dw = vec![0f32; k * n];
-    gemm::tn_block(&mut dw, n, (0, k), a, k, g, n, &[(a0, 0, len)], false);
-    let mut db = vec![0f32; n];
-    super::col_sums(g, n, &mut db);
-    (dw, db)
 }
 
 /// A linear layer's weight `[in][out]`, its transpose and bias.
@@ -347,29 +323,13 @@ impl Encoder {
                     let qv = &q[j * d + h * dh..][..dh];
                     let bias = &layer.lag_bias[h * lags..(h + 1) * lags];
                     let pr = &mut p[(j * heads + h) * lags..][..lags];
-                    let mut max = f32::NEG_INFINITY;
                     for l in 0..lags {
                         let kv = &k[(pos - l) * d + h * dh..][..dh];
                         let dot: f32 = qv.iter().zip(kv).map(|(a, b)| a * b).sum();
-                        let s = dot * scale + bias[l];
-                        pr[l] = s;
-                        max = max.max(s);
+                        pr[l] = dot * scale + bias[l];
                     }
-                    let mut total = 0f32;
-                    for s in pr.iter_mut() {
-                        *s = (*s - max).exp();
-                        total += *s;
-                    }
-                    let inv = 1.0 / total;
                     let out = &mut att[j * d + h * dh..][..dh];
-                    for l in 0..lags {
-                        pr[l] *= inv;
-                        let w = pr[l];
-                        let vr = &v[(pos - l) * d + h * dh..][..dh];
-                        for (o, &x) in out.iter_mut().zip(vr) {
-                            *o += w * x;
-                        }
-                    }
+                    super::attend(pr, &v, |l| (pos - l) * d + h * dh, out);
                 }
             }
             let a = layer.output.forward(&att);
@@ -492,27 +452,18 @@ impl Encoder {
             let mut dk = vec![0f32; n_in * d];
             let mut dv = vec![0f32; n_in * d];
             let mut d_bias = vec![0f32; heads * lags];
-            let mut dp = vec![0f32; lags];
+            let mut ds_band = vec![0f32; lags];
             for j in 0..n_out {
                 let pos = j + r;
                 for h in 0..heads {
                     let pr = &c.p[(j * heads + h) * lags..][..lags];
                     let dat = &datt[j * d + h * dh..][..dh];
-                    let mut dot = 0f32;
-                    for l in 0..lags {
-                        let at = (pos - l) * d + h * dh;
-                        let acc: f32 = dat.iter().zip(&c.v[at..at + dh]).map(|(a, b)| a * b).sum();
-                        dp[l] = acc;
-                        dot += pr[l] * acc;
-                        let w = pr[l];
-                        for (g, &x) in dv[at..at + dh].iter_mut().zip(dat) {
-                            *g += w * x;
-                        }
-                    }
+                    let at = |l| (pos - l) * d + h * dh;
+                    super::attend_backward(pr, dat, &c.v, at, &mut dv, &mut ds_band);
                     let qv = &c.q[j * d + h * dh..][..dh];
                     let bias = &mut d_bias[h * lags..(h + 1) * lags];
                     for l in 0..lags {
-                        let ds = pr[l] * (dp[l] - dot);
+                        let ds = ds_band[l];
                         bias[l] += ds;
                         let at = (pos - l) * d + h * dh;
                         let dss = ds * scale;

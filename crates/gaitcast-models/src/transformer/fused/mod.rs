@@ -96,6 +96,83 @@ fn keep_flags(n: usize, keep: f32, rng: &mut ModelRng) -> Vec<u8> {
         .collect()
 }
 
+/// `A·B` for A `[rows][k]`, B `[k][n]`.
+fn product(a: &[f32], k: usize, b: &[f32], n: usize) -> Vec<f32> {
+    let mut c = vec![0f32; a.len() / k * n];
+    gemm::rows_block(&mut c, n, 0, &Dense { a, k }, b, false);
+    c
+}
+
+/// `A·B + bias` (the bias added to every row).
+fn affine(a: &[f32], k: usize, b: &[f32], bias: &[f32], n: usize) -> Vec<f32> {
+    let mut c = product(a, k, b, n);
+    for row in c.chunks_exact_mut(n) {
+        for (x, y) in row.iter_mut().zip(bias) {
+            *x += y;
+        }
+    }
+    c
+}
+
+/// A linear layer's gradients from its input A (`k` wide, rows `a0..`) and its output's
+/// gradient G (`n` wide): `(Aᵀ·G, column sums of G)`.
+fn weight_grads(a: &[f32], k: usize, a0: usize, g: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
+    let len = g.len() / n;
+    let mut dw = vec![0f32; k * n];
+    gemm::tn_block(&mut dw, n, (0, k), a, k, g, n, &[(a0, 0, len)], false);
+    let mut db = vec![0f32; n];
+    col_sums(g, n, &mut db);
+    (dw, db)
+}
+
+/// Attention over one band: the scores in `pr` become their softmax, and `out` (`dh` wide)
+/// gains `Σ_l p_l · v[at(l)..][..dh]`.
+#[inline(always)]
+fn attend(pr: &mut [f32], v: &[f32], at: impl Fn(usize) -> usize, out: &mut [f32]) {
+    let max = pr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut total = 0f32;
+    for z in pr.iter_mut() {
+        *z = (*z - max).exp();
+        total += *z;
+    }
+    let inv = 1.0 / total;
+    let dh = out.len();
+    for (l, p) in pr.iter_mut().enumerate() {
+        *p *= inv;
+        let w = *p;
+        for (a, &x) in out.iter_mut().zip(&v[at(l)..][..dh]) {
+            *a += w * x;
+        }
+    }
+}
+
+/// Back through [`attend`] with `dat` = ∂L/∂out: adds `p_l · dat` to `dv[at(l)..]` and writes
+/// the scores' gradient ∂L/∂z_l into `ds`.
+#[inline(always)]
+fn attend_backward(
+    pr: &[f32],
+    dat: &[f32],
+    v: &[f32],
+    at: impl Fn(usize) -> usize,
+    dv: &mut [f32],
+    ds: &mut [f32],
+) {
+    let dh = dat.len();
+    let mut dot = 0f32;
+    for (l, &w) in pr.iter().enumerate() {
+        let a = at(l);
+        let dp: f32 = dat.iter().zip(&v[a..a + dh]).map(|(x, y)| x * y).sum();
+        ds[l] = dp;
+        dot += w * dp;
+        for (g, &x) in dv[a..a + dh].iter_mut().zip(dat) {
+            *g += w * x;
+        }
+    }
+    for (d, &w) in ds.iter_mut().zip(pr) {
+        *d = w * (*d - dot);
+    }
+}
+
 /// Row-major transpose of a `[rows][cols]` matrix.
 fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     let mut t = vec![0f32; m.len()];
@@ -283,23 +360,10 @@ fn element(
     let s0 = l_len - steps;
     let hg = heads * g;
     let rows = steps * g;
-    let mem = Dense { a: memory, k: d };
 
     // Every token's score per (head, query), and its values.
-    let mut t = vec![0f32; l_len * hg];
-    gemm::rows_block(&mut t, hg, 0, &mem, &s.a, false);
-    for row in t.chunks_exact_mut(hg) {
-        for (v, c) in row.iter_mut().zip(&s.c) {
-            *v += c;
-        }
-    }
-    let mut v = vec![0f32; l_len * d];
-    gemm::rows_block(&mut v, d, 0, &mem, &s.wv, false);
-    for row in v.chunks_exact_mut(d) {
-        for (x, b) in row.iter_mut().zip(&s.bv) {
-            *x += b;
-        }
-    }
+    let t = affine(memory, d, &s.a, &s.c, hg);
+    let v = affine(memory, d, &s.wv, &s.bv, d);
 
     // Attention: probabilities `[steps][heads][queries][lags]`, attended `[steps · queries][d]`.
     let mut p = vec![0f32; steps * hg * lags];
@@ -311,34 +375,17 @@ fn element(
                 let col = h * g + q;
                 let bias = &s.lag_bias[col * lags..(col + 1) * lags];
                 let pr = &mut p[((o * heads + h) * g + q) * lags..][..lags];
-                let mut max = f32::NEG_INFINITY;
                 for l in 0..lags {
-                    let z = t[(pos - l) * hg + col] + bias[l];
-                    pr[l] = z;
-                    max = max.max(z);
+                    pr[l] = t[(pos - l) * hg + col] + bias[l];
                 }
-                let mut total = 0f32;
-                for z in pr.iter_mut() {
-                    *z = (*z - max).exp();
-                    total += *z;
-                }
-                let inv = 1.0 / total;
                 let out = &mut att[(o * g + q) * d + h * dh..][..dh];
-                for l in 0..lags {
-                    pr[l] *= inv;
-                    let w = pr[l];
-                    let vr = &v[(pos - l) * d + h * dh..][..dh];
-                    for (a, &x) in out.iter_mut().zip(vr) {
-                        *a += w * x;
-                    }
-                }
+                attend(pr, &v, |l| (pos - l) * d + h * dh, out);
             }
         }
     }
 
     // Output projection, residual, the head's norm and dropout.
-    let mut a = vec![0f32; rows * d];
-    gemm::rows_block(&mut a, d, 0, &Dense { a: &att, k: d }, &s.wo, false);
+    let a = product(&att, d, &s.wo, d);
     let mut x1 = vec![0f32; rows * d];
     for o in 0..steps {
         for q in 0..g {
@@ -360,8 +407,7 @@ fn element(
     }
 
     // The head, and the loss in place: the logits become their gradient.
-    let mut z = vec![0f32; rows * s.pc];
-    gemm::rows_block(&mut z, s.pc, 0, &Dense { a: &hd, k: d }, &s.wh, false);
+    let mut z = product(&hd, d, &s.wh, s.pc);
     let per_step = g * s.pc;
     let (c, w) = (s.classes, s.window);
     let mut loss = 0f64;
@@ -397,22 +443,8 @@ fn element(
     let dz = z;
 
     // Head backward.
-    let mut d_bh = vec![0f32; s.pc];
-    col_sums(&dz, s.pc, &mut d_bh);
-    let mut d_wh = vec![0f32; d * s.pc];
-    gemm::tn_block(
-        &mut d_wh,
-        s.pc,
-        (0, d),
-        &hd,
-        d,
-        &dz,
-        s.pc,
-        &[(0, 0, rows)],
-        false,
-    );
-    let mut dx = vec![0f32; rows * d];
-    gemm::rows_block(&mut dx, d, 0, &Dense { a: &dz, k: s.pc }, &s.wh_t, false);
+    let (d_wh, d_bh) = weight_grads(&hd, d, 0, &dz, s.pc);
+    let mut dx = product(&dz, s.pc, &s.wh_t, d);
 
     // Norm backward, residual, dropout: `dx` becomes ∂L/∂x1, then ∂L/∂a.
     let mut d_gamma_h = vec![0f32; d];
@@ -438,28 +470,14 @@ fn element(
         }
     }
     let da = dx;
-    let mut d_bo = vec![0f32; d];
-    col_sums(&da, d, &mut d_bo);
-    let mut d_wo = vec![0f32; d * d];
-    gemm::tn_block(
-        &mut d_wo,
-        d,
-        (0, d),
-        &att,
-        d,
-        &da,
-        d,
-        &[(0, 0, rows)],
-        false,
-    );
-    let mut datt = vec![0f32; rows * d];
-    gemm::rows_block(&mut datt, d, 0, &Dense { a: &da, k: d }, &s.wo_t, false);
+    let (d_wo, d_bo) = weight_grads(&att, d, 0, &da, d);
+    let datt = product(&da, d, &s.wo_t, d);
 
     // Attention backward into the tokens' scores and values.
     let mut dt = vec![0f32; l_len * hg];
     let mut dv = vec![0f32; l_len * d];
     let mut d_bias = vec![0f32; hg * lags];
-    let mut dp = vec![0f32; lags];
+    let mut ds = vec![0f32; lags];
     for o in 0..steps {
         let pos = s0 + o;
         for h in 0..heads {
@@ -467,60 +485,19 @@ fn element(
                 let col = h * g + q;
                 let pr = &p[((o * heads + h) * g + q) * lags..][..lags];
                 let dat = &datt[(o * g + q) * d + h * dh..][..dh];
-                let mut dot = 0f32;
-                for l in 0..lags {
-                    let at = (pos - l) * d + h * dh;
-                    let vr = &v[at..at + dh];
-                    let mut acc = 0f32;
-                    for (x, y) in dat.iter().zip(vr) {
-                        acc += x * y;
-                    }
-                    dp[l] = acc;
-                    dot += pr[l] * acc;
-                    let w = pr[l];
-                    for (gv, &x) in dv[at..at + dh].iter_mut().zip(dat) {
-                        *gv += w * x;
-                    }
-                }
+                attend_backward(pr, dat, &v, |l| (pos - l) * d + h * dh, &mut dv, &mut ds);
                 let db = &mut d_bias[col * lags..(col + 1) * lags];
                 for l in 0..lags {
-                    let ds = pr[l] * (dp[l] - dot);
-                    db[l] += ds;
-                    dt[(pos - l) * hg + col] += ds;
+                    db[l] += ds[l];
+                    dt[(pos - l) * hg + col] += ds[l];
                 }
             }
         }
     }
 
     // Back through the token products to the memory and their weights.
-    let mut d_c = vec![0f32; hg];
-    col_sums(&dt, hg, &mut d_c);
-    let mut d_a = vec![0f32; d * hg];
-    gemm::tn_block(
-        &mut d_a,
-        hg,
-        (0, d),
-        memory,
-        d,
-        &dt,
-        hg,
-        &[(0, 0, l_len)],
-        false,
-    );
-    let mut d_bv = vec![0f32; d];
-    col_sums(&dv, d, &mut d_bv);
-    let mut d_wv = vec![0f32; d * d];
-    gemm::tn_block(
-        &mut d_wv,
-        d,
-        (0, d),
-        memory,
-        d,
-        &dv,
-        d,
-        &[(0, 0, l_len)],
-        false,
-    );
+    let (d_a, d_c) = weight_grads(memory, d, 0, &dt, hg);
+    let (d_wv, d_bv) = weight_grads(memory, d, 0, &dv, d);
     gemm::rows_block(d_memory, d, 0, &Dense { a: &dt, k: hg }, &s.a_t, false);
     gemm::rows_block(d_memory, d, 0, &Dense { a: &dv, k: d }, &s.wv_t, true);
 
@@ -830,13 +807,8 @@ impl BandedTransformer {
         for x in d_qp.iter_mut() {
             *x *= att_scale;
         }
-        let mut d_wq = vec![0f32; d * d];
-        gemm::tn_block(&mut d_wq, d, (0, d), &qn, d, &d_qp, d, &[(0, 0, g)], false);
-        let mut d_bq = vec![0f32; d];
-        col_sums(&d_qp, d, &mut d_bq);
-        let mut d_qn = vec![0f32; g * d];
-        let wq_t = transpose(&wq, d, d);
-        gemm::rows_block(&mut d_qn, d, 0, &Dense { a: &d_qp, k: d }, &wq_t, false);
+        let (d_wq, d_bq) = weight_grads(&qn, d, 0, &d_qp, d);
+        let mut d_qn = product(&d_qp, d, &transpose(&wq, d, d), d);
         // The queries' norm, then the residual path.
         let mut d_gamma_q = vec![0f32; d];
         let mut d_beta_q = vec![0f32; d];
