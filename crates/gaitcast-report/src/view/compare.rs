@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use gaitcast_eval::{WilcoxonOptions, holm, mean_ci, paired_by_user, wilcoxon};
 use serde::Serialize;
 
-use super::stats::{per_seed, seed_means};
+use super::stats::{auroc_per_seed, seed_means};
 use super::{LEVEL, alternative_name, method_name, push_unique, statistic_text};
 use crate::compare::{CompareData, SweepData, SweepVariant};
 use crate::error::{ReportError, Result};
@@ -129,12 +129,7 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
             ),
         ));
     }
-    let per = per_seed(
-        data.user_auroc
-            .iter()
-            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
-        "user_auroc",
-    )?;
+    let per = auroc_per_seed(&data.user_auroc)?;
     let scores = seed_means(&per);
     let mut users: Vec<String> = Vec::new();
     for s in &data.user_auroc {
@@ -372,12 +367,7 @@ fn variant_point<'v>(
 
 /// Builds the sweep page's view model.
 pub(crate) fn sweep(data: &SweepData) -> Result<SweepView> {
-    let per = per_seed(
-        data.user_auroc
-            .iter()
-            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
-        "user_auroc",
-    )?;
+    let per = auroc_per_seed(&data.user_auroc)?;
     let scores = seed_means(&per);
     // Per variant: its users' values.
     let mut by_variant: BTreeMap<&str, Vec<f64>> = BTreeMap::new();

@@ -9,7 +9,7 @@ use gaitcast_eval::mean_ci;
 
 use super::{LEVEL, push_unique};
 use crate::error::{ReportError, Result};
-use crate::input::DayRun;
+use crate::input::{DayRun, UserScore};
 
 /// One day of one series of the self-labelling plot, over users.
 pub(crate) struct DayPoint {
@@ -51,6 +51,17 @@ pub(super) fn per_seed<'a>(
         }
     }
     Ok(out)
+}
+
+/// [`per_seed`] of a page's per-user AUROC (`user_auroc` of the experiment, comparison and sweep
+/// pages alike).
+pub(super) fn auroc_per_seed(scores: &[UserScore]) -> Result<PerSeed<'_>> {
+    per_seed(
+        scores
+            .iter()
+            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
+        "user_auroc",
+    )
 }
 
 /// The user-level value of each (model, user): the mean over its seeds. Seeds of one user share

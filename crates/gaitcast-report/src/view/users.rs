@@ -8,7 +8,7 @@ use gaitcast_eval::{
 };
 use serde::Serialize;
 
-use super::stats::{PerSeed, mean_and_ci, per_seed, seed_means};
+use super::stats::{PerSeed, auroc_per_seed, mean_and_ci, per_seed, seed_means};
 use super::{alternative_name, format_rank, method_name, push_unique, statistic_text};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, p_value};
@@ -284,12 +284,7 @@ pub(super) fn user_table(
     Vec<ExploratoryRow>,
     Option<SeedSpread>,
 )> {
-    let per = per_seed(
-        data.user_auroc
-            .iter()
-            .map(|s| (s.model.as_str(), s.user.as_str(), s.seed, s.auroc)),
-        "user_auroc",
-    )?;
+    let per = auroc_per_seed(&data.user_auroc)?;
     let mut users: Vec<String> = Vec::new();
     for s in &data.user_auroc {
         push_unique(&mut users, &s.user);
