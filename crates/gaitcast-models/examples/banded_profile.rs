@@ -19,25 +19,8 @@ use gaitcast_models::net::SequenceNet;
 use gaitcast_models::transformer::{TransformerConfig, TransformerDesign, TransformerNet};
 use rand::SeedableRng;
 
-fn arg(name: &str, default: usize) -> usize {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "unknown".into())
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
+mod common;
+use common::{arg, load_average, median};
 
 /// Median milliseconds of the forward (`f` builds a scalar loss) and of its backward.
 fn time(reps: usize, mut f: impl FnMut() -> Tensor<1>) -> (f64, f64) {

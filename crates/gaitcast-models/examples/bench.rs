@@ -35,26 +35,13 @@ use gaitcast_models::{
 use rand::SeedableRng;
 
 mod common;
-use common::{seconds_per_step, step_gflop};
-
-fn arg(name: &str, default: usize) -> usize {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
+use common::{arg, seconds_per_step, step_gflop, text_arg};
 
 fn parts() -> Vec<String> {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == "--parts")
-        .and_then(|i| args.get(i + 1))
-        .map_or_else(
-            || vec!["stream".into(), "train".into(), "steps".into()],
-            |v| v.split(',').map(str::to_string).collect(),
-        )
+    text_arg("--parts").map_or_else(
+        || vec!["stream".into(), "train".into(), "steps".into()],
+        |v| v.split(',').map(str::to_string).collect(),
+    )
 }
 
 /// The per-step figures at the default `TrainConfig` shape (see the module docs).
@@ -84,7 +71,7 @@ fn step_bench(
     let mut fused_min = f64::NAN;
     for (label, kernel) in [("tcn", TrainKernel::Fused), ("tcn-burn", TrainKernel::Burn)] {
         let capped = capped.clone().with_kernel(Some(kernel));
-        let (step, min, _) = seconds_per_step(&tcn, features, fit, &capped, 1)?;
+        let (step, min, _, _) = seconds_per_step(&tcn, features, fit, &capped, 1)?;
         println!(
             "  {label} ({kernel:?}): {:.1} ms/step median, {:.1} min ({reps} epochs of {steps} \
              steps after one warm-up epoch); {gflop:.2} GFLOP/step = {:.1} GFLOP/s at the min",
@@ -95,7 +82,7 @@ fn step_bench(
         // One whole epoch of the synthetic protocol, no validation.
         let t0 = Instant::now();
         let one = base.clone().with_max_epochs(1).with_kernel(Some(kernel));
-        let (_, _, epoch_steps) = seconds_per_step(&tcn, features, fit, &one, 0)?;
+        let (_, _, epoch_steps, _) = seconds_per_step(&tcn, features, fit, &one, 0)?;
         let epoch_s = t0.elapsed().as_secs_f64();
         println!(
             "  {label}: one full epoch without validation: {epoch_steps} steps in {epoch_s:.2} s \
@@ -130,7 +117,7 @@ fn step_bench(
             .clone()
             .with_max_epochs(1)
             .with_max_steps_per_epoch(Some(tf_steps));
-        let (tf_step, _, _) = seconds_per_step(&tf, features, fit, &cfg, 0)?;
+        let (tf_step, _, _, _) = seconds_per_step(&tf, features, fit, &cfg, 0)?;
         println!(
             "  transformer at the same shape: {:.1} ms/step ({tf_steps} timed steps); \
              transformer / tcn (min) = {:.1}",
@@ -147,8 +134,8 @@ fn step_bench(
         .with_max_epochs(reps + 1)
         .with_patience(reps + 1)
         .with_max_steps_per_epoch(Some(steps));
-    let (_, tf_small, _) = seconds_per_step(&tf, features, fit, &small, 1)?;
-    let (_, tcn_small, _) = seconds_per_step(&tcn, features, fit, &small, 1)?;
+    let (_, tf_small, _, _) = seconds_per_step(&tf, features, fit, &small, 1)?;
+    let (_, tcn_small, _, _) = seconds_per_step(&tcn, features, fit, &small, 1)?;
     println!(
         "  at batch {} × {}: transformer {:.1} ms/step, tcn {:.1} ms/step (min over epochs); \
          transformer / tcn = {:.1}",

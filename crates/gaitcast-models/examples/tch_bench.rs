@@ -28,18 +28,10 @@ use gaitcast_data::synth::{SynthConfig, generate};
 use gaitcast_models::{Architecture, ComputeDevice, TcnConfig, TrainConfig, TrainKernel};
 
 mod common;
-use common::{seconds_per_step, step_gflop};
-
-fn arg(name: &str) -> Option<String> {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
+use common::{seconds_per_step, step_gflop, text_arg};
 
 fn number(name: &str, default: usize) -> Result<usize, String> {
-    match arg(name) {
+    match text_arg(name) {
         None => Ok(default),
         Some(v) => v
             .parse()
@@ -69,7 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if steps == 0 || reps == 0 {
         return Err("--steps and --reps must be positive".into());
     }
-    let backends = arg("--backends").unwrap_or_else(|| "fused,burn,libtorch".into());
+    let backends = text_arg("--backends").unwrap_or_else(|| "fused,burn,libtorch".into());
     let backends = backends
         .split(',')
         .map(backend)
@@ -108,14 +100,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut first: Option<(&str, f64, f64)> = None;
     for (label, device, kernel) in backends {
         let cfg = capped.clone().with_device(device).with_kernel(Some(kernel));
-        let (step, min, _) = seconds_per_step(&arch, &features, &fit, &cfg, 1)?;
+        let (step, min, _, _) = seconds_per_step(&arch, &features, &fit, &cfg, 1)?;
         let t0 = Instant::now();
         let one = base
             .clone()
             .with_max_epochs(1)
             .with_device(device)
             .with_kernel(Some(kernel));
-        let (_, _, epoch_steps) = seconds_per_step(&arch, &features, &fit, &one, 0)?;
+        let (_, _, epoch_steps, _) = seconds_per_step(&arch, &features, &fit, &one, 0)?;
         let epoch_s = t0.elapsed().as_secs_f64();
         println!(
             "  {label} ({device:?}, {:?}): {:.1} ms/step median, {:.1} min ({reps} epochs of \

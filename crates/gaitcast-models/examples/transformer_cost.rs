@@ -32,65 +32,10 @@ use gaitcast_data::Sequence;
 use gaitcast_data::store::Dataset;
 use gaitcast_data::synth::{SynthConfig, generate};
 use gaitcast_models::transformer::TransformerDesign;
-use gaitcast_models::{
-    Architecture, TcnConfig, TrainConfig, TrainKernel, TransformerConfig, train_with_progress,
-};
+use gaitcast_models::{Architecture, TcnConfig, TrainConfig, TrainKernel, TransformerConfig};
 
-fn arg(name: &str, default: usize) -> usize {
-    text_arg(name)
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-fn text_arg(name: &str) -> Option<String> {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
-
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "unknown".into())
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
-}
-
-/// Per-step seconds (median, min), steps of the last epoch, seconds of each epoch.
-type Timing = (f64, f64, usize, Vec<f64>);
-
-/// Per-step seconds of the epochs after `warmup` (median, min), the steps of the last epoch,
-/// and the seconds of each epoch.
-fn timed(
-    arch: &Architecture,
-    features: &[String],
-    fit: &[&Sequence],
-    cfg: &TrainConfig,
-    warmup: usize,
-) -> Result<Timing, Box<dyn std::error::Error>> {
-    let mut per_step = Vec::new();
-    let mut seconds = Vec::new();
-    let mut steps = 0;
-    let cfg = cfg.clone().with_val_auroc(false);
-    train_with_progress(arch, features, fit, &[], &cfg, &mut |e| {
-        if e.epoch > warmup && e.steps > 0 {
-            per_step.push(e.seconds / e.steps as f64);
-        }
-        seconds.push(e.seconds);
-        steps = e.steps;
-    })?;
-    let min = per_step.iter().copied().fold(f64::INFINITY, f64::min);
-    Ok((median(per_step), min, steps, seconds))
-}
+mod common;
+use common::{arg, load_average, seconds_per_step, text_arg};
 
 /// Optimiser steps in one epoch at batch × crop over `fit` for input window M + 1: the first
 /// crop of a sequence scores M + crop steps, the others crop each (the random phase moves the
@@ -191,7 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tcn.input_window() - 1,
         base.crop_len
     );
-    let (tcn_step, tcn_min, _, _) = timed(&tcn, &features, &fit, &capped, 1)?;
+    let (tcn_step, tcn_min, _, _) = seconds_per_step(&tcn, &features, &fit, &capped, 1)?;
     println!(
         "  tcn          {:8.1} ms median, {:8.1} min",
         tcn_step * 1e3,
@@ -200,7 +145,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut banded_steps = Vec::new();
     for (name, arch, kernel) in &banded {
         let cfg = capped.clone().with_kernel(Some(*kernel));
-        let (step, min, _, _) = timed(arch, &features, &fit, &cfg, 1)?;
+        let (step, min, _, _) = seconds_per_step(arch, &features, &fit, &cfg, 1)?;
         println!(
             "  {name:<12} {:8.1} ms median, {:8.1} min; {name} / tcn = {:.2} (min {:.2})",
             step * 1e3,
@@ -215,7 +160,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .clone()
             .with_max_epochs(1)
             .with_max_steps_per_epoch(Some(old_steps));
-        let (s, _, _, _) = timed(&old, &features, &fit, &cfg, 0)?;
+        let (s, _, _, _) = seconds_per_step(&old, &features, &fit, &cfg, 0)?;
         println!(
             "  per-window   {:8.1} ms ({old_steps} steps, no warm-up); per-window / tcn = {:.1}",
             s * 1e3,
@@ -247,7 +192,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("per epoch (no validation):");
     let one = base.clone().with_max_epochs(1);
     let t0 = Instant::now();
-    let (_, _, tcn_steps, s) = timed(&tcn, &features, &fit, &one, 0)?;
+    let (_, _, tcn_steps, s) = seconds_per_step(&tcn, &features, &fit, &one, 0)?;
     let tcn_epoch = s[0];
     println!(
         "  tcn          {tcn_epoch:8.2} s, {tcn_steps} steps of 32 × 512 ({:.2} s with the call)",
@@ -256,7 +201,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut banded_epochs = Vec::new();
     for (name, arch, kernel) in &banded {
         let cfg = one.clone().with_kernel(Some(*kernel));
-        let (_, _, n, s) = timed(arch, &features, &fit, &cfg, 0)?;
+        let (_, _, n, s) = seconds_per_step(arch, &features, &fit, &cfg, 0)?;
         println!(
             "  {name:<12} {:8.2} s, {n} steps of 32 × 512; {name} / tcn = {:.2}",
             s[0],
@@ -270,7 +215,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .clone()
             .with_max_epochs(1)
             .with_max_steps_per_epoch(Some(old_epoch_steps));
-        let (per_step, _, done, _) = timed(&old, &features, &fit, &cfg, 0)?;
+        let (per_step, _, done, _) = seconds_per_step(&old, &features, &fit, &cfg, 0)?;
         let full = epoch_steps(&fit, 56, small.crop_len, small.batch_size);
         let epoch = per_step * full as f64;
         println!(

@@ -1,10 +1,37 @@
-//! What the timing examples (`bench`, `tch_bench`) share: the per-step measurement of a
-//! training and the FLOP count of a TCN step, so both report the same quantity.
+//! What the timing examples (`bench`, `tch_bench`, `transformer_cost`, `banded_profile`)
+//! share: their command-line numbers, the load average they print, the per-step measurement of
+//! a training and the FLOP count of a TCN step, so all report the same quantities.
+//!
+//! Each example compiles this module on its own and uses a part of it.
+#![allow(dead_code)]
 
 use gaitcast_models::{Architecture, TcnConfig, TrainConfig, train_with_progress};
 
+/// The value after `name` on the command line.
+pub fn text_arg(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
+/// The number after `name` on the command line, `default` when absent or not a number.
+pub fn arg(name: &str, default: usize) -> usize {
+    text_arg(name)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The 1-, 5- and 15-minute load averages, as the examples print them first and last.
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
 /// The median of `v` (NaN when empty).
-fn median(mut v: Vec<f64>) -> f64 {
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     match v.len() {
         0 => f64::NAN,
@@ -13,27 +40,32 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Seconds per optimiser step of `arch` under `cfg` (no validation): `warmup` epochs first,
-/// then the median and the minimum over the remaining epochs of seconds / steps. Returns them
-/// with the steps of one epoch.
+/// Per-step seconds (median, min) of the epochs after the warm-up, the steps of the last
+/// epoch, and the seconds of every epoch.
+pub type Timing = (f64, f64, usize, Vec<f64>);
+
+/// [`Timing`] of a training of `arch` under `cfg` (no validation) whose first `warmup` epochs
+/// are not counted per step.
 pub fn seconds_per_step(
     arch: &Architecture,
     features: &[String],
     fit: &[&gaitcast_data::Sequence],
     cfg: &TrainConfig,
     warmup: usize,
-) -> Result<(f64, f64, usize), Box<dyn std::error::Error>> {
+) -> Result<Timing, Box<dyn std::error::Error>> {
     let mut per_step = Vec::new();
+    let mut seconds = Vec::new();
     let mut steps = 0;
     let cfg = cfg.clone().with_val_auroc(false);
     train_with_progress(arch, features, fit, &[], &cfg, &mut |e| {
         if e.epoch > warmup && e.steps > 0 {
             per_step.push(e.seconds / e.steps as f64);
         }
+        seconds.push(e.seconds);
         steps = e.steps;
     })?;
     let min = per_step.iter().copied().fold(f64::INFINITY, f64::min);
-    Ok((median(per_step), min, steps))
+    Ok((median(per_step), min, steps, seconds))
 }
 
 /// Floating-point operations of one TCN training step at `batch × (M + crop)`: forward
