@@ -7,7 +7,7 @@
 //! front, and drops them before the next stage: nothing downstream reads them). Position `j`
 //! of a layer's output is position `j + r` of its input.
 
-use super::{Dense, affine, gemm, mask_at, norm_row, norm_row_backward, transpose, weight_grads};
+use super::{Lin, Norm, mask_at, weight_grads};
 use crate::error::Result;
 use crate::transformer::banded::{BandedLayer, BandedTransformer};
 
@@ -25,99 +25,6 @@ fn normal_cdf(x: f32) -> f32 {
 fn gelu_grad(x: f32, cdf: f32) -> f32 {
     let inv_sqrt_2pi: f32 = 1.0 / (2.0 * core::f32::consts::PI).sqrt();
     cdf + x * inv_sqrt_2pi * (-0.5 * x * x).exp()
-}
-
-/// A linear layer's weight `[in][out]`, its transpose and bias.
-pub(super) struct Lin {
-    w: Vec<f32>,
-    w_t: Vec<f32>,
-    b: Vec<f32>,
-    n_in: usize,
-    n_out: usize,
-}
-
-impl Lin {
-    fn read(l: &burn::nn::Linear, what: &str) -> Result<Lin> {
-        let [n_in, n_out] = l.weight.dims();
-        let w = super::values(l.weight.val(), what)?;
-        let b = super::optional(l.bias.as_ref().map(|b| b.val()), n_out, what)?;
-        Ok(Lin {
-            w_t: transpose(&w, n_in, n_out),
-            w,
-            b,
-            n_in,
-            n_out,
-        })
-    }
-
-    fn forward(&self, a: &[f32]) -> Vec<f32> {
-        affine(a, self.n_in, &self.w, &self.b, self.n_out)
-    }
-
-    /// `g · Wᵀ` into `out` (`+=` with `accumulate`).
-    fn back(&self, g: &[f32], out: &mut [f32], accumulate: bool) {
-        gemm::rows_block(
-            out,
-            self.n_in,
-            0,
-            &Dense {
-                a: g,
-                k: self.n_out,
-            },
-            &self.w_t,
-            accumulate,
-        );
-    }
-}
-
-/// A layer norm's γ and β.
-pub(super) struct Norm {
-    gamma: Vec<f32>,
-    beta: Vec<f32>,
-}
-
-impl Norm {
-    fn read(n: &burn::nn::LayerNorm, d: usize, what: &str) -> Result<Norm> {
-        Ok(Norm {
-            gamma: super::values(n.gamma.val(), what)?,
-            beta: super::optional(n.beta.as_ref().map(|b| b.val()), d, what)?,
-        })
-    }
-
-    /// `(x̂, 1/σ, x̂·γ + β)` of every row.
-    fn forward(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-        let d = self.gamma.len();
-        let mut xhat = vec![0f32; x.len()];
-        let mut rstd = Vec::with_capacity(x.len() / d);
-        let mut y = vec![0f32; x.len()];
-        for ((row, xh), yr) in x
-            .chunks_exact(d)
-            .zip(xhat.chunks_exact_mut(d))
-            .zip(y.chunks_exact_mut(d))
-        {
-            rstd.push(norm_row(row, xh).1);
-            for j in 0..d {
-                yr[j] = xh[j] * self.gamma[j] + self.beta[j];
-            }
-        }
-        (xhat, rstd, y)
-    }
-
-    /// Back through the norm: `dy` becomes `dx` in place; `(dγ, dβ)` returned.
-    fn backward(&self, dy: &mut [f32], xhat: &[f32], rstd: &[f32]) -> (Vec<f32>, Vec<f32>) {
-        let d = self.gamma.len();
-        let mut dg = vec![0f32; d];
-        let mut db = vec![0f32; d];
-        for ((row, xh), &r) in dy.chunks_exact_mut(d).zip(xhat.chunks_exact(d)).zip(rstd) {
-            for j in 0..d {
-                dg[j] += row[j] * xh[j];
-                db[j] += row[j];
-                row[j] *= self.gamma[j];
-            }
-            norm_row_backward(row, xh, r);
-        }
-        (dg, db)
-    }
 }
 
 /// One encoder layer's parameters.

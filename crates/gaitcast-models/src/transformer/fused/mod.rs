@@ -184,15 +184,97 @@ fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     t
 }
 
-/// Layer norm of each row of `x` (`d` wide): `(x̂, 1/σ)` per row.
-fn norm_rows(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
-    let mut xhat = vec![0f32; x.len()];
-    let mut rstd = Vec::with_capacity(x.len() / d);
-    for (row, out) in x.chunks_exact(d).zip(xhat.chunks_exact_mut(d)) {
-        let (_, r) = norm_row(row, out);
-        rstd.push(r);
+/// A linear layer's weight `[in][out]`, its transpose and bias.
+pub(super) struct Lin {
+    w: Vec<f32>,
+    w_t: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+    n_out: usize,
+}
+
+impl Lin {
+    fn read(l: &burn::nn::Linear, what: &str) -> Result<Lin> {
+        let [n_in, n_out] = l.weight.dims();
+        let w = values(l.weight.val(), what)?;
+        let b = optional(l.bias.as_ref().map(|b| b.val()), n_out, what)?;
+        Ok(Lin {
+            w_t: transpose(&w, n_in, n_out),
+            w,
+            b,
+            n_in,
+            n_out,
+        })
     }
-    (xhat, rstd)
+
+    fn forward(&self, a: &[f32]) -> Vec<f32> {
+        affine(a, self.n_in, &self.w, &self.b, self.n_out)
+    }
+
+    /// `g · Wᵀ` into `out` (`+=` with `accumulate`).
+    fn back(&self, g: &[f32], out: &mut [f32], accumulate: bool) {
+        gemm::rows_block(
+            out,
+            self.n_in,
+            0,
+            &Dense {
+                a: g,
+                k: self.n_out,
+            },
+            &self.w_t,
+            accumulate,
+        );
+    }
+}
+
+/// A layer norm's γ and β.
+pub(super) struct Norm {
+    gamma: Vec<f32>,
+    beta: Vec<f32>,
+}
+
+impl Norm {
+    fn read(n: &burn::nn::LayerNorm, d: usize, what: &str) -> Result<Norm> {
+        Ok(Norm {
+            gamma: values(n.gamma.val(), what)?,
+            beta: optional(n.beta.as_ref().map(|b| b.val()), d, what)?,
+        })
+    }
+
+    /// `(x̂, 1/σ, x̂·γ + β)` of every row.
+    fn forward(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let d = self.gamma.len();
+        let mut xhat = vec![0f32; x.len()];
+        let mut rstd = Vec::with_capacity(x.len() / d);
+        let mut y = vec![0f32; x.len()];
+        for ((row, xh), yr) in x
+            .chunks_exact(d)
+            .zip(xhat.chunks_exact_mut(d))
+            .zip(y.chunks_exact_mut(d))
+        {
+            rstd.push(norm_row(row, xh).1);
+            for j in 0..d {
+                yr[j] = xh[j] * self.gamma[j] + self.beta[j];
+            }
+        }
+        (xhat, rstd, y)
+    }
+
+    /// Back through the norm: `dy` becomes `dx` in place; `(dγ, dβ)` returned.
+    fn backward(&self, dy: &mut [f32], xhat: &[f32], rstd: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let d = self.gamma.len();
+        let mut dg = vec![0f32; d];
+        let mut db = vec![0f32; d];
+        for ((row, xh), &r) in dy.chunks_exact_mut(d).zip(xhat.chunks_exact(d)).zip(rstd) {
+            for j in 0..d {
+                dg[j] += row[j] * xh[j];
+                db[j] += row[j];
+                row[j] *= self.gamma[j];
+            }
+            norm_row_backward(row, xh, r);
+        }
+        (dg, db)
+    }
 }
 
 /// One row's layer norm into `out` (x̂); returns `(mean, 1/σ)`.
@@ -239,21 +321,14 @@ struct Shared {
     a: Vec<f32>,
     a_t: Vec<f32>,
     c: Vec<f32>,
-    wv: Vec<f32>,
-    wv_t: Vec<f32>,
-    bv: Vec<f32>,
-    wo: Vec<f32>,
-    wo_t: Vec<f32>,
-    bo: Vec<f32>,
+    value: Lin,
+    output: Lin,
     /// `[heads][queries][lags]`.
     lag_bias: Vec<f32>,
     /// The learned queries `[queries][d]` (the residual stream before the layer).
     q0: Vec<f32>,
-    gamma_h: Vec<f32>,
-    beta_h: Vec<f32>,
-    wh: Vec<f32>,
-    wh_t: Vec<f32>,
-    bh: Vec<f32>,
+    head_norm: Norm,
+    head: Lin,
 }
 
 /// One batch element's loss sum and parameter gradients.
@@ -363,7 +438,7 @@ fn element(
 
     // Every token's score per (head, query), and its values.
     let t = affine(memory, d, &s.a, &s.c, hg);
-    let v = affine(memory, d, &s.wv, &s.bv, d);
+    let v = s.value.forward(memory);
 
     // Attention: probabilities `[steps][heads][queries][lags]`, attended `[steps · queries][d]`.
     let mut p = vec![0f32; steps * hg * lags];
@@ -385,7 +460,7 @@ fn element(
     }
 
     // Output projection, residual, the head's norm and dropout.
-    let a = product(&att, d, &s.wo, d);
+    let a = product(&att, d, &s.output.w, d);
     let mut x1 = vec![0f32; rows * d];
     for o in 0..steps {
         for q in 0..g {
@@ -393,21 +468,17 @@ fn element(
             let base_a = ((s0 + o) * g + q) * d;
             for j in 0..d {
                 let ma = mask_at(mask_a, base_a + j, s.scale);
-                x1[r * d + j] = s.q0[q * d + j] + (a[r * d + j] + s.bo[j]) * ma;
+                x1[r * d + j] = s.q0[q * d + j] + (a[r * d + j] + s.output.b[j]) * ma;
             }
         }
     }
-    let (xhat, rstd) = norm_rows(&x1, d);
-    let mut hd = vec![0f32; rows * d];
-    for r in 0..rows {
-        for j in 0..d {
-            let mh = mask_at(mask_h, r * d + j, s.scale);
-            hd[r * d + j] = (xhat[r * d + j] * s.gamma_h[j] + s.beta_h[j]) * mh;
-        }
+    let (xhat, rstd, mut hd) = s.head_norm.forward(&x1);
+    for (i, x) in hd.iter_mut().enumerate() {
+        *x *= mask_at(mask_h, i, s.scale);
     }
 
     // The head, and the loss in place: the logits become their gradient.
-    let mut z = product(&hd, d, &s.wh, s.pc);
+    let mut z = product(&hd, d, &s.head.w, s.pc);
     let per_step = g * s.pc;
     let (c, w) = (s.classes, s.window);
     let mut loss = 0f64;
@@ -417,7 +488,7 @@ fn element(
         for (k, row) in zs.chunks_exact_mut(c).enumerate() {
             // The head's bias, per query row of `pc` values.
             let b0 = (k * c) % s.pc;
-            for (x, b) in row.iter_mut().zip(&s.bh[b0..b0 + c]) {
+            for (x, b) in row.iter_mut().zip(&s.head.b[b0..b0 + c]) {
                 *x += b;
             }
             let y = if k < w { targets[o * w + k] } else { -1 };
@@ -444,24 +515,19 @@ fn element(
 
     // Head backward.
     let (d_wh, d_bh) = weight_grads(&hd, d, 0, &dz, s.pc);
-    let mut dx = product(&dz, s.pc, &s.wh_t, d);
+    let mut dx = vec![0f32; rows * d];
+    s.head.back(&dz, &mut dx, false);
 
-    // Norm backward, residual, dropout: `dx` becomes ∂L/∂x1, then ∂L/∂a.
-    let mut d_gamma_h = vec![0f32; d];
-    let mut d_beta_h = vec![0f32; d];
+    // Dropout, norm backward, residual, dropout: `dx` becomes ∂L/∂x1, then ∂L/∂a.
+    for (i, x) in dx.iter_mut().enumerate() {
+        *x *= mask_at(mask_h, i, s.scale);
+    }
+    let (d_gamma_h, d_beta_h) = s.head_norm.backward(&mut dx, &xhat, &rstd);
     let mut d_q0 = vec![0f32; g * d];
     for o in 0..steps {
         for q in 0..g {
             let r = o * g + q;
             let row = &mut dx[r * d..(r + 1) * d];
-            let xh = &xhat[r * d..(r + 1) * d];
-            for j in 0..d {
-                let dhn = row[j] * mask_at(mask_h, r * d + j, s.scale);
-                d_gamma_h[j] += dhn * xh[j];
-                d_beta_h[j] += dhn;
-                row[j] = dhn * s.gamma_h[j];
-            }
-            norm_row_backward(row, xh, rstd[r]);
             let base_a = ((s0 + o) * g + q) * d;
             for j in 0..d {
                 d_q0[q * d + j] += row[j];
@@ -471,7 +537,8 @@ fn element(
     }
     let da = dx;
     let (d_wo, d_bo) = weight_grads(&att, d, 0, &da, d);
-    let datt = product(&da, d, &s.wo_t, d);
+    let mut datt = vec![0f32; rows * d];
+    s.output.back(&da, &mut datt, false);
 
     // Attention backward into the tokens' scores and values.
     let mut dt = vec![0f32; l_len * hg];
@@ -499,7 +566,7 @@ fn element(
     let (d_a, d_c) = weight_grads(memory, d, 0, &dt, hg);
     let (d_wv, d_bv) = weight_grads(memory, d, 0, &dv, d);
     gemm::rows_block(d_memory, d, 0, &Dense { a: &dt, k: hg }, &s.a_t, false);
-    gemm::rows_block(d_memory, d, 0, &Dense { a: &dv, k: d }, &s.wv_t, true);
+    s.value.back(&dv, d_memory, true);
 
     Partial {
         loss,
@@ -650,37 +717,18 @@ impl BandedTransformer {
 
         // Parameters.
         let q0 = values(self.queries.val(), "the decoder queries")?;
-        let gamma_q = values(layer.norm.gamma.val(), "the decoder norm")?;
-        let beta_q = optional(layer.norm.beta.as_ref().map(|b| b.val()), d, "norm")?;
-        let linear = |l: &burn::nn::Linear, what: &str| -> Result<(Vec<f32>, Vec<f32>)> {
-            let w = values(l.weight.val(), what)?;
-            let n = l.weight.dims()[1];
-            let b = optional(l.bias.as_ref().map(|b| b.val()), n, what)?;
-            Ok((w, b))
-        };
-        let (wq, bq) = linear(&attn.query, "the decoder's query projection")?;
-        let (wk, bk) = linear(&attn.key, "the decoder's key projection")?;
-        let (wv, bv) = linear(&attn.value, "the decoder's value projection")?;
-        let (wo, bo) = linear(&attn.output, "the decoder's output projection")?;
+        let query_norm = Norm::read(&layer.norm, d, "the decoder norm")?;
+        let query = Lin::read(&attn.query, "the decoder's query projection")?;
+        let key = Lin::read(&attn.key, "the decoder's key projection")?;
+        let (wk, bk) = (&key.w, &key.b);
         let lag_bias = values(attn.lag_bias.val(), "the decoder's lag bias")?;
-        let gamma_h = values(self.head_norm.gamma.val(), "the head norm")?;
-        let beta_h = optional(self.head_norm.beta.as_ref().map(|b| b.val()), d, "norm")?;
-        let (wh, bh) = linear(&self.head, "the head")?;
 
         // The queries' constant half: normalised, projected, and folded into the keys.
-        let (qhat, qrstd) = norm_rows(&q0, d);
-        let qn: Vec<f32> = qhat
-            .iter()
-            .enumerate()
-            .map(|(i, x)| x * gamma_q[i % d] + beta_q[i % d])
-            .collect();
+        let (qhat, qrstd, qn) = query_norm.forward(&q0);
         let att_scale = 1.0 / (dh as f32).sqrt();
-        let mut qp = vec![0f32; g * d];
-        gemm::rows_block(&mut qp, d, 0, &Dense { a: &qn, k: d }, &wq, false);
-        for row in qp.chunks_exact_mut(d) {
-            for (x, b) in row.iter_mut().zip(&bq) {
-                *x = (*x + b) * att_scale;
-            }
+        let mut qp = query.forward(&qn);
+        for x in qp.iter_mut() {
+            *x *= att_scale;
         }
         let hg = heads * g;
         let mut a = vec![0f32; d * hg];
@@ -715,19 +763,12 @@ impl BandedTransformer {
             a_t: transpose(&a, d, hg),
             a,
             c,
-            wv_t: transpose(&wv, d, d),
-            wv,
-            bv,
-            wo_t: transpose(&wo, d, d),
-            wo,
-            bo,
+            value: Lin::read(&attn.value, "the decoder's value projection")?,
+            output: Lin::read(&attn.output, "the decoder's output projection")?,
             lag_bias,
-            q0: q0.clone(),
-            gamma_h,
-            beta_h,
-            wh_t: transpose(&wh, d, pc),
-            wh,
-            bh,
+            q0,
+            head_norm: Norm::read(&self.head_norm, d, "the head norm")?,
+            head: Lin::read(&self.head, "the head")?,
         };
 
         // Every batch element on its own, threads over contiguous runs of them; their
@@ -808,23 +849,13 @@ impl BandedTransformer {
             *x *= att_scale;
         }
         let (d_wq, d_bq) = weight_grads(&qn, d, 0, &d_qp, d);
-        let mut d_qn = product(&d_qp, d, &transpose(&wq, d, d), d);
+        let mut d_qn = vec![0f32; g * d];
+        query.back(&d_qp, &mut d_qn, false);
         // The queries' norm, then the residual path.
-        let mut d_gamma_q = vec![0f32; d];
-        let mut d_beta_q = vec![0f32; d];
-        let mut d_q = total.d_q0.clone();
-        for q in 0..g {
-            let row = &mut d_qn[q * d..(q + 1) * d];
-            let xh = &qhat[q * d..(q + 1) * d];
-            for j in 0..d {
-                d_gamma_q[j] += row[j] * xh[j];
-                d_beta_q[j] += row[j];
-                row[j] *= gamma_q[j];
-            }
-            norm_row_backward(row, xh, qrstd[q]);
-            for j in 0..d {
-                d_q[q * d + j] += row[j];
-            }
+        let (d_gamma_q, d_beta_q) = query_norm.backward(&mut d_qn, &qhat, &qrstd);
+        let mut d_q = std::mem::take(&mut total.d_q0);
+        for (x, y) in d_q.iter_mut().zip(&d_qn) {
+            *x += y;
         }
 
         // The surrogate: every parameter times its gradient.
