@@ -10,7 +10,7 @@
 //! ```
 //!
 //! `--banded-kernels` trains each banded variant with each kernel named: `fused` (the default
-//! kernel: one decoder layer computes its decoder, head and loss by hand, deeper decoders
+//! kernel: with one decoder layer the whole step is computed by hand, deeper decoders
 //! train through burn anyway) and `burn` (burn's autodiff for the whole network), so the two
 //! are compared in the same run.
 //!

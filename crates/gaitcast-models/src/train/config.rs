@@ -67,9 +67,9 @@ pub enum TrainKernel {
     /// burn's autodiff over the `Tcn` module and burn's AdamW (the reference).
     Burn,
     /// On burn-flex only: the TCN's whole step over plain buffers, and the banded
-    /// Transformer's decoder, head and loss (one decoder layer; its encoder stays with burn's
-    /// autodiff). The per-window Transformer, deeper banded decoders and other devices train
-    /// through burn.
+    /// Transformer's (one decoder layer: embedding, encoder, decoder, head and loss by hand).
+    /// The per-window Transformer, deeper banded decoders and other devices train through
+    /// burn.
     #[default]
     Fused,
 }

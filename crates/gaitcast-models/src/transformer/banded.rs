@@ -33,8 +33,8 @@
 //! queries, forward and backward, loaded machine): the decoder layers about half of it, the
 //! two encoder layers a sixth, the head and loss a twentieth. The spec therefore gives the
 //! banded design one decoder layer unless told otherwise (`gaitcast-spec`'s model docs), and
-//! under the fused training kernel that one layer, the head and the loss are computed by hand
-//! ([`super::fused`]; [`encode`](BandedTransformer::encode) is the half burn still runs).
+//! under the fused training kernel such a network's whole training step is computed by hand
+//! instead ([`super::fused`]).
 //!
 //! A stretch that does not start with M samples of history gets zeros in front (the TCN's
 //! causal padding); layer by layer only the tokens the next stage still needs are kept.
@@ -389,22 +389,10 @@ impl BandedTransformer {
         skip: usize,
         mut rng: Option<&mut ModelRng>,
     ) -> Tensor<4> {
-        let (memory, steps) = self.encode(x, skip, rng.as_deref_mut());
-        self.decode(memory, steps, rng)
-    }
-
-    /// The encoder's half of [`forward_tail`](Self::forward_tail): the normalised memory
-    /// `[batch, r_d + steps, d_model]` the decoder reads (the last `steps` positions are the
-    /// output steps, each preceded by the `r_d` tokens its band reaches), and `steps`.
-    pub(crate) fn encode(
-        &self,
-        x: Tensor<3>,
-        skip: usize,
-        mut rng: Option<&mut ModelRng>,
-    ) -> (Tensor<3>, usize) {
         let time = x.dims()[2];
         let m = self.input_window - 1;
         let steps = time.saturating_sub(skip);
+        let w = 2 * self.target_half + 1;
         // Zeros in front where the stretch has less than M samples before its first step.
         let pad = m.saturating_sub(skip);
         let x = if pad > 0 {
@@ -435,18 +423,7 @@ impl BandedTransformer {
                 offset = keep_from;
             }
         }
-        (self.encoder_norm.forward(h), steps)
-    }
-
-    /// The decoder's half of [`forward_tail`](Self::forward_tail): the logits `[batch, steps,
-    /// 2N+1, classes]` of the last `steps` positions of `memory`.
-    pub(crate) fn decode(
-        &self,
-        memory: Tensor<3>,
-        steps: usize,
-        mut rng: Option<&mut ModelRng>,
-    ) -> Tensor<4> {
-        let w = 2 * self.target_half + 1;
+        let memory = self.encoder_norm.forward(h);
         let [_, mem_len, d] = memory.dims();
         let [g, _] = self.queries.dims();
         let mut q = self.queries.val().reshape([1, 1, g, d]);

@@ -19,8 +19,8 @@
 //!   exactly `t−M ..= t`, as in the other designs; a crop of 512 scored steps encodes 568 tokens.
 //!
 //! Training the banded design with one decoder layer under `TrainKernel::Fused` (the default)
-//! computes its decoder, head and loss by hand and leaves the embedding and the encoder to
-//! burn's autodiff (the `fused` module); every other Transformer trains through burn.
+//! computes its whole step by hand (the `fused` module); every other Transformer trains
+//! through burn.
 //!
 //! Both are wrapped in [`TransformerNet`], the network the rest of the crate holds. A model
 //! folder written before the banded design existed has no `design` in its `config.json` and

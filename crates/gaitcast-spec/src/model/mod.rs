@@ -279,8 +279,8 @@ pub struct TransformerSpec {
     /// `design: per-window | banded`.
     pub design: TransformerDesign,
     /// `train-kernel: fused | burn`: the banded design with one decoder layer computes its
-    /// decoder, head and loss by hand under `fused`; every other Transformer trains through
-    /// burn whatever this says.
+    /// whole training step by hand under `fused`; every other Transformer trains through burn
+    /// whatever this says.
     pub train_kernel: TrainKernel,
     pub d_model: usize,
     pub heads: usize,

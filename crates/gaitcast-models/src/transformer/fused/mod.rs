@@ -1,12 +1,12 @@
-//! The banded design's training step with its decoder, head and loss written out by hand
-//! (`TrainKernel::Fused`, one decoder layer): burn's autodiff keeps the embedding and the
-//! encoder, the rest is computed here, forward and backward, over plain buffers.
+//! The banded design's training step written out by hand (`TrainKernel::Fused`, one decoder
+//! layer): the embedding, every encoder layer ([`encoder`]), the decoder layer, the head and the
+//! loss, forward and backward, per batch element over plain buffers.
 //!
 //! Where burn spends a banded step (`examples/banded_profile.rs`, batch 32 × (56 + 512)):
-//! the decoder layer and the head with the loss are about half of it. Their tensors are
-//! `[batch, steps, heads, queries, lags]`, 15 M scores at the TCN's shape, and burn computes
-//! them as a batched product of 72 k tiny matrices (11 × 8 by 8 × 19), each materialised with
-//! its softmax, its backward and the shifted key and value stacks. By hand:
+//! the decoder layer and the head with the loss are about half of it, the encoder a third. The
+//! decoder's tensors are `[batch, steps, heads, queries, lags]`, 15 M scores at the TCN's shape,
+//! and burn computes them as a batched product of 72 k tiny matrices (11 × 8 by 8 × 19), each
+//! materialised with its softmax, its backward and the shifted key and value stacks. By hand:
 //!
 //! - The first decoder layer's queries are learned constants, the same at every step, so each
 //!   (head, query) score of a key is a fixed linear function of the memory token:
@@ -15,21 +15,22 @@
 //!   those of the `r_d + 1` tokens of its band plus the lag bias. No key is ever formed, and
 //!   the backward goes through `A` and `c` back to `W_k`, `b_k` and the queries.
 //! - The softmax, the weighted sum of the values and its backward run per step over the band
-//!   (19 lags × 8 values a head), vectorised with AVX2+FMA where the CPU has them.
-//! - The output projection, the head and their gradients are products over all the batch
-//!   element's (step, query) rows ([`crate::fast`]'s register-blocked kernels); the loss is
-//!   taken in place on the logits, which become their gradient.
+//!   (19 lags × 8 values a head), in plain loops compiled inside `pulp`'s AVX2+FMA context (the
+//!   element-wise parts vectorise there; the 8-value dot products stay scalar).
+//! - Every linear layer and its gradients are products over all the batch element's rows
+//!   ([`crate::fast`]'s register-blocked kernels); the loss is taken in place on the logits,
+//!   which become their gradient.
 //!
-//! The result goes back into burn as a surrogate scalar, `Σ memory · ∂L/∂memory + Σ_p p ·
-//! ∂L/∂p` over the decoder's and head's parameters `p`: its gradient is exactly the loss's, so
-//! burn's backward finishes the encoder and burn's AdamW steps every parameter as before.
+//! The result goes back into burn as a surrogate scalar, `Σ_p p · ∂L/∂p` over every parameter
+//! `p`: its gradient is exactly the loss's, so burn's AdamW steps every parameter as before and
+//! the network stays an ordinary [`BandedTransformer`].
 //!
 //! Dropout masks are drawn from the caller's generator in the burn path's order and element
-//! order (`[batch][memory position][query][d_model]` after the attention, then
-//! `[batch][step][query][d_model]` after the head's norm), so a seed gives the same training on
-//! both kernels up to float rounding. Batch elements run on their own threads and their
-//! parameter gradients are added in batch order: the result does not depend on the number of
-//! threads.
+//! order (the embedding's, each encoder layer's two, then `[batch][memory position][query]
+//! [d_model]` after the decoder's attention and `[batch][step][query][d_model]` after the head's
+//! norm), so a seed gives the same training on both kernels up to float rounding. Batch
+//! elements run on their own threads and their parameter gradients are added in batch order:
+//! the result does not depend on the number of threads.
 
 use burn::prelude::*;
 use rand::Rng;
@@ -49,7 +50,7 @@ const LN_EPSILON: f32 = 1e-5;
 pub(crate) struct FusedLoss {
     /// Mean cross-entropy over the batch's targets (0 without targets).
     pub mean: f64,
-    /// `Σ memory · g_memory + Σ_p p · g_p` on the autodiff device; `None` without targets.
+    /// `Σ_p p · g_p` on the autodiff device; `None` when the loss is not finite.
     pub surrogate: Option<Tensor<1>>,
 }
 
