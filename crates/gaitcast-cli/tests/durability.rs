@@ -17,6 +17,19 @@ fn run_ids(dir: &Path) -> Vec<String> {
     ids
 }
 
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("mkdir");
+    for entry in std::fs::read_dir(from).expect("folder") {
+        let entry = entry.expect("entry");
+        let target = to.join(entry.file_name());
+        if entry.file_type().expect("type").is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).expect("copy");
+        }
+    }
+}
+
 fn commits(dir: &Path, run: &str) -> usize {
     std::fs::read_to_string(dir.join("registry/executions.jsonl"))
         .expect("execution log")
@@ -167,4 +180,52 @@ fn a_queue_entry_that_cannot_be_planned_is_reported_and_the_others_run() {
     assert_eq!(run_ids(dir).len(), 3, "the next entry ran: {text}");
     let q = ok(&["queue", "list"], dir);
     assert!(q.contains("1 queued") && q.contains("broken.yaml"), "{q}");
+}
+
+#[test]
+fn query_warns_of_a_complete_run_folder_the_catalog_lacks_until_it_is_indexed() {
+    let work = tempfile::tempdir().expect("tempdir");
+    let dir = work.path();
+    synth(dir, 3, 2);
+    std::fs::create_dir_all(dir.join("experiments")).expect("mkdir");
+    std::fs::write(
+        dir.join("experiments/unindexed.yaml"),
+        forest_spec("unindexed"),
+    )
+    .expect("spec");
+    ok(&["run", "experiments/unindexed.yaml"], dir);
+    let warned = |dir: &Path| {
+        let o = gaitcast(&["query", "SELECT count(*) FROM runs"], dir);
+        assert!(o.status.success(), "{}", output(&o));
+        String::from_utf8_lossy(&o.stderr).contains("not in the catalog yet")
+    };
+    assert!(!warned(dir), "every folder is indexed");
+
+    // A complete folder the catalog has not seen, as after a run that finished while the
+    // catalog was busy, or one copied in from another machine: here a run of another registry.
+    let other = tempfile::tempdir().expect("tempdir");
+    synth(other.path(), 3, 2);
+    std::fs::create_dir_all(other.path().join("experiments")).expect("mkdir");
+    let seed1 = forest_spec("elsewhere").replace("seeds: [0]", "seeds: [1]");
+    std::fs::write(other.path().join("experiments/elsewhere.yaml"), seed1).expect("spec");
+    ok(&["run", "experiments/elsewhere.yaml"], other.path());
+    let copied = &run_ids(other.path())[0];
+    copy_dir(
+        &other.path().join("registry/runs").join(copied),
+        &dir.join("registry/runs").join(copied),
+    );
+    let o = gaitcast(&["query", "SELECT count(*) FROM runs"], dir);
+    assert!(o.status.success(), "{}", output(&o));
+    let (stdout, stderr) = common::text(&o);
+    assert!(
+        stdout.contains('3'),
+        "the catalog holds the first three: {stdout}"
+    );
+    assert!(
+        stderr.contains("1 run folder(s)") && stderr.contains("gaitcast registry index"),
+        "{stderr}"
+    );
+
+    ok(&["registry", "index"], dir);
+    assert!(!warned(dir), "indexed again");
 }

@@ -47,8 +47,28 @@ pub(crate) fn open_read() -> Result<Registry> {
 /// a snapshot of the files.
 /// Says on stderr when complete run folders are missing from the catalog (a run finished while
 /// the catalog was busy): queries joining `runs` would silently miss them.
+///
+/// Constant in the number of runs where the file system counts a folder's subfolders in its
+/// link count (ext4, XFS, tmpfs: `nlink` = 2 + subfolders): when `runs/` has no more subfolders
+/// than the catalog has runs, no complete folder can be missing, and nothing is listed.
+/// Otherwise (dot-folders of runs under way or moved aside, or a file system that reports 1)
+/// the folders are listed and counted.
 fn warn_unindexed(reg: &Registry) {
     let layout = gaitcast_layout::RegistryLayout::new(reg.root());
+    let Ok(meta) = std::fs::metadata(layout.runs()) else {
+        return;
+    };
+    let indexed = reg.query("SELECT count(*) FROM runs").ok().and_then(|r| {
+        r.rows
+            .first()
+            .and_then(|row| row.first())
+            .and_then(|v| v.as_i64())
+    });
+    if let (Some(subfolders), Some(indexed)) = (counted_subfolders(&meta), indexed) {
+        if subfolders <= indexed {
+            return;
+        }
+    }
     let Ok(entries) = std::fs::read_dir(layout.runs()) else {
         return;
     };
@@ -56,22 +76,29 @@ fn warn_unindexed(reg: &Registry) {
         .flatten()
         .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
         .count() as i64;
-    let indexed = reg
-        .query("SELECT count(*) FROM runs")
-        .ok()
-        .and_then(|r| {
-            r.rows
-                .first()
-                .and_then(|row| row.first())
-                .and_then(|v| v.as_i64())
-        })
-        .unwrap_or(folders);
+    let indexed = indexed.unwrap_or(folders);
     if folders > indexed {
         eprintln!(
             "warning: {} run folder(s) under {} are not in the catalog yet; run `gaitcast registry index`",
             folders - indexed,
             layout.runs().display()
         );
+    }
+}
+
+/// The number of subfolders a folder's link count says it has, where the file system keeps
+/// that count (a link count of 2 or more); `None` where it does not (1, or not Unix).
+fn counted_subfolders(meta: &std::fs::Metadata) -> Option<i64> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let links = i64::try_from(meta.nlink()).ok()?;
+        (links >= 2).then_some(links - 2)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = meta;
+        None
     }
 }
 
@@ -84,6 +111,9 @@ pub fn query(sql: &str, format: Format) -> Result<()> {
         Format::Csv => print!("{}", result.to_csv()),
         Format::Json => println!("{}", result.to_json()),
     }
+    // A read-only catalog has nothing to write back: the process ends without tearing down
+    // DuckDB's instance (its function catalog and caches), a tenth of a short query's time.
+    std::mem::forget(reg);
     Ok(())
 }
 
