@@ -13,7 +13,8 @@
 //! After criterion's figures a `RATIO` line gives, per streamer, mean, p50 and p99 per sample
 //! (each push timed alone; the streamers take turns, 20 rounds of 1,000 pushes each, so the
 //! machine's load falls on all of them alike) and fast / reference; then the batch pass per
-//! sample. Nothing here is asserted.
+//! sample, and the floor: the same weights read once per call with nothing computed (a push
+//! reads each weight once, so no push on this kernel can be faster). Nothing here is asserted.
 
 use std::time::Instant;
 
@@ -87,6 +88,12 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
     let mut push_reference = |k: usize| {
         std::hint::black_box(reference.push(at(k)).expect("pushes")[0]);
     };
+    // The floor: the fast streamer's weights read once, nothing computed.
+    let floor_reader = TcnStreamer::new(model).expect("a TCN streams");
+    let weight_kb = floor_reader.weight_bytes() as f64 / 1024.0;
+    let mut read_weights = |_: usize| {
+        std::hint::black_box(floor_reader.read_weights());
+    };
     let summaries = side_by_side(
         1000,
         20,
@@ -95,10 +102,11 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
             &mut push_fast as &mut dyn FnMut(usize),
             &mut push_portable,
             &mut push_reference,
+            &mut read_weights,
         ],
     );
-    let [f, p, r] = summaries[..] else {
-        unreachable!("one summary per streamer")
+    let [f, p, r, w] = summaries[..] else {
+        unreachable!("one summary per streamer and one for the floor")
     };
     let mut batch: Vec<f64> = (0..5)
         .map(|_| {
@@ -113,7 +121,8 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
         "RATIO streaming TCN per sample, {} kernel: {} (goal: mean ≤ 3 µs, p99 ≤ 10 µs); \
          reference streamer (baseline): {}; fast / reference = {:.2}× (mean), {:.2}× (p99); \
          portable kernel: {}; batch pass {batch:.3} µs per sample over {} samples (median of \
-         5), fast / batch = {:.1}×",
+         5), fast / batch = {:.1}×; reading the {weight_kb:.0} KiB of weights alone (the \
+         floor, same kernel): {}, fast / floor = {:.2}× (mean)",
         kernel.name(),
         f.describe(),
         r.describe(),
@@ -121,7 +130,9 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
         f.p99_us / r.p99_us,
         p.describe(),
         seq.len(),
-        f.mean_us / batch
+        f.mean_us / batch,
+        w.describe(),
+        f.mean_us / w.mean_us
     );
 }
 

@@ -466,6 +466,26 @@ impl TcnStreamer {
         Ok(())
     }
 
+    /// Bytes of weights (and padding) a push reads: the laid-out arena of every layer.
+    pub fn weight_bytes(&self) -> usize {
+        std::mem::size_of_val(self.net.arena.as_slice())
+    }
+
+    /// Reads every weight once, on this streamer's kernel, and returns their sum: what a push
+    /// costs in memory traffic alone (no products, no activations), the floor a push is timed
+    /// against in the benchmarks.
+    pub fn read_weights(&self) -> f32 {
+        let arena = &self.net.arena;
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2(avx) => avx.run(
+                #[inline(always)]
+                |l| kernel::read_all(l, arena),
+            ),
+            Isa::Portable => kernel::read_all(Portable, arena),
+        }
+    }
+
     /// Forgets the history: the next sample is treated as the first of a sequence.
     pub fn reset(&mut self) {
         for block in &mut self.net.blocks {
@@ -613,6 +633,36 @@ mod tests {
             TcnStreamer::new(&model).expect("a TCN").kernel(),
             StreamKernel::best()
         );
+    }
+
+    #[test]
+    fn reading_the_weights_reads_every_weight_once() {
+        let model = untrained(Architecture::Tcn(TcnConfig::new(2)), 5);
+        let Network::Tcn(tcn) = &model.network else {
+            unreachable!("a TCN config")
+        };
+        let mut weights: Vec<f32> = Vec::new();
+        for block in &tcn.blocks {
+            weights.extend(ConvWeights::of(&block.conv1).expect("conv").w);
+            weights.extend(ConvWeights::of(&block.conv2).expect("conv").w);
+            if let Some(d) = &block.downsample {
+                weights.extend(pointwise(d).expect("1×1").w);
+            }
+        }
+        weights.extend(linear(&tcn.head).expect("head").w);
+        let expected: f64 = weights.iter().map(|&w| f64::from(w)).sum();
+        let magnitude: f64 = weights.iter().map(|&w| f64::from(w.abs())).sum();
+        for k in kernels() {
+            let stream = TcnStreamer::with_kernel(&model, k).expect("a TCN");
+            let got = f64::from(stream.read_weights());
+            assert!(
+                (got - expected).abs() <= 1e-5 * magnitude,
+                "{}: {got} vs {expected}",
+                k.name()
+            );
+            // Padded to whole vectors: at least four bytes a weight.
+            assert!(stream.weight_bytes() >= 4 * weights.len(), "{}", k.name());
+        }
     }
 
     #[test]

@@ -294,6 +294,27 @@ fn group<L: Lanes, const N: usize, const S: usize>(
     }
 }
 
+/// The sum of every value of `arena`, read once in order with eight vector accumulators: the
+/// memory traffic of a push (each weight read once) without its arithmetic, the floor the
+/// benchmarks set a push against.
+#[inline(always)]
+pub(super) fn read_all<L: Lanes>(l: L, arena: &[Tile]) -> f32 {
+    let (chunks, rest) = arena.as_chunks::<MAX_GROUP>();
+    let mut acc = [l.splat(0.0); MAX_GROUP];
+    for chunk in chunks {
+        for (a, tile) in acc.iter_mut().zip(chunk) {
+            *a = l.add(*a, l.load(tile));
+        }
+    }
+    for (a, tile) in acc.iter_mut().zip(rest) {
+        *a = l.add(*a, l.load(tile));
+    }
+    let mut total = [0f32; LANES];
+    let sum = acc.iter().fold(l.splat(0.0), |s, &a| l.add(s, a));
+    l.store(sum, &mut total);
+    total.iter().sum()
+}
+
 /// `x ← max(x, 0)`.
 #[inline(always)]
 pub(super) fn relu(x: &mut [f32]) {
