@@ -480,6 +480,7 @@ pub(super) fn evaluate<N: SequenceNet>(
         .first()
         .cloned()
         .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
+    let fused = ctx.cfg.effective_kernel() == TrainKernel::Fused;
     let mut probs0: Vec<f32> = Vec::new();
     let mut labels0: Vec<usize> = Vec::new();
     let half = ctx.window.half;
@@ -491,9 +492,19 @@ pub(super) fn evaluate<N: SequenceNet>(
             if batch.count == 0 {
                 continue;
             }
-            let logits = net.forward_tail(input_tensor(&batch, &device), batch.skip, None);
-            let shape = logits.dims();
-            let z = read_f32(logits)?;
+            let x = input_tensor(&batch, &device);
+            // The banded design's forward runs fused under the fused kernel, as its step does.
+            let (z, shape) = match net.banded().filter(|b| fused && b.fused_fits()) {
+                Some(banded) => {
+                    let shape = [batch.size, batch.output_len, ctx.window.len(), classes];
+                    (banded.fused_logits(x, batch.skip)?, shape)
+                }
+                None => {
+                    let logits = net.forward_tail(x, batch.skip, None);
+                    let shape = logits.dims();
+                    (read_f32(logits)?, shape)
+                }
+            };
             if ctx.cfg.val_auroc {
                 let [b, t, w, c] = shape;
                 for step in 0..b * t {

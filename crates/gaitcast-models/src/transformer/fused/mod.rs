@@ -408,6 +408,24 @@ impl Op for ElementOp<'_> {
     }
 }
 
+/// One batch element forward only, without dropout: its logits `[steps][queries][pc]`.
+struct ForwardOp<'a> {
+    s: &'a Shared,
+    encoder: &'a encoder::Encoder,
+    /// Channels-last input `[steps + reach][features]`.
+    input: Vec<f32>,
+    masks: &'a encoder::Masks<'a>,
+}
+
+impl Op for ForwardOp<'_> {
+    type Out = Vec<f32>;
+    #[inline(always)]
+    fn run<L: Lanes>(self, _l: L) -> Self::Out {
+        let (memory, _) = self.encoder.forward(self.input, self.masks);
+        decode_forward(self.s, &memory, None, None).z
+    }
+}
+
 /// Mask value of flag `i` (1 without a mask).
 #[inline(always)]
 fn mask_at(mask: Option<&[u8]>, i: usize, scale: f32) -> f32 {
@@ -417,20 +435,28 @@ fn mask_at(mask: Option<&[u8]>, i: usize, scale: f32) -> f32 {
     }
 }
 
-/// Forward and backward of the decoder layer, the head and the loss for one batch element:
-/// `memory` `[mem_len][d]`, `targets` `[steps][window]`, the masks of this element
-/// (`[mem_len][queries][d]` and `[steps][queries][d]`). Writes `∂L/∂memory` into `d_memory`.
+/// The decoder layer and the head forward for one batch element: `memory` `[mem_len][d]`,
+/// the dropout masks of this element (`[mem_len][queries][d]` and `[steps][queries][d]`, none
+/// at evaluation). What the backward reads, and the logits `[steps][queries][pc]` with the
+/// head's bias (a step's first `window · classes` are its offsets × classes).
+struct Decoded {
+    v: Vec<f32>,
+    p: Vec<f32>,
+    att: Vec<f32>,
+    xhat: Vec<f32>,
+    rstd: Vec<f32>,
+    hd: Vec<f32>,
+    z: Vec<f32>,
+}
+
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn element(
+fn decode_forward(
     s: &Shared,
     memory: &[f32],
-    targets: &[i8],
     mask_a: Option<&[u8]>,
     mask_h: Option<&[u8]>,
-    inv_count: f32,
-    d_memory: &mut [f32],
-) -> Partial {
+) -> Decoded {
     let (d, heads, dh, g, lags) = (s.d, s.heads, s.dh, s.queries, s.lags);
     let (l_len, steps) = (s.mem_len, s.steps);
     let s0 = l_len - steps;
@@ -478,8 +504,54 @@ fn element(
         *x *= mask_at(mask_h, i, s.scale);
     }
 
-    // The head, and the loss in place: the logits become their gradient.
+    // The head, with its bias per query row of `pc` values.
     let mut z = product(&hd, d, &s.head.w, s.pc);
+    for row in z.chunks_exact_mut(s.pc) {
+        for (x, b) in row.iter_mut().zip(&s.head.b) {
+            *x += b;
+        }
+    }
+    Decoded {
+        v,
+        p,
+        att,
+        xhat,
+        rstd,
+        hd,
+        z,
+    }
+}
+
+/// Forward and backward of the decoder layer, the head and the loss for one batch element:
+/// `memory` `[mem_len][d]`, `targets` `[steps][window]`, the masks of this element
+/// (`[mem_len][queries][d]` and `[steps][queries][d]`). Writes `∂L/∂memory` into `d_memory`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn element(
+    s: &Shared,
+    memory: &[f32],
+    targets: &[i8],
+    mask_a: Option<&[u8]>,
+    mask_h: Option<&[u8]>,
+    inv_count: f32,
+    d_memory: &mut [f32],
+) -> Partial {
+    let (d, heads, dh, g, lags) = (s.d, s.heads, s.dh, s.queries, s.lags);
+    let (l_len, steps) = (s.mem_len, s.steps);
+    let s0 = l_len - steps;
+    let hg = heads * g;
+    let rows = steps * g;
+    let Decoded {
+        v,
+        p,
+        att,
+        xhat,
+        rstd,
+        hd,
+        mut z,
+    } = decode_forward(s, memory, mask_a, mask_h);
+
+    // The loss in place: the logits become their gradient.
     let per_step = g * s.pc;
     let (c, w) = (s.classes, s.window);
     let mut loss = 0f64;
@@ -487,11 +559,6 @@ fn element(
     for o in 0..steps {
         let zs = &mut z[o * per_step..(o + 1) * per_step];
         for (k, row) in zs.chunks_exact_mut(c).enumerate() {
-            // The head's bias, per query row of `pc` values.
-            let b0 = (k * c) % s.pc;
-            for (x, b) in row.iter_mut().zip(&s.head.b[b0..b0 + c]) {
-                *x += b;
-            }
             let y = if k < w { targets[o * w + k] } else { -1 };
             if y < 0 {
                 row.fill(0.0);
@@ -586,11 +653,244 @@ fn element(
     }
 }
 
+/// Where a batch's stretch puts the tokens: the input `[batch, features, time]` read
+/// channels-last per element, zeros before the stretch (as `forward_tail` pads it).
+struct Geometry {
+    batch: usize,
+    features: usize,
+    time: usize,
+    steps: usize,
+    window: usize,
+    pad: usize,
+    /// The padded position of the first token any output depends on.
+    start: usize,
+    /// Tokens per batch element, and memory positions after the encoder.
+    n0: usize,
+    mem_len: usize,
+    /// The input's values, `[batch][features][time]`.
+    xv: Vec<f32>,
+}
+
+impl Geometry {
+    /// Batch element `b`'s input, channels-last `[n0][features]`.
+    fn input(&self, b: usize) -> Vec<f32> {
+        let (features, time) = (self.features, self.time);
+        let mut v = vec![0f32; self.n0 * features];
+        for p in 0..self.n0 {
+            let Some(t) = (self.start + p).checked_sub(self.pad) else {
+                continue;
+            };
+            for f in 0..features {
+                v[p * features + f] = self.xv[(b * features + f) * time + t];
+            }
+        }
+        v
+    }
+}
+
+/// The decoder queries' constant half (normalised, projected, scaled), kept for the backward
+/// through `A` and `c`.
+struct QuerySide {
+    query_norm: Norm,
+    query: Lin,
+    key: Lin,
+    qhat: Vec<f32>,
+    qrstd: Vec<f32>,
+    qn: Vec<f32>,
+    qp: Vec<f32>,
+    att_scale: f32,
+}
+
 impl BandedTransformer {
     /// Whether [`fused_loss`](Self::fused_loss) computes this network's step: one decoder
     /// layer (the design's default). Deeper decoders train through burn.
     pub(crate) fn fused_fits(&self) -> bool {
         self.decoder.len() == 1
+    }
+
+    /// The one decoder layer the fused forms need.
+    fn single_decoder(&self) -> Result<&super::banded::QueryLayer> {
+        match self.decoder.as_slice() {
+            [layer] => Ok(layer),
+            _ => Err(ModelError::Config(
+                "the fused banded step needs exactly one decoder layer".into(),
+            )),
+        }
+    }
+
+    /// The stretch's geometry for input `x` with outputs from `skip` (see `forward_tail`).
+    fn geometry(
+        &self,
+        x: Tensor<3>,
+        skip: usize,
+        encoder: &encoder::Encoder,
+        band: usize,
+    ) -> Result<Geometry> {
+        let [batch, features, time] = x.dims();
+        let steps = time.saturating_sub(skip);
+        let m = self.input_window - 1;
+        let reach = encoder.reach() + band;
+        // As `encode` does: zeros in front where the stretch has less than M samples of
+        // history, tokens from `reach` positions before the first output step.
+        let pad = m.saturating_sub(skip);
+        let first = pad + skip;
+        if reach > first {
+            return Err(ModelError::Training(format!(
+                "the bands reach {reach} samples back, the input holds {first} before its first step"
+            )));
+        }
+        let start = first - reach;
+        let n0 = pad + time - start;
+        let mem_len = n0 - encoder.reach();
+        if mem_len < steps + band {
+            return Err(ModelError::Training(format!(
+                "memory of {mem_len} positions for {steps} steps and a band of {band}"
+            )));
+        }
+        Ok(Geometry {
+            batch,
+            features,
+            time,
+            steps,
+            window: 2 * self.target_half + 1,
+            pad,
+            start,
+            n0,
+            mem_len,
+            xv: values(x, "the input")?,
+        })
+    }
+
+    /// The decoder's and the head's parameters in the loops' layouts, the queries folded into
+    /// the keys (see the module docs).
+    fn shared(
+        &self,
+        layer: &super::banded::QueryLayer,
+        geometry: &Geometry,
+        scale: f32,
+    ) -> Result<(Shared, QuerySide)> {
+        let d = self.embed.weight.dims()[1];
+        let attn = &layer.attention;
+        let heads = attn.heads;
+        let dh = d / heads;
+        let [g, _] = self.queries.dims();
+        let q0 = values(self.queries.val(), "the decoder queries")?;
+        let query_norm = Norm::read(&layer.norm, d, "the decoder norm")?;
+        let query = Lin::read(&attn.query, "the decoder's query projection")?;
+        let key = Lin::read(&attn.key, "the decoder's key projection")?;
+        let lag_bias = values(attn.lag_bias.val(), "the decoder's lag bias")?;
+
+        // The queries' constant half: normalised, projected, and folded into the keys.
+        let (qhat, qrstd, qn) = query_norm.forward(&q0);
+        let att_scale = 1.0 / (dh as f32).sqrt();
+        let mut qp = query.forward(&qn);
+        for x in qp.iter_mut() {
+            *x *= att_scale;
+        }
+        let hg = heads * g;
+        let (wk, bk) = (&key.w, &key.b);
+        let mut a = vec![0f32; d * hg];
+        let mut c = vec![0f32; hg];
+        for h in 0..heads {
+            for q in 0..g {
+                let col = h * g + q;
+                let qv = &qp[q * d + h * dh..][..dh];
+                for i in 0..d {
+                    let kr = &wk[i * d + h * dh..][..dh];
+                    a[i * hg + col] = kr.iter().zip(qv).map(|(x, y)| x * y).sum();
+                }
+                c[col] = bk[h * dh..(h + 1) * dh]
+                    .iter()
+                    .zip(qv)
+                    .map(|(x, y)| x * y)
+                    .sum();
+            }
+        }
+        let shared = Shared {
+            d,
+            heads,
+            dh,
+            queries: g,
+            lags: attn.band + 1,
+            pc: self.offsets_per_query * self.n_classes,
+            window: geometry.window,
+            classes: self.n_classes,
+            mem_len: geometry.mem_len,
+            steps: geometry.steps,
+            scale,
+            a_t: transpose(&a, d, hg),
+            a,
+            c,
+            value: Lin::read(&attn.value, "the decoder's value projection")?,
+            output: Lin::read(&attn.output, "the decoder's output projection")?,
+            lag_bias,
+            q0,
+            head_norm: Norm::read(&self.head_norm, d, "the head norm")?,
+            head: Lin::read(&self.head, "the head")?,
+        };
+        let side = QuerySide {
+            query_norm,
+            query,
+            key,
+            qhat,
+            qrstd,
+            qn,
+            qp,
+            att_scale,
+        };
+        Ok((shared, side))
+    }
+
+    /// The logits of `x` (`[batch, features, time]`, outputs from `skip`) without dropout, as
+    /// `forward_tail(x, skip, None)` gives them up to float rounding, flattened
+    /// `[batch][steps][2N+1][classes]`: the fused step's forward alone, for validation. Batch
+    /// elements run on their own threads; the result does not depend on their number. The
+    /// network must [`fused_fits`](Self::fused_fits).
+    pub(crate) fn fused_logits(&self, x: Tensor<3>, skip: usize) -> Result<Vec<f32>> {
+        let layer = self.single_decoder()?;
+        let encoder = encoder::Encoder::read(self)?;
+        let geo = self.geometry(x, skip, &encoder, layer.attention.band)?;
+        let (shared, _) = self.shared(layer, &geo, 1.0)?;
+        let no_masks = encoder::Masks {
+            embed: None,
+            layers: encoder.bands().map(|_| (None, None)).collect(),
+            scale: 1.0,
+        };
+        let (steps, window, classes) = (geo.steps, geo.window, self.n_classes);
+        let per_element = steps * window * classes;
+        let (shared, encoder, geo, no_masks) = (&shared, &encoder, &geo, &no_masks);
+        let run = |b: usize| {
+            gemm::dispatch(ForwardOp {
+                s: shared,
+                encoder,
+                input: geo.input(b),
+                masks: no_masks,
+            })
+        };
+        let batch = geo.batch;
+        let n_threads = threads().clamp(1, batch.max(1));
+        let per = batch.div_ceil(n_threads).max(1);
+        let parts: Vec<Vec<f32>> = std::thread::scope(|scope| {
+            let run = &run;
+            let handles: Vec<_> = (0..batch)
+                .step_by(per)
+                .map(|b0| {
+                    scope.spawn(move || (b0..(b0 + per).min(batch)).map(run).collect::<Vec<_>>())
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("a batch element's thread panicked"))
+                .collect()
+        });
+        let mut out = Vec::with_capacity(batch * per_element);
+        let per_step = shared.queries * shared.pc;
+        for z in parts {
+            for o in 0..steps {
+                out.extend_from_slice(&z[o * per_step..][..window * classes]);
+            }
+        }
+        Ok(out)
     }
 
     /// The training loss of `x` (`[batch, features, time]`, outputs from `skip`) against
@@ -604,33 +904,11 @@ impl BandedTransformer {
         targets: &[i8],
         rng: Option<&mut ModelRng>,
     ) -> Result<FusedLoss> {
-        let layer = match self.decoder.as_slice() {
-            [layer] => layer,
-            _ => {
-                return Err(ModelError::Config(
-                    "the fused banded step needs exactly one decoder layer".into(),
-                ));
-            }
-        };
-        let [batch, features, time] = x.dims();
+        let layer = self.single_decoder()?;
         let encoder = encoder::Encoder::read(self)?;
-        let d = self.embed.weight.dims()[1];
-        let steps = time.saturating_sub(skip);
-        let m = self.input_window - 1;
-        let reach = encoder.reach() + layer.attention.band;
-        // As `encode` does: zeros in front where the stretch has less than M samples of
-        // history, tokens from `reach` positions before the first output step.
-        let pad = m.saturating_sub(skip);
-        let first = pad + skip;
-        if reach > first {
-            return Err(ModelError::Training(format!(
-                "the bands reach {reach} samples back, the input holds {first} before its first step"
-            )));
-        }
-        let start = first - reach;
-        let n0 = pad + time - start;
-        let mem_len = n0 - encoder.reach();
-        let window = 2 * self.target_half + 1;
+        let geo = self.geometry(x, skip, &encoder, layer.attention.band)?;
+        let (batch, steps, window, n0, mem_len) =
+            (geo.batch, geo.steps, geo.window, geo.n0, geo.mem_len);
         if targets.len() != batch * steps * window {
             return Err(ModelError::Training(format!(
                 "{} targets for a batch of {batch} × {steps} steps × {window} offsets",
@@ -638,19 +916,11 @@ impl BandedTransformer {
             )));
         }
         let count = targets.iter().filter(|&&y| y >= 0).count();
+        let d = self.embed.weight.dims()[1];
         let attn = &layer.attention;
         let heads = attn.heads;
         let dh = d / heads;
-        let lags = attn.band + 1;
         let [g, _] = self.queries.dims();
-        let classes = self.n_classes;
-        let pc = self.offsets_per_query * classes;
-        if mem_len < steps + attn.band {
-            return Err(ModelError::Training(format!(
-                "memory of {mem_len} positions for {steps} steps and a band of {}",
-                attn.band
-            )));
-        }
 
         // Dropout masks, in the burn path's order: the embedding, each encoder layer's
         // attention and feed-forward block (over that layer's input positions), the decoder's
@@ -701,76 +971,22 @@ impl BandedTransformer {
                 .collect(),
             scale: 1.0 / keep,
         };
-        // Each batch element's input, channels-last, zeros before the stretch.
-        let xv = values(x, "the input")?;
-        let input = |b: usize| {
-            let mut v = vec![0f32; n0 * features];
-            for p in 0..n0 {
-                let Some(t) = (start + p).checked_sub(pad) else {
-                    continue;
-                };
-                for f in 0..features {
-                    v[p * features + f] = xv[(b * features + f) * time + t];
-                }
-            }
-            v
-        };
 
         // Parameters.
-        let q0 = values(self.queries.val(), "the decoder queries")?;
-        let query_norm = Norm::read(&layer.norm, d, "the decoder norm")?;
-        let query = Lin::read(&attn.query, "the decoder's query projection")?;
-        let key = Lin::read(&attn.key, "the decoder's key projection")?;
+        let (shared, side) = self.shared(layer, &geo, 1.0 / keep)?;
+        let QuerySide {
+            query_norm,
+            query,
+            key,
+            qhat,
+            qrstd,
+            qn,
+            qp,
+            att_scale,
+        } = side;
         let (wk, bk) = (&key.w, &key.b);
-        let lag_bias = values(attn.lag_bias.val(), "the decoder's lag bias")?;
-
-        // The queries' constant half: normalised, projected, and folded into the keys.
-        let (qhat, qrstd, qn) = query_norm.forward(&q0);
-        let att_scale = 1.0 / (dh as f32).sqrt();
-        let mut qp = query.forward(&qn);
-        for x in qp.iter_mut() {
-            *x *= att_scale;
-        }
         let hg = heads * g;
-        let mut a = vec![0f32; d * hg];
-        let mut c = vec![0f32; hg];
-        for h in 0..heads {
-            for q in 0..g {
-                let col = h * g + q;
-                let qv = &qp[q * d + h * dh..][..dh];
-                for i in 0..d {
-                    let kr = &wk[i * d + h * dh..][..dh];
-                    a[i * hg + col] = kr.iter().zip(qv).map(|(x, y)| x * y).sum();
-                }
-                c[col] = bk[h * dh..(h + 1) * dh]
-                    .iter()
-                    .zip(qv)
-                    .map(|(x, y)| x * y)
-                    .sum();
-            }
-        }
-        let shared = Shared {
-            d,
-            heads,
-            dh,
-            queries: g,
-            lags,
-            pc,
-            window,
-            classes,
-            mem_len,
-            steps,
-            scale: 1.0 / keep,
-            a_t: transpose(&a, d, hg),
-            a,
-            c,
-            value: Lin::read(&attn.value, "the decoder's value projection")?,
-            output: Lin::read(&attn.output, "the decoder's output projection")?,
-            lag_bias,
-            q0,
-            head_norm: Norm::read(&self.head_norm, d, "the head norm")?,
-            head: Lin::read(&self.head, "the head")?,
-        };
+        let input = |b: usize| geo.input(b);
 
         // Every batch element on its own, threads over contiguous runs of them; their
         // gradients are added in batch order.
@@ -1018,6 +1234,25 @@ mod tests {
                 assert!(d < 1e-4, "{what}: parameter {i} off by {d} (relative)");
             }
         }
+    }
+
+    /// The fused forward gives burn's logits without dropout (the network's dropout set, and
+    /// ignored), for stretches with and without zeros in front, and refuses a deeper decoder.
+    #[test]
+    fn the_fused_forward_equals_burns_logits() {
+        for (dropout, batch, time, skip) in [(0.0, 3, 30, 8), (0.3, 2, 25, 3), (0.2, 5, 20, 0)] {
+            let what = format!("dropout {dropout}, batch {batch}, time {time}, skip {skip}");
+            let net = banded(dropout, 1);
+            let (x, _) = case(batch, time, skip, 17);
+            let want = read(net.forward_tail(x.clone(), skip, None));
+            let got = net.fused_logits(x, skip).expect("fused");
+            assert_eq!(got.len(), batch * (time - skip) * 7 * 3, "{what}");
+            let d = rel_diff(&got, &want);
+            assert!(d < 1e-5, "{what}: logits off by {d} (relative)");
+        }
+        let (x, _) = case(1, 20, 8, 3);
+        let err = banded(0.1, 2).fused_logits(x, 8).err().expect("two layers");
+        assert!(err.to_string().contains("one decoder layer"), "{err}");
     }
 
     /// Two decoder layers do not fit the fused step, and it says so instead of computing
