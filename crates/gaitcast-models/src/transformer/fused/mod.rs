@@ -426,6 +426,24 @@ impl Op for ForwardOp<'_> {
     }
 }
 
+/// `run(b)` for every batch element `b` in `0..batch`, threads over contiguous runs of them,
+/// the results in batch order (so what is summed from them does not depend on the threads).
+fn per_element<T: Send>(batch: usize, run: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let n_threads = threads().clamp(1, batch.max(1));
+    let per = batch.div_ceil(n_threads).max(1);
+    std::thread::scope(|scope| {
+        let run = &run;
+        let handles: Vec<_> = (0..batch)
+            .step_by(per)
+            .map(|b0| scope.spawn(move || (b0..(b0 + per).min(batch)).map(run).collect::<Vec<_>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a batch element's thread panicked"))
+            .collect()
+    })
+}
+
 /// Mask value of flag `i` (1 without a mask).
 #[inline(always)]
 fn mask_at(mask: Option<&[u8]>, i: usize, scale: f32) -> f32 {
@@ -857,7 +875,7 @@ impl BandedTransformer {
             scale: 1.0,
         };
         let (steps, window, classes) = (geo.steps, geo.window, self.n_classes);
-        let per_element = steps * window * classes;
+        let element_len = steps * window * classes;
         let (shared, encoder, geo, no_masks) = (&shared, &encoder, &geo, &no_masks);
         let run = |b: usize| {
             gemm::dispatch(ForwardOp {
@@ -868,22 +886,8 @@ impl BandedTransformer {
             })
         };
         let batch = geo.batch;
-        let n_threads = threads().clamp(1, batch.max(1));
-        let per = batch.div_ceil(n_threads).max(1);
-        let parts: Vec<Vec<f32>> = std::thread::scope(|scope| {
-            let run = &run;
-            let handles: Vec<_> = (0..batch)
-                .step_by(per)
-                .map(|b0| {
-                    scope.spawn(move || (b0..(b0 + per).min(batch)).map(run).collect::<Vec<_>>())
-                })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("a batch element's thread panicked"))
-                .collect()
-        });
-        let mut out = Vec::with_capacity(batch * per_element);
+        let parts = per_element(batch, run);
+        let mut out = Vec::with_capacity(batch * element_len);
         let per_step = shared.queries * shared.pc;
         for z in parts {
             for o in 0..steps {
@@ -974,25 +978,13 @@ impl BandedTransformer {
 
         // Parameters.
         let (shared, side) = self.shared(layer, &geo, 1.0 / keep)?;
-        let QuerySide {
-            query_norm,
-            query,
-            key,
-            qhat,
-            qrstd,
-            qn,
-            qp,
-            att_scale,
-        } = side;
-        let (wk, bk) = (&key.w, &key.b);
+        let (wk, bk, qp) = (&side.key.w, &side.key.b, &side.qp);
         let hg = heads * g;
         let input = |b: usize| geo.input(b);
 
         // Every batch element on its own, threads over contiguous runs of them; their
         // gradients are added in batch order.
         let inv_count = if count == 0 { 0.0 } else { 1.0 / count as f32 };
-        let n_threads = threads().clamp(1, batch.max(1));
-        let per = batch.div_ceil(n_threads).max(1);
         let (shared, encoder_ref) = (&shared, &encoder);
         let run = |b: usize| {
             gemm::dispatch(ElementOp {
@@ -1006,19 +998,7 @@ impl BandedTransformer {
                 inv_count,
             })
         };
-        let parts: Vec<(Partial, encoder::EncoderGrad)> = std::thread::scope(|scope| {
-            let run = &run;
-            let handles: Vec<_> = (0..batch)
-                .step_by(per)
-                .map(|b0| {
-                    scope.spawn(move || (b0..(b0 + per).min(batch)).map(run).collect::<Vec<_>>())
-                })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("a batch element's thread panicked"))
-                .collect()
-        });
+        let parts = per_element(batch, run);
         let mut parts = parts.into_iter();
         let Some((mut total, mut enc)) = parts.next() else {
             return Err(ModelError::Training("an empty batch".into()));
@@ -1063,13 +1043,13 @@ impl BandedTransformer {
         }
         // qp = (qn W_q + b_q) · scale.
         for x in d_qp.iter_mut() {
-            *x *= att_scale;
+            *x *= side.att_scale;
         }
-        let (d_wq, d_bq) = weight_grads(&qn, d, 0, &d_qp, d);
+        let (d_wq, d_bq) = weight_grads(&side.qn, d, 0, &d_qp, d);
         let mut d_qn = vec![0f32; g * d];
-        query.back(&d_qp, &mut d_qn, false);
+        side.query.back(&d_qp, &mut d_qn, false);
         // The queries' norm, then the residual path.
-        let (d_gamma_q, d_beta_q) = query_norm.backward(&mut d_qn, &qhat, &qrstd);
+        let (d_gamma_q, d_beta_q) = side.query_norm.backward(&mut d_qn, &side.qhat, &side.qrstd);
         let mut d_q = std::mem::take(&mut total.d_q0);
         for (x, y) in d_q.iter_mut().zip(&d_qn) {
             *x += y;
