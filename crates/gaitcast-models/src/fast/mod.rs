@@ -627,9 +627,8 @@ impl FastTcn {
     }
 
     /// Logits `[size][time − skip][head_out]` (bias included) without dropout: the network's
-    /// inference forward, for the tests.
-    #[cfg(test)]
-    fn logits(&mut self, x: &[f32], size: usize, time: usize, skip: usize) -> Vec<f32> {
+    /// inference forward (validation during training), equal to burn's within float rounding.
+    pub fn logits(&mut self, x: &[f32], size: usize, time: usize, skip: usize) -> Vec<f32> {
         self.forward(x, size, time, None);
         let (c, hp, ho) = (self.head_in, self.head_pad, self.head_out);
         let last = &self.acts[self.blocks.len() - 1].out;

@@ -237,7 +237,7 @@ where
         let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
-            evaluate(&start_net, ctx, shape, &val_batches, classes)?
+            evaluate(stepper, &start_net, ctx, shape, &val_batches, classes)?
         };
         if val_loss.is_some() {
             log.start = Some(StartEval {
@@ -289,7 +289,7 @@ where
         let (val_loss, val_auroc0) = if no_validation {
             (None, None)
         } else {
-            evaluate(&eval_net, ctx, shape, &val_batches, classes)?
+            evaluate(stepper, &eval_net, ctx, shape, &val_batches, classes)?
         };
         // Lower validation loss is better; without validation the last epoch is the best.
         // Epochs before `min_epochs` are never kept.
@@ -336,6 +336,12 @@ pub(super) trait Stepper<N> {
     fn step(&mut self, batch: &Batch, window: usize, lr: f64, rng: &mut ModelRng) -> Result<f64>;
     /// The current weights as a network on the plain device.
     fn current(&self) -> N;
+    /// Logits `[size][output_len][2N+1][classes]` of `batch` without dropout from the
+    /// stepper's own fused forward (its training weights), where it has one; `None`: the
+    /// caller runs burn's forward.
+    fn eval_logits(&mut self, _batch: &Batch) -> Option<Result<Vec<f32>>> {
+        None
+    }
 }
 
 /// burn's autodiff and burn's AdamW over the module itself: every architecture, every device.
@@ -432,6 +438,14 @@ impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
     fn current(&self) -> N {
         self.net().valid()
     }
+
+    fn eval_logits(&mut self, batch: &Batch) -> Option<Result<Vec<f32>>> {
+        let banded = self
+            .net()
+            .banded()
+            .filter(|b| self.fused_banded && b.fused_fits())?;
+        Some(banded.fused_logits(input_tensor(batch, &self.device), batch.skip))
+    }
 }
 
 /// The fused TCN step ([`crate::fast`]).
@@ -463,12 +477,23 @@ impl Stepper<crate::tcn::Tcn> for FusedStepper {
     fn current(&self) -> crate::tcn::Tcn {
         self.fast.to_tcn()
     }
+
+    fn eval_logits(&mut self, batch: &Batch) -> Option<Result<Vec<f32>>> {
+        Some(Ok(self.fast.logits(
+            &batch.x,
+            batch.size,
+            batch.input_len,
+            batch.skip,
+        )))
+    }
 }
 
-/// Validation loss and AUROC at offset 0 of `net` (plain device) over `groups`.
+/// Validation loss and AUROC at offset 0 of `net` (plain device; the stepper's current
+/// weights) over `groups`, through the stepper's fused forward where it has one.
 /// `users` holds one group of batches per user when the loss is averaged per user (the mean of
 /// the users' mean losses), else a single group (the mean over all targets).
-pub(super) fn evaluate<N: SequenceNet>(
+pub(super) fn evaluate<N: SequenceNet, S: Stepper<N>>(
+    stepper: &mut S,
     net: &N,
     ctx: &Context<'_>,
     shape: CropShape,
@@ -480,7 +505,6 @@ pub(super) fn evaluate<N: SequenceNet>(
         .first()
         .cloned()
         .ok_or_else(|| ModelError::Training("the network has no device".into()))?;
-    let fused = ctx.cfg.effective_kernel() == TrainKernel::Fused;
     let mut probs0: Vec<f32> = Vec::new();
     let mut labels0: Vec<usize> = Vec::new();
     let half = ctx.window.half;
@@ -492,15 +516,14 @@ pub(super) fn evaluate<N: SequenceNet>(
             if batch.count == 0 {
                 continue;
             }
-            let x = input_tensor(&batch, &device);
-            // The banded design's forward runs fused under the fused kernel, as its step does.
-            let (z, shape) = match net.banded().filter(|b| fused && b.fused_fits()) {
-                Some(banded) => {
-                    let shape = [batch.size, batch.output_len, ctx.window.len(), classes];
-                    (banded.fused_logits(x, batch.skip)?, shape)
-                }
+            // The fused kernels' own forward where the stepper has one, as its step does.
+            let (z, shape) = match stepper.eval_logits(&batch) {
+                Some(z) => (
+                    z?,
+                    [batch.size, batch.output_len, ctx.window.len(), classes],
+                ),
                 None => {
-                    let logits = net.forward_tail(x, batch.skip, None);
+                    let logits = net.forward_tail(input_tensor(&batch, &device), batch.skip, None);
                     let shape = logits.dims();
                     (read_f32(logits)?, shape)
                 }
