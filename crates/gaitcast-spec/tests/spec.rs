@@ -184,6 +184,28 @@ fn the_quick_hugadb_folds_are_runs_of_the_headline_experiment() {
     );
 }
 
+/// `paper-current-time-tcn-rf` is `paper-current-time` without its Transformer: exactly the
+/// full experiment's TCN and RF runs (same ids), so running it first leaves only the
+/// Transformer's runs to the full one.
+#[test]
+fn paper_current_time_tcn_rf_is_the_full_protocols_tcn_and_rf_runs() {
+    let load = |stem: &str| {
+        Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let data = hugadb();
+    let part = plan(&load("paper-current-time-tcn-rf"), &data);
+    let full = plan(&load("paper-current-time"), &data);
+    assert_eq!(part.len(), 2 * 15 * 3);
+    let part_ids: BTreeSet<String> = ids(&part).into_iter().collect();
+    let full_non_transformer: BTreeSet<String> = full
+        .iter()
+        .filter(|r| r.model.as_str() != "transformer")
+        .map(|r| r.id.to_string())
+        .collect();
+    assert_eq!(part_ids, full_non_transformer);
+}
+
 #[test]
 fn every_committed_experiment_parses_validates_and_plans() {
     let mut seen = BTreeSet::new();
@@ -238,6 +260,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-self-labelling",
         "hugadb-self-labelling-first",
         "paper-current-time",
+        "paper-current-time-tcn-rf",
         "paper-self-labelling",
         "paper-target-window",
         "quick-current-time",
