@@ -64,10 +64,10 @@ fn warn_unindexed(reg: &Registry) {
             .and_then(|row| row.first())
             .and_then(|v| v.as_i64())
     });
-    if let (Some(subfolders), Some(indexed)) = (counted_subfolders(&meta), indexed) {
-        if subfolders <= indexed {
-            return;
-        }
+    if let (Some(subfolders), Some(indexed)) = (counted_subfolders(&meta), indexed)
+        && subfolders <= indexed
+    {
+        return;
     }
     let Ok(entries) = std::fs::read_dir(layout.runs()) else {
         return;

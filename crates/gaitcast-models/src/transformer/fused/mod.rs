@@ -1231,7 +1231,7 @@ mod tests {
             assert!(d < 1e-5, "{what}: logits off by {d} (relative)");
         }
         let (x, _) = case(1, 20, 8, 3);
-        let err = banded(0.1, 2).fused_logits(x, 8).err().expect("two layers");
+        let err = banded(0.1, 2).fused_logits(x, 8).expect_err("two layers");
         assert!(err.to_string().contains("one decoder layer"), "{err}");
     }
 
