@@ -60,6 +60,10 @@ pub struct ModelEstimate {
     pub model: String,
     /// Its architecture (`tcn`, `transformer`, `random-forest`).
     pub arch: String,
+    /// Its design where the architecture has several (the Transformer's `per-window` or
+    /// `banded`), else empty: only finished runs of the same architecture and design stand in
+    /// for it.
+    pub design: String,
     /// Runs not done yet.
     pub pending_runs: usize,
     /// Trainings those runs plan (one per cross-validation run, one per self-labelling day).
@@ -118,6 +122,20 @@ fn recipe(config: &Json) -> Json {
         fields.remove("name");
     }
     model
+}
+
+/// A model's design where its architecture has several (the Transformer's `per-window`, the
+/// default a config leaves out, or `banded`): designs differ in cost by orders of magnitude,
+/// so another recipe only stands in for one of the same design.
+fn design(config: &Json) -> &str {
+    let model = config.get("model");
+    match model.and_then(|m| m.get("design")).and_then(Json::as_str) {
+        Some(design) => design,
+        None if model.and_then(|m| m.get("arch")).and_then(Json::as_str) == Some("transformer") => {
+            "per-window"
+        }
+        None => "",
+    }
 }
 
 fn protocol_name(plan: &RunPlan) -> &'static str {
@@ -186,7 +204,11 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
             }
         }
         let want = recipe(&first.config);
-        let of_arch: Vec<&RunRecord> = finished.iter().filter(|r| r.arch == arch).collect();
+        let want_design = design(&first.config);
+        let of_arch: Vec<&RunRecord> = finished
+            .iter()
+            .filter(|r| r.arch == arch && design(&r.params) == want_design)
+            .collect();
         let same: Vec<&RunRecord> = of_arch
             .iter()
             .copied()
@@ -225,6 +247,7 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
         models.push(ModelEstimate {
             model: name.to_string(),
             arch,
+            design: want_design.to_string(),
             pending_runs: pending.len(),
             planned_trainings,
             trainings: keys.len() + cv,
@@ -237,6 +260,21 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_transformer_of_another_design_is_not_a_stand_in() {
+        let config = |model: Json| serde_json::json!({ "model": model, "format": 1 });
+        let per_window = config(serde_json::json!({ "arch": "transformer", "epochs": 30 }));
+        let banded = config(serde_json::json!({ "arch": "transformer", "design": "banded" }));
+        let tcn = config(serde_json::json!({ "arch": "tcn" }));
+        assert_eq!(design(&per_window), "per-window");
+        assert_eq!(design(&banded), "banded");
+        assert_ne!(design(&per_window), design(&banded));
+        assert_eq!(
+            design(&tcn),
+            design(&config(serde_json::json!({ "arch": "tcn", "lr": 0.1 })))
+        );
+    }
 
     #[test]
     fn median_of_odd_and_even_counts() {

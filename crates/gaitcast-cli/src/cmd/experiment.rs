@@ -139,8 +139,13 @@ pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
             ),
             _ => {
                 missing.push(m.model.as_str());
+                let design = if m.design.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({} design)", m.design)
+                };
                 println!(
-                    "  {:<14} {} trainings: no finished {} run on this dataset in this registry, not estimated",
+                    "  {:<14} {} trainings: no finished {}{design} run on this dataset in this registry, not estimated",
                     m.model, m.trainings, m.arch
                 );
             }
