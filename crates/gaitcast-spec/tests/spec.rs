@@ -112,6 +112,11 @@ fn ids(runs: &[RunPlan]) -> Vec<String> {
     runs.iter().map(|r| r.id.to_string()).collect()
 }
 
+/// The committed experiment `experiments/<stem>.yaml`, loaded and validated.
+fn load(stem: &str) -> Spec {
+    Spec::load(&experiments_dir().join(format!("{stem}.yaml"))).unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn experiments_dir() -> PathBuf {
     std::path::PathBuf::from(
         std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
@@ -155,10 +160,6 @@ fn the_self_labelling_subset_plans_runs_of_the_full_experiment() {
 /// the full run later recomputes none of them.
 #[test]
 fn the_quick_hugadb_folds_are_runs_of_the_headline_experiment() {
-    let load = |stem: &str| {
-        Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
     let data = hugadb();
     let quick = plan(&load("quick-hugadb"), &data);
     let full = plan(&load("hugadb-current-time"), &data);
@@ -189,10 +190,6 @@ fn the_quick_hugadb_folds_are_runs_of_the_headline_experiment() {
 /// Transformer's runs to the full one.
 #[test]
 fn paper_current_time_tcn_rf_is_the_full_protocols_tcn_and_rf_runs() {
-    let load = |stem: &str| {
-        Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
     let data = hugadb();
     let part = plan(&load("paper-current-time-tcn-rf"), &data);
     let full = plan(&load("paper-current-time"), &data);
@@ -274,10 +271,6 @@ fn every_committed_experiment_parses_validates_and_plans() {
 
 #[test]
 fn committed_experiments_plan_the_papers_run_counts() {
-    let load = |name: &str| {
-        Spec::load(&experiments_dir().join(format!("{name}.yaml")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
     // 3 models × 1 seed × 5 leave-one-user-out folds.
     assert_eq!(plan(&load("quick-current-time"), &synthetic()).len(), 15);
     assert_eq!(plan(&load("quick-target-window"), &synthetic()).len(), 15);
@@ -1194,10 +1187,6 @@ fn missing_files_and_run_id_text() {
 fn current_time_and_target_window_share_their_runs() {
     // Sec. V-A and V-B analyse the same leave-one-user-out models: the two experiments resolve
     // to the same configurations, so the runs are planned (and trained) once.
-    let load = |name: &str| {
-        Spec::load(&experiments_dir().join(format!("{name}.yaml")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
     for (a, b, data) in [
         ("paper-current-time", "paper-target-window", hugadb()),
         ("quick-current-time", "quick-target-window", synthetic()),
