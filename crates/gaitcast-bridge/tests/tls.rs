@@ -25,6 +25,10 @@ use gaitcast_bridge::{
 use zenoh::Wait;
 
 const ACK_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long a status query waits for the suits' replies: it ends as soon as every suit has
+/// answered, so only a missing answer costs the whole wait (3 s was once too short for a TLS
+/// reply while the rest of the test suite loaded both cores).
+const STATUS_TIMEOUT: Duration = Duration::from_secs(15);
 /// How long an attacker is given to get anything through.
 const ATTACK_WINDOW: Duration = Duration::from_secs(4);
 
@@ -194,7 +198,7 @@ fn publish_over_mutual_tls_is_accepted_with_steps_and_a_signed_status() {
     // not under another one.
     let enrolled = |d: &str| (d == "suit-1").then(|| common::suit_key().public());
     let live = lab
-        .suit_status_verified(Duration::from_secs(3), &enrolled)
+        .suit_status_verified(STATUS_TIMEOUT, &enrolled)
         .expect("status");
     let (status, check) = live
         .iter()
@@ -207,7 +211,7 @@ fn publish_over_mutual_tls_is_accepted_with_steps_and_a_signed_status() {
     assert_eq!(nonce.len(), 32);
     let foreign = |_: &str| Some(LabKey::from_seed([5; 32]).public());
     let live = lab
-        .suit_status_verified(Duration::from_secs(3), &foreign)
+        .suit_status_verified(STATUS_TIMEOUT, &foreign)
         .expect("status");
     assert!(live.iter().all(|(_, c)| c.is_err()), "{live:?}");
     // A captured answer replayed to a later query does not pass: its nonce is the old one.

@@ -186,14 +186,7 @@ fn a_queue_entry_that_cannot_be_planned_is_reported_and_the_others_run() {
 fn query_warns_of_a_complete_run_folder_the_catalog_lacks_until_it_is_indexed() {
     let work = tempfile::tempdir().expect("tempdir");
     let dir = work.path();
-    synth(dir, 3, 2);
-    std::fs::create_dir_all(dir.join("experiments")).expect("mkdir");
-    std::fs::write(
-        dir.join("experiments/unindexed.yaml"),
-        forest_spec("unindexed"),
-    )
-    .expect("spec");
-    ok(&["run", "experiments/unindexed.yaml"], dir);
+    common::run_spec(dir, "unindexed", &forest_spec("unindexed"));
     let warned = |dir: &Path| {
         let o = gaitcast(&["query", "SELECT count(*) FROM runs"], dir);
         assert!(o.status.success(), "{}", output(&o));
@@ -204,11 +197,8 @@ fn query_warns_of_a_complete_run_folder_the_catalog_lacks_until_it_is_indexed() 
     // A complete folder the catalog has not seen, as after a run that finished while the
     // catalog was busy, or one copied in from another machine: here a run of another registry.
     let other = tempfile::tempdir().expect("tempdir");
-    synth(other.path(), 3, 2);
-    std::fs::create_dir_all(other.path().join("experiments")).expect("mkdir");
     let seed1 = forest_spec("elsewhere").replace("seeds: [0]", "seeds: [1]");
-    std::fs::write(other.path().join("experiments/elsewhere.yaml"), seed1).expect("spec");
-    ok(&["run", "experiments/elsewhere.yaml"], other.path());
+    common::run_spec(other.path(), "elsewhere", &seed1);
     let copied = &run_ids(other.path())[0];
     copy_dir(
         &other.path().join("registry/runs").join(copied),

@@ -167,9 +167,15 @@ pub fn csv(sql: &str, dir: &Path) -> String {
 /// Synthesizes 3 users (seed 2) into `dir`, writes `experiments/<name>.yaml` as the tiny
 /// TCN-only spec and runs it: a registry with three small trained models.
 pub fn run_tiny(dir: &Path, name: &str) {
+    run_spec(dir, name, &tiny_spec(name, None, 2, false));
+}
+
+/// Synthesizes 3 users (seed 2) into `dir`, writes `spec` as `experiments/<name>.yaml` and runs
+/// it, asserted to succeed.
+pub fn run_spec(dir: &Path, name: &str, spec: &str) {
     synth(dir, 3, 2);
     std::fs::create_dir_all(dir.join("experiments")).expect("mkdir");
-    let spec = format!("experiments/{name}.yaml");
-    std::fs::write(dir.join(&spec), tiny_spec(name, None, 2, false)).expect("spec");
-    ok(&["run", &spec], dir);
+    let path = format!("experiments/{name}.yaml");
+    std::fs::write(dir.join(&path), spec).expect("spec");
+    ok(&["run", &path], dir);
 }
