@@ -30,6 +30,7 @@ use crate::error::RunnerError;
 use crate::results::TrainLogRow;
 use crate::runner::{Planned, Workspace};
 use gaitcast_registry::{RunRecord, rows};
+use gaitcast_spec::model::{Arch, TransformerDesign};
 use gaitcast_spec::{RunPlan, RunProtocol};
 use serde_json::Value as Json;
 use std::collections::{BTreeMap, BTreeSet};
@@ -129,10 +130,11 @@ fn recipe(config: &Json) -> Json {
 /// so another recipe only stands in for one of the same design.
 fn design(config: &Json) -> &str {
     let model = config.get("model");
+    let transformer = Arch::Transformer.name();
     match model.and_then(|m| m.get("design")).and_then(Json::as_str) {
         Some(design) => design,
-        None if model.and_then(|m| m.get("arch")).and_then(Json::as_str) == Some("transformer") => {
-            "per-window"
+        None if model.and_then(|m| m.get("arch")).and_then(Json::as_str) == Some(transformer) => {
+            TransformerDesign::default().name()
         }
         None => "",
     }

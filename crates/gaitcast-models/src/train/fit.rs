@@ -387,6 +387,11 @@ impl<N: SequenceNet> BurnStepper<N> {
             .as_ref()
             .expect("the network is back after every step")
     }
+
+    /// `net`'s banded Transformer when its step and forward run fused here.
+    fn fused<'n>(&self, net: &'n N) -> Option<&'n crate::transformer::BandedTransformer> {
+        net.banded().filter(|b| self.fused_banded && b.fused_fits())
+    }
 }
 
 impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
@@ -401,8 +406,7 @@ impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
             .ok_or_else(|| ModelError::Training("a failed step lost the network".into()))?;
         let classes = net.n_classes();
         let x = input_tensor(batch, &self.device);
-        let fused = net.banded().filter(|b| self.fused_banded && b.fused_fits());
-        if let Some(banded) = fused {
+        if let Some(banded) = self.fused(&net) {
             let loss = banded.fused_loss(x, batch.skip, &batch.targets, Some(rng))?;
             let Some(surrogate) = loss.surrogate else {
                 self.net = Some(net);
@@ -440,10 +444,7 @@ impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
     }
 
     fn eval_logits(&mut self, batch: &Batch) -> Option<Result<Vec<f32>>> {
-        let banded = self
-            .net()
-            .banded()
-            .filter(|b| self.fused_banded && b.fused_fits())?;
+        let banded = self.fused(self.net())?;
         Some(banded.fused_logits(input_tensor(batch, &self.device), batch.skip))
     }
 }

@@ -920,16 +920,13 @@ impl BandedTransformer {
             )));
         }
         let count = targets.iter().filter(|&&y| y >= 0).count();
-        let d = self.embed.weight.dims()[1];
-        let attn = &layer.attention;
-        let heads = attn.heads;
-        let dh = d / heads;
-        let [g, _] = self.queries.dims();
+        let keep = (1.0 - self.dropout) as f32;
+        let (shared, side) = self.shared(layer, &geo, 1.0 / keep)?;
+        let (d, heads, dh, g) = (shared.d, shared.heads, shared.dh, shared.queries);
 
         // Dropout masks, in the burn path's order: the embedding, each encoder layer's
         // attention and feed-forward block (over that layer's input positions), the decoder's
         // attention, the head's norm.
-        let keep = (1.0 - self.dropout) as f32;
         let layer_lens: Vec<usize> = encoder
             .bands()
             .scan(n0, |n, r| {
@@ -976,11 +973,8 @@ impl BandedTransformer {
             scale: 1.0 / keep,
         };
 
-        // Parameters.
-        let (shared, side) = self.shared(layer, &geo, 1.0 / keep)?;
         let (wk, bk, qp) = (&side.key.w, &side.key.b, &side.qp);
         let hg = heads * g;
-        let input = |b: usize| geo.input(b);
 
         // Every batch element on its own, threads over contiguous runs of them; their
         // gradients are added in batch order.
@@ -990,7 +984,7 @@ impl BandedTransformer {
             gemm::dispatch(ElementOp {
                 s: shared,
                 encoder: encoder_ref,
-                input: input(b),
+                input: geo.input(b),
                 encoder_masks: encoder_masks(b),
                 targets: &targets[b * steps * window..(b + 1) * steps * window],
                 mask_a: mask_a.map(|m| &m[b * mem_len * g * d..(b + 1) * mem_len * g * d]),
@@ -1056,6 +1050,7 @@ impl BandedTransformer {
         }
 
         // The surrogate: every parameter times its gradient.
+        let attn = &layer.attention;
         let mut terms = Vec::new();
         norm_terms(&mut terms, &layer.norm, d_gamma_q, d_beta_q);
         linear_terms(&mut terms, &attn.query, d_wq, d_bq);
