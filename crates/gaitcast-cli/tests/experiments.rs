@@ -414,3 +414,65 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
         "{error}"
     );
 }
+
+#[test]
+fn run_models_executes_a_part_of_an_experiment_and_delta_waits_for_its_whole_curve() {
+    let dir = workspace();
+    let d = dir.path();
+    // A name the spec lacks is refused before anything runs, naming the spec's models.
+    let error = common::fails(&["run", "experiments/tiny.yaml", "--models", "tcn,nope"], d);
+    assert!(
+        error.contains("\"nope\"") && error.contains("its models are rf, tcn"),
+        "{error}"
+    );
+    assert!(complete_runs(d).is_empty());
+    // Only the forest runs; the experiment still records all six of its runs.
+    let printed = common::ok(&["run", "experiments/tiny.yaml", "--models", "rf"], d);
+    assert!(
+        printed.contains("6 runs (0 done, 3 to run, 3 left for later")
+            && printed.contains("not in --models"),
+        "{printed}"
+    );
+    assert_eq!(
+        query(d, "SELECT arch, count(*) AS n FROM runs GROUP BY arch"),
+        "arch,n\nrandom-forest,3\n"
+    );
+    assert_eq!(
+        query(
+            d,
+            "SELECT count(*) AS n FROM experiment_runs WHERE experiment = 'tiny'"
+        ),
+        "n\n6\n"
+    );
+    // δ comes from the TCN, which has not run: no δ.
+    std::fs::write(d.join("experiments/days.yaml"), days_spec("tiny")).expect("write");
+    let error = common::fails(&["check", "experiments/days.yaml"], d);
+    assert!(error.contains("no macro AUROC"), "{error}");
+    // One of the TCN's three folds, computed by an experiment that shares it: a part of the
+    // curve, which δ is not chosen on.
+    let one = tiny().replace("name: tiny\n", "name: tiny-one\n").replace(
+        "folds: leave-one-user-out\n",
+        "folds: { leave-one-user-out-subset: { test-users: [u01] } }\n",
+    );
+    std::fs::write(d.join("experiments/tiny-one.yaml"), one).expect("write spec");
+    common::ok(&["run", "experiments/tiny-one.yaml", "--models", "tcn"], d);
+    assert_eq!(
+        query(
+            d,
+            "SELECT arch, count(*) AS n FROM runs GROUP BY arch ORDER BY arch"
+        ),
+        "arch,n\nrandom-forest,3\ntcn,1\n"
+    );
+    let error = common::fails(&["check", "experiments/days.yaml"], d);
+    assert!(
+        error.contains("\"tcn\" has 1 of its 3 runs done")
+            && error.contains("gaitcast run experiments/tiny.yaml --models tcn"),
+        "{error}"
+    );
+    // The rest of the experiment runs what is left (the shared fold is not computed again),
+    // and δ is chosen.
+    let printed = common::ok(&["run", "experiments/tiny.yaml"], d);
+    assert!(printed.contains("6 runs (4 done, 2 to run)"), "{printed}");
+    let checked = common::ok(&["check", "experiments/days.yaml"], d);
+    assert!(checked.contains("experiments/days.yaml: "), "{checked}");
+}

@@ -160,6 +160,9 @@ pub struct Delta {
     pub offset: i64,
     /// That mean macro AUROC.
     pub auroc: f64,
+    /// How many done runs of the model the curve is over: a reader compares it with the runs
+    /// the experiment plans for that model (the runner does, before δ enters a plan).
+    pub runs: usize,
 }
 
 /// The ranking of models by mean macro AUROC at offset 0; `{filter}` narrows `models AS m`.
@@ -305,11 +308,24 @@ impl Registry {
                 });
             }
         };
+        let runs = self.select(
+            "SELECT count(DISTINCT run_id) FROM experiment_metrics \
+             WHERE experiment = ? AND model = ? AND status = 'done'",
+            &[&experiment, &chosen],
+            "count an experiment's done runs of one model",
+        )?;
+        let runs = runs
+            .rows
+            .first()
+            .and_then(|row| row[0].as_i64())
+            .and_then(|n| usize::try_from(n).ok())
+            .unwrap_or(0);
         Ok(Delta {
             experiment,
             model: chosen,
             offset: i64::from(best.offset),
             auroc: best.auroc,
+            runs,
         })
     }
 

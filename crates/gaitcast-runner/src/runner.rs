@@ -90,14 +90,47 @@ pub struct Planned {
     pub test_dataset: Option<Dataset>,
     pub runs: Vec<RunPlan>,
     pub done: BTreeSet<String>,
+    /// The models whose runs execute (`gaitcast run --models`); `None`: all of them. The
+    /// experiment still records every run it plans, so the others run later, and an
+    /// experiment's readers (δ, the report) see which of its runs are missing.
+    pub models: Option<BTreeSet<String>>,
 }
 
 impl Planned {
+    /// The runs that execute and are not done.
     pub fn pending(&self) -> Vec<&RunPlan> {
-        self.runs
-            .iter()
+        self.selected()
+            .into_iter()
             .filter(|r| !self.done.contains(r.id.as_str()))
             .collect()
+    }
+
+    /// The runs of the selected models (every run without a selection).
+    pub fn selected(&self) -> Vec<&RunPlan> {
+        self.runs.iter().filter(|r| self.selects(r)).collect()
+    }
+
+    /// Whether `run` is of a selected model.
+    pub fn selects(&self, run: &RunPlan) -> bool {
+        self.models
+            .as_ref()
+            .is_none_or(|models| models.contains(&run.model))
+    }
+
+    /// Executes only the runs of `models`, names of the spec's models. A name the spec does
+    /// not have is an error that lists the names it has.
+    pub fn select_models(&mut self, models: &[String]) -> Result<(), RunnerError> {
+        let known: BTreeSet<&str> = self.spec.models().iter().map(|m| m.name.as_str()).collect();
+        if let Some(unknown) = models.iter().find(|m| !known.contains(m.as_str())) {
+            return Err(RunnerError::Plan(format!(
+                "{}: --models names {unknown:?}, which is not a model of the spec; its models \
+                 are {}",
+                self.spec_path.display(),
+                known.into_iter().collect::<Vec<_>>().join(", ")
+            )));
+        }
+        self.models = Some(models.iter().cloned().collect());
+        Ok(())
     }
 }
 
@@ -114,7 +147,35 @@ pub fn done_runs(ws: &Workspace) -> BTreeSet<String> {
 pub fn delta_of(ws: &Workspace, experiment: &str) -> Result<i64, RunnerError> {
     // A snapshot, not the catalog file: the caller may hold the catalog for writing.
     let (reg, _) = Registry::snapshot(&ws.registry)?;
-    Ok(reg.delta(experiment, None)?.offset)
+    let delta = reg.delta(experiment, None)?;
+    // δ enters the self-labelling runs' ids: it is read from the model's whole curve, never
+    // from the part of it that has run so far (which could move as the rest finishes).
+    let stored = RegistryLayout::new(&ws.registry)
+        .experiments()
+        .join(format!("{experiment}.yaml"));
+    if let Ok(spec) = Spec::load(&stored)
+        && matches!(spec.protocol(), Protocol::CrossValidation)
+    {
+        let planned = plan(ws, &stored)?;
+        let of_model = planned
+            .runs
+            .iter()
+            .filter(|r| r.model == delta.model)
+            .count();
+        if delta.runs < of_model {
+            let spec_path = reg
+                .experiment(experiment)?
+                .and_then(|e| e.spec_path)
+                .unwrap_or_else(|| stored.display().to_string());
+            return Err(RunnerError::Plan(format!(
+                "δ from experiment {experiment:?}: its model {:?} has {} of its {of_model} runs \
+                 done, and δ is chosen on the whole curve: run them first (`gaitcast run {} \
+                 --models {}`)",
+                delta.model, delta.runs, spec_path, delta.model
+            )));
+        }
+    }
+    Ok(delta.offset)
 }
 
 /// Loads, validates and plans `spec_path`, marking the runs already done.
@@ -160,6 +221,7 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
         test_dataset,
         runs,
         done,
+        models: None,
     })
 }
 
@@ -642,19 +704,20 @@ pub fn execute_pending(
     // Done as the run folders say now: indexing may have moved a damaged run aside since the
     // plan was made, and another worker may have finished runs meanwhile.
     let done = done_runs(ws);
-    let pending: Vec<&RunPlan> = planned
-        .runs
+    let selected = planned.selected();
+    let pending: Vec<&RunPlan> = selected
         .iter()
+        .copied()
         .filter(|r| !done.contains(&r.id.to_string()))
         .collect();
     let total = pending.len();
     let mut summary = Summary {
-        already_done: planned.runs.len() - total,
+        already_done: selected.len() - total,
         ..Default::default()
     };
     on_event(Progress::Planned {
         experiment: planned.spec.name(),
-        total: planned.runs.len(),
+        total: selected.len(),
         done: summary.already_done,
         pending: total,
     });

@@ -280,7 +280,7 @@ pub fn submit(
     }
     let live = in_flight(ws, &experiment)?;
     let not_done = planned.pending();
-    let done = planned.runs.len() - not_done.len();
+    let done = planned.selected().len() - not_done.len();
     let pending: Vec<_> = not_done
         .iter()
         .copied()

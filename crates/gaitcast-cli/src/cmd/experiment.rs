@@ -25,6 +25,11 @@ pub struct RunArgs {
     /// Runs executed at once (local executor).
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    /// Execute only these models' runs (the spec's model names, comma-separated). The
+    /// experiment still records every run it plans: the other models run later, and δ and
+    /// the report see what is missing.
+    #[arg(long, value_delimiter = ',', value_name = "MODEL,...")]
+    pub models: Vec<String>,
     /// Where the runs execute: here, or as a Slurm job array.
     #[arg(long, value_enum, default_value_t)]
     pub executor: super::slurm::Executor,
@@ -56,28 +61,42 @@ pub(crate) fn workspace() -> Result<Workspace> {
     ))
 }
 
-/// Prints the plan of one experiment: runs per model, done and pending.
+/// Prints the plan of one experiment: runs per model, done and pending, and which models
+/// `--models` leaves out.
 pub fn describe_plan(p: &Planned) {
-    let mut per_model: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    let mut per_model: BTreeMap<&str, (usize, usize, bool)> = BTreeMap::new();
     for r in &p.runs {
         let e = per_model.entry(r.model.as_str()).or_default();
         e.0 += 1;
+        e.2 = p.selects(r);
         if p.done.contains(r.id.as_str()) {
             e.1 += 1;
         }
     }
+    let done = p
+        .runs
+        .iter()
+        .filter(|r| p.done.contains(r.id.as_str()))
+        .count();
     let pending = p.pending().len();
+    let left_out = p.runs.len() - done - pending;
     println!(
-        "{}: {} runs ({} done, {} to run) on {} [{}]",
+        "{}: {} runs ({} done, {} to run{}) on {} [{}]",
         p.spec_path.display(),
         p.runs.len(),
-        p.runs.len() - pending,
+        done,
         pending,
+        if left_out > 0 {
+            format!(", {left_out} left for later: their models are not in --models")
+        } else {
+            String::new()
+        },
         p.spec.dataset().path,
         p.dataset.manifest.fingerprint
     );
-    for (model, (n, done)) in per_model {
-        println!("  {model:<14} {n:>4} runs, {done:>4} done");
+    for (model, (n, done, selected)) in per_model {
+        let note = if selected { "" } else { ", not in --models" };
+        println!("  {model:<14} {n:>4} runs, {done:>4} done{note}");
     }
     // The self-labelling days share every distinct training (gaitcast_runner::day0).
     if p.runs.iter().any(|r| {
@@ -208,7 +227,10 @@ pub fn print_summary(s: &Summary, secs: f64) {
 
 pub fn run(a: &RunArgs) -> Result<Summary> {
     let ws = workspace()?;
-    let planned = plan(&ws, &a.spec)?;
+    let mut planned = plan(&ws, &a.spec)?;
+    if !a.models.is_empty() {
+        planned.select_models(&a.models)?;
+    }
     describe_plan(&planned);
     let executor: Box<dyn Executor> = match a.executor {
         super::slurm::Executor::Local => Box::new(Local { jobs: a.jobs }),
