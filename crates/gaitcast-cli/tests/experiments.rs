@@ -374,7 +374,8 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
     let checked = common::ok(&["check", "experiments/days.yaml"], d);
     assert!(checked.contains("experiments/days.yaml: "), "{checked}");
     // One run of one day: one training. Its estimate comes from tiny's three TCN runs (another
-    // TCN recipe: the same architecture), at the median of their training seconds.
+    // TCN recipe: the same architecture), per epoch, times the one epoch this recipe allows:
+    // the median of their one-epoch trainings' seconds, an upper bound.
     assert!(
         checked.contains("trainings: 1 planned, 1 with day 0 shared, 1 distinct"),
         "{checked}"
@@ -386,7 +387,9 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
     assert!(
         line.contains("1 trainings × ")
             && line
-                .contains("(median of 3 trainings in 3 runs, same architecture, another recipe)"),
+                .contains("(median of 3 trainings in 3 runs, same architecture, another recipe: ")
+            && line.contains(" s an epoch × the 1 epochs this one allows)")
+            && line.ends_with(" at most (early stopping may end sooner)"),
         "{line}"
     );
     let printed: f64 = line
@@ -406,6 +409,29 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
     .expect("a median");
     assert!((printed - median).abs() <= 0.051, "{printed} vs {median}");
     assert!(checked.contains("  total "), "{checked}");
+    // A recipe allowing three epochs costs three of the measured epochs, not one training of
+    // the other recipe.
+    std::fs::write(
+        d.join("experiments/days.yaml"),
+        days_spec("tiny-again").replace("epochs: 1,", "epochs: 3,"),
+    )
+    .expect("write");
+    let checked = common::ok(&["check", "experiments/days.yaml"], d);
+    let line = checked
+        .lines()
+        .find(|l| l.trim_start().starts_with("tcn ") && l.contains("trainings ×"))
+        .unwrap_or_else(|| panic!("an estimate line for tcn: {checked}"));
+    assert!(line.contains("× the 3 epochs this one allows"), "{line}");
+    let printed: f64 = line
+        .split("1 trainings × ")
+        .nth(1)
+        .and_then(|rest| rest.split(" s ").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("seconds in {line}"));
+    assert!(
+        (printed - 3.0 * median).abs() <= 0.151,
+        "{printed} vs 3 × {median}"
+    );
     // An experiment with no results gives no δ, and the error names it.
     std::fs::write(d.join("experiments/days.yaml"), days_spec("never-run")).expect("write");
     let error = common::fails(&["check", "experiments/days.yaml"], d);

@@ -24,6 +24,12 @@
 //!
 //! summed over the models: run time, as measured (under whatever `--jobs` and load the finished
 //! runs had). A model with no finished run to learn from has no estimate, and says so.
+//!
+//! When only another recipe of the architecture has run, its trainings stand in per epoch: a
+//! training's seconds over its epochs, times the epochs the spec allows (`epochs`). Another
+//! recipe's epoch count says nothing of this one's (a 6-epoch check would otherwise stand in
+//! for a 30-epoch training at a fifth of its cost), and early stopping may end sooner: that
+//! estimate is an upper bound, and `check` says so.
 
 use crate::day0::Day0Store;
 use crate::error::RunnerError;
@@ -52,6 +58,9 @@ pub struct Measured {
     pub overhead_s: f64,
     /// Whether the runs used exactly the spec's model recipe (else only its architecture).
     pub same_recipe: bool,
+    /// For another recipe: the median seconds of one of its epochs and the epochs the spec
+    /// allows, whose product is `training_s` (an upper bound: early stopping may end sooner).
+    pub per_epoch: Option<(f64, u32)>,
 }
 
 /// One model's pending work and its expected cost.
@@ -147,13 +156,27 @@ fn protocol_name(plan: &RunPlan) -> &'static str {
     }
 }
 
-/// Seconds of each training in a run's log: one per day (`epoch / 1000`).
-fn trainings_of(log: &[TrainLogRow]) -> Vec<f64> {
-    let mut per_day: BTreeMap<i32, f64> = BTreeMap::new();
+/// Seconds and epochs of each training in a run's log: one per day (`epoch / 1000`).
+fn trainings_of(log: &[TrainLogRow]) -> Vec<(f64, u32)> {
+    let mut per_day: BTreeMap<i32, (f64, u32)> = BTreeMap::new();
     for r in log {
-        *per_day.entry(r.epoch / 1000).or_default() += r.seconds;
+        let day = per_day.entry(r.epoch / 1000).or_default();
+        day.0 += r.seconds;
+        // Day ≥ 1's row `d·1000` is its start (0 s), not an epoch.
+        if r.epoch % 1000 != 0 {
+            day.1 += 1;
+        }
     }
     per_day.into_values().collect()
+}
+
+/// The epochs a resolved config allows its training (`model.epochs`).
+fn epochs_of(config: &Json) -> Option<u32> {
+    config
+        .get("model")
+        .and_then(|m| m.get("epochs"))
+        .and_then(Json::as_u64)
+        .and_then(|e| u32::try_from(e).ok())
 }
 
 /// The expected cost of `planned`'s pending runs from the finished runs of `ws`'s registry.
@@ -219,7 +242,14 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
         let same_recipe = !same.is_empty();
         let sample = if same_recipe { same } else { of_arch };
         let protocol = protocol_name(first);
-        let (mut trainings, mut overheads, mut read) = (Vec::new(), Vec::new(), 0);
+        // Another recipe stands in per epoch, scaled to the epochs this one allows.
+        let scale_to = if same_recipe {
+            None
+        } else {
+            epochs_of(&first.config)
+        };
+        let (mut trainings, mut epochs, mut overheads, mut read) =
+            (Vec::new(), Vec::new(), Vec::new(), 0);
         for r in sample.into_iter().take(MAX_RUNS_READ) {
             let path = layout.run(&r.run_id).join("train_log.parquet");
             let Ok(log) = rows::read_file::<TrainLogRow>(&path) else {
@@ -234,17 +264,28 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
             if r.protocol == protocol
                 && let Some(wall) = r.wall_s
             {
-                overheads.push((wall - days.iter().sum::<f64>()).max(0.0));
+                overheads.push((wall - days.iter().map(|d| d.0).sum::<f64>()).max(0.0));
             }
-            trainings.extend(days);
+            for (seconds, n) in days {
+                trainings.push(seconds);
+                if n > 0 {
+                    epochs.push(seconds / f64::from(n));
+                }
+            }
         }
         let n_trainings = trainings.len();
-        let measured = median(&mut trainings).map(|training_s| Measured {
+        let per_epoch = scale_to.and_then(|e| median(&mut epochs).map(|s| (s, e)));
+        let training = match per_epoch {
+            Some((epoch_s, e)) => Some(epoch_s * f64::from(e)),
+            None => median(&mut trainings),
+        };
+        let measured = training.map(|training_s| Measured {
             runs: read,
             trainings: n_trainings,
             training_s,
             overhead_s: median(&mut overheads).unwrap_or(0.0),
             same_recipe,
+            per_epoch,
         });
         models.push(ModelEstimate {
             model: name.to_string(),
@@ -301,6 +342,9 @@ mod tests {
             row(1001, 4.0),
             row(2001, 5.0),
         ];
-        assert_eq!(trainings_of(&log), vec![3.0, 4.0, 5.0]);
+        assert_eq!(trainings_of(&log), vec![(3.0, 2), (4.0, 1), (5.0, 1)]);
+        let config = serde_json::json!({ "model": { "arch": "tcn", "epochs": 30 } });
+        assert_eq!(epochs_of(&config), Some(30));
+        assert_eq!(epochs_of(&serde_json::json!({ "model": {} })), None);
     }
 }

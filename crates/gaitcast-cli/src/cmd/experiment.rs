@@ -141,20 +141,27 @@ pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
         }
         match (&m.measured, m.seconds()) {
             (Some(x), Some(secs)) => println!(
-                "  {:<14} {} trainings × {:.1} s (median of {} trainings in {} runs, {}) + {} runs × {:.1} s = {}",
+                "  {:<14} {} trainings × {:.1} s (median of {} trainings in {} runs, {}) + {} runs × {:.1} s = {}{}",
                 m.model,
                 m.trainings,
                 x.training_s,
                 x.trainings,
                 x.runs,
-                if x.same_recipe {
-                    "same recipe"
-                } else {
-                    "same architecture, another recipe"
+                match x.per_epoch {
+                    _ if x.same_recipe => "same recipe".to_owned(),
+                    Some((epoch_s, epochs)) => format!(
+                        "same architecture, another recipe: {epoch_s:.1} s an epoch × the {epochs} epochs this one allows"
+                    ),
+                    None => "same architecture, another recipe".to_owned(),
                 },
                 m.pending_runs,
                 x.overhead_s,
-                duration(secs)
+                duration(secs),
+                if x.per_epoch.is_some() {
+                    " at most (early stopping may end sooner)"
+                } else {
+                    ""
+                }
             ),
             _ => {
                 missing.push(m.model.as_str());
