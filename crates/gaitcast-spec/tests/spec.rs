@@ -185,22 +185,30 @@ fn the_quick_hugadb_folds_are_runs_of_the_headline_experiment() {
     );
 }
 
-/// `paper-current-time-tcn-rf` is `paper-current-time` without its Transformer: exactly the
-/// full experiment's TCN and RF runs (same ids), so running it first leaves only the
-/// Transformer's runs to the full one.
+/// `paper-current-time-banded` shares every TCN and RF run of `paper-current-time` (same ids),
+/// and differs only in its Transformer: the banded design with one decoder layer.
 #[test]
-fn paper_current_time_tcn_rf_is_the_full_protocols_tcn_and_rf_runs() {
+fn paper_current_time_banded_shares_the_full_protocols_tcn_and_rf_runs() {
     let data = hugadb();
-    let part = plan(&load("paper-current-time-tcn-rf"), &data);
+    let banded = plan(&load("paper-current-time-banded"), &data);
     let full = plan(&load("paper-current-time"), &data);
-    assert_eq!(part.len(), 2 * 15 * 3);
-    let part_ids: BTreeSet<String> = ids(&part).into_iter().collect();
-    let full_non_transformer: BTreeSet<String> = full
+    assert_eq!(banded.len(), 3 * 15 * 3);
+    let others = |runs: &[RunPlan], transformer: bool| -> BTreeSet<String> {
+        runs.iter()
+            .filter(|r| (r.model.as_str() == "transformer") == transformer)
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    assert_eq!(others(&banded, false), others(&full, false));
+    assert!(others(&banded, true).is_disjoint(&others(&full, true)));
+    let transformer = banded
         .iter()
-        .filter(|r| r.model.as_str() != "transformer")
-        .map(|r| r.id.to_string())
-        .collect();
-    assert_eq!(part_ids, full_non_transformer);
+        .find(|r| r.model.as_str() == "transformer")
+        .expect("a transformer run");
+    let model = &transformer.config["model"];
+    assert_eq!(model["design"], "banded");
+    assert_eq!(model["decoder-layers"], 1);
+    assert_eq!(model["d-model"], 32);
 }
 
 #[test]
@@ -257,7 +265,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-self-labelling",
         "hugadb-self-labelling-first",
         "paper-current-time",
-        "paper-current-time-tcn-rf",
+        "paper-current-time-banded",
         "paper-self-labelling",
         "paper-target-window",
         "quick-current-time",
