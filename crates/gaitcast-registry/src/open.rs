@@ -337,6 +337,10 @@ fn config(access: Access) -> Result<Config> {
     Config::default()
         .access_mode(mode)
         .and_then(|config| config.enable_autoload_extension(false))
+        // DuckDB starts 4 × cores threads for asynchronous (remote) I/O at every open, 8 on
+        // two cores and 64 on sixteen; the registry reads local files only, and DuckDB's
+        // regular workers run any asynchronous task when there is no such thread.
+        .and_then(|config| config.with("async_threads", "0"))
         .map_err(|error| config_error(Path::new(DB_FILE), error))
 }
 
