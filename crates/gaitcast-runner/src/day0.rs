@@ -13,6 +13,16 @@
 //! ordering only decides which of the new user's sequences day 0 *scores* and labels, which each
 //! run still does itself.
 //!
+//! # Day 0 from a cross-validation run
+//!
+//! A leave-one-user-out run that holds out the new user trains the same thing: from scratch,
+//! on the other users' sequences in the dataset's order, with its validation split drawn from
+//! them by its seed. When the registry has such a run done with the same recipe, seed, window,
+//! features, dataset content and code version ([`cross_validation_inputs`] equal to
+//! [`day0_inputs`]), day 0 takes its model and log instead of training again, and commits them
+//! to the store like a trained day 0 (its manifest names the run). `paper-target-window`'s TCN
+//! stands in for every day 0 of `paper-self-labelling` this way (same recipe, seed 0).
+//!
 //! # When a later day can be shared
 //!
 //! Day `d ≥ 1` trains on the same other users and validation split as day 0, plus the new
@@ -115,12 +125,44 @@ pub fn day0_inputs(plan: &RunPlan, dataset: &str) -> Option<Json> {
     let RunProtocol::SelfLabellingDays { .. } = plan.protocol else {
         return None;
     };
-    let config = plan.config.as_object()?;
+    // How the days validate (a split of the other users, drawn once): a different rule would
+    // be a different day 0.
+    let validation = plan
+        .config
+        .get("protocol")
+        .and_then(|p| p.get("self-labelling-days"))
+        .and_then(|d| d.get("validation-from"))
+        .cloned()
+        .unwrap_or(Json::Null);
+    training_inputs(&plan.config, dataset, validation)
+}
+
+/// The day-0 inputs a cross-validation run's training equals, from its resolved `config`, or
+/// `None` when it is not a leave-one-user-out run. Such a run trains from scratch on every
+/// user but its test user, in the dataset's order, with the validation split drawn from those
+/// users by its seed (`validation_split` over the same sequences): exactly what day 0 of that
+/// user as the new user trains (other users only, split drawn once, `other-users-fixed`), so a
+/// finished run of the same recipe and seed stands in for it ([`Day0Store::obtain`]).
+pub fn cross_validation_inputs(config: &Json, dataset: &str) -> Option<Json> {
+    if config.get("protocol").and_then(Json::as_str) != Some("cross-validation")
+        || config.get("fold")?.get("leave-one-user-out").is_none()
+    {
+        return None;
+    }
+    training_inputs(config, dataset, Json::from(OTHER_USERS_FIXED))
+}
+
+/// The self-labelling days' validation rule (`gaitcast_spec::plan`'s `validation-from`).
+const OTHER_USERS_FIXED: &str = "other-users-fixed";
+
+/// Every resolved field a from-scratch training of the other users reads.
+fn training_inputs(config: &Json, dataset: &str, validation: Json) -> Option<Json> {
+    let config = config.as_object()?;
     let mut m = serde_json::Map::new();
     m.insert("day0-format".into(), Json::from(DAY0_FORMAT));
     m.insert("dataset-name".into(), Json::from(dataset));
-    // Every resolved field day 0 reads; the others (protocol, store-predictions,
-    // test-dataset) change only what is done after day 0 or with its model.
+    // The others (protocol, store-predictions, test-dataset) change only what is done after
+    // the training or with its model.
     for key in ["format", "dataset", "window", "seed", "fold"] {
         if let Some(v) = config.get(key) {
             m.insert(key.into(), v.clone());
@@ -132,14 +174,6 @@ pub fn day0_inputs(plan: &RunPlan, dataset: &str) -> Option<Json> {
         fields.remove("name");
     }
     m.insert("model".into(), model);
-    // How the days validate (a split of the other users, drawn once): a different rule would
-    // be a different day 0.
-    let validation = config
-        .get("protocol")
-        .and_then(|p| p.get("self-labelling-days"))
-        .and_then(|d| d.get("validation-from"))
-        .cloned()
-        .unwrap_or(Json::Null);
     m.insert("validation-from".into(), validation);
     Some(Json::Object(m))
 }
@@ -309,6 +343,10 @@ struct Manifest {
     files: BTreeMap<String, String>,
     trained_at: String,
     host: String,
+    /// The cross-validation run whose model and log these are, when one stood in for the
+    /// training ([`cross_validation_inputs`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    from_run: Option<String>,
 }
 
 /// How a run got a day's model.
@@ -318,6 +356,9 @@ pub enum Source {
     Trained,
     /// Loaded from the registry, trained by an earlier run.
     Reused,
+    /// A finished cross-validation run's model: the same training (see
+    /// [`cross_validation_inputs`]); shared from it for the next run.
+    FromRun,
 }
 
 /// A fitted day-0 model with its training log.
@@ -504,6 +545,7 @@ impl Day0Store {
         &self,
         t: &DayTraining,
         fitted: &Fitted,
+        from_run: Option<&str>,
         claim: &claims::Claim,
     ) -> Result<bool, RunnerError> {
         let (day, key) = (t.day, t.key.as_str());
@@ -545,6 +587,7 @@ impl Day0Store {
                 files,
                 trained_at: gaitcast_layout::now_rfc3339(),
                 host: claims::host_name(),
+                from_run: from_run.map(str::to_owned),
             };
             let json = serde_json::to_vec_pretty(&manifest)
                 .map_err(|e| RunnerError::Plan(e.to_string()))?;
@@ -627,8 +670,26 @@ impl Day0Store {
                 self.move_aside(day, key)?;
             }
         }
-        let fitted = train(progress)?;
-        match self.commit(t, &fitted, &claim) {
+        // Day 0 may be a finished cross-validation run's training.
+        let stand_in = if day == 0 {
+            self.cross_validation_stand_in(&t.inputs)
+        } else {
+            None
+        };
+        let (fitted, source, from_run) = match stand_in {
+            Some((run, fitted)) => {
+                say(
+                    progress,
+                    &format!(
+                        "the day-0 model {key} is the training of cross-validation run {run} \
+                         (same recipe, seed, users and validation split): taken from it"
+                    ),
+                );
+                (fitted, Source::FromRun, Some(run))
+            }
+            None => (train(progress)?, Source::Trained, None),
+        };
+        match self.commit(t, &fitted, from_run.as_deref(), &claim) {
             Ok(true) => say(progress, &format!("shared as day-{day} model {key}")),
             Ok(false) => {}
             // Sharing is an economy: a run whose model could not be shared is still right.
@@ -640,7 +701,54 @@ impl Day0Store {
             ),
         }
         drop(claim);
-        Ok((fitted, Source::Trained))
+        Ok((fitted, source))
+    }
+
+    /// A done cross-validation run of this store's dataset and code version whose training is
+    /// the day-0 training `inputs` ([`cross_validation_inputs`] equal to them), with its model
+    /// and log; the first in id order. A run whose files do not load is passed over.
+    fn cross_validation_stand_in(&self, inputs: &Json) -> Option<(String, Fitted)> {
+        let dataset = inputs.get("dataset-name")?.as_str()?;
+        for id in gaitcast_registry::done_runs(&self.layout) {
+            let dir = self.layout.run(&id);
+            let Ok(record) = gaitcast_registry::RunRecord::read(&dir) else {
+                continue;
+            };
+            if record.dataset_fingerprint.as_deref() != Some(self.fingerprint.as_str())
+                || record.code_version.as_deref() != Some(self.code_version.as_str())
+                || cross_validation_inputs(&record.params, dataset).as_ref() != Some(inputs)
+            {
+                continue;
+            }
+            let Ok(model) = Predictor::load(dir.join(MODEL_DIR)) else {
+                continue;
+            };
+            let Ok(log) = rows::read_file::<TrainLogRow>(&dir.join(LOG_FILE)) else {
+                continue;
+            };
+            return Some((id, (model, log.into_iter().map(|(_, r)| r).collect())));
+        }
+        None
+    }
+
+    /// The day-0 keys of this store that done cross-validation runs stand in for, each with
+    /// the first such run (for `gaitcast check`'s count of trainings still to run).
+    pub fn cross_validation_keys(&self, dataset: &str) -> BTreeMap<String, String> {
+        let mut keys = BTreeMap::new();
+        for id in gaitcast_registry::done_runs(&self.layout) {
+            let Ok(record) = gaitcast_registry::RunRecord::read(&self.layout.run(&id)) else {
+                continue;
+            };
+            if record.dataset_fingerprint.as_deref() != Some(self.fingerprint.as_str())
+                || record.code_version.as_deref() != Some(self.code_version.as_str())
+            {
+                continue;
+            }
+            if let Some(inputs) = cross_validation_inputs(&record.params, dataset) {
+                keys.entry(self.key(&inputs)).or_insert(id);
+            }
+        }
+        keys
     }
 }
 

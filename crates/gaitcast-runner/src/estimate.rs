@@ -6,7 +6,8 @@
 //! Per model of the spec: the pending runs, and the trainings they still need — one per
 //! cross-validation run; for the self-labelling days each distinct training once
 //! ([`crate::day0::day_trainings`]' keys, as the runs will share them), leaving out those already
-//! committed in `registry/shared/`.
+//! committed in `registry/shared/` and the day-0 trainings a finished cross-validation run
+//! stands in for ([`crate::day0::cross_validation_inputs`]).
 //!
 //! # What a training costs
 //!
@@ -185,6 +186,16 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
     let fingerprint = &planned.dataset.manifest.fingerprint;
     let dataset = planned.dataset.manifest.name.as_str();
     let store = Day0Store::new(layout.clone(), fingerprint, &ws.code_version);
+    // Day-0 trainings that finished cross-validation runs stand in for cost nothing.
+    let from_runs = if planned
+        .runs
+        .iter()
+        .any(|r| matches!(r.protocol, RunProtocol::SelfLabellingDays { .. }))
+    {
+        store.cross_validation_keys(dataset)
+    } else {
+        BTreeMap::new()
+    };
     // The registry's finished runs on this dataset, newest first.
     let mut finished: Vec<RunRecord> = planned
         .done
@@ -218,7 +229,9 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
                     planned_trainings += days.len();
                     keys.extend(
                         days.into_iter()
-                            .filter(|t| !store.has(t))
+                            .filter(|t| {
+                                !store.has(t) && !(t.day == 0 && from_runs.contains_key(&t.key))
+                            })
                             .map(|t| (t.day, t.key)),
                     );
                 }

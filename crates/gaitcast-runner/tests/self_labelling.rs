@@ -508,7 +508,10 @@ fn two_workers_train_each_distinct_day0_model_once() {
 /// names: `HuGaDB_v1_<activity>_<user>_<n>.txt`). Printed for the record (`--nocapture`).
 #[test]
 fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("../..");
     let raw = std::env::var_os("GAITCAST_HUGADB")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| root.join("../shared/datasets/hugadb-v1"));
@@ -887,4 +890,94 @@ fn the_estimate_counts_distinct_trainings_at_the_registrys_median_training_time(
         16 - 3,
         "its three trainings are in the store"
     );
+}
+
+/// `spec_yaml`'s TCN recipe as a leave-one-user-out experiment that holds out only u01: its
+/// one TCN run trains what day 0 of u01 as the new user trains.
+const CV_OF_U01: &str = "\
+name: cv
+dataset: { path: data/synthetic, features: [left_thigh_angle, right_thigh_angle] }
+window: { target-half: 15 }
+folds: { leave-one-user-out-subset: { test-users: [u01] } }
+seeds: [0]
+models:
+  tcn: { arch: tcn, channels: [8, 8, 8], epochs: 1, batch: 4, crop: 128, max-steps-per-epoch: 2, val-users: 1 }
+protocol: cross-validation
+";
+
+/// Plans and executes `yaml` as `experiments/<name>.yaml` in `dir`; the planned runs.
+fn run_spec(dir: &std::path::Path, name: &str, yaml: &str) -> Vec<RunPlan> {
+    let spec_path = dir.join(format!("experiments/{name}.yaml"));
+    std::fs::write(&spec_path, yaml).expect("writes the spec");
+    let ws = Workspace::at(dir);
+    let planned = plan(&ws, &spec_path).expect("plans");
+    let summary = execute_pending(&ws, &planned, 1, &|_| {}).expect("executes");
+    assert_eq!(summary.failed, 0);
+    planned.runs
+}
+
+#[test]
+fn a_finished_cross_validation_run_stands_in_for_day0_and_changes_no_row() {
+    // With the cross-validation run done first, day 0 takes its model; without it, day 0
+    // trains. Every row and the models' predictions are the same.
+    let with_cv = synthetic_workspace();
+    let cv = run_spec(with_cv.path(), "cv", CV_OF_U01);
+    assert_eq!(cv.len(), 1);
+    let days = spec_yaml(RETRAIN);
+    let runs = run_spec(with_cv.path(), "days", &days);
+    let alone = synthetic_workspace();
+    let same_runs = run_spec(alone.path(), "days", &days);
+    assert_eq!(
+        runs.iter().map(|r| r.id.to_string()).collect::<Vec<_>>(),
+        same_runs
+            .iter()
+            .map(|r| r.id.to_string())
+            .collect::<Vec<_>>()
+    );
+    // The shared day 0 of u01 names the run it came from (and only in the first workspace).
+    let manifest = |dir: &std::path::Path| -> serde_json::Value {
+        let store = RegistryLayout::new(dir.join("registry")).shared_day0();
+        let folders: Vec<_> = std::fs::read_dir(&store)
+            .expect("the store")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        assert_eq!(folders.len(), 1, "one day 0: {folders:?}");
+        let text = std::fs::read_to_string(folders[0].join("day0.json")).expect("day0.json");
+        serde_json::from_str(&text).expect("json")
+    };
+    assert_eq!(manifest(with_cv.path())["from_run"], cv[0].id.to_string());
+    assert!(manifest(alone.path()).get("from_run").is_none());
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let probe = seqs.iter().find(|s| s.user.as_str() == "u02").expect("u02");
+    for run in &runs {
+        let folder = |dir: &std::path::Path| dir.join("registry/runs").join(run.id.to_string());
+        for file in ["days.parquet", "fits.parquet", "metrics.parquet"] {
+            let read = |dir: &std::path::Path| std::fs::read(folder(dir).join(file)).ok();
+            assert_eq!(
+                read(with_cv.path()),
+                read(alone.path()),
+                "{file} of {}",
+                run.id
+            );
+        }
+        let model =
+            |dir: &std::path::Path| Predictor::load(folder(dir).join("model")).expect("model");
+        assert_eq!(
+            prediction_bits(&model(with_cv.path()), probe),
+            prediction_bits(&model(alone.path()), probe)
+        );
+    }
+    // Another recipe (another learning rate) is another training: it does not stand in.
+    let other = synthetic_workspace();
+    run_spec(
+        other.path(),
+        "cv",
+        &CV_OF_U01.replace("val-users: 1 }", "val-users: 1, lr: 3.0e-3 }"),
+    );
+    run_spec(other.path(), "days", &days);
+    assert!(manifest(other.path()).get("from_run").is_none());
 }

@@ -2,7 +2,6 @@
 //! message, its absence from run identity, and the committed experiments' declarations.
 
 use gaitcast_spec::{Alternative, CompareMetric, Comparison, DatasetFacts, PlanContext, Spec};
-use std::path::PathBuf;
 
 const FILE: &str = "experiments/x.yaml";
 
@@ -236,7 +235,10 @@ fn self_labelling_days_declare_no_comparisons() {
 }
 
 fn experiment(name: &str) -> Spec {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
+    let dir = std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("../../experiments");
     Spec::load(&dir.join(format!("{name}.yaml"))).unwrap_or_else(|e| panic!("{e}"))
 }
 

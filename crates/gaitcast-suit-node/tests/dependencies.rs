@@ -18,7 +18,12 @@ const FORBIDDEN: [&str; 4] = [
 ];
 
 fn metadata() -> Value {
-    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
+    // The running checkout's manifest (a test binary built in another checkout of a shared
+    // target still reads this one).
+    let manifest = std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("Cargo.toml");
     let run = |offline: bool| {
         let mut cmd = Command::new(env!("CARGO"));
         cmd.args(["metadata", "--format-version", "1"]);
@@ -26,7 +31,7 @@ fn metadata() -> Value {
             cmd.arg("--offline");
         }
         cmd.arg("--manifest-path")
-            .arg(manifest)
+            .arg(&manifest)
             .output()
             .expect("run cargo metadata")
     };
