@@ -341,6 +341,21 @@ protocol:
     )
 }
 
+/// `gaitcast check`'s estimate line for the one TCN training, and its seconds per training.
+fn tcn_estimate(checked: &str) -> (String, f64) {
+    let line = checked
+        .lines()
+        .find(|l| l.trim_start().starts_with("tcn ") && l.contains("trainings ×"))
+        .unwrap_or_else(|| panic!("an estimate line for tcn: {checked}"));
+    let seconds = line
+        .split("1 trainings × ")
+        .nth(1)
+        .and_then(|rest| rest.split(" s ").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("seconds in {line}"));
+    (line.to_owned(), seconds)
+}
+
 #[test]
 fn delta_from_an_experiment_counts_the_runs_it_shares() {
     let dir = workspace();
@@ -380,10 +395,7 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
         checked.contains("trainings: 1 planned, 1 with day 0 shared, 1 distinct"),
         "{checked}"
     );
-    let line = checked
-        .lines()
-        .find(|l| l.trim_start().starts_with("tcn ") && l.contains("trainings ×"))
-        .unwrap_or_else(|| panic!("an estimate line for tcn: {checked}"));
+    let (line, printed) = tcn_estimate(&checked);
     assert!(
         line.contains("1 trainings × ")
             && line
@@ -392,12 +404,6 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
             && line.ends_with(" at most (early stopping may end sooner)"),
         "{line}"
     );
-    let printed: f64 = line
-        .split("1 trainings × ")
-        .nth(1)
-        .and_then(|rest| rest.split(" s ").next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("seconds in {line}"));
     let median: f64 = query(
         d,
         "SELECT median(s) FROM (SELECT run_id, sum(seconds) AS s FROM run_train_log \
@@ -417,17 +423,8 @@ fn delta_from_an_experiment_counts_the_runs_it_shares() {
     )
     .expect("write");
     let checked = common::ok(&["check", "experiments/days.yaml"], d);
-    let line = checked
-        .lines()
-        .find(|l| l.trim_start().starts_with("tcn ") && l.contains("trainings ×"))
-        .unwrap_or_else(|| panic!("an estimate line for tcn: {checked}"));
+    let (line, printed) = tcn_estimate(&checked);
     assert!(line.contains("× the 3 epochs this one allows"), "{line}");
-    let printed: f64 = line
-        .split("1 trainings × ")
-        .nth(1)
-        .and_then(|rest| rest.split(" s ").next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("seconds in {line}"));
     assert!(
         (printed - 3.0 * median).abs() <= 0.151,
         "{printed} vs 3 × {median}"

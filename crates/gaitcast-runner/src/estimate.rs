@@ -230,7 +230,8 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
                     keys.extend(
                         days.into_iter()
                             .filter(|t| {
-                                !store.has(t) && !(t.day == 0 && from_runs.contains_key(&t.key))
+                                let from_run = t.day == 0 && from_runs.contains_key(&t.key);
+                                !store.has(t) && !from_run
                             })
                             .map(|t| (t.day, t.key)),
                     );

@@ -156,7 +156,13 @@ pub fn delta_of(ws: &Workspace, experiment: &str) -> Result<i64, RunnerError> {
     if let Ok(spec) = Spec::load(&stored)
         && matches!(spec.protocol(), Protocol::CrossValidation)
     {
-        let planned = plan(ws, &stored)?;
+        let planned = plan(ws, &stored).map_err(|e| {
+            RunnerError::Plan(format!(
+                "δ from experiment {experiment:?}: its spec as registered ({}) does not plan here, \
+                 so δ's curve cannot be checked whole: {e}",
+                stored.display()
+            ))
+        })?;
         let of_model = planned
             .runs
             .iter()

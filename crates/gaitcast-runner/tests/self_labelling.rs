@@ -845,7 +845,13 @@ fn the_estimate_counts_distinct_trainings_at_the_registrys_median_training_time(
     assert_eq!(x.training_s, trainings[1], "the median of three");
     // Cross-validation runs are another protocol: no overhead measured for the days.
     assert_eq!(x.overhead_s, 0.0);
-    assert_eq!(m.seconds(), Some(16.0 * trainings[1]));
+    // The run that holds out u01 (seed 0, the same recipe) is day 0's training: 15 to run.
+    assert_eq!(
+        m.trainings,
+        16 - 1,
+        "day 0 stood in for by a cross-validation run"
+    );
+    assert_eq!(m.seconds(), Some(15.0 * trainings[1]));
     // The other TCN recipe learns from the same architecture.
     let other = e.models.iter().find(|m| m.model == "other").expect("other");
     assert!(!other.measured.as_ref().expect("measured").same_recipe);
@@ -888,7 +894,7 @@ fn the_estimate_counts_distinct_trainings_at_the_registrys_median_training_time(
     assert_eq!(
         tcn_model(&e).trainings,
         16 - 3,
-        "its three trainings are in the store"
+        "day 0 (from the cross-validation run, now in the store) and its two later days"
     );
 }
 
