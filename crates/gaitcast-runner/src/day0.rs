@@ -517,15 +517,10 @@ impl Day0Store {
                 Err(e) => return Found::Damaged(e.to_string()),
             }
         }
-        let model = match Predictor::load(dir.join(MODEL_DIR)) {
-            Ok(m) => m,
-            Err(e) => return Found::Damaged(format!("{}: {e}", dir.join(MODEL_DIR).display())),
-        };
-        let log = match rows::read_file::<TrainLogRow>(&dir.join(LOG_FILE)) {
-            Ok(rows) => rows.into_iter().map(|(_, r)| r).collect(),
-            Err(e) => return Found::Damaged(format!("{}: {}", e.path.display(), e.message)),
-        };
-        Found::Valid(Box::new((model, log)))
+        match read_fitted(&dir) {
+            Ok(fitted) => Found::Valid(Box::new(fitted)),
+            Err(why) => Found::Damaged(why),
+        }
     }
 
     /// Moves a folder that failed its check aside (kept for a look), with the store's claim held.
@@ -704,52 +699,57 @@ impl Day0Store {
         Ok((fitted, source))
     }
 
-    /// A done cross-validation run of this store's dataset and code version whose training is
-    /// the day-0 training `inputs` ([`cross_validation_inputs`] equal to them), with its model
-    /// and log; the first in id order. A run whose files do not load is passed over.
+    /// The done cross-validation runs of this store's dataset and code version, in id order,
+    /// each with the day-0 inputs its training equals ([`cross_validation_inputs`]).
+    fn cross_validation_runs<'a>(
+        &'a self,
+        dataset: &'a str,
+    ) -> impl Iterator<Item = (String, Json)> + 'a {
+        gaitcast_registry::done_runs(&self.layout)
+            .into_iter()
+            .filter_map(move |id| {
+                let record = gaitcast_registry::RunRecord::read(&self.layout.run(&id)).ok()?;
+                if record.dataset_fingerprint.as_deref() != Some(self.fingerprint.as_str())
+                    || record.code_version.as_deref() != Some(self.code_version.as_str())
+                {
+                    return None;
+                }
+                let inputs = cross_validation_inputs(&record.params, dataset)?;
+                Some((id, inputs))
+            })
+    }
+
+    /// The first of [`Self::cross_validation_runs`] whose training is the day-0 training
+    /// `inputs`, with its model and log; a run whose files do not load is passed over.
     fn cross_validation_stand_in(&self, inputs: &Json) -> Option<(String, Fitted)> {
         let dataset = inputs.get("dataset-name")?.as_str()?;
-        for id in gaitcast_registry::done_runs(&self.layout) {
-            let dir = self.layout.run(&id);
-            let Ok(record) = gaitcast_registry::RunRecord::read(&dir) else {
-                continue;
-            };
-            if record.dataset_fingerprint.as_deref() != Some(self.fingerprint.as_str())
-                || record.code_version.as_deref() != Some(self.code_version.as_str())
-                || cross_validation_inputs(&record.params, dataset).as_ref() != Some(inputs)
-            {
-                continue;
-            }
-            let Ok(model) = Predictor::load(dir.join(MODEL_DIR)) else {
-                continue;
-            };
-            let Ok(log) = rows::read_file::<TrainLogRow>(&dir.join(LOG_FILE)) else {
-                continue;
-            };
-            return Some((id, (model, log.into_iter().map(|(_, r)| r).collect())));
-        }
-        None
+        self.cross_validation_runs(dataset)
+            .filter(|(_, of_run)| of_run == inputs)
+            .find_map(|(id, _)| {
+                let fitted = read_fitted(&self.layout.run(&id)).ok()?;
+                Some((id, fitted))
+            })
     }
 
     /// The day-0 keys of this store that done cross-validation runs stand in for, each with
     /// the first such run (for `gaitcast check`'s count of trainings still to run).
     pub fn cross_validation_keys(&self, dataset: &str) -> BTreeMap<String, String> {
         let mut keys = BTreeMap::new();
-        for id in gaitcast_registry::done_runs(&self.layout) {
-            let Ok(record) = gaitcast_registry::RunRecord::read(&self.layout.run(&id)) else {
-                continue;
-            };
-            if record.dataset_fingerprint.as_deref() != Some(self.fingerprint.as_str())
-                || record.code_version.as_deref() != Some(self.code_version.as_str())
-            {
-                continue;
-            }
-            if let Some(inputs) = cross_validation_inputs(&record.params, dataset) {
-                keys.entry(self.key(&inputs)).or_insert(id);
-            }
+        for (id, inputs) in self.cross_validation_runs(dataset) {
+            keys.entry(self.key(&inputs)).or_insert(id);
         }
         keys
     }
+}
+
+/// The model (`model/`) and training log (`train_log.parquet`) in `dir`: a store folder or a
+/// run folder, which name them alike; the error says which file failed and why.
+fn read_fitted(dir: &Path) -> Result<Fitted, String> {
+    let model = Predictor::load(dir.join(MODEL_DIR))
+        .map_err(|e| format!("{}: {e}", dir.join(MODEL_DIR).display()))?;
+    let log = rows::read_file::<TrainLogRow>(&dir.join(LOG_FILE))
+        .map_err(|e| format!("{}: {}", e.path.display(), e.message))?;
+    Ok((model, log.into_iter().map(|(_, r)| r).collect()))
 }
 
 #[cfg(test)]

@@ -73,11 +73,7 @@ pub fn describe_plan(p: &Planned) {
             e.1 += 1;
         }
     }
-    let done = p
-        .runs
-        .iter()
-        .filter(|r| p.done.contains(r.id.as_str()))
-        .count();
+    let done: usize = per_model.values().map(|e| e.1).sum();
     let pending = p.pending().len();
     let left_out = p.runs.len() - done - pending;
     println!(
