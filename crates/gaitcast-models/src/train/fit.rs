@@ -4,6 +4,7 @@
 use super::*;
 
 /// Training from scratch (`start` = `None`) or from `start`'s weights.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn run(
     start: Option<&TrainedModel>,
     arch: &Architecture,
@@ -11,6 +12,7 @@ pub(super) fn run(
     train: &[&Sequence],
     val: &[&Sequence],
     cfg: &TrainConfig,
+    checkpoints: Option<&mut Checkpoints<'_>>,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
     cfg.check_for(start.is_some())?;
@@ -69,6 +71,31 @@ pub(super) fn run(
             "the training sequences have no labelled samples".into(),
         ));
     }
+    let key = match &checkpoints {
+        Some(_) => Some(
+            KeyInputs {
+                arch_json: serde_json::to_string(arch)
+                    .map_err(|e| ModelError::Training(format!("encoding the architecture: {e}")))?,
+                cfg_json: serde_json::to_string(cfg).map_err(|e| {
+                    ModelError::Training(format!("encoding the training configuration: {e}"))
+                })?,
+                features,
+                mean: &normalization.mean,
+                std: &normalization.std,
+                train: &ctx.train,
+                val: &ctx.val,
+                val_user: &ctx.val_user,
+                start: match start.map(|m| &m.network) {
+                    Some(Network::Tcn(n)) => Some(net_bytes(n)?),
+                    Some(Network::Transformer(n)) => Some(net_bytes(n)?),
+                    None => None,
+                },
+            }
+            .key(),
+        ),
+        None => None,
+    };
+    let mut checkpoints = checkpoints.zip(key);
     let device = cfg.device.device();
     let train_device = device.clone().autodiff();
     let mut rng = ModelRng::seed_from_u64(cfg.seed);
@@ -87,11 +114,25 @@ pub(super) fn run(
             let (net, log) = match cfg.effective_kernel() {
                 TrainKernel::Fused => {
                     let mut stepper = FusedStepper::new(&net, cfg);
-                    fit(&mut stepper, &ctx, baseline, &mut rng, progress)?
+                    fit(
+                        &mut stepper,
+                        &ctx,
+                        baseline,
+                        &mut rng,
+                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
+                        progress,
+                    )?
                 }
                 TrainKernel::Burn => {
                     let mut stepper = BurnStepper::new(net, cfg);
-                    fit(&mut stepper, &ctx, baseline, &mut rng, progress)?
+                    fit(
+                        &mut stepper,
+                        &ctx,
+                        baseline,
+                        &mut rng,
+                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
+                        progress,
+                    )?
                 }
             };
             (Network::Tcn(net), log)
@@ -100,7 +141,14 @@ pub(super) fn run(
             // The banded design's decoder, head and loss run fused under the fused kernel.
             let mut stepper = BurnStepper::new(net, cfg)
                 .with_fused_banded(cfg.effective_kernel() == TrainKernel::Fused);
-            let (net, log) = fit(&mut stepper, &ctx, baseline, &mut rng, progress)?;
+            let (net, log) = fit(
+                        &mut stepper,
+                        &ctx,
+                        baseline,
+                        &mut rng,
+                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
+                        progress,
+                    )?;
             (Network::Transformer(net), log)
         }
     };
@@ -191,11 +239,16 @@ pub(super) fn read_f32<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
 /// on the plain device. With `baseline` (fine-tuning) the network's starting weights are
 /// evaluated first and count as epoch 0 (returned when no epoch beats them, or when there are
 /// no epochs).
+///
+/// With `checkpoints` (and the training's key) the state after every epoch is written there,
+/// and a training whose checkpoint is there continues after its last finished epoch, bit for
+/// bit as if it had not stopped ([`super::checkpoint`]).
 pub(super) fn fit<N, S>(
     stepper: &mut S,
     ctx: &Context<'_>,
     baseline: bool,
     rng: &mut ModelRng,
+    mut checkpoints: Option<(&mut Checkpoints<'_>, &str)>,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<(N, TrainLog)>
 where
@@ -232,7 +285,50 @@ where
     };
     let mut best: Option<(f64, N)> = None;
     let mut since_best = 0usize;
-    if baseline {
+    let mut first_epoch = 1;
+    let resumed = match &mut checkpoints {
+        Some((c, key)) => {
+            let template = stepper.current();
+            let state = c.load(key, |b| net_from_bytes(template.clone(), b));
+            match state.map(|st| stepper.load_state(&st.stepper).map(|()| st)) {
+                Some(Ok(st)) => Some(st),
+                Some(Err(e)) => {
+                    c.say(&format!(
+                        "the training checkpoint {} cannot be used ({e}); training from its \
+                         first epoch",
+                        c.path_of(key).display()
+                    ));
+                    None
+                }
+                None => None,
+            }
+        }
+        None => None,
+    };
+    if let Some(st) = resumed {
+        if let Some((c, _)) = &mut checkpoints {
+            c.say(&if st.log.stopped_early || st.epoch >= cfg.max_epochs {
+                format!(
+                    "its training had finished (epoch {} of {}): taken from its checkpoint",
+                    st.epoch, cfg.max_epochs
+                )
+            } else {
+                format!(
+                    "continuing its training after epoch {} of {}, from its checkpoint",
+                    st.epoch, cfg.max_epochs
+                )
+            });
+        }
+        *rng = st.rng;
+        since_best = st.since_best;
+        best = st.best;
+        log = st.log;
+        first_epoch = if log.stopped_early {
+            cfg.max_epochs + 1
+        } else {
+            st.epoch + 1
+        };
+    } else if baseline {
         let start_net = stepper.current();
         let (val_loss, val_auroc0) = if no_validation {
             (None, None)
@@ -248,7 +344,7 @@ where
         best = Some((val_loss.unwrap_or(f64::INFINITY), start_net));
         log.best_epoch = Some(0);
     }
-    for epoch in 1..=cfg.max_epochs {
+    for epoch in first_epoch..=cfg.max_epochs {
         let started = Instant::now();
         let crops = plan_crops(&ctx.train, shape, Some(rng));
         let mut groups = batches(crops, cfg.batch_size, Some(rng));
@@ -316,10 +412,24 @@ where
             steps,
             best: improved,
         };
-        progress(&entry);
         log.epochs.push(entry);
-        if eligible && val_loss.is_some() && since_best >= cfg.patience && epoch < cfg.max_epochs {
-            log.stopped_early = true;
+        let stop =
+            eligible && val_loss.is_some() && since_best >= cfg.patience && epoch < cfg.max_epochs;
+        log.stopped_early = stop;
+        if let Some((c, key)) = &mut checkpoints {
+            let state = State {
+                epoch,
+                rng: rng.clone(),
+                since_best,
+                best,
+                log,
+                stepper: stepper.save_state()?,
+            };
+            c.save(key, &state, net_bytes);
+            (best, log) = (state.best, state.log);
+        }
+        progress(log.epochs.last().expect("this epoch's entry"));
+        if stop {
             break;
         }
     }
@@ -342,6 +452,32 @@ pub(super) trait Stepper<N> {
     fn eval_logits(&mut self, _batch: &Batch) -> Option<Result<Vec<f32>>> {
         None
     }
+    /// Everything the next step reads from earlier steps (weights, optimiser state), as bytes
+    /// for a training checkpoint.
+    fn save_state(&self) -> Result<Vec<u8>>;
+    /// Restores [`Stepper::save_state`]'s bytes; an error when they do not fit this network.
+    fn load_state(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+/// A network's weights as burn's record bytes (a training checkpoint's best weights).
+fn net_bytes<N: Module>(net: &N) -> Result<Vec<u8>> {
+    net.clone()
+        .into_record()
+        .into_bytes()
+        .map(|b| b.to_vec())
+        .map_err(|e| ModelError::Training(format!("encoding weights: {e}")))
+}
+
+/// `template` with the weights of [`net_bytes`]'s `bytes` (burn validates every tensor's name
+/// and shape, and keeps the parameter ids, which AdamW's state is keyed by).
+fn net_from_bytes<N: Module>(template: N, bytes: &[u8]) -> Result<N> {
+    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(
+        bytes.to_vec(),
+    ))
+    .map_err(|e| ModelError::Training(format!("decoding weights: {e}")))?;
+    template
+        .try_load_record(record)
+        .map_err(|e| ModelError::Training(format!("loading weights: {e}")))
 }
 
 /// burn's autodiff and burn's AdamW over the module itself: every architecture, every device.
@@ -447,6 +583,36 @@ impl<N: SequenceNet> Stepper<N> for BurnStepper<N> {
         let banded = self.fused(self.net())?;
         Some(banded.fused_logits(input_tensor(batch, &self.device), batch.skip))
     }
+
+    fn save_state(&self) -> Result<Vec<u8>> {
+        let mut blobs = Blobs::default();
+        blobs.put(&net_bytes(self.net())?);
+        let optim = self
+            .optim
+            .into_bytes()
+            .map_err(|e| ModelError::Training(format!("encoding AdamW's state: {e}")))?;
+        blobs.put(&optim);
+        Ok(blobs.0)
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let bad = |why: String| ModelError::Training(format!("the stepper state {why}"));
+        let mut blobs = BlobReader::new(bytes);
+        let net = blobs.next_blob().map_err(bad)?;
+        let optim = blobs.next_blob().map_err(bad)?;
+        if !blobs.is_empty() {
+            return Err(bad("has bytes after its last blob".into()));
+        }
+        let net = net_from_bytes(self.net().clone(), net)?;
+        let optim = self
+            .optim
+            .clone()
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(optim.to_vec()))
+            .map_err(|e| bad(format!("has an AdamW state that does not load: {e}")))?;
+        self.net = Some(net);
+        self.optim = optim;
+        Ok(())
+    }
 }
 
 /// The fused TCN step ([`crate::fast`]).
@@ -486,6 +652,16 @@ impl Stepper<crate::tcn::Tcn> for FusedStepper {
             batch.input_len,
             batch.skip,
         )))
+    }
+
+    fn save_state(&self) -> Result<Vec<u8>> {
+        Ok(self.fast.state_bytes())
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+        self.fast
+            .load_state_bytes(bytes)
+            .map_err(ModelError::Training)
     }
 }
 

@@ -67,11 +67,14 @@ use crate::model::{Architecture, ModelMeta, Network, TrainedModel};
 use crate::net::SequenceNet;
 use crate::norm::Normalization;
 
+mod checkpoint;
 mod config;
 mod fit;
 mod split;
 mod summary;
 
+use checkpoint::{BlobReader, Blobs, KeyInputs, State};
+pub use checkpoint::Checkpoints;
 pub use config::{ComputeDevice, TrainConfig, TrainKernel};
 pub use split::{split_validation, split_validation_share};
 pub use summary::{
@@ -109,7 +112,22 @@ pub fn train_with_progress(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
-    run(None, arch, features, train, val, cfg, progress)
+    run(None, arch, features, train, val, cfg, None, progress)
+}
+
+/// [`train_with_progress`] with a checkpoint after every epoch in `checkpoints`, continuing
+/// from the one there when this training was interrupted: the outcome is the uninterrupted
+/// training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
+pub fn train_checkpointed(
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+    checkpoints: &mut Checkpoints<'_>,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<TrainOutcome> {
+    run(None, arch, features, train, val, cfg, Some(checkpoints), progress)
 }
 
 /// Fine-tunes `start` on `train` (early stopping on `val`, which may be empty): training as
@@ -138,6 +156,22 @@ pub fn fine_tune_with_progress(
     train: &[&Sequence],
     val: &[&Sequence],
     cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&EpochLog),
+) -> Result<TrainOutcome> {
+    fine_tune_checkpointed(start, arch, features, train, val, cfg, None, progress)
+}
+
+/// [`fine_tune_with_progress`], with `checkpoints` as [`train_checkpointed`] has them (`None`:
+/// none).
+#[allow(clippy::too_many_arguments)]
+pub fn fine_tune_checkpointed(
+    start: &TrainedModel,
+    arch: &Architecture,
+    features: &[String],
+    train: &[&Sequence],
+    val: &[&Sequence],
+    cfg: &TrainConfig,
+    checkpoints: Option<&mut Checkpoints<'_>>,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
     let meta = &start.meta;
@@ -170,10 +204,21 @@ pub fn fine_tune_with_progress(
             s.id, s.rate_hz, meta.rate_hz
         )));
     }
-    run(Some(start), arch, features, train, val, cfg, progress)
+    run(
+        Some(start),
+        arch,
+        features,
+        train,
+        val,
+        cfg,
+        checkpoints,
+        progress,
+    )
 }
 
 #[cfg(test)]
 mod fine_tune_tests;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod checkpoint_tests;

@@ -1,0 +1,342 @@
+//! Tests of training checkpoints: a training interrupted after an epoch and started again ends
+//! bit for bit as the uninterrupted one, for every stepper; a damaged checkpoint or another
+//! training's is never used.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use super::tests::{quick, refs, small_tcn};
+use super::*;
+use crate::testutil::{features, toy_sequence};
+use crate::transformer::{TransformerConfig, TransformerDesign};
+
+fn data() -> (Vec<Sequence>, Vec<Sequence>) {
+    let train = (0..4)
+        .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
+        .collect();
+    let val = vec![toy_sequence("v", "u9", 300, 99)];
+    (train, val)
+}
+
+/// A training's outcome as the tests compare it: the log without its seconds, and the
+/// probabilities of the validation sequence (bit for bit).
+#[derive(Debug, PartialEq)]
+struct Seen {
+    epochs: Vec<(usize, u64, Option<u64>, Option<u64>, usize, bool)>,
+    best_epoch: Option<usize>,
+    stopped_early: bool,
+    start: Option<StartEval>,
+    probs: Vec<u32>,
+}
+
+fn seen(out: &TrainOutcome, val: &Sequence) -> Seen {
+    Seen {
+        epochs: out
+            .log
+            .epochs
+            .iter()
+            .map(|e| {
+                (
+                    e.epoch,
+                    e.train_loss.to_bits(),
+                    e.val_loss.map(f64::to_bits),
+                    e.val_auroc0.map(f64::to_bits),
+                    e.steps,
+                    e.best,
+                )
+            })
+            .collect(),
+        best_epoch: out.log.best_epoch,
+        stopped_early: out.log.stopped_early,
+        start: out.log.start,
+        probs: out
+            .model
+            .predict_sequence(val)
+            .expect("predicts")
+            .iter()
+            .map(|p| p.to_bits())
+            .collect(),
+    }
+}
+
+/// One training (a fine-tune of `start` when given) with checkpoints in `dir`; `stop_after`:
+/// the process "dies" (a panic) right after that epoch. Returns the outcome (`None` when it
+/// died), the epochs it ran and what the checkpoints said.
+#[allow(clippy::type_complexity)]
+fn attempt(
+    arch: &Architecture,
+    cfg: &TrainConfig,
+    start: Option<&TrainedModel>,
+    dir: &Path,
+    stop_after: Option<usize>,
+) -> (Option<TrainOutcome>, Vec<usize>, Vec<String>) {
+    let (train_seqs, val_seqs) = data();
+    let mut notices = Vec::new();
+    let mut ran = Vec::new();
+    let out = {
+        let mut notice = |m: &str| notices.push(m.to_string());
+        let mut ck = Checkpoints::new(dir, &mut notice);
+        let mut progress = |e: &EpochLog| {
+            ran.push(e.epoch);
+            if Some(e.epoch) == stop_after {
+                panic!("killed after epoch {}", e.epoch);
+            }
+        };
+        catch_unwind(AssertUnwindSafe(|| match start {
+            None => train_checkpointed(
+                arch,
+                &features(),
+                &refs(&train_seqs),
+                &refs(&val_seqs),
+                cfg,
+                &mut ck,
+                &mut progress,
+            ),
+            Some(m) => fine_tune_checkpointed(
+                m,
+                arch,
+                &features(),
+                &refs(&train_seqs),
+                &refs(&val_seqs),
+                cfg,
+                Some(&mut ck),
+                &mut progress,
+            ),
+        }))
+        .ok()
+        .map(|r| r.expect("trains"))
+    };
+    (out, ran, notices)
+}
+
+/// Trains without checkpoints, then with one interrupted after `stop_after` and started
+/// again, then once more after it finished; asserts all three end identically.
+fn resumes_bit_for_bit(
+    arch: &Architecture,
+    cfg: &TrainConfig,
+    start: Option<&TrainedModel>,
+    stop_after: usize,
+) {
+    let (train_seqs, val_seqs) = data();
+    let reference = match start {
+        None => train(
+            arch,
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            cfg,
+        ),
+        Some(m) => fine_tune(
+            m,
+            arch,
+            &features(),
+            &refs(&train_seqs),
+            &refs(&val_seqs),
+            cfg,
+        ),
+    }
+    .expect("trains");
+    let reference = seen(&reference, &val_seqs[0]);
+    let epochs = reference.epochs.len();
+    assert!(
+        epochs > stop_after,
+        "the reference ran {epochs} epochs, the test stops after {stop_after}"
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (died, ran, notices) = attempt(arch, cfg, start, dir.path(), Some(stop_after));
+    assert!(died.is_none(), "the first attempt was to die");
+    assert_eq!(ran, (1..=stop_after).collect::<Vec<_>>());
+    assert!(notices.is_empty(), "{notices:?}");
+    let files: Vec<_> = std::fs::read_dir(dir.path())
+        .expect("reads")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(files.len(), 1, "one checkpoint file: {files:?}");
+    assert!(files[0].ends_with(".ckpt"), "{files:?}");
+
+    let (out, ran, notices) = attempt(arch, cfg, start, dir.path(), None);
+    let out = out.expect("the second attempt finishes");
+    assert_eq!(ran, (stop_after + 1..=epochs).collect::<Vec<_>>());
+    assert_eq!(
+        notices,
+        [format!(
+            "continuing its training after epoch {stop_after} of {}, from its checkpoint",
+            cfg.max_epochs
+        )]
+    );
+    assert_eq!(seen(&out, &val_seqs[0]), reference);
+
+    // A finished training's checkpoint hands its outcome back without an epoch.
+    let (out, ran, notices) = attempt(arch, cfg, start, dir.path(), None);
+    assert!(ran.is_empty(), "{ran:?}");
+    assert_eq!(notices.len(), 1);
+    assert!(notices[0].starts_with("its training had finished"), "{notices:?}");
+    assert_eq!(
+        seen(&out.expect("finishes"), &val_seqs[0]),
+        reference,
+        "taken from the finished checkpoint"
+    );
+}
+
+/// Dropout and augmentation on, so the generator's position matters.
+fn noisy() -> TrainConfig {
+    quick().with_max_epochs(4).with_augment(
+        crate::batch::AugmentConfig::new()
+            .with_angle_offset_deg(5.0)
+            .with_gain(0.1),
+    )
+}
+
+#[test]
+fn a_fused_tcn_training_continues_from_its_checkpoint_bit_for_bit() {
+    resumes_bit_for_bit(&small_tcn(), &noisy(), None, 2);
+}
+
+#[test]
+fn a_burn_tcn_training_continues_from_its_checkpoint_bit_for_bit() {
+    let cfg = noisy()
+        .with_max_epochs(3)
+        .with_kernel(Some(TrainKernel::Burn));
+    resumes_bit_for_bit(&small_tcn(), &cfg, None, 1);
+}
+
+#[test]
+fn a_banded_transformer_training_continues_from_its_checkpoint_bit_for_bit() {
+    let arch = Architecture::Transformer(
+        TransformerConfig::new(2)
+            .with_d_model(16)
+            .with_n_heads(2)
+            .with_d_ff(32)
+            .with_encoder_layers(1)
+            .with_decoder_layers(1)
+            .with_target_half(5)
+            .with_design(Some(TransformerDesign::Banded)),
+    );
+    let cfg = TrainConfig::transformer()
+        .with_batch_size(2)
+        .with_lr(3e-3)
+        .with_max_epochs(3)
+        .with_patience(100)
+        .with_max_steps_per_epoch(Some(6));
+    resumes_bit_for_bit(&arch, &cfg, None, 1);
+}
+
+#[test]
+fn a_fine_tune_continues_from_its_checkpoint_bit_for_bit() {
+    let (train_seqs, _) = data();
+    let start = train(
+        &small_tcn(),
+        &features(),
+        &refs(&train_seqs[..2]),
+        &[],
+        &quick().with_max_epochs(1),
+    )
+    .expect("trains")
+    .model;
+    resumes_bit_for_bit(&small_tcn(), &noisy().with_max_epochs(3), Some(&start), 1);
+}
+
+#[test]
+fn early_stopping_is_kept_across_an_interruption() {
+    // Patience 1 at a learning rate that overshoots: the training stops early, and the
+    // resumed one stops at the same epoch with the same best epoch.
+    let cfg = noisy()
+        .with_max_epochs(12)
+        .with_patience(1)
+        .with_lr(0.3);
+    let (train_seqs, val_seqs) = data();
+    let reference = train(
+        &small_tcn(),
+        &features(),
+        &refs(&train_seqs),
+        &refs(&val_seqs),
+        &cfg,
+    )
+    .expect("trains");
+    assert!(
+        reference.log.stopped_early,
+        "the reference is to stop early: {:?}",
+        reference.log
+    );
+    let last = reference.log.epochs.len();
+    resumes_bit_for_bit(&small_tcn(), &cfg, None, last - 1);
+}
+
+#[test]
+fn a_damaged_or_foreign_checkpoint_is_not_used() {
+    let cfg = noisy().with_max_epochs(3);
+    let arch = small_tcn();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (_, _, _) = attempt(&arch, &cfg, None, dir.path(), Some(1));
+    let file = std::fs::read_dir(dir.path())
+        .expect("reads")
+        .flatten()
+        .next()
+        .expect("a checkpoint")
+        .path();
+    let mut bytes = std::fs::read(&file).expect("reads");
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x40;
+    std::fs::write(&file, &bytes).expect("writes");
+    let (out, ran, notices) = attempt(&arch, &cfg, None, dir.path(), None);
+    assert_eq!(ran, vec![1, 2, 3], "trained from its first epoch");
+    assert_eq!(notices.len(), 1, "{notices:?}");
+    assert!(
+        notices[0].contains(&file.display().to_string())
+            && notices[0].contains("SHA-256 does not match")
+            && notices[0].ends_with("training from its first epoch"),
+        "{notices:?}"
+    );
+    let (train_seqs, val_seqs) = data();
+    let reference = train(
+        &arch,
+        &features(),
+        &refs(&train_seqs),
+        &refs(&val_seqs),
+        &cfg,
+    )
+    .expect("trains");
+    assert_eq!(
+        seen(&out.expect("finishes"), &val_seqs[0]),
+        seen(&reference, &val_seqs[0])
+    );
+
+    // Truncated: said, not used.
+    std::fs::write(&file, &bytes[..bytes.len() / 3]).expect("writes");
+    let (_, ran, notices) = attempt(&arch, &cfg, None, dir.path(), None);
+    assert_eq!(ran, vec![1, 2, 3]);
+    assert_eq!(notices.len(), 1, "{notices:?}");
+
+    // Another seed is another training: its own file, never this one's.
+    let before = std::fs::read(&file).expect("reads");
+    let (_, ran, notices) = attempt(&arch, &cfg.clone().with_seed(7), None, dir.path(), None);
+    assert_eq!(ran, vec![1, 2, 3]);
+    assert!(notices.is_empty(), "{notices:?}");
+    assert_eq!(std::fs::read_dir(dir.path()).expect("reads").count(), 2);
+    assert_eq!(std::fs::read(&file).expect("reads"), before);
+}
+
+#[test]
+fn an_unusable_checkpoint_folder_is_said_and_training_goes_on() {
+    let cfg = quick().with_max_epochs(2);
+    let dir = tempfile::tempdir().expect("tempdir");
+    // A file where the folder should be: nothing can be written below it.
+    let blocked = dir.path().join("blocked");
+    std::fs::write(&blocked, b"not a folder").expect("writes");
+    let (out, ran, notices) = attempt(&small_tcn(), &cfg, None, &blocked, None);
+    assert!(out.is_some());
+    assert_eq!(ran, vec![1, 2]);
+    // Reading it fails (said), and the first write fails (said once, not at every epoch).
+    assert_eq!(notices.len(), 2, "{notices:?}");
+    assert!(
+        notices[0].starts_with("cannot read the training checkpoint")
+            && notices[0].ends_with("training from its first epoch"),
+        "{notices:?}"
+    );
+    assert!(
+        notices[1].starts_with("cannot write the training checkpoint")
+            && notices[1].ends_with("training goes on without checkpoints"),
+        "{notices:?}"
+    );
+}
