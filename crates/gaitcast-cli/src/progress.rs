@@ -404,7 +404,9 @@ impl Reporter {
                         ));
                     }
                 }
-                if self.bars.is_none() {
+                // A notice (a training continued from its checkpoint) is printed above the
+                // bars too: it says why a run's bar starts part-way.
+                if self.bars.is_none() || matches!(event, RunEvent::Notice(_)) {
                     self.println(&format!(
                         "        {} {}: {event}",
                         plan.model,

@@ -223,6 +223,104 @@ fn a_killed_run_resumes_with_nothing_lost_or_duplicated() {
     );
 }
 
+/// One TCN on three users, long enough to be killed in the middle of a training: 10 epochs,
+/// no early stopping, a validation user.
+fn long_training() -> String {
+    common::tiny_spec("long", None, 4, false)
+        .replace("epochs: 1", "epochs: 10\n    patience: 10")
+        .replace("val-users: 0", "val-users: 1")
+}
+
+#[test]
+fn a_run_killed_in_the_middle_of_a_training_continues_from_its_checkpoint() {
+    let dir = workspace();
+    std::fs::write(dir.path().join("experiments/long.yaml"), long_training()).expect("spec");
+    let mut child = Command::new(bin())
+        .args(["run", "experiments/long.yaml", "--progress", "never"])
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start");
+    // Killed (SIGKILL: nothing runs after it) once the first run's training is past its third
+    // epoch: its checkpoint is written before the epoch's line.
+    let stdout = child.stdout.take().expect("stdout");
+    let mut seen = String::new();
+    for line in std::io::BufRead::lines(std::io::BufReader::new(stdout)) {
+        let line = line.expect("a line");
+        seen.push_str(&line);
+        seen.push('\n');
+        if line.contains("epoch 3/10") {
+            break;
+        }
+    }
+    child.kill().expect("kill");
+    let _ = child.wait();
+    assert!(seen.contains("epoch 3/10"), "{seen}");
+    assert!(
+        complete_runs(dir.path()).is_empty(),
+        "killed inside the first run"
+    );
+    let checkpoints: Vec<PathBuf> = std::fs::read_dir(dir.path().join("registry/checkpoints"))
+        .expect("a checkpoint folder")
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(checkpoints.len(), 1, "the first run's: {checkpoints:?}");
+
+    let o = gaitcast(
+        &["run", "experiments/long.yaml", "--progress", "never"],
+        dir.path(),
+    );
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    let resumed = text
+        .lines()
+        .find_map(|l| l.split("continuing its training after epoch ").nth(1))
+        .unwrap_or_else(|| panic!("no continuation in {text}"));
+    let after: usize = resumed
+        .split(' ')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .expect("an epoch");
+    assert!((3..10).contains(&after), "{resumed}");
+    let first: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("tcn user u01: epoch"))
+        .collect();
+    assert_eq!(
+        first
+            .first()
+            .map(|l| l.contains(&format!("epoch {}/10", after + 1))),
+        Some(true),
+        "the first run continues after epoch {after}: {text}"
+    );
+    assert_eq!(first.len(), 10 - after, "{text}");
+    assert_eq!(complete_runs(dir.path()).len(), 3);
+    assert!(
+        std::fs::read_dir(dir.path().join("registry/checkpoints"))
+            .map(|d| d.count())
+            .unwrap_or(0)
+            == 0,
+        "a finished run's checkpoints are removed"
+    );
+
+    // The same experiment never interrupted: the same logs and metrics, to the last bit.
+    let clean = workspace();
+    std::fs::write(clean.path().join("experiments/long.yaml"), long_training()).expect("spec");
+    let o = gaitcast(&["run", "experiments/long.yaml"], clean.path());
+    assert!(o.status.success(), "{}", out(&o));
+    for sql in [
+        "SELECT run_id, epoch, train_loss, val_loss, val_auroc FROM train_log ORDER BY 1, 2",
+        "SELECT run_id, \"user\", metric, class, \"offset\", value FROM run_metrics \
+         ORDER BY 1, 2, 3, 4, 5",
+    ] {
+        let (a, b) = (query(dir.path(), sql), query(clean.path(), sql));
+        assert!(a.lines().count() > 3, "{a}");
+        assert_eq!(a, b, "{sql}");
+    }
+}
+
 #[test]
 fn malformed_specs_fail_before_any_run_with_file_line_and_field() {
     let dir = workspace();

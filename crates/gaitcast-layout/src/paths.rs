@@ -44,6 +44,8 @@ impl RegistryLayout {
     pub const DEPLOYMENT_LOG: &'static str = "deployments.jsonl";
     /// The folder of complete run folders.
     pub const RUNS_DIR: &'static str = "runs";
+    /// Where unfinished runs keep their training checkpoints.
+    pub const CHECKPOINTS_DIR: &'static str = "checkpoints";
     /// The folder of experiment spec copies.
     pub const EXPERIMENTS_DIR: &'static str = "experiments";
     /// The folder of run claims.
@@ -104,6 +106,16 @@ impl RegistryLayout {
     /// A complete run's folder.
     pub fn run(&self, run_id: &str) -> PathBuf {
         self.runs().join(run_id)
+    }
+
+    /// The training checkpoints of unfinished runs, a folder per run.
+    pub fn checkpoints(&self) -> PathBuf {
+        self.root.join(Self::CHECKPOINTS_DIR)
+    }
+
+    /// Run `run_id`'s training checkpoints while it runs (removed when it ends).
+    pub fn run_checkpoints(&self, run_id: &str) -> PathBuf {
+        self.checkpoints().join(run_id)
     }
 
     /// The temporary folder process `pid` writes run `run_id` into before the rename.

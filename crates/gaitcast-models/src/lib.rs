@@ -106,9 +106,10 @@ pub use predictor::Predictor;
 pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{
-    ComputeDevice, EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO, LEARNED_VAL_AUROC,
-    StartEval, TrainConfig, TrainKernel, TrainLog, TrainOutcome, TrainingSummary, fine_tune,
-    fine_tune_with_progress, split_validation, split_validation_share, train, train_with_progress,
+    Checkpoints, ComputeDevice, EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO,
+    LEARNED_VAL_AUROC, StartEval, TrainConfig, TrainKernel, TrainLog, TrainOutcome,
+    TrainingSummary, fine_tune, fine_tune_checkpointed, fine_tune_with_progress, split_validation,
+    split_validation_share, train, train_checkpointed, train_with_progress,
 };
 pub use transformer::{TransformerConfig, WindowTransformer};
 

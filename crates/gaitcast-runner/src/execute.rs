@@ -5,6 +5,8 @@
 //! [`ModelSpec`] onto the models crate's configurations, and never touches a model's internals
 //! (window features, normalisation, files).
 
+use std::path::Path;
+
 use crate::day0::{Day0Store, DayTraining, Fitted, Source};
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
@@ -14,9 +16,9 @@ use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
-    Architecture, AugmentConfig, ForestModel, Predictor, TcnConfig, TrainConfig, TrainKernel,
-    TrainOutcome, TransformerConfig, fine_tune_with_progress, split_validation,
-    split_validation_share, train_with_progress,
+    Architecture, AugmentConfig, Checkpoints, ForestModel, Predictor, TcnConfig, TrainConfig,
+    TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed, split_validation,
+    split_validation_share, train_checkpointed, train_with_progress,
 };
 use gaitcast_spec::{
     Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -55,6 +57,10 @@ pub struct FitInput<'a> {
     /// A (fit, validation) split decided by the caller, overriding the spec's rule applied to
     /// `train` (the self-labelling days keep one split of the other users for every day).
     pub validation: Option<(Vec<&'a Sequence>, Vec<&'a Sequence>)>,
+    /// The folder of the run's training checkpoints ([`gaitcast_models::Checkpoints`]): a
+    /// network's training writes its state there after every epoch and continues from it
+    /// after an interruption. `None`: no checkpoints.
+    pub checkpoints: Option<&'a Path>,
 }
 
 /// The (fit, validation) split of `train` by a network's validation rule.
@@ -163,8 +169,9 @@ pub fn fit_from(
         None => validation_split(training, input.dataset, &input.train, input.seed)?,
     };
     let max_epochs = cfg.max_epochs;
+    let notices = std::cell::RefCell::new(progress);
     let mut on_epoch = |e: &gaitcast_models::EpochLog| {
-        progress(RunEvent::Epoch(EpochProgress {
+        notices.borrow_mut()(RunEvent::Epoch(EpochProgress {
             epoch: e.epoch,
             max_epochs,
             train_loss: e.train_loss,
@@ -174,8 +181,14 @@ pub fn fit_from(
             seconds: e.seconds,
         }))
     };
-    let outcome: TrainOutcome = match &from {
-        None => train_with_progress(
+    // What the checkpoints did (continued a training, could not be used) is a line of the
+    // run's progress, as its epochs are.
+    let mut notice = |message: &str| notices.borrow_mut()(RunEvent::Notice(message));
+    let mut checkpoints = input
+        .checkpoints
+        .map(|dir| Checkpoints::new(dir, &mut notice));
+    let outcome: TrainOutcome = match (&from, checkpoints.as_mut()) {
+        (None, None) => train_with_progress(
             &arch,
             input.features,
             &fit_set,
@@ -183,23 +196,34 @@ pub fn fit_from(
             &cfg,
             &mut on_epoch,
         )?,
-        Some(f) => {
+        (None, Some(c)) => train_checkpointed(
+            &arch,
+            input.features,
+            &fit_set,
+            &val_set,
+            &cfg,
+            c,
+            &mut on_epoch,
+        )?,
+        (Some(f), c) => {
             let Some(start) = f.start.network() else {
                 return Err(RunnerError::Plan(
                     "cannot fine-tune a random-forest: use update: retrain".into(),
                 ));
             };
-            fine_tune_with_progress(
+            fine_tune_checkpointed(
                 start,
                 &arch,
                 input.features,
                 &fit_set,
                 &val_set,
                 &cfg,
+                c,
                 &mut on_epoch,
             )?
         }
     };
+    drop(checkpoints);
     let start_row = outcome.log.start.map(|s| TrainLogRow {
         epoch: 0,
         train_loss: f64::NAN,
@@ -376,8 +400,21 @@ pub fn execute_with(
     day0: Option<&Day0Store>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
+    execute_in(plan, data, day0, None, progress)
+}
+
+/// [`execute_with`], with every network's training checkpointed in `checkpoints` (see
+/// [`FitInput::checkpoints`]): an interrupted run executed again continues its trainings
+/// from their last finished epochs, and its results are the same.
+pub fn execute_in(
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    day0: Option<&Day0Store>,
+    checkpoints: Option<&Path>,
+    progress: &mut dyn FnMut(RunEvent<'_>),
+) -> Result<(RunResults, Predictor), RunnerError> {
     match &plan.protocol {
-        RunProtocol::CrossValidation => cross_validation(plan, data, progress),
+        RunProtocol::CrossValidation => cross_validation(plan, data, checkpoints, progress),
         RunProtocol::SelfLabellingDays {
             days,
             sequences_per_day,
@@ -403,6 +440,7 @@ pub fn execute_with(
                 arm,
                 update,
                 day0,
+                checkpoints,
                 progress,
             )
         }
@@ -412,6 +450,7 @@ pub fn execute_with(
 fn cross_validation(
     plan: &RunPlan,
     data: &RunData<'_>,
+    checkpoints: Option<&Path>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
@@ -423,6 +462,7 @@ fn cross_validation(
         seed: plan.seed,
         train,
         validation: None,
+        checkpoints,
     };
     let (fitted, train_log) = fit(&plan.spec, &input, progress)?;
     let mut results = RunResults {
@@ -593,6 +633,7 @@ fn self_labelling(
     arm: &Arm,
     update: &Update,
     day0: Option<&Day0Store>,
+    checkpoints: Option<&Path>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let others: Vec<&Sequence> = data
@@ -681,6 +722,7 @@ fn self_labelling(
             seed: plan.seed,
             train,
             validation,
+            checkpoints,
         };
         // Day 0 reads neither the arm nor the ordering: one model for all of them; a later day
         // is shared with every run that adds the same sequences with the same labels.

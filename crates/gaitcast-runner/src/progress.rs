@@ -42,6 +42,9 @@ pub enum RunEvent<'a> {
         days: usize,
         what: &'a str,
     },
+    /// Something about the run worth a line that fails nothing (a training continued from
+    /// its checkpoint, a checkpoint that could not be used).
+    Notice(&'a str),
 }
 
 impl fmt::Display for RunEvent<'_> {
@@ -63,6 +66,7 @@ impl fmt::Display for RunEvent<'_> {
                 Ok(())
             }
             RunEvent::Day { day, what, .. } => write!(f, "day {day}: {what}"),
+            RunEvent::Notice(message) => f.write_str(message),
         }
     }
 }

@@ -9,7 +9,7 @@
 use crate::claims;
 use crate::day0::Day0Store;
 use crate::error::RunnerError;
-use crate::execute::{RunData, execute_with};
+use crate::execute::{RunData, execute_in};
 use crate::progress::{Progress, RunEvent, RunSummary, SkipReason};
 use crate::results::{RunIdentity, RunResults};
 use gaitcast_data::{Dataset, Sequence};
@@ -306,6 +306,16 @@ pub fn clean_stale(ws: &Workspace) {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }
+    // Checkpoints of runs that are done (their worker ended between the commit and removing
+    // them); an unfinished run's are kept for whoever runs it next.
+    if let Ok(entries) = std::fs::read_dir(layout.checkpoints()) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if is_done(ws, &name) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
 }
 
 /// One line of the execution log (`registry/executions.jsonl`).
@@ -460,18 +470,23 @@ fn run_one(
         &planned.dataset.manifest.fingerprint,
         &ws.code_version,
     );
-    let result = execute_with(plan, data, Some(&day0), progress).and_then(|(results, fitted)| {
-        results.write(
-            &tmp,
-            &RunIdentity {
-                run_id: &id,
-                experiment: &plan.experiment,
-                model: &plan.model,
-            },
-        )?;
-        fitted.save(tmp.join("model"))?;
-        Ok(results)
-    });
+    // Every training writes its state after each epoch, so a run that was interrupted (a
+    // killed worker, a pre-empted job) continues after its trainings' last epochs.
+    let checkpoints = layout.run_checkpoints(&id);
+    let result = execute_in(plan, data, Some(&day0), Some(&checkpoints), progress).and_then(
+        |(results, fitted)| {
+            results.write(
+                &tmp,
+                &RunIdentity {
+                    run_id: &id,
+                    experiment: &plan.experiment,
+                    model: &plan.model,
+                },
+            )?;
+            fitted.save(tmp.join("model"))?;
+            Ok(results)
+        },
+    );
     let wall = clock.elapsed().as_secs_f64();
     let (outcome, rec) = match result {
         Ok(results) => (
@@ -521,6 +536,8 @@ fn run_one(
         }
     }
     log_execution(ws, &id, "commit", claim);
+    // The run's folder holds what its trainings ended with: their checkpoints are done with.
+    let _ = std::fs::remove_dir_all(&checkpoints);
     Ok(outcome)
 }
 

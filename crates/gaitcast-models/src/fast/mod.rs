@@ -427,7 +427,8 @@ impl FastTcn {
         for s in &self.slots {
             out.extend_from_slice(&(s.value.len() as u64).to_le_bytes());
             for v in [&s.value, &s.m1, &s.m2] {
-                v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+                v.iter()
+                    .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
             }
         }
         out

@@ -155,7 +155,8 @@ pub(super) struct Blobs(pub Vec<u8>);
 
 impl Blobs {
     pub fn put(&mut self, bytes: &[u8]) {
-        self.0.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
+        self.0
+            .extend_from_slice(&(bytes.len() as u64).to_le_bytes());
         self.0.extend_from_slice(bytes);
     }
 }

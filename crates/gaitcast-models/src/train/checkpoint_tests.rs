@@ -18,11 +18,15 @@ fn data() -> (Vec<Sequence>, Vec<Sequence>) {
     (train, val)
 }
 
+/// An epoch's log line without its seconds, floats as bits: (epoch, training loss, validation
+/// loss, validation AUROC, steps, best).
+type EpochBits = (usize, u64, Option<u64>, Option<u64>, usize, bool);
+
 /// A training's outcome as the tests compare it: the log without its seconds, and the
 /// probabilities of the validation sequence (bit for bit).
 #[derive(Debug, PartialEq)]
 struct Seen {
-    epochs: Vec<(usize, u64, Option<u64>, Option<u64>, usize, bool)>,
+    epochs: Vec<EpochBits>,
     best_epoch: Option<usize>,
     stopped_early: bool,
     start: Option<StartEval>,
@@ -62,7 +66,6 @@ fn seen(out: &TrainOutcome, val: &Sequence) -> Seen {
 /// One training (a fine-tune of `start` when given) with checkpoints in `dir`; `stop_after`:
 /// the process "dies" (a panic) right after that epoch. Returns the outcome (`None` when it
 /// died), the epochs it ran and what the checkpoints said.
-#[allow(clippy::type_complexity)]
 fn attempt(
     arch: &Architecture,
     cfg: &TrainConfig,
@@ -119,13 +122,7 @@ fn resumes_bit_for_bit(
 ) {
     let (train_seqs, val_seqs) = data();
     let reference = match start {
-        None => train(
-            arch,
-            &features(),
-            &refs(&train_seqs),
-            &refs(&val_seqs),
-            cfg,
-        ),
+        None => train(arch, &features(), &refs(&train_seqs), &refs(&val_seqs), cfg),
         Some(m) => fine_tune(
             m,
             arch,
@@ -171,7 +168,10 @@ fn resumes_bit_for_bit(
     let (out, ran, notices) = attempt(arch, cfg, start, dir.path(), None);
     assert!(ran.is_empty(), "{ran:?}");
     assert_eq!(notices.len(), 1);
-    assert!(notices[0].starts_with("its training had finished"), "{notices:?}");
+    assert!(
+        notices[0].starts_with("its training had finished"),
+        "{notices:?}"
+    );
     assert_eq!(
         seen(&out.expect("finishes"), &val_seqs[0]),
         reference,
@@ -241,10 +241,7 @@ fn a_fine_tune_continues_from_its_checkpoint_bit_for_bit() {
 fn early_stopping_is_kept_across_an_interruption() {
     // Patience 1 at a learning rate that overshoots: the training stops early, and the
     // resumed one stops at the same epoch with the same best epoch.
-    let cfg = noisy()
-        .with_max_epochs(12)
-        .with_patience(1)
-        .with_lr(0.3);
+    let cfg = noisy().with_max_epochs(12).with_patience(1).with_lr(0.3);
     let (train_seqs, val_seqs) = data();
     let reference = train(
         &small_tcn(),

@@ -142,13 +142,13 @@ pub(super) fn run(
             let mut stepper = BurnStepper::new(net, cfg)
                 .with_fused_banded(cfg.effective_kernel() == TrainKernel::Fused);
             let (net, log) = fit(
-                        &mut stepper,
-                        &ctx,
-                        baseline,
-                        &mut rng,
-                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
-                        progress,
-                    )?;
+                &mut stepper,
+                &ctx,
+                baseline,
+                &mut rng,
+                checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
+                progress,
+            )?;
             (Network::Transformer(net), log)
         }
     };
@@ -471,10 +471,9 @@ fn net_bytes<N: Module>(net: &N) -> Result<Vec<u8>> {
 /// `template` with the weights of [`net_bytes`]'s `bytes` (burn validates every tensor's name
 /// and shape, and keeps the parameter ids, which AdamW's state is keyed by).
 fn net_from_bytes<N: Module>(template: N, bytes: &[u8]) -> Result<N> {
-    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(
-        bytes.to_vec(),
-    ))
-    .map_err(|e| ModelError::Training(format!("decoding weights: {e}")))?;
+    let record =
+        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
+            .map_err(|e| ModelError::Training(format!("decoding weights: {e}")))?;
     template
         .try_load_record(record)
         .map_err(|e| ModelError::Training(format!("loading weights: {e}")))

@@ -73,8 +73,8 @@ mod fit;
 mod split;
 mod summary;
 
-use checkpoint::{BlobReader, Blobs, KeyInputs, State};
 pub use checkpoint::Checkpoints;
+use checkpoint::{BlobReader, Blobs, KeyInputs, State};
 pub use config::{ComputeDevice, TrainConfig, TrainKernel};
 pub use split::{split_validation, split_validation_share};
 pub use summary::{
@@ -127,7 +127,16 @@ pub fn train_checkpointed(
     checkpoints: &mut Checkpoints<'_>,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
-    run(None, arch, features, train, val, cfg, Some(checkpoints), progress)
+    run(
+        None,
+        arch,
+        features,
+        train,
+        val,
+        cfg,
+        Some(checkpoints),
+        progress,
+    )
 }
 
 /// Fine-tunes `start` on `train` (early stopping on `val`, which may be empty): training as
@@ -217,8 +226,8 @@ pub fn fine_tune_checkpointed(
 }
 
 #[cfg(test)]
+mod checkpoint_tests;
+#[cfg(test)]
 mod fine_tune_tests;
 #[cfg(test)]
 mod tests;
-#[cfg(test)]
-mod checkpoint_tests;
