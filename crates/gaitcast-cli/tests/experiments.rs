@@ -267,6 +267,12 @@ fn a_run_killed_in_the_middle_of_a_training_continues_from_its_checkpoint() {
         .map(|e| e.path())
         .collect();
     assert_eq!(checkpoints.len(), 1, "the first run's: {checkpoints:?}");
+    let o = gaitcast(&["check", "experiments/long.yaml"], dir.path());
+    assert!(
+        out(&o).contains("1 of the runs to run continue from their trainings' checkpoints"),
+        "{}",
+        out(&o)
+    );
 
     let o = gaitcast(
         &["run", "experiments/long.yaml", "--progress", "never"],

@@ -36,4 +36,6 @@ pub mod suit_eval;
 
 pub use error::RunnerError;
 pub use progress::{EpochProgress, Progress, RunEvent, RunSummary, SkipReason};
-pub use runner::{Outcome, Planned, Summary, Workspace, code_version, execute_pending, plan};
+pub use runner::{
+    Outcome, Planned, Summary, Workspace, checkpointed, code_version, execute_pending, plan,
+};

@@ -318,6 +318,20 @@ pub fn clean_stale(ws: &Workspace) {
     }
 }
 
+/// The runs to run of `planned` that have training checkpoints (an earlier execution was
+/// interrupted in them): they continue after their trainings' last finished epochs.
+pub fn checkpointed<'p>(ws: &Workspace, planned: &'p Planned) -> Vec<&'p RunPlan> {
+    let layout = ws.layout();
+    planned
+        .pending()
+        .into_iter()
+        .filter(|r| {
+            std::fs::read_dir(layout.run_checkpoints(r.id.as_str()))
+                .is_ok_and(|mut d| d.next().is_some())
+        })
+        .collect()
+}
+
 /// One line of the execution log (`registry/executions.jsonl`).
 fn log_execution(ws: &Workspace, run_id: &str, event: &str, claim: &claims::Claim) {
     let line = serde_json::json!({

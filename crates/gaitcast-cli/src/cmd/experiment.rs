@@ -126,6 +126,14 @@ pub fn describe_estimate(ws: &Workspace, p: &Planned) -> Result<()> {
         return Ok(());
     }
     let e = gaitcast_runner::estimate::estimate(ws, p)?;
+    let resumable = gaitcast_runner::checkpointed(ws, p);
+    if !resumable.is_empty() {
+        println!(
+            "  {} of the runs to run continue from their trainings' checkpoints ({}): the estimate counts them whole",
+            resumable.len(),
+            ws.layout().checkpoints().display()
+        );
+    }
     println!(
         "estimate from this registry's finished runs on {} (median per training, same dataset):",
         p.spec.dataset().path
