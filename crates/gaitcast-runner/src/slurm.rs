@@ -10,7 +10,9 @@
 //! the compute node, checks that the spec and the run id are still what was submitted, and
 //! executes exactly that run through the same claim / commit / index path as a local run (so a
 //! run is never computed twice, a finished run is never touched, and a failed or preempted task
-//! leaves the run failed or pending for the next submission). Submitting again only submits
+//! leaves the run failed or pending for the next submission; a task killed mid-training, by
+//! pre-emption or its time limit, leaves its trainings' checkpoints in `registry/checkpoints/`,
+//! and the next submission's task continues them after their last finished epoch). Submitting again only submits
 //! runs that are neither done nor in flight in an earlier submission's live tasks.
 //!
 //! The registry must be on a filesystem every node sees (the runs are committed by rename, and
@@ -41,7 +43,8 @@ pub struct Resources {
 impl Resources {
     /// Sensible defaults measured on HuGaDB (a TCN run takes about 3 minutes on one core, the
     /// Transformer about 10 minutes per fold, a forest under a minute), with a wide margin:
-    /// a task past its time is killed and its run retried by the next submission.
+    /// a task past its time is killed and its run retried by the next submission, which
+    /// continues its trainings from their checkpoints.
     pub fn for_arch(arch: &str) -> Self {
         match arch {
             "transformer" => Self {
