@@ -18,7 +18,7 @@ use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
     Architecture, AugmentConfig, Checkpoints, ForestModel, Predictor, TcnConfig, TrainConfig,
     TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed, split_validation,
-    split_validation_share, train_checkpointed, train_with_progress,
+    split_validation_share, train_checkpointed,
 };
 use gaitcast_spec::{
     Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -187,16 +187,9 @@ pub fn fit_from(
     let mut checkpoints = input
         .checkpoints
         .map(|dir| Checkpoints::new(dir, &mut notice));
-    let outcome: TrainOutcome = match (&from, checkpoints.as_mut()) {
-        (None, None) => train_with_progress(
-            &arch,
-            input.features,
-            &fit_set,
-            &val_set,
-            &cfg,
-            &mut on_epoch,
-        )?,
-        (None, Some(c)) => train_checkpointed(
+    let c = checkpoints.as_mut();
+    let outcome: TrainOutcome = match &from {
+        None => train_checkpointed(
             &arch,
             input.features,
             &fit_set,
@@ -205,7 +198,7 @@ pub fn fit_from(
             c,
             &mut on_epoch,
         )?,
-        (Some(f), c) => {
+        Some(f) => {
             let Some(start) = f.start.network() else {
                 return Err(RunnerError::Plan(
                     "cannot fine-tune a random-forest: use update: retrain".into(),

@@ -7,15 +7,12 @@ use std::path::Path;
 
 use super::tests::{quick, refs, small_tcn};
 use super::*;
-use crate::testutil::{features, toy_sequence};
-use crate::transformer::{TransformerConfig, TransformerDesign};
+use crate::testutil::features;
+use crate::transformer::TransformerDesign;
 
+/// The training tests' toy data: four training sequences of two users, one validation user.
 fn data() -> (Vec<Sequence>, Vec<Sequence>) {
-    let train = (0..4)
-        .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
-        .collect();
-    let val = vec![toy_sequence("v", "u9", 300, 99)];
-    (train, val)
+    super::tests::toy_data()
 }
 
 /// An epoch's log line without its seconds, floats as bits: (epoch, training loss, validation
@@ -92,7 +89,7 @@ fn attempt(
                 &refs(&train_seqs),
                 &refs(&val_seqs),
                 cfg,
-                &mut ck,
+                Some(&mut ck),
                 &mut progress,
             ),
             Some(m) => fine_tune_checkpointed(
@@ -112,6 +109,21 @@ fn attempt(
     (out, ran, notices)
 }
 
+/// The training (a fine-tune of `start` when given) without checkpoints.
+fn uninterrupted(
+    arch: &Architecture,
+    cfg: &TrainConfig,
+    start: Option<&TrainedModel>,
+) -> TrainOutcome {
+    let (train_seqs, val_seqs) = data();
+    let (fit, val) = (refs(&train_seqs), refs(&val_seqs));
+    match start {
+        None => train(arch, &features(), &fit, &val, cfg),
+        Some(m) => fine_tune(m, arch, &features(), &fit, &val, cfg),
+    }
+    .expect("trains")
+}
+
 /// Trains without checkpoints, then with one interrupted after `stop_after` and started
 /// again, then once more after it finished; asserts all three end identically.
 fn resumes_bit_for_bit(
@@ -120,20 +132,8 @@ fn resumes_bit_for_bit(
     start: Option<&TrainedModel>,
     stop_after: usize,
 ) {
-    let (train_seqs, val_seqs) = data();
-    let reference = match start {
-        None => train(arch, &features(), &refs(&train_seqs), &refs(&val_seqs), cfg),
-        Some(m) => fine_tune(
-            m,
-            arch,
-            &features(),
-            &refs(&train_seqs),
-            &refs(&val_seqs),
-            cfg,
-        ),
-    }
-    .expect("trains");
-    let reference = seen(&reference, &val_seqs[0]);
+    let (_, val_seqs) = data();
+    let reference = seen(&uninterrupted(arch, cfg, start), &val_seqs[0]);
     let epochs = reference.epochs.len();
     assert!(
         epochs > stop_after,
@@ -204,14 +204,7 @@ fn a_burn_tcn_training_continues_from_its_checkpoint_bit_for_bit() {
 #[test]
 fn a_banded_transformer_training_continues_from_its_checkpoint_bit_for_bit() {
     let arch = Architecture::Transformer(
-        TransformerConfig::new(2)
-            .with_d_model(16)
-            .with_n_heads(2)
-            .with_d_ff(32)
-            .with_encoder_layers(1)
-            .with_decoder_layers(1)
-            .with_target_half(5)
-            .with_design(Some(TransformerDesign::Banded)),
+        super::tests::small_transformer().with_design(Some(TransformerDesign::Banded)),
     );
     let cfg = TrainConfig::transformer()
         .with_batch_size(2)
@@ -242,15 +235,7 @@ fn early_stopping_is_kept_across_an_interruption() {
     // Patience 1 at a learning rate that overshoots: the training stops early, and the
     // resumed one stops at the same epoch with the same best epoch.
     let cfg = noisy().with_max_epochs(12).with_patience(1).with_lr(0.3);
-    let (train_seqs, val_seqs) = data();
-    let reference = train(
-        &small_tcn(),
-        &features(),
-        &refs(&train_seqs),
-        &refs(&val_seqs),
-        &cfg,
-    )
-    .expect("trains");
+    let reference = uninterrupted(&small_tcn(), &cfg, None);
     assert!(
         reference.log.stopped_early,
         "the reference is to stop early: {:?}",
@@ -285,15 +270,8 @@ fn a_damaged_or_foreign_checkpoint_is_not_used() {
             && notices[0].ends_with("training from its first epoch"),
         "{notices:?}"
     );
-    let (train_seqs, val_seqs) = data();
-    let reference = train(
-        &arch,
-        &features(),
-        &refs(&train_seqs),
-        &refs(&val_seqs),
-        &cfg,
-    )
-    .expect("trains");
+    let (_, val_seqs) = data();
+    let reference = uninterrupted(&arch, &cfg, None);
     assert_eq!(
         seen(&out.expect("finishes"), &val_seqs[0]),
         seen(&reference, &val_seqs[0])

@@ -333,15 +333,7 @@ fn a_transformer_fine_tunes_too() {
     let seqs: Vec<Sequence> = (0..2)
         .map(|i| toy_sequence(&format!("t{i}"), "u0", 300, i))
         .collect();
-    let arch = Architecture::Transformer(
-        TransformerConfig::new(2)
-            .with_d_model(16)
-            .with_n_heads(2)
-            .with_d_ff(32)
-            .with_encoder_layers(1)
-            .with_decoder_layers(1)
-            .with_target_half(5),
-    );
+    let arch = Architecture::Transformer(super::tests::small_transformer());
     let cfg = TrainConfig::transformer()
         .with_batch_size(2)
         .with_lr(3e-3)

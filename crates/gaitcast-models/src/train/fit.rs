@@ -96,6 +96,7 @@ pub(super) fn run(
         None => None,
     };
     let mut checkpoints = checkpoints.zip(key);
+    let ckpt = checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str()));
     let device = cfg.device.device();
     let train_device = device.clone().autodiff();
     let mut rng = ModelRng::seed_from_u64(cfg.seed);
@@ -114,25 +115,11 @@ pub(super) fn run(
             let (net, log) = match cfg.effective_kernel() {
                 TrainKernel::Fused => {
                     let mut stepper = FusedStepper::new(&net, cfg);
-                    fit(
-                        &mut stepper,
-                        &ctx,
-                        baseline,
-                        &mut rng,
-                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
-                        progress,
-                    )?
+                    fit(&mut stepper, &ctx, baseline, &mut rng, ckpt, progress)?
                 }
                 TrainKernel::Burn => {
                     let mut stepper = BurnStepper::new(net, cfg);
-                    fit(
-                        &mut stepper,
-                        &ctx,
-                        baseline,
-                        &mut rng,
-                        checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
-                        progress,
-                    )?
+                    fit(&mut stepper, &ctx, baseline, &mut rng, ckpt, progress)?
                 }
             };
             (Network::Tcn(net), log)

@@ -115,28 +115,19 @@ pub fn train_with_progress(
     run(None, arch, features, train, val, cfg, None, progress)
 }
 
-/// [`train_with_progress`] with a checkpoint after every epoch in `checkpoints`, continuing
-/// from the one there when this training was interrupted: the outcome is the uninterrupted
-/// training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
+/// [`train_with_progress`] with a checkpoint after every epoch in `checkpoints` (`None`: none),
+/// continuing from the one there when this training was interrupted: the outcome is the
+/// uninterrupted training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
 pub fn train_checkpointed(
     arch: &Architecture,
     features: &[String],
     train: &[&Sequence],
     val: &[&Sequence],
     cfg: &TrainConfig,
-    checkpoints: &mut Checkpoints<'_>,
+    checkpoints: Option<&mut Checkpoints<'_>>,
     progress: &mut dyn FnMut(&EpochLog),
 ) -> Result<TrainOutcome> {
-    run(
-        None,
-        arch,
-        features,
-        train,
-        val,
-        cfg,
-        Some(checkpoints),
-        progress,
-    )
+    run(None, arch, features, train, val, cfg, checkpoints, progress)
 }
 
 /// Fine-tunes `start` on `train` (early stopping on `val`, which may be empty): training as

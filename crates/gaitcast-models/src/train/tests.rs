@@ -6,7 +6,7 @@ use crate::tcn::TcnConfig;
 use crate::testutil::{features, toy_sequence};
 use crate::transformer::TransformerConfig;
 
-fn toy_data() -> (Vec<Sequence>, Vec<Sequence>) {
+pub(super) fn toy_data() -> (Vec<Sequence>, Vec<Sequence>) {
     let train = (0..4)
         .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
         .collect();
@@ -20,6 +20,17 @@ pub(super) fn small_tcn() -> Architecture {
             .with_channels(vec![8, 8, 8])
             .with_target_half(5),
     )
+}
+
+/// The unit tests' small Transformer (per-window design): d_model 16, 2 heads, one layer each.
+pub(super) fn small_transformer() -> TransformerConfig {
+    TransformerConfig::new(2)
+        .with_d_model(16)
+        .with_n_heads(2)
+        .with_d_ff(32)
+        .with_encoder_layers(1)
+        .with_decoder_layers(1)
+        .with_target_half(5)
 }
 
 pub(super) fn quick() -> TrainConfig {
@@ -399,15 +410,7 @@ fn every_parameter_gets_a_gradient() {
 #[test]
 fn the_transformer_trains_through_the_same_loop() {
     let (train_seqs, val_seqs) = toy_data();
-    let arch = Architecture::Transformer(
-        TransformerConfig::new(2)
-            .with_d_model(16)
-            .with_n_heads(2)
-            .with_d_ff(32)
-            .with_encoder_layers(1)
-            .with_decoder_layers(1)
-            .with_target_half(5),
-    );
+    let arch = Architecture::Transformer(small_transformer());
     let cfg = TrainConfig::transformer()
         .with_batch_size(2)
         .with_lr(3e-3)
