@@ -14,7 +14,8 @@
 //! (each push timed alone; the streamers take turns, 20 rounds of 1,000 pushes each, so the
 //! machine's load falls on all of them alike) and fast / reference; then the batch pass per
 //! sample, and the floor: the same weights read once per call with nothing computed (a push
-//! reads each weight once, so no push on this kernel can be faster). Nothing here is asserted.
+//! reads each weight once, so no push on this kernel can be faster), and the same push returning
+//! the logits without the softmax. Nothing here is asserted.
 
 use std::time::Instant;
 
@@ -82,6 +83,11 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
     let mut push_fast = |k: usize| {
         std::hint::black_box(fast.push(at(k)).expect("pushes")[0]);
     };
+    // The same push without the softmax (the logits, offset-major): what the softmax costs.
+    let mut logits_only = TcnStreamer::new(model).expect("a TCN streams");
+    let mut push_logits = |k: usize| {
+        std::hint::black_box(logits_only.push_logits(at(k)).expect("pushes")[0]);
+    };
     let mut push_portable = |k: usize| {
         std::hint::black_box(portable.push(at(k)).expect("pushes")[0]);
     };
@@ -100,12 +106,13 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
         1000,
         &mut [
             &mut push_fast as &mut dyn FnMut(usize),
+            &mut push_logits,
             &mut push_portable,
             &mut push_reference,
             &mut read_weights,
         ],
     );
-    let [f, p, r, w] = summaries[..] else {
+    let [f, lg, p, r, w] = summaries[..] else {
         unreachable!("one summary per streamer and one for the floor")
     };
     let mut batch: Vec<f64> = (0..5)
@@ -122,7 +129,8 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
          reference streamer (baseline): {}; fast / reference = {:.2}× (mean), {:.2}× (p99); \
          portable kernel: {}; batch pass {batch:.3} µs per sample over {} samples (median of \
          5), fast / batch = {:.1}×; reading the {weight_kb:.0} KiB of weights alone (the \
-         floor, same kernel): {}, fast / floor = {:.2}× (mean)",
+         floor, same kernel): {}, fast / floor = {:.2}× (mean); the same push returning the \
+         logits (no softmax): {}",
         kernel.name(),
         f.describe(),
         r.describe(),
@@ -132,7 +140,8 @@ fn ratio(model: &TrainedModel, seq: &Sequence) {
         seq.len(),
         f.mean_us / batch,
         w.describe(),
-        f.mean_us / w.mean_us
+        f.mean_us / w.mean_us,
+        lg.describe()
     );
 }
 
