@@ -105,10 +105,22 @@ pub fn is_claimed(layout: &RegistryLayout, id: &str, lease: Duration) -> bool {
 /// means nothing, and there only the lease decides.
 fn holder_gone(path: &Path) -> bool {
     read_info(path).is_some_and(|info| {
-        info.host == host_name()
-            && cfg!(target_os = "linux")
-            && !Path::new(&format!("/proc/{}", info.pid)).exists()
+        info.host == host_name() && cfg!(target_os = "linux") && process_gone(info.pid)
     })
+}
+
+/// Whether process `pid` of this host has ended: no `/proc/<pid>`, or a zombie (it has exited
+/// and only waits for its parent to reap it; in a container whose first process does not reap,
+/// a killed worker stays one for a while).
+fn process_gone(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // `pid (comm) state …`: the state follows the last `)` (comm may hold one).
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_some_and(|state| matches!(state, 'Z' | 'X')),
+        Err(_) => !Path::new(&format!("/proc/{pid}")).exists(),
+    }
 }
 
 fn touch(path: &Path) -> std::io::Result<()> {
@@ -338,6 +350,61 @@ mod tests {
         write(&info);
         assert!(
             try_claim(&layout, "run5", DEFAULT_LEASE)
+                .expect("claim")
+                .is_none()
+        );
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_claim_of_a_zombie_process_is_taken_over_at_once() {
+        // A child that has exited and is not reaped yet: a zombie, as a SIGKILLed worker is
+        // until its parent (or a container's first process) waits for it.
+        let mut child = std::process::Command::new("true").spawn().expect("spawn");
+        let pid = child.id();
+        let state = || {
+            std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .ok()
+                .and_then(|s| s.rsplit_once(')').map(|(_, r)| r.trim_start().to_string()))
+                .and_then(|r| r.chars().next())
+        };
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        while state() != Some('Z') && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert_eq!(state(), Some('Z'), "the child is a zombie");
+        let (_dir, layout) = layout();
+        fs::create_dir_all(&layout.claims()).expect("mkdir");
+        let info = ClaimInfo {
+            host: host_name(),
+            pid,
+            token: "t".into(),
+            since: "now".into(),
+        };
+        std::fs::write(
+            layout.claim("run6"),
+            serde_json::to_vec(&info).expect("json"),
+        )
+        .expect("write");
+        assert!(
+            try_claim(&layout, "run6", DEFAULT_LEASE)
+                .expect("claim")
+                .is_some(),
+            "an exited worker's claim is free although its pid is still listed"
+        );
+        child.wait().expect("reaped");
+        // A live process's claim is held (this test's own pid).
+        let info = ClaimInfo {
+            pid: std::process::id(),
+            ..info
+        };
+        std::fs::write(
+            layout.claim("run7"),
+            serde_json::to_vec(&info).expect("json"),
+        )
+        .expect("write");
+        assert!(
+            try_claim(&layout, "run7", DEFAULT_LEASE)
                 .expect("claim")
                 .is_none()
         );
