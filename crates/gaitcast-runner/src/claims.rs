@@ -245,6 +245,12 @@ mod tests {
         (dir, layout)
     }
 
+    /// Writes a claim of `info` for run `id`, as a worker would have left it.
+    fn write_claim(layout: &RegistryLayout, id: &str, info: &ClaimInfo) {
+        fs::create_dir_all(&layout.claims()).expect("mkdir");
+        std::fs::write(layout.claim(id), serde_json::to_vec(info).expect("json")).expect("write");
+    }
+
     fn set_age(path: &Path, age: Duration) {
         std::fs::OpenOptions::new()
             .write(true)
@@ -325,21 +331,13 @@ mod tests {
     #[test]
     fn a_claim_of_a_dead_process_on_this_host_is_taken_over_at_once() {
         let (_dir, layout) = layout();
-        fs::create_dir_all(&layout.claims()).expect("mkdir");
         let mut info = ClaimInfo {
             host: host_name(),
             pid: u32::MAX, // above Linux's pid_max: no such process
             token: "t".into(),
             since: "now".into(),
         };
-        let write = |info: &ClaimInfo| {
-            std::fs::write(
-                layout.claim("run5"),
-                serde_json::to_vec(info).expect("json"),
-            )
-            .expect("write")
-        };
-        write(&info);
+        write_claim(&layout, "run5", &info);
         assert!(
             try_claim(&layout, "run5", DEFAULT_LEASE)
                 .expect("claim")
@@ -347,7 +345,7 @@ mod tests {
         );
         // The same dead pid on another host: only the lease can tell.
         info.host = "another-host".into();
-        write(&info);
+        write_claim(&layout, "run5", &info);
         assert!(
             try_claim(&layout, "run5", DEFAULT_LEASE)
                 .expect("claim")
@@ -374,18 +372,13 @@ mod tests {
         }
         assert_eq!(state(), Some('Z'), "the child is a zombie");
         let (_dir, layout) = layout();
-        fs::create_dir_all(&layout.claims()).expect("mkdir");
         let info = ClaimInfo {
             host: host_name(),
             pid,
             token: "t".into(),
             since: "now".into(),
         };
-        std::fs::write(
-            layout.claim("run6"),
-            serde_json::to_vec(&info).expect("json"),
-        )
-        .expect("write");
+        write_claim(&layout, "run6", &info);
         assert!(
             try_claim(&layout, "run6", DEFAULT_LEASE)
                 .expect("claim")
@@ -398,11 +391,7 @@ mod tests {
             pid: std::process::id(),
             ..info
         };
-        std::fs::write(
-            layout.claim("run7"),
-            serde_json::to_vec(&info).expect("json"),
-        )
-        .expect("write");
+        write_claim(&layout, "run7", &info);
         assert!(
             try_claim(&layout, "run7", DEFAULT_LEASE)
                 .expect("claim")

@@ -169,9 +169,10 @@ pub fn fit_from(
         None => validation_split(training, input.dataset, &input.train, input.seed)?,
     };
     let max_epochs = cfg.max_epochs;
-    let notices = std::cell::RefCell::new(progress);
+    // Shared by the epochs' lines and the checkpoints' notices (never called inside each other).
+    let progress = std::cell::RefCell::new(progress);
     let mut on_epoch = |e: &gaitcast_models::EpochLog| {
-        notices.borrow_mut()(RunEvent::Epoch(EpochProgress {
+        progress.borrow_mut()(RunEvent::Epoch(EpochProgress {
             epoch: e.epoch,
             max_epochs,
             train_loss: e.train_loss,
@@ -183,7 +184,7 @@ pub fn fit_from(
     };
     // What the checkpoints did (continued a training, could not be used) is a line of the
     // run's progress, as its epochs are.
-    let mut notice = |message: &str| notices.borrow_mut()(RunEvent::Notice(message));
+    let mut notice = |message: &str| progress.borrow_mut()(RunEvent::Notice(message));
     let mut checkpoints = input
         .checkpoints
         .map(|dir| Checkpoints::new(dir, &mut notice));
@@ -216,7 +217,6 @@ pub fn fit_from(
             )?
         }
     };
-    drop(checkpoints);
     let start_row = outcome.log.start.map(|s| TrainLogRow {
         epoch: 0,
         train_loss: f64::NAN,

@@ -412,74 +412,43 @@ impl FastTcn {
         }
     }
 
-    /// What the next step reads from the past: AdamW's step count, then every slot's value and
-    /// two moments as little-endian f32 (a training checkpoint's stepper state).
-    pub fn state_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(
-            8 + self
-                .slots
-                .iter()
-                .map(|s| 8 + 12 * s.value.len())
-                .sum::<usize>(),
-        );
-        out.extend_from_slice(&self.time.to_le_bytes());
-        out.extend_from_slice(&(self.slots.len() as u32).to_le_bytes());
-        for s in &self.slots {
-            out.extend_from_slice(&(s.value.len() as u64).to_le_bytes());
-            for v in [&s.value, &s.m1, &s.m2] {
-                v.iter()
-                    .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-            }
-        }
-        out
+    /// What the next step reads from the past: AdamW's step count and every slot's value and
+    /// two moments, in slot order (a training checkpoint's stepper state).
+    pub fn optimizer_state(&self) -> (i32, Vec<[&[f32]; 3]>) {
+        let slots = self
+            .slots
+            .iter()
+            .map(|s| [s.value.as_slice(), &s.m1, &s.m2])
+            .collect();
+        (self.time, slots)
     }
 
-    /// Restores [`FastTcn::state_bytes`]; an error (and nothing changed) when they are not of
-    /// this network's shapes.
-    pub fn load_state_bytes(&mut self, bytes: &[u8]) -> std::result::Result<(), String> {
-        let mut rest = bytes;
-        let mut take = |n: usize| -> std::result::Result<&[u8], String> {
-            if rest.len() < n {
-                return Err("the fused TCN state is truncated".into());
-            }
-            let (head, tail) = rest.split_at(n);
-            rest = tail;
-            Ok(head)
-        };
-        let time = i32::from_le_bytes(take(4)?.try_into().expect("4 bytes"));
-        let n = u32::from_le_bytes(take(4)?.try_into().expect("4 bytes")) as usize;
-        if n != self.slots.len() {
+    /// Restores [`FastTcn::optimizer_state`]'s values; an error (and nothing changed) when
+    /// their count or lengths are not this network's.
+    pub fn restore_optimizer_state(
+        &mut self,
+        time: i32,
+        slots: Vec<[Vec<f32>; 3]>,
+    ) -> std::result::Result<(), String> {
+        if slots.len() != self.slots.len() {
             return Err(format!(
-                "the fused TCN state has {n} tensors, the network {}",
+                "the fused TCN state has {} tensors, the network {}",
+                slots.len(),
                 self.slots.len()
             ));
         }
-        let mut restored = Vec::with_capacity(n);
-        for (i, s) in self.slots.iter().enumerate() {
-            let len = u64::from_le_bytes(take(8)?.try_into().expect("8 bytes")) as usize;
-            if len != s.value.len() {
+        for (i, (s, new)) in self.slots.iter().zip(&slots).enumerate() {
+            if let Some(v) = new.iter().find(|v| v.len() != s.value.len()) {
                 return Err(format!(
-                    "tensor {i} of the fused TCN state has {len} values, the network's {}",
+                    "tensor {i} of the fused TCN state has {} values, the network's {}",
+                    v.len(),
                     s.value.len()
                 ));
             }
-            let mut read = || -> std::result::Result<Vec<f32>, String> {
-                Ok(take(4 * len)?
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect())
-            };
-            let (value, m1, m2) = (read()?, read()?, read()?);
-            restored.push((value, m1, m2));
-        }
-        if !rest.is_empty() {
-            return Err("the fused TCN state has bytes after its last tensor".into());
         }
         self.time = time;
-        for (s, (value, m1, m2)) in self.slots.iter_mut().zip(restored) {
-            s.value = value;
-            s.m1 = m1;
-            s.m2 = m2;
+        for (s, [value, m1, m2]) in self.slots.iter_mut().zip(slots) {
+            (s.value, s.m1, s.m2) = (value, m1, m2);
         }
         Ok(())
     }

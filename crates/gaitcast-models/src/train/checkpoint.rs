@@ -63,7 +63,8 @@ impl<'a> Checkpoints<'a> {
     }
 }
 
-/// The training state after an epoch, as the training loop holds it.
+/// The training loop's state after an epoch (the stepper's own state travels beside it as
+/// bytes, [`super::fit::Stepper::save_state`]).
 pub(super) struct State<N> {
     /// The last finished epoch (0: only a fine-tune's baseline was evaluated).
     pub epoch: usize,
@@ -71,8 +72,6 @@ pub(super) struct State<N> {
     pub since_best: usize,
     pub best: Option<(f64, N)>,
     pub log: TrainLog,
-    /// The stepper's own state ([`super::fit::Stepper::save_state`]).
-    pub stepper: Vec<u8>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -149,6 +148,14 @@ pub(super) fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
+/// The f32s of `bytes` (little-endian, as [`f32_bytes`] writes them); `None` when its length
+/// is not a multiple of 4.
+pub(super) fn f32s(bytes: &[u8]) -> Option<Vec<f32>> {
+    let (words, rest) = bytes.as_chunks::<4>();
+    rest.is_empty()
+        .then(|| words.iter().map(|w| f32::from_le_bytes(*w)).collect())
+}
+
 /// Length-prefixed blobs: what the file and the steppers' states are made of.
 #[derive(Default)]
 pub(super) struct Blobs(pub Vec<u8>);
@@ -200,19 +207,21 @@ impl Checkpoints<'_> {
         (self.notice)(message);
     }
 
-    /// Writes `state` of the training `key` (replacing its previous checkpoint). `net_bytes`
-    /// encodes the best network. A failure is said once; later calls do nothing.
+    /// Writes `state` and the stepper's state `stepper` of the training `key` (replacing its
+    /// previous checkpoint). `net_bytes` encodes the best network. A failure is said once;
+    /// later calls do nothing.
     pub(super) fn save<N>(
         &mut self,
         key: &str,
         state: &State<N>,
+        stepper: &[u8],
         net_bytes: impl Fn(&N) -> Result<Vec<u8>>,
     ) {
         if self.broken {
             return;
         }
         let path = self.path_of(key);
-        let written = encode(key, state, net_bytes).and_then(|bytes| {
+        let written = encode(key, state, stepper, net_bytes).and_then(|bytes| {
             std::fs::create_dir_all(&self.dir).map_err(|e| ModelError::io(&self.dir, e))?;
             gaitcast_layout::fs::write_atomic(&path, &bytes).map_err(|e| ModelError::Record {
                 path: path.clone(),
@@ -232,11 +241,14 @@ impl Checkpoints<'_> {
 
     /// The checkpoint of the training `key`, when there is one that can be used: `None` when
     /// there is no file, and when it cannot be used (said through the notice, with why).
-    /// `restore` rebuilds the stepper's and the best network's state from their bytes.
+    /// `restore_net` rebuilds the best network from its bytes; `restore_stepper` restores the
+    /// stepper's state, last, once everything else has loaded (so a checkpoint that cannot be
+    /// used leaves the stepper as it was).
     pub(super) fn load<N>(
         &mut self,
         key: &str,
         restore_net: impl Fn(&[u8]) -> Result<N>,
+        restore_stepper: impl FnOnce(&[u8]) -> Result<()>,
     ) -> Option<State<N>> {
         let path = self.path_of(key);
         let bytes = match std::fs::read(&path) {
@@ -251,7 +263,7 @@ impl Checkpoints<'_> {
                 return None;
             }
         };
-        match decode(key, &bytes, restore_net) {
+        match decode(key, &bytes, restore_net, restore_stepper) {
             Ok(state) => Some(state),
             Err(why) => {
                 let message = format!(
@@ -269,6 +281,7 @@ impl Checkpoints<'_> {
 fn encode<N>(
     key: &str,
     state: &State<N>,
+    stepper: &[u8],
     net_bytes: impl Fn(&N) -> Result<Vec<u8>>,
 ) -> Result<Vec<u8>> {
     let header = Header {
@@ -287,7 +300,7 @@ fn encode<N>(
     let mut blobs = Blobs::default();
     blobs.0.extend_from_slice(MAGIC);
     blobs.put(&json);
-    blobs.put(&state.stepper);
+    blobs.put(stepper);
     if let Some((_, net)) = &state.best {
         blobs.put(&net_bytes(net)?);
     }
@@ -300,6 +313,7 @@ fn decode<N>(
     key: &str,
     bytes: &[u8],
     restore_net: impl Fn(&[u8]) -> Result<N>,
+    restore_stepper: impl FnOnce(&[u8]) -> Result<()>,
 ) -> std::result::Result<State<N>, String> {
     let Some(body) = bytes.strip_prefix(MAGIC) else {
         return Err("it is not a gaitcast training checkpoint".into());
@@ -335,7 +349,7 @@ fn decode<N>(
     let mut rng = ModelRng::from_seed(seed);
     rng.set_stream(header.rng_stream);
     rng.set_word_pos(word_pos);
-    let stepper = blobs.next_blob()?.to_vec();
+    let stepper = blobs.next_blob()?;
     let best = match header.best_loss_bits {
         Some(bits) => {
             let net = restore_net(blobs.next_blob()?)
@@ -347,12 +361,12 @@ fn decode<N>(
     if !blobs.is_empty() {
         return Err("it has bytes after its last blob".into());
     }
+    restore_stepper(stepper).map_err(|e| format!("its stepper state does not load: {e}"))?;
     Ok(State {
         epoch: header.epoch,
         rng,
         since_best: header.since_best,
         best,
         log: header.log,
-        stepper,
     })
 }

@@ -128,14 +128,7 @@ pub(super) fn run(
             // The banded design's decoder, head and loss run fused under the fused kernel.
             let mut stepper = BurnStepper::new(net, cfg)
                 .with_fused_banded(cfg.effective_kernel() == TrainKernel::Fused);
-            let (net, log) = fit(
-                &mut stepper,
-                &ctx,
-                baseline,
-                &mut rng,
-                checkpoints.as_mut().map(|(c, k)| (&mut **c, k.as_str())),
-                progress,
-            )?;
+            let (net, log) = fit(&mut stepper, &ctx, baseline, &mut rng, ckpt, progress)?;
             (Network::Transformer(net), log)
         }
     };
@@ -276,19 +269,11 @@ where
     let resumed = match &mut checkpoints {
         Some((c, key)) => {
             let template = stepper.current();
-            let state = c.load(key, |b| net_from_bytes(template.clone(), b));
-            match state.map(|st| stepper.load_state(&st.stepper).map(|()| st)) {
-                Some(Ok(st)) => Some(st),
-                Some(Err(e)) => {
-                    c.say(&format!(
-                        "the training checkpoint {} cannot be used ({e}); training from its \
-                         first epoch",
-                        c.path_of(key).display()
-                    ));
-                    None
-                }
-                None => None,
-            }
+            c.load(
+                key,
+                |b| net_from_bytes(template.clone(), b),
+                |b| stepper.load_state(b),
+            )
         }
         None => None,
     };
@@ -410,9 +395,8 @@ where
                 since_best,
                 best,
                 log,
-                stepper: stepper.save_state()?,
             };
-            c.save(key, &state, net_bytes);
+            c.save(key, &state, &stepper.save_state()?, net_bytes);
             (best, log) = (state.best, state.log);
         }
         progress(log.epochs.last().expect("this epoch's entry"));
@@ -640,13 +624,37 @@ impl Stepper<crate::tcn::Tcn> for FusedStepper {
         )))
     }
 
+    /// AdamW's step count, then each slot's value and two moments, one blob each.
     fn save_state(&self) -> Result<Vec<u8>> {
-        Ok(self.fast.state_bytes())
+        let (time, slots) = self.fast.optimizer_state();
+        let mut blobs = Blobs::default();
+        blobs.put(&time.to_le_bytes());
+        for slot in slots {
+            slot.iter().for_each(|v| blobs.put(&f32_bytes(v)));
+        }
+        Ok(blobs.0)
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let bad = |why: String| ModelError::Training(format!("the fused TCN state {why}"));
+        let mut blobs = BlobReader::new(bytes);
+        let time = blobs.next_blob().map_err(bad)?;
+        let time = i32::from_le_bytes(
+            time.try_into()
+                .map_err(|_| bad(format!("has a step count of {} bytes", time.len())))?,
+        );
+        let mut slots = Vec::new();
+        while !blobs.is_empty() {
+            let mut slot: [Vec<f32>; 3] = Default::default();
+            for v in &mut slot {
+                let blob = blobs.next_blob().map_err(bad)?;
+                *v = f32s(blob)
+                    .ok_or_else(|| bad(format!("has a tensor of {} bytes", blob.len())))?;
+            }
+            slots.push(slot);
+        }
         self.fast
-            .load_state_bytes(bytes)
+            .restore_optimizer_state(time, slots)
             .map_err(ModelError::Training)
     }
 }

@@ -74,7 +74,7 @@ mod split;
 mod summary;
 
 pub use checkpoint::Checkpoints;
-use checkpoint::{BlobReader, Blobs, KeyInputs, State};
+use checkpoint::{BlobReader, Blobs, KeyInputs, State, f32_bytes, f32s};
 pub use config::{ComputeDevice, TrainConfig, TrainKernel};
 pub use split::{split_validation, split_validation_share};
 pub use summary::{
