@@ -7,6 +7,8 @@
 //!   mean over users and δ (the best offset);
 //! - [`confusion`]: confusion matrices from argmax predictions, and their row-normalised form;
 //! - [`wilcoxon`](mod@wilcoxon): the paired signed-rank test, mirroring `scipy.stats.wilcoxon`;
+//! - [`hodges_lehmann`](mod@hodges_lehmann): the Hodges–Lehmann estimate of a paired difference
+//!   with its exact interval, as R's `wilcox.test(conf.int = TRUE)`;
 //! - [`ci`]: Student-t and percentile-bootstrap confidence intervals of a mean;
 //! - [`multitest`]: Holm's step-down adjustment of a family of p-values, as statsmodels;
 //! - [`paired`]: two models' user-level values paired by user, a declared comparison's test in
@@ -35,6 +37,7 @@ pub mod auroc;
 pub mod ci;
 pub mod confusion;
 pub mod error;
+pub mod hodges_lehmann;
 pub mod multitest;
 pub mod offsets;
 pub mod paired;
@@ -50,6 +53,7 @@ pub use confusion::{
     confusion_matrix_rows,
 };
 pub use error::{EvalError, Result};
+pub use hodges_lehmann::{HodgesLehmann, hodges_lehmann};
 pub use multitest::holm;
 pub use offsets::{
     Delta, delta_from_curves, macro_curve, mean_curve, offset_labels, per_offset_auroc,

@@ -259,7 +259,7 @@ fn rank_nonzero(d: &[f64]) -> Ranked {
 
 /// Probability mass of W+ = 0 ..= n(n+1)/2 for n untied ranks, built as SciPy's
 /// `_get_wilcoxon_distr` does (halving at each added rank, so values are exact dyadic fractions).
-fn exact_pmf(n: usize) -> Vec<f64> {
+pub(crate) fn exact_pmf(n: usize) -> Vec<f64> {
     let mut c = vec![1.0f64];
     for k in 1..=n {
         let mut next = vec![0.0f64; k * (k + 1) / 2 + 1];

@@ -228,6 +228,29 @@ pub const DAYS: Kind = Kind {
         opt("auroc", F64),
         req("n", I64),
         opt("n_classes", I32),
+        opt("delta", I32),
+        opt("pseudo_label_without_truth", F64),
+        opt("sequences", Text),
+    ],
+};
+
+/// `pseudo_labels.parquet`: per day of a self-labelling run, the labels it added against the
+/// truth, one row per (truth, label) cell.
+pub const PSEUDO_LABELS: Kind = Kind {
+    name: "pseudo_labels",
+    dir: RegistryLayout::RUNS_DIR,
+    shared: 3,
+    columns: &[
+        req("run_id", Text),
+        req("experiment", Text),
+        req("model", Text),
+        req("user", Text),
+        req("arm", Text),
+        req("ordering", I32),
+        req("day", I32),
+        req("truth", Text),
+        req("label", Text),
+        req("count", I64),
     ],
 };
 
@@ -308,15 +331,16 @@ pub const SUIT_SWITCHES: Kind = Kind {
     ],
 };
 
-/// Every kind, in the order the registry writes its views: the six of a run folder, then the
+/// Every kind, in the order the registry writes its views: the seven of a run folder, then the
 /// two of a suit evaluation folder.
-pub const KINDS: [&Kind; 8] = [
+pub const KINDS: [&Kind; 9] = [
     &METRICS,
     &PREDICTIONS,
     &CONFUSION,
     &TRAIN_LOG,
     &DAYS,
     &FITS,
+    &PSEUDO_LABELS,
     &SUIT_STEPS,
     &SUIT_SWITCHES,
 ];
@@ -904,6 +928,28 @@ row_struct! {
         pub n: i64,
         /// The classes the day's macro AUROC averaged (the classes present when it has none).
         pub n_classes: Option<i32>,
+        /// The δ the arm labelled at (None for the ground-truth arm).
+        pub delta: Option<i32>,
+        /// Of the samples labelled for that day, the share without a walking label in the truth
+        /// (standing, turning, …), which the ground-truth arm never trains on.
+        pub pseudo_label_without_truth: Option<f64>,
+        /// The day's test sequences, comma-separated.
+        pub sequences: Option<String>,
+    }
+}
+
+row_struct! {
+    /// One cell of a day's added labels against the truth: `truth` and `label` are `SA`, `LG`,
+    /// `SD`, or `none` (no walking label; no label given). File kind [`PSEUDO_LABELS`], shared
+    /// columns `run_id, experiment, model`.
+    pub struct PseudoLabelRow in PSEUDO_LABELS {
+        pub user: String,
+        pub arm: String,
+        pub ordering: i32,
+        pub day: i32,
+        pub truth: String,
+        pub label: String,
+        pub count: i64,
     }
 }
 

@@ -7,8 +7,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use gaitcast_registry::rows::{
-    self, ConfusionRow, DayRow, FitRow, Kind, MetricRow, OwnedCell, PredictionRow, Row, SuitKey,
-    SuitStepRow, SuitSwitchRow, TrainLogRow,
+    self, ConfusionRow, DayRow, FitRow, Kind, MetricRow, OwnedCell, PredictionRow, PseudoLabelRow,
+    Row, SuitKey, SuitStepRow, SuitSwitchRow, TrainLogRow,
 };
 use gaitcast_registry::{
     Access, NewDeployment, QueryResult, Registry, RegistryError, RunStatus, Value,
@@ -1056,6 +1056,9 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             auroc: Some(0.8),
             n: 100,
             n_classes: Some(3),
+            delta: Some(-12),
+            pseudo_label_without_truth: None,
+            sequences: Some("u01_02,u01_05".into()),
         },
         DayRow {
             user: "u01".into(),
@@ -1068,6 +1071,9 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             auroc: None,
             n: 0,
             n_classes: Some(2),
+            delta: None,
+            pseudo_label_without_truth: Some(0.12),
+            sequences: None,
         },
     ];
     let fits = vec![
@@ -1098,6 +1104,26 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             validation: "none".into(),
             learned: false,
             reasons: "training loss 0.95 x chance".into(),
+        },
+    ];
+    let pseudo_labels = vec![
+        PseudoLabelRow {
+            user: "u01".into(),
+            arm: "self-label".into(),
+            ordering: 0,
+            day: 1,
+            truth: "LG".into(),
+            label: "SA".into(),
+            count: 17,
+        },
+        PseudoLabelRow {
+            user: "u01".into(),
+            arm: "self-label".into(),
+            ordering: 0,
+            day: 1,
+            truth: "none".into(),
+            label: "LG".into(),
+            count: 3,
         },
     ];
     let steps = vec![
@@ -1162,6 +1188,7 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
     write_and_read_back(&root, "r1", &run[..1], &train_log);
     write_and_read_back(&root, "r1", &run[..3], &days);
     write_and_read_back(&root, "r1", &run[..3], &fits);
+    write_and_read_back(&root, "r1", &run[..3], &pseudo_labels);
     write_and_read_back(&root, "e1", &["e1"], &steps);
     write_and_read_back(&root, "e1", &["e1"], &switches);
 
@@ -1172,6 +1199,7 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
     view_holds(&registry, &run[..1], &train_log);
     view_holds(&registry, &run[..3], &days);
     view_holds(&registry, &run[..3], &fits);
+    view_holds(&registry, &run[..3], &pseudo_labels);
     view_holds(&registry, &["e1"], &steps);
     view_holds(&registry, &["e1"], &switches);
 }

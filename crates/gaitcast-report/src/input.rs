@@ -95,6 +95,14 @@ pub struct ExperimentData {
     /// arm; the page averages each user's runs before the mean and interval over users.
     #[serde(default)]
     pub days: Vec<DayRun>,
+    /// The declared tests of the days (`days-tests:`), computed over users; empty when the spec
+    /// declares none.
+    #[serde(default)]
+    pub days_tests: Vec<DaysTestResult>,
+    /// What each arm added per day: the labels against the truth, summed over runs, with each
+    /// user's mean accuracy.
+    #[serde(default)]
+    pub pseudo_labels: Vec<PseudoLabelDay>,
     /// Loss per epoch of each training run.
     #[serde(default)]
     pub train_curves: Vec<TrainPoint>,
@@ -164,6 +172,8 @@ impl Default for ExperimentData {
             confusion: Vec::new(),
             timeline: None,
             days: Vec::new(),
+            days_tests: Vec::new(),
+            pseudo_labels: Vec::new(),
             train_curves: Vec::new(),
             suit: Vec::new(),
             not_learned: Vec::new(),
@@ -376,6 +386,59 @@ pub struct Timeline {
     /// rows for steps without any), drawn as a heat map over the whole sequence.
     #[serde(default)]
     pub step_probs: Vec<Vec<f64>>,
+}
+
+/// One declared test of the self-labelling days, over users (`a − b`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DaysTestResult {
+    /// `improves` (one-sided, Holm over the family) or `versus` (two-sided, with a margin).
+    pub kind: String,
+    /// What is tested, in words (`self-label: day 2 > day 0`).
+    pub label: String,
+    pub alternative: String,
+    /// Users with both sides.
+    pub n: usize,
+    /// Users whose `a` is higher.
+    pub a_higher: usize,
+    pub mean_a: Option<f64>,
+    pub mean_b: Option<f64>,
+    pub mean_difference: Option<f64>,
+    /// The Hodges–Lehmann estimate of the paired difference and its exact interval.
+    pub hl_estimate: Option<f64>,
+    pub hl_low: Option<f64>,
+    pub hl_high: Option<f64>,
+    pub hl_level: Option<f64>,
+    /// W+ of the signed-rank test.
+    pub statistic: Option<f64>,
+    pub p: Option<f64>,
+    /// Holm over the `improves` family.
+    pub p_holm: Option<f64>,
+    pub why_untested: Option<String>,
+    /// The equivalence margin of a `versus` test.
+    pub margin: Option<f64>,
+    /// The test's outcome in words, by the declared rule.
+    pub verdict: String,
+}
+
+/// The labels an arm added on one day: summed over the runs (users × orderings), with the
+/// accuracy on the walking-labelled samples averaged per user first, then over users.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PseudoLabelDay {
+    pub arm: String,
+    pub day: i64,
+    /// Users whose runs added labels that day.
+    pub users: usize,
+    /// Mean over users of the accuracy on the labelled samples with a walking label.
+    pub accuracy: Option<f64>,
+    /// The lowest and highest user's accuracy.
+    pub accuracy_min: Option<f64>,
+    pub accuracy_max: Option<f64>,
+    /// Share of the labelled samples without a walking label (standing, turning, …).
+    pub without_truth: Option<f64>,
+    /// Share of the added sequences' samples that got a label.
+    pub coverage: Option<f64>,
+    /// `counts[truth][label]`, truth SA, LG, SD, none; label SA, LG, SD, none.
+    pub counts: Vec<Vec<i64>>,
 }
 
 /// One run's AUROC on one day of one arm of the self-labelling protocol.

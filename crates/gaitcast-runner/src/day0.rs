@@ -29,13 +29,14 @@
 //! user's sequences tested on days `0..d`, in that order, each with labels that depend on the
 //! arm only: the truth (`ground-truth`), or the estimates at δ of the model of the day that
 //! tested it (`self-label`), kept where their probability reaches the threshold
-//! (`thresholded`). With `update: fine-tune` it also starts from day `d − 1`'s model with the
+//! (`thresholded`) or where the truth has a walking label (`self-label-walking`). δ is an
+//! offset, or `day0-validation` (chosen by the day-0 model, which its key names). With `update: fine-tune` it also starts from day `d − 1`'s model with the
 //! fine-tune's epochs and learning rate. Its inputs ([`day_trainings`]) are exactly that:
 //!
 //! ```text
 //! { days-format, day0: <day-0 key>,
-//!   added: [ { sequence: <index among the new user's sequences sorted by id>,
-//!              labels: "truth" | { model: <key of the day that labelled it>, delta[, threshold] } }, … ],
+//!   added: [ { sequence: <the sequence's id, from the plan's day groups>,
+//!              labels: "truth" | { model: <key of the day that labelled it>, delta[, threshold | only] } }, … ],
 //!   fine-tune: null | { model: <key of day d − 1>, epochs, lr } }
 //! ```
 //!
@@ -108,7 +109,10 @@ use std::time::Duration;
 pub const DAY0_FORMAT: u32 = 1;
 
 /// Version of a later day's inputs ([`day_trainings`]); part of every later day's key.
-pub const DAYS_FORMAT: u32 = 1;
+///
+/// 2: the added sequences are named by id (the plan's day groups), not by their position in
+/// the user's sorted list, so no day model of another grouping rule is ever reused.
+pub const DAYS_FORMAT: u32 = 2;
 
 /// Hex digits of a day-0 key.
 pub const KEY_LEN: usize = 32;
@@ -122,7 +126,7 @@ const LOG_FILE: &str = "train_log.parquet";
 /// What the day-0 model of `plan` depends on, or `None` when `plan` is not a self-labelling
 /// run. `dataset` is the dataset's name (the validation split keys users by it).
 pub fn day0_inputs(plan: &RunPlan, dataset: &str) -> Option<Json> {
-    let RunProtocol::SelfLabellingDays { .. } = plan.protocol else {
+    let RunProtocol::SelfLabellingDays { external, .. } = plan.protocol else {
         return None;
     };
     // How the days validate (a split of the other users, drawn once): a different rule would
@@ -134,7 +138,13 @@ pub fn day0_inputs(plan: &RunPlan, dataset: &str) -> Option<Json> {
         .and_then(|d| d.get("validation-from"))
         .cloned()
         .unwrap_or(Json::Null);
-    training_inputs(&plan.config, dataset, validation)
+    let mut inputs = training_inputs(&plan.config, dataset, validation)?;
+    if external && let Json::Object(m) = &mut inputs {
+        // New users of the test dataset: day 0 trains on every user of the dataset, whichever
+        // the new user is, so one day 0 serves them all.
+        m.insert("fold".into(), Json::from("all-users"));
+    }
+    Some(inputs)
 }
 
 /// The day-0 inputs a cross-validation run's training equals, from its resolved `config`, or
@@ -228,10 +238,11 @@ pub fn day_trainings(
 ) -> Option<Vec<DayTraining>> {
     let RunProtocol::SelfLabellingDays {
         days,
-        sequences_per_day,
+        groups,
         ordering,
         arm,
         update,
+        ..
     } = &plan.protocol
     else {
         return None;
@@ -249,25 +260,41 @@ pub fn day_trainings(
         let previous = out[day - 1].key.clone();
         // The sequences day − 1 tested join today's training set, labelled by the arm (with
         // the estimates of day − 1's model for the self-labelling arms).
-        for i in 0..*sequences_per_day {
+        let group = groups.get(*order.get(day - 1)?)?;
+        for id in group {
+            // δ as the arm's rule says (an offset, or `day0-validation`: a function of the
+            // day-0 model, whose key is in `day0`).
             let labels = match arm {
                 Arm::GroundTruth => Json::from("truth"),
-                Arm::SelfLabel { delta } => json!({ "model": previous, "delta": delta }),
-                Arm::Thresholded { delta, threshold } => {
-                    json!({ "model": previous, "delta": delta, "threshold": threshold })
+                Arm::SelfLabel { delta } => {
+                    json!({ "model": previous, "delta": delta.to_json() })
                 }
+                Arm::SelfLabelWalking { delta } => json!({
+                    "model": previous,
+                    "delta": delta.to_json(),
+                    "only": "walking-labelled",
+                }),
+                Arm::Thresholded { delta, threshold } => json!({
+                    "model": previous,
+                    "delta": delta.to_json(),
+                    "threshold": threshold,
+                }),
             };
-            added.push(json!({
-                "sequence": order[day - 1] * sequences_per_day + i,
-                "labels": labels,
-            }));
+            added.push(json!({ "sequence": id, "labels": labels }));
         }
         // A retrain starts from scratch: what it starts from is not an input.
         let start = match update {
             Update::Retrain => Json::Null,
-            Update::FineTune { epochs, lr } => {
-                json!({ "model": previous, "epochs": epochs, "lr": lr })
-            }
+            Update::FineTune {
+                epochs,
+                lr,
+                keep_last: false,
+            } => json!({ "model": previous, "epochs": epochs, "lr": lr }),
+            Update::FineTune {
+                epochs,
+                lr,
+                keep_last: true,
+            } => json!({ "model": previous, "epochs": epochs, "lr": lr, "keep": "last" }),
         };
         let inputs = json!({
             "days-format": DAYS_FORMAT,
@@ -763,6 +790,7 @@ mod tests {
             fingerprint: "fp".into(),
             features: vec!["left_thigh_angle".into(), "right_thigh_angle".into()],
             sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+            sequences: gaitcast_spec::SequenceFacts::numbered(&users, 6),
             users,
             min_sequence_len: 1000,
         }

@@ -215,6 +215,17 @@ pub fn auroc_at_zero(est: &[Estimates<'_>], start: usize) -> (Option<f64>, i64, 
     }
 }
 
+/// The macro AUROC of the estimates at `offset` over `est` (each compared with the label at
+/// `t + offset`), or `None` when the model does not estimate that offset or the scored labels
+/// hold fewer than two classes.
+pub fn macro_auroc_at(est: &[Estimates<'_>], start: usize, offset: i32) -> Option<f64> {
+    let w = est.first()?.index_of(offset)?;
+    let (p, l) = gather(est, start, w, offset);
+    ovr_macro_auroc_masked(&p, 3, &l)
+        .ok()
+        .map(|a| a.macro_auroc)
+}
+
 /// The number of scored labels and of distinct classes among them.
 fn scored_and_classes(l: &[Option<usize>]) -> (i64, i32) {
     let mut present = [false; 3];

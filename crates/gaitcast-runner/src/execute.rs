@@ -11,7 +11,7 @@ use crate::day0::{Day0Store, DayTraining, Fitted, Source};
 use crate::error::RunnerError;
 use crate::evaluate::{Estimates, auroc_at_zero, score_user};
 use crate::progress::{EpochProgress, RunEvent};
-use crate::results::{DayRow, FitRow, PredictionRow, RunResults, TrainLogRow};
+use crate::results::{DayRow, FitRow, PredictionRow, PseudoLabelRow, RunResults, TrainLogRow};
 use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::ForestParams;
@@ -21,7 +21,7 @@ use gaitcast_models::{
     split_validation_share, train_checkpointed,
 };
 use gaitcast_spec::{
-    Arm, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
+    Arm, DeltaRule, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
     Validation, WindowStat,
 };
 
@@ -94,12 +94,14 @@ fn train_kernel(k: gaitcast_spec::model::TrainKernel) -> TrainKernel {
     }
 }
 
-/// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`.
+/// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`; with
+/// `keep_last`, exactly `epochs` epochs, keeping the last weights (no validation split).
 #[derive(Clone, Copy)]
 pub struct FineTune<'a> {
     pub start: &'a Predictor,
     pub epochs: usize,
     pub lr: f64,
+    pub keep_last: bool,
 }
 
 /// [`fit`], or with `from` a fine-tune of `from.start` (a network of `spec`'s architecture):
@@ -162,12 +164,22 @@ pub fn fit_from(
     };
     let mut cfg = train_config(training, input.seed, base);
     if let Some(f) = &from {
-        cfg = cfg.with_max_epochs(f.epochs).with_lr(f.lr);
+        // The recipe's minimum epochs apply to a fine-tune up to its own epochs.
+        let min_epochs = cfg.min_epochs.min(f.epochs.max(1));
+        cfg = cfg
+            .with_max_epochs(f.epochs)
+            .with_lr(f.lr)
+            .with_min_epochs(min_epochs);
     }
-    let (fit_set, val_set) = match &input.validation {
+    let (fit_set, mut val_set) = match &input.validation {
         Some(split) => split.clone(),
         None => validation_split(training, input.dataset, &input.train, input.seed)?,
     };
+    if from.is_some_and(|f| f.keep_last) {
+        // No validation: every epoch runs and the last weights are kept. The validation
+        // sequences stay out of the training set all the same, as on every other day.
+        val_set.clear();
+    }
     let max_epochs = cfg.max_epochs;
     // Shared by the epochs' lines and the checkpoints' notices (never called inside each other).
     let progress = std::cell::RefCell::new(progress);
@@ -410,10 +422,12 @@ pub fn execute_in(
         RunProtocol::CrossValidation => cross_validation(plan, data, checkpoints, progress),
         RunProtocol::SelfLabellingDays {
             days,
-            sequences_per_day,
+            groups,
             ordering,
             arm,
             update,
+            external,
+            ..
         } => {
             let new_user = match &plan.fold {
                 FoldSpec::LeaveOneUserOut { test_user } => test_user.clone(),
@@ -423,19 +437,16 @@ pub fn execute_in(
                     )));
                 }
             };
-            self_labelling(
-                plan,
-                data,
-                &new_user,
-                *days,
-                *sequences_per_day,
-                *ordering,
+            let run = DaysRun {
+                external: *external,
+                new_user: &new_user,
+                days: *days,
+                groups,
+                ordering: *ordering,
                 arm,
                 update,
-                day0,
-                checkpoints,
-                progress,
-            )
+            };
+            self_labelling(plan, data, &run, day0, checkpoints, progress)
         }
     }
 }
@@ -532,26 +543,106 @@ pub(crate) fn permutation(n: usize, mut index: usize) -> Vec<usize> {
     out
 }
 
-/// The labels a day adds for `seq`, by arm: the truth, or the previous model's estimates at
-/// δ (every step `k` labels sample `k + δ`), optionally only where the estimate is confident.
-/// Returns the labels, their agreement with the truth and the fraction of samples labelled.
-type DayLabels = (Vec<Label>, Option<f64>, Option<f64>);
+/// Added labels against the truth: `[truth][label]`, truth 0..3 the classes and 3 no walking
+/// label, label 0..3 the classes and 3 no label; every sample counted once.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct LabelCells(pub [[i64; 4]; 4]);
 
-fn day_labels(seq: &Sequence, previous: &Predictor, arm: &Arm) -> Result<DayLabels, RunnerError> {
-    let (delta, threshold) = match arm {
-        Arm::GroundTruth => return Ok((seq.labels.clone(), None, None)),
-        Arm::SelfLabel { delta } => (*delta, None),
-        Arm::Thresholded { delta, threshold } => (*delta, Some(*threshold)),
+impl LabelCells {
+    fn add(&mut self, other: &LabelCells) {
+        for (row, add) in self.0.iter_mut().zip(other.0) {
+            for (c, a) in row.iter_mut().zip(add) {
+                *c += a;
+            }
+        }
+    }
+
+    /// Labelled samples whose truth is in `truth` (0..3 walking, 3..4 none).
+    fn labelled(&self, truth: std::ops::Range<usize>) -> i64 {
+        self.0[truth]
+            .iter()
+            .map(|r| r[..3].iter().sum::<i64>())
+            .sum()
+    }
+
+    /// Agreement with the truth on the labelled samples that have a walking label.
+    pub fn accuracy(&self) -> Option<f64> {
+        let scored = self.labelled(0..3);
+        let agree: i64 = (0..3).map(|c| self.0[c][c]).sum();
+        (scored > 0).then(|| agree as f64 / scored as f64)
+    }
+
+    /// The share of the samples that received a label.
+    pub fn coverage(&self) -> f64 {
+        let all: i64 = self.0.iter().flatten().sum();
+        self.labelled(0..4) as f64 / all.max(1) as f64
+    }
+
+    /// The share of the labelled samples that have no walking label (standing, turning, …).
+    pub fn without_truth(&self) -> Option<f64> {
+        let labelled = self.labelled(0..4);
+        (labelled > 0).then(|| self.labelled(3..4) as f64 / labelled as f64)
+    }
+
+    /// The cells as `pseudo_labels` rows: truth and label by class name, `none` for no walking
+    /// label and for no label.
+    fn rows(&self, user: &str, arm: &str, ordering: usize, day: usize) -> Vec<PseudoLabelRow> {
+        const NAMES: [&str; 4] = ["SA", "LG", "SD", "none"];
+        let mut out = Vec::with_capacity(16);
+        for (t, row) in self.0.iter().enumerate() {
+            for (l, &count) in row.iter().enumerate() {
+                out.push(PseudoLabelRow {
+                    user: user.to_string(),
+                    arm: arm.to_string(),
+                    ordering: ordering as i32,
+                    day: day as i32,
+                    truth: NAMES[t].to_string(),
+                    label: NAMES[l].to_string(),
+                    count,
+                });
+            }
+        }
+        out
+    }
+}
+
+/// What one arm added for one sequence: the labels, and how they compare with the truth.
+pub(crate) struct DayLabels {
+    pub labels: Vec<Label>,
+    pub cells: LabelCells,
+}
+
+/// The labels a day adds for `seq`, by arm: the truth (walking-labelled samples only), or the
+/// previous model's estimates at δ (every step `k` labels sample `k + δ`, so the last |δ|
+/// samples stay unlabelled), optionally only where the estimate is confident
+/// (`thresholded`) or only where the truth has a walking label (`self-label-walking`).
+pub(crate) fn day_labels(
+    seq: &Sequence,
+    previous: &Predictor,
+    arm: &Arm,
+    delta: i64,
+) -> Result<DayLabels, RunnerError> {
+    let index = |l: &Label| match l {
+        Label::Class(c) => c.index(),
+        Label::Excluded => 3,
+    };
+    let tally = |labels: Vec<Label>| {
+        let mut cells = LabelCells::default();
+        for (l, truth) in labels.iter().zip(&seq.labels) {
+            cells.0[index(truth)][index(l)] += 1;
+        }
+        DayLabels { labels, cells }
+    };
+    let (threshold, walking_only) = match arm {
+        Arm::GroundTruth => return Ok(tally(seq.labels.clone())),
+        Arm::SelfLabel { .. } => (None, false),
+        Arm::SelfLabelWalking { .. } => (None, true),
+        Arm::Thresholded { threshold, .. } => (Some(*threshold), false),
     };
     let est = Estimates::of(previous, seq)?;
-    let w = est
-        .index_of(delta as i32)
-        .or_else(|| est.index_of(0))
-        .unwrap_or(0);
-    let shift = if est.index_of(delta as i32).is_some() {
-        delta
-    } else {
-        0
+    let (w, shift) = match est.index_of(delta as i32) {
+        Some(w) => (w, delta),
+        None => (est.index_of(0).unwrap_or(0), 0),
     };
     let mut labels = vec![Label::Excluded; seq.len()];
     for k in 0..seq.len() {
@@ -559,30 +650,66 @@ fn day_labels(seq: &Sequence, previous: &Predictor, arm: &Arm) -> Result<DayLabe
         if s < 0 || s >= seq.len() as i64 {
             continue;
         }
+        if walking_only && seq.labels[s as usize] == Label::Excluded {
+            continue;
+        }
         let p = est.at(k, w);
         let best = gaitcast_eval::argmax(p)?;
-        let pmax = p[best];
-        if threshold.is_some_and(|th| (pmax as f64) < th) {
+        if threshold.is_some_and(|th| (p[best] as f64) < th) {
             continue;
         }
         if let Some(c) = gaitcast_data::Class::from_index(best) {
             labels[s as usize] = Label::Class(c);
         }
     }
-    let labelled = labels.iter().filter(|l| **l != Label::Excluded).count();
-    let (mut agree, mut scored) = (0usize, 0usize);
-    for (l, truth) in labels.iter().zip(&seq.labels) {
-        if let (Label::Class(a), Label::Class(b)) = (l, truth) {
-            scored += 1;
-            agree += usize::from(a == b);
+    Ok(tally(labels))
+}
+
+/// δ chosen by the day-0 model on its validation sequences, which belong to the training users
+/// only: per validation user the macro AUROC at every offset the model estimates, averaged over
+/// users, and the best offset of that curve ([`gaitcast_eval::select_delta`], the rule of
+/// `Registry::delta`). The new user's data is not read. A model that estimates only the
+/// current step gives 0.
+pub(crate) fn day0_validation_delta(
+    day0: &Predictor,
+    validation: &[&Sequence],
+    start: usize,
+) -> Result<i64, RunnerError> {
+    let half = day0.target_window().len().saturating_sub(1) / 2;
+    if half == 0 {
+        return Ok(0);
+    }
+    if validation.is_empty() {
+        return Err(RunnerError::Plan(
+            "delta: day0-validation needs the day-0 model's validation sequences: give the model a validation rule (validation: { share: … } or { users: … })".into(),
+        ));
+    }
+    let mut by_user: std::collections::BTreeMap<&str, Vec<&Sequence>> = Default::default();
+    for s in validation {
+        by_user.entry(s.user.as_str()).or_default().push(s);
+    }
+    let h = half as i32;
+    let offsets: Vec<i32> = (-h..=h).collect();
+    let mut sums = vec![(0.0f64, 0usize); offsets.len()];
+    for seqs in by_user.values() {
+        let est: Vec<Estimates<'_>> = seqs
+            .iter()
+            .map(|s| Estimates::of(day0, s))
+            .collect::<Result<_, _>>()?;
+        for (i, &o) in offsets.iter().enumerate() {
+            if let Some(v) = crate::evaluate::macro_auroc_at(&est, start, o) {
+                sums[i].0 += v;
+                sums[i].1 += 1;
+            }
         }
     }
-    let accuracy = (scored > 0).then(|| agree as f64 / scored as f64);
-    Ok((
-        labels,
-        accuracy,
-        Some(labelled as f64 / seq.len().max(1) as f64),
-    ))
+    let curve: Vec<Option<f64>> = sums
+        .iter()
+        .map(|(s, n)| (*n > 0).then(|| s / *n as f64))
+        .collect();
+    let d = gaitcast_eval::select_delta(&offsets, &curve)
+        .map_err(|e| RunnerError::Plan(format!("delta from the day-0 validation: {e}")))?;
+    Ok(i64::from(d.offset))
 }
 
 /// A day of a self-labelling run from the shared store: loaded, or fitted (`fit`, on the
@@ -615,44 +742,79 @@ fn shared_day(
     Ok(fitted)
 }
 
-#[allow(clippy::too_many_arguments)]
+/// One self-labelling run's protocol, from its plan.
+struct DaysRun<'p> {
+    /// The new user is a user of the test dataset (`data.test`); day 0 trains on all of
+    /// `data.seqs`.
+    external: bool,
+    new_user: &'p str,
+    days: usize,
+    /// The new user's groups of sequence ids, in the rule's order.
+    groups: &'p [Vec<String>],
+    ordering: usize,
+    arm: &'p Arm,
+    update: &'p Update,
+}
+
 fn self_labelling(
     plan: &RunPlan,
     data: &RunData<'_>,
-    new_user: &str,
-    days: usize,
-    per_day: usize,
-    ordering: usize,
-    arm: &Arm,
-    update: &Update,
+    run: &DaysRun<'_>,
     day0: Option<&Day0Store>,
     checkpoints: Option<&Path>,
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
+    let DaysRun {
+        external,
+        new_user,
+        days,
+        groups,
+        ordering,
+        arm,
+        update,
+    } = *run;
+    // The other users: the whole dataset for a new user of the test dataset.
     let others: Vec<&Sequence> = data
         .seqs
         .iter()
-        .filter(|s| s.user.as_str() != new_user)
+        .filter(|s| external || s.user.as_str() != new_user)
         .collect();
-    let mut mine: Vec<&Sequence> = data
-        .seqs
-        .iter()
-        .filter(|s| s.user.as_str() == new_user)
-        .collect();
-    mine.sort_by(|a, b| a.id.cmp(&b.id));
-    let groups = mine.len() / per_day.max(1);
-    if groups < days {
+    let (mine_dataset, mine_seqs): (&str, &[Sequence]) = match (external, data.test) {
+        (false, _) => (data.dataset, data.seqs),
+        (true, Some(test)) => test,
+        (true, None) => {
+            return Err(RunnerError::Plan(
+                "new-users-from: test-dataset, but the run has no test dataset".into(),
+            ));
+        }
+    };
+    if groups.len() < days {
         return Err(RunnerError::Plan(format!(
-            "user {new_user} has {} sequences: {days} days of {per_day} need {}",
-            mine.len(),
-            days * per_day
+            "user {new_user} has {} day groups: {days} days need {days}",
+            groups.len()
         )));
     }
-    // Ordering i: the i-th permutation of the first `days` groups of `per_day` sequences.
-    let order = permutation(days, ordering);
-    let group = |g: usize| -> Vec<&Sequence> {
-        mine[order[g] * per_day..(order[g] + 1) * per_day].to_vec()
+    let find = |id: &str| -> Result<&Sequence, RunnerError> {
+        mine_seqs
+            .iter()
+            .find(|s| s.user.as_str() == new_user && s.id == id)
+            .ok_or_else(|| {
+                RunnerError::Plan(format!(
+                    "the plan names sequence {id} of user {new_user}, which dataset {mine_dataset} does not hold"
+                ))
+            })
     };
+    // Ordering i: the i-th permutation of the user's `days` groups.
+    let order = permutation(days, ordering);
+    let mut tested: Vec<Vec<&Sequence>> = Vec::with_capacity(days);
+    for &g in &order {
+        tested.push(
+            groups[g]
+                .iter()
+                .map(|id| find(id))
+                .collect::<Result<_, _>>()?,
+        );
+    }
     let arm_name = arm.kind().name();
     // Early stopping validates on the other users only, by the model's rule, drawn once: the
     // same validation sequences (and so the same training data of the other users) every day,
@@ -661,8 +823,8 @@ fn self_labelling(
         Some(t) => Some(validation_split(t, data.dataset, &others, plan.seed)?),
         None => None,
     };
-    // The key of every day's training (the same groups as `group`, the same labels as
-    // `day_labels`), when a store shares them.
+    // The key of every day's training (the same groups, the same labels as `day_labels`),
+    // when a store shares them.
     let shared = day0.and_then(|store| store.trainings(plan, data.dataset));
     if shared.as_ref().is_some_and(|t| t.len() != days) {
         return Err(RunnerError::Plan(format!(
@@ -673,17 +835,29 @@ fn self_labelling(
     let mut added: Vec<Sequence> = Vec::new();
     let mut results = RunResults::default();
     let mut last: Option<Predictor> = None;
-    // The quality of the labels added for day d, measured when day d − 1 made them.
-    let mut label_quality: (Option<f64>, Option<f64>) = (None, None);
-    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    // δ of the labelling arms: fixed, or chosen by the day-0 model once it exists.
+    let mut delta: Option<i64> = match arm.delta() {
+        Some(DeltaRule::Offset(o)) => Some(o),
+        _ => None,
+    };
+    // What the labels added for day d were, measured when day d − 1 made them.
+    let mut quality: Option<LabelCells> = None;
     for day in 0..days {
         // Day 0 trains from scratch on the other users; with fine-tuning, every later day
         // continues from the previous day's model (its weights and normalisation).
         let from = match (update, &last) {
-            (Update::FineTune { epochs, lr }, Some(previous)) => Some(FineTune {
+            (
+                Update::FineTune {
+                    epochs,
+                    lr,
+                    keep_last,
+                },
+                Some(previous),
+            ) => Some(FineTune {
                 start: previous,
                 epochs: *epochs,
                 lr: *lr,
+                keep_last: *keep_last,
             }),
             _ => None,
         };
@@ -727,6 +901,19 @@ fn self_labelling(
             }
             _ => fit_from(&plan.spec, &input, from, progress)?,
         };
+        if day == 0 && arm.delta() == Some(DeltaRule::Day0Validation) {
+            let val: &[&Sequence] = others_split.as_ref().map_or(&[][..], |(_, v)| v.as_slice());
+            let d = day0_validation_delta(&fitted, val, data.eval_start)?;
+            progress(RunEvent::Day {
+                day,
+                days,
+                what: &format!(
+                    "δ = {d} from the day-0 model's validation on {} sequences of the training users",
+                    val.len()
+                ),
+            });
+            delta = Some(d);
+        }
         results.fits.push(fit_row(day as i32, &fitted, &log));
         // Epochs of day d are numbered d·1000 + e, so one log holds every day (e = 0: the
         // starting weights of a fine-tune).
@@ -734,36 +921,49 @@ fn self_labelling(
             r.epoch += (day * 1000) as i32;
             r
         }));
-        let test = group(day);
+        let test = &tested[day];
         let est: Vec<Estimates<'_>> = test
             .iter()
             .map(|s| Estimates::of(&fitted, s))
             .collect::<Result<_, _>>()?;
         let (auroc, n, n_classes) = auroc_at_zero(&est, data.eval_start);
+        let q = quality.take();
         results.days.push(DayRow {
             user: new_user.to_string(),
             arm: arm_name.to_string(),
             ordering: ordering as i32,
             day: day as i32,
             added_sequences: added.len() as i32,
-            pseudo_label_accuracy: label_quality.0,
-            pseudo_label_coverage: label_quality.1,
+            pseudo_label_accuracy: q.and_then(|q| q.accuracy()),
+            pseudo_label_coverage: q.map(|q| q.coverage()),
             auroc,
             n,
             n_classes,
+            delta: arm.delta().and(delta).map(|d| d as i32),
+            pseudo_label_without_truth: q.and_then(|q| q.without_truth()),
+            sequences: Some(
+                test.iter()
+                    .map(|s| s.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
         });
+        if let Some(q) = q {
+            results
+                .pseudo_labels
+                .extend(q.rows(new_user, arm_name, ordering, day));
+        }
         // Today's test sequences join tomorrow's training set, labelled by today's model.
-        let (mut accs, mut covs) = (Vec::new(), Vec::new());
-        for s in &test {
-            let (labels, acc, cov) = day_labels(s, &fitted, arm)?;
-            accs.extend(acc);
-            covs.extend(cov);
+        let mut cells = LabelCells::default();
+        for s in test {
+            let made = day_labels(s, &fitted, arm, delta.unwrap_or(0))?;
+            cells.add(&made.cells);
             added.push(Sequence {
-                labels,
+                labels: made.labels,
                 ..(*s).clone()
             });
         }
-        label_quality = (mean(&accs), mean(&covs));
+        quality = Some(cells);
         last = Some(fitted);
     }
     let fitted = last

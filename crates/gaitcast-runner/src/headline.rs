@@ -106,13 +106,51 @@ pub struct SuitLine {
     pub per_user: Vec<(String, Option<f64>, Option<f64>)>,
 }
 
-/// Whether one of the paper's claims shows in these numbers.
+/// The significance level of the headline's words.
+pub const ALPHA: f64 = 0.05;
+
+/// What the numbers say of one of the paper's claims. An effect is *shown* only when its
+/// declared test passes at [`ALPHA`] (Holm-adjusted over the declared set); numbers that point
+/// the paper's way without such a test are *the same direction*, never shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// The declared test passes at α.
+    Shown,
+    /// The numbers point the paper's way, with no declared test or one that does not pass.
+    SameDirection,
+    /// The numbers point against the paper.
+    NotShown,
+    /// The numbers to tell are missing.
+    CannotTell,
+}
+
+impl Status {
+    /// The mark the headline prints.
+    pub fn mark(self) -> &'static str {
+        match self {
+            Status::Shown => "shown         ",
+            Status::SameDirection => "same direction",
+            Status::NotShown => "NOT SHOWN     ",
+            Status::CannotTell => "cannot tell   ",
+        }
+    }
+}
+
+/// What one of the paper's claims reads in these numbers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Effect {
     pub claim: String,
-    /// `None`: the numbers to tell are missing.
-    pub shown: Option<bool>,
+    pub status: Status,
     pub detail: String,
+}
+
+/// The status of an untested claim whose direction is `holds` (`None`: cannot tell).
+fn untested(holds: Option<bool>) -> Status {
+    match holds {
+        Some(true) => Status::SameDirection,
+        Some(false) => Status::NotShown,
+        None => Status::CannotTell,
+    }
 }
 
 /// The headline of one experiment.
@@ -448,25 +486,35 @@ fn effects(h: &Headline) -> Vec<Effect> {
                     format!(", higher on {} of {} users", t.higher, t.n)
                 });
                 let significance = match test {
-                    Some(t) if t.smallest_p > 0.05 => format!(
-                        "; with {} users no exact test can reach p < 0.05 (smallest p = {})",
+                    Some(t) if t.smallest_p > ALPHA => format!(
+                        "; with {} users no exact test can reach p < {ALPHA} (smallest p = {})",
                         t.n,
                         p_text(t.smallest_p)
                     ),
                     Some(t) => t.p.map_or(String::new(), |p| {
-                        format!("; declared test p = {}", p_text(p))
+                        format!(
+                            "; declared test p = {} (Holm {}), n = {}",
+                            p_text(p),
+                            p_text(t.p_holm),
+                            t.n
+                        )
                     }),
-                    None => String::new(),
+                    None => "; no declared test".to_string(),
                 };
+                let passes = test.is_some_and(|t| t.p.is_some() && t.p_holm < ALPHA);
                 out.push(Effect {
                     claim,
-                    shown: Some(a > b),
+                    status: match (a > b, passes) {
+                        (true, true) => Status::Shown,
+                        (true, false) => Status::SameDirection,
+                        (false, _) => Status::NotShown,
+                    },
                     detail: format!("mean AUROC {a:.3} vs {b:.3}{higher}{significance}"),
                 });
             }
             _ => out.push(Effect {
                 claim,
-                shown: None,
+                status: Status::CannotTell,
                 detail: "a model has no AUROC at k".into(),
             }),
         }
@@ -483,19 +531,21 @@ fn effects(h: &Headline) -> Vec<Effect> {
         if w.points.is_empty() || curve.iter().any(Option::is_none) {
             out.push(Effect {
                 claim,
-                shown: None,
+                status: Status::CannotTell,
                 detail: "the curve lacks these offsets".into(),
             });
         } else {
             let c: Vec<f64> = curve.into_iter().flatten().collect();
             out.push(Effect {
                 claim,
-                shown: Some(c.windows(2).all(|p| p[1] < p[0])),
-                detail: c
-                    .iter()
-                    .map(|v| format!("{v:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(" → "),
+                status: untested(Some(c.windows(2).all(|p| p[1] < p[0]))),
+                detail: format!(
+                    "{} (not tested)",
+                    c.iter()
+                        .map(|v| format!("{v:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(" → ")
+                ),
             });
         }
         // 3. Repeating the estimate at k does worse at every future offset.
@@ -519,39 +569,41 @@ fn effects(h: &Headline) -> Vec<Effect> {
         if own.is_empty() || own.iter().any(|(_, a, r)| a.is_none() || r.is_none()) {
             out.push(Effect {
                 claim,
-                shown: None,
+                status: Status::CannotTell,
                 detail: "the repeat baseline lacks these offsets".into(),
             });
         } else {
             out.push(Effect {
                 claim,
-                shown: Some(own.iter().all(|(_, a, r)| a > r)),
-                detail: own
-                    .iter()
-                    .map(|(o, a, r)| {
-                        format!(
-                            "{o:+}: {:.3} vs {:.3}",
-                            a.unwrap_or(f64::NAN),
-                            r.unwrap_or(f64::NAN)
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                status: untested(Some(own.iter().all(|(_, a, r)| a > r))),
+                detail: format!(
+                    "{} (not tested)",
+                    own.iter()
+                        .map(|(o, a, r)| {
+                            format!(
+                                "{o:+}: {:.3} vs {:.3}",
+                                a.unwrap_or(f64::NAN),
+                                r.unwrap_or(f64::NAN)
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
             });
         }
         // 4. δ lies in the past.
         out.push(match w.delta {
             Some((d, auroc)) => Effect {
                 claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
-                shown: Some(d < 0),
+                status: untested(Some(d < 0)),
                 detail: format!(
-                    "δ = {d:+} samples ({:+.2} s), AUROC {auroc:.3}",
+                    "δ = {d:+} samples ({:+.2} s), AUROC {auroc:.3} (not tested)",
                     f64::from(d) / w.rate_hz
                 ),
             },
             None => Effect {
                 claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
-                shown: None,
+                status: Status::CannotTell,
                 detail: "no δ (no AUROC curve over offsets)".into(),
             },
         });
@@ -562,15 +614,15 @@ fn effects(h: &Headline) -> Vec<Effect> {
         match (s.accuracy, &s.majority) {
             (Some(a), Some((class, share))) => out.push(Effect {
                 claim,
-                shown: Some(a > *share && a > 1.0 / 3.0),
+                status: untested(Some(a > *share && a > 1.0 / 3.0)),
                 detail: format!(
-                    "{a:.3} over {} steps; chance 0.333, always {class} {share:.3}",
+                    "{a:.3} over {} steps; chance 0.333, always {class} {share:.3} (not tested)",
                     s.scored
                 ),
             }),
             _ => out.push(Effect {
                 claim,
-                shown: None,
+                status: Status::CannotTell,
                 detail: "no scored step".into(),
             }),
         }
@@ -584,9 +636,23 @@ impl Headline {
         self.models.iter().find(|m| m.model == model)
     }
 
-    /// Whether every effect is shown (none missing, none contradicted).
-    pub fn all_shown(&self) -> bool {
-        !self.effects.is_empty() && self.effects.iter().all(|e| e.shown == Some(true))
+    /// How many effects have `status`.
+    pub fn count(&self, status: Status) -> usize {
+        self.effects.iter().filter(|e| e.status == status).count()
+    }
+
+    /// One sentence on what the effects add up to, with n: how many a declared test shows,
+    /// how many point the paper's way untested (or with a test that did not pass), how many
+    /// point against it, and how many cannot be told.
+    pub fn summary(&self) -> String {
+        let n = self.users.len();
+        format!(
+            "On these {n} users: {} effect(s) shown by a declared test at α = {ALPHA}, {} in the paper's direction without a passing test, {} against it, {} that cannot be told.",
+            self.count(Status::Shown),
+            self.count(Status::SameDirection),
+            self.count(Status::NotShown),
+            self.count(Status::CannotTell)
+        )
     }
 }
 
@@ -809,12 +875,7 @@ impl fmt::Display for Headline {
         if !self.effects.is_empty() {
             writeln!(f, "\nthe paper's effects in these numbers:")?;
             for e in &self.effects {
-                let mark = match e.shown {
-                    Some(true) => "shown    ",
-                    Some(false) => "NOT SHOWN",
-                    None => "cannot tell",
-                };
-                writeln!(f, "  [{mark}] {}: {}", e.claim, e.detail)?;
+                writeln!(f, "  [{}] {}: {}", e.status.mark(), e.claim, e.detail)?;
             }
         }
         Ok(())
@@ -890,6 +951,8 @@ mod tests {
             confusion: Vec::new(),
             timeline: None,
             days: Vec::new(),
+            days_tests: Vec::new(),
+            pseudo_labels: Vec::new(),
             train_curves: Vec::new(),
             suit: USERS
                 .iter()
@@ -924,8 +987,8 @@ mod tests {
         }
     }
 
-    fn shown(h: &Headline) -> Vec<Option<bool>> {
-        h.effects.iter().map(|e| e.shown).collect()
+    fn shown(h: &Headline) -> Vec<Status> {
+        h.effects.iter().map(|e| e.status).collect()
     }
 
     #[test]
@@ -953,8 +1016,15 @@ mod tests {
         assert_eq!((t.n, t.higher, t.statistic), (4, 4, Some(10.0)));
         assert!((t.p.expect("p") - 0.0625).abs() < 1e-12);
         assert!((t.smallest_p - 0.0625).abs() < 1e-12);
-        assert_eq!(shown(&h), [Some(true); 5]);
-        assert!(h.all_shown());
+        // Every effect points the paper's way, but the one declared test cannot pass with four
+        // users, and the others are not tested: none is shown.
+        assert_eq!(shown(&h), [Status::SameDirection; 5]);
+        assert_eq!(h.count(Status::Shown), 0);
+        assert!(
+            h.summary().contains("On these 4 users: 0 effect(s) shown"),
+            "{}",
+            h.summary()
+        );
         let text = h.to_string();
         for want in [
             "quick-hugadb on data/hugadb-v1: 4 held-out users (p01, p02, p03, p04), seed 0",
@@ -964,11 +1034,41 @@ mod tests {
             "tcn, estimate at k repeated",
             "step accuracy 0.800 over 100 scored steps (chance 0.333, always LG 0.600)",
             "mode switches: 10, missed 1",
-            "[shown    ] tcn > rf at the current time: mean AUROC 0.870 vs 0.835, higher on 4 of 4 users; with 4 users no exact test can reach p < 0.05",
+            "[same direction] tcn > rf at the current time: mean AUROC 0.870 vs 0.835, higher on 4 of 4 users; with 4 users no exact test can reach p < 0.05",
+            "0.920 → 0.880 → 0.820 → 0.760 (not tested)",
             "0.920 → 0.880 → 0.820 → 0.760",
         ] {
             assert!(text.contains(want), "missing {want:?} in\n{text}");
         }
+    }
+
+    /// An effect is shown only by its declared test passing at α (Holm over the declared set);
+    /// the same numbers with a test that does not pass are the same direction, never shown.
+    #[test]
+    fn only_a_passing_declared_test_shows_an_effect() {
+        let curve = [(0, 0.92, 0.92), (10, 0.88, 0.87)];
+        let d = data(
+            [0.94, 0.86, 0.70, 0.98],
+            [0.92, 0.82, 0.65, 0.95],
+            &curve,
+            -3,
+        );
+        let mut h = from_report(&d, None);
+        assert_eq!(h.effects[0].status, Status::SameDirection);
+        h.tests[0].p = Some(0.01);
+        h.tests[0].p_holm = 0.01;
+        h.tests[0].smallest_p = 0.001;
+        assert_eq!(effects(&h)[0].status, Status::Shown);
+        h.tests[0].p_holm = 0.06;
+        assert_eq!(effects(&h)[0].status, Status::SameDirection);
+        h.tests.clear();
+        let first = &effects(&h)[0];
+        assert_eq!(first.status, Status::SameDirection);
+        assert!(
+            first.detail.contains("no declared test"),
+            "{}",
+            first.detail
+        );
     }
 
     #[test]
@@ -989,11 +1089,11 @@ mod tests {
             5,
         );
         let h = from_report(&d, Some(suit(0.55, 0.6)));
-        assert_eq!(shown(&h), [Some(false); 5]);
-        assert!(!h.all_shown());
+        assert_eq!(shown(&h), [Status::NotShown; 5]);
+        assert_eq!(h.count(Status::SameDirection), 0);
         assert_eq!(h.tests[0].higher, 0);
         let text = h.to_string();
-        assert!(text.contains("[NOT SHOWN] δ < 0"), "{text}");
+        assert!(text.contains("[NOT SHOWN     ] δ < 0"), "{text}");
     }
 
     #[test]
@@ -1002,8 +1102,15 @@ mod tests {
         d.delta = None;
         let h = from_report(&d, None);
         // No future offsets and no δ: those cannot be told; no suit replay: no suit claim.
-        assert_eq!(shown(&h), [Some(true), None, None, None]);
-        assert!(!h.all_shown());
-        assert!(h.to_string().contains("[cannot tell]"));
+        assert_eq!(
+            shown(&h),
+            [
+                Status::SameDirection,
+                Status::CannotTell,
+                Status::CannotTell,
+                Status::CannotTell
+            ]
+        );
+        assert!(h.to_string().contains("[cannot tell   ]"));
     }
 }

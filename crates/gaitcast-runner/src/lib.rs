@@ -20,6 +20,7 @@
 pub mod claims;
 pub mod compare;
 pub mod day0;
+pub mod days_tests;
 pub mod error;
 pub mod estimate;
 pub mod evaluate;
@@ -37,5 +38,5 @@ pub mod suit_eval;
 pub use error::RunnerError;
 pub use progress::{EpochProgress, Progress, RunEvent, RunSummary, SkipReason};
 pub use runner::{
-    Outcome, Planned, Summary, Workspace, checkpointed, code_version, execute_pending, plan,
+    Outcome, Planned, Summary, Workspace, checkpointed, code_version, execute_pending, facts, plan,
 };

@@ -8,8 +8,8 @@ use gaitcast_data::{Dataset, Label};
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
-    FitFlag, IndexEntry, MetricScore, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint,
-    UserScore, WindowProbs,
+    FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo, Signal, SuitUserRow, Timeline,
+    TrainPoint, UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
 
@@ -255,6 +255,19 @@ pub fn gather(
         },
     )?;
 
+    // The declared tests of the days, from the stored spec (an unparsable one declares none:
+    // its note is the comparisons' note).
+    let days_tests = exp
+        .spec_yaml
+        .as_deref()
+        .and_then(|y| gaitcast_spec::Spec::parse(y, &format!("registry:{experiment}.yaml")).ok())
+        .and_then(|spec| {
+            spec.days_tests()
+                .map(|t| crate::days_tests::days_tests(t, &days))
+        })
+        .unwrap_or_default();
+    let pseudo_labels = pseudo_labels(reg, experiment)?;
+
     let train_curves: Vec<TrainPoint> = rows(
         reg,
         "SELECT r.model, l.run_id, l.epoch, l.train_loss, l.val_loss FROM experiment_runs e JOIN train_log l USING (run_id) \
@@ -306,6 +319,8 @@ pub fn gather(
         confusion,
         timeline,
         days,
+        days_tests,
+        pseudo_labels,
         train_curves,
         suit,
         not_learned,
@@ -313,6 +328,74 @@ pub fn gather(
         external_auroc,
         external_dataset,
     })
+}
+
+/// What each arm added per day, from the `pseudo_labels` rows of the experiment's done runs.
+fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>, RunnerError> {
+    const NAMES: [&str; 4] = ["SA", "LG", "SD", "none"];
+    let cells: Vec<(String, i64, String, String, String, i64)> = rows(
+        reg,
+        "SELECT p.arm, p.\"day\", p.\"user\", p.truth, p.label, sum(p.count)::BIGINT \
+             FROM experiment_runs e JOIN pseudo_labels p USING (run_id) JOIN runs r USING (run_id) \
+             WHERE e.experiment = ? AND r.status = 'done' \
+             GROUP BY ALL ORDER BY ALL",
+        &[experiment],
+        |r| {
+            Some((
+                r.text(0)?,
+                r.int(1)?,
+                r.text(2)?,
+                r.text(3)?,
+                r.text(4)?,
+                r.count(5)? as i64,
+            ))
+        },
+    )?;
+    let index = |name: &str| NAMES.iter().position(|n| *n == name);
+    // (arm, day) → user → counts[truth][label]
+    let mut by: BTreeMap<(String, i64), BTreeMap<String, [[i64; 4]; 4]>> = BTreeMap::new();
+    for (arm, day, user, truth, label, count) in cells {
+        let (Some(t), Some(l)) = (index(&truth), index(&label)) else {
+            continue;
+        };
+        by.entry((arm, day))
+            .or_default()
+            .entry(user)
+            .or_insert([[0; 4]; 4])[t][l] += count;
+    }
+    let mut out = Vec::new();
+    for ((arm, day), users) in by {
+        let mut total = [[0i64; 4]; 4];
+        let mut accuracies = Vec::new();
+        for c in users.values() {
+            for (t, row) in c.iter().enumerate() {
+                for (l, v) in row.iter().enumerate() {
+                    total[t][l] += v;
+                }
+            }
+            let scored: i64 = (0..3).map(|t| c[t][..3].iter().sum::<i64>()).sum();
+            if scored > 0 {
+                accuracies.push((0..3).map(|k| c[k][k]).sum::<i64>() as f64 / scored as f64);
+            }
+        }
+        let labelled: i64 = total.iter().map(|r| r[..3].iter().sum::<i64>()).sum();
+        let all: i64 = total.iter().flatten().sum();
+        let unwalked: i64 = total[3][..3].iter().sum();
+        let share = |a: i64, b: i64| (b > 0).then(|| a as f64 / b as f64);
+        out.push(PseudoLabelDay {
+            arm,
+            day,
+            users: users.len(),
+            accuracy: (!accuracies.is_empty())
+                .then(|| accuracies.iter().sum::<f64>() / accuracies.len() as f64),
+            accuracy_min: accuracies.iter().copied().reduce(f64::min),
+            accuracy_max: accuracies.iter().copied().reduce(f64::max),
+            without_truth: share(unwalked, labelled),
+            coverage: share(labelled, all),
+            counts: total.iter().map(|r| r.to_vec()).collect(),
+        });
+    }
+    Ok(out)
 }
 
 type Quality = (

@@ -7,7 +7,7 @@ use gaitcast_registry::rows::{self, Row};
 use std::path::Path;
 
 pub use gaitcast_registry::rows::{
-    ConfusionRow, DayRow, FitRow, MetricRow, PredictionRow, TrainLogRow,
+    ConfusionRow, DayRow, FitRow, MetricRow, PredictionRow, PseudoLabelRow, TrainLogRow,
 };
 
 /// Everything a run produced, before it is written.
@@ -19,6 +19,7 @@ pub struct RunResults {
     pub train_log: Vec<TrainLogRow>,
     pub days: Vec<DayRow>,
     pub fits: Vec<FitRow>,
+    pub pseudo_labels: Vec<PseudoLabelRow>,
 }
 
 /// Identity columns every file repeats.
@@ -65,6 +66,7 @@ impl RunResults {
         write_kind(dir, id, &self.train_log)?;
         write_kind(dir, id, &self.days)?;
         write_kind(dir, id, &self.fits)?;
+        write_kind(dir, id, &self.pseudo_labels)?;
         Ok(())
     }
 }

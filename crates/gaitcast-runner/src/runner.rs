@@ -16,9 +16,9 @@ use gaitcast_data::{Dataset, Sequence};
 use gaitcast_layout::{LayoutError, RegistryLayout, fs};
 use gaitcast_registry::{Registry, RunRecord, RunStatus};
 use gaitcast_spec::{
-    DatasetFacts, DeltaSource, Edge, PlanContext, Protocol, RunPlan, RunProtocol, Spec,
+    DatasetFacts, DeltaSource, Edge, FoldSpec, PlanContext, Protocol, RunPlan, RunProtocol, Spec,
 };
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -78,6 +78,15 @@ pub fn facts(ds: &Dataset) -> DatasetFacts {
         users: m.users(),
         min_sequence_len: m.sequences.iter().map(|s| s.samples).min().unwrap_or(0),
         sequences_per_user: per_user,
+        sequences: m
+            .sequences
+            .iter()
+            .map(|s| gaitcast_spec::SequenceFacts {
+                id: s.id.clone(),
+                user: s.user.clone(),
+                class_samples: s.class_samples.clone(),
+            })
+            .collect(),
     }
 }
 
@@ -210,7 +219,7 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
     let delta = match spec.protocol() {
         Protocol::SelfLabellingDays(d) => match &d.delta {
             DeltaSource::FromExperiment(name) => Some(delta_of(ws, name)?),
-            DeltaSource::Offset(_) => None,
+            DeltaSource::Offset(_) | DeltaSource::Day0Validation => None,
         },
         Protocol::CrossValidation => None,
     };
@@ -710,6 +719,35 @@ pub struct Summary {
 /// Executes every pending run of `planned` with `jobs` worker threads, indexing each finished
 /// run into the registry (if the catalog is busy the run is indexed by the next
 /// `gaitcast registry index`; its files are complete either way).
+/// The order pending runs execute in: the plan's, except that self-labelling runs go round-robin
+/// over their new users (each user's first run, then each user's second, …). A user's runs share
+/// its day 0 and many later days, which one worker trains while another that needs it waits:
+/// workers started together then train different users instead of waiting for each other.
+/// Only the order changes: every run is the same computation.
+pub fn execution_order(pending: Vec<&RunPlan>) -> Vec<&RunPlan> {
+    let mut per_user: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut keyed: Vec<(usize, usize, &RunPlan)> = pending
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let rank = match (&r.protocol, &r.fold) {
+                (
+                    RunProtocol::SelfLabellingDays { .. },
+                    FoldSpec::LeaveOneUserOut { test_user },
+                ) => {
+                    let n = per_user.entry(test_user.as_str()).or_insert(0);
+                    *n += 1;
+                    *n - 1
+                }
+                _ => i,
+            };
+            (rank, i, r)
+        })
+        .collect();
+    keyed.sort_by_key(|(rank, i, _)| (*rank, *i));
+    keyed.into_iter().map(|(_, _, r)| r).collect()
+}
+
 pub fn execute_pending(
     ws: &Workspace,
     planned: &Planned,
@@ -742,11 +780,13 @@ pub fn execute_pending(
     // plan was made, and another worker may have finished runs meanwhile.
     let done = done_runs(ws);
     let selected = planned.selected();
-    let pending: Vec<&RunPlan> = selected
-        .iter()
-        .copied()
-        .filter(|r| !done.contains(&r.id.to_string()))
-        .collect();
+    let pending: Vec<&RunPlan> = execution_order(
+        selected
+            .iter()
+            .copied()
+            .filter(|r| !done.contains(&r.id.to_string()))
+            .collect(),
+    );
     let total = pending.len();
     let mut summary = Summary {
         already_done: selected.len() - total,

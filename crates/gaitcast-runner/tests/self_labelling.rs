@@ -16,7 +16,7 @@ use gaitcast_runner::day0::{Day0Store, day0_inputs};
 use gaitcast_runner::execute::{RunData, execute, execute_with};
 use gaitcast_runner::results::{RunIdentity, RunResults};
 use gaitcast_runner::{Progress, Workspace, execute_pending, plan};
-use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, RunProtocol, Spec};
+use gaitcast_spec::{DatasetFacts, PlanContext, RunPlan, RunProtocol, SequenceFacts, Spec};
 
 const FEATURES: [&str; 2] = ["left_thigh_angle", "right_thigh_angle"];
 
@@ -56,6 +56,24 @@ fn facts(seqs: &[Sequence]) -> DatasetFacts {
         users: per_user.keys().cloned().collect(),
         min_sequence_len: seqs.iter().map(|s| s.len()).min().unwrap_or(0),
         sequences_per_user: per_user,
+        sequences: seqs
+            .iter()
+            .map(|s| SequenceFacts {
+                id: s.id.clone(),
+                user: s.user.to_string(),
+                class_samples: gaitcast_data::Class::ALL
+                    .iter()
+                    .map(|c| {
+                        let n = s
+                            .labels
+                            .iter()
+                            .filter(|l| **l == gaitcast_data::Label::Class(*c))
+                            .count();
+                        (c.name().to_string(), n)
+                    })
+                    .collect(),
+            })
+            .collect(),
     }
 }
 
@@ -503,49 +521,66 @@ fn two_workers_train_each_distinct_day0_model_once() {
     );
 }
 
-/// The trainings of the HuGaDB self-labelling experiments before and after sharing day 0, by
-/// planning the committed spec files on HuGaDB's users (sequences counted from the raw file
-/// names: `HuGaDB_v1_<activity>_<user>_<n>.txt`). Printed for the record (`--nocapture`).
-#[test]
-fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
-    let root = std::path::PathBuf::from(
-        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-    )
-    .join("../..");
+/// HuGaDB v1's facts from its `files.tsv` (one sequence per file, named by the file's stem, with
+/// its walking, stair-ascent and stair-descent sample counts).
+fn hugadb_facts(root: &std::path::Path) -> DatasetFacts {
     let raw = std::env::var_os("GAITCAST_HUGADB")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| root.join("../shared/datasets/hugadb-v1"));
-    let entries = std::fs::read_dir(&raw).unwrap_or_else(|e| {
+    let text = std::fs::read_to_string(raw.join("files.tsv")).unwrap_or_else(|e| {
         panic!(
             "HuGaDB v1 is needed at {} (or GAITCAST_HUGADB): {e}",
             raw.display()
         )
     });
-    let mut per_user: BTreeMap<String, usize> = BTreeMap::new();
-    for e in entries {
-        let name = e.expect("entry").file_name().to_string_lossy().into_owned();
-        let Some(stem) = name
-            .strip_prefix("HuGaDB_v1_")
-            .and_then(|n| n.strip_suffix(".txt"))
-        else {
-            continue;
-        };
-        let parts: Vec<&str> = stem.rsplitn(3, '_').collect();
-        assert_eq!(parts.len(), 3, "{name}");
-        *per_user.entry(format!("p{}", parts[1])).or_insert(0) += 1;
+    let mut sequences = Vec::new();
+    for line in text.lines().skip(1).filter(|l| !l.trim().is_empty()) {
+        let c: Vec<&str> = line.split('\t').collect();
+        assert_eq!(c.len(), 7, "files.tsv: {line}");
+        let user = format!("p{:02}", c[1].parse::<u32>().expect("subject"));
+        let n = |i: usize| c[i].parse::<usize>().expect("count");
+        sequences.push(SequenceFacts {
+            id: c[0].trim_end_matches(".txt").to_string(),
+            user,
+            class_samples: [("LG", n(3)), ("SA", n(4)), ("SD", n(5))]
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect(),
+        });
     }
-    let facts = DatasetFacts {
+    let mut per_user: BTreeMap<String, usize> = BTreeMap::new();
+    for s in &sequences {
+        *per_user.entry(s.user.clone()).or_insert(0) += 1;
+    }
+    DatasetFacts {
         fingerprint: "hugadb".into(),
         features: FEATURES.map(String::from).to_vec(),
         users: per_user.keys().cloned().collect(),
         min_sequence_len: 10_000,
-        sequences_per_user: per_user.clone(),
-    };
-    let new_users = per_user.values().filter(|n| **n >= 6).count();
+        sequences_per_user: per_user,
+        sequences,
+    }
+}
+
+fn checkout_root() -> std::path::PathBuf {
+    std::path::PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
+    )
+    .join("../..")
+}
+
+/// The trainings of the HuGaDB self-labelling experiments before and after sharing day 0, by
+/// planning the committed spec files on HuGaDB's files (`files.tsv`). Printed for the record
+/// (`--nocapture`).
+#[test]
+fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
+    let root = checkout_root();
+    let facts = hugadb_facts(&root);
     for name in [
         "paper-self-labelling",
         "hugadb-self-labelling",
-        "hugadb-self-labelling-first",
+        "hugadb-self-labelling-retrain",
+        "hugadb-self-labelling-walking",
     ] {
         let spec = Spec::load(&root.join(format!("experiments/{name}.yaml"))).expect("loads");
         let mut ctx = PlanContext::new(&facts, "test");
@@ -571,7 +606,7 @@ fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
             t.day0_shared,
             t.distinct
         );
-        assert!(users.len() <= new_users);
+        assert!(users.len() <= 14, "{name}");
         assert_eq!(t.planned, plans.len() * 3, "{name}: three days per run");
         assert_eq!(t.day0_shared, users.len() + plans.len() * 2, "{name}");
         // Per new user: one day 0, one day 1 per arm and first group, one day 2 per arm and
@@ -581,6 +616,91 @@ fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
             users.len() * (1 + arms.len() * first_groups.len() + arms.len() * orderings.len()),
             "{name}"
         );
+    }
+}
+
+/// The stair-pairs rule on HuGaDB: 14 new users (p02 has two pairs), three groups each, every
+/// group one stair-ascent and one stair-descent recording that hold level walking between them,
+/// so that every day adds and tests all three modes; every run tests each group exactly once,
+/// and the ids of the groups are in its identity.
+#[test]
+fn every_hugadb_day_group_holds_all_three_modes() {
+    let root = checkout_root();
+    let facts = hugadb_facts(&root);
+    let spec = Spec::load(&root.join("experiments/hugadb-self-labelling.yaml")).expect("loads");
+    let plans = spec.plan(&PlanContext::new(&facts, "test")).expect("plans");
+    let by_id: BTreeMap<&str, &SequenceFacts> =
+        facts.sequences.iter().map(|s| (s.id.as_str(), s)).collect();
+    let mut users = BTreeSet::new();
+    for p in &plans {
+        let RunProtocol::SelfLabellingDays { groups, .. } = &p.protocol else {
+            panic!("a days run");
+        };
+        users.insert(format!("{:?}", p.fold));
+        assert_eq!(groups.len(), 3, "{:?}", p.fold);
+        for g in groups {
+            assert_eq!(g.len(), 2);
+            let holds = |c: &str| g.iter().any(|id| by_id[id.as_str()].holds(c));
+            assert!(holds("SA") && holds("LG") && holds("SD"), "{g:?}");
+            assert!(
+                by_id[g[0].as_str()].holds("SA") && by_id[g[1].as_str()].holds("SD"),
+                "{g:?}"
+            );
+        }
+        let text = p.config_text();
+        assert!(text.contains(r#""grouping":"stair-pairs""#), "{text}");
+        assert!(text.contains(&groups[0][0]), "{text}");
+    }
+    assert_eq!(users.len(), 14);
+    assert!(
+        !users.iter().any(|u| u.contains("p02")),
+        "p02 has two pairs"
+    );
+    // Under the old rule (consecutive pairs by id), some of these users' days lack a mode.
+    let old = Spec::parse(
+        &std::fs::read_to_string(root.join("experiments/hugadb-self-labelling.yaml"))
+            .expect("read")
+            .replace("groups: stair-pairs", "groups: consecutive"),
+        "experiments/hugadb-self-labelling.yaml",
+    )
+    .expect("parses");
+    let old_plans = old.plan(&PlanContext::new(&facts, "test")).expect("plans");
+    let lacking = old_plans
+        .iter()
+        .filter(|p| {
+            let RunProtocol::SelfLabellingDays { groups, .. } = &p.protocol else {
+                return false;
+            };
+            groups.iter().any(|g| {
+                !["SA", "LG", "SD"]
+                    .iter()
+                    .all(|c| g.iter().any(|id| by_id[id.as_str()].holds(c)))
+            })
+        })
+        .count();
+    assert!(
+        lacking > 0,
+        "the consecutive rule leaves some days without a mode"
+    );
+    // A later day's key names the sequences it adds by id, so a day model of another grouping
+    // (or of the format that named them by position) is never reused.
+    for p in &plans {
+        let RunProtocol::SelfLabellingDays {
+            groups, ordering, ..
+        } = &p.protocol
+        else {
+            continue;
+        };
+        let days = gaitcast_runner::day0::day_trainings(p, "hugadb-v1", "f", "v").expect("days");
+        let first = &groups[[0, 0, 1, 1, 2, 2][*ordering]];
+        let added: Vec<&str> = days[1].inputs["added"]
+            .as_array()
+            .expect("added")
+            .iter()
+            .map(|a| a["sequence"].as_str().expect("an id"))
+            .collect();
+        assert_eq!(added, first.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(days[1].inputs["days-format"], 2);
     }
 }
 
@@ -986,4 +1106,155 @@ fn a_finished_cross_validation_run_stands_in_for_day0_and_changes_no_row() {
     );
     run_spec(other.path(), "days", &days);
     assert!(manifest(other.path()).get("from_run").is_none());
+}
+
+// --- δ from the day-0 validation, the diagnostic arm, the labels' record -----------------------
+
+fn day0_delta_spec(arms: &str, update: &str) -> String {
+    spec_yaml(update)
+        .replace("delta: -5", "delta: day0-validation")
+        .replace("arms: [ground-truth, self-label]", arms)
+}
+
+/// δ chosen by the day-0 model on its validation of the other users: recorded on every day of a
+/// labelling arm, and the same however the new user's recordings change (its signals scaled and
+/// shifted, its labels rotated), since no model that chooses it read them.
+#[test]
+fn delta_from_the_day0_validation_never_reads_the_new_user() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let mut changed = seqs.clone();
+    for s in changed.iter_mut().filter(|s| s.user.as_str() == "u01") {
+        for v in s.columns.iter_mut().flatten() {
+            *v = *v * 1.7 + 11.0;
+        }
+        for l in s.labels.iter_mut() {
+            if let gaitcast_data::Label::Class(c) = *l {
+                let next = gaitcast_data::Class::from_index((c.index() + 1) % 3).expect("class");
+                *l = gaitcast_data::Label::Class(next);
+            }
+        }
+    }
+    let yaml = day0_delta_spec("arms: [self-label]", RETRAIN);
+    let spec = Spec::parse(&yaml, "experiments/days.yaml").expect("valid spec");
+    let deltas = |seqs: &[Sequence]| -> Vec<Option<i32>> {
+        let plans = spec
+            .plan(&PlanContext::new(&facts(seqs), "test"))
+            .expect("plans");
+        assert_eq!(plans.len(), 1);
+        assert!(
+            plans[0]
+                .config_text()
+                .contains(r#""delta":"day0-validation""#)
+        );
+        let data = RunData {
+            dataset: "synthetic",
+            seqs,
+            test: None,
+            eval_start: 0,
+        };
+        let mut said = Vec::new();
+        let (r, _) = execute(&plans[0], &data, &mut |m| said.push(m.to_string())).expect("runs");
+        assert!(
+            said.iter()
+                .any(|m| m.contains("from the day-0 model's validation")),
+            "{said:?}"
+        );
+        r.days.iter().map(|d| d.delta).collect()
+    };
+    let original = deltas(&seqs);
+    assert_eq!(original.len(), 3);
+    assert!(original.iter().all(|d| d.is_some()), "{original:?}");
+    assert!(original.windows(2).all(|w| w[0] == w[1]), "one δ a run");
+    let d = original[0].expect("δ");
+    assert!((-15..=15).contains(&d), "inside the target window: {d}");
+    assert_eq!(deltas(&changed), original, "the new user's data changed δ");
+}
+
+/// The diagnostic arm labels exactly the samples the ground-truth arm trains on (those with a
+/// walking label); the self-label arm labels every sample hindsight reaches, the last |δ| not.
+/// The `pseudo_labels` cells count every added sample once.
+#[test]
+fn the_diagnostic_arm_trains_on_exactly_the_ground_truth_arms_samples() {
+    let mut seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    // Some samples without a walking label (standing) in the new user's sequences.
+    for s in seqs.iter_mut().filter(|s| s.user.as_str() == "u01") {
+        for l in s.labels.iter_mut().skip(40).step_by(7) {
+            *l = gaitcast_data::Label::Excluded;
+        }
+    }
+    let yaml = spec_yaml(RETRAIN).replace(
+        "arms: [ground-truth, self-label]",
+        "arms: [ground-truth, self-label, self-label-walking]",
+    );
+    let spec = Spec::parse(&yaml, "experiments/days.yaml").expect("valid spec");
+    let plans = spec
+        .plan(&PlanContext::new(&facts(&seqs), "test"))
+        .expect("plans");
+    assert_eq!(plans.len(), 3);
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let results: Vec<RunResults> = plans
+        .iter()
+        .map(|p| execute(p, &data, &mut |_| {}).expect("runs").0)
+        .collect();
+    // cells[truth][label] of day 1 per arm (truth/label 3: none).
+    let cells = |r: &RunResults| -> [[i64; 4]; 4] {
+        let names = ["SA", "LG", "SD", "none"];
+        let mut c = [[0i64; 4]; 4];
+        for row in r.pseudo_labels.iter().filter(|p| p.day == 1) {
+            let t = names.iter().position(|n| *n == row.truth).expect("truth");
+            let l = names.iter().position(|n| *n == row.label).expect("label");
+            c[t][l] += row.count;
+        }
+        c
+    };
+    let labelled = |c: &[[i64; 4]; 4], truth: std::ops::Range<usize>| -> i64 {
+        truth.map(|t| c[t][..3].iter().sum::<i64>()).sum()
+    };
+    let (gt, sl, walking) = (cells(&results[0]), cells(&results[1]), cells(&results[2]));
+    let total: i64 = gt.iter().flatten().sum();
+    assert!(total > 0);
+    assert_eq!(
+        sl.iter().flatten().sum::<i64>(),
+        total,
+        "every sample counted once"
+    );
+    // Ground truth labels the walking-labelled samples, never the others.
+    assert_eq!(labelled(&gt, 3..4), 0);
+    let walking_samples: i64 = (0..3).map(|t| gt[t].iter().sum::<i64>()).sum();
+    assert_eq!(labelled(&gt, 0..3), walking_samples);
+    // The diagnostic arm: the same samples (those the hindsight reaches; δ = −5 leaves the
+    // last 5 of each sequence), none without a walking label.
+    assert_eq!(labelled(&walking, 3..4), 0);
+    let unreached: i64 = (0..3).map(|t| walking[t][3]).sum();
+    assert_eq!(labelled(&walking, 0..3) + unreached, walking_samples);
+    assert!(unreached <= 5 * 2, "at most |δ| per sequence: {unreached}");
+    // The self-label arm labels the standing samples too.
+    assert!(labelled(&sl, 3..4) > 0);
+    let day1 = |r: &RunResults| r.days.iter().find(|d| d.day == 1).cloned().expect("day 1");
+    assert!(day1(&results[1]).pseudo_label_without_truth.expect("share") > 0.0);
+    assert_eq!(
+        day1(&results[2]).pseudo_label_without_truth,
+        Some(0.0),
+        "the diagnostic arm labels no sample without a walking label"
+    );
+    // Both self-labelling arms label with the same model and δ: on the walking samples their
+    // labels agree one for one.
+    for t in 0..3 {
+        for l in 0..3 {
+            assert_eq!(walking[t][l], sl[t][l], "truth {t} label {l}");
+        }
+    }
 }

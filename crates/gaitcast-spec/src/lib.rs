@@ -15,7 +15,7 @@
 //!    and a [`RunId`] hashed from it, the dataset fingerprint and the code version.
 //!
 //! ```
-//! use gaitcast_spec::{DatasetFacts, PlanContext, Spec};
+//! use gaitcast_spec::{DatasetFacts, PlanContext, SequenceFacts, Spec};
 //!
 //! let yaml = r#"
 //! name: demo
@@ -37,6 +37,7 @@
 //!     users: users.clone(),
 //!     min_sequence_len: 3000,
 //!     sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+//!     sequences: SequenceFacts::numbered(&users, 6),
 //! };
 //! let runs = spec.plan(&PlanContext::new(&facts, "gaitcast 0.1.0"))?;
 //! assert_eq!(runs.len(), (2 + 1) * 3); // (2 TCN learning rates + 1 forest) × 3 folds
@@ -51,6 +52,7 @@
 
 mod check;
 pub mod compare;
+pub mod days_tests;
 mod de;
 pub mod error;
 pub mod model;
@@ -68,10 +70,12 @@ pub use model::{
     Validation, WindowStat,
 };
 pub use path::FieldPath;
-pub use plan::{Arm, FoldSpec, PlanContext, RUN_ID_LEN, RunId, RunPlan, RunProtocol, SPEC_FORMAT};
+pub use plan::{
+    Arm, DeltaRule, FoldSpec, PlanContext, RUN_ID_LEN, RunId, RunPlan, RunProtocol, SPEC_FORMAT,
+};
 pub use spec::{
-    ArmKind, DatasetFacts, DatasetRef, DaysProtocol, DeltaSource, Edge, Folds, MAX_TARGET_HALF,
-    Model, Protocol, Resources, SequenceSelection, Spec, StorePredictions, TestDatasetRef, Update,
-    Window,
+    ArmKind, DatasetFacts, DatasetRef, DayGroups, DaysProtocol, DeltaSource, Edge, Folds,
+    MAX_TARGET_HALF, Model, Protocol, Resources, SequenceFacts, SequenceSelection, Spec,
+    StorePredictions, TestDatasetRef, Update, Window,
 };
 pub use sweep::Variant;

@@ -44,8 +44,8 @@ use crate::error::{Problems, SpecError};
 use crate::model::ModelSpec;
 use crate::path::FieldPath;
 use crate::spec::{
-    ArmKind, DatasetFacts, DatasetRef, DeltaSource, Folds, Protocol, Spec, StorePredictions,
-    TestDatasetRef, Update, Window, sweep_note,
+    ArmKind, DatasetFacts, DatasetRef, DayGroups, DeltaSource, Folds, Protocol, Spec,
+    StorePredictions, TestDatasetRef, Update, Window, sweep_note,
 };
 use serde_json::{Map, Value as Json, json};
 use sha2::{Digest, Sha256};
@@ -142,13 +142,41 @@ impl FoldSpec {
     }
 }
 
+/// The offset δ a self-labelling arm labels at: fixed when planned, or chosen inside the run
+/// by the day-0 model on its validation sequences of the training users
+/// ([`DeltaSource::Day0Validation`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeltaRule {
+    Offset(i64),
+    Day0Validation,
+}
+
+impl DeltaRule {
+    /// The value in run configs and day keys: the offset, or `"day0-validation"`.
+    pub fn to_json(self) -> Json {
+        match self {
+            DeltaRule::Offset(o) => json!(o),
+            DeltaRule::Day0Validation => json!("day0-validation"),
+        }
+    }
+}
+
 /// One arm of one self-labelling run, with the values it uses. Its name is [`Arm::kind`], an
 /// [`ArmKind`]: the one arm vocabulary, which `run.json` and the registry store as well.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Arm {
     GroundTruth,
-    SelfLabel { delta: i64 },
-    Thresholded { delta: i64, threshold: f64 },
+    SelfLabel {
+        delta: DeltaRule,
+    },
+    /// Self-labels only on the samples with a walking label (the ground-truth arm's samples).
+    SelfLabelWalking {
+        delta: DeltaRule,
+    },
+    Thresholded {
+        delta: DeltaRule,
+        threshold: f64,
+    },
 }
 
 impl Arm {
@@ -157,7 +185,18 @@ impl Arm {
         match self {
             Arm::GroundTruth => ArmKind::GroundTruth,
             Arm::SelfLabel { .. } => ArmKind::SelfLabel,
+            Arm::SelfLabelWalking { .. } => ArmKind::SelfLabelWalking,
             Arm::Thresholded { .. } => ArmKind::Thresholded,
+        }
+    }
+
+    /// The δ rule of an arm that labels with a model.
+    pub fn delta(&self) -> Option<DeltaRule> {
+        match self {
+            Arm::GroundTruth => None,
+            Arm::SelfLabel { delta }
+            | Arm::SelfLabelWalking { delta }
+            | Arm::Thresholded { delta, .. } => Some(*delta),
         }
     }
 }
@@ -169,6 +208,15 @@ pub enum RunProtocol {
     SelfLabellingDays {
         days: usize,
         sequences_per_day: usize,
+        /// The rule that formed `groups`.
+        grouping: DayGroups,
+        /// The new user is a user of the test dataset, and day 0 trains on every user of the
+        /// dataset (`new-users-from: test-dataset`).
+        external: bool,
+        /// The new user's `days` groups of sequence ids, in the rule's order; ordering `i` takes
+        /// them in the `i`-th permutation. Part of the run's identity: a run is keyed by the
+        /// sequences it tests and adds.
+        groups: Vec<Vec<String>>,
         /// Which ordering of the new user's sequences, in `0..orderings`.
         ordering: usize,
         arm: Arm,
@@ -183,35 +231,47 @@ impl RunProtocol {
             RunProtocol::SelfLabellingDays {
                 days,
                 sequences_per_day,
+                grouping,
+                external,
+                groups,
                 ordering,
                 arm,
                 update,
             } => {
                 let mut m = Map::new();
+                if *external {
+                    m.insert("new-users-from".into(), json!("test-dataset"));
+                }
                 m.insert("days".into(), json!(days));
                 m.insert("sequences-per-day".into(), json!(sequences_per_day));
+                m.insert("grouping".into(), json!(grouping.name()));
+                m.insert("groups".into(), json!(groups));
                 m.insert("ordering".into(), json!(ordering));
                 m.insert("arm".into(), json!(arm.kind().name()));
                 // Early stopping validates on a split of the other users, drawn once and kept on
                 // every day (the new user's data always trains).
                 m.insert("validation-from".into(), json!("other-users-fixed"));
-                match arm {
-                    Arm::GroundTruth => {}
-                    Arm::SelfLabel { delta } => {
-                        m.insert("delta".into(), json!(delta));
-                    }
-                    Arm::Thresholded { delta, threshold } => {
-                        m.insert("delta".into(), json!(delta));
-                        m.insert("threshold".into(), json!(threshold));
-                    }
+                if let Some(delta) = arm.delta() {
+                    m.insert("delta".into(), delta.to_json());
+                }
+                if let Arm::Thresholded { threshold, .. } = arm {
+                    m.insert("threshold".into(), json!(threshold));
                 }
                 m.insert(
                     "update".into(),
                     match update {
                         Update::Retrain => json!("retrain"),
-                        Update::FineTune { epochs, lr } => {
-                            json!({"fine-tune": {"epochs": epochs, "lr": lr}})
-                        }
+                        // `keep: last` only where asked: earlier fine-tunes keep their ids.
+                        Update::FineTune {
+                            epochs,
+                            lr,
+                            keep_last: false,
+                        } => json!({"fine-tune": {"epochs": epochs, "lr": lr}}),
+                        Update::FineTune {
+                            epochs,
+                            lr,
+                            keep_last: true,
+                        } => json!({"fine-tune": {"epochs": epochs, "lr": lr, "keep": "last"}}),
                     },
                 );
                 json!({ "self-labelling-days": Json::Object(m) })
@@ -310,7 +370,7 @@ impl Spec {
         let mut ids = BTreeSet::new();
         for v in self.variants() {
             for &seed in self.seeds() {
-                for (fold, protocol) in self.units(&users, ctx.data, delta) {
+                for (fold, protocol) in self.units(&users, ctx, delta) {
                     let config = self.resolved(
                         &v.model,
                         &v.spec,
@@ -355,6 +415,7 @@ impl Spec {
             .key("delta");
         match &d.delta {
             DeltaSource::Offset(o) => Some(*o),
+            DeltaSource::Day0Validation => None,
             DeltaSource::FromExperiment(name) => {
                 let Some(o) = given else {
                     p.push(
@@ -396,7 +457,7 @@ impl Spec {
     fn units(
         &self,
         users: &[String],
-        data: &DatasetFacts,
+        ctx: &PlanContext<'_>,
         delta: Option<i64>,
     ) -> Vec<(FoldSpec, RunProtocol)> {
         match self.protocol() {
@@ -435,14 +496,24 @@ impl Spec {
                     .collect()
             }
             Protocol::SelfLabellingDays(d) => {
-                let delta = delta.unwrap_or(0);
+                let delta = match d.delta {
+                    DeltaSource::Day0Validation => DeltaRule::Day0Validation,
+                    _ => DeltaRule::Offset(delta.unwrap_or(0)),
+                };
+                // The new users' dataset: the test dataset's facts were checked to be there.
+                let data = match (d.new_users_from_test, ctx.test_data) {
+                    (true, Some(t)) => t,
+                    _ => ctx.data,
+                };
                 let mut out = Vec::new();
                 for user in self.new_users(data) {
+                    let groups = d.groups_of(data, &user);
                     for ordering in 0..d.orderings {
                         for kind in &d.arms {
                             let arm = match kind {
                                 ArmKind::GroundTruth => Arm::GroundTruth,
                                 ArmKind::SelfLabel => Arm::SelfLabel { delta },
+                                ArmKind::SelfLabelWalking => Arm::SelfLabelWalking { delta },
                                 ArmKind::Thresholded => Arm::Thresholded {
                                     delta,
                                     threshold: d.threshold,
@@ -455,6 +526,9 @@ impl Spec {
                                 RunProtocol::SelfLabellingDays {
                                     days: d.days,
                                     sequences_per_day: d.sequences_per_day,
+                                    grouping: d.groups,
+                                    external: d.new_users_from_test,
+                                    groups: groups.clone(),
                                     ordering,
                                     arm,
                                     update: d.update,

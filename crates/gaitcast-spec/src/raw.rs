@@ -34,6 +34,8 @@ pub(crate) struct RawSpec {
     #[serde(default)]
     pub compare: Vec<RawCompare>,
     #[serde(default)]
+    pub days_tests: Option<crate::days_tests::RawDaysTests>,
+    #[serde(default)]
     pub resources: BTreeMap<String, RawResources>,
 }
 
@@ -142,6 +144,7 @@ pub(crate) enum RawProtocol {
 #[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
 pub(crate) struct RawDays {
     pub days: i64,
+    pub groups: RawGroups,
     pub sequences_per_day: i64,
     pub orderings: i64,
     pub new_users: Option<Vec<String>>,
@@ -151,12 +154,15 @@ pub(crate) struct RawDays {
     pub update: RawUpdate,
     pub fine_tune_epochs: i64,
     pub fine_tune_lr: f64,
+    pub fine_tune_keep: RawKeep,
+    pub new_users_from: RawNewUsersFrom,
 }
 
 impl Default for RawDays {
     fn default() -> Self {
         Self {
             days: 3,
+            groups: RawGroups::Consecutive,
             sequences_per_day: 2,
             orderings: 6,
             new_users: None,
@@ -166,6 +172,8 @@ impl Default for RawDays {
             update: RawUpdate::Retrain,
             fine_tune_epochs: 5,
             fine_tune_lr: 1e-4,
+            fine_tune_keep: RawKeep::BestValidation,
+            new_users_from: RawNewUsersFrom::Dataset,
         }
     }
 }
@@ -175,7 +183,32 @@ impl Default for RawDays {
 pub(crate) enum RawArm {
     GroundTruth,
     SelfLabel,
+    SelfLabelWalking,
     Thresholded,
+}
+
+/// Where the new users come from: `dataset` (leave-one-user-out) or `test-dataset`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum RawNewUsersFrom {
+    Dataset,
+    TestDataset,
+}
+
+/// Which weights a fine-tune keeps: `best-validation` (early stopping, the start included) or
+/// `last` (every epoch runs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum RawKeep {
+    BestValidation,
+    Last,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum RawGroups {
+    Consecutive,
+    StairPairs,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -185,10 +218,11 @@ pub(crate) enum RawUpdate {
     FineTune,
 }
 
-/// `delta: -10` or `delta: { from-experiment: <name> }`.
+/// `delta: -10`, `delta: day0-validation` or `delta: { from-experiment: <name> }`.
 #[derive(Debug, Clone)]
 pub(crate) enum RawDelta {
     Offset(i64),
+    Day0Validation,
     FromExperiment(String),
 }
 
@@ -198,7 +232,17 @@ impl<'de> Deserialize<'de> for RawDelta {
         impl<'de> serde::de::Visitor<'de> for V {
             type Value = RawDelta;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str("an offset such as -10, or { from-experiment: <name> }")
+                f.write_str(
+                    "an offset such as -10, day0-validation, or { from-experiment: <name> }",
+                )
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+                match v {
+                    "day0-validation" => Ok(RawDelta::Day0Validation),
+                    other => Err(E::custom(format!(
+                        "delta `{other}`: expected an offset such as -10, day0-validation, or {{ from-experiment: <name> }}"
+                    ))),
+                }
             }
             fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Self::Value, E> {
                 Ok(RawDelta::Offset(v))

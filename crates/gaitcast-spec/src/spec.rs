@@ -8,12 +8,14 @@
 
 use crate::check;
 use crate::compare::{self, Comparison};
+use crate::days_tests::{self, DaysTests};
 use crate::de::{from_value, plain_message, strip_position};
 use crate::error::{self, Problems, SpecError};
 use crate::model::{Arch, ModelSpec};
 use crate::path::FieldPath;
 use crate::raw::{
-    RawArm, RawDelta, RawEdge, RawFolds, RawProtocol, RawSequences, RawSpec, RawUpdate,
+    RawArm, RawDelta, RawEdge, RawFolds, RawGroups, RawKeep, RawNewUsersFrom, RawProtocol,
+    RawSequences, RawSpec, RawUpdate,
 };
 use crate::source::SourceMap;
 use crate::sweep::{self, Variant};
@@ -98,8 +100,13 @@ pub enum Folds {
 pub enum ArmKind {
     /// Adds the day's sequences with their true labels (the paper's upper reference).
     GroundTruth,
-    /// Adds them labelled by the previous day's model at offset δ (Algorithm 1).
+    /// Adds them labelled by the previous day's model at offset δ (Algorithm 1): every sample
+    /// the suit recorded that hindsight reaches (all but the last |δ|), standing and turning
+    /// included, since a suit cannot know which samples are walking.
     SelfLabel,
+    /// Diagnostic: as `SelfLabel`, but only on the samples the ground-truth arm trains on (those
+    /// with a walking label), so that label quality and sample choice can be told apart.
+    SelfLabelWalking,
     /// As `SelfLabel`, keeping only samples whose pseudo-label probability is >= threshold.
     Thresholded,
 }
@@ -110,6 +117,7 @@ impl ArmKind {
         match self {
             ArmKind::GroundTruth => "ground-truth",
             ArmKind::SelfLabel => "self-label",
+            ArmKind::SelfLabelWalking => "self-label-walking",
             ArmKind::Thresholded => "thresholded",
         }
     }
@@ -124,6 +132,10 @@ impl ArmKind {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DeltaSource {
     Offset(i64),
+    /// Chosen inside each run by the day-0 model on its own validation sequences (a share of
+    /// the training users' data): the best offset of their mean per-user AUROC curve. No model
+    /// that chooses it has seen the new user, and the new user's data is not read.
+    Day0Validation,
     /// The best offset of the named experiment (its target-window AUROC curve), which the
     /// runner looks up in the registry and passes to [`Spec::plan`].
     FromExperiment(String),
@@ -138,8 +150,62 @@ pub enum Update {
     /// `epochs` epochs at learning rate `lr` on the same data as a retrain would use (the
     /// training users plus the new user's data so far); the model's other training settings
     /// (batch, crop, patience, validation users, …) apply. AdamW's state starts fresh each day.
-    /// Day 0 trains from scratch.
-    FineTune { epochs: usize, lr: f64 },
+    /// Day 0 trains from scratch. With `keep_last`, every one of the `epochs` runs and the last
+    /// weights are kept (no early stopping against the other users' validation, which would
+    /// keep the starting weights whenever adapting to the new user costs the others a little);
+    /// otherwise the best epoch by validation loss, the starting weights included.
+    FineTune {
+        epochs: usize,
+        lr: f64,
+        keep_last: bool,
+    },
+}
+
+/// How a new user's sequences are grouped into days.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DayGroups {
+    /// The user's first `days × sequences-per-day` sequences by id, in adjacent groups.
+    Consecutive,
+    /// The paper's sequences hold all three modes; a HuGaDB file holds level walking and one
+    /// stair direction. A group pairs the user's `i`-th recording with stair ascent and its
+    /// `i`-th recording with stair descent (each list in id order), kept when the pair holds
+    /// level walking too; the first `days` such pairs are the user's groups. A user with
+    /// fewer pairs is not a new user.
+    StairPairs,
+}
+
+impl DayGroups {
+    /// The spelling in specs and run configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            DayGroups::Consecutive => "consecutive",
+            DayGroups::StairPairs => "stair-pairs",
+        }
+    }
+
+    /// The groups of one user's sequences (`seqs`, any order), at most `days` of them, each a
+    /// list of sequence ids; fewer than `days` when the user has too few.
+    pub fn of(self, seqs: &[&SequenceFacts], days: usize, per_day: usize) -> Vec<Vec<String>> {
+        let mut seqs: Vec<&SequenceFacts> = seqs.to_vec();
+        seqs.sort_by(|a, b| a.id.cmp(&b.id));
+        match self {
+            DayGroups::Consecutive => seqs
+                .chunks(per_day.max(1))
+                .filter(|c| c.len() == per_day)
+                .take(days)
+                .map(|c| c.iter().map(|s| s.id.clone()).collect())
+                .collect(),
+            DayGroups::StairPairs => {
+                let up = seqs.iter().filter(|s| s.holds("SA"));
+                let down: Vec<_> = seqs.iter().filter(|s| s.holds("SD")).collect();
+                up.zip(down)
+                    .filter(|(a, d)| a.id != d.id && (a.holds("LG") || d.holds("LG")))
+                    .take(days)
+                    .map(|(a, d)| vec![a.id.clone(), d.id.clone()])
+                    .collect()
+            }
+        }
+    }
 }
 
 /// The self-labelling days protocol (paper Sec. V-C).
@@ -147,10 +213,15 @@ pub enum Update {
 pub struct DaysProtocol {
     /// Days simulated (day 0 is the model trained without the new user).
     pub days: usize,
+    /// How each new user's sequences form the days' groups.
+    pub groups: DayGroups,
+    /// The new users are the test dataset's (`new-users-from: test-dataset`): day 0 trains on
+    /// every user of the dataset, and each user of the test dataset is a new user in turn.
+    pub new_users_from_test: bool,
     pub sequences_per_day: usize,
     /// Orderings of each new user's sequences, one run each (the paper: 6).
     pub orderings: usize,
-    /// The new users; `None` takes every user with `days × sequences_per_day` sequences.
+    /// The new users; `None` takes every user with `days` groups.
     pub new_users: Option<Vec<String>>,
     pub arms: Vec<ArmKind>,
     /// Confidence threshold of the `thresholded` arm, in (0, 1].
@@ -160,9 +231,15 @@ pub struct DaysProtocol {
 }
 
 impl DaysProtocol {
-    /// Sequences a new user needs.
+    /// Sequences a new user needs under the consecutive rule.
     pub fn sequences_needed(&self) -> usize {
         self.days * self.sequences_per_day
+    }
+
+    /// The day groups of `user` in `data` (sequence ids, at most `days` groups).
+    pub fn groups_of(&self, data: &DatasetFacts, user: &str) -> Vec<Vec<String>> {
+        self.groups
+            .of(&data.sequences_of(user), self.days, self.sequences_per_day)
     }
 }
 
@@ -228,6 +305,49 @@ pub struct DatasetFacts {
     /// Samples in the shortest sequence.
     pub min_sequence_len: usize,
     pub sequences_per_user: BTreeMap<String, usize>,
+    /// Every sequence with its labelled samples per class (the manifest's `class_samples`).
+    pub sequences: Vec<SequenceFacts>,
+}
+
+impl DatasetFacts {
+    /// The sequences of `user`.
+    pub fn sequences_of(&self, user: &str) -> Vec<&SequenceFacts> {
+        self.sequences.iter().filter(|s| s.user == user).collect()
+    }
+}
+
+/// One sequence of a dataset, from its manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct SequenceFacts {
+    pub id: String,
+    pub user: String,
+    /// Labelled samples per class name (`SA`, `LG`, `SD`).
+    pub class_samples: BTreeMap<String, usize>,
+}
+
+impl SequenceFacts {
+    /// `n` sequences per user, named `<user>-s<i>` (i from 1, two digits) and holding samples of
+    /// every class: the facts of a dataset described by its counts alone (hand-written facts).
+    pub fn numbered(users: &[String], n: usize) -> Vec<SequenceFacts> {
+        users
+            .iter()
+            .flat_map(|u| {
+                (1..=n).map(move |i| SequenceFacts {
+                    id: format!("{u}-s{i:02}"),
+                    user: u.clone(),
+                    class_samples: ["SA", "LG", "SD"]
+                        .iter()
+                        .map(|c| (c.to_string(), 100))
+                        .collect(),
+                })
+            })
+            .collect()
+    }
+
+    /// Whether the sequence holds samples labelled `class`.
+    pub fn holds(&self, class: &str) -> bool {
+        self.class_samples.get(class).is_some_and(|n| *n > 0)
+    }
 }
 
 /// A checked experiment. Only [`Spec::parse`] and [`Spec::load`] make one, so every `Spec`
@@ -248,6 +368,8 @@ pub struct Spec {
     store: StorePredictions,
     /// Declared comparisons; an analysis choice, not part of any run's identity.
     compare: Vec<Comparison>,
+    /// Declared tests of the self-labelling days; an analysis choice as `compare`.
+    days_tests: Option<DaysTests>,
     /// What a cluster task of each model asks for; an execution choice, not part of any run's
     /// identity.
     resources: BTreeMap<String, Resources>,
@@ -338,6 +460,11 @@ impl Spec {
         &self.compare
     }
 
+    /// The declared tests of the self-labelling days (`days-tests:`), when there are some.
+    pub fn days_tests(&self) -> Option<&DaysTests> {
+        self.days_tests.as_ref()
+    }
+
     pub(crate) fn source(&self) -> &SourceMap {
         &self.source
     }
@@ -366,6 +493,11 @@ impl Spec {
         }
         if test.users.is_empty() {
             p.push(at.key("path"), "the test dataset has no users");
+        }
+        if let Protocol::SelfLabellingDays(d) = &self.protocol
+            && d.new_users_from_test
+        {
+            self.check_new_users(d, test, &mut p);
         }
         p.finish(&self.source)
     }
@@ -474,39 +606,68 @@ impl Spec {
                 );
             }
         }
-        if let Protocol::SelfLabellingDays(d) = &self.protocol {
+        if let Protocol::SelfLabellingDays(d) = &self.protocol
+            && !d.new_users_from_test
+        {
+            self.check_new_users(d, data, p);
+        }
+    }
+
+    /// The new users of the days protocol against the facts of the dataset they come from.
+    fn check_new_users(&self, d: &DaysProtocol, data: &DatasetFacts, p: &mut Problems) {
+        let root = FieldPath::root();
+        let users: BTreeSet<&str> = data.users.iter().map(String::as_str).collect();
+        {
             let at = root.key("protocol").key("self-labelling-days");
-            let need = d.sequences_needed();
-            let count = |u: &str| data.sequences_per_user.get(u).copied().unwrap_or(0);
+            let groups = |u: &str| d.groups_of(data, u).len();
+            let lacks = |u: &str| match d.groups {
+                DayGroups::Consecutive => format!(
+                    "user `{u}` has {} sequences; {} days × {} per day need {}",
+                    data.sequences_per_user.get(u).copied().unwrap_or(0),
+                    d.days,
+                    d.sequences_per_day,
+                    d.sequences_needed()
+                ),
+                DayGroups::StairPairs => format!(
+                    "user `{u}` has {} stair pairs (a stair-ascent and a stair-descent recording holding level walking between them); {} days need {}",
+                    groups(u),
+                    d.days,
+                    d.days
+                ),
+            };
             match &d.new_users {
                 Some(list) => {
                     for (i, u) in list.iter().enumerate() {
                         let path = at.key("new-users").index(i);
                         if !users.contains(u.as_str()) {
                             p.push(path, format!("user `{u}` is not in the dataset"));
-                        } else if count(u) < need {
-                            p.push(
-                                path,
-                                format!(
-                                    "user `{u}` has {} sequences; {} days × {} per day need {need}",
-                                    count(u),
-                                    d.days,
-                                    d.sequences_per_day
-                                ),
-                            );
+                        } else if groups(u) < d.days {
+                            p.push(path, lacks(u));
                         }
                     }
                 }
                 None => {
-                    if !users.iter().any(|u| count(u) >= need) {
-                        let most = users.iter().map(|u| count(u)).max().unwrap_or(0);
-                        p.push(
-                            at.key("days"),
-                            format!(
-                                "no user has the {need} sequences that {} days × {} per day need (the most is {most})",
-                                d.days, d.sequences_per_day
+                    if !users.iter().any(|u| groups(u) >= d.days) {
+                        let message = match d.groups {
+                            DayGroups::Consecutive => format!(
+                                "no user has the {} sequences that {} days × {} per day need (the most is {})",
+                                d.sequences_needed(),
+                                d.days,
+                                d.sequences_per_day,
+                                users
+                                    .iter()
+                                    .map(|u| data.sequences_per_user.get(*u).copied().unwrap_or(0))
+                                    .max()
+                                    .unwrap_or(0)
                             ),
-                        );
+                            DayGroups::StairPairs => format!(
+                                "no user has the {} stair pairs that {} days need (the most is {})",
+                                d.days,
+                                d.days,
+                                users.iter().map(|u| groups(u)).max().unwrap_or(0)
+                            ),
+                        };
+                        p.push(at.key("days"), message);
                     }
                 }
             }
@@ -525,9 +686,7 @@ impl Spec {
             None => data
                 .users
                 .iter()
-                .filter(|u| {
-                    data.sequences_per_user.get(*u).copied().unwrap_or(0) >= d.sequences_needed()
-                })
+                .filter(|u| d.groups_of(data, u).len() >= d.days)
                 .cloned()
                 .collect(),
         };
@@ -689,11 +848,18 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
     };
 
     let protocol = check_protocol(&raw, n, &variants, &mut p);
-    if let (Protocol::SelfLabellingDays(_), Some(_)) = (&protocol, &raw.test_dataset) {
-        p.push(
+    match (&protocol, &raw.test_dataset) {
+        (Protocol::SelfLabellingDays(d), Some(_)) if !d.new_users_from_test => p.push(
             root.key("test-dataset"),
-            "test-dataset (external validation) is for cross-validation only",
-        );
+            "a self-labelling protocol takes its new users from the test dataset only with new-users-from: test-dataset",
+        ),
+        (Protocol::SelfLabellingDays(d), None) if d.new_users_from_test => p.push(
+            root.key("protocol")
+                .key("self-labelling-days")
+                .key("new-users-from"),
+            "new-users-from: test-dataset needs a test-dataset (the recordings of the new users)",
+        ),
+        _ => {}
     }
     if let (Protocol::SelfLabellingDays(_), Some(f)) = (&protocol, &raw.folds)
         && !matches!(f, RawFolds::LeaveOneUserOut)
@@ -746,6 +912,17 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         );
     }
     let compare = compare::check(&raw.compare, &models, n, &store, &mut p);
+    let days_tests = match (&raw.days_tests, &protocol) {
+        (None, _) => None,
+        (Some(t), Protocol::SelfLabellingDays(d)) => Some(days_tests::check(t, d, &mut p)),
+        (Some(_), Protocol::CrossValidation) => {
+            p.push(
+                root.key("days-tests"),
+                "days-tests is for the self-labelling days: use compare for cross-validation",
+            );
+            None
+        }
+    };
     let mut resources = BTreeMap::new();
     for (model, r) in &raw.resources {
         let at = root.key("resources").key(model);
@@ -785,6 +962,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         protocol,
         store,
         compare,
+        days_tests,
         resources,
     })
 }
@@ -883,6 +1061,7 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
         .map(|a| match a {
             RawArm::GroundTruth => ArmKind::GroundTruth,
             RawArm::SelfLabel => ArmKind::SelfLabel,
+            RawArm::SelfLabelWalking => ArmKind::SelfLabelWalking,
             RawArm::Thresholded => ArmKind::Thresholded,
         })
         .collect();
@@ -908,6 +1087,7 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
             }
             DeltaSource::Offset(*o)
         }
+        RawDelta::Day0Validation => DeltaSource::Day0Validation,
         RawDelta::FromExperiment(name) => {
             check::identifier(
                 p,
@@ -929,6 +1109,7 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
                 1,
             ),
             lr: check::positive(p, &at.key("fine-tune-lr"), "fine-tune-lr", d.fine_tune_lr),
+            keep_last: d.fine_tune_keep == RawKeep::Last,
         },
     };
     let labels_with_model = arms.iter().any(|a| a.uses_delta());
@@ -957,8 +1138,24 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
             );
         }
     }
+    let groups = match d.groups {
+        RawGroups::Consecutive => DayGroups::Consecutive,
+        RawGroups::StairPairs => {
+            if sequences_per_day != 2 {
+                p.push(
+                    at.key("sequences-per-day"),
+                    format!(
+                        "groups: stair-pairs puts two sequences in every day (one with stair ascent, one with stair descent), got sequences-per-day = {sequences_per_day}"
+                    ),
+                );
+            }
+            DayGroups::StairPairs
+        }
+    };
     Protocol::SelfLabellingDays(DaysProtocol {
         days,
+        groups,
+        new_users_from_test: d.new_users_from == RawNewUsersFrom::TestDataset,
         sequences_per_day,
         orderings,
         new_users: d.new_users.clone(),

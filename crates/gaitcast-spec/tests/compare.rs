@@ -48,6 +48,7 @@ fn facts() -> DatasetFacts {
         fingerprint: "f".into(),
         features: vec!["left_thigh_angle".into(), "right_thigh_angle".into()],
         sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+        sequences: gaitcast_spec::SequenceFacts::numbered(&users, 6),
         users,
         min_sequence_len: 2000,
     }

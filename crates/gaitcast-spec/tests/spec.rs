@@ -2,8 +2,8 @@
 //! exact located message, sweep expansion, and run identity.
 
 use gaitcast_spec::{
-    Arm, DatasetFacts, FoldSpec, ModelSpec, PlanContext, RunPlan, RunProtocol, Spec, SpecError,
-    Update,
+    Arm, DatasetFacts, DeltaRule, FoldSpec, ModelSpec, PlanContext, RunPlan, RunProtocol,
+    SequenceFacts, Spec, SpecError, Update,
 };
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -68,6 +68,7 @@ fn synthetic() -> DatasetFacts {
         .map(String::from)
         .to_vec(),
         sequences_per_user: users.iter().map(|u| (u.clone(), 6)).collect(),
+        sequences: SequenceFacts::numbered(&users, 6),
         users,
         min_sequence_len: 2000,
     }
@@ -100,6 +101,20 @@ fn hugadb() -> DatasetFacts {
         users: counts.iter().map(|(u, _)| u.to_string()).collect(),
         min_sequence_len: 900,
         sequences_per_user: counts.iter().map(|(u, n)| (u.to_string(), *n)).collect(),
+        // As HuGaDB's files: level walking and one stair direction, ascent and descent in turn.
+        sequences: counts
+            .iter()
+            .flat_map(|(u, n)| {
+                SequenceFacts::numbered(&[u.to_string()], *n)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, mut s)| {
+                        s.class_samples
+                            .insert(if i % 2 == 0 { "SD" } else { "SA" }.to_string(), 0);
+                        s
+                    })
+            })
+            .collect(),
     }
 }
 
@@ -126,33 +141,34 @@ fn experiments_dir() -> PathBuf {
 
 // ---- the committed experiments ----------------------------------------------------------
 
-/// A documented subset (fewer new users, fewer orderings) plans the very runs of the full
-/// experiment: running the full one later recomputes none of the subset's.
+/// The HuGaDB self-labelling experiments plan their declared size: 14 new users (stair pairs:
+/// p02 has two), six orderings and two arms for the main protocol, six users and two orderings
+/// for the retraining beside it, one arm for the diagnostic one; δ is chosen in each run, so
+/// planning needs no other experiment.
 #[test]
-fn the_self_labelling_subset_plans_runs_of_the_full_experiment() {
+fn the_hugadb_self_labelling_experiments_plan_their_declared_runs() {
     let plan = |stem: &str| -> BTreeSet<_> {
         let spec = Spec::load(&experiments_dir().join(format!("{stem}.yaml")))
             .unwrap_or_else(|e| panic!("{e}"));
         let data = hugadb();
-        let ctx = PlanContext {
-            delta: Some(-23),
-            ..PlanContext::new(&data, "test-version")
-        };
-        spec.plan(&ctx)
+        spec.plan(&PlanContext::new(&data, "test-version"))
             .unwrap_or_else(|e| panic!("{e}"))
             .into_iter()
             .map(|r| r.id.to_string())
             .collect()
     };
-    let subset = plan("hugadb-self-labelling-first");
     let full = plan("hugadb-self-labelling");
-    assert_eq!(subset.len(), 12);
-    assert_eq!(full.len(), 252);
-    let missing: Vec<_> = subset.difference(&full).collect();
-    assert!(
-        missing.is_empty(),
-        "subset runs not in the full plan: {missing:?}"
-    );
+    let retrain = plan("hugadb-self-labelling-retrain");
+    let walking = plan("hugadb-self-labelling-walking");
+    assert_eq!(full.len(), 14 * 6 * 2);
+    assert_eq!(retrain.len(), 6 * 2 * 2);
+    assert_eq!(walking.len(), 14 * 6);
+    assert!(full.is_disjoint(&retrain) && full.is_disjoint(&walking));
+    let spec = load("hugadb-self-labelling");
+    let tests = spec.days_tests().expect("declared tests");
+    assert_eq!(tests.improves.len(), 2);
+    assert_eq!(tests.versus[0].days, [1, 2]);
+    assert_eq!(tests.versus[0].margin, 0.01);
 }
 
 /// The quickstart's real-data experiment plans exactly the four folds it names (the first users
@@ -263,7 +279,8 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-transformer-check",
         "hugadb-current-time-short",
         "hugadb-self-labelling",
-        "hugadb-self-labelling-first",
+        "hugadb-self-labelling-retrain",
+        "hugadb-self-labelling-walking",
         "paper-current-time",
         "paper-current-time-banded",
         "paper-self-labelling",
@@ -287,7 +304,7 @@ fn committed_experiments_plan_the_papers_run_counts() {
     assert_eq!(quick.len(), 6);
     assert!(quick.iter().any(|r| matches!(
         &r.protocol,
-        RunProtocol::SelfLabellingDays { arm: Arm::Thresholded { delta: -10, threshold }, .. }
+        RunProtocol::SelfLabellingDays { arm: Arm::Thresholded { delta: DeltaRule::Offset(-10), threshold }, .. }
             if *threshold == 0.9
     )));
     assert!(quick.iter().all(|r| matches!(
@@ -303,7 +320,7 @@ fn committed_experiments_plan_the_papers_run_counts() {
     assert!(tuned.iter().all(|r| matches!(
         r.protocol,
         RunProtocol::SelfLabellingDays {
-            update: Update::FineTune { epochs: 2, lr },
+            update: Update::FineTune { epochs: 2, lr, .. },
             ..
         } if lr == 3e-4
     )));
@@ -370,7 +387,7 @@ fn unknown_fields_are_rejected_at_their_line() {
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
-        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`, `resources`"
+        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`, `days-tests`, `resources`"
     );
     assert_eq!(
         error(&edit(
@@ -580,7 +597,25 @@ fn impossible_protocol_values() {
             "arms: [ground-truth, self-label, thresholded]",
             "arms: [ground-truth, oracle]"
         )),
-        "experiments/x.yaml:20:26: protocol.self-labelling-days.arms[1]: unknown variant `oracle`, expected one of `ground-truth`, `self-label`, `thresholded`"
+        "experiments/x.yaml:20:26: protocol.self-labelling-days.arms[1]: unknown variant `oracle`, expected one of `ground-truth`, `self-label`, `self-label-walking`, `thresholded`"
+    );
+    assert_eq!(
+        error(&days("delta: -10", "delta: yesterday")),
+        "experiments/x.yaml:22:5: protocol.self-labelling-days.delta: delta `yesterday`: expected an offset such as -10, day0-validation, or { from-experiment: <name> }"
+    );
+    assert_eq!(
+        error(
+            &days("days: 3", "days: 3\n    groups: stair-pairs")
+                .replace("sequences-per-day: 2", "sequences-per-day: 3")
+        ),
+        "experiments/x.yaml:20:5: protocol.self-labelling-days.sequences-per-day: groups: stair-pairs puts two sequences in every day (one with stair ascent, one with stair descent), got sequences-per-day = 3"
+    );
+    assert_eq!(
+        error(&days(
+            "days: 3",
+            "days: 3\n    new-users-from: test-dataset"
+        )),
+        "experiments/x.yaml:19:5: protocol.self-labelling-days.new-users-from: new-users-from: test-dataset needs a test-dataset (the recordings of the new users)"
     );
     // The forest cannot label at δ ≠ 0.
     let with_rf = format!("{BASE}{DAYS}");
@@ -641,6 +676,7 @@ fn checks_against_the_dataset() {
     // The days protocol needs users with days × sequences-per-day sequences.
     let few = DatasetFacts {
         sequences_per_user: data.users.iter().map(|u| (u.clone(), 4)).collect(),
+        sequences: SequenceFacts::numbered(&data.users, 4),
         ..synthetic()
     };
     let err = parse(&days("", ""))
@@ -1103,7 +1139,7 @@ fn fine_tuning_and_the_forest() {
     assert!(runs.iter().all(|r| matches!(
         r.protocol,
         RunProtocol::SelfLabellingDays {
-            update: Update::FineTune { epochs: 3, lr },
+            update: Update::FineTune { epochs: 3, lr, .. },
             ..
         } if lr == 3e-4
     )));
@@ -1399,4 +1435,63 @@ fn resources_are_checked_and_never_part_of_a_run_id() {
         "{e}"
     );
     assert!(e.contains("cpus must be >= 1, got 0"), "{e}");
+}
+
+#[test]
+fn declared_days_tests_name_the_protocols_arms_and_days() {
+    let tests = "days-tests:\n  improves:\n    - { arm: self-label, from: 0, to: 2 }\n  versus:\n    - { arm: self-label, against: ground-truth, days: [1, 2], margin: 0.01 }\n";
+    let spec = parse(&format!("{}{tests}", days("", ""))).expect("valid");
+    let t = spec.days_tests().expect("declared");
+    assert_eq!(t.alpha, 0.05);
+    assert_eq!(t.improves.len(), 1);
+    assert_eq!((t.improves[0].from, t.improves[0].to), (0, 2));
+    // A day the protocol does not have, an arm it does not run, a margin of zero: each said
+    // where it is written.
+    let bad = tests
+        .replace("to: 2", "to: 3")
+        .replace("against: ground-truth", "against: self-label-walking")
+        .replace("margin: 0.01", "margin: 0");
+    let err = error(&format!("{}{bad}", days("", "")));
+    for want in [
+        "days-tests.improves[0].to: day 3 is not a day of the protocol (0..3)",
+        "days-tests.versus[0].against: arm `self-label-walking` is not among the protocol's arms",
+        "days-tests.versus[0].margin: margin must be positive, got 0",
+    ] {
+        assert!(err.contains(want), "missing {want:?} in\n{err}");
+    }
+    // Cross-validation has compare: for that.
+    let cv = format!("{BASE}{tests}");
+    assert!(error(&cv).contains("days-tests is for the self-labelling days"));
+}
+
+/// The stair-pairs rule pairs the i-th ascent recording with the i-th descent one (id order),
+/// keeps pairs that hold level walking, and leaves out a user with fewer pairs than days.
+#[test]
+fn stair_pairs_group_ascent_with_descent_recordings() {
+    use gaitcast_spec::DayGroups;
+    let seq = |id: &str, classes: &[(&str, usize)]| SequenceFacts {
+        id: id.into(),
+        user: "u".into(),
+        class_samples: classes.iter().map(|(c, n)| (c.to_string(), *n)).collect(),
+    };
+    let seqs = [
+        seq("u_03", &[("LG", 100), ("SD", 50)]),
+        seq("u_01", &[("LG", 100), ("SA", 50)]),
+        seq("u_02", &[("SA", 50)]),
+        seq("u_04", &[("SD", 50)]),
+        seq("u_05", &[("LG", 10), ("SA", 40)]),
+    ];
+    let refs: Vec<&SequenceFacts> = seqs.iter().collect();
+    let groups = DayGroups::StairPairs.of(&refs, 3, 2);
+    // Ascent u_01, u_02, u_05; descent u_03, u_04: (u_01, u_03) holds LG, (u_02, u_04) holds
+    // none (stairs only, dropped); u_05 has no descent partner left.
+    assert_eq!(groups, vec![vec!["u_01".to_string(), "u_03".to_string()]]);
+    let consecutive = DayGroups::Consecutive.of(&refs, 2, 2);
+    assert_eq!(
+        consecutive,
+        vec![
+            vec!["u_01".to_string(), "u_02".to_string()],
+            vec!["u_03".to_string(), "u_04".to_string()]
+        ]
+    );
 }

@@ -101,6 +101,32 @@ pub fn describe_plan(p: &Planned) {
             gaitcast_spec::RunProtocol::SelfLabellingDays { .. }
         )
     }) {
+        if let gaitcast_spec::Protocol::SelfLabellingDays(d) = p.spec.protocol() {
+            let from = match (&p.test_dataset, d.new_users_from_test) {
+                (Some(t), true) => t,
+                _ => &p.dataset,
+            };
+            let facts = gaitcast_runner::facts(from);
+            let new = p.spec.new_users(&facts);
+            let not: Vec<&String> = facts.users.iter().filter(|u| !new.contains(u)).collect();
+            let names: Vec<&str> = not.iter().map(|u| u.as_str()).collect();
+            println!(
+                "  new users: {} of {} in {}{}",
+                new.len(),
+                facts.users.len(),
+                from.manifest.name,
+                if !not.is_empty() {
+                    format!(
+                        " (not: {}: fewer than {} {} groups, or not listed)",
+                        names.join(", "),
+                        d.days,
+                        d.groups.name()
+                    )
+                } else {
+                    String::new()
+                }
+            );
+        }
         let t = gaitcast_runner::day0::trainings(&p.runs, &p.dataset.manifest.name);
         println!(
             "  trainings: {} planned, {} with day 0 shared, {} distinct (each trained once, shared through registry/shared/)",

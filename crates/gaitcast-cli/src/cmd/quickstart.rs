@@ -211,22 +211,12 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         println!("\n==================== headline ====================");
         print!("{h}");
         if real.is_some() {
-            if h.all_shown() {
-                println!(
-                    "\nEvery effect above shows on these {} users; the reported result is the full \
-                     experiment (experiments/hugadb-current-time.yaml: 15 users, 3 seeds, about 90 min here).",
-                    h.users.len()
-                );
-            } else {
-                println!(
-                    "\nNot every effect shows on these {} users (marked above): {} users are a \
-                     small sample. The reported result is the full experiment \
-                     (experiments/hugadb-current-time.yaml: 15 users, 3 seeds, about 90 min here), \
-                     whose runs include these.",
-                    h.users.len(),
-                    h.users.len()
-                );
-            }
+            println!(
+                "\n{} The reported result is the full experiment \
+                 (experiments/hugadb-current-time.yaml: 15 users, 3 seeds, about 90 min here), \
+                 whose runs include these.",
+                h.summary()
+            );
         } else {
             println!(
                 "\nThese numbers come from generated data (HuGaDB was not found at {}): they test \

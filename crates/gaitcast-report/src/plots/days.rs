@@ -14,6 +14,7 @@ fn arm_color(arm: &str, index: usize) -> &'static str {
         "ground-truth" => "#ff7f0e",
         "self-label" => "#1f77b4",
         "thresholded" => "#2ca02c",
+        "self-label-walking" => "#9467bd",
         _ => color(index + 3),
     }
 }

@@ -17,6 +17,7 @@
 
 mod compare;
 mod confusion;
+mod days;
 mod index;
 mod offsets;
 mod quality;
@@ -130,6 +131,7 @@ pub(crate) struct ExperimentView {
     timeline: Option<TimelineInfo>,
     days_svg: Option<String>,
     day_rows: Vec<DayRow>,
+    days_view: Option<days::DaysView>,
     train_svg: Option<String>,
     n_train_runs: usize,
     suit: Option<SuitView>,
@@ -421,6 +423,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         timeline,
         days_svg,
         day_rows,
+        days_view: days::days_view(data),
         train_svg,
         n_train_runs,
         suit,
