@@ -52,7 +52,8 @@ def hodges_lehmann(d, level=0.95):
     q = int(np.argmax(cdf >= alpha / 2 * (1 - 64 * np.finfo(float).eps)))
     q = max(q, 1)
     m = len(walsh)
-    return float(np.median(walsh)), float(walsh[q - 1]), float(walsh[m - q])
+    achieved = 1 - 2 * float(pmf[:q].sum())
+    return float(np.median(walsh)), float(walsh[q - 1]), float(walsh[m - q]), achieved
 
 
 def holm(p):
@@ -105,7 +106,7 @@ def main():
         if len(d) == 0:
             continue
         r = stats.wilcoxon(d, alternative="greater", method="exact")
-        est, lo, hi = hodges_lehmann(d)
+        est, lo, hi, _ = hodges_lehmann(d)
         ps.append(r.pvalue)
         lines.append((arm, len(d), int((d > 0).sum()), r.statistic, r.pvalue, est, lo, hi))
     for (arm, n, up, w, p, est, lo, hi), ph in zip(lines, holm(np.array(ps)) if ps else []):
@@ -119,8 +120,13 @@ def main():
             if len(d) == 0:
                 continue
             r = stats.wilcoxon(d, alternative="two-sided", method="exact") if np.any(d != 0) else None
-            est, lo, hi = hodges_lehmann(d)
-            verdict = "equivalent" if -0.01 < lo and hi < 0.01 else ("differs" if r and r.pvalue < 0.05 else "neither")
+            est, lo, hi, level = hodges_lehmann(d)
+            if level < 0.95 - 1e-12:
+                verdict = "differs" if r and r.pvalue < 0.05 else f"not tested: {len(d)} users are too few for a 95 % interval"
+            elif -0.01 < lo and hi < 0.01:
+                verdict = "equivalent"
+            else:
+                verdict = "differs" if r and r.pvalue < 0.05 else "neither
             print(f"  day {day}: n = {len(d)}, mean {d.mean():+.4f}, HL {est:+.4f} [{lo:+.4f}, {hi:+.4f}], p = {r.pvalue if r else 1:.4g}: {verdict}")
     labels = query(
         f"""SELECT p.arm, p."day", p."user", p.truth, p.label, sum(p.count) AS n
@@ -157,6 +163,21 @@ def main():
     if times:
         t = times[0]
         print(f"runs done: {t['runs']}, run time {float(t['wall'] or 0):.0f} s (median {float(t['med'] or 0):.1f} s a run)")
+    span = query(
+        f"""SELECT min(r.started_at) AS first, max(r.finished_at) AS last,
+                   epoch(max(r.finished_at) - min(r.started_at)) AS wall
+            FROM experiment_runs e JOIN runs r USING (run_id) WHERE e.experiment = '{exp}' AND r.status = 'done'"""
+    )
+    if span and span[0]["wall"]:
+        print(f"wall time from the first run's start to the last run's end: {float(span[0]['wall']) / 60:.1f} min ({span[0]['first']} → {span[0]['last']})")
+    per_user = query(
+        f"""SELECT r."user", sum(r.wall_s) AS run_time, epoch(max(r.finished_at) - min(r.started_at)) AS wall
+            FROM experiment_runs e JOIN runs r USING (run_id) WHERE e.experiment = '{exp}' AND r.status = 'done'
+            GROUP BY ALL ORDER BY ALL"""
+    )
+    if per_user:
+        rt = np.array([float(r["run_time"]) for r in per_user])
+        print(f"run time per new user (its runs' seconds summed, shared trainings counted once where trained): median {np.median(rt):.0f} s, range {rt.min():.0f}–{rt.max():.0f} s over {len(rt)} users")
     if len(sys.argv) > 2:
         other = sys.argv[2]
         ocells = user_means(other)
@@ -169,7 +190,7 @@ def main():
                 if common:
                     d.append(np.mean([a[u][o] for o in common]) - np.mean([b[u][o] for o in common]))
             if d:
-                est, lo, hi = hodges_lehmann(d)
+                est, lo, hi, _ = hodges_lehmann(d)
                 print(f"  {arm:<20} n = {len(d)}, mean {np.mean(d):+.4f}, HL {est:+.4f} [{lo:+.4f}, {hi:+.4f}]")
 
 

@@ -340,9 +340,10 @@ fn downgrade_to_schema_1(root: &Path) {
             sql.push_str(&format!("DROP TABLE {};\n", kind.name));
         }
     }
+    // Schema 1 had no days or pseudo-label views (those kinds came later).
     for kind in rows::KINDS
         .iter()
-        .filter(|k| k.dir == "runs" && k.name != "days")
+        .filter(|k| k.dir == "runs" && k.name != "days" && k.name != "pseudo_labels")
     {
         sql.push_str(&format!(
             "CREATE VIEW {} AS SELECT * FROM read_parquet('{}', union_by_name = true);\n",

@@ -151,12 +151,20 @@ pub fn days_tests(tests: &DaysTests, runs: &[DayRun]) -> Vec<DaysTestResult> {
                     Alternative::TwoSided,
                 );
                 r.margin = Some(t.margin);
-                let within = match (r.hl_low, r.hl_high) {
-                    (Some(lo), Some(hi)) => Some(lo > -t.margin && hi < t.margin),
+                // Equivalence needs an interval at the 95 % level: with too few users the exact
+                // interval is the whole range at a lower level, which says nothing.
+                let within = match (r.hl_low, r.hl_high, r.hl_level) {
+                    (Some(lo), Some(hi), Some(level)) if level >= HL_LEVEL - 1e-12 => {
+                        Some(lo > -t.margin && hi < t.margin)
+                    }
                     _ => None,
                 };
                 let differs = r.p.map(|p| p < tests.alpha);
                 r.verdict = match (within, differs) {
+                    (None, Some(true)) => format!("differs (p < {})", tests.alpha),
+                    (None, _) if r.n > 0 => {
+                        format!("not tested: {} users are too few for a 95 % interval", r.n)
+                    }
                     (None, _) => "not tested".into(),
                     (Some(true), _) => format!("equivalent within ±{}", t.margin),
                     (Some(false), Some(true)) => format!("differs (p < {})", tests.alpha),
@@ -233,6 +241,24 @@ mod tests {
         // Self-label is about 0.05 below ground truth on day 2: not equivalent at ±0.01.
         assert!(r[1].hl_high.expect("interval") < -0.01);
         assert!(r[1].verdict.starts_with("differs") || r[1].verdict.starts_with("neither"));
+    }
+
+    #[test]
+    fn equivalence_is_never_claimed_from_too_few_users() {
+        // Two users a hair apart: the exact interval is the whole range at a level of 0.5.
+        let mut runs = Vec::new();
+        for (u, d) in [("u0", 0.001), ("u1", 0.002)] {
+            runs.push(run("ground-truth", 2, u, 0, 0.9));
+            runs.push(run("self-label", 2, u, 0, 0.9 - d));
+            runs.push(run("self-label", 0, u, 0, 0.8));
+        }
+        let r = days_tests(&declared(), &runs);
+        assert!(r[1].hl_level.expect("level") < 0.95);
+        assert!(
+            r[1].verdict.starts_with("not tested: 2 users"),
+            "{}",
+            r[1].verdict
+        );
     }
 
     #[test]

@@ -82,6 +82,10 @@ struct TestCells {
     /// Non-zero differences ranked.
     n: String,
     mean_diff: String,
+    /// The Hodges–Lehmann estimate of the paired difference with its exact 95 % interval
+    /// (`gaitcast_eval::hodges_lehmann`), and that interval's achieved level when it falls
+    /// short of 95 % (too few users).
+    hl: String,
     method: String,
     statistic: String,
     p: String,
@@ -97,6 +101,7 @@ impl TestCells {
             n_users,
             n: dash(),
             mean_diff,
+            hl: dash(),
             method: String::new(),
             statistic: dash(),
             p: dash(),
@@ -105,8 +110,23 @@ impl TestCells {
         }
     }
 
-    /// Fills in a test that ran; `statistic` is its statistic as shown.
-    fn ran(&mut self, t: &WilcoxonResult, statistic: String) {
+    /// Fills in a test that ran on the paired values `x − y`; `statistic` is its statistic as
+    /// shown.
+    fn ran(&mut self, t: &WilcoxonResult, statistic: String, x: &[f64], y: &[f64]) {
+        let d: Vec<f64> = x.iter().zip(y).map(|(a, b)| a - b).collect();
+        if let Ok(hl) = gaitcast_eval::hodges_lehmann(&d, super::LEVEL) {
+            let short = if hl.level < super::LEVEL - 1e-12 {
+                format!(" (level {})", fixed(hl.level, 2))
+            } else {
+                String::new()
+            };
+            self.hl = format!(
+                "{} [{}, {}]{short}",
+                fixed(hl.estimate, 3),
+                fixed(hl.low, 3),
+                fixed(hl.high, 3)
+            );
+        }
         self.n = t.n.to_string();
         self.method = method_name(t.method).to_owned();
         self.statistic = statistic;
@@ -246,7 +266,12 @@ fn declared_tests(
         ps.push(test.as_ref().ok().map(|t| t.p_value));
         let mut cells = TestCells::new(t.paired.len(), mean_diff);
         match test {
-            Ok(t) => cells.ran(&t, statistic_text(c.alternative, t.statistic)),
+            Ok(r) => cells.ran(
+                &r,
+                statistic_text(c.alternative, r.statistic),
+                &t.paired.x,
+                &t.paired.y,
+            ),
             Err(why) => cells.note = format!("{why}; counted as p = 1 in the Holm family"),
         }
         rows.push(DeclaredRow {
@@ -365,7 +390,7 @@ pub(super) fn user_table(
             };
             let mut cells = TestCells::new(pairs.len(), fixed(mean_diff, 3));
             match wilcoxon(&pairs.x, &pairs.y, &WilcoxonOptions::default()) {
-                Ok(t) => cells.ran(&t, format_rank(t.statistic)),
+                Ok(t) => cells.ran(&t, format_rank(t.statistic), &pairs.x, &pairs.y),
                 Err(e) => cells.note = e.to_string(),
             }
             exploratory.push(ExploratoryRow {
