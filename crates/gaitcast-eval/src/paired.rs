@@ -35,6 +35,33 @@ use crate::error::{EvalError, Result};
 use crate::multitest::holm;
 use crate::wilcoxon::{Alternative, WilcoxonOptions, WilcoxonResult, wilcoxon};
 
+/// Values averaged per user within each group: `(group, user, value)` rows (a user's seeds,
+/// orderings or runs) become `group → user → mean`, the user-level values every test over
+/// users starts from. Non-finite values are left out.
+pub fn user_means<K: Ord + Clone>(
+    rows: impl IntoIterator<Item = (K, String, f64)>,
+) -> BTreeMap<K, BTreeMap<String, f64>> {
+    let mut sums: BTreeMap<K, BTreeMap<String, (f64, usize)>> = BTreeMap::new();
+    for (group, user, v) in rows.into_iter().filter(|(_, _, v)| v.is_finite()) {
+        let cell = sums
+            .entry(group)
+            .or_default()
+            .entry(user)
+            .or_insert((0.0, 0));
+        cell.0 += v;
+        cell.1 += 1;
+    }
+    sums.into_iter()
+        .map(|(k, users)| {
+            let means = users
+                .into_iter()
+                .map(|(u, (s, n))| (u, s / n as f64))
+                .collect();
+            (k, means)
+        })
+        .collect()
+}
+
 /// Two models' values over the users both have one for, in the order of the users given.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Paired {
@@ -154,6 +181,20 @@ mod tests {
 
     fn names(users: &[&str]) -> Vec<String> {
         users.iter().map(|u| (*u).to_owned()).collect()
+    }
+
+    #[test]
+    fn user_means_average_each_users_runs_within_a_group_and_skip_nan() {
+        let m = user_means([
+            ("a", "u1".to_owned(), 0.8),
+            ("a", "u1".to_owned(), 0.9),
+            ("a", "u2".to_owned(), f64::NAN),
+            ("a", "u2".to_owned(), 0.7),
+            ("b", "u1".to_owned(), 0.5),
+        ]);
+        assert!((m["a"]["u1"] - 0.85).abs() < 1e-12);
+        assert_eq!(m["a"]["u2"], 0.7);
+        assert_eq!(m["b"].len(), 1);
     }
 
     #[test]

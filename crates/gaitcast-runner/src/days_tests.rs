@@ -15,28 +15,16 @@ use gaitcast_spec::days_tests::DaysTests;
 pub const HL_LEVEL: f64 = 0.95;
 
 /// `(model, arm, day) → user → mean AUROC over the user's orderings and seeds`.
-fn user_means(runs: &[DayRun]) -> BTreeMap<(String, String, i64), BTreeMap<String, f64>> {
-    let mut sums: BTreeMap<(String, String, i64), BTreeMap<String, (f64, usize)>> = BTreeMap::new();
-    for r in runs.iter().filter(|r| r.auroc.is_finite()) {
-        let cell = sums
-            .entry((r.model.clone(), r.arm.clone(), r.day))
-            .or_default()
-            .entry(r.user.clone())
-            .or_insert((0.0, 0));
-        cell.0 += r.auroc;
-        cell.1 += 1;
-    }
-    sums.into_iter()
-        .map(|(k, users)| {
-            (
-                k,
-                users
-                    .into_iter()
-                    .map(|(u, (s, n))| (u, s / n as f64))
-                    .collect(),
-            )
-        })
-        .collect()
+type UserMeans = BTreeMap<(String, String, i64), BTreeMap<String, f64>>;
+
+fn day_means(runs: &[DayRun]) -> UserMeans {
+    gaitcast_eval::user_means(runs.iter().map(|r| {
+        (
+            (r.model.clone(), r.arm.clone(), r.day),
+            r.user.clone(),
+            r.auroc,
+        )
+    }))
 }
 
 /// One test of `a − b` over users; `alternative` its direction.
@@ -104,7 +92,7 @@ fn alternative_name(a: Alternative) -> &'static str {
 /// `improves` family (Holm-adjusted together, one-sided), then each `versus` day (two-sided,
 /// with the equivalence verdict at its margin). With several models, every test is per model.
 pub fn days_tests(tests: &DaysTests, runs: &[DayRun]) -> Vec<DaysTestResult> {
-    let means = user_means(runs);
+    let means = day_means(runs);
     let mut models: Vec<&str> = runs.iter().map(|r| r.model.as_str()).collect();
     models.sort_unstable();
     models.dedup();

@@ -353,7 +353,8 @@ fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>
     )?;
     let index = |name: &str| NAMES.iter().position(|n| *n == name);
     // (arm, day) → user → counts[truth][label]
-    let mut by: BTreeMap<(String, i64), BTreeMap<String, [[i64; 4]; 4]>> = BTreeMap::new();
+    type Cells = BTreeMap<String, [[i64; 4]; 4]>;
+    let mut by: BTreeMap<(String, i64), Cells> = BTreeMap::new();
     for (arm, day, user, truth, label, count) in cells {
         let (Some(t), Some(l)) = (index(&truth), index(&label)) else {
             continue;

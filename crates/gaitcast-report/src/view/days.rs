@@ -121,24 +121,10 @@ fn label_row(l: &PseudoLabelDay) -> LabelRow {
 
 /// Per-user means over orderings and seeds: `(arm, day) → user → mean`.
 fn user_means(days: &[DayRun]) -> BTreeMap<(String, i64), BTreeMap<String, f64>> {
-    let mut sums: BTreeMap<(String, i64), BTreeMap<String, (f64, usize)>> = BTreeMap::new();
-    for r in days.iter().filter(|r| r.auroc.is_finite()) {
-        let c = sums
-            .entry((r.arm.clone(), r.day))
-            .or_default()
-            .entry(r.user.clone())
-            .or_insert((0.0, 0));
-        c.0 += r.auroc;
-        c.1 += 1;
-    }
-    sums.into_iter()
-        .map(|(k, u)| {
-            (
-                k,
-                u.into_iter().map(|(u, (s, n))| (u, s / n as f64)).collect(),
-            )
-        })
-        .collect()
+    gaitcast_eval::user_means(
+        days.iter()
+            .map(|r| ((r.arm.clone(), r.day), r.user.clone(), r.auroc)),
+    )
 }
 
 /// The view, or `None` when the experiment has no days.
