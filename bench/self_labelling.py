@@ -9,29 +9,19 @@ exact 95 % interval), how many users each arm helped, the pseudo-labels' accurac
 user, and the run times.
 
 Usage: python3 bench/self_labelling.py EXPERIMENT [OTHER_EXPERIMENT] (run from the checkout,
-with `gaitcast` on PATH or GAITCAST set to the binary). With OTHER_EXPERIMENT (for instance
+with `gaitcast` on PATH or GAITCAST set to the binary; bench/headline.py beside it). With OTHER_EXPERIMENT (for instance
 hugadb-self-labelling-retrain) it also gives the paired per-user difference EXPERIMENT − OTHER of
 day 2 per arm on the users and orderings both ran, with its Hodges–Lehmann interval.
 """
 
-import csv
-import io
-import os
-import subprocess
 import sys
 from collections import defaultdict
 
 import numpy as np
 from scipy import stats
 
-GAITCAST = os.environ.get("GAITCAST", "gaitcast")
-
-
-def query(sql):
-    out = subprocess.run(
-        [GAITCAST, "query", sql, "--format", "csv"], check=True, capture_output=True, text=True
-    ).stdout
-    return list(csv.DictReader(io.StringIO(out)))
+# The registry's SQL through `gaitcast query`, as bench/headline.py reads it.
+from headline import query
 
 
 def hodges_lehmann(d, level=0.95):
@@ -126,7 +116,7 @@ def main():
             elif -0.01 < lo and hi < 0.01:
                 verdict = "equivalent"
             else:
-                verdict = "differs" if r and r.pvalue < 0.05 else "neither
+                verdict = "differs" if r and r.pvalue < 0.05 else "neither"
             print(f"  day {day}: n = {len(d)}, mean {d.mean():+.4f}, HL {est:+.4f} [{lo:+.4f}, {hi:+.4f}], p = {r.pvalue if r else 1:.4g}: {verdict}")
     labels = query(
         f"""SELECT p.arm, p."day", p."user", p.truth, p.label, sum(p.count) AS n
@@ -163,15 +153,19 @@ def main():
     if times:
         t = times[0]
         print(f"runs done: {t['runs']}, run time {float(t['wall'] or 0):.0f} s (median {float(t['med'] or 0):.1f} s a run)")
+    # Timestamp arithmetic needs DuckDB's ICU extension, which the registry does not load:
+    # the span is computed here from the first start and the last end.
     span = query(
-        f"""SELECT min(r.started_at) AS first, max(r.finished_at) AS last,
-                   epoch(max(r.finished_at) - min(r.started_at)) AS wall
+        f"""SELECT min(r.started_at) AS first, max(r.finished_at) AS last
             FROM experiment_runs e JOIN runs r USING (run_id) WHERE e.experiment = '{exp}' AND r.status = 'done'"""
     )
-    if span and span[0]["wall"]:
-        print(f"wall time from the first run's start to the last run's end: {float(span[0]['wall']) / 60:.1f} min ({span[0]['first']} → {span[0]['last']})")
+    if span and span[0]["first"]:
+        from datetime import datetime
+
+        first, last = (datetime.fromisoformat(span[0][k].replace("Z", "+00:00")) for k in ("first", "last"))
+        print(f"wall time from the first run's start to the last run's end: {(last - first).total_seconds() / 60:.1f} min ({span[0]['first']} → {span[0]['last']})")
     per_user = query(
-        f"""SELECT r."user", sum(r.wall_s) AS run_time, epoch(max(r.finished_at) - min(r.started_at)) AS wall
+        f"""SELECT r."user", sum(r.wall_s) AS run_time
             FROM experiment_runs e JOIN runs r USING (run_id) WHERE e.experiment = '{exp}' AND r.status = 'done'
             GROUP BY ALL ORDER BY ALL"""
     )
