@@ -266,6 +266,7 @@ pub fn day_trainings(
             // day-0 model, whose key is in `day0`).
             let labels = match arm {
                 Arm::GroundTruth => Json::from("truth"),
+                Arm::Unlabelled => Json::from("none"),
                 Arm::SelfLabel { delta } => {
                     json!({ "model": previous, "delta": delta.to_json() })
                 }

@@ -635,6 +635,7 @@ pub(crate) fn day_labels(
     };
     let (threshold, walking_only) = match arm {
         Arm::GroundTruth => return Ok(tally(seq.labels.clone())),
+        Arm::Unlabelled => return Ok(tally(vec![Label::Excluded; seq.len()])),
         Arm::SelfLabel { .. } => (None, false),
         Arm::SelfLabelWalking { .. } => (None, true),
         Arm::Thresholded { threshold, .. } => (Some(*threshold), false),

@@ -579,6 +579,7 @@ fn the_hugadb_self_labelling_experiments_train_each_day0_once_per_new_user() {
     for name in [
         "paper-self-labelling",
         "hugadb-self-labelling",
+        "hugadb-self-labelling-control",
         "hugadb-self-labelling-retrain",
         "hugadb-self-labelling-walking",
     ] {
@@ -1257,4 +1258,42 @@ fn the_diagnostic_arm_trains_on_exactly_the_ground_truth_arms_samples() {
             assert_eq!(walking[t][l], sl[t][l], "truth {t} label {l}");
         }
     }
+}
+
+/// The control arm adds the day's sequences without a single label: its later days train on the
+/// other users alone (no pseudo-label cell but `label = none`), and it shares day 0 with the
+/// other arms.
+#[test]
+fn the_control_arm_adds_no_label_of_the_new_user() {
+    let seqs = generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data");
+    let yaml = spec_yaml(FINE_TUNE).replace(
+        "arms: [ground-truth, self-label]",
+        "arms: [ground-truth, unlabelled]",
+    );
+    let spec = Spec::parse(&yaml, "experiments/days.yaml").expect("valid spec");
+    let plans = spec
+        .plan(&PlanContext::new(&facts(&seqs), "test"))
+        .expect("plans");
+    let data = RunData {
+        dataset: "synthetic",
+        seqs: &seqs,
+        test: None,
+        eval_start: 0,
+    };
+    let gt = execute(&plans[0], &data, &mut |_| {}).expect("runs").0;
+    let control = execute(&plans[1], &data, &mut |_| {}).expect("runs").0;
+    assert!(
+        control
+            .pseudo_labels
+            .iter()
+            .all(|c| c.label == "none" || c.count == 0)
+    );
+    assert!(control.pseudo_labels.iter().any(|c| c.count > 0));
+    assert_eq!(gt.days[0].auroc, control.days[0].auroc, "one day 0");
+    assert_eq!(control.days[1].pseudo_label_coverage, Some(0.0));
+    assert!(!plans[1].config_text().contains(r#""delta":"#));
 }

@@ -88,6 +88,7 @@ fn arm_named(name: &str) -> Option<ArmKind> {
         ArmKind::GroundTruth,
         ArmKind::SelfLabel,
         ArmKind::SelfLabelWalking,
+        ArmKind::Unlabelled,
         ArmKind::Thresholded,
     ]
     .into_iter()
@@ -117,7 +118,7 @@ pub(crate) fn check(raw: &RawDaysTests, days: &DaysProtocol, p: &mut Problems) -
                 p.push(
                     path,
                     format!(
-                        "unknown arm `{name}` (ground-truth, self-label, self-label-walking, thresholded)"
+                        "unknown arm `{name}` (ground-truth, self-label, self-label-walking, unlabelled, thresholded)"
                     ),
                 );
                 None

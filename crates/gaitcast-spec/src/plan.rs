@@ -173,6 +173,8 @@ pub enum Arm {
     SelfLabelWalking {
         delta: DeltaRule,
     },
+    /// Control: the day's sequences added without any label.
+    Unlabelled,
     Thresholded {
         delta: DeltaRule,
         threshold: f64,
@@ -186,6 +188,7 @@ impl Arm {
             Arm::GroundTruth => ArmKind::GroundTruth,
             Arm::SelfLabel { .. } => ArmKind::SelfLabel,
             Arm::SelfLabelWalking { .. } => ArmKind::SelfLabelWalking,
+            Arm::Unlabelled => ArmKind::Unlabelled,
             Arm::Thresholded { .. } => ArmKind::Thresholded,
         }
     }
@@ -193,7 +196,7 @@ impl Arm {
     /// The δ rule of an arm that labels with a model.
     pub fn delta(&self) -> Option<DeltaRule> {
         match self {
-            Arm::GroundTruth => None,
+            Arm::GroundTruth | Arm::Unlabelled => None,
             Arm::SelfLabel { delta }
             | Arm::SelfLabelWalking { delta }
             | Arm::Thresholded { delta, .. } => Some(*delta),
@@ -514,6 +517,7 @@ impl Spec {
                                 ArmKind::GroundTruth => Arm::GroundTruth,
                                 ArmKind::SelfLabel => Arm::SelfLabel { delta },
                                 ArmKind::SelfLabelWalking => Arm::SelfLabelWalking { delta },
+                                ArmKind::Unlabelled => Arm::Unlabelled,
                                 ArmKind::Thresholded => Arm::Thresholded {
                                     delta,
                                     threshold: d.threshold,

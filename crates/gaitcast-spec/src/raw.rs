@@ -184,6 +184,7 @@ pub(crate) enum RawArm {
     GroundTruth,
     SelfLabel,
     SelfLabelWalking,
+    Unlabelled,
     Thresholded,
 }
 

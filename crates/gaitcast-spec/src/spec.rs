@@ -107,6 +107,10 @@ pub enum ArmKind {
     /// Diagnostic: as `SelfLabel`, but only on the samples the ground-truth arm trains on (those
     /// with a walking label), so that label quality and sample choice can be told apart.
     SelfLabelWalking,
+    /// Control: adds the day's sequences without any label, so a day trains (or fine-tunes) on
+    /// the other users alone, as long as the other arms: what a later day gains without the
+    /// new user's data.
+    Unlabelled,
     /// As `SelfLabel`, keeping only samples whose pseudo-label probability is >= threshold.
     Thresholded,
 }
@@ -118,13 +122,14 @@ impl ArmKind {
             ArmKind::GroundTruth => "ground-truth",
             ArmKind::SelfLabel => "self-label",
             ArmKind::SelfLabelWalking => "self-label-walking",
+            ArmKind::Unlabelled => "unlabelled",
             ArmKind::Thresholded => "thresholded",
         }
     }
 
     /// Whether the arm labels with the model at δ.
     pub fn uses_delta(self) -> bool {
-        !matches!(self, ArmKind::GroundTruth)
+        !matches!(self, ArmKind::GroundTruth | ArmKind::Unlabelled)
     }
 }
 
@@ -1062,6 +1067,7 @@ fn check_protocol(raw: &RawSpec, n: i64, variants: &[Variant], p: &mut Problems)
             RawArm::GroundTruth => ArmKind::GroundTruth,
             RawArm::SelfLabel => ArmKind::SelfLabel,
             RawArm::SelfLabelWalking => ArmKind::SelfLabelWalking,
+            RawArm::Unlabelled => ArmKind::Unlabelled,
             RawArm::Thresholded => ArmKind::Thresholded,
         })
         .collect();

@@ -279,6 +279,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "hugadb-transformer-check",
         "hugadb-current-time-short",
         "hugadb-self-labelling",
+        "hugadb-self-labelling-control",
         "hugadb-self-labelling-retrain",
         "hugadb-self-labelling-walking",
         "paper-current-time",
@@ -597,7 +598,7 @@ fn impossible_protocol_values() {
             "arms: [ground-truth, self-label, thresholded]",
             "arms: [ground-truth, oracle]"
         )),
-        "experiments/x.yaml:20:26: protocol.self-labelling-days.arms[1]: unknown variant `oracle`, expected one of `ground-truth`, `self-label`, `self-label-walking`, `thresholded`"
+        "experiments/x.yaml:20:26: protocol.self-labelling-days.arms[1]: unknown variant `oracle`, expected one of `ground-truth`, `self-label`, `self-label-walking`, `unlabelled`, `thresholded`"
     );
     assert_eq!(
         error(&days("delta: -10", "delta: yesterday")),

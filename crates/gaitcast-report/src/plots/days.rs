@@ -15,6 +15,7 @@ fn arm_color(arm: &str, index: usize) -> &'static str {
         "self-label" => "#1f77b4",
         "thresholded" => "#2ca02c",
         "self-label-walking" => "#9467bd",
+        "unlabelled" => "#7f7f7f",
         _ => color(index + 3),
     }
 }
