@@ -101,6 +101,23 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
         };
         let page = gaitcast_report::write_report(&dir, &html)?;
         println!("report: {}", page.display());
+        // The declared tests of the days, as the page shows them: the answer at a glance.
+        for t in &data.days_tests {
+            let num = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:+.4}"));
+            let p = t.p.map_or("—".to_string(), |p| format!("{p:.2e}"));
+            println!(
+                "  {}: n = {}, {} higher, HL {} [{}, {}], p = {p}{}: {}",
+                t.label,
+                t.n,
+                t.a_higher,
+                num(t.hl_estimate),
+                num(t.hl_low),
+                num(t.hl_high),
+                t.p_holm
+                    .map_or(String::new(), |h| format!(" (Holm {h:.2e})")),
+                t.verdict
+            );
+        }
         entries.push(index_entry(&data));
         pages.push(page);
         if let Some(sweep) = gather_sweep(&ws, &reg, name)? {
