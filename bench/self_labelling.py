@@ -184,8 +184,13 @@ def main():
                 if common:
                     d.append(np.mean([a[u][o] for o in common]) - np.mean([b[u][o] for o in common]))
             if d:
-                est, lo, hi, _ = hodges_lehmann(d)
-                print(f"  {arm:<20} n = {len(d)}, mean {np.mean(d):+.4f}, HL {est:+.4f} [{lo:+.4f}, {hi:+.4f}]")
+                est, lo, hi, level = hodges_lehmann(d)
+                # The margin hugadb-self-labelling-retrain.yaml declares for this difference.
+                inside = level >= 0.95 - 1e-12 and -0.02 < lo and hi < 0.02
+                print(
+                    f"  {arm:<20} n = {len(d)}, mean {np.mean(d):+.4f}, HL {est:+.4f} [{lo:+.4f}, {hi:+.4f}] "
+                    f"(level {level:.3f}): {'inside' if inside else 'not inside'} ±0.02"
+                )
 
 
 if __name__ == "__main__":
