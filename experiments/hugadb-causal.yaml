@@ -13,8 +13,12 @@
 # recordings, leave-one-user-out over all 15 users, three seeds (per-user values are averaged
 # over the seeds before any mean, interval or test; the seed spread is shown beside them).
 #
-# The TCN's recipe was fixed before any result of it was seen, from what makes early stopping
-# represent the people a model will meet, and steered by no test user's score (nothing was tuned):
+# The TCN's recipe was chosen after results on these users' test folds were seen (post hoc, so
+# every comparison of it here is exploratory): a 6-epoch TCN lost to the RF on the
+# leave-one-user-out test users (0.864 vs 0.881, p = 0.037); the recipe then became 20 epochs,
+# and the validation share and the minimum epoch count below were added after those runs were
+# seen. `compare: tcn > rf` was added after p = 0.015 was known. The RF was never tuned. The
+# recipe, and why each part makes early stopping represent the people a model will meet:
 # - validation: 20 % of every training user's sequences (at least one each), drawn per user by
 #   the seed, the validation loss averaged per user. One whole drawn user (the earlier
 #   `val-users: 1`) let an unusual user (p03, amplified gyroscope) stop every fold at epoch 2.
