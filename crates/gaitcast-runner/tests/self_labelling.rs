@@ -1111,6 +1111,24 @@ fn a_finished_cross_validation_run_stands_in_for_day0_and_changes_no_row() {
 
 // --- δ from the day-0 validation, the diagnostic arm, the labels' record -----------------------
 
+/// Three synthetic users (u01 the new user of `spec_yaml`).
+fn three_users() -> Vec<Sequence> {
+    generate(&SynthConfig {
+        users: 3,
+        ..SynthConfig::default()
+    })
+    .expect("synthetic data")
+}
+
+fn synthetic_data(seqs: &[Sequence]) -> RunData<'_> {
+    RunData {
+        dataset: "synthetic",
+        seqs,
+        test: None,
+        eval_start: 0,
+    }
+}
+
 fn day0_delta_spec(arms: &str, update: &str) -> String {
     spec_yaml(update)
         .replace("delta: -5", "delta: day0-validation")
@@ -1122,11 +1140,7 @@ fn day0_delta_spec(arms: &str, update: &str) -> String {
 /// shifted, its labels rotated), since no model that chooses it read them.
 #[test]
 fn delta_from_the_day0_validation_never_reads_the_new_user() {
-    let seqs = generate(&SynthConfig {
-        users: 3,
-        ..SynthConfig::default()
-    })
-    .expect("synthetic data");
+    let seqs = three_users();
     let mut changed = seqs.clone();
     for s in changed.iter_mut().filter(|s| s.user.as_str() == "u01") {
         for v in s.columns.iter_mut().flatten() {
@@ -1151,12 +1165,7 @@ fn delta_from_the_day0_validation_never_reads_the_new_user() {
                 .config_text()
                 .contains(r#""delta":"day0-validation""#)
         );
-        let data = RunData {
-            dataset: "synthetic",
-            seqs,
-            test: None,
-            eval_start: 0,
-        };
+        let data = synthetic_data(seqs);
         let mut said = Vec::new();
         let (r, _) = execute(&plans[0], &data, &mut |m| said.push(m.to_string())).expect("runs");
         assert!(
@@ -1180,11 +1189,7 @@ fn delta_from_the_day0_validation_never_reads_the_new_user() {
 /// The `pseudo_labels` cells count every added sample once.
 #[test]
 fn the_diagnostic_arm_trains_on_exactly_the_ground_truth_arms_samples() {
-    let mut seqs = generate(&SynthConfig {
-        users: 3,
-        ..SynthConfig::default()
-    })
-    .expect("synthetic data");
+    let mut seqs = three_users();
     // Some samples without a walking label (standing) in the new user's sequences.
     for s in seqs.iter_mut().filter(|s| s.user.as_str() == "u01") {
         for l in s.labels.iter_mut().skip(40).step_by(7) {
@@ -1200,12 +1205,7 @@ fn the_diagnostic_arm_trains_on_exactly_the_ground_truth_arms_samples() {
         .plan(&PlanContext::new(&facts(&seqs), "test"))
         .expect("plans");
     assert_eq!(plans.len(), 3);
-    let data = RunData {
-        dataset: "synthetic",
-        seqs: &seqs,
-        test: None,
-        eval_start: 0,
-    };
+    let data = synthetic_data(&seqs);
     let results: Vec<RunResults> = plans
         .iter()
         .map(|p| execute(p, &data, &mut |_| {}).expect("runs").0)
@@ -1265,11 +1265,7 @@ fn the_diagnostic_arm_trains_on_exactly_the_ground_truth_arms_samples() {
 /// other arms.
 #[test]
 fn the_control_arm_adds_no_label_of_the_new_user() {
-    let seqs = generate(&SynthConfig {
-        users: 3,
-        ..SynthConfig::default()
-    })
-    .expect("synthetic data");
+    let seqs = three_users();
     let yaml = spec_yaml(FINE_TUNE).replace(
         "arms: [ground-truth, self-label]",
         "arms: [ground-truth, unlabelled]",
@@ -1278,12 +1274,7 @@ fn the_control_arm_adds_no_label_of_the_new_user() {
     let plans = spec
         .plan(&PlanContext::new(&facts(&seqs), "test"))
         .expect("plans");
-    let data = RunData {
-        dataset: "synthetic",
-        seqs: &seqs,
-        test: None,
-        eval_start: 0,
-    };
+    let data = synthetic_data(&seqs);
     let gt = execute(&plans[0], &data, &mut |_| {}).expect("runs").0;
     let control = execute(&plans[1], &data, &mut |_| {}).expect("runs").0;
     assert!(
