@@ -76,8 +76,13 @@
 //! - `confusion(run_id, dataset, "user", "offset", truth, predicted, count)`.
 //! - `train_log(run_id, epoch, train_loss, val_loss, val_auroc, seconds)`.
 //! - `days(run_id, experiment, model, "user", arm, ordering, "day", added_sequences,
-//!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n, n_classes)`: one row per day of a
-//!   self-labelling run (day 0 trains on the other users only).
+//!   pseudo_label_accuracy, pseudo_label_coverage, auroc, n, n_classes, delta,
+//!   pseudo_label_without_truth, sequences)`: one row per day of a self-labelling run (day 0
+//!   trains on the other users only); `delta` is the δ its arm labelled at, `sequences` the
+//!   day's test sequences.
+//! - `pseudo_labels(run_id, experiment, model, "user", arm, ordering, "day", truth, label,
+//!   count)`: per day, the labels an arm added against the truth, one row per cell (`none`: no
+//!   walking label in the truth, or no label given).
 //! - `fits(run_id, experiment, model, "day", epochs_run, best_epoch, train_loss, chance_loss,
 //!   val_loss, val_auroc, val_sequences, val_users, validation, learned, reasons)`: one row per
 //!   model a run trained (day 0 for cross-validation): the kept epoch, its training loss
