@@ -98,6 +98,12 @@ impl RegistryLayout {
         self.root.join(Self::EXPERIMENTS_DIR)
     }
 
+    /// The append-only history of one experiment's versions (`experiments/<name>.history.jsonl`):
+    /// every distinct spec the registry was given under that name, with when.
+    pub fn experiment_history(&self, name: &str) -> PathBuf {
+        self.experiments().join(format!("{name}.history.jsonl"))
+    }
+
     /// The folder of run folders.
     pub fn runs(&self) -> PathBuf {
         self.root.join(Self::RUNS_DIR)

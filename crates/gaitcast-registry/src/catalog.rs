@@ -70,6 +70,15 @@ CREATE TABLE IF NOT EXISTS experiments (
     spec_yaml VARCHAR,
     added_at TIMESTAMPTZ
 );
+CREATE TABLE IF NOT EXISTS experiment_versions (
+    experiment VARCHAR NOT NULL,
+    version BIGINT NOT NULL,
+    spec_sha256 VARCHAR NOT NULL,
+    recorded_at TIMESTAMPTZ,
+    spec_path VARCHAR,
+    spec_yaml VARCHAR NOT NULL,
+    PRIMARY KEY (experiment, version)
+);
 CREATE TABLE IF NOT EXISTS experiment_runs (
     experiment VARCHAR NOT NULL,
     run_id VARCHAR NOT NULL,
@@ -636,6 +645,30 @@ pub(crate) fn set_experiment_runs(
             .map_err(db_error(db, what()))?;
     }
     appender.flush().map_err(db_error(db, what()))
+}
+
+/// Inserts one version of an experiment's history (never replaced: the key is new).
+pub(crate) fn insert_experiment_version(
+    conn: &Connection,
+    db: &Path,
+    v: &crate::history::ExperimentVersion,
+) -> Result<()> {
+    conn.execute(
+        "INSERT OR IGNORE INTO experiment_versions VALUES (?, ?, ?, CAST(? AS TIMESTAMPTZ), ?, ?)",
+        params![
+            v.experiment,
+            v.version,
+            v.spec_sha256,
+            v.recorded_at,
+            v.spec_path,
+            v.spec_yaml
+        ],
+    )
+    .map_err(db_error(
+        db,
+        format!("record version {} of {:?}", v.version, v.experiment),
+    ))?;
+    Ok(())
 }
 
 /// Inserts or replaces an experiment row.

@@ -156,6 +156,17 @@ pub enum RegistryError {
         source: serde_json::Error,
     },
 
+    /// A line of an experiment's history (`experiments/<name>.history.jsonl`) that does not
+    /// parse (other than a torn last line, which is left out).
+    #[error("{path}: line {line} is not an experiment version: {source}")]
+    History {
+        path: PathBuf,
+        /// The 1-based line number.
+        line: usize,
+        #[source]
+        source: serde_json::Error,
+    },
+
     /// An id or name (run, model, experiment, device) that is not a safe path segment.
     #[error("{what} {value:?}: {reason}")]
     InvalidId {

@@ -217,6 +217,14 @@ impl Registry {
             &folder.join(format!("{name}.json")),
             sidecar.as_bytes(),
         )?;
+        // The history first: appended (never rewritten) when the spec text is new, so a spec
+        // replaced below stays on record with the time it was first given.
+        let history = RegistryLayout::new(&self.root).experiment_history(name);
+        if let Some(version) =
+            crate::history::append_if_new(&history, name, Some(&spec_path), yaml, &added_at)?
+        {
+            catalog::insert_experiment_version(&self.conn, &self.db, &version)?;
+        }
         catalog::upsert_experiment(
             &self.conn,
             &self.db,
@@ -412,6 +420,10 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
             .as_ref()
             .and_then(|sidecar| sidecar.added_at.as_deref());
         catalog::upsert_experiment(conn, db, &name, spec_path, Some(&yaml), added_at)?;
+        let history = RegistryLayout::new(root).experiment_history(&name);
+        for version in crate::history::read(&history)? {
+            catalog::insert_experiment_version(conn, db, &version)?;
+        }
         if let Some(sidecar) = &sidecar {
             catalog::set_experiment_runs(conn, db, &name, &sidecar.runs)?;
         }

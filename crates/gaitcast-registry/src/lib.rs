@@ -80,6 +80,9 @@
 //!   pseudo_label_without_truth, sequences)`: one row per day of a self-labelling run (day 0
 //!   trains on the other users only); `delta` is the δ its arm labelled at, `sequences` the
 //!   day's test sequences.
+//! - `experiment_versions(experiment, version, spec_sha256, recorded_at, spec_path, spec_yaml)`:
+//!   every distinct spec text recorded under an experiment's name, oldest first, never
+//!   rewritten (the `experiments` row is only the current one).
 //! - `pseudo_labels(run_id, experiment, model, "user", arm, ordering, "day", truth, label,
 //!   count)`: per day, the labels an arm added against the truth, one row per cell (`none`: no
 //!   walking label in the truth, or no label given).
@@ -229,6 +232,7 @@
 mod catalog;
 mod deploy;
 mod error;
+pub mod history;
 mod ids;
 mod index;
 mod ingest;
@@ -245,6 +249,7 @@ pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory, append_deployme
 pub use error::{RegistryError, Result};
 pub use gaitcast_layout::RegistryLayout;
 pub use gaitcast_layout::now_rfc3339;
+pub use history::ExperimentVersion;
 pub use ids::{DeviceName, ExperimentName, IdArg, ModelId, RunId};
 pub use index::{IndexReport, SkippedRun};
 pub use open::{Access, Registry};

@@ -12,6 +12,7 @@ use crate::ids::{ExperimentName, IdArg, ModelId, RunId};
 use crate::open::Registry;
 use crate::record::{Arm, RunRecord, RunStatus};
 use crate::result::{QueryResult, Value};
+use gaitcast_layout::RegistryLayout;
 
 /// A run as the catalog knows it: its `run.json` and where its folder is now.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,6 +72,16 @@ impl Registry {
             spec_yaml: text(&row[2]),
             added_at: text(&row[3]),
         }))
+    }
+
+    /// Every recorded version of an experiment's spec, oldest first, from its append-only
+    /// history file (the `experiment_versions` table is its copy).
+    pub fn experiment_versions(
+        &self,
+        name: impl IdArg<ExperimentName>,
+    ) -> Result<Vec<crate::history::ExperimentVersion>> {
+        let name = name.into_id()?;
+        crate::history::read(&RegistryLayout::new(&self.root).experiment_history(name.as_str()))
     }
 
     /// Runs one read-only SQL statement (`SELECT`, `WITH`, `FROM`, `DESCRIBE`, `SHOW`,
