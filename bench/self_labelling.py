@@ -162,8 +162,8 @@ def main():
     if span and span[0]["first"]:
         from datetime import datetime
 
-        first, last = (datetime.fromisoformat(span[0][k].replace("Z", "+00:00")) for k in ("first", "last"))
-        print(f"wall time from the first run's start to the last run's end: {(last - first).total_seconds() / 60:.1f} min ({span[0]['first']} → {span[0]['last']})")
+        t0, t1 = (datetime.fromisoformat(span[0][k].replace("Z", "+00:00")) for k in ("first", "last"))
+        print(f"wall time from the first run's start to the last run's end: {(t1 - t0).total_seconds() / 60:.1f} min ({span[0]['first']} → {span[0]['last']})")
     per_user = query(
         f"""SELECT r."user", sum(r.wall_s) AS run_time
             FROM experiment_runs e JOIN runs r USING (run_id) WHERE e.experiment = '{exp}' AND r.status = 'done'
