@@ -549,7 +549,20 @@ pub(crate) fn permutation(n: usize, mut index: usize) -> Vec<usize> {
 pub(crate) struct LabelCells(pub [[i64; 4]; 4]);
 
 impl LabelCells {
-    fn add(&mut self, other: &LabelCells) {
+    /// The names of the truth and label indices, as `pseudo_labels` spells them.
+    pub const NAMES: [&'static str; 4] = ["SA", "LG", "SD", "none"];
+
+    /// The index of a `pseudo_labels` truth or label name.
+    pub fn index_of(name: &str) -> Option<usize> {
+        Self::NAMES.iter().position(|n| *n == name)
+    }
+
+    /// The number of samples counted.
+    pub fn total(&self) -> i64 {
+        self.0.iter().flatten().sum()
+    }
+
+    pub fn add(&mut self, other: &LabelCells) {
         for (row, add) in self.0.iter_mut().zip(other.0) {
             for (c, a) in row.iter_mut().zip(add) {
                 *c += a;
@@ -574,8 +587,7 @@ impl LabelCells {
 
     /// The share of the samples that received a label.
     pub fn coverage(&self) -> f64 {
-        let all: i64 = self.0.iter().flatten().sum();
-        self.labelled(0..4) as f64 / all.max(1) as f64
+        self.labelled(0..4) as f64 / self.total().max(1) as f64
     }
 
     /// The share of the labelled samples that have no walking label (standing, turning, …).
@@ -587,7 +599,6 @@ impl LabelCells {
     /// The cells as `pseudo_labels` rows: truth and label by class name, `none` for no walking
     /// label and for no label.
     fn rows(&self, user: &str, arm: &str, ordering: usize, day: usize) -> Vec<PseudoLabelRow> {
-        const NAMES: [&str; 4] = ["SA", "LG", "SD", "none"];
         let mut out = Vec::with_capacity(16);
         for (t, row) in self.0.iter().enumerate() {
             for (l, &count) in row.iter().enumerate() {
@@ -596,8 +607,8 @@ impl LabelCells {
                     arm: arm.to_string(),
                     ordering: ordering as i32,
                     day: day as i32,
-                    truth: NAMES[t].to_string(),
-                    label: NAMES[l].to_string(),
+                    truth: Self::NAMES[t].to_string(),
+                    label: Self::NAMES[l].to_string(),
                     count,
                 });
             }
@@ -612,16 +623,16 @@ pub(crate) struct DayLabels {
     pub cells: LabelCells,
 }
 
-/// The labels a day adds for `seq`, by arm: the truth (walking-labelled samples only), or the
-/// previous model's estimates at δ (every step `k` labels sample `k + δ`, so the last |δ|
-/// samples stay unlabelled), optionally only where the estimate is confident
+/// The labels a day adds for `est.seq`, by arm: the truth (walking-labelled samples only), or
+/// the estimates `est` of the model that tested it at δ (every step `k` labels sample `k + δ`,
+/// so the last |δ| samples stay unlabelled), optionally only where the estimate is confident
 /// (`thresholded`) or only where the truth has a walking label (`self-label-walking`).
 pub(crate) fn day_labels(
-    seq: &Sequence,
-    previous: &Predictor,
+    est: &Estimates<'_>,
     arm: &Arm,
     delta: i64,
 ) -> Result<DayLabels, RunnerError> {
+    let seq = est.seq;
     let index = |l: &Label| match l {
         Label::Class(c) => c.index(),
         Label::Excluded => 3,
@@ -640,7 +651,6 @@ pub(crate) fn day_labels(
         Arm::SelfLabelWalking { .. } => (None, true),
         Arm::Thresholded { threshold, .. } => (Some(*threshold), false),
     };
-    let est = Estimates::of(previous, seq)?;
     let (w, shift) = match est.index_of(delta as i32) {
         Some(w) => (w, delta),
         None => (est.index_of(0).unwrap_or(0), 0),
@@ -954,17 +964,20 @@ fn self_labelling(
                 .pseudo_labels
                 .extend(q.rows(new_user, arm_name, ordering, day));
         }
-        // Today's test sequences join tomorrow's training set, labelled by today's model.
-        let mut cells = LabelCells::default();
-        for s in test {
-            let made = day_labels(s, &fitted, arm, delta.unwrap_or(0))?;
-            cells.add(&made.cells);
-            added.push(Sequence {
-                labels: made.labels,
-                ..(*s).clone()
-            });
+        // Today's test sequences join tomorrow's training set, labelled from the estimates that
+        // scored them (no later day: nothing to label).
+        if day + 1 < days {
+            let mut cells = LabelCells::default();
+            for e in &est {
+                let made = day_labels(e, arm, delta.unwrap_or(0))?;
+                cells.add(&made.cells);
+                added.push(Sequence {
+                    labels: made.labels,
+                    ..e.seq.clone()
+                });
+            }
+            quality = Some(cells);
         }
-        quality = Some(cells);
         last = Some(fitted);
     }
     let fitted = last

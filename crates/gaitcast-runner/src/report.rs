@@ -3,6 +3,7 @@
 //! probabilities. The renderer (gaitcast-report) never sees DuckDB.
 
 use crate::error::RunnerError;
+use crate::execute::LabelCells;
 use crate::runner::Workspace;
 use gaitcast_data::{Dataset, Label};
 use gaitcast_registry::{QueryResult, Registry, Value};
@@ -332,7 +333,6 @@ pub fn gather(
 
 /// What each arm added per day, from the `pseudo_labels` rows of the experiment's done runs.
 fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>, RunnerError> {
-    const NAMES: [&str; 4] = ["SA", "LG", "SD", "none"];
     let cells: Vec<(String, i64, String, String, String, i64)> = rows(
         reg,
         "SELECT p.arm, p.\"day\", p.\"user\", p.truth, p.label, sum(p.count)::BIGINT \
@@ -351,38 +351,23 @@ fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>
             ))
         },
     )?;
-    let index = |name: &str| NAMES.iter().position(|n| *n == name);
-    // (arm, day) → user → counts[truth][label]
-    type Cells = BTreeMap<String, [[i64; 4]; 4]>;
-    let mut by: BTreeMap<(String, i64), Cells> = BTreeMap::new();
+    // (arm, day) → user → the cells of the labels added to that user's runs
+    let mut by: BTreeMap<(String, i64), BTreeMap<String, LabelCells>> = BTreeMap::new();
     for (arm, day, user, truth, label, count) in cells {
-        let (Some(t), Some(l)) = (index(&truth), index(&label)) else {
+        let (Some(t), Some(l)) = (LabelCells::index_of(&truth), LabelCells::index_of(&label))
+        else {
             continue;
         };
-        by.entry((arm, day))
-            .or_default()
-            .entry(user)
-            .or_insert([[0; 4]; 4])[t][l] += count;
+        by.entry((arm, day)).or_default().entry(user).or_default().0[t][l] += count;
     }
     let mut out = Vec::new();
     for ((arm, day), users) in by {
-        let mut total = [[0i64; 4]; 4];
-        let mut accuracies = Vec::new();
+        let mut total = LabelCells::default();
         for c in users.values() {
-            for (t, row) in c.iter().enumerate() {
-                for (l, v) in row.iter().enumerate() {
-                    total[t][l] += v;
-                }
-            }
-            let scored: i64 = (0..3).map(|t| c[t][..3].iter().sum::<i64>()).sum();
-            if scored > 0 {
-                accuracies.push((0..3).map(|k| c[k][k]).sum::<i64>() as f64 / scored as f64);
-            }
+            total.add(c);
         }
-        let labelled: i64 = total.iter().map(|r| r[..3].iter().sum::<i64>()).sum();
-        let all: i64 = total.iter().flatten().sum();
-        let unwalked: i64 = total[3][..3].iter().sum();
-        let share = |a: i64, b: i64| (b > 0).then(|| a as f64 / b as f64);
+        // Each user's runs pooled, then the mean over users.
+        let accuracies: Vec<f64> = users.values().filter_map(LabelCells::accuracy).collect();
         out.push(PseudoLabelDay {
             arm,
             day,
@@ -391,9 +376,9 @@ fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>
                 .then(|| accuracies.iter().sum::<f64>() / accuracies.len() as f64),
             accuracy_min: accuracies.iter().copied().reduce(f64::min),
             accuracy_max: accuracies.iter().copied().reduce(f64::max),
-            without_truth: share(unwalked, labelled),
-            coverage: share(labelled, all),
-            counts: total.iter().map(|r| r.to_vec()).collect(),
+            without_truth: total.without_truth(),
+            coverage: (total.total() > 0).then(|| total.coverage()),
+            counts: total.0.iter().map(|r| r.to_vec()).collect(),
         });
     }
     Ok(out)

@@ -620,60 +620,57 @@ impl Spec {
 
     /// The new users of the days protocol against the facts of the dataset they come from.
     fn check_new_users(&self, d: &DaysProtocol, data: &DatasetFacts, p: &mut Problems) {
-        let root = FieldPath::root();
         let users: BTreeSet<&str> = data.users.iter().map(String::as_str).collect();
-        {
-            let at = root.key("protocol").key("self-labelling-days");
-            let groups = |u: &str| d.groups_of(data, u).len();
-            let lacks = |u: &str| match d.groups {
-                DayGroups::Consecutive => format!(
-                    "user `{u}` has {} sequences; {} days × {} per day need {}",
-                    data.sequences_per_user.get(u).copied().unwrap_or(0),
-                    d.days,
-                    d.sequences_per_day,
-                    d.sequences_needed()
-                ),
-                DayGroups::StairPairs => format!(
-                    "user `{u}` has {} stair pairs (a stair-ascent and a stair-descent recording holding level walking between them); {} days need {}",
-                    groups(u),
-                    d.days,
-                    d.days
-                ),
-            };
-            match &d.new_users {
-                Some(list) => {
-                    for (i, u) in list.iter().enumerate() {
-                        let path = at.key("new-users").index(i);
-                        if !users.contains(u.as_str()) {
-                            p.push(path, format!("user `{u}` is not in the dataset"));
-                        } else if groups(u) < d.days {
-                            p.push(path, lacks(u));
-                        }
+        let at = FieldPath::root().key("protocol").key("self-labelling-days");
+        let groups = |u: &str| d.groups_of(data, u).len();
+        let lacks = |u: &str| match d.groups {
+            DayGroups::Consecutive => format!(
+                "user `{u}` has {} sequences; {} days × {} per day need {}",
+                data.sequences_per_user.get(u).copied().unwrap_or(0),
+                d.days,
+                d.sequences_per_day,
+                d.sequences_needed()
+            ),
+            DayGroups::StairPairs => format!(
+                "user `{u}` has {} stair pairs (a stair-ascent and a stair-descent recording holding level walking between them); {} days need {}",
+                groups(u),
+                d.days,
+                d.days
+            ),
+        };
+        match &d.new_users {
+            Some(list) => {
+                for (i, u) in list.iter().enumerate() {
+                    let path = at.key("new-users").index(i);
+                    if !users.contains(u.as_str()) {
+                        p.push(path, format!("user `{u}` is not in the dataset"));
+                    } else if groups(u) < d.days {
+                        p.push(path, lacks(u));
                     }
                 }
-                None => {
-                    if !users.iter().any(|u| groups(u) >= d.days) {
-                        let message = match d.groups {
-                            DayGroups::Consecutive => format!(
-                                "no user has the {} sequences that {} days × {} per day need (the most is {})",
-                                d.sequences_needed(),
-                                d.days,
-                                d.sequences_per_day,
-                                users
-                                    .iter()
-                                    .map(|u| data.sequences_per_user.get(*u).copied().unwrap_or(0))
-                                    .max()
-                                    .unwrap_or(0)
-                            ),
-                            DayGroups::StairPairs => format!(
-                                "no user has the {} stair pairs that {} days need (the most is {})",
-                                d.days,
-                                d.days,
-                                users.iter().map(|u| groups(u)).max().unwrap_or(0)
-                            ),
-                        };
-                        p.push(at.key("days"), message);
-                    }
+            }
+            None => {
+                if !users.iter().any(|u| groups(u) >= d.days) {
+                    let message = match d.groups {
+                        DayGroups::Consecutive => format!(
+                            "no user has the {} sequences that {} days × {} per day need (the most is {})",
+                            d.sequences_needed(),
+                            d.days,
+                            d.sequences_per_day,
+                            users
+                                .iter()
+                                .map(|u| data.sequences_per_user.get(*u).copied().unwrap_or(0))
+                                .max()
+                                .unwrap_or(0)
+                        ),
+                        DayGroups::StairPairs => format!(
+                            "no user has the {} stair pairs that {} days need (the most is {})",
+                            d.days,
+                            d.days,
+                            users.iter().map(|u| groups(u)).max().unwrap_or(0)
+                        ),
+                    };
+                    p.push(at.key("days"), message);
                 }
             }
         }
