@@ -511,15 +511,30 @@ impl SuitNode {
 /// [`gaitcast_data::signal::CausalResampler`] per value name, fed one message at a time; a
 /// message at the output rate comes out whenever an output instant is reached. A channel that
 /// first appears later starts its own filter then.
+///
+/// A thigh that sends its raw sensor (`{side}_thigh_acc_x`, `{side}_thigh_acc_z`,
+/// `{side}_thigh_gyro_y`, in the sensor's units: LSB) goes through the causal import's own chain
+/// instead ([`gaitcast_data::live::ThighChain`]: tilt, complementary filter, resampler), which
+/// gives `{side}_thigh_angle` and `{side}_thigh_velocity` exactly as the import computes them
+/// (test `raw_thigh_channels_give_the_causal_imports_columns`).
 #[derive(Debug)]
 pub struct ImuResampler {
     rate_in: f64,
     rate_out: f64,
+    /// The raw gyroscope's scale (°/s per LSB) for raw thigh channels.
+    gyro_dps_per_lsb: f64,
     channels: std::collections::BTreeMap<String, gaitcast_data::signal::CausalResampler>,
+    thighs: std::collections::BTreeMap<&'static str, gaitcast_data::live::ThighChain>,
 }
 
+/// The thighs whose raw channels [`ImuResampler`] fuses.
+const SIDES: [&str; 2] = ["left", "right"];
+/// The raw channels of one thigh, after `{side}_thigh_`.
+const RAW_AXES: [&str; 3] = ["acc_x", "acc_z", "gyro_y"];
+
 impl ImuResampler {
-    /// From `rate_in` Hz to `rate_out` Hz (`rate_out <= rate_in`).
+    /// From `rate_in` Hz to `rate_out` Hz (`rate_out <= rate_in`); raw thigh gyroscopes at
+    /// HuGaDB's scale (16.4 LSB per °/s) until [`Self::with_gyro_scale`].
     pub fn new(rate_in: f64, rate_out: f64) -> Result<Self> {
         // Checked once here, so that `push` cannot fail.
         gaitcast_data::signal::CausalResampler::new(rate_in, rate_out)
@@ -527,27 +542,66 @@ impl ImuResampler {
         Ok(Self {
             rate_in,
             rate_out,
+            gyro_dps_per_lsb: 1.0 / gaitcast_data::hugadb::GYRO_LSB_PER_DPS,
             channels: std::collections::BTreeMap::new(),
+            thighs: std::collections::BTreeMap::new(),
         })
+    }
+
+    /// The raw gyroscope's scale in °/s per LSB (for raw thigh channels).
+    pub fn with_gyro_scale(mut self, dps_per_lsb: f64) -> Result<Self> {
+        gaitcast_data::live::ThighChain::new(self.rate_in, self.rate_out, ALPHA, dps_per_lsb)
+            .map_err(|e| BridgeError::Usage(format!("gyroscope scale: {e}")))?;
+        self.gyro_dps_per_lsb = dps_per_lsb;
+        Ok(self)
     }
 
     /// Feeds one input message; the resampled message when an output instant was reached.
     pub fn push(&mut self, msg: &ImuMessage) -> Option<ImuMessage> {
         let mut out = std::collections::BTreeMap::new();
         let mut due = false;
+        let mut raw_names = std::collections::BTreeSet::new();
+        for side in SIDES {
+            let names = RAW_AXES.map(|axis| format!("{side}_thigh_{axis}"));
+            let Some([x, z, g]) = names
+                .iter()
+                .map(|n| msg.values.get(n).map(|v| f64::from(*v)))
+                .collect::<Option<Vec<f64>>>()
+                .and_then(|v| <[f64; 3]>::try_from(v).ok())
+            else {
+                continue;
+            };
+            raw_names.extend(names);
+            let (rate_in, rate_out, scale) = (self.rate_in, self.rate_out, self.gyro_dps_per_lsb);
+            let chain = self.thighs.entry(side).or_insert_with(|| {
+                gaitcast_data::live::ThighChain::new(rate_in, rate_out, ALPHA, scale)
+                    .expect("settings checked in ImuResampler::new and with_gyro_scale")
+            });
+            if let Some((angle, velocity)) = chain.push(x, z, g) {
+                out.insert(format!("{side}_thigh_angle"), angle as f32);
+                out.insert(format!("{side}_thigh_velocity"), velocity as f32);
+                due = true;
+            }
+        }
         for (name, value) in &msg.values {
+            if raw_names.contains(name) {
+                continue;
+            }
             let channel = self.channels.entry(name.clone()).or_insert_with(|| {
                 gaitcast_data::signal::CausalResampler::new(self.rate_in, self.rate_out)
                     .expect("rates checked in ImuResampler::new")
             });
             if let Some(y) = channel.push(f64::from(*value)) {
-                out.insert(name.clone(), y as f32);
+                out.entry(name.clone()).or_insert(y as f32);
                 due = true;
             }
         }
         due.then_some(ImuMessage { values: out })
     }
 }
+
+/// The complementary filter's gyroscope weight: the import's ([`gaitcast_data::hugadb::ImportOptions`]).
+const ALPHA: f64 = 0.98;
 
 /// A pipeline sample from an IMU message (`None` when a contract feature is missing).
 pub fn sample_from_imu(msg: &ImuMessage, features: &[String]) -> Option<Sample> {
@@ -859,6 +913,48 @@ mod imu_resampler_tests {
             assert_eq!(
                 m.values["left_thigh_velocity"], batch_velocity[k] as f32,
                 "sample {k}"
+            );
+        }
+    }
+
+    /// A real HuGaDB file's raw thigh channels, streamed at the source rate, give the causal
+    /// import's angle and velocity columns sample for sample.
+    #[test]
+    fn raw_thigh_channels_give_the_causal_imports_columns() {
+        use gaitcast_data::hugadb::{self, ImportOptions, LEFT_THIGH, RIGHT_THIGH};
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/datasets/hugadb-v1/HuGaDB_v1_various_01_05.txt");
+        let raw = hugadb::parse_file(&path).expect("the real file (../shared beside the clone)");
+        let opts = ImportOptions::default();
+        assert_eq!(opts.alpha, ALPHA, "the live chain's filter is the import's");
+        let seq = hugadb::convert(&raw, &opts)
+            .expect("converts")
+            .sequence
+            .expect("kept");
+        let mut live = ImuResampler::new(opts.rate_in, opts.rate_out).expect("rates");
+        let mut out = Vec::new();
+        for row in &raw.rows {
+            let mut values = vec![];
+            for (side, base) in [("left", LEFT_THIGH), ("right", RIGHT_THIGH)] {
+                for (axis, c) in [("acc_x", 0), ("acc_z", 2), ("gyro_y", 4)] {
+                    values.push((format!("{side}_thigh_{axis}"), row[base + c] as f32));
+                }
+            }
+            let msg = ImuMessage {
+                values: values.into_iter().collect(),
+            };
+            if let Some(m) = live.push(&msg) {
+                out.push(m);
+            }
+        }
+        assert_eq!(out.len(), seq.len());
+        for (i, m) in out.iter().enumerate() {
+            for (c, name) in seq.feature_names.iter().enumerate() {
+                assert_eq!(m.values[name], seq.columns[c][i], "{name} sample {i}");
+            }
+            assert!(
+                !m.values.contains_key("left_thigh_acc_x"),
+                "raw channels are consumed"
             );
         }
     }

@@ -2,7 +2,7 @@
 //!
 //! Reads the `HuGaDB_v1_*.txt` files exactly as upstream distributes them: four header lines
 //! (`#Activity`, `#ActivityID`, `#Date`, column names), then one tab-separated row of 39 integers
-//! per sample at a nominal 60 Hz. Per sequence it produces the canonical thigh features at 30 Hz:
+//! per sample at a nominal 60 Hz (the importer assumes upstream's average, [`SOURCE_RATE_HZ`]). Per sequence it produces the canonical thigh features at 30 Hz:
 //!
 //! - **Sagittal axis.** The thigh sensors' x axis runs along the thigh (≈ −1 g standing); the
 //!   sagittal rotation is about y: on clean sensors, stair segments put the most angular-rate
@@ -20,14 +20,16 @@
 //!   accelerometer term pulls the angle back); with [`GyroDefectPolicy::AccelOnly`] that leg's
 //!   angle is the low-passed accelerometer tilt and its velocity that angle's derivative; with
 //!   [`GyroDefectPolicy::Exclude`] the file is left out. The manifest records the finding and
-//!   the action. Measured with the Random Forest, leave-one-user-out over the 15 users: mean
-//!   AUROC 0.881 with `rescale`, 0.771 with `accel-only` (the accelerometer-only angle of half
-//!   the users is a much poorer signal).
-//! - **Resampling.** 60 → 30 Hz with the anti-aliased resampler of [`crate::signal`]; labels take
-//!   the nearest source sample. [`ImportOptions::processing`] picks the chain: zero-phase
-//!   (default; centred kernels that look up to 0.33 s ahead) or causal (one-sided Butterworth
-//!   filters and backward differences, every output from inputs at or before its time, about
-//!   30 ms of group delay), recorded as `processing` in the manifest's source settings.
+//!   the action. `rescale` became the default *after* a test result (post hoc): with the Random
+//!   Forest, leave-one-user-out over the 15 users, mean AUROC 0.881 with `rescale` against
+//!   0.771 with `accel-only` (zero-phase import at 60 Hz; the choice changes 9 of the 15 users).
+//! - **Resampling.** 58.8 → 30 Hz with the anti-aliased resampler of [`crate::signal`]; labels
+//!   take the nearest source sample. [`ImportOptions::processing`] picks the chain: causal
+//!   (default; one-sided Butterworth filters and backward differences, every output from inputs
+//!   at or before its time, about 30 ms of group delay: what a suit computes, and
+//!   [`crate::live::ThighChain`] is the same chain one sample at a time) or zero-phase (centred
+//!   kernels that look up to 0.33 s ahead, a reference), recorded as `processing` in the
+//!   manifest's source settings.
 //! - **Labels.** 1 walking → LG, 3 going up → SA, 4 going down → SD; every other activity
 //!   (standing, …) follows [`OtherActivityRule`].
 //!
@@ -105,6 +107,16 @@ pub enum GyroDefectPolicy {
 /// about 74 ms, where four would cost 139 ms.
 pub const ACCEL_ONLY_ORDER: usize = 2;
 
+/// The source rate the importer assumes (Hz). The files carry no timestamps and upstream calls
+/// the rate "about 60 Hz"; its totals (samples over recorded minutes) give 58.8 Hz on average,
+/// the figure used here. What it rests on is [`SOURCE_RATE_NOTE`].
+pub const SOURCE_RATE_HZ: f64 = 58.8;
+
+/// Where [`SOURCE_RATE_HZ`] comes from and how far to trust it, as the manifest records it.
+pub const SOURCE_RATE_NOTE: &str = "upstream's average (its totals: samples over recorded \
+minutes, 58.8 Hz); the minutes are rounded to whole minutes (598 in all), which bounds the average \
+to about +/-0.05 Hz; the rate of any one file is not known (nominal 60 Hz, so up to 2 % off)";
+
 /// Upstream's figure for the gyroscope defect: "amplified about ten times".
 pub const AMPLIFICATION: f64 = 10.0;
 
@@ -121,7 +133,7 @@ pub enum OtherActivityRule {
 /// Importer settings.
 #[derive(Debug, Clone)]
 pub struct ImportOptions {
-    /// Nominal source rate (Hz).
+    /// Source rate (Hz); [`SOURCE_RATE_HZ`] by default (the files carry no timestamps).
     pub rate_in: f64,
     /// Canonical output rate (Hz).
     pub rate_out: f64,
@@ -133,7 +145,8 @@ pub struct ImportOptions {
     pub amplified_p99_lsb: f64,
     pub gyro_defect: GyroDefectPolicy,
     pub other_activity: OtherActivityRule,
-    /// Zero-phase (default) or causal resampling, smoothing and differentiation.
+    /// Causal (default: what a suit computes) or zero-phase resampling, smoothing and
+    /// differentiation.
     pub processing: Processing,
     /// Longest run of unreadable cells in a used sensor column that [`repair`] fills and keeps
     /// scored; a longer run is filled but excluded.
@@ -143,14 +156,14 @@ pub struct ImportOptions {
 impl Default for ImportOptions {
     fn default() -> Self {
         Self {
-            rate_in: 60.0,
+            rate_in: SOURCE_RATE_HZ,
             rate_out: 30.0,
             alpha: 0.98,
             accel_only_cutoff_hz: 3.0,
             amplified_p99_lsb: 12000.0,
             gyro_defect: GyroDefectPolicy::Rescale,
             other_activity: OtherActivityRule::KeepUnscored,
-            processing: Processing::ZeroPhase,
+            processing: Processing::Causal,
             max_repair_gap: 3,
         }
     }
@@ -160,6 +173,14 @@ impl ImportOptions {
     fn settings(&self) -> BTreeMap<String, String> {
         [
             ("rate_in_hz", self.rate_in.to_string()),
+            (
+                "rate_in_source",
+                if self.rate_in == SOURCE_RATE_HZ {
+                    SOURCE_RATE_NOTE.to_string()
+                } else {
+                    "set by the importer's caller".to_string()
+                },
+            ),
             ("rate_out_hz", self.rate_out.to_string()),
             ("complementary_alpha", self.alpha.to_string()),
             (
@@ -1244,7 +1265,13 @@ mod tests {
     fn short_gap_is_interpolated_zero_phase_and_held_causally() {
         let g = RIGHT_THIGH + 4;
         let raw = ramp_file(10, &[3, 4, 5]);
-        let zp = repair(&raw, &ImportOptions::default());
+        let zp = repair(
+            &raw,
+            &ImportOptions {
+                processing: Processing::ZeroPhase,
+                ..ImportOptions::default()
+            },
+        );
         let vals: Vec<i32> = zp.raw.rows.iter().map(|r| r[g]).collect();
         assert_eq!(vals, [10, 20, 30, 40, 50, 60, 70, 80, 90, 100]);
         assert!(zp.excluded.iter().all(|e| !e));
@@ -1276,7 +1303,11 @@ mod tests {
     #[test]
     fn long_gap_is_filled_and_excluded() {
         let raw = ramp_file(12, &[2, 3, 4, 5]);
-        let r = repair(&raw, &ImportOptions::default());
+        let zero_phase = ImportOptions {
+            processing: Processing::ZeroPhase,
+            ..ImportOptions::default()
+        };
+        let r = repair(&raw, &zero_phase);
         let excluded: Vec<usize> = (0..12).filter(|&i| r.excluded[i]).collect();
         assert_eq!(excluded, [2, 3, 4, 5]);
         assert_eq!(r.findings[0].action, "samples-excluded");
@@ -1288,7 +1319,7 @@ mod tests {
             &raw,
             &ImportOptions {
                 max_repair_gap: 4,
-                ..ImportOptions::default()
+                ..zero_phase
             },
         );
         assert!(lenient.excluded.iter().all(|e| !e));
@@ -1298,7 +1329,13 @@ mod tests {
     fn gap_at_the_start_holds_the_first_valid_value_and_is_excluded_causally() {
         let g = RIGHT_THIGH + 4;
         let raw = ramp_file(6, &[0]);
-        let zp = repair(&raw, &ImportOptions::default());
+        let zp = repair(
+            &raw,
+            &ImportOptions {
+                processing: Processing::ZeroPhase,
+                ..ImportOptions::default()
+            },
+        );
         assert_eq!(zp.raw.rows[0][g], 20);
         assert!(!zp.excluded[0]);
         let causal = repair(

@@ -10,6 +10,7 @@
 //! - [`store`]: Parquet I/O and [`Dataset`], the opened folder;
 //! - [`hugadb`]: the importer for the raw HuGaDB v1 recordings;
 //! - [`signal`]: resampling with anti-aliasing and the thigh-angle fusion filter;
+//! - [`live`]: the causal import one raw sample at a time, as a suit computes it;
 //! - [`synth`]: the paper-protocol synthetic generator;
 //! - [`window`]: input windows and target-window labels, with sequence edges;
 //! - [`folds`]: splits by user (leave-one-user-out, k-fold, explicit, external);
@@ -27,6 +28,7 @@ pub mod describe;
 pub mod error;
 pub mod folds;
 pub mod hugadb;
+pub mod live;
 pub mod manifest;
 pub mod schema;
 pub mod signal;

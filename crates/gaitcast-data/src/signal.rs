@@ -1,14 +1,14 @@
 //! Signal processing for import: band-limited resampling, the thigh-angle fusion filter, and
 //! the choice between two chains ([`Processing`]).
 //!
-//! **Zero-phase** (the default). Resampling evaluates a Blackman-windowed sinc kernel at every
+//! **Zero-phase** (a reference). Resampling evaluates a Blackman-windowed sinc kernel at every
 //! output instant. The kernel's cutoff sits below the lower of the two Nyquist frequencies, so
 //! content that the output rate cannot represent is removed before it can alias. Weights are
 //! renormalised per output sample, which keeps the DC gain exactly one and handles the sequence
 //! edges without padding artefacts. The kernel is centred: an output at time t reads inputs up
 //! to 8 zero crossings (0.33 s at 30 Hz) after t, which no suit could.
 //!
-//! **Causal.** A Butterworth low-pass run forwards only ([`CausalLowpass`]), then for each
+//! **Causal** (the default). A Butterworth low-pass run forwards only ([`CausalLowpass`]), then for each
 //! output instant the latest filtered input ([`resample_causal`], streaming twin
 //! [`CausalResampler`]), and backward differences ([`derivative_backward`]). Every output
 //! depends on inputs at or before its time only; the cost is a group delay, measured in the
@@ -121,13 +121,13 @@ pub fn derivative(x: &[f64], rate: f64) -> Vec<f64> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Processing {
     /// Centred windowed-sinc resampling and low-pass ([`resample`], [`lowpass`]), central
-    /// differences: no delay, but each output looks up to 0.33 s ahead. The default; every
+    /// differences: no delay, but each output looks up to 0.33 s ahead. A reference; every
     /// dataset imported before the causal chain existed was made with it.
-    #[default]
     ZeroPhase,
     /// One-sided filters ([`resample_causal`], [`lowpass_causal`], [`derivative_backward`]):
     /// each output depends only on input samples at or before its own time, as on a suit, at
-    /// the price of a group delay (about 30 ms for the resampler).
+    /// the price of a group delay (about 30 ms for the resampler). The default.
+    #[default]
     Causal,
 }
 

@@ -89,10 +89,10 @@ fn assert_clean_exit(report: &ImportReport) {
 #[test]
 fn unused_shin_cell_out_of_range_is_ignored_and_changes_nothing() {
     let text = real_text();
-    let (clean_report, clean, _a) = import(&text, &ImportOptions::default());
+    let (clean_report, clean, _a) = import(&text, &zero_phase());
     // Right shin acc x (column 6) of data row 1000, file line 1005.
     let bad = with_cells(&text, &[(1000, 6, "40000")]);
-    let (report, seq, _b) = import(&bad, &ImportOptions::default());
+    let (report, seq, _b) = import(&bad, &zero_phase());
     assert_clean_exit(&report);
     assert_eq!(seq, clean, "the imported sequence is the clean file's");
     assert_eq!(
@@ -122,7 +122,7 @@ fn garbage_in_a_used_thigh_gyro_cell_is_interpolated() {
     let gyro_y = RIGHT_THIGH + 4;
     let row = 1001;
     let bad = with_cells(&text, &[(row, gyro_y, "#%!")]);
-    let (report, seq, _a) = import(&bad, &ImportOptions::default());
+    let (report, seq, _a) = import(&bad, &zero_phase());
     assert_clean_exit(&report);
     let f = &report.manifest.sequences[0].findings;
     assert_eq!(f.len(), 1, "{f:?}");
@@ -136,9 +136,9 @@ fn garbage_in_a_used_thigh_gyro_cell_is_interpolated() {
     let (prev, next) = (cell(&text, row - 1, gyro_y), cell(&text, row + 1, gyro_y));
     let mid = ((prev + next) as f64 / 2.0).round() as i64;
     let by_hand = with_cells(&text, &[(row, gyro_y, &mid.to_string())]);
-    let (_, expected, _b) = import(&by_hand, &ImportOptions::default());
+    let (_, expected, _b) = import(&by_hand, &zero_phase());
     assert_eq!(seq, expected);
-    let (_, clean, _c) = import(&text, &ImportOptions::default());
+    let (_, clean, _c) = import(&text, &zero_phase());
     assert_eq!(seq.labels, clean.labels, "a short gap stays scored");
 }
 
@@ -150,7 +150,7 @@ fn a_long_gap_in_a_used_column_is_excluded_and_time_stays_continuous() {
     // 2000, 2002, 2004.
     let cells: Vec<(usize, usize, &str)> = (2000..2005).map(|r| (r, gyro_y, "nan")).collect();
     let bad = with_cells(&text, &cells);
-    let (report, seq, _a) = import(&bad, &ImportOptions::default());
+    let (report, seq, _a) = import(&bad, &zero_phase());
     assert_clean_exit(&report);
     let f = &report.manifest.sequences[0].findings;
     assert_eq!(
@@ -158,7 +158,7 @@ fn a_long_gap_in_a_used_column_is_excluded_and_time_stays_continuous() {
         ("left_thigh", "samples-excluded", Some(5)),
         "{f:?}"
     );
-    let (_, clean, _b) = import(&text, &ImportOptions::default());
+    let (_, clean, _b) = import(&text, &zero_phase());
     assert_eq!(seq.len(), clean.len(), "time stays continuous");
     for i in 0..seq.len() {
         if (1000..=1002).contains(&i) {
@@ -177,10 +177,10 @@ fn a_long_gap_in_a_used_column_is_excluded_and_time_stays_continuous() {
 #[test]
 fn bad_label_excludes_its_sample() {
     let text = real_text();
-    let (_, clean, _a) = import(&text, &ImportOptions::default());
+    let (_, clean, _a) = import(&text, &zero_phase());
     // Row 2000 is output 1000's label source; 2001 is no output's (60 -> 30 Hz).
     let bad = with_cells(&text, &[(2000, 38, "99"), (2001, 38, "walk")]);
-    let (report, seq, _b) = import(&bad, &ImportOptions::default());
+    let (report, seq, _b) = import(&bad, &zero_phase());
     assert_clean_exit(&report);
     assert_ne!(clean.labels[1000], Label::Excluded, "the test can fail");
     assert_eq!(seq.labels[1000], Label::Excluded);
@@ -220,7 +220,7 @@ fn a_recording_cut_mid_write_loses_only_its_last_line() {
     // Cut 20 characters into the last row: no final newline.
     let last_start = text[..text.len() - 1].rfind('\n').expect("lines") + 1;
     let cut = &text[..last_start + 20];
-    let (report, seq, _a) = import(cut, &ImportOptions::default());
+    let (report, seq, _a) = import(cut, &zero_phase());
     assert_clean_exit(&report);
     let f = &report.manifest.sequences[0].findings;
     assert_eq!(
@@ -242,7 +242,7 @@ fn a_recording_cut_mid_write_loses_only_its_last_line() {
         tmp.path(),
         &tmp.path().join("ds"),
         "ds",
-        &ImportOptions::default(),
+        &zero_phase(),
         &mut |_, _, _| {},
     )
     .expect("import runs");
@@ -251,10 +251,20 @@ fn a_recording_cut_mid_write_loses_only_its_last_line() {
     assert!(msg.contains(&format!(":{}:", rows + HEADER_LINES)), "{msg}");
 }
 
+/// The causal chain at the nominal 60 Hz, so that output i is at raw sample 2i.
 fn causal() -> ImportOptions {
     ImportOptions {
         processing: Processing::Causal,
+        rate_in: 60.0,
         ..ImportOptions::default()
+    }
+}
+
+/// The zero-phase chain at the nominal 60 Hz.
+fn zero_phase() -> ImportOptions {
+    ImportOptions {
+        processing: Processing::ZeroPhase,
+        ..causal()
     }
 }
 
@@ -273,7 +283,7 @@ fn causal_import_ignores_the_future_and_zero_phase_does_not() {
                 r[base + 4] += 150;
             }
         }
-        for (opts, causal_chain) in [(causal(), true), (ImportOptions::default(), false)] {
+        for (opts, causal_chain) in [(causal(), true), (zero_phase(), false)] {
             let a = hugadb::convert(&raw, &opts).expect("convert");
             let b = hugadb::convert(&perturbed, &opts).expect("convert");
             // The perturbation must not flip the file-level gyroscope check.
@@ -306,7 +316,7 @@ fn causal_import_ignores_the_future_and_zero_phase_does_not() {
 #[test]
 fn processing_is_recorded_and_changes_the_data() {
     let text = real_text();
-    let (zp, zs, _a) = import(&text, &ImportOptions::default());
+    let (zp, zs, _a) = import(&text, &zero_phase());
     let (c, cs, _b) = import(&text, &causal());
     assert_clean_exit(&c);
     let setting = |r: &ImportReport| r.manifest.source.settings.get("processing").cloned();

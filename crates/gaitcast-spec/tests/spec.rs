@@ -250,10 +250,11 @@ fn every_committed_experiment_parses_validates_and_plans() {
         let data = if spec.dataset().path == "data/synthetic" {
             synthetic()
         } else {
-            // The HuGaDB imports: zero-phase (default) and causal processing share the facts
+            // The HuGaDB imports: causal (default) and zero-phase processing share the facts
             // that planning reads (users, sequences, features).
             assert!(
-                ["data/hugadb-v1", "data/hugadb-v1-causal"].contains(&spec.dataset().path.as_str()),
+                ["data/hugadb-v1", "data/hugadb-v1-zero-phase"]
+                    .contains(&spec.dataset().path.as_str()),
                 "{}",
                 spec.dataset().path
             );
@@ -272,11 +273,11 @@ fn every_committed_experiment_parses_validates_and_plans() {
         seen.insert(stem);
     }
     let expected = [
-        "hugadb-causal",
         "hugadb-current-time",
         "hugadb-epoch-cost",
         "hugadb-kernel-check",
         "hugadb-transformer-check",
+        "hugadb-zero-phase",
         "hugadb-current-time-short",
         "hugadb-self-labelling",
         "hugadb-self-labelling-control",

@@ -72,9 +72,13 @@ pub struct HugadbArgs {
     /// What to do with samples that are none of SA, LG, SD.
     #[arg(long, value_enum, default_value = "keep-unscored")]
     pub other_activity: OtherArg,
-    /// The resampling / filtering chain; recorded in the manifest's source settings.
-    #[arg(long, value_enum, default_value = "zero-phase")]
+    /// The resampling / filtering chain; recorded in the manifest's source settings. `causal`
+    /// computes what a suit computes; `zero-phase` looks up to 0.33 s ahead (a reference).
+    #[arg(long, value_enum, default_value = "causal")]
     pub processing: ProcessingArg,
+    /// The source rate (Hz); the files carry no timestamps. Default: upstream's average.
+    #[arg(long, default_value_t = hugadb::SOURCE_RATE_HZ)]
+    pub rate_in_hz: f64,
 }
 
 #[derive(Args)]
@@ -133,6 +137,7 @@ pub fn import_hugadb(a: &HugadbArgs) -> Result<ExitCode> {
             ProcessingArg::ZeroPhase => Processing::ZeroPhase,
             ProcessingArg::Causal => Processing::Causal,
         },
+        rate_in: a.rate_in_hz,
         ..ImportOptions::default()
     };
     let name = dataset_name(&a.out)?;

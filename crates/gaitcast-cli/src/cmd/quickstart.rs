@@ -128,7 +128,8 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
                 out: real_data.clone(),
                 gyro_defect: DefectArg::Rescale,
                 other_activity: OtherArg::KeepUnscored,
-                processing: ProcessingArg::ZeroPhase,
+                processing: ProcessingArg::Causal,
+                rate_in_hz: gaitcast_data::hugadb::SOURCE_RATE_HZ,
             })?;
             print!(
                 "\n{}",

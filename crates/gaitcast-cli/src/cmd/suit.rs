@@ -56,9 +56,10 @@ pub struct RunArgs {
     /// Read IMU samples from gaitcast/suits/<device>/imu instead (JSON, see the bridge docs).
     #[arg(long, conflicts_with = "replay")]
     pub imu: bool,
-    /// With --imu: the rate the IMU publishes at, when it is not the model's (e.g. 60); each
-    /// channel is then filtered and resampled causally to the model's rate, as the causal import
-    /// does.
+    /// With --imu: the rate the IMU publishes at, when it is not the model's (e.g. 58.8); each
+    /// channel is then filtered and resampled causally to the model's rate, and a thigh that
+    /// sends its raw sensor (`<side>_thigh_acc_x`, `_acc_z`, `_gyro_y`) is fused into its angle
+    /// and rate by the causal import's own chain, sample for sample.
     #[arg(long, requires = "imu")]
     pub imu_rate_hz: Option<f64>,
     /// `max` (as fast as possible), `real` (the data rate) or a speed-up factor such as 4.
