@@ -38,6 +38,10 @@ enum Command {
     /// One Slurm array task: exactly one run of a submission's manifest (used by job.sh).
     #[command(hide = true)]
     SlurmTask(cmd::slurm::TaskArgs),
+    /// Declare an experiment's claims before its results (`experiment declare`), or show how
+    /// each claim stands (`experiment claims`).
+    #[command(subcommand)]
+    Experiment(cmd::experiment::ExperimentCommand),
     /// Queue experiments for `gaitcast worker`.
     #[command(subcommand)]
     Queue(cmd::experiment::QueueCommand),
@@ -113,6 +117,7 @@ fn main() -> ExitCode {
         Command::Status(a) => cmd::slurm::status(&a).map(success),
         Command::Cancel(a) => cmd::slurm::cancel(&a).map(|_| ExitCode::SUCCESS),
         Command::SlurmTask(a) => cmd::slurm::task(&a).map(success),
+        Command::Experiment(c) => cmd::experiment::experiment(&c).map(|_| ExitCode::SUCCESS),
         Command::Queue(c) => cmd::experiment::queue_cmd(&c).map(|_| ExitCode::SUCCESS),
         Command::Worker(a) => cmd::experiment::worker(&a).map(success),
         Command::Query { sql, format } => {

@@ -18,5 +18,5 @@ mod paths;
 pub mod time;
 
 pub use fs::{LayoutError, Result};
-pub use paths::{RegistryLayout, SuitLayout, is_safe_name};
+pub use paths::{RegistryLayout, SuitLayout, declarations_beside, is_safe_name};
 pub use time::now_rfc3339;

@@ -104,6 +104,18 @@ impl RegistryLayout {
         self.experiments().join(format!("{name}.history.jsonl"))
     }
 
+    /// The registry's copy of one experiment's declarations (`experiments/<name>.declared.jsonl`):
+    /// append-only, the committed file beside the spec ([`declarations_beside`]) line for line.
+    pub fn experiment_declarations(&self, name: &str) -> PathBuf {
+        self.experiments().join(format!("{name}.declared.jsonl"))
+    }
+
+    /// The current claims of one experiment, with the runs each reads
+    /// (`experiments/<name>.claims.json`), replaced whenever the experiment is recorded.
+    pub fn experiment_claims(&self, name: &str) -> PathBuf {
+        self.experiments().join(format!("{name}.claims.json"))
+    }
+
     /// The folder of run folders.
     pub fn runs(&self) -> PathBuf {
         self.root.join(Self::RUNS_DIR)
@@ -375,4 +387,14 @@ mod tests {
             "models/0123456789abcdef"
         );
     }
+}
+
+/// The committed declaration file beside an experiment spec: `<dir>/<stem>.declared.jsonl` for
+/// `<dir>/<stem>.yaml`. It travels with a clone; the registry keeps a copy.
+pub fn declarations_beside(spec: &Path) -> PathBuf {
+    let stem = spec
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    spec.with_file_name(format!("{stem}.declared.jsonl"))
 }

@@ -79,6 +79,31 @@ CREATE TABLE IF NOT EXISTS experiment_versions (
     spec_yaml VARCHAR NOT NULL,
     PRIMARY KEY (experiment, version)
 );
+CREATE TABLE IF NOT EXISTS declarations (
+    experiment VARCHAR NOT NULL,
+    "number" BIGINT NOT NULL,
+    declared_at TIMESTAMPTZ NOT NULL,
+    spec_sha256 VARCHAR NOT NULL,
+    note VARCHAR,
+    PRIMARY KEY (experiment, "number")
+);
+CREATE TABLE IF NOT EXISTS declared_claims (
+    experiment VARCHAR NOT NULL,
+    "number" BIGINT NOT NULL,
+    declared_at TIMESTAMPTZ NOT NULL,
+    claim VARCHAR NOT NULL,
+    kind VARCHAR NOT NULL,
+    models VARCHAR[] NOT NULL,
+    recipe_sha256 VARCHAR NOT NULL
+);
+CREATE TABLE IF NOT EXISTS experiment_claims (
+    experiment VARCHAR NOT NULL,
+    claim VARCHAR NOT NULL,
+    kind VARCHAR NOT NULL,
+    models VARCHAR[] NOT NULL,
+    recipe_sha256 VARCHAR NOT NULL,
+    runs VARCHAR[] NOT NULL
+);
 CREATE TABLE IF NOT EXISTS experiment_runs (
     experiment VARCHAR NOT NULL,
     run_id VARCHAR NOT NULL,

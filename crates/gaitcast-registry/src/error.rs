@@ -167,6 +167,22 @@ pub enum RegistryError {
         source: serde_json::Error,
     },
 
+    /// A committed declaration file that no longer holds, line for line, what the registry's
+    /// copy recorded: declarations are only ever appended.
+    #[error(
+        "{path}: line {line} differs from (or is missing beside) the declaration the registry recorded in {copy}; declarations are append-only: restore the file (git checkout) and declare again"
+    )]
+    DeclarationsRewritten {
+        path: PathBuf,
+        /// The 1-based line number.
+        line: usize,
+        copy: PathBuf,
+    },
+
+    /// A file of the registry's own that does not hold what it must.
+    #[error("{what}: {message}")]
+    Invalid { what: String, message: String },
+
     /// An id or name (run, model, experiment, device) that is not a safe path segment.
     #[error("{what} {value:?}: {reason}")]
     InvalidId {

@@ -427,6 +427,7 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
         if let Some(sidecar) = &sidecar {
             catalog::set_experiment_runs(conn, db, &name, &sidecar.runs)?;
         }
+        crate::declare::load(conn, db, root, &name)?;
         report.experiments += 1;
     }
     let mut records = Vec::new();

@@ -83,6 +83,13 @@
 //! - `experiment_versions(experiment, version, spec_sha256, recorded_at, spec_path, spec_yaml)`:
 //!   every distinct spec text recorded under an experiment's name, oldest first, never
 //!   rewritten (the `experiments` row is only the current one).
+//! - `declarations(experiment, number, declared_at, spec_sha256, note)` and
+//!   `declared_claims(experiment, number, declared_at, claim, kind, models, recipe_sha256)`:
+//!   every declaration (`gaitcast experiment declare`), append-only, from the committed
+//!   `<spec>.declared.jsonl`; `experiment_claims(experiment, claim, kind, models,
+//!   recipe_sha256, runs)`: the current spec's claims and the runs each reads; view
+//!   `claim_status`: each current claim `declared` or `exploratory`, with its `reason`,
+//!   `declared_at` and `first_result` ([`declare`]).
 //! - `pseudo_labels(run_id, experiment, model, "user", arm, ordering, "day", truth, label,
 //!   count)`: per day, the labels an arm added against the truth, one row per cell (`none`: no
 //!   walking label in the truth, or no label given).
@@ -230,6 +237,7 @@
 //! `run_predictions` for the new place, so a moved registry folder works on its next open.
 
 mod catalog;
+pub mod declare;
 mod deploy;
 mod error;
 pub mod history;
@@ -245,6 +253,7 @@ pub mod rows;
 mod views;
 
 pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
+pub use declare::{ClaimStatus, Declaration, ExperimentClaim};
 pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory, append_deployment};
 pub use error::{RegistryError, Result};
 pub use gaitcast_layout::RegistryLayout;

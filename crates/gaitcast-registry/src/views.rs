@@ -49,7 +49,9 @@ pub(crate) const RUN_PREDICTIONS: &str = "run_predictions";
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
-pub(crate) const JOINED_VIEWS: [(&str, &str); 8] = [
+pub(crate) const JOINED_VIEWS: [(&str, &str); 9] = [
+    // How each current claim stands against the results (crate::declare).
+    ("claim_status", crate::declare::CLAIM_STATUS_VIEW),
     // Per experiment (a run shared by several experiments appears under each).
     (
         "experiment_metrics",
@@ -263,6 +265,13 @@ pub(crate) fn contract_fingerprint() -> String {
             text.push(':');
             text.push_str(column.ty.sql());
         }
+        text.push(';');
+    }
+    // The joined views too, so that a catalog made before a view changed gets it again.
+    for (name, body) in JOINED_VIEWS {
+        text.push_str(name);
+        text.push('=');
+        text.push_str(body);
         text.push(';');
     }
     text

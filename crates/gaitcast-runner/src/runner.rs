@@ -768,13 +768,7 @@ pub fn execute_pending(
                 message: &format!("registry: {}: {}", skipped.dir.display(), skipped.error),
             });
         }
-        let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
-        reg.add_experiment_with_runs(
-            planned.spec.name(),
-            planned.spec_path.to_string_lossy().as_ref(),
-            &planned.spec_yaml,
-            &ids,
-        )?;
+        record_experiment(&mut reg, planned)?;
     }
     // Done as the run folders say now: indexing may have moved a damaged run aside since the
     // plan was made, and another worker may have finished runs meanwhile.
@@ -912,4 +906,79 @@ mod tests {
             "not failed, not being written, not a folder whose run.json names another run"
         );
     }
+}
+
+/// Records an experiment in the catalog: its spec (history appended when new), the runs it
+/// plans, its current claims with the runs each reads, and the declarations committed beside
+/// its spec (a fresh clone's registry learns them here).
+pub(crate) fn record_experiment(
+    reg: &mut gaitcast_registry::Registry,
+    planned: &Planned,
+) -> Result<(), RunnerError> {
+    let name = planned.spec.name();
+    let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
+    reg.add_experiment_with_runs(
+        name,
+        planned.spec_path.to_string_lossy().as_ref(),
+        &planned.spec_yaml,
+        &ids,
+    )?;
+    reg.sync_declarations(name, &planned.spec_path)?;
+    reg.set_experiment_claims(name, &experiment_claims(planned))?;
+    Ok(())
+}
+
+/// The spec's claims, each with the planned runs of the models it reads.
+pub fn experiment_claims(planned: &Planned) -> Vec<gaitcast_registry::ExperimentClaim> {
+    planned
+        .spec
+        .claims()
+        .into_iter()
+        .map(|claim| {
+            let runs = planned
+                .runs
+                .iter()
+                .filter(|r| claim.models.contains(&r.model))
+                .map(|r| r.id.to_string())
+                .collect();
+            gaitcast_registry::ExperimentClaim { claim, runs }
+        })
+        .collect()
+}
+
+/// `gaitcast experiment declare`: plans the spec at `spec_path` (nothing runs), records the
+/// experiment and appends a declaration of its claims to the committed file beside the spec
+/// and to the registry's copy; returns it with how each claim now stands.
+pub fn declare(
+    ws: &Workspace,
+    spec_path: &Path,
+    note: Option<&str>,
+) -> Result<
+    (
+        gaitcast_registry::Declaration,
+        Vec<gaitcast_registry::ClaimStatus>,
+    ),
+    RunnerError,
+> {
+    let planned = plan(ws, spec_path)?;
+    let claims = planned.spec.claims();
+    if claims.is_empty() {
+        return Err(RunnerError::Plan(format!(
+            "{}: the spec makes no claim (no `compare:` and no `days-tests:`): nothing to declare",
+            spec_path.display()
+        )));
+    }
+    std::fs::create_dir_all(&ws.registry).map_err(|e| RunnerError::io(&ws.registry, e))?;
+    let mut reg = open_catalog(ws)?;
+    reg.index_new()?;
+    record_experiment(&mut reg, &planned)?;
+    let declaration = reg.declare(
+        planned.spec.name(),
+        &planned.spec_path,
+        &planned.spec_yaml,
+        &claims,
+        note,
+    )?;
+    let status = reg.claim_status(planned.spec.name())?;
+    Ok((declaration, status))
 }

@@ -273,13 +273,7 @@ pub fn submit(
         // runs finished by earlier tasks while the catalog was busy are indexed now.
         let mut reg = crate::runner::open_catalog(ws)?;
         reg.index_new()?;
-        let ids: Vec<String> = planned.runs.iter().map(|r| r.id.to_string()).collect();
-        reg.add_experiment_with_runs(
-            &experiment,
-            planned.spec_path.to_string_lossy().as_ref(),
-            &planned.spec_yaml,
-            &ids,
-        )?;
+        crate::runner::record_experiment(&mut reg, planned)?;
     }
     let live = in_flight(ws, &experiment)?;
     let not_done = planned.pending();

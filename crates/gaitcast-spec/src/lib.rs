@@ -51,6 +51,7 @@
 //! ```
 
 mod check;
+pub mod claims;
 pub mod compare;
 pub mod days_tests;
 mod de;
@@ -63,6 +64,7 @@ pub mod source;
 pub mod spec;
 pub mod sweep;
 
+pub use claims::Claim;
 pub use compare::{Alternative, CompareMetric, Comparison};
 pub use error::{Diagnostic, Diagnostics, SpecError};
 pub use model::{

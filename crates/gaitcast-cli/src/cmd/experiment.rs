@@ -38,6 +38,22 @@ pub struct RunArgs {
 }
 
 #[derive(Subcommand)]
+pub enum ExperimentCommand {
+    /// Declare the spec's claims (its `compare:` and `days-tests:`) now, before results: one
+    /// line appended to `<spec>.declared.jsonl` beside the spec (commit it) and to the
+    /// registry's copy. A claim is declared only if this predates the first result of every
+    /// run it reads; a recipe edited later needs a new declaration, before new results.
+    Declare {
+        spec: PathBuf,
+        /// What was known when declaring (earlier results on these users, …), kept with it.
+        #[arg(long)]
+        note: Option<String>,
+    },
+    /// How each claim of an experiment stands: declared or exploratory, with both dates.
+    Claims { experiment: String },
+}
+
+#[derive(Subcommand)]
 pub enum QueueCommand {
     /// Validate specs and queue them.
     Add {
@@ -341,4 +357,36 @@ pub fn worker(a: &WorkerArgs) -> Result<bool> {
         println!("the queue is empty");
     }
     Ok(failed == 0)
+}
+
+pub fn experiment(c: &ExperimentCommand) -> Result<()> {
+    let ws = workspace()?;
+    match c {
+        ExperimentCommand::Declare { spec, note } => {
+            let (d, status) = gaitcast_runner::runner::declare(&ws, spec, note.as_deref())?;
+            println!(
+                "declaration {} of {} at {} ({} claims) written to {}",
+                d.number,
+                d.experiment,
+                d.declared_at,
+                d.claims.len(),
+                gaitcast_layout::declarations_beside(spec).display()
+            );
+            print_claims(&status);
+        }
+        ExperimentCommand::Claims { experiment } => {
+            let reg = super::registry::open_read()?;
+            print_claims(&reg.claim_status(experiment.as_str())?);
+        }
+    }
+    Ok(())
+}
+
+fn print_claims(status: &[gaitcast_registry::ClaimStatus]) {
+    if status.is_empty() {
+        println!("no claims recorded (run or declare the experiment first)");
+    }
+    for s in status {
+        println!("  {}: {}", s.claim, s.describe());
+    }
 }
