@@ -297,6 +297,7 @@ pub fn sample() -> ExperimentData {
                 alternative: gaitcast_eval::Alternative::Greater,
                 metric: "auroc".to_owned(),
                 offset: 0,
+                claim: None,
             },
             DeclaredComparison {
                 model: "transformer".to_owned(),
@@ -304,6 +305,7 @@ pub fn sample() -> ExperimentData {
                 alternative: gaitcast_eval::Alternative::Greater,
                 metric: "auroc".to_owned(),
                 offset: 0,
+                claim: None,
             },
         ],
         offset_curves,

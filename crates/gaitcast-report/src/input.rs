@@ -257,8 +257,9 @@ fn auroc_name() -> String {
     "auroc".to_owned()
 }
 
-/// A comparison declared in the spec before the results: `model` against `against`, per user
-/// (seeds averaged), paired, with the declared alternative about `model − against`.
+/// A comparison the spec states (`compare:`): `model` against `against`, per user (seeds
+/// averaged), paired, with the stated alternative about `model − against`; declared or
+/// exploratory by [`Self::claim`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DeclaredComparison {
     /// The model tested.
@@ -273,6 +274,25 @@ pub struct DeclaredComparison {
     /// Target-window offset in samples (default 0, the current time).
     #[serde(default)]
     pub offset: i32,
+    /// How the registry's declarations judge this comparison; `None`: not known (then it is
+    /// exploratory).
+    #[serde(default)]
+    pub claim: Option<ClaimState>,
+}
+
+impl DeclaredComparison {
+    /// Whether a declaration older than every result it reads covers it.
+    pub fn is_declared(&self) -> bool {
+        self.claim.as_ref().is_some_and(|c| c.declared)
+    }
+}
+
+/// A claim's standing (the registry's `claim_status`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClaimState {
+    pub declared: bool,
+    /// `declared (declared before any result; declared …, first result …)` and the like.
+    pub detail: String,
 }
 
 /// What a point of an offset curve belongs to.
@@ -393,6 +413,12 @@ pub struct Timeline {
 pub struct DaysTestResult {
     /// `improves` (one-sided, Holm over the family) or `versus` (two-sided, with a margin).
     pub kind: String,
+    /// The claim's canonical text (the registry's `claim_status.claim`).
+    #[serde(default)]
+    pub claim_key: String,
+    /// How the declarations judge it; `None`: not known (exploratory).
+    #[serde(default)]
+    pub claim: Option<ClaimState>,
     /// What is tested, in words (`self-label: day 2 > day 0`).
     pub label: String,
     pub alternative: String,

@@ -76,7 +76,7 @@ pub use crate::compare::{CompareData, CompareItem, ParamRow, SweepData, SweepVar
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DaysTestResult,
-    DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo,
+    ClaimState, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo,
     Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 

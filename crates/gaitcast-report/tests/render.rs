@@ -216,6 +216,7 @@ fn full() -> ExperimentData {
             alternative: gaitcast_eval::Alternative::Greater,
             metric: "auroc".into(),
             offset: 0,
+            claim: None,
         }],
         ..Default::default()
     }

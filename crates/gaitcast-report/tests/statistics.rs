@@ -21,6 +21,7 @@ fn declare(model: &str, against: &str, alternative: Alternative) -> DeclaredComp
         alternative,
         metric: "auroc".into(),
         offset: 0,
+        claim: None,
     }
 }
 

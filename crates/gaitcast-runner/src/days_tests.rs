@@ -56,6 +56,8 @@ fn test(
     let hl = hodges_lehmann(&d, HL_LEVEL).ok();
     DaysTestResult {
         kind: kind.to_string(),
+        claim_key: String::new(),
+        claim: None,
         label,
         alternative: alternative_name(alternative).to_string(),
         n: t.paired.len(),
@@ -109,13 +111,15 @@ pub fn days_tests(tests: &DaysTests, runs: &[DayRun]) -> Vec<DaysTestResult> {
         let mut family = Vec::new();
         for t in &tests.improves {
             let arm = t.arm.name();
-            family.push(test(
+            let mut r = test(
                 format!("{prefix}{arm}: day {} > day {}", t.to, t.from),
                 "improves",
                 get(arm, t.to),
                 get(arm, t.from),
                 Alternative::Greater,
-            ));
+            );
+            r.claim_key = gaitcast_spec::claims::improves_claim(t, tests.alpha);
+            family.push(r);
         }
         let adjusted =
             holm_declared(&family.iter().map(|r| r.p).collect::<Vec<_>>()).unwrap_or_default();
@@ -139,6 +143,7 @@ pub fn days_tests(tests: &DaysTests, runs: &[DayRun]) -> Vec<DaysTestResult> {
                     Alternative::TwoSided,
                 );
                 r.margin = Some(t.margin);
+                r.claim_key = gaitcast_spec::claims::versus_claim(t, day);
                 // Equivalence needs an interval at the 95 % level: with too few users the exact
                 // interval is the whole range at a lower level, which says nothing.
                 let within = match (r.hl_low, r.hl_high, r.hl_level) {

@@ -63,6 +63,11 @@ pub struct TestLine {
     /// two-sided.
     pub smallest_p: f64,
     pub note: Option<String>,
+    /// Whether a declaration predates every result the test reads (the registry's
+    /// `claim_status`); an undeclared test is exploratory and never shows an effect.
+    pub declared: bool,
+    /// The claim's status with its reason and dates.
+    pub status: String,
 }
 
 /// One future offset of the target window.
@@ -319,6 +324,11 @@ fn declared_tests(
             p_holm: 1.0,
             smallest_p: (sides / 2f64.powi(n as i32)).min(1.0),
             note: test.err(),
+            declared: c.is_declared(),
+            status: c.claim.as_ref().map_or_else(
+                || "exploratory (no declaration recorded for it)".to_owned(),
+                |s| s.detail.clone(),
+            ),
         });
     }
     // The family is the declared list; a test that could not run counts as p = 1 there.
@@ -493,15 +503,22 @@ fn effects(h: &Headline) -> Vec<Effect> {
                     ),
                     Some(t) => t.p.map_or(String::new(), |p| {
                         format!(
-                            "; declared test p = {} (Holm {}), n = {}",
+                            "; {} test p = {} (Holm {}), n = {}",
+                            if t.declared {
+                                "declared"
+                            } else {
+                                "exploratory (not declared before the results)"
+                            },
                             p_text(p),
                             p_text(t.p_holm),
                             t.n
                         )
                     }),
-                    None => "; no declared test".to_string(),
+                    None => "; no test stated".to_string(),
                 };
-                let passes = test.is_some_and(|t| t.p.is_some() && t.p_holm < ALPHA);
+                // Shown only by a declared test that passes at α.
+                let passes =
+                    test.is_some_and(|t| t.declared && t.p.is_some() && t.p_holm < ALPHA);
                 out.push(Effect {
                     claim,
                     status: match (a > b, passes) {
@@ -647,7 +664,7 @@ impl Headline {
     pub fn summary(&self) -> String {
         let n = self.users.len();
         format!(
-            "On these {n} users: {} effect(s) shown by a declared test at α = {ALPHA}, {} in the paper's direction without a passing test, {} against it, {} that cannot be told.",
+            "On these {n} users: {} effect(s) shown by a declared test at α = {ALPHA}, {} in the paper's direction without a passing declared test, {} against it, {} that cannot be told.",
             self.count(Status::Shown),
             self.count(Status::SameDirection),
             self.count(Status::NotShown),
@@ -744,7 +761,8 @@ impl fmt::Display for Headline {
                     };
                     writeln!(
                         f,
-                        "declared test {} {sign} {}{what}: Wilcoxon signed-rank over {} users, {name} = {w}, p = {} (Holm over {} declared: {}); {} higher on {} of {}",
+                        "{} test {} {sign} {}{what}: Wilcoxon signed-rank over {} users, {name} = {w}, p = {} (Holm over {} stated: {}); {} higher on {} of {}",
+                        if t.declared { "declared" } else { "exploratory" },
                         t.model,
                         t.against,
                         t.n,
@@ -758,12 +776,14 @@ impl fmt::Display for Headline {
                 }
                 _ => writeln!(
                     f,
-                    "declared test {} {sign} {}{what}: not computed ({})",
+                    "{} test {} {sign} {}{what}: not computed ({})",
+                    if t.declared { "declared" } else { "exploratory" },
                     t.model,
                     t.against,
                     t.note.as_deref().unwrap_or("no value")
                 )?,
             }
+            writeln!(f, "  status: {}", t.status)?;
             if t.smallest_p > 0.05 {
                 writeln!(
                     f,
@@ -943,6 +963,7 @@ mod tests {
                 alternative: Alternative::Greater,
                 metric: "auroc".into(),
                 offset: 0,
+                claim: None,
             }],
             comparisons_note: None,
             offset_curves,
@@ -1058,6 +1079,12 @@ mod tests {
         h.tests[0].p = Some(0.01);
         h.tests[0].p_holm = 0.01;
         h.tests[0].smallest_p = 0.001;
+        // A passing test that no declaration predates is exploratory: it shows nothing.
+        assert!(!h.tests[0].declared);
+        let first = &effects(&h)[0];
+        assert_eq!(first.status, Status::SameDirection);
+        assert!(first.detail.contains("exploratory"), "{}", first.detail);
+        h.tests[0].declared = true;
         assert_eq!(effects(&h)[0].status, Status::Shown);
         h.tests[0].p_holm = 0.06;
         assert_eq!(effects(&h)[0].status, Status::SameDirection);
@@ -1065,7 +1092,7 @@ mod tests {
         let first = &effects(&h)[0];
         assert_eq!(first.status, Status::SameDirection);
         assert!(
-            first.detail.contains("no declared test"),
+            first.detail.contains("no test stated"),
             "{}",
             first.detail
         );

@@ -158,8 +158,21 @@ pub fn gather(
     // independent unit) and shows the spread over seeds.
     let user_auroc = user_scores(reg, experiment, &primary, true)?;
 
-    let (comparisons, comparisons_note) =
+    let (mut comparisons, comparisons_note) =
         declared_comparisons(experiment, exp.spec_yaml.as_deref());
+    // Each comparison's standing against the declarations (a registry made before claims
+    // were recorded has none: those comparisons are exploratory).
+    let claims = reg.claim_status(experiment).unwrap_or_default();
+    for c in &mut comparisons {
+        let key = comparison_claim(c);
+        c.claim = claims
+            .iter()
+            .find(|s| s.claim == key)
+            .map(|s| gaitcast_report::ClaimState {
+                declared: s.is_declared(),
+                detail: s.describe(),
+            });
+    }
     let metric_scores = metric_scores(reg, experiment, &primary, &comparisons)?;
     let (not_learned, partial_classes, external_auroc, external_dataset) =
         quality(reg, experiment, &primary)?;
@@ -258,7 +271,7 @@ pub fn gather(
 
     // The declared tests of the days, from the stored spec (an unparsable one declares none:
     // its note is the comparisons' note).
-    let days_tests = exp
+    let mut days_tests = exp
         .spec_yaml
         .as_deref()
         .and_then(|y| gaitcast_spec::Spec::parse(y, &format!("registry:{experiment}.yaml")).ok())
@@ -267,6 +280,15 @@ pub fn gather(
                 .map(|t| crate::days_tests::days_tests(t, &days))
         })
         .unwrap_or_default();
+    for t in &mut days_tests {
+        t.claim = claims
+            .iter()
+            .find(|s| s.claim == t.claim_key)
+            .map(|s| gaitcast_report::ClaimState {
+                declared: s.is_declared(),
+                detail: s.describe(),
+            });
+    }
     let pseudo_labels = pseudo_labels(reg, experiment)?;
 
     let train_curves: Vec<TrainPoint> = rows(
@@ -477,6 +499,27 @@ fn user_scores(
 /// The comparisons declared in the experiment's spec, read from the spec text the registry
 /// stored when the experiment was added (so the report needs no file outside the registry), and
 /// a note when they cannot be read: the tests are then all exploratory.
+/// The claim text of a comparison, as `gaitcast_spec::claims::comparison_claim` writes it.
+fn comparison_claim(c: &DeclaredComparison) -> String {
+    let alternative = match c.alternative {
+        gaitcast_eval::Alternative::Greater => gaitcast_spec::Alternative::Greater,
+        gaitcast_eval::Alternative::Less => gaitcast_spec::Alternative::Less,
+        gaitcast_eval::Alternative::TwoSided => gaitcast_spec::Alternative::TwoSided,
+    };
+    let metric = if c.metric == "accuracy" {
+        gaitcast_spec::CompareMetric::Accuracy
+    } else {
+        gaitcast_spec::CompareMetric::Auroc
+    };
+    gaitcast_spec::claims::comparison_claim(&gaitcast_spec::Comparison {
+        model: c.model.clone(),
+        against: c.against.clone(),
+        alternative,
+        offset: i64::from(c.offset),
+        metric,
+    })
+}
+
 fn declared_comparisons(
     experiment: &str,
     spec_yaml: Option<&str>,
@@ -505,6 +548,7 @@ fn declared_comparisons(
                     },
                     metric: c.metric.name().to_string(),
                     offset: c.offset as i32,
+                    claim: None,
                 })
                 .collect(),
             None,

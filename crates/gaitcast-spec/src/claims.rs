@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::days_tests::DaysTests;
+use crate::days_tests::{DaysTests, Improves, Versus};
 use crate::plan::canonical_string;
 use crate::spec::Spec;
 
@@ -44,27 +44,31 @@ pub fn comparison_claim(c: &crate::Comparison) -> String {
     )
 }
 
+/// The canonical text of a days test `improves` (declared at level `alpha`).
+pub fn improves_claim(i: &Improves, alpha: f64) -> String {
+    format!(
+        "days-test {} day {} > day {} (alpha {alpha})",
+        i.arm.name(),
+        i.to,
+        i.from
+    )
+}
+
+/// The canonical text of a days test `versus` on `day`.
+pub fn versus_claim(v: &Versus, day: usize) -> String {
+    format!(
+        "days-test {} - {} day {day} (margin {})",
+        v.arm.name(),
+        v.against.name(),
+        v.margin
+    )
+}
+
 /// The canonical texts of the days tests, in their order in the report.
 pub fn days_test_claims(t: &DaysTests) -> Vec<String> {
-    let mut out = Vec::new();
-    for i in &t.improves {
-        out.push(format!(
-            "days-test {} day {} > day {} (alpha {})",
-            i.arm.name(),
-            i.to,
-            i.from,
-            t.alpha
-        ));
-    }
+    let mut out: Vec<String> = t.improves.iter().map(|i| improves_claim(i, t.alpha)).collect();
     for v in &t.versus {
-        for day in &v.days {
-            out.push(format!(
-                "days-test {} - {} day {day} (margin {})",
-                v.arm.name(),
-                v.against.name(),
-                v.margin
-            ));
-        }
+        out.extend(v.days.iter().map(|&day| versus_claim(v, day)));
     }
     out
 }

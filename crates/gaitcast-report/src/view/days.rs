@@ -22,6 +22,8 @@ pub(crate) struct TestRow {
     p_holm: String,
     margin: String,
     verdict: String,
+    /// The claim's status and its dates.
+    status: String,
 }
 
 #[derive(Serialize)]
@@ -79,6 +81,10 @@ fn test_row(t: &DaysTestResult) -> TestRow {
         p_holm: t.p_holm.map_or_else(|| "\u{2014}".into(), p_value),
         margin: t.margin.map_or_else(String::new, |m| format!("±{m}")),
         verdict: t.verdict.clone(),
+        status: t.claim.as_ref().map_or_else(
+            || "exploratory (no declaration recorded for it)".to_owned(),
+            |c| c.detail.clone(),
+        ),
     }
 }
 

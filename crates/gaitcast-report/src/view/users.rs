@@ -60,6 +60,9 @@ pub(crate) struct DeclaredRow {
     p_holm: String,
     /// The unrounded Holm-adjusted p, for machines (`data-` attributes).
     p_holm_raw: String,
+    /// `declared` or `exploratory`, and the registry's reason with both dates.
+    status: &'static str,
+    status_detail: String,
 }
 
 /// Any other pair of models: two-sided, not part of the declared family.
@@ -284,6 +287,15 @@ fn declared_tests(
             test: cells,
             p_holm: String::new(),
             p_holm_raw: String::new(),
+            status: if c.is_declared() {
+                "declared"
+            } else {
+                "exploratory"
+            },
+            status_detail: c.claim.as_ref().map_or_else(
+                || "exploratory (no declaration recorded for it)".to_owned(),
+                |s| s.detail.clone(),
+            ),
         });
     }
     // The family is the declared set: a test that could not be computed still counts, as p = 1,
@@ -442,6 +454,7 @@ mod tests {
                     alternative: Alternative::Greater,
                     metric: "auroc".into(),
                     offset: 0,
+                    claim: None,
                 })
                 .collect(),
             ..Default::default()
