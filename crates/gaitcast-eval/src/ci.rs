@@ -6,6 +6,12 @@
 //! error bars (95 % over users) show. When every value is equal `s = 0` and the interval collapses
 //! to the mean (SciPy returns NaN there, since a zero scale is invalid for it).
 //!
+//! [`logit_mean_ci`] is for values bounded by [0, 1] (AUROC, accuracy per user): the t-interval
+//! of the logits `ln(v / (1 − v))` (each value clamped to [[`LOGIT_EPS`], 1 − [`LOGIT_EPS`]]),
+//! mapped back through the logistic function, so it always lies inside (0, 1); the mean it
+//! reports is the arithmetic mean of the values. SciPy: `expit(stats.t.interval(level, n − 1,
+//! loc=mean(logit(v)), scale=stats.sem(logit(v))))`.
+//!
 //! [`bootstrap_mean_ci`] resamples the values (users) with replacement `n_resamples` times from a
 //! seeded `ChaCha8Rng`, so a given seed always gives the same interval on every platform, and
 //! takes the `(1 − level)/2` and `(1 + level)/2` quantiles of the resampled means with linear
@@ -61,6 +67,42 @@ fn check_level(level: f64) -> Result<()> {
 
 fn mean_of(values: &[f64]) -> f64 {
     values.iter().sum::<f64>() / values.len() as f64
+}
+
+/// How far from 0 and 1 [`logit_mean_ci`] clamps a value before its logit (an AUROC of exactly
+/// 1 has no finite logit).
+pub const LOGIT_EPS: f64 = 1e-4;
+
+/// Mean of `values` (each in [0, 1]) with the logit-scale Student-t interval at confidence
+/// `level`, which stays inside (0, 1). `half_width` is half the interval's width (it is not
+/// symmetric about the mean); `std_dev` and `sem` are those of the logits.
+///
+/// Errors as [`mean_ci`], and when a value lies outside [0, 1].
+pub fn logit_mean_ci(values: &[f64], level: f64) -> Result<MeanCi> {
+    check_finite_f64("values", values)?;
+    if let Some(v) = values.iter().find(|v| !(0.0..=1.0).contains(*v)) {
+        return Err(EvalError::InvalidArgument {
+            what: "values",
+            message: format!("{v} is outside [0, 1]: a logit interval is for proportions"),
+        });
+    }
+    let logits: Vec<f64> = values
+        .iter()
+        .map(|v| {
+            let v = v.clamp(LOGIT_EPS, 1.0 - LOGIT_EPS);
+            (v / (1.0 - v)).ln()
+        })
+        .collect();
+    let on_logits = mean_ci(&logits, level)?;
+    let expit = |x: f64| 1.0 / (1.0 + (-x).exp());
+    let (lower, upper) = (expit(on_logits.lower), expit(on_logits.upper));
+    Ok(MeanCi {
+        mean: mean_of(values),
+        lower,
+        upper,
+        half_width: (upper - lower) / 2.0,
+        ..on_logits
+    })
 }
 
 /// Mean of `values` with its two-sided Student-t interval at confidence `level` (e.g. 0.95).

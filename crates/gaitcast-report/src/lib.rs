@@ -75,9 +75,9 @@ use minijinja::{Environment, UndefinedBehavior, Value};
 pub use crate::compare::{CompareData, CompareItem, ParamRow, SweepData, SweepVariant};
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
-    ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun, DaysTestResult,
-    ClaimState, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo,
-    Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
+    ClaimState, ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun,
+    DaysTestResult, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore,
+    PseudoLabelDay, RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

@@ -414,7 +414,7 @@ fn user_table_shows_the_input_and_the_summary() {
         }
     }
     // Mean and 95 % interval of the TCN, from gaitcast_eval::mean_ci.
-    let ci = gaitcast_eval::mean_ci(&TCN, 0.95).expect("ci");
+    let ci = gaitcast_eval::logit_mean_ci(&TCN, 0.95).expect("ci");
     assert!(html.contains(&format!(
         "data-model=\"tcn\" data-stat=\"mean\">{:.3}<",
         ci.mean
@@ -459,7 +459,7 @@ fn suit_table_shows_the_input_and_the_mean_over_users() {
     }
     // Mean and 95 % interval over the users with an accuracy, from gaitcast_eval::mean_ci.
     let acc: Vec<f64> = SUIT_ACC.iter().flatten().copied().collect();
-    let ci = gaitcast_eval::mean_ci(&acc, 0.95).expect("ci");
+    let ci = gaitcast_eval::logit_mean_ci(&acc, 0.95).expect("ci");
     let at = html
         .find("data-row=\"mean\" data-model=\"tcn\"")
         .expect("mean row");

@@ -222,7 +222,7 @@ fn seeds_are_averaged_per_user_before_means_intervals_and_tests() {
     );
     // Mean and interval over the five user means.
     let user_means = [0.94, 0.94, 0.94, 0.92, 0.92];
-    let ci = gaitcast_eval::mean_ci(&user_means, 0.95).expect("ci");
+    let ci = gaitcast_eval::logit_mean_ci(&user_means, 0.95).expect("ci");
     assert_eq!(
         text_after_in(
             &html,

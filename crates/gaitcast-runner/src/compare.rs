@@ -497,7 +497,7 @@ fn curve(reg: &Registry, label: &str, runs: &[RunRow]) -> Result<Vec<CurvePoint>
     Ok(by_offset
         .into_iter()
         .filter_map(|(offset, values)| {
-            let ci = gaitcast_eval::mean_ci(&values, 0.95).ok();
+            let ci = gaitcast_eval::logit_mean_ci(&values, 0.95).ok();
             Some(CurvePoint {
                 model: label.to_owned(),
                 offset: i32::try_from(offset).ok()?,

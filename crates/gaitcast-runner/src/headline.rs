@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-use gaitcast_eval::{Alternative, declared_test, holm_declared, mean_ci};
+use gaitcast_eval::{Alternative, declared_test, holm_declared};
 use gaitcast_registry::Registry;
 use gaitcast_report::{CurveKind, ExperimentData};
 
@@ -229,7 +229,7 @@ pub fn from_report(data: &ExperimentData, suit: Option<SuitLine>) -> Headline {
                 .filter_map(|u| Some((u.clone(), *values.get(&(m, u.as_str()))?)))
                 .collect();
             let v: Vec<f64> = per_user.iter().map(|(_, x)| *x).collect();
-            let ci = mean_ci(&v, LEVEL).ok();
+            let ci = gaitcast_eval::logit_mean_ci(&v, LEVEL).ok();
             ModelLine {
                 model: m.to_owned(),
                 arch: arch.get(m).copied().unwrap_or_default().to_owned(),
@@ -517,8 +517,7 @@ fn effects(h: &Headline) -> Vec<Effect> {
                     None => "; no test stated".to_string(),
                 };
                 // Shown only by a declared test that passes at α.
-                let passes =
-                    test.is_some_and(|t| t.declared && t.p.is_some() && t.p_holm < ALPHA);
+                let passes = test.is_some_and(|t| t.declared && t.p.is_some() && t.p_holm < ALPHA);
                 out.push(Effect {
                     claim,
                     status: match (a > b, passes) {
@@ -762,7 +761,11 @@ impl fmt::Display for Headline {
                     writeln!(
                         f,
                         "{} test {} {sign} {}{what}: Wilcoxon signed-rank over {} users, {name} = {w}, p = {} (Holm over {} stated: {}); {} higher on {} of {}",
-                        if t.declared { "declared" } else { "exploratory" },
+                        if t.declared {
+                            "declared"
+                        } else {
+                            "exploratory"
+                        },
                         t.model,
                         t.against,
                         t.n,
@@ -777,7 +780,11 @@ impl fmt::Display for Headline {
                 _ => writeln!(
                     f,
                     "{} test {} {sign} {}{what}: not computed ({})",
-                    if t.declared { "declared" } else { "exploratory" },
+                    if t.declared {
+                        "declared"
+                    } else {
+                        "exploratory"
+                    },
                     t.model,
                     t.against,
                     t.note.as_deref().unwrap_or("no value")
@@ -1091,11 +1098,7 @@ mod tests {
         h.tests.clear();
         let first = &effects(&h)[0];
         assert_eq!(first.status, Status::SameDirection);
-        assert!(
-            first.detail.contains("no test stated"),
-            "{}",
-            first.detail
-        );
+        assert!(first.detail.contains("no test stated"), "{}", first.detail);
     }
 
     #[test]

@@ -214,7 +214,7 @@ pub fn gather(
         if kind == CurveKind::Model && model_offsets.get(&model).copied().unwrap_or(0) < 2 {
             continue;
         }
-        let ci = gaitcast_eval::mean_ci(&values, 0.95).ok();
+        let ci = gaitcast_eval::logit_mean_ci(&values, 0.95).ok();
         offset_curves.push(CurvePoint {
             model,
             offset: offset as i32,
@@ -281,13 +281,14 @@ pub fn gather(
         })
         .unwrap_or_default();
     for t in &mut days_tests {
-        t.claim = claims
-            .iter()
-            .find(|s| s.claim == t.claim_key)
-            .map(|s| gaitcast_report::ClaimState {
-                declared: s.is_declared(),
-                detail: s.describe(),
-            });
+        t.claim =
+            claims
+                .iter()
+                .find(|s| s.claim == t.claim_key)
+                .map(|s| gaitcast_report::ClaimState {
+                    declared: s.is_declared(),
+                    detail: s.describe(),
+                });
     }
     let pseudo_labels = pseudo_labels(reg, experiment)?;
 

@@ -66,7 +66,11 @@ pub fn versus_claim(v: &Versus, day: usize) -> String {
 
 /// The canonical texts of the days tests, in their order in the report.
 pub fn days_test_claims(t: &DaysTests) -> Vec<String> {
-    let mut out: Vec<String> = t.improves.iter().map(|i| improves_claim(i, t.alpha)).collect();
+    let mut out: Vec<String> = t
+        .improves
+        .iter()
+        .map(|i| improves_claim(i, t.alpha))
+        .collect();
     for v in &t.versus {
         out.extend(v.days.iter().map(|&day| versus_claim(v, day)));
     }

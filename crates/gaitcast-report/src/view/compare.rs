@@ -169,7 +169,7 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
         .iter()
         .map(|l| {
             let values: Vec<f64> = users.iter().filter_map(|u| score(l, u)).collect();
-            let (mean, ci) = super::stats::mean_and_ci(&values, |v| fixed(v, 3));
+            let (mean, ci) = super::stats::proportion_mean_and_ci(&values, |v| fixed(v, 3));
             Summary {
                 item: l.clone(),
                 mean,

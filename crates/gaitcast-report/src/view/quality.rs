@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use super::stats::mean_and_ci;
+use super::stats::proportion_mean_and_ci;
 use crate::input::ExperimentData;
 
 /// External validation: one model's mean over the second dataset's users.
@@ -74,7 +74,7 @@ pub(super) fn quality(
                 .values()
                 .map(|v| v.iter().sum::<f64>() / v.len() as f64)
                 .collect();
-            let (mean, ci) = mean_and_ci(&values, |v| format!("{v:.3}"));
+            let (mean, ci) = proportion_mean_and_ci(&values, |v| format!("{v:.3}"));
             Some(ExternalRow {
                 model: m.clone(),
                 n_users: values.len(),

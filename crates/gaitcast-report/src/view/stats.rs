@@ -117,7 +117,7 @@ pub(super) fn day_points(days: &[DayRun]) -> Vec<DayPoint> {
                 .values()
                 .map(|v| v.iter().sum::<f64>() / v.len() as f64)
                 .collect();
-            let ci = mean_ci(&per_user, LEVEL).ok();
+            let ci = gaitcast_eval::logit_mean_ci(&per_user, LEVEL).ok();
             DayPoint {
                 series,
                 arm,
@@ -133,7 +133,24 @@ pub(super) fn day_points(days: &[DayRun]) -> Vec<DayPoint> {
 
 /// Mean and 95 % interval over `values` as text, each number written by `fmt`.
 pub(super) fn mean_and_ci(values: &[f64], fmt: impl Fn(f64) -> String) -> (String, String) {
-    match mean_ci(values, LEVEL) {
+    ci_text(mean_ci(values, LEVEL), values, fmt)
+}
+
+/// [`mean_and_ci`] for proportions (AUROC, accuracy per user): the logit interval
+/// ([`gaitcast_eval::logit_mean_ci`]), which stays inside (0, 1).
+pub(super) fn proportion_mean_and_ci(
+    values: &[f64],
+    fmt: impl Fn(f64) -> String,
+) -> (String, String) {
+    ci_text(gaitcast_eval::logit_mean_ci(values, LEVEL), values, fmt)
+}
+
+fn ci_text(
+    ci: gaitcast_eval::Result<gaitcast_eval::MeanCi>,
+    values: &[f64],
+    fmt: impl Fn(f64) -> String,
+) -> (String, String) {
+    match ci {
         Ok(ci) => (
             fmt(ci.mean),
             format!("[{}, {}]", fmt(ci.lower), fmt(ci.upper)),

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::push_unique;
-use super::stats::mean_and_ci;
+use super::stats::{mean_and_ci, proportion_mean_and_ci};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, fixed_label};
 use crate::input::{ExperimentData, SuitUserRow};
@@ -109,7 +109,7 @@ pub(super) fn suit(data: &ExperimentData, models: &[String]) -> Result<Option<Su
                     1,
                 )
             };
-            let (accuracy, accuracy_ci) = mean_and_ci(&accuracies, acc);
+            let (accuracy, accuracy_ci) = proportion_mean_and_ci(&accuracies, acc);
             let (latency_median, latency_median_ci) = mean_and_ci(&medians, secs);
             let total_scored: u64 = rows.iter().map(|r| r.scored).sum();
             let correct: f64 = rows

@@ -8,7 +8,7 @@ use gaitcast_eval::{
 };
 use serde::Serialize;
 
-use super::stats::{PerSeed, auroc_per_seed, mean_and_ci, per_seed, seed_means};
+use super::stats::{PerSeed, auroc_per_seed, per_seed, proportion_mean_and_ci, seed_means};
 use super::{alternative_name, format_rank, method_name, push_unique, statistic_text};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, p_value};
@@ -372,7 +372,7 @@ pub(super) fn user_table(
         .iter()
         .map(|m| {
             let values: Vec<f64> = users.iter().filter_map(|u| score(m, u)).collect();
-            let (mean, ci) = mean_and_ci(&values, |v| fixed(v, 3));
+            let (mean, ci) = proportion_mean_and_ci(&values, |v| fixed(v, 3));
             Summary {
                 model: m.clone(),
                 mean,
