@@ -129,9 +129,10 @@ fn full_import_writes_every_file_with_findings() {
             .iter()
             .find(|(f, _)| Some(f) == e.source_file.as_ref())
             .expect("entry from a listed file");
-        // 60 -> 30 Hz: half the samples, give or take one.
+        // 58.8 -> 30 Hz: one output per 1.96 source samples, the resampler's length exactly.
+        let want = gaitcast_data::signal::resampled_len(n[0], hugadb::SOURCE_RATE_HZ, 30.0);
         assert!(
-            (e.samples as i64 - n[0] as i64 / 2).abs() <= 1,
+            (e.samples as i64 - want as i64).abs() <= 1,
             "{}: {} of {}",
             e.id,
             e.samples,
@@ -163,13 +164,13 @@ fn full_import_writes_every_file_with_findings() {
             "{}",
             s.id
         );
-        // Each class keeps half its raw samples at 30 Hz, up to a sample per label change.
+        // Each class keeps 30 / 58.8 of its raw samples, up to a sample per label change.
         let (counts, _) = s.class_counts();
         for (c, code) in [(Class::LG, 1u16), (Class::SA, 3), (Class::SD, 4)] {
             let raw = e.raw_label_counts.get(&code).copied().unwrap_or(0) as f64;
             let got = counts[c.index()] as f64;
             assert!(
-                (got - raw / 2.0).abs() <= 0.01 * raw + 10.0,
+                (got - raw * 30.0 / hugadb::SOURCE_RATE_HZ).abs() <= 0.01 * raw + 10.0,
                 "{} {c}: {got} vs raw {raw}",
                 s.id
             );

@@ -37,6 +37,7 @@ pub mod auroc;
 pub mod ci;
 pub mod confusion;
 pub mod error;
+pub mod friedman;
 pub mod hodges_lehmann;
 pub mod multitest;
 pub mod offsets;
@@ -53,6 +54,7 @@ pub use confusion::{
     confusion_matrix_rows,
 };
 pub use error::{EvalError, Result};
+pub use friedman::{Friedman, friedman};
 pub use hodges_lehmann::{HodgesLehmann, hodges_lehmann};
 pub use multitest::holm;
 pub use offsets::{

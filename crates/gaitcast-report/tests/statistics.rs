@@ -283,11 +283,11 @@ fn day(user: &str, ordering: i64, day: i64, auroc: f64) -> DayRun {
 }
 
 #[test]
-fn day_intervals_are_over_users_and_clipping_is_marked() {
+fn day_intervals_are_over_users_and_stay_inside_the_unit_interval() {
     // Day 0: u1 has one ordering (0.50), u2 three (0.50, 0.52, 0.54 → mean 0.52). Over users the
     // mean is 0.51 with n = 2; pooling the four runs would give 0.515 with n = 4.
-    // Day 1: two users far apart (0.70, 0.98), so the t-interval with 1 degree of freedom
-    // (t = 12.706) leaves [0, 1].
+    // Day 1: two users far apart (0.70, 0.98): a plain t-interval with 1 degree of freedom
+    // (t = 12.706) would leave [0, 1]; the logit interval stays inside.
     let days = vec![
         day("u1", 0, 0, 0.50),
         day("u2", 0, 0, 0.50),
@@ -313,32 +313,32 @@ fn day_intervals_are_over_users_and_clipping_is_marked() {
         text_after_in(table, "data-day=\"0\"", "data-stat=\"runs\""),
         "4"
     );
-    // Half-width t(0.975, 1) · sd / sqrt(2) with sd of (0.50, 0.52) = 0.02 / sqrt(2): 0.01 · 12.7062.
-    let half = 12.706_204_736_174_698 * 0.01;
+    // The interval over the two user means (0.50, 0.52), on the logit scale.
+    let ci = gaitcast_eval::logit_mean_ci(&[0.50, 0.52], 0.95).expect("ci");
     assert_eq!(
         text_after_in(table, "data-day=\"0\"", "data-stat=\"ci\""),
-        format!("[{:.3}, {:.3}]", 0.51 - half, 0.51 + half)
+        format!("[{:.3}, {:.3}]", ci.lower, ci.upper)
     );
     assert_eq!(attr(day0, "data-clipped"), None);
-    // Day 1: 0.84 ± 12.706 · 0.14 leaves [0, 1]; the table marks it and keeps the numbers.
-    let day1 = tag(table, "data-day=\"1\"");
-    assert_eq!(attr(day1, "data-clipped"), Some("true"));
-    let half = 12.706_204_736_174_698 * 0.14;
+    let plain = gaitcast_eval::mean_ci(&[0.70, 0.98], 0.95).expect("t");
     assert!(
-        text_after_in(table, "data-day=\"1\"", "data-stat=\"ci\"").starts_with(&format!(
-            "[{:.3}, {:.3}]",
-            0.84 - half,
-            0.84 + half
-        ))
+        plain.lower < 0.0 && plain.upper > 1.0,
+        "the plain one leaves [0, 1]"
     );
-    assert!(table.contains("leaves [0, 1] with n = 2"));
+    let day1 = tag(table, "data-day=\"1\"");
+    assert_eq!(attr(day1, "data-clipped"), None);
+    let ci = gaitcast_eval::logit_mean_ci(&[0.70, 0.98], 0.95).expect("ci");
+    assert!(ci.lower > 0.0 && ci.upper < 1.0);
+    assert_eq!(
+        text_after_in(table, "data-day=\"1\"", "data-stat=\"ci\""),
+        format!("[{:.3}, {:.3}]", ci.lower, ci.upper)
+    );
 
     let svg = &html[html.find("<svg data-plot=\"days\"").expect("days plot")..];
     let svg = &svg[..svg.find("</svg>").expect("svg end")];
-    // Every run is a dot; the error bars are one per day, the clipped one marked.
+    // Every run is a dot; the error bars are one per day, none clipped.
     assert_eq!(svg.matches("data-role=\"run\"").count(), 6);
     assert_eq!(svg.matches("data-role=\"ci\"").count(), 2);
-    assert_eq!(svg.matches("data-clipped=").count(), 1);
-    assert_eq!(svg.matches("data-clipped=\"both\"").count(), 1);
+    assert_eq!(svg.matches("data-clipped=").count(), 0);
     assert!(svg.contains("mean over 2 user(s), 4 run(s)"));
 }

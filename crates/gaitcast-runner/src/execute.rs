@@ -16,9 +16,9 @@ use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
-    Architecture, AugmentConfig, Checkpoints, ForestModel, Predictor, TcnConfig, TrainConfig,
-    TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed, split_validation,
-    split_validation_share, train_checkpointed,
+    Architecture, AugmentConfig, Checkpoints, ForestModel, LEARNED_VAL_AUROC, Predictor, TcnConfig,
+    TrainConfig, TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed,
+    split_validation, split_validation_share, train_checkpointed,
 };
 use gaitcast_spec::{
     Arm, DeltaRule, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -297,10 +297,66 @@ fn fit_row(day: i32, fitted: &Predictor, log: &[TrainLogRow]) -> FitRow {
         validation: summary
             .map(|s| s.config.validation_rule.clone())
             .unwrap_or_default(),
-        // A forest has no training curve to judge; it is not flagged.
+        // A forest has no training curve: `judge_forest` judges it on its training sequences.
         learned: check.is_none_or(|c| c.learned),
         reasons: check.map(|c| c.reasons.join("; ")).unwrap_or_default(),
     }
+}
+
+/// The fit check of a forest, which has no training curve: its macro AUROC at offset 0 on the
+/// first training sequence of every training user (what it was fitted on, so a forest that
+/// learned scores far above chance there). Below [`LEARNED_VAL_AUROC`] it did not learn; the
+/// figure goes to `val_auroc` and the rule to `validation`. Other models are left as they are.
+fn judge_forest(
+    row: &mut FitRow,
+    fitted: &Predictor,
+    train: &[&Sequence],
+    data: &RunData<'_>,
+    plan: &RunPlan,
+) -> Result<(), RunnerError> {
+    if !matches!(fitted, Predictor::Forest(_)) {
+        return Ok(());
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    let firsts: Vec<&Sequence> = train
+        .iter()
+        .copied()
+        .filter(|s| seen.insert(s.user.to_string()))
+        .collect();
+    let est: Vec<Estimates<'_>> = firsts
+        .iter()
+        .map(|s| Estimates::of(fitted, s))
+        .collect::<Result<_, _>>()?;
+    let (m, _) = score_user(
+        data.dataset,
+        "training users",
+        &est,
+        data.eval_start,
+        plan.window.target_half,
+        &[],
+    )?;
+    let auroc = m
+        .iter()
+        .find(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
+        .and_then(|r| r.value);
+    row.val_auroc = auroc;
+    row.validation = format!(
+        "forest: macro AUROC at offset 0 on the first training sequence of each of {} training users",
+        firsts.len()
+    );
+    match auroc {
+        Some(a) if a >= LEARNED_VAL_AUROC => {}
+        Some(a) => {
+            row.learned = false;
+            row.reasons =
+                format!("training-sequence AUROC at offset 0 is {a:.3} (< {LEARNED_VAL_AUROC})");
+        }
+        None => {
+            row.learned = false;
+            row.reasons = "no training sequence could be scored".into();
+        }
+    }
+    Ok(())
 }
 
 /// The train and test users of a cross-validation fold.
@@ -474,6 +530,7 @@ fn cross_validation(
         ..Default::default()
     };
     results.fits.push(fit_row(0, &fitted, &results.train_log));
+    judge_forest(&mut results.fits[0], &fitted, &input.train, data, plan)?;
     let confusion_offsets: Vec<i32> = plan.store.offsets.iter().map(|o| *o as i32).collect();
     // The fold's own test users in the dataset, then every user of the external test dataset:
     // rows are keyed by (dataset, user), so equal user ids in the two never mix.

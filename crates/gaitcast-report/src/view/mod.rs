@@ -121,6 +121,8 @@ pub(crate) struct ExperimentView {
     user_table: Option<UserTable>,
     declared: Vec<DeclaredRow>,
     exploratory: Vec<ExploratoryRow>,
+    /// Friedman's test over three or more models.
+    friedman: Option<users::FriedmanRow>,
     /// Why declared comparisons are missing or incomplete; empty when nothing to say.
     comparisons_note: String,
     seed_spread: Option<SeedSpread>,
@@ -239,6 +241,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
     };
     let colors = Colors { models: &models };
     let (user_table, declared, exploratory, seed_spread) = user_table(data, &models)?;
+    let friedman = users::friedman_row(data, &models)?;
     let confusion = confusion(data, &models);
     let offset_svg = plots::auroc_offset(&data.offset_curves, data.rate_hz, data.delta, &colors)?;
     let offset_rows = if offset_svg.is_some() {
@@ -414,6 +417,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         user_table,
         declared,
         exploratory,
+        friedman,
         comparisons_note: data.comparisons_note.clone().unwrap_or_default(),
         seed_spread,
         confusion,

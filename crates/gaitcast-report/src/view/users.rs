@@ -74,6 +74,63 @@ pub(crate) struct ExploratoryRow {
     /// `min(W+, W−)`).
     #[serde(flatten)]
     test: TestCells,
+    /// Holm over the exploratory pairs shown (the post-hoc tests of Friedman's).
+    p_holm: String,
+}
+
+/// Friedman's test over the models of the user table (three or more), on the users every one
+/// of them scored (AUROC at k, seeds averaged); exploratory, as the pairs below it.
+#[derive(Serialize)]
+pub(crate) struct FriedmanRow {
+    models: Vec<String>,
+    n: usize,
+    statistic: String,
+    p: String,
+    note: String,
+}
+
+/// [`FriedmanRow`] of `data`, when three or more models have per-user scores.
+pub(super) fn friedman_row(
+    data: &ExperimentData,
+    models: &[String],
+) -> Result<Option<FriedmanRow>> {
+    let per = auroc_per_seed(&data.user_auroc)?;
+    let scores = seed_means(&per);
+    let table: Vec<&String> = models
+        .iter()
+        .filter(|m| data.user_auroc.iter().any(|s| &s.model == *m))
+        .collect();
+    if table.len() < 3 {
+        return Ok(None);
+    }
+    let mut users: Vec<String> = Vec::new();
+    for s in &data.user_auroc {
+        push_unique(&mut users, &s.user);
+    }
+    let blocks: Vec<Vec<f64>> = users
+        .iter()
+        .filter_map(|u| {
+            table
+                .iter()
+                .map(|m| scores.get(&(m.as_str(), u.as_str())).copied())
+                .collect::<Option<Vec<f64>>>()
+        })
+        .collect();
+    let (statistic, p, note) = match gaitcast_eval::friedman(&blocks) {
+        Ok(f) => (
+            format!("{:.3}", f.statistic),
+            p_value(f.p_value),
+            String::new(),
+        ),
+        Err(e) => ("\u{2014}".to_owned(), "\u{2014}".to_owned(), e.to_string()),
+    };
+    Ok(Some(FriedmanRow {
+        models: table.into_iter().cloned().collect(),
+        n: blocks.len(),
+        statistic,
+        p,
+        note,
+    }))
 }
 
 /// The cells of one paired Wilcoxon test, declared or exploratory: dashes until a test ran
@@ -409,7 +466,20 @@ pub(super) fn user_table(
                 a: a.clone(),
                 b: b.clone(),
                 test: cells,
+                p_holm: String::new(),
             });
+        }
+    }
+    // Holm over the pairs shown (a pair whose test could not run counts as p = 1).
+    let ps: Vec<Option<f64>> = exploratory
+        .iter()
+        .map(|r| r.test.p_raw.parse::<f64>().ok())
+        .collect();
+    if exploratory.len() > 1
+        && let Ok(adjusted) = holm_declared(&ps)
+    {
+        for (row, a) in exploratory.iter_mut().zip(adjusted) {
+            row.p_holm = p_value(a);
         }
     }
     let spread = seed_spread(&per, &table_models);
