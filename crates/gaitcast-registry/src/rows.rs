@@ -254,6 +254,25 @@ pub const PSEUDO_LABELS: Kind = Kind {
     ],
 };
 
+/// `selection.parquet`: a run that chose its recipe inside the training users (`select:`): one
+/// row per candidate, inner fold and inner test user, with that user's macro AUROC at k.
+pub const SELECTION: Kind = Kind {
+    name: "selection",
+    dir: RegistryLayout::RUNS_DIR,
+    shared: 3,
+    columns: &[
+        req("run_id", Text),
+        req("experiment", Text),
+        req("model", Text),
+        req("candidate", I32),
+        req("recipe", Text),
+        req("inner_fold", I32),
+        req("user", Text),
+        opt("auroc", F64),
+        req("chosen", Bool),
+    ],
+};
+
 /// `fits.parquet`: one row per model a run trained (day 0 for cross-validation): whether it
 /// learned.
 pub const FITS: Kind = Kind {
@@ -331,9 +350,9 @@ pub const SUIT_SWITCHES: Kind = Kind {
     ],
 };
 
-/// Every kind, in the order the registry writes its views: the seven of a run folder, then the
+/// Every kind, in the order the registry writes its views: the eight of a run folder, then the
 /// two of a suit evaluation folder.
-pub const KINDS: [&Kind; 9] = [
+pub const KINDS: [&Kind; 10] = [
     &METRICS,
     &PREDICTIONS,
     &CONFUSION,
@@ -341,6 +360,7 @@ pub const KINDS: [&Kind; 9] = [
     &DAYS,
     &FITS,
     &PSEUDO_LABELS,
+    &SELECTION,
     &SUIT_STEPS,
     &SUIT_SWITCHES,
 ];
@@ -950,6 +970,21 @@ row_struct! {
         pub truth: String,
         pub label: String,
         pub count: i64,
+    }
+}
+
+row_struct! {
+    /// One inner score of a recipe selection: candidate `candidate` (its canonical recipe in
+    /// `recipe`) trained on inner fold `inner_fold`'s training users and scored on its test
+    /// user `user`; `chosen` marks every row of the candidate the run trained. File kind
+    /// [`SELECTION`], shared columns `run_id, experiment, model`.
+    pub struct SelectionRow in SELECTION {
+        pub candidate: i32,
+        pub recipe: String,
+        pub inner_fold: i32,
+        pub user: String,
+        pub auroc: Option<f64>,
+        pub chosen: bool,
     }
 }
 

@@ -19,7 +19,7 @@ pub(crate) use crate::rows::Kind as ParquetKind;
 
 /// The six Parquet kinds a run folder may hold, and the two of a suit evaluation folder, in
 /// the order the views are written.
-pub(crate) const PARQUET_KINDS: [&ParquetKind; 9] = crate::rows::KINDS;
+pub(crate) const PARQUET_KINDS: [&ParquetKind; 10] = crate::rows::KINDS;
 
 /// Whether a kind is ingested into a table of its name (every kind but `predictions`, whose
 /// files are too large to copy into the catalog: a run keeps every stored step at each stored

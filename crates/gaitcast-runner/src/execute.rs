@@ -398,7 +398,7 @@ pub struct RunData<'a> {
     pub eval_start: usize,
 }
 
-fn of_users<'a>(seqs: &'a [Sequence], users: &[String]) -> Vec<&'a Sequence> {
+pub(crate) fn of_users<'a>(seqs: &'a [Sequence], users: &[String]) -> Vec<&'a Sequence> {
     seqs.iter()
         .filter(|s| users.iter().any(|u| u == s.user.as_str()))
         .collect()
@@ -514,6 +514,14 @@ fn cross_validation(
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let (train_users, test_users) = fold_users(&plan.fold, data.dataset, data.seqs)?;
+    // With `select:`, the recipe is chosen inside the training users first.
+    let (spec, selection) = match &plan.select {
+        Some(s) => {
+            let (chosen, rows) = crate::select::choose(plan, s, data, &train_users, progress)?;
+            (s.candidates[chosen].clone(), rows)
+        }
+        None => (plan.spec.clone(), Vec::new()),
+    };
     let train = of_users(data.seqs, &train_users);
     let input = FitInput {
         dataset: data.dataset,
@@ -524,9 +532,10 @@ fn cross_validation(
         validation: None,
         checkpoints,
     };
-    let (fitted, train_log) = fit(&plan.spec, &input, progress)?;
+    let (fitted, train_log) = fit(&spec, &input, progress)?;
     let mut results = RunResults {
         train_log,
+        selection,
         ..Default::default()
     };
     results.fits.push(fit_row(0, &fitted, &results.train_log));

@@ -32,6 +32,7 @@ pub mod queue;
 pub mod report;
 pub mod results;
 pub mod runner;
+mod select;
 pub mod slurm;
 pub mod suit_eval;
 

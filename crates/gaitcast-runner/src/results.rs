@@ -7,7 +7,8 @@ use gaitcast_registry::rows::{self, Row};
 use std::path::Path;
 
 pub use gaitcast_registry::rows::{
-    ConfusionRow, DayRow, FitRow, MetricRow, PredictionRow, PseudoLabelRow, TrainLogRow,
+    ConfusionRow, DayRow, FitRow, MetricRow, PredictionRow, PseudoLabelRow, SelectionRow,
+    TrainLogRow,
 };
 
 /// Everything a run produced, before it is written.
@@ -20,6 +21,7 @@ pub struct RunResults {
     pub days: Vec<DayRow>,
     pub fits: Vec<FitRow>,
     pub pseudo_labels: Vec<PseudoLabelRow>,
+    pub selection: Vec<SelectionRow>,
 }
 
 /// Identity columns every file repeats.
@@ -67,6 +69,7 @@ impl RunResults {
         write_kind(dir, id, &self.days)?;
         write_kind(dir, id, &self.fits)?;
         write_kind(dir, id, &self.pseudo_labels)?;
+        write_kind(dir, id, &self.selection)?;
         Ok(())
     }
 }

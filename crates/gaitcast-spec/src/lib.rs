@@ -60,6 +60,7 @@ pub mod model;
 pub mod path;
 pub mod plan;
 mod raw;
+pub mod select;
 pub mod source;
 pub mod spec;
 pub mod sweep;

@@ -325,6 +325,9 @@ pub struct RunPlan {
     pub dataset: DatasetRef,
     pub test_dataset: Option<TestDatasetRef>,
     pub store: StorePredictions,
+    /// The recipe selection inside the training users, when the spec's `select:` names the
+    /// model: then `spec` is the model as written and the run trains the chosen candidate.
+    pub select: Option<crate::select::Selection>,
     /// The resolved config (keys sorted), hashed into `id`.
     pub config: Json,
 }
@@ -374,7 +377,8 @@ impl Spec {
         for v in self.variants() {
             for &seed in self.seeds() {
                 for (fold, protocol) in self.units(&users, ctx, delta) {
-                    let config = self.resolved(
+                    let select = self.selection(&v.model).cloned();
+                    let mut config = self.resolved(
                         &v.model,
                         &v.spec,
                         seed,
@@ -382,6 +386,10 @@ impl Spec {
                         &protocol,
                         test_fingerprint.as_deref(),
                     );
+                    if let (Some(s), Json::Object(m)) = (&select, &mut config) {
+                        m.insert("select".into(), s.to_json());
+                        config = canonicalize(config);
+                    }
                     let id = RunId::compute(&config, &ctx.data.fingerprint, ctx.code_version);
                     if !ids.insert(id.clone()) {
                         continue;
@@ -399,6 +407,7 @@ impl Spec {
                         dataset: self.dataset().clone(),
                         test_dataset: self.test_dataset().cloned(),
                         store: self.store_predictions().clone(),
+                        select,
                         config,
                     });
                 }

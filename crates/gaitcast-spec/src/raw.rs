@@ -37,6 +37,8 @@ pub(crate) struct RawSpec {
     pub days_tests: Option<crate::days_tests::RawDaysTests>,
     #[serde(default)]
     pub resources: BTreeMap<String, RawResources>,
+    #[serde(default)]
+    pub select: Option<crate::select::RawSelect>,
 }
 
 /// One entry of `resources:` (what a cluster task of a model asks for).

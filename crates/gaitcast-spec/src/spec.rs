@@ -378,6 +378,8 @@ pub struct Spec {
     /// What a cluster task of each model asks for; an execution choice, not part of any run's
     /// identity.
     resources: BTreeMap<String, Resources>,
+    /// Recipe selection inside the training users, per model (`select:`).
+    select: Vec<(String, crate::select::Selection)>,
 }
 
 /// What one cluster task of a model asks the scheduler for (`resources: { tcn: { cpus: 2,
@@ -461,6 +463,11 @@ impl Spec {
     }
 
     /// The declared comparisons (`compare:`), in file order; empty when none are declared.
+    /// The recipe selection of `model` (`select:`), if it has one.
+    pub fn selection(&self, model: &str) -> Option<&crate::select::Selection> {
+        self.select.iter().find(|(m, _)| m == model).map(|(_, s)| s)
+    }
+
     pub fn comparisons(&self) -> &[Comparison] {
         &self.compare
     }
@@ -850,6 +857,24 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
     };
 
     let protocol = check_protocol(&raw, n, &variants, &mut p);
+    let select = crate::select::check(raw.select.as_ref(), &raw.models, &models, &mut p);
+    if !select.is_empty() && !matches!(protocol, Protocol::CrossValidation) {
+        p.push(
+            root.key("select"),
+            "select works with protocol: cross-validation (each outer fold chooses inside its training users)",
+        );
+    }
+    for (model, _) in &select {
+        if variants
+            .iter()
+            .any(|v| &v.model == model && !v.sweep.is_empty())
+        {
+            p.push(
+                root.key("select").key("candidates").key(model),
+                format!("{model} is swept and selected: choose one (a sweep compares variants on the test users, select chooses inside the training users)"),
+            );
+        }
+    }
     match (&protocol, &raw.test_dataset) {
         (Protocol::SelfLabellingDays(d), Some(_)) if !d.new_users_from_test => p.push(
             root.key("test-dataset"),
@@ -966,6 +991,7 @@ fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
         compare,
         days_tests,
         resources,
+        select,
     })
 }
 

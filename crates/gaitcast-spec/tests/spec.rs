@@ -275,6 +275,7 @@ fn every_committed_experiment_parses_validates_and_plans() {
     let expected = [
         "hugadb-current-time",
         "hugadb-epoch-cost",
+        "hugadb-selected",
         "hugadb-kernel-check",
         "hugadb-transformer-check",
         "hugadb-zero-phase",
@@ -1496,4 +1497,56 @@ fn stair_pairs_group_ascent_with_descent_recordings() {
             vec!["u_03".to_string(), "u_04".to_string()]
         ]
     );
+}
+
+#[test]
+fn select_candidates_are_checked_like_models_and_change_the_run_identity() {
+    let with = |select: &str| format!("{BASE}select:\n{select}");
+    let ok = parse(&with(
+        "  inner-folds: 3\n  candidates:\n    rf: [ {}, { trees: 20, min-samples-leaf: 2 } ]\n",
+    ))
+    .expect("valid");
+    let s = ok.selection("rf").expect("rf is selected");
+    assert_eq!((s.inner_folds, s.seed, s.candidates.len()), (3, 0, 2));
+    assert!(ok.selection("tcn").is_none());
+    // The candidates are part of the selected model's run ids, not of the others'.
+    let plain = parse(BASE).expect("base");
+    let data = synthetic();
+    let ctx = PlanContext::new(&data, "v");
+    let ids = |spec: &Spec, model: &str| -> BTreeSet<String> {
+        spec.plan(&ctx)
+            .expect("plans")
+            .into_iter()
+            .filter(|r| r.model == model)
+            .map(|r| r.id.to_string())
+            .collect()
+    };
+    assert!(ids(&ok, "rf").is_disjoint(&ids(&plain, "rf")));
+    assert_eq!(ids(&ok, "tcn"), ids(&plain, "tcn"));
+
+    for (select, says) in [
+        (
+            "  candidates:\n    rf: [ { arch: tcn } ]\n",
+            "select.candidates.rf[0].arch: a candidate keeps its model's architecture",
+        ),
+        (
+            "  candidates:\n    rf: [ { trees: 0 } ]\n",
+            "select.candidates.rf[0].trees",
+        ),
+        (
+            "  candidates:\n    forest: [ {} ]\n",
+            "select names \"forest\", which is not a model of this spec",
+        ),
+        (
+            "  inner-folds: 1\n  candidates:\n    rf: [ {} ]\n",
+            "inner-folds must be >= 2, got 1",
+        ),
+        (
+            "  candidates:\n    rf: [ {}, { trees: 10 } ]\n",
+            "the same recipe as an earlier one",
+        ),
+    ] {
+        let e = error(&with(select));
+        assert!(e.contains(says), "{select}: {e}");
+    }
 }
