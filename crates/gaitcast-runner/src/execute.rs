@@ -572,6 +572,30 @@ fn cross_validation(
         results.confusion.extend(c);
         stored_predictions(plan, dataset, user, &est, &mut results.predictions);
     }
+    // A run is done only when every user it scored has its macro AUROC at k: a user whose
+    // labelled steps hold fewer than two classes (or none) would leave a NULL that a mean over
+    // users silently skips.
+    let unscored: Vec<String> = results
+        .metrics
+        .iter()
+        .filter(|m| m.metric == "auroc" && m.class == "macro" && m.offset == 0 && m.value.is_none())
+        .map(|m| {
+            format!(
+                "{}/{} ({} classes in {} scored steps)",
+                m.dataset,
+                m.user,
+                m.n_classes.unwrap_or(0),
+                m.n
+            )
+        })
+        .collect();
+    if !unscored.is_empty() && results.metrics.iter().any(|m| m.value.is_some()) {
+        return Err(RunnerError::Plan(format!(
+            "the run left {} of its users without a macro AUROC at k: {}; a run is done only when every user it scores has one (leave these users out of the test set)",
+            unscored.len(),
+            unscored.join(", ")
+        )));
+    }
     if !results.metrics.iter().any(|m| m.value.is_some()) {
         let names: Vec<String> = scored.iter().map(|(d, _, u)| format!("{d}/{u}")).collect();
         return Err(RunnerError::Plan(format!(

@@ -166,8 +166,50 @@ fn a_run_that_scores_no_sample_fails_and_says_why() {
     );
 }
 
+/// A run that scores some users but leaves one without a macro AUROC at k (its labelled steps
+/// hold a single class) is not done: it fails and names that user.
+#[test]
+fn a_partly_scored_run_fails_and_names_the_user_without_a_score() {
+    let (_dir, ws) = workspace();
+    let spec_path = ws.root.join("experiments/external.yaml");
+    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
+    std::fs::write(&spec_path, spec("leave-one-user-out", "data/synth-b")).expect("spec");
+    let planned = plan(&ws, &spec_path).expect("plans");
+    let (seqs, test) = gaitcast_runner::runner::load_data(&planned).expect("loads");
+    let mut test = test.expect("the test dataset");
+    // Every labelled step of synth-b's u02 becomes level walking: one class, no macro AUROC.
+    for s in test.iter_mut().filter(|s| s.user.as_str() == "u02") {
+        for l in &mut s.labels {
+            if matches!(l, gaitcast_data::Label::Class(_)) {
+                *l = gaitcast_data::Label::Class(gaitcast_data::Class::LG);
+            }
+        }
+    }
+    let data = RunData {
+        dataset: "synth-a",
+        seqs: &seqs,
+        test: Some(("synth-b", &test)),
+        eval_start: 0,
+    };
+    let run = planned
+        .runs
+        .iter()
+        .find(|r| r.model == "rf")
+        .expect("an rf run");
+    let err = match execute(run, &data, &mut |_| {}) {
+        Ok(_) => panic!("a partly scored run must fail"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains("without a macro AUROC at k"), "{err}");
+    assert!(err.contains("synth-b/u02"), "{err}");
+    assert!(
+        !err.contains("synth-a/"),
+        "the scored users are not named: {err}"
+    );
+}
+
 /// The fit check reaches the registry and the run's outcome: a TCN whose learning rate cannot
-/// move its weights is flagged *not learned*, a forest never is.
+/// move its weights is flagged *not learned*, a forest that learned is not.
 #[test]
 fn a_model_that_did_not_learn_is_flagged_in_the_registry_and_the_outcome() {
     let (_dir, ws) = workspace();
