@@ -103,6 +103,10 @@ pub struct ExperimentData {
     /// user's mean accuracy.
     #[serde(default)]
     pub pseudo_labels: Vec<PseudoLabelDay>,
+    /// Recipe selection inside the training users (`select:`): per model, outer test user and
+    /// candidate, the mean inner AUROC and whether it was chosen.
+    #[serde(default)]
+    pub selection: Vec<SelectionScore>,
     /// Loss per epoch of each training run.
     #[serde(default)]
     pub train_curves: Vec<TrainPoint>,
@@ -174,6 +178,7 @@ impl Default for ExperimentData {
             days: Vec::new(),
             days_tests: Vec::new(),
             pseudo_labels: Vec::new(),
+            selection: Vec::new(),
             train_curves: Vec::new(),
             suit: Vec::new(),
             not_learned: Vec::new(),
@@ -444,6 +449,20 @@ pub struct DaysTestResult {
     pub margin: Option<f64>,
     /// The test's outcome in words, by the declared rule.
     pub verdict: String,
+}
+
+/// One candidate of one outer fold's recipe selection.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SelectionScore {
+    pub model: String,
+    /// The outer fold's test user (who steered nothing).
+    pub user: String,
+    pub candidate: i64,
+    /// The candidate's canonical recipe (JSON).
+    pub recipe: String,
+    /// Mean macro AUROC at k over the inner test users.
+    pub mean_auroc: Option<f64>,
+    pub chosen: bool,
 }
 
 /// The labels an arm added on one day: summed over the runs (users × orderings), with the

@@ -981,6 +981,7 @@ mod tests {
             days: Vec::new(),
             days_tests: Vec::new(),
             pseudo_labels: Vec::new(),
+            selection: Vec::new(),
             train_curves: Vec::new(),
             suit: USERS
                 .iter()

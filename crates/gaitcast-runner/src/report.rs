@@ -291,6 +291,23 @@ pub fn gather(
                 });
     }
     let pseudo_labels = pseudo_labels(reg, experiment)?;
+    let selection: Vec<gaitcast_report::SelectionScore> = rows(
+        reg,
+        "SELECT r.model, r.\"user\", s.candidate, any_value(s.recipe), avg(s.auroc), bool_or(s.chosen) \
+             FROM experiment_runs e JOIN selection s USING (run_id) JOIN runs r USING (run_id) \
+             WHERE e.experiment = ? AND r.status = 'done' GROUP BY ALL ORDER BY ALL",
+        &[experiment],
+        |r| {
+            Some(gaitcast_report::SelectionScore {
+                model: r.text(0)?,
+                user: r.text(1)?,
+                candidate: r.int(2)?,
+                recipe: r.text(3).unwrap_or_default(),
+                mean_auroc: r.float(4),
+                chosen: matches!(r.value(5), Value::Bool(true)),
+            })
+        },
+    )?;
 
     let train_curves: Vec<TrainPoint> = rows(
         reg,
@@ -345,6 +362,7 @@ pub fn gather(
         days,
         days_tests,
         pseudo_labels,
+        selection,
         train_curves,
         suit,
         not_learned,

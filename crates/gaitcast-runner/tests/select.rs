@@ -90,8 +90,9 @@ fn import(root: &Path, perturb: bool) {
     assert!(report.errors.is_empty(), "{:?}", report.errors);
 }
 
-/// Runs the experiment in a fresh folder; its selection rows and the outer AUROC at k.
-fn run(perturb: bool) -> (Vec<Vec<Value>>, f64) {
+/// Runs the experiment in a fresh folder; its selection rows, the outer AUROC at k and the
+/// report page.
+fn run(perturb: bool) -> (Vec<Vec<Value>>, f64, String) {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
     import(dir.path(), perturb);
@@ -118,12 +119,14 @@ fn run(perturb: bool) -> (Vec<Vec<Value>>, f64) {
         .rows[0][0]
         .as_f64()
         .expect("the outer AUROC");
-    (rows, outer)
+    let data = gaitcast_runner::report::gather(&ws, &reg, "select").expect("gathers");
+    let html = gaitcast_report::render_experiment(&data).expect("renders");
+    (rows, outer, html)
 }
 
 #[test]
 fn selection_never_reads_the_outer_test_user() {
-    let (rows, outer) = run(false);
+    let (rows, outer, html) = run(false);
     // 3 candidates × 2 inner folds × 1 inner test user each, never the outer test user.
     assert_eq!(rows.len(), 6);
     assert!(
@@ -138,7 +141,14 @@ fn selection_never_reads_the_outer_test_user() {
     assert_eq!(chosen.len(), 2, "one candidate's rows are marked chosen");
     // The forest that cannot split scores chance and is never chosen.
     assert_ne!(chosen[0], 2);
-    let (perturbed, perturbed_outer) = run(true);
+    // The report shows the fold's choice: one chosen cell, under the chosen candidate.
+    let table = &html[html
+        .find("data-table=\"selection\"")
+        .expect("selection table")..];
+    let table = &table[..table.find("</table>").expect("table end")];
+    assert_eq!(table.matches("data-chosen=\"true\"").count(), 1, "{table}");
+    assert!(table.contains("data-user=\"p01\""));
+    let (perturbed, perturbed_outer, _) = run(true);
     assert_eq!(
         perturbed, rows,
         "the inner scores and the choice do not see p01"

@@ -21,6 +21,7 @@ mod days;
 mod index;
 mod offsets;
 mod quality;
+mod selection;
 mod stats;
 mod suit;
 mod users;
@@ -134,6 +135,8 @@ pub(crate) struct ExperimentView {
     days_svg: Option<String>,
     day_rows: Vec<DayRow>,
     days_view: Option<days::DaysView>,
+    /// The recipe selection of a `select:` experiment, per model.
+    selection: Vec<selection::SelectionView>,
     train_svg: Option<String>,
     n_train_runs: usize,
     suit: Option<SuitView>,
@@ -356,6 +359,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
             sections.push(Section { id, title });
         }
     };
+    section(!data.selection.is_empty(), "selection", "Recipe selection");
     section(
         user_table.is_some() || !declared.is_empty(),
         "users",
@@ -428,6 +432,7 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         days_svg,
         day_rows,
         days_view: days::days_view(data),
+        selection: selection::selection_views(data),
         train_svg,
         n_train_runs,
         suit,
