@@ -237,8 +237,14 @@ pub fn estimate(ws: &Workspace, planned: &Planned) -> Result<Estimate, RunnerErr
                     );
                 }
                 None => {
-                    planned_trainings += 1;
-                    cv += 1;
+                    // With `select:`, every candidate also trains once per inner fold (on
+                    // fewer users: counted as whole trainings, so the estimate errs high).
+                    let n = 1 + plan
+                        .select
+                        .as_ref()
+                        .map_or(0, |s| s.candidates.len() * s.inner_folds);
+                    planned_trainings += n;
+                    cv += n;
                 }
             }
         }
