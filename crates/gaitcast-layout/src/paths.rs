@@ -309,6 +309,16 @@ impl SuitLayout {
     }
 }
 
+/// The committed declaration file beside an experiment spec: `<dir>/<stem>.declared.jsonl` for
+/// `<dir>/<stem>.yaml`. It travels with a clone; the registry keeps a copy.
+pub fn declarations_beside(spec: &Path) -> PathBuf {
+    let stem = spec
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    spec.with_file_name(format!("{stem}.declared.jsonl"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -387,14 +397,4 @@ mod tests {
             "models/0123456789abcdef"
         );
     }
-}
-
-/// The committed declaration file beside an experiment spec: `<dir>/<stem>.declared.jsonl` for
-/// `<dir>/<stem>.yaml`. It travels with a clone; the registry keeps a copy.
-pub fn declarations_beside(spec: &Path) -> PathBuf {
-    let stem = spec
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    spec.with_file_name(format!("{stem}.declared.jsonl"))
 }

@@ -848,66 +848,6 @@ pub fn execute_pending(
     Ok(summary)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Any pid: staging folders are judged by their run's claim, not by a pid.
-    const ALIVE: u32 = 1;
-
-    fn workspace() -> (tempfile::TempDir, Workspace) {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let ws = Workspace::at(dir.path());
-        (dir, ws)
-    }
-
-    #[test]
-    fn only_staging_folders_of_runs_without_a_live_claim_are_cleaned() {
-        let (_dir, ws) = workspace();
-        let layout = ws.layout();
-        let held = layout.run_staging("a", ALIVE);
-        let orphan = layout.run_staging("b", ALIVE);
-        let garbled = layout.runs().join(".tmp-c");
-        let complete = layout.run("d");
-        for dir in [&held, &orphan, &garbled, &complete] {
-            std::fs::create_dir_all(dir).expect("mkdir");
-        }
-        let claim = claims::try_claim(&layout, "a", claims::DEFAULT_LEASE)
-            .expect("claim")
-            .expect("free");
-        clean_stale(&ws);
-        assert!(held.is_dir(), "its run is claimed: someone is writing it");
-        assert!(!orphan.exists());
-        assert!(!garbled.exists());
-        assert!(complete.is_dir());
-        drop(claim);
-    }
-
-    #[test]
-    fn done_runs_are_complete_folders_whose_run_json_says_done() {
-        let (dir, ws) = workspace();
-        let layout = ws.layout();
-        let write = |dir: PathBuf, id: &str, status: &str| {
-            std::fs::create_dir_all(&dir).expect("mkdir");
-            let json = format!(
-                r#"{{"run_id":"{id}","experiment":"e","model":"m","arch":"tcn",
-                "protocol":"cross-validation","status":"{status}","error":"x"}}"#
-            );
-            std::fs::write(dir.join(RegistryLayout::RUN_JSON), json).expect("write");
-        };
-        write(layout.run("r-done"), "r-done", "done");
-        write(layout.run("r-failed"), "r-failed", "failed");
-        write(layout.run_staging("r-half", ALIVE), "r-half", "done");
-        write(layout.run("r-renamed"), "r-other", "done");
-        assert!(done_runs(&Workspace::at(dir.path().join("none"))).is_empty());
-        assert_eq!(
-            done_runs(&ws).into_iter().collect::<Vec<_>>(),
-            ["r-done"],
-            "not failed, not being written, not a folder whose run.json names another run"
-        );
-    }
-}
-
 /// Records an experiment in the catalog: its spec (history appended when new), the runs it
 /// plans, its current claims with the runs each reads, and the declarations committed beside
 /// its spec (a fresh clone's registry learns them here).
@@ -981,4 +921,64 @@ pub fn declare(
     )?;
     let status = reg.claim_status(planned.spec.name())?;
     Ok((declaration, status))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Any pid: staging folders are judged by their run's claim, not by a pid.
+    const ALIVE: u32 = 1;
+
+    fn workspace() -> (tempfile::TempDir, Workspace) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let ws = Workspace::at(dir.path());
+        (dir, ws)
+    }
+
+    #[test]
+    fn only_staging_folders_of_runs_without_a_live_claim_are_cleaned() {
+        let (_dir, ws) = workspace();
+        let layout = ws.layout();
+        let held = layout.run_staging("a", ALIVE);
+        let orphan = layout.run_staging("b", ALIVE);
+        let garbled = layout.runs().join(".tmp-c");
+        let complete = layout.run("d");
+        for dir in [&held, &orphan, &garbled, &complete] {
+            std::fs::create_dir_all(dir).expect("mkdir");
+        }
+        let claim = claims::try_claim(&layout, "a", claims::DEFAULT_LEASE)
+            .expect("claim")
+            .expect("free");
+        clean_stale(&ws);
+        assert!(held.is_dir(), "its run is claimed: someone is writing it");
+        assert!(!orphan.exists());
+        assert!(!garbled.exists());
+        assert!(complete.is_dir());
+        drop(claim);
+    }
+
+    #[test]
+    fn done_runs_are_complete_folders_whose_run_json_says_done() {
+        let (dir, ws) = workspace();
+        let layout = ws.layout();
+        let write = |dir: PathBuf, id: &str, status: &str| {
+            std::fs::create_dir_all(&dir).expect("mkdir");
+            let json = format!(
+                r#"{{"run_id":"{id}","experiment":"e","model":"m","arch":"tcn",
+                "protocol":"cross-validation","status":"{status}","error":"x"}}"#
+            );
+            std::fs::write(dir.join(RegistryLayout::RUN_JSON), json).expect("write");
+        };
+        write(layout.run("r-done"), "r-done", "done");
+        write(layout.run("r-failed"), "r-failed", "failed");
+        write(layout.run_staging("r-half", ALIVE), "r-half", "done");
+        write(layout.run("r-renamed"), "r-other", "done");
+        assert!(done_runs(&Workspace::at(dir.path().join("none"))).is_empty());
+        assert_eq!(
+            done_runs(&ws).into_iter().collect::<Vec<_>>(),
+            ["r-done"],
+            "not failed, not being written, not a folder whose run.json names another run"
+        );
+    }
 }
