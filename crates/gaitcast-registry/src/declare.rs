@@ -90,33 +90,7 @@ impl ClaimStatus {
 /// Every declaration in the file at `path`, oldest first; none when there is no file. A torn
 /// last line is left out; any other bad line is an error naming it.
 pub fn read(path: &Path) -> Result<Vec<Declaration>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => {
-            return Err(RegistryError::Io {
-                path: path.to_path_buf(),
-                what: "read an experiment's declarations",
-                source,
-            });
-        }
-    };
-    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-    let mut out = Vec::with_capacity(lines.len());
-    for (i, line) in lines.iter().enumerate() {
-        match serde_json::from_str::<Declaration>(line) {
-            Ok(d) => out.push(d),
-            Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {}
-            Err(source) => {
-                return Err(RegistryError::History {
-                    path: path.to_path_buf(),
-                    line: i + 1,
-                    source,
-                });
-            }
-        }
-    }
-    Ok(out)
+    crate::history::read_lines(path, "read an experiment's declarations")
 }
 
 fn append(path: &Path, d: &Declaration) -> Result<()> {

@@ -38,13 +38,22 @@ pub fn spec_sha256(yaml: &str) -> String {
 /// Every version in the history file at `path`, oldest first; none when there is no file. A
 /// torn last line (a write cut short) is left out; any other bad line is an error naming it.
 pub fn read(path: &Path) -> Result<Vec<ExperimentVersion>> {
+    read_lines(path, "read an experiment's history")
+}
+
+/// The JSON lines of an append-only file (history, declarations), oldest first; none when
+/// there is no file; a torn last line is left out, any other bad line is an error naming it.
+pub(crate) fn read_lines<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &'static str,
+) -> Result<Vec<T>> {
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(source) => {
             return Err(RegistryError::Io {
                 path: path.to_path_buf(),
-                what: "read an experiment's history",
+                what,
                 source,
             });
         }
@@ -52,7 +61,7 @@ pub fn read(path: &Path) -> Result<Vec<ExperimentVersion>> {
     let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     let mut out = Vec::with_capacity(lines.len());
     for (i, line) in lines.iter().enumerate() {
-        match serde_json::from_str::<ExperimentVersion>(line) {
+        match serde_json::from_str::<T>(line) {
             Ok(v) => out.push(v),
             // The last line of a write cut short: not a version yet.
             Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {}

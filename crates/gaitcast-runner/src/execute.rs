@@ -323,22 +323,14 @@ fn judge_forest(
         .copied()
         .filter(|s| seen.insert(s.user.to_string()))
         .collect();
-    let est: Vec<Estimates<'_>> = firsts
-        .iter()
-        .map(|s| Estimates::of(fitted, s))
-        .collect::<Result<_, _>>()?;
-    let (m, _) = score_user(
+    let auroc = crate::evaluate::macro_auroc_at_k(
+        fitted,
         data.dataset,
         "training users",
-        &est,
+        &firsts,
         data.eval_start,
         plan.window.target_half,
-        &[],
     )?;
-    let auroc = m
-        .iter()
-        .find(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
-        .and_then(|r| r.value);
     row.val_auroc = auroc;
     row.validation = format!(
         "forest: macro AUROC at offset 0 on the first training sequence of each of {} training users",

@@ -10,7 +10,7 @@ use gaitcast_spec::RunPlan;
 use gaitcast_spec::select::Selection;
 
 use crate::error::RunnerError;
-use crate::evaluate::{Estimates, score_user};
+use crate::evaluate::macro_auroc_at_k;
 use crate::execute::{FitInput, RunData, fit, of_users};
 use crate::progress::RunEvent;
 use crate::results::SelectionRow;
@@ -64,22 +64,14 @@ pub(crate) fn choose(
             let (fitted, _) = fit(candidate, &input, progress)?;
             for user in names(&f.test) {
                 let seqs = of_users(data.seqs, std::slice::from_ref(&user));
-                let est: Vec<Estimates<'_>> = seqs
-                    .iter()
-                    .map(|q| Estimates::of(&fitted, q))
-                    .collect::<Result<_, _>>()?;
-                let (m, _) = score_user(
+                let auroc = macro_auroc_at_k(
+                    &fitted,
                     data.dataset,
                     &user,
-                    &est,
+                    &seqs,
                     data.eval_start,
                     plan.window.target_half,
-                    &[],
                 )?;
-                let auroc = m
-                    .iter()
-                    .find(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
-                    .and_then(|r| r.value);
                 values.extend(auroc);
                 rows.push(SelectionRow {
                     candidate: ci as i32,

@@ -5,21 +5,12 @@
 //! then does not make it declared (the unchanged model's results came first); the committed
 //! declaration file is append-only, and a fresh registry learns it from the file.
 
-use std::path::{Path, PathBuf};
+mod support;
 
-use gaitcast_data::hugadb::{self, ImportOptions};
+use std::path::Path;
+
 use gaitcast_registry::{ClaimStatus, Registry};
 use gaitcast_runner::{Workspace, execute_pending, plan, runner::declare};
-
-fn hugadb_dir() -> PathBuf {
-    if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
-        return PathBuf::from(p);
-    }
-    PathBuf::from(
-        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-    )
-    .join("../../../shared/datasets/hugadb-v1")
-}
 
 const FILES: [&str; 4] = [
     "HuGaDB_v1_various_01_04.txt",
@@ -43,24 +34,6 @@ compare:
 
 const CLAIM: &str = "compare tcn > rf auroc@0";
 
-fn import(root: &Path) {
-    let src = root.join("raw");
-    std::fs::create_dir_all(&src).expect("mkdir raw");
-    for f in FILES {
-        std::fs::copy(hugadb_dir().join(f), src.join(f))
-            .unwrap_or_else(|e| panic!("copy the real recording {f}: {e}"));
-    }
-    let report = hugadb::import_dir(
-        &src,
-        &root.join("data/hugadb-v1"),
-        "hugadb-v1",
-        &ImportOptions::default(),
-        &mut |_, _, _| {},
-    )
-    .expect("imports");
-    assert!(report.errors.is_empty(), "{:?}", report.errors);
-}
-
 fn status(ws: &Workspace, claim: &str) -> ClaimStatus {
     let reg = Registry::open_read_only(&ws.registry).expect("opens");
     let all = reg.claim_status("claims").expect("claims");
@@ -80,7 +53,7 @@ fn run(ws: &Workspace, spec: &Path) {
 fn declarations_make_claims_declared_only_before_their_results() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    import(dir.path());
+    support::import(dir.path(), &FILES);
     let spec = dir.path().join("experiments/claims.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

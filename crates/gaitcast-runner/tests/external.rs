@@ -135,14 +135,25 @@ fn a_test_dataset_named_like_the_dataset_is_refused() {
     assert!(err.contains("same name as dataset `synth-a`"), "{err}");
 }
 
-#[test]
-fn a_run_that_scores_no_sample_fails_and_says_why() {
-    let (_dir, ws) = workspace();
+/// The leave-one-user-out external experiment, planned, with its loaded data.
+fn planned_external() -> (
+    tempfile::TempDir,
+    gaitcast_runner::runner::Planned,
+    Vec<gaitcast_data::Sequence>,
+    Option<Vec<gaitcast_data::Sequence>>,
+) {
+    let (dir, ws) = workspace();
     let spec_path = ws.root.join("experiments/external.yaml");
     std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec_path, spec("leave-one-user-out", "data/synth-b")).expect("spec");
     let planned = plan(&ws, &spec_path).expect("plans");
     let (seqs, test) = gaitcast_runner::runner::load_data(&planned).expect("loads");
+    (dir, planned, seqs, test)
+}
+
+#[test]
+fn a_run_that_scores_no_sample_fails_and_says_why() {
+    let (_dir, planned, seqs, test) = planned_external();
     // Scoring starts beyond every sequence's end: no step of any test user can be scored.
     let data = RunData {
         dataset: "synth-a",
@@ -170,12 +181,7 @@ fn a_run_that_scores_no_sample_fails_and_says_why() {
 /// hold a single class) is not done: it fails and names that user.
 #[test]
 fn a_partly_scored_run_fails_and_names_the_user_without_a_score() {
-    let (_dir, ws) = workspace();
-    let spec_path = ws.root.join("experiments/external.yaml");
-    std::fs::create_dir_all(spec_path.parent().expect("parent")).expect("mkdir");
-    std::fs::write(&spec_path, spec("leave-one-user-out", "data/synth-b")).expect("spec");
-    let planned = plan(&ws, &spec_path).expect("plans");
-    let (seqs, test) = gaitcast_runner::runner::load_data(&planned).expect("loads");
+    let (_dir, planned, seqs, test) = planned_external();
     let mut test = test.expect("the test dataset");
     // Every labelled step of synth-b's u02 becomes level walking: one class, no macro AUROC.
     for s in test.iter_mut().filter(|s| s.user.as_str() == "u02") {

@@ -3,21 +3,10 @@
 //! training-sequence AUROC and the reason; an ordinary forest is judged learned on the same data.
 //! Real recordings (four HuGaDB files of two participants).
 
-use std::path::{Path, PathBuf};
+mod support;
 
-use gaitcast_data::hugadb::{self, ImportOptions};
 use gaitcast_registry::Registry;
 use gaitcast_runner::{Workspace, execute_pending, plan};
-
-fn hugadb_dir() -> PathBuf {
-    if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
-        return PathBuf::from(p);
-    }
-    PathBuf::from(
-        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-    )
-    .join("../../../shared/datasets/hugadb-v1")
-}
 
 const FILES: [&str; 4] = [
     "HuGaDB_v1_various_01_04.txt",
@@ -37,28 +26,11 @@ models:
   stump: { arch: random-forest, trees: 3, min-samples-leaf: 1000000 }
 ";
 
-fn import(root: &Path) {
-    let src = root.join("raw");
-    std::fs::create_dir_all(&src).expect("mkdir raw");
-    for f in FILES {
-        std::fs::copy(hugadb_dir().join(f), src.join(f))
-            .unwrap_or_else(|e| panic!("copy the real recording {f}: {e}"));
-    }
-    hugadb::import_dir(
-        &src,
-        &root.join("data/hugadb-v1"),
-        "hugadb-v1",
-        &ImportOptions::default(),
-        &mut |_, _, _| {},
-    )
-    .expect("imports");
-}
-
 #[test]
 fn a_forest_that_cannot_split_is_flagged_and_an_ordinary_one_is_not() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    import(dir.path());
+    support::import(dir.path(), &FILES);
     let spec = dir.path().join("experiments/forest-fit.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

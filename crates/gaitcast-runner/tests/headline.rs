@@ -5,23 +5,13 @@
 //! (or, for δ, `Registry::delta`), so that the printed block says what the registry holds.
 //! The budgets are far too small to learn anything: this checks the plumbing, not the paper.
 
-use std::path::{Path, PathBuf};
+mod support;
 
-use gaitcast_data::hugadb::{self, ImportOptions};
+use std::path::Path;
+
 use gaitcast_registry::{ModelRef, Registry, Value};
 use gaitcast_runner::{Workspace, execute_pending, headline, plan, suit_eval};
 use gaitcast_suit::PipelineConfig;
-
-/// The raw HuGaDB folder beside the checkout (`GAITCAST_HUGADB` overrides it).
-fn hugadb_dir() -> PathBuf {
-    if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
-        return PathBuf::from(p);
-    }
-    PathBuf::from(
-        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-    )
-    .join("../../../shared/datasets/hugadb-v1")
-}
 
 /// Per participant one recording with stair ascent and one with stair descent.
 const FILES: [&str; 6] = [
@@ -46,24 +36,6 @@ compare:
   - { model: tcn, against: rf, alternative: greater }
 ";
 
-fn import(root: &Path) {
-    let src = root.join("raw");
-    std::fs::create_dir_all(&src).expect("mkdir raw");
-    for f in FILES {
-        std::fs::copy(hugadb_dir().join(f), src.join(f))
-            .unwrap_or_else(|e| panic!("copy the real recording {f}: {e}"));
-    }
-    let report = hugadb::import_dir(
-        &src,
-        &root.join("data/hugadb-v1"),
-        "hugadb-v1",
-        &ImportOptions::default(),
-        &mut |_, _, _| {},
-    )
-    .expect("imports");
-    assert!(report.errors.is_empty(), "{:?}", report.errors);
-}
-
 fn float(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("a number, got {v:?}"))
 }
@@ -72,7 +44,7 @@ fn float(v: &Value) -> f64 {
 fn the_headline_says_what_the_registry_holds() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    import(dir.path());
+    support::import(dir.path(), &FILES);
     let spec = dir.path().join("experiments/tiny-real.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

@@ -3,21 +3,13 @@
 //! The same experiment runs twice, the second time with that user's thigh signals changed:
 //! every inner score and the choice are the same, while the outer score moves.
 
-use std::path::{Path, PathBuf};
+mod support;
 
-use gaitcast_data::hugadb::{self, ImportOptions, LEFT_THIGH, RIGHT_THIGH};
+use std::path::Path;
+
+use gaitcast_data::hugadb::{LEFT_THIGH, RIGHT_THIGH};
 use gaitcast_registry::{Registry, Value};
 use gaitcast_runner::{Workspace, execute_pending, plan};
-
-fn hugadb_dir() -> PathBuf {
-    if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
-        return PathBuf::from(p);
-    }
-    PathBuf::from(
-        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into()),
-    )
-    .join("../../../shared/datasets/hugadb-v1")
-}
 
 const FILES: [&str; 6] = [
     "HuGaDB_v1_various_01_04.txt",
@@ -45,49 +37,34 @@ select:
 
 /// Imports the files into `root`, the thigh signals of participant 01 shifted when `perturb`.
 fn import(root: &Path, perturb: bool) {
-    let src = root.join("raw");
-    std::fs::create_dir_all(&src).expect("mkdir raw");
-    for f in FILES {
-        let text = std::fs::read_to_string(hugadb_dir().join(f))
-            .unwrap_or_else(|e| panic!("read the real recording {f}: {e}"));
-        let text = if perturb && f.contains("_01_") {
-            text.lines()
-                .map(|line| {
-                    if line.starts_with('#') || line.trim().is_empty() {
-                        return line.to_string();
-                    }
-                    let mut cells: Vec<String> = line.split('\t').map(str::to_string).collect();
-                    if let Ok(vals) = cells
-                        .iter()
-                        .map(|c| c.trim().parse::<i32>())
-                        .collect::<Result<Vec<_>, _>>()
-                    {
-                        for base in [LEFT_THIGH, RIGHT_THIGH] {
-                            for c in [base, base + 2] {
-                                cells[c] = (vals[c] + 900).clamp(-32768, 32767).to_string();
-                            }
-                            cells[base + 4] = (vals[base + 4] / 2).to_string();
+    support::import_with(root, &FILES, &|f, text| {
+        if !(perturb && f.contains("_01_")) {
+            return text;
+        }
+        text.lines()
+            .map(|line| {
+                if line.starts_with('#') || line.trim().is_empty() {
+                    return line.to_string();
+                }
+                let mut cells: Vec<String> = line.split('\t').map(str::to_string).collect();
+                if let Ok(vals) = cells
+                    .iter()
+                    .map(|c| c.trim().parse::<i32>())
+                    .collect::<Result<Vec<_>, _>>()
+                {
+                    for base in [LEFT_THIGH, RIGHT_THIGH] {
+                        for c in [base, base + 2] {
+                            cells[c] = (vals[c] + 900).clamp(-32768, 32767).to_string();
                         }
+                        cells[base + 4] = (vals[base + 4] / 2).to_string();
                     }
-                    cells.join("\t")
-                })
-                .collect::<Vec<_>>()
-                .join("\n")
-                + "\n"
-        } else {
-            text
-        };
-        std::fs::write(src.join(f), text).expect("write the copy");
-    }
-    let report = hugadb::import_dir(
-        &src,
-        &root.join("data/hugadb-v1"),
-        "hugadb-v1",
-        &ImportOptions::default(),
-        &mut |_, _, _| {},
-    )
-    .expect("imports");
-    assert!(report.errors.is_empty(), "{:?}", report.errors);
+                }
+                cells.join("\t")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n"
+    });
 }
 
 /// Runs the experiment in a fresh folder; its selection rows, the outer AUROC at k and the
