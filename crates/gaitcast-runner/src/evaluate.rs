@@ -240,6 +240,26 @@ fn scored_and_classes(l: &[Option<usize>]) -> (i64, i32) {
     )
 }
 
+/// The macro AUROC at offset 0 of `seqs` pooled (as one user named `user`), scored from step
+/// `start`: what a forest's fit check and a selection's inner test read.
+pub(crate) fn macro_auroc_at_k(
+    fitted: &gaitcast_models::Predictor,
+    dataset: &str,
+    user: &str,
+    seqs: &[&gaitcast_data::Sequence],
+    start: usize,
+    half: usize,
+) -> Result<Option<f64>, RunnerError> {
+    let est: Vec<Estimates<'_>> = seqs
+        .iter()
+        .map(|s| Estimates::of(fitted, s))
+        .collect::<Result<_, _>>()?;
+    let (m, _) = score_user(dataset, user, &est, start, half, &[])?;
+    Ok(m.iter()
+        .find(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
+        .and_then(|r| r.value))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,24 +460,4 @@ mod tests {
         assert_eq!(e.index_of(1), None);
         assert_eq!(e.at(0, 0), &[1.0 / 3.0; 3], "no full window yet");
     }
-}
-
-/// The macro AUROC at offset 0 of `seqs` pooled (as one user named `user`), scored from step
-/// `start`: what a forest's fit check and a selection's inner test read.
-pub(crate) fn macro_auroc_at_k(
-    fitted: &gaitcast_models::Predictor,
-    dataset: &str,
-    user: &str,
-    seqs: &[&gaitcast_data::Sequence],
-    start: usize,
-    half: usize,
-) -> Result<Option<f64>, RunnerError> {
-    let est: Vec<Estimates<'_>> = seqs
-        .iter()
-        .map(|s| Estimates::of(fitted, s))
-        .collect::<Result<_, _>>()?;
-    let (m, _) = score_user(dataset, user, &est, start, half, &[])?;
-    Ok(m.iter()
-        .find(|r| r.metric == "auroc" && r.class == "macro" && r.offset == 0)
-        .and_then(|r| r.value))
 }
