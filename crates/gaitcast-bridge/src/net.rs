@@ -500,16 +500,13 @@ pub struct SuitKeys {
 }
 
 impl SuitKeys {
-    /// Checks the device name: 1–64 letters, digits, `-` or `_` (no key-expression syntax).
+    /// Checks the device name by the one rule ([`gaitcast_layout::is_device_name`]: no
+    /// key-expression syntax).
     pub fn new(device: &str) -> Result<Self> {
-        let ok = !device.is_empty()
-            && device.len() <= 64
-            && device
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !ok {
+        if !gaitcast_layout::is_device_name(device) {
             return Err(BridgeError::Config(format!(
-                "device name {device:?}: use 1 to 64 letters, digits, '-' or '_'"
+                "device name {device:?}: {}",
+                gaitcast_layout::DEVICE_NAME_RULE
             )));
         }
         Ok(Self {

@@ -267,15 +267,13 @@ pub fn issue(
     days: u32,
 ) -> Result<TlsIdentity> {
     if let Holder::Suit(device) = holder {
-        let ok = !device.is_empty()
-            && device.len() <= 64
-            && device
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !ok {
+        if !gaitcast_layout::is_device_name(device) {
             return Err(BundleError::Certificate {
                 path: dir.to_path_buf(),
-                message: format!("device name {device:?}: use 1 to 64 letters, digits, '-' or '_'"),
+                message: format!(
+                    "device name {device:?}: {}",
+                    gaitcast_layout::DEVICE_NAME_RULE
+                ),
             });
         }
     }

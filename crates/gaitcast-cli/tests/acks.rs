@@ -108,6 +108,22 @@ fn forged_acks_never_record_an_accepted_deployment_and_a_signed_one_does() {
     );
     let again = common::fails(&["keys", "enroll", "--suit", device, "keys/other.pub"], d);
     assert!(again.contains("--replace"), "{again}");
+    // One device-name rule everywhere: a name that could never be published to (a dot is
+    // zenoh key syntax) is refused at enrollment, as at publishing and TLS issue.
+    let dotted = common::fails(
+        &[
+            "keys",
+            "enroll",
+            "--suit",
+            "suit.01",
+            "keys/suits/suit-f.pub",
+        ],
+        d,
+    );
+    assert!(
+        dotted.contains("suit.01") && dotted.contains("1 to 64 ASCII letters"),
+        "{dotted}"
+    );
     let wrong = SuitKey::read(&d.join("keys/other.key")).expect("the wrong key");
 
     // Attack 1: an unsigned, hand-written accepted ack. Attack 2: the same signed (correctly,

@@ -18,5 +18,7 @@ mod paths;
 pub mod time;
 
 pub use fs::{LayoutError, Result};
-pub use paths::{RegistryLayout, SuitLayout, declarations_beside, is_safe_name};
+pub use paths::{
+    DEVICE_NAME_RULE, RegistryLayout, SuitLayout, declarations_beside, is_device_name, is_safe_name,
+};
 pub use time::now_rfc3339;

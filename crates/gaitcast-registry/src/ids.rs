@@ -174,6 +174,17 @@ where
 }
 
 fn check(what: &'static str, value: &str) -> Result<()> {
+    // A device name is also a zenoh key segment and a TLS name: the one stricter rule.
+    if what == DeviceName::WHAT {
+        if gaitcast_layout::is_device_name(value) {
+            return Ok(());
+        }
+        return Err(RegistryError::InvalidId {
+            what,
+            value: value.to_owned(),
+            reason: gaitcast_layout::DEVICE_NAME_RULE,
+        });
+    }
     if gaitcast_layout::is_safe_name(value) {
         return Ok(());
     }
@@ -203,6 +214,17 @@ mod tests {
             assert_eq!(ExperimentName::new(good).expect(good).as_str(), good);
             assert!(RunId::new(good).is_ok());
         }
+    }
+
+    #[test]
+    fn a_device_name_takes_the_one_device_rule() {
+        // `suit.01` is a safe path segment but not a zenoh key segment or a device name.
+        for bad in ["suit.01", "a*", &"x".repeat(65)] {
+            let error = DeviceName::new(bad).expect_err(bad).to_string();
+            assert!(error.contains(gaitcast_layout::DEVICE_NAME_RULE), "{error}");
+        }
+        assert!(ExperimentName::new("suit.01").is_ok());
+        assert!(DeviceName::new("suit-01_a").is_ok());
     }
 
     #[test]

@@ -340,10 +340,10 @@ fn downgrade_to_schema_1(root: &Path) {
             sql.push_str(&format!("DROP TABLE {};\n", kind.name));
         }
     }
-    // Schema 1 had no days or pseudo-label views (those kinds came later).
+    // Schema 1 had no days, pseudo-label or selection views (those kinds came later).
     for kind in rows::KINDS
         .iter()
-        .filter(|k| k.dir == "runs" && k.name != "days" && k.name != "pseudo_labels")
+        .filter(|k| k.dir == "runs" && !["days", "pseudo_labels", "selection"].contains(&k.name))
     {
         sql.push_str(&format!(
             "CREATE VIEW {} AS SELECT * FROM read_parquet('{}', union_by_name = true);\n",

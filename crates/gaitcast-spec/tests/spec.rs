@@ -390,7 +390,7 @@ fn unknown_fields_are_rejected_at_their_line() {
     );
     assert_eq!(
         error(&edit("seeds: [0, 1]\n", "seeds: [0, 1]\nseed: 3\n")),
-        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`, `days-tests`, `resources`"
+        "experiments/x.yaml:9:1: seed: unknown field `seed`, expected one of `name`, `description`, `dataset`, `test-dataset`, `window`, `folds`, `seeds`, `models`, `sweep`, `protocol`, `store-predictions`, `compare`, `days-tests`, `resources`, `select`"
     );
     assert_eq!(
         error(&edit(
