@@ -266,16 +266,16 @@ pub fn issue(
     extra_names: &[String],
     days: u32,
 ) -> Result<TlsIdentity> {
-    if let Holder::Suit(device) = holder {
-        if !gaitcast_layout::is_device_name(device) {
-            return Err(BundleError::Certificate {
-                path: dir.to_path_buf(),
-                message: format!(
-                    "device name {device:?}: {}",
-                    gaitcast_layout::DEVICE_NAME_RULE
-                ),
-            });
-        }
+    if let Holder::Suit(device) = holder
+        && !gaitcast_layout::is_device_name(device)
+    {
+        return Err(BundleError::Certificate {
+            path: dir.to_path_buf(),
+            message: format!(
+                "device name {device:?}: {}",
+                gaitcast_layout::DEVICE_NAME_RULE
+            ),
+        });
     }
     let (ca_cert_path, ca_key_path) = ca_paths(dir);
     let ca_cert = read_text(
