@@ -36,7 +36,7 @@ pub struct ModelLine {
     pub arch: String,
     /// Per user, in user order: the mean over the user's seeds.
     pub per_user: Vec<(String, f64)>,
-    /// Mean over users and its 95 % t-interval (none with fewer than two users).
+    /// Mean over users and its 95 % logit t-interval (inside (0, 1)) (none with fewer than two users).
     pub mean: Option<f64>,
     pub ci: Option<(f64, f64)>,
 }
@@ -721,7 +721,7 @@ impl fmt::Display for Headline {
         )?;
         writeln!(
             f,
-            "\nAUROC at the current time k (macro one-vs-rest), mean over users [95 % t-interval]:"
+            "\nAUROC at the current time k (macro one-vs-rest), mean over users [95 % logit interval]:"
         )?;
         let width = self.models.iter().map(|m| m.model.len()).max().unwrap_or(0);
         for m in &self.models {
