@@ -9,7 +9,7 @@
 # Same seed, same crops, shuffles, augmentation and dropout masks; each pair differs only by
 # float rounding in the sums, which early stopping may amplify. The check: AUROC at k and
 # across the target window within 0.005.
-# p01 is the first user in id order, fixed before any result of this file was seen.
+# p01 is the first user in id order (taken by order, not by score).
 name: hugadb-kernel-check
 description: >-
   The fused training kernels against burn's autodiff: hugadb-current-time's TCN and the banded

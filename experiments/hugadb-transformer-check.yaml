@@ -18,7 +18,7 @@
 # - transformer-banded-8x64, transformer-banded-1dec-8x64 and tcn-8x64: the banded design and the TCN at the per-window
 #   design's 8 x 64, so that all three take the same optimiser steps (3 epochs at 32 x 512 are
 #   about 37 steps: too few for any of the networks to learn much).
-# - p01 is the first user in id order, fixed before any result was seen.
+# - p01 is the first user in id order (taken by order, not by score).
 # Query the result (AUROC at k is the macro AUROC at offset 0):
 #   gaitcast query "SELECT model, \"offset\", value FROM run_metrics WHERE experiment = 'hugadb-transformer-check' AND metric = 'auroc' AND class = 'macro' AND \"offset\" IN (0, 10, 30, 60)"
 name: hugadb-transformer-check

@@ -12,7 +12,8 @@
 # over all 15 users when it is cheap enough to train on the paper's protocol?
 #
 # Runs are planned seed-major, so an interrupted run of this spec has all users of seed 0 first.
-# Declared before the results, as in paper-current-time, one-sided, Holm over this list.
+# Stated in the spec as in paper-current-time, with no declaration (exploratory), one-sided,
+# Holm over this list.
 name: paper-current-time-banded
 description: >-
   Estimation at the current time: TCN vs Random Forest and the banded Transformer (one decoder

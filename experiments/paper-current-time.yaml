@@ -45,7 +45,8 @@ protocol: cross-validation
 store-predictions:
   offsets: [-10, 0]
   sequences: all
-# Declared before the results: tested one-sided in this direction over the users both models
+# Stated in the spec, with no declaration (`gaitcast experiment claims` calls it exploratory):
+# tested one-sided in this direction over the users both models
 # scored, Holm-adjusted over this list; any other pair on the report is exploratory.
 compare:
   - { model: tcn, against: rf, alternative: greater }

@@ -2,8 +2,8 @@
 # (hugadb-current-time, seed 0), so that a newcomer sees the paper's effects on the real
 # recordings in about ten minutes on 2 cores instead of 88.
 #
-# - Which folds: the first four users in id order (p01, p02, p03, p04), fixed before any result
-#   of this file was seen and never chosen by score. Four, because `gaitcast quickstart` runs two
+# - Which folds: the first four users in id order (p01, p02, p03, p04), taken by id
+#   order, never chosen by score. Four, because `gaitcast quickstart` runs two
 #   jobs: four TCNs are two rounds of about 3.5 min each here. Each fold trains on all 14 other
 #   users, as in the full experiment.
 # - The models are hugadb-current-time's TCN and Random Forest with identical settings, and the
@@ -50,7 +50,8 @@ protocol: cross-validation
 store-predictions:
   offsets: [-10, 0]
   sequences: first
-# Declared before the results: tested one-sided in this direction over the users both models
+# Stated in the spec, with no declaration (`gaitcast experiment claims` calls it exploratory):
+# tested one-sided in this direction over the users both models
 # scored (Holm over this list); with 4 users it cannot be significant (see above).
 compare:
   - { model: tcn, against: rf, alternative: greater }
