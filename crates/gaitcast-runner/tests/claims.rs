@@ -121,7 +121,12 @@ fn declarations_make_claims_declared_only_before_their_results() {
         .query("SELECT count(*) FROM declarations WHERE experiment = 'claims'")
         .expect("query");
     assert_eq!(n.rows[0][0].as_i64(), Some(2));
+    let before = reg.claim_status("claims").expect("claims");
     drop(reg);
+    // A rebuild restores the declarations and the current claims from the registry's files.
+    let (rebuilt, _) = Registry::rebuild(&ws.registry).expect("rebuilds");
+    assert_eq!(rebuilt.claim_status("claims").expect("claims"), before);
+    drop(rebuilt);
 
     // A fresh registry (a new clone's) learns the declarations from the committed file: the
     // first declaration still predates the first results of the runs it covered.
