@@ -141,6 +141,16 @@ impl Registry {
         self.sync_declarations(name.as_str(), spec_path)?;
         let committed = gaitcast_layout::declarations_beside(spec_path);
         let existing = read(&committed)?;
+        let copy = RegistryLayout::new(&self.root).experiment_declarations(name.as_str());
+        if existing.is_empty() && !read(&copy)?.is_empty() {
+            // The registry holds declarations the committed file lost: appending to a new file
+            // would start a second history.
+            return Err(RegistryError::DeclarationsRewritten {
+                path: committed,
+                line: 1,
+                copy,
+            });
+        }
         let declaration = Declaration {
             experiment: name.as_str().to_owned(),
             number: existing.last().map_or(1, |d| d.number + 1),

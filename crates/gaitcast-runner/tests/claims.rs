@@ -114,6 +114,12 @@ fn declarations_make_claims_declared_only_before_their_results() {
         err.contains("claims.declared.jsonl") && err.contains("line 1"),
         "{err}"
     );
+    // A committed file that is gone while the registry holds declarations is refused too,
+    // and nothing is written beside the spec.
+    std::fs::remove_file(&committed).expect("remove");
+    let err = declare(&ws, &spec, None).expect_err("refused").to_string();
+    assert!(err.contains("claims.declared.jsonl"), "{err}");
+    assert!(!committed.exists(), "no second history was started");
     std::fs::write(&committed, &text).expect("restore");
     // Nothing was lost: both declarations are still there.
     let reg = Registry::open_read_only(&ws.registry).expect("opens");
