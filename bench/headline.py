@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Recompute the headline figures of an experiment from the registry with scipy, independently
 of gaitcast's own statistics: per-user AUROC at offset 0 averaged over seeds, mean and 95 %
-Student-t interval over users, the one-sided Wilcoxon signed-rank test declared in the spec
+Student-t interval over users, the one-sided Wilcoxon signed-rank test the spec states (declared or not: `gaitcast experiment claims` says)
 (model > against), the seed spread, the best TCN offset δ, and the fit check's flags.
 
 Usage: python3 bench/headline.py EXPERIMENT [MODEL AGAINST] (run from the checkout, with
@@ -52,12 +52,12 @@ def main():
     for m in (model, against):
         x = np.array(means[m])
         lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
-        print(f"{m}: mean {x.mean():.4f} [95 % CI {lo:.4f}, {hi:.4f}] over {len(x)} users")
+        print(f"{m}: mean {x.mean():.4f} [95 % t-interval {lo:.4f}, {hi:.4f}] over {len(x)} users")
     d = np.array(means[model]) - np.array(means[against])
     w = stats.wilcoxon(means[model], means[against], alternative="greater")
     print(
-        f"Wilcoxon {model} > {against} (declared, one-sided): W+ = {w.statistic}, p = {w.pvalue:.4g};"
-        f" {model} higher on {(d > 0).sum()} of {len(d)} users; Holm over 1 declared comparison: same p"
+        f"Wilcoxon {model} > {against} (stated in the spec, one-sided): W+ = {w.statistic}, p = {w.pvalue:.4g};"
+        f" {model} higher on {(d > 0).sum()} of {len(d)} users; Holm over the 1 stated comparison: same p"
     )
     for m in (model, against):
         spread = [
