@@ -521,8 +521,6 @@ impl SuitNode {
 pub struct ImuResampler {
     rate_in: f64,
     rate_out: f64,
-    /// The raw gyroscope's scale (°/s per LSB) for raw thigh channels.
-    gyro_dps_per_lsb: f64,
     channels: std::collections::BTreeMap<String, gaitcast_data::signal::CausalResampler>,
     thighs: std::collections::BTreeMap<&'static str, gaitcast_data::live::ThighChain>,
 }
@@ -534,7 +532,7 @@ const RAW_AXES: [&str; 3] = ["acc_x", "acc_z", "gyro_y"];
 
 impl ImuResampler {
     /// From `rate_in` Hz to `rate_out` Hz (`rate_out <= rate_in`); raw thigh gyroscopes at
-    /// HuGaDB's scale (16.4 LSB per °/s) until [`Self::with_gyro_scale`].
+    /// HuGaDB's scale ([`GYRO_DPS_PER_LSB`]).
     pub fn new(rate_in: f64, rate_out: f64) -> Result<Self> {
         // Checked once here, so that `push` cannot fail.
         gaitcast_data::signal::CausalResampler::new(rate_in, rate_out)
@@ -542,18 +540,9 @@ impl ImuResampler {
         Ok(Self {
             rate_in,
             rate_out,
-            gyro_dps_per_lsb: 1.0 / gaitcast_data::hugadb::GYRO_LSB_PER_DPS,
             channels: std::collections::BTreeMap::new(),
             thighs: std::collections::BTreeMap::new(),
         })
-    }
-
-    /// The raw gyroscope's scale in °/s per LSB (for raw thigh channels).
-    pub fn with_gyro_scale(mut self, dps_per_lsb: f64) -> Result<Self> {
-        gaitcast_data::live::ThighChain::new(self.rate_in, self.rate_out, ALPHA, dps_per_lsb)
-            .map_err(|e| BridgeError::Usage(format!("gyroscope scale: {e}")))?;
-        self.gyro_dps_per_lsb = dps_per_lsb;
-        Ok(self)
     }
 
     /// Feeds one input message; the resampled message when an output instant was reached.
@@ -572,10 +561,10 @@ impl ImuResampler {
                 continue;
             };
             raw_names.extend(names);
-            let (rate_in, rate_out, scale) = (self.rate_in, self.rate_out, self.gyro_dps_per_lsb);
+            let (rate_in, rate_out) = (self.rate_in, self.rate_out);
             let chain = self.thighs.entry(side).or_insert_with(|| {
-                gaitcast_data::live::ThighChain::new(rate_in, rate_out, ALPHA, scale)
-                    .expect("settings checked in ImuResampler::new and with_gyro_scale")
+                gaitcast_data::live::ThighChain::new(rate_in, rate_out, ALPHA, GYRO_DPS_PER_LSB)
+                    .expect("rates checked in ImuResampler::new; the filter settings are fixed")
             });
             if let Some((angle, velocity)) = chain.push(x, z, g) {
                 out.insert(format!("{side}_thigh_angle"), angle as f32);
@@ -602,6 +591,9 @@ impl ImuResampler {
 
 /// The complementary filter's gyroscope weight: the import's ([`gaitcast_data::hugadb::ImportOptions`]).
 const ALPHA: f64 = 0.98;
+
+/// The raw thigh gyroscope's scale: HuGaDB's sensor (16.4 LSB per °/s).
+const GYRO_DPS_PER_LSB: f64 = 1.0 / gaitcast_data::hugadb::GYRO_LSB_PER_DPS;
 
 /// A pipeline sample from an IMU message (`None` when a contract feature is missing).
 pub fn sample_from_imu(msg: &ImuMessage, features: &[String]) -> Option<Sample> {

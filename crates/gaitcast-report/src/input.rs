@@ -300,6 +300,17 @@ pub struct ClaimState {
     pub detail: String,
 }
 
+impl ClaimState {
+    /// The words for a claim's standing: its detail, or, for a claim the registry has no
+    /// standing of, that it is exploratory.
+    pub fn detail_of(claim: Option<&ClaimState>) -> String {
+        claim.map_or_else(
+            || "exploratory (no declaration recorded for it)".to_owned(),
+            |c| c.detail.clone(),
+        )
+    }
+}
+
 /// What a point of an offset curve belongs to.
 #[derive(
     Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,

@@ -325,10 +325,7 @@ fn declared_tests(
             smallest_p: (sides / 2f64.powi(n as i32)).min(1.0),
             note: test.err(),
             declared: c.is_declared(),
-            status: c.claim.as_ref().map_or_else(
-                || "exploratory (no declaration recorded for it)".to_owned(),
-                |s| s.detail.clone(),
-            ),
+            status: gaitcast_report::ClaimState::detail_of(c.claim.as_ref()),
         });
     }
     // The family is the declared list; a test that could not run counts as p = 1 there.

@@ -158,21 +158,11 @@ pub fn gather(
     // independent unit) and shows the spread over seeds.
     let user_auroc = user_scores(reg, experiment, &primary, true)?;
 
-    let (mut comparisons, comparisons_note) =
-        declared_comparisons(experiment, exp.spec_yaml.as_deref());
-    // Each comparison's standing against the declarations (a registry made before claims
-    // were recorded has none: those comparisons are exploratory).
+    // Each claim's standing against the declarations (a registry made before claims were
+    // recorded has none: those claims are exploratory).
     let claims = reg.claim_status(experiment).unwrap_or_default();
-    for c in &mut comparisons {
-        let key = comparison_claim(c);
-        c.claim = claims
-            .iter()
-            .find(|s| s.claim == key)
-            .map(|s| gaitcast_report::ClaimState {
-                declared: s.is_declared(),
-                detail: s.describe(),
-            });
-    }
+    let (comparisons, comparisons_note) =
+        declared_comparisons(experiment, exp.spec_yaml.as_deref(), &claims);
     let metric_scores = metric_scores(reg, experiment, &primary, &comparisons)?;
     let (not_learned, partial_classes, external_auroc, external_dataset) =
         quality(reg, experiment, &primary)?;
@@ -281,14 +271,7 @@ pub fn gather(
         })
         .unwrap_or_default();
     for t in &mut days_tests {
-        t.claim =
-            claims
-                .iter()
-                .find(|s| s.claim == t.claim_key)
-                .map(|s| gaitcast_report::ClaimState {
-                    declared: s.is_declared(),
-                    detail: s.describe(),
-                });
+        t.claim = claim_state(&claims, &t.claim_key);
     }
     let pseudo_labels = pseudo_labels(reg, experiment)?;
     let selection: Vec<gaitcast_report::SelectionScore> = rows(
@@ -518,30 +501,25 @@ fn user_scores(
 /// The comparisons declared in the experiment's spec, read from the spec text the registry
 /// stored when the experiment was added (so the report needs no file outside the registry), and
 /// a note when they cannot be read: the tests are then all exploratory.
-/// The claim text of a comparison, as `gaitcast_spec::claims::comparison_claim` writes it.
-fn comparison_claim(c: &DeclaredComparison) -> String {
-    let alternative = match c.alternative {
-        gaitcast_eval::Alternative::Greater => gaitcast_spec::Alternative::Greater,
-        gaitcast_eval::Alternative::Less => gaitcast_spec::Alternative::Less,
-        gaitcast_eval::Alternative::TwoSided => gaitcast_spec::Alternative::TwoSided,
-    };
-    let metric = if c.metric == "accuracy" {
-        gaitcast_spec::CompareMetric::Accuracy
-    } else {
-        gaitcast_spec::CompareMetric::Auroc
-    };
-    gaitcast_spec::claims::comparison_claim(&gaitcast_spec::Comparison {
-        model: c.model.clone(),
-        against: c.against.clone(),
-        alternative,
-        offset: i64::from(c.offset),
-        metric,
-    })
+/// The standing of the claim `key` among `claims`, as the report shows it.
+fn claim_state(
+    claims: &[gaitcast_registry::ClaimStatus],
+    key: &str,
+) -> Option<gaitcast_report::ClaimState> {
+    claims
+        .iter()
+        .find(|s| s.claim == key)
+        .map(|s| gaitcast_report::ClaimState {
+            declared: s.is_declared(),
+            detail: s.describe(),
+        })
 }
 
+/// The stored spec's comparisons, each with its standing among `claims`.
 fn declared_comparisons(
     experiment: &str,
     spec_yaml: Option<&str>,
+    claims: &[gaitcast_registry::ClaimStatus],
 ) -> (Vec<DeclaredComparison>, Option<String>) {
     let Some(yaml) = spec_yaml.filter(|y| !y.trim().is_empty()) else {
         return (
@@ -567,7 +545,7 @@ fn declared_comparisons(
                     },
                     metric: c.metric.name().to_string(),
                     offset: c.offset as i32,
-                    claim: None,
+                    claim: claim_state(claims, &gaitcast_spec::claims::comparison_claim(c)),
                 })
                 .collect(),
             None,
@@ -933,7 +911,7 @@ compare:
 
     #[test]
     fn declared_comparisons_come_from_the_stored_spec() {
-        let (declared, note) = declared_comparisons("t", Some(SPEC));
+        let (declared, note) = declared_comparisons("t", Some(SPEC), &[]);
         assert_eq!(note, None);
         let got: Vec<_> = declared
             .iter()
@@ -962,7 +940,7 @@ compare:
             (Some("  "), "no spec text"),
             (Some("name: [unclosed"), "does not parse"),
         ] {
-            let (declared, note) = declared_comparisons("t", yaml);
+            let (declared, note) = declared_comparisons("t", yaml, &[]);
             assert!(declared.is_empty());
             let note = note.expect("a note");
             assert!(

@@ -12,13 +12,6 @@ use std::path::Path;
 use gaitcast_registry::{ClaimStatus, Registry};
 use gaitcast_runner::{Workspace, execute_pending, plan, runner::declare};
 
-const FILES: [&str; 4] = [
-    "HuGaDB_v1_various_01_04.txt",
-    "HuGaDB_v1_various_01_05.txt",
-    "HuGaDB_v1_various_02_01.txt",
-    "HuGaDB_v1_various_02_05.txt",
-];
-
 const SPEC: &str = "\
 name: claims
 dataset: { path: data/hugadb-v1, features: [left_thigh_angle, right_thigh_angle] }
@@ -53,7 +46,7 @@ fn run(ws: &Workspace, spec: &Path) {
 fn declarations_make_claims_declared_only_before_their_results() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    support::import(dir.path(), &FILES);
+    support::import(dir.path(), &support::FILES[..4]);
     let spec = dir.path().join("experiments/claims.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

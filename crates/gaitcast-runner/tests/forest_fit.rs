@@ -8,13 +8,6 @@ mod support;
 use gaitcast_registry::Registry;
 use gaitcast_runner::{Workspace, execute_pending, plan};
 
-const FILES: [&str; 4] = [
-    "HuGaDB_v1_various_01_04.txt",
-    "HuGaDB_v1_various_01_05.txt",
-    "HuGaDB_v1_various_02_01.txt",
-    "HuGaDB_v1_various_02_05.txt",
-];
-
 const SPEC: &str = "\
 name: forest-fit
 dataset: { path: data/hugadb-v1, features: [left_thigh_angle, right_thigh_angle] }
@@ -30,7 +23,7 @@ models:
 fn a_forest_that_cannot_split_is_flagged_and_an_ordinary_one_is_not() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    support::import(dir.path(), &FILES);
+    support::import(dir.path(), &support::FILES[..4]);
     let spec = dir.path().join("experiments/forest-fit.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

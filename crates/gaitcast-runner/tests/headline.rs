@@ -13,16 +13,6 @@ use gaitcast_registry::{ModelRef, Registry, Value};
 use gaitcast_runner::{Workspace, execute_pending, headline, plan, suit_eval};
 use gaitcast_suit::PipelineConfig;
 
-/// Per participant one recording with stair ascent and one with stair descent.
-const FILES: [&str; 6] = [
-    "HuGaDB_v1_various_01_04.txt",
-    "HuGaDB_v1_various_01_05.txt",
-    "HuGaDB_v1_various_02_01.txt",
-    "HuGaDB_v1_various_02_05.txt",
-    "HuGaDB_v1_various_03_00.txt",
-    "HuGaDB_v1_various_03_02.txt",
-];
-
 const SPEC: &str = "\
 name: tiny-real
 dataset: { path: data/hugadb-v1, features: [left_thigh_angle, right_thigh_angle] }
@@ -44,7 +34,7 @@ fn float(v: &Value) -> f64 {
 fn the_headline_says_what_the_registry_holds() {
     let dir = tempfile::tempdir().expect("temp dir");
     let ws = Workspace::at(dir.path());
-    support::import(dir.path(), &FILES);
+    support::import(dir.path(), &support::FILES);
     let spec = dir.path().join("experiments/tiny-real.yaml");
     std::fs::create_dir_all(spec.parent().expect("parent")).expect("mkdir");
     std::fs::write(&spec, SPEC).expect("writes the spec");

@@ -11,15 +11,6 @@ use gaitcast_data::hugadb::{LEFT_THIGH, RIGHT_THIGH};
 use gaitcast_registry::{Registry, Value};
 use gaitcast_runner::{Workspace, execute_pending, plan};
 
-const FILES: [&str; 6] = [
-    "HuGaDB_v1_various_01_04.txt",
-    "HuGaDB_v1_various_01_05.txt",
-    "HuGaDB_v1_various_02_01.txt",
-    "HuGaDB_v1_various_02_05.txt",
-    "HuGaDB_v1_various_03_00.txt",
-    "HuGaDB_v1_various_03_02.txt",
-];
-
 const SPEC: &str = "\
 name: select
 dataset: { path: data/hugadb-v1, features: [left_thigh_angle, right_thigh_angle] }
@@ -37,7 +28,7 @@ select:
 
 /// Imports the files into `root`, the thigh signals of participant 01 shifted when `perturb`.
 fn import(root: &Path, perturb: bool) {
-    support::import_with(root, &FILES, &|f, text| {
+    support::import_with(root, &support::FILES, &|f, text| {
         if !(perturb && f.contains("_01_")) {
             return text;
         }

@@ -81,10 +81,7 @@ fn test_row(t: &DaysTestResult) -> TestRow {
         p_holm: t.p_holm.map_or_else(|| "\u{2014}".into(), p_value),
         margin: t.margin.map_or_else(String::new, |m| format!("±{m}")),
         verdict: t.verdict.clone(),
-        status: t.claim.as_ref().map_or_else(
-            || "exploratory (no declaration recorded for it)".to_owned(),
-            |c| c.detail.clone(),
-        ),
+        status: crate::input::ClaimState::detail_of(t.claim.as_ref()),
     }
 }
 

@@ -349,10 +349,7 @@ fn declared_tests(
             } else {
                 "exploratory"
             },
-            status_detail: c.claim.as_ref().map_or_else(
-                || "exploratory (no declaration recorded for it)".to_owned(),
-                |s| s.detail.clone(),
-            ),
+            status_detail: crate::input::ClaimState::detail_of(c.claim.as_ref()),
         });
     }
     // The family is the declared set: a test that could not be computed still counts, as p = 1,

@@ -7,6 +7,17 @@ use std::path::{Path, PathBuf};
 
 use gaitcast_data::hugadb::{self, ImportOptions};
 
+/// Per participant (01, 02, 03) one recording with stair ascent and one with stair descent;
+/// tests of two participants take the first four.
+pub const FILES: [&str; 6] = [
+    "HuGaDB_v1_various_01_04.txt",
+    "HuGaDB_v1_various_01_05.txt",
+    "HuGaDB_v1_various_02_01.txt",
+    "HuGaDB_v1_various_02_05.txt",
+    "HuGaDB_v1_various_03_00.txt",
+    "HuGaDB_v1_various_03_02.txt",
+];
+
 /// The raw HuGaDB folder beside the checkout (`GAITCAST_HUGADB` overrides it).
 pub fn hugadb_dir() -> PathBuf {
     if let Ok(p) = std::env::var("GAITCAST_HUGADB") {
