@@ -1,4 +1,4 @@
-# Issue 14's check that the fused training kernels leave the results where burn's autodiff
+# The check that the fused training kernels leave the results where burn's autodiff
 # puts them, on the HuGaDB fold that holds out p01, seed 0:
 # - the headline TCN recipe (hugadb-current-time's, unchanged) trained twice -- once with the
 #   fused step (`tcn`, the default kernel: these are runs of hugadb-current-time, same ids) and

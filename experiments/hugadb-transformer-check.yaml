@@ -1,5 +1,5 @@
-# Before/after of the Transformer's two designs on one real leave-one-user-out fold (issue 14
-# item 2): the per-window design (the default for specs that name no design) against the banded
+# Before/after of the Transformer's two designs on one real leave-one-user-out fold: the
+# per-window design (the default for specs that name no design) against the banded
 # design, with the TCN beside them, on the fold that holds out p01 (trained on the other 14
 # users), seed 0.
 #
@@ -73,7 +73,7 @@ models:
     min-epochs: 3
     validation: { share: 0.2 }
     augment: { offset-deg: 5.0, gain: 0.1 }
-  # The matched pair that fits a session on the shared cores: the per-window design's 3 epochs
+  # The matched pair that fits a short run on the shared cores: the per-window design's 3 epochs
   # above take hours there (about 400 steps an epoch, each encoding 512 windows of 57 samples),
   # so both designs also run exactly 120 optimiser steps at 8 x 64 (a third of an epoch, the
   # same crops in the same order: same seed), without a validation split, and are scored on

@@ -1,6 +1,6 @@
 # Paper Sec. V-A with the Transformer of the banded design: `paper-current-time` with the same
 # TCN and RF (the same 90 runs, shared by id) and its Transformer replaced by the banded design
-# with one decoder layer, the design the fused training step runs (issue 14 item 2). Everything
+# with one decoder layer, the design the fused training step runs. Everything
 # else of the Transformer is paper-current-time's: d-model 32, 4 heads, 2 encoder layers,
 # feed-forward 128, the 57-sample input window, lr 1e-3, up to 30 epochs.
 #
@@ -17,7 +17,7 @@
 name: paper-current-time-banded
 description: >-
   Estimation at the current time: TCN vs Random Forest and the banded Transformer (one decoder
-  layer), leave-one-user-out on HuGaDB v1 (paper Sec. V-A, issue 14).
+  layer), leave-one-user-out on HuGaDB v1 (paper Sec. V-A).
 dataset:
   path: data/hugadb-v1
   features: [left_thigh_angle, right_thigh_angle]

@@ -61,7 +61,10 @@ fn run(
                 },
             ),
             Security::tls(
-                TlsIdentity::suit(t, "suit-1"),
+                TlsIdentity::suit(
+                    t,
+                    &gaitcast_bridge::DeviceName::new("suit-1").expect("device"),
+                ),
                 Access::Suit {
                     device: "suit-1".into(),
                 },
@@ -141,7 +144,13 @@ fn main() {
     let tls_dir = dir.path().join("tls");
     tls::create_ca(&tls_dir, 2).expect("ca");
     tls::issue(&tls_dir, &Holder::Lab, &[], 2).expect("lab certificate");
-    tls::issue(&tls_dir, &Holder::Suit("suit-1".into()), &[], 2).expect("suit certificate");
+    tls::issue(
+        &tls_dir,
+        &Holder::Suit(gaitcast_bridge::DeviceName::new("suit-1").expect("device")),
+        &[],
+        2,
+    )
+    .expect("suit certificate");
     let model = common::model_dir(dir.path(), "model", 1);
     let suit_key = SuitKey::from_seed([77; 32]);
     // One series of bundles per transport, each newer than the last (one counter per process).

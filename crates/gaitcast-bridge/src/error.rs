@@ -31,6 +31,9 @@ pub enum BridgeError {
     Zenoh { what: String, message: String },
     #[error("network configuration: {0}")]
     Config(String),
+    /// A device name that breaks the one rule.
+    #[error(transparent)]
+    Device(#[from] gaitcast_layout::InvalidDeviceName),
     #[error("{what}: {message}")]
     Message { what: String, message: String },
 }

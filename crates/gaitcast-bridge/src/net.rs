@@ -24,6 +24,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BridgeError, Result};
+use gaitcast_bundle::DeviceName;
 use gaitcast_bundle::tls::{LAB_COMMON_NAME, suit_common_name};
 use gaitcast_bundle::{AckClaim, StatusClaim, SuitKey, TlsIdentity};
 
@@ -496,25 +497,29 @@ impl Access {
 /// The keys of one suit.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SuitKeys {
-    device: String,
+    device: DeviceName,
 }
 
 impl SuitKeys {
-    /// Checks the device name by the one rule ([`gaitcast_layout::is_device_name`]: no
-    /// key-expression syntax).
+    /// The keys of `device` (checked by the one rule of [`DeviceName`]: no key-expression
+    /// syntax).
     pub fn new(device: &str) -> Result<Self> {
-        if !gaitcast_layout::is_device_name(device) {
-            return Err(BridgeError::Config(format!(
-                "device name {device:?}: {}",
-                gaitcast_layout::DEVICE_NAME_RULE
-            )));
+        Ok(Self::of(&DeviceName::new(device)?))
+    }
+
+    /// The keys of a checked device name.
+    pub fn of(device: &DeviceName) -> Self {
+        Self {
+            device: device.clone(),
         }
-        Ok(Self {
-            device: device.to_string(),
-        })
     }
 
     pub fn device(&self) -> &str {
+        &self.device
+    }
+
+    /// The device name, checked.
+    pub fn device_name(&self) -> &DeviceName {
         &self.device
     }
 

@@ -48,14 +48,20 @@ fn pki(dir: &Path) -> Pki {
     tls::create_ca(&real, 2).expect("ca");
     for holder in [
         Holder::Lab,
-        Holder::Suit("suit-1".into()),
-        Holder::Suit("suit-2".into()),
+        Holder::Suit(gaitcast_bridge::DeviceName::new("suit-1").expect("device")),
+        Holder::Suit(gaitcast_bridge::DeviceName::new("suit-2").expect("device")),
     ] {
         tls::issue(&real, &holder, &[], 2).expect("certificate");
     }
     let other = dir.join("other");
     tls::create_ca(&other, 2).expect("other ca");
-    tls::issue(&other, &Holder::Suit("suit-1".into()), &[], 2).expect("foreign certificate");
+    tls::issue(
+        &other,
+        &Holder::Suit(gaitcast_bridge::DeviceName::new("suit-1").expect("device")),
+        &[],
+        2,
+    )
+    .expect("foreign certificate");
     Pki { real, other }
 }
 
@@ -71,7 +77,7 @@ impl Pki {
 
     fn suit(&self, device: &str) -> Security {
         Security::tls(
-            TlsIdentity::suit(&self.real, device),
+            TlsIdentity::suit(&self.real, &dev(device)),
             Access::Suit {
                 device: device.into(),
             },
@@ -333,7 +339,7 @@ fn a_suit_certificate_cannot_speak_for_another_suit_and_only_the_lab_puts_models
     let suit2 = Lab::open_with(
         &connect(port),
         &Security {
-            tls: Some(TlsIdentity::suit(&pki.real, "suit-2")),
+            tls: Some(TlsIdentity::suit(&pki.real, &dev("suit-2"))),
             access: None,
             insecure_plain_tcp: false,
         },
@@ -410,7 +416,7 @@ fn a_suit_certificate_cannot_speak_for_another_suit_and_only_the_lab_puts_models
     let attacker = Lab::open_with(
         &connect(port),
         &Security {
-            tls: Some(TlsIdentity::suit(&pki.real, "suit-2")),
+            tls: Some(TlsIdentity::suit(&pki.real, &dev("suit-2"))),
             access: None,
             insecure_plain_tcp: false,
         },
@@ -443,7 +449,7 @@ fn a_session_refuses_a_certificate_that_is_not_its_role() {
     let pki = pki(dir.path());
     // The lab's session with suit-1's certificate: the suits' rules would not match it.
     let wrong = Security::tls(
-        TlsIdentity::suit(&pki.real, "suit-1"),
+        TlsIdentity::suit(&pki.real, &dev("suit-1")),
         Access::Lab {
             suits: vec!["suit-1".into()],
         },
@@ -454,7 +460,7 @@ fn a_session_refuses_a_certificate_that_is_not_its_role() {
     assert!(e.to_string().contains("gaitcast-suit-suit-1"), "{e}");
     // A missing certificate file is named.
     let missing = Security::tls(
-        TlsIdentity::suit(&pki.real, "suit-7"),
+        TlsIdentity::suit(&pki.real, &dev("suit-7")),
         Access::Suit {
             device: "suit-7".into(),
         },
@@ -463,4 +469,9 @@ fn a_session_refuses_a_certificate_that_is_not_its_role() {
         .err()
         .expect("refused");
     assert!(e.to_string().contains("suit-7.crt"), "{e}");
+}
+
+/// A device name the tests know is valid.
+fn dev(name: &str) -> gaitcast_bridge::DeviceName {
+    gaitcast_bridge::DeviceName::new(name).expect("device name")
 }

@@ -23,6 +23,8 @@ use ed25519_dalek::{Signature, Signer, SigningKey};
 use rand::RngCore;
 use sha2::{Digest, Sha256};
 
+use gaitcast_layout::{DeviceName, KeysLayout};
+
 use crate::error::{BundleError, Result};
 
 const SECRET_TAG: &str = "gaitcast-ed25519-secret v1";
@@ -54,8 +56,8 @@ pub type SuitKey = LabKey;
 
 /// Where `gaitcast keys generate --suit <device>` writes a suit's key pair by default:
 /// `keys/suits/<device>` (`.key`, `.pub`).
-pub fn default_suit_key_stem(device: &str) -> PathBuf {
-    Path::new("keys").join("suits").join(device)
+pub fn default_suit_key_stem(device: &DeviceName) -> PathBuf {
+    KeysLayout::relative().suit_stem(device)
 }
 
 impl LabKey {

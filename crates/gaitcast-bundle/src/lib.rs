@@ -59,5 +59,6 @@ pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BundleError, Result};
+pub use gaitcast_layout::DeviceName;
 pub use keys::{LabKey, SuitKey, TrustStore};
 pub use tls::TlsIdentity;

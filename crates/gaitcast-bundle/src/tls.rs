@@ -34,14 +34,16 @@ use rcgen::{
 };
 use time::OffsetDateTime;
 
+use gaitcast_layout::{DeviceName, KeysLayout, TlsLayout};
+
 use crate::error::{BundleError, Result};
 
 /// The common name of the lab's certificate.
 pub const LAB_COMMON_NAME: &str = "gaitcast-lab";
 /// The common name of the CA certificate.
 pub const CA_COMMON_NAME: &str = "gaitcast lab CA";
-/// Where the certificates live by default.
-pub const DEFAULT_TLS_DIR: &str = "keys/tls";
+/// Where the certificates live by default (the layout's [`KeysLayout::DEFAULT_TLS_DIR`]).
+pub const DEFAULT_TLS_DIR: &str = KeysLayout::DEFAULT_TLS_DIR;
 /// The names every certificate holds, for loopback endpoints.
 pub const LOOPBACK_NAMES: [&str; 3] = ["localhost", "127.0.0.1", "::1"];
 /// How long a CA certificate is valid by default (ten years).
@@ -58,7 +60,7 @@ pub fn suit_common_name(device: &str) -> String {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Holder {
     Lab,
-    Suit(String),
+    Suit(DeviceName),
 }
 
 impl Holder {
@@ -80,21 +82,24 @@ pub struct TlsIdentity {
 }
 
 impl TlsIdentity {
-    /// The lab's files under `dir`: `ca.crt`, `lab.crt`, `lab.key`.
+    /// The lab's files under `dir`: `ca.crt`, `lab.crt`, `lab.key` ([`TlsLayout`]).
     pub fn lab(dir: &Path) -> Self {
+        let tls = TlsLayout::new(dir);
         Self {
-            ca: dir.join("ca.crt"),
-            cert: dir.join("lab.crt"),
-            key: dir.join("lab.key"),
+            ca: tls.ca_cert(),
+            cert: tls.lab_cert(),
+            key: tls.lab_key(),
         }
     }
 
-    /// A suit's files under `dir`: `ca.crt`, `suits/<device>.crt`, `suits/<device>.key`.
-    pub fn suit(dir: &Path, device: &str) -> Self {
+    /// A suit's files under `dir`: `ca.crt`, `suits/<device>.crt`, `suits/<device>.key`
+    /// ([`TlsLayout`]).
+    pub fn suit(dir: &Path, device: &DeviceName) -> Self {
+        let tls = TlsLayout::new(dir);
         Self {
-            ca: dir.join("ca.crt"),
-            cert: dir.join("suits").join(format!("{device}.crt")),
-            key: dir.join("suits").join(format!("{device}.key")),
+            ca: tls.ca_cert(),
+            cert: tls.suit_cert(device),
+            key: tls.suit_key(device),
         }
     }
 
@@ -225,7 +230,8 @@ fn ip_text(bytes: &[u8]) -> String {
 
 /// The CA files under `dir`.
 pub fn ca_paths(dir: &Path) -> (PathBuf, PathBuf) {
-    (dir.join("ca.crt"), dir.join("ca.key"))
+    let tls = TlsLayout::new(dir);
+    (tls.ca_cert(), tls.ca_key())
 }
 
 /// Creates the lab's CA under `dir` (`ca.crt`, `ca.key` 0600), valid for `days`; refuses to
@@ -266,17 +272,6 @@ pub fn issue(
     extra_names: &[String],
     days: u32,
 ) -> Result<TlsIdentity> {
-    if let Holder::Suit(device) = holder
-        && !gaitcast_layout::is_device_name(device)
-    {
-        return Err(BundleError::Certificate {
-            path: dir.to_path_buf(),
-            message: format!(
-                "device name {device:?}: {}",
-                gaitcast_layout::DEVICE_NAME_RULE
-            ),
-        });
-    }
     let (ca_cert_path, ca_key_path) = ca_paths(dir);
     let ca_cert = read_text(
         &ca_cert_path,
@@ -418,7 +413,13 @@ mod tests {
             5,
         )
         .expect("lab");
-        let suit = issue(&tls, &Holder::Suit("suit-01".into()), &[], 5).expect("suit");
+        let suit = issue(
+            &tls,
+            &Holder::Suit(DeviceName::new("suit-01").expect("device")),
+            &[],
+            5,
+        )
+        .expect("suit");
         assert_eq!(suit.cert, tls.join("suits/suit-01.crt"));
         let lab_info = lab.check().expect("lab files");
         assert_eq!(lab_info.common_name, "gaitcast-lab");
@@ -492,7 +493,8 @@ mod tests {
         let e = issue(dir.path(), &Holder::Lab, &[], 5).expect_err("no ca");
         assert!(e.to_string().contains("ca.crt"), "{e}");
         create_ca(dir.path(), 5).expect("ca");
-        let e = issue(dir.path(), &Holder::Suit("a/b".into()), &[], 5).expect_err("device");
+        // A bad device name cannot reach `issue`: the one type refuses it.
+        let e = DeviceName::new("a/b").expect_err("device");
         assert!(e.to_string().contains("\"a/b\""), "{e}");
         let e = issue(dir.path(), &Holder::Lab, &["not a name!".into()], 5).expect_err("san");
         assert!(e.to_string().contains("not a name!"), "{e}");

@@ -18,21 +18,6 @@ pub fn is_safe_name(name: &str) -> bool {
             .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
 }
 
-/// The one rule for a suit's device name, in words ([`is_device_name`]).
-pub const DEVICE_NAME_RULE: &str = "use 1 to 64 ASCII letters, digits, '-' or '_'";
-
-/// True for a valid device name: 1 to 64 ASCII letters, digits, `-` or `_`. A device name is a
-/// path segment (`suits/<device>/`), a zenoh key segment (`gaitcast/suits/<device>/…`, where a
-/// dot or a wildcard would mean something else) and part of a TLS common name, so every one of
-/// those takes exactly this rule.
-pub fn is_device_name(name: &str) -> bool {
-    !name.is_empty()
-        && name.len() <= 64
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_'))
-}
-
 /// The layout of a registry root.
 ///
 /// ```text

@@ -122,7 +122,7 @@ impl Registry {
         let result = self.select(
             "SELECT id, suit, model_id, published_at, outcome, detail FROM deployments \
              WHERE suit = ? ORDER BY id",
-            &[&suit],
+            &[&suit.as_str()],
             "list deployments",
         )?;
         Ok(result

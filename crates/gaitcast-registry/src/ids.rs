@@ -1,5 +1,5 @@
 //! The registry's identities as validated newtypes: [`RunId`], [`ModelId`], [`ExperimentName`]
-//! and [`DeviceName`].
+//! and [`DeviceName`] (the layout's, re-exported).
 //!
 //! Each of them becomes a path segment under the registry root (`runs/<run-id>/`,
 //! `experiments/<name>.yaml`, `suits/<device>/`), so each is checked once, when it is made, with
@@ -136,11 +136,19 @@ name_type!(
     ExperimentName,
     "experiment name"
 );
-name_type!(
-    /// A suit's device name (its lab state is `suits/<device>/`).
-    DeviceName,
-    "device name"
-);
+/// A suit's device name (its lab state is `suits/<device>/`): the layout's one type, which
+/// keys, TLS and the bridge take too.
+pub use gaitcast_layout::DeviceName;
+
+impl From<gaitcast_layout::InvalidDeviceName> for RegistryError {
+    fn from(e: gaitcast_layout::InvalidDeviceName) -> Self {
+        RegistryError::InvalidId {
+            what: DeviceName::WHAT,
+            value: e.value,
+            reason: gaitcast_layout::DEVICE_NAME_RULE,
+        }
+    }
+}
 
 impl From<RunId> for ModelId {
     /// A model's id is the id of the run that trained it.
@@ -174,17 +182,6 @@ where
 }
 
 fn check(what: &'static str, value: &str) -> Result<()> {
-    // A device name is also a zenoh key segment and a TLS name: the one stricter rule.
-    if what == DeviceName::WHAT {
-        if gaitcast_layout::is_device_name(value) {
-            return Ok(());
-        }
-        return Err(RegistryError::InvalidId {
-            what,
-            value: value.to_owned(),
-            reason: gaitcast_layout::DEVICE_NAME_RULE,
-        });
-    }
     if gaitcast_layout::is_safe_name(value) {
         return Ok(());
     }

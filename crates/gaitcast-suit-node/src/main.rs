@@ -115,7 +115,7 @@ impl Args {
             self.tls_ca.as_deref(),
             self.tls_cert.as_deref(),
             self.tls_key.as_deref(),
-            &Holder::Suit(self.device.clone()),
+            &Holder::Suit(gaitcast_bridge::DeviceName::new(self.device.as_str())?),
         )?;
         Ok(SuitOptions {
             pace: suit::parse_pace(&self.pace)?,

@@ -323,7 +323,7 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             valid_days,
         } => {
             let holder = match (suit, lab) {
-                (Some(device), _) => Holder::Suit(device.clone()),
+                (Some(device), _) => Holder::Suit(DeviceName::new(device.as_str())?),
                 (None, true) => Holder::Lab,
                 (None, false) => anyhow::bail!("whose certificate? give --lab or --suit <device>"),
             };
@@ -367,7 +367,7 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             let device = DeviceName::new(device)?;
             let stem = out
                 .clone()
-                .unwrap_or_else(|| keys::default_suit_key_stem(device.as_ref()));
+                .unwrap_or_else(|| keys::default_suit_key_stem(&device));
             let key = SuitKey::generate();
             let (secret, public) = key.write(&stem)?;
             println!(

@@ -126,9 +126,9 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         max_bundle_bytes: a.max_bundle_bytes,
         pipeline: a.pipeline.clone(),
         net: a.net.suit(),
-        tls: a
-            .net
-            .tls(&gaitcast_bridge::tls::Holder::Suit(device.clone()))?,
+        tls: a.net.tls(&gaitcast_bridge::tls::Holder::Suit(
+            gaitcast_bridge::DeviceName::new(device.as_str())?,
+        ))?,
         insecure_plain_tcp: a.net.insecure_plain_tcp,
         device,
     };
