@@ -39,6 +39,7 @@ pub mod confusion;
 pub mod error;
 pub mod friedman;
 pub mod hodges_lehmann;
+pub mod labels;
 pub mod multitest;
 pub mod offsets;
 pub mod paired;
@@ -56,6 +57,7 @@ pub use confusion::{
 pub use error::{EvalError, Result};
 pub use friedman::{Friedman, friedman};
 pub use hodges_lehmann::{HodgesLehmann, hodges_lehmann};
+pub use labels::LabelCells;
 pub use multitest::holm;
 pub use offsets::{
     Delta, delta_from_curves, macro_curve, mean_curve, offset_labels, per_offset_auroc,

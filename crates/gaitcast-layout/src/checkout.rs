@@ -60,10 +60,15 @@ impl Checkout {
         self.reports().join(experiment)
     }
 
-    /// The folder of a comparison page (`reports/compare-<slug>/`).
-    pub fn compare_reports(&self, slug: &str) -> PathBuf {
-        self.reports()
-            .join(format!("{}{slug}", Self::COMPARE_PREFIX))
+    /// The name of a comparison page's folder: `compare-<slug>`.
+    pub fn compare_folder(slug: &str) -> String {
+        format!("{}{slug}", Self::COMPARE_PREFIX)
+    }
+
+    /// The folder of a comparison page (`reports/<folder>/`, the folder named by
+    /// [`Self::compare_folder`]).
+    pub fn compare_reports(&self, folder: &str) -> PathBuf {
+        self.reports().join(folder)
     }
 
     /// The slug of a comparison folder's name, if it is one.
@@ -207,7 +212,7 @@ mod tests {
         );
         assert_eq!(c.experiment_reports("x"), Path::new("/c/reports/x"));
         assert_eq!(
-            c.compare_reports("a-vs-b"),
+            c.compare_reports(&Checkout::compare_folder("a-vs-b")),
             Path::new("/c/reports/compare-a-vs-b")
         );
         assert_eq!(

@@ -66,6 +66,10 @@ impl RegistryLayout {
     pub const RUN_JSON: &'static str = "run.json";
     /// The prefix of a run folder being written.
     pub const TMP_RUN_PREFIX: &'static str = ".tmp-";
+    /// The folder of a run's trained model, inside its run folder.
+    pub const RUN_MODEL_DIR: &'static str = "model";
+    /// The file a complete suit replay folder is marked by.
+    pub const EVAL_JSON: &'static str = "eval.json";
 
     /// The registry rooted at `root`.
     pub fn new(root: impl Into<PathBuf>) -> Self {
@@ -126,6 +130,11 @@ impl RegistryLayout {
         self.runs().join(run_id)
     }
 
+    /// A complete run's trained model (`runs/<run-id>/model/`).
+    pub fn run_model(&self, run_id: &str) -> PathBuf {
+        self.run(run_id).join(Self::RUN_MODEL_DIR)
+    }
+
     /// The training checkpoints of unfinished runs, a folder per run.
     pub fn checkpoints(&self) -> PathBuf {
         self.root.join(Self::CHECKPOINTS_DIR)
@@ -183,6 +192,11 @@ impl RegistryLayout {
     /// One suit replay's folder.
     pub fn suit_eval(&self, id: &str) -> PathBuf {
         self.suit_evals().join(id)
+    }
+
+    /// One suit replay's record (`suit-evals/<id>/eval.json`).
+    pub fn suit_eval_json(&self, id: &str) -> PathBuf {
+        self.suit_eval(id).join(Self::EVAL_JSON)
     }
 
     /// The temporary folder process `pid` writes suit replay `id` into before the rename (the

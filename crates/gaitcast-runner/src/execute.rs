@@ -14,6 +14,7 @@ use crate::progress::{EpochProgress, RunEvent};
 use crate::results::{DayRow, FitRow, PredictionRow, PseudoLabelRow, RunResults, TrainLogRow};
 use gaitcast_data::folds::{UserKey, k_fold_by_user, users_of};
 use gaitcast_data::{Label, Sequence};
+use gaitcast_eval::LabelCells;
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
     Architecture, AugmentConfig, Checkpoints, ForestModel, LEARNED_VAL_AUROC, Predictor, TcnConfig,
@@ -625,78 +626,30 @@ pub(crate) fn permutation(n: usize, mut index: usize) -> Vec<usize> {
     out
 }
 
-/// Added labels against the truth: `[truth][label]`, truth 0..3 the classes and 3 no walking
-/// label, label 0..3 the classes and 3 no label; every sample counted once.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct LabelCells(pub [[i64; 4]; 4]);
-
-impl LabelCells {
-    /// The names of the truth and label indices, as `pseudo_labels` spells them.
-    pub const NAMES: [&'static str; 4] = ["SA", "LG", "SD", "none"];
-
-    /// The index of a `pseudo_labels` truth or label name.
-    pub fn index_of(name: &str) -> Option<usize> {
-        Self::NAMES.iter().position(|n| *n == name)
-    }
-
-    /// The number of samples counted.
-    pub fn total(&self) -> i64 {
-        self.0.iter().flatten().sum()
-    }
-
-    pub fn add(&mut self, other: &LabelCells) {
-        for (row, add) in self.0.iter_mut().zip(other.0) {
-            for (c, a) in row.iter_mut().zip(add) {
-                *c += a;
-            }
+/// The cells as `pseudo_labels` rows: truth and label by class name, `none` for no walking
+/// label and for no label.
+fn label_rows(
+    cells: &LabelCells,
+    user: &str,
+    arm: &str,
+    ordering: usize,
+    day: usize,
+) -> Vec<PseudoLabelRow> {
+    let mut out = Vec::with_capacity(16);
+    for (t, row) in cells.0.iter().enumerate() {
+        for (l, &count) in row.iter().enumerate() {
+            out.push(PseudoLabelRow {
+                user: user.to_string(),
+                arm: arm.to_string(),
+                ordering: ordering as i32,
+                day: day as i32,
+                truth: LabelCells::NAMES[t].to_string(),
+                label: LabelCells::NAMES[l].to_string(),
+                count,
+            });
         }
     }
-
-    /// Labelled samples whose truth is in `truth` (0..3 walking, 3..4 none).
-    fn labelled(&self, truth: std::ops::Range<usize>) -> i64 {
-        self.0[truth]
-            .iter()
-            .map(|r| r[..3].iter().sum::<i64>())
-            .sum()
-    }
-
-    /// Agreement with the truth on the labelled samples that have a walking label.
-    pub fn accuracy(&self) -> Option<f64> {
-        let scored = self.labelled(0..3);
-        let agree: i64 = (0..3).map(|c| self.0[c][c]).sum();
-        (scored > 0).then(|| agree as f64 / scored as f64)
-    }
-
-    /// The share of the samples that received a label.
-    pub fn coverage(&self) -> f64 {
-        self.labelled(0..4) as f64 / self.total().max(1) as f64
-    }
-
-    /// The share of the labelled samples that have no walking label (standing, turning, …).
-    pub fn without_truth(&self) -> Option<f64> {
-        let labelled = self.labelled(0..4);
-        (labelled > 0).then(|| self.labelled(3..4) as f64 / labelled as f64)
-    }
-
-    /// The cells as `pseudo_labels` rows: truth and label by class name, `none` for no walking
-    /// label and for no label.
-    fn rows(&self, user: &str, arm: &str, ordering: usize, day: usize) -> Vec<PseudoLabelRow> {
-        let mut out = Vec::with_capacity(16);
-        for (t, row) in self.0.iter().enumerate() {
-            for (l, &count) in row.iter().enumerate() {
-                out.push(PseudoLabelRow {
-                    user: user.to_string(),
-                    arm: arm.to_string(),
-                    ordering: ordering as i32,
-                    day: day as i32,
-                    truth: Self::NAMES[t].to_string(),
-                    label: Self::NAMES[l].to_string(),
-                    count,
-                });
-            }
-        }
-        out
-    }
+    out
 }
 
 /// What one arm added for one sequence: the labels, and how they compare with the truth.
@@ -1044,7 +997,7 @@ fn self_labelling(
         if let Some(q) = q {
             results
                 .pseudo_labels
-                .extend(q.rows(new_user, arm_name, ordering, day));
+                .extend(label_rows(&q, new_user, arm_name, ordering, day));
         }
         // Today's test sequences join tomorrow's training set, labelled from the estimates that
         // scored them (no later day: nothing to label).

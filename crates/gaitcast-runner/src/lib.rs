@@ -13,23 +13,20 @@
 //! - [`results`]: the Parquet files of a run (the registry's contract);
 //! - [`progress`]: the typed events an execution reports ([`Progress`], the one-line
 //!   [`RunSummary`] of a finished run); the runner never prints;
-//! - [`queue`]: `queue add` and `worker`;
-//! - [`headline`]: an experiment's headline numbers and whether they show the paper's effects
-//!   (what `gaitcast quickstart` prints).
+//! - [`queue`]: `queue add` and `worker`.
+//!
+//! Reading finished results back (reports, comparisons, the headline) is `gaitcast-analysis`'s
+//! work; the runner only plans, executes and records.
 
 pub mod claims;
-pub mod compare;
 pub mod day0;
-pub mod days_tests;
 pub mod error;
 pub mod estimate;
 pub mod evaluate;
 pub mod execute;
 pub mod executor;
-pub mod headline;
 pub mod progress;
 pub mod queue;
-pub mod report;
 pub mod results;
 pub mod runner;
 mod select;

@@ -1,4 +1,4 @@
-//! The headline (`gaitcast_runner::headline`, what `gaitcast quickstart` prints) on a tiny real
+//! The headline (`gaitcast_analysis::headline`, what `gaitcast quickstart` prints) on a tiny real
 //! registry: six real HuGaDB recordings of three participants imported, a two-fold
 //! `leave-one-user-out-subset` experiment of a tiny TCN and forest run, the TCNs replayed
 //! through the suit pipeline; every headline number is checked against the registry's own SQL
@@ -9,8 +9,9 @@ mod support;
 
 use std::path::Path;
 
+use gaitcast_analysis::headline;
 use gaitcast_registry::{ModelRef, Registry, Value};
-use gaitcast_runner::{Workspace, execute_pending, headline, plan, suit_eval};
+use gaitcast_runner::{Workspace, execute_pending, plan, suit_eval};
 use gaitcast_suit::PipelineConfig;
 
 const SPEC: &str = "\
@@ -55,8 +56,8 @@ fn the_headline_says_what_the_registry_holds() {
     )
     .expect("suit replay");
 
-    let reg = gaitcast_runner::report::open(&ws).expect("opens for reading");
-    let h = headline::gather(&ws, &reg, "tiny-real").expect("headline");
+    let reg = gaitcast_analysis::report::open(&ws.registry).expect("opens for reading");
+    let h = headline::gather(&ws.root, &reg, "tiny-real").expect("headline");
     // Only the listed users were held out (p03 only trains).
     assert_eq!(h.users, ["p01", "p02"]);
     assert_eq!(h.seeds, [0]);

@@ -1,11 +1,11 @@
 //! `gaitcast diff RUN RUN`: two runs key by key, from the registry alone
-//! ([`gaitcast_runner::compare::diff_runs`]).
+//! ([`gaitcast_analysis::compare::diff_runs`]).
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
+use gaitcast_analysis::compare::diff_runs;
+use gaitcast_analysis::report::open;
 use gaitcast_runner::Workspace;
-use gaitcast_runner::compare::diff_runs;
-use gaitcast_runner::report::open;
 
 #[derive(Clone, Copy, Default, ValueEnum)]
 pub enum DiffFormat {
@@ -29,7 +29,7 @@ pub struct DiffArgs {
 /// Prints the diff of the two runs.
 pub fn run(a: &DiffArgs) -> Result<()> {
     let ws = Workspace::at(std::env::current_dir().context("the current folder")?);
-    let reg = open(&ws)?;
+    let reg = open(&ws.registry)?;
     let diff = diff_runs(&reg, &a.a, &a.b)?;
     match a.format {
         DiffFormat::Text => print!("{}", diff.to_text()),

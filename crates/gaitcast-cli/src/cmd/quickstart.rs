@@ -5,7 +5,7 @@
 //! real-data quick experiment (`experiments/quick-hugadb.yaml`: four leave-one-user-out folds of
 //! the headline experiment, TCN vs Random Forest), replays its TCNs through the suit pipeline,
 //! renders the reports and prints the headline: whether the paper's effects show, with the
-//! numbers (computed by `gaitcast_runner::headline`). Without HuGaDB it runs the synthetic quick
+//! numbers (computed by `gaitcast_analysis::headline`). Without HuGaDB it runs the synthetic quick
 //! experiments instead (with `--synthetic`, as well). Run again, it recomputes nothing that is
 //! already in the registry.
 
@@ -207,8 +207,8 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
     if let Some(name) = headline_of {
         let ws =
             gaitcast_runner::Workspace::at(std::env::current_dir().context("the current folder")?);
-        let reg = gaitcast_runner::report::open(&ws)?;
-        let h = gaitcast_runner::headline::gather(&ws, &reg, &name)?;
+        let reg = gaitcast_analysis::report::open(&ws.registry)?;
+        let h = gaitcast_analysis::headline::gather(&ws.root, &reg, &name)?;
         println!("\n==================== headline ====================");
         print!("{h}");
         if real.is_some() {

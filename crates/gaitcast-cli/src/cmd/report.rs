@@ -3,12 +3,12 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
-use gaitcast_runner::Workspace;
-use gaitcast_runner::compare::{
+use gaitcast_analysis::compare::{
     Alternative, compare_index_entries, compare_slug, gather_compare, gather_sweep,
     sweep_index_entry,
 };
-use gaitcast_runner::report::{experiments, gather, index_entry, open};
+use gaitcast_analysis::report::{experiments, gather, index_entry, open};
+use gaitcast_layout::Checkout;
 use std::path::PathBuf;
 
 /// The direction of the paired tests of `--compare`, about the earlier item minus the later.
@@ -66,15 +66,15 @@ pub fn run_cmd(c: &ReportCmd) -> Result<Vec<PathBuf>> {
     if c.compare.is_empty() {
         return run(&c.pages);
     }
-    let ws = Workspace::at(std::env::current_dir().context("the current folder")?);
-    let reg = open(&ws)?;
-    let data = gather_compare(&ws, &reg, &c.compare, c.alternative.into())?;
+    let checkout = Checkout::new(std::env::current_dir().context("the current folder")?);
+    let reg = open(&checkout.registry())?;
+    let data = gather_compare(checkout.root(), &reg, &c.compare, c.alternative.into())?;
     let html = gaitcast_report::render_compare(&data)?;
     let dir = c
         .pages
         .out
         .clone()
-        .unwrap_or_else(|| ws.root.join("reports").join(compare_slug(&c.compare)));
+        .unwrap_or_else(|| checkout.compare_reports(&compare_slug(&c.compare)));
     let page = gaitcast_report::write_report(&dir, &html)?;
     println!("compare: {}", page.display());
     Ok(vec![page])
@@ -82,9 +82,9 @@ pub fn run_cmd(c: &ReportCmd) -> Result<Vec<PathBuf>> {
 
 /// Renders the requested experiment pages (and their sweep pages); returns the pages written.
 pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
-    let ws = Workspace::at(std::env::current_dir().context("the current folder")?);
-    let reg = open(&ws)?;
-    let base = ws.root.join("reports");
+    let checkout = Checkout::new(std::env::current_dir().context("the current folder")?);
+    let reg = open(&checkout.registry())?;
+    let base = checkout.reports();
     let names = if a.all {
         experiments(&reg)?
     } else {
@@ -93,11 +93,11 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
     let mut pages = Vec::new();
     let mut entries = Vec::new();
     for name in &names {
-        let data = gather(&ws, &reg, name)?;
+        let data = gather(checkout.root(), &reg, name)?;
         let html = gaitcast_report::render_experiment(&data)?;
         let dir = match (&a.out, a.all) {
             (Some(o), false) => o.clone(),
-            _ => base.join(name),
+            _ => checkout.experiment_reports(name),
         };
         let page = gaitcast_report::write_report(&dir, &html)?;
         println!("report: {}", page.display());
@@ -120,7 +120,7 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
         }
         entries.push(index_entry(&data));
         pages.push(page);
-        if let Some(sweep) = gather_sweep(&ws, &reg, name)? {
+        if let Some(sweep) = gather_sweep(checkout.root(), &reg, name)? {
             let html = gaitcast_report::render_sweep(&sweep)?;
             let page = gaitcast_report::write_page(&dir, "sweep.html", &html)?;
             println!("sweep: {}", page.display());

@@ -25,8 +25,10 @@
 //! each user's seeds before any mean or test.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 
 use gaitcast_data::Dataset;
+use gaitcast_layout::Checkout;
 use gaitcast_registry::{ExperimentName, Registry, Value};
 use gaitcast_report::{
     CompareData, CompareItem, CurveKind, CurvePoint, IndexEntry, ParamRow, SweepData, SweepVariant,
@@ -35,8 +37,7 @@ use gaitcast_report::{
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use crate::error::RunnerError;
-use crate::runner::Workspace;
+use crate::error::AnalysisError;
 
 /// The direction of the paired tests (re-exported so that callers need not link the metrics).
 pub use gaitcast_eval::Alternative;
@@ -75,7 +76,7 @@ fn text(v: Option<&Value>) -> Option<String> {
     v.and_then(Value::as_str).map(str::to_owned)
 }
 
-fn run_rows(reg: &Registry, sql: &str, params: &[&str]) -> Result<Vec<RunRow>, RunnerError> {
+fn run_rows(reg: &Registry, sql: &str, params: &[&str]) -> Result<Vec<RunRow>, AnalysisError> {
     let result = reg.query_with(sql, params)?;
     Ok(result
         .rows
@@ -253,11 +254,11 @@ struct Resolved {
     columns: Vec<(String, Group)>,
 }
 
-fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
+fn experiments(reg: &Registry) -> Result<Vec<String>, AnalysisError> {
     crate::report::experiments(reg)
 }
 
-fn experiment_runs(reg: &Registry, experiment: &str) -> Result<Vec<RunRow>, RunnerError> {
+fn experiment_runs(reg: &Registry, experiment: &str) -> Result<Vec<RunRow>, AnalysisError> {
     run_rows(
         reg,
         &format!(
@@ -268,7 +269,7 @@ fn experiment_runs(reg: &Registry, experiment: &str) -> Result<Vec<RunRow>, Runn
 }
 
 /// The runs whose id starts with `prefix`.
-fn runs_by_prefix(reg: &Registry, prefix: &str) -> Result<Vec<RunRow>, RunnerError> {
+fn runs_by_prefix(reg: &Registry, prefix: &str) -> Result<Vec<RunRow>, AnalysisError> {
     run_rows(
         reg,
         &format!("{RUN_SQL} WHERE starts_with(r.run_id, ?) ORDER BY r.run_id"),
@@ -277,18 +278,18 @@ fn runs_by_prefix(reg: &Registry, prefix: &str) -> Result<Vec<RunRow>, RunnerErr
 }
 
 /// The one run `reference` names by id or prefix; `what` starts the error messages.
-fn one_run(reg: &Registry, what: &str, reference: &str) -> Result<RunRow, RunnerError> {
+fn one_run(reg: &Registry, what: &str, reference: &str) -> Result<RunRow, AnalysisError> {
     if reference.is_empty() {
-        return Err(RunnerError::Plan(format!("{what}: an empty run id")));
+        return Err(AnalysisError::Reference(format!("{what}: an empty run id")));
     }
     let mut runs = runs_by_prefix(reg, reference)?;
     match runs.len() {
         1 => Ok(runs.remove(0)),
-        0 => Err(RunnerError::Plan(format!(
+        0 => Err(AnalysisError::Reference(format!(
             "{what} `{reference}`: no run id starts with it in the registry at {} (`gaitcast query \"SELECT run_id, experiment, model FROM runs\"` lists them)",
             reg.root().display()
         ))),
-        n => Err(RunnerError::Plan(format!(
+        n => Err(AnalysisError::Reference(format!(
             "{what} `{reference}`: {n} run ids start with it ({}{}); give more of the id",
             runs.iter()
                 .take(4)
@@ -334,9 +335,9 @@ fn columns_of(
     }
 }
 
-fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
+fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, AnalysisError> {
     let what = "compare item";
-    let known = |reg: &Registry| -> Result<String, RunnerError> {
+    let known = |reg: &Registry| -> Result<String, AnalysisError> {
         let names = experiments(reg)?;
         Ok(if names.is_empty() {
             "it holds no experiments".to_owned()
@@ -344,12 +345,12 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
             format!("its experiments: {}", names.join(", "))
         })
     };
-    let spec_of = |name: &str| -> Result<Option<String>, RunnerError> {
+    let spec_of = |name: &str| -> Result<Option<String>, AnalysisError> {
         Ok(reg.experiment(name)?.and_then(|e| e.spec_yaml))
     };
     if let Some((exp, model)) = reference.split_once(':') {
         if ExperimentName::new(exp).is_err() || reg.experiment(exp)?.is_none() {
-            return Err(RunnerError::Plan(format!(
+            return Err(AnalysisError::Reference(format!(
                 "{what} `{reference}`: no experiment `{exp}` in the registry at {}; {}",
                 reg.root().display(),
                 known(reg)?
@@ -360,7 +361,7 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
         models.dedup();
         let runs: Vec<RunRow> = all.into_iter().filter(|r| r.model == model).collect();
         if runs.is_empty() {
-            return Err(RunnerError::Plan(format!(
+            return Err(AnalysisError::Reference(format!(
                 "{what} `{reference}`: experiment `{exp}` has no runs of a model `{model}` (its models: {})",
                 if models.is_empty() {
                     "none, it has no runs yet".to_owned()
@@ -380,7 +381,7 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
     if ExperimentName::new(reference).is_ok() && reg.experiment(reference)?.is_some() {
         let runs = experiment_runs(reg, reference)?;
         if runs.is_empty() {
-            return Err(RunnerError::Plan(format!(
+            return Err(AnalysisError::Reference(format!(
                 "{what} `{reference}`: experiment `{reference}` has no runs yet (`gaitcast run` it first)"
             )));
         }
@@ -400,7 +401,7 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
     match runs.len() {
         1 => {
             let run = runs.into_iter().next().ok_or_else(|| {
-                RunnerError::Plan(format!("{what} `{reference}`: the run vanished"))
+                AnalysisError::Reference(format!("{what} `{reference}`: the run vanished"))
             })?;
             let label = format!("run {}", &run.run_id[..run.run_id.len().min(12)]);
             Ok(Resolved {
@@ -417,12 +418,12 @@ fn resolve(reg: &Registry, reference: &str) -> Result<Resolved, RunnerError> {
                 )],
             })
         }
-        0 => Err(RunnerError::Plan(format!(
+        0 => Err(AnalysisError::Reference(format!(
             "{what} `{reference}`: no experiment, experiment:model or run id (prefix) of that name in the registry at {}; {}",
             reg.root().display(),
             known(reg)?
         ))),
-        n => Err(RunnerError::Plan(format!(
+        n => Err(AnalysisError::Reference(format!(
             "{what} `{reference}`: {n} run ids start with it ({}{}); give more of the id",
             runs.iter()
                 .take(4)
@@ -447,7 +448,7 @@ fn user_scores(
     reg: &Registry,
     label: &str,
     runs: &[RunRow],
-) -> Result<Vec<UserScore>, RunnerError> {
+) -> Result<Vec<UserScore>, AnalysisError> {
     let ids = id_list(runs);
     let result = reg.query_with(
         &format!(
@@ -474,7 +475,7 @@ fn user_scores(
 
 /// The mean over users (each user's seeds averaged first) of the macro AUROC per offset, with
 /// its 95 % interval over users.
-fn curve(reg: &Registry, label: &str, runs: &[RunRow]) -> Result<Vec<CurvePoint>, RunnerError> {
+fn curve(reg: &Registry, label: &str, runs: &[RunRow]) -> Result<Vec<CurvePoint>, AnalysisError> {
     let ids = id_list(runs);
     let result = reg.query_with(
         &format!(
@@ -527,9 +528,9 @@ fn joined(runs: &[RunRow], f: impl Fn(&RunRow) -> &str) -> String {
 struct Datasets(BTreeMap<String, Option<(f64, bool)>>);
 
 impl Datasets {
-    fn facts(&mut self, ws: &Workspace, path: &str) -> Option<(f64, bool)> {
+    fn facts(&mut self, root: &Path, path: &str) -> Option<(f64, bool)> {
         *self.0.entry(path.to_owned()).or_insert_with(|| {
-            Dataset::open(ws.root.join(path))
+            Dataset::open(root.join(path))
                 .ok()
                 .map(|d| (d.manifest.rate_hz, d.manifest.source.synthetic))
         })
@@ -599,7 +600,7 @@ pub fn compare_slug(references: &[String]) -> String {
         })
         .take(100)
         .collect();
-    format!("compare-{}", clean.trim_start_matches('.'))
+    Checkout::compare_folder(clean.trim_start_matches('.'))
 }
 
 /// Everything the comparison page of `references` shows (see the [module docs](self)), with
@@ -609,15 +610,15 @@ pub fn compare_slug(references: &[String]) -> String {
 /// a model the experiment lacks, a run prefix that matches none or several runs), and when
 /// fewer than two columns result.
 pub fn gather_compare(
-    ws: &Workspace,
+    root: &Path,
     reg: &Registry,
     references: &[String],
     alternative: Alternative,
-) -> Result<CompareData, RunnerError> {
+) -> Result<CompareData, AnalysisError> {
     let mut resolved = Vec::new();
     for (i, r) in references.iter().enumerate() {
         if references[..i].contains(r) {
-            return Err(RunnerError::Plan(format!(
+            return Err(AnalysisError::Reference(format!(
                 "compare item `{r}` is given twice"
             )));
         }
@@ -634,7 +635,7 @@ pub fn gather_compare(
     for item in resolved {
         for (label, group) in item.columns {
             if data.items.iter().any(|i| i.label == label) {
-                return Err(RunnerError::Plan(format!(
+                return Err(AnalysisError::Reference(format!(
                     "compare items `{}`: the runs of {label} are named twice",
                     item.reference
                 )));
@@ -643,7 +644,7 @@ pub fn gather_compare(
             data.user_auroc.extend(user_scores(reg, &label, &runs)?);
             data.offset_curves.extend(curve(reg, &label, &runs)?);
             let dataset = joined(&runs, |r| &r.dataset);
-            let facts = runs.first().and_then(|r| datasets.facts(ws, &r.dataset));
+            let facts = runs.first().and_then(|r| datasets.facts(root, &r.dataset));
             if data.rate_hz <= 0.0 {
                 data.rate_hz = facts.map_or(0.0, |f| f.0);
             }
@@ -664,7 +665,7 @@ pub fn gather_compare(
         }
     }
     if data.items.len() < 2 {
-        return Err(RunnerError::Plan(format!(
+        return Err(AnalysisError::Reference(format!(
             "compare {}: that is {} column; give two items or more (experiments, experiment:model or run ids)",
             references.join(" "),
             data.items.len()
@@ -681,14 +682,14 @@ pub fn gather_compare(
 
 /// The sweep page's data of `experiment`, or `None` when its stored spec sweeps nothing.
 pub fn gather_sweep(
-    ws: &Workspace,
+    root: &Path,
     reg: &Registry,
     experiment: &str,
-) -> Result<Option<SweepData>, RunnerError> {
+) -> Result<Option<SweepData>, AnalysisError> {
     let exp = reg.experiment(experiment)?.ok_or_else(|| {
-        RunnerError::Plan(format!(
+        AnalysisError::Reference(format!(
             "experiment {experiment} is not in the registry ({})",
-            ws.registry.display()
+            reg.root().display()
         ))
     })?;
     let keys = sweep_keys(exp.spec_yaml.as_deref(), experiment);
@@ -708,7 +709,7 @@ pub fn gather_sweep(
         data.dataset_fingerprint = joined(&runs, |r| &r.fingerprint);
         data.code_version = joined(&runs, |r| &r.code_version);
         data.synthetic = Datasets::default()
-            .facts(ws, &r.dataset)
+            .facts(root, &r.dataset)
             .is_some_and(|f| f.1);
     }
     for g in group_runs(runs, &keys) {
@@ -779,7 +780,7 @@ pub fn compare_index_entries(reports: &std::path::Path) -> Vec<IndexEntry> {
     let mut names: Vec<String> = dir
         .flatten()
         .filter_map(|e| e.file_name().to_str().map(str::to_owned))
-        .filter(|n| n.starts_with("compare-") && gaitcast_layout::is_safe_name(n))
+        .filter(|n| Checkout::parse_compare_folder(n).is_some() && gaitcast_layout::is_safe_name(n))
         .filter(|n| reports.join(n).join(gaitcast_report::INDEX_HTML).is_file())
         .collect();
     names.sort();
@@ -878,7 +879,10 @@ fn side(r: &RunRow) -> RunSide {
 }
 
 /// (metric, offset) → mean over the run's own users, class macro.
-fn run_metrics(reg: &Registry, run_id: &str) -> Result<BTreeMap<(String, i64), f64>, RunnerError> {
+fn run_metrics(
+    reg: &Registry,
+    run_id: &str,
+) -> Result<BTreeMap<(String, i64), f64>, AnalysisError> {
     let result = reg.query_with(
         &format!(
             "SELECT m.metric, m.\"offset\", avg(m.value) FROM metrics m JOIN runs r USING (run_id) \
@@ -896,7 +900,7 @@ fn run_metrics(reg: &Registry, run_id: &str) -> Result<BTreeMap<(String, i64), f
 
 /// Compares two runs named by id or prefix: config keys that differ, dataset and fingerprint,
 /// code version, and the metrics (see [`RunDiff`]).
-pub fn diff_runs(reg: &Registry, a: &str, b: &str) -> Result<RunDiff, RunnerError> {
+pub fn diff_runs(reg: &Registry, a: &str, b: &str) -> Result<RunDiff, AnalysisError> {
     let ra = one_run(reg, "diff: run", a)?;
     let rb = one_run(reg, "diff: run", b)?;
     let keys: BTreeSet<&String> = ra.params.keys().chain(rb.params.keys()).collect();

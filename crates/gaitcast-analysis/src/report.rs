@@ -2,10 +2,10 @@
 //! for the timeline's signals, and the stored model of one run for its target-window
 //! probabilities. The renderer (gaitcast-report) never sees DuckDB.
 
-use crate::error::RunnerError;
-use crate::execute::LabelCells;
-use crate::runner::Workspace;
+use crate::error::AnalysisError;
 use gaitcast_data::{Dataset, Label};
+use gaitcast_eval::LabelCells;
+use gaitcast_layout::RegistryLayout;
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
@@ -13,10 +13,11 @@ use gaitcast_report::{
     TrainPoint, UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// Runs `sql` with its `?` placeholders bound to `params` in order: names (of experiments,
 /// datasets, metrics, models) reach the SQL as parameters, never spliced into its text.
-fn q(reg: &Registry, sql: &str, params: &[&str]) -> Result<QueryResult, RunnerError> {
+fn q(reg: &Registry, sql: &str, params: &[&str]) -> Result<QueryResult, AnalysisError> {
     Ok(reg.query_with(sql, params)?)
 }
 
@@ -68,7 +69,7 @@ fn rows<T>(
     sql: &str,
     params: &[&str],
     f: impl FnMut(Row<'_>) -> Option<T>,
-) -> Result<Vec<T>, RunnerError> {
+) -> Result<Vec<T>, AnalysisError> {
     Ok(q(reg, sql, params)?
         .rows
         .iter()
@@ -77,14 +78,14 @@ fn rows<T>(
         .collect())
 }
 
-/// Opens the registry for reading, from a snapshot when another process holds it
-/// ([`Registry::open_for_reading`]).
-pub fn open(ws: &Workspace) -> Result<Registry, RunnerError> {
-    Ok(Registry::open_for_reading(&ws.registry)?)
+/// Opens the registry at `registry` for reading, from a snapshot when another process holds
+/// it ([`Registry::open_for_reading`]).
+pub fn open(registry: &Path) -> Result<Registry, AnalysisError> {
+    Ok(Registry::open_for_reading(registry)?)
 }
 
 /// The names of the experiments in the registry.
-pub fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
+pub fn experiments(reg: &Registry) -> Result<Vec<String>, AnalysisError> {
     rows(
         reg,
         "SELECT name FROM experiments ORDER BY name",
@@ -95,14 +96,14 @@ pub fn experiments(reg: &Registry) -> Result<Vec<String>, RunnerError> {
 
 /// Everything the report of `experiment` shows.
 pub fn gather(
-    ws: &Workspace,
+    root: &Path,
     reg: &Registry,
     experiment: &str,
-) -> Result<ExperimentData, RunnerError> {
+) -> Result<ExperimentData, AnalysisError> {
     let exp = reg.experiment(experiment)?.ok_or_else(|| {
-        RunnerError::Plan(format!(
+        AnalysisError::Reference(format!(
             "experiment {experiment} is not in the registry ({})",
-            ws.registry.display()
+            reg.root().display()
         ))
     })?;
     let runs_q = q(
@@ -136,7 +137,7 @@ pub fn gather(
     let code_version = first.and_then(|r| r.text(11)).unwrap_or_default();
     let dataset_path = first.and_then(|r| r.text(12)).unwrap_or_default();
     let fingerprint = first.and_then(|r| r.text(13)).unwrap_or_default();
-    let dataset = Dataset::open(ws.root.join(&dataset_path)).ok();
+    let dataset = Dataset::open(root.join(&dataset_path)).ok();
     let rate_hz = dataset.as_ref().map_or(30.0, |d| d.manifest.rate_hz);
     let synthetic = dataset
         .as_ref()
@@ -309,13 +310,13 @@ pub fn gather(
         },
     )?;
 
-    let suit = suit(ws, reg, experiment)?;
+    let suit = suit(reg, experiment)?;
 
     // The timeline is an illustration: a run whose model cannot be replayed leaves it out, and
     // says why.
     let timeline = dataset
         .as_ref()
-        .and_then(|ds| match timeline(ws, &runs, ds) {
+        .and_then(|ds| match timeline(reg.root(), &runs, ds) {
             Ok(t) => t,
             Err(e) => {
                 eprintln!("report {experiment}: no timeline: {e}");
@@ -356,7 +357,7 @@ pub fn gather(
 }
 
 /// What each arm added per day, from the `pseudo_labels` rows of the experiment's done runs.
-fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>, RunnerError> {
+fn pseudo_labels(reg: &Registry, experiment: &str) -> Result<Vec<PseudoLabelDay>, AnalysisError> {
     let cells: Vec<(String, i64, String, String, String, i64)> = rows(
         reg,
         "SELECT p.arm, p.\"day\", p.\"user\", p.truth, p.label, sum(p.count)::BIGINT \
@@ -417,7 +418,7 @@ type Quality = (
 
 /// The fit check's flags, the macro AUROCs over fewer than three classes, and the external
 /// validation scores of `experiment`.
-fn quality(reg: &Registry, experiment: &str, primary: &str) -> Result<Quality, RunnerError> {
+fn quality(reg: &Registry, experiment: &str, primary: &str) -> Result<Quality, AnalysisError> {
     let flags = rows(
         reg,
         "SELECT model, fold, seed, \"day\", reasons FROM experiment_fits WHERE experiment = ? \
@@ -472,7 +473,7 @@ fn user_scores(
     experiment: &str,
     primary: &str,
     own: bool,
-) -> Result<Vec<UserScore>, RunnerError> {
+) -> Result<Vec<UserScore>, AnalysisError> {
     let filter = if own {
         OWN.to_owned()
     } else {
@@ -566,7 +567,7 @@ fn metric_scores(
     experiment: &str,
     primary: &str,
     comparisons: &[DeclaredComparison],
-) -> Result<Vec<MetricScore>, RunnerError> {
+) -> Result<Vec<MetricScore>, AnalysisError> {
     let mut wanted: Vec<(&str, i32)> = comparisons
         .iter()
         .filter(|c| !(c.metric == "auroc" && c.offset == 0))
@@ -600,12 +601,8 @@ fn metric_scores(
 }
 
 /// When an evaluation was written (`created_at` of its `eval.json`), if it says.
-fn eval_created_at(ws: &Workspace, eval_id: &str) -> Option<String> {
-    let path = ws
-        .registry
-        .join(crate::suit_eval::SUIT_EVALS_DIR)
-        .join(eval_id)
-        .join("eval.json");
+fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
+    let path = RegistryLayout::new(registry).suit_eval_json(eval_id);
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
     json.get("created_at")?.as_str().map(str::to_string)
 }
@@ -618,7 +615,7 @@ fn eval_created_at(ws: &Workspace, eval_id: &str) -> Option<String> {
 /// eval id), so a rerun with other pipeline settings replaces the old figures rather than
 /// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
 /// none of the experiment's models was evaluated.
-fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, RunnerError> {
+fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, AnalysisError> {
     let pairs = q(
         reg,
         "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
@@ -636,7 +633,7 @@ fn suit(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Vec<SuitUser
         };
         let at = created
             .entry(eval_id.clone())
-            .or_insert_with(|| eval_created_at(ws, &eval_id))
+            .or_insert_with(|| eval_created_at(reg.root(), &eval_id))
             .clone();
         let newer = pick
             .get(&model_id)
@@ -729,10 +726,10 @@ fn list_f64(v: &Value) -> Vec<f64> {
 /// The paper's Fig. 6: the first network run's model on its test user's first sequence, over a
 /// 14 s span around the first change of walking mode.
 fn timeline(
-    ws: &Workspace,
+    registry: &Path,
     runs: &[RunInfo],
     ds: &Dataset,
-) -> Result<Option<Timeline>, RunnerError> {
+) -> Result<Option<Timeline>, AnalysisError> {
     let Some(run) = runs.iter().find(|r| {
         r.status == "done" && r.arch != "random-forest" && r.user.is_some() && r.arm.is_none()
     }) else {
@@ -746,7 +743,7 @@ fn timeline(
     // Any stored model replays through the one interface (the figure keeps to networks: a
     // forest estimates offset 0 only).
     let model =
-        gaitcast_models::Predictor::load(ws.registry.join("runs").join(&run.run_id).join("model"))?;
+        gaitcast_models::Predictor::load(RegistryLayout::new(registry).run_model(&run.run_id))?;
     let probs = model.predict_sequence(&seq)?;
     let w = model.target_window();
     let width = w.len();

@@ -14,13 +14,13 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
+use std::path::Path;
 
 use gaitcast_eval::{Alternative, declared_test, holm_declared};
 use gaitcast_registry::Registry;
 use gaitcast_report::{CurveKind, ExperimentData};
 
-use crate::error::RunnerError;
-use crate::runner::Workspace;
+use crate::error::AnalysisError;
 
 /// The future offsets (samples) the headline reads off the target window: +0.33, +1 and +2 s at
 /// 30 Hz, as the paper discusses them.
@@ -179,8 +179,8 @@ pub struct Headline {
 
 /// The headline of `experiment` from the registry: the report's data plus the suit replay's
 /// class shares.
-pub fn gather(ws: &Workspace, reg: &Registry, experiment: &str) -> Result<Headline, RunnerError> {
-    let data = crate::report::gather(ws, reg, experiment)?;
+pub fn gather(root: &Path, reg: &Registry, experiment: &str) -> Result<Headline, AnalysisError> {
+    let data = crate::report::gather(root, reg, experiment)?;
     let suit = match suit_model(&data) {
         Some(model) => Some(suit_pooled(reg, &data, &model)?),
         None => None,
@@ -406,7 +406,7 @@ fn suit_pooled(
     reg: &Registry,
     data: &ExperimentData,
     model: &str,
-) -> Result<SuitLine, RunnerError> {
+) -> Result<SuitLine, AnalysisError> {
     let mut evals: Vec<&str> = data
         .suit
         .iter()
