@@ -180,7 +180,8 @@ pub struct Headline {
 /// The headline of `experiment` from the registry: the report's data plus the suit replay's
 /// class shares.
 pub fn gather(root: &Path, reg: &Registry, experiment: &str) -> Result<Headline, AnalysisError> {
-    let data = crate::report::gather(root, reg, experiment)?;
+    // The headline shows no timeline, so what the page would leave out does not concern it.
+    let data = crate::report::gather(root, reg, experiment, &mut |_| {})?;
     let suit = match suit_model(&data) {
         Some(model) => Some(suit_pooled(reg, &data, &model)?),
         None => None,

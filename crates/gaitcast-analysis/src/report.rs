@@ -94,11 +94,13 @@ pub fn experiments(reg: &Registry) -> Result<Vec<String>, AnalysisError> {
     )
 }
 
-/// Everything the report of `experiment` shows.
+/// Everything the report of `experiment` shows. What the page leaves out and why (a timeline
+/// whose model cannot be replayed) goes to `warn`, one sentence each.
 pub fn gather(
     root: &Path,
     reg: &Registry,
     experiment: &str,
+    warn: &mut dyn FnMut(String),
 ) -> Result<ExperimentData, AnalysisError> {
     let exp = reg.experiment(experiment)?.ok_or_else(|| {
         AnalysisError::Reference(format!(
@@ -319,7 +321,7 @@ pub fn gather(
         .and_then(|ds| match timeline(reg.root(), &runs, ds) {
             Ok(t) => t,
             Err(e) => {
-                eprintln!("report {experiment}: no timeline: {e}");
+                warn(format!("report {experiment}: no timeline: {e}"));
                 None
             }
         });

@@ -165,7 +165,7 @@ pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BridgeError, Result};
-pub use gaitcast_bundle::{DeviceName, TlsIdentity, tls};
+pub use gaitcast_bundle::{BundleError, DeviceName, TlsIdentity, tls};
 pub use keys::{LabKey, SuitKey, TrustStore};
 pub use lab::{Lab, PublishOutcome, check_status};
 pub use net::{Access, Ack, Endpoint, NetConfig, Security, SuitKeys, SuitStatus};

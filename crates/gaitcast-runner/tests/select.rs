@@ -87,7 +87,8 @@ fn run(perturb: bool) -> (Vec<Vec<Value>>, f64, String) {
         .rows[0][0]
         .as_f64()
         .expect("the outer AUROC");
-    let data = gaitcast_analysis::report::gather(&ws.root, &reg, "select").expect("gathers");
+    let data = gaitcast_analysis::report::gather(&ws.root, &reg, "select", &mut |w| panic!("{w}"))
+        .expect("gathers");
     let html = gaitcast_report::render_experiment(&data).expect("renders");
     (rows, outer, html)
 }

@@ -1,4 +1,4 @@
-//! The lab side of the suit bridge: `gaitcast keys generate`, `gaitcast publish`,
+//! The lab side of the suit bridge (the workflows are `gaitcast-lab`'s; this parses and prints): `gaitcast keys generate`, `gaitcast publish`,
 //! `gaitcast suits`, `gaitcast rollback` and `gaitcast bridge serve`.
 //!
 //! Models are named as the registry knows them: a model id (or a unique prefix of one),
@@ -25,20 +25,18 @@
 //! anyway (to a suit that cannot sign yet), and its answer is then recorded `unverified-ack`
 //! too, never `accepted`.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Subcommand};
-use gaitcast_bridge::bundle::{self, Bundle, BundleSource};
-use gaitcast_bridge::keys::{self, VerifyingKey};
+use gaitcast_bridge::keys;
 use gaitcast_bridge::tls::{self, Holder};
-use gaitcast_bridge::{
-    Access, Lab, LabKey, NetConfig, PublishOutcome, Security, SuitKey, SuitKeys, TlsIdentity,
-};
-use gaitcast_layout::RegistryLayout;
-use gaitcast_registry::{DeviceName, ModelEntry, ModelRef, NewDeployment, Registry};
+use gaitcast_bridge::{Access, Lab, LabKey, NetConfig, Security, SuitKey, TlsIdentity};
+use gaitcast_lab::publish::{Event, Publication};
+use gaitcast_lab::suits::Enrolled;
+use gaitcast_layout::KeysLayout;
+use gaitcast_registry::{DeviceName, ModelEntry, ModelRef};
 
 use super::registry::open_read;
 
@@ -118,23 +116,6 @@ impl NetArgs {
     }
 }
 
-/// The suits enrolled in the registry (those with `registry/suits/<device>/suit.pub`).
-fn enrolled_suits(root: &Path) -> Vec<String> {
-    let layout = RegistryLayout::new(root);
-    let mut out: Vec<String> = std::fs::read_dir(layout.suits())
-        .map(|entries| {
-            entries
-                .flatten()
-                .filter_map(|e| e.file_name().to_str().map(str::to_string))
-                .filter(|d| gaitcast_layout::is_safe_name(d))
-                .filter(|d| layout.suit_public_key(d).exists())
-                .collect()
-        })
-        .unwrap_or_default();
-    out.sort();
-    out
-}
-
 #[derive(Subcommand)]
 pub enum KeysCommand {
     /// Generate the lab's ed25519 key pair: <OUT>.key (secret, mode 0600) and <OUT>.pub; with
@@ -212,7 +193,7 @@ pub struct PublishArgs {
 #[derive(Args)]
 pub struct LabArgs {
     /// The lab's secret key.
-    #[arg(long, default_value = "keys/lab.key")]
+    #[arg(long, default_value = KeysLayout::DEFAULT_LAB_SECRET)]
     pub key: PathBuf,
     /// Seconds to wait for the suit's ack (finite, 0 to 3600).
     #[arg(long, default_value_t = 10.0, value_parser = seconds)]
@@ -351,7 +332,10 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
         }
         KeysCommand::Generate { out, suit: None } => {
             let key = LabKey::generate();
-            let (secret, public) = key.write(out.as_deref().unwrap_or("keys/lab".as_ref()))?;
+            let stem = out
+                .clone()
+                .unwrap_or_else(|| KeysLayout::relative().lab_stem());
+            let (secret, public) = key.write(&stem)?;
             println!(
                 "key {}: secret {} (keep it in the lab), public {} (give it to the suits)",
                 key.id(),
@@ -386,107 +370,24 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             replace,
         } => {
             let device = DeviceName::new(suit)?;
-            let key = keys::read_public(public)?;
-            let layout = RegistryLayout::new(super::registry::root()?);
-            let path = layout.suit_public_key(device.as_ref());
-            if let Ok(old) = keys::read_public(&path) {
-                if old == key {
-                    println!(
-                        "suit key {} is already enrolled for {device}",
-                        keys::key_id(&key)
-                    );
-                    return Ok(());
+            let root = super::registry::root()?;
+            match gaitcast_lab::suits::enroll(&root, &device, public, *replace)? {
+                Enrolled::Already { key_id } => {
+                    println!("suit key {key_id} is already enrolled for {device}");
                 }
-                if !replace {
-                    anyhow::bail!(
-                        "{}: {device} already has suit key {} enrolled; give --replace to \
-                         enroll {} instead",
-                        path.display(),
-                        keys::key_id(&old),
-                        keys::key_id(&key)
-                    );
-                }
+                Enrolled::Now { key_id, path, .. } => println!(
+                    "enrolled suit key {key_id} for {device} ({}): acks signed by it can be \
+                     recorded as accepted",
+                    path.display()
+                ),
             }
-            gaitcast_layout::fs::create_dir_all(&layout.suit(device.as_ref()))?;
-            let text =
-                std::fs::read(public).with_context(|| format!("reading {}", public.display()))?;
-            gaitcast_layout::fs::write_atomic(&path, &text)?;
-            println!(
-                "enrolled suit key {} for {device} ({}): acks signed by it can be recorded as \
-                 accepted",
-                keys::key_id(&key),
-                path.display()
-            );
             Ok(())
         }
     }
 }
 
-/// The suit key enrolled for `device`, or `None` when `allow_unenrolled` lets a publication
-/// go ahead without one; otherwise an error that says how to enroll.
-fn enrolled_key(
-    root: &Path,
-    device: &DeviceName,
-    allow_unenrolled: bool,
-) -> Result<Option<VerifyingKey>> {
-    let path = RegistryLayout::new(root).suit_public_key(device.as_ref());
-    if path.exists() {
-        return Ok(Some(
-            keys::read_public(&path)
-                .with_context(|| format!("the suit key enrolled for {device}"))?,
-        ));
-    }
-    if allow_unenrolled {
-        eprintln!(
-            "warning: no suit key is enrolled for {device} ({}); publishing anyway \
-             (--allow-unenrolled): its answer will be recorded unverified-ack, never accepted",
-            path.display()
-        );
-        return Ok(None);
-    }
-    anyhow::bail!(
-        "no suit key is enrolled for {device} ({}), so its ack could not be authenticated and \
-         nothing would be recorded as accepted: on the suit, `gaitcast keys generate --suit \
-         {device}` and run it with `--key keys/suits/{device}.key`; at the lab, `gaitcast keys \
-         enroll --suit {device} <suit.pub>` (or give --allow-unenrolled to publish anyway, \
-         recorded unverified-ack)",
-        path.display()
-    )
-}
-
-fn build(
-    entry: &ModelEntry,
-    delta: i64,
-    key: &LabKey,
-    device: &DeviceName,
-    sequence: u64,
-    valid_for_s: u64,
-) -> Result<Bundle> {
-    Ok(bundle::build(
-        &BundleSource {
-            dir: &entry.dir,
-            model_id: &entry.model_id,
-            experiment: &entry.experiment,
-            model: &entry.model,
-            delta,
-            devices: &[device.to_string()],
-            sequence,
-            valid_for_s,
-        },
-        key,
-    )?)
-}
-
-/// Keeps the bytes last published to a suit, for `gaitcast bridge serve`.
-fn keep_bundle(root: &Path, device: &DeviceName, bundle: &Bundle) -> Result<()> {
-    let layout = RegistryLayout::new(root);
-    let dir = layout.suit(device);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    gaitcast_layout::fs::write_atomic(&layout.suit_current_bundle(device), &bundle.bytes)?;
-    Ok(())
-}
-
-/// Publishes, waits, records; true when the suit accepted.
+/// Publishes, waits, records (`gaitcast_lab::publish`), printing as it goes; true when the
+/// suit accepted.
 fn publish_and_record(
     device: &DeviceName,
     entry: &ModelEntry,
@@ -494,98 +395,75 @@ fn publish_and_record(
     lab: &LabArgs,
     note: &str,
 ) -> Result<bool> {
-    let keys = SuitKeys::new(device)?;
-    let key = LabKey::read(&lab.key)
-        .with_context(|| "the lab key (create one with `gaitcast keys generate`)".to_string())?;
     let root = super::registry::root()?;
-    // Before any number is issued or anything is sent: the endpoints and the TLS files, and
-    // the suit's enrolled key.
     let net = lab.net.lab();
     let security = lab.net.lab_security(vec![device.to_string()])?;
-    net.zenoh_config_secure(&security, None)?;
-    let suit_key = enrolled_key(&root, device, lab.allow_unenrolled)?;
-    // A fresh number for every bundle built, published or not: numbers are never reused.
-    let sequence = Registry::next_sequence(&root, device)?;
-    let bundle = build(entry, delta, &key, device, sequence, lab.valid_for_s)?;
+    let publication = Publication {
+        root: &root,
+        device,
+        entry,
+        delta,
+        key: &lab.key,
+        net: &net,
+        security: &security,
+        timeout: Duration::from_secs_f64(lab.timeout),
+        valid_for_s: lab.valid_for_s,
+        allow_unenrolled: lab.allow_unenrolled,
+        note,
+    };
+    let published = gaitcast_lab::publish::publish(&publication, &mut print_event)?;
     println!(
-        "bundle of {} ({} {}, δ = {delta}) for {device}, sequence {sequence}, valid for {} s: \
-         {} bytes, sha256 {}…, signed by {}",
-        entry.model_id,
-        entry.experiment,
-        entry.model,
-        lab.valid_for_s,
-        bundle.bytes.len(),
-        &bundle.sha256[..16],
-        key.id()
+        "deployment {}: {} — {}",
+        published.deployment, published.outcome, published.said
     );
-    let session = Lab::open_with(&net, &security)?;
-    println!(
-        "publishing to {} (listen {:?}, connect {:?}, {}); waiting up to {} s for the ack",
-        keys.model(),
-        net.listen,
-        net.connect,
-        if security.tls.is_some() {
-            "mutual TLS, access control on"
-        } else {
-            "no TLS"
-        },
-        lab.timeout
-    );
-    let outcome = session.publish(
-        &keys,
-        &bundle,
-        suit_key.as_ref(),
-        Duration::from_secs_f64(lab.timeout),
-    )?;
-    drop(session);
-    let detail = match &outcome {
-        PublishOutcome::Unverified { ack, why } => format!(
-            "{note}sequence={sequence}; sha256={}; not authenticated: {why}; the ack claimed \
-             {} (accepted={}): {}",
-            bundle.sha256, ack.code, ack.accepted, ack.reason
+    Ok(published.accepted)
+}
+
+/// A publication's progress, as the command prints it.
+fn print_event(event: Event) {
+    match event {
+        Event::Unenrolled { device, path } => eprintln!(
+            "warning: no suit key is enrolled for {device} ({}); publishing anyway \
+             (--allow-unenrolled): its answer will be recorded unverified-ack, never accepted",
+            path.display()
         ),
-        _ => match outcome.ack() {
-            Some(ack) => format!(
-                "{note}sequence={sequence}; sha256={}; {}: {}",
-                bundle.sha256, ack.code, ack.reason
-            ),
-            None => format!(
-                "{note}sequence={sequence}; sha256={}; no ack within {} s",
-                bundle.sha256, lab.timeout
-            ),
-        },
-    };
-    // The log first, without the catalog: what the suit now serves is recorded even when a
-    // `query` holds the catalog; the next writable open indexes it.
-    let recorded = gaitcast_registry::append_deployment(
-        &root,
-        NewDeployment {
-            suit: device,
-            model_id: &entry.model_id,
-            outcome: outcome.name(),
-            detail: Some(&detail),
-        },
-    )?;
-    if let Err(e) = Registry::open(&root) {
-        eprintln!(
-            "deployment {} is in {} but not in the catalog yet ({e}); the next open of the catalog indexes it",
-            recorded.id,
-            gaitcast_layout::RegistryLayout::new(&root)
-                .deployment_log()
-                .display()
-        );
+        Event::Built {
+            model_id,
+            experiment,
+            model,
+            delta,
+            device,
+            sequence,
+            valid_for_s,
+            bytes,
+            sha256,
+            key_id,
+        } => println!(
+            "bundle of {model_id} ({experiment} {model}, δ = {delta}) for {device}, sequence \
+             {sequence}, valid for {valid_for_s} s: {bytes} bytes, sha256 {}…, signed by {key_id}",
+            &sha256[..16.min(sha256.len())]
+        ),
+        Event::Publishing {
+            key_expr,
+            listen,
+            connect,
+            tls,
+            timeout_s,
+        } => println!(
+            "publishing to {key_expr} (listen {listen:?}, connect {connect:?}, {}); waiting up \
+             to {timeout_s} s for the ack",
+            if tls {
+                "mutual TLS, access control on"
+            } else {
+                "no TLS"
+            }
+        ),
+        Event::NotIndexed { id, log, why } => eprintln!(
+            "deployment {id} is in {} but not in the catalog yet ({why}); the next open of the \
+             catalog indexes it",
+            log.display()
+        ),
     }
-    if matches!(outcome, PublishOutcome::Accepted(_)) {
-        keep_bundle(&root, device, &bundle)?;
-    }
-    let said = match &outcome {
-        PublishOutcome::Unverified { why, .. } => format!("not counted: {why}"),
-        _ => outcome
-            .ack()
-            .map_or("no answer".to_string(), |a| a.reason.clone()),
-    };
-    println!("deployment {}: {} — {said}", recorded.id, outcome.name());
-    Ok(matches!(outcome, PublishOutcome::Accepted(_)))
 }
 
 pub fn publish(a: &PublishArgs) -> Result<bool> {
@@ -649,14 +527,11 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
     }
     if a.live {
         let root = super::registry::root()?;
-        let security = a.net.lab_security(enrolled_suits(&root))?;
+        let security = a
+            .net
+            .lab_security(gaitcast_lab::suits::enrolled_suits(&root))?;
         let lab = Lab::open_with(&a.net.lab(), &security)?;
-        let layout = RegistryLayout::new(&root);
-        let enrolled = |device: &str| {
-            gaitcast_layout::is_safe_name(device)
-                .then(|| keys::read_public(&layout.suit_public_key(device)).ok())
-                .flatten()
-        };
+        let enrolled = |device: &str| gaitcast_lab::suits::enrolled_key_of(&root, device);
         let live = lab.suit_status_verified(Duration::from_secs_f64(a.timeout), &enrolled)?;
         println!("live ({} answering):", live.len());
         for (s, check) in live {
@@ -686,21 +561,7 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
 pub fn bridge(c: &BridgeCommand) -> Result<()> {
     match c {
         BridgeCommand::Serve { for_s, net } => {
-            let layout = RegistryLayout::new(super::registry::root()?);
-            let mut current = BTreeMap::new();
-            if let Ok(entries) = std::fs::read_dir(layout.suits()) {
-                for entry in entries.flatten() {
-                    let Some(device) = entry.file_name().to_str().map(str::to_string) else {
-                        continue;
-                    };
-                    if !gaitcast_layout::is_safe_name(&device) {
-                        continue;
-                    }
-                    if let Ok(bytes) = std::fs::read(layout.suit_current_bundle(&device)) {
-                        current.insert(device, bytes);
-                    }
-                }
-            }
+            let current = gaitcast_lab::suits::current_bundles(&super::registry::root()?);
             let config = net.lab();
             let lab = Lab::open_with(
                 &config,

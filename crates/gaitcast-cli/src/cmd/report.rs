@@ -93,7 +93,7 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
     let mut pages = Vec::new();
     let mut entries = Vec::new();
     for name in &names {
-        let data = gather(checkout.root(), &reg, name)?;
+        let data = gather(checkout.root(), &reg, name, &mut |w| eprintln!("{w}"))?;
         let html = gaitcast_report::render_experiment(&data)?;
         let dir = match (&a.out, a.all) {
             (Some(o), false) => o.clone(),
