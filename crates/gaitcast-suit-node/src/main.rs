@@ -110,13 +110,23 @@ impl Args {
                 connect: self.connect,
             }
         };
-        let tls = TlsIdentity::from_flags(
-            self.tls_dir.as_deref(),
-            self.tls_ca.as_deref(),
-            self.tls_cert.as_deref(),
-            self.tls_key.as_deref(),
-            &Holder::Suit(gaitcast_bridge::DeviceName::new(self.device.as_str())?),
-        )?;
+        let names_tls = self.tls_dir.is_some()
+            || self.tls_ca.is_some()
+            || self.tls_cert.is_some()
+            || self.tls_key.is_some();
+        // Without TLS flags the device name is checked where the suit starts, after its trust
+        // store.
+        let tls = if names_tls {
+            TlsIdentity::from_flags(
+                self.tls_dir.as_deref(),
+                self.tls_ca.as_deref(),
+                self.tls_cert.as_deref(),
+                self.tls_key.as_deref(),
+                &Holder::Suit(gaitcast_bridge::DeviceName::new(self.device.as_str())?),
+            )?
+        } else {
+            None
+        };
         Ok(SuitOptions {
             pace: suit::parse_pace(&self.pace)?,
             tls,

@@ -93,6 +93,14 @@ impl NetArgs {
         self.or(NetConfig::suit())
     }
 
+    /// True when any TLS flag is given.
+    pub fn names_tls(&self) -> bool {
+        self.tls_dir.is_some()
+            || self.tls_ca.is_some()
+            || self.tls_cert.is_some()
+            || self.tls_key.is_some()
+    }
+
     /// The TLS identity the flags name for `holder` (`None`: no TLS).
     pub fn tls(&self, holder: &Holder) -> Result<Option<TlsIdentity>> {
         Ok(TlsIdentity::from_flags(

@@ -13,7 +13,6 @@
 //! claim by claim, whether these numbers show the paper's effect, or why it cannot be told.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::Path;
 
 use gaitcast_eval::{Alternative, declared_test, holm_declared};
@@ -474,6 +473,18 @@ fn suit_pooled(
 /// The paper's claims, each checked on these numbers.
 fn effects(h: &Headline) -> Vec<Effect> {
     let mut out = Vec::new();
+    network_beats_forest(h, &mut out);
+    if let Some(w) = &h.window {
+        window_effects(w, &mut out);
+    }
+    if let Some(s) = &h.suit {
+        suit_above_chance(s, &mut out);
+    }
+    out
+}
+
+/// 1. The network beats the forest at k: shown only by a declared test that passes at α.
+fn network_beats_forest(h: &Headline, out: &mut Vec<Effect>) {
     let network = h.window.as_ref().map(|w| w.model.as_str()).or_else(|| {
         h.models
             .iter()
@@ -533,115 +544,118 @@ fn effects(h: &Headline) -> Vec<Effect> {
             }),
         }
     }
-    if let Some(w) = &h.window {
-        // 2. The target window's AUROC falls with future offset.
-        let claim = format!(
-            "{}'s AUROC falls with the future offset (k, {})",
-            w.model,
-            offsets_text(&w.points)
-        );
-        let mut curve: Vec<Option<f64>> = vec![w.at_k];
-        curve.extend(w.points.iter().map(|p| p.auroc));
-        if w.points.is_empty() || curve.iter().any(Option::is_none) {
-            out.push(Effect {
-                claim,
-                status: Status::CannotTell,
-                detail: "the curve lacks these offsets".into(),
-            });
-        } else {
-            let c: Vec<f64> = curve.into_iter().flatten().collect();
-            out.push(Effect {
-                claim,
-                status: untested(Some(c.windows(2).all(|p| p[1] < p[0]))),
-                detail: format!(
-                    "{} (not tested)",
-                    c.iter()
-                        .map(|v| format!("{v:.3}"))
-                        .collect::<Vec<_>>()
-                        .join(" → ")
-                ),
-            });
-        }
-        // 3. Repeating the estimate at k does worse at every future offset.
-        let claim = format!(
-            "repeating {}'s estimate at k does worse at {}",
-            w.model,
-            offsets_text(&w.points)
-        );
-        let own: Vec<(i32, Option<f64>, Option<f64>)> = w
-            .points
-            .iter()
-            .map(|p| {
-                let rep = p
-                    .repeats
-                    .iter()
-                    .find(|(m, _)| *m == w.model)
-                    .and_then(|(_, v)| *v);
-                (p.offset, p.auroc, rep)
-            })
-            .collect();
-        if own.is_empty() || own.iter().any(|(_, a, r)| a.is_none() || r.is_none()) {
-            out.push(Effect {
-                claim,
-                status: Status::CannotTell,
-                detail: "the repeat baseline lacks these offsets".into(),
-            });
-        } else {
-            out.push(Effect {
-                claim,
-                status: untested(Some(own.iter().all(|(_, a, r)| a > r))),
-                detail: format!(
-                    "{} (not tested)",
-                    own.iter()
-                        .map(|(o, a, r)| {
-                            format!(
-                                "{o:+}: {:.3} vs {:.3}",
-                                a.unwrap_or(f64::NAN),
-                                r.unwrap_or(f64::NAN)
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            });
-        }
-        // 4. δ lies in the past.
-        out.push(match w.delta {
-            Some((d, auroc)) => Effect {
-                claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
-                status: untested(Some(d < 0)),
-                detail: format!(
-                    "δ = {d:+} samples ({:+.2} s), AUROC {auroc:.3} (not tested)",
-                    f64::from(d) / w.rate_hz
-                ),
-            },
-            None => Effect {
-                claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
-                status: Status::CannotTell,
-                detail: "no δ (no AUROC curve over offsets)".into(),
-            },
+}
+
+/// 2.–4. Over the target window: the AUROC falls with the future offset, repeating the
+/// estimate at k does worse, δ lies in the past.
+fn window_effects(w: &WindowLine, out: &mut Vec<Effect>) {
+    // 2. The target window's AUROC falls with future offset.
+    let claim = format!(
+        "{}'s AUROC falls with the future offset (k, {})",
+        w.model,
+        offsets_text(&w.points)
+    );
+    let mut curve: Vec<Option<f64>> = vec![w.at_k];
+    curve.extend(w.points.iter().map(|p| p.auroc));
+    if w.points.is_empty() || curve.iter().any(Option::is_none) {
+        out.push(Effect {
+            claim,
+            status: Status::CannotTell,
+            detail: "the curve lacks these offsets".into(),
+        });
+    } else {
+        let c: Vec<f64> = curve.into_iter().flatten().collect();
+        out.push(Effect {
+            claim,
+            status: untested(Some(c.windows(2).all(|p| p[1] < p[0]))),
+            detail: format!(
+                "{} (not tested)",
+                c.iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(" → ")
+            ),
         });
     }
-    // 5. The suit pipeline classifies steps well above chance.
-    if let Some(s) = &h.suit {
-        let claim = "the suit pipeline's step accuracy is well above chance".to_owned();
-        match (s.accuracy, &s.majority) {
-            (Some(a), Some((class, share))) => out.push(Effect {
-                claim,
-                status: untested(Some(a > *share && a > 1.0 / 3.0)),
-                detail: format!(
-                    "{a:.3} over {} steps; chance 0.333, always {class} {share:.3} (not tested)",
-                    s.scored
-                ),
-            }),
-            _ => out.push(Effect {
-                claim,
-                status: Status::CannotTell,
-                detail: "no scored step".into(),
-            }),
-        }
+    // 3. Repeating the estimate at k does worse at every future offset.
+    let claim = format!(
+        "repeating {}'s estimate at k does worse at {}",
+        w.model,
+        offsets_text(&w.points)
+    );
+    let own: Vec<(i32, Option<f64>, Option<f64>)> = w
+        .points
+        .iter()
+        .map(|p| {
+            let rep = p
+                .repeats
+                .iter()
+                .find(|(m, _)| *m == w.model)
+                .and_then(|(_, v)| *v);
+            (p.offset, p.auroc, rep)
+        })
+        .collect();
+    if own.is_empty() || own.iter().any(|(_, a, r)| a.is_none() || r.is_none()) {
+        out.push(Effect {
+            claim,
+            status: Status::CannotTell,
+            detail: "the repeat baseline lacks these offsets".into(),
+        });
+    } else {
+        out.push(Effect {
+            claim,
+            status: untested(Some(own.iter().all(|(_, a, r)| a > r))),
+            detail: format!(
+                "{} (not tested)",
+                own.iter()
+                    .map(|(o, a, r)| {
+                        format!(
+                            "{o:+}: {:.3} vs {:.3}",
+                            a.unwrap_or(f64::NAN),
+                            r.unwrap_or(f64::NAN)
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        });
     }
-    out
+    // 4. δ lies in the past.
+    out.push(match w.delta {
+        Some((d, auroc)) => Effect {
+            claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
+            status: untested(Some(d < 0)),
+            detail: format!(
+                "δ = {d:+} samples ({:+.2} s), AUROC {auroc:.3} (not tested)",
+                f64::from(d) / w.rate_hz
+            ),
+        },
+        None => Effect {
+            claim: "δ < 0 (the best-estimated offset lies in the past)".into(),
+            status: Status::CannotTell,
+            detail: "no δ (no AUROC curve over offsets)".into(),
+        },
+    });
+}
+
+/// 5. The suit pipeline classifies steps well above chance.
+fn suit_above_chance(s: &SuitLine, out: &mut Vec<Effect>) {
+    let claim = "the suit pipeline's step accuracy is well above chance".to_owned();
+    match (s.accuracy, &s.majority) {
+        (Some(a), Some((class, share))) => out.push(Effect {
+            claim,
+            status: untested(Some(a > *share && a > 1.0 / 3.0)),
+            detail: format!(
+                "{a:.3} over {} steps; chance 0.333, always {class} {share:.3} (not tested)",
+                s.scored
+            ),
+        }),
+        _ => out.push(Effect {
+            claim,
+            status: Status::CannotTell,
+            detail: "no scored step".into(),
+        }),
+    }
 }
 
 impl Headline {
@@ -694,452 +708,7 @@ fn opt(v: Option<f64>) -> String {
     v.map_or("—".into(), |v| format!("{v:.3}"))
 }
 
-impl fmt::Display for Headline {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let seeds = match self.seeds.as_slice() {
-            [] => String::new(),
-            [s] => format!(", seed {s}"),
-            s => format!(
-                ", seeds {} (each user's seeds averaged)",
-                s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")
-            ),
-        };
-        writeln!(
-            f,
-            "{} on {}{}: {} held-out users ({}){seeds}",
-            self.experiment,
-            self.dataset,
-            if self.synthetic {
-                " (SYNTHETIC: not a result)"
-            } else {
-                ""
-            },
-            self.users.len(),
-            self.users.join(", ")
-        )?;
-        writeln!(
-            f,
-            "\nAUROC at the current time k (macro one-vs-rest), mean over users [95 % logit interval]:"
-        )?;
-        let width = self.models.iter().map(|m| m.model.len()).max().unwrap_or(0);
-        for m in &self.models {
-            let ci =
-                m.ci.map_or("[—]".to_owned(), |(lo, hi)| format!("[{lo:.3}, {hi:.3}]"));
-            let users = m
-                .per_user
-                .iter()
-                .map(|(u, v)| format!("{u} {v:.3}"))
-                .collect::<Vec<_>>()
-                .join("  ");
-            writeln!(
-                f,
-                "  {:<width$}  {} {ci:<16}  {users}",
-                m.model,
-                opt(m.mean)
-            )?;
-        }
-        for t in &self.tests {
-            let sign = match t.alternative {
-                Alternative::Greater => ">",
-                Alternative::Less => "<",
-                Alternative::TwoSided => "≠",
-            };
-            let what = if t.metric == "auroc" && t.offset == 0 {
-                String::new()
-            } else {
-                format!(" ({} at {:+})", t.metric, t.offset)
-            };
-            match (t.statistic, t.p) {
-                (Some(w), Some(p)) => {
-                    let name = if t.alternative == Alternative::TwoSided {
-                        "min(W+, W−)"
-                    } else {
-                        "W+"
-                    };
-                    writeln!(
-                        f,
-                        "{} test {} {sign} {}{what}: Wilcoxon signed-rank over {} users, {name} = {w}, p = {} (Holm over {} stated: {}); {} higher on {} of {}",
-                        if t.declared {
-                            "declared"
-                        } else {
-                            "exploratory"
-                        },
-                        t.model,
-                        t.against,
-                        t.n,
-                        p_text(p),
-                        self.tests.len(),
-                        p_text(t.p_holm),
-                        t.model,
-                        t.higher,
-                        t.n
-                    )?;
-                }
-                _ => writeln!(
-                    f,
-                    "{} test {} {sign} {}{what}: not computed ({})",
-                    if t.declared {
-                        "declared"
-                    } else {
-                        "exploratory"
-                    },
-                    t.model,
-                    t.against,
-                    t.note.as_deref().unwrap_or("no value")
-                )?,
-            }
-            writeln!(f, "  status: {}", t.status)?;
-            if t.smallest_p > 0.05 {
-                writeln!(
-                    f,
-                    "  n = {} users: the smallest exact p is {} = {}, so this test cannot reach p < 0.05 whatever the scores",
-                    t.n,
-                    if t.alternative == Alternative::TwoSided {
-                        format!("2/{}", 1u64 << t.n.min(63))
-                    } else {
-                        format!("1/{}", 1u64 << t.n.min(63))
-                    },
-                    p_text(t.smallest_p)
-                )?;
-            }
-        }
-        if let Some(w) = &self.window {
-            match w.delta {
-                Some((d, a)) => writeln!(
-                    f,
-                    "\ntarget window ({}): δ = {d:+} samples ({:+.2} s), AUROC {a:.3} there; {} at k",
-                    w.model,
-                    f64::from(d) / w.rate_hz,
-                    opt(w.at_k)
-                )?,
-                None => writeln!(f, "\ntarget window ({}): no δ", w.model)?,
-            }
-            if !w.points.is_empty() {
-                let mut rows: Vec<(String, Vec<Option<f64>>)> =
-                    vec![(w.model.clone(), w.points.iter().map(|p| p.auroc).collect())];
-                let mut repeat_names: Vec<&str> = Vec::new();
-                for p in &w.points {
-                    for (m, _) in &p.repeats {
-                        if !repeat_names.contains(&m.as_str()) {
-                            repeat_names.push(m);
-                        }
-                    }
-                }
-                for m in repeat_names {
-                    rows.push((
-                        format!("{m}, estimate at k repeated"),
-                        w.points
-                            .iter()
-                            .map(|p| p.repeats.iter().find(|(r, _)| r == m).and_then(|(_, v)| *v))
-                            .collect(),
-                    ));
-                }
-                let width = rows.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
-                write!(f, "  {:<width$}", "AUROC at offset")?;
-                for p in &w.points {
-                    write!(
-                        f,
-                        "  {:>13}",
-                        format!("{:+} ({:+.1} s)", p.offset, f64::from(p.offset) / w.rate_hz)
-                    )?;
-                }
-                writeln!(f)?;
-                for (name, values) in rows {
-                    write!(f, "  {name:<width$}")?;
-                    for v in values {
-                        write!(f, "  {:>13}", opt(v))?;
-                    }
-                    writeln!(f)?;
-                }
-            }
-        }
-        if let Some(s) = &self.suit {
-            writeln!(
-                f,
-                "\nsuit pipeline ({} replayed sample by sample on each held-out user): step accuracy {} over {} scored steps (chance 0.333{})",
-                s.model,
-                opt(s.accuracy),
-                s.scored,
-                s.majority
-                    .as_ref()
-                    .map_or(String::new(), |(c, share)| format!(
-                        ", always {c} {share:.3}"
-                    ))
-            )?;
-            writeln!(
-                f,
-                "  mode switches: {}, missed {}; latency to the first step classified as the new mode (at its T2) median {}, mean {}",
-                s.switches,
-                s.missed,
-                s.latency_median_s
-                    .map_or("—".into(), |l| format!("{l:+.2} s")),
-                s.latency_mean_s
-                    .map_or("—".into(), |l| format!("{l:+.2} s"))
-            )?;
-            if !s.per_user.is_empty() {
-                let users = s
-                    .per_user
-                    .iter()
-                    .map(|(u, a, l)| {
-                        format!(
-                            "{u} {} / {}",
-                            opt(*a),
-                            l.map_or("—".into(), |l| format!("{l:+.2} s"))
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join(", ");
-                writeln!(f, "  per user (accuracy / median latency): {users}")?;
-            }
-        }
-        writeln!(
-            f,
-            "\nfit check: {} of {} trained networks flagged not learned",
-            self.not_learned, self.networks_trained
-        )?;
-        if !self.effects.is_empty() {
-            writeln!(f, "\nthe paper's effects in these numbers:")?;
-            for e in &self.effects {
-                writeln!(f, "  [{}] {}: {}", e.status.mark(), e.claim, e.detail)?;
-            }
-        }
-        Ok(())
-    }
-}
+mod text;
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use gaitcast_report::{CurvePoint, DeclaredComparison, RunInfo, SuitUserRow, UserScore};
-
-    const USERS: [&str; 4] = ["p01", "p02", "p03", "p04"];
-
-    fn data(tcn: [f64; 4], rf: [f64; 4], curve: &[(i32, f64, f64)], delta: i32) -> ExperimentData {
-        let mut runs = Vec::new();
-        let mut user_auroc = Vec::new();
-        for (model, arch, values) in [("rf", "random-forest", rf), ("tcn", "tcn", tcn)] {
-            for (u, v) in USERS.iter().zip(values) {
-                runs.push(RunInfo {
-                    run_id: format!("{model}-{u}"),
-                    model: model.into(),
-                    arch: arch.into(),
-                    user: Some((*u).into()),
-                    seed: Some(0),
-                    status: "done".into(),
-                    ..Default::default()
-                });
-                user_auroc.push(UserScore {
-                    model: model.into(),
-                    user: (*u).into(),
-                    auroc: v,
-                    seed: Some(0),
-                });
-            }
-        }
-        let mut offset_curves = Vec::new();
-        for &(offset, auroc, repeat) in curve {
-            for (kind, v) in [(CurveKind::Model, auroc), (CurveKind::Repeat, repeat)] {
-                offset_curves.push(CurvePoint {
-                    model: "tcn".into(),
-                    offset,
-                    auroc: v,
-                    kind,
-                    ci_low: None,
-                    ci_high: None,
-                });
-            }
-        }
-        ExperimentData {
-            name: "quick-hugadb".into(),
-            description: None,
-            spec_yaml: String::new(),
-            code_version: String::new(),
-            dataset: "data/hugadb-v1".into(),
-            dataset_fingerprint: String::new(),
-            synthetic: false,
-            generated_at: None,
-            classes: vec!["SA".into(), "LG".into(), "SD".into()],
-            runs,
-            user_auroc,
-            metric_scores: Vec::new(),
-            comparisons: vec![DeclaredComparison {
-                model: "tcn".into(),
-                against: "rf".into(),
-                alternative: Alternative::Greater,
-                metric: "auroc".into(),
-                offset: 0,
-                claim: None,
-            }],
-            comparisons_note: None,
-            offset_curves,
-            rate_hz: 30.0,
-            delta: Some(delta),
-            confusion: Vec::new(),
-            timeline: None,
-            days: Vec::new(),
-            days_tests: Vec::new(),
-            pseudo_labels: Vec::new(),
-            selection: Vec::new(),
-            train_curves: Vec::new(),
-            suit: USERS
-                .iter()
-                .map(|u| SuitUserRow {
-                    model: "tcn".into(),
-                    user: (*u).into(),
-                    accuracy: Some(0.8),
-                    latency_median_s: Some(0.5),
-                    eval_id: Some("e1".into()),
-                    ..Default::default()
-                })
-                .collect(),
-            not_learned: Vec::new(),
-            partial_classes: Vec::new(),
-            external_auroc: Vec::new(),
-            external_dataset: None,
-        }
-    }
-
-    fn suit(accuracy: f64, majority: f64) -> SuitLine {
-        SuitLine {
-            model: "tcn".into(),
-            steps: 120,
-            scored: 100,
-            accuracy: Some(accuracy),
-            majority: Some(("LG".into(), majority)),
-            switches: 10,
-            missed: 1,
-            latency_median_s: Some(0.4),
-            latency_mean_s: Some(0.6),
-            per_user: Vec::new(),
-        }
-    }
-
-    fn shown(h: &Headline) -> Vec<Status> {
-        h.effects.iter().map(|e| e.status).collect()
-    }
-
-    #[test]
-    fn paper_like_numbers_show_every_effect_and_say_what_four_users_cannot() {
-        let curve = [
-            (-23, 0.95, 0.90),
-            (0, 0.92, 0.92),
-            (10, 0.88, 0.87),
-            (30, 0.82, 0.79),
-            (60, 0.76, 0.65),
-        ];
-        let d = data(
-            [0.94, 0.86, 0.70, 0.98],
-            [0.92, 0.82, 0.65, 0.95],
-            &curve,
-            -23,
-        );
-        let h = from_report(&d, Some(suit(0.8, 0.6)));
-        assert_eq!(h.users, USERS.map(String::from));
-        let tcn = h.model("tcn").expect("tcn");
-        assert!((tcn.mean.expect("mean") - 0.87).abs() < 1e-12);
-        assert!(tcn.ci.is_some_and(|(lo, hi)| lo < 0.87 && 0.87 < hi));
-        let t = &h.tests[0];
-        // Four positive differences of distinct size: W+ = 1 + 2 + 3 + 4, exact p = 1/16.
-        assert_eq!((t.n, t.higher, t.statistic), (4, 4, Some(10.0)));
-        assert!((t.p.expect("p") - 0.0625).abs() < 1e-12);
-        assert!((t.smallest_p - 0.0625).abs() < 1e-12);
-        // Every effect points the paper's way, but the one declared test cannot pass with four
-        // users, and the others are not tested: none is shown.
-        assert_eq!(shown(&h), [Status::SameDirection; 5]);
-        assert_eq!(h.count(Status::Shown), 0);
-        assert!(
-            h.summary().contains("On these 4 users: 0 effect(s) shown"),
-            "{}",
-            h.summary()
-        );
-        let text = h.to_string();
-        for want in [
-            "quick-hugadb on data/hugadb-v1: 4 held-out users (p01, p02, p03, p04), seed 0",
-            "W+ = 10, p = 0.0625",
-            "n = 4 users: the smallest exact p is 1/16 = 0.0625, so this test cannot reach p < 0.05",
-            "δ = -23 samples (-0.77 s), AUROC 0.950 there; 0.920 at k",
-            "tcn, estimate at k repeated",
-            "step accuracy 0.800 over 100 scored steps (chance 0.333, always LG 0.600)",
-            "mode switches: 10, missed 1",
-            "[same direction] tcn > rf at the current time: mean AUROC 0.870 vs 0.835, higher on 4 of 4 users; with 4 users no exact test can reach p < 0.05",
-            "0.920 → 0.880 → 0.820 → 0.760 (not tested)",
-            "0.920 → 0.880 → 0.820 → 0.760",
-        ] {
-            assert!(text.contains(want), "missing {want:?} in\n{text}");
-        }
-    }
-
-    /// An effect is shown only by its declared test passing at α (Holm over the declared set);
-    /// the same numbers with a test that does not pass are the same direction, never shown.
-    #[test]
-    fn only_a_passing_declared_test_shows_an_effect() {
-        let curve = [(0, 0.92, 0.92), (10, 0.88, 0.87)];
-        let d = data(
-            [0.94, 0.86, 0.70, 0.98],
-            [0.92, 0.82, 0.65, 0.95],
-            &curve,
-            -3,
-        );
-        let mut h = from_report(&d, None);
-        assert_eq!(h.effects[0].status, Status::SameDirection);
-        h.tests[0].p = Some(0.01);
-        h.tests[0].p_holm = 0.01;
-        h.tests[0].smallest_p = 0.001;
-        // A passing test that no declaration predates is exploratory: it shows nothing.
-        assert!(!h.tests[0].declared);
-        let first = &effects(&h)[0];
-        assert_eq!(first.status, Status::SameDirection);
-        assert!(first.detail.contains("exploratory"), "{}", first.detail);
-        h.tests[0].declared = true;
-        assert_eq!(effects(&h)[0].status, Status::Shown);
-        h.tests[0].p_holm = 0.06;
-        assert_eq!(effects(&h)[0].status, Status::SameDirection);
-        h.tests.clear();
-        let first = &effects(&h)[0];
-        assert_eq!(first.status, Status::SameDirection);
-        assert!(first.detail.contains("no test stated"), "{}", first.detail);
-    }
-
-    #[test]
-    fn numbers_against_the_paper_are_marked_not_shown() {
-        // The forest is higher, the curve rises at +30, repeating is better at +60, δ lies in
-        // the future, and the suit does no better than always answering LG.
-        let curve = [
-            (0, 0.90, 0.90),
-            (5, 0.91, 0.89),
-            (10, 0.85, 0.84),
-            (30, 0.86, 0.80),
-            (60, 0.70, 0.72),
-        ];
-        let d = data(
-            [0.80, 0.80, 0.60, 0.90],
-            [0.85, 0.82, 0.66, 0.91],
-            &curve,
-            5,
-        );
-        let h = from_report(&d, Some(suit(0.55, 0.6)));
-        assert_eq!(shown(&h), [Status::NotShown; 5]);
-        assert_eq!(h.count(Status::SameDirection), 0);
-        assert_eq!(h.tests[0].higher, 0);
-        let text = h.to_string();
-        assert!(text.contains("[NOT SHOWN     ] δ < 0"), "{text}");
-    }
-
-    #[test]
-    fn missing_numbers_are_said_and_never_counted_as_shown() {
-        let mut d = data([0.9; 4], [0.8; 4], &[(0, 0.9, 0.9)], 0);
-        d.delta = None;
-        let h = from_report(&d, None);
-        // No future offsets and no δ: those cannot be told; no suit replay: no suit claim.
-        assert_eq!(
-            shown(&h),
-            [
-                Status::SameDirection,
-                Status::CannotTell,
-                Status::CannotTell,
-                Status::CannotTell
-            ]
-        );
-        assert!(h.to_string().contains("[cannot tell   ]"));
-    }
-}
+mod tests;

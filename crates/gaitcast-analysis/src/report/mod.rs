@@ -170,53 +170,7 @@ pub fn gather(
     let (not_learned, partial_classes, external_auroc, external_dataset) =
         quality(reg, experiment, &primary)?;
 
-    // Curves: mean over users of the per-user (seed-averaged) AUROC, with a 95 % interval.
-    let curve_rows = q(
-        reg,
-        &format!(
-            "SELECT model, metric, \"offset\", list(v) FROM (SELECT model, metric, \"offset\", \"user\", avg(value) AS v \
-             FROM experiment_metrics WHERE experiment = ? AND class = 'macro' AND status = 'done' AND {OWN} \
-             AND metric IN ('auroc', 'auroc_repeat') GROUP BY ALL) GROUP BY model, metric, \"offset\" \
-             ORDER BY model, metric, \"offset\""
-        ),
-        &[experiment, &primary],
-    )?;
-    let mut offset_curves = Vec::new();
-    let mut model_offsets: BTreeMap<String, usize> = BTreeMap::new();
-    for r in curve_rows.rows.iter().map(|r| Row(r)) {
-        if r.text(1).as_deref() == Some("auroc") {
-            *model_offsets
-                .entry(r.text(0).unwrap_or_default())
-                .or_default() += 1;
-        }
-    }
-    for r in curve_rows.rows.iter().map(|r| Row(r)) {
-        let (Some(model), Some(metric), Some(offset)) = (r.text(0), r.text(1), r.int(2)) else {
-            continue;
-        };
-        let values: Vec<f64> = r.floats(3);
-        if values.is_empty() {
-            continue;
-        }
-        let kind = if metric == "auroc" {
-            CurveKind::Model
-        } else {
-            CurveKind::Repeat
-        };
-        // A current-time-only model (the forest) has a one-point "curve": only its repeat is drawn.
-        if kind == CurveKind::Model && model_offsets.get(&model).copied().unwrap_or(0) < 2 {
-            continue;
-        }
-        let ci = gaitcast_eval::logit_mean_ci(&values, 0.95).ok();
-        offset_curves.push(CurvePoint {
-            model,
-            offset: offset as i32,
-            auroc: values.iter().sum::<f64>() / values.len() as f64,
-            kind,
-            ci_low: ci.as_ref().map(|c| c.lower),
-            ci_high: ci.as_ref().map(|c| c.upper),
-        });
-    }
+    let offset_curves = offset_curves(reg, experiment, &primary)?;
     // δ has one definition (`Registry::delta`), on the first network's curve drawn here.
     let delta = offset_curves
         .iter()
@@ -224,43 +178,9 @@ pub fn gather(
         .and_then(|c| reg.delta(experiment, Some(&c.model)).ok())
         .and_then(|d| i32::try_from(d.offset).ok());
 
-    let confusion: Vec<ConfusionCell> = rows(
-        reg,
-        "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = ? AND c.\"offset\" = 0 \
-             AND (c.dataset IS NULL OR c.dataset = ?) GROUP BY ALL ORDER BY ALL",
-        &[experiment, &primary],
-        |r| {
-            Some(ConfusionCell {
-                model: r.text(0)?,
-                truth: r.text(1)?,
-                predicted: r.text(2)?,
-                count: r.count(3)?,
-            })
-        },
-    )?;
+    let confusion = confusion(reg, experiment, &primary)?;
 
-    // Every run's AUROC per day: the renderer averages each user's orderings and seeds before
-    // the mean and interval over users.
-    let days: Vec<DayRun> = rows(
-        reg,
-        "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
-             WHERE experiment = ? AND auroc IS NOT NULL AND status = 'done' \
-             ORDER BY arm, \"day\", model, \"user\", ordering, seed",
-        &[experiment],
-        |r| {
-            Some(DayRun {
-                model: r.text(0).unwrap_or_default(),
-                arm: r.text(1)?,
-                day: r.int(2)?,
-                user: r.text(3)?,
-                ordering: r.int(4),
-                seed: r.seed(5),
-                auroc: r.float(6)?,
-                n_classes: r.int(7),
-            })
-        },
-    )?;
+    let days = day_runs(reg, experiment)?;
 
     // The declared tests of the days, from the stored spec (an unparsable one declares none:
     // its note is the comparisons' note).
@@ -602,115 +522,107 @@ fn metric_scores(
     Ok(out)
 }
 
-/// When an evaluation was written (`created_at` of its `eval.json`), if it says.
-fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
-    let path = RegistryLayout::new(registry).suit_eval_json(eval_id);
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
-    json.get("created_at")?.as_str().map(str::to_string)
-}
-
-/// The suit evaluations of the experiment's models, per model (its name in `runs`) and held-out
-/// user. A model belongs to the experiment when its run is in `experiment_runs` (the views'
-/// own `experiment` column is only the run's first experiment). A model evaluated more than
-/// once counts with its most recent evaluation (the latest `created_at` of `eval.json`, RFC 3339
-/// in UTC so that text order is time order; ties and evaluations without one go to the larger
-/// eval id), so a rerun with other pipeline settings replaces the old figures rather than
-/// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
-/// none of the experiment's models was evaluated.
-fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, AnalysisError> {
-    let pairs = q(
+/// The AUROC-vs-offset curves: per model and offset, the mean over users of the per-user
+/// (seed-averaged) AUROC with a 95 % logit interval; the repeat baselines as their own curves.
+fn offset_curves(
+    reg: &Registry,
+    experiment: &str,
+    primary: &str,
+) -> Result<Vec<CurvePoint>, AnalysisError> {
+    let curve_rows = q(
         reg,
-        "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
-             JOIN runs r USING (run_id) WHERE e.experiment = ?), \
-             ev AS (SELECT model_id, eval_id FROM suit_steps UNION SELECT model_id, eval_id FROM suit_switches) \
-             SELECT m.model_id, m.model, ev.eval_id FROM m JOIN ev USING (model_id) ORDER BY 1, 3",
-        &[experiment],
+        &format!(
+            "SELECT model, metric, \"offset\", list(v) FROM (SELECT model, metric, \"offset\", \"user\", avg(value) AS v \
+         FROM experiment_metrics WHERE experiment = ? AND class = 'macro' AND status = 'done' AND {OWN} \
+         AND metric IN ('auroc', 'auroc_repeat') GROUP BY ALL) GROUP BY model, metric, \"offset\" \
+         ORDER BY model, metric, \"offset\""
+        ),
+        &[experiment, primary],
     )?;
-    // model_id -> (model, eval_id, created_at), the most recent evaluation kept.
-    let mut created: BTreeMap<String, Option<String>> = BTreeMap::new();
-    let mut pick: BTreeMap<String, (String, String, Option<String>)> = BTreeMap::new();
-    for r in pairs.rows.iter().map(|r| Row(r)) {
-        let (Some(model_id), Some(model), Some(eval_id)) = (r.text(0), r.text(1), r.text(2)) else {
-            continue;
-        };
-        let at = created
-            .entry(eval_id.clone())
-            .or_insert_with(|| eval_created_at(reg.root(), &eval_id))
-            .clone();
-        let newer = pick
-            .get(&model_id)
-            .is_none_or(|(_, old_id, old_at)| (&at, &eval_id) > (old_at, old_id));
-        if newer {
-            pick.insert(model_id, (model, eval_id, at));
+    let mut offset_curves = Vec::new();
+    let mut model_offsets: BTreeMap<String, usize> = BTreeMap::new();
+    for r in curve_rows.rows.iter().map(|r| Row(r)) {
+        if r.text(1).as_deref() == Some("auroc") {
+            *model_offsets
+                .entry(r.text(0).unwrap_or_default())
+                .or_default() += 1;
         }
     }
-    if pick.is_empty() {
-        return Ok(Vec::new());
-    }
-    // The chosen (model, evaluation) pairs as a VALUES list of parameters, three per pair.
-    let values = vec!["(?, ?, ?)"; pick.len()].join(", ");
-    let chosen = format!("(VALUES {values}) AS p(model_id, name, eval_id)");
-    let params: Vec<&str> = pick
-        .iter()
-        .flat_map(|(id, (model, eval_id, _))| [id.as_str(), model.as_str(), eval_id.as_str()])
-        .collect();
-    let steps = q(
-        reg,
-        &format!(
-            "SELECT p.name, s.\"user\", count(*), count(s.truth), avg(CAST(s.correct AS DOUBLE)), \
-             count(DISTINCT s.model_id), min(s.eval_id) FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
-             GROUP BY ALL ORDER BY 1, 2"
-        ),
-        &params,
-    )?;
-    let switches = q(
-        reg,
-        &format!(
-            "SELECT p.name, w.\"user\", count(*), count(*) FILTER (WHERE NOT w.detected), median(w.latency_s), \
-             avg(w.latency_s), count(DISTINCT w.model_id), min(w.eval_id) FROM suit_switches w \
-             JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL ORDER BY 1, 2"
-        ),
-        &params,
-    )?;
-    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
-    let mut by_user: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
-    for r in steps.rows.iter().map(|r| Row(r)) {
-        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+    for r in curve_rows.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(metric), Some(offset)) = (r.text(0), r.text(1), r.int(2)) else {
             continue;
         };
-        by_user.insert(
-            (model.clone(), user.clone()),
-            SuitUserRow {
-                model,
-                user,
-                steps: count(r, 2),
-                scored: count(r, 3),
-                accuracy: r.float(4),
-                n_models: count(r, 5),
-                eval_id: r.text(6),
-                ..Default::default()
-            },
-        );
-    }
-    for r in switches.rows.iter().map(|r| Row(r)) {
-        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+        let values: Vec<f64> = r.floats(3);
+        if values.is_empty() {
             continue;
+        }
+        let kind = if metric == "auroc" {
+            CurveKind::Model
+        } else {
+            CurveKind::Repeat
         };
-        let row = by_user
-            .entry((model.clone(), user.clone()))
-            .or_insert_with(|| SuitUserRow {
-                model,
-                user,
-                eval_id: r.text(7),
-                ..Default::default()
-            });
-        row.switches = count(r, 2);
-        row.missed = count(r, 3);
-        row.latency_median_s = r.float(4);
-        row.latency_mean_s = r.float(5);
-        row.n_models = row.n_models.max(count(r, 6));
+        // A current-time-only model (the forest) has a one-point "curve": only its repeat is drawn.
+        if kind == CurveKind::Model && model_offsets.get(&model).copied().unwrap_or(0) < 2 {
+            continue;
+        }
+        let ci = gaitcast_eval::logit_mean_ci(&values, 0.95).ok();
+        offset_curves.push(CurvePoint {
+            model,
+            offset: offset as i32,
+            auroc: values.iter().sum::<f64>() / values.len() as f64,
+            kind,
+            ci_low: ci.as_ref().map(|c| c.lower),
+            ci_high: ci.as_ref().map(|c| c.upper),
+        });
     }
-    Ok(by_user.into_values().collect())
+    Ok(offset_curves)
+}
+
+/// The confusion matrices at k, summed over each model's runs.
+fn confusion(
+    reg: &Registry,
+    experiment: &str,
+    primary: &str,
+) -> Result<Vec<ConfusionCell>, AnalysisError> {
+    rows(
+        reg,
+        "SELECT r.model, c.truth, c.predicted, sum(c.count) FROM experiment_runs e JOIN confusion c USING (run_id) \
+         JOIN runs r USING (run_id) WHERE e.experiment = ? AND c.\"offset\" = 0 \
+         AND (c.dataset IS NULL OR c.dataset = ?) GROUP BY ALL ORDER BY ALL",
+        &[experiment, primary],
+        |r| {
+            Some(ConfusionCell {
+                model: r.text(0)?,
+                truth: r.text(1)?,
+                predicted: r.text(2)?,
+                count: r.count(3)?,
+            })
+        },
+    )
+}
+
+/// Every run's AUROC per self-labelling day: the renderer averages each user's orderings and
+/// seeds before the mean and interval over users.
+fn day_runs(reg: &Registry, experiment: &str) -> Result<Vec<DayRun>, AnalysisError> {
+    rows(
+        reg,
+        "SELECT model, arm, \"day\", \"user\", ordering, seed, auroc, n_classes FROM experiment_days \
+         WHERE experiment = ? AND auroc IS NOT NULL AND status = 'done' \
+         ORDER BY arm, \"day\", model, \"user\", ordering, seed",
+        &[experiment],
+        |r| {
+            Some(DayRun {
+                model: r.text(0).unwrap_or_default(),
+                arm: r.text(1)?,
+                day: r.int(2)?,
+                user: r.text(3)?,
+                ordering: r.int(4),
+                seed: r.seed(5),
+                auroc: r.float(6)?,
+                n_classes: r.int(7),
+            })
+        },
+    )
 }
 
 fn list_f64(v: &Value) -> Vec<f64> {
@@ -723,94 +635,6 @@ fn list_f64(v: &Value) -> Vec<f64> {
                 .collect()
         })
         .unwrap_or_default()
-}
-
-/// The paper's Fig. 6: the first network run's model on its test user's first sequence, over a
-/// 14 s span around the first change of walking mode.
-fn timeline(
-    registry: &Path,
-    runs: &[RunInfo],
-    ds: &Dataset,
-) -> Result<Option<Timeline>, AnalysisError> {
-    let Some(run) = runs.iter().find(|r| {
-        r.status == "done" && r.arch != "random-forest" && r.user.is_some() && r.arm.is_none()
-    }) else {
-        return Ok(None);
-    };
-    let user = run.user.clone().unwrap_or_default();
-    let Some(entry) = ds.manifest.sequences.iter().find(|s| s.user == user) else {
-        return Ok(None);
-    };
-    let seq = ds.load(entry)?;
-    // Any stored model replays through the one interface (the figure keeps to networks: a
-    // forest estimates offset 0 only).
-    let model =
-        gaitcast_models::Predictor::load(RegistryLayout::new(registry).run_model(&run.run_id))?;
-    let probs = model.predict_sequence(&seq)?;
-    let w = model.target_window();
-    let width = w.len();
-    let half = w.half;
-    // Centre on the first labelled mode change.
-    let change = (1..seq.len())
-        .find(|&i| {
-            seq.labels[i] != seq.labels[i - 1]
-                && seq.labels[i] != Label::Excluded
-                && seq.labels[i - 1] != Label::Excluded
-        })
-        .unwrap_or(seq.len() / 2);
-    let span = (14.0 * seq.rate_hz) as usize;
-    let lo = change.saturating_sub(span / 2);
-    let hi = (lo + span).min(seq.len());
-    let k = change.min(hi.saturating_sub(1)) - lo;
-    let estimates = (lo..hi)
-        .map(|t| {
-            gaitcast_eval::argmax(&probs[(t * width + half) * 3..(t * width + half) * 3 + 3]).ok()
-        })
-        .collect();
-    let kk = lo + k;
-    let window = WindowProbs {
-        offsets: w.offsets().map(|o| o as i32).collect(),
-        probs: (0..width)
-            .map(|j| {
-                probs[(kk * width + j) * 3..(kk * width + j) * 3 + 3]
-                    .iter()
-                    .map(|&v| v as f64)
-                    .collect()
-            })
-            .collect(),
-    };
-    let signals = model
-        .features()
-        .iter()
-        .filter_map(|f| {
-            let col = seq.feature(f)?;
-            Some(Signal {
-                name: f.clone(),
-                unit: Some(if f.contains("velocity") {
-                    "deg/s".into()
-                } else {
-                    "deg".into()
-                }),
-                values: col[lo..hi].iter().map(|&v| v as f64).collect(),
-            })
-        })
-        .collect();
-    Ok(Some(Timeline {
-        model: run.model.clone(),
-        user: Some(user),
-        sequence: Some(seq.id.clone()),
-        t: (lo..hi).map(|t| t as f64 / seq.rate_hz).collect(),
-        signals,
-        k,
-        input_window: model.input_window(),
-        labels: seq.labels[lo..hi]
-            .iter()
-            .map(|l| l.class().map(|c| c.index()))
-            .collect(),
-        estimates,
-        window_probs: Some(window),
-        step_probs: Vec::new(),
-    }))
 }
 
 /// The index page's entry of an experiment.
@@ -859,171 +683,10 @@ pub fn index_entry(data: &ExperimentData) -> IndexEntry {
     }
 }
 
+mod suit;
+mod timeline;
+use suit::suit;
+use timeline::timeline;
+
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const SPEC: &str = "\
-name: t
-dataset: {path: data/synthetic-v1, features: [left_thigh_angle]}
-window: {target-half: 2}
-folds: leave-one-user-out
-seeds: [0]
-models:
-  rf: {arch: random-forest, trees: 2, window: 4}
-  tcn: {arch: tcn, channels: [4], kernel: 3, dilations: [1], epochs: 1}
-  wide: {arch: tcn, channels: [8], kernel: 3, dilations: [1], epochs: 1}
-protocol: cross-validation
-compare:
-  - { model: tcn, against: rf, alternative: greater }
-  - { model: wide, against: tcn, alternative: two-sided, metric: auroc, offset: 1 }
-";
-
-    #[test]
-    fn a_row_reads_its_columns_and_null_is_none() {
-        let values = [
-            Value::Text("tcn".into()),
-            Value::Int(7),
-            Value::Float(0.25),
-            Value::Null,
-            Value::Float(12.0),
-            Value::Int(-3),
-            Value::Text("[0.9, 0.8, x]".into()),
-        ];
-        let r = Row(&values);
-        assert_eq!(r.text(0).as_deref(), Some("tcn"));
-        assert_eq!(
-            (r.int(1), r.seed(1), r.float(1)),
-            (Some(7), Some(7), Some(7.0))
-        );
-        assert_eq!((r.float(2), r.int(2), r.text(2)), (Some(0.25), None, None));
-        assert_eq!(
-            (r.text(3), r.int(3), r.float(3), r.count(3)),
-            (None, None, None, None)
-        );
-        // A count widened to a float (DuckDB's `sum`) reads as an integer; never negative.
-        assert_eq!((r.count(4), r.count(5)), (Some(12), Some(0)));
-        assert_eq!(r.floats(6), [0.9, 0.8]);
-        // A column past the row's end reads as NULL rather than panicking.
-        assert_eq!(r.text(99), None);
-    }
-
-    #[test]
-    fn declared_comparisons_come_from_the_stored_spec() {
-        let (declared, note) = declared_comparisons("t", Some(SPEC), &[]);
-        assert_eq!(note, None);
-        let got: Vec<_> = declared
-            .iter()
-            .map(|c| {
-                (
-                    c.model.as_str(),
-                    c.against.as_str(),
-                    c.alternative,
-                    c.metric.as_str(),
-                    c.offset,
-                )
-            })
-            .collect();
-        use gaitcast_eval::Alternative::{Greater, TwoSided};
-        assert_eq!(
-            got,
-            [
-                ("tcn", "rf", Greater, "auroc", 0),
-                ("wide", "tcn", TwoSided, "auroc", 1)
-            ]
-        );
-        // Without spec text, or with one this code cannot parse, every test is exploratory and
-        // the page says why.
-        for (yaml, says) in [
-            (None, "no spec text"),
-            (Some("  "), "no spec text"),
-            (Some("name: [unclosed"), "does not parse"),
-        ] {
-            let (declared, note) = declared_comparisons("t", yaml, &[]);
-            assert!(declared.is_empty());
-            let note = note.expect("a note");
-            assert!(
-                note.contains(says) && note.contains("exploratory"),
-                "{note}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_index_headline_averages_each_users_seeds_first() {
-        let score = |model: &str, user: &str, seed, auroc| UserScore {
-            model: model.into(),
-            user: user.into(),
-            seed: Some(seed),
-            auroc,
-        };
-        let run = |model: &str, status: &str| RunInfo {
-            model: model.into(),
-            status: status.into(),
-            ..Default::default()
-        };
-        let data = ExperimentData {
-            name: "exp".into(),
-            runs: vec![run("tcn", "done"), run("rf", "failed"), run("tcn", "done")],
-            // u1's three seeds count once: (0.9 + 0.7) / 2, not (0.9·3 + 0.7) / 4.
-            user_auroc: vec![
-                score("tcn", "u1", 0, 0.9),
-                score("tcn", "u1", 1, 0.9),
-                score("tcn", "u1", 2, 0.9),
-                score("tcn", "u2", 0, 0.7),
-                score("rf", "u1", 0, f64::NAN),
-                score("rf", "u2", 0, 0.6),
-            ],
-            ..Default::default()
-        };
-        let entry = index_entry(&data);
-        assert_eq!(entry.href, "exp/index.html");
-        assert_eq!(entry.models, ["rf", "tcn"]);
-        assert_eq!((entry.n_runs, entry.n_failed), (3, 1));
-        assert_eq!(
-            entry.headline.as_deref(),
-            Some("rf 0.600, tcn 0.800 (mean AUROC at k)")
-        );
-        assert_eq!(index_entry(&ExperimentData::default()).headline, None);
-    }
-
-    #[test]
-    fn rows_skip_a_row_missing_a_required_value() {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let reg = Registry::open(dir.path()).expect("registry");
-        let got = rows(
-            &reg,
-            "SELECT * FROM (VALUES ('a', 1), (NULL, 2), ('c', NULL)) AS t(name, n) ORDER BY 1",
-            &[],
-            |r| Some((r.text(0)?, r.int(1))),
-        )
-        .expect("query");
-        assert_eq!(got, [("a".to_owned(), Some(1)), ("c".to_owned(), None)]);
-    }
-
-    #[test]
-    fn names_reach_the_sql_as_parameters() {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let reg = Registry::open(dir.path()).expect("registry");
-        // A quote in a name is data, not SQL; the VALUES list of the suit query binds the same way.
-        let sql = format!(
-            "SELECT name, n FROM (VALUES {}) AS t(name, n) WHERE name <> ? ORDER BY name",
-            ["(?, ?)"; 2].join(", ")
-        );
-        let got = rows(&reg, &sql, &["o'brien", "1", "x", "2", "x"], |r| {
-            Some((r.text(0)?, r.text(1)?))
-        })
-        .expect("query");
-        assert_eq!(got, [("o'brien".to_owned(), "1".to_owned())]);
-        let own = rows(
-            &reg,
-            &format!(
-                "SELECT count(*) FROM (VALUES ('d''s'), (NULL), ('e')) AS t(dataset) WHERE {OWN}"
-            ),
-            &["d's"],
-            |r| r.int(0),
-        )
-        .expect("query");
-        assert_eq!(own, [2], "the dataset's rows and those without one");
-    }
-}
+mod tests;

@@ -1,0 +1,114 @@
+//! The suit replays of an experiment's models, per model and held-out user.
+
+use super::*;
+
+/// When an evaluation was written (`created_at` of its `eval.json`), if it says.
+fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
+    let path = RegistryLayout::new(registry).suit_eval_json(eval_id);
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    json.get("created_at")?.as_str().map(str::to_string)
+}
+
+/// The suit evaluations of the experiment's models, per model (its name in `runs`) and held-out
+/// user. A model belongs to the experiment when its run is in `experiment_runs` (the views'
+/// own `experiment` column is only the run's first experiment). A model evaluated more than
+/// once counts with its most recent evaluation (the latest `created_at` of `eval.json`, RFC 3339
+/// in UTC so that text order is time order; ties and evaluations without one go to the larger
+/// eval id), so a rerun with other pipeline settings replaces the old figures rather than
+/// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
+/// none of the experiment's models was evaluated.
+pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, AnalysisError> {
+    let pairs = q(
+        reg,
+        "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
+             JOIN runs r USING (run_id) WHERE e.experiment = ?), \
+             ev AS (SELECT model_id, eval_id FROM suit_steps UNION SELECT model_id, eval_id FROM suit_switches) \
+             SELECT m.model_id, m.model, ev.eval_id FROM m JOIN ev USING (model_id) ORDER BY 1, 3",
+        &[experiment],
+    )?;
+    // model_id -> (model, eval_id, created_at), the most recent evaluation kept.
+    let mut created: BTreeMap<String, Option<String>> = BTreeMap::new();
+    let mut pick: BTreeMap<String, (String, String, Option<String>)> = BTreeMap::new();
+    for r in pairs.rows.iter().map(|r| Row(r)) {
+        let (Some(model_id), Some(model), Some(eval_id)) = (r.text(0), r.text(1), r.text(2)) else {
+            continue;
+        };
+        let at = created
+            .entry(eval_id.clone())
+            .or_insert_with(|| eval_created_at(reg.root(), &eval_id))
+            .clone();
+        let newer = pick
+            .get(&model_id)
+            .is_none_or(|(_, old_id, old_at)| (&at, &eval_id) > (old_at, old_id));
+        if newer {
+            pick.insert(model_id, (model, eval_id, at));
+        }
+    }
+    if pick.is_empty() {
+        return Ok(Vec::new());
+    }
+    // The chosen (model, evaluation) pairs as a VALUES list of parameters, three per pair.
+    let values = vec!["(?, ?, ?)"; pick.len()].join(", ");
+    let chosen = format!("(VALUES {values}) AS p(model_id, name, eval_id)");
+    let params: Vec<&str> = pick
+        .iter()
+        .flat_map(|(id, (model, eval_id, _))| [id.as_str(), model.as_str(), eval_id.as_str()])
+        .collect();
+    let steps = q(
+        reg,
+        &format!(
+            "SELECT p.name, s.\"user\", count(*), count(s.truth), avg(CAST(s.correct AS DOUBLE)), \
+             count(DISTINCT s.model_id), min(s.eval_id) FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
+             GROUP BY ALL ORDER BY 1, 2"
+        ),
+        &params,
+    )?;
+    let switches = q(
+        reg,
+        &format!(
+            "SELECT p.name, w.\"user\", count(*), count(*) FILTER (WHERE NOT w.detected), median(w.latency_s), \
+             avg(w.latency_s), count(DISTINCT w.model_id), min(w.eval_id) FROM suit_switches w \
+             JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL ORDER BY 1, 2"
+        ),
+        &params,
+    )?;
+    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
+    let mut by_user: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
+    for r in steps.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+            continue;
+        };
+        by_user.insert(
+            (model.clone(), user.clone()),
+            SuitUserRow {
+                model,
+                user,
+                steps: count(r, 2),
+                scored: count(r, 3),
+                accuracy: r.float(4),
+                n_models: count(r, 5),
+                eval_id: r.text(6),
+                ..Default::default()
+            },
+        );
+    }
+    for r in switches.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+            continue;
+        };
+        let row = by_user
+            .entry((model.clone(), user.clone()))
+            .or_insert_with(|| SuitUserRow {
+                model,
+                user,
+                eval_id: r.text(7),
+                ..Default::default()
+            });
+        row.switches = count(r, 2);
+        row.missed = count(r, 3);
+        row.latency_median_s = r.float(4);
+        row.latency_mean_s = r.float(5);
+        row.n_models = row.n_models.max(count(r, 6));
+    }
+    Ok(by_user.into_values().collect())
+}
