@@ -6,8 +6,8 @@ use super::{
     Protocol, Resources, SequenceSelection, Spec, StorePredictions, TestDatasetRef, Update, Window,
 };
 use crate::check;
-use crate::compare;
-use crate::days_tests;
+use crate::compare::{self, Comparison};
+use crate::days_tests::{self, DaysTests};
 use crate::error::{self, Problems, SpecError};
 use crate::model::{Arch, ModelSpec};
 use crate::path::FieldPath;
@@ -22,11 +22,54 @@ use std::collections::{BTreeMap, BTreeSet};
 
 pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecError> {
     let mut p = Problems::default();
-    let root = FieldPath::root();
 
-    check::identifier(&mut p, &root.key("name"), "experiment name", &raw.name);
+    check::identifier(
+        &mut p,
+        &FieldPath::root().key("name"),
+        "experiment name",
+        &raw.name,
+    );
+    let dataset = check_dataset(&raw, &mut p);
+    let test_dataset = check_test_dataset(&raw, &mut p);
+    let window = check_window(&raw, &mut p);
+    let n = window.target_half as i64;
+    let folds = check_folds(raw.folds.as_ref(), raw.test_dataset.is_some(), &mut p);
+    check_seeds(&raw, &mut p);
+    let (models, variants) = check_models(&raw, &mut p);
+    let protocol = check_protocol(&raw, n, &variants, &mut p);
+    let select = check_select(&raw, &models, &variants, &protocol, &mut p);
+    check_days_sources(&raw, &protocol, &mut p);
+    let store = check_store(&raw, n, &mut p);
+    let compare = check_compare(&raw, &models, n, &store, &protocol, &mut p);
+    let days_tests = check_days_tests(&raw, &protocol, &mut p);
+    let resources = check_resources(&raw, &models, &mut p);
 
-    let ds = root.key("dataset");
+    if !p.is_empty() {
+        return Err(error::located(&source, p.into_vec()));
+    }
+    Ok(Spec {
+        source,
+        name: raw.name,
+        description: raw.description,
+        dataset,
+        test_dataset,
+        window,
+        folds,
+        seeds: raw.seeds,
+        models,
+        variants,
+        protocol,
+        store,
+        compare,
+        days_tests,
+        resources,
+        select,
+    })
+}
+
+/// `dataset`: a path and a list of distinct features.
+fn check_dataset(raw: &RawSpec, p: &mut Problems) -> DatasetRef {
+    let ds = FieldPath::root().key("dataset");
     if raw.dataset.path.trim().is_empty() {
         p.push(ds.key("path"), "dataset path must not be empty");
     }
@@ -42,26 +85,32 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             format!("feature `{f}` is listed twice"),
         );
     }
-    let dataset = DatasetRef {
+    DatasetRef {
         path: raw.dataset.path.clone(),
         features: raw.dataset.features.clone(),
-    };
+    }
+}
 
-    let test_dataset = raw.test_dataset.as_ref().map(|t| {
+/// `test-dataset`, when there is one: a path.
+fn check_test_dataset(raw: &RawSpec, p: &mut Problems) -> Option<TestDatasetRef> {
+    raw.test_dataset.as_ref().map(|t| {
         if t.path.trim().is_empty() {
             p.push(
-                root.key("test-dataset").key("path"),
+                FieldPath::root().key("test-dataset").key("path"),
                 "test-dataset path must not be empty",
             );
         }
         TestDatasetRef {
             path: t.path.clone(),
         }
-    });
+    })
+}
 
-    let w = root.key("window");
+/// `window`: the target half-width N within [0, [`MAX_TARGET_HALF`]] and the edge rule.
+fn check_window(raw: &RawSpec, p: &mut Problems) -> Window {
+    let w = FieldPath::root().key("window");
     let target_half = check::at_least(
-        &mut p,
+        p,
         &w.key("target-half"),
         "target-half",
         raw.window.target_half,
@@ -73,17 +122,18 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             format!("target-half must be <= {MAX_TARGET_HALF}, got {target_half}"),
         );
     }
-    let window = Window {
+    Window {
         target_half,
         edge: match raw.window.edge {
             RawEdge::FullWindow => Edge::FullWindow,
             RawEdge::PadStart => Edge::PadStart,
         },
-    };
-    let n = target_half as i64;
+    }
+}
 
-    let folds = check_folds(raw.folds.as_ref(), raw.test_dataset.is_some(), &mut p);
-
+/// `seeds`: at least one, none twice.
+fn check_seeds(raw: &RawSpec, p: &mut Problems) {
+    let root = FieldPath::root();
     if raw.seeds.is_empty() {
         p.push(root.key("seeds"), "seeds must list at least one seed");
     }
@@ -93,8 +143,11 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             format!("seed {s} is listed twice"),
         );
     }
+}
 
-    // Models, then their sweep variants.
+/// `models`, then their sweep variants (none when a model entry has a problem).
+fn check_models(raw: &RawSpec, p: &mut Problems) -> (Vec<Model>, Vec<Variant>) {
+    let root = FieldPath::root();
     let mut models = Vec::new();
     let mut models_ok = true;
     if raw.models.is_empty() {
@@ -113,7 +166,7 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             continue;
         };
         let at = root.key("models").key(name);
-        check::identifier(&mut p, &at, "model name", name);
+        check::identifier(p, &at, "model name", name);
         match ModelSpec::parse(value) {
             Ok(spec) => models.push(Model {
                 name: name.clone(),
@@ -132,13 +185,24 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             .iter()
             .map(|m| (m.name.clone(), m.spec.clone()))
             .collect();
-        sweep::expand(raw.sweep.as_ref(), &pairs, &mut p)
+        sweep::expand(raw.sweep.as_ref(), &pairs, p)
     } else {
         Vec::new()
     };
+    (models, variants)
+}
 
-    let protocol = check_protocol(&raw, n, &variants, &mut p);
-    let select = crate::select::check(raw.select.as_ref(), &raw.models, &models, &mut p);
+/// `select`: checked like model entries, only under cross-validation and never on a swept
+/// model.
+fn check_select(
+    raw: &RawSpec,
+    models: &[Model],
+    variants: &[Variant],
+    protocol: &Protocol,
+    p: &mut Problems,
+) -> Vec<(String, crate::select::Selection)> {
+    let root = FieldPath::root();
+    let select = crate::select::check(raw.select.as_ref(), &raw.models, models, p);
     if !select.is_empty() && !matches!(protocol, Protocol::CrossValidation) {
         p.push(
             root.key("select"),
@@ -156,7 +220,14 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             );
         }
     }
-    match (&protocol, &raw.test_dataset) {
+    select
+}
+
+/// Where the self-labelling days take their users from: the test dataset only with
+/// `new-users-from: test-dataset` (which needs one), and no folds but leave-one-user-out.
+fn check_days_sources(raw: &RawSpec, protocol: &Protocol, p: &mut Problems) {
+    let root = FieldPath::root();
+    match (protocol, &raw.test_dataset) {
         (Protocol::SelfLabellingDays(d), Some(_)) if !d.new_users_from_test => p.push(
             root.key("test-dataset"),
             "a self-labelling protocol takes its new users from the test dataset only with new-users-from: test-dataset",
@@ -169,7 +240,7 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
         ),
         _ => {}
     }
-    if let (Protocol::SelfLabellingDays(_), Some(f)) = (&protocol, &raw.folds)
+    if let (Protocol::SelfLabellingDays(_), Some(f)) = (protocol, &raw.folds)
         && !matches!(f, RawFolds::LeaveOneUserOut)
     {
         p.push(
@@ -177,11 +248,15 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
             "self-labelling-days makes each new user the test user in turn: remove folds or use leave-one-user-out",
         );
     }
+}
 
-    let store = match &raw.store_predictions {
+/// `store-predictions`: offsets inside the target window, none twice; nothing stored has one
+/// canonical form.
+fn check_store(raw: &RawSpec, n: i64, p: &mut Problems) -> StorePredictions {
+    match &raw.store_predictions {
         None => StorePredictions::none(),
         Some(s) => {
-            let at = root.key("store-predictions");
+            let at = FieldPath::root().key("store-predictions");
             for (i, &o) in s.offsets.iter().enumerate() {
                 if o < -n || o > n {
                     p.push(
@@ -211,29 +286,51 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
                 StorePredictions { offsets, sequences }
             }
         }
-    };
+    }
+}
 
+/// `compare`: the declared comparisons, for cross-validation only.
+fn check_compare(
+    raw: &RawSpec,
+    models: &[Model],
+    n: i64,
+    store: &StorePredictions,
+    protocol: &Protocol,
+    p: &mut Problems,
+) -> Vec<Comparison> {
     if !raw.compare.is_empty() && matches!(protocol, Protocol::SelfLabellingDays(_)) {
         p.push(
-            root.key("compare"),
+            FieldPath::root().key("compare"),
             "compare is for cross-validation: the self-labelling days are compared per arm and day",
         );
     }
-    let compare = compare::check(&raw.compare, &models, n, &store, &mut p);
-    let days_tests = match (&raw.days_tests, &protocol) {
+    compare::check(&raw.compare, models, n, store, p)
+}
+
+/// `days-tests`: the declared tests of the days, for the self-labelling days only.
+fn check_days_tests(raw: &RawSpec, protocol: &Protocol, p: &mut Problems) -> Option<DaysTests> {
+    match (&raw.days_tests, protocol) {
         (None, _) => None,
-        (Some(t), Protocol::SelfLabellingDays(d)) => Some(days_tests::check(t, d, &mut p)),
+        (Some(t), Protocol::SelfLabellingDays(d)) => Some(days_tests::check(t, d, p)),
         (Some(_), Protocol::CrossValidation) => {
             p.push(
-                root.key("days-tests"),
+                FieldPath::root().key("days-tests"),
                 "days-tests is for the self-labelling days: use compare for cross-validation",
             );
             None
         }
-    };
+    }
+}
+
+/// `resources`: per model of the spec, counts of at least 1.
+fn check_resources(
+    raw: &RawSpec,
+    models: &[Model],
+    p: &mut Problems,
+) -> BTreeMap<String, Resources> {
     let mut resources = BTreeMap::new();
     for (model, r) in &raw.resources {
-        let at = root.key("resources").key(model);
+        let at = FieldPath::root().key("resources").key(model);
         if !models.iter().any(|m| &m.name == model) {
             p.push(
                 at.clone(),
@@ -246,34 +343,13 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
         resources.insert(
             model.clone(),
             Resources {
-                cpus: count(&mut p, "cpus", r.cpus).map(|v| u32::try_from(v).unwrap_or(u32::MAX)),
-                mem_mb: count(&mut p, "mem-mb", r.mem_mb),
-                time_min: count(&mut p, "time-min", r.time_min),
+                cpus: count(p, "cpus", r.cpus).map(|v| u32::try_from(v).unwrap_or(u32::MAX)),
+                mem_mb: count(p, "mem-mb", r.mem_mb),
+                time_min: count(p, "time-min", r.time_min),
             },
         );
     }
-
-    if !p.is_empty() {
-        return Err(error::located(&source, p.into_vec()));
-    }
-    Ok(Spec {
-        source,
-        name: raw.name,
-        description: raw.description,
-        dataset,
-        test_dataset,
-        window,
-        folds,
-        seeds: raw.seeds,
-        models,
-        variants,
-        protocol,
-        store,
-        compare,
-        days_tests,
-        resources,
-        select,
-    })
+    resources
 }
 
 /// `external`: the spec has a `test-dataset`, so an explicit split may leave `test` empty
