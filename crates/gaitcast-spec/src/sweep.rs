@@ -106,60 +106,90 @@ pub(crate) fn expand(
     models: &[(String, ModelSpec)],
     p: &mut Problems,
 ) -> Vec<Variant> {
-    let base = |name: &str| models.iter().find(|(n, _)| n == name).map(|(_, s)| s);
     let empty = RawSweep {
         grid: BTreeMap::new(),
         random: None,
     };
     let sweep = sweep.unwrap_or(&empty);
-    let sweep_path = FieldPath::root().key("sweep");
-    let grid_path = sweep_path.key("grid");
-    let params_path = sweep_path.key("random").key("params");
 
-    // Keys, checked against the models' canonical forms.
+    // Keys, checked against the models' canonical forms as the grid and then the random
+    // parameters name them.
     let mut keys: Vec<Key> = Vec::new();
-    let mut check_key = |text: &str, at: FieldPath, p: &mut Problems| -> Option<usize> {
-        let Some((model, param)) = text.split_once('.') else {
-            p.push(at, "a sweep key is `<model>.<parameter>`, e.g. `tcn.lr`");
-            return None;
-        };
-        let Some(spec) = base(model) else {
-            let names: Vec<&str> = models.iter().map(|(n, _)| n.as_str()).collect();
-            p.push(
-                at,
-                format!("no model named `{model}` (models: {})", names.join(", ")),
-            );
-            return None;
-        };
-        let param: Vec<String> = param.split('.').map(str::to_string).collect();
-        if param == ["arch"] {
-            p.push(at, "arch cannot be swept: write one model per architecture");
-            return None;
-        }
-        if lookup(&spec.to_json(), &param).is_none() {
-            p.push(
-                at,
-                format!(
-                    "model `{model}` ({}) has no parameter `{}`",
-                    spec.arch(),
-                    param.join(".")
-                ),
-            );
-            return None;
-        }
-        keys.push(Key {
-            text: text.to_string(),
-            model: model.to_string(),
-            param,
-        });
-        Some(keys.len() - 1)
-    };
+    let grid = grid_points(sweep, models, &mut keys, p);
+    let samples = random_samples(sweep, models, &mut keys, p);
 
-    // Grid axes.
+    let points: Vec<Vec<Setting>> = grid
+        .iter()
+        .flat_map(|g| {
+            samples.iter().map(move |r| {
+                let mut q = g.clone();
+                q.extend(r.iter().cloned());
+                q
+            })
+        })
+        .collect();
+    project(models, &points, &keys, p)
+}
+
+/// Checks the sweep key `text` against the models' canonical forms; a good key joins `keys`
+/// and its index comes back, a bad one is a problem at `at`.
+fn check_key(
+    keys: &mut Vec<Key>,
+    models: &[(String, ModelSpec)],
+    text: &str,
+    at: FieldPath,
+    p: &mut Problems,
+) -> Option<usize> {
+    let base = |name: &str| models.iter().find(|(n, _)| n == name).map(|(_, s)| s);
+    let Some((model, param)) = text.split_once('.') else {
+        p.push(at, "a sweep key is `<model>.<parameter>`, e.g. `tcn.lr`");
+        return None;
+    };
+    let Some(spec) = base(model) else {
+        let names: Vec<&str> = models.iter().map(|(n, _)| n.as_str()).collect();
+        p.push(
+            at,
+            format!("no model named `{model}` (models: {})", names.join(", ")),
+        );
+        return None;
+    };
+    let param: Vec<String> = param.split('.').map(str::to_string).collect();
+    if param == ["arch"] {
+        p.push(at, "arch cannot be swept: write one model per architecture");
+        return None;
+    }
+    if lookup(&spec.to_json(), &param).is_none() {
+        p.push(
+            at,
+            format!(
+                "model `{model}` ({}) has no parameter `{}`",
+                spec.arch(),
+                param.join(".")
+            ),
+        );
+        return None;
+    }
+    keys.push(Key {
+        text: text.to_string(),
+        model: model.to_string(),
+        param,
+    });
+    Some(keys.len() - 1)
+}
+
+/// The grid's points: every combination of its axes' values, axes in key order (one empty
+/// point without a grid).
+fn grid_points(
+    sweep: &RawSweep,
+    models: &[(String, ModelSpec)],
+    keys: &mut Vec<Key>,
+    p: &mut Problems,
+) -> Vec<Vec<Setting>> {
+    let grid_path = FieldPath::root().key("sweep").key("grid");
     let mut axes: Vec<Vec<Setting>> = Vec::new();
     for (text, values) in &sweep.grid {
         let at = grid_path.key(text);
-        let Some(k) = check_key(text, at.clone(), p) else {
+        let Some(k) = check_key(keys, models, text, at.clone(), p) else {
             continue;
         };
         if values.is_empty() {
@@ -191,8 +221,19 @@ pub(crate) fn expand(
             })
             .collect();
     }
+    grid
+}
 
-    // Random samples.
+/// The random samples: `count` of them, sample `i` holding the `i`-th draw of every parameter
+/// (one empty sample without random parameters).
+fn random_samples(
+    sweep: &RawSweep,
+    models: &[(String, ModelSpec)],
+    keys: &mut Vec<Key>,
+    p: &mut Problems,
+) -> Vec<Vec<Setting>> {
+    let sweep_path = FieldPath::root().key("sweep");
+    let params_path = sweep_path.key("random").key("params");
     let mut samples: Vec<Vec<Setting>> = vec![Vec::new()];
     if let Some(random) = &sweep.random {
         let count = crate::check::at_least(
@@ -209,7 +250,7 @@ pub(crate) fn expand(
                 p.push(at, format!("`{text}` is swept by both grid and random"));
                 continue;
             }
-            let Some(k) = check_key(text, at.clone(), p) else {
+            let Some(k) = check_key(keys, models, text, at.clone(), p) else {
                 continue;
             };
             let Some(values) = sample(dist, count, random.seed, text, &at, p) else {
@@ -232,28 +273,25 @@ pub(crate) fn expand(
                 .collect();
         }
     }
+    samples
+}
 
-    let points: Vec<Vec<Setting>> = grid
-        .iter()
-        .flat_map(|g| {
-            samples.iter().map(move |r| {
-                let mut q = g.clone();
-                q.extend(r.iter().cloned());
-                q
-            })
-        })
-        .collect();
-
-    // Per model: project, apply, check, deduplicate.
+/// Per model: the points projected onto its keys, applied, checked and deduplicated.
+fn project(
+    models: &[(String, ModelSpec)],
+    points: &[Vec<Setting>],
+    keys: &[Key],
+    p: &mut Problems,
+) -> Vec<Variant> {
     let mut out = Vec::new();
     for (name, spec) in models {
         let mut seen: Vec<Json> = Vec::new();
-        for point in &points {
+        for point in points {
             let mine: Vec<&Setting> = point
                 .iter()
                 .filter(|s| keys[s.key].model == *name)
                 .collect();
-            let Some(variant) = apply(name, spec, &mine, &keys, p) else {
+            let Some(variant) = apply(name, spec, &mine, keys, p) else {
                 continue;
             };
             let canon = variant.spec.to_json();
