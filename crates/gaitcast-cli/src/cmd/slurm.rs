@@ -169,11 +169,7 @@ pub struct TaskArgs {
 /// before), 1 when it failed (its `run.json` holds the error; the next submission retries it).
 pub fn task(a: &TaskArgs) -> Result<bool> {
     let (manifest, run) = slurm::task_run(&a.manifest, a.index)?;
-    let ws = Workspace {
-        root: manifest.root.clone(),
-        registry: manifest.root.join("registry"),
-        code_version: gaitcast_runner::code_version(),
-    };
+    let ws = Workspace::at(manifest.root.clone());
     if ws.code_version != manifest.code_version {
         bail!(
             "slurm task: this gaitcast is {}, the submission was made with {}: submit again",
