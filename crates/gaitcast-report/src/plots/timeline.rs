@@ -8,8 +8,8 @@ use crate::error::{ReportError, Result};
 use crate::format::{coord, esc};
 use crate::input::Timeline;
 use crate::svg::{
-    LegendItem, Svg, Swatch, decimate, extent, labelled, legend_height, nice_domain, polyline,
-    ticks,
+    Frame, LegendItem, Scale, Svg, Swatch, Tick, decimate, extent, labelled, legend_height,
+    nice_domain, polyline, ticks,
 };
 
 /// Colour of the ground truth in the timeline (orange, as in the paper).
@@ -37,10 +37,42 @@ fn check_len(what: &str, len: usize, expected: usize) -> Result<()> {
 /// shaded, and below, on one row per class, the target-window probabilities as a blue heat map
 /// (darker is more probable), the ground truth and the estimate at k.
 pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<String>> {
-    let n = tl.t.len();
-    if n == 0 {
+    if tl.t.is_empty() {
         return Ok(None);
     }
+    validate(tl, classes)?;
+    let span = Span::of(&tl.t);
+    let n_classes = classes.len().max(1);
+
+    let legend = legend(tl);
+    let legend_h = legend_height(&legend, plot_width());
+    let top = frame_at(12.0 + legend_h + 14.0, 200.0);
+    let bottom = frame_at(top.bottom() + 22.0, 46.0 * n_classes as f64);
+    let height = bottom.bottom() + 56.0;
+    let mut svg = Svg::new("timeline", height, "Inference over one sequence");
+    svg.legend(&legend, LEFT, 8.0, plot_width());
+
+    let (xt, xd) = ticks(span.lo, span.hi, 10);
+    let x_ticks = labelled(&xt, xd);
+    signals_panel(&mut svg, tl, span, &top, bottom.bottom(), &x_ticks);
+    classes_panel(
+        &mut svg,
+        tl,
+        classes,
+        span,
+        Rows {
+            frame: bottom,
+            n: n_classes,
+        },
+        &x_ticks,
+    );
+    Ok(Some(svg.finish()))
+}
+
+/// Refuses a timeline whose series do not have one value per sample, whose k is not a sample,
+/// whose classes name no class or whose times are not finite.
+fn validate(tl: &Timeline, classes: &[String]) -> Result<()> {
+    let n = tl.t.len();
     for s in &tl.signals {
         check_len(&format!("signals[{}].values", s.name), s.values.len(), n)?;
     }
@@ -78,27 +110,71 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
     if tl.t.iter().any(|t| !t.is_finite()) {
         return Err(ReportError::invalid("timeline.t", "times must be finite"));
     }
+    Ok(())
+}
 
-    // Sample spacing: the median step (robust to a dropped sample).
-    let mut steps: Vec<f64> = tl.t.windows(2).map(|w| w[1] - w[0]).collect();
-    steps.sort_by(f64::total_cmp);
-    let dt = steps.get(steps.len() / 2).copied().unwrap_or(0.01).abs();
-    let dt = if dt > 0.0 { dt } else { 0.01 };
-    let t_lo = tl.t.iter().copied().fold(f64::INFINITY, f64::min) - dt / 2.0;
-    let t_hi = tl.t.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dt / 2.0;
+/// The time axis of a sequence: the sample spacing and the span the samples' cells cover.
+#[derive(Clone, Copy)]
+struct Span {
+    dt: f64,
+    lo: f64,
+    hi: f64,
+}
 
+impl Span {
+    /// The sample spacing is the median step (robust to a dropped sample); each sample's cell
+    /// reaches half a step either side.
+    fn of(t: &[f64]) -> Self {
+        let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        steps.sort_by(f64::total_cmp);
+        let dt = steps.get(steps.len() / 2).copied().unwrap_or(0.01).abs();
+        let dt = if dt > 0.0 { dt } else { 0.01 };
+        let lo = t.iter().copied().fold(f64::INFINITY, f64::min) - dt / 2.0;
+        let hi = t.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dt / 2.0;
+        Self { dt, lo, hi }
+    }
+}
+
+/// The class panel's geometry: one row per class, SA on top.
+#[derive(Clone, Copy)]
+struct Rows {
+    frame: Frame,
+    n: usize,
+}
+
+impl Rows {
+    fn height(&self) -> f64 {
+        self.frame.height / self.n as f64
+    }
+    /// The top edge of class `c`'s row.
+    fn top(&self, c: usize) -> f64 {
+        self.frame.top + self.height() * c as f64
+    }
+    /// The centre line of class `c`'s row.
+    fn centre(&self, c: usize) -> f64 {
+        self.frame.top + self.height() * (c as f64 + 0.5)
+    }
+}
+
+/// A line swatch of `color`, solid, without a marker.
+fn line_swatch(color: &str, width: f64) -> Swatch {
+    Swatch::Line {
+        color: color.to_owned(),
+        dash: None,
+        width,
+        marker: false,
+    }
+}
+
+/// The legend: each signal, the input window, and what of truth, estimate and heat map is drawn.
+fn legend(tl: &Timeline) -> Vec<LegendItem> {
     let mut legend: Vec<LegendItem> = tl
         .signals
         .iter()
         .enumerate()
         .map(|(i, s)| LegendItem {
             label: s.name.clone(),
-            swatch: Swatch::Line {
-                color: SIGNALS[i % SIGNALS.len()].to_owned(),
-                dash: None,
-                width: 1.6,
-                marker: false,
-            },
+            swatch: line_swatch(SIGNALS[i % SIGNALS.len()], 1.6),
         })
         .collect();
     legend.push(LegendItem {
@@ -111,27 +187,16 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
     if tl.labels.iter().any(Option::is_some) {
         legend.push(LegendItem {
             label: "ground truth".to_owned(),
-            swatch: Swatch::Line {
-                color: TRUTH.to_owned(),
-                dash: None,
-                width: 3.0,
-                marker: false,
-            },
+            swatch: line_swatch(TRUTH, 3.0),
         });
     }
     if tl.estimates.iter().any(Option::is_some) {
         legend.push(LegendItem {
             label: "estimate at k".to_owned(),
-            swatch: Swatch::Line {
-                color: ESTIMATE.to_owned(),
-                dash: None,
-                width: 2.0,
-                marker: false,
-            },
+            swatch: line_swatch(ESTIMATE, 2.0),
         });
     }
-    let has_heat = tl.window_probs.is_some() || !tl.step_probs.is_empty();
-    if has_heat {
+    if tl.window_probs.is_some() || !tl.step_probs.is_empty() {
         legend.push(LegendItem {
             label: if tl.window_probs.is_some() {
                 "target-window probability at k (darker = higher)".to_owned()
@@ -144,51 +209,42 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
             },
         });
     }
-    let legend_h = legend_height(&legend, plot_width());
-    let top = frame_at(12.0 + legend_h + 14.0, 200.0);
-    let bottom = frame_at(top.bottom() + 22.0, 46.0 * n_classes as f64);
-    let height = bottom.bottom() + 56.0;
-    let mut svg = Svg::new("timeline", height, "Inference over one sequence");
-    svg.legend(&legend, LEFT, 8.0, plot_width());
+    legend
+}
 
-    let xs_top = top.x_scale((t_lo, t_hi));
-    let (xt, xd) = ticks(t_lo, t_hi, 10);
-    let x_ticks = labelled(&xt, xd);
-
-    // Top panel: the signals.
+/// The top panel: the signals over time, the input window shaded, and k marked down through
+/// the class panel to `k_bottom`.
+fn signals_panel(
+    svg: &mut Svg,
+    tl: &Timeline,
+    span: Span,
+    top: &Frame,
+    k_bottom: f64,
+    x_ticks: &[Tick],
+) {
     svg.raw("<g data-panel=\"signals\">");
+    let xs = top.x_scale((span.lo, span.hi));
     let y_ext =
         extent(tl.signals.iter().flat_map(|s| s.values.iter().copied())).unwrap_or((-1.0, 1.0));
     let y_dom = nice_domain(y_ext.0, y_ext.1, 6);
-    let ys_top = top.y_scale(y_dom);
+    let ys = top.y_scale(y_dom);
     let (yt, yd) = ticks(y_dom.0, y_dom.1, 6);
-    let units: Vec<&str> = tl
-        .signals
-        .iter()
-        .filter_map(|s| s.unit.as_deref())
-        .collect();
-    let unit = match units.first() {
-        Some(u) if units.len() == tl.signals.len() && units.iter().all(|v| v == u) => {
-            format!("signal ({u})")
-        }
-        _ => "signal".to_owned(),
-    };
     // The x axis of the top panel shares its ticks with the bottom one but has no labels.
     let unlabelled: Vec<_> = x_ticks
         .iter()
-        .map(|t| crate::svg::Tick {
+        .map(|t| Tick {
             value: t.value,
             label: String::new(),
         })
         .collect();
-    svg.x_axis(&top, &xs_top, &unlabelled, "", false, true);
-    svg.y_axis(&top, &ys_top, &labelled(&yt, yd), &unit);
+    svg.x_axis(top, &xs, &unlabelled, "", false, true);
+    svg.y_axis(top, &ys, &labelled(&yt, yd), &signal_title(tl));
     let k_lo = tl.k.saturating_sub(tl.input_window.saturating_sub(1));
-    let (w0, w1) = (tl.t[k_lo] - dt / 2.0, tl.t[tl.k] + dt / 2.0);
+    let (w0, w1) = (tl.t[k_lo] - span.dt / 2.0, tl.t[tl.k] + span.dt / 2.0);
     svg.rect(
-        xs_top.map(w0),
+        xs.map(w0),
         top.top,
-        xs_top.map(w1) - xs_top.map(w0),
+        xs.map(w1) - xs.map(w0),
         top.height,
         &format!(
             " data-role=\"input-window\" data-start=\"{k_lo}\" data-end=\"{}\" fill=\"#000\" fill-opacity=\"0.1\"",
@@ -199,7 +255,7 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
     for (i, s) in tl.signals.iter().enumerate() {
         let pts: Vec<_> = decimate(&tl.t, &s.values, buckets)
             .into_iter()
-            .map(|p| p.map(|(x, y)| (xs_top.map(x), ys_top.map(y))))
+            .map(|p| p.map(|(x, y)| (xs.map(x), ys.map(y))))
             .collect();
         svg.raw(&format!(
             "<path data-series=\"{}\" data-kind=\"signal\" d=\"{}\" fill=\"none\" stroke=\"{}\" \
@@ -209,10 +265,10 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
             SIGNALS[i % SIGNALS.len()]
         ));
     }
-    let xk = xs_top.map(tl.t[tl.k]);
+    let xk = xs.map(tl.t[tl.k]);
     svg.line(
         (xk, top.top),
-        (xk, bottom.bottom()),
+        (xk, k_bottom),
         " data-role=\"k\" stroke=\"#000\" stroke-width=\"1\" stroke-dasharray=\"4 3\"",
     );
     svg.text(
@@ -222,83 +278,125 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
         " font-style=\"italic\"",
         "k",
     );
-    svg.frame(&top);
+    svg.frame(top);
     svg.raw("</g>");
+}
 
-    // Bottom panel: classes as rows, SA on top.
+/// The signal axis' title: with the unit where every signal has the same one.
+fn signal_title(tl: &Timeline) -> String {
+    let units: Vec<&str> = tl
+        .signals
+        .iter()
+        .filter_map(|s| s.unit.as_deref())
+        .collect();
+    match units.first() {
+        Some(u) if units.len() == tl.signals.len() && units.iter().all(|v| v == u) => {
+            format!("signal ({u})")
+        }
+        _ => "signal".to_owned(),
+    }
+}
+
+/// The bottom panel: classes as rows, the heat maps, then the truth and the estimate.
+fn classes_panel(
+    svg: &mut Svg,
+    tl: &Timeline,
+    classes: &[String],
+    span: Span,
+    rows: Rows,
+    x_ticks: &[Tick],
+) {
+    let bottom = rows.frame;
     svg.raw("<g data-panel=\"classes\">");
-    let xs = bottom.x_scale((t_lo, t_hi));
-    let row_h = bottom.height / n_classes as f64;
-    let row_y = |c: usize| bottom.top + row_h * (c as f64 + 0.5);
-    svg.x_axis(&bottom, &xs, &x_ticks, "time (s)", false, true);
+    let xs = bottom.x_scale((span.lo, span.hi));
+    svg.x_axis(&bottom, &xs, x_ticks, "time (s)", false, true);
     svg.raw("<g data-axis=\"classes\">");
     for (c, name) in classes.iter().enumerate() {
-        svg.text(bottom.left - 8.0, row_y(c) + 4.5, "end", "", name);
+        svg.text(bottom.left - 8.0, rows.centre(c) + 4.5, "end", "", name);
         if c > 0 {
-            let y = bottom.top + row_h * c as f64;
+            let y = rows.top(c);
             svg.line((bottom.left, y), (bottom.right(), y), " stroke=\"#e3e3e3\"");
         }
     }
     svg.raw("</g>");
-
     // Heat map: per-step rows first (whole sequence), then the window at k on top.
-    if !tl.step_probs.is_empty() {
-        svg.raw("<g data-role=\"heat\" data-heat=\"steps\">");
-        for c in 0..n_classes {
-            heat_row(
-                &mut svg,
-                (0..n).map(|i| (i, tl.step_probs[i].get(c).copied())),
-                &tl.t,
-                dt,
-                &xs,
-                (bottom.top + row_h * c as f64, row_h),
-            );
-        }
-        svg.raw("</g>");
+    step_heat(svg, tl, span, &xs, rows);
+    window_heat(svg, tl, span, &xs, rows);
+    class_lines(svg, tl, span, &xs, rows);
+    svg.frame(&bottom);
+    svg.raw("</g>");
+}
+
+/// The per-step probabilities over the whole sequence, one heat row per class.
+fn step_heat(svg: &mut Svg, tl: &Timeline, span: Span, xs: &Scale, rows: Rows) {
+    if tl.step_probs.is_empty() {
+        return;
     }
-    if let Some(w) = &tl.window_probs {
-        svg.raw("<g data-role=\"heat\" data-heat=\"window\">");
-        let index = |o: i32| {
-            let i = tl.k as i64 + i64::from(o);
-            (0..n as i64).contains(&i).then_some(i as usize)
-        };
-        let mut rows: Vec<(usize, &Vec<f64>)> = w
-            .offsets
-            .iter()
-            .zip(&w.probs)
-            .filter_map(|(&o, p)| index(o).map(|i| (i, p)))
-            .collect();
-        rows.sort_by_key(|(i, _)| *i);
-        for c in 0..n_classes {
-            heat_row(
-                &mut svg,
-                rows.iter().map(|(i, p)| (*i, p.get(c).copied())),
-                &tl.t,
-                dt,
-                &xs,
-                (bottom.top + row_h * c as f64, row_h),
-            );
-        }
-        svg.raw("</g>");
-        if let (Some(lo), Some(hi)) = (
-            w.offsets.iter().filter_map(|&o| index(o)).min(),
-            w.offsets.iter().filter_map(|&o| index(o)).max(),
-        ) {
-            let (x0, x1) = (xs.map(tl.t[lo] - dt / 2.0), xs.map(tl.t[hi] + dt / 2.0));
-            svg.rect(
-                x0,
-                bottom.top,
-                x1 - x0,
-                bottom.height,
-                " data-role=\"target-window\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"1.2\" stroke-dasharray=\"4 3\"",
-            );
-        }
+    svg.raw("<g data-role=\"heat\" data-heat=\"steps\">");
+    for c in 0..rows.n {
+        heat_row(
+            svg,
+            (0..tl.t.len()).map(|i| (i, tl.step_probs[i].get(c).copied())),
+            &tl.t,
+            span.dt,
+            xs,
+            (rows.top(c), rows.height()),
+        );
     }
-    // The truth a little below each row's centre and the estimate a little above, so that both
-    // stay visible where they agree; a white halo keeps them readable over the heat map.
+    svg.raw("</g>");
+}
+
+/// The target-window probabilities at k, one heat row per class, with the window outlined.
+fn window_heat(svg: &mut Svg, tl: &Timeline, span: Span, xs: &Scale, rows: Rows) {
+    let Some(w) = &tl.window_probs else {
+        return;
+    };
+    let n = tl.t.len();
+    let dt = span.dt;
+    svg.raw("<g data-role=\"heat\" data-heat=\"window\">");
+    let index = |o: i32| {
+        let i = tl.k as i64 + i64::from(o);
+        (0..n as i64).contains(&i).then_some(i as usize)
+    };
+    let mut cells: Vec<(usize, &Vec<f64>)> = w
+        .offsets
+        .iter()
+        .zip(&w.probs)
+        .filter_map(|(&o, p)| index(o).map(|i| (i, p)))
+        .collect();
+    cells.sort_by_key(|(i, _)| *i);
+    for c in 0..rows.n {
+        heat_row(
+            svg,
+            cells.iter().map(|(i, p)| (*i, p.get(c).copied())),
+            &tl.t,
+            dt,
+            xs,
+            (rows.top(c), rows.height()),
+        );
+    }
+    svg.raw("</g>");
+    if let (Some(lo), Some(hi)) = (
+        w.offsets.iter().filter_map(|&o| index(o)).min(),
+        w.offsets.iter().filter_map(|&o| index(o)).max(),
+    ) {
+        let (x0, x1) = (xs.map(tl.t[lo] - dt / 2.0), xs.map(tl.t[hi] + dt / 2.0));
+        svg.rect(
+            x0,
+            rows.frame.top,
+            x1 - x0,
+            rows.frame.height,
+            " data-role=\"target-window\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"1.2\" stroke-dasharray=\"4 3\"",
+        );
+    }
+}
+
+/// The truth a little below each row's centre and the estimate a little above, so that both
+/// stay visible where they agree; a white halo keeps them readable over the heat map.
+fn class_lines(svg: &mut Svg, tl: &Timeline, span: Span, xs: &Scale, rows: Rows) {
     let halo = "fill=\"none\" stroke=\"#fff\" stroke-width=\"5.5\" stroke-linejoin=\"round\" stroke-opacity=\"0.9\"";
     if tl.labels.iter().any(Option::is_some) {
-        let d = step_path(&tl.labels, &tl.t, dt, &xs, &|c| row_y(c) + 4.0);
+        let d = step_path(&tl.labels, &tl.t, span.dt, xs, &|c| rows.centre(c) + 4.0);
         svg.raw(&format!("<path data-role=\"halo\" d=\"{d}\" {halo}/>"));
         svg.raw(&format!(
             "<path data-series=\"truth\" data-kind=\"truth\" d=\"{d}\" fill=\"none\" stroke=\"{TRUTH}\" \
@@ -306,16 +404,13 @@ pub(crate) fn timeline(tl: &Timeline, classes: &[String]) -> Result<Option<Strin
         ));
     }
     if tl.estimates.iter().any(Option::is_some) {
-        let d = step_path(&tl.estimates, &tl.t, dt, &xs, &|c| row_y(c) - 4.0);
+        let d = step_path(&tl.estimates, &tl.t, span.dt, xs, &|c| rows.centre(c) - 4.0);
         svg.raw(&format!("<path data-role=\"halo\" d=\"{d}\" {halo}/>"));
         svg.raw(&format!(
             "<path data-series=\"estimate\" data-kind=\"estimate\" d=\"{d}\" fill=\"none\" \
              stroke=\"{ESTIMATE}\" stroke-width=\"2.2\" stroke-linejoin=\"round\"/>"
         ));
     }
-    svg.frame(&bottom);
-    svg.raw("</g>");
-    Ok(Some(svg.finish()))
 }
 
 /// One class row of a heat map: runs of samples whose probability rounds to the same shade are
@@ -325,7 +420,7 @@ fn heat_row(
     cells: impl Iterator<Item = (usize, Option<f64>)>,
     t: &[f64],
     dt: f64,
-    xs: &crate::svg::Scale,
+    xs: &Scale,
     (y, h): (f64, f64),
 ) {
     const LEVELS: f64 = 20.0;
@@ -371,7 +466,7 @@ fn step_path(
     classes: &[Option<usize>],
     t: &[f64],
     dt: f64,
-    xs: &crate::svg::Scale,
+    xs: &Scale,
     row_y: &dyn Fn(usize) -> f64,
 ) -> String {
     let mut d = String::new();
