@@ -4,11 +4,12 @@ use super::{Colors, LEFT, auroc_domain, frame_at, plot_width};
 use crate::format::{coord, esc, fixed_label};
 use crate::input::SuitUserRow;
 use crate::svg::{
-    DASHED, Frame, LegendItem, Svg, Swatch, extent, labelled, legend_height, nice_domain,
-    text_width, ticks,
+    DASHED, Frame, LegendItem, Scale, Svg, Swatch, Tick, extent, labelled, legend_height,
+    nice_domain, text_width, ticks,
 };
 
 /// One panel of the suit plot: which value of a row it shows, where and how.
+#[derive(Clone, Copy)]
 struct SuitPanel {
     name: &'static str,
     frame: Frame,
@@ -23,7 +24,48 @@ struct SuitPanel {
 /// one dot per model and user, models side by side within a user, each model's mean over users
 /// dashed; latency 0 (the step's T2 at the first sample of the new mode) drawn solid.
 pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> {
-    let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
+    let (users, models) = users_and_models(rows, colors);
+    let (a_lo, a_hi) = extent(rows.iter().filter_map(|r| finite(r.accuracy))).or_else(|| {
+        extent(rows.iter().filter_map(|r| finite(r.latency_median_s))).map(|_| (0.5, 1.0))
+    })?;
+    let l_ext = extent(rows.iter().filter_map(|r| finite(r.latency_median_s)));
+
+    let legend = legend(&models, colors);
+    let legend_h = legend_height(&legend, plot_width());
+    let top = frame_at(12.0 + legend_h + 14.0, 210.0);
+    let bottom = frame_at(top.bottom() + 44.0, 210.0);
+    let height = bottom.bottom() + 56.0;
+    let mut svg = Svg::new(
+        "suit",
+        height,
+        "Suit pipeline per user: step accuracy and median switch latency",
+    );
+    svg.legend(&legend, LEFT, 8.0, plot_width());
+
+    let plot = UserDots {
+        rows,
+        colors,
+        xs: top.x_scale((-0.5, users.len() as f64 - 0.5)),
+        x_ticks: user_ticks(&users),
+        users,
+        models,
+    };
+    for panel in panels(top, bottom, (a_lo, a_hi), l_ext) {
+        plot.panel(&mut svg, &panel);
+    }
+    Some(svg.finish())
+}
+
+/// A value the plot can draw: finite.
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|v| v.is_finite())
+}
+
+/// The users in row order, and the models in the page's model order.
+fn users_and_models<'r>(
+    rows: &'r [SuitUserRow],
+    colors: &Colors<'_>,
+) -> (Vec<&'r str>, Vec<&'r str>) {
     let mut users: Vec<&str> = Vec::new();
     let mut models: Vec<&str> = Vec::new();
     for r in rows {
@@ -41,11 +83,11 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
             .position(|x| x == m)
             .unwrap_or(usize::MAX)
     });
-    let (a_lo, a_hi) = extent(rows.iter().filter_map(|r| finite(r.accuracy))).or_else(|| {
-        extent(rows.iter().filter_map(|r| finite(r.latency_median_s))).map(|_| (0.5, 1.0))
-    })?;
-    let l_ext = extent(rows.iter().filter_map(|r| finite(r.latency_median_s)));
+    (users, models)
+}
 
+/// One dot per model, then the dashed mean over users.
+fn legend(models: &[&str], colors: &Colors<'_>) -> Vec<LegendItem> {
     let mut legend: Vec<LegendItem> = models
         .iter()
         .map(|m| LegendItem {
@@ -67,40 +109,37 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
             marker: false,
         },
     });
-    let legend_h = legend_height(&legend, plot_width());
-    let top = frame_at(12.0 + legend_h + 14.0, 210.0);
-    let bottom = frame_at(top.bottom() + 44.0, 210.0);
-    let height = bottom.bottom() + 56.0;
-    let mut svg = Svg::new(
-        "suit",
-        height,
-        "Suit pipeline per user: step accuracy and median switch latency",
-    );
-    svg.legend(&legend, LEFT, 8.0, plot_width());
+    legend
+}
 
-    let n = users.len();
-    let xs = top.x_scale((-0.5, n as f64 - 0.5));
-    // Label every user that fits; thin the labels out when they would overlap.
-    let slot = plot_width() / n.max(1) as f64;
+/// Every user labelled that fits; the labels thinned out when they would overlap.
+fn user_ticks(users: &[&str]) -> Vec<Tick> {
+    let slot = plot_width() / users.len().max(1) as f64;
     let widest = users
         .iter()
         .map(|u| text_width(u, crate::svg::FONT))
         .fold(0.0, f64::max);
     let every = ((widest + 8.0) / slot).ceil().max(1.0) as usize;
-    let x_ticks: Vec<crate::svg::Tick> = users
+    users
         .iter()
         .enumerate()
         .filter(|(i, _)| i % every == 0)
-        .map(|(i, u)| crate::svg::Tick {
+        .map(|(i, u)| Tick {
             value: i as f64,
             label: (*u).to_owned(),
         })
-        .collect();
-    let spread = 0.22_f64.min(0.6 / models.len() as f64);
-    let jitter = |k: usize| (k as f64 - (models.len() as f64 - 1.0) / 2.0) * spread;
-    let user_x = |u: &str| users.iter().position(|x| *x == u).unwrap_or(0) as f64;
+        .collect()
+}
 
-    let panels = [
+/// The accuracy panel in `top` over the accuracies' extent, the latency panel in `bottom` over
+/// the latencies' (with 0 always inside).
+fn panels(
+    top: Frame,
+    bottom: Frame,
+    (a_lo, a_hi): (f64, f64),
+    l_ext: Option<(f64, f64)>,
+) -> [SuitPanel; 2] {
+    [
         SuitPanel {
             name: "accuracy",
             frame: top,
@@ -124,24 +163,48 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
             unit: " s",
             decimals: 2,
         },
-    ];
-    for SuitPanel {
-        name,
-        frame,
-        y_dom,
-        title,
-        get,
-        unit,
-        decimals,
-    } in panels
-    {
+    ]
+}
+
+/// What every panel shares: the rows, users across (one slot each), models side by side.
+struct UserDots<'a> {
+    rows: &'a [SuitUserRow],
+    colors: &'a Colors<'a>,
+    users: Vec<&'a str>,
+    models: Vec<&'a str>,
+    xs: Scale,
+    x_ticks: Vec<Tick>,
+}
+
+impl UserDots<'_> {
+    /// Model `k`'s offset from its user's slot centre.
+    fn jitter(&self, k: usize) -> f64 {
+        let spread = 0.22_f64.min(0.6 / self.models.len() as f64);
+        (k as f64 - (self.models.len() as f64 - 1.0) / 2.0) * spread
+    }
+
+    /// The slot of user `u`.
+    fn user_x(&self, u: &str) -> f64 {
+        self.users.iter().position(|x| *x == u).unwrap_or(0) as f64
+    }
+
+    /// One panel: axes, bands between users, the zero line of latency, each model's dots.
+    fn panel(&self, svg: &mut Svg, panel: &SuitPanel) {
+        let SuitPanel {
+            name,
+            frame,
+            y_dom,
+            title,
+            ..
+        } = *panel;
+        let xs = &self.xs;
         svg.raw(&format!("<g data-panel=\"{name}\">"));
         let ys = frame.y_scale(y_dom);
         let (yt, yd) = ticks(y_dom.0, y_dom.1, 6);
         svg.x_axis(
             &frame,
-            &xs,
-            &x_ticks,
+            xs,
+            &self.x_ticks,
             if name == "latency" {
                 "held-out user"
             } else {
@@ -152,7 +215,7 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
         );
         svg.y_axis(&frame, &ys, &labelled(&yt, yd), title);
         // Light bands separate the users.
-        for i in (1..n).step_by(2) {
+        for i in (1..self.users.len()).step_by(2) {
             let (x0, x1) = (xs.map(i as f64 - 0.5), xs.map(i as f64 + 0.5));
             svg.rect(
                 x0,
@@ -170,42 +233,55 @@ pub(crate) fn suit(rows: &[SuitUserRow], colors: &Colors<'_>) -> Option<String> 
                 " data-role=\"zero\" stroke=\"#999\" stroke-width=\"1.2\"",
             );
         }
-        for (k, m) in models.iter().enumerate() {
-            let c = colors.of(m);
-            let em = esc(m);
-            let values: Vec<(&SuitUserRow, f64)> = rows
-                .iter()
-                .filter(|r| r.model == *m)
-                .filter_map(|r| Some((r, finite(get(r))?)))
-                .collect();
-            if values.is_empty() {
-                continue;
-            }
-            let mean = values.iter().map(|(_, v)| v).sum::<f64>() / values.len() as f64;
-            let y = ys.map(mean);
-            svg.raw(&format!(
-                "<path data-series=\"{em}\" data-kind=\"{name}-mean\" d=\"M{},{}H{}\" fill=\"none\" \
-                 stroke=\"{c}\" stroke-width=\"1.6\" stroke-dasharray=\"{DASHED}\" stroke-opacity=\"0.8\"/>",
-                coord(frame.left),
-                coord(y),
-                coord(frame.right())
-            ));
-            for (r, v) in values {
-                svg.raw(&format!(
-                    "<circle data-series=\"{em}\" data-kind=\"{name}\" data-user=\"{}\" data-value=\"{v}\" \
-                     cx=\"{}\" cy=\"{}\" r=\"4.5\" fill=\"{c}\"><title>{em}, user {}: {name} {}{unit}</title></circle>",
-                    esc(&r.user),
-                    coord(xs.map(user_x(&r.user) + jitter(k))),
-                    coord(ys.map(v)),
-                    esc(&r.user),
-                    fixed_label(v, decimals),
-                ));
-            }
+        for (k, m) in self.models.iter().enumerate() {
+            self.model_dots(svg, panel, &ys, k, m);
         }
         svg.frame(&frame);
         svg.raw("</g>");
     }
-    Some(svg.finish())
+
+    /// Model `k`'s mean over users (dashed across the panel) and one dot per user it scored.
+    fn model_dots(&self, svg: &mut Svg, panel: &SuitPanel, ys: &Scale, k: usize, m: &str) {
+        let SuitPanel {
+            name,
+            frame,
+            get,
+            unit,
+            decimals,
+            ..
+        } = *panel;
+        let c = self.colors.of(m);
+        let em = esc(m);
+        let values: Vec<(&SuitUserRow, f64)> = self
+            .rows
+            .iter()
+            .filter(|r| r.model == *m)
+            .filter_map(|r| Some((r, finite(get(r))?)))
+            .collect();
+        if values.is_empty() {
+            return;
+        }
+        let mean = values.iter().map(|(_, v)| v).sum::<f64>() / values.len() as f64;
+        let y = ys.map(mean);
+        svg.raw(&format!(
+            "<path data-series=\"{em}\" data-kind=\"{name}-mean\" d=\"M{},{}H{}\" fill=\"none\" \
+             stroke=\"{c}\" stroke-width=\"1.6\" stroke-dasharray=\"{DASHED}\" stroke-opacity=\"0.8\"/>",
+            coord(frame.left),
+            coord(y),
+            coord(frame.right())
+        ));
+        for (r, v) in values {
+            svg.raw(&format!(
+                "<circle data-series=\"{em}\" data-kind=\"{name}\" data-user=\"{}\" data-value=\"{v}\" \
+                 cx=\"{}\" cy=\"{}\" r=\"4.5\" fill=\"{c}\"><title>{em}, user {}: {name} {}{unit}</title></circle>",
+                esc(&r.user),
+                coord(self.xs.map(self.user_x(&r.user) + self.jitter(k))),
+                coord(ys.map(v)),
+                esc(&r.user),
+                fixed_label(v, decimals),
+            ));
+        }
+    }
 }
 
 #[cfg(test)]
