@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 
 use super::{LEFT, auroc_domain, frame_at, plot_width};
 use crate::format::{coord, esc, fixed, fixed_label};
-use crate::svg::{Scale, Svg, Tick, extent, labelled, nice_domain, ticks};
+use crate::svg::{Frame, Scale, Svg, Tick, extent, labelled, nice_domain, ticks};
 
 /// One variant as the sweep plots see it.
 pub(crate) struct VariantPoint<'a> {
@@ -211,10 +211,8 @@ pub(crate) fn parallel(model: &str, keys: &[&str], points: &[VariantPoint<'_>]) 
         return None;
     }
     let scored = extent(points.iter().map(|p| p.auroc));
-    let (a_lo, a_hi) = scored.unwrap_or((0.5, 1.0));
-    let y_dom = auroc_domain(a_lo, a_hi);
-    let frame = frame_at(56.0, 300.0);
-    let height = frame.bottom() + 70.0;
+    let layout = Parallel::new(keys, points, scored);
+    let height = layout.frame.bottom() + 70.0;
     let mut svg = Svg::new(
         "parallel",
         height,
@@ -225,28 +223,74 @@ pub(crate) fn parallel(model: &str, keys: &[&str], points: &[VariantPoint<'_>]) 
         esc(model),
         esc(model)
     ));
-    let n_axes = keys.len() + 1;
-    let axis_x = |i: usize| {
-        let inner = frame.width - 120.0;
-        frame.left + 40.0 + inner * i as f64 / (n_axes - 1).max(1) as f64
-    };
-    let range = (frame.bottom(), frame.top);
-    let axes: Vec<Axis> = keys
-        .iter()
-        .enumerate()
-        .map(|(i, _)| {
-            let values: Vec<&serde_json::Value> = points
-                .iter()
-                .filter_map(|p| p.values.get(i).copied().flatten())
-                .collect();
-            Axis::new(values.into_iter(), range)
-        })
-        .collect();
-    let auroc_axis = Scale::new(y_dom, range);
+    layout.draw_axes(&mut svg, keys);
+    layout.draw_variants(&mut svg, points, scored);
+    if let Some((lo, hi)) = scored {
+        colorbar(&mut svg, layout.frame.bottom() + 34.0, (lo, hi));
+    }
+    Some(svg.finish())
+}
 
-    // The axes: a vertical line, ticks to its left, the key above.
-    let draw_axis = |svg: &mut Svg, i: usize, title: &str, ticks: Vec<(f64, String)>| {
-        let x = axis_x(i);
+/// The parallel coordinates' geometry: the frame, one axis per swept key and the AUROC axis.
+struct Parallel {
+    frame: Frame,
+    /// The swept keys' axes, in key order.
+    axes: Vec<Axis>,
+    /// The last axis: AUROC, over `y_dom`.
+    auroc_axis: Scale,
+    y_dom: (f64, f64),
+}
+
+impl Parallel {
+    fn new(keys: &[&str], points: &[VariantPoint<'_>], scored: Option<(f64, f64)>) -> Self {
+        let (a_lo, a_hi) = scored.unwrap_or((0.5, 1.0));
+        let y_dom = auroc_domain(a_lo, a_hi);
+        let frame = frame_at(56.0, 300.0);
+        let range = (frame.bottom(), frame.top);
+        let axes: Vec<Axis> = keys
+            .iter()
+            .enumerate()
+            .map(|(i, _)| {
+                let values: Vec<&serde_json::Value> = points
+                    .iter()
+                    .filter_map(|p| p.values.get(i).copied().flatten())
+                    .collect();
+                Axis::new(values.into_iter(), range)
+            })
+            .collect();
+        Self {
+            frame,
+            axes,
+            auroc_axis: Scale::new(y_dom, range),
+            y_dom,
+        }
+    }
+
+    /// The x of axis `i` (the keys' axes, then AUROC), evenly spaced.
+    fn axis_x(&self, i: usize) -> f64 {
+        let n_axes = self.axes.len() + 1;
+        let inner = self.frame.width - 120.0;
+        self.frame.left + 40.0 + inner * i as f64 / (n_axes - 1).max(1) as f64
+    }
+
+    /// Every axis: the keys' in key order, then AUROC.
+    fn draw_axes(&self, svg: &mut Svg, keys: &[&str]) {
+        for (i, (key, axis)) in keys.iter().zip(&self.axes).enumerate() {
+            self.draw_axis(svg, i, key, axis.ticks());
+        }
+        let (yt, yd) = ticks(self.y_dom.0, self.y_dom.1, 6);
+        let auroc_ticks = yt
+            .iter()
+            .filter(|v| self.auroc_axis.contains(**v))
+            .map(|&v| (self.auroc_axis.map(v), fixed_label(v, yd)))
+            .collect();
+        self.draw_axis(svg, keys.len(), "AUROC at k", auroc_ticks);
+    }
+
+    /// One axis: a vertical line, ticks to its left, the key above.
+    fn draw_axis(&self, svg: &mut Svg, i: usize, title: &str, ticks: Vec<(f64, String)>) {
+        let frame = &self.frame;
+        let x = self.axis_x(i);
         svg.raw(&format!(
             "<g data-axis=\"p{i}\" data-key=\"{}\">",
             esc(title)
@@ -262,42 +306,73 @@ pub(crate) fn parallel(model: &str, keys: &[&str], points: &[VariantPoint<'_>]) 
         }
         svg.text(x, frame.top - 14.0, "middle", " font-weight=\"600\"", title);
         svg.raw("</g>");
-    };
-    for (i, (key, axis)) in keys.iter().zip(&axes).enumerate() {
-        draw_axis(&mut svg, i, key, axis.ticks());
     }
-    let (yt, yd) = ticks(y_dom.0, y_dom.1, 6);
-    let auroc_ticks = yt
-        .iter()
-        .filter(|v| auroc_axis.contains(**v))
-        .map(|&v| (auroc_axis.map(v), fixed_label(v, yd)))
-        .collect();
-    draw_axis(&mut svg, keys.len(), "AUROC at k", auroc_ticks);
 
-    // Unscored variants first, so that the coloured lines lie on top.
-    let mut order: Vec<&VariantPoint<'_>> = points.iter().collect();
-    order.sort_by(|a, b| {
-        let key = |p: &VariantPoint<'_>| {
-            if p.auroc.is_finite() {
-                p.auroc
+    /// One polyline per variant, unscored variants first so that the coloured lines lie on top.
+    fn draw_variants(
+        &self,
+        svg: &mut Svg,
+        points: &[VariantPoint<'_>],
+        scored: Option<(f64, f64)>,
+    ) {
+        let (a_lo, a_hi) = scored.unwrap_or((0.5, 1.0));
+        let mut order: Vec<&VariantPoint<'_>> = points.iter().collect();
+        order.sort_by(|a, b| {
+            let key = |p: &VariantPoint<'_>| {
+                if p.auroc.is_finite() {
+                    p.auroc
+                } else {
+                    f64::NEG_INFINITY
+                }
+            };
+            key(a).total_cmp(&key(b))
+        });
+        let span = (a_hi - a_lo).max(1e-12);
+        for p in order {
+            let (mut d, pen) = self.path_through_keys(p);
+            let (color, kind, dash) = if p.auroc.is_finite() {
+                let _ = write!(
+                    d,
+                    "{}{},{}",
+                    if pen { "L" } else { "M" },
+                    coord(self.axis_x(self.axes.len())),
+                    coord(self.auroc_axis.map(p.auroc))
+                );
+                let t = if scored.is_some_and(|(lo, hi)| hi > lo) {
+                    (p.auroc - a_lo) / span
+                } else {
+                    1.0
+                };
+                (ramp(t), "variant", "")
             } else {
-                f64::NEG_INFINITY
-            }
-        };
-        key(a).total_cmp(&key(b))
-    });
-    let span = (a_hi - a_lo).max(1e-12);
-    for p in order {
+                (
+                    "#999".to_owned(),
+                    "variant-unscored",
+                    " stroke-dasharray=\"6 4\"",
+                )
+            };
+            svg.raw(&format!(
+                "<path data-series=\"{}\" data-kind=\"{kind}\" data-auroc=\"{}\" d=\"{d}\" fill=\"none\" \
+                 stroke=\"{color}\" stroke-width=\"2.2\" stroke-opacity=\"0.9\" stroke-linejoin=\"round\"{dash}/>",
+                esc(p.label),
+                if p.auroc.is_finite() { p.auroc.to_string() } else { String::new() },
+            ));
+        }
+    }
+
+    /// A variant's path through the keys' axes, broken where it has no value, and whether the
+    /// pen is down at its end.
+    fn path_through_keys(&self, p: &VariantPoint<'_>) -> (String, bool) {
         let mut d = String::new();
         let mut pen = false;
-        for (i, axis) in axes.iter().enumerate() {
+        for (i, axis) in self.axes.iter().enumerate() {
             match p.values.get(i).copied().flatten().and_then(|v| axis.map(v)) {
                 Some(y) => {
                     let _ = write!(
                         d,
                         "{}{},{}",
                         if pen { "L" } else { "M" },
-                        coord(axis_x(i)),
+                        coord(self.axis_x(i)),
                         coord(y)
                     );
                     pen = true;
@@ -305,67 +380,35 @@ pub(crate) fn parallel(model: &str, keys: &[&str], points: &[VariantPoint<'_>]) 
                 None => pen = false,
             }
         }
-        let (color, kind, dash) = if p.auroc.is_finite() {
-            let _ = write!(
-                d,
-                "{}{},{}",
-                if pen { "L" } else { "M" },
-                coord(axis_x(keys.len())),
-                coord(auroc_axis.map(p.auroc))
-            );
-            let t = if scored.is_some_and(|(lo, hi)| hi > lo) {
-                (p.auroc - a_lo) / span
-            } else {
-                1.0
-            };
-            (ramp(t), "variant", "")
-        } else {
-            (
-                "#999".to_owned(),
-                "variant-unscored",
-                " stroke-dasharray=\"6 4\"",
-            )
-        };
-        svg.raw(&format!(
-            "<path data-series=\"{}\" data-kind=\"{kind}\" data-auroc=\"{}\" d=\"{d}\" fill=\"none\" \
-             stroke=\"{color}\" stroke-width=\"2.2\" stroke-opacity=\"0.9\" stroke-linejoin=\"round\"{dash}/>",
-            esc(p.label),
-            if p.auroc.is_finite() { p.auroc.to_string() } else { String::new() },
-        ));
+        (d, pen)
     }
+}
 
-    // The colour bar: the ramp from the lowest to the highest AUROC.
-    if let Some((lo, hi)) = scored {
-        let (x0, y0, w, h) = (
-            LEFT + plot_width() - 260.0,
-            frame.bottom() + 34.0,
-            200.0,
-            12.0,
+/// The colour bar at `y0`: the ramp from the lowest to the highest AUROC.
+fn colorbar(svg: &mut Svg, y0: f64, (lo, hi): (f64, f64)) {
+    let (x0, w, h) = (LEFT + plot_width() - 260.0, 200.0, 12.0);
+    svg.raw("<g data-role=\"colorbar\">");
+    let steps = 20;
+    for s in 0..steps {
+        let t = s as f64 / (steps - 1) as f64;
+        svg.rect(
+            x0 + w * s as f64 / steps as f64,
+            y0,
+            w / steps as f64 + 0.5,
+            h,
+            &format!(" fill=\"{}\" stroke=\"none\"", ramp(t)),
         );
-        svg.raw("<g data-role=\"colorbar\">");
-        let steps = 20;
-        for s in 0..steps {
-            let t = s as f64 / (steps - 1) as f64;
-            svg.rect(
-                x0 + w * s as f64 / steps as f64,
-                y0,
-                w / steps as f64 + 0.5,
-                h,
-                &format!(" fill=\"{}\" stroke=\"none\"", ramp(t)),
-            );
-        }
-        svg.text(x0 - 6.0, y0 + 10.5, "end", "", &fixed(lo, 3));
-        svg.text(x0 + w + 6.0, y0 + 10.5, "start", "", &fixed(hi, 3));
-        svg.text(
-            x0 + w / 2.0,
-            y0 + h + 16.0,
-            "middle",
-            " fill=\"#555\"",
-            "colour: mean AUROC at k",
-        );
-        svg.raw("</g>");
     }
-    Some(svg.finish())
+    svg.text(x0 - 6.0, y0 + 10.5, "end", "", &fixed(lo, 3));
+    svg.text(x0 + w + 6.0, y0 + 10.5, "start", "", &fixed(hi, 3));
+    svg.text(
+        x0 + w / 2.0,
+        y0 + h + 16.0,
+        "middle",
+        " fill=\"#555\"",
+        "colour: mean AUROC at k",
+    );
+    svg.raw("</g>");
 }
 
 #[cfg(test)]
