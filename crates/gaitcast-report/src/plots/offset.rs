@@ -8,8 +8,8 @@ use crate::error::{ReportError, Result};
 use crate::format::{coord, esc, fixed, fixed_label, int_label};
 use crate::input::{CurveKind, CurvePoint};
 use crate::svg::{
-    DASHED, DOTTED, LegendItem, Svg, Swatch, extent, labelled, labelled_int, legend_height,
-    polyline, ticks,
+    DASHED, DOTTED, Frame, LegendItem, Scale, Svg, Swatch, Tick, extent, labelled, labelled_int,
+    legend_height, polyline, ticks,
 };
 
 /// The model curves and repeat baselines of one model, points sorted by offset.
@@ -63,7 +63,7 @@ pub(crate) fn auroc_offset(
             format!("must be positive to convert offsets to seconds, got {rate_hz}"),
         ));
     }
-    let Some((x_lo, x_hi)) = extent(
+    let Some(x_dom) = extent(
         curves
             .iter()
             .flat_map(|c| c.points.iter().map(|p| f64::from(p.offset)))
@@ -71,7 +71,35 @@ pub(crate) fn auroc_offset(
     ) else {
         return Ok(None);
     };
-    let y_values = curves.iter().flat_map(|c| {
+    let (y_lo, y_hi) = y_extent(&curves).unwrap_or((0.5, 1.0));
+    let y_dom = auroc_domain(y_lo, y_hi);
+
+    let legend = legend(&curves, colors);
+    let legend_h = legend_height(&legend, plot_width());
+    let frame = frame_at(14.0 + legend_h + 50.0, 330.0);
+    let height = frame.bottom() + 56.0;
+    let mut svg = Svg::new("auroc-offset", height, "AUROC against target-window offset");
+    svg.legend(&legend, LEFT, 10.0, plot_width());
+
+    let plot = Plot {
+        frame,
+        xs: frame.x_scale(x_dom),
+        ys: frame.y_scale(y_dom),
+    };
+    plot.axes(&mut svg, x_dom, y_dom, rate_hz);
+    plot.k_mark(&mut svg);
+    plot.bands(&mut svg, &curves, colors);
+    plot.curves(&mut svg, &curves, colors);
+    if let Some(delta) = delta {
+        plot.delta_mark(&mut svg, delta, rate_hz);
+    }
+    svg.frame(&frame);
+    Ok(Some(svg.finish()))
+}
+
+/// The extent of the AUROC values, with the model curves' 95 % bands.
+fn y_extent(curves: &[Curve<'_>]) -> Option<(f64, f64)> {
+    extent(curves.iter().flat_map(|c| {
         c.points.iter().flat_map(|p| {
             let band = c.kind == CurveKind::Model;
             [
@@ -82,11 +110,12 @@ pub(crate) fn auroc_offset(
             .into_iter()
             .flatten()
         })
-    });
-    let (y_lo, y_hi) = extent(y_values).unwrap_or((0.5, 1.0));
-    let y_dom = auroc_domain(y_lo, y_hi);
+    }))
+}
 
-    let legend: Vec<LegendItem> = curves
+/// One legend entry per curve: a model solid, its repeat baseline dashed.
+fn legend(curves: &[Curve<'_>], colors: &Colors<'_>) -> Vec<LegendItem> {
+    curves
         .iter()
         .map(|c| LegendItem {
             label: match c.kind {
@@ -100,123 +129,144 @@ pub(crate) fn auroc_offset(
                 marker: false,
             },
         })
-        .collect();
-    let legend_h = legend_height(&legend, plot_width());
-    let frame = frame_at(14.0 + legend_h + 50.0, 330.0);
-    let height = frame.bottom() + 56.0;
-    let mut svg = Svg::new("auroc-offset", height, "AUROC against target-window offset");
-    svg.legend(&legend, LEFT, 10.0, plot_width());
+        .collect()
+}
 
-    let x_dom = (x_lo, x_hi);
-    let xs = frame.x_scale(x_dom);
-    let ys = frame.y_scale(y_dom);
-    let (xt, _) = ticks(x_lo, x_hi, 10);
-    let x_ticks = labelled_int(&xt);
-    let (yt, yd) = ticks(y_dom.0, y_dom.1, 8);
-    svg.x_axis(
-        &frame,
-        &xs,
-        &x_ticks,
-        "offset from k (samples)",
-        false,
-        true,
-    );
-    svg.y_axis(&frame, &ys, &labelled(&yt, yd), "AUROC (mean over users)");
-    // Seconds on the top axis: ticks at nice seconds, placed at seconds × rate.
-    let (st, sd) = ticks(x_lo / rate_hz, x_hi / rate_hz, 8);
-    let s_ticks: Vec<_> = st
-        .iter()
-        .map(|&s| crate::svg::Tick {
-            value: s * rate_hz,
-            label: fixed_label(s, sd),
-        })
-        .collect();
-    svg.x_axis(
-        &frame,
-        &xs,
-        &s_ticks,
-        &format!("offset from k (s, at {} Hz)", trim_rate(rate_hz)),
-        true,
-        false,
-    );
+/// The plot area and its scales: offsets in samples across, AUROC up.
+struct Plot {
+    frame: Frame,
+    xs: Scale,
+    ys: Scale,
+}
 
-    // The current time k.
-    if xs.contains(0.0) {
-        let x = xs.map(0.0);
+impl Plot {
+    /// Samples on the bottom axis, seconds on the top one, AUROC on the left.
+    fn axes(&self, svg: &mut Svg, (x_lo, x_hi): (f64, f64), y_dom: (f64, f64), rate_hz: f64) {
+        let (xt, _) = ticks(x_lo, x_hi, 10);
+        let x_ticks = labelled_int(&xt);
+        let (yt, yd) = ticks(y_dom.0, y_dom.1, 8);
+        svg.x_axis(
+            &self.frame,
+            &self.xs,
+            &x_ticks,
+            "offset from k (samples)",
+            false,
+            true,
+        );
+        svg.y_axis(
+            &self.frame,
+            &self.ys,
+            &labelled(&yt, yd),
+            "AUROC (mean over users)",
+        );
+        // Seconds on the top axis: ticks at nice seconds, placed at seconds × rate.
+        let (st, sd) = ticks(x_lo / rate_hz, x_hi / rate_hz, 8);
+        let s_ticks: Vec<_> = st
+            .iter()
+            .map(|&s| Tick {
+                value: s * rate_hz,
+                label: fixed_label(s, sd),
+            })
+            .collect();
+        svg.x_axis(
+            &self.frame,
+            &self.xs,
+            &s_ticks,
+            &format!("offset from k (s, at {} Hz)", trim_rate(rate_hz)),
+            true,
+            false,
+        );
+    }
+
+    /// The current time k, where it is inside the offsets.
+    fn k_mark(&self, svg: &mut Svg) {
+        if !self.xs.contains(0.0) {
+            return;
+        }
+        let x = self.xs.map(0.0);
         svg.line(
-            (x, frame.top),
-            (x, frame.bottom()),
+            (x, self.frame.top),
+            (x, self.frame.bottom()),
             " data-role=\"k\" stroke=\"#999\" stroke-width=\"1\"",
         );
         svg.text(
             x + 4.0,
-            frame.bottom() - 8.0,
+            self.frame.bottom() - 8.0,
             "start",
             " fill=\"#777\" font-style=\"italic\"",
             "k",
         );
     }
 
-    // 95 % bands under the model curves.
-    for c in curves.iter().filter(|c| c.kind == CurveKind::Model) {
-        let band: Vec<_> = c
-            .points
-            .iter()
-            .filter_map(|p| match (p.ci_low, p.ci_high) {
-                (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => {
-                    Some((xs.map(f64::from(p.offset)), ys.map(lo), ys.map(hi)))
+    /// 95 % bands under the model curves (where at least two offsets have one).
+    fn bands(&self, svg: &mut Svg, curves: &[Curve<'_>], colors: &Colors<'_>) {
+        let (xs, ys) = (&self.xs, &self.ys);
+        for c in curves.iter().filter(|c| c.kind == CurveKind::Model) {
+            let band: Vec<_> = c
+                .points
+                .iter()
+                .filter_map(|p| match (p.ci_low, p.ci_high) {
+                    (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => {
+                        Some((xs.map(f64::from(p.offset)), ys.map(lo), ys.map(hi)))
+                    }
+                    _ => None,
+                })
+                .collect();
+            if band.len() >= 2 {
+                let upper = band.iter().map(|&(x, _, hi)| Some((x, hi)));
+                let mut d = polyline(upper);
+                for &(x, lo, _) in band.iter().rev() {
+                    let _ = write!(d, "L{},{}", coord(x), coord(lo));
                 }
-                _ => None,
-            })
-            .collect();
-        if band.len() >= 2 {
-            let upper = band.iter().map(|&(x, _, hi)| Some((x, hi)));
-            let mut d = polyline(upper);
-            for &(x, lo, _) in band.iter().rev() {
-                let _ = write!(d, "L{},{}", coord(x), coord(lo));
+                d.push('Z');
+                svg.raw(&format!(
+                    "<path data-role=\"ci-band\" data-series=\"{}\" d=\"{d}\" fill=\"{}\" \
+                     fill-opacity=\"0.13\" stroke=\"none\"/>",
+                    esc(c.model),
+                    colors.of(c.model)
+                ));
             }
-            d.push('Z');
-            svg.raw(&format!(
-                "<path data-role=\"ci-band\" data-series=\"{}\" d=\"{d}\" fill=\"{}\" \
-                 fill-opacity=\"0.13\" stroke=\"none\"/>",
-                esc(c.model),
-                colors.of(c.model)
-            ));
         }
     }
 
-    for c in &curves {
-        let d = polyline(
-            c.points
-                .iter()
-                .map(|p| Some((xs.map(f64::from(p.offset)), ys.map(p.auroc)))),
-        );
-        let dash = match c.kind {
-            CurveKind::Model => String::new(),
-            CurveKind::Repeat => format!(" stroke-dasharray=\"{DASHED}\""),
-        };
-        svg.raw(&format!(
-            "<path data-series=\"{}\" data-kind=\"{}\" d=\"{d}\" fill=\"none\" stroke=\"{}\" \
-             stroke-width=\"2.2\" stroke-linejoin=\"round\"{dash}/>",
-            esc(c.model),
-            c.kind.as_str(),
-            colors.of(c.model)
-        ));
-        if c.points.len() == 1 {
-            let p = c.points[0];
+    /// Every curve as a line (a repeat baseline dashed); a curve of one offset also as a dot.
+    fn curves(&self, svg: &mut Svg, curves: &[Curve<'_>], colors: &Colors<'_>) {
+        let (xs, ys) = (&self.xs, &self.ys);
+        for c in curves {
+            let d = polyline(
+                c.points
+                    .iter()
+                    .map(|p| Some((xs.map(f64::from(p.offset)), ys.map(p.auroc)))),
+            );
+            let dash = match c.kind {
+                CurveKind::Model => String::new(),
+                CurveKind::Repeat => format!(" stroke-dasharray=\"{DASHED}\""),
+            };
             svg.raw(&format!(
-                "<circle data-series=\"{}\" data-kind=\"{}-point\" cx=\"{}\" cy=\"{}\" r=\"3.5\" fill=\"{}\"/>",
+                "<path data-series=\"{}\" data-kind=\"{}\" d=\"{d}\" fill=\"none\" stroke=\"{}\" \
+                 stroke-width=\"2.2\" stroke-linejoin=\"round\"{dash}/>",
                 esc(c.model),
                 c.kind.as_str(),
-                coord(xs.map(f64::from(p.offset))),
-                coord(ys.map(p.auroc)),
                 colors.of(c.model)
             ));
+            if c.points.len() == 1 {
+                let p = c.points[0];
+                svg.raw(&format!(
+                    "<circle data-series=\"{}\" data-kind=\"{}-point\" cx=\"{}\" cy=\"{}\" r=\"3.5\" fill=\"{}\"/>",
+                    esc(c.model),
+                    c.kind.as_str(),
+                    coord(xs.map(f64::from(p.offset))),
+                    coord(ys.map(p.auroc)),
+                    colors.of(c.model)
+                ));
+            }
         }
     }
 
-    if let Some(delta) = delta {
-        let x = xs.map(f64::from(delta));
+    /// δ, dotted, labelled in samples and seconds on the side with room.
+    fn delta_mark(&self, svg: &mut Svg, delta: i32, rate_hz: f64) {
+        let frame = &self.frame;
+        let x = self.xs.map(f64::from(delta));
         svg.line(
             (x, frame.top),
             (x, frame.bottom()),
@@ -239,8 +289,6 @@ pub(crate) fn auroc_offset(
             &label,
         );
     }
-    svg.frame(&frame);
-    Ok(Some(svg.finish()))
 }
 
 fn trim_rate(rate_hz: f64) -> String {
