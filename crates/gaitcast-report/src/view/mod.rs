@@ -234,14 +234,6 @@ fn or_unknown(s: &str) -> String {
 pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
     let models = model_order(data);
     let (fit_warnings, class_notes, external) = quality(data, &models);
-    let classes: Vec<String> = if data.classes.is_empty() {
-        crate::input::DEFAULT_CLASSES
-            .iter()
-            .map(|c| (*c).to_owned())
-            .collect()
-    } else {
-        data.classes.clone()
-    };
     let colors = Colors { models: &models };
     let (user_table, declared, exploratory, seed_spread) = user_table(data, &models)?;
     let friedman = users::friedman_row(data, &models)?;
@@ -252,38 +244,142 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
     } else {
         Vec::new()
     };
-    let (timeline_svg, timeline) = match &data.timeline {
-        Some(tl) => match plots::timeline(tl, &classes)? {
-            Some(svg) => {
-                let span = tl.t.last().copied().unwrap_or(0.0) - tl.t[0];
-                let dt = if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
-                    1.0 / data.rate_hz
-                } else if tl.t.len() > 1 {
-                    span / (tl.t.len() - 1) as f64
-                } else {
-                    0.0
-                };
-                (
-                    Some(svg),
-                    Some(TimelineInfo {
-                        model: tl.model.clone(),
-                        user: opt(&tl.user),
-                        sequence: opt(&tl.sequence),
-                        k: tl.k,
-                        t_k: fixed(tl.t[tl.k], 2),
-                        input_window: tl.input_window,
-                        input_window_s: fixed(dt * tl.input_window as f64, 2),
-                        span_s: fixed(span, 1),
-                    }),
-                )
-            }
-            None => (None, None),
-        },
-        None => (None, None),
+    let (timeline_svg, timeline) = timeline_section(data)?;
+    let (days_svg, day_rows) = days_section(data);
+    let train_svg = plots::train_curves(&data.train_curves, &colors);
+    let suit = suit(data, &models)?;
+    let suit_svg = if suit.is_some() {
+        plots::suit(&data.suit, &colors)
+    } else {
+        None
     };
+    let runs = run_rows(data);
+    let mut view = ExperimentView {
+        name: data.name.clone(),
+        description: data.description.clone().unwrap_or_default(),
+        synthetic: data.synthetic,
+        meta: meta(data, &runs, models),
+        sections: Vec::new(),
+        user_table,
+        declared,
+        exploratory,
+        friedman,
+        comparisons_note: data.comparisons_note.clone().unwrap_or_default(),
+        seed_spread,
+        confusion,
+        offset_svg,
+        offset_rows,
+        timeline_svg,
+        timeline,
+        days_svg,
+        day_rows,
+        days_view: days::days_view(data),
+        selection: selection::selection_views(data),
+        train_svg,
+        n_train_runs: n_train_runs(data),
+        suit,
+        suit_svg,
+        failed_runs: runs.iter().filter(|r| r.failed).cloned().collect(),
+        runs,
+        spec_yaml: data.spec_yaml.clone(),
+        fit_warnings,
+        class_notes,
+        external,
+        external_dataset: data.external_dataset.clone().unwrap_or_default(),
+    };
+    view.sections = sections(data, &view);
+    Ok(view)
+}
+
+/// The page's sections in page order, each only where it has something to show.
+fn sections(data: &ExperimentData, view: &ExperimentView) -> Vec<Section> {
+    let mut sections = Vec::new();
+    let mut section = |present: bool, id, title| {
+        if present {
+            sections.push(Section { id, title });
+        }
+    };
+    section(!data.selection.is_empty(), "selection", "Recipe selection");
+    section(
+        view.user_table.is_some() || !view.declared.is_empty(),
+        "users",
+        "AUROC per user",
+    );
+    section(
+        !view.confusion.is_empty(),
+        "confusion",
+        "Confusion matrices",
+    );
+    section(
+        view.offset_svg.is_some(),
+        "offsets",
+        "AUROC over the target window",
+    );
+    section(
+        view.timeline_svg.is_some(),
+        "timeline",
+        "Inference over one sequence",
+    );
+    section(view.suit.is_some(), "suit", "Suit pipeline");
+    section(view.days_svg.is_some(), "days", "Self-labelling days");
+    section(view.train_svg.is_some(), "training", "Training curves");
+    section(!view.runs.is_empty(), "runs", "Runs");
+    section(true, "reproduce", "Reproduce");
+    sections
+}
+
+/// The classes' names, the data's or the paper's.
+fn class_names(data: &ExperimentData) -> Vec<String> {
+    if data.classes.is_empty() {
+        crate::input::DEFAULT_CLASSES
+            .iter()
+            .map(|c| (*c).to_owned())
+            .collect()
+    } else {
+        data.classes.clone()
+    }
+}
+
+/// The inference over one sequence: its plot and what the section says about it (k, the input
+/// window in samples and seconds, the span).
+fn timeline_section(data: &ExperimentData) -> Result<(Option<String>, Option<TimelineInfo>)> {
+    let Some(tl) = &data.timeline else {
+        return Ok((None, None));
+    };
+    let Some(svg) = plots::timeline(tl, &class_names(data))? else {
+        return Ok((None, None));
+    };
+    let span = tl.t.last().copied().unwrap_or(0.0) - tl.t[0];
+    let dt = if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
+        1.0 / data.rate_hz
+    } else if tl.t.len() > 1 {
+        span / (tl.t.len() - 1) as f64
+    } else {
+        0.0
+    };
+    Ok((
+        Some(svg),
+        Some(TimelineInfo {
+            model: tl.model.clone(),
+            user: opt(&tl.user),
+            sequence: opt(&tl.sequence),
+            k: tl.k,
+            t_k: fixed(tl.t[tl.k], 2),
+            input_window: tl.input_window,
+            input_window_s: fixed(dt * tl.input_window as f64, 2),
+            span_s: fixed(span, 1),
+        }),
+    ))
+}
+
+/// The self-labelling days: the plot and its table, one row per arm and day (no table without
+/// a plot).
+fn days_section(data: &ExperimentData) -> (Option<String>, Vec<DayRow>) {
     let day_points = day_points(&data.days);
-    let days_svg = plots::days(&day_points);
-    let mut day_rows: Vec<DayRow> = day_points
+    let Some(days_svg) = plots::days(&day_points) else {
+        return (None, Vec::new());
+    };
+    let day_rows = day_points
         .iter()
         .map(|d| DayRow {
             arm: d.series.clone(),
@@ -307,28 +403,24 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
                 .count(),
         })
         .collect();
-    if days_svg.is_none() {
-        day_rows.clear();
-    }
-    let train_svg = plots::train_curves(&data.train_curves, &colors);
-    let suit = suit(data, &models)?;
-    let suit_svg = if suit.is_some() {
-        plots::suit(&data.suit, &colors)
-    } else {
-        None
-    };
-    let n_train_runs = {
-        let mut ids: Vec<&str> = data
-            .train_curves
-            .iter()
-            .map(|p| p.run_id.as_str())
-            .collect();
-        ids.sort_unstable();
-        ids.dedup();
-        ids.len()
-    };
-    let runs: Vec<RunRow> = data
-        .runs
+    (Some(days_svg), day_rows)
+}
+
+/// The distinct runs behind the training curves.
+fn n_train_runs(data: &ExperimentData) -> usize {
+    let mut ids: Vec<&str> = data
+        .train_curves
+        .iter()
+        .map(|p| p.run_id.as_str())
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    ids.len()
+}
+
+/// The runs table: one row per run, failed when its status is not `done`.
+fn run_rows(data: &ExperimentData) -> Vec<RunRow> {
+    data.runs
         .iter()
         .map(|r| RunRow {
             run_id: r.run_id.clone(),
@@ -344,7 +436,11 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
             error: opt(&r.error),
             wall: r.wall_s.map_or_else(String::new, duration),
         })
-        .collect();
+        .collect()
+}
+
+/// The page's header facts: code, data, rate and δ, runs and their wall time, the models.
+fn meta(data: &ExperimentData, runs: &[RunRow], models: Vec<String>) -> Meta {
     let n_failed = runs.iter().filter(|r| r.failed).count();
     let total_wall: f64 = data
         .runs
@@ -352,97 +448,35 @@ pub(crate) fn experiment(data: &ExperimentData) -> Result<ExperimentView> {
         .filter_map(|r| r.wall_s)
         .filter(|w| w.is_finite())
         .sum();
-
-    let mut sections = Vec::new();
-    let mut section = |present: bool, id, title| {
-        if present {
-            sections.push(Section { id, title });
-        }
-    };
-    section(!data.selection.is_empty(), "selection", "Recipe selection");
-    section(
-        user_table.is_some() || !declared.is_empty(),
-        "users",
-        "AUROC per user",
-    );
-    section(!confusion.is_empty(), "confusion", "Confusion matrices");
-    section(
-        offset_svg.is_some(),
-        "offsets",
-        "AUROC over the target window",
-    );
-    section(
-        timeline_svg.is_some(),
-        "timeline",
-        "Inference over one sequence",
-    );
-    section(suit.is_some(), "suit", "Suit pipeline");
-    section(days_svg.is_some(), "days", "Self-labelling days");
-    section(train_svg.is_some(), "training", "Training curves");
-    section(!runs.is_empty(), "runs", "Runs");
-    section(true, "reproduce", "Reproduce");
-
-    Ok(ExperimentView {
-        name: data.name.clone(),
-        description: data.description.clone().unwrap_or_default(),
-        synthetic: data.synthetic,
-        meta: Meta {
-            code_version: or_unknown(&data.code_version),
-            dataset: or_unknown(&data.dataset),
-            dataset_fingerprint: or_unknown(&data.dataset_fingerprint),
-            rate_hz: if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
-                format!("{} Hz", fixed(data.rate_hz, 1).trim_end_matches(".0"))
-            } else {
-                String::new()
-            },
-            delta: data.delta.map_or_else(String::new, |d| {
-                if data.rate_hz > 0.0 {
-                    format!(
-                        "{} samples ({} s)",
-                        int_label(i64::from(d)),
-                        crate::format::fixed_label(f64::from(d) / data.rate_hz, 2)
-                    )
-                } else {
-                    format!("{} samples", int_label(i64::from(d)))
-                }
-            }),
-            n_runs: runs.len(),
-            n_done: runs.len() - n_failed,
-            n_failed,
-            total_wall: if total_wall > 0.0 {
-                duration(total_wall)
-            } else {
-                String::new()
-            },
-            generated_at: opt(&data.generated_at),
-            models,
+    Meta {
+        code_version: or_unknown(&data.code_version),
+        dataset: or_unknown(&data.dataset),
+        dataset_fingerprint: or_unknown(&data.dataset_fingerprint),
+        rate_hz: if data.rate_hz.is_finite() && data.rate_hz > 0.0 {
+            format!("{} Hz", fixed(data.rate_hz, 1).trim_end_matches(".0"))
+        } else {
+            String::new()
         },
-        sections,
-        user_table,
-        declared,
-        exploratory,
-        friedman,
-        comparisons_note: data.comparisons_note.clone().unwrap_or_default(),
-        seed_spread,
-        confusion,
-        offset_svg,
-        offset_rows,
-        timeline_svg,
-        timeline,
-        days_svg,
-        day_rows,
-        days_view: days::days_view(data),
-        selection: selection::selection_views(data),
-        train_svg,
-        n_train_runs,
-        suit,
-        suit_svg,
-        failed_runs: runs.iter().filter(|r| r.failed).cloned().collect(),
-        runs,
-        spec_yaml: data.spec_yaml.clone(),
-        fit_warnings,
-        class_notes,
-        external,
-        external_dataset: data.external_dataset.clone().unwrap_or_default(),
-    })
+        delta: data.delta.map_or_else(String::new, |d| {
+            if data.rate_hz > 0.0 {
+                format!(
+                    "{} samples ({} s)",
+                    int_label(i64::from(d)),
+                    crate::format::fixed_label(f64::from(d) / data.rate_hz, 2)
+                )
+            } else {
+                format!("{} samples", int_label(i64::from(d)))
+            }
+        }),
+        n_runs: runs.len(),
+        n_done: runs.len() - n_failed,
+        n_failed,
+        total_wall: if total_wall > 0.0 {
+            duration(total_wall)
+        } else {
+            String::new()
+        },
+        generated_at: opt(&data.generated_at),
+        models,
+    }
 }
