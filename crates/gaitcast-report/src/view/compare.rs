@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use gaitcast_eval::{WilcoxonOptions, holm, mean_ci, paired_by_user, wilcoxon};
 use serde::Serialize;
 
-use super::stats::{auroc_per_seed, seed_means};
+use super::stats::{PerSeed, auroc_per_seed, seed_means};
 use super::{LEVEL, alternative_name, method_name, push_unique, statistic_text};
 use crate::compare::{CompareData, SweepData, SweepVariant};
 use crate::error::{ReportError, Result};
@@ -109,8 +109,59 @@ pub(crate) struct CompareView {
     params: Vec<ParamView>,
 }
 
+/// Each user's seed-averaged AUROC per (item, user).
+type Scores<'a> = BTreeMap<(&'a str, &'a str), f64>;
+
 /// Builds the comparison page's view model.
 pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
+    let labels = item_labels(data)?;
+    let per = auroc_per_seed(&data.user_auroc)?;
+    let scores = seed_means(&per);
+    let mut users: Vec<String> = Vec::new();
+    for s in &data.user_auroc {
+        push_unique(&mut users, &s.user);
+    }
+    users.sort();
+
+    let rows = user_rows(&labels, &users, &per, &scores);
+    let summary = summaries(&labels, &users, &scores);
+    let (alternative, sign) = alternative_name(data.alternative);
+    let tests = pair_tests(data, &labels, &users, &scores, sign)?;
+    let family = tests.len() > 1;
+
+    let colors = Colors { models: &labels };
+    let offset_svg = if data.offset_curves.is_empty() {
+        None
+    } else {
+        plots::auroc_offset(&data.offset_curves, data.rate_hz, None, &colors)?
+    };
+    let params = param_views(data, labels.len());
+    let distinct = |f: fn(&crate::compare::CompareItem) -> &String| {
+        let mut v: Vec<&String> = data.items.iter().map(f).collect();
+        v.sort();
+        v.dedup();
+        v.len() <= 1
+    };
+    Ok(CompareView {
+        title: data.title.clone(),
+        generated_at: data.generated_at.clone().unwrap_or_default(),
+        synthetic: data.items.iter().any(|i| i.synthetic),
+        same_data: distinct(|i| &i.dataset_fingerprint),
+        same_code: distinct(|i| &i.code_version),
+        items: item_rows(data),
+        labels,
+        rows,
+        summary,
+        tests,
+        alternative,
+        family,
+        offset_svg,
+        params,
+    })
+}
+
+/// The items' labels, in item order; refused when two items share one or a score names none.
+fn item_labels(data: &CompareData) -> Result<Vec<String>> {
     let labels: Vec<String> = data.items.iter().map(|i| i.label.clone()).collect();
     for (i, l) in labels.iter().enumerate() {
         if labels[..i].contains(l) {
@@ -129,16 +180,39 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
             ),
         ));
     }
-    let per = auroc_per_seed(&data.user_auroc)?;
-    let scores = seed_means(&per);
-    let mut users: Vec<String> = Vec::new();
-    for s in &data.user_auroc {
-        push_unique(&mut users, &s.user);
-    }
-    users.sort();
-    let score = |item: &str, user: &str| scores.get(&(item, user)).copied();
+    Ok(labels)
+}
 
-    let rows = users
+/// The items table: what each item is and what its runs read.
+fn item_rows(data: &CompareData) -> Vec<ItemRow> {
+    data.items
+        .iter()
+        .map(|i| ItemRow {
+            label: i.label.clone(),
+            reference: i.reference.clone(),
+            kind: i.kind.clone(),
+            experiment: i.experiment.clone(),
+            model: i.model.clone(),
+            n_runs: i.n_runs,
+            n_failed: i.n_failed,
+            dataset: i.dataset.clone(),
+            dataset_fingerprint: i.dataset_fingerprint.clone(),
+            code_version: i.code_version.clone(),
+            synthetic: i.synthetic,
+        })
+        .collect()
+}
+
+/// The per-user table: one row per user, one cell per item, the best of a row marked; `n/a`
+/// where an item scored the user without a finite value, a dash where it did not score them.
+fn user_rows(
+    labels: &[String],
+    users: &[String],
+    per: &PerSeed<'_>,
+    scores: &Scores<'_>,
+) -> Vec<UserRow> {
+    let score = |item: &str, user: &str| scores.get(&(item, user)).copied();
+    users
         .iter()
         .map(|u| {
             let best = labels
@@ -164,11 +238,18 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
                     .collect(),
             }
         })
-        .collect();
-    let summary = labels
+        .collect()
+}
+
+/// Each item's mean over users with its 95 % interval.
+fn summaries(labels: &[String], users: &[String], scores: &Scores<'_>) -> Vec<Summary> {
+    labels
         .iter()
         .map(|l| {
-            let values: Vec<f64> = users.iter().filter_map(|u| score(l, u)).collect();
+            let values: Vec<f64> = users
+                .iter()
+                .filter_map(|u| scores.get(&(l.as_str(), u.as_str())).copied())
+                .collect();
             let (mean, ci) = super::stats::proportion_mean_and_ci(&values, |v| fixed(v, 3));
             Summary {
                 item: l.clone(),
@@ -177,67 +258,28 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
                 n: values.len(),
             }
         })
-        .collect();
+        .collect()
+}
 
-    // Every pair in item order, `earlier − later`.
-    let (alternative, sign) = alternative_name(data.alternative);
+/// A paired test of every pair in item order, `earlier − later`; with more than one pair, Holm
+/// over the pairs.
+fn pair_tests(
+    data: &CompareData,
+    labels: &[String],
+    users: &[String],
+    scores: &Scores<'_>,
+    sign: &'static str,
+) -> Result<Vec<TestRow>> {
     let mut tests = Vec::new();
     let mut ps = Vec::new();
     for (i, a) in labels.iter().enumerate() {
         for b in &labels[i + 1..] {
-            let pairs = paired_by_user(&scores, &users, a, b);
-            let mut row = TestRow {
-                a: a.clone(),
-                b: b.clone(),
-                sign,
-                n_users: pairs.len(),
-                users: pairs.users.join(", "),
-                n: DASH.to_owned(),
-                mean_diff: pairs
-                    .mean_difference()
-                    .map_or_else(|| DASH.to_owned(), |d| fixed(d, 3)),
-                method: String::new(),
-                statistic: DASH.to_owned(),
-                statistic_raw: String::new(),
-                p: DASH.to_owned(),
-                p_raw: String::new(),
-                p_holm: String::new(),
-                p_holm_raw: String::new(),
-                note: String::new(),
-            };
-            let test = if pairs.is_empty() {
-                Err(format!("no user was scored by both {a} and {b}"))
-            } else {
-                wilcoxon(
-                    &pairs.x,
-                    &pairs.y,
-                    &WilcoxonOptions {
-                        alternative: data.alternative,
-                        ..Default::default()
-                    },
-                )
-                .map_err(|e| e.to_string())
-            };
-            ps.push(test.as_ref().ok().map(|t| t.p_value));
-            match test {
-                Ok(t) => {
-                    row.n = t.n.to_string();
-                    row.method = method_name(t.method).to_owned();
-                    row.statistic = statistic_text(data.alternative, t.statistic);
-                    row.statistic_raw = t.statistic.to_string();
-                    row.p = p_value(t.p_value);
-                    row.p_raw = t.p_value.to_string();
-                    if t.n_zeros > 0 {
-                        row.note = format!("{} tied user(s) dropped", t.n_zeros);
-                    }
-                }
-                Err(why) => row.note = why,
-            }
+            let (row, p) = pair_test(data, users, scores, sign, (a, b));
             tests.push(row);
+            ps.push(p);
         }
     }
-    let family = tests.len() > 1;
-    if family {
+    if tests.len() > 1 {
         // A test that could not be computed counts as p = 1, so that it never makes the others
         // look stronger.
         let all: Vec<f64> = ps.iter().map(|p| p.unwrap_or(1.0)).collect();
@@ -247,19 +289,76 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
             row.p_holm_raw = a.to_string();
         }
     }
+    Ok(tests)
+}
 
-    let colors = Colors { models: &labels };
-    let offset_svg = if data.offset_curves.is_empty() {
-        None
-    } else {
-        plots::auroc_offset(&data.offset_curves, data.rate_hz, None, &colors)?
+/// The Wilcoxon signed-rank test of `a` against `b` over the users both scored, and its p
+/// (`None` when it could not be computed; the row's note says why).
+fn pair_test(
+    data: &CompareData,
+    users: &[String],
+    scores: &Scores<'_>,
+    sign: &'static str,
+    (a, b): (&String, &String),
+) -> (TestRow, Option<f64>) {
+    let pairs = paired_by_user(scores, users, a, b);
+    let mut row = TestRow {
+        a: a.clone(),
+        b: b.clone(),
+        sign,
+        n_users: pairs.len(),
+        users: pairs.users.join(", "),
+        n: DASH.to_owned(),
+        mean_diff: pairs
+            .mean_difference()
+            .map_or_else(|| DASH.to_owned(), |d| fixed(d, 3)),
+        method: String::new(),
+        statistic: DASH.to_owned(),
+        statistic_raw: String::new(),
+        p: DASH.to_owned(),
+        p_raw: String::new(),
+        p_holm: String::new(),
+        p_holm_raw: String::new(),
+        note: String::new(),
     };
-    let params = data
-        .params
+    let test = if pairs.is_empty() {
+        Err(format!("no user was scored by both {a} and {b}"))
+    } else {
+        wilcoxon(
+            &pairs.x,
+            &pairs.y,
+            &WilcoxonOptions {
+                alternative: data.alternative,
+                ..Default::default()
+            },
+        )
+        .map_err(|e| e.to_string())
+    };
+    let p = test.as_ref().ok().map(|t| t.p_value);
+    match test {
+        Ok(t) => {
+            row.n = t.n.to_string();
+            row.method = method_name(t.method).to_owned();
+            row.statistic = statistic_text(data.alternative, t.statistic);
+            row.statistic_raw = t.statistic.to_string();
+            row.p = p_value(t.p_value);
+            row.p_raw = t.p_value.to_string();
+            if t.n_zeros > 0 {
+                row.note = format!("{} tied user(s) dropped", t.n_zeros);
+            }
+        }
+        Err(why) => row.note = why,
+    }
+    (row, p)
+}
+
+/// The configuration keys that differ, one value per item (a dash where an item lacks it).
+fn param_views(data: &CompareData, n_items: usize) -> Vec<ParamView> {
+    data.params
         .iter()
         .map(|p| ParamView {
             key: p.key.clone(),
-            values: (0..labels.len())
+            values: (0..n_items)
                 .map(|i| {
                     p.values
                         .get(i)
@@ -269,45 +368,7 @@ pub(crate) fn compare(data: &CompareData) -> Result<CompareView> {
                 })
                 .collect(),
         })
-        .collect();
-    let distinct = |f: fn(&crate::compare::CompareItem) -> &String| {
-        let mut v: Vec<&String> = data.items.iter().map(f).collect();
-        v.sort();
-        v.dedup();
-        v.len() <= 1
-    };
-    Ok(CompareView {
-        title: data.title.clone(),
-        generated_at: data.generated_at.clone().unwrap_or_default(),
-        synthetic: data.items.iter().any(|i| i.synthetic),
-        same_data: distinct(|i| &i.dataset_fingerprint),
-        same_code: distinct(|i| &i.code_version),
-        items: data
-            .items
-            .iter()
-            .map(|i| ItemRow {
-                label: i.label.clone(),
-                reference: i.reference.clone(),
-                kind: i.kind.clone(),
-                experiment: i.experiment.clone(),
-                model: i.model.clone(),
-                n_runs: i.n_runs,
-                n_failed: i.n_failed,
-                dataset: i.dataset.clone(),
-                dataset_fingerprint: i.dataset_fingerprint.clone(),
-                code_version: i.code_version.clone(),
-                synthetic: i.synthetic,
-            })
-            .collect(),
-        labels,
-        rows,
-        summary,
-        tests,
-        alternative,
-        family,
-        offset_svg,
-        params,
-    })
+        .collect()
 }
 
 #[derive(Serialize)]
