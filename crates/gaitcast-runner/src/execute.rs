@@ -94,6 +94,17 @@ fn train_kernel(k: gaitcast_spec::model::TrainKernel) -> TrainKernel {
     }
 }
 
+/// The spec's features per split as the forest names them.
+fn max_features(m: gaitcast_spec::MaxFeatures) -> gaitcast_models::forest::MaxFeatures {
+    use gaitcast_models::forest::MaxFeatures as F;
+    match m {
+        gaitcast_spec::MaxFeatures::Sqrt => F::Sqrt,
+        gaitcast_spec::MaxFeatures::Log2 => F::Log2,
+        gaitcast_spec::MaxFeatures::All => F::All,
+        gaitcast_spec::MaxFeatures::Count(k) => F::Count(k),
+    }
+}
+
 /// How to continue from a fitted network: at most `epochs` epochs at learning rate `lr`; with
 /// `keep_last`, exactly `epochs` epochs, keeping the last weights (no validation split).
 #[derive(Clone, Copy)]
@@ -265,7 +276,7 @@ fn fit_forest(
         .min_samples_split(f.min_samples_split)
         .max_depth(f.max_depth)
         .bootstrap(f.bootstrap)
-        .max_features(f.max_features)
+        .max_features(max_features(f.max_features))
         .seed(input.seed)
         .check()?;
     let model = ForestModel::fit(&input.train, input.features, f.window, &stats, &params)?;

@@ -9,9 +9,39 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-/// How many features a split considers: the spec's type (one definition, serialised as
-/// `"sqrt"`, `"log2"`, `"all"` or `{"count": n}` in `forest.json`).
-pub use gaitcast_spec::MaxFeatures;
+/// How many features a split considers (serialised as `"sqrt"`, `"log2"`, `"all"` or
+/// `{"count": n}` in `forest.json`). The forest's own parameter: the spec has its twin for the
+/// experiment YAML, and the runner converts one into the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaxFeatures {
+    /// `max(1, ⌊√n_features⌋)`, scikit-learn's default for classifiers.
+    Sqrt,
+    /// `max(1, ⌊log2 n_features⌋)`.
+    Log2,
+    /// Every feature (plain bagged CART).
+    All,
+    /// A fixed number, at most `n_features`.
+    Count(usize),
+}
+
+impl MaxFeatures {
+    /// The number of features for `n_features` columns, before the range check.
+    pub fn count(self, n_features: usize) -> usize {
+        match self {
+            MaxFeatures::Sqrt => ((n_features as f64).sqrt().floor() as usize).max(1),
+            MaxFeatures::Log2 => ((n_features as f64).log2().floor() as usize).max(1),
+            MaxFeatures::All => n_features,
+            MaxFeatures::Count(k) => k,
+        }
+    }
+
+    /// [`count`](Self::count) when it is in `1..=n_features`.
+    pub fn resolve(self, n_features: usize) -> Option<usize> {
+        let k = self.count(n_features);
+        (1..=n_features).contains(&k).then_some(k)
+    }
+}
 
 /// The number of features a split considers among `n_features` columns.
 pub(super) fn resolve_max_features(m: MaxFeatures, n_features: usize) -> Result<usize> {

@@ -478,3 +478,22 @@ fn thresholds_are_midpoints_rounded_down() {
     assert!(f64::from(t) <= mid && f64::from(t.next_up()) > mid);
     assert!(lo <= t && t < hi);
 }
+
+#[test]
+fn max_features_keeps_the_forms_forest_json_and_model_cards_hold() {
+    // The forms written before the forest had its own type (it was the spec's): saved forests
+    // and their model cards read the same.
+    for (m, json, debug) in [
+        (MaxFeatures::Sqrt, r#""sqrt""#, "Sqrt"),
+        (MaxFeatures::Log2, r#""log2""#, "Log2"),
+        (MaxFeatures::All, r#""all""#, "All"),
+        (MaxFeatures::Count(3), r#"{"count":3}"#, "Count(3)"),
+    ] {
+        assert_eq!(serde_json::to_string(&m).expect("encodes"), json);
+        assert_eq!(serde_json::from_str::<MaxFeatures>(json).expect("decodes"), m);
+        assert_eq!(format!("{m:?}"), debug);
+    }
+    assert_eq!(MaxFeatures::Sqrt.resolve(10), Some(3));
+    assert_eq!(MaxFeatures::Log2.resolve(10), Some(3));
+    assert_eq!(MaxFeatures::Count(11).resolve(10), None);
+}
