@@ -90,6 +90,7 @@ pub mod model;
 pub mod net;
 pub mod norm;
 pub mod predictor;
+mod simd;
 pub mod stream;
 pub mod tcn;
 pub mod train;

@@ -45,8 +45,9 @@ pub use reference::ReferenceStreamer;
 use crate::error::{ModelError, Result};
 use crate::model::{Network, TrainedModel};
 use crate::norm::Normalization;
+use crate::simd::{LANES, Lanes, Portable, Tile};
 use crate::tcn::{CausalConv, Tcn};
-use kernel::{LANES, Lanes, Panel, Portable, Segments, Tile};
+use kernel::{Panel, Segments};
 use reference::{ConvWeights, linear, pointwise};
 
 /// The instruction set a [`TcnStreamer`] computes with.
@@ -85,8 +86,8 @@ impl StreamKernel {
 }
 
 #[cfg(target_arch = "x86_64")]
-fn avx2() -> Option<kernel::Avx2> {
-    kernel::Avx2::detect()
+fn avx2() -> Option<crate::simd::Avx2> {
+    crate::simd::Avx2::detect()
 }
 
 #[cfg(not(target_arch = "x86_64"))]
@@ -98,7 +99,7 @@ fn avx2() -> Option<std::convert::Infallible> {
 #[derive(Debug, Clone, Copy)]
 enum Isa {
     #[cfg(target_arch = "x86_64")]
-    Avx2(kernel::Avx2),
+    Avx2(crate::simd::Avx2),
     Portable,
 }
 

@@ -20,12 +20,13 @@
 //!   product of weight gradients, summed over (A row, B row, length) pairs (one per crop, the
 //!   tap's shift between them).
 //!
-//! Vectorisation goes through `pulp`: [`dispatch`] runs an [`Op`] inside
-//! `pulp::x86::V3::vectorize` (AVX2+FMA enabled for the inlined kernel) when the CPU has
-//! them, else with plain 8-value arrays (`f32::mul_add`, the same fused arithmetic, so both
-//! paths give identical bits). No global `target-cpu` flag is needed.
+//! Vectorisation goes through [`crate::simd`]: [`dispatch`] runs an [`Op`] on AVX2+FMA when the
+//! CPU has them, else on plain 8-value arrays with the same fused arithmetic ([`Fused`] lanes),
+//! so both paths give identical bits. No global `target-cpu` flag is needed.
 
 use std::array;
+
+use crate::simd::{Fused, Op, dispatch};
 
 /// Output columns of a micro-tile: two 8-lane vectors.
 pub(crate) const NR: usize = 16;
@@ -34,112 +35,14 @@ pub(crate) const MR: usize = 6;
 /// Inner rows per sweep of [`tn_block`]'s tiles.
 const TN_RUN: usize = 64;
 
-/// The 8-lane arithmetic the kernels need.
-pub(crate) trait Lanes: Copy {
-    type V: Copy;
-    fn zero(self) -> Self::V;
-    fn splat(self, v: f32) -> Self::V;
-    fn load(self, s: &[f32; 8]) -> Self::V;
-    /// `a · b + c`, fused.
-    fn fma(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
-    fn store(self, v: Self::V) -> [f32; 8];
-}
-
-/// Plain arrays: the path without AVX2+FMA (and the reference for the vector one).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Plain;
-
-impl Lanes for Plain {
-    type V = [f32; 8];
-    #[inline(always)]
-    fn zero(self) -> [f32; 8] {
-        [0.0; 8]
-    }
-    #[inline(always)]
-    fn splat(self, v: f32) -> [f32; 8] {
-        [v; 8]
-    }
-    #[inline(always)]
-    fn load(self, s: &[f32; 8]) -> [f32; 8] {
-        *s
-    }
-    #[inline(always)]
-    fn fma(self, a: [f32; 8], b: [f32; 8], c: [f32; 8]) -> [f32; 8] {
-        array::from_fn(|i| a[i].mul_add(b[i], c[i]))
-    }
-    #[inline(always)]
-    fn store(self, v: [f32; 8]) -> [f32; 8] {
-        v
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl Lanes for pulp::x86::V3 {
-    type V = pulp::f32x8;
-    #[inline(always)]
-    fn zero(self) -> pulp::f32x8 {
-        self.splat_f32x8(0.0)
-    }
-    #[inline(always)]
-    fn splat(self, v: f32) -> pulp::f32x8 {
-        self.splat_f32x8(v)
-    }
-    #[inline(always)]
-    fn load(self, s: &[f32; 8]) -> pulp::f32x8 {
-        pulp::cast(*s)
-    }
-    #[inline(always)]
-    fn fma(self, a: pulp::f32x8, b: pulp::f32x8, c: pulp::f32x8) -> pulp::f32x8 {
-        self.mul_add_f32x8(a, b, c)
-    }
-    #[inline(always)]
-    fn store(self, v: pulp::f32x8) -> [f32; 8] {
-        pulp::cast(v)
-    }
-}
-
-/// A computation generic over the lanes it runs on (see [`dispatch`]).
-pub(crate) trait Op {
-    type Out;
-    fn run<L: Lanes>(self, l: L) -> Self::Out;
-}
-
-#[cfg(target_arch = "x86_64")]
-struct OnV3<O>(O, pulp::x86::V3);
-
-#[cfg(target_arch = "x86_64")]
-impl<O: Op> pulp::NullaryFnOnce for OnV3<O> {
-    type Output = O::Out;
-    #[inline(always)]
-    fn call(self) -> O::Out {
-        self.0.run(self.1)
-    }
-}
-
-/// Whether the vector path runs here (AVX2+FMA detected at run time).
-pub(crate) fn vectorised() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        pulp::x86::V3::try_new().is_some()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
-/// Runs `op` with AVX2+FMA enabled when the CPU has them, else on plain arrays.
-pub(crate) fn dispatch<O: Op>(op: O) -> O::Out {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(v3) = pulp::x86::V3::try_new() {
-        return v3.vectorize(OnV3(op, v3));
-    }
-    op.run(Plain)
-}
-
 #[inline(always)]
 fn v8(s: &[f32]) -> &[f32; 8] {
     s.first_chunk::<8>().expect("8 lanes")
+}
+
+#[inline(always)]
+fn v8_mut(s: &mut [f32]) -> &mut [f32; 8] {
+    s.first_chunk_mut::<8>().expect("8 lanes")
 }
 
 /// Where row `r` of A comes from in [`rows_product`]: `segments` slices of `seg_len` values
@@ -236,7 +139,7 @@ impl RowSource for Taps<'_> {
 #[inline(always)]
 // Lane and row indices address several arrays at once: index loops read clearer here.
 #[allow(clippy::needless_range_loop)]
-fn rows_tile<L: Lanes, const M: usize, const NV: usize>(
+fn rows_tile<L: Fused, const M: usize, const NV: usize>(
     l: L,
     packed: &[f32],
     b: &[f32],
@@ -259,14 +162,13 @@ fn rows_tile<L: Lanes, const M: usize, const NV: usize>(
         for i in 0..M {
             let av = l.splat(ap[i]);
             for v in 0..NV {
-                acc[i][v] = l.fma(av, bv[v], acc[i][v]);
+                acc[i][v] = l.madd(av, bv[v], acc[i][v]);
             }
         }
     }
     for (i, row) in acc.iter().enumerate() {
         for (v, a) in row.iter().enumerate() {
-            let out = l.store(*a);
-            c[i * n + j0 + 8 * v..i * n + j0 + 8 * v + 8].copy_from_slice(&out);
+            l.store(*a, v8_mut(&mut c[i * n + j0 + 8 * v..]));
         }
     }
 }
@@ -297,7 +199,7 @@ fn rows_tail<const M: usize>(
 /// column tile.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn rows_strip<L: Lanes, S: RowSource, const M: usize>(
+fn rows_strip<L: Fused, S: RowSource, const M: usize>(
     l: L,
     src: &S,
     r0: usize,
@@ -337,7 +239,7 @@ fn rows_strip<L: Lanes, S: RowSource, const M: usize>(
 /// Rows `r0 .. r0 + c.len() / n` of `C = A·B` (or `C += A·B`), A's rows from `src`, B
 /// row-major `[segments · seg_len][n]`, C row-major with `n` columns. One thread.
 #[inline(always)]
-pub(crate) fn rows_block_on<L: Lanes, S: RowSource>(
+pub(crate) fn rows_block_on<L: Fused, S: RowSource>(
     l: L,
     c: &mut [f32],
     n: usize,
@@ -380,7 +282,7 @@ struct RowsOp<'a, S> {
 impl<S: RowSource> Op for RowsOp<'_, S> {
     type Out = ();
     #[inline(always)]
-    fn run<L: Lanes>(self, l: L) {
+    fn run<L: Fused>(self, l: L) {
         rows_block_on(
             l,
             self.c,
@@ -447,7 +349,7 @@ pub(crate) fn rows_product<S: RowSource>(
 /// `j0..j0+8·NV`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn tn_tile<L: Lanes, const M: usize, const NV: usize>(
+fn tn_tile<L: Fused, const M: usize, const NV: usize>(
     l: L,
     a: &[f32],
     lda: usize,
@@ -477,21 +379,20 @@ fn tn_tile<L: Lanes, const M: usize, const NV: usize>(
         for i in 0..M {
             let av = l.splat(arow[i]);
             for v in 0..NV {
-                acc[i][v] = l.fma(av, bv[v], acc[i][v]);
+                acc[i][v] = l.madd(av, bv[v], acc[i][v]);
             }
         }
     }
     for (i, row) in acc.iter().enumerate() {
         for (v, x) in row.iter().enumerate() {
-            let out = l.store(*x);
-            c[i * n + j0 + 8 * v..i * n + j0 + 8 * v + 8].copy_from_slice(&out);
+            l.store(*x, v8_mut(&mut c[i * n + j0 + 8 * v..]));
         }
     }
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn tn_strip<L: Lanes, const M: usize>(
+fn tn_strip<L: Fused, const M: usize>(
     l: L,
     a: &[f32],
     lda: usize,
@@ -531,7 +432,7 @@ fn tn_strip<L: Lanes, const M: usize>(
 /// thread.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn tn_block_on<L: Lanes>(
+pub(crate) fn tn_block_on<L: Fused>(
     l: L,
     c: &mut [f32],
     n: usize,
@@ -592,7 +493,7 @@ struct TnOp<'a> {
 impl Op for TnOp<'_> {
     type Out = ();
     #[inline(always)]
-    fn run<L: Lanes>(self, l: L) {
+    fn run<L: Fused>(self, l: L) {
         tn_block_on(
             l,
             self.c,
@@ -707,6 +608,7 @@ pub(crate) fn conv_weight_grad(
 mod tests {
     use super::*;
     use crate::init::ModelRng;
+    use crate::simd::Plain;
     use crate::testutil::{max_diff, random};
     use rand::SeedableRng;
 

@@ -371,10 +371,10 @@ struct LossTile<'a> {
     scratch: &'a mut Vec<f32>,
 }
 
-impl super::gemm::Op for LossTile<'_> {
+impl crate::simd::Op for LossTile<'_> {
     type Out = f64;
     #[inline(always)]
-    fn run<L: super::gemm::Lanes>(self, _l: L) -> f64 {
+    fn run<L: crate::simd::Fused>(self, _l: L) -> f64 {
         let width = self.bias.len();
         let per_row = width / self.classes;
         let mut sum = 0f64;
@@ -426,7 +426,7 @@ pub(crate) fn loss_tile(
     db: &mut [f64],
     scratch: &mut Vec<f32>,
 ) -> f64 {
-    super::gemm::dispatch(LossTile {
+    crate::simd::dispatch(LossTile {
         z,
         stride,
         ys,

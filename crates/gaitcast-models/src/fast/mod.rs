@@ -38,7 +38,7 @@ pub use profile::profile_steps;
 /// What the fused step's products and loss run on here: AVX2+FMA when the CPU has them
 /// (detected at run time), else plain arithmetic.
 pub fn kernel_lanes() -> &'static str {
-    if gemm::vectorised() {
+    if crate::simd::vectorised() {
         "AVX2+FMA"
     } else {
         "plain (no AVX2+FMA)"

@@ -490,7 +490,10 @@ fn max_features_keeps_the_forms_forest_json_and_model_cards_hold() {
         (MaxFeatures::Count(3), r#"{"count":3}"#, "Count(3)"),
     ] {
         assert_eq!(serde_json::to_string(&m).expect("encodes"), json);
-        assert_eq!(serde_json::from_str::<MaxFeatures>(json).expect("decodes"), m);
+        assert_eq!(
+            serde_json::from_str::<MaxFeatures>(json).expect("decodes"),
+            m
+        );
         assert_eq!(format!("{m:?}"), debug);
     }
     assert_eq!(MaxFeatures::Sqrt.resolve(10), Some(3));

@@ -9,142 +9,18 @@
 //! one contiguous stream: one FMA per weight, each weight read once per sample. The network's
 //! 66 k weights (265 KB) do not fit the L1 cache, so the stream from L2 sets the floor.
 //!
-//! The workspace forbids `unsafe`, and the crate is compiled for baseline x86-64 (SSE2), so the
-//! AVX2 + FMA code comes from `pulp`: [`Avx2`] carries pulp's `V3` token (detected at run time)
-//! and [`Avx2::run`] executes a closure inside `V3::vectorize`, which compiles it with those
-//! target features enabled. Everything the closure calls is `#[inline(always)]`, so it is
-//! compiled in that context too: the explicit vector operations and the plain loops (ReLU, the
-//! softmax, [`exp`]) that LLVM vectorises there. [`Portable`] is the same code over `[f32; 8]`
-//! with separate multiply and add, for machines without AVX2 (and to test the layouts against).
-//! (pulp's own `Arch::new()` only ever picks `V3` with pulp's `x86-v3` feature, which the tree
-//! builds without; enabling it would rebuild gemm and burn-flex, so the token is used directly.)
+//! The lanes are [`crate::simd`]'s: the streamer runs a push inside [`crate::simd::Avx2::run`] where the CPU
+//! has AVX2 + FMA, and everything here is `#[inline(always)]`, so it is compiled in that
+//! context too: the explicit vector operations and the plain loops (ReLU, the softmax, [`exp`])
+//! that LLVM vectorises there. [`crate::simd::Portable`] is the same code over `[f32; 8]` with separate
+//! multiply and add, for machines without AVX2 (and to test the layouts against).
 
 use std::array;
 
-/// f32 lanes per vector: the tile the layouts are cut by (one AVX register).
-pub(super) const LANES: usize = 8;
+use crate::simd::{LANES, Lanes, Tile};
+
 /// The most output vectors one pass keeps in registers: 8 accumulators of the 16 ymm registers.
 pub(super) const MAX_GROUP: usize = 8;
-
-/// One vector of the layouts.
-pub(super) type Tile = [f32; LANES];
-
-/// An instruction set for the kernels: vectors of [`LANES`] f32 and a scalar multiply-add.
-pub(super) trait Lanes: Copy {
-    type V: Copy;
-    fn splat(self, x: f32) -> Self::V;
-    fn load(self, x: &Tile) -> Self::V;
-    fn store(self, v: Self::V, out: &mut Tile);
-    fn add(self, a: Self::V, b: Self::V) -> Self::V;
-    /// `a · b + c`.
-    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V;
-    /// `a · b + c` on scalars (fused where the instruction set has FMA).
-    fn madd1(self, a: f32, b: f32, c: f32) -> f32;
-}
-
-/// AVX2 + FMA through pulp's `V3` token.
-#[cfg(target_arch = "x86_64")]
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Avx2(pulp::x86::V3);
-
-#[cfg(target_arch = "x86_64")]
-impl Avx2 {
-    /// The token, when this CPU has AVX2 and FMA.
-    pub(super) fn detect() -> Option<Self> {
-        pulp::x86::V3::try_new().map(Self)
-    }
-
-    /// Runs `f` compiled with AVX2 and FMA enabled (see the module docs). `f` must be an
-    /// `#[inline(always)]` closure: LLVM inlines a target-feature intrinsic only into a function
-    /// that has the feature, so every function between `vectorize`'s and the kernels' must be
-    /// inlined first (measured: without the attribute a push took 120 µs, every vector
-    /// operation a call).
-    #[inline(always)]
-    pub(super) fn run<R>(self, f: impl FnOnce(Self) -> R) -> R {
-        self.0.vectorize(
-            #[inline(always)]
-            move || f(self),
-        )
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl Lanes for Avx2 {
-    type V = pulp::f32x8;
-
-    #[inline(always)]
-    fn splat(self, x: f32) -> Self::V {
-        pulp::Simd::splat_f32s(self.0, x)
-    }
-
-    // By reference, not `pulp::cast` by value: with debug assertions on (the dev profile) the
-    // by-value cast goes through a stack slot, a store and a reload per vector of weights
-    // (measured: the products took 5.6 µs a push instead of 3.2).
-    #[inline(always)]
-    fn load(self, x: &Tile) -> Self::V {
-        *pulp::bytemuck::cast_ref(x)
-    }
-
-    #[inline(always)]
-    fn store(self, v: Self::V, out: &mut Tile) {
-        *pulp::bytemuck::cast_mut(out) = v;
-    }
-
-    #[inline(always)]
-    fn add(self, a: Self::V, b: Self::V) -> Self::V {
-        pulp::Simd::add_f32s(self.0, a, b)
-    }
-
-    #[inline(always)]
-    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V {
-        pulp::Simd::mul_add_f32s(self.0, a, b, c)
-    }
-
-    #[inline(always)]
-    fn madd1(self, a: f32, b: f32, c: f32) -> f32 {
-        // Inside `run` this is one vfmadd (and vectorises); outside it would be a libm call.
-        a.mul_add(b, c)
-    }
-}
-
-/// Plain Rust over `[f32; 8]`: what SSE2 gives, without FMA.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Portable;
-
-impl Lanes for Portable {
-    type V = Tile;
-
-    #[inline(always)]
-    fn splat(self, x: f32) -> Self::V {
-        [x; LANES]
-    }
-
-    #[inline(always)]
-    fn load(self, x: &Tile) -> Self::V {
-        *x
-    }
-
-    #[inline(always)]
-    fn store(self, v: Self::V, out: &mut Tile) {
-        *out = v;
-    }
-
-    #[inline(always)]
-    fn add(self, a: Self::V, b: Self::V) -> Self::V {
-        array::from_fn(|i| a[i] + b[i])
-    }
-
-    #[inline(always)]
-    fn madd(self, a: Self::V, b: Self::V, c: Self::V) -> Self::V {
-        array::from_fn(|i| a[i] * b[i] + c[i])
-    }
-
-    #[inline(always)]
-    fn madd1(self, a: f32, b: f32, c: f32) -> f32 {
-        // Not `mul_add`: without FMA in the target that is a call into libm per value.
-        a * b + c
-    }
-}
 
 /// One group of a panel: `vecs` output vectors from vector `first` on, weights at `at`.
 #[derive(Debug, Clone)]
@@ -431,6 +307,9 @@ pub(super) fn softmax_class_major<L: Lanes>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[cfg(target_arch = "x86_64")]
+    use crate::simd::Avx2;
+    use crate::simd::Portable;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 

@@ -39,9 +39,10 @@ use super::banded::BandedTransformer;
 
 mod encoder;
 use crate::error::{ModelError, Result};
-use crate::fast::gemm::{self, Dense, Lanes, Op};
+use crate::fast::gemm::{self, Dense};
 use crate::fast::kernels::{col_sums, threads};
 use crate::init::ModelRng;
+use crate::simd::{Fused, Op, dispatch};
 
 /// burn's `LayerNormConfig` default, which the banded design's norms are built with.
 const LN_EPSILON: f32 = 1e-5;
@@ -391,7 +392,7 @@ struct ElementOp<'a> {
 impl Op for ElementOp<'_> {
     type Out = (Partial, encoder::EncoderGrad);
     #[inline(always)]
-    fn run<L: Lanes>(self, _l: L) -> Self::Out {
+    fn run<L: Fused>(self, _l: L) -> Self::Out {
         let (memory, cache) = self.encoder.forward(self.input, &self.encoder_masks);
         let mut d_memory = vec![0f32; memory.len()];
         let part = element(
@@ -420,7 +421,7 @@ struct ForwardOp<'a> {
 impl Op for ForwardOp<'_> {
     type Out = Vec<f32>;
     #[inline(always)]
-    fn run<L: Lanes>(self, _l: L) -> Self::Out {
+    fn run<L: Fused>(self, _l: L) -> Self::Out {
         let (memory, _) = self.encoder.forward(self.input, self.masks);
         decode_forward(self.s, &memory, None, None).z
     }
@@ -878,7 +879,7 @@ impl BandedTransformer {
         let element_len = steps * window * classes;
         let (shared, encoder, geo, no_masks) = (&shared, &encoder, &geo, &no_masks);
         let run = |b: usize| {
-            gemm::dispatch(ForwardOp {
+            dispatch(ForwardOp {
                 s: shared,
                 encoder,
                 input: geo.input(b),
@@ -981,7 +982,7 @@ impl BandedTransformer {
         let inv_count = if count == 0 { 0.0 } else { 1.0 / count as f32 };
         let (shared, encoder_ref) = (&shared, &encoder);
         let run = |b: usize| {
-            gemm::dispatch(ElementOp {
+            dispatch(ElementOp {
                 s: shared,
                 encoder: encoder_ref,
                 input: geo.input(b),
