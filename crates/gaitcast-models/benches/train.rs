@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, SamplingMode};
 use gaitcast_data::Sequence;
 use gaitcast_data::synth::{SynthConfig, generate};
-use gaitcast_models::{Architecture, TcnConfig, TrainConfig, train};
+use gaitcast_models::{Architecture, TcnConfig, TrainConfig, Training};
 
 const STEPS: usize = 2;
 
@@ -48,7 +48,9 @@ fn bench(c: &mut Criterion, seqs: &[Sequence]) {
     group.sampling_mode(SamplingMode::Flat).sample_size(10);
     group.bench_function(format!("epoch_of_{STEPS}_steps_batch32x568"), |b| {
         b.iter(|| {
-            let out = train(&arch(), &features(), &fit, &[], &epoch_config()).expect("trains");
+            let out = Training::new(&arch(), &features(), &fit, &[], &epoch_config())
+                .run()
+                .expect("trains");
             std::hint::black_box(out.log.epochs.len())
         })
     });
@@ -62,13 +64,16 @@ fn ratio(seqs: &[Sequence]) {
     let mut per_step: Vec<f64> = (0..3)
         .map(|_| {
             let t = Instant::now();
-            train(&arch(), &features(), &fit, &[], &epoch_config()).expect("trains");
+            Training::new(&arch(), &features(), &fit, &[], &epoch_config())
+                .run()
+                .expect("trains");
             t.elapsed().as_secs_f64() / STEPS as f64
         })
         .collect();
     per_step.sort_by(f64::total_cmp);
     let step = per_step[1];
-    let model = train(&arch(), &features(), &fit, &[], &epoch_config())
+    let model = Training::new(&arch(), &features(), &fit, &[], &epoch_config())
+        .run()
         .expect("trains")
         .model;
     // One sequence of the step's 32 × 568 samples: the forward pass alone, without gradients.
@@ -118,7 +123,9 @@ fn ratio(seqs: &[Sequence]) {
         .with_batch_size(4)
         .with_crop_len(128)
         .with_max_steps_per_epoch(Some(3));
-    let out = train(&small, &features(), &fit, &val, &cfg).expect("trains");
+    let out = Training::new(&small, &features(), &fit, &val, &cfg)
+        .run()
+        .expect("trains");
     let probs = out.model.predict_sequence(val[0]).expect("predicts");
     let bits = probs
         .iter()

@@ -30,7 +30,7 @@ use gaitcast_models::fast::profile_steps;
 use gaitcast_models::init::ModelRng;
 use gaitcast_models::{
     Architecture, ModelMeta, Normalization, TcnConfig, TcnStreamer, TrainConfig, TrainKernel,
-    TrainedModel, TransformerConfig, train_with_progress,
+    TrainedModel, Training, TransformerConfig,
 };
 use rand::SeedableRng;
 
@@ -277,19 +277,21 @@ fn train_bench(
         .with_patience(epochs);
     let arch = Architecture::Tcn(TcnConfig::new(2));
     let t0 = Instant::now();
-    let out = train_with_progress(&arch, &features, &fit, &val, &cfg, &mut |e| {
-        println!(
-            "  tcn epoch {}: {} steps, train loss {:.4}, val loss {:.4}, val AUROC@0 {:.3}, \
+    let out = Training::new(&arch, &features, &fit, &val, &cfg)
+        .progress(&mut |e| {
+            println!(
+                "  tcn epoch {}: {} steps, train loss {:.4}, val loss {:.4}, val AUROC@0 {:.3}, \
              {:.1} s ({:.0} ms/step incl. validation)",
-            e.epoch,
-            e.steps,
-            e.train_loss,
-            e.val_loss.unwrap_or(f64::NAN),
-            e.val_auroc0.unwrap_or(f64::NAN),
-            e.seconds,
-            e.seconds * 1e3 / e.steps as f64
-        )
-    })?;
+                e.epoch,
+                e.steps,
+                e.train_loss,
+                e.val_loss.unwrap_or(f64::NAN),
+                e.val_auroc0.unwrap_or(f64::NAN),
+                e.seconds,
+                e.seconds * 1e3 / e.steps as f64
+            )
+        })
+        .run()?;
     println!("  tcn total {:.1} s", t0.elapsed().as_secs_f64());
     let _ = out;
 
@@ -298,7 +300,7 @@ fn train_bench(
         .with_max_epochs(1)
         .with_max_steps_per_epoch(Some(tf_steps))
         .with_val_auroc(false);
-    let out = train_with_progress(&arch, &features, &fit, &[], &cfg, &mut |e| {
+    let out = Training::new(&arch, &features, &fit, &[], &cfg).progress(&mut |e| {
         println!(
             "  transformer ({} crops × {} steps per batch): {} steps in {:.1} s ({:.0} ms/step)",
             cfg.batch_size,
@@ -307,7 +309,7 @@ fn train_bench(
             e.seconds,
             e.seconds * 1e3 / e.steps as f64
         )
-    })?;
+    }).run()?;
     println!("  transformer {} params", out.model.parameter_count());
     Ok(())
 }

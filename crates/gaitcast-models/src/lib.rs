@@ -13,9 +13,9 @@
 //!   [`ForestModel`], a fitted forest with the signals, window and statistics it reads;
 //! - [`predictor`]: [`Predictor`], the one interface over every fitted model: target-window
 //!   probabilities of a sequence, save to a model folder and load back (any architecture);
-//! - [`train`](mod@train): cross-entropy over every offset of the target window on long crops,
-//!   AdamW, early stopping on held-out users, seeded and reproducible; [`fine_tune`] continues
-//!   from a trained model's weights and keeps its normalisation;
+//! - [`train`]: cross-entropy over every offset of the target window on long crops, AdamW,
+//!   early stopping on held-out users, seeded and reproducible, one entry point ([`Training`]);
+//!   [`Training::from`] continues from a trained model's weights and keeps its normalisation;
 //! - [`model`]: [`TrainedModel`] (network + features, classes, rate, normalisation) and batch
 //!   prediction, `[t][2N+1][3]` probabilities;
 //! - [`stream`]: [`TcnStreamer`], one sample in, the target window out, with a ring buffer per
@@ -63,13 +63,14 @@
 //! training run is reproducible for a seed even with other trainings in the same process.
 //!
 //! ```no_run
-//! use gaitcast_models::{Architecture, TcnConfig, TcnStreamer, TrainConfig, TrainedModel, train};
+//! use gaitcast_models::{Architecture, TcnConfig, TcnStreamer, TrainConfig, TrainedModel, Training};
 //! # fn main() -> Result<(), gaitcast_models::ModelError> {
 //! let seqs = gaitcast_data::synth::generate(&Default::default()).expect("synthetic data");
 //! let (fit, val): (Vec<_>, Vec<_>) = seqs.iter().partition(|s| s.user.as_str() != "u05");
 //! let features = vec!["left_thigh_angle".to_string(), "right_thigh_angle".to_string()];
 //! let arch = Architecture::Tcn(TcnConfig::new(2));
-//! let outcome = train(&arch, &features, &fit, &val, &TrainConfig::new().with_max_epochs(5))?;
+//! let cfg = TrainConfig::new().with_max_epochs(5);
+//! let outcome = Training::new(&arch, &features, &fit, &val, &cfg).run()?;
 //! outcome.model.save("model")?;
 //! let model = TrainedModel::load("model")?;
 //! let probs = model.predict_sequence(&seqs[0])?; // [t][121][3]
@@ -108,9 +109,8 @@ pub use stream::TcnStreamer;
 pub use tcn::{Tcn, TcnConfig};
 pub use train::{
     Checkpoints, ComputeDevice, EpochLog, FineTuneStart, FitCheck, LEARNED_LOSS_RATIO,
-    LEARNED_VAL_AUROC, StartEval, TrainConfig, TrainKernel, TrainLog, TrainOutcome,
-    TrainingSummary, fine_tune, fine_tune_checkpointed, fine_tune_with_progress, split_validation,
-    split_validation_share, train, train_checkpointed, train_with_progress,
+    LEARNED_VAL_AUROC, StartEval, TrainConfig, TrainKernel, TrainLog, TrainOutcome, Training,
+    TrainingSummary, split_validation, split_validation_share,
 };
 pub use transformer::{TransformerConfig, WindowTransformer};
 

@@ -20,7 +20,7 @@ use gaitcast_data::synth::{SynthConfig, generate};
 use gaitcast_models::init::ModelRng;
 use gaitcast_models::{
     Architecture, ComputeDevice, Network, TcnConfig, TrainConfig, TrainKernel, TrainedModel,
-    TransformerConfig, train,
+    Training, TransformerConfig,
 };
 use rand::SeedableRng;
 
@@ -140,14 +140,17 @@ fn a_tcn_trains_on_libtorch_as_on_burn_flex_and_its_model_saves_and_loads() {
     let on_torch_cfg = cfg.clone().with_device(ComputeDevice::LibTorchCpu);
     // The fused kernel is burn-flex's own; on LibTorch the TCN trains through burn's autodiff.
     assert_eq!(on_torch_cfg.effective_kernel(), TrainKernel::Burn);
-    let on_torch = train(&arch, &features(), &fit, &[], &on_torch_cfg).expect("trains on LibTorch");
-    let on_flex = train(
+    let on_torch = Training::new(&arch, &features(), &fit, &[], &on_torch_cfg)
+        .run()
+        .expect("trains on LibTorch");
+    let on_flex = Training::new(
         &arch,
         &features(),
         &fit,
         &[],
         &cfg.clone().with_kernel(Some(TrainKernel::Burn)),
     )
+    .run()
     .expect("trains on burn-flex");
 
     let torch = ComputeDevice::LibTorchCpu.device();

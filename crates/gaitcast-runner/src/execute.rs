@@ -17,8 +17,8 @@ use gaitcast_data::{Label, Sequence};
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
     Architecture, AugmentConfig, Checkpoints, ForestModel, LEARNED_VAL_AUROC, Predictor, TcnConfig,
-    TrainConfig, TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed,
-    split_validation, split_validation_share, train_checkpointed,
+    TrainConfig, TrainKernel, TrainOutcome, TransformerConfig, split_validation,
+    split_validation_share,
 };
 use gaitcast_spec::{
     Arm, DeltaRule, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -213,31 +213,21 @@ pub fn fit_from(
         .map(|dir| Checkpoints::new(dir, &mut notice));
     let c = checkpoints.as_mut();
     let outcome: TrainOutcome = match &from {
-        None => train_checkpointed(
-            &arch,
-            input.features,
-            &fit_set,
-            &val_set,
-            &cfg,
-            c,
-            &mut on_epoch,
-        )?,
+        None => gaitcast_models::Training::new(&arch, input.features, &fit_set, &val_set, &cfg)
+            .checkpoints(c)
+            .progress(&mut on_epoch)
+            .run()?,
         Some(f) => {
             let Some(start) = f.start.network() else {
                 return Err(RunnerError::Plan(
                     "cannot fine-tune a random-forest: use update: retrain".into(),
                 ));
             };
-            fine_tune_checkpointed(
-                start,
-                &arch,
-                input.features,
-                &fit_set,
-                &val_set,
-                &cfg,
-                c,
-                &mut on_epoch,
-            )?
+            gaitcast_models::Training::new(&arch, input.features, &fit_set, &val_set, &cfg)
+                .from(start)
+                .checkpoints(c)
+                .progress(&mut on_epoch)
+                .run()?
         }
     };
     let start_row = outcome.log.start.map(|s| TrainLogRow {

@@ -5,7 +5,7 @@
 //! Each example compiles this module on its own and uses a part of it.
 #![allow(dead_code)]
 
-use gaitcast_models::{Architecture, TcnConfig, TrainConfig, train_with_progress};
+use gaitcast_models::{Architecture, TcnConfig, TrainConfig, Training};
 
 /// The value after `name` on the command line.
 pub fn text_arg(name: &str) -> Option<String> {
@@ -57,13 +57,15 @@ pub fn seconds_per_step(
     let mut seconds = Vec::new();
     let mut steps = 0;
     let cfg = cfg.clone().with_val_auroc(false);
-    train_with_progress(arch, features, fit, &[], &cfg, &mut |e| {
-        if e.epoch > warmup && e.steps > 0 {
-            per_step.push(e.seconds / e.steps as f64);
-        }
-        seconds.push(e.seconds);
-        steps = e.steps;
-    })?;
+    Training::new(arch, features, fit, &[], &cfg)
+        .progress(&mut |e| {
+            if e.epoch > warmup && e.steps > 0 {
+                per_step.push(e.seconds / e.steps as f64);
+            }
+            seconds.push(e.seconds);
+            steps = e.steps;
+        })
+        .run()?;
     let min = per_step.iter().copied().fold(f64::INFINITY, f64::min);
     Ok((median(per_step), min, steps, seconds))
 }

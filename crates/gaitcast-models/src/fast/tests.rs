@@ -305,7 +305,7 @@ fn one_adamw_step_equals_burns_with_decay_and_clipping() {
 #[test]
 fn fused_training_is_reproducible_and_follows_the_burn_kernel() {
     use crate::testutil::{features, toy_sequence};
-    use crate::train::{TrainConfig, TrainKernel, train};
+    use crate::train::{TrainConfig, TrainKernel, Training};
     use crate::{Architecture, AugmentConfig};
     let seqs: Vec<_> = (0..4)
         .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
@@ -327,13 +327,14 @@ fn fused_training_is_reproducible_and_follows_the_burn_kernel() {
         .with_seed(7);
     let run = |kernel: TrainKernel| {
         let cfg = cfg.clone().with_kernel(Some(kernel));
-        let out = train(
+        let out = Training::new(
             &arch,
             &features(),
             &seqs.iter().collect::<Vec<_>>(),
             &[&val[0]],
             &cfg,
         )
+        .run()
         .expect("trains");
         let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
         let probs = out.model.predict_sequence(&val[0]).expect("predicts");

@@ -82,26 +82,13 @@ fn attempt(
                 panic!("killed after epoch {}", e.epoch);
             }
         };
-        catch_unwind(AssertUnwindSafe(|| match start {
-            None => train_checkpointed(
-                arch,
-                &features(),
-                &refs(&train_seqs),
-                &refs(&val_seqs),
-                cfg,
-                Some(&mut ck),
-                &mut progress,
-            ),
-            Some(m) => fine_tune_checkpointed(
-                m,
-                arch,
-                &features(),
-                &refs(&train_seqs),
-                &refs(&val_seqs),
-                cfg,
-                Some(&mut ck),
-                &mut progress,
-            ),
+        let (fit, val) = (refs(&train_seqs), refs(&val_seqs));
+        catch_unwind(AssertUnwindSafe(|| {
+            Training::new(arch, &features(), &fit, &val, cfg)
+                .from(start)
+                .checkpoints(&mut ck)
+                .progress(&mut progress)
+                .run()
         }))
         .ok()
         .map(|r| r.expect("trains"))
@@ -117,11 +104,10 @@ fn uninterrupted(
 ) -> TrainOutcome {
     let (train_seqs, val_seqs) = data();
     let (fit, val) = (refs(&train_seqs), refs(&val_seqs));
-    match start {
-        None => train(arch, &features(), &fit, &val, cfg),
-        Some(m) => fine_tune(m, arch, &features(), &fit, &val, cfg),
-    }
-    .expect("trains")
+    Training::new(arch, &features(), &fit, &val, cfg)
+        .from(start)
+        .run()
+        .expect("trains")
 }
 
 /// Trains without checkpoints, then with one interrupted after `stop_after` and started
@@ -218,13 +204,14 @@ fn a_banded_transformer_training_continues_from_its_checkpoint_bit_for_bit() {
 #[test]
 fn a_fine_tune_continues_from_its_checkpoint_bit_for_bit() {
     let (train_seqs, _) = data();
-    let start = train(
+    let start = Training::new(
         &small_tcn(),
         &features(),
         &refs(&train_seqs[..2]),
         &[],
         &quick().with_max_epochs(1),
     )
+    .run()
     .expect("trains")
     .model;
     resumes_bit_for_bit(&small_tcn(), &noisy().with_max_epochs(3), Some(&start), 1);

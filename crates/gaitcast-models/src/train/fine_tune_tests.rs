@@ -17,7 +17,8 @@ fn start() -> (Vec<Sequence>, TrainedModel) {
     let seqs: Vec<Sequence> = (0..4)
         .map(|i| toy_sequence(&format!("t{i}"), &format!("u{}", i % 2), 400, i))
         .collect();
-    let model = train(&small_tcn(), &features(), &refs(&seqs), &[], &quick())
+    let model = Training::new(&small_tcn(), &features(), &refs(&seqs), &[], &quick())
+        .run()
         .expect("trains")
         .model;
     (seqs, model)
@@ -88,15 +89,10 @@ fn fine_tuning_with_no_step_or_no_learning_rate_keeps_the_weights() {
     let before = weights(&model);
     // A learning rate of 0 (weight decay included: AdamW scales it by the rate) and no
     // validation: the last epoch's weights, which are the start's.
-    let zero_lr = fine_tune(
-        &model,
-        &small_tcn(),
-        &features(),
-        &d,
-        &[],
-        &quick().with_lr(0.0),
-    )
-    .expect("fine-tunes");
+    let zero_lr = Training::new(&small_tcn(), &features(), &d, &[], &quick().with_lr(0.0))
+        .from(&model)
+        .run()
+        .expect("fine-tunes");
     assert_eq!(zero_lr.log.epochs.len(), 3);
     assert!(zero_lr.log.epochs.iter().all(|e| e.steps > 0));
     assert_eq!(weights(&zero_lr.model), before);
@@ -106,14 +102,15 @@ fn fine_tuning_with_no_step_or_no_learning_rate_keeps_the_weights() {
     );
     // No epoch at all: the start, with or without validation.
     for val in [vec![], vec![&data[1]]] {
-        let none = fine_tune(
-            &model,
+        let none = Training::new(
             &small_tcn(),
             &features(),
             &d[..1],
             &val,
             &quick().with_max_epochs(0),
         )
+        .from(&model)
+        .run()
         .expect("fine-tunes");
         assert!(none.log.epochs.is_empty());
         assert_eq!(none.log.best_epoch, Some(0));
@@ -121,27 +118,27 @@ fn fine_tuning_with_no_step_or_no_learning_rate_keeps_the_weights() {
         assert_eq!(weights(&none.model), before);
     }
     // Plain training still refuses both.
-    assert!(train(&small_tcn(), &features(), &d, &[], &quick().with_lr(0.0)).is_err());
     assert!(
-        train(
+        Training::new(&small_tcn(), &features(), &d, &[], &quick().with_lr(0.0))
+            .run()
+            .is_err()
+    );
+    assert!(
+        Training::new(
             &small_tcn(),
             &features(),
             &d,
             &[],
             &quick().with_max_epochs(0)
         )
+        .run()
         .is_err()
     );
     assert!(
-        fine_tune(
-            &model,
-            &small_tcn(),
-            &features(),
-            &d,
-            &[],
-            &quick().with_lr(-1e-3)
-        )
-        .is_err()
+        Training::new(&small_tcn(), &features(), &d, &[], &quick().with_lr(-1e-3))
+            .from(&model)
+            .run()
+            .is_err()
     );
 }
 
@@ -150,8 +147,10 @@ fn fine_tuning_lowers_the_loss_on_new_data_and_keeps_the_normalisation() {
     let (old, model) = start();
     let data = new_user("n", 3, 12.0);
     let cfg = quick().with_max_epochs(4).with_lr(3e-3);
-    let tuned =
-        fine_tune(&model, &small_tcn(), &features(), &refs(&data), &[], &cfg).expect("fine-tunes");
+    let tuned = Training::new(&small_tcn(), &features(), &refs(&data), &[], &cfg)
+        .from(&model)
+        .run()
+        .expect("fine-tunes");
     let (before, after) = (loss_on(&model, &data), loss_on(&tuned.model, &data));
     assert!(
         after < 0.9 * before,
@@ -187,17 +186,14 @@ fn fine_tuning_lowers_the_loss_on_new_data_and_keeps_the_normalisation() {
     let loaded = TrainedModel::load(dir.path()).expect("loads");
     assert_eq!(loaded.meta, tuned.model.meta);
     // A loaded model fine-tunes like the one in memory (same weights, same seed).
-    let again = fine_tune(&loaded, &small_tcn(), &features(), &refs(&data), &[], &cfg)
+    let again = Training::new(&small_tcn(), &features(), &refs(&data), &[], &cfg)
+        .from(&loaded)
+        .run()
         .expect("fine-tunes a loaded model");
-    let twice = fine_tune(
-        &tuned.model,
-        &small_tcn(),
-        &features(),
-        &refs(&data),
-        &[],
-        &cfg,
-    )
-    .expect("fine-tunes again");
+    let twice = Training::new(&small_tcn(), &features(), &refs(&data), &[], &cfg)
+        .from(&tuned.model)
+        .run()
+        .expect("fine-tunes again");
     assert_eq!(weights(&again.model), weights(&twice.model));
     assert_eq!(
         again
@@ -227,14 +223,15 @@ fn fine_tuning_is_deterministic_and_stops_early_on_the_start() {
             .with_gain(0.1),
     );
     let run = |seed: u64| {
-        let out = fine_tune(
-            &model,
+        let out = Training::new(
             &small_tcn(),
             &features(),
             &refs(&data),
             &refs(&val),
             &cfg.clone().with_seed(seed),
         )
+        .from(&model)
+        .run()
         .expect("fine-tunes");
         let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
         (losses, out.log.start, weights(&out.model))
@@ -244,8 +241,7 @@ fn fine_tuning_is_deterministic_and_stops_early_on_the_start() {
     assert_ne!(a.0, run(4).0);
     assert!(a.1.and_then(|s| s.val_loss).is_some(), "start evaluated");
     // No epoch can beat the start by 1e9: stop after `patience` epochs, keep the start.
-    let stopped = fine_tune(
-        &model,
+    let stopped = Training::new(
         &small_tcn(),
         &features(),
         &refs(&data),
@@ -255,6 +251,8 @@ fn fine_tuning_is_deterministic_and_stops_early_on_the_start() {
             .with_patience(2)
             .with_max_epochs(10),
     )
+    .from(&model)
+    .run()
     .expect("fine-tunes");
     assert!(stopped.log.stopped_early);
     assert_eq!(stopped.log.epochs.len(), 2);
@@ -268,14 +266,15 @@ fn fine_tuning_is_deterministic_and_stops_early_on_the_start() {
         stopped.log.start.and_then(|s| s.val_loss)
     );
     // An improving fine-tune keeps a later epoch.
-    let improving = fine_tune(
-        &model,
+    let improving = Training::new(
         &small_tcn(),
         &features(),
         &refs(&data),
         &refs(&val),
         &quick().with_max_epochs(3),
     )
+    .from(&model)
+    .run()
     .expect("fine-tunes");
     assert_ne!(improving.log.best_epoch, Some(0));
 }
@@ -290,41 +289,59 @@ fn fine_tuning_refuses_another_architecture_or_other_features() {
             .with_channels(vec![8, 8, 16])
             .with_target_half(5),
     );
-    let err = fine_tune(&model, &other, &features(), &d, &[], &quick()).expect_err("arch");
+    let err = Training::new(&other, &features(), &d, &[], &quick())
+        .from(&model)
+        .run()
+        .expect_err("arch");
     assert!(matches!(err, ModelError::Config(_)), "{err}");
     assert!(err.to_string().contains("cannot fine-tune"), "{err}");
     let tf = Architecture::Transformer(TransformerConfig::new(2).with_target_half(5));
-    assert!(fine_tune(&model, &tf, &features(), &d, &[], &quick()).is_err());
+    assert!(
+        Training::new(&tf, &features(), &d, &[], &quick())
+            .from(&model)
+            .run()
+            .is_err()
+    );
     let half = Architecture::Tcn(
         TcnConfig::new(2)
             .with_channels(vec![8, 8, 8])
             .with_target_half(7),
     );
-    assert!(fine_tune(&model, &half, &features(), &d, &[], &quick()).is_err());
+    assert!(
+        Training::new(&half, &features(), &d, &[], &quick())
+            .from(&model)
+            .run()
+            .is_err()
+    );
     // Same count, other order: the start would read the columns swapped.
     let swapped: Vec<String> = features().into_iter().rev().collect();
-    let err = fine_tune(&model, &small_tcn(), &swapped, &d, &[], &quick()).expect_err("order");
+    let err = Training::new(&small_tcn(), &swapped, &d, &[], &quick())
+        .from(&model)
+        .run()
+        .expect_err("order");
     assert!(matches!(err, ModelError::Input(_)), "{err}");
     let one = vec!["left_thigh_angle".to_string()];
-    assert!(fine_tune(&model, &small_tcn(), &one, &d, &[], &quick()).is_err());
+    assert!(
+        Training::new(&small_tcn(), &one, &d, &[], &quick())
+            .from(&model)
+            .run()
+            .is_err()
+    );
     // The data lacks a feature, or runs at another rate.
     let mut renamed = data[0].clone();
     renamed.feature_names[1] = "right_shank_angle".into();
     assert!(
-        fine_tune(
-            &model,
-            &small_tcn(),
-            &features(),
-            &[&renamed],
-            &[],
-            &quick()
-        )
-        .is_err()
+        Training::new(&small_tcn(), &features(), &[&renamed], &[], &quick())
+            .from(&model)
+            .run()
+            .is_err()
     );
     let mut fast = data[0].clone();
     fast.rate_hz = 60.0;
-    let err =
-        fine_tune(&model, &small_tcn(), &features(), &[&fast], &[], &quick()).expect_err("rate");
+    let err = Training::new(&small_tcn(), &features(), &[&fast], &[], &quick())
+        .from(&model)
+        .run()
+        .expect_err("rate");
     assert!(err.to_string().contains("Hz"), "{err}");
 }
 
@@ -339,21 +356,26 @@ fn a_transformer_fine_tunes_too() {
         .with_lr(3e-3)
         .with_max_epochs(1)
         .with_max_steps_per_epoch(Some(3));
-    let model = train(&arch, &features(), &refs(&seqs), &[], &cfg)
+    let model = Training::new(&arch, &features(), &refs(&seqs), &[], &cfg)
+        .run()
         .expect("trains")
         .model;
     let data = new_user("n", 1, 5.0);
-    let kept = fine_tune(
-        &model,
+    let kept = Training::new(
         &arch,
         &features(),
         &refs(&data),
         &[],
         &cfg.clone().with_lr(0.0),
     )
+    .from(&model)
+    .run()
     .expect("fine-tunes");
     assert_eq!(weights(&kept.model), weights(&model));
-    let moved = fine_tune(&model, &arch, &features(), &refs(&data), &[], &cfg).expect("fine-tunes");
+    let moved = Training::new(&arch, &features(), &refs(&data), &[], &cfg)
+        .from(&model)
+        .run()
+        .expect("fine-tunes");
     assert_ne!(weights(&moved.model), weights(&model));
     assert_eq!(moved.model.meta.normalization, model.meta.normalization);
 }

@@ -15,8 +15,8 @@
 //!   `patience` epochs without an improvement of at least `min_delta`, and the best epoch's
 //!   weights are returned. [`split_validation`] holds users out with
 //!   [`gaitcast_data::folds::hold_out`].
-//! - **Fine-tuning.** [`fine_tune`] continues from a [`TrainedModel`]'s weights instead of a
-//!   fresh initialisation: same architecture and features (checked), and the *starting model's*
+//! - **Fine-tuning.** [`Training::from`] continues from a [`TrainedModel`]'s weights instead of
+//!   a fresh initialisation: same architecture and features (checked), and the *starting model's*
 //!   normalisation, never refitted, so the fine-tuned model reads inputs exactly as the original
 //!   did. The optimiser state (AdamW's moments and step count) starts fresh; only the weights
 //!   carry over. With validation sequences the starting weights are the baseline to beat
@@ -27,24 +27,37 @@
 //!   draw from one [`ChaCha8Rng`](rand_chacha::ChaCha8Rng) seeded by `seed`: the same seed and
 //!   data give the same log (up to `seconds`) and the same weights.
 //!
+//! - **Checkpoints.** With [`Training::checkpoints`] the state after every epoch is written
+//!   down, and a training that was interrupted continues from it bit for bit ([`Checkpoints`]).
+//!
+//! One entry point, [`Training`]: a request (architecture, features, training and validation
+//! sequences, configuration), optionally a model to fine-tune, checkpoints and a per-epoch
+//! callback, then [`Training::run`].
+//!
 //! ```no_run
 //! # fn main() -> Result<(), gaitcast_models::ModelError> {
-//! use gaitcast_models::{Architecture, TcnConfig, TrainConfig, split_validation, train};
+//! use gaitcast_models::{Architecture, TcnConfig, TrainConfig, Training, split_validation};
 //! let seqs = gaitcast_data::synth::generate(&Default::default()).expect("synthetic data");
 //! let all: Vec<_> = seqs.iter().collect();
 //! let (fit, val) = split_validation("synthetic", &all, 1, 0)?;
 //! let features = vec!["left_thigh_angle".to_string(), "right_thigh_angle".to_string()];
 //! let arch = Architecture::Tcn(TcnConfig::new(features.len()));
-//! let outcome = train(&arch, &features, &fit, &val, &TrainConfig::new())?;
+//! let cfg = TrainConfig::new();
+//! let outcome = Training::new(&arch, &features, &fit, &val, &cfg).run()?;
 //! println!("best epoch {:?}", outcome.log.best_epoch);
 //! let probs = outcome.model.predict_sequence(&seqs[0])?; // [t][121][3]
-//! # let _ = probs; Ok(()) }
+//! // A day later: continue from it on new data, printing every epoch.
+//! let tuned = Training::new(&arch, &features, &fit, &val, &cfg.clone().with_lr(5e-4))
+//!     .from(&outcome.model)
+//!     .progress(&mut |e| println!("epoch {}: {:.4}", e.epoch, e.train_loss))
+//!     .run()?;
+//! # let _ = (probs, tuned); Ok(()) }
 //! ```
-
 //!
 //! The module is cut by concern: [`config`](self::TrainConfig) (the settings and the compute
-//! device), the log, summary and fit check, the validation splits, and the training loop
-//! (`fit`, private) that [`train`] and [`fine_tune`] share.
+//! device), the log, summary and fit check, the validation splits, one training's steps from
+//! its request to its outcome (`run`, private), the epochs' loop (`fit`, private) and the
+//! optimiser steps it drives (`stepper`, private), and the checkpoints.
 
 use std::time::Instant;
 
@@ -70,7 +83,9 @@ use crate::norm::Normalization;
 mod checkpoint;
 mod config;
 mod fit;
+mod run;
 mod split;
+mod stepper;
 mod summary;
 
 pub use checkpoint::Checkpoints;
@@ -82,7 +97,6 @@ pub use summary::{
     TrainingSummary,
 };
 
-use fit::run;
 use summary::chance_loss;
 
 /// A trained model and its log.
@@ -92,128 +106,125 @@ pub struct TrainOutcome {
     pub log: TrainLog,
 }
 
-/// Trains a network of `arch` on `train` (early stopping on `val`, which may be empty).
-pub fn train(
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-) -> Result<TrainOutcome> {
-    train_with_progress(arch, features, train, val, cfg, &mut |_| {})
+/// One training: a network of `arch` reading `features`, trained on `train` with early
+/// stopping on `val` (which may be empty) under `cfg`; [`Training::run`] trains it.
+///
+/// - **From scratch** (the default): a fresh initialisation from `cfg.seed`, the input
+///   normalisation fitted on `train`.
+/// - **Fine-tuning** ([`Training::from`]): training as from scratch, but from the starting
+///   model's weights and with its input normalisation, which is kept, not refitted. `arch` and
+///   `features` must be the starting model's, and its classes the data's (an error otherwise),
+///   so a caller states what it expects to continue; the sequences must be sampled at its rate.
+///   AdamW's state starts fresh. With validation sequences, the starting weights count as
+///   epoch 0: they are returned when no epoch beats them. `cfg` may have 0 epochs or a learning
+///   rate of 0, which return the starting weights (plain training refuses both).
+/// - **Checkpoints** ([`Training::checkpoints`]): a checkpoint after every epoch, and a
+///   training that was interrupted continues from the one there: the outcome is the
+///   uninterrupted training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
+/// - **Progress** ([`Training::progress`]): called with every epoch's log line, after the
+///   epoch's checkpoint.
+///
+/// Deterministic for `cfg.seed`, fine-tune or not.
+pub struct Training<'a, 'c> {
+    arch: &'a Architecture,
+    features: &'a [String],
+    train: &'a [&'a Sequence],
+    val: &'a [&'a Sequence],
+    cfg: &'a TrainConfig,
+    start: Option<&'a TrainedModel>,
+    checkpoints: Option<&'a mut Checkpoints<'c>>,
+    progress: Option<&'a mut dyn FnMut(&EpochLog)>,
 }
 
-/// [`train`], calling `progress` after every epoch.
-pub fn train_with_progress(
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-    progress: &mut dyn FnMut(&EpochLog),
-) -> Result<TrainOutcome> {
-    run(None, arch, features, train, val, cfg, None, progress)
-}
-
-/// [`train_with_progress`] with a checkpoint after every epoch in `checkpoints` (`None`: none),
-/// continuing from the one there when this training was interrupted: the outcome is the
-/// uninterrupted training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
-pub fn train_checkpointed(
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-    checkpoints: Option<&mut Checkpoints<'_>>,
-    progress: &mut dyn FnMut(&EpochLog),
-) -> Result<TrainOutcome> {
-    run(None, arch, features, train, val, cfg, checkpoints, progress)
-}
-
-/// Fine-tunes `start` on `train` (early stopping on `val`, which may be empty): training as
-/// [`train`], but from `start`'s weights and with `start`'s input normalisation, which is kept,
-/// not refitted. `arch` and `features` must be `start`'s (an error otherwise), so a caller
-/// states what it expects to continue. AdamW's state starts fresh. With validation sequences,
-/// `start`'s weights count as epoch 0: they are returned when no epoch beats them. `cfg` may
-/// have 0 epochs or a learning rate of 0, which return `start`'s weights. Deterministic for
-/// `cfg.seed`, as training is.
-pub fn fine_tune(
-    start: &TrainedModel,
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-) -> Result<TrainOutcome> {
-    fine_tune_with_progress(start, arch, features, train, val, cfg, &mut |_| {})
-}
-
-/// [`fine_tune`], calling `progress` after every epoch.
-pub fn fine_tune_with_progress(
-    start: &TrainedModel,
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-    progress: &mut dyn FnMut(&EpochLog),
-) -> Result<TrainOutcome> {
-    fine_tune_checkpointed(start, arch, features, train, val, cfg, None, progress)
-}
-
-/// [`fine_tune_with_progress`], with `checkpoints` as [`train_checkpointed`] has them (`None`:
-/// none).
-#[allow(clippy::too_many_arguments)]
-pub fn fine_tune_checkpointed(
-    start: &TrainedModel,
-    arch: &Architecture,
-    features: &[String],
-    train: &[&Sequence],
-    val: &[&Sequence],
-    cfg: &TrainConfig,
-    checkpoints: Option<&mut Checkpoints<'_>>,
-    progress: &mut dyn FnMut(&EpochLog),
-) -> Result<TrainOutcome> {
-    let meta = &start.meta;
-    if *arch != meta.architecture {
-        return Err(ModelError::Config(format!(
-            "cannot fine-tune: the starting model is a {} {:?}, the fine-tune asks for a {} {:?}",
-            meta.architecture.name(),
-            meta.architecture,
-            arch.name(),
-            arch
-        )));
+impl<'a, 'c> Training<'a, 'c> {
+    /// A training from scratch, without checkpoints or progress calls.
+    pub fn new(
+        arch: &'a Architecture,
+        features: &'a [String],
+        train: &'a [&'a Sequence],
+        val: &'a [&'a Sequence],
+        cfg: &'a TrainConfig,
+    ) -> Self {
+        Self {
+            arch,
+            features,
+            train,
+            val,
+            cfg,
+            start: None,
+            checkpoints: None,
+            progress: None,
+        }
     }
-    if features != meta.features.as_slice() {
-        return Err(ModelError::Input(format!(
-            "cannot fine-tune: the starting model reads [{}], the fine-tune names [{}]",
-            meta.features.join(", "),
-            features.join(", ")
-        )));
+
+    /// Fine-tunes `start` instead (`None`: from scratch); see [`Training`].
+    pub fn from(mut self, start: impl Into<Option<&'a TrainedModel>>) -> Self {
+        self.start = start.into();
+        self
     }
-    if meta.classes != Class::ALL {
-        return Err(ModelError::Config(format!(
-            "cannot fine-tune: the starting model's classes {:?} are not the data's {:?}",
-            meta.classes,
-            Class::ALL
-        )));
+
+    /// Checkpoints after every epoch in `checkpoints` (`None`: none); see [`Training`].
+    pub fn checkpoints(mut self, checkpoints: impl Into<Option<&'a mut Checkpoints<'c>>>) -> Self {
+        self.checkpoints = checkpoints.into();
+        self
     }
-    if let Some(s) = train.iter().chain(val).find(|s| s.rate_hz != meta.rate_hz) {
-        return Err(ModelError::Input(format!(
-            "cannot fine-tune: sequence {} is sampled at {} Hz, the starting model at {} Hz",
-            s.id, s.rate_hz, meta.rate_hz
-        )));
+
+    /// Calls `progress` after every epoch.
+    pub fn progress(mut self, progress: &'a mut dyn FnMut(&EpochLog)) -> Self {
+        self.progress = Some(progress);
+        self
     }
-    run(
-        Some(start),
-        arch,
-        features,
-        train,
-        val,
-        cfg,
-        checkpoints,
-        progress,
-    )
+
+    /// Trains: the best epoch's model (a fine-tune's starting weights when no epoch beats
+    /// them) and the log.
+    pub fn run(self) -> Result<TrainOutcome> {
+        if let Some(start) = self.start {
+            self.check_start(start)?;
+        }
+        run::run(self)
+    }
+
+    /// That a fine-tune continues `start` as it was trained: same architecture, features,
+    /// classes and sampling rate.
+    fn check_start(&self, start: &TrainedModel) -> Result<()> {
+        let (arch, features) = (self.arch, self.features);
+        let meta = &start.meta;
+        if *arch != meta.architecture {
+            return Err(ModelError::Config(format!(
+                "cannot fine-tune: the starting model is a {} {:?}, the fine-tune asks for a {} {:?}",
+                meta.architecture.name(),
+                meta.architecture,
+                arch.name(),
+                arch
+            )));
+        }
+        if features != meta.features.as_slice() {
+            return Err(ModelError::Input(format!(
+                "cannot fine-tune: the starting model reads [{}], the fine-tune names [{}]",
+                meta.features.join(", "),
+                features.join(", ")
+            )));
+        }
+        if meta.classes != Class::ALL {
+            return Err(ModelError::Config(format!(
+                "cannot fine-tune: the starting model's classes {:?} are not the data's {:?}",
+                meta.classes,
+                Class::ALL
+            )));
+        }
+        if let Some(s) = self
+            .train
+            .iter()
+            .chain(self.val)
+            .find(|s| s.rate_hz != meta.rate_hz)
+        {
+            return Err(ModelError::Input(format!(
+                "cannot fine-tune: sequence {} is sampled at {} Hz, the starting model at {} Hz",
+                s.id, s.rate_hz, meta.rate_hz
+            )));
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -49,26 +49,28 @@ pub(super) fn refs(s: &[Sequence]) -> Vec<&Sequence> {
 /// The small TCN trained on the toy data with `cfg`, validated on the toy validation user.
 fn train_toy(cfg: &TrainConfig) -> TrainOutcome {
     let (train_seqs, val_seqs) = toy_data();
-    train(
+    Training::new(
         &small_tcn(),
         &features(),
         &refs(&train_seqs),
         &refs(&val_seqs),
         cfg,
     )
+    .run()
     .expect("trains")
 }
 
 #[test]
 fn loss_falls_on_a_small_synthetic_problem() {
     let (train_seqs, val_seqs) = toy_data();
-    let out = train(
+    let out = Training::new(
         &small_tcn(),
         &features(),
         &refs(&train_seqs),
         &refs(&val_seqs),
         &quick(),
     )
+    .run()
     .expect("trains");
     let log = &out.log;
     assert_eq!(log.epochs.len(), 6);
@@ -121,13 +123,14 @@ fn training_is_deterministic_for_a_seed() {
             .with_gain(0.1),
     );
     let run = |seed: u64| {
-        let out = train(
+        let out = Training::new(
             &small_tcn(),
             &features(),
             &refs(&train_seqs),
             &refs(&val_seqs),
             &cfg.clone().with_seed(seed),
         )
+        .run()
         .expect("trains");
         let losses: Vec<(f64, Option<f64>)> = out
             .log
@@ -167,8 +170,9 @@ fn min_epochs_keeps_no_earlier_epoch_and_does_not_stop_before() {
         cfg.clone().with_min_epochs(11),
         cfg.clone().with_min_epochs(0),
     ] {
-        let e =
-            train(&small_tcn(), &features(), &refs(&train_seqs), &[], &bad).expect_err("refused");
+        let e = Training::new(&small_tcn(), &features(), &refs(&train_seqs), &[], &bad)
+            .run()
+            .expect_err("refused");
         assert!(e.to_string().contains("min_epochs"), "{e}");
     }
 }
@@ -230,7 +234,8 @@ fn a_share_of_every_users_sequences_is_held_out() {
 #[test]
 fn the_per_user_validation_loss_is_the_mean_of_the_users_losses() {
     let (train_seqs, _) = toy_data();
-    let model = train(&small_tcn(), &features(), &refs(&train_seqs), &[], &quick())
+    let model = Training::new(&small_tcn(), &features(), &refs(&train_seqs), &[], &quick())
+        .run()
         .expect("trains")
         .model;
     // Two validation users of very different lengths: pooled, the long one dominates.
@@ -239,19 +244,14 @@ fn the_per_user_validation_loss_is_the_mean_of_the_users_losses() {
     // A fine-tune of 0 epochs only evaluates its starting weights on the validation set.
     let loss = |val: &[&Sequence], per_user: bool| {
         let cfg = quick().with_max_epochs(0).with_val_loss_per_user(per_user);
-        fine_tune(
-            &model,
-            &small_tcn(),
-            &features(),
-            &refs(&train_seqs),
-            val,
-            &cfg,
-        )
-        .expect("evaluates")
-        .log
-        .start
-        .and_then(|s| s.val_loss)
-        .expect("a validation loss")
+        Training::new(&small_tcn(), &features(), &refs(&train_seqs), val, &cfg)
+            .from(&model)
+            .run()
+            .expect("evaluates")
+            .log
+            .start
+            .and_then(|s| s.val_loss)
+            .expect("a validation loss")
     };
     let (l_long, l_short) = (loss(&[&long], true), loss(&[&short], true));
     let per_user = loss(&[&long, &short], true);
@@ -331,24 +331,26 @@ fn early_stopping_returns_the_best_epoch() {
         .with_min_delta(1e9)
         .with_patience(2)
         .with_max_epochs(10);
-    let stopped = train(
+    let stopped = Training::new(
         &small_tcn(),
         &features(),
         &refs(&train_seqs),
         &refs(&val_seqs),
         &cfg,
     )
+    .run()
     .expect("trains");
     assert!(stopped.log.stopped_early);
     assert_eq!(stopped.log.epochs.len(), 3);
     assert_eq!(stopped.log.best_epoch, Some(1));
-    let one = train(
+    let one = Training::new(
         &small_tcn(),
         &features(),
         &refs(&train_seqs),
         &refs(&val_seqs),
         &cfg.with_max_epochs(1),
     )
+    .run()
     .expect("trains");
     assert_eq!(
         stopped
@@ -416,13 +418,14 @@ fn the_transformer_trains_through_the_same_loop() {
         .with_lr(3e-3)
         .with_max_epochs(3)
         .with_max_steps_per_epoch(Some(8));
-    let out = train(
+    let out = Training::new(
         &arch,
         &features(),
         &refs(&train_seqs[..2]),
         &refs(&val_seqs),
         &cfg,
     )
+    .run()
     .expect("trains");
     let log = &out.log;
     assert_eq!(log.epochs.len(), 3);
@@ -441,9 +444,21 @@ fn bad_inputs_are_refused() {
     let (train_seqs, _) = toy_data();
     let t = refs(&train_seqs);
     let one = vec!["left_thigh_angle".to_string()];
-    assert!(train(&small_tcn(), &one, &t, &[], &quick()).is_err());
-    assert!(train(&small_tcn(), &features(), &[], &[], &quick()).is_err());
-    assert!(train(&small_tcn(), &features(), &t, &[], &quick().with_lr(0.0)).is_err());
+    assert!(
+        Training::new(&small_tcn(), &one, &t, &[], &quick())
+            .run()
+            .is_err()
+    );
+    assert!(
+        Training::new(&small_tcn(), &features(), &[], &[], &quick())
+            .run()
+            .is_err()
+    );
+    assert!(
+        Training::new(&small_tcn(), &features(), &t, &[], &quick().with_lr(0.0))
+            .run()
+            .is_err()
+    );
     let (fit_part, val_part) = split_validation("toy", &t, 1, 0).expect("two users");
     assert_eq!(fit_part.len() + val_part.len(), 4);
     assert!(val_part.iter().all(|s| s.user == val_part[0].user));

@@ -734,8 +734,9 @@ mod tests {
             .with_lr(1e-2)
             .with_max_epochs(6)
             .with_val_auroc(false);
-        let out =
-            crate::train(&arch, &crate::testutil::features(), &refs, &[], &cfg).expect("trains");
+        let out = crate::Training::new(&arch, &crate::testutil::features(), &refs, &[], &cfg)
+            .run()
+            .expect("trains");
         let losses: Vec<f64> = out.log.epochs.iter().map(|e| e.train_loss).collect();
         let chance = 3f64.ln();
         let last = *losses.last().expect("epochs ran");
