@@ -300,7 +300,7 @@ fn one_adamw_step_equals_burns_with_decay_and_clipping() {
     );
 }
 
-/// A whole training through `train`: the fused kernel twice with one seed gives identical
+/// A whole training through `Training`: the fused kernel twice with one seed gives identical
 /// weights, and the burn kernel with that seed the same training up to rounding.
 #[test]
 fn fused_training_is_reproducible_and_follows_the_burn_kernel() {

@@ -64,7 +64,7 @@ impl<'a> Checkpoints<'a> {
 }
 
 /// The training loop's state after an epoch (the stepper's own state travels beside it as
-/// bytes, [`super::fit::Stepper::save_state`]).
+/// bytes, [`super::stepper::Stepper::save_state`]).
 pub(super) struct State<N> {
     /// The last finished epoch (0: only a fine-tune's baseline was evaluated).
     pub epoch: usize,
