@@ -192,8 +192,6 @@ impl TrainedModel {
     /// The model card (Markdown) written into the artifact folder.
     pub fn model_card(&self) -> String {
         let m = &self.meta;
-        let n = m.architecture.target_half();
-        let classes: Vec<&str> = m.classes.iter().map(|c| c.name()).collect();
         let mut s = String::new();
         s.push_str(&format!("# gaitcast model: {}\n\n", m.architecture.name()));
         s.push_str(
@@ -202,138 +200,14 @@ impl TrainedModel {
              last M+1 samples and estimates the walking mode at every offset of the target \
              window `k−N ..= k+N`.\n\n",
         );
-        s.push_str("## Interface\n\n");
-        s.push_str(&format!(
-            "- inputs: {} at {} Hz, in this order: {}\n",
-            m.features.len(),
-            m.rate_hz,
-            m.features
-                .iter()
-                .map(|f| format!("`{f}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-        s.push_str(&format!(
-            "- input window M+1 = {} samples ({:.2} s)\n",
-            m.architecture.input_window(),
-            m.architecture.input_window() as f64 / m.rate_hz
-        ));
-        s.push_str(&format!(
-            "- output: softmax probabilities `[2N+1 = {}][{}]`, offsets −{n}..=+{n} \
-             (±{:.2} s), classes {}\n",
-            2 * n + 1,
-            classes.len(),
-            n as f64 / m.rate_hz,
-            classes.join(", ")
-        ));
-        s.push_str(
-            "- normalisation (fitted on the training users, applied by every consumer):\n\n",
-        );
-        s.push_str("| feature | mean | std |\n|---|---|---|\n");
-        for (i, f) in m.features.iter().enumerate() {
-            s.push_str(&format!(
-                "| `{f}` | {} | {} |\n",
-                m.normalization.mean[i], m.normalization.std[i]
-            ));
-        }
+        card_interface(&mut s, m);
         s.push_str("\n## Architecture\n\n");
         s.push_str(&format!("- parameters: {}\n", self.parameter_count()));
-        match &m.architecture {
-            Architecture::Tcn(c) => s.push_str(&format!(
-                "- TCN: {} residual blocks, channels {:?}, kernel {}, dilations {:?}, dropout {}, \
-                 weight norm {}; receptive field {}\n",
-                c.channels.len(),
-                c.channels,
-                c.kernel_size,
-                c.dilations,
-                c.dropout,
-                c.weight_norm,
-                c.receptive_field()
-            )),
-            Architecture::Transformer(c) => s.push_str(&crate::transformer::card_line(c)),
-        }
+        card_architecture(&mut s, &m.architecture);
         s.push_str("\n## Training\n\n");
         match &m.training {
             None => s.push_str("Not recorded.\n"),
-            Some(t) => {
-                s.push_str(&format!(
-                    "- {} training sequences (users {}), {} validation sequences (users {})\n",
-                    t.train_sequences,
-                    t.train_users.join(", "),
-                    t.val_sequences,
-                    if t.val_users.is_empty() {
-                        "none".to_string()
-                    } else {
-                        t.val_users.join(", ")
-                    }
-                ));
-                if !t.config.validation_rule.is_empty() {
-                    s.push_str(&format!(
-                        "- validation: {}; loss {}\n",
-                        t.config.validation_rule,
-                        if t.config.val_loss_per_user {
-                            "averaged per validation user"
-                        } else {
-                            "pooled over all validation targets"
-                        }
-                    ));
-                }
-                s.push_str(&format!(
-                    "- AdamW lr {}, weight decay {}, batch {} × crops of {} steps, seed {}\n",
-                    t.config.lr,
-                    t.config.weight_decay,
-                    t.config.batch_size,
-                    t.config.crop_len,
-                    t.config.seed
-                ));
-                s.push_str(&format!(
-                    "- augmentation: angle offset ±{}, gain ±{}\n",
-                    t.config.augment.angle_offset_deg, t.config.augment.gain
-                ));
-                s.push_str(&format!(
-                    "- {} epochs run (max {}, at least {}, patience {}), best epoch {}\n",
-                    t.epochs_run,
-                    t.config.max_epochs,
-                    t.config.min_epochs,
-                    t.config.patience,
-                    t.best_epoch.map_or("-".to_string(), |e| e.to_string())
-                ));
-                if let Some(l) = t.best_val_loss {
-                    s.push_str(&format!("- best validation loss {l:.4}\n"));
-                }
-                if let Some(a) = t.best_val_auroc0 {
-                    s.push_str(&format!("- validation AUROC at offset 0: {a:.3}\n"));
-                }
-                if let Some(c) = &t.fit_check {
-                    s.push_str(&format!(
-                        "- fit check: {} (kept epoch's training loss {}, constant predictor's \
-                         {:.4})\n",
-                        if c.learned {
-                            "learned".to_string()
-                        } else {
-                            format!("**NOT LEARNED**: {}", c.reasons.join("; "))
-                        },
-                        c.train_loss.map_or("-".to_string(), |l| format!("{l:.4}")),
-                        c.chance_loss
-                    ));
-                }
-                if let Some(f) = &t.fine_tuned_from {
-                    s.push_str(&format!(
-                        "- fine-tuned (AdamW state fresh, normalisation kept) from a model trained \
-                         on {}{}\n",
-                        f.training
-                            .as_ref()
-                            .map_or("unrecorded data".to_string(), |p| format!(
-                                "{} sequences (users {})",
-                                p.train_sequences,
-                                p.train_users.join(", ")
-                            )),
-                        f.val_loss
-                            .map(|l| format!("; its validation loss here {l:.4}"))
-                            .unwrap_or_default()
-                    ));
-                }
-            }
+            Some(t) => card_training(&mut s, t),
         }
         s.push_str(
             "\n## Limits\n\n\
@@ -342,6 +216,139 @@ impl TrainedModel {
              padding. Probabilities are not calibrated.\n",
         );
         s
+    }
+}
+
+/// The model card's interface: inputs, windows, output and the normalisation.
+fn card_interface(s: &mut String, m: &ModelMeta) {
+    let n = m.architecture.target_half();
+    let classes: Vec<&str> = m.classes.iter().map(|c| c.name()).collect();
+    s.push_str("## Interface\n\n");
+    s.push_str(&format!(
+        "- inputs: {} at {} Hz, in this order: {}\n",
+        m.features.len(),
+        m.rate_hz,
+        m.features
+            .iter()
+            .map(|f| format!("`{f}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    s.push_str(&format!(
+        "- input window M+1 = {} samples ({:.2} s)\n",
+        m.architecture.input_window(),
+        m.architecture.input_window() as f64 / m.rate_hz
+    ));
+    s.push_str(&format!(
+        "- output: softmax probabilities `[2N+1 = {}][{}]`, offsets −{n}..=+{n} \
+         (±{:.2} s), classes {}\n",
+        2 * n + 1,
+        classes.len(),
+        n as f64 / m.rate_hz,
+        classes.join(", ")
+    ));
+    s.push_str("- normalisation (fitted on the training users, applied by every consumer):\n\n");
+    s.push_str("| feature | mean | std |\n|---|---|---|\n");
+    for (i, f) in m.features.iter().enumerate() {
+        s.push_str(&format!(
+            "| `{f}` | {} | {} |\n",
+            m.normalization.mean[i], m.normalization.std[i]
+        ));
+    }
+}
+
+/// The model card's architecture line.
+fn card_architecture(s: &mut String, architecture: &Architecture) {
+    match architecture {
+        Architecture::Tcn(c) => s.push_str(&format!(
+            "- TCN: {} residual blocks, channels {:?}, kernel {}, dilations {:?}, dropout {}, \
+             weight norm {}; receptive field {}\n",
+            c.channels.len(),
+            c.channels,
+            c.kernel_size,
+            c.dilations,
+            c.dropout,
+            c.weight_norm,
+            c.receptive_field()
+        )),
+        Architecture::Transformer(c) => s.push_str(&crate::transformer::card_line(c)),
+    }
+}
+
+/// The model card's training section of a recorded training.
+fn card_training(s: &mut String, t: &TrainingSummary) {
+    s.push_str(&format!(
+        "- {} training sequences (users {}), {} validation sequences (users {})\n",
+        t.train_sequences,
+        t.train_users.join(", "),
+        t.val_sequences,
+        if t.val_users.is_empty() {
+            "none".to_string()
+        } else {
+            t.val_users.join(", ")
+        }
+    ));
+    if !t.config.validation_rule.is_empty() {
+        s.push_str(&format!(
+            "- validation: {}; loss {}\n",
+            t.config.validation_rule,
+            if t.config.val_loss_per_user {
+                "averaged per validation user"
+            } else {
+                "pooled over all validation targets"
+            }
+        ));
+    }
+    s.push_str(&format!(
+        "- AdamW lr {}, weight decay {}, batch {} × crops of {} steps, seed {}\n",
+        t.config.lr, t.config.weight_decay, t.config.batch_size, t.config.crop_len, t.config.seed
+    ));
+    s.push_str(&format!(
+        "- augmentation: angle offset ±{}, gain ±{}\n",
+        t.config.augment.angle_offset_deg, t.config.augment.gain
+    ));
+    s.push_str(&format!(
+        "- {} epochs run (max {}, at least {}, patience {}), best epoch {}\n",
+        t.epochs_run,
+        t.config.max_epochs,
+        t.config.min_epochs,
+        t.config.patience,
+        t.best_epoch.map_or("-".to_string(), |e| e.to_string())
+    ));
+    if let Some(l) = t.best_val_loss {
+        s.push_str(&format!("- best validation loss {l:.4}\n"));
+    }
+    if let Some(a) = t.best_val_auroc0 {
+        s.push_str(&format!("- validation AUROC at offset 0: {a:.3}\n"));
+    }
+    if let Some(c) = &t.fit_check {
+        s.push_str(&format!(
+            "- fit check: {} (kept epoch's training loss {}, constant predictor's \
+         {:.4})\n",
+            if c.learned {
+                "learned".to_string()
+            } else {
+                format!("**NOT LEARNED**: {}", c.reasons.join("; "))
+            },
+            c.train_loss.map_or("-".to_string(), |l| format!("{l:.4}")),
+            c.chance_loss
+        ));
+    }
+    if let Some(f) = &t.fine_tuned_from {
+        s.push_str(&format!(
+            "- fine-tuned (AdamW state fresh, normalisation kept) from a model trained \
+         on {}{}\n",
+            f.training
+                .as_ref()
+                .map_or("unrecorded data".to_string(), |p| format!(
+                    "{} sequences (users {})",
+                    p.train_sequences,
+                    p.train_users.join(", ")
+                )),
+            f.val_loss
+                .map(|l| format!("; its validation loss here {l:.4}"))
+                .unwrap_or_default()
+        ));
     }
 }
 
