@@ -7,13 +7,45 @@ use gaitcast_data::Sequence;
 use gaitcast_data::window::TargetWindow;
 use rand::SeedableRng;
 
-use super::{AdamW, FastTcn, StepTimings};
+use super::{AdamW, FastTcn};
 use crate::batch::{CropShape, batches, make_batch, plan_crops, prepare};
 use crate::error::{ModelError, Result};
 use crate::init::ModelRng;
 use crate::norm::Normalization;
 use crate::tcn::TcnConfig;
 use crate::train::TrainConfig;
+
+/// Where a step's time went, summed over steps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimings {
+    pub steps: usize,
+    /// Input transpose, convolution products, residuals (forward).
+    pub conv_forward: Duration,
+    /// Bias, ReLU and dropout masks of the convolutions (forward).
+    pub dropout_bias_relu: Duration,
+    /// The head fused with the loss, tile by tile: its product, softmax, cross-entropy and
+    /// gradient, the bias gradient, and its two gradient products.
+    pub head_and_loss: Duration,
+    /// The convolutions' backward (products, masks).
+    pub conv_backward: Duration,
+    /// Weight norm backward, clipping and AdamW.
+    pub optimizer: Duration,
+}
+
+impl StepTimings {
+    /// `(label, milliseconds per step)` of each part.
+    pub fn per_step_ms(&self) -> Vec<(&'static str, f64)> {
+        let n = self.steps.max(1) as f64;
+        let ms = |d: Duration| d.as_secs_f64() * 1e3 / n;
+        vec![
+            ("conv forward", ms(self.conv_forward)),
+            ("bias+relu+dropout", ms(self.dropout_bias_relu)),
+            ("head+loss+head backward", ms(self.head_and_loss)),
+            ("conv backward", ms(self.conv_backward)),
+            ("optimizer", ms(self.optimizer)),
+        ]
+    }
+}
 
 /// The parts of `steps` fused steps of a fresh `tcn` on `train` at `cfg`'s batch and crop
 /// shape (the first `warmup` steps not counted), and the time spent building their batches.
