@@ -7,7 +7,7 @@
 //! front, and drops them before the next stage: nothing downstream reads them). Position `j`
 //! of a layer's output is position `j + r` of its input.
 
-use super::{Lin, Norm, mask_at, weight_grads};
+use super::layers::{Lin, Norm, attend, attend_backward, mask_at, values, weight_grads};
 use crate::error::Result;
 use crate::transformer::banded::{BandedLayer, BandedTransformer};
 
@@ -62,7 +62,7 @@ impl Encoder {
                 key: Lin::read(&a.key, "an encoder key projection")?,
                 value: Lin::read(&a.value, "an encoder value projection")?,
                 output: Lin::read(&a.output, "an encoder output projection")?,
-                lag_bias: super::values(a.lag_bias.val(), "an encoder lag bias")?,
+                lag_bias: values(a.lag_bias.val(), "an encoder lag bias")?,
                 band: a.band,
                 norm_ff: Norm::read(&l.norm_ff, d, "an encoder norm")?,
                 inner: Lin::read(&l.ff.linear_inner, "a feed-forward layer")?,
@@ -236,7 +236,7 @@ impl Encoder {
                         pr[l] = dot * scale + bias[l];
                     }
                     let out = &mut att[j * d + h * dh..][..dh];
-                    super::attend(pr, &v, |l| (pos - l) * d + h * dh, out);
+                    attend(pr, &v, |l| (pos - l) * d + h * dh, out);
                 }
             }
             let a = layer.output.forward(&att);
@@ -366,7 +366,7 @@ impl Encoder {
                     let pr = &c.p[(j * heads + h) * lags..][..lags];
                     let dat = &datt[j * d + h * dh..][..dh];
                     let at = |l| (pos - l) * d + h * dh;
-                    super::attend_backward(pr, dat, &c.v, at, &mut dv, &mut ds_band);
+                    attend_backward(pr, dat, &c.v, at, &mut dv, &mut ds_band);
                     let qv = &c.q[j * d + h * dh..][..dh];
                     let bias = &mut d_bias[h * lags..(h + 1) * lags];
                     for l in 0..lags {
