@@ -18,8 +18,8 @@ use gaitcast_eval::LabelCells;
 use gaitcast_models::forest::ForestParams;
 use gaitcast_models::{
     Architecture, AugmentConfig, Checkpoints, ForestModel, LEARNED_VAL_AUROC, Predictor, TcnConfig,
-    TrainConfig, TrainKernel, TrainOutcome, TransformerConfig, fine_tune_checkpointed,
-    split_validation, split_validation_share, train_checkpointed,
+    TrainConfig, TrainKernel, TrainOutcome, TransformerConfig, split_validation,
+    split_validation_share,
 };
 use gaitcast_spec::{
     Arm, DeltaRule, FoldSpec, ModelSpec, RunPlan, RunProtocol, SequenceSelection, Training, Update,
@@ -92,6 +92,17 @@ fn train_kernel(k: gaitcast_spec::model::TrainKernel) -> TrainKernel {
     match k {
         gaitcast_spec::model::TrainKernel::Fused => TrainKernel::Fused,
         gaitcast_spec::model::TrainKernel::Burn => TrainKernel::Burn,
+    }
+}
+
+/// The spec's features per split as the forest names them.
+fn max_features(m: gaitcast_spec::MaxFeatures) -> gaitcast_models::forest::MaxFeatures {
+    use gaitcast_models::forest::MaxFeatures as F;
+    match m {
+        gaitcast_spec::MaxFeatures::Sqrt => F::Sqrt,
+        gaitcast_spec::MaxFeatures::Log2 => F::Log2,
+        gaitcast_spec::MaxFeatures::All => F::All,
+        gaitcast_spec::MaxFeatures::Count(k) => F::Count(k),
     }
 }
 
@@ -203,31 +214,21 @@ pub fn fit_from(
         .map(|dir| Checkpoints::new(dir, &mut notice));
     let c = checkpoints.as_mut();
     let outcome: TrainOutcome = match &from {
-        None => train_checkpointed(
-            &arch,
-            input.features,
-            &fit_set,
-            &val_set,
-            &cfg,
-            c,
-            &mut on_epoch,
-        )?,
+        None => gaitcast_models::Training::new(&arch, input.features, &fit_set, &val_set, &cfg)
+            .checkpoints(c)
+            .progress(&mut on_epoch)
+            .run()?,
         Some(f) => {
             let Some(start) = f.start.network() else {
                 return Err(RunnerError::Plan(
                     "cannot fine-tune a random-forest: use update: retrain".into(),
                 ));
             };
-            fine_tune_checkpointed(
-                start,
-                &arch,
-                input.features,
-                &fit_set,
-                &val_set,
-                &cfg,
-                c,
-                &mut on_epoch,
-            )?
+            gaitcast_models::Training::new(&arch, input.features, &fit_set, &val_set, &cfg)
+                .from(start)
+                .checkpoints(c)
+                .progress(&mut on_epoch)
+                .run()?
         }
     };
     let start_row = outcome.log.start.map(|s| TrainLogRow {
@@ -266,7 +267,7 @@ fn fit_forest(
         .min_samples_split(f.min_samples_split)
         .max_depth(f.max_depth)
         .bootstrap(f.bootstrap)
-        .max_features(f.max_features)
+        .max_features(max_features(f.max_features))
         .seed(input.seed)
         .check()?;
     let model = ForestModel::fit(&input.train, input.features, f.window, &stats, &params)?;
