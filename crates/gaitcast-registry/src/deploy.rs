@@ -1,12 +1,19 @@
-//! Deployments: recording what the bridge published to a suit, each suit's history, the model
-//! it serves now and the one a rollback goes back to.
+//! Deployments: the append-only log (`deployments.jsonl`) and its table, recording what the
+//! bridge published to a suit, each suit's history, the model it serves now and the one a
+//! rollback goes back to.
 
-use crate::catalog::{self, Deployment};
+use std::path::Path;
+
+use duckdb::{Connection, params};
+use gaitcast_layout::RegistryLayout;
+use serde::{Deserialize, Serialize};
+
+use crate::catalog::db_error;
 use crate::error::{RegistryError, Result};
 use crate::ids::{DeviceName, IdArg, ModelId};
 use crate::open::Registry;
 use crate::query::{ModelEntry, text};
-use std::path::Path;
+use crate::warning::RegistryWarning;
 
 /// What [`Registry::record_deployment`] records.
 #[derive(Clone, Copy, Debug)]
@@ -69,6 +76,126 @@ impl SuitHistory {
     }
 }
 
+/// One line of the deployment log, and one row of `deployments`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Deployment {
+    /// The deployment's number, in the order they were recorded.
+    pub id: i64,
+    /// The suit (device) it was published to.
+    pub suit: String,
+    /// The model published (a `models.model_id`).
+    pub model_id: String,
+    /// When it was recorded (RFC 3339, UTC).
+    pub published_at: String,
+    /// What happened (the bridge's word: published, acked, rejected, rolled-back, …).
+    pub outcome: String,
+    /// Anything more the bridge had to say.
+    pub detail: Option<String>,
+}
+
+/// Inserts a deployment row.
+pub(crate) fn insert_deployment(
+    conn: &Connection,
+    db: &Path,
+    deployment: &Deployment,
+) -> Result<()> {
+    conn.execute(
+        "INSERT INTO deployments VALUES (?, ?, ?, CAST(? AS TIMESTAMPTZ), ?, ?)",
+        params![
+            deployment.id,
+            deployment.suit,
+            deployment.model_id,
+            deployment.published_at,
+            deployment.outcome,
+            deployment.detail,
+        ],
+    )
+    .map_err(db_error(
+        db,
+        format!(
+            "record deployment {} to {:?}",
+            deployment.id, deployment.suit
+        ),
+    ))?;
+    Ok(())
+}
+
+/// Indexes the log's deployments that the table lacks (appended while the catalog was busy);
+/// returns how many. A torn last line of the log goes to `warnings`.
+pub(crate) fn sync_deployments(
+    conn: &Connection,
+    db: &Path,
+    root: &Path,
+    warnings: &mut Vec<RegistryWarning>,
+) -> Result<usize> {
+    let log = read_deployment_log(&RegistryLayout::new(root).deployment_log(), warnings)?;
+    if log.is_empty() {
+        return Ok(0);
+    }
+    let mut known = std::collections::BTreeSet::new();
+    let mut statement = conn
+        .prepare("SELECT id FROM deployments")
+        .map_err(db_error(db, "list deployments"))?;
+    let ids = statement
+        .query_map([], |row| row.get::<_, i64>(0))
+        .map_err(db_error(db, "list deployments"))?;
+    for id in ids {
+        known.insert(id.map_err(db_error(db, "list deployments"))?);
+    }
+    let mut added = 0;
+    for deployment in log.iter().filter(|d| !known.contains(&d.id)) {
+        insert_deployment(conn, db, deployment)?;
+        added += 1;
+    }
+    Ok(added)
+}
+
+/// Reads the deployment log; a missing log is an empty one.
+pub(crate) fn read_deployment_log(
+    path: &Path,
+    warnings: &mut Vec<RegistryWarning>,
+) -> Result<Vec<Deployment>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => {
+            return Err(RegistryError::Io {
+                path: path.to_path_buf(),
+                what: "read the deployment log",
+                source,
+            });
+        }
+    };
+    // A last line without its newline is an append cut by a crash: that deployment was never
+    // durably recorded (the append fsyncs the whole line), so it is dropped, with a warning. Any
+    // other line that does not parse is an error naming it.
+    let torn_tail = !text.is_empty() && !text.ends_with('\n');
+    let count = text.lines().count();
+    let mut out = Vec::new();
+    for (index, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(deployment) => out.push(deployment),
+            Err(_) if torn_tail && index + 1 == count => {
+                warnings.push(RegistryWarning::TornDeploymentLine {
+                    path: path.to_path_buf(),
+                    line: index + 1,
+                });
+            }
+            Err(source) => {
+                return Err(RegistryError::DeploymentLog {
+                    path: path.to_path_buf(),
+                    line: index + 1,
+                    source,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// A rollback: the model a suit serves now and the earlier model to publish again.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rollback {
@@ -82,12 +209,17 @@ pub struct Rollback {
 /// what a suit serves is never lost because the catalog was busy. The id is one more than the
 /// log's highest. Every writable open of the catalog indexes log entries it lacks
 /// ([`Registry::open`]), so a deployment appended while a `query` held the catalog shows up at
-/// the next open.
-pub fn append_deployment(root: &Path, new: NewDeployment<'_>) -> Result<Deployment> {
+/// the next open. Returns the deployment with what reading the log worked around (a torn last
+/// line, which the append then cuts).
+pub fn append_deployment(
+    root: &Path,
+    new: NewDeployment<'_>,
+) -> Result<(Deployment, Vec<RegistryWarning>)> {
     let suit = DeviceName::new(new.suit)?;
     let model_id = ModelId::new(new.model_id)?;
-    let log = gaitcast_layout::RegistryLayout::new(root).deployment_log();
-    let id = catalog::read_deployment_log(&log)?
+    let log = RegistryLayout::new(root).deployment_log();
+    let mut warnings = Vec::new();
+    let id = read_deployment_log(&log, &mut warnings)?
         .iter()
         .map(|d| d.id)
         .max()
@@ -103,16 +235,18 @@ pub fn append_deployment(root: &Path, new: NewDeployment<'_>) -> Result<Deployme
     };
     let line = serde_json::to_string(&deployment).unwrap_or_default();
     gaitcast_layout::fs::append_line(&log, &line)?;
-    Ok(deployment)
+    Ok((deployment, warnings))
 }
 
 impl Registry {
     /// Records a deployment (for the suit bridge): [`append_deployment`] to the log, then the
-    /// `deployments` table. Returns it with its id and time.
+    /// `deployments` table. Returns it with its id and time; what reading the log worked around
+    /// joins the handle's [`warnings`](Registry::warnings).
     pub fn record_deployment(&mut self, new: NewDeployment<'_>) -> Result<Deployment> {
         self.writable("record a deployment")?;
-        let deployment = append_deployment(&self.root, new)?;
-        catalog::insert_deployment(&self.conn, &self.db, &deployment)?;
+        let (deployment, warnings) = append_deployment(&self.root, new)?;
+        self.warnings.extend(warnings);
+        insert_deployment(&self.conn, &self.db, &deployment)?;
         Ok(deployment)
     }
 

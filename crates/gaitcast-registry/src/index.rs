@@ -15,6 +15,7 @@ use crate::open::{Access, Registry};
 use crate::query::text;
 use crate::record::RunRecord;
 use crate::views;
+use crate::warning::RegistryWarning;
 use gaitcast_layout::RegistryLayout;
 
 /// A run folder that could not be indexed, and why.
@@ -331,7 +332,7 @@ impl Registry {
 
     /// For a reader of a schema-1 catalog: every kind as a temporary view over the files, as
     /// that schema read them. One torn file fails them all: the damaged runs are moved aside
-    /// (said on stderr) and the views written once more.
+    /// (each a [`RegistryWarning::DamagedRun`]) and the views written once more.
     pub(crate) fn write_legacy_views(&mut self) -> Result<()> {
         let sql = views::legacy_views_sql(&self.root);
         if let Err(error) = self.conn.execute_batch(&sql) {
@@ -344,9 +345,10 @@ impl Registry {
         Ok(())
     }
 
-    /// Checks every complete run folder's Parquet files; each damaged run is moved aside
-    /// ([`RegistryError::DamagedRun`], said on stderr) and, in a writable catalog, removed from
-    /// its tables so that nothing lists a run whose results are gone. Returns the moved ids.
+    /// Checks every complete run folder's Parquet files; each damaged run is moved aside (a
+    /// [`RegistryWarning::DamagedRun`] in the handle's warnings) and, in a writable catalog,
+    /// removed from its tables so that nothing lists a run whose results are gone. Returns the
+    /// moved ids.
     fn quarantine_damaged_runs(&mut self) -> Result<Vec<String>> {
         let mut moved = Vec::new();
         for dir in catalog::run_folders(&self.root)? {
@@ -354,7 +356,7 @@ impl Registry {
             match quarantine_if_damaged(&dir, &run_id) {
                 Ok(()) => {}
                 Err(error @ RegistryError::DamagedRun { .. }) => {
-                    eprintln!("registry: {error}");
+                    self.warnings.extend(RegistryWarning::damaged(&error));
                     moved.push(run_id);
                 }
                 Err(error) => return Err(error),
@@ -409,8 +411,14 @@ impl Registry {
 /// [`ingest::ingest_all`]) and the deployment log; then writes the views and stamps the
 /// schema. The catalog is fresh (a rebuild's new file, a snapshot, a new or upgraded catalog
 /// whose tables start empty), so a failure part-way leaves nothing that a new load would not
-/// redo.
-pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<IndexReport> {
+/// redo. What it works around (damaged runs moved aside, a torn last line of the log) goes
+/// to `warnings`.
+pub(crate) fn load_all(
+    conn: &Connection,
+    db: &Path,
+    root: &Path,
+    warnings: &mut Vec<RegistryWarning>,
+) -> Result<IndexReport> {
     let mut report = IndexReport::default();
     for (name, yaml, sidecar) in experiment_copies(root)? {
         let spec_path = sidecar
@@ -455,7 +463,7 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
             .into_iter()
             .map(|(dir, error)| SkippedRun { dir, error }),
     );
-    let predictions_live = ingest::ingest_all(conn, db, root, &mut report)?;
+    let predictions_live = ingest::ingest_all(conn, db, root, &mut report, warnings)?;
     let damaged: BTreeSet<&str> = report
         .skipped
         .iter()
@@ -465,8 +473,9 @@ pub(crate) fn load_all(conn: &Connection, db: &Path, root: &Path) -> Result<Inde
         })
         .collect();
     report.indexed.retain(|id| !damaged.contains(id.as_str()));
-    for deployment in catalog::read_deployment_log(&RegistryLayout::new(root).deployment_log())? {
-        catalog::insert_deployment(conn, db, &deployment)?;
+    let log = RegistryLayout::new(root).deployment_log();
+    for deployment in crate::deploy::read_deployment_log(&log, warnings)? {
+        crate::deploy::insert_deployment(conn, db, &deployment)?;
         report.deployments += 1;
     }
     catalog::finish_schema(conn, db, root, predictions_live)?;
@@ -502,10 +511,15 @@ pub(crate) fn in_parallel<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R 
 
 /// Fills the result tables of a catalog that has none yet (a new catalog over existing folders,
 /// or one upgraded from schema 1) from the files, and stamps the schema. The runs a schema-1
-/// catalog indexed stay as they were.
-pub(crate) fn load_rows(conn: &Connection, db: &Path, root: &Path) -> Result<IndexReport> {
+/// catalog indexed stay as they were. Damaged runs moved aside go to `warnings`.
+pub(crate) fn load_rows(
+    conn: &Connection,
+    db: &Path,
+    root: &Path,
+    warnings: &mut Vec<RegistryWarning>,
+) -> Result<IndexReport> {
     let mut report = IndexReport::default();
-    let predictions_live = ingest::ingest_all(conn, db, root, &mut report)?;
+    let predictions_live = ingest::ingest_all(conn, db, root, &mut report, warnings)?;
     catalog::finish_schema(conn, db, root, predictions_live)?;
     Ok(report)
 }

@@ -26,6 +26,7 @@ use crate::catalog::{RUNS_DIR, db_error};
 use crate::error::{RegistryError, Result};
 use crate::index::{IndexReport, SkippedRun, in_parallel};
 use crate::views::{self, ParquetKind, ident, ingested_kinds};
+use crate::warning::RegistryWarning;
 
 /// How many files one bulk statement reads: one statement per kind in practice (a registry of
 /// 10,000 runs takes five), while keeping each statement's text a few hundred kilobytes.
@@ -255,14 +256,16 @@ pub(crate) fn move_aside(folder: &Path, file: PathBuf, detail: String) -> Regist
 /// kind over the list of the folders' files (a few thousand files per statement). Starts from
 /// empty tables, so an interrupted fill is simply redone. A file DuckDB cannot read fails its
 /// statement; that kind is then read folder by folder and each folder whose file fails is moved
-/// aside ([`RegistryError::DamagedRun`] in `report.skipped`), its rows of the other kinds
-/// removed. Returns whether any run folder holds a predictions file (the `predictions` view
-/// has files to read).
+/// aside ([`RegistryError::DamagedRun`] in `report.skipped`, and a
+/// [`RegistryWarning::DamagedRun`] in `warnings`), its rows of the other kinds removed.
+/// Returns whether any run folder holds a predictions file (the `predictions` view has files
+/// to read).
 pub(crate) fn ingest_all(
     conn: &Connection,
     db: &Path,
     root: &Path,
     report: &mut IndexReport,
+    warnings: &mut Vec<RegistryWarning>,
 ) -> Result<bool> {
     let mut clear = String::from("DELETE FROM ingested;\n");
     for kind in ingested_kinds() {
@@ -325,7 +328,7 @@ pub(crate) fn ingest_all(
                             if let RegistryError::Io { .. } = error {
                                 return Err(error);
                             }
-                            eprintln!("registry: {error}");
+                            warnings.extend(RegistryWarning::damaged(&error));
                             report.skipped.push(SkippedRun {
                                 dir: (*folder).clone(),
                                 error,

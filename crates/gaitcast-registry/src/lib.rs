@@ -226,7 +226,7 @@
 //! so opening costs the same at ten runs and at ten thousand. A catalog of schema 1 (every kind a
 //! view over the files) is upgraded by its first writable open (the tables filled from the
 //! files once); read-only, it still answers, from temporary views over the files, and says that
-//! one writable open makes it fast. A build whose column contract adds a column adds it to the
+//! one writable open makes it fast ([`RegistryWarning::LegacyCatalog`]). A build whose column contract adds a column adds it to the
 //! tables on a writable open.
 //!
 //! # Moving the registry
@@ -235,6 +235,14 @@
 //! `predictions` view names the root it was written for: a writable open at another place
 //! writes it again, and a read-only one makes its own temporary `predictions` and
 //! `run_predictions` for the new place, so a moved registry folder works on its next open.
+//!
+//! # Warnings
+//!
+//! The registry prints nothing. What it works around without failing (a read-only open of a
+//! schema-1 catalog, a damaged run moved aside while the tables are filled, a torn last line of
+//! the deployment log) is a [`RegistryWarning`] that the handle keeps
+//! ([`Registry::warnings`], [`Registry::take_warnings`]; [`append_deployment`] returns its
+//! own), for the program to show: the CLI prints each on stderr.
 
 mod catalog;
 pub mod declare;
@@ -251,10 +259,11 @@ mod resolve;
 mod result;
 pub mod rows;
 mod views;
+mod warning;
 
-pub use catalog::{DB_FILE, DEPLOYMENT_LOG, Deployment, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
+pub use catalog::{DB_FILE, DEPLOYMENT_LOG, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
 pub use declare::{ClaimStatus, Declaration, ExperimentClaim};
-pub use deploy::{ACCEPTED, NewDeployment, Rollback, SuitHistory, append_deployment};
+pub use deploy::{ACCEPTED, Deployment, NewDeployment, Rollback, SuitHistory, append_deployment};
 pub use error::{RegistryError, Result};
 pub use gaitcast_layout::RegistryLayout;
 pub use gaitcast_layout::now_rfc3339;
@@ -266,3 +275,4 @@ pub use query::{Experiment, ModelEntry, RunEntry};
 pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};
 pub use resolve::{Delta, ModelRef, Resolution, Resolved};
 pub use result::{QueryResult, Value};
+pub use warning::RegistryWarning;

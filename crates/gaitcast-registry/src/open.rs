@@ -11,9 +11,11 @@ use duckdb::{AccessMode, Config, Connection};
 
 use crate::catalog::SchemaState;
 use crate::catalog::{self, DB_FILE, db_error};
+use crate::deploy;
 use crate::error::{RegistryError, Result};
 use crate::index::{IndexReport, load_all, load_rows};
 use crate::views;
+use crate::warning::RegistryWarning;
 use gaitcast_layout::RegistryLayout;
 
 /// How a [`Registry`] holds its catalog.
@@ -51,6 +53,8 @@ pub struct Registry {
     /// Whether the `predictions` view reads files (it is the typed empty `SELECT` until a run
     /// brings the first).
     pub(crate) predictions_live: bool,
+    /// What the open and the writes since worked around ([`Registry::warnings`]).
+    pub(crate) warnings: Vec<RegistryWarning>,
     _guard: Option<OpenGuard>,
 }
 
@@ -109,11 +113,17 @@ impl Registry {
 
     /// Builds an in-memory catalog from the files under `root` alone (as [`Registry::rebuild`]
     /// would) without touching the catalog file: the way to query while another process holds
-    /// its write lock. The snapshot refuses writes.
+    /// its write lock. The snapshot refuses writes; what the load worked around is in its
+    /// [`warnings`](Self::warnings).
     pub fn snapshot(root: impl AsRef<Path>) -> Result<(Self, IndexReport)> {
         let root = prepare_root(root.as_ref(), false)?;
         let mut registry = Self::open_inner(root, Access::Snapshot, None)?;
-        let report = load_all(&registry.conn, &registry.db, &registry.root)?;
+        let report = load_all(
+            &registry.conn,
+            &registry.db,
+            &registry.root,
+            &mut registry.warnings,
+        )?;
         registry.predictions_live =
             catalog::read_meta(&registry.conn, &registry.db)?.predictions_live;
         Ok((registry, report))
@@ -123,7 +133,8 @@ impl Registry {
     /// experiment spec copies under `experiments/`, and the deployment log. The new catalog is
     /// built beside the old one and renamed over it, so a failed rebuild leaves the old one.
     ///
-    /// Run folders that cannot be indexed are reported, not fatal. Fails with
+    /// Run folders that cannot be indexed are reported, not fatal; the warnings of the load
+    /// come first in the new handle's [`warnings`](Self::warnings). Fails with
     /// [`RegistryError::Locked`] while another process holds the catalog.
     pub fn rebuild(root: impl AsRef<Path>) -> Result<(Self, IndexReport)> {
         let root = prepare_root(root.as_ref(), true)?;
@@ -145,6 +156,7 @@ impl Registry {
         let fresh = RegistryLayout::new(&root).db_rebuild(std::process::id());
         remove_if_exists(&fresh)?;
         remove_if_exists(&wal_of(&fresh))?;
+        let mut loaded = Vec::new();
         let built = (|| -> Result<IndexReport> {
             // The rows of a fresh catalog have no order to keep: without it DuckDB inserts the
             // files' rows in parallel instead of one ordered batch per file (a rebuild reads
@@ -158,7 +170,7 @@ impl Registry {
             // Statement by statement, not one transaction: the new file is only moved into
             // place once it is complete, and a bulk read that meets a damaged file must leave
             // the connection usable to read that kind folder by folder.
-            let report = load_all(&conn, &fresh, &root)?;
+            let report = load_all(&conn, &fresh, &root, &mut loaded)?;
             conn.execute_batch("CHECKPOINT")
                 .map_err(db_error(&fresh, "checkpoint the rebuilt catalog"))?;
             drop(conn);
@@ -180,7 +192,9 @@ impl Registry {
             what: "move the rebuilt catalog into place",
             source,
         })?;
-        let registry = Self::open_inner(root, Access::ReadWrite, Some(guard))?;
+        let mut registry = Self::open_inner(root, Access::ReadWrite, Some(guard))?;
+        loaded.append(&mut registry.warnings);
+        registry.warnings = loaded;
         Ok((registry, report))
     }
 
@@ -200,6 +214,7 @@ impl Registry {
             db,
             access,
             predictions_live: false,
+            warnings: Vec::new(),
             _guard: guard,
         };
         registry.prepare(access)?;
@@ -211,13 +226,13 @@ impl Registry {
     /// `predictions` view written again only when the registry was moved. A new catalog over
     /// existing folders, and one of schema 1, are filled from the files once.
     fn prepare(&mut self, access: Access) -> Result<()> {
-        let (conn, db, root) = (&self.conn, &self.db, &self.root);
+        let (conn, db, root, warnings) = (&self.conn, &self.db, &self.root, &mut self.warnings);
         let here = root.to_string_lossy();
         match access {
             Access::ReadWrite => {
                 match catalog::ensure_schema(conn, db)? {
                     SchemaState::Fresh | SchemaState::Legacy => {
-                        load_rows(conn, db, root)?;
+                        load_rows(conn, db, root, warnings)?;
                     }
                     SchemaState::Current => {
                         let meta = catalog::read_meta(conn, db)?;
@@ -233,7 +248,7 @@ impl Registry {
                     }
                 }
                 self.predictions_live = catalog::read_meta(conn, db)?.predictions_live;
-                catalog::sync_deployments(conn, db, root)?;
+                deploy::sync_deployments(conn, db, root, warnings)?;
             }
             Access::Snapshot => {
                 catalog::ensure_schema(conn, db)?;
@@ -245,12 +260,10 @@ impl Registry {
                     .clone()
                     .unwrap_or_else(|| "none".to_owned());
                 if found == catalog::LEGACY_SCHEMA_VERSION.to_string() {
-                    eprintln!(
-                        "registry: {} was written before the result tables (schema {found}): it \
-                         answers from the run folders' files, slowly; one writable open (`gaitcast \
-                         registry index`) upgrades it",
-                        db.display()
-                    );
+                    warnings.push(RegistryWarning::LegacyCatalog {
+                        db: db.clone(),
+                        schema: found,
+                    });
                     return self.write_legacy_views();
                 }
                 catalog::check_version(db, found)?;

@@ -408,7 +408,7 @@ fn a_deployment_appended_while_the_catalog_was_busy_is_indexed_at_the_next_open(
     let root = reg.root().to_path_buf();
     drop(reg);
     // As `publish` does when the catalog is held: the log only.
-    let appended = gaitcast_registry::append_deployment(
+    let (appended, warnings) = gaitcast_registry::append_deployment(
         &root,
         gaitcast_registry::NewDeployment {
             suit: "suit-07",
@@ -418,6 +418,7 @@ fn a_deployment_appended_while_the_catalog_was_busy_is_indexed_at_the_next_open(
         },
     )
     .expect("appended without the catalog");
+    assert!(warnings.is_empty(), "{warnings:?}");
     let log = std::fs::read_to_string(root.join("deployments.jsonl")).expect("log");
     assert_eq!(log.lines().count(), 1, "{log}");
     let reg = Registry::open(&root).expect("the next writable open");

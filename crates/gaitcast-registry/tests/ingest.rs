@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use gaitcast_registry::rows::{self, ConfusionRow, FitRow, MetricRow, PredictionRow, TrainLogRow};
-use gaitcast_registry::{QueryResult, Registry, RegistryError, Value};
+use gaitcast_registry::{QueryResult, Registry, RegistryError, RegistryWarning, Value};
 
 /// Writes run `id` (model `model`, macro AUROC `auroc` at offsets 0 and 5 for user `user`) as
 /// the runner does: into a dot-folder, renamed into place (over the old one, if any).
@@ -480,4 +480,104 @@ fn a_rebuild_stores_metrics_in_their_cluster_order() {
     let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
     assert_eq!(report.indexed, ["r1", "r2", "r3"]);
     assert_eq!(stored(&rebuilt), sorted);
+}
+
+#[test]
+fn what_the_registry_works_around_is_handed_to_the_caller_in_its_old_words() {
+    let (_dir, root, registry) = three_runs();
+    assert!(registry.warnings().is_empty(), "{:?}", registry.warnings());
+    drop(registry);
+
+    // A reader of a schema-1 catalog answers slowly, and says so.
+    downgrade_to_schema_1(&root);
+    let reader = Registry::open_read_only(&root).expect("a reader of schema 1");
+    let db = root.join("gaitcast.duckdb");
+    assert_eq!(
+        reader.warnings(),
+        [RegistryWarning::LegacyCatalog {
+            db: db.clone(),
+            schema: "1".into()
+        }]
+    );
+    assert_eq!(
+        reader.warnings()[0].to_string(),
+        format!(
+            "registry: {} was written before the result tables (schema 1): it answers from the \
+             run folders' files, slowly; one writable open (`gaitcast registry index`) upgrades it",
+            db.display()
+        )
+    );
+    drop(reader);
+
+    // A deployment log whose last append a crash cut: every reading of the log says so.
+    let log = root.join("deployments.jsonl");
+    let whole = r#"{"id":1,"suit":"suit-01","model_id":"aaaa","published_at":"2026-01-01T00:00:00Z","outcome":"accepted","detail":null}"#;
+    std::fs::write(&log, format!("{whole}\n{{\"id\":2,\"suit\":\"su")).expect("a torn log");
+    let torn = RegistryWarning::TornDeploymentLine {
+        path: log.clone(),
+        line: 2,
+    };
+    assert_eq!(
+        torn.to_string(),
+        format!(
+            "warning: {}: line 2 was cut mid-write (no newline) and is ignored",
+            log.display()
+        )
+    );
+    let mut writer = Registry::open(&root).expect("a writer");
+    assert_eq!(writer.take_warnings(), std::slice::from_ref(&torn));
+    assert!(writer.warnings().is_empty(), "taken once");
+    drop(writer);
+    // A rebuild reads the log twice (the new catalog's load, then the open): said twice.
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.deployments, 1);
+    assert_eq!(rebuilt.warnings(), [torn.clone(), torn.clone()]);
+    drop(rebuilt);
+    let (_, warnings) = gaitcast_registry::append_deployment(
+        &root,
+        gaitcast_registry::NewDeployment {
+            suit: "suit-01",
+            model_id: "bbbb",
+            outcome: gaitcast_registry::ACCEPTED,
+            detail: None,
+        },
+    )
+    .expect("appended");
+    assert_eq!(
+        warnings,
+        [torn],
+        "the append cuts the torn line after saying so"
+    );
+    let (again, warnings) = gaitcast_registry::append_deployment(
+        &root,
+        gaitcast_registry::NewDeployment {
+            suit: "suit-01",
+            model_id: "cccc",
+            outcome: gaitcast_registry::ACCEPTED,
+            detail: None,
+        },
+    )
+    .expect("appended");
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(again.id, 3);
+
+    // A run whose pages are damaged behind a whole footer: the footer check passes it, and
+    // the bulk fill of a snapshot finds it, moves it aside and says so in the error's words.
+    let file = root.join("runs/r2/metrics.parquet");
+    let mut bytes = std::fs::read(&file).expect("read");
+    bytes[4..40].fill(0xff);
+    std::fs::write(&file, bytes).expect("damage the first page");
+    let (snapshot, report) = Registry::snapshot(&root).expect("snapshot");
+    let damaged: Vec<&RegistryError> = report
+        .skipped
+        .iter()
+        .map(|s| &s.error)
+        .filter(|e| matches!(e, RegistryError::DamagedRun { run_id, .. } if run_id == "r2"))
+        .collect();
+    assert_eq!(damaged.len(), 1, "{:?}", report.skipped);
+    let said: Vec<String> = snapshot.warnings().iter().map(|w| w.to_string()).collect();
+    assert!(
+        said.contains(&format!("registry: {}", damaged[0])),
+        "{said:?}"
+    );
 }

@@ -40,7 +40,7 @@ use gaitcast_bridge::{
 use gaitcast_layout::RegistryLayout;
 use gaitcast_registry::{DeviceName, ModelEntry, ModelRef, NewDeployment, Registry};
 
-use super::registry::open_read;
+use super::registry::{open_read, say_warnings};
 
 /// Where a session listens and connects, and how it is secured; the defaults are the
 /// loopback ones, without TLS.
@@ -557,7 +557,7 @@ fn publish_and_record(
     };
     // The log first, without the catalog: what the suit now serves is recorded even when a
     // `query` holds the catalog; the next writable open indexes it.
-    let recorded = gaitcast_registry::append_deployment(
+    let (recorded, warnings) = gaitcast_registry::append_deployment(
         &root,
         NewDeployment {
             suit: device,
@@ -566,14 +566,16 @@ fn publish_and_record(
             detail: Some(&detail),
         },
     )?;
-    if let Err(e) = Registry::open(&root) {
-        eprintln!(
+    say_warnings(warnings);
+    match Registry::open(&root) {
+        Ok(mut reg) => say_warnings(reg.take_warnings()),
+        Err(e) => eprintln!(
             "deployment {} is in {} but not in the catalog yet ({e}); the next open of the catalog indexes it",
             recorded.id,
             gaitcast_layout::RegistryLayout::new(&root)
                 .deployment_log()
                 .display()
-        );
+        ),
     }
     if matches!(outcome, PublishOutcome::Accepted(_)) {
         keep_bundle(&root, device, &bundle)?;

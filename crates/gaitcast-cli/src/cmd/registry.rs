@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Subcommand, ValueEnum};
-use gaitcast_registry::{Registry, RegistryError};
+use gaitcast_registry::{Registry, RegistryError, RegistryWarning};
 use std::path::PathBuf;
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -28,8 +28,15 @@ pub(crate) fn root() -> Result<PathBuf> {
     Ok(gaitcast_runner::Workspace::at(here).registry)
 }
 
+/// Says on stderr, a line each, what the registry worked around.
+pub(crate) fn say_warnings(warnings: impl IntoIterator<Item = RegistryWarning>) {
+    for warning in warnings {
+        eprintln!("{warning}");
+    }
+}
+
 /// The registry for reading ([`Registry::open_for_reading`]: read-only, or a snapshot of the
-/// files while another process writes the catalog).
+/// files while another process writes the catalog), its warnings said.
 pub(crate) fn open_read() -> Result<Registry> {
     let root = root()?;
     match Registry::open_for_reading(&root) {
@@ -39,7 +46,11 @@ pub(crate) fn open_read() -> Result<Registry> {
                 root.display()
             )
         }
-        opened => Ok(opened?),
+        opened => {
+            let mut reg = opened?;
+            say_warnings(reg.take_warnings());
+            Ok(reg)
+        }
     }
 }
 
@@ -121,7 +132,8 @@ pub fn run(c: &RegistryCommand) -> Result<()> {
     let root = root()?;
     match c {
         RegistryCommand::Rebuild => {
-            let (_, report) = Registry::rebuild(&root)?;
+            let (mut reg, report) = Registry::rebuild(&root)?;
+            say_warnings(reg.take_warnings());
             println!(
                 "rebuilt {}: {} runs, {} experiments, {} deployments; {} folders skipped",
                 root.display(),
@@ -133,6 +145,7 @@ pub fn run(c: &RegistryCommand) -> Result<()> {
         }
         RegistryCommand::Index => {
             let mut reg = Registry::open(&root)?;
+            say_warnings(reg.take_warnings());
             let report = reg.index_new()?;
             println!(
                 "indexed {} new runs into {}; {} folders skipped",

@@ -98,7 +98,8 @@ fn spec_of(ws: &Workspace, experiment: &str) -> Result<PathBuf> {
     if path.is_file() {
         return Ok(path.to_path_buf());
     }
-    let reg = gaitcast_registry::Registry::open_for_reading(&ws.registry)?;
+    let mut reg = gaitcast_registry::Registry::open_for_reading(&ws.registry)?;
+    super::registry::say_warnings(reg.take_warnings());
     let found = reg.experiment(experiment)?.with_context(|| {
         format!("no spec file {experiment} and no experiment of that name in the registry")
     })?;
