@@ -106,6 +106,7 @@ pub fn check_ack(
 /// A lab session.
 pub struct Lab {
     session: zenoh::Session,
+    warnings: Vec<String>,
 }
 
 impl Lab {
@@ -115,10 +116,18 @@ impl Lab {
     }
 
     /// A lab session with `security` (TLS identity, access control, the plain-tcp exception).
+    /// What the session deserves a warning for is in [`warnings`](Self::warnings).
     pub fn open_with(net: &NetConfig, security: &Security) -> Result<Self> {
         Ok(Self {
             session: net.open_secure(security, None)?,
+            warnings: net.warnings(security),
         })
+    }
+
+    /// The warnings of the session's endpoints ([`NetConfig::warnings`]), for the program to
+    /// show at every open: each plain tcp endpoint off loopback.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     pub fn session(&self) -> &zenoh::Session {

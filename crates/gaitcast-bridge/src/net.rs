@@ -12,9 +12,11 @@
 //! certificate signed by the CA (zenoh's `enable_mtls`) and a connecting end checks the
 //! listener's certificate against the endpoint's host (`verify_name_on_connect`). A plain
 //! `tcp/` endpoint whose host is not loopback (`127.0.0.0/8`, `::1`, `localhost`) is refused
-//! unless [`Security::insecure_plain_tcp`] is set, and then warned about on stderr every time
-//! a session opens. With a TLS identity, the session also runs zenoh's access control
-//! ([`Access`]): by the other end's certificate common name, a suit may only publish on its own
+//! unless [`Security::insecure_plain_tcp`] is set, and then warned about every time a session
+//! opens ([`NetConfig::warnings`], which [`crate::Lab::warnings`] and
+//! [`crate::SuitNode::warnings`] keep for the program to show; this crate prints nothing).
+//! With a TLS identity, the session also runs zenoh's access control ([`Access`]): by the
+//! other end's certificate common name, a suit may only publish on its own
 //! `ack`, `modes` and `status` keys, and only the lab on a suit's `model` key.
 //!
 //! The key layout ([`SuitKeys`]) and the JSON messages ([`Ack`], [`SuitStatus`],
@@ -209,8 +211,9 @@ impl NetConfig {
     }
 
     /// Opens a session with `security` ([`zenoh_config_secure`](Self::zenoh_config_secure)).
-    /// The warnings of [`warnings`](Self::warnings) go to stderr first, every time: whoever
-    /// starts a session over plain tcp off loopback is told so.
+    /// It prints nothing: whoever starts a session over plain tcp off loopback must be told
+    /// so, every time, by showing [`warnings`](Self::warnings) (as [`crate::Lab`] and
+    /// [`crate::SuitNode`] keep them).
     pub fn open_secure(
         &self,
         security: &Security,
@@ -218,9 +221,6 @@ impl NetConfig {
     ) -> Result<zenoh::Session> {
         use zenoh::Wait;
         let config = self.zenoh_config_secure(security, max_message)?;
-        for warning in self.warnings(security) {
-            eprintln!("{warning}");
-        }
         zenoh::open(config)
             .wait()
             .map_err(BridgeError::zenoh(format!(
@@ -240,7 +240,7 @@ pub struct Security {
     /// certificate there is no name to match).
     pub access: Option<Access>,
     /// Accept `tcp/` endpoints off loopback (`--insecure-plain-tcp`); warned about at every
-    /// open.
+    /// open ([`NetConfig::warnings`]).
     pub insecure_plain_tcp: bool,
 }
 

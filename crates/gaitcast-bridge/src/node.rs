@@ -39,6 +39,10 @@
 //! worker in a queue of [`QUEUE_BUNDLES`]; what does not fit is dropped without an answer and
 //! counted (`dropped` in the status). Memory held by the receive path is thus at most a few
 //! bundles, whatever arrives.
+//!
+//! The node prints nothing: what its start had to say (the session's endpoint warnings, a
+//! persisted model that was not restored and why) is in [`SuitNode::warnings`], for the
+//! program to show.
 
 use std::fs;
 use std::path::PathBuf;
@@ -166,6 +170,8 @@ pub struct SuitNode {
     _model_sub: Subscriber<()>,
     _status: Queryable<()>,
     _worker: std::thread::JoinHandle<()>,
+    /// What the start had to say ([`SuitNode::warnings`]).
+    warnings: Vec<String>,
 }
 
 /// How samples are paced.
@@ -198,7 +204,8 @@ pub struct RunSummary {
 
 impl SuitNode {
     /// Opens the session, restores the persisted model (if it still verifies), subscribes to
-    /// bundles, answers status queries and asks the lab for the current bundle.
+    /// bundles, answers status queries and asks the lab for the current bundle. What deserves
+    /// a warning on the way is in [`warnings`](Self::warnings).
     pub fn start(config: NodeConfig) -> Result<Self> {
         let keys = SuitKeys::new(&config.device)?;
         fs::create_dir_all(&config.state_dir).map_err(BridgeError::io(
@@ -212,7 +219,8 @@ impl SuitNode {
             .and_then(|b| serde_json::from_slice::<SequenceFile>(&b).ok())
             .map_or(0, |s| s.highest);
         shared.highest.store(persisted, Ordering::SeqCst);
-        if let Some(installed) = restore(&layout, &config.policy, keys.device()) {
+        let mut warnings = Vec::new();
+        if let Some(installed) = restore(&layout, &config.policy, keys.device(), &mut warnings) {
             shared
                 .highest
                 .fetch_max(installed.manifest.sequence, Ordering::SeqCst);
@@ -223,6 +231,7 @@ impl SuitNode {
             &config.security,
             Some(max_bytes.saturating_add(FRAME_SLACK)),
         )?;
+        warnings.extend(config.net.warnings(&config.security));
 
         let (tx, rx) = mpsc::sync_channel::<Incoming>(QUEUE_BUNDLES);
         let worker = {
@@ -340,6 +349,7 @@ impl SuitNode {
             _model_sub: model_sub,
             _status: status,
             _worker: worker,
+            warnings,
         })
     }
 
@@ -376,6 +386,13 @@ impl SuitNode {
     /// The feature order samples must carry (the suit's input contract).
     pub fn features(&self) -> &[String] {
         &self.contract_features
+    }
+
+    /// What the start had to say, oldest first: why a persisted model was not restored, and
+    /// the session's endpoint warnings ([`NetConfig::warnings`]). The node prints nothing; a
+    /// program shows these (the suit program on stderr).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// Runs the pipeline over `samples`, publishing each classified step on the modes key;
@@ -815,18 +832,23 @@ fn install(
     })))
 }
 
-/// The model `current.json` points at, verified again; `None` (with a message on stderr)
-/// when there is none, the pointer names a folder outside `models/`, or it no longer passes.
-fn restore(state: &SuitLayout, policy: &Policy, device: &str) -> Option<Installed> {
+/// The model `current.json` points at, verified again; `None` when there is none, the pointer
+/// names a folder outside `models/` (said in `warnings`), or it no longer passes (said too).
+fn restore(
+    state: &SuitLayout,
+    policy: &Policy,
+    device: &str,
+    warnings: &mut Vec<String>,
+) -> Option<Installed> {
     let text = fs::read_to_string(state.current()).ok()?;
     let pointer: CurrentFile = serde_json::from_str(&text).ok()?;
     let Some(folder) = state.resolve_model_folder(&pointer.folder) else {
-        eprintln!(
+        warnings.push(format!(
             "suit: {} points at {:?}, which is not a folder under {}/; starting without a model",
             state.current().display(),
             pointer.folder,
             SuitLayout::MODELS_DIR
-        );
+        ));
         return None;
     };
     let bytes = fs::read(folder.join(SuitLayout::BUNDLE_FILE)).ok()?;
@@ -848,10 +870,10 @@ fn restore(state: &SuitLayout, policy: &Policy, device: &str) -> Option<Installe
             since: pointer.since,
         }),
         Err(e) => {
-            eprintln!(
+            warnings.push(format!(
                 "suit: the persisted model {} no longer verifies ({e}); starting without it",
                 pointer.model_id
-            );
+            ));
             None
         }
     }

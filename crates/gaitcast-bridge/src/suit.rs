@@ -141,8 +141,14 @@ pub fn load_pipeline_config(path: Option<&Path>) -> Result<PipelineConfig> {
     Ok(config)
 }
 
-/// Runs the suit program; true when it did what it was asked.
-pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
+/// Runs the suit program; true when it did what it was asked. It prints nothing: `say` gets
+/// what it reports (the suit program prints it on stdout), `warn` what deserves a warning (the
+/// node's [`SuitNode::warnings`]: on stderr).
+pub fn run(
+    options: &SuitOptions,
+    say: &mut dyn FnMut(&str),
+    warn: &mut dyn FnMut(&str),
+) -> Result<bool> {
     let device = &options.device;
     let trust = TrustStore::read(&options.trust)?;
     let identity = options.key.as_deref().map(SuitKey::read).transpose()?;
@@ -167,6 +173,9 @@ pub fn run(options: &SuitOptions, say: &mut dyn FnMut(&str)) -> Result<bool> {
         pipeline: load_pipeline_config(options.pipeline.as_deref())?,
         identity: identity.clone(),
     })?;
+    for warning in node.warnings() {
+        warn(warning);
+    }
     let signing = match &identity {
         Some(key) => format!("acks and status signed by suit key {}", key.id()),
         None => "acks UNSIGNED (no --key): the lab records none of them as accepted".to_string(),

@@ -140,9 +140,11 @@ impl Args {
 }
 
 fn main() -> ExitCode {
-    let result = Args::parse()
-        .options()
-        .and_then(|options| suit::run(&options, &mut |line| println!("{line}")));
+    let result = Args::parse().options().and_then(|options| {
+        suit::run(&options, &mut |line| println!("{line}"), &mut |warning| {
+            eprintln!("{warning}")
+        })
+    });
     match result {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,

@@ -518,7 +518,7 @@ fn publish_and_record(
         &bundle.sha256[..16],
         key.id()
     );
-    let session = Lab::open_with(&net, &security)?;
+    let session = open_lab(&net, &security)?;
     println!(
         "publishing to {} (listen {:?}, connect {:?}, {}); waiting up to {} s for the ack",
         keys.model(),
@@ -652,7 +652,7 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
     if a.live {
         let root = super::registry::root()?;
         let security = a.net.lab_security(enrolled_suits(&root))?;
-        let lab = Lab::open_with(&a.net.lab(), &security)?;
+        let lab = open_lab(&a.net.lab(), &security)?;
         let layout = RegistryLayout::new(&root);
         let enrolled = |device: &str| {
             gaitcast_layout::is_safe_name(device)
@@ -704,7 +704,7 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
                 }
             }
             let config = net.lab();
-            let lab = Lab::open_with(
+            let lab = open_lab(
                 &config,
                 &net.lab_security(current.keys().cloned().collect())?,
             )?;
@@ -724,4 +724,13 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A lab session ([`Lab::open_with`]), its endpoint warnings said on stderr, as at every open.
+fn open_lab(net: &NetConfig, security: &Security) -> Result<Lab> {
+    let lab = Lab::open_with(net, security)?;
+    for warning in lab.warnings() {
+        eprintln!("{warning}");
+    }
+    Ok(lab)
 }

@@ -132,9 +132,11 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         insecure_plain_tcp: a.net.insecure_plain_tcp,
         device,
     };
-    Ok(gaitcast_bridge::suit::run(&options, &mut |line| {
-        println!("{line}")
-    })?)
+    Ok(gaitcast_bridge::suit::run(
+        &options,
+        &mut |line| println!("{line}"),
+        &mut |warning| eprintln!("{warning}"),
+    )?)
 }
 
 pub(crate) fn eval(a: &EvalArgs) -> Result<()> {
