@@ -70,6 +70,9 @@ pub enum Event {
     },
     /// The deployment is in the log but the catalog could not be opened to index it.
     NotIndexed { id: i64, log: PathBuf, why: String },
+    /// What the lab session or the registry worked around, one sentence (the session's
+    /// endpoint warnings, a torn line of the deployment log, …).
+    Warning(String),
 }
 
 /// What a publication ended with.
@@ -112,6 +115,9 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
         key_id: key.id(),
     });
     let session = Lab::open_with(p.net, p.security)?;
+    for warning in session.warnings() {
+        events(Event::Warning(warning.to_string()));
+    }
     events(Event::Publishing {
         key_expr: keys.model(),
         listen: p.net.listen.clone(),
@@ -216,7 +222,7 @@ fn record(
     detail: &str,
     events: &mut dyn FnMut(Event),
 ) -> Result<i64> {
-    let recorded = gaitcast_registry::append_deployment(
+    let (recorded, warnings) = gaitcast_registry::append_deployment(
         p.root,
         NewDeployment {
             suit: p.device,
@@ -225,12 +231,20 @@ fn record(
             detail: Some(detail),
         },
     )?;
-    if let Err(e) = Registry::open(p.root) {
-        events(Event::NotIndexed {
+    for warning in warnings {
+        events(Event::Warning(warning.to_string()));
+    }
+    match Registry::open(p.root) {
+        Ok(mut reg) => {
+            for warning in reg.take_warnings() {
+                events(Event::Warning(warning.to_string()));
+            }
+        }
+        Err(e) => events(Event::NotIndexed {
             id: recorded.id,
             log: RegistryLayout::new(p.root).deployment_log(),
             why: e.to_string(),
-        });
+        }),
     }
     Ok(recorded.id)
 }

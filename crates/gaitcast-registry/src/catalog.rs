@@ -482,7 +482,7 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
     }
     conn.execute("DELETE FROM models WHERE run_id = ?", params![run.run_id])
         .map_err(db_error(db, what.clone()))?;
-    if dir.join("model").is_dir() {
+    if dir.join(RegistryLayout::RUN_MODEL_DIR).is_dir() {
         conn.execute(
             "INSERT OR REPLACE INTO models VALUES (?, ?, ?, ?, ?, ?, CAST(? AS TIMESTAMPTZ))",
             &values.model_row()[..],
@@ -558,7 +558,7 @@ pub(crate) fn insert_runs_bulk(
                     .append_row(params![run.run_id, key, value, number])
                     .map_err(db_error(db, what))?;
             }
-            if dir.join("model").is_dir() {
+            if dir.join(RegistryLayout::RUN_MODEL_DIR).is_dir() {
                 models_stage
                     .append_row(&values.model_row()[..])
                     .map_err(db_error(db, what))?;
@@ -711,119 +711,6 @@ pub(crate) fn upsert_experiment(
     )
     .map_err(db_error(db, format!("add experiment {name:?}")))?;
     Ok(())
-}
-
-/// One line of the deployment log, and one row of `deployments`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Deployment {
-    /// The deployment's number, in the order they were recorded.
-    pub id: i64,
-    /// The suit (device) it was published to.
-    pub suit: String,
-    /// The model published (a `models.model_id`).
-    pub model_id: String,
-    /// When it was recorded (RFC 3339, UTC).
-    pub published_at: String,
-    /// What happened (the bridge's word: published, acked, rejected, rolled-back, …).
-    pub outcome: String,
-    /// Anything more the bridge had to say.
-    pub detail: Option<String>,
-}
-
-/// Inserts a deployment row.
-pub(crate) fn insert_deployment(
-    conn: &Connection,
-    db: &Path,
-    deployment: &Deployment,
-) -> Result<()> {
-    conn.execute(
-        "INSERT INTO deployments VALUES (?, ?, ?, CAST(? AS TIMESTAMPTZ), ?, ?)",
-        params![
-            deployment.id,
-            deployment.suit,
-            deployment.model_id,
-            deployment.published_at,
-            deployment.outcome,
-            deployment.detail,
-        ],
-    )
-    .map_err(db_error(
-        db,
-        format!(
-            "record deployment {} to {:?}",
-            deployment.id, deployment.suit
-        ),
-    ))?;
-    Ok(())
-}
-
-/// Indexes the log's deployments that the table lacks (appended while the catalog was busy);
-/// returns how many.
-pub(crate) fn sync_deployments(conn: &Connection, db: &Path, root: &Path) -> Result<usize> {
-    let log = read_deployment_log(&RegistryLayout::new(root).deployment_log())?;
-    if log.is_empty() {
-        return Ok(0);
-    }
-    let mut known = std::collections::BTreeSet::new();
-    let mut statement = conn
-        .prepare("SELECT id FROM deployments")
-        .map_err(db_error(db, "list deployments"))?;
-    let ids = statement
-        .query_map([], |row| row.get::<_, i64>(0))
-        .map_err(db_error(db, "list deployments"))?;
-    for id in ids {
-        known.insert(id.map_err(db_error(db, "list deployments"))?);
-    }
-    let mut added = 0;
-    for deployment in log.iter().filter(|d| !known.contains(&d.id)) {
-        insert_deployment(conn, db, deployment)?;
-        added += 1;
-    }
-    Ok(added)
-}
-
-/// Reads the deployment log; a missing log is an empty one.
-pub(crate) fn read_deployment_log(path: &Path) -> Result<Vec<Deployment>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(text) => text,
-        Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => {
-            return Err(RegistryError::Io {
-                path: path.to_path_buf(),
-                what: "read the deployment log",
-                source,
-            });
-        }
-    };
-    // A last line without its newline is an append cut by a crash: that deployment was never
-    // durably recorded (the append fsyncs the whole line), so it is dropped, with a word. Any
-    // other line that does not parse is an error naming it.
-    let torn_tail = !text.is_empty() && !text.ends_with('\n');
-    let count = text.lines().count();
-    let mut out = Vec::new();
-    for (index, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(line) {
-            Ok(deployment) => out.push(deployment),
-            Err(_) if torn_tail && index + 1 == count => {
-                eprintln!(
-                    "warning: {}: line {} was cut mid-write (no newline) and is ignored",
-                    path.display(),
-                    index + 1
-                );
-            }
-            Err(source) => {
-                return Err(RegistryError::DeploymentLog {
-                    path: path.to_path_buf(),
-                    line: index + 1,
-                    source,
-                });
-            }
-        }
-    }
-    Ok(out)
 }
 
 /// The complete run folders under `<root>/runs`, sorted by name: every folder whose name does not

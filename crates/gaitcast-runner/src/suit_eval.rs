@@ -183,10 +183,11 @@ pub fn evaluate(
         created_at: gaitcast_registry::now_rfc3339(),
     };
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| RunnerError::Write {
-        path: tmp.join("eval.json"),
+        path: tmp.join(RegistryLayout::EVAL_JSON),
         message: e.to_string(),
     })?;
-    std::fs::write(tmp.join("eval.json"), json).map_err(|e| RunnerError::io(&tmp, e))?;
+    std::fs::write(tmp.join(RegistryLayout::EVAL_JSON), json)
+        .map_err(|e| RunnerError::io(&tmp, e))?;
     let dir = layout.suit_eval(&eval_id);
     let _ = std::fs::remove_dir_all(&dir);
     fs::commit_dir(&tmp, &dir).map_err(layout_error)?;

@@ -184,36 +184,9 @@ pub fn gather(
 
     // The declared tests of the days, from the stored spec (an unparsable one declares none:
     // its note is the comparisons' note).
-    let mut days_tests = exp
-        .spec_yaml
-        .as_deref()
-        .and_then(|y| gaitcast_spec::Spec::parse(y, &format!("registry:{experiment}.yaml")).ok())
-        .and_then(|spec| {
-            spec.days_tests()
-                .map(|t| crate::days_tests::days_tests(t, &days))
-        })
-        .unwrap_or_default();
-    for t in &mut days_tests {
-        t.claim = claim_state(&claims, &t.claim_key);
-    }
+    let days_tests = days_tests_of(exp.spec_yaml.as_deref(), experiment, &days, &claims);
     let pseudo_labels = pseudo_labels(reg, experiment)?;
-    let selection: Vec<gaitcast_report::SelectionScore> = rows(
-        reg,
-        "SELECT r.model, r.\"user\", s.candidate, any_value(s.recipe), avg(s.auroc), bool_or(s.chosen) \
-             FROM experiment_runs e JOIN selection s USING (run_id) JOIN runs r USING (run_id) \
-             WHERE e.experiment = ? AND r.status = 'done' GROUP BY ALL ORDER BY ALL",
-        &[experiment],
-        |r| {
-            Some(gaitcast_report::SelectionScore {
-                model: r.text(0)?,
-                user: r.text(1)?,
-                candidate: r.int(2)?,
-                recipe: r.text(3).unwrap_or_default(),
-                mean_auroc: r.float(4),
-                chosen: matches!(r.value(5), Value::Bool(true)),
-            })
-        },
-    )?;
+    let selection = selection(reg, experiment)?;
 
     let train_curves: Vec<TrainPoint> = rows(
         reg,
@@ -238,13 +211,7 @@ pub fn gather(
     // says why.
     let timeline = dataset
         .as_ref()
-        .and_then(|ds| match timeline(reg.root(), &runs, ds) {
-            Ok(t) => t,
-            Err(e) => {
-                warn(format!("report {experiment}: no timeline: {e}"));
-                None
-            }
-        });
+        .and_then(|ds| timeline_or_warn(reg, experiment, &runs, ds, warn));
     Ok(ExperimentData {
         name: experiment.to_string(),
         description: None,
@@ -520,6 +487,70 @@ fn metric_scores(
         )?);
     }
     Ok(out)
+}
+
+/// The declared tests of the days, from the stored spec (an unparsable one declares none: its
+/// note is the comparisons' note), each with its claim's standing.
+fn days_tests_of(
+    spec_yaml: Option<&str>,
+    experiment: &str,
+    days: &[DayRun],
+    claims: &[gaitcast_registry::ClaimStatus],
+) -> Vec<gaitcast_report::DaysTestResult> {
+    let mut out = spec_yaml
+        .and_then(|y| gaitcast_spec::Spec::parse(y, &format!("registry:{experiment}.yaml")).ok())
+        .and_then(|spec| {
+            spec.days_tests()
+                .map(|t| crate::days_tests::days_tests(t, days))
+        })
+        .unwrap_or_default();
+    for t in &mut out {
+        t.claim = claim_state(claims, &t.claim_key);
+    }
+    out
+}
+
+/// The timeline is an illustration: a run whose model cannot be replayed leaves it out, and
+/// `warn` says why.
+fn timeline_or_warn(
+    reg: &Registry,
+    experiment: &str,
+    runs: &[RunInfo],
+    ds: &Dataset,
+    warn: &mut dyn FnMut(String),
+) -> Option<gaitcast_report::Timeline> {
+    match timeline(reg.root(), runs, ds) {
+        Ok(t) => t,
+        Err(e) => {
+            warn(format!("report {experiment}: no timeline: {e}"));
+            None
+        }
+    }
+}
+
+/// The recipe selection's scores: per model, outer user and candidate, the inner AUROC and
+/// whether it was chosen.
+fn selection(
+    reg: &Registry,
+    experiment: &str,
+) -> Result<Vec<gaitcast_report::SelectionScore>, AnalysisError> {
+    rows(
+        reg,
+        "SELECT r.model, r.\"user\", s.candidate, any_value(s.recipe), avg(s.auroc), bool_or(s.chosen) \
+             FROM experiment_runs e JOIN selection s USING (run_id) JOIN runs r USING (run_id) \
+             WHERE e.experiment = ? AND r.status = 'done' GROUP BY ALL ORDER BY ALL",
+        &[experiment],
+        |r| {
+            Some(gaitcast_report::SelectionScore {
+                model: r.text(0)?,
+                user: r.text(1)?,
+                candidate: r.int(2)?,
+                recipe: r.text(3).unwrap_or_default(),
+                mean_auroc: r.float(4),
+                chosen: matches!(r.value(5), Value::Bool(true)),
+            })
+        },
+    )
 }
 
 /// The AUROC-vs-offset curves: per model and offset, the mean over users of the per-user

@@ -466,6 +466,7 @@ fn print_event(event: Event) {
                 "no TLS"
             }
         ),
+        Event::Warning(warning) => eprintln!("{warning}"),
         Event::NotIndexed { id, log, why } => eprintln!(
             "deployment {id} is in {} but not in the catalog yet ({why}); the next open of the \
              catalog indexes it",
@@ -538,7 +539,7 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
         let security = a
             .net
             .lab_security(gaitcast_lab::suits::enrolled_suits(&root))?;
-        let lab = Lab::open_with(&a.net.lab(), &security)?;
+        let lab = open_lab(&a.net.lab(), &security)?;
         let enrolled = |device: &str| gaitcast_lab::suits::enrolled_key_of(&root, device);
         let live = lab.suit_status_verified(Duration::from_secs_f64(a.timeout), &enrolled)?;
         println!("live ({} answering):", live.len());
@@ -571,7 +572,7 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
         BridgeCommand::Serve { for_s, net } => {
             let current = gaitcast_lab::suits::current_bundles(&super::registry::root()?);
             let config = net.lab();
-            let lab = Lab::open_with(
+            let lab = open_lab(
                 &config,
                 &net.lab_security(current.keys().cloned().collect())?,
             )?;
@@ -591,4 +592,13 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A lab session ([`Lab::open_with`]), its endpoint warnings said on stderr, as at every open.
+fn open_lab(net: &NetConfig, security: &Security) -> Result<Lab> {
+    let lab = Lab::open_with(net, security)?;
+    for warning in lab.warnings() {
+        eprintln!("{warning}");
+    }
+    Ok(lab)
 }

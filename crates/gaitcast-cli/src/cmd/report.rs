@@ -68,6 +68,7 @@ pub fn run_cmd(c: &ReportCmd) -> Result<Vec<PathBuf>> {
     }
     let checkout = Checkout::new(std::env::current_dir().context("the current folder")?);
     let reg = open(&checkout.registry())?;
+    super::registry::say_warnings(reg.warnings().iter().cloned());
     let data = gather_compare(checkout.root(), &reg, &c.compare, c.alternative.into())?;
     let html = gaitcast_report::render_compare(&data)?;
     let dir = c
@@ -84,6 +85,7 @@ pub fn run_cmd(c: &ReportCmd) -> Result<Vec<PathBuf>> {
 pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
     let checkout = Checkout::new(std::env::current_dir().context("the current folder")?);
     let reg = open(&checkout.registry())?;
+    super::registry::say_warnings(reg.warnings().iter().cloned());
     let base = checkout.reports();
     let names = if a.all {
         experiments(&reg)?

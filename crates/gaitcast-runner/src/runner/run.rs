@@ -268,7 +268,7 @@ pub(crate) fn run_one(
                     model: &plan.model,
                 },
             )?;
-            fitted.save(tmp.join("model"))?;
+            fitted.save(tmp.join(RegistryLayout::RUN_MODEL_DIR))?;
             Ok(results)
         },
     );
