@@ -63,7 +63,10 @@ pub use offsets::{
     Delta, delta_from_curves, macro_curve, mean_curve, offset_labels, per_offset_auroc,
     repeat_current_auroc, select_delta, target_window_auroc,
 };
-pub use paired::{Paired, PairedTest, declared_test, holm_declared, paired_by_user, user_means};
+pub use paired::{
+    NonFinite, Paired, PairedTest, declared_test, holm_declared, paired_by_user, user_level,
+    user_means,
+};
 pub use probs::{argmax, argmax_rows, softmax, softmax_rows};
 pub use wilcoxon::{
     Alternative, WilcoxonMethod, WilcoxonMethodUsed, WilcoxonOptions, WilcoxonResult, wilcoxon,

@@ -35,31 +35,56 @@ use crate::error::{EvalError, Result};
 use crate::multitest::holm;
 use crate::wilcoxon::{Alternative, WilcoxonOptions, WilcoxonResult, wilcoxon};
 
-/// Values averaged per user within each group: `(group, user, value)` rows (a user's seeds,
-/// orderings or runs) become `group → user → mean`, the user-level values every test over
-/// users starts from. Non-finite values are left out.
-pub fn user_means<K: Ord + Clone>(
-    rows: impl IntoIterator<Item = (K, String, f64)>,
-) -> BTreeMap<K, BTreeMap<String, f64>> {
-    let mut sums: BTreeMap<K, BTreeMap<String, (f64, usize)>> = BTreeMap::new();
-    for (group, user, v) in rows.into_iter().filter(|(_, _, v)| v.is_finite()) {
+/// What a non-finite value does to its user's mean ([`user_level`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NonFinite {
+    /// Left out: the user's mean is over its finite values (none when it has none).
+    Skip,
+    /// The user has no mean.
+    Void,
+}
+
+/// The one user-level statistic: `(group, user, value)` rows (a user's seeds, orderings or
+/// runs) become `group → user → mean`. A user's runs share the user's data, so they are not
+/// independent: every mean, interval and test over users starts from this value, once per user.
+pub fn user_level<K: Ord + Clone, U: Ord + Clone>(
+    rows: impl IntoIterator<Item = (K, U, f64)>,
+    non_finite: NonFinite,
+) -> BTreeMap<K, BTreeMap<U, f64>> {
+    let mut sums: BTreeMap<K, BTreeMap<U, (f64, usize, bool)>> = BTreeMap::new();
+    for (group, user, v) in rows {
+        if !v.is_finite() && non_finite == NonFinite::Skip {
+            continue;
+        }
         let cell = sums
             .entry(group)
             .or_default()
             .entry(user)
-            .or_insert((0.0, 0));
-        cell.0 += v;
-        cell.1 += 1;
+            .or_insert((0.0, 0, false));
+        if v.is_finite() {
+            cell.0 += v;
+            cell.1 += 1;
+        } else {
+            cell.2 = true;
+        }
     }
     sums.into_iter()
         .map(|(k, users)| {
             let means = users
                 .into_iter()
-                .map(|(u, (s, n))| (u, s / n as f64))
+                .filter(|(_, (_, n, bad))| *n > 0 && !(*bad && non_finite == NonFinite::Void))
+                .map(|(u, (s, n, _))| (u, s / n as f64))
                 .collect();
             (k, means)
         })
         .collect()
+}
+
+/// [`user_level`] with non-finite values left out, users by name.
+pub fn user_means<K: Ord + Clone>(
+    rows: impl IntoIterator<Item = (K, String, f64)>,
+) -> BTreeMap<K, BTreeMap<String, f64>> {
+    user_level(rows, NonFinite::Skip)
 }
 
 /// Two models' values over the users both have one for, in the order of the users given.
@@ -195,6 +220,22 @@ mod tests {
         assert!((m["a"]["u1"] - 0.85).abs() < 1e-12);
         assert_eq!(m["a"]["u2"], 0.7);
         assert_eq!(m["b"].len(), 1);
+    }
+
+    #[test]
+    fn a_void_user_has_no_mean_and_a_skipped_value_is_left_out() {
+        let rows = [
+            ("a", "u1", 0.8),
+            ("a", "u1", f64::NAN),
+            ("a", "u2", 0.6),
+            ("a", "u2", 0.7),
+        ];
+        let void = user_level(rows, NonFinite::Void);
+        assert!(!void["a"].contains_key("u1"));
+        assert!((void["a"]["u2"] - 0.65).abs() < 1e-12);
+        let skip = user_level(rows, NonFinite::Skip);
+        assert_eq!(skip["a"]["u1"], 0.8);
+        assert!(user_level([("b", "u1", f64::NAN)], NonFinite::Skip).is_empty());
     }
 
     #[test]

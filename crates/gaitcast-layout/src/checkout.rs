@@ -8,13 +8,7 @@ use crate::paths::RegistryLayout;
 
 /// A checkout's folders.
 ///
-/// ```text
-/// <root>/registry/                  the registry ([`RegistryLayout`])
-/// <root>/reports/index.html         the index of every page
-/// <root>/reports/<experiment>/      an experiment's page (index.html) and sweep page (sweep.html)
-/// <root>/reports/compare-<items>/   a comparison page
-/// <root>/keys/                      the lab's keys and certificates ([`KeysLayout`])
-/// ```
+/// Drawn in ARCHITECTURE.md's *On disk*, the one drawing of the layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Checkout {
     root: PathBuf,
@@ -84,11 +78,7 @@ impl Checkout {
 
 /// The files of a keys folder (`keys/` by default).
 ///
-/// ```text
-/// <keys>/lab.key, lab.pub              the lab's signing key pair
-/// <keys>/suits/<device>.key, .pub      a suit's own key pair (it signs its acks)
-/// <keys>/tls/                          the lab's CA and the certificates it signs ([`TlsLayout`])
-/// ```
+/// Drawn in ARCHITECTURE.md's *On disk*, the one drawing of the layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct KeysLayout {
     root: PathBuf,
@@ -140,11 +130,7 @@ impl KeysLayout {
 
 /// The files of a TLS folder (`keys/tls` by default).
 ///
-/// ```text
-/// <tls>/ca.crt, ca.key                 the lab's CA (the key never leaves the lab)
-/// <tls>/lab.crt, lab.key               the lab's certificate
-/// <tls>/suits/<device>.crt, .key       a suit's certificate
-/// ```
+/// Drawn in ARCHITECTURE.md's *On disk*, the one drawing of the layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TlsLayout {
     root: PathBuf,

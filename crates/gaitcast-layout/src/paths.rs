@@ -20,18 +20,7 @@ pub fn is_safe_name(name: &str) -> bool {
 
 /// The layout of a registry root.
 ///
-/// ```text
-/// <root>/gaitcast.duckdb          the catalog (rebuildable from everything below)
-/// <root>/deployments.jsonl        the append-only deployment log
-/// <root>/experiments/<name>.yaml  spec copies (+ sidecars)
-/// <root>/runs/<run-id>/           complete run folders; `.tmp-<id>-<pid>` while being written
-/// <root>/claims/<run-id>          who is computing a run
-/// <root>/queue/                   queued experiment specs
-/// <root>/suit-evals/<id>/         suit replays of held-out users
-/// <root>/suits/<device>/          what the lab last published to a suit, its sequence counter
-///                                 and its enrolled public key (suit.pub)
-/// <root>/shared/day0/<key>/       day-0 models shared by the self-labelling runs that train them
-/// ```
+/// Drawn in ARCHITECTURE.md's *On disk*, the one drawing of the layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RegistryLayout {
     root: PathBuf,
@@ -256,12 +245,7 @@ impl RegistryLayout {
 
 /// The layout of a suit's state folder.
 ///
-/// ```text
-/// <state>/current.json             pointer to the served model (replaced atomically)
-/// <state>/sequence.json            the highest bundle sequence accepted (replaced atomically)
-/// <state>/models/<sha16>/bundle    installed, verified bundles
-/// <state>/staging/<name>/          where a bundle is unpacked and verified
-/// ```
+/// Drawn in ARCHITECTURE.md's *On disk*, the one drawing of the layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SuitLayout {
     root: PathBuf,

@@ -68,14 +68,12 @@ pub(super) fn auroc_per_seed(scores: &[UserScore]) -> Result<PerSeed<'_>> {
 /// the user's data, so they are not independent: every mean, interval and test over users uses
 /// this value once per user. A user with a non-finite seed value has none.
 pub(super) fn seed_means<'a>(per: &PerSeed<'a>) -> BTreeMap<(&'a str, &'a str), f64> {
-    per.iter()
-        .filter_map(|(k, seeds)| {
-            let v: Vec<f64> = seeds.values().copied().collect();
-            v.iter()
-                .all(|x| x.is_finite())
-                .then(|| (*k, v.iter().sum::<f64>() / v.len() as f64))
-        })
-        .collect()
+    let rows = per
+        .iter()
+        .flat_map(|(k, seeds)| seeds.values().map(move |v| ((), *k, *v)));
+    gaitcast_eval::user_level(rows, gaitcast_eval::NonFinite::Void)
+        .remove(&())
+        .unwrap_or_default()
 }
 
 /// The self-labelling days over users: per series and day, each user's runs (orderings, seeds)
