@@ -1,4 +1,4 @@
-//! The cost of TLS on publish time (issue 12): the same model published N times to a suit node
+//! The cost of TLS on publish time: the same model published N times to a suit node
 //! over loopback, once over plain tcp and once over mutual TLS with access control, measured
 //! in the same run. Prints the median and the minimum of each and their ratio; asserts
 //! nothing about speed.

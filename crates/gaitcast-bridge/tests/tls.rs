@@ -1,5 +1,5 @@
 //! The suit link over zenoh's TLS transport with mutual authentication and access control
-//! (issue 12, item 3), on real zenoh sessions on loopback with certificates made by
+//! on real zenoh sessions on loopback with certificates made by
 //! `gaitcast_bundle::tls` (the code behind `gaitcast keys tls-ca` / `tls-cert`):
 //!
 //! - publish over mutual TLS is accepted, steps and a signed status reach the lab;

@@ -1,4 +1,4 @@
-//! Forged acks against the lab (issue 12, item 2): the lab is a `gaitcast publish` child
+//! Forged acks against the lab: the lab is a `gaitcast publish` child
 //! process; an attacker in this test process, a plain zenoh client on loopback speaking the
 //! documented keys, answers its bundle with hand-written `{"accepted": true, ...}` acks, one
 //! unsigned and one signed by a key that is not the suit's enrolled one. Neither may make the

@@ -1,4 +1,4 @@
-//! The suit link over mutual TLS end to end, as an operator runs it (issue 12, item 3): `gaitcast
+//! The suit link over mutual TLS end to end, as an operator runs it: `gaitcast
 //! keys tls-ca` and `tls-cert` make the lab's CA and the lab's and a suit's certificates; a
 //! `gaitcast suit` child process listens on a `tls/` endpoint with its certificate; `gaitcast
 //! publish` connects with the lab's and is recorded accepted; `gaitcast suits --live` shows the

@@ -1,7 +1,7 @@
 //! Streaming TCN inference per sample: the fast path ([`TcnStreamer`], AVX2 + FMA where the CPU
 //! has them) against the first streamer ([`ReferenceStreamer`], the baseline) and the portable
-//! kernel, measured side by side in the same run; the batch pass per sample for scale (issue 14:
-//! the suit runtime's 9–10 µs per sample before, goal ≤ 3 µs mean, p99 ≤ 10 µs).
+//! kernel, measured side by side in the same run; the batch pass per sample for scale
+//! (the goal: ≤ 3 µs mean, p99 ≤ 10 µs per sample, against the first streamer's 9–10 µs).
 //!
 //! ```text
 //! cargo bench --workspace --bench stream               # the bench profile (release, cold build)

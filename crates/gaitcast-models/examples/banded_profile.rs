@@ -1,4 +1,4 @@
-//! Where a training step of the banded Transformer goes (issue 14, item 2): forward and
+//! Where a training step of the banded Transformer goes: forward and
 //! backward of the whole network at the TCN's shape (batch 32 × (56 + 512) samples), then of
 //! its parts on their own at the shapes they see in that step (an encoder layer's attention and
 //! feed-forward block, the decoder's first layer (learned queries broadcast over the steps) and

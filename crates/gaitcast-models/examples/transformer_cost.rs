@@ -1,5 +1,5 @@
-//! What a Transformer costs against the TCN, both designs side by side in one run (issue 14,
-//! item 2): seconds per optimiser step at the TCN's shape (batch 32 × (56 + 512) samples) and
+//! What a Transformer costs against the TCN, both designs side by side in one run:
+//! seconds per optimiser step at the TCN's shape (batch 32 × (56 + 512) samples) and
 //! seconds per training epoch at each design's default shape, on the HuGaDB fold that holds out
 //! one user (`--data`) or on the synthetic protocol.
 //!

@@ -258,6 +258,7 @@ mod record;
 mod resolve;
 mod result;
 pub mod rows;
+mod unindexed;
 mod views;
 mod warning;
 

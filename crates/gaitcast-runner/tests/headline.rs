@@ -60,6 +60,12 @@ fn the_headline_says_what_the_registry_holds() {
     let h = headline::gather(&ws.root, &reg, "tiny-real").expect("headline");
     // Only the listed users were held out (p03 only trains).
     assert_eq!(h.users, ["p01", "p02"]);
+    // The quickstart's example query answers from the same rows: one line per model, two users.
+    let summary = reg.query(headline::MODELS_AT_K_SQL).expect("the summary query runs");
+    assert_eq!(summary.rows.len(), h.models.len(), "{summary:?}");
+    for row in &summary.rows {
+        assert_eq!(row[2].as_i64(), Some(2), "{row:?}");
+    }
     assert_eq!(h.seeds, [0]);
 
     // Per model and user: the registry's own macro AUROC at offset 0.

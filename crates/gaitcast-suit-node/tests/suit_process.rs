@@ -1,5 +1,5 @@
 //! The `gaitcast-suit` binary as a separate process on loopback: a lab session in the test
-//! publishes bundles to it and reads its acks and its state folder. The attacks of issue 12
+//! publishes bundles to it and reads its acks and its state folder. The documented attacks
 //! on the receive path are mounted here, against the real program: a replayed older bundle,
 //! an expired one, one for another device, an old-format one, and a flood of oversized and
 //! garbage payloads (its memory read from `/proc/<pid>/status`).

@@ -1,6 +1,6 @@
 //! The suit pipeline per sample (streaming TCN + gait phase + step estimate + reference)
 //! against the streaming TCN alone per sample, measured side by side in the same run, with the
-//! first streamer (`ReferenceStreamer`, what the pipeline ran before issue 14) beside them.
+//! first streamer (`ReferenceStreamer`, the pipeline's earlier TCN) beside them.
 //!
 //! ```text
 //! cargo bench --workspace --bench pipeline               # the bench profile (release)
@@ -90,7 +90,7 @@ fn ratio(model: &TrainedModel, samples: &[Sample]) {
     println!(
         "RATIO suit pipeline per sample: {} ({steps} steps classified in {} samples); streaming \
          TCN alone ({} kernel): {}; pipeline / TCN = {:.2}× (mean), controller ≈ {:.2} µs per \
-         sample; the reference streamer alone: {} (the pipeline's TCN before issue 14: \
+         sample; the reference streamer alone: {} (the pipeline's earlier TCN: \
          fast / reference = {:.2}× mean)",
         p.describe(),
         warmup + rounds * per_round,

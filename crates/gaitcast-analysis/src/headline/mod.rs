@@ -21,6 +21,13 @@ use gaitcast_report::{CurveKind, ExperimentData};
 
 use crate::error::AnalysisError;
 
+/// The registry query the quickstart prints and runs after its headline, as an example of
+/// plain SQL over the views: per experiment and model, the users scored and the mean macro
+/// AUROC at the current time.
+pub const MODELS_AT_K_SQL: &str = "SELECT experiment, model, count(DISTINCT \"user\") AS users, \
+    round(avg(value), 3) AS mean_auroc_at_0 FROM experiment_metrics WHERE metric = 'auroc' AND \
+    class = 'macro' AND \"offset\" = 0 GROUP BY experiment, model ORDER BY experiment, model";
+
 /// The future offsets (samples) the headline reads off the target window: +0.33, +1 and +2 s at
 /// 30 Hz, as the paper discusses them.
 pub const FUTURE_OFFSETS: [i32; 3] = [10, 30, 60];

@@ -183,9 +183,7 @@ pub fn run(a: QuickstartArgs) -> Result<ExitCode> {
         }
     }
 
-    let sql = "SELECT experiment, model, count(DISTINCT \"user\") AS users, round(avg(value), 3) AS mean_auroc_at_0 \
-               FROM experiment_metrics WHERE metric = 'auroc' AND class = 'macro' AND \"offset\" = 0 \
-               GROUP BY experiment, model ORDER BY experiment, model";
+    let sql = gaitcast_analysis::headline::MODELS_AT_K_SQL;
     println!("\n{sql}");
     super::registry::query(sql, super::registry::Format::Table)?;
     println!("\nregistry: registry/gaitcast.duckdb (try: gaitcast query \"SELECT * FROM runs\")");

@@ -20,12 +20,10 @@ pub enum RegistryCommand {
     Index,
 }
 
-/// The registry of the checkout in the current folder (the runner's [`Workspace`] says where).
-///
-/// [`Workspace`]: gaitcast_runner::Workspace
+/// The registry of the checkout in the current folder ([`gaitcast_layout::Checkout`]).
 pub(crate) fn root() -> Result<PathBuf> {
     let here = std::env::current_dir().context("the current folder")?;
-    Ok(gaitcast_runner::Workspace::at(here).registry)
+    Ok(gaitcast_layout::Checkout::new(here).registry())
 }
 
 /// Says on stderr, a line each, what the registry worked around.
@@ -56,60 +54,15 @@ pub(crate) fn open_read() -> Result<Registry> {
 
 /// Runs one read-only SQL statement. A busy catalog (another process writing) is answered from
 /// a snapshot of the files.
-/// Says on stderr when complete run folders are missing from the catalog (a run finished while
-/// the catalog was busy): queries joining `runs` would silently miss them.
-///
-/// Constant in the number of runs where the file system counts a folder's subfolders in its
-/// link count (ext4, XFS, tmpfs: `nlink` = 2 + subfolders): when `runs/` has no more subfolders
-/// than the catalog has runs, no complete folder can be missing, and nothing is listed.
-/// Otherwise (dot-folders of runs under way or moved aside, or a file system that reports 1)
-/// the folders are listed and counted.
+/// Says on stderr when complete run folders are missing from the catalog
+/// ([`Registry::unindexed_run_folders`]): queries joining `runs` would silently miss them.
 fn warn_unindexed(reg: &Registry) {
-    let layout = gaitcast_layout::RegistryLayout::new(reg.root());
-    let Ok(meta) = std::fs::metadata(layout.runs()) else {
-        return;
-    };
-    let indexed = reg.query("SELECT count(*) FROM runs").ok().and_then(|r| {
-        r.rows
-            .first()
-            .and_then(|row| row.first())
-            .and_then(|v| v.as_i64())
-    });
-    if let (Some(subfolders), Some(indexed)) = (counted_subfolders(&meta), indexed)
-        && subfolders <= indexed
-    {
-        return;
-    }
-    let Ok(entries) = std::fs::read_dir(layout.runs()) else {
-        return;
-    };
-    let folders = entries
-        .flatten()
-        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
-        .count() as i64;
-    let indexed = indexed.unwrap_or(folders);
-    if folders > indexed {
+    let missing = reg.unindexed_run_folders();
+    if missing > 0 {
         eprintln!(
-            "warning: {} run folder(s) under {} are not in the catalog yet; run `gaitcast registry index`",
-            folders - indexed,
-            layout.runs().display()
+            "warning: {missing} run folder(s) under {} are not in the catalog yet; run `gaitcast registry index`",
+            gaitcast_layout::RegistryLayout::new(reg.root()).runs().display()
         );
-    }
-}
-
-/// The number of subfolders a folder's link count says it has, where the file system keeps
-/// that count (a link count of 2 or more); `None` where it does not (1, or not Unix).
-fn counted_subfolders(meta: &std::fs::Metadata) -> Option<i64> {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        let links = i64::try_from(meta.nlink()).ok()?;
-        (links >= 2).then_some(links - 2)
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = meta;
-        None
     }
 }
 
