@@ -15,7 +15,10 @@ ROOT = sys.argv[1] if len(sys.argv) > 1 else "."
 BINARIES = {"gaitcast-cli", "gaitcast-suit-node"}
 FN = re.compile(r"^(\s*)(pub(\([^)]*\))?\s+)?(const\s+)?(async\s+)?(unsafe\s+)?fn\s+(\w+)")
 PRINT = re.compile(r"\b(e?println!)\s*\(")
-JOIN = re.compile(r"""\.join\(\s*"(registry|reports|keys|runs|experiments|suits|tls)(/[^"]*)?"\s*\)""")
+NAMES = ("registry|reports|keys|runs|experiments|claims|queue|suit-evals|suits|shared|checkpoints|slurm|tls|"
+         r"gaitcast\.duckdb|deployments\.jsonl|executions\.jsonl|run\.json|eval\.json|model|current\.bundle|"
+         r"suit\.pub|lab\.key|lab\.pub|ca\.crt|ca\.key|lab\.crt")
+JOIN = re.compile(r'(\.join|Path::new|PathBuf::from)\("(' + NAMES + r')["/]')
 
 
 def rust_files(path):
