@@ -61,7 +61,9 @@ fn the_headline_says_what_the_registry_holds() {
     // Only the listed users were held out (p03 only trains).
     assert_eq!(h.users, ["p01", "p02"]);
     // The quickstart's example query answers from the same rows: one line per model, two users.
-    let summary = reg.query(headline::MODELS_AT_K_SQL).expect("the summary query runs");
+    let summary = reg
+        .query(headline::MODELS_AT_K_SQL)
+        .expect("the summary query runs");
     assert_eq!(summary.rows.len(), h.models.len(), "{summary:?}");
     for row in &summary.rows {
         assert_eq!(row[2].as_i64(), Some(2), "{row:?}");

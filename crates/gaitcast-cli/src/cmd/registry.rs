@@ -61,7 +61,9 @@ fn warn_unindexed(reg: &Registry) {
     if missing > 0 {
         eprintln!(
             "warning: {missing} run folder(s) under {} are not in the catalog yet; run `gaitcast registry index`",
-            gaitcast_layout::RegistryLayout::new(reg.root()).runs().display()
+            gaitcast_layout::RegistryLayout::new(reg.root())
+                .runs()
+                .display()
         );
     }
 }

@@ -345,10 +345,10 @@ impl WindowStat {
     }
 }
 
-/// Features tried at each split of a Random Forest. The one definition of this setting: the
-/// models crate's forest uses this type (serialised in its `forest.json` as `"sqrt"`, `"log2"`,
-/// `"all"` or `{"count": n}`); the spec's YAML form (`sqrt | log2 | all | <n>`) is read by
-/// `RawMaxFeatures` and its canonical form written by [`ModelSpec::to_json`], both by hand.
+/// Features tried at each split of a Random Forest, as the experiment YAML states it
+/// (`sqrt | log2 | all | <n>`, read by `RawMaxFeatures`, its canonical form written by
+/// [`ModelSpec::to_json`], both by hand). The forest has its own type
+/// (`gaitcast_models::forest::MaxFeatures`, which computes the count); the runner converts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MaxFeatures {
@@ -360,24 +360,6 @@ pub enum MaxFeatures {
     All,
     /// A fixed number, at most `n_features`.
     Count(usize),
-}
-
-impl MaxFeatures {
-    /// The number of features for `n_features` columns, before the range check.
-    pub fn count(self, n_features: usize) -> usize {
-        match self {
-            MaxFeatures::Sqrt => ((n_features as f64).sqrt().floor() as usize).max(1),
-            MaxFeatures::Log2 => ((n_features as f64).log2().floor() as usize).max(1),
-            MaxFeatures::All => n_features,
-            MaxFeatures::Count(k) => k,
-        }
-    }
-
-    /// [`count`](Self::count) when it is in `1..=n_features`.
-    pub fn resolve(self, n_features: usize) -> Option<usize> {
-        let k = self.count(n_features);
-        (1..=n_features).contains(&k).then_some(k)
-    }
 }
 
 /// The Random Forest baseline over handcrafted window features (Sec. IV-E); it estimates the
