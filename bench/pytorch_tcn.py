@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""PyTorch reference for gaitcast's TCN training step (issue 3).
+"""PyTorch reference for gaitcast's TCN training step.
 
 The same network as crates/gaitcast-models/src/tcn.rs with its defaults (TcnConfig::new(2)):
 three residual blocks of two causal dilated convolutions (kernel 5, dilations 1, 2, 4,

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The registry at 1,000 and 10,000 runs (issue 14): builds synthetic but valid registries
+# The registry at 1,000 and 10,000 runs: builds synthetic but valid registries
 # (run folders written through the contract's writers by the `registry_bench` example, then
 # `gaitcast registry rebuild`), and prints, for each size:
 #   - open: `gaitcast query "SELECT 1"` (the whole process) and `Registry::open_read_only`
