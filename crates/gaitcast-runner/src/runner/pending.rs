@@ -107,6 +107,18 @@ pub fn execute_pending(
                 message: &format!("registry: {}: {}", skipped.dir.display(), skipped.error),
             });
         }
+        // What the open worked around besides (a damaged run is said just above).
+        for warning in reg.take_warnings() {
+            if !matches!(
+                warning,
+                gaitcast_registry::RegistryWarning::DamagedRun { .. }
+            ) {
+                on_event(Progress::Warning {
+                    plan: None,
+                    message: &warning.to_string(),
+                });
+            }
+        }
         record_experiment(&mut reg, planned)?;
     }
     // Done as the run folders say now: indexing may have moved a damaged run aside since the
