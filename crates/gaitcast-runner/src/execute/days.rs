@@ -178,9 +178,9 @@ pub(crate) struct DaysRun<'p> {
     pub(crate) update: &'p Update,
 }
 
-// Kept whole: Algorithm 1's loop over the days threads one chain of state (the model so far,
-// the labels added, each day's rows and trainings) through every step; the steps it calls are
-// the functions above.
+/// One arm's chain of days for one new user (paper Algorithm 1): each day trains (or fine-tunes
+/// the day before's model) on the other users and the new user's sequences labelled so far,
+/// scores the day's sequences, and labels them for the next day.
 pub(crate) fn self_labelling(
     plan: &RunPlan,
     data: &RunData<'_>,
@@ -190,56 +190,14 @@ pub(crate) fn self_labelling(
     progress: &mut dyn FnMut(RunEvent<'_>),
 ) -> Result<(RunResults, Predictor), RunnerError> {
     let DaysRun {
-        external,
         new_user,
         days,
-        groups,
         ordering,
         arm,
         update,
+        ..
     } = *run;
-    // The other users: the whole dataset for a new user of the test dataset.
-    let others: Vec<&Sequence> = data
-        .seqs
-        .iter()
-        .filter(|s| external || s.user.as_str() != new_user)
-        .collect();
-    let (mine_dataset, mine_seqs): (&str, &[Sequence]) = match (external, data.test) {
-        (false, _) => (data.dataset, data.seqs),
-        (true, Some(test)) => test,
-        (true, None) => {
-            return Err(RunnerError::Plan(
-                "new-users-from: test-dataset, but the run has no test dataset".into(),
-            ));
-        }
-    };
-    if groups.len() < days {
-        return Err(RunnerError::Plan(format!(
-            "user {new_user} has {} day groups: {days} days need {days}",
-            groups.len()
-        )));
-    }
-    let find = |id: &str| -> Result<&Sequence, RunnerError> {
-        mine_seqs
-            .iter()
-            .find(|s| s.user.as_str() == new_user && s.id == id)
-            .ok_or_else(|| {
-                RunnerError::Plan(format!(
-                    "the plan names sequence {id} of user {new_user}, which dataset {mine_dataset} does not hold"
-                ))
-            })
-    };
-    // Ordering i: the i-th permutation of the user's `days` groups.
-    let order = permutation(days, ordering);
-    let mut tested: Vec<Vec<&Sequence>> = Vec::with_capacity(days);
-    for &g in &order {
-        tested.push(
-            groups[g]
-                .iter()
-                .map(|id| find(id))
-                .collect::<Result<_, _>>()?,
-        );
-    }
+    let (others, tested) = day_inputs(data, run)?;
     let arm_name = arm.kind().name();
     // Early stopping validates on the other users only, by the model's rule, drawn once: the
     // same validation sequences (and so the same training data of the other users) every day,
@@ -270,22 +228,7 @@ pub(crate) fn self_labelling(
     for day in 0..days {
         // Day 0 trains from scratch on the other users; with fine-tuning, every later day
         // continues from the previous day's model (its weights and normalisation).
-        let from = match (update, &last) {
-            (
-                Update::FineTune {
-                    epochs,
-                    lr,
-                    keep_last,
-                },
-                Some(previous),
-            ) => Some(FineTune {
-                start: previous,
-                epochs: *epochs,
-                lr: *lr,
-                keep_last: *keep_last,
-            }),
-            _ => None,
-        };
+        let from = fine_tune_from(update, last.as_ref());
         progress(RunEvent::Day {
             day,
             days,
@@ -328,16 +271,7 @@ pub(crate) fn self_labelling(
         };
         if day == 0 && arm.delta() == Some(DeltaRule::Day0Validation) {
             let val: &[&Sequence] = others_split.as_ref().map_or(&[][..], |(_, v)| v.as_slice());
-            let d = day0_validation_delta(&fitted, val, data.eval_start)?;
-            progress(RunEvent::Day {
-                day,
-                days,
-                what: &format!(
-                    "δ = {d} from the day-0 model's validation on {} sequences of the training users",
-                    val.len()
-                ),
-            });
-            delta = Some(d);
+            delta = Some(chosen_delta(&fitted, val, data.eval_start, days, progress)?);
         }
         results.fits.push(fit_row(day as i32, &fitted, &log));
         // Epochs of day d are numbered d·1000 + e, so one log holds every day (e = 0: the
@@ -381,15 +315,8 @@ pub(crate) fn self_labelling(
         // Today's test sequences join tomorrow's training set, labelled from the estimates that
         // scored them (no later day: nothing to label).
         if day + 1 < days {
-            let mut cells = LabelCells::default();
-            for e in &est {
-                let made = day_labels(e, arm, delta.unwrap_or(0))?;
-                cells.add(&made.cells);
-                added.push(Sequence {
-                    labels: made.labels,
-                    ..e.seq.clone()
-                });
-            }
+            let (labelled, cells) = labelled_for_tomorrow(&est, arm, delta.unwrap_or(0))?;
+            added.extend(labelled);
             quality = Some(cells);
         }
         last = Some(fitted);
@@ -397,4 +324,125 @@ pub(crate) fn self_labelling(
     let fitted = last
         .ok_or_else(|| RunnerError::Plan("a self-labelling run needs at least one day".into()))?;
     Ok((results, fitted))
+}
+
+/// The other users' sequences (every day trains on them; the whole dataset for a new user of
+/// the test dataset) and the new user's sequences of each day, in the ordering's order.
+#[allow(clippy::type_complexity)]
+fn day_inputs<'a>(
+    data: &RunData<'a>,
+    run: &DaysRun<'_>,
+) -> Result<(Vec<&'a Sequence>, Vec<Vec<&'a Sequence>>), RunnerError> {
+    let DaysRun {
+        external,
+        new_user,
+        days,
+        groups,
+        ordering,
+        ..
+    } = *run;
+    // The other users: the whole dataset for a new user of the test dataset.
+    let others: Vec<&Sequence> = data
+        .seqs
+        .iter()
+        .filter(|s| external || s.user.as_str() != new_user)
+        .collect();
+    let (mine_dataset, mine_seqs): (&str, &[Sequence]) = match (external, data.test) {
+        (false, _) => (data.dataset, data.seqs),
+        (true, Some(test)) => test,
+        (true, None) => {
+            return Err(RunnerError::Plan(
+                "new-users-from: test-dataset, but the run has no test dataset".into(),
+            ));
+        }
+    };
+    if groups.len() < days {
+        return Err(RunnerError::Plan(format!(
+            "user {new_user} has {} day groups: {days} days need {days}",
+            groups.len()
+        )));
+    }
+    let find = |id: &str| -> Result<&Sequence, RunnerError> {
+        mine_seqs
+            .iter()
+            .find(|s| s.user.as_str() == new_user && s.id == id)
+            .ok_or_else(|| {
+                RunnerError::Plan(format!(
+                    "the plan names sequence {id} of user {new_user}, which dataset {mine_dataset} does not hold"
+                ))
+            })
+    };
+    // Ordering i: the i-th permutation of the user's `days` groups.
+    let order = permutation(days, ordering);
+    let mut tested: Vec<Vec<&Sequence>> = Vec::with_capacity(days);
+    for &g in &order {
+        tested.push(
+            groups[g]
+                .iter()
+                .map(|id| find(id))
+                .collect::<Result<_, _>>()?,
+        );
+    }
+    Ok((others, tested))
+}
+
+/// With fine-tuning, a later day continues from the previous day's model (its weights and
+/// normalisation); day 0, and every day without fine-tuning, trains from scratch.
+fn fine_tune_from<'p>(update: &Update, last: Option<&'p Predictor>) -> Option<FineTune<'p>> {
+    match (update, last) {
+        (
+            Update::FineTune {
+                epochs,
+                lr,
+                keep_last,
+            },
+            Some(previous),
+        ) => Some(FineTune {
+            start: previous,
+            epochs: *epochs,
+            lr: *lr,
+            keep_last: *keep_last,
+        }),
+        _ => None,
+    }
+}
+
+/// δ chosen by the day-0 model's validation on the training users, said as a day event.
+fn chosen_delta(
+    fitted: &Predictor,
+    val: &[&Sequence],
+    eval_start: usize,
+    days: usize,
+    progress: &mut dyn FnMut(RunEvent<'_>),
+) -> Result<i64, RunnerError> {
+    let d = day0_validation_delta(fitted, val, eval_start)?;
+    progress(RunEvent::Day {
+        day: 0,
+        days,
+        what: &format!(
+            "δ = {d} from the day-0 model's validation on {} sequences of the training users",
+            val.len()
+        ),
+    });
+    Ok(d)
+}
+
+/// Today's test sequences, labelled from the estimates that scored them, for tomorrow's
+/// training set, and what those labels were against the truth.
+fn labelled_for_tomorrow(
+    est: &[Estimates<'_>],
+    arm: &Arm,
+    delta: i64,
+) -> Result<(Vec<Sequence>, LabelCells), RunnerError> {
+    let mut cells = LabelCells::default();
+    let mut labelled = Vec::with_capacity(est.len());
+    for e in est {
+        let made = day_labels(e, arm, delta)?;
+        cells.add(&made.cells);
+        labelled.push(Sequence {
+            labels: made.labels,
+            ..e.seq.clone()
+        });
+    }
+    Ok((labelled, cells))
 }
