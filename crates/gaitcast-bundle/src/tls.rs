@@ -153,6 +153,23 @@ impl TlsIdentity {
         }))
     }
 
+    /// [`from_flags`](Self::from_flags) for the suit called `device`. Without any flag there is
+    /// no TLS and the name is not read here (the suit checks it where it starts, after its trust
+    /// store); with one, the name must pass [`DeviceName`] to name the suit's files.
+    pub fn suit_from_flags(
+        dir: Option<&Path>,
+        ca: Option<&Path>,
+        cert: Option<&Path>,
+        key: Option<&Path>,
+        device: &str,
+    ) -> Result<Option<Self>> {
+        if dir.is_none() && ca.is_none() && cert.is_none() && key.is_none() {
+            return Ok(None);
+        }
+        let holder = Holder::Suit(DeviceName::new(device)?);
+        Self::from_flags(dir, ca, cert, key, &holder)
+    }
+
     /// Reads the three files and checks that they are what they claim: a CA certificate, a
     /// certificate, a private key, all PEM. Returns the certificate's common name (what the
     /// other end's access control sees) and its expiry (seconds since the Unix epoch).
@@ -505,5 +522,25 @@ mod tests {
             e.to_string().contains("lab.crt: not a PEM certificate"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_suits_flags_read_its_name_only_when_they_name_tls() {
+        // No flag: no TLS, and the name is left to the suit's own start.
+        assert_eq!(
+            TlsIdentity::suit_from_flags(None, None, None, None, "a/b").expect("no tls"),
+            None
+        );
+        let dir = Path::new("/k/tls");
+        let e = TlsIdentity::suit_from_flags(Some(dir), None, None, None, "a/b")
+            .expect_err("a bad name with TLS");
+        assert!(
+            e.to_string().contains(gaitcast_layout::DEVICE_NAME_RULE),
+            "{e}"
+        );
+        let id = TlsIdentity::suit_from_flags(Some(dir), None, None, None, "suit-1")
+            .expect("tls")
+            .expect("some");
+        assert_eq!(id.cert, Path::new("/k/tls/suits/suit-1.crt"));
     }
 }

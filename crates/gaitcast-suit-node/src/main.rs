@@ -20,7 +20,6 @@ use std::process::ExitCode;
 use clap::Parser;
 use gaitcast_bridge::bundle::DEFAULT_MAX_BYTES;
 use gaitcast_bridge::suit::{self, SuitOptions};
-use gaitcast_bridge::tls::Holder;
 use gaitcast_bridge::{NetConfig, Result, TlsIdentity};
 
 /// Run a suit: accept signed model bundles from the lab over zenoh, verify and install them,
@@ -110,23 +109,13 @@ impl Args {
                 connect: self.connect,
             }
         };
-        let names_tls = self.tls_dir.is_some()
-            || self.tls_ca.is_some()
-            || self.tls_cert.is_some()
-            || self.tls_key.is_some();
-        // Without TLS flags the device name is checked where the suit starts, after its trust
-        // store.
-        let tls = if names_tls {
-            TlsIdentity::from_flags(
-                self.tls_dir.as_deref(),
-                self.tls_ca.as_deref(),
-                self.tls_cert.as_deref(),
-                self.tls_key.as_deref(),
-                &Holder::Suit(gaitcast_bridge::DeviceName::new(self.device.as_str())?),
-            )?
-        } else {
-            None
-        };
+        let tls = TlsIdentity::suit_from_flags(
+            self.tls_dir.as_deref(),
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+            &self.device,
+        )?;
         Ok(SuitOptions {
             pace: suit::parse_pace(&self.pace)?,
             tls,

@@ -93,12 +93,15 @@ impl NetArgs {
         self.or(NetConfig::suit())
     }
 
-    /// True when any TLS flag is given.
-    pub fn names_tls(&self) -> bool {
-        self.tls_dir.is_some()
-            || self.tls_ca.is_some()
-            || self.tls_cert.is_some()
-            || self.tls_key.is_some()
+    /// The TLS identity the flags name for the suit `device` ([`TlsIdentity::suit_from_flags`]).
+    pub fn suit_tls(&self, device: &str) -> Result<Option<TlsIdentity>> {
+        Ok(TlsIdentity::suit_from_flags(
+            self.tls_dir.as_deref(),
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+            device,
+        )?)
     }
 
     /// The TLS identity the flags name for `holder` (`None`: no TLS).

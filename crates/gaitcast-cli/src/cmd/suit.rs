@@ -126,15 +126,7 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
         max_bundle_bytes: a.max_bundle_bytes,
         pipeline: a.pipeline.clone(),
         net: a.net.suit(),
-        // Without TLS flags the device name is checked where the suit starts, after its trust
-        // store.
-        tls: if a.net.names_tls() {
-            a.net.tls(&gaitcast_bridge::tls::Holder::Suit(
-                gaitcast_bridge::DeviceName::new(device.as_str())?,
-            ))?
-        } else {
-            None
-        },
+        tls: a.net.suit_tls(&device)?,
         insecure_plain_tcp: a.net.insecure_plain_tcp,
         device,
     };

@@ -70,10 +70,11 @@ pub(super) fn auroc_per_seed(scores: &[UserScore]) -> Result<PerSeed<'_>> {
 pub(super) fn seed_means<'a>(per: &PerSeed<'a>) -> BTreeMap<(&'a str, &'a str), f64> {
     let rows = per
         .iter()
-        .flat_map(|(k, seeds)| seeds.values().map(move |v| ((), *k, *v)));
+        .flat_map(|((model, user), seeds)| seeds.values().map(move |v| (*model, *user, *v)));
     gaitcast_eval::user_level(rows, gaitcast_eval::NonFinite::Void)
-        .remove(&())
-        .unwrap_or_default()
+        .into_iter()
+        .flat_map(|(model, users)| users.into_iter().map(move |(user, v)| ((model, user), v)))
+        .collect()
 }
 
 /// The self-labelling days over users: per series and day, each user's runs (orderings, seeds)
