@@ -94,6 +94,8 @@ fn run(
         state_dir: dir.join(format!("state-{protocol}")),
         pipeline: Default::default(),
         identity: Some(suit_key.clone()),
+        root: None,
+        freshness_window: None,
     })
     .expect("suit");
     let timeout = Duration::from_secs(30);

@@ -19,6 +19,7 @@ use crate::bundle::Bundle;
 use crate::error::{BridgeError, Result};
 use crate::keys::VerifyingKey;
 use crate::net::{ALL_STATUS, Ack, NetConfig, Security, SuitKeys, SuitStatus};
+use gaitcast_bundle::TrustMaterial;
 
 /// How often a publication is repeated until the suit answers: a suit whose subscription has
 /// not reached this session yet gets the next copy (suits answer a repeat of the bundle they
@@ -97,10 +98,20 @@ pub fn check_ack(
         sequence,
         accepted: ack.accepted,
         code: &ack.code,
+        root_version: ack.root_version,
+        stale: ack.stale,
     };
     claim
         .verify(enrolled, ack.key_id.as_deref(), ack.signature.as_deref())
         .map_err(|e| e.to_string())
+}
+
+/// What [`Lab::put_until_answered`] repeats: bytes on a key, and what their answer must name.
+struct Put<'a> {
+    key: String,
+    bytes: &'a [u8],
+    sha256: &'a str,
+    sequence: Option<u64>,
 }
 
 /// A lab session.
@@ -162,13 +173,62 @@ impl Lab {
         timeout: Duration,
     ) -> Result<PublishOutcome> {
         let sequence = crate::bundle::peek(bytes).ok().map(|m| m.sequence);
+        let _serving = self.serve_one(keys, bytes.to_vec())?;
+        let put = Put {
+            key: keys.model(),
+            bytes,
+            sha256,
+            sequence,
+        };
+        self.put_until_answered(keys, &put, suit_key, timeout)
+    }
+
+    /// Puts a trust message (roots, a timestamp: JSON [`TrustMaterial`]) on the suit's `trust`
+    /// key until the suit answers or `timeout` passes; the answer counts as for a bundle (signed
+    /// by the enrolled key over the message's sha256), `accepted` meaning `trust-accepted`.
+    pub fn push_trust(
+        &self,
+        keys: &SuitKeys,
+        material: &TrustMaterial,
+        suit_key: Option<&VerifyingKey>,
+        timeout: Duration,
+    ) -> Result<PublishOutcome> {
+        let bytes = serde_json::to_vec(material).map_err(|e| BridgeError::Message {
+            what: "the trust message".into(),
+            message: e.to_string(),
+        })?;
+        let sha256 = crate::bundle::sha256_hex(&bytes);
+        let put = Put {
+            key: keys.trust(),
+            bytes: &bytes,
+            sha256: &sha256,
+            sequence: None,
+        };
+        self.put_until_answered(keys, &put, suit_key, timeout)
+    }
+
+    /// Puts `put.bytes` on `put.key` every [`REPUT_EVERY`] until an authenticated answer to
+    /// them arrives on the suit's `ack` key, or `timeout`.
+    fn put_until_answered(
+        &self,
+        keys: &SuitKeys,
+        put: &Put<'_>,
+        suit_key: Option<&VerifyingKey>,
+        timeout: Duration,
+    ) -> Result<PublishOutcome> {
+        let Put {
+            key,
+            bytes,
+            sha256,
+            sequence,
+        } = put;
+        let (sha256, sequence) = (*sha256, *sequence);
         let mut unverified = None;
         let acks = self
             .session
             .declare_subscriber(keys.ack())
             .wait()
             .map_err(BridgeError::zenoh(format!("subscribe to {}", keys.ack())))?;
-        let _serving = self.serve_one(keys, bytes.to_vec())?;
         let deadline = Instant::now() + timeout;
         let mut next_put = Instant::now();
         loop {
@@ -181,9 +241,9 @@ impl Lab {
             }
             if now >= next_put {
                 self.session
-                    .put(keys.model(), bytes.to_vec())
+                    .put(key, bytes.to_vec())
                     .wait()
-                    .map_err(BridgeError::zenoh(format!("put {}", keys.model())))?;
+                    .map_err(BridgeError::zenoh(format!("put {key}")))?;
                 next_put = now + REPUT_EVERY;
             }
             let wait = deadline

@@ -34,6 +34,8 @@
 //!                                               signed; the query's `nonce` parameter (up to
 //!                                               64 hex digits) is echoed and signed over
 //! gaitcast/suits/<device>/imu      any → suit   JSON ImuMessage, one IMU sample (input mode)
+//! gaitcast/suits/<device>/trust    lab → suit   JSON TrustMessage (root mode): roots and a
+//!                                               timestamp statement, answered with an Ack
 //! gaitcast/suits/*/status          lab          the lab's query for every suit's status, as
 //!                                               gaitcast/suits/*/status?nonce=<32 hex digits>
 //! ```
@@ -47,14 +49,20 @@
 //!              "at" (RFC 3339), "sequence" (the manifest's sequence, or null when no
 //!              manifest could be read), "key_id" (the signing suit key's id, or null),
 //!              "signature" (hex, 64 bytes: the suit key's ed25519 signature of the ack
-//!              claim below, or null: unsigned)}
+//!              claim below, or null: unsigned), "root_version" (the version of the root the
+//!              suit trusts, or null: no root), "stale" (true: no valid timestamp statement
+//!              within the suit's window)}
 //! SuitStatus  {"device", "model_id", "bundle_sha256", "since" (each null while nothing is
 //!              served), "accepted", "rejected", "samples", "highest_sequence" (the highest
 //!              bundle sequence accepted, or null), "oversized" (payloads over the bundle
 //!              limit, also in "rejected"), "dropped" (payloads dropped unanswered: the
 //!              receive queue was full), "nonce" (the query's nonce parameter, or null),
 //!              "key_id" (the signing suit key's id, or null), "signature" (hex, 64 bytes:
-//!              the suit key's ed25519 signature of the status claim below, or null)}
+//!              the suit key's ed25519 signature of the status claim below, or null),
+//!              "root_version" (or null), "announced_sequence" (the newest sequence the last
+//!              valid timestamp statement announced for the suit, or null), "stale"}
+//! TrustMessage {"roots" (signed roots, oldest first; those above the suit's version are
+//!              applied in order), "timestamp" (a signed timestamp statement, or null)}
 //! StepMessage {"device", "model_id", "k" (sample index at T2), "leg" (left | right), "t1",
 //!              "t2", "t3", "class" (SA | LG | SD), "probs" [3], "gain"}
 //! ImuMessage  {"values": {"left_thigh_angle": deg, "right_thigh_angle": deg,
@@ -66,26 +74,47 @@
 //! ```text
 //! "GAITCAST-BUNDLE\0"   16 bytes, the magic
 //! header length H       u32, little endian
-//! header                H bytes of JSON: {"manifest": "<JSON text>", "public_key": hex,
-//!                       "signature": hex}; the ed25519 signature covers the manifest's bytes
+//! header                H bytes of JSON: {"manifest": "<JSON text>", "signatures":
+//!                       [{"public_key": hex, "signature": hex}, …], "trust": TrustMessage
+//!                       (optional)}; each ed25519 signature covers the manifest's bytes
 //! config.json           manifest.config_len bytes, the model's artifact config
 //! weights.bpk           manifest.weights_len bytes, the burn record
 //! ```
 //!
-//! The manifest ([`Manifest`]) is `{"format": "gaitcast-bundle", "format_version": 2,
+//! The manifest ([`Manifest`]) is `{"format": "gaitcast-bundle", "format_version": 3,
 //! "model_id", "experiment", "model", "arch", "classes", "features", "rate_hz",
 //! "target_half", "normalization", "delta", "created_at", "devices" (the suits it is for),
 //! "sequence" (u64, issued by the lab per device, one higher at every publication),
 //! "expires_at_unix" (u64, seconds since the Unix epoch, UTC), "key_id", "config_len",
 //! "config_sha256", "weights_len", "weights_sha256", "test_input", "expected_now",
 //! "expected_last"}`. Rejection codes (stable; acks and the registry carry them):
-//! `oversized`, `not-a-bundle`, `truncated`, `malformed`, `untrusted-key`, `bad-signature`,
-//! `unsupported-format` (a format other than `gaitcast-bundle` v2: version 1 bundles, which
-//! have no devices, sequence or expiry, are refused so), `wrong-device` (`devices` does not
-//! name the suit), `expired` (now ≥ `expires_at_unix`), `rollback` (`sequence` ≤ the highest
-//! the suit accepted: a replay or an older bundle), `hash-mismatch`, `contract`, `load`,
-//! `test-failed`. The checks run in that order after the size and the frame; the suit
-//! persists the highest sequence it accepted. The exact bytes of the bundle the suit serves,
+//! `oversized`, `not-a-bundle`, `truncated`, `malformed`, the trust material's own codes
+//! (root mode, below), `untrusted-key` (no signature of a trusted key), `bad-signature`,
+//! `below-threshold` (fewer valid signatures of distinct trusted keys than the threshold:
+//! 1 for trusted keys, the publish role's in root mode), `unsupported-format` (a format
+//! other than `gaitcast-bundle` v3: versions 1 and 2, with one signature and no trust
+//! material, are refused so), `wrong-device` (`devices` does not name the suit), `expired`
+//! (now ≥ `expires_at_unix`), `rollback` (`sequence` ≤ the highest the suit accepted: a
+//! replay or an older bundle), `superseded` (`sequence` below the newest the last valid
+//! timestamp statement announced for the suit: an update held back), `hash-mismatch`,
+//! `contract`, `load`, `test-failed`. The checks run in that order after the size and the
+//! frame; the suit persists the highest sequence it accepted.
+//!
+//! Root mode (a suit started with `--root`): the roots, timestamps and their signatures are
+//! those of [`gaitcast_bundle::trust`]: each a `{"signed": "<JSON text>", "signatures":
+//! [{"key_id", "signature"}]}`, the signatures over the text's bytes. A root is `{"type":
+//! "gaitcast-root", "spec_version": 1, "version", "expires_at_unix", "keys" {key id → public
+//! key hex}, "roles" {"root", "publish", "timestamp": {"key_ids", "threshold"}}, "suits"
+//! {device → suit public key hex}, "revoked_certificates" [serial hex]}`; a timestamp is
+//! `{"type": "gaitcast-timestamp", "spec_version": 1, "root_version", "counter", "issued_at",
+//! "devices" {device → {"sequence", "model_id"}}}`. The trust codes, in a bundle's ack
+//! (the bundle is then refused) or a trust message's: `malformed-trust`, `below-threshold`,
+//! `root-not-chained` (a root not signed by a threshold of the trusted root's root keys),
+//! `root-version` (not the next version), `root-expired`, `root-omits-device` (a root that
+//! no longer lists the suit), `stale-statement` (a timestamp counter not above the last
+//! accepted; a bundle served again carries an old one, which is ignored), and for trust
+//! messages `trust-accepted` and `no-root` (a suit without a root). A root that changes the
+//! publish role's keys resets the suit's sequence floor (recovery from a fast-forward). The exact bytes of the bundle the suit serves,
 //! received again, are answered `already-serving` (accepted, nothing changes) without being
 //! checked again; a newer bundle of the same model is recorded (its sequence) and answered
 //! `already-serving` too.
@@ -95,12 +124,14 @@
 //! ([`ack`]), each line ending in `\n`:
 //!
 //! ```text
-//! gaitcast-ack v1
+//! gaitcast-ack v2
 //! device <device>
 //! bundle_sha256 <hex sha256 of the bytes received>
 //! sequence <the manifest's sequence, decimal, or none>
 //! accepted <true | false>
 //! code <the ack's code>
+//! root_version <decimal, or none>
+//! stale <true | false>
 //! ```
 //!
 //! The lab records a deployment `accepted` only when the ack's signature verifies (ed25519
@@ -116,7 +147,7 @@
 //! `key_id` and `signature`; `none` for a null), each ending in `\n`:
 //!
 //! ```text
-//! gaitcast-status v1
+//! gaitcast-status v2
 //! device <device>
 //! nonce <the query's nonce, or none>
 //! model_id <the model served, or none>
@@ -128,6 +159,9 @@
 //! samples <decimal>
 //! oversized <decimal>
 //! dropped <decimal>
+//! root_version <decimal, or none>
+//! announced_sequence <decimal, or none>
+//! stale <true | false>
 //! ```
 //!
 //! The lab (`gaitcast suits --live`) asks with a fresh random nonce and shows a status as
@@ -143,7 +177,8 @@
 //! session runs zenoh's access control on them ([`net::Access`]): at the lab, a suit's
 //! certificate may only put on (and answer for) its own `ack`, `modes` and `status` and
 //! declare or ask under its own `gaitcast/suits/<device>/**`, and is sent no data but its own
-//! `model`; at a suit, only the lab's certificate may put on (or answer for) its `model`.
+//! `model` and `trust`; at a suit, only the lab's certificate may put on (or answer for) its
+//! `model` and `trust`.
 //! Everything else is denied, links without a certificate included; what is denied is dropped
 //! by zenoh, silently.
 //!
@@ -159,7 +194,7 @@ pub mod net;
 pub mod node;
 pub mod suit;
 
-pub use gaitcast_bundle::{ack, bundle, keys};
+pub use gaitcast_bundle::{ack, bundle, keys, trust};
 
 pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
@@ -197,6 +232,7 @@ mod tests {
             keys.modes(),
             keys.status(),
             keys.imu(),
+            keys.trust(),
         ] {
             let documented = key.replace("/x/", "/<device>/");
             assert!(DOCS.contains(&documented), "{documented} undocumented");
@@ -213,6 +249,8 @@ mod tests {
             sequence: None,
             key_id: None,
             signature: None,
+            root_version: None,
+            stale: false,
         };
         let status = SuitStatus {
             device: String::new(),
@@ -228,7 +266,11 @@ mod tests {
             nonce: None,
             key_id: None,
             signature: None,
+            root_version: None,
+            announced_sequence: None,
+            stale: false,
         };
+        let trust = gaitcast_bundle::TrustMaterial::default();
         let step = StepMessage {
             device: String::new(),
             model_id: String::new(),
@@ -249,6 +291,7 @@ mod tests {
             ("SuitStatus", serde_json::to_value(&status)),
             ("StepMessage", serde_json::to_value(&step)),
             ("ImuMessage", serde_json::to_value(&imu)),
+            ("TrustMessage", serde_json::to_value(&trust)),
         ];
         let start_of = |name: &str| {
             DOCS.find(&format!("\n//! {name} "))
@@ -301,6 +344,14 @@ mod tests {
                 sequence: 0,
                 highest: 0,
             },
+            Rejection::BelowThreshold {
+                valid: 0,
+                threshold: 0,
+            },
+            Rejection::Superseded {
+                sequence: 0,
+                newest: 0,
+            },
             Rejection::HashMismatch {
                 what: "",
                 expected: String::new(),
@@ -343,6 +394,52 @@ mod tests {
                 "{} undocumented",
                 r.code()
             );
+        }
+        use gaitcast_bundle::trust::{RoleName, TrustRejection};
+        let trust_rejections = [
+            TrustRejection::Malformed {
+                what: "",
+                message: String::new(),
+            },
+            TrustRejection::BelowThreshold {
+                what: "",
+                role: RoleName::Root,
+                valid: 0,
+                threshold: 0,
+            },
+            TrustRejection::NotChained {
+                version: 0,
+                trusted: 0,
+                valid: 0,
+                threshold: 0,
+            },
+            TrustRejection::RootVersion {
+                version: 0,
+                trusted: 0,
+            },
+            TrustRejection::RootExpired {
+                version: 0,
+                expires_at_unix: 0,
+                now_unix: 0,
+            },
+            TrustRejection::RootOmitsDevice {
+                version: 0,
+                device: String::new(),
+            },
+            TrustRejection::StaleStatement {
+                counter: 0,
+                last: 0,
+            },
+        ];
+        for r in trust_rejections {
+            assert!(
+                DOCS.contains(&format!("`{}`", r.code())),
+                "{} undocumented",
+                r.code()
+            );
+        }
+        for word in ["\"gaitcast-root\"", "\"gaitcast-timestamp\""] {
+            assert!(DOCS.contains(word), "{word}");
         }
     }
 }

@@ -19,7 +19,10 @@ use crate::error::{BridgeError, Result};
 use crate::keys::{SuitKey, TrustStore};
 use crate::net::{Access, NetConfig, Security};
 use crate::node::{NodeConfig, Pace, SuitNode};
-use gaitcast_bundle::TlsIdentity;
+use gaitcast_bundle::{SignedDoc, TlsIdentity};
+
+/// How long a suit in root mode may go without a valid timestamp statement by default.
+pub const DEFAULT_FRESHNESS_WINDOW: Duration = Duration::from_secs(24 * 3600);
 
 /// How long the IMU input waits for a sample before it ends.
 pub const IMU_IDLE: Duration = Duration::from_secs(10);
@@ -31,6 +34,12 @@ pub struct SuitOptions {
     pub device: String,
     /// Public keys, or folders of `.pub` files, whose bundles the suit accepts.
     pub trust: Vec<PathBuf>,
+    /// The root the suit is enrolled with (`registry/trust/roots/<n>.json` of the lab, copied
+    /// to the suit): root mode, in which `trust` is not read.
+    pub root: Option<PathBuf>,
+    /// Root mode: how long the suit may go without a valid timestamp statement before it
+    /// reports itself stale (`None`: never).
+    pub freshness_window: Option<Duration>,
     /// The suit's own secret key (`gaitcast keys generate --suit <device>`), which signs its
     /// acks; `None`: acks go unsigned and the lab never records them as accepted.
     pub key: Option<PathBuf>,
@@ -74,6 +83,8 @@ impl SuitOptions {
             trust: vec![PathBuf::from(
                 gaitcast_layout::KeysLayout::DEFAULT_LAB_PUBLIC,
             )],
+            root: None,
+            freshness_window: Some(DEFAULT_FRESHNESS_WINDOW),
             key: None,
             state: None,
             replay: None,
@@ -125,6 +136,35 @@ pub fn parse_pace(text: &str) -> Result<Pace> {
     })
 }
 
+/// A freshness window: `none` (never stale) or a whole number with `s`, `m`, `h` or `d`
+/// (`90s`, `30m`, `24h`, `7d`), above 0.
+pub fn parse_window(text: &str) -> Result<Option<Duration>> {
+    let text = text.trim();
+    if text == "none" {
+        return Ok(None);
+    }
+    let bad = || {
+        BridgeError::Usage(format!(
+            "--freshness-window {text:?}: use none or a whole number with s, m, h or d (e.g. 24h)"
+        ))
+    };
+    let (number, unit) = text.split_at(text.len().saturating_sub(1));
+    let scale = match unit {
+        "s" => 1,
+        "m" => 60,
+        "h" => 3600,
+        "d" => 86_400,
+        _ => return Err(bad()),
+    };
+    let seconds = number
+        .parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(scale))
+        .filter(|&s| s > 0)
+        .ok_or_else(bad)?;
+    Ok(Some(Duration::from_secs(seconds)))
+}
+
 /// The pipeline settings in `path` (YAML with `phase:` and `reference:`), checked; the
 /// defaults without a file.
 pub fn load_pipeline_config(path: Option<&Path>) -> Result<PipelineConfig> {
@@ -152,7 +192,22 @@ pub fn run(
     warn: &mut dyn FnMut(&str),
 ) -> Result<bool> {
     let device = &options.device;
-    let trust = TrustStore::read(&options.trust)?;
+    let root = options
+        .root
+        .as_deref()
+        .map(|path| -> Result<SignedDoc> {
+            let bytes = std::fs::read(path).map_err(BridgeError::io(path, "read the root"))?;
+            SignedDoc::from_json(&bytes).map_err(|message| BridgeError::Message {
+                what: format!("{}: not a root document", path.display()),
+                message,
+            })
+        })
+        .transpose()?;
+    // Root mode reads no trusted key files: the root names the publishing keys.
+    let trust = match &root {
+        Some(_) => TrustStore::default(),
+        None => TrustStore::read(&options.trust)?,
+    };
     let identity = options.key.as_deref().map(SuitKey::read).transpose()?;
     let state = options
         .state
@@ -174,6 +229,8 @@ pub fn run(
         state_dir: state.clone(),
         pipeline: load_pipeline_config(options.pipeline.as_deref())?,
         identity: identity.clone(),
+        root,
+        freshness_window: options.freshness_window,
     })?;
     for warning in node.warnings() {
         warn(warning);
@@ -190,10 +247,18 @@ pub fn run(
         ),
         None => "no TLS".to_string(),
     };
+    let trusting = match node.status().root_version {
+        Some(v) => format!(
+            "root v{v} (freshness window {})",
+            options
+                .freshness_window
+                .map_or("none".to_string(), |w| format!("{} s", w.as_secs()))
+        ),
+        None => trust.ids().join(", "),
+    };
     say(&format!(
-        "suit {device}: trusting {}, {signing}, {transport}, state {}, listen {:?}, connect {:?}, \
+        "suit {device}: trusting {trusting}, {signing}, {transport}, state {}, listen {:?}, connect {:?}, \
          serving {}",
-        trust.ids().join(", "),
         state.display(),
         net.listen,
         net.connect,

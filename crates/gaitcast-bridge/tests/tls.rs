@@ -108,6 +108,8 @@ fn node(net: NetConfig, security: Security, device: &str, state: &Path) -> SuitN
         state_dir: state.to_path_buf(),
         pipeline: Default::default(),
         identity: Some(common::suit_key()),
+        root: None,
+        freshness_window: None,
     })
     .expect("suit node")
 }
@@ -134,6 +136,8 @@ fn forged_ack(device: &str, bundle: &Bundle) -> Vec<u8> {
         sequence: Some(bundle.manifest.sequence),
         key_id: None,
         signature: None,
+        root_version: None,
+        stale: false,
     };
     ack.sign(&LabKey::from_seed([99; 32]));
     serde_json::to_vec(&ack).expect("json")

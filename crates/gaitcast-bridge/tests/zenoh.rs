@@ -46,6 +46,8 @@ fn node_with(
         state_dir: state.to_path_buf(),
         pipeline: Default::default(),
         identity: Some(common::suit_key()),
+        root: None,
+        freshness_window: None,
     })
     .expect("suit node")
 }
@@ -203,7 +205,7 @@ fn every_bad_bundle_is_rejected_and_the_old_model_keeps_serving() {
     let mut forged = common::resign(&f.b.bytes, &stranger, |_| {});
     forged = common::resign(&forged, &f.key, |_| {}); // validly signed by the lab …
     let (mut header, payload) = common::split(&forged);
-    header["signature"] = serde_json::Value::String(hex::encode([7u8; 64])); // … then not
+    header["signatures"][0]["signature"] = serde_json::Value::String(hex::encode([7u8; 64])); // … then not
     let header = serde_json::to_vec(&header).expect("header");
     let mut bad_sig = bundle::MAGIC.to_vec();
     bad_sig.extend_from_slice(&(header.len() as u32).to_le_bytes());
@@ -442,6 +444,8 @@ fn a_forged_ack_that_arrives_first_neither_counts_nor_hides_the_suits_own() {
         sequence: Some(f.a.manifest.sequence),
         key_id: None,
         signature: None,
+        root_version: None,
+        stale: false,
     };
     forged.sign(&LabKey::from_seed([13; 32]));
     forged.key_id = Some(LabKey::id(&common::suit_key()));

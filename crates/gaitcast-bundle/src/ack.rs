@@ -9,12 +9,14 @@
 //! without a JSON canonicaliser:
 //!
 //! ```text
-//! gaitcast-ack v1
+//! gaitcast-ack v2
 //! device <device>
 //! bundle_sha256 <64 hex digits of the bytes received>
 //! sequence <the manifest's sequence, decimal, or none>
 //! accepted <true | false>
 //! code <accepted | already-serving | a rejection code>
+//! root_version <the version of the root the suit trusts, or none>
+//! stale <true | false: no valid timestamp statement within the suit's window>
 //! ```
 //!
 //! each line ending in `\n`. The lab builds the claim from what *it* published (device,
@@ -28,7 +30,7 @@ use ed25519_dalek::{Signature, VerifyingKey};
 use crate::keys::{LabKey, Trust, TrustStore, key_id};
 
 /// The first line of every signed ack message.
-pub const ACK_TAG: &str = "gaitcast-ack v1";
+pub const ACK_TAG: &str = "gaitcast-ack v2";
 
 /// What a suit's ack signature covers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -40,6 +42,10 @@ pub struct AckClaim<'a> {
     pub sequence: Option<u64>,
     pub accepted: bool,
     pub code: &'a str,
+    /// The version of the root the suit trusts (`None`: a suit without a root).
+    pub root_version: Option<u64>,
+    /// The suit saw no valid timestamp statement within its window.
+    pub stale: bool,
 }
 
 /// Why an ack's (or a status's) signature does not authenticate it; the texts speak of the
@@ -82,9 +88,13 @@ impl AckClaim<'_> {
         let sequence = self
             .sequence
             .map_or_else(|| "none".to_string(), |s| s.to_string());
+        let root_version = self
+            .root_version
+            .map_or_else(|| "none".to_string(), |v| v.to_string());
         format!(
-            "{ACK_TAG}\ndevice {}\nbundle_sha256 {}\nsequence {sequence}\naccepted {}\ncode {}\n",
-            self.device, self.bundle_sha256, self.accepted, self.code
+            "{ACK_TAG}\ndevice {}\nbundle_sha256 {}\nsequence {sequence}\naccepted {}\ncode {}\n\
+             root_version {root_version}\nstale {}\n",
+            self.device, self.bundle_sha256, self.accepted, self.code, self.stale
         )
         .into_bytes()
     }
@@ -107,13 +117,13 @@ impl AckClaim<'_> {
 }
 
 /// The first line of every signed status message.
-pub const STATUS_TAG: &str = "gaitcast-status v1";
+pub const STATUS_TAG: &str = "gaitcast-status v2";
 
 /// What a suit's status signature covers: every counter of its status, and the nonce of the
 /// query it answers (so that a status captured earlier cannot be replayed as today's).
 ///
 /// ```text
-/// gaitcast-status v1
+/// gaitcast-status v2
 /// device <device>
 /// nonce <the query's nonce parameter, or none>
 /// model_id <the model served, or none>
@@ -125,6 +135,9 @@ pub const STATUS_TAG: &str = "gaitcast-status v1";
 /// samples <decimal>
 /// oversized <decimal>
 /// dropped <decimal>
+/// root_version <decimal, or none>
+/// announced_sequence <decimal, or none>
+/// stale <true | false>
 /// ```
 ///
 /// each line ending in `\n`.
@@ -141,6 +154,12 @@ pub struct StatusClaim<'a> {
     pub samples: u64,
     pub oversized: u64,
     pub dropped: u64,
+    /// The version of the root the suit trusts.
+    pub root_version: Option<u64>,
+    /// The newest sequence the last valid timestamp statement announced for the suit.
+    pub announced_sequence: Option<u64>,
+    /// No valid timestamp statement within the suit's window.
+    pub stale: bool,
 }
 
 impl StatusClaim<'_> {
@@ -151,7 +170,7 @@ impl StatusClaim<'_> {
         format!(
             "{STATUS_TAG}\ndevice {}\nnonce {}\nmodel_id {}\nbundle_sha256 {}\nsince {}\n\
              highest_sequence {}\naccepted {}\nrejected {}\nsamples {}\noversized {}\n\
-             dropped {}\n",
+             dropped {}\nroot_version {}\nannounced_sequence {}\nstale {}\n",
             self.device,
             text(self.nonce),
             text(self.model_id),
@@ -162,7 +181,10 @@ impl StatusClaim<'_> {
             self.rejected,
             self.samples,
             self.oversized,
-            self.dropped
+            self.dropped,
+            number(self.root_version),
+            number(self.announced_sequence),
+            self.stale
         )
         .into_bytes()
     }
@@ -228,6 +250,8 @@ mod tests {
             sequence: Some(3),
             accepted: true,
             code: "accepted",
+            root_version: Some(2),
+            stale: false,
         }
     }
 
@@ -274,6 +298,14 @@ mod tests {
                 code: "rollback",
                 ..claim("ab")
             },
+            AckClaim {
+                stale: true,
+                ..claim("ab")
+            },
+            AckClaim {
+                root_version: Some(1),
+                ..claim("ab")
+            },
         ];
         for m in moved {
             assert!(
@@ -309,6 +341,9 @@ mod tests {
             samples: 100,
             oversized: 0,
             dropped: 0,
+            root_version: Some(3),
+            announced_sequence: Some(4),
+            stale: false,
         };
         let sig = status.sign(&suit);
         assert_eq!(
@@ -340,6 +375,14 @@ mod tests {
                 dropped: 1,
                 ..status
             },
+            StatusClaim {
+                stale: true,
+                ..status
+            },
+            StatusClaim {
+                announced_sequence: Some(5),
+                ..status
+            },
         ];
         for c in changed {
             assert!(
@@ -352,10 +395,13 @@ mod tests {
         }
         let text = String::from_utf8(status.message()).expect("utf-8");
         assert!(
-            text.starts_with("gaitcast-status v1\ndevice suit-01\nnonce 00ff\n"),
+            text.starts_with("gaitcast-status v2\ndevice suit-01\nnonce 00ff\n"),
             "{text}"
         );
-        assert!(text.ends_with("oversized 0\ndropped 0\n"), "{text}");
+        assert!(
+            text.ends_with("dropped 0\nroot_version 3\nannounced_sequence 4\nstale false\n"),
+            "{text}"
+        );
     }
 
     #[test]
@@ -363,8 +409,8 @@ mod tests {
         let text = String::from_utf8(claim("ab").message()).expect("utf-8");
         assert_eq!(
             text,
-            "gaitcast-ack v1\ndevice suit-01\nbundle_sha256 ab\nsequence 3\naccepted true\n\
-             code accepted\n"
+            "gaitcast-ack v2\ndevice suit-01\nbundle_sha256 ab\nsequence 3\naccepted true\n\
+             code accepted\nroot_version 2\nstale false\n"
         );
     }
 }

@@ -36,11 +36,14 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{BundleError, Result};
 use crate::keys::{LabKey, Trust, TrustStore, key_id};
+use crate::trust::{TrustMaterial, TrustRejection};
 
 pub const MAGIC: &[u8; 16] = b"GAITCAST-BUNDLE\0";
 pub const FORMAT: &str = "gaitcast-bundle";
-/// Version 2 added `devices`, `sequence` and `expires_at_unix`; version 1 is refused.
-pub const FORMAT_VERSION: u32 = 2;
+/// Version 2 added `devices`, `sequence` and `expires_at_unix`; version 3 a list of signatures
+/// (k of the publish role's n keys) and the trust material in the header. Older versions are
+/// refused.
+pub const FORMAT_VERSION: u32 = 3;
 /// How long a bundle is valid by default: seven days from its creation.
 pub const DEFAULT_VALID_FOR_S: u64 = 7 * 24 * 3600;
 /// Samples in the test input a bundle carries.
@@ -93,10 +96,26 @@ pub struct Manifest {
     pub expected_last: Vec<f32>,
 }
 
+/// The header as it is read: the signatures of format 3, or the single key and signature of
+/// format 2 (then refused as `unsupported-format`), and the trust material.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Header {
     manifest: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    signatures: Option<Vec<HeaderSignature>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    public_key: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    signature: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    trust: Option<TrustMaterial>,
+}
+
+/// One signature of the manifest: the signing key and its ed25519 signature, hex.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HeaderSignature {
     public_key: String,
     signature: String,
 }
@@ -127,8 +146,20 @@ pub struct Bundle {
     pub sha256: String,
 }
 
-/// Builds and signs the bundle of the model in `source.dir`.
+/// Builds the bundle of the model in `source.dir`, signed by `key` alone and carrying no trust
+/// material: what a suit that trusts `key` accepts.
 pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
+    build_signed(source, &[key], None)
+}
+
+/// Builds the bundle of the model in `source.dir`, signed by each of `keys` (the publish
+/// role's keys the lab holds; at least one) and carrying `trust` (the root chain and the
+/// timestamp statement a suit needs to check it) in its header.
+pub fn build_signed(
+    source: &BundleSource<'_>,
+    keys: &[&LabKey],
+    trust: Option<TrustMaterial>,
+) -> Result<Bundle> {
     let fail = |message: String| BundleError::Build {
         model: source.model_id.to_string(),
         message,
@@ -147,6 +178,9 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
     if source.devices.is_empty() {
         return Err(fail("a bundle names at least one device".into()));
     }
+    let Some(first_key) = keys.first() else {
+        return Err(fail("a bundle is signed by at least one key".into()));
+    };
     let manifest = Manifest {
         format: FORMAT.into(),
         format_version: FORMAT_VERSION,
@@ -169,7 +203,7 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
         devices: source.devices.to_vec(),
         sequence: source.sequence,
         expires_at_unix: unix_now().saturating_add(source.valid_for_s),
-        key_id: key.id(),
+        key_id: first_key.id(),
         config_len: config_bytes.len(),
         config_sha256: sha256_hex(&config_bytes),
         weights_len: weights.len(),
@@ -180,10 +214,19 @@ pub fn build(source: &BundleSource<'_>, key: &LabKey) -> Result<Bundle> {
     };
     let manifest_text =
         serde_json::to_string(&manifest).map_err(|e| fail(format!("manifest: {e}")))?;
+    let signatures = keys
+        .iter()
+        .map(|key| HeaderSignature {
+            public_key: hex::encode(key.public().as_bytes()),
+            signature: hex::encode(key.sign(manifest_text.as_bytes()).to_bytes()),
+        })
+        .collect();
     let header = Header {
-        public_key: hex::encode(key.public().as_bytes()),
-        signature: hex::encode(key.sign(manifest_text.as_bytes()).to_bytes()),
         manifest: manifest_text,
+        signatures: Some(signatures),
+        public_key: None,
+        signature: None,
+        trust,
     };
     let header = serde_json::to_vec(&header).map_err(|e| fail(format!("header: {e}")))?;
     let header_len = u32::try_from(header.len()).map_err(|_| fail("header over 4 GiB".into()))?;
@@ -230,13 +273,16 @@ pub struct Policy {
 }
 
 /// What [`verify`] checks a bundle's place against: the suit's device, the highest sequence
-/// it accepted, and the time now.
+/// it accepted, the newest sequence the lab announced for it, and the time now.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Freshness {
     /// The suit's device name: the manifest must name it.
     pub device: String,
     /// The highest sequence accepted so far (`None`: nothing yet); the bundle's must be above.
     pub highest: Option<u64>,
+    /// The newest sequence a valid timestamp statement announced for the device (`None`: none
+    /// known); a bundle below it is `superseded`.
+    pub newest: Option<u64>,
     /// Seconds since the Unix epoch; `None` skips the expiry check (a suit restoring the
     /// bundle it already serves keeps it past its expiry rather than stop assisting).
     pub now_unix: Option<u64>,
@@ -248,6 +294,7 @@ impl Freshness {
         Self {
             device: device.to_string(),
             highest,
+            newest: None,
             now_unix: Some(unix_now()),
         }
     }
@@ -279,6 +326,10 @@ pub enum Rejection {
     UntrustedKey { key_id: String },
     #[error("the signature does not match the manifest")]
     BadSignature,
+    #[error(
+        "{valid} valid signature(s) of distinct trusted keys; the publish role needs {threshold}"
+    )]
+    BelowThreshold { valid: usize, threshold: usize },
     #[error("format {format} v{version} is not {FORMAT} v{FORMAT_VERSION}")]
     UnsupportedFormat { format: String, version: u32 },
     #[error("the bundle is for {devices:?}, not {device}")]
@@ -293,6 +344,14 @@ pub enum Rejection {
          or an older bundle)"
     )]
     Rollback { sequence: u64, highest: u64 },
+    #[error(
+        "sequence {sequence} is below {newest}, the newest the lab's timestamp statement \
+         announced for this suit (an update held back and delivered late)"
+    )]
+    Superseded { sequence: u64, newest: u64 },
+    /// The trust material the bundle carries (a root, a timestamp) was refused.
+    #[error("trust: {0}")]
+    Trust(#[from] TrustRejection),
     #[error("{what} sha256 is {got}, the manifest says {expected}")]
     HashMismatch {
         what: &'static str,
@@ -316,10 +375,13 @@ impl Rejection {
             Self::Malformed(_) => "malformed",
             Self::UntrustedKey { .. } => "untrusted-key",
             Self::BadSignature => "bad-signature",
+            Self::BelowThreshold { .. } => "below-threshold",
             Self::UnsupportedFormat { .. } => "unsupported-format",
             Self::WrongDevice { .. } => "wrong-device",
             Self::Expired { .. } => "expired",
             Self::Rollback { .. } => "rollback",
+            Self::Superseded { .. } => "superseded",
+            Self::Trust(t) => t.code(),
             Self::HashMismatch { .. } => "hash-mismatch",
             Self::Contract(_) => "contract",
             Self::Load(_) => "load",
@@ -409,28 +471,21 @@ pub fn verify(
         });
     }
     let frame = frame(bytes)?;
-    let public = hex::decode(&frame.header.public_key)
-        .ok()
-        .and_then(|b| <[u8; 32]>::try_from(b).ok())
-        .and_then(|b| VerifyingKey::from_bytes(&b).ok())
-        .ok_or_else(|| Rejection::Malformed("public_key is not an ed25519 key".into()))?;
-    let signature = hex::decode(&frame.header.signature)
-        .ok()
-        .and_then(|b| <[u8; 64]>::try_from(b).ok())
-        .map(|b| Signature::from_bytes(&b))
-        .ok_or_else(|| Rejection::Malformed("signature is not 64 hex bytes".into()))?;
-    match policy
-        .trust
-        .check(&public, frame.header.manifest.as_bytes(), &signature)
-    {
-        Trust::Valid => {}
-        Trust::UnknownKey => {
-            return Err(Rejection::UntrustedKey {
-                key_id: key_id(&public),
-            });
-        }
-        Trust::BadSignature => return Err(Rejection::BadSignature),
+    let Some(signatures) = &frame.header.signatures else {
+        // A format 2 header (one key, one signature): named by its manifest's format.
+        let format: FormatOnly = serde_json::from_str(&frame.header.manifest)
+            .map_err(|e| Rejection::Malformed(format!("manifest: {e}")))?;
+        return Err(Rejection::UnsupportedFormat {
+            format: format.format,
+            version: format.format_version,
+        });
+    };
+    if frame.header.public_key.is_some() || frame.header.signature.is_some() {
+        return Err(Rejection::Malformed(
+            "the header has both format 3's signatures and format 2's single signature".into(),
+        ));
     }
+    check_signatures(signatures, frame.header.manifest.as_bytes(), &policy.trust)?;
     // The format first, read leniently, so that an older bundle (whose manifest lacks this
     // version's fields) is named as such rather than as malformed.
     let format: FormatOnly = serde_json::from_str(&frame.header.manifest)
@@ -490,6 +545,63 @@ pub fn verify(
     })
 }
 
+/// Counts the valid signatures of distinct trusted keys over `message` against the store's
+/// threshold. No trusted key at all: `untrusted-key` (the first signer named); trusted keys
+/// whose signatures all fail: `bad-signature`; some valid but too few: `below-threshold`.
+fn check_signatures(
+    signatures: &[HeaderSignature],
+    message: &[u8],
+    trust: &TrustStore,
+) -> Result<(), Rejection> {
+    let mut valid = std::collections::BTreeSet::new();
+    let mut trusted_seen = false;
+    let mut first_untrusted = None;
+    for s in signatures {
+        let public = hex::decode(&s.public_key)
+            .ok()
+            .and_then(|b| <[u8; 32]>::try_from(b).ok())
+            .and_then(|b| VerifyingKey::from_bytes(&b).ok())
+            .ok_or_else(|| Rejection::Malformed("public_key is not an ed25519 key".into()))?;
+        let signature = hex::decode(&s.signature)
+            .ok()
+            .and_then(|b| <[u8; 64]>::try_from(b).ok())
+            .map(|b| Signature::from_bytes(&b))
+            .ok_or_else(|| Rejection::Malformed("signature is not 64 hex bytes".into()))?;
+        match trust.check(&public, message, &signature) {
+            Trust::Valid => {
+                trusted_seen = true;
+                valid.insert(key_id(&public));
+            }
+            Trust::BadSignature => trusted_seen = true,
+            Trust::UnknownKey => {
+                first_untrusted.get_or_insert_with(|| key_id(&public));
+            }
+        }
+    }
+    if valid.len() >= trust.threshold() {
+        return Ok(());
+    }
+    if !trusted_seen {
+        return Err(Rejection::UntrustedKey {
+            key_id: first_untrusted.unwrap_or_else(|| "none (unsigned)".into()),
+        });
+    }
+    if valid.is_empty() {
+        return Err(Rejection::BadSignature);
+    }
+    Err(Rejection::BelowThreshold {
+        valid: valid.len(),
+        threshold: trust.threshold(),
+    })
+}
+
+/// The trust material a bundle's header carries (`None`: none), read from the frame before
+/// anything is verified: the caller checks the roots and the timestamp it holds on their own
+/// signatures, then verifies the bundle against the root they leave it with.
+pub fn trust_material(bytes: &[u8]) -> Result<Option<TrustMaterial>, Rejection> {
+    Ok(frame(bytes)?.header.trust)
+}
+
 #[derive(Deserialize)]
 struct FormatOnly {
     format: String,
@@ -519,6 +631,14 @@ pub fn check_freshness(m: &Manifest, f: &Freshness) -> Result<(), Rejection> {
         return Err(Rejection::Rollback {
             sequence: m.sequence,
             highest,
+        });
+    }
+    if let Some(newest) = f.newest
+        && m.sequence < newest
+    {
+        return Err(Rejection::Superseded {
+            sequence: m.sequence,
+            newest,
         });
     }
     Ok(())

@@ -131,15 +131,36 @@ pub fn read_public(path: &Path) -> Result<VerifyingKey> {
     })
 }
 
-/// The public keys a suit accepts bundles from.
+/// The public keys a suit accepts bundles from, and how many of them must sign a bundle: 1
+/// for a store of trusted keys ([`TrustStore::new`], [`TrustStore::read`]), the publish role's
+/// threshold for a root's ([`crate::trust::TrustedRoot::publish_store`]).
 #[derive(Clone, Debug, Default)]
 pub struct TrustStore {
     keys: Vec<VerifyingKey>,
+    threshold: usize,
 }
 
 impl TrustStore {
     pub fn new(keys: Vec<VerifyingKey>) -> Self {
-        Self { keys }
+        Self { keys, threshold: 1 }
+    }
+
+    /// `keys`, of which `threshold` (at least 1) distinct ones must sign.
+    pub fn with_threshold(keys: Vec<VerifyingKey>, threshold: usize) -> Self {
+        Self {
+            keys,
+            threshold: threshold.max(1),
+        }
+    }
+
+    /// How many distinct trusted keys must sign.
+    pub fn threshold(&self) -> usize {
+        self.threshold.max(1)
+    }
+
+    /// Whether `public` is one of the trusted keys.
+    pub fn trusts(&self, public: &VerifyingKey) -> bool {
+        self.keys.contains(public)
     }
 
     /// Reads `.pub` files; a folder contributes every `.pub` file in it.
@@ -164,7 +185,7 @@ impl TrustStore {
         if keys.is_empty() {
             return Err(BundleError::NoTrustedKey);
         }
-        Ok(Self { keys })
+        Ok(Self::new(keys))
     }
 
     pub fn ids(&self) -> Vec<String> {

@@ -11,13 +11,16 @@
 //!   [`Rejection`] with a stable code;
 //! - [`ack`]: what a suit's ack signature covers ([`AckClaim`]: device, bundle sha256,
 //!   sequence, answer) and how the lab checks it against the enrolled suit key;
+//! - [`trust`]: the root of trust (after TUF): the root document with its roles (root,
+//!   publish, timestamp), thresholds and suits, the root chain a suit accepts, and the
+//!   timestamp statements that tell a suit it is up to date;
 //! - [`tls`]: the lab's TLS certificate authority and the certificates it signs for the lab
 //!   and each suit (rcgen), which zenoh's TLS transport uses for mutual authentication;
 //! - [`error`]: [`BundleError`], for key files, certificates and building.
 //!
 //! This crate knows neither zenoh nor DuckDB: the transport is `gaitcast-bridge`'s, the
-//! registry of deployments `gaitcast-registry`'s. The module graph: `error` ← `keys` ← `bundle`,
-//! `keys` ← `ack`, and `keys` ← `tls`.
+//! registry of deployments `gaitcast-registry`'s. The module graph: `error` ← `keys` ← `trust`
+//! ← `bundle`, `keys` ← `ack`, and `keys` ← `tls`.
 //!
 //! ```no_run
 //! use gaitcast_bundle::bundle::{self, BundleSource, Contract, Freshness, Policy};
@@ -53,6 +56,7 @@ pub mod bundle;
 pub mod error;
 pub mod keys;
 pub mod tls;
+pub mod trust;
 
 pub use ack::{AckClaim, AckProblem, StatusClaim};
 pub use bundle::{
@@ -62,3 +66,4 @@ pub use error::{BundleError, Result};
 pub use gaitcast_layout::DeviceName;
 pub use keys::{LabKey, SuitKey, TrustStore};
 pub use tls::TlsIdentity;
+pub use trust::{SignedDoc, TrustMaterial, TrustRejection, TrustedRoot};

@@ -174,7 +174,7 @@ fn a_bundle_is_bound_to_its_devices_its_sequence_and_its_expiry() {
     let b = common::build_for(&model, "model-1", &key, &devices, 7);
     assert_eq!(b.manifest.devices, devices);
     assert_eq!(b.manifest.sequence, 7);
-    assert_eq!(b.manifest.format_version, 2);
+    assert_eq!(b.manifest.format_version, bundle::FORMAT_VERSION);
     let now = bundle::unix_now();
     assert!(b.manifest.expires_at_unix >= now + bundle::DEFAULT_VALID_FOR_S - 60);
     let policy = common::policy(&key);
@@ -241,4 +241,102 @@ fn a_bundle_is_bound_to_its_devices_its_sequence_and_its_expiry() {
     let r = check(&old, &at("suit-a", None)).expect_err("old format");
     assert_eq!(r.code(), "unsupported-format", "{r}");
     assert!(r.to_string().contains("v1"), "{r}");
+    // A bundle the lab announced something newer than: superseded, even though its sequence
+    // is above what the suit accepted.
+    let announced = bundle::Freshness {
+        newest: Some(8),
+        ..at("suit-a", Some(3))
+    };
+    let r = check(&b.bytes, &announced).expect_err("superseded");
+    assert_eq!(
+        r,
+        Rejection::Superseded {
+            sequence: 7,
+            newest: 8
+        }
+    );
+    let announced = bundle::Freshness {
+        newest: Some(7),
+        ..at("suit-a", Some(3))
+    };
+    check(&b.bytes, &announced).expect("the announced bundle itself");
+}
+
+#[test]
+fn a_bundle_needs_a_threshold_of_distinct_trusted_signatures_and_format_2_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let model = common::model_dir(dir.path(), "m", 1);
+    let keys: Vec<LabKey> = (1..=3u8).map(|i| LabKey::from_seed([i; 32])).collect();
+    let stranger = LabKey::from_seed([9; 32]);
+    let devices = vec!["suit-1".to_string()];
+    let source = |sequence| gaitcast_bundle::BundleSource {
+        dir: &model,
+        model_id: "model-1",
+        experiment: "test",
+        model: "tcn",
+        delta: -27,
+        devices: &devices,
+        sequence,
+        valid_for_s: bundle::DEFAULT_VALID_FOR_S,
+    };
+    let two_of_three = gaitcast_bundle::Policy {
+        trust: TrustStore::with_threshold(keys.iter().map(LabKey::public).collect(), 2),
+        ..common::policy(&keys[0])
+    };
+    let staging = dir.path().join("staging");
+    let verify = |signers: &[&LabKey]| {
+        let b = bundle::build_signed(&source(1), signers, None).expect("build");
+        bundle::verify(&b.bytes, &two_of_three, &common::fresh(), &staging).map(|_| ())
+    };
+    verify(&[&keys[0], &keys[2]]).expect("two of three");
+    verify(&[&keys[0], &keys[1], &keys[2]]).expect("three of three");
+    assert_eq!(
+        verify(&[&keys[1]]),
+        Err(Rejection::BelowThreshold {
+            valid: 1,
+            threshold: 2
+        })
+    );
+    // The same key twice counts once; a stranger's signature counts nothing.
+    assert_eq!(
+        verify(&[&keys[1], &keys[1]])
+            .expect_err("one key twice")
+            .code(),
+        "below-threshold"
+    );
+    assert_eq!(
+        verify(&[&keys[1], &stranger])
+            .expect_err("a stranger")
+            .code(),
+        "below-threshold"
+    );
+    assert_eq!(
+        verify(&[&stranger]),
+        Err(Rejection::UntrustedKey {
+            key_id: stranger.id()
+        })
+    );
+    // A header of format 2 (one public key, one signature), validly signed by a trusted key:
+    // refused as the old format, whatever its manifest says.
+    let b = bundle::build_signed(&source(2), &[&keys[0]], None).expect("build");
+    let (mut header, payload) = split(&b.bytes);
+    let text = header["manifest"].as_str().expect("manifest").to_string();
+    let old = header.as_object_mut().expect("object");
+    old.remove("signatures");
+    old.insert(
+        "public_key".into(),
+        hex::encode(keys[0].public().as_bytes()).into(),
+    );
+    old.insert(
+        "signature".into(),
+        hex::encode(keys[0].sign(text.as_bytes()).to_bytes()).into(),
+    );
+    let header = serde_json::to_vec(&header).expect("header");
+    let mut bytes = bundle::MAGIC.to_vec();
+    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&payload);
+    let one_key = common::policy(&keys[0]);
+    let r = bundle::verify(&bytes, &one_key, &common::fresh(), &staging).expect_err("format 2");
+    assert_eq!(r.code(), "unsupported-format", "{r}");
 }

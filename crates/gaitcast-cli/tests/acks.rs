@@ -81,6 +81,8 @@ fn hand_written(device: &str, sha: &str, sequence: Option<u64>) -> Ack {
         sequence,
         key_id: None,
         signature: None,
+        root_version: None,
+        stale: false,
     }
 }
 

@@ -17,8 +17,11 @@ use gaitcast_bridge::{DeviceName, Lab, LabKey, NetConfig, PublishOutcome, Securi
 use gaitcast_layout::{KeysLayout, RegistryLayout};
 use gaitcast_registry::{ModelEntry, NewDeployment, Registry};
 
+use gaitcast_bridge::trust::{Announced, RoleName, TrustMaterial};
+
 use crate::error::{LabError, Result};
 use crate::suits::enrolled_key;
+use crate::trust::LabTrust;
 
 /// One publication: what, to whom, signed with which key, over which network.
 pub struct Publication<'a> {
@@ -28,8 +31,11 @@ pub struct Publication<'a> {
     pub entry: &'a ModelEntry,
     /// δ in samples, carried in the bundle.
     pub delta: i64,
-    /// The lab's secret key file.
+    /// The lab's secret key file (key mode: the lab has no root of trust).
     pub key: &'a Path,
+    /// The lab's keys folder: in root mode the publish and timestamp roles' keys are read
+    /// from its `publish/` and `timestamp/` folders.
+    pub keys: &'a KeysLayout,
     pub net: &'a NetConfig,
     pub security: &'a Security,
     /// How long to wait for the ack.
@@ -92,16 +98,31 @@ pub struct Published {
 /// sent before the network settings, the TLS files and the suit's enrolled key check out.
 pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Published> {
     let keys = SuitKeys::of(p.device);
-    let key = LabKey::read(p.key).map_err(|e| {
-        LabError::Refused(format!(
-            "the lab key (create one with `gaitcast keys generate`): {e}"
-        ))
-    })?;
+    let trust = crate::trust::load(p.root)?;
+    let signing = signing_keys(p, trust.as_ref())?;
     p.net.zenoh_config_secure(p.security, None)?;
     let suit_key = suit_key(p, events)?;
     // A fresh number for every bundle built, published or not: numbers are never reused.
     let sequence = Registry::next_sequence(p.root, p.device)?;
-    let bundle = build(p, &key, sequence)?;
+    let material = match &trust {
+        Some(t) => {
+            let announced = Announced {
+                sequence,
+                model_id: p.entry.model_id.to_string(),
+            };
+            let stamp =
+                crate::trust::issue_timestamp(p.root, p.keys, Some((p.device, announced)))?;
+            Some(crate::trust::material(t, Some(stamp)))
+        }
+        None => None,
+    };
+    let signers: Vec<&LabKey> = signing.iter().collect();
+    let bundle = build(p, &signers, material, sequence)?;
+    let key_id = signers
+        .iter()
+        .map(|k| k.id())
+        .collect::<Vec<_>>()
+        .join("+");
     events(Event::Built {
         model_id: p.entry.model_id.to_string(),
         experiment: p.entry.experiment.to_string(),
@@ -112,7 +133,7 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
         valid_for_s: p.valid_for_s,
         bytes: bundle.bytes.len(),
         sha256: bundle.sha256.clone(),
-        key_id: key.id(),
+        key_id,
     });
     let session = Lab::open_with(p.net, p.security)?;
     for warning in session.warnings() {
@@ -153,6 +174,19 @@ fn suit_key(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Option
     if let Some(key) = enrolled_key(p.root, device)? {
         return Ok(Some(key));
     }
+    if let Some(trust) = crate::trust::load(p.root)? {
+        let v = trust.current.version();
+        if p.allow_unenrolled {
+            events(Event::Unenrolled {
+                device: device.to_string(),
+                path: RegistryLayout::new(p.root).trust_root(v),
+            });
+            return Ok(None);
+        }
+        return Err(LabError::Refused(format!(
+            "root v{v} does not list {device} (withdrawn, or never enrolled): its acks would not              count; enroll it with `gaitcast keys enroll --suit {device} <suit.pub>`"
+        )));
+    }
     let path = RegistryLayout::new(p.root).suit_public_key(device);
     if p.allow_unenrolled {
         events(Event::Unenrolled {
@@ -175,8 +209,30 @@ fn suit_key(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Option
     )))
 }
 
-fn build(p: &Publication<'_>, key: &LabKey, sequence: u64) -> Result<Bundle> {
-    Ok(bundle::build(
+/// The keys that sign: in key mode the lab key, in root mode the publish role's keys found in
+/// `keys/publish/` (at least its threshold).
+fn signing_keys(p: &Publication<'_>, trust: Option<&LabTrust>) -> Result<Vec<LabKey>> {
+    let Some(trust) = trust else {
+        let key = LabKey::read(p.key).map_err(|e| {
+            LabError::Refused(format!(
+                "the lab key (create one with `gaitcast keys generate`): {e}"
+            ))
+        })?;
+        return Ok(vec![key]);
+    };
+    let dir = p.keys.role_keys(RoleName::Publish.name());
+    let available = crate::trust::role_keys(&dir)?;
+    let found = crate::trust::signers(trust.root(), RoleName::Publish, &available, &dir)?;
+    Ok(found.into_iter().cloned().collect())
+}
+
+fn build(
+    p: &Publication<'_>,
+    keys: &[&LabKey],
+    trust: Option<TrustMaterial>,
+    sequence: u64,
+) -> Result<Bundle> {
+    Ok(bundle::build_signed(
         &BundleSource {
             dir: &p.entry.dir,
             model_id: &p.entry.model_id,
@@ -187,7 +243,8 @@ fn build(p: &Publication<'_>, key: &LabKey, sequence: u64) -> Result<Bundle> {
             sequence,
             valid_for_s: p.valid_for_s,
         },
-        key,
+        keys,
+        trust,
     )?)
 }
 

@@ -61,8 +61,13 @@ pub fn enroll(root: &Path, device: &DeviceName, public: &Path, replace: bool) ->
     })
 }
 
-/// The suit key enrolled for `device`, if any (an unreadable one is an error).
+/// The suit key enrolled for `device`, if any (an unreadable one is an error). In root mode
+/// the root's list decides: a suit it does not list (withdrawn) has none, whatever
+/// `registry/suits/<device>/suit.pub` holds.
 pub fn enrolled_key(root: &Path, device: &DeviceName) -> Result<Option<VerifyingKey>> {
+    if let Some(trust) = crate::trust::load(root)? {
+        return Ok(trust.suit_key(device));
+    }
     let path = RegistryLayout::new(root).suit_public_key(device);
     if !path.exists() {
         return Ok(None);

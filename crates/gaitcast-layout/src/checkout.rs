@@ -126,6 +126,13 @@ impl KeysLayout {
     pub fn tls(&self) -> TlsLayout {
         TlsLayout::new(self.root.join(Self::TLS_DIR))
     }
+
+    /// The folder of a role's secret keys (`root/`, `publish/`, `timestamp/`), each key a
+    /// `<key id>.key` and `.pub` pair. The root keys belong offline: the lab's commands read
+    /// them from wherever `--root-keys` says, this folder by default.
+    pub fn role_keys(&self, role: &str) -> PathBuf {
+        self.root.join(role)
+    }
 }
 
 /// The files of a TLS folder (`keys/tls` by default).

@@ -45,6 +45,8 @@ impl RegistryLayout {
     pub const SUIT_EVALS_DIR: &'static str = "suit-evals";
     /// The folder of per-suit lab state.
     pub const SUITS_DIR: &'static str = "suits";
+    /// The folder of the lab's root chain and timestamp statements.
+    pub const TRUST_DIR: &'static str = "trust";
     /// The execution log's file name.
     pub const EXECUTIONS_LOG: &'static str = "executions.jsonl";
     /// The folder of Slurm submissions.
@@ -241,6 +243,32 @@ impl RegistryLayout {
     pub fn suit_public_key(&self, device: &str) -> PathBuf {
         self.suit(device).join("suit.pub")
     }
+
+    /// The lab's trust folder: `roots/`, `timestamp.json`, `counter`.
+    pub fn trust(&self) -> PathBuf {
+        self.root.join(Self::TRUST_DIR)
+    }
+
+    /// The folder of every root the lab signed, `<version>.json`, never removed (suits walk
+    /// the chain from the version they have).
+    pub fn trust_roots(&self) -> PathBuf {
+        self.trust().join("roots")
+    }
+
+    /// Root number `version`.
+    pub fn trust_root(&self, version: u64) -> PathBuf {
+        self.trust_roots().join(format!("{version}.json"))
+    }
+
+    /// The newest timestamp statement the lab issued.
+    pub fn trust_timestamp(&self) -> PathBuf {
+        self.trust().join("timestamp.json")
+    }
+
+    /// The timestamp counter's lock (statements are numbered one at a time).
+    pub fn trust_lock(&self) -> PathBuf {
+        self.trust().join("timestamp.lock")
+    }
 }
 
 /// The layout of a suit's state folder.
@@ -256,6 +284,10 @@ impl SuitLayout {
     pub const CURRENT: &'static str = "current.json";
     /// The file of the highest accepted sequence number.
     pub const SEQUENCE: &'static str = "sequence.json";
+    /// The trusted root document (root mode).
+    pub const ROOT: &'static str = "root.json";
+    /// The last accepted timestamp statement (root mode).
+    pub const TIMESTAMP: &'static str = "timestamp.json";
     /// The folder of installed models.
     pub const MODELS_DIR: &'static str = "models";
     /// The staging folder.
@@ -286,6 +318,16 @@ impl SuitLayout {
     /// The highest bundle sequence number the suit accepted: lower or equal ones are refused.
     pub fn sequence(&self) -> PathBuf {
         self.root.join(Self::SEQUENCE)
+    }
+
+    /// The root the suit trusts now (replaced atomically at every accepted update).
+    pub fn root_doc(&self) -> PathBuf {
+        self.root.join(Self::ROOT)
+    }
+
+    /// The last timestamp statement the suit accepted: its counter is the floor for the next.
+    pub fn timestamp_doc(&self) -> PathBuf {
+        self.root.join(Self::TIMESTAMP)
     }
 
     /// The folder name (relative to the root) of the model whose bundle has this sha256.

@@ -6,7 +6,7 @@
 //! what verifies, installs and runs a model.
 //!
 //! ```text
-//! gaitcast-suit --device suit-01 --trust keys/lab.pub --key keys/suits/suit-01.key \
+//! gaitcast-suit --device suit-01 --root root-1.json --key keys/suits/suit-01.key \
 //!     --connect tls/10.0.0.2:7447 --tls-dir keys/tls --imu
 //! ```
 //!
@@ -30,9 +30,18 @@ struct Args {
     /// The suit's device name (its zenoh keys are gaitcast/suits/<device>/…).
     #[arg(long)]
     device: String,
-    /// Public keys (or folders of .pub files) whose bundles the suit accepts.
+    /// Public keys (or folders of .pub files) whose bundles the suit accepts (without --root).
     #[arg(long = "trust", default_value = "keys/lab.pub")]
     trust: Vec<PathBuf>,
+    /// The lab's root document the suit is enrolled with (registry/trust/roots/<n>.json, from
+    /// `gaitcast keys root init`): bundles then need the root's publish role, and --trust is
+    /// not read.
+    #[arg(long, value_name = "ROOT_JSON")]
+    root: Option<PathBuf>,
+    /// With --root: how long the suit may go without a valid timestamp statement from the lab
+    /// before it reports itself stale (none, or e.g. 90s, 30m, 24h).
+    #[arg(long, default_value = "24h")]
+    freshness_window: String,
     /// The suit's own secret key (gaitcast keys generate --suit <device>), which signs every
     /// ack; without it acks go unsigned and the lab never records them as accepted.
     #[arg(long)]
@@ -122,6 +131,8 @@ impl Args {
             insecure_plain_tcp: self.insecure_plain_tcp,
             device: self.device,
             trust: self.trust,
+            root: self.root,
+            freshness_window: suit::parse_window(&self.freshness_window)?,
             key: self.key,
             state: self.state,
             replay: self.replay,

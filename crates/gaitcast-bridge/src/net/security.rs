@@ -99,10 +99,10 @@ impl Endpoint {
 pub enum Access {
     /// The lab's session, for the suits named: each suit may publish its own `ack` and
     /// `modes`, answer for its own `status`, and subscribe to and ask for its own keys only;
-    /// the lab sends a suit nothing but that suit's `model`. Other lab sessions (common name
+    /// the lab sends a suit nothing but that suit's `model` and `trust`. Other lab sessions (common name
     /// `gaitcast-lab`) may do anything under `gaitcast/`.
     Lab { suits: Vec<String> },
-    /// A suit's session: only the lab may put (or answer with) the suit's `model` and ask for
+    /// A suit's session: only the lab may put (or answer with) the suit's `model` and `trust` and ask for
     /// its status; the suit sends the lab only its own `ack`, `modes` and `status`. IMU samples
     /// on its `imu` key are taken from any link (they come from the suit's own sensors).
     Suit { device: String },
@@ -188,12 +188,12 @@ impl Access {
                             CONTROL,
                             vec!["gaitcast/**".into()],
                         ),
-                        // ... and of data, only the suit's model.
+                        // ... and of data, only the suit's model and trust messages.
                         rule(
                             format!("{device}-gets"),
                             "egress",
                             DATA,
-                            vec![suit_key(device, "model")],
+                            vec![suit_key(device, "model"), suit_key(device, "trust")],
                         ),
                     ];
                     let subject = format!("suit-{device}");
@@ -217,7 +217,7 @@ impl Access {
                         "lab-says".into(),
                         "ingress",
                         DATA,
-                        vec![suit_key(device, "model")],
+                        vec![suit_key(device, "model"), suit_key(device, "trust")],
                     ),
                     rule(
                         "suit-asks".into(),

@@ -56,6 +56,9 @@ impl SuitKeys {
     pub fn imu(&self) -> String {
         self.key("imu")
     }
+    pub fn trust(&self) -> String {
+        self.key("trust")
+    }
 }
 
 /// Every suit's status key, for a lab-side query.
@@ -86,10 +89,17 @@ pub struct Ack {
     /// The suit key's ed25519 signature, hex, of [`Ack::claim`] (null: unsigned).
     #[serde(default)]
     pub signature: Option<String>,
+    /// The version of the root the suit trusts (null: a suit without a root).
+    #[serde(default)]
+    pub root_version: Option<u64>,
+    /// The suit has seen no valid timestamp statement within its window.
+    #[serde(default)]
+    pub stale: bool,
 }
 
 impl Ack {
-    /// What the signature covers: device, bundle sha256, sequence, `accepted` and `code`.
+    /// What the signature covers: device, bundle sha256, sequence, `accepted`, `code`,
+    /// `root_version` and `stale`.
     pub fn claim(&self) -> AckClaim<'_> {
         AckClaim {
             device: &self.device,
@@ -97,6 +107,8 @@ impl Ack {
             sequence: self.sequence,
             accepted: self.accepted,
             code: &self.code,
+            root_version: self.root_version,
+            stale: self.stale,
         }
     }
 
@@ -136,6 +148,16 @@ pub struct SuitStatus {
     /// The suit key's ed25519 signature, hex, of [`SuitStatus::claim`] (null: unsigned).
     #[serde(default)]
     pub signature: Option<String>,
+    /// The version of the root the suit trusts (null: a suit without a root).
+    #[serde(default)]
+    pub root_version: Option<u64>,
+    /// The newest sequence the last valid timestamp statement announced for the suit (null:
+    /// none seen); above `highest_sequence`, an update is announced but not received.
+    #[serde(default)]
+    pub announced_sequence: Option<u64>,
+    /// The suit has seen no valid timestamp statement within its window.
+    #[serde(default)]
+    pub stale: bool,
 }
 
 impl SuitStatus {
@@ -153,6 +175,9 @@ impl SuitStatus {
             samples: self.samples,
             oversized: self.oversized,
             dropped: self.dropped,
+            root_version: self.root_version,
+            announced_sequence: self.announced_sequence,
+            stale: self.stale,
         }
     }
 

@@ -10,12 +10,15 @@ use gaitcast_layout::SuitLayout;
 use zenoh::Wait;
 use zenoh::pubsub::Subscriber;
 
+use super::trust::Applied;
 use super::{
-    CurrentFile, Incoming, Installed, NodeConfig, QUERY_EVERY, QUERY_TIMEOUT, SequenceFile, Shared,
+    CurrentFile, Incoming, Installed, MAX_TRUST_BYTES, NodeConfig, QUERY_EVERY, QUERY_TIMEOUT,
+    SequenceFile, Shared,
 };
 use crate::bundle::{self, Policy, Rejection};
 use crate::error::{BridgeError, Result};
 use crate::net::{Ack, SuitKeys};
+use gaitcast_bundle::trust::TrustMaterial;
 
 /// Starts the worker that answers every bundle of the queue, one at a time: verified and
 /// installed ([`handle_bundle`]) or refused, the ack signed with the node's key when it has one.
@@ -38,10 +41,13 @@ pub(super) fn spawn_worker(
                     Incoming::Bundle(bytes) => {
                         handle_bundle(&bytes, &policy, &layout, &shared, keys.device())
                     }
+                    Incoming::Trust(bytes) => handle_trust(&bytes, &layout, &shared, keys.device()),
                     Incoming::Oversized { size, sha256 } => {
                         oversized_ack(size, sha256, &policy, &shared, keys.device())
                     }
                 };
+                ack.root_version = shared.trust.root_version();
+                ack.stale = shared.trust.stale();
                 if let Some(identity) = &identity {
                     ack.sign(identity);
                 }
@@ -88,6 +94,99 @@ pub(super) fn subscribe(
         })
         .wait()
         .map_err(BridgeError::zenoh(format!("subscribe to {}", keys.model())))
+}
+
+/// Subscribes to the suit's `trust` key: messages up to [`MAX_TRUST_BYTES`] join the bundles'
+/// queue (so a root and the bundle after it are handled in the order they came); larger ones
+/// and those that find the queue full are dropped and counted.
+pub(super) fn subscribe_trust(
+    session: &zenoh::Session,
+    keys: &SuitKeys,
+    shared: &Arc<Shared>,
+    tx: mpsc::SyncSender<Incoming>,
+) -> Result<Subscriber<()>> {
+    let shared = shared.clone();
+    session
+        .declare_subscriber(keys.trust())
+        .callback(move |sample| {
+            let payload = sample.payload();
+            if payload.len() > MAX_TRUST_BYTES {
+                shared.oversized.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+            let incoming = Incoming::Trust(payload.to_bytes().into_owned());
+            if let Err(mpsc::TrySendError::Full(_)) = tx.try_send(incoming) {
+                shared.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .wait()
+        .map_err(BridgeError::zenoh(format!("subscribe to {}", keys.trust())))
+}
+
+/// Applies a trust message (roots, a timestamp); the ack names its sha256, `trust-accepted`
+/// or the refusal's code. A replayed timestamp is refused (`stale-statement`) here, unlike one
+/// inside a bundle served again.
+fn handle_trust(bytes: &[u8], layout: &SuitLayout, shared: &Shared, device: &str) -> Ack {
+    let mut ack = Ack {
+        device: device.to_string(),
+        bundle_sha256: bundle::sha256_hex(bytes),
+        model_id: None,
+        accepted: false,
+        code: String::new(),
+        reason: String::new(),
+        serving: shared.current().map(|c| c.manifest.model_id.clone()),
+        at: gaitcast_layout::now_rfc3339(),
+        sequence: None,
+        key_id: None,
+        signature: None,
+        root_version: None,
+        stale: false,
+    };
+    if !shared.trust.in_root_mode() {
+        ack.code = "no-root".into();
+        ack.reason = "this suit trusts keys, not a root: it takes no trust messages".into();
+        return ack;
+    }
+    let material = match serde_json::from_slice::<TrustMaterial>(bytes) {
+        Ok(m) => m,
+        Err(e) => {
+            ack.code = "malformed-trust".into();
+            ack.reason = format!("not a trust message: {e}");
+            return ack;
+        }
+    };
+    match shared.trust.apply(&material, device, layout, true) {
+        Ok(applied) => {
+            after_rotation(&applied, layout, shared);
+            ack.accepted = true;
+            ack.code = "trust-accepted".into();
+            ack.reason = format!(
+                "{} root(s) applied, timestamp {}; root v{}",
+                applied.roots,
+                if applied.timestamp {
+                    "accepted"
+                } else {
+                    "none"
+                },
+                shared.trust.root_version().unwrap_or_default()
+            );
+        }
+        Err(e) => {
+            shared.rejected.fetch_add(1, Ordering::Relaxed);
+            ack.code = e.code().into();
+            ack.reason = e.to_string();
+        }
+    }
+    ack
+}
+
+/// After a root that rotated the publish role: the bundle sequence floor is forgotten (TUF's
+/// recovery from a fast-forward attack), in memory and on disk.
+fn after_rotation(applied: &Applied, layout: &SuitLayout, shared: &Shared) {
+    if applied.publish_rotated {
+        shared.highest.store(0, Ordering::SeqCst);
+        let _ = persist_sequence(layout, 0, "");
+    }
 }
 
 /// A late joiner asks for its current bundle; the answer goes through the same worker. It asks
@@ -149,13 +248,22 @@ fn handle_bundle(
         sequence: claimed.as_ref().map(|m| m.sequence),
         key_id: None,
         signature: None,
+        root_version: None,
+        stale: false,
     };
     let current = shared.current();
     if current.as_ref().is_some_and(|c| c.sha256 == sha256) {
         ack.reason = "this bundle is the one served".into();
     } else {
-        let freshness = bundle::Freshness::now(device, shared.highest());
-        match install(bytes, policy, &freshness, state, current.as_deref()) {
+        let outcome = apply_header_trust(bytes, state, shared, device).and_then(|()| {
+            let policy = shared.trust.policy(policy);
+            let freshness = bundle::Freshness {
+                newest: shared.trust.announced(),
+                ..bundle::Freshness::now(device, shared.highest())
+            };
+            install(bytes, &policy, &freshness, state, current.as_deref())
+        });
+        match outcome {
             Ok(InstallOutcome::New(installed)) => {
                 shared
                     .highest
@@ -186,6 +294,26 @@ fn handle_bundle(
     ack
 }
 
+/// Applies the trust material of a bundle's header (root mode), before the bundle is checked
+/// against the root it leaves. A bundle served again carries the timestamp of its day: not a
+/// refusal. A refused root refuses the bundle.
+fn apply_header_trust(
+    bytes: &[u8],
+    state: &SuitLayout,
+    shared: &Shared,
+    device: &str,
+) -> Result<(), Rejection> {
+    if !shared.trust.in_root_mode() {
+        return Ok(());
+    }
+    let Some(material) = bundle::trust_material(bytes)? else {
+        return Ok(());
+    };
+    let applied = shared.trust.apply(&material, device, state, false)?;
+    after_rotation(&applied, state, shared);
+    Ok(())
+}
+
 /// The answer to a payload over the limit, which was never copied or parsed.
 fn oversized_ack(
     size: usize,
@@ -211,6 +339,8 @@ fn oversized_ack(
         sequence: None,
         key_id: None,
         signature: None,
+        root_version: None,
+        stale: false,
     }
 }
 

@@ -56,6 +56,7 @@ mod imu;
 mod restore;
 mod run;
 mod status;
+mod trust;
 
 use std::fs;
 use std::path::PathBuf;
@@ -73,6 +74,7 @@ use crate::bundle::{Manifest, Policy};
 use crate::error::{BridgeError, Result};
 use crate::keys::SuitKey;
 use crate::net::{NetConfig, Security, SuitKeys, SuitStatus};
+use gaitcast_bundle::trust::SignedDoc;
 
 pub use imu::{ImuResampler, sample_from_imu};
 pub use run::{Pace, RunSummary};
@@ -87,9 +89,14 @@ pub const QUEUE_BUNDLES: usize = 2;
 /// the limit still reaches the node's own check and is answered `oversized`).
 pub const FRAME_SLACK: usize = 64 << 10;
 
-/// What the subscriber hands the worker.
+/// The largest trust message (roots and a timestamp) a suit reads.
+pub const MAX_TRUST_BYTES: usize = 1 << 20;
+
+/// What the subscribers hand the worker.
 enum Incoming {
     Bundle(Vec<u8>),
+    /// A trust message (JSON trust material) from the suit's `trust` key.
+    Trust(Vec<u8>),
     /// A payload over the limit: its size and sha256 only, for the ack.
     Oversized {
         size: usize,
@@ -112,6 +119,12 @@ pub struct NodeConfig {
     /// The suit's own key, which signs every ack (`None`: acks go unsigned, and a lab that
     /// checks them records them `unverified-ack`, never `accepted`).
     pub identity: Option<SuitKey>,
+    /// The root the suit was enrolled with (root mode: bundles need the root's publish role,
+    /// and `policy.trust` is not used); `None`: the keys of `policy.trust` sign bundles.
+    pub root: Option<SignedDoc>,
+    /// Root mode: how long the suit may go without a valid timestamp statement before it
+    /// reports itself stale (`None`: never).
+    pub freshness_window: Option<Duration>,
 }
 
 /// A model the node serves.
@@ -136,6 +149,8 @@ struct Shared {
     oversized: AtomicU64,
     /// Payloads dropped because the queue was full.
     dropped: AtomicU64,
+    /// The root, timestamp floor and freshness clock (root mode).
+    trust: trust::Trust,
 }
 
 impl Shared {
@@ -183,6 +198,7 @@ pub struct SuitNode {
     pipeline: PipelineConfig,
     contract_features: Vec<String>,
     _model_sub: Subscriber<()>,
+    _trust_sub: Subscriber<()>,
     _status: Queryable<()>,
     _worker: std::thread::JoinHandle<()>,
     /// What the start had to say ([`SuitNode::warnings`]).
@@ -199,16 +215,22 @@ impl SuitNode {
             &config.state_dir,
             "create the suit's state folder",
         ))?;
-        let shared = Arc::new(Shared::default());
         let layout = SuitLayout::new(&config.state_dir);
         let mut warnings = Vec::new();
-        restore::restore_state(
+        let trust = trust::Trust::start(
+            config.root.as_ref(),
+            config.freshness_window,
             &layout,
-            &config.policy,
             keys.device(),
-            &shared,
             &mut warnings,
-        );
+        )
+        .map_err(|e| BridgeError::Config(format!("the suit's root: {e}")))?;
+        let shared = Arc::new(Shared {
+            trust,
+            ..Shared::default()
+        });
+        let policy = shared.trust.policy(&config.policy);
+        restore::restore_state(&layout, &policy, keys.device(), &shared, &mut warnings);
         let max_bytes = config.policy.max_bytes;
         let session = config.net.open_secure(
             &config.security,
@@ -219,6 +241,7 @@ impl SuitNode {
         let (tx, rx) = mpsc::sync_channel::<Incoming>(QUEUE_BUNDLES);
         let worker = bundles::spawn_worker(rx, &session, &shared, &keys, &config, layout)?;
         let model_sub = bundles::subscribe(&session, &keys, &shared, tx.clone(), max_bytes)?;
+        let trust_sub = bundles::subscribe_trust(&session, &keys, &shared, tx.clone())?;
         let status = status::declare(&session, &keys, &shared, config.identity.clone())?;
         bundles::ask_for_current(&session, &keys, &shared, tx, max_bytes);
         Ok(Self {
@@ -228,6 +251,7 @@ impl SuitNode {
             pipeline: config.pipeline,
             contract_features: config.policy.contract.features.clone(),
             _model_sub: model_sub,
+            _trust_sub: trust_sub,
             _status: status,
             _worker: worker,
             warnings,

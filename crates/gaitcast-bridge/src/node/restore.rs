@@ -59,6 +59,7 @@ fn restore(
     let freshness = bundle::Freshness {
         device: device.to_string(),
         highest: None,
+        newest: None,
         now_unix: None,
     };
     let result = bundle::verify(&bytes, policy, &freshness, &staging);

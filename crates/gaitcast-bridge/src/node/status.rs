@@ -62,5 +62,8 @@ pub(super) fn status_of(shared: &Shared, device: &str) -> SuitStatus {
         nonce: None,
         key_id: None,
         signature: None,
+        root_version: shared.trust.root_version(),
+        announced_sequence: shared.trust.announced(),
+        stale: shared.trust.stale(),
     }
 }

@@ -123,8 +123,10 @@ pub fn resign(bytes: &[u8], key: &LabKey, edit: impl FnOnce(&mut Value)) -> Vec<
         serde_json::from_str(header["manifest"].as_str().expect("manifest")).expect("json");
     edit(&mut manifest);
     let text = manifest.to_string();
-    header["signature"] = Value::String(hex::encode(key.sign(text.as_bytes()).to_bytes()));
-    header["public_key"] = Value::String(hex::encode(key.public().as_bytes()));
+    header["signatures"] = serde_json::json!([{
+        "public_key": hex::encode(key.public().as_bytes()),
+        "signature": hex::encode(key.sign(text.as_bytes()).to_bytes()),
+    }]);
     header["manifest"] = Value::String(text);
     let header = serde_json::to_vec(&header).expect("header");
     let mut out = MAGIC.to_vec();

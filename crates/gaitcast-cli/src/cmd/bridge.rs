@@ -151,7 +151,24 @@ pub enum KeysCommand {
         /// Replace a different key already enrolled for the suit.
         #[arg(long)]
         replace: bool,
+        /// With a root of trust, the new root listing the suit is signed with these.
+        #[command(flatten)]
+        root: super::trust::RootKeysArgs,
     },
+    /// The root of trust (after TUF): offline root keys with a threshold, the publish and
+    /// timestamp roles, the suits of the lab (docs/trust.md).
+    #[command(subcommand)]
+    Root(super::trust::RootCommand),
+    /// Replace a role's keys with new ones: a new root signed by the old and the new root
+    /// keys. Rotating the publish key also recovers suits from a fast-forward attack.
+    Rotate(super::trust::RotateArgs),
+    /// Remove a key from every role (a new root): bundles or statements it signs are refused.
+    Revoke(super::trust::RevokeArgs),
+    /// Withdraw a suit (a new root that no longer lists it): the lab counts none of its acks.
+    Unenroll(super::trust::UnenrollArgs),
+    /// Issue the next timestamp statement (the newest bundle per suit); with --push, send it
+    /// and the root chain to every suit the root lists.
+    Timestamp(super::trust::TimestampArgs),
     /// Create the lab's TLS certificate authority: <DIR>/ca.crt (copy it to every suit) and
     /// <DIR>/ca.key (mode 0600; it stays in the lab).
     TlsCa {
@@ -375,10 +392,16 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             );
             Ok(())
         }
+        KeysCommand::Root(c) => super::trust::root(c),
+        KeysCommand::Rotate(a) => super::trust::rotate(a),
+        KeysCommand::Revoke(a) => super::trust::revoke(a),
+        KeysCommand::Unenroll(a) => super::trust::unenroll(a),
+        KeysCommand::Timestamp(a) => super::trust::timestamp(a),
         KeysCommand::Enroll {
             suit,
             public,
             replace,
+            root: root_keys,
         } => {
             let device = DeviceName::new(suit)?;
             let root = super::registry::root()?;
@@ -392,7 +415,7 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
                     path.display()
                 ),
             }
-            Ok(())
+            super::trust::enroll_in_root(&device, public, root_keys)
         }
     }
 }
@@ -415,6 +438,7 @@ fn publish_and_record(
         entry,
         delta,
         key: &lab.key,
+        keys: &KeysLayout::relative(),
         net: &net,
         security: &security,
         timeout: Duration::from_secs_f64(lab.timeout),

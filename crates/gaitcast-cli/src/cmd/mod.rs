@@ -9,3 +9,4 @@ pub mod registry;
 pub mod report;
 pub mod slurm;
 pub mod suit;
+pub mod trust;

@@ -37,6 +37,14 @@ pub struct RunArgs {
     /// Public keys (or folders of .pub files) whose bundles the suit accepts.
     #[arg(long = "trust", default_value = "keys/lab.pub")]
     pub trust: Vec<PathBuf>,
+    /// The lab's root document the suit is enrolled with (registry/trust/roots/<n>.json):
+    /// bundles then need the root's publish role, and --trust is not read.
+    #[arg(long, value_name = "ROOT_JSON")]
+    pub root: Option<PathBuf>,
+    /// With --root: how long the suit may go without a valid timestamp statement before it
+    /// reports itself stale (none, or e.g. 90s, 30m, 24h).
+    #[arg(long, default_value = "24h")]
+    pub freshness_window: String,
     /// The suit's own secret key (gaitcast keys generate --suit <device>), which signs every
     /// ack; without it acks go unsigned and the lab never records them as accepted.
     #[arg(long)]
@@ -113,6 +121,8 @@ fn run_suit(a: &RunArgs) -> Result<bool> {
     };
     let options = SuitOptions {
         trust: a.trust.clone(),
+        root: a.root.clone(),
+        freshness_window: gaitcast_bridge::suit::parse_window(&a.freshness_window)?,
         key: a.key.clone(),
         state: a.state.clone(),
         replay: a.replay.clone(),
