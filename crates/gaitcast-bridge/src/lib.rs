@@ -105,7 +105,7 @@
 //! [{"key_id", "signature"}]}`, the signatures over the text's bytes. A root is `{"type":
 //! "gaitcast-root", "spec_version": 1, "version", "expires_at_unix", "keys" {key id → public
 //! key hex}, "roles" {"root", "publish", "timestamp": {"key_ids", "threshold"}}, "suits"
-//! {device → suit public key hex}, "revoked_certificates" [serial hex]}`; a timestamp is
+//! {device → suit public key hex}}`; a timestamp is
 //! `{"type": "gaitcast-timestamp", "spec_version": 1, "root_version", "counter", "issued_at",
 //! "devices" {device → {"sequence", "model_id"}}}`. The trust codes, in a bundle's ack
 //! (the bundle is then refused) or a trust message's: `malformed-trust`, `below-threshold`,
@@ -200,7 +200,7 @@ pub use bundle::{
     Bundle, BundleSource, Contract, Freshness, Manifest, Policy, Rejection, Verified,
 };
 pub use error::{BridgeError, Result};
-pub use gaitcast_bundle::{BundleError, DeviceName, TlsIdentity, tls};
+pub use gaitcast_bundle::{BundleError, DeviceName, TlsIdentity, crl, tls};
 pub use keys::{LabKey, SuitKey, TrustStore};
 pub use lab::{Lab, PublishOutcome, check_status};
 pub use net::{Access, Ack, Endpoint, NetConfig, Security, SuitKeys, SuitStatus};

@@ -6,6 +6,8 @@
 //! - a client without a certificate, or with one from another CA (even under the suit's own
 //!   common name), cannot connect: it receives nothing, its forged acks never reach the lab,
 //!   the suit keeps serving and counts nothing;
+//! - a revoked certificate (named by the CA's revocation list) and an expired one complete no
+//!   handshake, while the suit whose certificate stands keeps its link;
 //! - a suit's certificate cannot publish on another suit's ack key (the lab's access control
 //!   drops it: the lab times out instead of even seeing an unverified ack), cannot receive
 //!   another suit's model, and cannot put a model on a suit (the suit's access control), while
@@ -473,6 +475,83 @@ fn a_session_refuses_a_certificate_that_is_not_its_role() {
         .err()
         .expect("refused");
     assert!(e.to_string().contains("suit-7.crt"), "{e}");
+}
+
+#[test]
+fn revoked_and_expired_certificates_are_refused_at_the_handshake_and_the_model_keeps_serving() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let pki = pki(dir.path());
+    // suit-3's certificate expired an hour ago.
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("clock")
+        .as_secs() as i64;
+    tls::issue_between(
+        &pki.real,
+        &Holder::Suit(dev("suit-3")),
+        &[],
+        now - 7200,
+        now - 3600,
+    )
+    .expect("expired certificate");
+    let (a, b) = bundles(dir.path());
+    let port = common::free_port();
+    let suits = ["suit-1", "suit-2", "suit-3"];
+    let enrolled = Some(common::suit_key().public());
+    let publish = |lab: &Lab, device: &str, bundle: &Bundle, timeout| {
+        let keys = SuitKeys::new(device).expect("keys");
+        lab.publish(&keys, bundle, enrolled.as_ref(), timeout)
+            .expect("publish")
+    };
+    let lab = Lab::open_with(&listen(port), &pki.lab(&suits)).expect("lab");
+    let one = node(
+        connect(port),
+        pki.suit("suit-1"),
+        "suit-1",
+        &dir.path().join("s1"),
+    );
+    let two = node(
+        connect(port),
+        pki.suit("suit-2"),
+        "suit-2",
+        &dir.path().join("s2"),
+    );
+    for device in ["suit-1", "suit-2"] {
+        let outcome = publish(&lab, device, &a, ACK_TIMEOUT);
+        assert_eq!(outcome.name(), "accepted", "{device}: {outcome:?}");
+    }
+    // The expired certificate never completes a handshake.
+    let three = node(
+        connect(port),
+        pki.suit("suit-3"),
+        "suit-3",
+        &dir.path().join("s3"),
+    );
+    let outcome = publish(&lab, "suit-3", &a, ATTACK_WINDOW);
+    assert_eq!(outcome, PublishOutcome::Timeout, "expired");
+    assert_eq!(three.status().rejected + three.status().accepted, 0);
+
+    // suit-2's certificate is revoked: the CA's list names it, and the lab's next session
+    // checks it at every handshake. suit-2 reconnects and is refused; suit-1 is not.
+    let revoked = gaitcast_bridge::crl::revoke(
+        &pki.real,
+        &TlsIdentity::suit(&pki.real, &dev("suit-2")).cert,
+    )
+    .expect("revoke");
+    assert_eq!(revoked.count, 1);
+    drop(lab);
+    let lab = Lab::open_with(&listen(port), &pki.lab(&suits)).expect("lab again");
+    let outcome = publish(&lab, "suit-1", &b, ACK_TIMEOUT);
+    assert_eq!(
+        outcome.name(),
+        "accepted",
+        "suit-1 after the revocation: {outcome:?}"
+    );
+    let outcome = publish(&lab, "suit-2", &b, ATTACK_WINDOW);
+    assert_eq!(outcome, PublishOutcome::Timeout, "revoked");
+    // Nothing lost: the revoked suit still serves what it had.
+    assert_eq!(two.serving().as_deref(), Some("model-a"));
+    assert_eq!(one.serving().as_deref(), Some("model-b"));
 }
 
 /// A device name the tests know is valid.

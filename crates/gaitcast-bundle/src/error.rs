@@ -33,6 +33,9 @@ pub enum BundleError {
     Build { model: String, message: String },
     #[error("model: {0}")]
     Model(#[from] gaitcast_models::ModelError),
+    /// A file of the layout that could not be committed.
+    #[error(transparent)]
+    Layout(#[from] gaitcast_layout::LayoutError),
     /// A device name that breaks the one rule.
     #[error(transparent)]
     Device(#[from] gaitcast_layout::InvalidDeviceName),

@@ -16,6 +16,8 @@
 //!   timestamp statements that tell a suit it is up to date;
 //! - [`tls`]: the lab's TLS certificate authority and the certificates it signs for the lab
 //!   and each suit (rcgen), which zenoh's TLS transport uses for mutual authentication;
+//! - [`crl`]: the CA's signed list of withdrawn TLS certificates, which every TLS session
+//!   checks at each handshake;
 //! - [`error`]: [`BundleError`], for key files, certificates and building.
 //!
 //! This crate knows neither zenoh nor DuckDB: the transport is `gaitcast-bridge`'s, the
@@ -53,6 +55,7 @@
 
 pub mod ack;
 pub mod bundle;
+pub mod crl;
 pub mod error;
 pub mod keys;
 pub mod tls;

@@ -173,6 +173,15 @@ impl TlsIdentity {
     /// Reads the three files and checks that they are what they claim: a CA certificate, a
     /// certificate, a private key, all PEM. Returns the certificate's common name (what the
     /// other end's access control sees) and its expiry (seconds since the Unix epoch).
+    /// The CA's revocation list beside its certificate (`crl.pem` in the CA's folder), when
+    /// there is one: every handshake of a session with this identity checks the other side's
+    /// certificate against it.
+    pub fn crl(&self) -> Option<PathBuf> {
+        let dir = self.ca.parent()?;
+        let path = TlsLayout::new(dir).crl();
+        path.is_file().then_some(path)
+    }
+
     pub fn check(&self) -> Result<CertInfo> {
         read_certificate(&self.ca)?;
         let info = read_certificate(&self.cert)?;
@@ -193,6 +202,8 @@ pub struct CertInfo {
     /// The issuer's common name.
     pub issuer: String,
     pub is_ca: bool,
+    /// The serial number, hex (lower case, no separators): what a revocation list names.
+    pub serial: String,
 }
 
 /// Reads a PEM certificate and what it names.
@@ -232,6 +243,7 @@ pub fn read_certificate(path: &Path) -> Result<CertInfo> {
         not_after_unix: cert.validity().not_after.timestamp(),
         issuer: cn(cert.issuer()),
         is_ca: cert.is_ca(),
+        serial: hex::encode(cert.raw_serial()),
     })
 }
 
@@ -289,16 +301,26 @@ pub fn issue(
     extra_names: &[String],
     days: u32,
 ) -> Result<TlsIdentity> {
-    let (ca_cert_path, ca_key_path) = ca_paths(dir);
-    let ca_cert = read_text(
-        &ca_cert_path,
-        "read the CA certificate (create it with `gaitcast keys tls-ca`)",
-    )?;
-    let ca_key_text = read_text(&ca_key_path, "read the CA key")?;
-    let ca_key = KeyPair::from_pem(&ca_key_text)
-        .map_err(|e| bad(&ca_key_path, format!("not a PEM private key: {e}")))?;
-    let issuer = Issuer::from_ca_cert_pem(&ca_cert, ca_key)
-        .map_err(|e| bad(&ca_cert_path, format!("not a CA certificate: {e}")))?;
+    let now = unix_now();
+    issue_between(
+        dir,
+        holder,
+        extra_names,
+        now - 60,
+        now + i64::from(days) * 86_400,
+    )
+}
+
+/// [`issue`] with an explicit validity, `not_before_unix` to `not_after_unix` (seconds since
+/// the Unix epoch): how the tests make a certificate that has already expired.
+pub fn issue_between(
+    dir: &Path,
+    holder: &Holder,
+    extra_names: &[String],
+    not_before_unix: i64,
+    not_after_unix: i64,
+) -> Result<TlsIdentity> {
+    let issuer = ca_issuer(dir)?;
     let identity = TlsIdentity::of(dir, holder);
     refuse_existing(&[&identity.cert, &identity.key])?;
 
@@ -333,7 +355,8 @@ pub fn issue(
         ExtendedKeyUsagePurpose::ClientAuth,
     ];
     params.use_authority_key_identifier_extension = true;
-    set_validity(&mut params, days);
+    params.not_before = at_unix(not_before_unix);
+    params.not_after = at_unix(not_after_unix);
     let key =
         KeyPair::generate().map_err(|e| bad(&identity.key, format!("generate a key: {e}")))?;
     let cert = params
@@ -366,24 +389,44 @@ fn is_san(name: &str) -> bool {
 
 /// From a minute ago (clocks differ a little) to `days` from now.
 fn set_validity(params: &mut CertificateParams, days: u32) {
-    let now = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap_or(Duration::ZERO)
-        .as_secs() as i64;
-    let at =
-        |secs: i64| OffsetDateTime::from_unix_timestamp(secs).unwrap_or(OffsetDateTime::UNIX_EPOCH);
-    params.not_before = at(now - 60);
-    params.not_after = at(now + i64::from(days) * 86_400);
+    let now = unix_now();
+    params.not_before = at_unix(now - 60);
+    params.not_after = at_unix(now + i64::from(days) * 86_400);
 }
 
-fn bad(path: &Path, message: String) -> BundleError {
+pub(crate) fn unix_now() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO)
+        .as_secs() as i64
+}
+
+pub(crate) fn at_unix(secs: i64) -> OffsetDateTime {
+    OffsetDateTime::from_unix_timestamp(secs).unwrap_or(OffsetDateTime::UNIX_EPOCH)
+}
+
+/// The CA under `dir` as an rcgen issuer (its certificate and key).
+pub(crate) fn ca_issuer(dir: &Path) -> Result<Issuer<'static, KeyPair>> {
+    let (ca_cert_path, ca_key_path) = ca_paths(dir);
+    let ca_cert = read_text(
+        &ca_cert_path,
+        "read the CA certificate (create it with `gaitcast keys tls-ca`)",
+    )?;
+    let ca_key_text = read_text(&ca_key_path, "read the CA key")?;
+    let ca_key = KeyPair::from_pem(&ca_key_text)
+        .map_err(|e| bad(&ca_key_path, format!("not a PEM private key: {e}")))?;
+    Issuer::from_ca_cert_pem(&ca_cert, ca_key)
+        .map_err(|e| bad(&ca_cert_path, format!("not a CA certificate: {e}")))
+}
+
+pub(crate) fn bad(path: &Path, message: String) -> BundleError {
     BundleError::Certificate {
         path: path.to_path_buf(),
         message,
     }
 }
 
-fn read_text(path: &Path, what: &'static str) -> Result<String> {
+pub(crate) fn read_text(path: &Path, what: &'static str) -> Result<String> {
     fs::read_to_string(path).map_err(BundleError::io(path, what))
 }
 

@@ -24,12 +24,18 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
         d,
     );
     // The root: 3 root keys, 2 sign; the suit enrolled before is listed.
-    let init = ok(&["keys", "root", "init", "--keys", "3", "--threshold", "2"], d);
+    let init = ok(
+        &["keys", "root", "init", "--keys", "3", "--threshold", "2"],
+        d,
+    );
     assert!(init.contains("suits listed: suit-r"), "{init}");
     let again = common::fails(&["keys", "root", "init"], d);
     assert!(again.contains("has a root already"), "{again}");
     let show = ok(&["keys", "root", "show"], d);
-    assert!(show.contains("root v1") && show.contains("root: 2 of"), "{show}");
+    assert!(
+        show.contains("root v1") && show.contains("root: 2 of"),
+        "{show}"
+    );
 
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let _suit = spawn(
@@ -97,7 +103,10 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
     // Withdrawing the suit: root v4. The lab refuses to publish to it; forced, the suit
     // refuses the root that no longer lists it, and its (validly signed) ack is not counted.
     let out = ok(&["keys", "unenroll", "--suit", device], d);
-    assert!(out.contains("root v4") && out.contains("withdrawn"), "{out}");
+    assert!(
+        out.contains("root v4") && out.contains("withdrawn"),
+        "{out}"
+    );
     let refused = publish(false);
     let (stdout, stderr) = text(&refused);
     assert!(!refused.status.success(), "{stdout}{stderr}");
@@ -105,7 +114,10 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
     let forced = publish(true);
     let (stdout, stderr) = text(&forced);
     assert!(!forced.status.success(), "{stdout}{stderr}");
-    assert!(stdout.contains(": unverified-ack — not counted"), "{stdout}");
+    assert!(
+        stdout.contains(": unverified-ack — not counted"),
+        "{stdout}"
+    );
     let rows = csv(
         "SELECT outcome, count(*) FROM deployments GROUP BY 1 ORDER BY 1",
         d,

@@ -110,19 +110,14 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
                 sequence,
                 model_id: p.entry.model_id.to_string(),
             };
-            let stamp =
-                crate::trust::issue_timestamp(p.root, p.keys, Some((p.device, announced)))?;
+            let stamp = crate::trust::issue_timestamp(p.root, p.keys, Some((p.device, announced)))?;
             Some(crate::trust::material(t, Some(stamp)))
         }
         None => None,
     };
     let signers: Vec<&LabKey> = signing.iter().collect();
     let bundle = build(p, &signers, material, sequence)?;
-    let key_id = signers
-        .iter()
-        .map(|k| k.id())
-        .collect::<Vec<_>>()
-        .join("+");
+    let key_id = signers.iter().map(|k| k.id()).collect::<Vec<_>>().join("+");
     events(Event::Built {
         model_id: p.entry.model_id.to_string(),
         experiment: p.entry.experiment.to_string(),

@@ -17,8 +17,7 @@ use std::path::{Path, PathBuf};
 
 use gaitcast_bridge::keys::{LabKey, VerifyingKey};
 use gaitcast_bridge::trust::{
-    Announced, RoleKeys, RoleName, Root, SignedDoc, Timestamp, TrustMaterial, TrustedRoot,
-    sign_doc,
+    Announced, RoleKeys, RoleName, Root, SignedDoc, Timestamp, TrustMaterial, TrustedRoot, sign_doc,
 };
 use gaitcast_layout::{KeysLayout, RegistryLayout};
 
@@ -121,7 +120,11 @@ pub fn signers<'a>(
     dir: &Path,
 ) -> Result<Vec<&'a LabKey>> {
     let r = root.roles.get(role);
-    let found: Vec<&LabKey> = r.key_ids.iter().filter_map(|id| available.get(id)).collect();
+    let found: Vec<&LabKey> = r
+        .key_ids
+        .iter()
+        .filter_map(|id| available.get(id))
+        .collect();
     if found.len() < r.threshold as usize {
         return Err(LabError::Refused(format!(
             "the {role} role of root v{} needs {} of its keys {:?}; {} holds {}",

@@ -156,6 +156,17 @@ impl TlsLayout {
         &self.root
     }
 
+    /// The certificate revocation list the CA signed (PEM): every TLS session of the lab, and
+    /// of a suit given this folder, refuses the certificates it names.
+    pub fn crl(&self) -> PathBuf {
+        self.root.join("crl.pem")
+    }
+
+    /// The serial numbers (hex, one a line) the CA revoked: what `crl.pem` is made from.
+    pub fn revoked(&self) -> PathBuf {
+        self.root.join("revoked.txt")
+    }
+
     /// The CA's certificate.
     pub fn ca_cert(&self) -> PathBuf {
         self.root.join("ca.crt")

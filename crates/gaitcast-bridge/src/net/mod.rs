@@ -152,12 +152,22 @@ impl NetConfig {
         self.check_with(security)?;
         let mut config = zenoh::Config::default();
         let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+        let (listen, connect) = match &security.tls {
+            Some(identity) => {
+                let suffix = tls_endpoint_config(identity)?;
+                let with = |v: &[String]| -> Vec<String> {
+                    v.iter().map(|e| with_tls_config(e, &suffix)).collect()
+                };
+                (with(&self.listen), with(&self.connect))
+            }
+            None => (self.listen.clone(), self.connect.clone()),
+        };
         let settings = [
             ("mode", "\"peer\"".to_string()),
             ("scouting/multicast/enabled", "false".to_string()),
             ("scouting/gossip/enabled", "false".to_string()),
-            ("listen/endpoints", json(&self.listen)),
-            ("connect/endpoints", json(&self.connect)),
+            ("listen/endpoints", json(&listen)),
+            ("connect/endpoints", json(&connect)),
             // Wait at most half a second for the peers at open, then keep retrying in the
             // background rather than failing: a suit may start before the lab, and the other
             // way round. (With 0, zenoh tries once and never again.)
@@ -237,5 +247,37 @@ impl NetConfig {
                 "open a session (listen {:?}, connect {:?})",
                 self.listen, self.connect
             )))
+    }
+}
+
+/// The endpoint configuration every `tls/` endpoint gets (options of the patched zenoh TLS
+/// link, `patches/README.md`): trust only the lab's CA (`root_ca_only`), and check the other
+/// side's certificate against the CA's revocation list at every handshake (`crl_file`, when
+/// the CA's folder holds one).
+pub fn tls_endpoint_config(identity: &gaitcast_bundle::TlsIdentity) -> Result<String> {
+    let mut config = "root_ca_only=true".to_string();
+    if let Some(crl) = identity.crl() {
+        let path = std::fs::canonicalize(&crl).unwrap_or(crl);
+        let text = path.display().to_string();
+        if text.contains([';', '#', '=', '?']) {
+            return Err(BridgeError::Config(format!(
+                "{text}: a revocation list's path may not hold ';', '#', '=' or '?' (zenoh's \
+                 endpoint syntax)"
+            )));
+        }
+        config.push_str(";crl_file=");
+        config.push_str(&text);
+    }
+    Ok(config)
+}
+
+/// `endpoint` with `config` added to its zenoh configuration (after `#`), for `tls/` endpoints.
+fn with_tls_config(endpoint: &str, config: &str) -> String {
+    if !endpoint.starts_with("tls/") {
+        return endpoint.to_string();
+    }
+    match endpoint.contains('#') {
+        true => format!("{endpoint};{config}"),
+        false => format!("{endpoint}#{config}"),
     }
 }

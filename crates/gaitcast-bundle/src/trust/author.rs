@@ -42,7 +42,6 @@ impl Root {
                 timestamp: empty(),
             },
             suits: BTreeMap::new(),
-            revoked_certificates: Vec::new(),
         };
         for (name, keys) in [
             (RoleName::Root, root),
@@ -98,16 +97,6 @@ impl Root {
     /// Stops listing `device` (its withdrawal); whether it was listed.
     pub fn withdraw_suit(&mut self, device: &str) -> bool {
         self.suits.remove(device).is_some()
-    }
-
-    /// Adds a TLS certificate's serial (hex) to the withdrawn ones; whether it is new.
-    pub fn revoke_certificate(&mut self, serial: &str) -> bool {
-        let serial = serial.to_ascii_lowercase();
-        if self.revoked_certificates.contains(&serial) {
-            return false;
-        }
-        self.revoked_certificates.push(serial);
-        true
     }
 }
 

@@ -170,8 +170,6 @@ pub struct Root {
     /// The lab's suits: device name → the suit's own public key (hex), which signs its acks.
     /// A suit not listed is withdrawn: the lab counts none of its acks.
     pub suits: BTreeMap<String, String>,
-    /// Serial numbers (hex, lower case) of TLS certificates the lab has withdrawn.
-    pub revoked_certificates: Vec<String>,
 }
 
 impl Root {

@@ -7,8 +7,8 @@
 //! - a **root** ([`Root`], `gaitcast-root`): the public keys, three roles — `root` (signs
 //!   roots), `publish` (signs bundles), `timestamp` (signs freshness statements) — each a set
 //!   of key ids and a threshold k (k valid signatures of distinct keys of the role are
-//!   needed), the suits of the lab with their ack keys, the withdrawn TLS certificates, a
-//!   version and an expiry. The root keys are meant to stay offline.
+//!   needed), the suits of the lab with their ack keys, a version and an expiry (withdrawn TLS
+//!   certificates are the CA's own signed list, [`crate::crl`]). The root keys are meant to stay offline.
 //! - a **timestamp** ([`Timestamp`], `gaitcast-timestamp`): the lab's statement of the newest
 //!   bundle per device (its sequence and model), with a counter one higher at every renewal,
 //!   signed by the timestamp role. A suit that has not seen a valid one for longer than its

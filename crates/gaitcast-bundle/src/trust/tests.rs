@@ -41,7 +41,6 @@ fn root(
             .iter()
             .map(|d| (d.to_string(), hex::encode(key(200).public().as_bytes())))
             .collect(),
-        revoked_certificates: vec![],
     };
     for k in root_keys {
         let id = r.add_key(&k.public());

@@ -155,6 +155,20 @@ pub enum KeysCommand {
         #[command(flatten)]
         root: super::trust::RootKeysArgs,
     },
+    /// Withdraw a TLS certificate: the CA signs a new revocation list (<DIR>/crl.pem) naming
+    /// it, which every TLS session of the lab checks at each handshake (copy crl.pem beside
+    /// ca.crt on the suits too). Then issue the holder a new certificate.
+    RevokeCert {
+        /// The lab's certificate.
+        #[arg(long, conflicts_with = "suit")]
+        lab: bool,
+        /// A suit's certificate, for the suit named.
+        #[arg(long, value_name = "DEVICE")]
+        suit: Option<String>,
+        /// The TLS folder (with the CA).
+        #[arg(long, default_value = tls::DEFAULT_TLS_DIR)]
+        dir: PathBuf,
+    },
     /// The root of trust (after TUF): offline root keys with a threshold, the publish and
     /// timestamp roles, the suits of the lab (docs/trust.md).
     #[command(subcommand)]
@@ -393,6 +407,32 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             Ok(())
         }
         KeysCommand::Root(c) => super::trust::root(c),
+        KeysCommand::RevokeCert { lab, suit, dir } => {
+            let holder = match (suit, lab) {
+                (Some(device), _) => Holder::Suit(DeviceName::new(device.as_str())?),
+                (None, true) => Holder::Lab,
+                (None, false) => anyhow::bail!("whose certificate? give --lab or --suit <device>"),
+            };
+            let cert = TlsIdentity::of(dir, &holder).cert;
+            let r = gaitcast_bridge::crl::revoke(dir, &cert)?;
+            println!(
+                "certificate {} ({}, serial {}) {}; {} names {} certificate(s): sessions refuse \
+                 them from their next handshake (copy it beside ca.crt on every suit); issue a \
+                 new one after removing {}",
+                cert.display(),
+                r.common_name,
+                r.serial,
+                if r.already {
+                    "was revoked already"
+                } else {
+                    "revoked"
+                },
+                r.crl.display(),
+                r.count,
+                cert.display()
+            );
+            Ok(())
+        }
         KeysCommand::Rotate(a) => super::trust::rotate(a),
         KeysCommand::Revoke(a) => super::trust::revoke(a),
         KeysCommand::Unenroll(a) => super::trust::unenroll(a),

@@ -56,7 +56,7 @@ pub enum RootCommand {
         #[command(flatten)]
         root: RootKeysArgs,
     },
-    /// Show the current root: version, expiry, roles, suits, withdrawn certificates.
+    /// Show the current root: version, expiry, roles, suits.
     Show,
 }
 
@@ -150,21 +150,17 @@ pub fn root(c: &RootCommand) -> Result<()> {
         RootCommand::Show => {
             let t = trust::require(&registry)?;
             let r = t.root();
-            println!("root v{} (expires at Unix {})", r.version, r.expires_at_unix);
+            println!(
+                "root v{} (expires at Unix {})",
+                r.version, r.expires_at_unix
+            );
             for name in RoleName::ALL {
                 let role = r.roles.get(name);
-                println!(
-                    "  {name}: {} of {:?}",
-                    role.threshold, role.key_ids
-                );
+                println!("  {name}: {} of {:?}", role.threshold, role.key_ids);
             }
             println!(
                 "  suits: {}",
                 r.suits.keys().cloned().collect::<Vec<_>>().join(", ")
-            );
-            println!(
-                "  withdrawn certificates: {}",
-                r.revoked_certificates.join(", ")
             );
             Ok(())
         }
@@ -195,8 +191,7 @@ pub fn rotate(a: &RotateArgs) -> Result<()> {
 
 pub fn revoke(a: &RevokeArgs) -> Result<()> {
     let registry = super::registry::root()?;
-    let (trusted, what) =
-        trust::revoke(&registry, &a.root.dir(), &a.key_id, a.root.valid_for_s())?;
+    let (trusted, what) = trust::revoke(&registry, &a.root.dir(), &a.key_id, a.root.valid_for_s())?;
     said(&trusted, &what);
     Ok(())
 }
