@@ -1,6 +1,6 @@
 //! The operator's guide (docs/trust.md) as a user runs it: a root of trust with 2 of 3 root
 //! keys, a suit process enrolled with the root, publishing, rotating the publish key, revoking
-//! a root key, a timestamp, withdrawing the suit — whose ack the lab then counts not — each
+//! a root key, a timestamp, renewing the root, the suit's signed status, withdrawing the suit — whose ack the lab then counts not — each
 //! step through the `gaitcast` commands, over real zenoh sessions on loopback.
 
 mod common;
@@ -99,12 +99,32 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
     assert!(none.contains("no role of root v3 names key"), "{none}");
     let stamp = ok(&["keys", "timestamp"], d);
     assert!(stamp.contains("under root v3"), "{stamp}");
+    let renewed = ok(&["keys", "root", "renew"], d);
+    assert!(renewed.contains("root v4: renewed"), "{renewed}");
+    // The suit's signed status, as the lab shows it: the root it took with the last bundle
+    // (v2) and that it is fresh.
+    // (The suit reconnects to each new lab session and its queryable reaches it a moment
+    // later: a few tries.)
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let live = loop {
+        let out = ok(
+            &["suits", "--live", "--listen", &endpoint, "--timeout", "3"],
+            d,
+        );
+        if out.contains("suit-r [") || std::time::Instant::now() > deadline {
+            break out;
+        }
+    };
+    assert!(
+        live.contains("[authenticated]") && live.contains("root v2") && live.contains("fresh"),
+        "{live}"
+    );
 
-    // Withdrawing the suit: root v4. The lab refuses to publish to it; forced, the suit
+    // Withdrawing the suit: root v5. The lab refuses to publish to it; forced, the suit
     // refuses the root that no longer lists it, and its (validly signed) ack is not counted.
     let out = ok(&["keys", "unenroll", "--suit", device], d);
     assert!(
-        out.contains("root v4") && out.contains("withdrawn"),
+        out.contains("root v5") && out.contains("withdrawn"),
         "{out}"
     );
     let refused = publish(false);

@@ -215,6 +215,14 @@ fn signing_keys(p: &Publication<'_>, trust: Option<&LabTrust>) -> Result<Vec<Lab
         })?;
         return Ok(vec![key]);
     };
+    let root = trust.root();
+    if root.expires_at_unix <= bundle::unix_now() {
+        return Err(LabError::Refused(format!(
+            "root v{} expired at {} (Unix seconds): renew it with `gaitcast keys root renew` \
+             (the root keys sign a new version)",
+            root.version, root.expires_at_unix
+        )));
+    }
     let dir = p.keys.role_keys(RoleName::Publish.name());
     let available = crate::trust::role_keys(&dir)?;
     let found = crate::trust::signers(trust.root(), RoleName::Publish, &available, &dir)?;

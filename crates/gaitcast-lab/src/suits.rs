@@ -82,8 +82,12 @@ pub fn enrolled_key_of(root: &Path, device: &str) -> Option<VerifyingKey> {
     enrolled_key(root, &device).ok().flatten()
 }
 
-/// The suits with an enrolled key (`registry/suits/<device>/suit.pub`), by name.
+/// The suits with an enrolled key (`registry/suits/<device>/suit.pub`), by name; in root mode
+/// the suits the root lists.
 pub fn enrolled_suits(root: &Path) -> Vec<String> {
+    if let Ok(Some(trust)) = crate::trust::load(root) {
+        return trust.root().suits.keys().cloned().collect();
+    }
     let layout = RegistryLayout::new(root);
     let mut out: Vec<String> = suit_folders(&layout)
         .into_iter()

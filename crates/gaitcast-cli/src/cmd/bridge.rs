@@ -615,9 +615,22 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
                 Ok(()) => "authenticated".to_string(),
                 Err(why) => format!("NOT AUTHENTICATED ({why})"),
             };
+            let root = match s.root_version {
+                Some(v) => format!(
+                    "; root v{v}, announced sequence {}, {}",
+                    s.announced_sequence
+                        .map_or_else(|| "none".to_string(), |a| a.to_string()),
+                    if s.stale {
+                        "STALE (no timestamp statement within its window)"
+                    } else {
+                        "fresh"
+                    }
+                ),
+                None => String::new(),
+            };
             println!(
                 "  {} [{trust}]: model {} since {} — {} samples, {} accepted, {} rejected ({} \
-                 oversized), {} dropped unanswered; highest sequence {}",
+                 oversized), {} dropped unanswered; highest sequence {}{root}",
                 s.device,
                 s.model_id.as_deref().unwrap_or("none"),
                 s.since.as_deref().unwrap_or("-"),

@@ -58,6 +58,12 @@ pub enum RootCommand {
     },
     /// Show the current root: version, expiry, roles, suits.
     Show,
+    /// Sign the same root again as the next version, valid for --root-valid-days from now
+    /// (the lab signs nothing with an expired root).
+    Renew {
+        #[command(flatten)]
+        root: RootKeysArgs,
+    },
 }
 
 #[derive(Args)]
@@ -145,6 +151,14 @@ pub fn root(c: &RootCommand) -> Result<()> {
                 "start each suit with --root {} (its first root, trusted as installed)",
                 made.root.display()
             );
+            Ok(())
+        }
+        RootCommand::Renew { root } => {
+            let (trusted, what) =
+                trust::update_root(&registry, &root.dir(), root.valid_for_s(), |r| {
+                    Ok(format!("renewed until Unix {}", r.expires_at_unix))
+                })?;
+            said(&trusted, &what);
             Ok(())
         }
         RootCommand::Show => {
