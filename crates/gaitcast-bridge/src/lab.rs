@@ -26,6 +26,9 @@ use gaitcast_bundle::TrustMaterial;
 /// serve without verifying it again).
 pub const REPUT_EVERY: Duration = Duration::from_millis(500);
 
+/// How long a status query waits after the first peer appears, for its declarations.
+const PEER_SETTLE: Duration = Duration::from_millis(300);
+
 /// What became of a publication.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PublishOutcome {
@@ -357,8 +360,22 @@ impl Lab {
             .collect())
     }
 
-    /// Asks every suit's status key with a fresh random nonce (`?nonce=<32 hex digits>`).
+    /// Asks every suit's status key with a fresh random nonce (`?nonce=<32 hex digits>`). A
+    /// session that listens for suits that connect to it waits first (up to half the timeout)
+    /// for a peer, and a moment more for its declarations: a query reaches only the queryables
+    /// known when it leaves.
     fn query_status(&self, timeout: Duration) -> Result<(String, Vec<SuitStatus>)> {
+        let started = Instant::now();
+        let has_peer = || self.session.info().peers_zid().wait().next().is_some();
+        if !has_peer() {
+            while !has_peer() && started.elapsed() < timeout / 2 {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            std::thread::sleep(PEER_SETTLE.min(timeout.saturating_sub(started.elapsed())));
+        }
+        let timeout = timeout
+            .saturating_sub(started.elapsed())
+            .max(Duration::from_millis(100));
         let nonce = fresh_nonce();
         let selector = format!("{ALL_STATUS}?nonce={nonce}");
         let replies = self
