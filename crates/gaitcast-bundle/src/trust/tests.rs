@@ -86,7 +86,8 @@ fn a_first_root_needs_a_threshold_of_its_own_distinct_root_keys() {
 fn a_root_is_well_formed_or_named_malformed() {
     let a = key(1);
     let good = root(1, &[&a], 1, &key(10), &key(11), &[]);
-    let cases: Vec<(Box<dyn Fn(&mut Root)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut Root)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (Box::new(|r| r.roles.root.threshold = 0), "threshold 0"),
         (Box::new(|r| r.roles.publish.threshold = 2), "threshold 2"),
         (
