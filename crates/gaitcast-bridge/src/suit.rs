@@ -143,26 +143,29 @@ pub fn parse_window(text: &str) -> Result<Option<Duration>> {
     if text == "none" {
         return Ok(None);
     }
-    let bad = || {
+    let seconds = unit_seconds(text).filter(|&s| s > 0).ok_or_else(|| {
         BridgeError::Usage(format!(
-            "--freshness-window {text:?}: use none or a whole number with s, m, h or d (e.g. 24h)"
+            "--freshness-window {text:?}: use none or a whole number with s, m, h or d \
+                 (e.g. 24h)"
         ))
-    };
+    })?;
+    Ok(Some(Duration::from_secs(seconds)))
+}
+
+/// A whole number with `s`, `m`, `h` or `d` (`90s`, `30m`, `12h`, `7d`) in seconds; `None`
+/// for anything else or an overflow. The one reading of such a span (`--valid-for`,
+/// `--freshness-window`).
+pub fn unit_seconds(text: &str) -> Option<u64> {
+    let text = text.trim();
     let (number, unit) = text.split_at(text.len().saturating_sub(1));
     let scale = match unit {
         "s" => 1,
         "m" => 60,
         "h" => 3600,
         "d" => 86_400,
-        _ => return Err(bad()),
+        _ => return None,
     };
-    let seconds = number
-        .parse::<u64>()
-        .ok()
-        .and_then(|n| n.checked_mul(scale))
-        .filter(|&s| s > 0)
-        .ok_or_else(bad)?;
-    Ok(Some(Duration::from_secs(seconds)))
+    number.parse::<u64>().ok()?.checked_mul(scale)
 }
 
 /// The pipeline settings in `path` (YAML with `phase:` and `reference:`), checked; the

@@ -161,14 +161,42 @@ fn models() -> Models {
     }
 }
 
-#[test]
-fn revoked_keys_bad_roots_and_a_fast_forward_are_refused_and_the_model_keeps_serving() {
+/// What every test starts from: the keys, four models, a lab listening, root v1 signed by 2 of
+/// 3 root keys.
+struct Scene {
+    k: Keys,
+    m: Models,
+    port: u16,
+    lab: Lab,
+    v1: Root,
+    v1_doc: SignedDoc,
+}
+
+fn scene() -> Scene {
     let k = keys();
-    let m = models();
     let port = common::free_port();
-    let lab = lab(port);
     let v1 = first_root(&k);
     let v1_doc = sign_doc(&v1, &[&k.root[0], &k.root[1]]);
+    Scene {
+        m: models(),
+        lab: lab(port),
+        port,
+        v1,
+        v1_doc,
+        k,
+    }
+}
+
+#[test]
+fn revoked_keys_bad_roots_and_a_fast_forward_are_refused_and_the_model_keeps_serving() {
+    let Scene {
+        k,
+        m,
+        port,
+        lab,
+        v1,
+        v1_doc,
+    } = scene();
     let node = suit(port, &m.state, &v1_doc, None);
     assert_eq!(node.status().root_version, Some(1));
 
@@ -258,12 +286,14 @@ fn revoked_keys_bad_roots_and_a_fast_forward_are_refused_and_the_model_keeps_ser
 
 #[test]
 fn a_withheld_update_makes_the_suit_stale_and_the_held_bundle_is_superseded() {
-    let k = keys();
-    let m = models();
-    let port = common::free_port();
-    let lab = lab(port);
-    let v1 = first_root(&k);
-    let v1_doc = sign_doc(&v1, &[&k.root[0], &k.root[1]]);
+    let Scene {
+        k,
+        m,
+        port,
+        lab,
+        v1_doc,
+        ..
+    } = scene();
     let window = Duration::from_secs(3);
     let node = suit(port, &m.state, &v1_doc, Some(window));
     let with = |counter, sequence| TrustMaterial {
@@ -317,12 +347,14 @@ fn a_withheld_update_makes_the_suit_stale_and_the_held_bundle_is_superseded() {
 
 #[test]
 fn a_withdrawn_suit_refuses_the_root_and_the_lab_counts_none_of_its_acks() {
-    let k = keys();
-    let m = models();
-    let port = common::free_port();
-    let lab = lab(port);
-    let v1 = first_root(&k);
-    let v1_doc = sign_doc(&v1, &[&k.root[0], &k.root[1]]);
+    let Scene {
+        k,
+        m,
+        port,
+        lab,
+        v1,
+        v1_doc,
+    } = scene();
     let node = suit(port, &m.state, &v1_doc, None);
     let one = bundle(
         &m.dirs[0],

@@ -98,6 +98,26 @@ pub struct Ack {
 }
 
 impl Ack {
+    /// An answer to bytes whose manifest was not read (a payload over the limit, a trust
+    /// message): refused until the caller says otherwise, unsigned, at the time now.
+    pub fn unread(device: &str, sha256: String, serving: Option<String>) -> Self {
+        Self {
+            device: device.to_string(),
+            bundle_sha256: sha256,
+            model_id: None,
+            accepted: false,
+            code: String::new(),
+            reason: String::new(),
+            serving,
+            at: gaitcast_layout::now_rfc3339(),
+            sequence: None,
+            key_id: None,
+            signature: None,
+            root_version: None,
+            stale: false,
+        }
+    }
+
     /// What the signature covers: device, bundle sha256, sequence, `accepted`, `code`,
     /// `root_version` and `stale`.
     pub fn claim(&self) -> AckClaim<'_> {

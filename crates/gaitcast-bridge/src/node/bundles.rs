@@ -127,21 +127,8 @@ pub(super) fn subscribe_trust(
 /// or the refusal's code. A replayed timestamp is refused (`stale-statement`) here, unlike one
 /// inside a bundle served again.
 fn handle_trust(bytes: &[u8], layout: &SuitLayout, shared: &Shared, device: &str) -> Ack {
-    let mut ack = Ack {
-        device: device.to_string(),
-        bundle_sha256: bundle::sha256_hex(bytes),
-        model_id: None,
-        accepted: false,
-        code: String::new(),
-        reason: String::new(),
-        serving: shared.current().map(|c| c.manifest.model_id.clone()),
-        at: gaitcast_layout::now_rfc3339(),
-        sequence: None,
-        key_id: None,
-        signature: None,
-        root_version: None,
-        stale: false,
-    };
+    let serving = shared.current().map(|c| c.manifest.model_id.clone());
+    let mut ack = Ack::unread(device, bundle::sha256_hex(bytes), serving);
     if !shared.trust.in_root_mode() {
         ack.code = "no-root".into();
         ack.reason = "this suit trusts keys, not a root: it takes no trust messages".into();
@@ -327,20 +314,11 @@ fn oversized_ack(
         size,
         limit: policy.max_bytes,
     };
+    let serving = shared.current().map(|c| c.manifest.model_id.clone());
     Ack {
-        device: device.to_string(),
-        bundle_sha256: sha256,
-        model_id: None,
-        accepted: false,
         code: rejection.code().into(),
         reason: rejection.to_string(),
-        serving: shared.current().map(|c| c.manifest.model_id.clone()),
-        at: gaitcast_layout::now_rfc3339(),
-        sequence: None,
-        key_id: None,
-        signature: None,
-        root_version: None,
-        stale: false,
+        ..Ack::unread(device, sha256, serving)
     }
 }
 

@@ -271,23 +271,8 @@ fn seconds(text: &str) -> std::result::Result<f64, String> {
 /// A validity such as `90s`, `30m`, `12h` or `7d`, in seconds: above 0, at most 365 days.
 fn validity(text: &str) -> std::result::Result<u64, String> {
     let text = text.trim();
-    let (number, unit) = text.split_at(text.len().saturating_sub(1));
-    let scale = match unit {
-        "s" => 1,
-        "m" => 60,
-        "h" => 3600,
-        "d" => 86_400,
-        _ => {
-            return Err(format!(
-                "`{text}`: expected a number with s, m, h or d, e.g. 7d"
-            ));
-        }
-    };
-    let seconds = number
-        .parse::<u64>()
-        .ok()
-        .and_then(|n| n.checked_mul(scale))
-        .ok_or_else(|| format!("`{text}`: expected a whole number before the unit"))?;
+    let seconds = gaitcast_bridge::suit::unit_seconds(text)
+        .ok_or_else(|| format!("`{text}`: expected a whole number with s, m, h or d, e.g. 7d"))?;
     if seconds == 0 || seconds > 365 * 86_400 {
         return Err(format!("`{text}`: a validity is above 0 and at most 365d"));
     }
