@@ -120,6 +120,25 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
         "{live}"
     );
 
+    // A lab process that keeps its suits fresh: a statement every 2 s, each answered.
+    let served = ok(
+        &[
+            "bridge",
+            "serve",
+            "--listen",
+            &endpoint,
+            "--renew-every",
+            "2s",
+            "--for",
+            "7",
+        ],
+        d,
+    );
+    assert!(
+        served.contains("suit-r: accepted — trust-accepted"),
+        "{served}"
+    );
+
     // Withdrawing the suit: root v5. The lab refuses to publish to it; forced, the suit
     // refuses the root that no longer lists it, and its (validly signed) ack is not counted.
     let out = ok(&["keys", "unenroll", "--suit", device], d);

@@ -387,6 +387,52 @@ pub fn issue_timestamp(
     Ok(doc)
 }
 
+/// One suit's answer to a renewed statement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Renewed {
+    pub device: String,
+    /// `accepted`, `rejected`, `unverified-ack` or `timeout`.
+    pub outcome: String,
+    /// The suit's code and reason, or why its answer does not count.
+    pub said: String,
+}
+
+/// Issues the next timestamp statement and pushes it, with the root chain, to every suit the
+/// root lists over `lab`, waiting up to `timeout` for each answer (signed by the suit's listed
+/// key to count). The statement's counter and each suit's answer.
+pub fn renew(
+    registry: &Path,
+    keys: &KeysLayout,
+    lab: &gaitcast_bridge::Lab,
+    timeout: std::time::Duration,
+) -> Result<(u64, Vec<Renewed>)> {
+    let doc = issue_timestamp(registry, keys, None)?;
+    let counter = serde_json::from_str::<Timestamp>(&doc.signed)
+        .map(|t| t.counter)
+        .unwrap_or_default();
+    let trust = require(registry)?;
+    let material = material(&trust, Some(doc));
+    let mut answers = Vec::new();
+    for device in trust.root().suits.keys() {
+        let keys = gaitcast_bridge::SuitKeys::new(device)?;
+        let outcome = lab.push_trust(&keys, &material, trust.suit_key(device).as_ref(), timeout)?;
+        let said = match &outcome {
+            gaitcast_bridge::PublishOutcome::Unverified { why, .. } => {
+                format!("not counted: {why}")
+            }
+            other => other.ack().map_or("no answer".to_string(), |a| {
+                format!("{}: {}", a.code, a.reason)
+            }),
+        };
+        answers.push(Renewed {
+            device: device.clone(),
+            outcome: outcome.name().to_string(),
+            said,
+        });
+    }
+    Ok((counter, answers))
+}
+
 /// What a suit needs to check a bundle or stay fresh: the whole chain and `timestamp`.
 pub fn material(trust: &LabTrust, timestamp: Option<SignedDoc>) -> TrustMaterial {
     TrustMaterial {

@@ -268,6 +268,15 @@ fn seconds(text: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// A span such as `30s`, `1h` or `1d`, in seconds, above 0.
+fn span(text: &str) -> std::result::Result<u64, String> {
+    gaitcast_bridge::suit::unit_seconds(text)
+        .filter(|&s| s > 0)
+        .ok_or_else(|| {
+            format!("`{text}`: expected a whole number above 0 with s, m, h or d, e.g. 1h")
+        })
+}
+
 /// A validity such as `90s`, `30m`, `12h` or `7d`, in seconds: above 0, at most 365 days.
 fn validity(text: &str) -> std::result::Result<u64, String> {
     let text = text.trim();
@@ -306,6 +315,10 @@ pub enum BridgeCommand {
     Serve {
         #[arg(long = "for")]
         for_s: Option<f64>,
+        /// With a root of trust: issue a timestamp statement this often (e.g. 1h, 30s) and push
+        /// it with the root chain to every suit the root lists, so that none goes stale.
+        #[arg(long, value_name = "SPAN", value_parser = span)]
+        renew_every: Option<u64>,
         #[command(flatten)]
         net: NetArgs,
     },
@@ -634,7 +647,11 @@ pub fn suits(a: &SuitsArgs) -> Result<()> {
 
 pub fn bridge(c: &BridgeCommand) -> Result<()> {
     match c {
-        BridgeCommand::Serve { for_s, net } => {
+        BridgeCommand::Serve {
+            for_s,
+            renew_every,
+            net,
+        } => {
             let current = gaitcast_lab::suits::current_bundles(&super::registry::root()?);
             let config = net.lab();
             let lab = open_lab(
@@ -648,13 +665,29 @@ pub fn bridge(c: &BridgeCommand) -> Result<()> {
                 current.keys().cloned().collect::<Vec<_>>().join(", "),
                 config.listen
             );
-            match for_s {
-                Some(s) => std::thread::sleep(Duration::from_secs_f64(*s)),
-                None => loop {
-                    std::thread::park();
-                },
+            let root = super::registry::root()?;
+            let end = for_s.map(|s| std::time::Instant::now() + Duration::from_secs_f64(s));
+            let renew = renew_every.map(Duration::from_secs);
+            if renew.is_some() {
+                gaitcast_lab::trust::require(&root)?;
             }
-            Ok(())
+            loop {
+                let left = end.map(|e| e.saturating_duration_since(std::time::Instant::now()));
+                if left == Some(Duration::ZERO) {
+                    return Ok(());
+                }
+                match renew {
+                    Some(every) => {
+                        let answer_within = every.min(Duration::from_secs(5));
+                        super::trust::renew_and_say(&root, &lab, answer_within)?;
+                        std::thread::sleep(left.map_or(every, |l| l.min(every)));
+                    }
+                    None => match left {
+                        Some(l) => std::thread::sleep(l),
+                        None => std::thread::park(),
+                    },
+                }
+            }
         }
     }
 }

@@ -8,7 +8,6 @@ use std::time::Duration;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use gaitcast_bridge::trust::{RoleName, TrustedRoot};
-use gaitcast_bridge::{PublishOutcome, SuitKeys};
 use gaitcast_lab::trust;
 use gaitcast_layout::KeysLayout;
 use gaitcast_registry::DeviceName;
@@ -256,40 +255,41 @@ pub fn enroll_in_root(
 
 pub fn timestamp(a: &TimestampArgs) -> Result<()> {
     let registry = super::registry::root()?;
-    let doc = trust::issue_timestamp(&registry, &KeysLayout::relative(), None)?;
-    let t = trust::require(&registry)?;
-    let statement: gaitcast_bridge::trust::Timestamp = serde_json::from_str(&doc.signed)?;
-    println!(
-        "timestamp {} under root v{}: {} suit(s) announced",
-        statement.counter,
-        t.current.version(),
-        statement.devices.len()
-    );
     if !a.push {
+        let doc = trust::issue_timestamp(&registry, &KeysLayout::relative(), None)?;
+        let t = trust::require(&registry)?;
+        let statement: gaitcast_bridge::trust::Timestamp = serde_json::from_str(&doc.signed)?;
+        println!(
+            "timestamp {} under root v{}: {} suit(s) announced",
+            statement.counter,
+            t.current.version(),
+            statement.devices.len()
+        );
         return Ok(());
     }
-    let suits: Vec<String> = t.root().suits.keys().cloned().collect();
-    let lab = gaitcast_bridge::Lab::open_with(&a.net.lab(), &a.net.lab_security(suits.clone())?)?;
+    let suits: Vec<String> = trust::require(&registry)?
+        .root()
+        .suits
+        .keys()
+        .cloned()
+        .collect();
+    let lab = gaitcast_bridge::Lab::open_with(&a.net.lab(), &a.net.lab_security(suits)?)?;
     for warning in lab.warnings() {
         eprintln!("{warning}");
     }
-    let material = trust::material(&t, Some(doc));
-    for device in suits {
-        let keys = SuitKeys::new(&device)?;
-        let outcome = lab.push_trust(
-            &keys,
-            &material,
-            t.suit_key(&device).as_ref(),
-            Duration::from_secs_f64(a.timeout),
-        )?;
-        let answer = match &outcome {
-            PublishOutcome::Timeout => "no answer".to_string(),
-            other => other
-                .ack()
-                .map(|ack| format!("{}: {}", ack.code, ack.reason))
-                .unwrap_or_default(),
-        };
-        println!("  {device}: {} — {answer}", outcome.name());
+    renew_and_say(&registry, &lab, Duration::from_secs_f64(a.timeout))
+}
+
+/// Renews the timestamp, pushes it to every listed suit over `lab` and prints each answer.
+pub fn renew_and_say(
+    registry: &std::path::Path,
+    lab: &gaitcast_bridge::Lab,
+    timeout: Duration,
+) -> Result<()> {
+    let (counter, answers) = trust::renew(registry, &KeysLayout::relative(), lab, timeout)?;
+    println!("timestamp {counter} pushed to {} suit(s)", answers.len());
+    for r in answers {
+        println!("  {}: {} — {}", r.device, r.outcome, r.said);
     }
     Ok(())
 }
