@@ -114,7 +114,10 @@
 //! no longer lists the suit), `stale-statement` (a timestamp counter not above the last
 //! accepted; a bundle served again carries an old one, which is ignored), and for trust
 //! messages `trust-accepted` and `no-root` (a suit without a root). A root that changes the
-//! publish role's keys resets the suit's sequence floor (recovery from a fast-forward). The exact bytes of the bundle the suit serves,
+//! publish role's keys resets the suit's sequence floor (recovery from a fast-forward). The
+//! header's trust material is not covered by the manifest's signatures (each root and
+//! timestamp is signed on its own): whoever alters it on the way can make the suit refuse that
+//! delivery, as dropping it would, but not make the suit trust anything. The exact bytes of the bundle the suit serves,
 //! received again, are answered `already-serving` (accepted, nothing changes) without being
 //! checked again; a newer bundle of the same model is recorded (its sequence) and answered
 //! `already-serving` too.
