@@ -102,6 +102,7 @@ fn build(model: &Path, sequence: u64, chain: Option<&Chain>) -> Bundle {
             let material = TrustMaterial {
                 roots: c.docs.clone(),
                 timestamp: Some(sign_doc(&t, &[&c.timestamp])),
+                crl: None,
             };
             bundle::build_signed(&source, &[&c.publish], Some(material)).expect("build")
         }

@@ -62,7 +62,10 @@
 //!              "root_version" (or null), "announced_sequence" (the newest sequence the last
 //!              valid timestamp statement announced for the suit, or null), "stale"}
 //! TrustMessage {"roots" (signed roots, oldest first; those above the suit's version are
-//!              applied in order), "timestamp" (a signed timestamp statement, or null)}
+//!              applied in order), "timestamp" (a signed timestamp statement, or null),
+//!              "crl" (optional: the lab CA's revocation list, PEM; a suit with TLS keeps it
+//!              when its CA signed it and it is newer than its own, and checks it at every
+//!              connection from then on)}
 //! StepMessage {"device", "model_id", "k" (sample index at T2), "leg" (left | right), "t1",
 //!              "t2", "t3", "class" (SA | LG | SD), "probs" [3], "gain"}
 //! ImuMessage  {"values": {"left_thigh_angle": deg, "right_thigh_angle": deg,

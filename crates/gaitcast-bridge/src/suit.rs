@@ -111,6 +111,7 @@ impl SuitOptions {
                 device: self.device.clone(),
             }),
             insecure_plain_tcp: self.insecure_plain_tcp,
+            crl: None,
         }
     }
 }

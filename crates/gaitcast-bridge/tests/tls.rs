@@ -273,6 +273,7 @@ fn clients_without_a_certificate_or_from_another_ca_get_nothing_in_and_nothing_o
             tls: Some(impostor_identity),
             access: None,
             insecure_plain_tcp: false,
+            crl: None,
         },
     )
     .expect("impostor session (it retries in the background)");
@@ -348,6 +349,7 @@ fn a_suit_certificate_cannot_speak_for_another_suit_and_only_the_lab_puts_models
             tls: Some(TlsIdentity::suit(&pki.real, &dev("suit-2"))),
             access: None,
             insecure_plain_tcp: false,
+            crl: None,
         },
     )
     .expect("suit-2's session");
@@ -425,6 +427,7 @@ fn a_suit_certificate_cannot_speak_for_another_suit_and_only_the_lab_puts_models
             tls: Some(TlsIdentity::suit(&pki.real, &dev("suit-2"))),
             access: None,
             insecure_plain_tcp: false,
+            crl: None,
         },
     )
     .expect("suit-2 at suit-1");
@@ -552,6 +555,111 @@ fn revoked_and_expired_certificates_are_refused_at_the_handshake_and_the_model_k
     // Nothing lost: the revoked suit still serves what it had.
     assert_eq!(two.serving().as_deref(), Some("model-a"));
     assert_eq!(one.serving().as_deref(), Some("model-b"));
+}
+
+#[test]
+fn a_suit_keeps_the_revocation_list_the_lab_sends_and_refuses_the_revoked_lab_certificate() {
+    use gaitcast_bridge::trust::{RoleKeys, Root, TrustMaterial, sign_doc};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let pki = pki(dir.path());
+    let (a, b) = bundles(dir.path());
+    // A root whose publish role is the tests' lab key, listing suit-1.
+    let root_key = LabKey::from_seed([61; 32]);
+    let role = |k: &LabKey| RoleKeys {
+        keys: vec![k.public()],
+        threshold: 1,
+    };
+    let mut root = Root::first_version(
+        &role(&root_key),
+        &role(&common::lab_key()),
+        &role(&LabKey::from_seed([62; 32])),
+        u64::MAX,
+    );
+    root.enroll_suit("suit-1", &common::suit_key().public());
+    let v1 = sign_doc(&root, &[&root_key]);
+    let state = dir.path().join("state");
+    let port = common::free_port();
+    let lab = Lab::open_with(&listen(port), &pki.lab(&["suit-1"])).expect("lab");
+    let suit = SuitNode::start(NodeConfig {
+        device: "suit-1".into(),
+        net: connect(port),
+        security: pki.suit("suit-1"),
+        policy: common::policy(&LabKey::from_seed([63; 32])),
+        state_dir: state.clone(),
+        pipeline: Default::default(),
+        identity: Some(common::suit_key()),
+        root: Some(v1.clone()),
+        freshness_window: None,
+    })
+    .expect("suit node");
+    let keys = SuitKeys::new("suit-1").expect("keys");
+    let enrolled = Some(common::suit_key().public());
+    let outcome = lab
+        .publish(&keys, &a, enrolled.as_ref(), ACK_TIMEOUT)
+        .expect("publish a");
+    assert_eq!(outcome.name(), "accepted", "{outcome:?}");
+
+    // The lab's certificate is stolen: kept aside by the thief, revoked by the CA, and the new
+    // list reaches the suit in a trust message.
+    let lab_identity = TlsIdentity::lab(&pki.real);
+    let stolen = dir.path().join("stolen");
+    std::fs::create_dir_all(&stolen).expect("dir");
+    for (from, to) in [
+        (&lab_identity.ca, "ca.crt"),
+        (&lab_identity.cert, "lab.crt"),
+        (&lab_identity.key, "lab.key"),
+    ] {
+        std::fs::copy(from, stolen.join(to)).expect("copy");
+    }
+    let revoked = gaitcast_bridge::crl::revoke(&pki.real, &lab_identity.cert).expect("revoke");
+    let pem = std::fs::read_to_string(&revoked.crl).expect("crl");
+    let material = TrustMaterial {
+        roots: vec![v1],
+        timestamp: None,
+        crl: Some(pem.clone()),
+    };
+    let outcome = lab
+        .push_trust(&keys, &material, enrolled.as_ref(), ACK_TIMEOUT)
+        .expect("push");
+    assert_eq!(outcome.name(), "accepted", "{outcome:?}");
+    let kept = std::fs::read_to_string(gaitcast_layout::SuitLayout::new(&state).crl())
+        .expect("the suit's list");
+    assert_eq!(kept, pem, "the suit keeps the CA's new list");
+    drop(lab);
+
+    // The thief listens with the revoked certificate: the suit's next connection checks its
+    // list and refuses it, and b never arrives.
+    let thief = Lab::open_with(
+        &listen(port),
+        &Security::tls(
+            TlsIdentity::lab(&stolen),
+            Access::Lab {
+                suits: vec!["suit-1".into()],
+            },
+        ),
+    )
+    .expect("thief");
+    let outcome = thief
+        .publish(&keys, &b, enrolled.as_ref(), ATTACK_WINDOW)
+        .expect("publish b");
+    assert_eq!(
+        outcome,
+        PublishOutcome::Timeout,
+        "the revoked lab certificate"
+    );
+    assert_eq!(suit.serving().as_deref(), Some("model-a"));
+    drop(thief);
+
+    // The lab with a new certificate: the suit connects and takes b.
+    std::fs::remove_file(&lab_identity.cert).expect("remove");
+    std::fs::remove_file(&lab_identity.key).expect("remove");
+    tls::issue(&pki.real, &Holder::Lab, &[], 2).expect("a new lab certificate");
+    let lab = Lab::open_with(&listen(port), &pki.lab(&["suit-1"])).expect("lab again");
+    let outcome = lab
+        .publish(&keys, &b, enrolled.as_ref(), ACK_TIMEOUT)
+        .expect("publish b");
+    assert_eq!(outcome.name(), "accepted", "{outcome:?}");
+    assert_eq!(suit.serving().as_deref(), Some("model-b"));
 }
 
 /// A device name the tests know is valid.

@@ -204,6 +204,7 @@ fn revoked_keys_bad_roots_and_a_fast_forward_are_refused_and_the_model_keeps_ser
     let material = |roots: Vec<SignedDoc>| TrustMaterial {
         roots,
         timestamp: None,
+        crl: None,
     };
     let one = bundle(
         &m.dirs[0],
@@ -299,6 +300,7 @@ fn a_withheld_update_makes_the_suit_stale_and_the_held_bundle_is_superseded() {
     let with = |counter, sequence| TrustMaterial {
         roots: vec![v1_doc.clone()],
         timestamp: Some(statement(&k, 1, counter, sequence)),
+        crl: None,
     };
     let one = bundle(&m.dirs[0], 1, &[&k.publish[0]], with(1, 1));
     let r = answer(&lab, &one);
@@ -363,6 +365,7 @@ fn a_withdrawn_suit_refuses_the_root_and_the_lab_counts_none_of_its_acks() {
         TrustMaterial {
             roots: vec![v1_doc.clone()],
             timestamp: None,
+            crl: None,
         },
     );
     assert_eq!(code(&answer(&lab, &one)), "accepted");
@@ -376,6 +379,7 @@ fn a_withdrawn_suit_refuses_the_root_and_the_lab_counts_none_of_its_acks() {
         TrustMaterial {
             roots: vec![v2_doc],
             timestamp: None,
+            crl: None,
         },
     );
     assert_eq!(code(&r), "root-omits-device", "{r:?}");

@@ -103,6 +103,40 @@ pub fn write_crl(dir: &Path, serials: &[String]) -> Result<PathBuf> {
     Ok(path)
 }
 
+/// A revocation list checked against a CA: the time it was made (Unix seconds; a later list
+/// replaces an earlier one) and how many certificates it names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CheckedCrl {
+    pub this_update_unix: i64,
+    pub count: usize,
+}
+
+/// Checks that `pem` is one X.509 revocation list signed by the CA whose certificate is at
+/// `ca` (what a suit does before it keeps a list it was sent).
+pub fn check_crl(pem: &[u8], ca: &Path) -> std::result::Result<CheckedCrl, String> {
+    use x509_parser::prelude::FromDer;
+    let ca_text = fs::read(ca).map_err(|e| format!("{}: {e}", ca.display()))?;
+    let (_, ca_pem) = x509_parser::pem::parse_x509_pem(&ca_text)
+        .map_err(|e| format!("{}: not a PEM certificate: {e}", ca.display()))?;
+    let ca_cert = ca_pem
+        .parse_x509()
+        .map_err(|e| format!("{}: not an X.509 certificate: {e}", ca.display()))?;
+    let (_, crl_pem) = x509_parser::pem::parse_x509_pem(pem)
+        .map_err(|e| format!("not a PEM revocation list: {e}"))?;
+    if crl_pem.label != "X509 CRL" {
+        return Err(format!("a PEM {:?}, not an X509 CRL", crl_pem.label));
+    }
+    let (_, crl) =
+        x509_parser::revocation_list::CertificateRevocationList::from_der(&crl_pem.contents)
+            .map_err(|e| format!("not an X.509 revocation list: {e}"))?;
+    crl.verify_signature(ca_cert.public_key())
+        .map_err(|e| format!("not signed by the CA {}: {e}", ca.display()))?;
+    Ok(CheckedCrl {
+        this_update_unix: crl.last_update().timestamp(),
+        count: crl.iter_revoked_certificates().count(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -145,5 +179,18 @@ mod tests {
             issuer,
             tls::read_certificate(&suit.ca).expect("ca").common_name
         );
+        // Checked against its CA: accepted with its count; against another CA: refused.
+        let checked = check_crl(&fs::read(&r.crl).expect("crl"), &suit.ca).expect("checks");
+        assert_eq!(checked.count, 2);
+        let other = dir.path().join("other");
+        tls::create_ca(&other, 30).expect("other ca");
+        let e = check_crl(
+            &fs::read(&r.crl).expect("crl"),
+            &TlsLayout::new(&other).ca_cert(),
+        )
+        .expect_err("another CA");
+        assert!(e.contains("not signed by the CA"), "{e}");
+        let e = check_crl(&fs::read(&suit.cert).expect("cert"), &suit.ca).expect_err("a cert");
+        assert!(e.contains("not an X509 CRL"), "{e}");
     }
 }

@@ -111,7 +111,7 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
                 model_id: p.entry.model_id.to_string(),
             };
             let stamp = crate::trust::issue_timestamp(p.root, p.keys, Some((p.device, announced)))?;
-            Some(crate::trust::material(t, Some(stamp)))
+            Some(crate::trust::material(t, Some(stamp), p.keys))
         }
         None => None,
     };

@@ -411,7 +411,7 @@ pub fn renew(
         .map(|t| t.counter)
         .unwrap_or_default();
     let trust = require(registry)?;
-    let material = material(&trust, Some(doc));
+    let material = material(&trust, Some(doc), keys);
     let mut answers = Vec::new();
     for device in trust.root().suits.keys() {
         let keys = gaitcast_bridge::SuitKeys::new(device)?;
@@ -433,10 +433,16 @@ pub fn renew(
     Ok((counter, answers))
 }
 
-/// What a suit needs to check a bundle or stay fresh: the whole chain and `timestamp`.
-pub fn material(trust: &LabTrust, timestamp: Option<SignedDoc>) -> TrustMaterial {
+/// What a suit needs to check a bundle or stay fresh: the whole chain, `timestamp`, and the
+/// CA's revocation list when `keys`' TLS folder holds one.
+pub fn material(
+    trust: &LabTrust,
+    timestamp: Option<SignedDoc>,
+    keys: &KeysLayout,
+) -> TrustMaterial {
     TrustMaterial {
         roots: trust.chain.clone(),
         timestamp,
+        crl: std::fs::read_to_string(keys.tls().crl()).ok(),
     }
 }

@@ -288,6 +288,8 @@ impl SuitLayout {
     pub const ROOT: &'static str = "root.json";
     /// The last accepted timestamp statement (root mode).
     pub const TIMESTAMP: &'static str = "timestamp.json";
+    /// The lab CA's revocation list the suit's TLS connections check (root mode with TLS).
+    pub const CRL: &'static str = "crl.pem";
     /// The folder of installed models.
     pub const MODELS_DIR: &'static str = "models";
     /// The staging folder.
@@ -328,6 +330,12 @@ impl SuitLayout {
     /// The last timestamp statement the suit accepted: its counter is the floor for the next.
     pub fn timestamp_doc(&self) -> PathBuf {
         self.root.join(Self::TIMESTAMP)
+    }
+
+    /// The revocation list the suit's TLS connections check, each at its handshake: the newest
+    /// one the lab's CA signed that reached the suit.
+    pub fn crl(&self) -> PathBuf {
+        self.root.join(Self::CRL)
     }
 
     /// The folder name (relative to the root) of the model whose bundle has this sha256.

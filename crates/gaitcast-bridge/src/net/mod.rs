@@ -154,7 +154,7 @@ impl NetConfig {
         let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
         let (listen, connect) = match &security.tls {
             Some(identity) => {
-                let suffix = tls_endpoint_config(identity)?;
+                let suffix = tls_endpoint_config(identity, security.crl.as_deref())?;
                 let with = |v: &[String]| -> Vec<String> {
                     v.iter().map(|e| with_tls_config(e, &suffix)).collect()
                 };
@@ -253,10 +253,16 @@ impl NetConfig {
 /// The endpoint configuration every `tls/` endpoint gets (options of the patched zenoh TLS
 /// link, `patches/README.md`): trust only the lab's CA (`root_ca_only`), and check the other
 /// side's certificate against the CA's revocation list at every handshake (`crl_file`, when
-/// the CA's folder holds one).
-pub fn tls_endpoint_config(identity: &gaitcast_bundle::TlsIdentity) -> Result<String> {
+/// the CA's folder holds one, or `crl` says which).
+pub fn tls_endpoint_config(
+    identity: &gaitcast_bundle::TlsIdentity,
+    crl: Option<&std::path::Path>,
+) -> Result<String> {
     let mut config = "root_ca_only=true".to_string();
-    if let Some(crl) = identity.crl() {
+    if let Some(crl) = crl
+        .map(std::path::Path::to_path_buf)
+        .or_else(|| identity.crl())
+    {
         let path = std::fs::canonicalize(&crl).unwrap_or(crl);
         let text = path.display().to_string();
         if text.contains([';', '#', '=', '?']) {

@@ -19,6 +19,9 @@ pub struct Security {
     /// Accept `tcp/` endpoints off loopback (`--insecure-plain-tcp`); warned about at every
     /// open ([`NetConfig::warnings`](super::NetConfig::warnings)).
     pub insecure_plain_tcp: bool,
+    /// The revocation list every handshake checks, instead of the CA's `crl.pem` beside its
+    /// certificate (a suit in root mode: the one in its state folder, which the lab renews).
+    pub crl: Option<std::path::PathBuf>,
 }
 
 impl Security {
@@ -28,6 +31,7 @@ impl Security {
             tls: Some(identity),
             access: Some(access),
             insecure_plain_tcp: false,
+            crl: None,
         }
     }
 }

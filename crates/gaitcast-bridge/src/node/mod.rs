@@ -190,6 +190,28 @@ struct SequenceFile {
     at: String,
 }
 
+/// The session's security: in root mode with TLS, every handshake checks the revocation list
+/// in the state folder (which the lab renews through the trust material), started from the
+/// CA's `crl.pem` beside its certificate, or from an empty list.
+fn crl_security(config: &NodeConfig, layout: &SuitLayout) -> Result<Security> {
+    let (Some(identity), Some(_)) = (&config.security.tls, &config.root) else {
+        return Ok(config.security.clone());
+    };
+    let path = layout.crl();
+    if !path.exists() {
+        let first = identity
+            .crl()
+            .and_then(|p| fs::read(p).ok())
+            .unwrap_or_default();
+        gaitcast_layout::fs::write_atomic(&path, &first)
+            .map_err(|e| BridgeError::Config(format!("{}: {e}", path.display())))?;
+    }
+    Ok(Security {
+        crl: Some(path),
+        ..config.security.clone()
+    })
+}
+
 /// A running suit node.
 pub struct SuitNode {
     keys: SuitKeys,
@@ -217,14 +239,17 @@ impl SuitNode {
         ))?;
         let layout = SuitLayout::new(&config.state_dir);
         let mut warnings = Vec::new();
+        let ca = config.security.tls.as_ref().map(|t| t.ca.clone());
         let trust = trust::Trust::start(
             config.root.as_ref(),
             config.freshness_window,
             &layout,
             keys.device(),
+            ca.as_deref(),
             &mut warnings,
         )
         .map_err(|e| BridgeError::Config(format!("the suit's root: {e}")))?;
+        let security = crl_security(&config, &layout)?;
         let shared = Arc::new(Shared {
             trust,
             ..Shared::default()
@@ -232,11 +257,10 @@ impl SuitNode {
         let policy = shared.trust.policy(&config.policy);
         restore::restore_state(&layout, &policy, keys.device(), &shared, &mut warnings);
         let max_bytes = config.policy.max_bytes;
-        let session = config.net.open_secure(
-            &config.security,
-            Some(max_bytes.saturating_add(FRAME_SLACK)),
-        )?;
-        warnings.extend(config.net.warnings(&config.security));
+        let session = config
+            .net
+            .open_secure(&security, Some(max_bytes.saturating_add(FRAME_SLACK)))?;
+        warnings.extend(config.net.warnings(&security));
 
         let (tx, rx) = mpsc::sync_channel::<Incoming>(QUEUE_BUNDLES);
         let worker = bundles::spawn_worker(rx, &session, &shared, &keys, &config, layout)?;

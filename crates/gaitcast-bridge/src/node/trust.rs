@@ -33,6 +33,10 @@ pub(super) struct TrustState {
     /// When the last valid timestamp arrived, or the node started (monotonic).
     pub fresh_since: Instant,
     pub window: Option<Duration>,
+    /// With TLS: the lab CA's certificate, which must have signed a revocation list the suit
+    /// keeps, and when the list it keeps was made.
+    pub ca: Option<std::path::PathBuf>,
+    pub crl_made: Option<i64>,
 }
 
 /// What applying trust material changed.
@@ -44,6 +48,8 @@ pub(super) struct Applied {
     pub timestamp: bool,
     /// The publish role's keys changed: the bundle sequence floor is forgotten.
     pub publish_rotated: bool,
+    /// A newer revocation list, signed by the CA, was kept.
+    pub crl: bool,
 }
 
 /// The node's trust: `None` without a root.
@@ -61,6 +67,7 @@ impl Trust {
         window: Option<Duration>,
         layout: &SuitLayout,
         device: &str,
+        ca: Option<&std::path::Path>,
         warnings: &mut Vec<String>,
     ) -> Result<Self, TrustRejection> {
         let Some(installed) = installed else {
@@ -90,7 +97,15 @@ impl Trust {
             announced: None,
             fresh_since: Instant::now(),
             window,
+            ca: ca.map(std::path::Path::to_path_buf),
+            crl_made: None,
         };
+        if let Some(ca) = ca {
+            state.crl_made = std::fs::read(layout.crl())
+                .ok()
+                .and_then(|pem| gaitcast_bundle::crl::check_crl(&pem, ca).ok())
+                .map(|c| c.this_update_unix);
+        }
         if let Some(doc) = std::fs::read(layout.timestamp_doc())
             .ok()
             .and_then(|b| SignedDoc::from_json(&b).ok())
@@ -179,6 +194,18 @@ impl Trust {
         }
         if let Some(e) = refused {
             return Err(e);
+        }
+        if let (Some(pem), Some(ca)) = (&material.crl, &state.ca)
+            && let Ok(checked) = gaitcast_bundle::crl::check_crl(pem.as_bytes(), ca)
+            && state
+                .crl_made
+                .is_none_or(|made| checked.this_update_unix > made)
+            && gaitcast_layout::fs::write_atomic(&layout.crl(), pem.as_bytes()).is_ok()
+        {
+            // A list the CA did not sign, or one not newer, is ignored: the trust material is
+            // outside the bundle's signatures.
+            state.crl_made = Some(checked.this_update_unix);
+            applied.crl = true;
         }
         if let Some(doc) = &material.timestamp {
             match state.root.check_timestamp(doc, state.last_counter) {

@@ -240,6 +240,10 @@ pub struct TrustMaterial {
     /// The newest timestamp statement.
     #[serde(default)]
     pub timestamp: Option<SignedDoc>,
+    /// The lab CA's revocation list (PEM), which a suit keeps when its CA signed it and it is
+    /// newer than the one it has: its TLS connections check it from the next one on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crl: Option<String>,
 }
 
 pub(crate) fn parse_public(hex_key: &str) -> Option<VerifyingKey> {

@@ -123,6 +123,7 @@ impl NetArgs {
             access: tls.as_ref().map(|_| Access::Lab { suits }),
             tls,
             insecure_plain_tcp: self.insecure_plain_tcp,
+            crl: None,
         })
     }
 }
@@ -156,8 +157,8 @@ pub enum KeysCommand {
         root: super::trust::RootKeysArgs,
     },
     /// Withdraw a TLS certificate: the CA signs a new revocation list (<DIR>/crl.pem) naming
-    /// it, which every TLS session of the lab checks at each handshake (copy crl.pem beside
-    /// ca.crt on the suits too). Then issue the holder a new certificate.
+    /// it, which every TLS session of the lab checks at each handshake and suits with a root
+    /// receive with the next bundle or timestamp push. Then issue the holder a new certificate.
     RevokeCert {
         /// The lab's certificate.
         #[arg(long, conflicts_with = "suit")]
@@ -415,8 +416,9 @@ pub fn keys(c: &KeysCommand) -> Result<()> {
             let r = gaitcast_bridge::crl::revoke(dir, &cert)?;
             println!(
                 "certificate {} ({}, serial {}) {}; {} names {} certificate(s): sessions refuse \
-                 them from their next handshake (copy it beside ca.crt on every suit); issue a \
-                 new one after removing {}",
+                 them from their next handshake (suits with a root get the list with the next \
+                 bundle or `keys timestamp --push`; copy it beside ca.crt on the others); issue \
+                 a new one after removing {}",
                 cert.display(),
                 r.common_name,
                 r.serial,
