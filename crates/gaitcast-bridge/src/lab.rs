@@ -219,13 +219,7 @@ impl Lab {
         suit_key: Option<&VerifyingKey>,
         timeout: Duration,
     ) -> Result<PublishOutcome> {
-        let Put {
-            key,
-            bytes,
-            sha256,
-            sequence,
-        } = put;
-        let (sha256, sequence) = (*sha256, *sequence);
+        let (key, sha256, sequence) = (&put.key, put.sha256, put.sequence);
         let mut unverified = None;
         let acks = self
             .session
@@ -244,7 +238,7 @@ impl Lab {
             }
             if now >= next_put {
                 self.session
-                    .put(key, bytes.to_vec())
+                    .put(key, put.bytes.to_vec())
                     .wait()
                     .map_err(BridgeError::zenoh(format!("put {key}")))?;
                 next_put = now + REPUT_EVERY;

@@ -101,7 +101,7 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
     let trust = crate::trust::load(p.root)?;
     let signing = signing_keys(p, trust.as_ref())?;
     p.net.zenoh_config_secure(p.security, None)?;
-    let suit_key = suit_key(p, events)?;
+    let suit_key = suit_key(p, trust.as_ref(), events)?;
     // A fresh number for every bundle built, published or not: numbers are never reused.
     let sequence = Registry::next_sequence(p.root, p.device)?;
     let material = match &trust {
@@ -110,8 +110,9 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
                 sequence,
                 model_id: p.entry.model_id.to_string(),
             };
-            let stamp = crate::trust::issue_timestamp(p.root, p.keys, Some((p.device, announced)))?;
-            Some(crate::trust::material(t, Some(stamp), p.keys))
+            let issued =
+                crate::trust::issue_timestamp(p.root, t, p.keys, Some((p.device, announced)))?;
+            Some(crate::trust::material(t, Some(issued.doc), p.keys))
         }
         None => None,
     };
@@ -164,12 +165,21 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
 
 /// The suit key enrolled for the device, or `None` when `allow_unenrolled` lets the
 /// publication go ahead without one; otherwise an error that says how to enroll.
-fn suit_key(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Option<VerifyingKey>> {
+fn suit_key(
+    p: &Publication<'_>,
+    trust: Option<&LabTrust>,
+    events: &mut dyn FnMut(Event),
+) -> Result<Option<VerifyingKey>> {
     let device = p.device;
-    if let Some(key) = enrolled_key(p.root, device)? {
+    // In root mode the root's list decides (as `enrolled_key` says), from the chain loaded once.
+    let enrolled = match trust {
+        Some(t) => t.suit_key(device),
+        None => enrolled_key(p.root, device)?,
+    };
+    if let Some(key) = enrolled {
         return Ok(Some(key));
     }
-    if let Some(trust) = crate::trust::load(p.root)? {
+    if let Some(trust) = trust {
         let v = trust.current.version();
         if p.allow_unenrolled {
             events(Event::Unenrolled {
@@ -179,7 +189,8 @@ fn suit_key(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Option
             return Ok(None);
         }
         return Err(LabError::Refused(format!(
-            "root v{v} does not list {device} (withdrawn, or never enrolled): its acks would not              count; enroll it with `gaitcast keys enroll --suit {device} <suit.pub>`"
+            "root v{v} does not list {device} (withdrawn, or never enrolled): its acks would not \
+             count; enroll it with `gaitcast keys enroll --suit {device} <suit.pub>`"
         )));
     }
     let path = RegistryLayout::new(p.root).suit_public_key(device);

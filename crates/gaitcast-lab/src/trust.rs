@@ -339,24 +339,25 @@ pub fn revoke(
     })
 }
 
-/// Issues the next timestamp statement: the last one's announcements with `announce` added,
-/// signed by the timestamp keys in `keys`, numbered one above the last under a lock; written
-/// to `registry/trust/timestamp.json` and returned.
+/// A timestamp statement the lab issued: signed, and as it reads.
+#[derive(Debug, Clone)]
+pub struct Issued {
+    pub doc: SignedDoc,
+    pub statement: Timestamp,
+}
+
+/// Issues the next timestamp statement under `trust` (the lab's chain, loaded by the caller):
+/// the last one's announcements with `announce` added, signed by the timestamp keys in `keys`,
+/// numbered one above the last under a lock; written to `registry/trust/timestamp.json` and
+/// returned.
 pub fn issue_timestamp(
     registry: &Path,
+    trust: &LabTrust,
     keys: &KeysLayout,
     announce: Option<(&str, Announced)>,
-) -> Result<SignedDoc> {
-    let trust = require(registry)?;
+) -> Result<Issued> {
     let layout = RegistryLayout::new(registry);
-    let lock_path = layout.trust_lock();
-    let lock = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&lock_path)
-        .map_err(io(&lock_path, "open the timestamp lock"))?;
-    lock.lock().map_err(io(&lock_path, "lock the timestamp"))?;
+    let lock = gaitcast_layout::fs::lock_exclusive(&layout.trust_lock())?;
     let last = std::fs::read(layout.trust_timestamp())
         .ok()
         .and_then(|b| SignedDoc::from_json(&b).ok())
@@ -384,7 +385,7 @@ pub fn issue_timestamp(
         .map_err(|e| LabError::Refused(format!("the timestamp would be refused: {e}")))?;
     gaitcast_layout::fs::write_atomic(&layout.trust_timestamp(), &doc.to_json())?;
     drop(lock);
-    Ok(doc)
+    Ok(Issued { doc, statement })
 }
 
 /// One suit's answer to a renewed statement.
@@ -406,12 +407,10 @@ pub fn renew(
     lab: &gaitcast_bridge::Lab,
     timeout: std::time::Duration,
 ) -> Result<(u64, Vec<Renewed>)> {
-    let doc = issue_timestamp(registry, keys, None)?;
-    let counter = serde_json::from_str::<Timestamp>(&doc.signed)
-        .map(|t| t.counter)
-        .unwrap_or_default();
     let trust = require(registry)?;
-    let material = material(&trust, Some(doc), keys);
+    let issued = issue_timestamp(registry, &trust, keys, None)?;
+    let counter = issued.statement.counter;
+    let material = material(&trust, Some(issued.doc), keys);
     let mut answers = Vec::new();
     for device in trust.root().suits.keys() {
         let keys = gaitcast_bridge::SuitKeys::new(device)?;

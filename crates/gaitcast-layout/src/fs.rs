@@ -169,6 +169,20 @@ fn drop_torn_tail(path: &Path) -> Result<()> {
     file.sync_all().map_err(err(path, "fsync"))
 }
 
+/// Opens (creating) the lock file `path` and takes its exclusive lock, waiting for any other
+/// holder, in this process or another; the lock is released when the returned file drops. How
+/// the registry's per-suit sequence and the lab's timestamp counter are numbered one at a time.
+pub fn lock_exclusive(path: &Path) -> Result<std::fs::File> {
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(path)
+        .map_err(err(path, "open the lock"))?;
+    lock.lock().map_err(err(path, "lock"))?;
+    Ok(lock)
+}
+
 /// Creates `dir` and its missing parents.
 pub fn create_dir_all(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(err(dir, "create folder"))

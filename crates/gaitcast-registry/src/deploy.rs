@@ -329,15 +329,7 @@ impl Registry {
         let io = |path: std::path::PathBuf, what: &'static str| {
             move |source: std::io::Error| RegistryError::Io { path, what, source }
         };
-        let lock_path = layout.suit_sequence_lock(suit.as_ref());
-        let lock = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(io(lock_path.clone(), "open the sequence lock"))?;
-        lock.lock()
-            .map_err(io(lock_path.clone(), "lock the sequence"))?;
+        let lock = gaitcast_layout::fs::lock_exclusive(&layout.suit_sequence_lock(suit.as_ref()))?;
         let path = layout.suit_sequence(suit.as_ref());
         let last = match std::fs::read_to_string(&path) {
             Ok(text) => text.trim().parse::<u64>().map_err(|e| RegistryError::Io {

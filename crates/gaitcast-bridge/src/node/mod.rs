@@ -239,6 +239,8 @@ impl SuitNode {
         ))?;
         let layout = SuitLayout::new(&config.state_dir);
         let mut warnings = Vec::new();
+        // The revocation list's file first: the trust state reads when the list it holds was made.
+        let security = crl_security(&config, &layout)?;
         let ca = config.security.tls.as_ref().map(|t| t.ca.clone());
         let trust = trust::Trust::start(
             config.root.as_ref(),
@@ -249,7 +251,6 @@ impl SuitNode {
             &mut warnings,
         )
         .map_err(|e| BridgeError::Config(format!("the suit's root: {e}")))?;
-        let security = crl_security(&config, &layout)?;
         let shared = Arc::new(Shared {
             trust,
             ..Shared::default()

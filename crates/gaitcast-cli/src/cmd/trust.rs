@@ -256,14 +256,13 @@ pub fn enroll_in_root(
 pub fn timestamp(a: &TimestampArgs) -> Result<()> {
     let registry = super::registry::root()?;
     if !a.push {
-        let doc = trust::issue_timestamp(&registry, &KeysLayout::relative(), None)?;
         let t = trust::require(&registry)?;
-        let statement: gaitcast_bridge::trust::Timestamp = serde_json::from_str(&doc.signed)?;
+        let issued = trust::issue_timestamp(&registry, &t, &KeysLayout::relative(), None)?;
         println!(
             "timestamp {} under root v{}: {} suit(s) announced",
-            statement.counter,
-            t.current.version(),
-            statement.devices.len()
+            issued.statement.counter,
+            issued.statement.root_version,
+            issued.statement.devices.len()
         );
         return Ok(());
     }
