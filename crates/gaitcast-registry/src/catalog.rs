@@ -131,6 +131,17 @@ CREATE TABLE IF NOT EXISTS runs (
     wall_s DOUBLE,
     path VARCHAR NOT NULL
 );
+CREATE TABLE IF NOT EXISTS run_system (
+    run_id VARCHAR PRIMARY KEY,
+    host VARCHAR,
+    pid BIGINT,
+    cores BIGINT,
+    threads BIGINT,
+    cpu_s DOUBLE,
+    thread_cpu_s DOUBLE,
+    peak_rss_mb DOUBLE,
+    shared_runs BIGINT
+);
 CREATE TABLE IF NOT EXISTS run_params (
     run_id VARCHAR NOT NULL,
     "key" VARCHAR NOT NULL,
@@ -423,6 +434,22 @@ impl<'a> RunValues<'a> {
         ]
     }
 
+    /// The row of `run_system`, for a run that recorded it.
+    fn system_row(&self) -> Option<[&dyn ToSql; 9]> {
+        let system = self.run.system.as_ref()?;
+        Some([
+            &self.run.run_id,
+            &system.host,
+            &system.pid,
+            &system.cores,
+            &system.threads,
+            &system.cpu_s,
+            &system.thread_cpu_s,
+            &system.peak_rss_mb,
+            &system.shared_runs,
+        ])
+    }
+
     /// The row of `models`, for a run folder with a `model/` folder.
     fn model_row(&self) -> [&dyn ToSql; 7] {
         let run = self.run;
@@ -480,6 +507,18 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
         )
         .map_err(db_error(db, what.clone()))?;
     }
+    conn.execute(
+        "DELETE FROM run_system WHERE run_id = ?",
+        params![run.run_id],
+    )
+    .map_err(db_error(db, what.clone()))?;
+    if let Some(row) = values.system_row() {
+        conn.execute(
+            "INSERT INTO run_system VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            &row[..],
+        )
+        .map_err(db_error(db, what.clone()))?;
+    }
     conn.execute("DELETE FROM models WHERE run_id = ?", params![run.run_id])
         .map_err(db_error(db, what.clone()))?;
     if dir.join(RegistryLayout::RUN_MODEL_DIR).is_dir() {
@@ -511,7 +550,7 @@ fn bad_timestamp(dir: &Path, field: &str, stamp: &str) -> RegistryError {
 
 /// Removes a run's row, parameters and model from the catalog.
 pub(crate) fn forget_run(conn: &Connection, db: &Path, run_id: &str) -> Result<()> {
-    for table in ["run_params", "models", "runs"] {
+    for table in ["run_params", "run_system", "models", "runs"] {
         conn.execute(&format!("DELETE FROM {table} WHERE run_id = ?"), [run_id])
             .map_err(db_error(db, format!("forget the run {run_id}")))?;
     }
@@ -534,6 +573,7 @@ pub(crate) fn insert_runs_bulk(
          (CAST(started_at AS VARCHAR) AS started_at, CAST(finished_at AS VARCHAR) AS finished_at) \
          FROM runs LIMIT 0;
          CREATE OR REPLACE TABLE gaitcast_stage_params AS SELECT * FROM run_params LIMIT 0;
+         CREATE OR REPLACE TABLE gaitcast_stage_system AS SELECT * FROM run_system LIMIT 0;
          CREATE OR REPLACE TABLE gaitcast_stage_models AS SELECT * REPLACE \
          (CAST(created_at AS VARCHAR) AS created_at) FROM models LIMIT 0;",
     )
@@ -548,6 +588,9 @@ pub(crate) fn insert_runs_bulk(
         let mut models_stage = conn
             .appender("gaitcast_stage_models")
             .map_err(db_error(db, what))?;
+        let mut system_stage = conn
+            .appender("gaitcast_stage_system")
+            .map_err(db_error(db, what))?;
         for (dir, run) in runs {
             let values = RunValues::new(run);
             stage
@@ -558,13 +601,23 @@ pub(crate) fn insert_runs_bulk(
                     .append_row(params![run.run_id, key, value, number])
                     .map_err(db_error(db, what))?;
             }
+            if let Some(row) = values.system_row() {
+                system_stage
+                    .append_row(&row[..])
+                    .map_err(db_error(db, what))?;
+            }
             if dir.join(RegistryLayout::RUN_MODEL_DIR).is_dir() {
                 models_stage
                     .append_row(&values.model_row()[..])
                     .map_err(db_error(db, what))?;
             }
         }
-        for appender in [&mut stage, &mut params_stage, &mut models_stage] {
+        for appender in [
+            &mut stage,
+            &mut params_stage,
+            &mut models_stage,
+            &mut system_stage,
+        ] {
             appender.flush().map_err(db_error(db, what))?;
         }
     }
@@ -622,8 +675,10 @@ pub(crate) fn insert_runs_bulk(
          WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
          INSERT INTO models SELECT * REPLACE (CAST(created_at AS TIMESTAMPTZ) AS created_at) \
          FROM gaitcast_stage_models WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
+         INSERT INTO run_system SELECT * FROM gaitcast_stage_system \
+         WHERE run_id IN (SELECT run_id FROM gaitcast_stage_runs);
          DROP TABLE gaitcast_stage_runs; DROP TABLE gaitcast_stage_params; \
-         DROP TABLE gaitcast_stage_models;",
+         DROP TABLE gaitcast_stage_models; DROP TABLE gaitcast_stage_system;",
     )
     .map_err(db_error(db, what))?;
     Ok(refused)

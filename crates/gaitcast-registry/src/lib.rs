@@ -103,11 +103,15 @@
 //! calls [`Registry::refresh_views`] and by [`Registry::index_new`]):
 //!
 //! - `suit_steps(eval_id, model_id, experiment, model, sequence, "user", leg, t1, t2, t3,
-//!   detected_at, detected_s, class, truth, correct, p_sa, p_lg, p_sd)`: every step the suit
-//!   pipeline classified at its T2, with the ground truth over T1..T3 (`NULL` when excluded);
+//!   detected_at, detected_s, class, truth, correct, p_sa, p_lg, p_sd, kind, transition)`:
+//!   every step the suit pipeline classified at its T2, with the ground truth over T1..T3
+//!   (`NULL` when excluded), `kind` `steady` or `transition` and a transition step's switch
+//!   (`LG>SA`; the definition is `gaitcast_suit::eval`'s);
 //! - `suit_switches(eval_id, model_id, experiment, model, sequence, "user", sample, time_s,
-//!   "from", "to", detected, step_leg, latency_s, detection_latency_s)`: every ground-truth
-//!   mode switch and how late the first step of the new mode was classified as such.
+//!   "from", "to", detected, step_leg, latency_s, detection_latency_s, first_step_t2,
+//!   lag_steps, lag_s)`: every ground-truth mode switch, how late the first step of the new mode
+//!   was classified as such, and the lead (negative) or lag in steps and seconds against the
+//!   first step taken in the new mode.
 //!
 //! Joined with the run's identity from `runs`:
 //!
@@ -145,6 +149,13 @@
 //! FROM suit_steps AS s WHERE truth IS NOT NULL GROUP BY ALL ORDER BY 1;
 //! SELECT "user", median(latency_s), count(*) FILTER (NOT detected) AS missed
 //! FROM suit_switches GROUP BY ALL ORDER BY 1;
+//!
+//! -- Steady against transition steps, and each transition's share recognised in time.
+//! SELECT kind, transition, count(*), avg(CAST(correct AS DOUBLE)) FROM suit_steps
+//! WHERE kind IS NOT NULL GROUP BY ALL ORDER BY 1, 2;
+//! SELECT "from" || '>' || "to" AS transition, avg(CAST(coalesce(lag_steps < 0, false) AS DOUBLE)) AS before,
+//! median(lag_steps), median(lag_s) FROM suit_switches WHERE first_step_t2 IS NOT NULL
+//! GROUP BY ALL ORDER BY 1;
 //!
 //! -- The self-labelling day plot: AUROC per arm and day.
 //! SELECT arm, "day", avg(value) FROM run_metrics
@@ -273,7 +284,7 @@ pub use ids::{DeviceName, ExperimentName, IdArg, ModelId, RunId};
 pub use index::{IndexReport, SkippedRun};
 pub use open::{Access, Registry};
 pub use query::{Experiment, ModelEntry, RunEntry};
-pub use record::{Arm, RUN_JSON, RunRecord, RunStatus};
+pub use record::{Arm, RUN_JSON, RunRecord, RunStatus, RunSystem};
 pub use resolve::{Delta, ModelRef, Resolution, Resolved};
 pub use result::{QueryResult, Value};
 pub use warning::RegistryWarning;

@@ -10,7 +10,7 @@ use crate::catalog::db_error;
 use crate::error::{RegistryError, Result};
 use crate::ids::{ExperimentName, IdArg, ModelId, RunId};
 use crate::open::Registry;
-use crate::record::{Arm, RunRecord, RunStatus};
+use crate::record::{Arm, RunRecord, RunStatus, RunSystem};
 use crate::result::{QueryResult, Value};
 use gaitcast_layout::RegistryLayout;
 
@@ -296,6 +296,16 @@ impl Registry {
             started_at: text(&row[16]),
             finished_at: text(&row[17]),
             wall_s: row[18].as_f64(),
+            system: row[20].as_i64().is_some().then(|| RunSystem {
+                host: text(&row[21]),
+                pid: row[22].as_i64().and_then(|v| u32::try_from(v).ok()),
+                cores: row[23].as_i64().and_then(|v| u32::try_from(v).ok()),
+                threads: row[24].as_i64().and_then(|v| u32::try_from(v).ok()),
+                cpu_s: row[25].as_f64(),
+                thread_cpu_s: row[26].as_f64(),
+                peak_rss_mb: row[27].as_f64(),
+                shared_runs: row[28].as_i64().and_then(|v| u32::try_from(v).ok()),
+            }),
         };
         let path = text(&row[19]).ok_or_else(|| bad("a run without a folder path"))?;
         Ok(RunEntry {
@@ -305,9 +315,13 @@ impl Registry {
     }
 }
 
+/// The columns of a `runs` row and its `run_system` row (all NULL but the marker 20 when it has
+/// none), in the order `run_entry` reads them.
 const RUN_COLUMNS: &str = "SELECT run_id, experiment, model, arch, protocol, fold, \"user\", seed, \
     arm, \"day\", params, dataset, dataset_fingerprint, code_version, status, error, started_at, \
-    finished_at, wall_s, path FROM runs";
+    finished_at, wall_s, path, CASE WHEN y.run_id IS NULL THEN NULL ELSE 1 END, y.host, y.pid, \
+    y.cores, y.threads, y.cpu_s, y.thread_cpu_s, y.peak_rss_mb, y.shared_runs \
+    FROM runs LEFT JOIN run_system AS y USING (run_id)";
 
 /// The columns of a `models` row, in the order [`Registry::model`] reads them.
 pub(crate) const MODEL_COLUMNS: &str = "SELECT m.model_id, m.run_id, m.experiment, m.model, m.arch, m.path, m.created_at \

@@ -93,6 +93,42 @@ pub struct RunRecord {
     /// Its wall-clock duration in seconds.
     #[serde(default)]
     pub wall_s: Option<f64>,
+    /// What the run cost the machine (absent in runs written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub system: Option<RunSystem>,
+}
+
+/// What a run cost the machine that ran it, as `run.json` records it and the `run_system`
+/// table holds it. Several runs may share one process (`gaitcast run --jobs N`): then
+/// `cpu_s` counts the others' CPU time too (`shared_runs` says how many overlapped it) and
+/// `peak_rss_mb` is the process's peak so far, not the run's own.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunSystem {
+    /// The host's name.
+    #[serde(default)]
+    pub host: Option<String>,
+    /// The process that ran it.
+    #[serde(default)]
+    pub pid: Option<u32>,
+    /// The cores the process could use.
+    #[serde(default)]
+    pub cores: Option<u32>,
+    /// The process's threads when the run ended.
+    #[serde(default)]
+    pub threads: Option<u32>,
+    /// CPU time (user + system) of every thread of the process while the run ran, seconds.
+    #[serde(default)]
+    pub cpu_s: Option<f64>,
+    /// CPU time of the thread the run ran on, seconds: the training and evaluation loops, not
+    /// the helper threads of the parallel kernels.
+    #[serde(default)]
+    pub thread_cpu_s: Option<f64>,
+    /// The process's peak resident memory when the run ended, MiB.
+    #[serde(default)]
+    pub peak_rss_mb: Option<f64>,
+    /// Other runs that ran in the same process at some time during this one.
+    #[serde(default)]
+    pub shared_runs: Option<u32>,
 }
 
 impl RunRecord {

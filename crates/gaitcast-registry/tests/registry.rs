@@ -1141,6 +1141,8 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             p_sa: 0.1,
             p_lg: 0.8,
             p_sd: 0.1,
+            kind: Some("transition".into()),
+            transition: Some("LG>SA".into()),
         },
         SuitStepRow {
             key: suit_key("s2"),
@@ -1156,6 +1158,8 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             p_sa: 0.5,
             p_lg: 0.25,
             p_sd: 0.25,
+            kind: None,
+            transition: None,
         },
     ];
     let switches = vec![
@@ -1169,6 +1173,9 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             step_leg: Some("left".into()),
             latency_s: Some(0.25),
             detection_latency_s: Some(0.3),
+            first_step_t2: Some(130),
+            lag_steps: Some(-1),
+            lag_s: Some(-0.4),
         },
         SuitSwitchRow {
             key: suit_key("s2"),
@@ -1180,6 +1187,9 @@ fn every_parquet_kind_round_trips_through_its_writer_reader_and_view() {
             step_leg: None,
             latency_s: None,
             detection_latency_s: None,
+            first_step_t2: Some(420),
+            lag_steps: None,
+            lag_s: None,
         },
     ];
     write_and_read_back(&root, "r1", &run[..3], &metrics);

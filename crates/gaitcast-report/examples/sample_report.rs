@@ -14,8 +14,8 @@ use std::path::PathBuf;
 
 use gaitcast_report::{
     ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData, IndexEntry,
-    RunInfo, Signal, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs, render_experiment,
-    render_index, write_report,
+    RunInfo, Signal, SuitLagRow, SuitTransitionRow, SuitUserRow, Timeline, TrainPoint, UserScore,
+    WindowProbs, render_experiment, render_index, write_report,
 };
 
 /// A tiny deterministic generator (SplitMix64), so the page is the same on every run.
@@ -120,6 +120,14 @@ pub fn sample() -> ExperimentData {
                         "transformer" => 420.0 + rng.next() * 90.0,
                         _ => 35.0 + rng.next() * 10.0,
                     }),
+                    cpu_s: Some(match *model {
+                        "tcn" => 340.0 + rng.next() * 60.0,
+                        "transformer" => 800.0 + rng.next() * 120.0,
+                        _ => 60.0 + rng.next() * 15.0,
+                    }),
+                    peak_rss_mb: Some(380.0 + rng.next() * 90.0),
+                    shared_runs: Some(u32::from(seed > 0)),
+                    host: Some("lab-node-1".to_owned()),
                 });
                 if *model != "rf" && !failed {
                     let (start, floor, speed) = if *model == "tcn" {
@@ -270,9 +278,63 @@ pub fn sample() -> ExperimentData {
                 latency_mean_s: Some(latency + 0.08 + rng.noise(0.03)),
                 n_models: 3,
                 eval_id: Some("5a17e0c2d41b9f08".to_owned()),
+                steady: steps * 8 / 10,
+                steady_correct: (steps as f64 * 0.8 * (accuracy + 0.03)) as u64,
+                transition_steps: 3 * 3 * 24,
+                transition_correct: (3.0 * 3.0 * 24.0 * (accuracy - 0.12)) as u64,
+                with_first_step: 3 * 24,
+                before: 3 * 24 * 2 / 5 - missed,
+                lag_median_steps: Some(if latency < 0.5 { 0.0 } else { 1.0 }),
+                lag_median_s: Some(latency - 0.55),
             }
         })
         .collect();
+    let suit_transitions: Vec<SuitTransitionRow> = users
+        .iter()
+        .enumerate()
+        .flat_map(|(u, user)| {
+            [
+                ("LG>SA", 0.78),
+                ("SA>LG", 0.84),
+                ("LG>SD", 0.71),
+                ("SD>LG", 0.8),
+            ]
+            .into_iter()
+            .enumerate()
+            .map(move |(t, (transition, acc))| {
+                let steps = 3 * 18;
+                let shift = (u as f64 - 2.0) * 0.02 + t as f64 * 0.01;
+                SuitTransitionRow {
+                    model: "tcn".to_owned(),
+                    user: (*user).to_owned(),
+                    transition: transition.to_owned(),
+                    steps,
+                    correct: (steps as f64 * (acc + shift)) as u64,
+                    switches: 18,
+                    before: 6 + (u as u64 + t as u64) % 4,
+                    lag_median_steps: Some(((u + t) % 2) as f64),
+                    lag_median_s: Some(-0.1 + 0.1 * ((u + t) % 3) as f64),
+                }
+            })
+        })
+        .collect();
+    let suit_lags = [
+        ("-2", 9u64, -0.9),
+        ("-1", 51, -0.45),
+        ("0", 142, 0.05),
+        ("1", 88, 0.52),
+        ("2", 39, 1.1),
+        ("3", 20, 1.9),
+        ("missed", 18, f64::NAN),
+    ]
+    .into_iter()
+    .map(|(bin, switches, lag)| SuitLagRow {
+        model: "tcn".to_owned(),
+        bin: bin.to_owned(),
+        switches,
+        lag_median_s: lag.is_finite().then_some(lag),
+    })
+    .collect();
 
     ExperimentData {
         name: "sample-target-window".to_owned(),
@@ -316,6 +378,8 @@ pub fn sample() -> ExperimentData {
         days,
         train_curves,
         suit,
+        suit_transitions,
+        suit_lags,
         ..Default::default()
     }
 }

@@ -114,6 +114,12 @@ pub struct ExperimentData {
     /// per model and user.
     #[serde(default)]
     pub suit: Vec<SuitUserRow>,
+    /// The same per model, user and transition (`LG>SA`, …): its transition steps and switches.
+    #[serde(default)]
+    pub suit_transitions: Vec<SuitTransitionRow>,
+    /// Per model, the switches by their lead or lag in steps against the first new-mode step.
+    #[serde(default)]
+    pub suit_lags: Vec<SuitLagRow>,
     /// Trained models flagged by the fit check as not learned (shown as warnings, never
     /// hidden: their scores stay in every table).
     #[serde(default)]
@@ -181,6 +187,8 @@ impl Default for ExperimentData {
             selection: Vec::new(),
             train_curves: Vec::new(),
             suit: Vec::new(),
+            suit_transitions: Vec::new(),
+            suit_lags: Vec::new(),
             not_learned: Vec::new(),
             partial_classes: Vec::new(),
             external_auroc: Vec::new(),
@@ -223,6 +231,18 @@ pub struct RunInfo {
     /// Wall-clock duration in seconds.
     #[serde(default)]
     pub wall_s: Option<f64>,
+    /// CPU time of the process while it ran, seconds (the registry's `run_system`).
+    #[serde(default)]
+    pub cpu_s: Option<f64>,
+    /// The process's peak resident memory when it ended, MiB.
+    #[serde(default)]
+    pub peak_rss_mb: Option<f64>,
+    /// Other runs that shared its process (then CPU and memory are the process's).
+    #[serde(default)]
+    pub shared_runs: Option<u32>,
+    /// The host it ran on.
+    #[serde(default)]
+    pub host: Option<String>,
 }
 
 /// One model's AUROC on one user (offset 0, macro one-vs-rest).
@@ -581,6 +601,65 @@ pub struct SuitUserRow {
     /// The evaluation the row comes from (`registry/suit-evals/<eval-id>/`).
     #[serde(default)]
     pub eval_id: Option<String>,
+    /// Step level (`gaitcast_suit::eval`'s definition): scored steady steps and of them
+    /// correct, transition steps and of them correct; all 0 for an evaluation written before
+    /// steps had a kind.
+    #[serde(default)]
+    pub steady: u64,
+    #[serde(default)]
+    pub steady_correct: u64,
+    #[serde(default)]
+    pub transition_steps: u64,
+    #[serde(default)]
+    pub transition_correct: u64,
+    /// Switches with a first new-mode step, and of them those recognised before it.
+    #[serde(default)]
+    pub with_first_step: u64,
+    #[serde(default)]
+    pub before: u64,
+    /// Median lead (negative) or lag against the first new-mode step over the followed
+    /// switches, in steps and seconds.
+    #[serde(default)]
+    pub lag_median_steps: Option<f64>,
+    #[serde(default)]
+    pub lag_median_s: Option<f64>,
+}
+
+/// One model's transition steps and switches of one kind (`LG>SA`) on one held-out user.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuitTransitionRow {
+    pub model: String,
+    pub user: String,
+    /// `from>to`.
+    pub transition: String,
+    /// Transition steps of this kind, and of them correct.
+    #[serde(default)]
+    pub steps: u64,
+    #[serde(default)]
+    pub correct: u64,
+    /// Switches of this kind with a first new-mode step, and of them recognised before it.
+    #[serde(default)]
+    pub switches: u64,
+    #[serde(default)]
+    pub before: u64,
+    /// Median lag over the followed switches of this kind, steps and seconds.
+    #[serde(default)]
+    pub lag_median_steps: Option<f64>,
+    #[serde(default)]
+    pub lag_median_s: Option<f64>,
+}
+
+/// One model's switches whose lag against the first new-mode step is `bin`: `-2` (two or more
+/// steps before), `-1`, `0`, `1`, `2`, `3` (three or more after), `missed`, or `no first step`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuitLagRow {
+    pub model: String,
+    pub bin: String,
+    #[serde(default)]
+    pub switches: u64,
+    /// Median lag of these switches, seconds (`None` for `missed` and `no first step`).
+    #[serde(default)]
+    pub lag_median_s: Option<f64>,
 }
 
 /// One experiment on the index page.

@@ -77,8 +77,8 @@ pub use crate::error::{ReportError, Result};
 pub use crate::input::{
     ClaimState, ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun,
     DaysTestResult, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore,
-    PseudoLabelDay, RunInfo, SelectionScore, Signal, SuitUserRow, Timeline, TrainPoint, UserScore,
-    WindowProbs,
+    PseudoLabelDay, RunInfo, SelectionScore, Signal, SuitLagRow, SuitTransitionRow, SuitUserRow,
+    Timeline, TrainPoint, UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

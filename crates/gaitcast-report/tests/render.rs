@@ -121,6 +121,16 @@ fn suit_rows() -> Vec<SuitUserRow> {
             latency_mean_s: SUIT_LAT[i].map(|l| l + 0.1),
             n_models: 1,
             eval_id: Some("e0123456789abcdef".into()),
+            // Step level for the first four users: steady 80 + i steps, 70 + i correct;
+            // transition 12 steps, 6 + i correct; 4 switches, i before.
+            steady: if i < 4 { 80 + i as u64 } else { 0 },
+            steady_correct: if i < 4 { 70 + i as u64 } else { 0 },
+            transition_steps: if i < 4 { 12 } else { 0 },
+            transition_correct: if i < 4 { 6 + i as u64 } else { 0 },
+            with_first_step: if i < 4 { 4 } else { 0 },
+            before: if i < 4 { i as u64 } else { 0 },
+            lag_median_steps: (i < 4).then_some(i as f64 - 1.0),
+            lag_median_s: (i < 4).then_some(0.3 * i as f64 - 0.3),
         })
         .collect()
 }
@@ -423,6 +433,59 @@ fn user_table_shows_the_input_and_the_summary() {
         "data-model=\"tcn\" data-stat=\"ci\">[{:.3}, {:.3}]<",
         ci.lower, ci.upper
     )));
+}
+
+#[test]
+fn step_level_table_shows_each_users_shares_and_their_mean_over_users() {
+    let html = render_experiment(&full()).expect("renders");
+    let at = html
+        .find("data-table=\"suit-steps\"")
+        .expect("a step-level table");
+    let table = &html[at..at + html[at..].find("</table>").expect("table end")];
+    let rows = suit_rows();
+    let with: Vec<&SuitUserRow> = rows.iter().filter(|r| r.steady > 0).collect();
+    assert_eq!(
+        count(table, "<tr data-model=\"tcn\" data-user="),
+        with.len()
+    );
+    for r in &with {
+        let at = table
+            .find(&format!("data-user=\"{}\"", r.user))
+            .expect("a row per user with step kinds");
+        let row = &table[at..at + table[at..].find("</tr>").expect("row end")];
+        let stat = |name: &str| text_after(row, &format!("data-stat=\"{name}\""));
+        let share = |k: u64, n: u64| format!("{:.3}", k as f64 / n as f64);
+        assert_eq!(stat("steady-accuracy"), share(r.steady_correct, r.steady));
+        assert_eq!(
+            stat("transition-accuracy"),
+            share(r.transition_correct, r.transition_steps)
+        );
+        assert_eq!(stat("before"), share(r.before, r.with_first_step));
+    }
+    // The means over users are logit intervals of each user's share.
+    let steady: Vec<f64> = with
+        .iter()
+        .map(|r| r.steady_correct as f64 / r.steady as f64)
+        .collect();
+    let ci = gaitcast_eval::logit_mean_ci(&steady, 0.95).expect("ci");
+    let foot = &table[table.find("<tfoot>").expect("foot")..];
+    assert_eq!(
+        text_after(foot, "data-stat=\"steady-accuracy\""),
+        format!("{:.3}", ci.mean)
+    );
+    assert_eq!(
+        text_after(foot, "data-stat=\"steady-accuracy-ci\""),
+        format!("[{:.3}, {:.3}]", ci.lower, ci.upper)
+    );
+    // Without step kinds (every row zero) the table is left out, the suit table stays.
+    let mut old = full();
+    for r in &mut old.suit {
+        r.steady = 0;
+        r.transition_steps = 0;
+    }
+    let html = render_experiment(&old).expect("renders");
+    assert!(!html.contains("data-table=\"suit-steps\""));
+    assert!(html.contains("data-table=\"suit\""));
 }
 
 #[test]

@@ -32,6 +32,7 @@ pub mod runner;
 mod select;
 pub mod slurm;
 pub mod suit_eval;
+pub mod system;
 
 pub use error::RunnerError;
 pub use progress::{EpochProgress, Progress, RunEvent, RunSummary, SkipReason};

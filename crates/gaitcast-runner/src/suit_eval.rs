@@ -154,6 +154,8 @@ pub fn evaluate(
             p_sa: s.p_sa,
             p_lg: s.p_lg,
             p_sd: s.p_sd,
+            kind: s.kind.map(str::to_owned),
+            transition: s.transition.map(str::to_owned),
         },
     )?;
     write_kind(
@@ -172,6 +174,9 @@ pub fn evaluate(
             step_leg: s.step_leg.map(str::to_owned),
             latency_s: s.latency_s,
             detection_latency_s: s.detection_latency_s,
+            first_step_t2: s.first_step_t2.map(|t| t as i64),
+            lag_steps: s.lag_steps,
+            lag_s: s.lag_s,
         },
     )?;
     let meta = EvalJson {

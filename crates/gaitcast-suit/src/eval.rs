@@ -20,6 +20,35 @@
 //!   `detection_latency_s` is the same against the sample where that T2 was detected (what an
 //!   observer of the suit sees). A switch without such a step before the next switch (or the end
 //!   of the sequence) is **missed**.
+//! - **Steady and transition steps** (the field's step-level split; see below). Every scored
+//!   step is `steady` or `transition`, and a transition step names its switch (`LG>SA`,
+//!   `SA>LG`, `LG>SD`, `SD>LG`, …).
+//! - **Lead or lag in steps.** Per switch, `lag_steps` counts steps (both legs, in T2 order)
+//!   from the first new-mode step to the step that followed the switch, and `lag_s` the time
+//!   between their T2s: negative when the switch was recognised *before* the first step of the
+//!   new mode, 0 at that step, positive after it; `None` when the switch was missed or has no
+//!   new-mode step.
+//!
+//! # Transition steps: the definition
+//!
+//! Gait-mode papers score decisions per step and split them into steady-state and transitional
+//! steps; a transition counts as recognised in time when the new mode is decided before the
+//! first step taken in it (Huang et al., IEEE TBME 58(10), 2011, the *transitional period* and
+//! its *critical timing*; Camargo et al., IEEE TBME 68(5), 2021, who report steady and
+//! transition accuracy separately). gaitcast's decision is the step class at T2, so its
+//! version of the split reads, with the scored steps of a sequence in T2 order:
+//!
+//! 1. For a ground-truth switch A → B at sample `s`, the **first new-mode step** is the first
+//!    scored step that ends at or after `s` (T3 ≥ `s`), swings before the next switch, and whose
+//!    truth is B.
+//! 2. Its **transition steps** are the scored step just before it (the step during which the
+//!    change is prepared, still mostly A), the first new-mode step itself, and the scored step
+//!    after it (the other leg's first step in B): three steps, tagged `A>B`. A step inside the
+//!    span of two switches belongs to the earlier one.
+//! 3. Every other scored step is **steady**.
+//!
+//! A switch without a new-mode step (its new mode too short or excluded) has no transition
+//! steps and no lag.
 //!
 //! The records are plain structs with primitive fields, for Parquet or DuckDB.
 
@@ -58,6 +87,10 @@ pub struct StepRecord {
     pub p_sa: f32,
     pub p_lg: f32,
     pub p_sd: f32,
+    /// `steady` or `transition` for a scored step (see the module docs); `None` when not scored.
+    pub kind: Option<&'static str>,
+    /// The switch a transition step belongs to, `from>to` (`LG>SA`); `None` for steady steps.
+    pub transition: Option<&'static str>,
 }
 
 /// One ground-truth mode switch of a recorded sequence, and how the suit followed it.
@@ -80,6 +113,25 @@ pub struct SwitchRecord {
     pub latency_s: Option<f64>,
     /// `(detected_at − sample) / rate`, seconds.
     pub detection_latency_s: Option<f64>,
+    /// The T2 of the first new-mode step (see the module docs); `None` when there is none.
+    pub first_step_t2: Option<u64>,
+    /// Steps from the first new-mode step to the step that followed the switch: negative when
+    /// recognised before the first new-mode step. `None` when missed or without a new-mode step.
+    pub lag_steps: Option<i64>,
+    /// `(T2 of the following step − T2 of the first new-mode step) / rate`, seconds.
+    pub lag_s: Option<f64>,
+}
+
+impl SwitchRecord {
+    /// `from>to`, the name of its transition (`LG>SA`).
+    pub fn transition(&self) -> &'static str {
+        transition_name(self.from, self.to)
+    }
+
+    /// Recognised before the first step of the new mode.
+    pub fn before_first_step(&self) -> bool {
+        self.lag_steps.is_some_and(|lag| lag < 0)
+    }
 }
 
 /// Aggregates over steps and switches.
@@ -97,6 +149,53 @@ pub struct EvalSummary {
     /// Over the detected switches, seconds.
     pub latency_median_s: Option<f64>,
     pub latency_mean_s: Option<f64>,
+    /// Scored steps that are steady, and of them correct.
+    pub n_steady: usize,
+    pub n_steady_correct: usize,
+    /// Scored steps that are transition steps, and of them correct.
+    pub n_transition: usize,
+    pub n_transition_correct: usize,
+    /// Switches with a first new-mode step (those a lag can be measured for), and of them the
+    /// ones recognised before that step.
+    pub n_with_first_step: usize,
+    pub n_before: usize,
+    /// Median lag over the followed switches, in steps and seconds.
+    pub lag_median_steps: Option<f64>,
+    pub lag_median_s: Option<f64>,
+}
+
+impl EvalSummary {
+    /// Correct / steady steps.
+    pub fn steady_accuracy(&self) -> Option<f64> {
+        ratio(self.n_steady_correct, self.n_steady)
+    }
+
+    /// Correct / transition steps.
+    pub fn transition_accuracy(&self) -> Option<f64> {
+        ratio(self.n_transition_correct, self.n_transition)
+    }
+
+    /// The share of switches (with a new-mode step) recognised before its first step.
+    pub fn before_share(&self) -> Option<f64> {
+        ratio(self.n_before, self.n_with_first_step)
+    }
+}
+
+fn ratio(k: usize, n: usize) -> Option<f64> {
+    (n > 0).then(|| k as f64 / n as f64)
+}
+
+/// Every transition name `from>to` of two distinct classes, in SA, LG, SD order of `from`.
+pub const TRANSITIONS: [&str; 6] = ["SA>LG", "SA>SD", "LG>SA", "LG>SD", "SD>SA", "SD>LG"];
+
+/// `from>to` for two class names (`LG`, `SA`): one of [`TRANSITIONS`], or `other` for a pair
+/// that is not two distinct classes.
+pub fn transition_name(from: &str, to: &str) -> &'static str {
+    TRANSITIONS
+        .iter()
+        .find(|t| t.split_once('>') == Some((from, to)))
+        .copied()
+        .unwrap_or("other")
 }
 
 /// The evaluation of one sequence.
@@ -177,10 +276,13 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
                 p_sa: s.probs[0],
                 p_lg: s.probs[1],
                 p_sd: s.probs[2],
+                kind: truth.map(|_| "steady"),
+                transition: None,
             }
         })
         .collect();
 
+    let mut step_records = step_records;
     let switches = true_switches(&seq.labels);
     let mut switch_records = Vec::with_capacity(switches.len());
     for (i, &(sample, from, to)) in switches.iter().enumerate() {
@@ -190,7 +292,23 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
             .map_or(u64::MAX, |&(next, _, _)| next as u64);
         let hit = ordered
             .iter()
-            .find(|s| s.t3 >= sample && s.t2 < end && s.class == to);
+            .position(|s| s.t3 >= sample && s.t2 < end && s.class == to);
+        let first = step_records
+            .iter()
+            .position(|s| s.t3 >= sample && s.t2 < end && s.truth == Some(to.name()));
+        if let Some(first) = first {
+            tag_transition(
+                &mut step_records,
+                first,
+                transition_name(from.name(), to.name()),
+            );
+        }
+        let lag = hit.zip(first).map(|(h, f)| {
+            let steps = h as i64 - f as i64;
+            let seconds = (ordered[h].t2 as f64 - ordered[f].t2 as f64) / rate;
+            (steps, seconds)
+        });
+        let hit = hit.map(|h| ordered[h]);
         let lat = |k: u64| (k as f64 - sample as f64) / rate;
         switch_records.push(SwitchRecord {
             sequence: seq.id.clone(),
@@ -204,6 +322,9 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
             step_t2: hit.map(|s| s.t2),
             latency_s: hit.map(|s| lat(s.t2)),
             detection_latency_s: hit.map(|s| lat(s.detected_at)),
+            first_step_t2: first.map(|f| ordered[f].t2),
+            lag_steps: lag.map(|(steps, _)| steps),
+            lag_s: lag.map(|(_, seconds)| seconds),
         });
     }
     let summary = summarize(&step_records, &switch_records);
@@ -216,6 +337,23 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
         switches: switch_records,
         summary,
     })
+}
+
+/// Tags the scored step before `first`, `first` and the scored step after it as transition
+/// steps of `name`, leaving a step already tagged (by an earlier switch) as it is.
+fn tag_transition(steps: &mut [StepRecord], first: usize, name: &'static str) {
+    let before = steps[..first].iter().rposition(|s| s.truth.is_some());
+    let after = steps[first + 1..]
+        .iter()
+        .position(|s| s.truth.is_some())
+        .map(|k| first + 1 + k);
+    for k in [before, Some(first), after].into_iter().flatten() {
+        let step = &mut steps[k];
+        if step.transition.is_none() {
+            step.kind = Some("transition");
+            step.transition = Some(name);
+        }
+    }
 }
 
 /// The ground truth of a step spanning `t1 ..= t3` (clipped to the labels): the majority of its
@@ -271,7 +409,31 @@ pub fn summarize(steps: &[StepRecord], switches: &[SwitchRecord]) -> EvalSummary
     let n_correct = steps.iter().filter(|s| s.correct == Some(true)).count();
     let mut lat: Vec<f64> = switches.iter().filter_map(|s| s.latency_s).collect();
     lat.sort_by(f64::total_cmp);
+    let count = |kind: &str, correct: bool| {
+        steps
+            .iter()
+            .filter(|s| s.kind == Some(kind) && (!correct || s.correct == Some(true)))
+            .count()
+    };
+    let mut lag_steps: Vec<f64> = switches
+        .iter()
+        .filter_map(|s| s.lag_steps.map(|l| l as f64))
+        .collect();
+    lag_steps.sort_by(f64::total_cmp);
+    let mut lag_s: Vec<f64> = switches.iter().filter_map(|s| s.lag_s).collect();
+    lag_s.sort_by(f64::total_cmp);
     EvalSummary {
+        n_steady: count("steady", false),
+        n_steady_correct: count("steady", true),
+        n_transition: count("transition", false),
+        n_transition_correct: count("transition", true),
+        n_with_first_step: switches
+            .iter()
+            .filter(|s| s.first_step_t2.is_some())
+            .count(),
+        n_before: switches.iter().filter(|s| s.before_first_step()).count(),
+        lag_median_steps: median(&lag_steps),
+        lag_median_s: median(&lag_s),
         n_steps: steps.len(),
         n_scored,
         n_correct,
@@ -281,6 +443,31 @@ pub fn summarize(steps: &[StepRecord], switches: &[SwitchRecord]) -> EvalSummary
         latency_median_s: median(&lat),
         latency_mean_s: (!lat.is_empty()).then(|| lat.iter().sum::<f64>() / lat.len() as f64),
     }
+}
+
+/// One transition's steps: how many, and how many were correct.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TransitionCount {
+    /// `from>to` (one of [`TRANSITIONS`]).
+    pub transition: &'static str,
+    pub steps: usize,
+    pub correct: usize,
+}
+
+/// The transition steps per transition, in [`TRANSITIONS`] order, those with steps only.
+pub fn by_transition(steps: &[StepRecord]) -> Vec<TransitionCount> {
+    TRANSITIONS
+        .iter()
+        .map(|&t| {
+            let of: Vec<&StepRecord> = steps.iter().filter(|s| s.transition == Some(t)).collect();
+            TransitionCount {
+                transition: t,
+                steps: of.len(),
+                correct: of.iter().filter(|s| s.correct == Some(true)).count(),
+            }
+        })
+        .filter(|c| c.steps > 0)
+        .collect()
 }
 
 /// Pools sequences into one summary (steps and switches of all of them).
@@ -423,10 +610,70 @@ mod suit_tests {
         assert_eq!(e.steps[0].t2, 25);
         assert_eq!(e.steps[0].truth, None);
         assert!((e.steps[1].t2_s - 9.0).abs() < 1e-12);
+        // Step-level: the step before the first new-mode step (303), that step and the next are
+        // LG>SA transition steps; the first SD step is SA>SD's; the LG step at 270 is steady.
+        let kinds: Vec<(u64, Option<&str>, Option<&str>)> = e
+            .steps
+            .iter()
+            .map(|s| (s.t2, s.kind, s.transition))
+            .collect();
+        assert_eq!(
+            kinds,
+            vec![
+                (25, None, None),
+                (270, Some("steady"), None),
+                (287, Some("transition"), Some("LG>SA")),
+                (303, Some("transition"), Some("LG>SA")),
+                (320, Some("transition"), Some("LG>SA")),
+                (510, Some("transition"), Some("SA>SD")),
+            ]
+        );
+        assert_eq!((s.n_steady, s.n_steady_correct), (1, 1));
+        assert_eq!((s.n_transition, s.n_transition_correct), (4, 2));
+        assert_eq!(
+            by_transition(&e.steps),
+            vec![
+                TransitionCount {
+                    transition: "SA>SD",
+                    steps: 1,
+                    correct: 0
+                },
+                TransitionCount {
+                    transition: "LG>SA",
+                    steps: 3,
+                    correct: 2
+                },
+            ]
+        );
+        // LG>SA followed at its first new-mode step (lag 0); SA>SD missed (no lag).
+        assert_eq!(
+            (sw.first_step_t2, sw.lag_steps, sw.lag_s),
+            (Some(303), Some(0), Some(0.0))
+        );
+        assert!(!sw.before_first_step());
+        assert_eq!(e.switches[1].first_step_t2, Some(510));
+        assert_eq!(e.switches[1].lag_steps, None);
+        assert_eq!((s.n_with_first_step, s.n_before), (2, 0));
+        assert_eq!(s.before_share(), Some(0.0));
         // A step containing the switch, classified early: negative latency.
         let early = vec![step(Leg::Left, 280, 295, 308, Class::SA)];
         let e = score_sequence(&seq, &early).expect("scores");
         assert!((e.switches[0].latency_s.expect("detected") + 5.0 / 30.0).abs() < 1e-12);
+        // Its truth is still LG (20 of 29 samples), so with the first SA step after it the
+        // switch was recognised one step before the new mode's first step.
+        let ahead = vec![
+            step(Leg::Left, 280, 295, 308, Class::SA),
+            step(Leg::Right, 295, 312, 330, Class::SA),
+        ];
+        let a = score_sequence(&seq, &ahead).expect("scores");
+        let w = &a.switches[0];
+        assert_eq!((w.first_step_t2, w.lag_steps), (Some(312), Some(-1)));
+        assert!((w.lag_s.expect("lag") + 17.0 / 30.0).abs() < 1e-12);
+        assert!(w.before_first_step());
+        assert_eq!(a.summary.before_share(), Some(1.0));
+        assert_eq!(a.summary.transition_accuracy(), Some(0.5));
+        assert_eq!(w.transition(), "LG>SA");
+        assert_eq!(transition_name("LG", "LG"), "other");
         // Per-user pooling.
         let both = per_user(&[e.clone(), e]);
         assert_eq!(both.len(), 1);

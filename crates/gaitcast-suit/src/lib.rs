@@ -16,8 +16,9 @@
 //! - [`pipeline`]: [`Pipeline`] (streaming TCN + controller, hot model swap that keeps the
 //!   history), [`Controller`] (the same fed with windows computed elsewhere),
 //!   [`samples_from_sequence`];
-//! - [`eval`]: the same pipeline offline on recorded sequences: step accuracy, mode-switch
-//!   latency, per-user aggregates, as plain records;
+//! - [`eval`]: the same pipeline offline on recorded sequences: step accuracy (steady and
+//!   transition steps, per transition), mode-switch latency and the lead or lag in steps,
+//!   per-user aggregates, as plain records;
 //! - the error type, [`SuitError`] (module [`error`]).
 //!
 //! ```no_run
@@ -44,8 +45,8 @@ pub mod step;
 
 pub use error::SuitError;
 pub use eval::{
-    EvalSummary, SequenceEval, StepRecord, SwitchRecord, UserSummary, evaluate_sequence, per_user,
-    pool, score_sequence, summarize,
+    EvalSummary, SequenceEval, StepRecord, SwitchRecord, TRANSITIONS, TransitionCount, UserSummary,
+    by_transition, evaluate_sequence, per_user, pool, score_sequence, summarize, transition_name,
 };
 pub use phase::{GaitEvent, GaitPhase, LegPhase, PhaseConfig, PhaseEstimator};
 pub use pipeline::{

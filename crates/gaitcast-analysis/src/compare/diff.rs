@@ -17,6 +17,10 @@ pub struct RunSide {
     pub dataset: String,
     pub dataset_fingerprint: String,
     pub code_version: String,
+    /// Wall time, seconds.
+    pub wall_s: Option<f64>,
+    /// What it cost the machine (`run_system`); `None` for runs written before it was kept.
+    pub system: Option<gaitcast_registry::RunSystem>,
 }
 
 /// A config key whose value differs (`None`: that run's config lacks it).
@@ -83,7 +87,19 @@ fn side(r: &RunRow) -> RunSide {
         dataset: r.dataset.clone(),
         dataset_fingerprint: r.fingerprint.clone(),
         code_version: r.code_version.clone(),
+        wall_s: None,
+        system: None,
     }
+}
+
+/// A side with its wall time and system figures from the run's record.
+fn side_of(reg: &Registry, r: &RunRow) -> Result<RunSide, AnalysisError> {
+    let mut out = side(r);
+    if let Some(entry) = reg.run(r.run_id.as_str())? {
+        out.wall_s = entry.record.wall_s;
+        out.system = entry.record.system;
+    }
+    Ok(out)
 }
 
 /// (metric, offset) → mean over the run's own users, class macro.
@@ -178,13 +194,43 @@ pub fn diff_runs(reg: &Registry, a: &str, b: &str) -> Result<RunDiff, AnalysisEr
     Ok(RunDiff {
         same_dataset: ra.dataset == rb.dataset && ra.fingerprint == rb.fingerprint,
         same_code: ra.code_version == rb.code_version,
-        a: side(&ra),
-        b: side(&rb),
+        a: side_of(reg, &ra)?,
+        b: side_of(reg, &rb)?,
         config,
         metrics,
         auroc_by_offset,
         offsets,
     })
+}
+
+/// `system        A: 12.3 s wall, 20.1 s CPU (…), 410 MiB peak, 9 threads on host (shared with 1 run)`.
+fn system_lines(a: &RunSide, b: &RunSide) -> String {
+    let one = |s: &RunSide| {
+        let wall = s
+            .wall_s
+            .map_or("—".to_owned(), |w| format!("{w:.1} s wall"));
+        let Some(y) = &s.system else {
+            return format!("{wall}; no system figures (written before they were kept)");
+        };
+        let secs = |v: Option<f64>| v.map_or("—".to_owned(), |v| format!("{v:.1} s"));
+        format!(
+            "{wall}, CPU {} (its thread {}), peak memory {}, {} threads, {} cores, host {}{}",
+            secs(y.cpu_s),
+            secs(y.thread_cpu_s),
+            y.peak_rss_mb
+                .map_or("—".to_owned(), |m| format!("{m:.0} MiB")),
+            y.threads.map_or("—".to_owned(), |t| t.to_string()),
+            y.cores.map_or("—".to_owned(), |c| c.to_string()),
+            y.host.as_deref().unwrap_or("—"),
+            match y.shared_runs {
+                Some(0) | None => String::new(),
+                Some(n) => format!(
+                    " (process shared with {n} other run(s): CPU and memory are the process's)"
+                ),
+            }
+        )
+    };
+    format!("system        A: {}\n              B: {}", one(a), one(b))
 }
 
 fn opt_json(v: &Option<Json>) -> String {
@@ -263,6 +309,7 @@ impl RunDiff {
                 ),
             );
         }
+        line(&mut out, system_lines(&self.a, &self.b));
         if self.config.is_empty() {
             line(&mut out, "config        identical".to_owned());
         } else {

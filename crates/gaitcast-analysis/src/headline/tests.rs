@@ -1,5 +1,7 @@
 use super::*;
-use gaitcast_report::{CurvePoint, DeclaredComparison, RunInfo, SuitUserRow, UserScore};
+use gaitcast_report::{
+    CurvePoint, DeclaredComparison, RunInfo, SuitTransitionRow, SuitUserRow, UserScore,
+};
 
 const USERS: [&str; 4] = ["p01", "p02", "p03", "p04"];
 
@@ -78,9 +80,31 @@ fn data(tcn: [f64; 4], rf: [f64; 4], curve: &[(i32, f64, f64)], delta: i32) -> E
                 accuracy: Some(0.8),
                 latency_median_s: Some(0.5),
                 eval_id: Some("e1".into()),
+                steady: 100,
+                steady_correct: 90,
+                transition_steps: 10,
+                transition_correct: 5,
+                with_first_step: 4,
+                before: 1,
+                lag_median_steps: Some(0.0),
+                lag_median_s: Some(0.1),
                 ..Default::default()
             })
             .collect(),
+        suit_transitions: USERS
+            .iter()
+            .map(|u| SuitTransitionRow {
+                model: "tcn".into(),
+                user: (*u).into(),
+                transition: "LG>SA".into(),
+                steps: 10,
+                correct: 5,
+                switches: 4,
+                before: 1,
+                ..Default::default()
+            })
+            .collect(),
+        suit_lags: Vec::new(),
         not_learned: Vec::new(),
         partial_classes: Vec::new(),
         external_auroc: Vec::new(),
@@ -100,6 +124,7 @@ fn suit(accuracy: f64, majority: f64) -> SuitLine {
         latency_median_s: Some(0.4),
         latency_mean_s: Some(0.6),
         per_user: Vec::new(),
+        step_level: None,
     }
 }
 
@@ -150,6 +175,11 @@ fn paper_like_numbers_show_every_effect_and_say_what_four_users_cannot() {
         "tcn, estimate at k repeated",
         "step accuracy 0.800 over 100 scored steps (chance 0.333, always LG 0.600)",
         "mode switches: 10, missed 1",
+        // Each of the 4 users: 90 of 100 steady steps, 5 of 10 transition steps, 1 of 4
+        // switches ahead of the first new-mode step (equal values: the intervals collapse).
+        "step level (mean over users, 95% CI): steady 0.900 [0.900, 0.900] over 400 steps, transition 0.500 [0.500, 0.500] over 40 steps",
+        "recognised before the first new-mode step 0.250 [0.250, 0.250]; median lag +0.0 [+0.0, +0.0] steps, +0.10 [+0.10, +0.10] s",
+        "per transition (step accuracy / recognised before): LG>SA 0.500 / 0.250",
         "[same direction] tcn > rf at the current time: mean AUROC 0.870 vs 0.835, higher on 4 of 4 users; with 4 users no exact test can reach p < 0.05",
         "0.920 → 0.880 → 0.820 → 0.760 (not tested)",
         "0.920 → 0.880 → 0.820 → 0.760",

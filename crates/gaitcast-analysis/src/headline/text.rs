@@ -4,7 +4,7 @@ use std::fmt;
 
 use gaitcast_eval::Alternative;
 
-use super::{Headline, opt, p_text};
+use super::{Headline, OverUsers, StepLevelLine, opt, p_text};
 
 impl fmt::Display for Headline {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -239,6 +239,63 @@ fn write_suit(h: &Headline, f: &mut fmt::Formatter<'_>) -> fmt::Result {
                 .join(", ");
             writeln!(f, "  per user (accuracy / median latency): {users}")?;
         }
+        if let Some(l) = &s.step_level {
+            write_step_level(l, f)?;
+        }
+    }
+    Ok(())
+}
+
+/// `0.912 [0.880, 0.936] (n 4)`, or `—`.
+fn over_users(v: Option<OverUsers>, decimals: usize, signed: bool) -> String {
+    let num = |x: f64| {
+        if signed {
+            format!("{x:+.decimals$}")
+        } else {
+            format!("{x:.decimals$}")
+        }
+    };
+    v.map_or("—".into(), |v| match v.ci {
+        Some((lo, hi)) => format!("{} [{}, {}]", num(v.mean), num(lo), num(hi)),
+        None => format!("{} (n {})", num(v.mean), v.users),
+    })
+}
+
+/// The step-level lines: steady against transition steps, the share recognised before the
+/// first new-mode step, the lag, and per transition.
+fn write_step_level(l: &StepLevelLine, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    writeln!(
+        f,
+        "  step level (mean over users, 95% CI): steady {} over {} steps, transition {} over {} steps",
+        over_users(l.steady, 3, false),
+        l.steady_steps,
+        over_users(l.transition, 3, false),
+        l.transition_steps
+    )?;
+    writeln!(
+        f,
+        "  transitions recognised before the first new-mode step {}; median lag {} steps, {} s",
+        over_users(l.before, 3, false),
+        over_users(l.lag_steps, 1, true),
+        over_users(l.lag_s, 2, true)
+    )?;
+    if !l.transitions.is_empty() {
+        let each = l
+            .transitions
+            .iter()
+            .map(|(name, acc, before)| {
+                format!(
+                    "{name} {} / {}",
+                    acc.map_or("—".into(), |a| format!("{:.3}", a.mean)),
+                    before.map_or("—".into(), |b| format!("{:.3}", b.mean))
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        writeln!(
+            f,
+            "  per transition (step accuracy / recognised before): {each}"
+        )?;
     }
     Ok(())
 }

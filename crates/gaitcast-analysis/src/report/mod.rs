@@ -9,8 +9,8 @@ use gaitcast_layout::RegistryLayout;
 use gaitcast_registry::{QueryResult, Registry, Value};
 use gaitcast_report::{
     ClassCount, ConfusionCell, CurveKind, CurvePoint, DayRun, DeclaredComparison, ExperimentData,
-    FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo, Signal, SuitUserRow, Timeline,
-    TrainPoint, UserScore, WindowProbs,
+    FitFlag, IndexEntry, MetricScore, PseudoLabelDay, RunInfo, Signal, SuitLagRow,
+    SuitTransitionRow, SuitUserRow, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -111,7 +111,8 @@ pub fn gather(
     let runs_q = q(
         reg,
         "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
-             r.code_version, r.dataset, r.dataset_fingerprint FROM experiment_runs e JOIN runs r USING (run_id) \
+             r.code_version, r.dataset, r.dataset_fingerprint, y.cpu_s, y.peak_rss_mb, y.shared_runs, y.host \
+             FROM experiment_runs e JOIN runs r USING (run_id) LEFT JOIN run_system y USING (run_id) \
              WHERE e.experiment = ? ORDER BY r.model, r.fold, r.seed, r.arm",
         &[experiment],
     )?;
@@ -132,6 +133,10 @@ pub fn gather(
                 status: r.text(8).unwrap_or_default(),
                 error: r.text(9),
                 wall_s: r.float(10),
+                cpu_s: r.float(14),
+                peak_rss_mb: r.float(15),
+                shared_runs: r.int(16).and_then(|n| u32::try_from(n).ok()),
+                host: r.text(17),
             }
         })
         .collect();
@@ -205,7 +210,11 @@ pub fn gather(
         },
     )?;
 
-    let suit = suit(reg, experiment)?;
+    let suit::Suit {
+        users: suit,
+        transitions: suit_transitions,
+        lags: suit_lags,
+    } = suit(reg, experiment)?;
 
     // The timeline is an illustration: a run whose model cannot be replayed leaves it out, and
     // says why.
@@ -238,6 +247,8 @@ pub fn gather(
         selection,
         train_curves,
         suit,
+        suit_transitions,
+        suit_lags,
         not_learned,
         partial_classes,
         external_auroc,

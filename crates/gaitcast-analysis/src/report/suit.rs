@@ -9,6 +9,15 @@ fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
     json.get("created_at")?.as_str().map(str::to_string)
 }
 
+/// An experiment's suit replays: per model and user, per model, user and transition, and the
+/// switches' lags per model.
+#[derive(Debug, Default)]
+pub(super) struct Suit {
+    pub(super) users: Vec<SuitUserRow>,
+    pub(super) transitions: Vec<SuitTransitionRow>,
+    pub(super) lags: Vec<SuitLagRow>,
+}
+
 /// The suit evaluations of the experiment's models, per model (its name in `runs`) and held-out
 /// user. A model belongs to the experiment when its run is in `experiment_runs` (the views'
 /// own `experiment` column is only the run's first experiment). A model evaluated more than
@@ -17,7 +26,7 @@ fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
 /// eval id), so a rerun with other pipeline settings replaces the old figures rather than
 /// being pooled with them. Several models of one name and user (seeds) are pooled. Empty when
 /// none of the experiment's models was evaluated.
-pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>, AnalysisError> {
+pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisError> {
     let pairs = q(
         reg,
         "WITH m AS (SELECT DISTINCT md.model_id, r.model FROM experiment_runs e JOIN models md USING (run_id) \
@@ -45,7 +54,7 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>,
         }
     }
     if pick.is_empty() {
-        return Ok(Vec::new());
+        return Ok(Suit::default());
     }
     // The chosen (model, evaluation) pairs as a VALUES list of parameters, three per pair.
     let values = vec!["(?, ?, ?)"; pick.len()].join(", ");
@@ -110,5 +119,134 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Vec<SuitUserRow>,
         row.latency_mean_s = r.float(5);
         row.n_models = row.n_models.max(count(r, 6));
     }
-    Ok(by_user.into_values().collect())
+    // Step level: steady and transition steps, and the switches' lead or lag (NULL columns in
+    // evaluations written before steps had a kind: those rows keep zeros and no lag).
+    let kinds = q(
+        reg,
+        &format!(
+            "SELECT p.name, s.\"user\", count(*) FILTER (WHERE s.kind = 'steady'), \
+             count(*) FILTER (WHERE s.kind = 'steady' AND s.correct), \
+             count(*) FILTER (WHERE s.kind = 'transition'), \
+             count(*) FILTER (WHERE s.kind = 'transition' AND s.correct) \
+             FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL"
+        ),
+        &params,
+    )?;
+    for r in kinds.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+            continue;
+        };
+        if let Some(row) = by_user.get_mut(&(model, user)) {
+            row.steady = count(r, 2);
+            row.steady_correct = count(r, 3);
+            row.transition_steps = count(r, 4);
+            row.transition_correct = count(r, 5);
+        }
+    }
+    let lags = q(
+        reg,
+        &format!(
+            "SELECT p.name, w.\"user\", count(w.first_step_t2), count(*) FILTER (WHERE w.lag_steps < 0), \
+             median(w.lag_steps), median(w.lag_s) \
+             FROM suit_switches w JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL"
+        ),
+        &params,
+    )?;
+    for r in lags.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
+            continue;
+        };
+        if let Some(row) = by_user.get_mut(&(model, user)) {
+            row.with_first_step = count(r, 2);
+            row.before = count(r, 3);
+            row.lag_median_steps = r.float(4);
+            row.lag_median_s = r.float(5);
+        }
+    }
+    // Per transition: its steps, and its switches.
+    let mut transitions: BTreeMap<(String, String, String), SuitTransitionRow> = BTreeMap::new();
+    let steps_by = q(
+        reg,
+        &format!(
+            "SELECT p.name, s.\"user\", s.transition, count(*), count(*) FILTER (WHERE s.correct) \
+             FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
+             WHERE s.transition IS NOT NULL GROUP BY ALL"
+        ),
+        &params,
+    )?;
+    for r in steps_by.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user), Some(transition)) = (r.text(0), r.text(1), r.text(2)) else {
+            continue;
+        };
+        let row = transition_row(&mut transitions, model, user, transition);
+        row.steps = count(r, 3);
+        row.correct = count(r, 4);
+    }
+    let switches_by = q(
+        reg,
+        &format!(
+            "SELECT p.name, w.\"user\", w.\"from\" || '>' || w.\"to\", count(*), \
+             count(*) FILTER (WHERE w.lag_steps < 0), median(w.lag_steps), median(w.lag_s) \
+             FROM suit_switches w JOIN {chosen} USING (model_id, eval_id) \
+             WHERE w.first_step_t2 IS NOT NULL GROUP BY ALL"
+        ),
+        &params,
+    )?;
+    for r in switches_by.rows.iter().map(|r| Row(r)) {
+        let (Some(model), Some(user), Some(transition)) = (r.text(0), r.text(1), r.text(2)) else {
+            continue;
+        };
+        let row = transition_row(&mut transitions, model, user, transition);
+        row.switches = count(r, 3);
+        row.before = count(r, 4);
+        row.lag_median_steps = r.float(5);
+        row.lag_median_s = r.float(6);
+    }
+    // The lag distribution per model, in steps (clamped to -2 ..= 3).
+    let bins = q(
+        reg,
+        &format!(
+            "SELECT p.name, CASE WHEN NOT w.detected THEN 'missed' \
+             WHEN w.lag_steps IS NULL THEN 'no first step' \
+             ELSE CAST(greatest(-2, least(3, w.lag_steps)) AS VARCHAR) END AS bin, \
+             count(*), median(w.lag_s) FROM suit_switches w JOIN {chosen} USING (model_id, eval_id) \
+             WHERE EXISTS (SELECT 1 FROM suit_switches x WHERE x.eval_id = w.eval_id \
+             AND x.first_step_t2 IS NOT NULL) \
+             GROUP BY ALL ORDER BY 1, 2"
+        ),
+        &params,
+    )?;
+    let lags = bins
+        .rows
+        .iter()
+        .map(|r| Row(r))
+        .filter_map(|r| {
+            Some(SuitLagRow {
+                model: r.text(0)?,
+                bin: r.text(1)?,
+                switches: count(r, 2),
+                lag_median_s: r.float(3),
+            })
+        })
+        .collect();
+    Ok(Suit {
+        users: by_user.into_values().collect(),
+        transitions: transitions.into_values().collect(),
+        lags,
+    })
+}
+
+fn transition_row<'a>(
+    rows: &'a mut BTreeMap<(String, String, String), SuitTransitionRow>,
+    model: String,
+    user: String,
+    transition: String,
+) -> &'a mut SuitTransitionRow {
+    rows.entry((model.clone(), user.clone(), transition.clone()))
+        .or_insert_with(|| SuitTransitionRow {
+            model,
+            user,
+            transition,
+            ..Default::default()
+        })
 }

@@ -35,6 +35,7 @@ cell_from!(
     i32 => Int(|v| Some(i64::from(v))),
     i64 => Int(Some),
     Option<i32> => Int(|v: Option<i32>| v.map(i64::from)),
+    Option<i64> => Int(|v| v),
     f32 => Float(|v| Some(f64::from(v))),
     f64 => Float(Some),
     Option<f64> => Float(|v| v),
@@ -94,6 +95,7 @@ from_cell!(
     i32: Cell::Int(Some(v)) => i32::try_from(v).ok(),
     i64: Cell::Int(Some(v)) => Some(v),
     Option<i32>: Cell::Int(v) => v.map(i32::try_from).transpose().ok(),
+    Option<i64>: Cell::Int(v) => Some(v),
     // The file holds an f32 exactly; widening and narrowing back is lossless.
     f32: Cell::Float(Some(v)) => Some(v as f32),
     f64: Cell::Float(Some(v)) => Some(v),
@@ -137,6 +139,7 @@ scalar_cells!(
     i32 => Clone::clone,
     i64 => Clone::clone,
     Option<i32> => Clone::clone,
+    Option<i64> => Clone::clone,
     f32 => Clone::clone,
     f64 => Clone::clone,
     Option<f64> => Clone::clone,

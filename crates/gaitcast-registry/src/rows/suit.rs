@@ -30,6 +30,9 @@ pub const SUIT_STEPS: Kind = Kind {
         req("p_sa", F32),
         req("p_lg", F32),
         req("p_sd", F32),
+        // Added after the first suit evaluations: NULL in older files.
+        opt("kind", Text),
+        opt("transition", Text),
     ],
 };
 
@@ -55,6 +58,10 @@ pub const SUIT_SWITCHES: Kind = Kind {
         opt("step_leg", Text),
         opt("latency_s", F64),
         opt("detection_latency_s", F64),
+        // Added after the first suit evaluations: NULL in older files.
+        opt("first_step_t2", I64),
+        opt("lag_steps", I64),
+        opt("lag_s", F64),
     ],
 };
 
@@ -88,6 +95,10 @@ row_struct! {
         pub p_sa: f32,
         pub p_lg: f32,
         pub p_sd: f32,
+        /// `steady` or `transition` when scored.
+        pub kind: Option<String>,
+        /// A transition step's switch, `from>to`.
+        pub transition: Option<String>,
     }
 }
 
@@ -104,5 +115,11 @@ row_struct! {
         pub step_leg: Option<String>,
         pub latency_s: Option<f64>,
         pub detection_latency_s: Option<f64>,
+        /// The T2 of the first new-mode step.
+        pub first_step_t2: Option<i64>,
+        /// Steps from the first new-mode step to the step that followed the switch (negative:
+        /// recognised before it), and the seconds between their T2s.
+        pub lag_steps: Option<i64>,
+        pub lag_s: Option<f64>,
     }
 }

@@ -302,6 +302,7 @@ mod tests {
             latency_mean_s: latency,
             n_models: 1,
             eval_id: None,
+            ..Default::default()
         }
     }
 

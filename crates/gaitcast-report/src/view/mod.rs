@@ -83,6 +83,9 @@ pub(crate) struct RunRow {
     failed: bool,
     error: String,
     wall: String,
+    cpu: String,
+    memory: String,
+    host: String,
 }
 
 #[derive(Serialize)]
@@ -435,6 +438,17 @@ fn run_rows(data: &ExperimentData) -> Vec<RunRow> {
             failed: r.status != "done",
             error: opt(&r.error),
             wall: r.wall_s.map_or_else(String::new, duration),
+            cpu: r.cpu_s.map_or_else(String::new, |c| {
+                let shared = match r.shared_runs {
+                    Some(n) if n > 0 => "\u{2020}",
+                    _ => "",
+                };
+                format!("{}{shared}", duration(c))
+            }),
+            memory: r
+                .peak_rss_mb
+                .map_or_else(String::new, |m| format!("{m:.0} MiB")),
+            host: opt(&r.host),
         })
         .collect()
 }

@@ -9,7 +9,7 @@ use super::push_unique;
 use super::stats::{mean_and_ci, proportion_mean_and_ci};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, fixed_label};
-use crate::input::{ExperimentData, SuitUserRow};
+use crate::input::{ExperimentData, SuitLagRow, SuitTransitionRow, SuitUserRow};
 
 #[derive(Serialize)]
 pub(crate) struct SuitRow {
@@ -57,7 +57,213 @@ pub(crate) struct SuitModel {
     model: String,
     rows: Vec<SuitRow>,
     summary: SuitSummary,
+    /// Steady and transition steps, per transition and the lag distribution; `None` when the
+    /// model's evaluations predate step kinds.
+    step_level: Option<StepLevel>,
 }
+
+/// One user's step-level figures.
+#[derive(Serialize)]
+pub(crate) struct StepLevelRow {
+    user: String,
+    steady: u64,
+    steady_accuracy: String,
+    transition_steps: u64,
+    transition_accuracy: String,
+    with_first_step: u64,
+    before: String,
+    lag_steps: String,
+    lag_s: String,
+    steady_accuracy_raw: String,
+    transition_accuracy_raw: String,
+    before_raw: String,
+}
+
+/// One transition over users: its steps' accuracy and its switches' share recognised before
+/// the first new-mode step, means over the users who had it, with 95 % intervals.
+#[derive(Serialize)]
+pub(crate) struct TransitionSummary {
+    transition: String,
+    users: usize,
+    steps: u64,
+    accuracy: String,
+    accuracy_ci: String,
+    switches: u64,
+    before: String,
+    before_ci: String,
+    lag_steps: String,
+    lag_s: String,
+}
+
+/// A bin of the lag distribution.
+#[derive(Serialize)]
+pub(crate) struct LagBin {
+    bin: String,
+    switches: u64,
+    share: String,
+    lag_s: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct StepLevel {
+    rows: Vec<StepLevelRow>,
+    steady_accuracy: String,
+    steady_accuracy_ci: String,
+    transition_accuracy: String,
+    transition_accuracy_ci: String,
+    before: String,
+    before_ci: String,
+    lag_steps: String,
+    lag_steps_ci: String,
+    lag_s: String,
+    lag_s_ci: String,
+    transitions: Vec<TransitionSummary>,
+    lags: Vec<LagBin>,
+}
+
+fn share(k: u64, n: u64) -> Option<f64> {
+    (n > 0).then(|| k as f64 / n as f64)
+}
+
+/// The bins of the lag distribution in reading order.
+const LAG_BINS: [(&str, &str); 8] = [
+    ("-2", "\u{2264} \u{2212}2 (before)"),
+    ("-1", "\u{2212}1 (before)"),
+    ("0", "0 (at the first new-mode step)"),
+    ("1", "+1"),
+    ("2", "+2"),
+    ("3", "\u{2265} +3"),
+    ("missed", "missed"),
+    ("no first step", "no new-mode step"),
+];
+
+/// The step-level view of one model's rows, or `None` when none has step kinds.
+fn step_level(
+    model: &str,
+    rows: &[&SuitUserRow],
+    transitions: &[SuitTransitionRow],
+    lags: &[SuitLagRow],
+) -> Option<StepLevel> {
+    let rows: Vec<&SuitUserRow> = rows
+        .iter()
+        .copied()
+        .filter(|r| r.steady + r.transition_steps > 0)
+        .collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let dash = || "\u{2014}".to_owned();
+    let acc = |v: f64| fixed(v, 3);
+    let secs = |v: f64| fixed_label(v, 2);
+    let steps = |v: f64| fixed_label(v, 1);
+    let raw = |v: Option<f64>| v.map_or_else(String::new, |v| v.to_string());
+    let per_user = |f: &dyn Fn(&SuitUserRow) -> Option<f64>| -> Vec<f64> {
+        rows.iter()
+            .filter_map(|r| f(r))
+            .filter(|v| v.is_finite())
+            .collect()
+    };
+    let steady = per_user(&|r| share(r.steady_correct, r.steady));
+    let transition = per_user(&|r| share(r.transition_correct, r.transition_steps));
+    let before = per_user(&|r| share(r.before, r.with_first_step));
+    let lag_steps = per_user(&|r| r.lag_median_steps);
+    let lag_s = per_user(&|r| r.lag_median_s);
+    let (steady_accuracy, steady_accuracy_ci) = proportion_mean_and_ci(&steady, acc);
+    let (transition_accuracy, transition_accuracy_ci) = proportion_mean_and_ci(&transition, acc);
+    let (before_mean, before_ci) = proportion_mean_and_ci(&before, acc);
+    let (lag_steps_mean, lag_steps_ci) = mean_and_ci(&lag_steps, steps);
+    let (lag_s_mean, lag_s_ci) = mean_and_ci(&lag_s, secs);
+    let of_model: Vec<&SuitTransitionRow> =
+        transitions.iter().filter(|t| t.model == model).collect();
+    let summaries = TRANSITION_ORDER
+        .iter()
+        .filter_map(|&name| {
+            let of: Vec<&&SuitTransitionRow> =
+                of_model.iter().filter(|t| t.transition == name).collect();
+            if of.is_empty() {
+                return None;
+            }
+            let accs: Vec<f64> = of
+                .iter()
+                .filter_map(|t| share(t.correct, t.steps))
+                .collect();
+            let befores: Vec<f64> = of
+                .iter()
+                .filter_map(|t| share(t.before, t.switches))
+                .collect();
+            let lag_steps: Vec<f64> = of.iter().filter_map(|t| t.lag_median_steps).collect();
+            let lag_s: Vec<f64> = of.iter().filter_map(|t| t.lag_median_s).collect();
+            let (accuracy, accuracy_ci) = proportion_mean_and_ci(&accs, acc);
+            let (before, before_ci) = proportion_mean_and_ci(&befores, acc);
+            Some(TransitionSummary {
+                transition: name.replace('>', " \u{2192} "),
+                users: of.len(),
+                steps: of.iter().map(|t| t.steps).sum(),
+                accuracy,
+                accuracy_ci,
+                switches: of.iter().map(|t| t.switches).sum(),
+                before,
+                before_ci,
+                lag_steps: mean_and_ci(&lag_steps, steps).0,
+                lag_s: mean_and_ci(&lag_s, secs).0,
+            })
+        })
+        .collect();
+    let of_model: Vec<&SuitLagRow> = lags.iter().filter(|l| l.model == model).collect();
+    let total: u64 = of_model.iter().map(|l| l.switches).sum();
+    let bins = LAG_BINS
+        .iter()
+        .filter_map(|&(bin, label)| {
+            let l = of_model.iter().find(|l| l.bin == bin)?;
+            Some(LagBin {
+                bin: label.to_owned(),
+                switches: l.switches,
+                share: share(l.switches, total).map_or_else(dash, acc),
+                lag_s: l.lag_median_s.map_or_else(dash, secs),
+            })
+        })
+        .collect();
+    Some(StepLevel {
+        rows: rows
+            .iter()
+            .map(|r| {
+                let steady = share(r.steady_correct, r.steady);
+                let transition = share(r.transition_correct, r.transition_steps);
+                let before = share(r.before, r.with_first_step);
+                StepLevelRow {
+                    user: r.user.clone(),
+                    steady: r.steady,
+                    steady_accuracy: steady.map_or_else(dash, acc),
+                    transition_steps: r.transition_steps,
+                    transition_accuracy: transition.map_or_else(dash, acc),
+                    with_first_step: r.with_first_step,
+                    before: before.map_or_else(dash, acc),
+                    lag_steps: r.lag_median_steps.map_or_else(dash, steps),
+                    lag_s: r.lag_median_s.map_or_else(dash, secs),
+                    steady_accuracy_raw: raw(steady),
+                    transition_accuracy_raw: raw(transition),
+                    before_raw: raw(before),
+                }
+            })
+            .collect(),
+        steady_accuracy,
+        steady_accuracy_ci,
+        transition_accuracy,
+        transition_accuracy_ci,
+        before: before_mean,
+        before_ci,
+        lag_steps: lag_steps_mean,
+        lag_steps_ci,
+        lag_s: lag_s_mean,
+        lag_s_ci,
+        transitions: summaries,
+        lags: bins,
+    })
+}
+
+/// The transitions in the order the tables list them (the names of `gaitcast_suit::eval`'s
+/// `TRANSITIONS`; the report does not depend on that crate).
+const TRANSITION_ORDER: [&str; 6] = ["LG>SA", "SA>LG", "LG>SD", "SD>LG", "SA>SD", "SD>SA"];
 
 #[derive(Serialize)]
 pub(crate) struct SuitView {
@@ -144,6 +350,7 @@ pub(super) fn suit(data: &ExperimentData, models: &[String]) -> Result<Option<Su
                 total_missed: rows.iter().map(|r| r.missed).sum(),
             };
             SuitModel {
+                step_level: step_level(m, &rows, &data.suit_transitions, &data.suit_lags),
                 model: m.clone(),
                 rows: rows
                     .iter()

@@ -226,6 +226,7 @@ pub(crate) fn record(
         started_at: Some(started.to_string()),
         finished_at: Some(gaitcast_registry::now_rfc3339()),
         wall_s: Some(wall_s),
+        system: None,
     }
 }
 
@@ -249,6 +250,7 @@ pub(crate) fn run_one(
     std::fs::create_dir_all(&tmp).map_err(|e| RunnerError::io(&tmp, e))?;
     let started = gaitcast_registry::now_rfc3339();
     let clock = Instant::now();
+    let meter = crate::system::Meter::start();
     // A self-labelling day 0 is trained once per new user and shared through the registry.
     let day0 = Day0Store::new(
         layout.clone(),
@@ -291,6 +293,8 @@ pub(crate) fn run_one(
     };
     let mut rec = rec;
     rec.code_version = Some(ws.code_version.clone());
+    rec.system = Some(meter.read());
+    drop(meter);
     let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
     let run_json = tmp.join(gaitcast_registry::RUN_JSON);
     std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
