@@ -58,6 +58,9 @@ enum Command {
     /// Render an experiment's HTML report (or every one, with an index), or a page comparing
     /// experiments, models or runs side by side (`--compare A B …`), from the registry.
     Report(cmd::report::ReportCmd),
+    /// A read-only web page over the registry (loopback by default): experiments with their
+    /// runs' live states and progress, their rendered reports and the comparison pages.
+    Serve(cmd::serve::ServeArgs),
     /// Two runs key by key: config keys that differ, dataset and fingerprint, code version,
     /// metrics.
     Diff(cmd::diff::DiffArgs),
@@ -124,6 +127,7 @@ fn main() -> ExitCode {
             cmd::registry::query(&sql, format).map(|_| ExitCode::SUCCESS)
         }
         Command::Report(a) => cmd::report::run_cmd(&a).map(|_| ExitCode::SUCCESS),
+        Command::Serve(a) => cmd::serve::run(&a).map(|_| ExitCode::SUCCESS),
         Command::Diff(a) => cmd::diff::run(&a).map(|_| ExitCode::SUCCESS),
         Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),

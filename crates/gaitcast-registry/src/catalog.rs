@@ -59,7 +59,7 @@ pub const EXPERIMENTS_DIR: &str = RegistryLayout::EXPERIMENTS_DIR;
 /// ([`RegistryLayout::DEPLOYMENT_LOG`]).
 pub const DEPLOYMENT_LOG: &str = RegistryLayout::DEPLOYMENT_LOG;
 
-const SCHEMA: &str = r#"
+pub(crate) const SCHEMA: &str = r#"
 CREATE TABLE IF NOT EXISTS gaitcast_meta (
     "key" VARCHAR PRIMARY KEY,
     "value" VARCHAR NOT NULL

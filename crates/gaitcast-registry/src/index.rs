@@ -605,6 +605,39 @@ fn index_into(
     Ok(None)
 }
 
+/// An experiment as the registry's files hold it (its spec copy and side file), read without
+/// the catalog: what a reader that must not wait for a writer's lock can list.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedExperiment {
+    pub name: String,
+    /// The spec the copy came from, as given when it was added.
+    pub spec_path: Option<String>,
+    pub added_at: Option<String>,
+    /// The runs the experiment plans (ids).
+    pub runs: Vec<String>,
+}
+
+/// Every experiment whose spec copy is under `<root>/experiments/`, in name order.
+pub fn planned_experiments(root: &Path) -> Result<Vec<PlannedExperiment>> {
+    Ok(experiment_copies(root)?
+        .into_iter()
+        .map(|(name, _, sidecar)| {
+            let sidecar = sidecar.unwrap_or_else(|| ExperimentSidecar {
+                name: name.clone(),
+                spec_path: None,
+                added_at: None,
+                runs: Vec::new(),
+            });
+            PlannedExperiment {
+                name,
+                spec_path: sidecar.spec_path,
+                added_at: sidecar.added_at,
+                runs: sidecar.runs,
+            }
+        })
+        .collect())
+}
+
 /// The spec copies under `<root>/experiments/`: name, text and side file (if readable).
 fn experiment_copies(root: &Path) -> Result<Vec<(String, String, Option<ExperimentSidecar>)>> {
     let folder = RegistryLayout::new(root).experiments();

@@ -281,7 +281,7 @@ pub use gaitcast_layout::RegistryLayout;
 pub use gaitcast_layout::now_rfc3339;
 pub use history::ExperimentVersion;
 pub use ids::{DeviceName, ExperimentName, IdArg, ModelId, RunId};
-pub use index::{IndexReport, SkippedRun};
+pub use index::{IndexReport, PlannedExperiment, SkippedRun, planned_experiments};
 pub use open::{Access, Registry};
 pub use query::{Experiment, ModelEntry, RunEntry};
 pub use record::{Arm, RUN_JSON, RunRecord, RunStatus, RunSystem};

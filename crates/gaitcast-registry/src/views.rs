@@ -274,6 +274,9 @@ pub(crate) fn contract_fingerprint() -> String {
         text.push_str(body);
         text.push(';');
     }
+    // And the catalog's own tables: a catalog made before a table was added (`run_system`)
+    // gets it at its next writable open, and a read-only open asks for that first.
+    text.push_str(crate::catalog::SCHEMA);
     text
 }
 

@@ -58,6 +58,7 @@
 //! # Ok::<(), gaitcast_report::ReportError>(())
 //! ```
 
+mod browse;
 mod compare;
 mod error;
 mod format;
@@ -72,6 +73,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use minijinja::{Environment, UndefinedBehavior, Value};
 
+pub use crate::browse::{
+    BrowseData, BrowseExperiment, BrowseLink, BrowseRun, experiment_path, render_browse_experiment,
+    render_browse_index,
+};
 pub use crate::compare::{CompareData, CompareItem, ParamRow, SweepData, SweepVariant};
 pub use crate::error::{ReportError, Result};
 pub use crate::input::{
@@ -89,6 +94,7 @@ const EXPERIMENT: &str = include_str!("../templates/experiment.html");
 const INDEX: &str = include_str!("../templates/index.html");
 const COMPARE: &str = include_str!("../templates/compare.html");
 const SWEEP: &str = include_str!("../templates/sweep.html");
+const BROWSE: &str = include_str!("../templates/browse.html");
 const CSS: &str = include_str!("../templates/style.css");
 
 fn environment() -> Result<Environment<'static>> {
@@ -101,6 +107,7 @@ fn environment() -> Result<Environment<'static>> {
         ("index.html", INDEX),
         ("compare.html", COMPARE),
         ("sweep.html", SWEEP),
+        ("browse.html", BROWSE),
     ] {
         env.add_template(name, source)
             .map_err(|source| ReportError::Template { name, source })?;

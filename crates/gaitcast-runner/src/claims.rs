@@ -78,6 +78,13 @@ impl std::fmt::Debug for Claim {
     }
 }
 
+/// Who holds run `id`'s live claim, if it has one ([`is_claimed`] with the default lease).
+pub fn live_claim(layout: &RegistryLayout, id: &str) -> Option<ClaimInfo> {
+    is_claimed(layout, id, lease())
+        .then(|| read_info(&layout.claim(id)))
+        .flatten()
+}
+
 fn read_info(path: &Path) -> Option<ClaimInfo> {
     let text = std::fs::read_to_string(path).ok()?;
     serde_json::from_str(&text).ok()

@@ -25,6 +25,7 @@ pub mod estimate;
 pub mod evaluate;
 pub mod execute;
 pub mod executor;
+pub mod live;
 pub mod progress;
 pub mod queue;
 pub mod results;

@@ -50,7 +50,7 @@ impl Meter {
             .saturating_sub(self.started_before + 1);
         let shared = self.running_before as u64 + started_since;
         RunSystem {
-            host: host_name(),
+            host: Some(crate::claims::host_name()),
             pid: Some(std::process::id()),
             cores: std::thread::available_parallelism()
                 .ok()
@@ -128,14 +128,6 @@ fn peak_rss_mb() -> Option<f64> {
 /// The process's threads now (`Threads`).
 fn thread_count() -> Option<u32> {
     status_field("Threads")?.parse().ok()
-}
-
-fn host_name() -> Option<String> {
-    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .or_else(|| std::env::var("HOSTNAME").ok())?;
-    let name = name.trim().to_owned();
-    (!name.is_empty()).then_some(name)
 }
 
 #[cfg(test)]

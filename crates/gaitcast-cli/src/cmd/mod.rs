@@ -7,6 +7,7 @@ pub mod experiment;
 pub mod quickstart;
 pub mod registry;
 pub mod report;
+pub mod serve;
 pub mod slurm;
 pub mod suit;
 pub mod trust;
