@@ -48,8 +48,14 @@ const LAYOUT_NAMES: [&str; 26] = [
     "lab.crt",
 ];
 
+/// The checkout under test: cargo runs a test binary in its package's folder, which for this root
+/// package is the workspace. (`CARGO_MANIFEST_DIR` is fixed when the binary is built, and cargo
+/// reuses a binary built from another clone that shares the build cache.)
 fn workspace() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    std::env::current_dir()
+        .ok()
+        .filter(|d| d.join("crates").is_dir())
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }
 
 /// Every `.rs` file under `dir`.

@@ -108,38 +108,7 @@ pub fn gather(
             reg.root().display()
         ))
     })?;
-    let runs_q = q(
-        reg,
-        "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
-             r.code_version, r.dataset, r.dataset_fingerprint, y.cpu_s, y.peak_rss_mb, y.shared_runs, y.host \
-             FROM experiment_runs e JOIN runs r USING (run_id) LEFT JOIN run_system y USING (run_id) \
-             WHERE e.experiment = ? ORDER BY r.model, r.fold, r.seed, r.arm",
-        &[experiment],
-    )?;
-    let runs: Vec<RunInfo> = runs_q
-        .rows
-        .iter()
-        .map(|r| {
-            let r = Row(r);
-            RunInfo {
-                run_id: r.text(0).unwrap_or_default(),
-                model: r.text(1).unwrap_or_default(),
-                arch: r.text(2).unwrap_or_default(),
-                fold: r.text(3),
-                user: r.text(4),
-                seed: r.seed(5),
-                arm: r.text(6),
-                day: r.int(7),
-                status: r.text(8).unwrap_or_default(),
-                error: r.text(9),
-                wall_s: r.float(10),
-                cpu_s: r.float(14),
-                peak_rss_mb: r.float(15),
-                shared_runs: r.int(16).and_then(|n| u32::try_from(n).ok()),
-                host: r.text(17),
-            }
-        })
-        .collect();
+    let (runs, runs_q) = run_infos(reg, experiment)?;
     let first = runs_q.rows.first().map(|r| Row(r));
     let code_version = first.and_then(|r| r.text(11)).unwrap_or_default();
     let dataset_path = first.and_then(|r| r.text(12)).unwrap_or_default();
@@ -723,6 +692,47 @@ pub fn index_entry(data: &ExperimentData) -> IndexEntry {
         headline,
         generated_at: None,
     }
+}
+
+/// The experiment's runs as the page lists them, with their system figures, and the query's rows
+/// (the first run's code version and dataset head the page).
+fn run_infos(
+    reg: &Registry,
+    experiment: &str,
+) -> Result<(Vec<RunInfo>, QueryResult), AnalysisError> {
+    let runs_q = q(
+        reg,
+        "SELECT r.run_id, r.model, r.arch, r.fold, r.\"user\", r.seed, r.arm, r.day, r.status, r.error, r.wall_s, \
+             r.code_version, r.dataset, r.dataset_fingerprint, y.cpu_s, y.peak_rss_mb, y.shared_runs, y.host \
+             FROM experiment_runs e JOIN runs r USING (run_id) LEFT JOIN run_system y USING (run_id) \
+             WHERE e.experiment = ? ORDER BY r.model, r.fold, r.seed, r.arm",
+        &[experiment],
+    )?;
+    let runs: Vec<RunInfo> = runs_q
+        .rows
+        .iter()
+        .map(|r| {
+            let r = Row(r);
+            RunInfo {
+                run_id: r.text(0).unwrap_or_default(),
+                model: r.text(1).unwrap_or_default(),
+                arch: r.text(2).unwrap_or_default(),
+                fold: r.text(3),
+                user: r.text(4),
+                seed: r.seed(5),
+                arm: r.text(6),
+                day: r.int(7),
+                status: r.text(8).unwrap_or_default(),
+                error: r.text(9),
+                wall_s: r.float(10),
+                cpu_s: r.float(14),
+                peak_rss_mb: r.float(15),
+                shared_runs: r.int(16).and_then(|n| u32::try_from(n).ok()),
+                host: r.text(17),
+            }
+        })
+        .collect();
+    Ok((runs, runs_q))
 }
 
 mod suit;

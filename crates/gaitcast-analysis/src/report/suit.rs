@@ -119,8 +119,26 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
         row.latency_mean_s = r.float(5);
         row.n_models = row.n_models.max(count(r, 6));
     }
-    // Step level: steady and transition steps, and the switches' lead or lag (NULL columns in
-    // evaluations written before steps had a kind: those rows keep zeros and no lag).
+    step_level(reg, &chosen, &params, &mut by_user)?;
+    let transitions = transitions(reg, &chosen, &params)?;
+    let lags = lag_bins(reg, &chosen, &params)?;
+    Ok(Suit {
+        users: by_user.into_values().collect(),
+        transitions,
+        lags,
+    })
+}
+
+/// Step level into the per-user rows: steady and transition steps, and the switches' lead or
+/// lag (NULL columns in evaluations written before steps had a kind: those rows keep zeros and
+/// no lag).
+fn step_level(
+    reg: &Registry,
+    chosen: &str,
+    params: &[&str],
+    by_user: &mut BTreeMap<(String, String), SuitUserRow>,
+) -> Result<(), AnalysisError> {
+    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let kinds = q(
         reg,
         &format!(
@@ -130,7 +148,7 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
              count(*) FILTER (WHERE s.kind = 'transition' AND s.correct) \
              FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL"
         ),
-        &params,
+        params,
     )?;
     for r in kinds.rows.iter().map(|r| Row(r)) {
         let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
@@ -150,7 +168,7 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
              median(w.lag_steps), median(w.lag_s) \
              FROM suit_switches w JOIN {chosen} USING (model_id, eval_id) GROUP BY ALL"
         ),
-        &params,
+        params,
     )?;
     for r in lags.rows.iter().map(|r| Row(r)) {
         let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
@@ -163,7 +181,16 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
             row.lag_median_s = r.float(5);
         }
     }
-    // Per transition: its steps, and its switches.
+    Ok(())
+}
+
+/// Per model, user and transition: its transition steps, and its switches.
+fn transitions(
+    reg: &Registry,
+    chosen: &str,
+    params: &[&str],
+) -> Result<Vec<SuitTransitionRow>, AnalysisError> {
+    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let mut transitions: BTreeMap<(String, String, String), SuitTransitionRow> = BTreeMap::new();
     let steps_by = q(
         reg,
@@ -172,7 +199,7 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
              FROM suit_steps s JOIN {chosen} USING (model_id, eval_id) \
              WHERE s.transition IS NOT NULL GROUP BY ALL"
         ),
-        &params,
+        params,
     )?;
     for r in steps_by.rows.iter().map(|r| Row(r)) {
         let (Some(model), Some(user), Some(transition)) = (r.text(0), r.text(1), r.text(2)) else {
@@ -190,7 +217,7 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
              FROM suit_switches w JOIN {chosen} USING (model_id, eval_id) \
              WHERE w.first_step_t2 IS NOT NULL GROUP BY ALL"
         ),
-        &params,
+        params,
     )?;
     for r in switches_by.rows.iter().map(|r| Row(r)) {
         let (Some(model), Some(user), Some(transition)) = (r.text(0), r.text(1), r.text(2)) else {
@@ -202,7 +229,17 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
         row.lag_median_steps = r.float(5);
         row.lag_median_s = r.float(6);
     }
-    // The lag distribution per model, in steps (clamped to -2 ..= 3).
+    Ok(transitions.into_values().collect())
+}
+
+/// The lag distribution per model, in steps (clamped to -2 ..= 3), over the evaluations that
+/// have step kinds.
+fn lag_bins(
+    reg: &Registry,
+    chosen: &str,
+    params: &[&str],
+) -> Result<Vec<SuitLagRow>, AnalysisError> {
+    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let bins = q(
         reg,
         &format!(
@@ -214,9 +251,9 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
              AND x.first_step_t2 IS NOT NULL) \
              GROUP BY ALL ORDER BY 1, 2"
         ),
-        &params,
+        params,
     )?;
-    let lags = bins
+    Ok(bins
         .rows
         .iter()
         .map(|r| Row(r))
@@ -228,20 +265,15 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
                 lag_median_s: r.float(3),
             })
         })
-        .collect();
-    Ok(Suit {
-        users: by_user.into_values().collect(),
-        transitions: transitions.into_values().collect(),
-        lags,
-    })
+        .collect())
 }
 
-fn transition_row<'a>(
-    rows: &'a mut BTreeMap<(String, String, String), SuitTransitionRow>,
+fn transition_row(
+    rows: &mut BTreeMap<(String, String, String), SuitTransitionRow>,
     model: String,
     user: String,
     transition: String,
-) -> &'a mut SuitTransitionRow {
+) -> &mut SuitTransitionRow {
     rows.entry((model.clone(), user.clone(), transition.clone()))
         .or_insert_with(|| SuitTransitionRow {
             model,

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::push_unique;
-use super::stats::{mean_and_ci, proportion_mean_and_ci};
+use super::stats::{mean_and_ci, proportion_mean_and_ci, share_mean_and_ci};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, fixed_label};
 use crate::input::{ExperimentData, SuitLagRow, SuitTransitionRow, SuitUserRow};
@@ -170,7 +170,7 @@ fn step_level(
     let lag_s = per_user(&|r| r.lag_median_s);
     let (steady_accuracy, steady_accuracy_ci) = proportion_mean_and_ci(&steady, acc);
     let (transition_accuracy, transition_accuracy_ci) = proportion_mean_and_ci(&transition, acc);
-    let (before_mean, before_ci) = proportion_mean_and_ci(&before, acc);
+    let (before_mean, before_ci) = share_mean_and_ci(&before, acc);
     let (lag_steps_mean, lag_steps_ci) = mean_and_ci(&lag_steps, steps);
     let (lag_s_mean, lag_s_ci) = mean_and_ci(&lag_s, secs);
     let of_model: Vec<&SuitTransitionRow> =
@@ -194,7 +194,7 @@ fn step_level(
             let lag_steps: Vec<f64> = of.iter().filter_map(|t| t.lag_median_steps).collect();
             let lag_s: Vec<f64> = of.iter().filter_map(|t| t.lag_median_s).collect();
             let (accuracy, accuracy_ci) = proportion_mean_and_ci(&accs, acc);
-            let (before, before_ci) = proportion_mean_and_ci(&befores, acc);
+            let (before, before_ci) = share_mean_and_ci(&befores, acc);
             Some(TransitionSummary {
                 transition: name.replace('>', " \u{2192} "),
                 users: of.len(),
