@@ -261,6 +261,7 @@ impl Registry {
         let status = match text(&row[14]).as_deref() {
             Some("done") => RunStatus::Done,
             Some("failed") => RunStatus::Failed,
+            Some("stopped") => RunStatus::Stopped,
             other => return Err(bad(&format!("an unknown status {other:?}"))),
         };
         let arm = match text(&row[8]) {
@@ -296,6 +297,7 @@ impl Registry {
             started_at: text(&row[16]),
             finished_at: text(&row[17]),
             wall_s: row[18].as_f64(),
+            note: None,
             system: row[20].as_i64().is_some().then(|| RunSystem {
                 host: text(&row[21]),
                 pid: row[22].as_i64().and_then(|v| u32::try_from(v).ok()),

@@ -23,6 +23,10 @@ pub enum RunStatus {
     Done,
     /// Failed; `error` says why and Parquet files may be missing.
     Failed,
+    /// Left behind by successive halving (`sweep.halving`) at a rung: its training log and
+    /// fit up to there are kept, it has no test metrics, and it is not an error. Finished for
+    /// the halving sweep that stopped it; a plan without halving computes it again.
+    Stopped,
 }
 
 impl RunStatus {
@@ -31,6 +35,7 @@ impl RunStatus {
         match self {
             Self::Done => "done",
             Self::Failed => "failed",
+            Self::Stopped => "stopped",
         }
     }
 }
@@ -96,6 +101,9 @@ pub struct RunRecord {
     /// What the run cost the machine (absent in runs written before it was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub system: Option<RunSystem>,
+    /// A word on how the run ended that is not an error (why successive halving stopped it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// What a run cost the machine that ran it, as `run.json` records it and the `run_system`

@@ -64,7 +64,7 @@ impl FakeRun {
             "dataset": "data/synthetic",
             "dataset_fingerprint": "fp-123",
             "code_version": "0.1.0+test",
-            "status": match self.status { RunStatus::Done => "done", RunStatus::Failed => "failed" },
+            "status": self.status.as_str(),
             "error": self.error,
             "started_at": "2024-05-01T12:00:00+02:00",
             "finished_at": "2024-05-01T10:05:30.5Z",

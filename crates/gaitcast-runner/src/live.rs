@@ -21,7 +21,7 @@ use crate::error::RunnerError;
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveRun {
     pub run_id: String,
-    /// `done`, `failed`, `running` or `pending`.
+    /// `done`, `failed`, `stopped`, `running` or `pending`.
     pub state: &'static str,
     /// From `run.json` (a finished run): model, held-out user, seed, wall time, CPU time and
     /// peak memory, the error of a failed run.
@@ -74,6 +74,7 @@ pub fn run(layout: &RegistryLayout, id: &str) -> LiveRun {
     };
     let state = match (&record, &worker) {
         (Some(r), _) if r.status == RunStatus::Done => "done",
+        (Some(r), _) if r.status == RunStatus::Stopped => "stopped",
         (Some(_), _) => "failed",
         (None, Some(_)) => "running",
         (None, None) => "pending",

@@ -60,6 +60,7 @@ pub(crate) fn choose(
                 train: of_users(data.seqs, &names(&f.train)),
                 validation: None,
                 checkpoints: None,
+                pause_after: None,
             };
             let (fitted, _) = fit(candidate, &input, progress)?;
             for user in names(&f.test) {

@@ -268,6 +268,12 @@ pub fn submit(
     options: &SlurmOptions,
 ) -> Result<Option<Submission>, RunnerError> {
     let experiment = planned.spec.name().to_string();
+    if planned.spec.halving().is_some() {
+        return Err(RunnerError::Plan(format!(
+            "{}: sweep.halving ranks each fold's variants between rungs, which array tasks that              run one run each cannot do: run it with the local executor (`gaitcast run --jobs N`)",
+            planned.spec_path.display()
+        )));
+    }
     {
         // The experiment and its runs are known to the catalog from the submission on, and
         // runs finished by earlier tasks while the catalog was busy are indexed now.
@@ -505,6 +511,7 @@ pub fn status(ws: &Workspace, planned: &Planned) -> Result<Vec<RunStatusLine>, R
             let state = match record.map(|r| r.status) {
                 Some(gaitcast_registry::RunStatus::Done) => "done",
                 Some(gaitcast_registry::RunStatus::Failed) => "failed",
+                Some(gaitcast_registry::RunStatus::Stopped) => "stopped",
                 _ if scheduler.as_deref() == Some("RUNNING") => "running",
                 _ => "pending",
             };

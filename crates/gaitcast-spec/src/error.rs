@@ -91,6 +91,10 @@ impl Problems {
         self.0.push((path, message.into()));
     }
 
+    pub(crate) fn len(&self) -> usize {
+        self.0.len()
+    }
+
     pub(crate) fn is_empty(&self) -> bool {
         self.0.is_empty()
     }

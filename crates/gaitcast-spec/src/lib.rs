@@ -77,7 +77,7 @@ pub use plan::{
     Arm, DeltaRule, FoldSpec, PlanContext, RUN_ID_LEN, RunId, RunPlan, RunProtocol, SPEC_FORMAT,
 };
 pub use spec::{
-    ArmKind, DatasetFacts, DatasetRef, DayGroups, DaysProtocol, DeltaSource, Edge, Folds,
+    ArmKind, DatasetFacts, DatasetRef, DayGroups, DaysProtocol, DeltaSource, Edge, Folds, Halving,
     MAX_TARGET_HALF, Model, Protocol, Resources, SequenceFacts, SequenceSelection, Spec,
     StorePredictions, TestDatasetRef, Update, Window,
 };

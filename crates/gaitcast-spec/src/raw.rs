@@ -114,6 +114,21 @@ pub(crate) struct RawSweep {
     pub grid: BTreeMap<String, Vec<Yaml>>,
     #[serde(default)]
     pub random: Option<RawRandom>,
+    #[serde(default)]
+    pub halving: Option<RawHalving>,
+}
+
+/// `sweep.halving`: successive halving of the variants per outer fold.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub(crate) struct RawHalving {
+    pub min_epochs: i64,
+    #[serde(default = "default_eta")]
+    pub eta: i64,
+}
+
+fn default_eta() -> i64 {
+    2
 }
 
 #[derive(Debug, Clone, Deserialize)]

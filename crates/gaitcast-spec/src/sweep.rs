@@ -109,6 +109,7 @@ pub(crate) fn expand(
     let empty = RawSweep {
         grid: BTreeMap::new(),
         random: None,
+        halving: None,
     };
     let sweep = sweep.unwrap_or(&empty);
 

@@ -267,8 +267,16 @@ pub fn check(a: &CheckArgs) -> Result<()> {
 }
 
 pub fn print_summary(s: &Summary, secs: f64) {
+    let halving = if s.stopped + s.rung_trainings > 0 {
+        format!(
+            "; successive halving: {} rung trainings, {} runs stopped",
+            s.rung_trainings, s.stopped
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "{} runs executed ({} done, {} failed, {} skipped), {} already done; {:.1} s",
+        "{} runs executed ({} done, {} failed, {} skipped), {} already done{halving}; {:.1} s",
         s.done + s.failed,
         s.done,
         s.failed,

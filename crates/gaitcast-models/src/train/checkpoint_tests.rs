@@ -302,3 +302,46 @@ fn an_unusable_checkpoint_folder_is_said_and_training_goes_on() {
         "{notices:?}"
     );
 }
+
+/// Successive halving's rungs: paused after epoch 1, then after epoch 3, then run to the end;
+/// each leg continues from the checkpoint and the last ends as the uninterrupted training.
+#[test]
+fn a_training_paused_at_rungs_ends_as_the_uninterrupted_one() {
+    let cfg = noisy().with_max_epochs(5).with_patience(100);
+    let arch = small_tcn();
+    let (train_seqs, val_seqs) = data();
+    let reference = seen(&uninterrupted(&arch, &cfg, None), &val_seqs[0]);
+    assert_eq!(reference.epochs.len(), 5);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (fit, val) = (refs(&train_seqs), refs(&val_seqs));
+    let leg = |pause: Option<usize>| {
+        let mut notice = |_: &str| {};
+        let mut ck = Checkpoints::new(dir.path(), &mut notice);
+        let mut ran = Vec::new();
+        let mut progress = |e: &EpochLog| ran.push(e.epoch);
+        let out = Training::new(&arch, &features(), &fit, &val, &cfg)
+            .checkpoints(&mut ck)
+            .progress(&mut progress)
+            .pause_after(pause)
+            .run()
+            .expect("trains");
+        (out, ran)
+    };
+    let (first, ran) = leg(Some(1));
+    assert_eq!(ran, [1]);
+    assert!(first.log.paused && !first.log.stopped_early);
+    // Its log so far is the reference's first epoch, bit for bit.
+    assert_eq!(seen(&first, &val_seqs[0]).epochs[..], reference.epochs[..1]);
+    let (second, ran) = leg(Some(3));
+    assert_eq!(ran, [2, 3]);
+    assert!(second.log.paused);
+    assert_eq!(
+        seen(&second, &val_seqs[0]).epochs[..],
+        reference.epochs[..3]
+    );
+    // A pause at or past the end is no pause.
+    let (last, ran) = leg(Some(9));
+    assert_eq!(ran, [4, 5]);
+    assert!(!last.log.paused);
+    assert_eq!(seen(&last, &val_seqs[0]), reference);
+}

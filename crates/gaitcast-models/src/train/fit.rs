@@ -67,7 +67,7 @@ pub(super) fn fit<N, S>(
     baseline: bool,
     rng: &mut ModelRng,
     mut checkpoints: Option<(&mut Checkpoints<'_>, &str)>,
-    progress: &mut dyn FnMut(&EpochLog),
+    (progress, pause_after): (&mut dyn FnMut(&EpochLog), Option<usize>),
 ) -> Result<(N, TrainLog)>
 where
     N: SequenceNet,
@@ -85,6 +85,12 @@ where
         None => (Stopping::start(stepper, ctx, &val, baseline)?, 1),
     };
     for epoch in first_epoch..=cfg.max_epochs {
+        // A pause ends the training here, as an interruption would; it continues from the
+        // checkpoint of the epoch before.
+        if pause_after.is_some_and(|p| epoch > p) {
+            st.log.paused = true;
+            break;
+        }
         let started = Instant::now();
         let (train_loss, steps) = train_epoch(stepper, ctx, shape, classes, epoch, rng)?;
         let eval_net = stepper.current();
@@ -142,6 +148,7 @@ impl<N: SequenceNet> Stopping<N> {
                 epochs: Vec::new(),
                 best_epoch: None,
                 stopped_early: false,
+                paused: false,
                 start: None,
             },
         };

@@ -123,6 +123,8 @@ pub struct TrainOutcome {
 ///   uninterrupted training's, bit for bit (the log's `seconds` aside). See [`Checkpoints`].
 /// - **Progress** ([`Training::progress`]): called with every epoch's log line, after the
 ///   epoch's checkpoint.
+/// - **Pause** ([`Training::pause_after`]): stop after an epoch as an interruption would, to be
+///   continued from its checkpoint.
 ///
 /// Deterministic for `cfg.seed`, fine-tune or not.
 pub struct Training<'a, 'c> {
@@ -134,6 +136,7 @@ pub struct Training<'a, 'c> {
     start: Option<&'a TrainedModel>,
     checkpoints: Option<&'a mut Checkpoints<'c>>,
     progress: Option<&'a mut dyn FnMut(&EpochLog)>,
+    pause_after: Option<usize>,
 }
 
 impl<'a, 'c> Training<'a, 'c> {
@@ -154,6 +157,7 @@ impl<'a, 'c> Training<'a, 'c> {
             start: None,
             checkpoints: None,
             progress: None,
+            pause_after: None,
         }
     }
 
@@ -166,6 +170,16 @@ impl<'a, 'c> Training<'a, 'c> {
     /// Checkpoints after every epoch in `checkpoints` (`None`: none); see [`Training`].
     pub fn checkpoints(mut self, checkpoints: impl Into<Option<&'a mut Checkpoints<'c>>>) -> Self {
         self.checkpoints = checkpoints.into();
+        self
+    }
+
+    /// Stops after epoch `epoch` (when the training has not ended before), as an interruption
+    /// would: the checkpoint of that epoch is written and the log says `paused`; the same
+    /// training run again (without a pause, or a later one) continues from it, bit for bit as if
+    /// it had never paused. Not part of the checkpoint key. What successive halving trains to
+    /// each rung with. `None`: no pause.
+    pub fn pause_after(mut self, epoch: impl Into<Option<usize>>) -> Self {
+        self.pause_after = epoch.into();
         self
     }
 

@@ -17,6 +17,7 @@ pub(super) fn run(req: Training<'_, '_>) -> Result<TrainOutcome> {
         start,
         checkpoints,
         progress,
+        pause_after,
     } = req;
     let rate_hz = check_inputs(arch, features, train, val, cfg, start.is_some())?;
     // A fine-tune reads inputs the way its starting model does.
@@ -37,7 +38,14 @@ pub(super) fn run(req: Training<'_, '_>) -> Result<TrainOutcome> {
     let device = cfg.device.device();
     let mut rng = ModelRng::seed_from_u64(cfg.seed);
     let network = start_network(arch, start, &device.clone().autodiff(), &mut rng)?;
-    let (network, log) = fit_network(network, &ctx, start.is_some(), &mut rng, ckpt, progress)?;
+    let (network, log) = fit_network(
+        network,
+        &ctx,
+        start.is_some(),
+        &mut rng,
+        ckpt,
+        (progress, pause_after),
+    )?;
     let summary = summary(arch, train, val, start, &ctx, &log);
     let meta = ModelMeta {
         architecture: arch.clone(),
@@ -149,7 +157,7 @@ fn fit_network(
     baseline: bool,
     rng: &mut ModelRng,
     ckpt: Option<(&mut Checkpoints<'_>, &str)>,
-    progress: &mut dyn FnMut(&EpochLog),
+    progress: (&mut dyn FnMut(&EpochLog), Option<usize>),
 ) -> Result<(Network, TrainLog)> {
     let cfg = ctx.cfg;
     Ok(match network {

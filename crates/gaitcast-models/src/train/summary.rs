@@ -30,6 +30,10 @@ pub struct TrainLog {
     /// weights.
     pub best_epoch: Option<usize>,
     pub stopped_early: bool,
+    /// The training stopped at [`super::Training::pause_after`]'s epoch and has epochs left: it
+    /// continues from its checkpoint.
+    #[serde(default)]
+    pub paused: bool,
     /// A fine-tune's starting weights on the validation sequences, before the first step (the
     /// baseline its epochs must beat); `None` for training from scratch or without validation.
     #[serde(default)]

@@ -435,7 +435,7 @@ fn run_rows(data: &ExperimentData) -> Vec<RunRow> {
             arm: opt(&r.arm),
             day: opt(&r.day),
             status: r.status.clone(),
-            failed: r.status != "done",
+            failed: r.status == "failed",
             error: opt(&r.error),
             wall: r.wall_s.map_or_else(String::new, duration),
             cpu: r.cpu_s.map_or_else(String::new, |c| {
@@ -483,7 +483,7 @@ fn meta(data: &ExperimentData, runs: &[RunRow], models: Vec<String>) -> Meta {
             }
         }),
         n_runs: runs.len(),
-        n_done: runs.len() - n_failed,
+        n_done: runs.iter().filter(|r| r.status == "done").count(),
         n_failed,
         total_wall: if total_wall > 0.0 {
             duration(total_wall)

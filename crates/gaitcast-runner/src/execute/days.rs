@@ -258,6 +258,7 @@ pub(crate) fn self_labelling(
             train,
             validation,
             checkpoints,
+            pause_after: None,
         };
         // Day 0 reads neither the arm nor the ordering: one model for all of them; a later day
         // is shared with every run that adds the same sequences with the same labels.

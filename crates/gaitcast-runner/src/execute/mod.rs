@@ -62,6 +62,10 @@ pub struct FitInput<'a> {
     /// network's training writes its state there after every epoch and continues from it
     /// after an interruption. `None`: no checkpoints.
     pub checkpoints: Option<&'a Path>,
+    /// Stop a network's training after this epoch, to be continued from its checkpoint
+    /// ([`gaitcast_models::Training::pause_after`]: successive halving's rungs). `None`: train
+    /// to the end.
+    pub pause_after: Option<usize>,
 }
 
 /// The (fit, validation) split of `train` by a network's validation rule.
@@ -217,6 +221,7 @@ pub fn fit_from(
         None => gaitcast_models::Training::new(&arch, input.features, &fit_set, &val_set, &cfg)
             .checkpoints(c)
             .progress(&mut on_epoch)
+            .pause_after(input.pause_after)
             .run()?,
         Some(f) => {
             let Some(start) = f.start.network() else {
@@ -525,6 +530,7 @@ fn cross_validation(
         train,
         validation: None,
         checkpoints,
+        pause_after: None,
     };
     let (fitted, train_log) = fit(&spec, &input, progress)?;
     let mut results = RunResults {

@@ -240,8 +240,10 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
     })
 }
 
+mod halving;
 mod pending;
 mod run;
+pub use halving::{HalvingReport, rung_loss, rungs, survivors};
 pub use pending::*;
 pub use run::*;
 

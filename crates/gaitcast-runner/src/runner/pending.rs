@@ -53,6 +53,10 @@ pub struct Summary {
     pub failed: usize,
     pub skipped: usize,
     pub already_done: usize,
+    /// Runs successive halving left behind (`sweep.halving`), now or in an earlier execution.
+    pub stopped: usize,
+    /// Rung trainings successive halving ran.
+    pub rung_trainings: usize,
 }
 
 /// Executes every pending run of `planned` with `jobs` worker threads, indexing each finished
@@ -148,6 +152,21 @@ pub fn execute_pending(
     }
     let (seqs, test) = load_data(planned)?;
     let data = run_data(planned, &seqs, test.as_deref());
+    // Successive halving first: its stopped runs leave the queue, its survivors continue
+    // from their rung checkpoints there.
+    let pending = match planned.spec.halving() {
+        Some(h) => {
+            let halved = super::halving::halve(ws, planned, &data, h, jobs, on_event)?;
+            summary.stopped = halved.stopped.len();
+            summary.rung_trainings = halved.rung_trainings;
+            pending
+                .into_iter()
+                .filter(|p| !halved.stopped.contains(p.id.as_str()))
+                .collect()
+        }
+        None => pending,
+    };
+    let total = pending.len();
     let queue = Mutex::new(
         pending
             .into_iter()

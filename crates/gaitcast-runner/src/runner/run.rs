@@ -226,6 +226,7 @@ pub(crate) fn record(
         started_at: Some(started.to_string()),
         finished_at: Some(gaitcast_registry::now_rfc3339()),
         wall_s: Some(wall_s),
+        note: None,
         system: None,
     }
 }

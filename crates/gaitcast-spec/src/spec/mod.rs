@@ -56,6 +56,19 @@ pub struct Spec {
     resources: BTreeMap<String, Resources>,
     /// Recipe selection inside the training users, per model (`select:`).
     select: Vec<(String, crate::select::Selection)>,
+    /// Successive halving of the sweep's variants (`sweep.halving`); an execution choice, not
+    /// part of any run's identity.
+    halving: Option<Halving>,
+}
+
+/// Successive halving (ASHA's rule, run synchronously per bracket): within each outer fold and
+/// seed, every variant of a swept network model trains to `min_epochs`; the best `1/eta` by
+/// validation loss (on the fold's training users only) go on to `min_epochs · eta`, and so on;
+/// the last rung's survivors train to their end. A variant left behind is recorded `stopped`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Halving {
+    pub min_epochs: usize,
+    pub eta: usize,
 }
 
 /// What one cluster task of a model asks the scheduler for (`resources: { tcn: { cpus: 2,
@@ -142,6 +155,11 @@ impl Spec {
     /// The recipe selection of `model` (`select:`), if it has one.
     pub fn selection(&self, model: &str) -> Option<&crate::select::Selection> {
         self.select.iter().find(|(m, _)| m == model).map(|(_, s)| s)
+    }
+
+    /// Successive halving of the sweep (`sweep.halving`), if the spec asks for it.
+    pub fn halving(&self) -> Option<Halving> {
+        self.halving
     }
 
     pub fn comparisons(&self) -> &[Comparison] {

@@ -43,6 +43,7 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
     let compare = check_compare(&raw, &models, n, &store, &protocol, &mut p);
     let days_tests = check_days_tests(&raw, &protocol, &mut p);
     let resources = check_resources(&raw, &models, &mut p);
+    let halving = check_halving(&raw, &variants, &protocol, &mut p);
 
     if !p.is_empty() {
         return Err(error::located(&source, p.into_vec()));
@@ -64,6 +65,59 @@ pub(super) fn validate(raw: RawSpec, source: SourceMap) -> Result<Spec, SpecErro
         days_tests,
         resources,
         select,
+        halving,
+    })
+}
+
+/// `sweep.halving`: at least one epoch to the first rung, a factor of at least 2, under
+/// cross-validation, over a network model with at least two variants.
+fn check_halving(
+    raw: &RawSpec,
+    variants: &[Variant],
+    protocol: &Protocol,
+    p: &mut Problems,
+) -> Option<super::Halving> {
+    let h = raw.sweep.as_ref()?.halving.as_ref()?;
+    let at = FieldPath::root().key("sweep").key("halving");
+    let before = p.len();
+    if h.min_epochs < 1 {
+        p.push(
+            at.key("min-epochs"),
+            format!("min-epochs must be at least 1, got {}", h.min_epochs),
+        );
+    }
+    if h.eta < 2 {
+        p.push(
+            at.key("eta"),
+            format!(
+                "eta must be at least 2 (keep 1/eta per rung), got {}",
+                h.eta
+            ),
+        );
+    }
+    if !matches!(protocol, Protocol::CrossValidation) {
+        p.push(
+            at.clone(),
+            "halving works with protocol: cross-validation (it ranks variants per outer fold)",
+        );
+    }
+    let swept_network = variants.iter().any(|v| {
+        v.spec.training().is_some()
+            && variants
+                .iter()
+                .filter(|w| w.model == v.model && !w.sweep.is_empty())
+                .count()
+                >= 2
+    });
+    if !swept_network {
+        p.push(
+            at.clone(),
+            "halving needs a network model (tcn, transformer) with at least two sweep variants",
+        );
+    }
+    (p.len() == before).then(|| super::Halving {
+        min_epochs: h.min_epochs as usize,
+        eta: h.eta as usize,
     })
 }
 
