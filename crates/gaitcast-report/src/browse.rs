@@ -11,7 +11,7 @@ use crate::format::duration;
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BrowseRun {
     pub run_id: String,
-    /// `done`, `failed`, `running` or `pending`.
+    /// `done`, `failed`, `stopped` (successive halving), `running` or `pending`.
     pub state: String,
     pub model: Option<String>,
     pub user: Option<String>,
@@ -84,8 +84,11 @@ struct ExperimentView {
     report_href: Option<String>,
     done: usize,
     failed: usize,
+    stopped: usize,
     running: usize,
     pending: usize,
+    /// Finished: done, failed or stopped.
+    finished: usize,
     total: usize,
     runs: Vec<RunView>,
 }
@@ -127,6 +130,8 @@ fn view(e: &BrowseExperiment, with_runs: bool) -> ExperimentView {
         report_href: e.report_href.clone(),
         done: count("done"),
         failed: count("failed"),
+        stopped: count("stopped"),
+        finished: count("done") + count("failed") + count("stopped"),
         running: count("running"),
         pending: count("pending"),
         total: e.runs.len(),

@@ -292,9 +292,55 @@ fn every_committed_experiment_parses_validates_and_plans() {
         "quick-hugadb",
         "quick-self-labelling",
         "quick-self-labelling-finetune",
+        "quick-sweep",
+        "quick-sweep-halving",
         "quick-target-window",
     ];
     assert_eq!(seen, expected.map(String::from).into_iter().collect());
+}
+
+#[test]
+fn halving_is_no_part_of_a_runs_identity_and_is_checked() {
+    let full = load("quick-sweep");
+    let halved = load("quick-sweep-halving");
+    assert_eq!(full.halving(), None);
+    assert_eq!(
+        halved.halving(),
+        Some(gaitcast_spec::Halving {
+            min_epochs: 1,
+            eta: 2
+        })
+    );
+    let runs = plan(&halved, &hugadb());
+    assert_eq!(runs.len(), 64, "16 variants x 4 folds");
+    assert_eq!(ids(&runs), ids(&plan(&full, &hugadb())));
+
+    let with = |halving: &str| {
+        format!("{BASE}sweep:\n  grid:\n    tcn.lr: [1.0e-3, 3.0e-3]\n  halving: {halving}\n")
+    };
+    assert!(
+        parse(&with("{ min-epochs: 2 }")).is_ok(),
+        "eta defaults to 2"
+    );
+    assert!(
+        error(&with("{ min-epochs: 0, eta: 2 }"))
+            .contains("sweep.halving.min-epochs: min-epochs must be at least 1"),
+        "{}",
+        error(&with("{ min-epochs: 0, eta: 2 }"))
+    );
+    assert!(
+        error(&with("{ min-epochs: 1, eta: 1 }"))
+            .contains("sweep.halving.eta: eta must be at least 2")
+    );
+    assert!(error(&with("{ min-epochs: 1, rate: 2 }")).contains("unknown field `rate`"));
+    // Only the forest swept: nothing to halve.
+    let forest =
+        format!("{BASE}sweep:\n  grid:\n    rf.trees: [5, 10]\n  halving: {{ min-epochs: 1 }}\n");
+    assert!(
+        error(&forest).contains("halving needs a network model"),
+        "{}",
+        error(&forest)
+    );
 }
 
 #[test]

@@ -298,7 +298,8 @@ fn browse_run(r: &gaitcast_runner::live::LiveRun) -> BrowseRun {
         wall_s: record.and_then(|r| r.wall_s),
         cpu_s: system.and_then(|s| s.cpu_s),
         peak_rss_mb: system.and_then(|s| s.peak_rss_mb),
-        error: record.and_then(|r| r.error.clone()),
+        // A failed run's error, or why halving stopped it.
+        error: record.and_then(|r| r.error.clone().or_else(|| r.note.clone())),
         worker: r
             .worker
             .as_ref()

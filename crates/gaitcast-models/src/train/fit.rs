@@ -53,6 +53,10 @@ impl<'a> Context<'a> {
     }
 }
 
+/// What a training tells its caller and when it stops for it: the per-epoch callback, and the
+/// epoch after which it pauses ([`super::Training::pause_after`]).
+pub(super) type Listen<'p> = (&'p mut dyn FnMut(&EpochLog), Option<usize>);
+
 /// The training loop over a network on the autodiff device; returns the best epoch's network
 /// on the plain device. With `baseline` (fine-tuning) the network's starting weights are
 /// evaluated first and count as epoch 0 (returned when no epoch beats them, or when there are
@@ -67,7 +71,7 @@ pub(super) fn fit<N, S>(
     baseline: bool,
     rng: &mut ModelRng,
     mut checkpoints: Option<(&mut Checkpoints<'_>, &str)>,
-    (progress, pause_after): (&mut dyn FnMut(&EpochLog), Option<usize>),
+    (progress, pause_after): Listen<'_>,
 ) -> Result<(N, TrainLog)>
 where
     N: SequenceNet,

@@ -157,7 +157,7 @@ fn fit_network(
     baseline: bool,
     rng: &mut ModelRng,
     ckpt: Option<(&mut Checkpoints<'_>, &str)>,
-    progress: (&mut dyn FnMut(&EpochLog), Option<usize>),
+    progress: super::fit::Listen<'_>,
 ) -> Result<(Network, TrainLog)> {
     let cfg = ctx.cfg;
     Ok(match network {

@@ -115,7 +115,7 @@ fn check_halving(
             "halving needs a network model (tcn, transformer) with at least two sweep variants",
         );
     }
-    (p.len() == before).then(|| super::Halving {
+    (p.len() == before).then_some(super::Halving {
         min_epochs: h.min_epochs as usize,
         eta: h.eta as usize,
     })
