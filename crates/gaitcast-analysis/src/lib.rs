@@ -17,6 +17,7 @@
 pub mod compare;
 pub mod days_tests;
 pub mod error;
+pub mod fleet;
 pub mod headline;
 pub mod report;
 

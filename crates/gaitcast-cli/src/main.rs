@@ -75,7 +75,11 @@ enum Command {
     /// The lab's signing keys for model bundles, suits' own keys and their enrollment.
     #[command(subcommand)]
     Keys(cmd::bridge::KeysCommand),
-    /// Publish a model to a suit over zenoh and wait for its ack (recorded in the registry).
+    /// Model aliases (`model alias set production MODEL`), kept with their history.
+    #[command(subcommand)]
+    Model(cmd::model::ModelCommand),
+    /// Publish a model to a suit, or a group of suits (optionally in stages), over zenoh and
+    /// wait for each ack (recorded in the registry).
     Publish(cmd::bridge::PublishArgs),
     /// List suits, the model each serves and their deployment history.
     Suits(cmd::bridge::SuitsArgs),
@@ -132,6 +136,7 @@ fn main() -> ExitCode {
         Command::Registry(c) => cmd::registry::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Quickstart(a) => cmd::quickstart::run(a),
         Command::Keys(c) => cmd::bridge::keys(&c).map(|_| ExitCode::SUCCESS),
+        Command::Model(c) => cmd::model::run(&c).map(|_| ExitCode::SUCCESS),
         Command::Publish(a) => cmd::bridge::publish(&a).map(success),
         Command::Suits(a) => cmd::bridge::suits(&a).map(|_| ExitCode::SUCCESS),
         Command::Rollback(a) => cmd::bridge::rollback(&a).map(success),

@@ -86,12 +86,15 @@ pub enum Event {
 pub struct Published {
     /// The deployment's id in the log.
     pub deployment: i64,
-    /// The outcome's name as recorded (`accepted`, `rejected`, `unverified-ack`, `no-ack`, …).
+    /// The outcome's name as recorded (`accepted`, `rejected`, `unverified-ack`, `timeout`, …).
     pub outcome: String,
     /// What the suit said, or why its answer does not count.
     pub said: String,
     /// True when the suit accepted (an authenticated ack).
     pub accepted: bool,
+    /// The suit said, in its ack, that it has had no valid timestamp statement within its
+    /// freshness window (root mode).
+    pub stale: bool,
 }
 
 /// Builds, publishes, waits and records (see the [module docs](self)). Nothing is issued or
@@ -160,6 +163,7 @@ pub fn publish(p: &Publication<'_>, events: &mut dyn FnMut(Event)) -> Result<Pub
         outcome: outcome.name().to_string(),
         said,
         accepted: matches!(outcome, PublishOutcome::Accepted(_)),
+        stale: outcome.ack().is_some_and(|a| a.stale),
     })
 }
 

@@ -31,6 +31,8 @@ impl RegistryLayout {
     pub const DB_FILE: &'static str = "gaitcast.duckdb";
     /// The deployment log's file name.
     pub const DEPLOYMENT_LOG: &'static str = "deployments.jsonl";
+    /// The model alias log's file name.
+    pub const ALIAS_LOG: &'static str = "aliases.jsonl";
     /// The folder of complete run folders.
     pub const RUNS_DIR: &'static str = "runs";
     /// Where unfinished runs keep their training checkpoints.
@@ -86,6 +88,16 @@ impl RegistryLayout {
     /// The append-only deployment log.
     pub fn deployment_log(&self) -> PathBuf {
         self.root.join(Self::DEPLOYMENT_LOG)
+    }
+
+    /// The append-only log of model aliases (`production` → a model id), every change kept.
+    pub fn alias_log(&self) -> PathBuf {
+        self.root.join(Self::ALIAS_LOG)
+    }
+
+    /// The lock held while a change is appended to the alias log.
+    pub fn alias_lock(&self) -> PathBuf {
+        self.root.join("aliases.lock")
     }
 
     /// The folder of experiment spec copies.

@@ -161,6 +161,13 @@ CREATE TABLE IF NOT EXISTS ingested (
     folder VARCHAR PRIMARY KEY,
     signature VARCHAR NOT NULL
 );
+CREATE TABLE IF NOT EXISTS model_aliases (
+    id BIGINT PRIMARY KEY,
+    alias VARCHAR NOT NULL,
+    model_id VARCHAR NOT NULL,
+    set_at TIMESTAMPTZ NOT NULL,
+    note VARCHAR
+);
 CREATE TABLE IF NOT EXISTS deployments (
     id BIGINT PRIMARY KEY,
     suit VARCHAR NOT NULL,

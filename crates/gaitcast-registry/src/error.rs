@@ -156,6 +156,18 @@ pub enum RegistryError {
         source: serde_json::Error,
     },
 
+    /// A line of the alias log is not an alias change.
+    #[error("{path}: line {line}: not an alias change: {source}")]
+    AliasLog {
+        /// The `aliases.jsonl` file.
+        path: PathBuf,
+        /// The 1-based line number.
+        line: usize,
+        /// serde's message.
+        #[source]
+        source: serde_json::Error,
+    },
+
     /// A line of an experiment's history (`experiments/<name>.history.jsonl`) that does not
     /// parse (other than a torn last line, which is left out).
     #[error("{path}: line {line} is not an experiment version: {source}")]

@@ -478,6 +478,7 @@ pub(crate) fn load_all(
         crate::deploy::insert_deployment(conn, db, &deployment)?;
         report.deployments += 1;
     }
+    crate::alias::sync_aliases(conn, db, root, warnings)?;
     catalog::finish_schema(conn, db, root, predictions_live)?;
     Ok(report)
 }

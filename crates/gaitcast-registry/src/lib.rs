@@ -255,6 +255,7 @@
 //! ([`Registry::warnings`], [`Registry::take_warnings`]; [`append_deployment`] returns its
 //! own), for the program to show: the CLI prints each on stderr.
 
+pub mod alias;
 mod catalog;
 pub mod declare;
 mod deploy;
@@ -273,6 +274,7 @@ mod unindexed;
 mod views;
 mod warning;
 
+pub use alias::AliasChange;
 pub use catalog::{DB_FILE, DEPLOYMENT_LOG, EXPERIMENTS_DIR, RUNS_DIR, done_runs};
 pub use declare::{ClaimStatus, Declaration, ExperimentClaim};
 pub use deploy::{ACCEPTED, Deployment, NewDeployment, Rollback, SuitHistory, append_deployment};

@@ -249,6 +249,7 @@ impl Registry {
                 }
                 self.predictions_live = catalog::read_meta(conn, db)?.predictions_live;
                 deploy::sync_deployments(conn, db, root, warnings)?;
+                crate::alias::sync_aliases(conn, db, root, warnings)?;
             }
             Access::Snapshot => {
                 catalog::ensure_schema(conn, db)?;

@@ -49,15 +49,28 @@ pub enum ModelRef {
     },
     /// The best TCN in the registry.
     Best,
+    /// The model an alias names now (`@production`).
+    Alias(String),
 }
 
 impl FromStr for ModelRef {
     type Err = RegistryError;
 
-    /// `best`, `experiment:model`, or an id (prefix); names are checked as path segments.
+    /// `best`, `@alias`, `experiment:model`, or an id (prefix); names are checked as path
+    /// segments.
     fn from_str(text: &str) -> Result<Self> {
         if text == "best" {
             return Ok(Self::Best);
+        }
+        if let Some(alias) = text.strip_prefix('@') {
+            if !gaitcast_layout::is_safe_name(alias) {
+                return Err(RegistryError::InvalidId {
+                    what: "alias",
+                    value: alias.to_owned(),
+                    reason: "use ASCII letters, digits, '-', '_' or '.' (@production)",
+                });
+            }
+            return Ok(Self::Alias(alias.to_owned()));
         }
         if let Some((experiment, model)) = text.split_once(':') {
             let experiment = ExperimentName::new(experiment)?;
@@ -85,6 +98,7 @@ impl fmt::Display for ModelRef {
             Self::IdPrefix(prefix) => f.write_str(prefix),
             Self::Of { experiment, model } => write!(f, "{experiment}:{model}"),
             Self::Best => f.write_str("best"),
+            Self::Alias(alias) => write!(f, "@{alias}"),
         }
     }
 }
@@ -108,6 +122,13 @@ pub enum Resolution {
         /// The model's mean macro AUROC at offset 0.
         auroc: f64,
     },
+    /// The model an alias names, with the change that set it.
+    ByAlias {
+        alias: String,
+        /// When it was set, and why.
+        set_at: String,
+        note: Option<String>,
+    },
 }
 
 impl fmt::Display for Resolution {
@@ -124,6 +145,17 @@ impl fmt::Display for Resolution {
             ),
             Self::BestTcn { auroc } => {
                 write!(f, "best TCN in the registry (AUROC {auroc:.3} at offset 0)")
+            }
+            Self::ByAlias {
+                alias,
+                set_at,
+                note,
+            } => {
+                write!(f, "alias @{alias}, set {set_at}")?;
+                match note {
+                    Some(note) => write!(f, " ({note})"),
+                    None => Ok(()),
+                }
             }
         }
     }
@@ -144,7 +176,9 @@ impl Resolved {
     pub fn experiment(&self) -> &ExperimentName {
         match &self.how {
             Resolution::BestOf { experiment, .. } => experiment,
-            Resolution::ById | Resolution::BestTcn { .. } => &self.entry.experiment,
+            Resolution::ById | Resolution::BestTcn { .. } | Resolution::ByAlias { .. } => {
+                &self.entry.experiment
+            }
         }
     }
 }
@@ -210,6 +244,35 @@ impl Registry {
             ModelRef::IdPrefix(prefix) => {
                 (self.one_by_prefix(reference, prefix)?, Resolution::ById)
             }
+            ModelRef::Alias(alias) => {
+                let change = self.alias_target(alias)?.ok_or_else(|| {
+                    let known = self
+                        .aliases()
+                        .map(|a| {
+                            a.iter()
+                                .map(|c| format!("@{}", c.alias))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        })
+                        .unwrap_or_default();
+                    no_model(
+                        reference,
+                        &if known.is_empty() {
+                            "no alias of that name (none is set: `gaitcast model alias set NAME MODEL`)".to_owned()
+                        } else {
+                            format!("no alias of that name (aliases: {known})")
+                        },
+                    )
+                })?;
+                (
+                    ModelId::new(&change.model_id)?,
+                    Resolution::ByAlias {
+                        alias: alias.clone(),
+                        set_at: change.set_at,
+                        note: change.note,
+                    },
+                )
+            }
         };
         let entry = self.model(&model_id)?.ok_or_else(|| {
             no_model(
@@ -240,7 +303,7 @@ impl Registry {
                 }
                 Ok(models)
             }
-            ModelRef::IdPrefix(_) | ModelRef::Best => {
+            ModelRef::IdPrefix(_) | ModelRef::Best | ModelRef::Alias(_) => {
                 Ok(vec![self.resolve_model(reference)?.entry])
             }
         }

@@ -49,9 +49,12 @@ pub(crate) const RUN_PREDICTIONS: &str = "run_predictions";
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
-pub(crate) const JOINED_VIEWS: [(&str, &str); 9] = [
+pub(crate) const JOINED_VIEWS: [(&str, &str); 11] = [
     // How each current claim stands against the results (crate::declare).
     ("claim_status", crate::declare::CLAIM_STATUS_VIEW),
+    // Each alias's model now, and each suit's model and aliases (crate::alias).
+    ("current_aliases", crate::alias::CURRENT_ALIASES_VIEW),
+    ("fleet", crate::alias::FLEET_VIEW),
     // Per experiment (a run shared by several experiments appears under each).
     (
         "experiment_metrics",

@@ -40,7 +40,8 @@ pub enum RegistryWarning {
     /// The deployment log's last line lacks its newline: an append a crash cut short, never
     /// durably recorded, so it is ignored.
     TornDeploymentLine {
-        /// The `deployments.jsonl` file.
+        /// The `deployments.jsonl` file (or `aliases.jsonl`: the alias log's torn tail says
+        /// the same).
         path: PathBuf,
         /// The line's number (from 1).
         line: usize,

@@ -61,6 +61,7 @@
 mod browse;
 mod compare;
 mod error;
+mod fleet;
 mod format;
 mod input;
 mod plots;
@@ -79,6 +80,7 @@ pub use crate::browse::{
 };
 pub use crate::compare::{CompareData, CompareItem, ParamRow, SweepData, SweepVariant};
 pub use crate::error::{ReportError, Result};
+pub use crate::fleet::{AliasRow, FleetData, FleetDeployment, FleetSuit, render_fleet};
 pub use crate::input::{
     ClaimState, ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun,
     DaysTestResult, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore,
@@ -95,6 +97,7 @@ const INDEX: &str = include_str!("../templates/index.html");
 const COMPARE: &str = include_str!("../templates/compare.html");
 const SWEEP: &str = include_str!("../templates/sweep.html");
 const BROWSE: &str = include_str!("../templates/browse.html");
+const FLEET: &str = include_str!("../templates/fleet.html");
 const CSS: &str = include_str!("../templates/style.css");
 
 fn environment() -> Result<Environment<'static>> {
@@ -108,6 +111,7 @@ fn environment() -> Result<Environment<'static>> {
         ("compare.html", COMPARE),
         ("sweep.html", SWEEP),
         ("browse.html", BROWSE),
+        ("fleet.html", FLEET),
     ] {
         env.add_template(name, source)
             .map_err(|source| ReportError::Template { name, source })?;

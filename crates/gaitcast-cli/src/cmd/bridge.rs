@@ -220,11 +220,16 @@ pub enum KeysCommand {
 
 #[derive(Args)]
 pub struct PublishArgs {
-    /// A model id (or unique prefix), `experiment:model`, or `best`.
+    /// A model id (or unique prefix), `@alias`, `experiment:model`, or `best`.
     pub model: String,
-    /// The suit's device name.
-    #[arg(long)]
-    pub suit: String,
+    /// The suit's device name; repeat it (or separate names with commas) for a group of suits,
+    /// published one after another.
+    #[arg(long, required = true, value_delimiter = ',')]
+    pub suit: Vec<String>,
+    /// A staged rollout over the group: this share of the suits first (at least one), then the
+    /// rest only when every one of them accepted with a fresh, authenticated ack.
+    #[arg(long, value_parser = share)]
+    pub stage: Option<f64>,
     #[command(flatten)]
     pub lab: LabArgs,
     /// δ in samples to put in the bundle (default: the experiment's best mean offset).
@@ -266,6 +271,14 @@ fn seconds(text: &str) -> std::result::Result<f64, String> {
         Err(format!(
             "`{text}`: seconds must be a finite number from 0 to 3600"
         ))
+    }
+}
+
+/// A share of a group: above 0 and below 1.
+fn share(text: &str) -> std::result::Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v < 1.0 => Ok(v),
+        _ => Err(format!("`{text}`: a share above 0 and below 1, e.g. 0.25")),
     }
 }
 
@@ -468,7 +481,7 @@ fn publish_and_record(
     delta: i64,
     lab: &LabArgs,
     note: &str,
-) -> Result<bool> {
+) -> Result<gaitcast_lab::publish::Published> {
     let root = super::registry::root()?;
     let net = lab.net.lab();
     let security = lab.net.lab_security(vec![device.to_string()])?;
@@ -491,7 +504,19 @@ fn publish_and_record(
         "deployment {}: {} — {}",
         published.deployment, published.outcome, published.said
     );
-    Ok(published.accepted)
+    Ok(published)
+}
+
+/// One suit's outcome in a group publication, in words: `accepted`, `accepted but stale`,
+/// `refused: <reason>`, `unreachable` (no answer: recorded `timeout`), or the recorded outcome.
+fn device_status(p: &gaitcast_lab::publish::Published) -> String {
+    match p.outcome.as_str() {
+        _ if p.accepted && p.stale => "accepted but stale (no fresh timestamp statement)".into(),
+        _ if p.accepted => "accepted".into(),
+        "rejected" => format!("refused: {}", p.said),
+        "timeout" => "unreachable (no answer before the timeout)".into(),
+        other => format!("{other}: {}", p.said),
+    }
 }
 
 /// A publication's progress, as the command prints it.
@@ -543,7 +568,15 @@ fn print_event(event: Event) {
 }
 
 pub fn publish(a: &PublishArgs) -> Result<bool> {
-    let device = DeviceName::new(&a.suit)?;
+    let devices = a
+        .suit
+        .iter()
+        .map(DeviceName::new)
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(twice) = devices.iter().find(|d| !seen.insert(d.to_string())) {
+        anyhow::bail!("publish: suit {twice} is named twice");
+    }
     let reference: ModelRef = a.model.parse()?;
     let (resolved, delta) = {
         let reg = open_read()?;
@@ -555,7 +588,86 @@ pub fn publish(a: &PublishArgs) -> Result<bool> {
         (resolved, delta)
     };
     println!("model {}: {}", resolved.entry.model_id, resolved.how);
-    publish_and_record(&device, &resolved.entry, delta, &a.lab, "")
+    if devices.len() == 1 && a.stage.is_none() {
+        return Ok(publish_and_record(&devices[0], &resolved.entry, delta, &a.lab, "")?.accepted);
+    }
+    rollout(&devices, &resolved.entry, delta, a)
+}
+
+/// A group publication: every suit in turn, or with `--stage` the first share of them, then the
+/// rest only when each of those accepted with a fresh ack. Prints each suit's status; true when
+/// every suit accepted.
+fn rollout(
+    devices: &[DeviceName],
+    entry: &ModelEntry,
+    delta: i64,
+    a: &PublishArgs,
+) -> Result<bool> {
+    let first = a.stage.map_or(devices.len(), |s| {
+        ((s * devices.len() as f64).ceil() as usize).clamp(1, devices.len())
+    });
+    let stages: Vec<&[DeviceName]> = if first < devices.len() {
+        vec![&devices[..first], &devices[first..]]
+    } else {
+        vec![devices]
+    };
+    let mut table: Vec<(String, usize, String, bool)> = Vec::new();
+    let mut halted = None;
+    for (k, stage) in stages.iter().enumerate() {
+        if stages.len() > 1 {
+            println!(
+                "stage {} of {}: {} suit(s)",
+                k + 1,
+                stages.len(),
+                stage.len()
+            );
+        }
+        for device in stage.iter() {
+            let note = if stages.len() > 1 {
+                format!("rollout stage {} of {}; ", k + 1, stages.len())
+            } else {
+                String::new()
+            };
+            let published = publish_and_record(device, entry, delta, &a.lab, &note)?;
+            let good = published.accepted && !published.stale;
+            table.push((device.to_string(), k + 1, device_status(&published), good));
+        }
+        let bad: Vec<&str> = table
+            .iter()
+            .filter(|r| r.1 == k + 1 && !r.3)
+            .map(|r| r.0.as_str())
+            .collect();
+        if !bad.is_empty() && k + 1 < stages.len() {
+            halted = Some(format!(
+                "halted after stage {}: {} did not accept with a fresh ack; the {} suit(s) of the next stage were left on what they serve",
+                k + 1,
+                bad.join(", "),
+                stages[k + 1..].iter().map(|s| s.len()).sum::<usize>()
+            ));
+            for later in stages[k + 1..].iter().flat_map(|s| s.iter()) {
+                table.push((
+                    later.to_string(),
+                    k + 2,
+                    "not published (halted)".into(),
+                    false,
+                ));
+            }
+            break;
+        }
+    }
+    println!(
+        "rollout of {} to {} suit(s):",
+        entry.model_id,
+        devices.len()
+    );
+    let width = table.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    for (device, stage, status, _) in &table {
+        println!("  {device:width$}  stage {stage}  {status}");
+    }
+    if let Some(why) = &halted {
+        println!("{why}");
+    }
+    Ok(halted.is_none() && table.iter().all(|r| r.3))
 }
 
 pub fn rollback(a: &RollbackArgs) -> Result<bool> {
@@ -573,13 +685,14 @@ pub fn rollback(a: &RollbackArgs) -> Result<bool> {
     };
     let (current, previous) = (&rollback.current, &rollback.previous.model_id);
     println!("rolling {device} back from {current} to {previous}");
-    publish_and_record(
+    Ok(publish_and_record(
         &device,
         &rollback.previous,
         delta,
         &a.lab,
         &format!("rollback from {current}; "),
-    )
+    )?
+    .accepted)
 }
 
 pub fn suits(a: &SuitsArgs) -> Result<()> {

@@ -4,6 +4,7 @@ pub mod bridge;
 pub mod data;
 pub mod diff;
 pub mod experiment;
+pub mod model;
 pub mod quickstart;
 pub mod registry;
 pub mod report;

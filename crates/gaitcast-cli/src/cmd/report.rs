@@ -131,6 +131,24 @@ pub fn run(a: &ReportArgs) -> Result<Vec<PathBuf>> {
         }
     }
     if a.all {
+        // The deployment page, when something was published or an alias set.
+        let fleet = gaitcast_analysis::fleet::gather(&reg)?;
+        if !fleet.suits.is_empty() || !fleet.aliases.is_empty() {
+            let html = gaitcast_report::render_fleet(&fleet)?;
+            let page = gaitcast_report::write_page(&base, "deployments.html", &html)?;
+            println!("deployments: {}", page.display());
+            entries.push(gaitcast_report::IndexEntry {
+                name: "deployments".to_owned(),
+                href: "deployments.html".to_owned(),
+                description: Some(format!(
+                    "which model each of {} suit(s) serves, with the aliases ({}) and every deployment",
+                    fleet.suits.len(),
+                    fleet.aliases.iter().filter(|a| a.current).count()
+                )),
+                ..Default::default()
+            });
+            pages.push(page);
+        }
         entries.extend(compare_index_entries(&base));
         let html = gaitcast_report::render_index(&entries)?;
         let page = gaitcast_report::write_report(&base, &html)?;

@@ -122,9 +122,13 @@ where
             break;
         }
     }
-    let (_, net) = st
-        .best
-        .ok_or_else(|| ModelError::Training("no epoch finished".into()))?;
+    let net = match st.best {
+        Some((_, net)) => net,
+        // Paused before `min_epochs`: no epoch may be kept yet; the caller reads the log, and
+        // the weights it gets are the last epoch's.
+        None if st.log.paused => stepper.current(),
+        None => return Err(ModelError::Training("no epoch finished".into())),
+    };
     Ok((net, st.log))
 }
 

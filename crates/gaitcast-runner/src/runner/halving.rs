@@ -102,14 +102,15 @@ fn read_log(dir: &Path) -> Result<Vec<TrainLogRow>, RunnerError> {
 }
 
 /// Trains `plan`'s network to `rung` epochs (paused there, its checkpoint kept; a training that
-/// ends before stops there) and returns its log so far.
+/// ends before stops there) and returns its log so far, or why the training failed. A run
+/// another worker holds is the outer error: halving cannot rank without it.
 fn train_to(
     ws: &Workspace,
     plan: &RunPlan,
     data: &RunData<'_>,
     rung: usize,
     on_event: &OnProgress<'_>,
-) -> Result<Vec<TrainLogRow>, RunnerError> {
+) -> Result<Result<Vec<TrainLogRow>, String>, RunnerError> {
     let id = plan.id.to_string();
     let Some(_claim) = claims::try_claim(&ws.layout(), &id, claims::lease())? else {
         return Err(RunnerError::Plan(format!(
@@ -117,14 +118,30 @@ fn train_to(
              one process executes the sweep"
         )));
     };
-    let (train_users, _) = fold_users(&plan.fold, data.dataset, data.seqs)?;
+    let trained = (|| {
+        let (train_users, _) = fold_users(&plan.fold, data.dataset, data.seqs)?;
+        rung_fit(ws, plan, data, rung, &train_users, on_event)
+    })();
+    Ok(trained.map_err(|e| e.to_string()))
+}
+
+/// The rung training itself.
+fn rung_fit(
+    ws: &Workspace,
+    plan: &RunPlan,
+    data: &RunData<'_>,
+    rung: usize,
+    train_users: &[String],
+    on_event: &OnProgress<'_>,
+) -> Result<Vec<TrainLogRow>, RunnerError> {
+    let id = plan.id.to_string();
     let checkpoints = ws.layout().run_checkpoints(&id);
     let input = FitInput {
         dataset: data.dataset,
         features: &plan.dataset.features,
         target_half: plan.window.target_half,
         seed: plan.seed,
-        train: of_users(data.seqs, &train_users),
+        train: of_users(data.seqs, train_users),
         validation: None,
         checkpoints: Some(&checkpoints),
         pause_after: Some(rung),
@@ -135,15 +152,24 @@ fn train_to(
     Ok(log)
 }
 
-/// Commits `plan` as stopped at `rung`: `run.json` (status `stopped`, why) and its training
-/// log, atomically as every run folder. Its checkpoint is kept: a plan without halving that
-/// computes the run continues from it.
-fn commit_stopped(
+/// How a run leaves a bracket.
+enum Left {
+    /// Ranked out at a rung: `stopped`, with why.
+    Stopped(String),
+    /// Its rung training failed: `failed`, with the error (a run that fails is recorded so,
+    /// as outside halving).
+    Failed(String),
+}
+
+/// Commits `plan` as it left the bracket: `run.json` (status `stopped` with why, or `failed`
+/// with the error) and its training log, atomically as every run folder. A stopped run's
+/// checkpoint is kept: a plan without halving that computes the run continues from it.
+fn commit_left(
     ws: &Workspace,
     planned: &Planned,
     plan: &RunPlan,
     log: &[TrainLogRow],
-    note: String,
+    left: Left,
 ) -> Result<(), RunnerError> {
     let id = plan.id.to_string();
     let layout = ws.layout();
@@ -163,10 +189,16 @@ fn commit_stopped(
         },
     )?;
     let now = gaitcast_registry::now_rfc3339();
-    let mut rec = record(planned, plan, RunStatus::Stopped, None, &now, 0.0);
+    let mut rec = match left {
+        Left::Stopped(note) => {
+            let mut rec = record(planned, plan, RunStatus::Stopped, None, &now, 0.0);
+            rec.note = Some(note);
+            rec
+        }
+        Left::Failed(error) => record(planned, plan, RunStatus::Failed, Some(error), &now, 0.0),
+    };
     rec.code_version = Some(ws.code_version.clone());
     rec.wall_s = Some(log.iter().map(|r| r.seconds).sum());
-    rec.note = Some(note);
     let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
     let run_json = tmp.join(gaitcast_registry::RUN_JSON);
     std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
@@ -229,8 +261,25 @@ pub(crate) fn halve(
             .collect();
         report.rung_trainings += tasks.len();
         let trained = train_all(ws, data, &tasks, rung, jobs, on_event)?;
-        logs.extend(trained);
+        let mut failed: BTreeSet<String> = BTreeSet::new();
+        for (id, result) in trained {
+            match result {
+                Ok(log) => {
+                    logs.insert(id, log);
+                }
+                Err(error) => {
+                    let plan = tasks
+                        .iter()
+                        .find(|p| p.id.as_str() == id)
+                        .expect("a task of this rung");
+                    commit_left(ws, planned, plan, &[], Left::Failed(error))?;
+                    index_quietly(ws, &id, plan, on_event);
+                    failed.insert(id);
+                }
+            }
+        }
         for &b in &active {
+            alive[b].retain(|p| !failed.contains(p.id.as_str()));
             let mut ranked: Vec<(f64, &RunPlan)> = alive[b]
                 .iter()
                 .map(|p| {
@@ -259,7 +308,7 @@ pub(crate) fn halve(
                 );
                 on_event(Progress::of_run(plan, RunEvent::Notice(&note)));
                 let log = logs.get(&id).cloned().unwrap_or_default();
-                commit_stopped(ws, planned, plan, &log, note)?;
+                commit_left(ws, planned, plan, &log, Left::Stopped(note))?;
                 index_quietly(ws, &id, plan, on_event);
                 report.stopped.insert(id);
             }
@@ -269,7 +318,11 @@ pub(crate) fn halve(
     Ok(report)
 }
 
-/// Trains each of `tasks` to `rung` with `jobs` workers; their logs by run id.
+/// What one rung training gave: its log, or why it failed.
+type Trained = BTreeMap<String, Result<Vec<TrainLogRow>, String>>;
+
+/// Trains each of `tasks` to `rung` with `jobs` workers; their logs (or errors) by run id. A
+/// run another worker holds stops the whole halving.
 fn train_all(
     ws: &Workspace,
     data: &RunData<'_>,
@@ -277,7 +330,7 @@ fn train_all(
     rung: usize,
     jobs: usize,
     on_event: &OnProgress<'_>,
-) -> Result<BTreeMap<String, Vec<TrainLogRow>>, RunnerError> {
+) -> Result<Trained, RunnerError> {
     let queue = Mutex::new(tasks.iter().copied());
     let out = Mutex::new(BTreeMap::new());
     let worker = || -> Result<(), RunnerError> {
@@ -287,10 +340,10 @@ fn train_all(
                 .map_err(|_| RunnerError::Plan("queue poisoned".into()))?
                 .next();
             let Some(plan) = next else { return Ok(()) };
-            let log = train_to(ws, plan, data, rung, on_event)?;
+            let result = train_to(ws, plan, data, rung, on_event)?;
             out.lock()
                 .map_err(|_| RunnerError::Plan("results poisoned".into()))?
-                .insert(plan.id.to_string(), log);
+                .insert(plan.id.to_string(), result);
         }
     };
     let results: Vec<Result<(), RunnerError>> = std::thread::scope(|s| {
