@@ -1,15 +1,15 @@
 //! Successive halving end to end (`sweep.halving`): a four-variant sweep over three
 //! leave-one-user-out folds with and without halving. The runs halving keeps are exactly those
 //! its rule picks from the full sweep's own training logs, fold by fold; they are bit for bit
-//! the full sweep's runs; the others are recorded `stopped`; nothing is recomputed after; the
-//! Slurm executor refuses the sweep.
+//! the full sweep's runs; the others are recorded `stopped`; nothing is recomputed after, by the
+//! local executor or the Slurm one.
 
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use common::{csv, fails, ok};
+use common::{csv, ok};
 
 fn spec(halving: bool) -> String {
     let halving = if halving {
@@ -152,10 +152,12 @@ fn halving_keeps_what_its_rule_picks_from_the_full_sweep_and_the_same_runs() {
     // Nothing is recomputed: the stopped runs count as finished for this sweep.
     let again = ok(&["run", "experiments/halve.yaml"], halved.path());
     assert!(again.contains("0 runs executed"), "{again}");
-    // Slurm's one-run tasks cannot rank a bracket.
-    let refused = fails(
+    // The Slurm executor ranks the rungs in the submitting process: here every bracket is
+    // decided already, so nothing trains and nothing is submitted (crates/gaitcast-cli/tests/
+    // slurm.rs runs a halving sweep on a real cluster).
+    let again = ok(
         &["run", "experiments/halve.yaml", "--executor", "slurm"],
         halved.path(),
     );
-    assert!(refused.contains("sweep.halving"), "{refused}");
+    assert!(again.contains("nothing to submit"), "{again}");
 }

@@ -139,6 +139,18 @@ fn sweep() -> String {
         + "resources:\n  tcn: { mem-mb: 600, time-min: 7 }\n  rf: { time-min: 3 }\n"
 }
 
+/// `sweep.yaml` with successive halving: a tiny TCN at four learning rates, 3 users, 4 epochs;
+/// rungs at 1 and 2 epochs leave one variant per fold.
+fn halving_sweep() -> String {
+    tiny_spec("sweep", None, 2, false)
+        .replace("epochs: 1", "epochs: 4\n    patience: 10")
+        .replace("val-users: 0", "val-users: 1")
+        .replace(
+            "protocol: cross-validation",
+            "sweep:\n  grid:\n    tcn.lr: [0.0003, 0.001, 0.003, 0.01]\n  halving: { min-epochs: 1 }\nprotocol: cross-validation",
+        )
+}
+
 /// `gaitcast run sweep.yaml --executor slurm` with `extra` flags; its output.
 fn submit(cluster: &Cluster, dir: &Path, extra: &[&str]) -> String {
     let mut args = vec!["run", "sweep.yaml", "--executor", "slurm"];
@@ -316,4 +328,21 @@ fn a_sweep_runs_as_a_job_array_cancels_and_resubmits_only_what_is_missing() {
         })
         .sum::<usize>();
     assert!(logs >= 12, "{logs} task logs");
+
+    // Successive halving on the cluster: the rungs train in the submitting process, and the
+    // survivors run as array tasks, continuing from their rung checkpoints.
+    let halving = tempfile::tempdir().expect("tempdir");
+    let h = halving.path();
+    synth(h, 3, 0);
+    std::fs::write(h.join("sweep.yaml"), halving_sweep()).expect("spec");
+    let out = submit(&cluster, h, &["--mem-mb", "400", "--time-min", "5"]);
+    assert!(
+        out.contains("submitted job") && out.contains("(3 array tasks;"),
+        "one survivor per fold: {out}"
+    );
+    let end = settle(&cluster, h);
+    let count = |state: &str| end.values().filter(|(s, _)| s == state).count();
+    assert_eq!((count("done"), count("stopped")), (3, 9), "{end:?}");
+    let out = submit(&cluster, h, &[]);
+    assert!(out.contains("nothing to submit"), "{out}");
 }

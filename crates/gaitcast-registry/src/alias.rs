@@ -58,42 +58,12 @@ pub fn read_alias_log(
     path: &Path,
     warnings: &mut Vec<RegistryWarning>,
 ) -> Result<Vec<AliasChange>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(text) => text,
-        Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => {
-            return Err(RegistryError::Io {
-                path: path.to_path_buf(),
-                what: "read the alias log",
-                source,
-            });
-        }
-    };
-    let torn_tail = !text.is_empty() && !text.ends_with('\n');
-    let count = text.lines().count();
-    let mut out = Vec::new();
-    for (index, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(line) {
-            Ok(change) => out.push(change),
-            Err(_) if torn_tail && index + 1 == count => {
-                warnings.push(RegistryWarning::TornDeploymentLine {
-                    path: path.to_path_buf(),
-                    line: index + 1,
-                });
-            }
-            Err(source) => {
-                return Err(RegistryError::AliasLog {
-                    path: path.to_path_buf(),
-                    line: index + 1,
-                    source,
-                });
-            }
-        }
-    }
-    Ok(out)
+    crate::deploy::read_log(
+        path,
+        "read the alias log",
+        warnings,
+        |path, line, source| RegistryError::AliasLog { path, line, source },
+    )
 }
 
 /// Copies the log into `model_aliases` (the table is the log's copy: emptied first).

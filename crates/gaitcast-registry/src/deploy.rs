@@ -155,20 +155,35 @@ pub(crate) fn read_deployment_log(
     path: &Path,
     warnings: &mut Vec<RegistryWarning>,
 ) -> Result<Vec<Deployment>> {
+    read_log(
+        path,
+        "read the deployment log",
+        warnings,
+        |path, line, source| RegistryError::DeploymentLog { path, line, source },
+    )
+}
+
+/// Reads an append-only JSON-lines log of `T` (the deployment and alias logs); a missing log is
+/// an empty one. A last line without its newline is an append cut by a crash: that entry was
+/// never durably recorded (the append fsyncs the whole line), so it is dropped, with a warning.
+/// Any other line that does not parse is the error `bad` makes, naming it.
+pub(crate) fn read_log<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &'static str,
+    warnings: &mut Vec<RegistryWarning>,
+    bad: impl Fn(std::path::PathBuf, usize, serde_json::Error) -> RegistryError,
+) -> Result<Vec<T>> {
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(source) => {
             return Err(RegistryError::Io {
                 path: path.to_path_buf(),
-                what: "read the deployment log",
+                what,
                 source,
             });
         }
     };
-    // A last line without its newline is an append cut by a crash: that deployment was never
-    // durably recorded (the append fsyncs the whole line), so it is dropped, with a warning. Any
-    // other line that does not parse is an error naming it.
     let torn_tail = !text.is_empty() && !text.ends_with('\n');
     let count = text.lines().count();
     let mut out = Vec::new();
@@ -177,20 +192,14 @@ pub(crate) fn read_deployment_log(
             continue;
         }
         match serde_json::from_str(line) {
-            Ok(deployment) => out.push(deployment),
+            Ok(entry) => out.push(entry),
             Err(_) if torn_tail && index + 1 == count => {
                 warnings.push(RegistryWarning::TornDeploymentLine {
                     path: path.to_path_buf(),
                     line: index + 1,
                 });
             }
-            Err(source) => {
-                return Err(RegistryError::DeploymentLog {
-                    path: path.to_path_buf(),
-                    line: index + 1,
-                    source,
-                });
-            }
+            Err(source) => return Err(bad(path.to_path_buf(), index + 1, source)),
         }
     }
     Ok(out)

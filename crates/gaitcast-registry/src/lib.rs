@@ -54,6 +54,13 @@
 //! - `models(model_id, run_id, experiment, model, arch, path, created_at)`: one row per run
 //!   with a `model/` folder; the model id is the run id.
 //! - `deployments(id, suit, model_id, published_at, outcome, detail)`: what the bridge recorded.
+//! - `model_aliases(id, alias, model_id, set_at, note)`: every change of a model alias (the
+//!   copy of `aliases.jsonl`); views `current_aliases(alias, model_id, set_at, note, changes)`
+//!   and `fleet(suit, serving, aliases, last_model, last_outcome, last_at, last_detail)`: each
+//!   suit's model now, the aliases naming it, and its last deployment.
+//! - `run_system(run_id, host, pid, cores, threads, cpu_s, thread_cpu_s, peak_rss_mb,
+//!   shared_runs)`: what a run cost the machine, from `run.json`'s `system` (runs written
+//!   before it have no row).
 //!
 //! # Result tables and views
 //!

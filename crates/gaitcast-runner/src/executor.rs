@@ -67,8 +67,8 @@ impl Executor for Slurm {
         &self,
         ws: &Workspace,
         planned: &Planned,
-        _on_event: &OnProgress<'_>,
+        on_event: &OnProgress<'_>,
     ) -> Result<Execution, RunnerError> {
-        slurm::submit(ws, planned, &self.options).map(Execution::Submitted)
+        slurm::submit(ws, planned, &self.options, on_event).map(Execution::Submitted)
     }
 }

@@ -28,6 +28,7 @@ use sha2::{Digest, Sha256};
 
 use crate::error::RunnerError;
 use crate::runner::{Planned, Workspace};
+use gaitcast_spec::RunPlan;
 
 const MANIFEST: &str = "manifest.json";
 const FORMAT: u32 = 1;
@@ -262,18 +263,31 @@ fn script(manifest_path: &Path, manifest: &Manifest, gaitcast: &Path) -> String 
 
 /// Submits the pending runs of `planned` as one job array. Done runs and runs whose task in an
 /// earlier submission is still live are left out; with nothing to submit, returns `Ok(None)`.
+/// Successive halving ranks each bracket between rungs, which one-run array tasks cannot: the
+/// rungs run here, in the submitting process, and the survivors go to the array, where each
+/// continues from its rung checkpoint on the shared registry. The runs it stopped (none
+/// without `sweep.halving`).
+fn halving_first(
+    ws: &Workspace,
+    planned: &Planned,
+    on_event: &crate::runner::OnProgress<'_>,
+) -> Result<BTreeSet<String>, RunnerError> {
+    let Some(h) = planned.spec.halving() else {
+        return Ok(BTreeSet::new());
+    };
+    let (seqs, test) = crate::runner::load_data(planned)?;
+    let data = crate::runner::run_data(planned, &seqs, test.as_deref());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Ok(crate::runner::halve(ws, planned, &data, h, cores, on_event)?.stopped)
+}
+
 pub fn submit(
     ws: &Workspace,
     planned: &Planned,
     options: &SlurmOptions,
+    on_event: &crate::runner::OnProgress<'_>,
 ) -> Result<Option<Submission>, RunnerError> {
     let experiment = planned.spec.name().to_string();
-    if planned.spec.halving().is_some() {
-        return Err(RunnerError::Plan(format!(
-            "{}: sweep.halving ranks each fold's variants between rungs, which array tasks that              run one run each cannot do: run it with the local executor (`gaitcast run --jobs N`)",
-            planned.spec_path.display()
-        )));
-    }
     {
         // The experiment and its runs are known to the catalog from the submission on, and
         // runs finished by earlier tasks while the catalog was busy are indexed now.
@@ -282,8 +296,13 @@ pub fn submit(
         crate::runner::record_experiment(&mut reg, planned)?;
     }
     let live = in_flight(ws, &experiment)?;
-    let not_done = planned.pending();
-    let done = planned.selected().len() - not_done.len();
+    let stopped = halving_first(ws, planned, on_event)?;
+    let not_done: Vec<&RunPlan> = planned
+        .pending()
+        .into_iter()
+        .filter(|p| !stopped.contains(p.id.as_str()))
+        .collect();
+    let done = planned.selected().len() - not_done.len() - stopped.len();
     let pending: Vec<_> = not_done
         .iter()
         .copied()

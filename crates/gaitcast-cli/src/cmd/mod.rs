@@ -8,6 +8,7 @@ pub mod model;
 pub mod quickstart;
 pub mod registry;
 pub mod report;
+pub mod rollout;
 pub mod serve;
 pub mod slurm;
 pub mod suit;

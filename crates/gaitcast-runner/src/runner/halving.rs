@@ -15,8 +15,9 @@
 //! Resumable like every run: a stopped run is a committed folder, a survivor's rung training
 //! is its checkpoint, and a run already done (by an earlier execution) counts with the loss
 //! its training log holds at each rung. Each rung training holds the run's claim; halving
-//! ranks a whole bracket, so it runs in the process that executes the sweep (not as Slurm
-//! array tasks).
+//! ranks a whole bracket, so it runs in the process that executes the sweep: with the Slurm
+//! executor, the submitting process trains the rungs and the survivors go to the job array,
+//! each continuing from its rung checkpoint.
 
 use super::*;
 use crate::execute::{FitInput, fit, fold_users, of_users};
@@ -346,19 +347,7 @@ fn train_all(
                 .insert(plan.id.to_string(), result);
         }
     };
-    let results: Vec<Result<(), RunnerError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..jobs.max(1).min(tasks.len().max(1)))
-            .map(|_| s.spawn(worker))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(RunnerError::Plan("a worker panicked".into())))
-            })
-            .collect()
-    });
-    results.into_iter().collect::<Result<Vec<()>, _>>()?;
+    in_workers(jobs.min(tasks.len().max(1)), worker)?;
     out.into_inner()
         .map_err(|_| RunnerError::Plan("results poisoned".into()))
 }

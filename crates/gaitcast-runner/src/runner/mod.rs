@@ -57,6 +57,26 @@ impl Workspace {
     }
 }
 
+/// Runs `worker` on `jobs` threads (at least one) and waits for them all: the first error, or a
+/// panic, is the result. The pool of `execute_pending` and of successive halving's rungs.
+pub(crate) fn in_workers(
+    jobs: usize,
+    worker: impl Fn() -> Result<(), RunnerError> + Sync,
+) -> Result<(), RunnerError> {
+    let results: Vec<Result<(), RunnerError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..jobs.max(1)).map(|_| s.spawn(&worker)).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(RunnerError::Plan("a worker panicked".into())))
+            })
+            .collect()
+    });
+    results.into_iter().collect::<Result<Vec<()>, _>>()?;
+    Ok(())
+}
+
 /// A failed file-system step of the layout, as the runner reports it.
 pub(crate) fn layout_error(e: LayoutError) -> RunnerError {
     RunnerError::Write {
@@ -243,6 +263,7 @@ pub fn plan(ws: &Workspace, spec_path: &Path) -> Result<Planned, RunnerError> {
 mod halving;
 mod pending;
 mod run;
+pub(crate) use halving::halve;
 pub use halving::{HalvingReport, rung_loss, rungs, survivors};
 pub use pending::*;
 pub use run::*;

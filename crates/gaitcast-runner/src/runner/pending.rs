@@ -203,18 +203,7 @@ pub fn execute_pending(
             report_outcome(on_event, plan, index, total, &outcome, seconds);
         }
     };
-    let jobs = jobs.max(1);
-    let results: Vec<Result<(), RunnerError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..jobs).map(|_| s.spawn(worker)).collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(RunnerError::Plan("a worker panicked".into())))
-            })
-            .collect()
-    });
-    results.into_iter().collect::<Result<Vec<()>, _>>()?;
+    in_workers(jobs, worker)?;
     Ok(summary)
 }
 
