@@ -7,7 +7,8 @@
 //! variants by their best validation loss so far. That loss is measured on the validation users
 //! drawn from the fold's training users, so no test user steers the choice. The best
 //! `ceil(n / eta)` go on; the others are committed as **stopped** runs (`run.json` status
-//! `stopped`, with their training log, no test metrics). When the next rung would reach a
+//! `stopped`, with their training log, no test metrics, and their rung trainings' summed cost
+//! as their system figures). When the next rung would reach a
 //! variant's last epoch, or one variant is left, the survivors go back to the queue and train to
 //! their end, continuing from their checkpoints, so a survivor's run is bit for bit the run the
 //! sweep without halving computes.
@@ -103,15 +104,22 @@ fn read_log(dir: &Path) -> Result<Vec<TrainLogRow>, RunnerError> {
 }
 
 /// Trains `plan`'s network to `rung` epochs (paused there, its checkpoint kept; a training that
-/// ends before stops there) and returns its log so far, or why the training failed. A run
-/// another worker holds is the outer error: halving cannot rank without it.
+/// ends before stops there) and returns its log so far (or why the training failed) with what
+/// the rung training cost. A run another worker holds is the outer error: halving cannot rank
+/// without it.
 fn train_to(
     ws: &Workspace,
     plan: &RunPlan,
     data: &RunData<'_>,
     rung: usize,
     on_event: &OnProgress<'_>,
-) -> Result<Result<Vec<TrainLogRow>, String>, RunnerError> {
+) -> Result<
+    (
+        Result<Vec<TrainLogRow>, String>,
+        gaitcast_registry::RunSystem,
+    ),
+    RunnerError,
+> {
     let id = plan.id.to_string();
     let Some(_claim) = claims::try_claim(&ws.layout(), &id, claims::lease())? else {
         return Err(RunnerError::Plan(format!(
@@ -119,11 +127,35 @@ fn train_to(
              one process executes the sweep"
         )));
     };
+    let meter = crate::system::Meter::start();
     let trained = (|| {
         let (train_users, _) = fold_users(&plan.fold, data.dataset, data.seqs)?;
         rung_fit(ws, plan, data, rung, &train_users, on_event)
     })();
-    Ok(trained.map_err(|e| e.to_string()))
+    Ok((trained.map_err(|e| e.to_string()), meter.read()))
+}
+
+/// Two legs' costs as one: CPU times summed, the peaks and counts the larger, the host and
+/// process the later leg's.
+fn add_costs(
+    a: &gaitcast_registry::RunSystem,
+    b: gaitcast_registry::RunSystem,
+) -> gaitcast_registry::RunSystem {
+    let sum = |x: Option<f64>, y: Option<f64>| match (x, y) {
+        (Some(x), Some(y)) => Some(x + y),
+        (x, y) => x.or(y),
+    };
+    gaitcast_registry::RunSystem {
+        cpu_s: sum(a.cpu_s, b.cpu_s),
+        thread_cpu_s: sum(a.thread_cpu_s, b.thread_cpu_s),
+        peak_rss_mb: match (a.peak_rss_mb, b.peak_rss_mb) {
+            (Some(x), Some(y)) => Some(x.max(y)),
+            (x, y) => x.or(y),
+        },
+        threads: a.threads.max(b.threads),
+        shared_runs: a.shared_runs.max(b.shared_runs),
+        ..b
+    }
 }
 
 /// The rung training itself.
@@ -171,6 +203,7 @@ fn commit_left(
     plan: &RunPlan,
     log: &[TrainLogRow],
     left: Left,
+    system: Option<gaitcast_registry::RunSystem>,
 ) -> Result<(), RunnerError> {
     let id = plan.id.to_string();
     let layout = ws.layout();
@@ -200,6 +233,7 @@ fn commit_left(
     };
     rec.code_version = Some(ws.code_version.clone());
     rec.wall_s = Some(log.iter().map(|r| r.seconds).sum());
+    rec.system = system;
     let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
     let run_json = tmp.join(gaitcast_registry::RUN_JSON);
     std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
@@ -223,6 +257,8 @@ pub(crate) fn halve(
     let mut alive: Vec<Vec<&RunPlan>> = Vec::new();
     let mut logs: BTreeMap<String, Vec<TrainLogRow>> = BTreeMap::new();
     let mut done: BTreeSet<String> = BTreeSet::new();
+    // What each run's rung trainings cost so far (a stopped run's figures).
+    let mut costs: BTreeMap<String, gaitcast_registry::RunSystem> = BTreeMap::new();
     for bracket in &brackets {
         let mut left = Vec::new();
         for plan in bracket {
@@ -263,7 +299,12 @@ pub(crate) fn halve(
         report.rung_trainings += tasks.len();
         let trained = train_all(ws, data, &tasks, rung, jobs, on_event)?;
         let mut failed: BTreeSet<String> = BTreeSet::new();
-        for (id, result) in trained {
+        for (id, (result, cost)) in trained {
+            let total = match costs.get(&id) {
+                Some(before) => add_costs(before, cost),
+                None => cost,
+            };
+            costs.insert(id.clone(), total);
             match result {
                 Ok(log) => {
                     logs.insert(id, log);
@@ -273,7 +314,14 @@ pub(crate) fn halve(
                         .iter()
                         .find(|p| p.id.as_str() == id)
                         .expect("a task of this rung");
-                    commit_left(ws, planned, plan, &[], Left::Failed(error))?;
+                    commit_left(
+                        ws,
+                        planned,
+                        plan,
+                        &[],
+                        Left::Failed(error),
+                        costs.get(&id).cloned(),
+                    )?;
                     index_quietly(ws, &id, plan, on_event);
                     failed.insert(id);
                 }
@@ -309,7 +357,14 @@ pub(crate) fn halve(
                 );
                 on_event(Progress::of_run(plan, RunEvent::Notice(&note)));
                 let log = logs.get(&id).cloned().unwrap_or_default();
-                commit_left(ws, planned, plan, &log, Left::Stopped(note))?;
+                commit_left(
+                    ws,
+                    planned,
+                    plan,
+                    &log,
+                    Left::Stopped(note),
+                    costs.get(&id).cloned(),
+                )?;
                 index_quietly(ws, &id, plan, on_event);
                 report.stopped.insert(id);
             }
@@ -320,7 +375,13 @@ pub(crate) fn halve(
 }
 
 /// What one rung training gave: its log, or why it failed.
-type Trained = BTreeMap<String, Result<Vec<TrainLogRow>, String>>;
+type Trained = BTreeMap<
+    String,
+    (
+        Result<Vec<TrainLogRow>, String>,
+        gaitcast_registry::RunSystem,
+    ),
+>;
 
 /// Trains each of `tasks` to `rung` with `jobs` workers; their logs (or errors) by run id. A
 /// run another worker holds stops the whole halving.
