@@ -38,19 +38,23 @@ pub fn gather(reg: &Registry) -> Result<FleetData, AnalysisError> {
             deployments,
         });
     }
-    let now: Vec<i64> = reg.aliases()?.iter().map(|a| a.id).collect();
-    let mut aliases = Vec::new();
-    for current in reg.aliases()? {
-        for change in reg.alias_history(&current.alias)? {
-            aliases.push(AliasRow {
-                current: now.contains(&change.id),
-                id: change.id,
-                alias: change.alias,
-                model_id: change.model_id,
-                set_at: change.set_at,
-                note: change.note.unwrap_or_default(),
-            });
-        }
-    }
+    // The whole alias log, read once: by alias, each alias's changes in order, its last one
+    // what it names now.
+    let mut changes = reg.alias_changes()?;
+    changes.sort_by(|a, b| (&a.alias, a.id).cmp(&(&b.alias, b.id)));
+    let aliases = changes
+        .iter()
+        .enumerate()
+        .map(|(i, change)| AliasRow {
+            current: changes
+                .get(i + 1)
+                .is_none_or(|next| next.alias != change.alias),
+            id: change.id,
+            alias: change.alias.clone(),
+            model_id: change.model_id.clone(),
+            set_at: change.set_at.clone(),
+            note: change.note.clone().unwrap_or_default(),
+        })
+        .collect();
     Ok(FleetData { suits, aliases })
 }

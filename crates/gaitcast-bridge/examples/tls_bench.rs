@@ -16,6 +16,9 @@
 
 #[path = "../../gaitcast-bundle/tests/common/mod.rs"]
 mod common;
+mod shared;
+
+use shared::{free_port, stats};
 
 use std::time::{Duration, Instant};
 
@@ -25,18 +28,6 @@ use gaitcast_bridge::tls::{self, Holder};
 use gaitcast_bridge::{
     Access, Lab, NetConfig, PublishOutcome, Security, SuitKey, SuitKeys, TlsIdentity,
 };
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-fn stats(mut xs: Vec<f64>) -> (f64, f64) {
-    xs.sort_by(f64::total_cmp);
-    (xs[xs.len() / 2], xs[0])
-}
 
 struct Run {
     setup_ms: f64,
@@ -128,20 +119,7 @@ fn run(
 }
 
 fn main() {
-    let mut reps = 20usize;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--reps" => {
-                reps = args
-                    .next()
-                    .and_then(|n| n.parse().ok())
-                    .filter(|&n| n > 0)
-                    .expect("--reps N (N > 0)");
-            }
-            other => panic!("unknown argument {other:?} (use --reps N)"),
-        }
-    }
+    let reps = shared::reps();
     let dir = tempfile::tempdir().expect("tempdir");
     let tls_dir = dir.path().join("tls");
     tls::create_ca(&tls_dir, 2).expect("ca");

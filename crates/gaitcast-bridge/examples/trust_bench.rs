@@ -16,6 +16,9 @@
 
 #[path = "../../gaitcast-bundle/tests/common/mod.rs"]
 mod common;
+mod shared;
+
+use shared::{free_port, stats};
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -27,18 +30,6 @@ use gaitcast_bridge::trust::{
     Announced, RoleKeys, RoleName, Root, SignedDoc, Timestamp, TrustMaterial, TrustedRoot, sign_doc,
 };
 use gaitcast_bridge::{Lab, LabKey, NetConfig, PublishOutcome, SuitKey, SuitKeys};
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-fn stats(mut xs: Vec<f64>) -> (f64, f64) {
-    xs.sort_by(f64::total_cmp);
-    (xs[xs.len() / 2], xs[0])
-}
 
 /// The lab's root chain: v1 → v3, root keys 2 of 3, the publish key rotated at v2 and v3.
 struct Chain {
@@ -168,20 +159,7 @@ fn run(dir: &Path, model: &Path, reps: usize, chain: Option<&Chain>, suit: &Suit
 }
 
 fn main() {
-    let mut reps = 20usize;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--reps" => {
-                reps = args
-                    .next()
-                    .and_then(|n| n.parse().ok())
-                    .filter(|&n| n > 0)
-                    .expect("--reps N (N > 0)");
-            }
-            other => panic!("unknown argument {other:?} (use --reps N)"),
-        }
-    }
+    let reps = shared::reps();
     let dir = tempfile::tempdir().expect("tempdir");
     let model = common::model_dir(dir.path(), "model", 1);
     let suit = SuitKey::from_seed([77; 32]);

@@ -193,6 +193,20 @@ pub fn bootstrap_mean_ci(
     })
 }
 
+/// The interval of a mean of per-user shares that may be exactly 0 or 1 (the share of switches
+/// recognised early, where some users have none): [`logit_mean_ci`] while every value lies
+/// strictly inside (0, 1); otherwise [`mean_ci`] clipped to [0, 1], since clamped logits of
+/// zeros drag a logit interval away from the arithmetic mean it is reported with.
+pub fn share_mean_ci(values: &[f64], level: f64) -> Result<MeanCi> {
+    if values.iter().all(|v| *v > 0.0 && *v < 1.0) {
+        return logit_mean_ci(values, level);
+    }
+    let mut ci = mean_ci(values, level)?;
+    ci.lower = ci.lower.max(0.0);
+    ci.upper = ci.upper.min(1.0);
+    Ok(ci)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,6 +214,23 @@ mod tests {
     fn sample(n: usize, seed: u64) -> Vec<f64> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n).map(|_| 0.9 + 0.05 * rng.random::<f64>()).collect()
+    }
+
+    #[test]
+    fn a_share_interval_is_logit_inside_and_clipped_t_with_zeros() {
+        let inside = [0.2, 0.3, 0.4];
+        assert_eq!(
+            share_mean_ci(&inside, 0.95).expect("ci"),
+            logit_mean_ci(&inside, 0.95).expect("ci")
+        );
+        // With zeros the clamped logits would put the interval below the mean; the t
+        // interval holds it, clipped at 0.
+        let zeros = [0.0, 0.0, 0.3, 0.1];
+        let ci = share_mean_ci(&zeros, 0.95).expect("ci");
+        let t = mean_ci(&zeros, 0.95).expect("ci");
+        assert_eq!((ci.mean, ci.upper), (t.mean, t.upper));
+        assert!(t.lower < 0.0 && ci.lower == 0.0);
+        assert!(ci.lower <= ci.mean && ci.mean <= ci.upper);
     }
 
     #[test]

@@ -49,7 +49,9 @@ pub mod wilcoxon;
 pub use auroc::{
     OvrAuroc, binary_auroc, ovr_macro_auroc, ovr_macro_auroc_masked, ovr_macro_auroc_rows,
 };
-pub use ci::{BootstrapCi, LOGIT_EPS, MeanCi, bootstrap_mean_ci, logit_mean_ci, mean_ci};
+pub use ci::{
+    BootstrapCi, LOGIT_EPS, MeanCi, bootstrap_mean_ci, logit_mean_ci, mean_ci, share_mean_ci,
+};
 pub use confusion::{
     ConfusionMatrix, confusion_from_predictions, confusion_matrix, confusion_matrix_masked,
     confusion_matrix_rows,

@@ -145,19 +145,23 @@ impl Registry {
         Ok(change)
     }
 
-    /// Every alias with the model it names now, by name (read from the log).
-    pub fn aliases(&self) -> Result<Vec<AliasChange>> {
+    /// Every change of every alias, in the order they were made (read from the log).
+    pub fn alias_changes(&self) -> Result<Vec<AliasChange>> {
         let mut warnings = Vec::new();
-        let log = read_alias_log(&RegistryLayout::new(&self.root).alias_log(), &mut warnings)?;
-        Ok(current(&log))
+        read_alias_log(&RegistryLayout::new(&self.root).alias_log(), &mut warnings)
+    }
+
+    /// Every alias with the model it names now, by name.
+    pub fn aliases(&self) -> Result<Vec<AliasChange>> {
+        Ok(current(&self.alias_changes()?))
     }
 
     /// Every change of `alias`, oldest first (empty for an alias never set).
     pub fn alias_history(&self, alias: &str) -> Result<Vec<AliasChange>> {
         check_name(alias)?;
-        let mut warnings = Vec::new();
-        let log = read_alias_log(&RegistryLayout::new(&self.root).alias_log(), &mut warnings)?;
-        Ok(log.into_iter().filter(|c| c.alias == alias).collect())
+        let mut log = self.alias_changes()?;
+        log.retain(|c| c.alias == alias);
+        Ok(log)
     }
 
     /// The change that set `alias` last, if it was ever set.

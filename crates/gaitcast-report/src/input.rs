@@ -625,6 +625,11 @@ pub struct SuitUserRow {
     pub lag_median_s: Option<f64>,
 }
 
+/// The transitions in reading order, level-ground departures and returns first: the names of
+/// `gaitcast_suit::eval`'s `TRANSITIONS` (this crate does not depend on it), the order every
+/// page and the headline list them in.
+pub const TRANSITION_ORDER: [&str; 6] = ["LG>SA", "SA>LG", "LG>SD", "SD>LG", "SA>SD", "SD>SA"];
+
 /// One model's transition steps and switches of one kind (`LG>SA`) on one held-out user.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SuitTransitionRow {

@@ -85,7 +85,7 @@ pub use crate::input::{
     ClaimState, ClassCount, ConfusionCell, CurveKind, CurvePoint, DEFAULT_CLASSES, DayRun,
     DaysTestResult, DeclaredComparison, ExperimentData, FitFlag, IndexEntry, MetricScore,
     PseudoLabelDay, RunInfo, SelectionScore, Signal, SuitLagRow, SuitTransitionRow, SuitUserRow,
-    Timeline, TrainPoint, UserScore, WindowProbs,
+    TRANSITION_ORDER, Timeline, TrainPoint, UserScore, WindowProbs,
 };
 
 /// The name of the page [`write_report`] writes.

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::SystemTime;
 
 use gaitcast_layout::RegistryLayout;
-use gaitcast_registry::{RunRecord, RunStatus};
+use gaitcast_registry::RunRecord;
 
 use crate::claims;
 use crate::error::RunnerError;
@@ -43,13 +43,6 @@ pub struct LiveExperiment {
     pub runs: Vec<LiveRun>,
 }
 
-impl LiveExperiment {
-    /// How many runs are in `state`.
-    pub fn count(&self, state: &str) -> usize {
-        self.runs.iter().filter(|r| r.state == state).count()
-    }
-}
-
 /// Every experiment of the registry at `registry` with the state of each of its runs.
 pub fn experiments(registry: &Path) -> Result<Vec<LiveExperiment>, RunnerError> {
     let layout = RegistryLayout::new(registry);
@@ -73,9 +66,7 @@ pub fn run(layout: &RegistryLayout, id: &str) -> LiveRun {
         None => claims::live_claim(layout, id),
     };
     let state = match (&record, &worker) {
-        (Some(r), _) if r.status == RunStatus::Done => "done",
-        (Some(r), _) if r.status == RunStatus::Stopped => "stopped",
-        (Some(_), _) => "failed",
+        (Some(r), _) => r.status.as_str(),
         (None, Some(_)) => "running",
         (None, None) => "pending",
     };

@@ -528,9 +528,7 @@ pub fn status(ws: &Workspace, planned: &Planned) -> Result<Vec<RunStatusLine>, R
                 task.and_then(|(job, t, _)| states.get(job).and_then(|s| s.get(t)).cloned());
             let record = gaitcast_registry::RunRecord::read(&runs.join(&id)).ok();
             let state = match record.map(|r| r.status) {
-                Some(gaitcast_registry::RunStatus::Done) => "done",
-                Some(gaitcast_registry::RunStatus::Failed) => "failed",
-                Some(gaitcast_registry::RunStatus::Stopped) => "stopped",
+                Some(status) => status.as_str(),
                 _ if scheduler.as_deref() == Some("RUNNING") => "running",
                 _ => "pending",
             };

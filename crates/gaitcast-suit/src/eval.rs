@@ -254,7 +254,7 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
     let user = seq.user.as_str().to_string();
     let mut ordered: Vec<&StepEvent> = steps.iter().collect();
     ordered.sort_by_key(|s| (s.t2, s.leg));
-    let step_records: Vec<StepRecord> = ordered
+    let mut step_records: Vec<StepRecord> = ordered
         .iter()
         .map(|s| {
             let truth = step_truth(&seq.labels, s.t1, s.t3);
@@ -282,7 +282,6 @@ pub fn score_sequence(seq: &Sequence, steps: &[StepEvent]) -> Result<SequenceEva
         })
         .collect();
 
-    let mut step_records = step_records;
     let switches = true_switches(&seq.labels);
     let mut switch_records = Vec::with_capacity(switches.len());
     for (i, &(sample, from, to)) in switches.iter().enumerate() {

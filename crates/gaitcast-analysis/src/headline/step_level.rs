@@ -15,25 +15,17 @@ pub struct OverUsers {
 }
 
 impl OverUsers {
-    /// The mean and its interval: for a share (`proportion`), the logit interval while every
-    /// value lies strictly inside (0, 1), else Student-t clipped to [0, 1] (clamped logits of
-    /// zeros would pull the interval away from the arithmetic mean); Student-t otherwise.
+    /// The mean and its interval: [`gaitcast_eval::share_mean_ci`] for a share
+    /// (`proportion`), Student-t otherwise.
     fn of(values: &[f64], proportion: bool) -> Option<Self> {
         let values: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
         if values.is_empty() {
             return None;
         }
-        let inside = values.iter().all(|v| *v > 0.0 && *v < 1.0);
-        let ci = if proportion && inside {
-            gaitcast_eval::logit_mean_ci(&values, 0.95)
+        let ci = if proportion {
+            gaitcast_eval::share_mean_ci(&values, 0.95)
         } else {
-            gaitcast_eval::mean_ci(&values, 0.95).map(|mut c| {
-                if proportion {
-                    c.lower = c.lower.max(0.0);
-                    c.upper = c.upper.min(1.0);
-                }
-                c
-            })
+            gaitcast_eval::mean_ci(&values, 0.95)
         };
         Some(OverUsers {
             mean: values.iter().sum::<f64>() / values.len() as f64,
@@ -112,9 +104,9 @@ pub(super) fn step_level_line(data: &ExperimentData, model: &str) -> Option<Step
     })
 }
 
-/// The reading order of transitions: level-ground departures and returns first.
+/// A transition's place in [`gaitcast_report::TRANSITION_ORDER`] (an unknown name last).
 fn transition_order(name: &str) -> usize {
-    ["LG>SA", "SA>LG", "LG>SD", "SD>LG", "SA>SD", "SD>SA"]
+    gaitcast_report::TRANSITION_ORDER
         .iter()
         .position(|t| *t == name)
         .unwrap_or(usize::MAX)

@@ -2,6 +2,11 @@
 
 use super::*;
 
+/// A count column of a row, 0 when NULL.
+fn tally(r: Row<'_>, i: usize) -> u64 {
+    r.count(i).unwrap_or(0)
+}
+
 /// When an evaluation was written (`created_at` of its `eval.json`), if it says.
 fn eval_created_at(registry: &Path, eval_id: &str) -> Option<String> {
     let path = RegistryLayout::new(registry).suit_eval_json(eval_id);
@@ -81,7 +86,6 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
         ),
         &params,
     )?;
-    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let mut by_user: BTreeMap<(String, String), SuitUserRow> = BTreeMap::new();
     for r in steps.rows.iter().map(|r| Row(r)) {
         let (Some(model), Some(user)) = (r.text(0), r.text(1)) else {
@@ -92,10 +96,10 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
             SuitUserRow {
                 model,
                 user,
-                steps: count(r, 2),
-                scored: count(r, 3),
+                steps: tally(r, 2),
+                scored: tally(r, 3),
                 accuracy: r.float(4),
-                n_models: count(r, 5),
+                n_models: tally(r, 5),
                 eval_id: r.text(6),
                 ..Default::default()
             },
@@ -113,11 +117,11 @@ pub(super) fn suit(reg: &Registry, experiment: &str) -> Result<Suit, AnalysisErr
                 eval_id: r.text(7),
                 ..Default::default()
             });
-        row.switches = count(r, 2);
-        row.missed = count(r, 3);
+        row.switches = tally(r, 2);
+        row.missed = tally(r, 3);
         row.latency_median_s = r.float(4);
         row.latency_mean_s = r.float(5);
-        row.n_models = row.n_models.max(count(r, 6));
+        row.n_models = row.n_models.max(tally(r, 6));
     }
     step_level(reg, &chosen, &params, &mut by_user)?;
     let transitions = transitions(reg, &chosen, &params)?;
@@ -138,7 +142,6 @@ fn step_level(
     params: &[&str],
     by_user: &mut BTreeMap<(String, String), SuitUserRow>,
 ) -> Result<(), AnalysisError> {
-    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let kinds = q(
         reg,
         &format!(
@@ -155,10 +158,10 @@ fn step_level(
             continue;
         };
         if let Some(row) = by_user.get_mut(&(model, user)) {
-            row.steady = count(r, 2);
-            row.steady_correct = count(r, 3);
-            row.transition_steps = count(r, 4);
-            row.transition_correct = count(r, 5);
+            row.steady = tally(r, 2);
+            row.steady_correct = tally(r, 3);
+            row.transition_steps = tally(r, 4);
+            row.transition_correct = tally(r, 5);
         }
     }
     let lags = q(
@@ -175,8 +178,8 @@ fn step_level(
             continue;
         };
         if let Some(row) = by_user.get_mut(&(model, user)) {
-            row.with_first_step = count(r, 2);
-            row.before = count(r, 3);
+            row.with_first_step = tally(r, 2);
+            row.before = tally(r, 3);
             row.lag_median_steps = r.float(4);
             row.lag_median_s = r.float(5);
         }
@@ -190,7 +193,6 @@ fn transitions(
     chosen: &str,
     params: &[&str],
 ) -> Result<Vec<SuitTransitionRow>, AnalysisError> {
-    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let mut transitions: BTreeMap<(String, String, String), SuitTransitionRow> = BTreeMap::new();
     let steps_by = q(
         reg,
@@ -206,8 +208,8 @@ fn transitions(
             continue;
         };
         let row = transition_row(&mut transitions, model, user, transition);
-        row.steps = count(r, 3);
-        row.correct = count(r, 4);
+        row.steps = tally(r, 3);
+        row.correct = tally(r, 4);
     }
     let switches_by = q(
         reg,
@@ -224,8 +226,8 @@ fn transitions(
             continue;
         };
         let row = transition_row(&mut transitions, model, user, transition);
-        row.switches = count(r, 3);
-        row.before = count(r, 4);
+        row.switches = tally(r, 3);
+        row.before = tally(r, 4);
         row.lag_median_steps = r.float(5);
         row.lag_median_s = r.float(6);
     }
@@ -239,7 +241,6 @@ fn lag_bins(
     chosen: &str,
     params: &[&str],
 ) -> Result<Vec<SuitLagRow>, AnalysisError> {
-    let count = |r: Row<'_>, i: usize| r.count(i).unwrap_or(0);
     let bins = q(
         reg,
         &format!(
@@ -261,7 +262,7 @@ fn lag_bins(
             Some(SuitLagRow {
                 model: r.text(0)?,
                 bin: r.text(1)?,
-                switches: count(r, 2),
+                switches: tally(r, 2),
                 lag_median_s: r.float(3),
             })
         })

@@ -144,22 +144,9 @@ pub(super) fn proportion_mean_and_ci(
     ci_text(gaitcast_eval::logit_mean_ci(values, LEVEL), values, fmt)
 }
 
-/// [`mean_and_ci`] for shares that may be exactly 0 or 1 (the share of switches recognised
-/// early, where most users have none): the logit interval while every value lies strictly
-/// inside (0, 1); otherwise the Student-t interval clipped to [0, 1], since clamped logits of
-/// zeros drag a logit interval away from the arithmetic mean it is reported with.
+/// [`mean_and_ci`] for shares that may be exactly 0 or 1 ([`gaitcast_eval::share_mean_ci`]).
 pub(super) fn share_mean_and_ci(values: &[f64], fmt: impl Fn(f64) -> String) -> (String, String) {
-    let inside = values.iter().all(|v| *v > 0.0 && *v < 1.0);
-    let ci = if inside {
-        gaitcast_eval::logit_mean_ci(values, LEVEL)
-    } else {
-        mean_ci(values, LEVEL).map(|mut ci| {
-            ci.lower = ci.lower.max(0.0);
-            ci.upper = ci.upper.min(1.0);
-            ci
-        })
-    };
-    ci_text(ci, values, fmt)
+    ci_text(gaitcast_eval::share_mean_ci(values, LEVEL), values, fmt)
 }
 
 fn ci_text(

@@ -9,7 +9,7 @@ use super::push_unique;
 use super::stats::{mean_and_ci, proportion_mean_and_ci, share_mean_and_ci};
 use crate::error::{ReportError, Result};
 use crate::format::{fixed, fixed_label};
-use crate::input::{ExperimentData, SuitLagRow, SuitTransitionRow, SuitUserRow};
+use crate::input::{ExperimentData, SuitLagRow, SuitTransitionRow, SuitUserRow, TRANSITION_ORDER};
 
 #[derive(Serialize)]
 pub(crate) struct SuitRow {
@@ -260,10 +260,6 @@ fn step_level(
         lags: bins,
     })
 }
-
-/// The transitions in the order the tables list them (the names of `gaitcast_suit::eval`'s
-/// `TRANSITIONS`; the report does not depend on that crate).
-const TRANSITION_ORDER: [&str; 6] = ["LG>SA", "SA>LG", "LG>SD", "SD>LG", "SA>SD", "SD>SA"];
 
 #[derive(Serialize)]
 pub(crate) struct SuitView {

@@ -234,9 +234,7 @@ fn commit_left(
     rec.code_version = Some(ws.code_version.clone());
     rec.wall_s = Some(log.iter().map(|r| r.seconds).sum());
     rec.system = system;
-    let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
-    let run_json = tmp.join(gaitcast_registry::RUN_JSON);
-    std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
+    write_record(&tmp, &rec)?;
     fs::commit_dir(&tmp, &layout.run(&id)).map_err(layout_error)?;
     Ok(())
 }

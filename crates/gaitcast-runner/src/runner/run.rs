@@ -231,6 +231,13 @@ pub(crate) fn record(
     }
 }
 
+/// Writes `rec` as the `run.json` of the run folder being staged in `dir`.
+pub(crate) fn write_record(dir: &Path, rec: &RunRecord) -> Result<(), RunnerError> {
+    let json = serde_json::to_string_pretty(rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
+    let run_json = dir.join(gaitcast_registry::RUN_JSON);
+    std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))
+}
+
 /// Executes one run and writes its folder atomically. Never panics on a failing run: the
 /// error is recorded in `run.json`.
 pub(crate) fn run_one(
@@ -296,9 +303,7 @@ pub(crate) fn run_one(
     rec.code_version = Some(ws.code_version.clone());
     rec.system = Some(meter.read());
     drop(meter);
-    let json = serde_json::to_string_pretty(&rec).map_err(|e| RunnerError::Plan(e.to_string()))?;
-    let run_json = tmp.join(gaitcast_registry::RUN_JSON);
-    std::fs::write(&run_json, json).map_err(|e| RunnerError::io(&run_json, e))?;
+    write_record(&tmp, &rec)?;
     let dest = layout.run(&id);
     // Exactly one commit per run: not if another worker took the claim over (this one was
     // suspended past its lease) or a finished folder is there (a finished run is never removed).
