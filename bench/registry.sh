@@ -7,8 +7,10 @@
 #   - an AUROC aggregate over `run_metrics` (the curve per model over 121 offsets) and a per-user
 #     aggregate over `experiment_metrics`, in-process and through `gaitcast query`;
 #   - `gaitcast registry rebuild`;
-#   - indexing one new run (`Registry::index_run`, what the runner does per run) and
-#     `gaitcast registry index` with nothing new (its walk over the folders);
+#   - the same AUROC curve from the running sums (`model_curves`), in-process and as a process;
+#   - indexing one new run (`Registry::index_run`, what the runner does per run),
+#     `gaitcast registry index` with nothing new (a stamp of `runs/`, no walk) and
+#     `gaitcast registry index --full` (the walk over every folder);
 # each as a ratio against DuckDB from Python over the same Parquet files (the same aggregate
 # over `read_parquet` of every run's `metrics.parquet`; for the rebuild, the same kinds read into
 # tables of a fresh file) where `import duckdb` works, and against the 1,000-run figure.
@@ -17,6 +19,7 @@
 #   SIZES="1000" REPS=3 bench/registry.sh
 #   SKIP_BUILD=1 bench/registry.sh    # with the binaries already in $CARGO_TARGET_DIR
 #   REUSE=1 WORK=/tmp/reg bench/registry.sh   # keep the run folders a previous run generated
+#   REUSE=1 REBUILD=0 WORK=/tmp/reg bench/registry.sh   # and their catalogs (no rebuild figure)
 #   BASELINE_BIN=/tmp/old bench/registry.sh   # also time another build's `gaitcast` and
 #                                             # `registry_bench` (say, DuckDB at -O0) on the
 #                                             # same catalogs, back to back
@@ -151,7 +154,13 @@ for N in $SIZES; do
         "$TOOL" generate "$DIR/registry" --runs "$N" | sed 's/^/  /'
     fi
     du -sh "$DIR/registry/runs" | sed 's/^/  on disk: /'
-    if [ "$GAITCAST" != none ]; then
+    if [ "${REBUILD:-1}" = 0 ] && [ -f "$DIR/registry/gaitcast.duckdb" ] && [ "$GAITCAST" != none ]; then
+        # The catalog of an earlier run kept: brought in step with the folders (the runs
+        # `index-one` added are gone again) once `runs/` is older than the stamp's racy window.
+        sleep 3
+        (cd "$DIR" && "$GAITCAST" registry index | sed 's/^/  /')
+        echo "  catalog kept (REBUILD=0): no rebuild figure"
+    elif [ "$GAITCAST" != none ]; then
         start=$(date +%s.%N)
         (cd "$DIR" && "$GAITCAST" registry rebuild) | sed 's/^/  /'
         end=$(date +%s.%N)
@@ -167,9 +176,11 @@ for N in $SIZES; do
         record "$N" "${name}_ms" "$median"
     done
     AUROC_SQL="SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics WHERE metric = 'auroc' AND class = 'macro' GROUP BY ALL ORDER BY model, \"offset\""
+    CURVES_SQL="SELECT model, \"offset\", mean AS auroc FROM model_curves WHERE metric = 'auroc' AND class = 'macro' ORDER BY model, \"offset\""
     if [ "$GAITCAST" != none ]; then
         record "$N" cli_select_1_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "SELECT 1")"
         record "$N" cli_auroc_curve_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "$AUROC_SQL")"
+        record "$N" cli_model_curves_ms "$(cd "$DIR" && wall_ms "$GAITCAST" query "$CURVES_SQL")"
     fi
     record "$N" tool_select_1_ms "$(wall_ms "$TOOL" query "$DIR/registry" "SELECT 1")"
     record "$N" tool_auroc_curve_ms "$(wall_ms "$TOOL" query "$DIR/registry" "$AUROC_SQL")"
@@ -189,6 +200,12 @@ for N in $SIZES; do
     record "$N" index_run_ms "$(cut -d' ' -f2 "$WORK/index-one.txt")"
     record "$N" index_run_first_ms "$(cut -d' ' -f4 "$WORK/index-one.txt")"
     if [ "$GAITCAST" != none ]; then
+        # The walk over every folder (what the first index after a change costs, and `--full`).
+        record "$N" cli_registry_index_full_ms "$(cd "$DIR" && wall_ms "$GAITCAST" registry index --full)"
+        # Nothing new since the last index: `runs/` unchanged for longer than the stamp's
+        # 2-second racy window, and one index that stored its stamp.
+        sleep 3
+        (cd "$DIR" && "$GAITCAST" registry index >/dev/null)
         record "$N" cli_registry_index_ms "$(cd "$DIR" && wall_ms "$GAITCAST" registry index)"
     fi
     record "$N" index_new_ms "$("$TOOL" index-new "$DIR/registry" | cut -d' ' -f2)"
@@ -211,6 +228,8 @@ rows = [
     ("SELECT 1 on an open registry", "select_1_ms", None),
     ("AUROC curve over run_metrics", "auroc_curve_run_metrics_ms", "py_auroc_curve_run_metrics_ms"),
     ("  the same through gaitcast query (process)", "cli_auroc_curve_ms", "py_auroc_curve_run_metrics_ms"),
+    ("AUROC curve from the running sums (model_curves, in-process)", "auroc_curve_model_curves_ms", "py_auroc_curve_run_metrics_ms"),
+    ("  the same through gaitcast query (process)", "cli_model_curves_ms", "py_auroc_curve_run_metrics_ms"),
     ("  the same through registry_bench query (process)", "tool_auroc_curve_ms", "py_auroc_curve_run_metrics_ms"),
     ("per-user AUROC over experiment_metrics", "per_user_experiment_metrics_ms", "py_per_user_experiment_metrics_ms"),
     ("registry rebuild (gaitcast registry rebuild; in-process with GAITCAST=none)", "rebuild_ms", "py_bulk_load_ms"),
@@ -219,6 +238,7 @@ rows = [
     ("index one new run (index_run, the next in a process)", "index_run_ms", None),
     ("  the first index_run of a process (reads the tables it touches)", "index_run_first_ms", None),
     ("gaitcast registry index, nothing new (process)", "cli_registry_index_ms", None),
+    ("gaitcast registry index --full, the walk over every folder (process)", "cli_registry_index_full_ms", None),
     ("open for writing + index_new, nothing new (in-process)", "index_new_ms", None),
 ]
 base_rows = [

@@ -180,12 +180,22 @@ impl Conv {
     #[inline(always)]
     fn push<L: Lanes>(&mut self, l: L, arena: &[Tile], x: &[f32], out: &mut [Tile]) {
         let c = self.c_in;
-        self.head = (self.head + 1) % self.slots;
+        // No integer division on this path (a push runs six of these): the ring's indices
+        // wrap by one comparison each.
+        self.head += 1;
+        if self.head == self.slots {
+            self.head = 0;
+        }
         self.ring[self.head * c..(self.head + 1) * c].copy_from_slice(x);
         for (k, start) in self.starts.iter_mut().enumerate() {
             // Tap k reads the input (k − 1 − k)·d steps back; tap k − 1 is the newest.
             let back = (self.kernel - 1 - k) * self.dilation;
-            *start = (self.head + self.slots - back) % self.slots * c;
+            let slot = if back > self.head {
+                self.head + self.slots - back
+            } else {
+                self.head - back
+            };
+            *start = slot * c;
         }
         let x = Segments {
             base: &self.ring,

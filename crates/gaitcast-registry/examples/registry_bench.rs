@@ -37,8 +37,13 @@ use gaitcast_registry::rows::{self, ConfusionRow, FitRow, MetricRow, PredictionR
 
 /// The benchmark's queries: name and SQL (the same text `bench/registry.sh` gives DuckDB from
 /// Python over the Parquet files, with the views' names replaced by the files).
-const QUERIES: [(&str, &str); 3] = [
+const QUERIES: [(&str, &str); 4] = [
     ("select_1", "SELECT 1"),
+    (
+        "auroc_curve_model_curves",
+        "SELECT model, \"offset\", mean AS auroc FROM model_curves \
+         WHERE metric = 'auroc' AND class = 'macro' ORDER BY model, \"offset\"",
+    ),
     (
         "auroc_curve_run_metrics",
         "SELECT model, \"offset\", avg(value) AS auroc FROM run_metrics \

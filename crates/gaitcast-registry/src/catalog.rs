@@ -199,6 +199,8 @@ pub(crate) fn db_error(
 pub(crate) fn ensure_schema(conn: &Connection, db: &Path) -> Result<SchemaState> {
     conn.execute_batch(SCHEMA)
         .map_err(db_error(db, "create the catalog tables"))?;
+    conn.execute_batch(crate::sums::TABLE_SQL)
+        .map_err(db_error(db, "create the metric sums"))?;
     let meta = read_meta(conn, db)?;
     let state = match meta.schema_version.as_deref() {
         None => SchemaState::Fresh,
@@ -216,6 +218,9 @@ pub(crate) fn ensure_schema(conn: &Connection, db: &Path) -> Result<SchemaState>
                         "write the views again for a new column contract",
                     ))?;
                 set_meta(conn, db, "contract", &views::contract_fingerprint())?;
+            }
+            if read_meta_value(conn, db, crate::sums::FILLED_KEY)?.is_none() {
+                crate::sums::refill(conn, db)?;
             }
             return Ok(SchemaState::Current);
         }
@@ -304,6 +309,22 @@ pub(crate) fn read_meta_value(conn: &Connection, db: &Path, key: &str) -> Result
         .query_map(params![key], |row| row.get::<_, String>(0))
         .map_err(db_error(db, what))?;
     rows.next().transpose().map_err(db_error(db, what))
+}
+
+/// Sets one value of `gaitcast_meta`, or removes it for `None`.
+pub(crate) fn set_or_clear_meta(
+    conn: &Connection,
+    db: &Path,
+    key: &str,
+    value: Option<&str>,
+) -> Result<()> {
+    match value {
+        Some(value) => set_meta(conn, db, key, value),
+        None => conn
+            .execute("DELETE FROM gaitcast_meta WHERE \"key\" = ?", params![key])
+            .map(drop)
+            .map_err(db_error(db, format!("clear the catalog's {key}"))),
+    }
 }
 
 /// Sets one value of `gaitcast_meta`.
@@ -488,6 +509,16 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
         }
     }
     let values = RunValues::new(run);
+    // A run the catalog never held has no parameters or model to delete: those deletes scan
+    // their tables (no index on `run_id`), which would make a new run's indexing grow with
+    // the history. The look-up is the primary key's.
+    let known: bool = conn
+        .query_row(
+            "SELECT count(*) > 0 FROM runs WHERE run_id = ?",
+            params![run.run_id],
+            |row| row.get(0),
+        )
+        .map_err(db_error(db, what.clone()))?;
     conn.execute(
         "INSERT OR IGNORE INTO experiments (name) VALUES (?)",
         params![run.experiment],
@@ -502,11 +533,13 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
         path: dir.join(record::RUN_JSON),
         reason: format!("the catalog refused it: {error}"),
     })?;
-    conn.execute(
-        "DELETE FROM run_params WHERE run_id = ?",
-        params![run.run_id],
-    )
-    .map_err(db_error(db, what.clone()))?;
+    if known {
+        conn.execute(
+            "DELETE FROM run_params WHERE run_id = ?",
+            params![run.run_id],
+        )
+        .map_err(db_error(db, what.clone()))?;
+    }
     for (key, value, number) in record::flatten_params(&run.params) {
         conn.execute(
             "INSERT INTO run_params VALUES (?, ?, ?, ?)",
@@ -526,8 +559,10 @@ pub(crate) fn upsert_run(conn: &Connection, db: &Path, dir: &Path, run: &RunReco
         )
         .map_err(db_error(db, what.clone()))?;
     }
-    conn.execute("DELETE FROM models WHERE run_id = ?", params![run.run_id])
-        .map_err(db_error(db, what.clone()))?;
+    if known {
+        conn.execute("DELETE FROM models WHERE run_id = ?", params![run.run_id])
+            .map_err(db_error(db, what.clone()))?;
+    }
     if dir.join(RegistryLayout::RUN_MODEL_DIR).is_dir() {
         conn.execute(
             "INSERT OR REPLACE INTO models VALUES (?, ?, ?, ?, ?, ?, CAST(? AS TIMESTAMPTZ))",

@@ -95,14 +95,66 @@ impl Registry {
     /// as [`RegistryError::DamagedRun`] in the report's skipped folders); forgets the rows of
     /// folders that are gone; ingests new or changed suit evaluations. The way to catch up
     /// after a crash between a run's rename and its indexing, before planning a resume.
+    ///
+    /// A folder enters and leaves `runs/` only by rename, so when `runs/` itself has not
+    /// changed since the last call stored its stamp (modification time, size, inode:
+    /// [`ingest::listing_stamp`]), nothing can be new and the walk is skipped: the call then
+    /// costs what opening the catalog costs, however many runs it holds. A file rewritten in
+    /// place inside a run folder (by hand: gaitcast never does) is found by
+    /// [`index_changed`](Self::index_changed), which always walks.
     pub fn index_new(&mut self) -> Result<IndexReport> {
+        self.index_folders(false)
+    }
+
+    /// Whether `<root>/<dir>` is unchanged since the last walk or load stored its listing
+    /// stamp ([`ingest::listing_stamp`]).
+    pub(crate) fn listing_unchanged(&self, dir: &str) -> bool {
+        let Some(stamp) = ingest::listing_stamp(&self.root, dir) else {
+            return false;
+        };
+        catalog::read_meta_value(&self.conn, &self.db, &ingest::listing_key(dir))
+            .is_ok_and(|stored| stored.as_deref() == Some(stamp.as_str()))
+    }
+
+    /// [`index_new`](Self::index_new) with the walk over every folder whatever the stamps say:
+    /// a file changed in place is re-read (or its torn folder moved aside), a folder copied in
+    /// by means that left the listing's stamp as it was is indexed.
+    pub fn index_changed(&mut self) -> Result<IndexReport> {
+        self.index_folders(true)
+    }
+
+    fn index_folders(&mut self, walk: bool) -> Result<IndexReport> {
         self.writable("index runs")?;
         let mut report = IndexReport::default();
+        // Read before the walk: a run committed during it changes the folder after this.
+        let stamp = ingest::listing_stamp(&self.root, RUNS_DIR);
+        let key = ingest::listing_key(RUNS_DIR);
+        let unchanged = !walk && self.listing_unchanged(RUNS_DIR);
+        if !unchanged {
+            self.walk_runs(&mut report)?;
+            catalog::set_or_clear_meta(&self.conn, &self.db, &key, stamp.as_deref())?;
+        }
+        // A run moved aside keeps nothing in the catalog: not its rows, not its run.
+        for skipped in &report.skipped {
+            if let RegistryError::DamagedRun { .. } = skipped.error {
+                self.forget_if_indexed(&skipped.dir)?;
+            }
+        }
+        self.sync_suit_evals(walk)?;
+        if !unchanged {
+            self.sync_predictions_view()?;
+        }
+        ingest::recluster_if_grown(&mut self.conn, &self.db)?;
+        Ok(report)
+    }
+
+    /// The walk of [`index_changed`](Self::index_changed) over `runs/`.
+    fn walk_runs(&mut self, report: &mut IndexReport) -> Result<()> {
         // A file DuckDB cannot read aborts the transaction: its folder is moved aside and the
         // batch done again without it (at most once per damaged folder).
         loop {
             let known = self.run_ids()?;
-            let signatures = ingest::stored_signatures(&self.conn, &self.db)?;
+            let signatures = ingest::stored_signatures(&self.conn, &self.db, RUNS_DIR)?;
             let folders = catalog::run_folders(&self.root)?;
             // One `stat` per file of every folder: the cost of catching up that grows with the
             // history, spread over the cores.
@@ -159,18 +211,8 @@ impl Registry {
                 .map_err(db_error(&self.db, "commit the new runs"))?;
             report.indexed.extend(batch.indexed);
             report.skipped.extend(batch.skipped);
-            break;
+            return Ok(());
         }
-        // A run moved aside keeps nothing in the catalog: not its rows, not its run.
-        for skipped in &report.skipped {
-            if let RegistryError::DamagedRun { .. } = skipped.error {
-                self.forget_if_indexed(&skipped.dir)?;
-            }
-        }
-        self.sync_suit_evals()?;
-        self.sync_predictions_view()?;
-        ingest::recluster_if_grown(&mut self.conn, &self.db)?;
-        Ok(report)
     }
 
     /// Adds (or replaces) an experiment: its row, and a copy of its spec under
@@ -246,15 +288,26 @@ impl Registry {
         if self.access != Access::ReadWrite {
             return Ok(());
         }
-        self.sync_suit_evals()?;
+        self.sync_suit_evals(false)?;
         self.sync_predictions_view()
     }
 
     /// Ingests the suit evaluation folders not read yet or changed since, in one transaction;
     /// an evaluation folder DuckDB cannot read is an error naming its file (the folder stays).
-    fn sync_suit_evals(&mut self) -> Result<()> {
+    fn sync_suit_evals(&mut self, walk: bool) -> Result<()> {
         let dir = gaitcast_layout::RegistryLayout::SUIT_EVALS_DIR;
-        let signatures = ingest::stored_signatures(&self.conn, &self.db)?;
+        // As for the runs: evaluations are committed and replaced by rename.
+        let stamp = ingest::listing_stamp(&self.root, dir);
+        let key = ingest::listing_key(dir);
+        if !walk && self.listing_unchanged(dir) {
+            return Ok(());
+        }
+        self.walk_suit_evals(dir)?;
+        catalog::set_or_clear_meta(&self.conn, &self.db, &key, stamp.as_deref())
+    }
+
+    fn walk_suit_evals(&mut self, dir: &str) -> Result<()> {
+        let signatures = ingest::stored_signatures(&self.conn, &self.db, dir)?;
         let folders = ingest::complete_folders(&self.root, dir)?;
         let tx = self
             .conn
@@ -420,6 +473,9 @@ pub(crate) fn load_all(
     warnings: &mut Vec<RegistryWarning>,
 ) -> Result<IndexReport> {
     let mut report = IndexReport::default();
+    // Taken before the folders are listed: what the loaded catalog holds as of then.
+    let stamps =
+        ingest::FOLDER_DIRS.map(|dir| (ingest::listing_key(dir), ingest::listing_stamp(root, dir)));
     for (name, yaml, sidecar) in experiment_copies(root)? {
         let spec_path = sidecar
             .as_ref()
@@ -480,6 +536,9 @@ pub(crate) fn load_all(
     }
     crate::alias::sync_aliases(conn, db, root, warnings)?;
     catalog::finish_schema(conn, db, root, predictions_live)?;
+    for (key, stamp) in &stamps {
+        catalog::set_or_clear_meta(conn, db, key, stamp.as_deref())?;
+    }
     Ok(report)
 }
 

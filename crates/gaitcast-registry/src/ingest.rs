@@ -119,18 +119,53 @@ pub(crate) fn complete_folders(root: &Path, dir: &str) -> Result<Vec<PathBuf>> {
 }
 
 /// The signatures of every folder ingested, by key.
-pub(crate) fn stored_signatures(conn: &Connection, db: &Path) -> Result<BTreeMap<String, String>> {
+pub(crate) fn stored_signatures(
+    conn: &Connection,
+    db: &Path,
+    dir: &str,
+) -> Result<BTreeMap<String, String>> {
     let what = "list the ingested folders";
     let mut statement = conn
-        .prepare("SELECT folder, signature FROM ingested")
+        .prepare("SELECT folder, signature FROM ingested WHERE starts_with(folder, ?)")
         .map_err(db_error(db, what))?;
     let rows = statement
-        .query_map([], |row| {
+        .query_map(params![format!("{dir}/")], |row| {
             Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
         })
         .map_err(db_error(db, what))?;
     rows.collect::<duckdb::Result<_>>()
         .map_err(db_error(db, what))
+}
+
+/// How long after a folder's last change its listing stamp is trusted: file times come from a
+/// coarse clock (a few milliseconds; a second on some file systems), so a folder changed again
+/// within the same tick as the read could keep the time read.
+const RACY: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The `gaitcast_meta` key of the listing stamp of `<root>/<dir>`.
+pub(crate) fn listing_key(dir: &str) -> String {
+    format!("listing.{dir}")
+}
+
+/// A stamp of the listing of `<root>/<dir>` (`runs/`, `suit-evals/`): the folder's own
+/// modification time, size and inode. Folders enter and leave those listings only by rename
+/// (a run is committed whole, a replaced or damaged one moved aside), and every rename in or
+/// out changes the stamp; a file rewritten in place inside a folder does not
+/// ([`crate::Registry::index_changed`] walks for that). `None` when the folder is missing, or
+/// changed less than [`RACY`] before this read (or in the future): such a stamp could miss a
+/// change made right after it, and is not stored.
+pub(crate) fn listing_stamp(root: &Path, dir: &str) -> Option<String> {
+    let now = std::time::SystemTime::now();
+    let meta = std::fs::metadata(root.join(dir)).ok()?;
+    let modified = meta.modified().ok()?;
+    if now.duration_since(modified).map_or(true, |age| age < RACY) {
+        return None;
+    }
+    let ns = modified
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()?
+        .as_nanos();
+    Some(format!("{ns}:{}:{}", meta.len(), inode(&meta)))
 }
 
 /// Whether the folder `key` was ingested before (a primary-key look-up).
@@ -180,21 +215,24 @@ pub(crate) fn ingest_folder(
     let name = folder_name(folder);
     let key = folder_key(dir, name);
     if known {
+        if dir == RUNS_DIR {
+            crate::sums::subtract_run(conn, db, name)?;
+        }
         delete_rows(conn, db, dir, name, "replace the rows of")?;
     }
     for kind in ingested_kinds().filter(|kind| kind.dir == dir) {
         let file = folder.join(kind.file_name());
         if file.is_file() {
-            let sql = format!(
-                "INSERT INTO {} {}",
-                ident(kind.name),
-                views::select_files(kind, std::slice::from_ref(&file), true)
-            );
-            conn.execute_batch(&sql)
-                .map_err(|error| IngestError::File {
-                    file: file.clone(),
-                    message: error.to_string(),
-                })?;
+            let select = views::select_files(kind, std::slice::from_ref(&file), true);
+            let failed = |message: String| IngestError::File {
+                file: file.clone(),
+                message,
+            };
+            conn.execute_batch(&format!("INSERT INTO {} {select}", ident(kind.name)))
+                .map_err(|error| failed(error.to_string()))?;
+            if kind.name == crate::rows::METRICS.name {
+                crate::sums::add(conn, &select).map_err(failed)?;
+            }
         }
     }
     conn.execute(
@@ -226,6 +264,9 @@ fn delete_rows(conn: &Connection, db: &Path, dir: &str, name: &str, what: &str) 
 /// forgets that it was ingested.
 pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str) -> Result<()> {
     let key = folder_key(dir, name);
+    if dir == RUNS_DIR {
+        crate::sums::subtract_run(conn, db, name)?;
+    }
     delete_rows(conn, db, dir, name, "forget the rows of")?;
     conn.execute("DELETE FROM ingested WHERE folder = ?", params![key])
         .map_err(db_error(db, format!("forget the ingested folder {key}")))?;
@@ -362,6 +403,7 @@ pub(crate) fn ingest_all(
             .flush()
             .map_err(db_error(db, "record the ingested folders"))?;
     }
+    crate::sums::refill(conn, db)?;
     Ok(predictions_live)
 }
 

@@ -128,6 +128,17 @@
 //! - `run_train_log`: `train_log` + `experiment, model, arch, protocol, fold, "user", seed, arm,
 //!   "day"`.
 //! - `run_days`: `days` + `arch, fold, seed, status`.
+//!
+//! From the running sums of `metrics` (table `metric_sums(experiment, model, dataset, "user",
+//! metric, class, "offset", "rows", "values", total, total_sq)`, kept in step by every index
+//! and load; `crate::sums`), answers whose cost does not grow with the number of runs:
+//!
+//! - `metric_means`: per (experiment, model, dataset, user, metric, class, offset) the `rows`,
+//!   the non-NULL `values`, their `mean` and `sd` over runs;
+//! - `model_curves`: per (model, metric, class, offset) over every experiment, dataset and
+//!   user, the `mean` that `avg(value)` over `run_metrics` gives (to rounding): the per-model
+//!   curve, e.g. `SELECT model, "offset", mean FROM model_curves WHERE metric = 'auroc' AND
+//!   class = 'macro'`.
 //! - `experiment_fits`: `fits` per experiment (a shared run under each) + `arch, fold, "user",
 //!   seed, arm, status`. The runs that did not learn:
 //!   `SELECT experiment, fold, seed, reasons FROM experiment_fits WHERE NOT learned`.
@@ -218,9 +229,14 @@
 //!
 //! - [`Registry::index_run`] replaces one run's rows (deleting them first only when the run was
 //!   ingested before, so a new run's cost does not depend on the history);
-//! - [`Registry::index_new`] indexes the runs the catalog lacks and again those whose files
-//!   changed since (`ingested(folder, signature)`: names, sizes, times and inodes of a folder's
-//!   files), and forgets the rows of folders that are gone;
+//! - [`Registry::index_changed`] indexes the runs the catalog lacks and again those whose
+//!   files changed since (`ingested(folder, signature)`: names, sizes, times and inodes of a
+//!   folder's files), and forgets the rows of folders that are gone: one `stat` per file of
+//!   every folder;
+//! - [`Registry::index_new`] does the same but skips the walk when `runs/` itself is unchanged
+//!   since the last call (its time, size and inode, stored once older than two seconds): runs
+//!   enter and leave `runs/` only by rename, so nothing can be new, and a call with nothing new
+//!   costs the same at 100 or 100,000 runs;
 //! - [`Registry::rebuild`] and [`Registry::snapshot`] read everything in bulk: one statement per
 //!   kind over the list of every folder's file (files of one Parquet schema read as one, without
 //!   DuckDB unifying their schemas file by file; no insertion order kept), `run.json` through
@@ -277,6 +293,7 @@ mod record;
 mod resolve;
 mod result;
 pub mod rows;
+mod sums;
 mod unindexed;
 mod views;
 mod warning;

@@ -10,10 +10,12 @@ impl Registry {
     /// or when `runs/` cannot be read).
     ///
     /// Constant in the number of runs where the file system counts a folder's subfolders in
-    /// its link count (ext4, XFS, tmpfs: `nlink` = 2 + subfolders): when `runs/` has no more
-    /// subfolders than the catalog has runs, no complete folder can be missing, and nothing is
-    /// listed. Otherwise (dot-folders of runs under way or moved aside, or a file system that
-    /// reports 1) the folders are listed and counted.
+    /// its link count (ext4 up to 65,000 subfolders, XFS, tmpfs: `nlink` = 2 + subfolders):
+    /// when `runs/` has no more subfolders than the catalog has runs, no complete folder can be
+    /// missing, and nothing is listed. Constant too while `runs/` is unchanged since the last
+    /// [`Registry::index_new`] (or rebuild) stored its listing stamp. Otherwise (runs added
+    /// since and dot-folders beside them, or a file system that reports 1) the folders are
+    /// listed and counted.
     pub fn unindexed_run_folders(&self) -> i64 {
         let layout = RegistryLayout::new(self.root());
         let Ok(meta) = std::fs::metadata(layout.runs()) else {
@@ -28,6 +30,12 @@ impl Registry {
         if let (Some(subfolders), Some(indexed)) = (counted_subfolders(&meta), indexed)
             && subfolders <= indexed
         {
+            return 0;
+        }
+        // Where the link count says nothing (ext4 sets it to 1 past 65,000 subfolders): the
+        // listing unchanged since the last index or load that walked it, which indexed every
+        // folder it could (those it could not, it reported).
+        if self.listing_unchanged(RegistryLayout::RUNS_DIR) {
             return 0;
         }
         let Ok(entries) = std::fs::read_dir(layout.runs()) else {

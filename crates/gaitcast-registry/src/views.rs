@@ -49,7 +49,11 @@ pub(crate) const RUN_PREDICTIONS: &str = "run_predictions";
 
 /// The convenience views: each Parquet view joined with the run's identity from `runs`.
 /// Columns the Parquet file already has (`experiment`, `model` in metrics) are not repeated.
-pub(crate) const JOINED_VIEWS: [(&str, &str); 11] = [
+pub(crate) const JOINED_VIEWS: [(&str, &str); 13] = [
+    // Means over runs from the running sums (crate::sums): a cost that does not grow with
+    // the history.
+    ("metric_means", crate::sums::METRIC_MEANS_VIEW),
+    ("model_curves", crate::sums::MODEL_CURVES_VIEW),
     // How each current claim stands against the results (crate::declare).
     ("claim_status", crate::declare::CLAIM_STATUS_VIEW),
     // Each alias's model now, and each suit's model and aliases (crate::alias).

@@ -258,9 +258,9 @@ fn damaged_folders(root: &Path) -> Vec<String> {
 #[test]
 fn a_torn_file_moves_its_run_aside_on_every_path() {
     let (_dir, root, mut registry) = three_runs();
-    // Torn after it was indexed: `index_new` (what `gaitcast run` does first) notices.
+    // Torn after it was indexed: `index_changed` (what `gaitcast run` does first) notices.
     tear(&root.join("runs/r2/metrics.parquet"));
-    let report = registry.index_new().expect("index_new");
+    let report = registry.index_changed().expect("index_changed");
     assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
     let error = &report.skipped[0].error;
     assert!(
@@ -580,4 +580,205 @@ fn what_the_registry_works_around_is_handed_to_the_caller_in_its_old_words() {
         said.contains(&format!("registry: {}", damaged[0])),
         "{said:?}"
     );
+}
+
+/// `metric_means` and `model_curves` (the running sums) against the same aggregates computed
+/// over `run_metrics` by DuckDB: group by group, the counts exact and the means and standard
+/// deviations within rounding.
+fn assert_sums_agree(registry: &Registry, when: &str) {
+    let pairs = [
+        (
+            r#"SELECT model, metric, class, "offset", "rows", "values", mean FROM model_curves
+               ORDER BY ALL"#,
+            r#"SELECT model, metric, class, "offset", count(*), count(value), avg(value)
+               FROM run_metrics GROUP BY ALL ORDER BY ALL"#,
+        ),
+        (
+            r#"SELECT experiment, model, dataset, "user", metric, class, "offset", "rows",
+               "values", mean, sd FROM metric_means ORDER BY ALL"#,
+            r#"SELECT experiment, model, dataset, "user", metric, class, "offset", count(*),
+               count(value), avg(value), stddev_samp(value) FROM metrics
+               GROUP BY ALL ORDER BY ALL"#,
+        ),
+    ];
+    for (sums, scan) in pairs {
+        let (got, want) = (query(registry, sums), query(registry, scan));
+        assert_eq!(got.rows.len(), want.rows.len(), "{when}: groups of {sums}");
+        for (g, w) in got.rows.iter().zip(&want.rows) {
+            for (a, b) in g.iter().zip(w) {
+                match (a, b) {
+                    (Value::Float(a), Value::Float(b)) => {
+                        assert!((a - b).abs() < 1e-12, "{when}: {g:?} vs {w:?}");
+                    }
+                    _ => assert_eq!(a, b, "{when}: {g:?} vs {w:?}"),
+                }
+            }
+        }
+    }
+}
+
+/// A run whose metrics hold a value that is NULL (an AUROC with one class absent).
+fn write_run_with_a_null(root: &Path, id: &str) {
+    let dir = write_run(root, id, "rf", "u3", 0.75);
+    let metrics = vec![MetricRow {
+        dataset: "synthetic".into(),
+        user: "u3".into(),
+        offset: 0,
+        metric: "auroc".into(),
+        class: "macro".into(),
+        value: None,
+        n: 10,
+        n_classes: Some(1),
+    }];
+    rows::write_file(
+        &dir.join(rows::METRICS.file_name()),
+        &[id, "exp", "rf"],
+        &metrics,
+    )
+    .expect("metrics");
+}
+
+#[test]
+fn the_running_sums_follow_every_index_replace_forget_and_rebuild() {
+    let (_dir, root, mut registry) = three_runs();
+    assert_sums_agree(&registry, "three runs indexed one by one");
+    for (id, model, user, auroc) in [("r4", "tcn", "u3", 0.61), ("r5", "rf", "u2", 0.93)] {
+        let run = write_run(&root, id, model, user, auroc);
+        registry.index_run(&run).expect("index");
+    }
+    write_run_with_a_null(&root, "r6");
+    registry.index_run(root.join("runs/r6")).expect("index");
+    assert_sums_agree(&registry, "with a NULL value");
+    assert!(
+        count(
+            &registry,
+            "SELECT count(*) FROM metric_means WHERE \"rows\" > \"values\""
+        ) > 0,
+        "the NULL counts as a row, not as a value"
+    );
+
+    // Replaced (recomputed with other results), then removed by hand.
+    write_files(&root.join("runs/r2"), "r2", "tcn", "u2", 0.55);
+    registry.index_run(root.join("runs/r2")).expect("reindex");
+    assert_sums_agree(&registry, "after a run was replaced");
+    std::fs::remove_dir_all(root.join("runs/r4")).expect("remove r4");
+    registry.index_new().expect("index_new");
+    assert_sums_agree(&registry, "after a run was forgotten");
+    // Every group of u3/tcn came from r4: gone with it.
+    assert_eq!(
+        count(
+            &registry,
+            "SELECT count(*) FROM metric_sums WHERE model = 'tcn' AND \"user\" = 'u3'"
+        ),
+        0
+    );
+    let incremental = query(&registry, "SELECT * FROM model_curves ORDER BY ALL");
+    drop(registry);
+    let (rebuilt, _) = Registry::rebuild(&root).expect("rebuild");
+    assert_sums_agree(&rebuilt, "rebuilt");
+    assert_eq!(
+        query(&rebuilt, "SELECT * FROM model_curves ORDER BY ALL")
+            .rows
+            .len(),
+        incremental.rows.len()
+    );
+    drop(rebuilt);
+    let (snapshot, _) = Registry::snapshot(&root).expect("snapshot");
+    assert_sums_agree(&snapshot, "a snapshot");
+}
+
+#[test]
+fn a_catalog_without_the_sums_gets_them_on_its_next_open_for_writing() {
+    let (_dir, root, registry) = three_runs();
+    drop(registry);
+    {
+        // What a catalog of the build before the sums held: no table, no mark.
+        let conn = duckdb::Connection::open(root.join("gaitcast.duckdb")).expect("open");
+        conn.execute_batch(
+            "DROP VIEW model_curves; DROP VIEW metric_means; DROP TABLE metric_sums;
+             DELETE FROM gaitcast_meta WHERE \"key\" = 'metric_sums';
+             UPDATE gaitcast_meta SET \"value\" = 'older' WHERE \"key\" = 'contract';",
+        )
+        .expect("downgrade");
+    }
+    let registry = Registry::open(&root).expect("open for writing");
+    assert_sums_agree(&registry, "upgraded");
+    // Three runs, each its own (model, user) group, two offsets each.
+    assert_eq!(count(&registry, "SELECT count(*) FROM metric_sums"), 6);
+}
+
+/// Sets a folder's modification time `secs` seconds into the past.
+fn age(folder: &Path, secs: u64) {
+    let then = std::time::SystemTime::now() - std::time::Duration::from_secs(secs);
+    std::fs::File::open(folder)
+        .and_then(|f| f.set_modified(then))
+        .expect("set the folder's time");
+}
+
+#[test]
+fn index_new_walks_only_when_the_runs_listing_changed() {
+    let (_dir, root, mut registry) = three_runs();
+    let runs = root.join("runs");
+    // The listing last changed ten seconds ago: the first call walks and stores its stamp.
+    age(&runs, 10);
+    assert!(registry.index_new().expect("index_new").indexed.is_empty());
+    let stamp = "SELECT count(*) FROM gaitcast_meta WHERE \"key\" = 'listing.runs'";
+    assert_eq!(count(&registry, stamp), 1, "a stamp old enough is kept");
+
+    // A file torn in place leaves the listing as it was: the fast path does not look inside
+    // the folders (as documented), the full walk does and moves the run aside.
+    tear(&runs.join("r2/metrics.parquet"));
+    let report = registry.index_new().expect("index_new");
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    let report = registry.index_changed().expect("index_changed");
+    assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
+    assert!(damaged_folders(&root)[0].starts_with(".damaged-r2-"));
+
+    // A run committed by rename changes the listing: it is found, and a stamp this fresh is
+    // not stored (a second change in the same clock tick could hide behind it).
+    write_run(&root, "r4", "tcn", "u3", 0.7);
+    let report = registry.index_new().expect("index_new");
+    assert_eq!(report.indexed, ["r4"]);
+    assert_eq!(count(&registry, stamp), 0, "a fresh stamp is not kept");
+    // Another run right after it, in the same tick as far as the stamp could tell.
+    write_run(&root, "r5", "rf", "u3", 0.6);
+    assert_eq!(registry.index_new().expect("index_new").indexed, ["r5"]);
+    assert_sums_agree(&registry, "after the walks");
+}
+
+#[test]
+fn a_query_trusts_the_listing_stamp_where_the_link_count_cannot_tell() {
+    let (_dir, root, mut registry) = three_runs();
+    let runs = root.join("runs");
+    // A folder no index can read (its run.json is not a run's), and a run under way beside
+    // it: the link count says more subfolders than the catalog has runs, so it cannot decide.
+    std::fs::create_dir_all(runs.join("bad")).expect("mkdir");
+    std::fs::write(runs.join("bad/run.json"), "{}").expect("run.json");
+    std::fs::create_dir_all(runs.join(".tmp-r9")).expect("mkdir");
+    assert_eq!(
+        registry.unindexed_run_folders(),
+        1,
+        "listed: the bad folder"
+    );
+    // An index walks, reports the bad folder, and stores the stamp of a listing older than
+    // the racy window: from then on a query trusts it instead of listing.
+    age(&runs, 10);
+    let report = registry.index_new().expect("index_new");
+    assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
+    assert_eq!(
+        registry.unindexed_run_folders(),
+        0,
+        "the stamp: nothing since the index"
+    );
+    // A run committed since changes the listing: counted again, the new one with the bad one.
+    write_run(&root, "r4", "tcn", "u3", 0.7);
+    assert_eq!(registry.unindexed_run_folders(), 2);
+    drop(registry);
+    // A rebuild stores the stamp too (of a listing older than the racy window).
+    age(&runs, 10);
+    let (rebuilt, report) = Registry::rebuild(&root).expect("rebuild");
+    assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
+    drop(rebuilt);
+    let reader = Registry::open_read_only(&root).expect("read-only");
+    assert_eq!(reader.unindexed_run_folders(), 0, "the rebuild's stamp");
 }

@@ -640,7 +640,7 @@ fn bad_run_folders_are_reported_not_fatal() {
         error.to_string().contains("started_at \"yesterday\""),
         "{error}"
     );
-    let report = registry.index_new().expect("index new folders");
+    let report = registry.index_changed().expect("index every folder");
     assert!(report.indexed.is_empty());
     assert_eq!(report.skipped.len(), 2, "{report:?}");
     drop(registry);

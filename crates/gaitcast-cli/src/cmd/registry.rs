@@ -17,7 +17,13 @@ pub enum RegistryCommand {
     /// Recreate the DuckDB catalog from the run folders alone.
     Rebuild,
     /// Index run folders the catalog does not know yet (after a crash or a busy catalog).
-    Index,
+    /// Skips the walk over the folders when `runs/` has not changed since the last index.
+    Index {
+        /// Walk every run folder and re-read those whose files changed in place (a file
+        /// edited or torn on disk; gaitcast itself only ever adds or replaces whole folders).
+        #[arg(long)]
+        full: bool,
+    },
 }
 
 /// The registry of the checkout in the current folder ([`gaitcast_layout::Checkout`]).
@@ -98,10 +104,14 @@ pub fn run(c: &RegistryCommand) -> Result<()> {
                 report.skipped.len()
             );
         }
-        RegistryCommand::Index => {
+        RegistryCommand::Index { full } => {
             let mut reg = Registry::open(&root)?;
             say_warnings(reg.take_warnings());
-            let report = reg.index_new()?;
+            let report = if *full {
+                reg.index_changed()?
+            } else {
+                reg.index_new()?
+            };
             println!(
                 "indexed {} new runs into {}; {} folders skipped",
                 report.indexed.len(),

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use super::kernels::{col_sums, par_units};
+use super::kernels::{crops_then_col_sums, par_units};
 use super::layout::transpose_into;
 use super::{ConvSpec, FastTcn, Slot, gemm};
 
@@ -27,22 +27,32 @@ impl FastTcn {
             };
             let w = &self.weights[i];
             let zeros = &self.zeros;
-            // Through the ReLU after the sum.
+            // Through the ReLU after the sum (with the residual's bias gradient, its column
+            // sums, when the block has a 1×1 convolution there).
             let out = &acts.out;
-            par_units(&mut g.out, 1, |i0, part| {
-                for (gv, &o) in part.iter_mut().zip(&out[i0..]) {
-                    if o <= 0.0 {
-                        *gv = 0.0;
+            let crop = time * c_out;
+            let down_bias = spec.down.map(|(_, bi)| bi);
+            crops_then_col_sums(
+                &mut g.out,
+                crop,
+                c_out,
+                down_bias.map(|bi| self.slots[bi].grad.as_mut_slice()),
+                |b, part| {
+                    for (gv, &o) in part.iter_mut().zip(&out[b * crop..]) {
+                        if o <= 0.0 {
+                            *gv = 0.0;
+                        }
                     }
-                }
-            });
-            // conv2: through dropout and ReLU; weight gradient from its input's taps, input
-            // gradient through the adjoint taps (a transposed convolution, no col2im).
-            masked_into(&g.out, &acts.h2, acts.scale, &mut g.a2);
+                },
+            );
+            // conv2: through dropout and ReLU (and its bias gradient); weight gradient from
+            // its input's taps, input gradient through the adjoint taps (a transposed
+            // convolution, no col2im).
+            let bias = &mut self.slots[c2.b].grad;
+            masked_into(&g.out, &acts.h2, acts.scale, &mut g.a2, time, bias);
             g.wt.resize(c2.k * c2.c_in * c_out, 0.0);
             gemm::conv_weight_grad(&mut g.wt, &acts.h1, c2.c_in, &g.a2, c_out, time, c2.k, c2.d);
             weight_grad(&mut self.slots, c2, &g.wt);
-            col_sums(&g.a2, c_out, &mut self.slots[c2.b].grad);
             g.h1.resize(rows * c2.c_in, 0.0);
             let adjoint = gemm::Taps {
                 x: &g.a2,
@@ -55,11 +65,11 @@ impl FastTcn {
             };
             gemm::rows_product(&mut g.h1, c2.c_in, &adjoint, &w.conv2.bwd, false);
             // conv1
-            masked_into(&g.h1, &acts.h1, acts.scale, &mut g.a1);
+            let bias = &mut self.slots[c1.b].grad;
+            masked_into(&g.h1, &acts.h1, acts.scale, &mut g.a1, time, bias);
             g.wt.resize(c1.k * c1.c_in * c1.c_out, 0.0);
             gemm::conv_weight_grad(&mut g.wt, x_in, c1.c_in, &g.a1, c1.c_out, time, c1.k, c1.d);
             weight_grad(&mut self.slots, c1, &g.wt);
-            col_sums(&g.a1, c1.c_out, &mut self.slots[c1.b].grad);
             if i > 0 {
                 g.x.resize(rows * c1.c_in, 0.0);
                 let adjoint = gemm::Taps {
@@ -75,12 +85,11 @@ impl FastTcn {
             }
             // The residual path.
             match spec.down {
-                Some((wi, bi)) => {
+                Some((wi, _)) => {
                     let c_in = c1.c_in;
                     g.wt.resize(c_in * c_out, 0.0);
                     gemm::conv_weight_grad(&mut g.wt, x_in, c_in, &g.out, c_out, time, 1, 1);
                     transpose_into(&g.wt, c_in, c_out, &mut self.slots[wi].grad);
-                    col_sums(&g.out, c_out, &mut self.slots[bi].grad);
                     if i > 0 {
                         let dense = gemm::Dense {
                             a: &g.out,
@@ -108,11 +117,22 @@ impl FastTcn {
     }
 }
 
-/// The gradient through `h = relu(a) · mask` into `out`: `g · scale` where `h > 0`, else 0.
-fn masked_into(g: &[f32], h: &[f32], scale: f32, out: &mut Vec<f32>) {
+/// The gradient through `h = relu(a) · mask` into `out`: `g · scale` where `h > 0`, else 0;
+/// and its column sums (the bias's gradient, `bias.len()` columns) into `bias`, crop by crop
+/// of `time` rows in the same pass.
+fn masked_into(
+    g: &[f32],
+    h: &[f32],
+    scale: f32,
+    out: &mut Vec<f32>,
+    time: usize,
+    bias: &mut [f32],
+) {
     out.resize(g.len(), 0.0);
-    par_units(out, 1, |i0, part| {
-        for ((o, &gv), &hv) in part.iter_mut().zip(&g[i0..]).zip(&h[i0..]) {
+    let crop = time * bias.len();
+    crops_then_col_sums(out, crop, bias.len(), Some(bias), |b, part| {
+        let (g, h) = (&g[b * crop..], &h[b * crop..]);
+        for ((o, &gv), &hv) in part.iter_mut().zip(g).zip(h) {
             *o = if hv > 0.0 { gv * scale } else { 0.0 };
         }
     });

@@ -2,9 +2,9 @@
 //! straight from the channels-last input), bias, ReLU and dropout in one pass, the residual;
 //! and the inference logits for validation.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use rand::RngCore;
+use rand::RngCore as _;
 
 use super::kernels::par_units;
 use super::{FastTcn, gemm};
@@ -40,7 +40,6 @@ impl FastTcn {
                 }
             }
         }
-        let mut drop_time = Duration::ZERO;
         for i in 0..self.blocks.len() {
             let spec = self.blocks[i].clone();
             let x_in = if i == 0 {
@@ -56,12 +55,12 @@ impl FastTcn {
                 None
             };
             acts.scale = drop.map_or(1.0, |p| 1.0 / (1.0 - p) as f32);
-            // conv1: its taps read straight from the input (no im2col).
+            // conv1 and conv2: their taps read straight from the input (no im2col), bias,
+            // ReLU and dropout applied crop by crop while the crop's output is in L2.
             let c1 = &spec.conv1;
             acts.h1.resize(rows * c1.c_out, 0.0);
-            gemm::rows_product(
+            conv_bias_relu_dropout(
                 &mut acts.h1,
-                c1.c_out,
                 &gemm::Taps {
                     x: &x_in,
                     c: c1.c_in,
@@ -72,25 +71,15 @@ impl FastTcn {
                     zeros: &self.zeros,
                 },
                 &weights.conv1.fwd,
-                false,
-            );
-            let td = Instant::now();
-            bias_relu_dropout(
-                &mut acts.h1,
                 &self.slots[c1.b].value,
-                size,
                 time,
                 drop,
                 rng.as_deref_mut(),
-                &mut self.words,
             );
-            drop_time += td.elapsed();
-            // conv2
             let c2 = &spec.conv2;
             acts.h2.resize(rows * c2.c_out, 0.0);
-            gemm::rows_product(
+            conv_bias_relu_dropout(
                 &mut acts.h2,
-                c2.c_out,
                 &gemm::Taps {
                     x: &acts.h1,
                     c: c2.c_in,
@@ -101,19 +90,11 @@ impl FastTcn {
                     zeros: &self.zeros,
                 },
                 &weights.conv2.fwd,
-                false,
-            );
-            let td = Instant::now();
-            bias_relu_dropout(
-                &mut acts.h2,
                 &self.slots[c2.b].value,
-                size,
                 time,
                 drop,
                 rng.as_deref_mut(),
-                &mut self.words,
             );
-            drop_time += td.elapsed();
             // residual and the ReLU after the sum
             let c_out = c2.c_out;
             acts.out.resize(rows * c_out, 0.0);
@@ -156,8 +137,7 @@ impl FastTcn {
             }
             self.acts[i] = acts;
         }
-        self.timings.conv_forward += t0.elapsed().saturating_sub(drop_time);
-        self.timings.dropout_bias_relu += drop_time;
+        self.timings.conv_forward += t0.elapsed();
     }
 
     /// Logits `[size][time − skip][head_out]` (bias included) without dropout: the network's
@@ -188,40 +168,61 @@ impl FastTcn {
     }
 }
 
-/// `x + bias` per channel, ReLU, and the dropout mask drawn in burn's `[batch][channel][time]`
-/// order, in place on channels-last rows `[batch][time][channel]`.
+/// One causal convolution's output `y = taps · w` (`[size · time][c_out]`, channels last)
+/// followed by `+ bias` per channel, ReLU and the dropout mask drawn in burn's
+/// `[batch][channel][time]` order, crop by crop on every thread: each crop's product is
+/// finished while its rows are still in L2.
 ///
-/// The mask's random words are drawn first, all at once (`next_u32`, the one word per value
-/// that `random::<f32>()` takes, in `crate::init::dropout_mask`'s order; not `Rng::fill`,
-/// whose byte conversion runs unoptimised in the dev profile), then applied by crops on every
-/// thread.
-fn bias_relu_dropout(
-    x: &mut [f32],
+/// The mask takes one word of the generator per value (`next_u32`, the word that
+/// `random::<f32>()` takes, in `crate::init::dropout_mask`'s order). ChaCha is a counter-mode
+/// stream, so each thread draws its own crops' words from a copy of the generator set to their
+/// position in the stream (`set_word_pos`), and the caller's generator then skips the whole
+/// layer's words: the same masks as one thread drawing them all in order.
+#[allow(clippy::too_many_arguments)]
+fn conv_bias_relu_dropout<S: gemm::RowSource>(
+    y: &mut [f32],
+    taps: &S,
+    w: &[f32],
     bias: &[f32],
-    size: usize,
     time: usize,
     drop: Option<f64>,
     rng: Option<&mut ModelRng>,
-    words: &mut Vec<u32>,
 ) {
     let c = bias.len();
-    match (drop, rng) {
+    let per_crop = c * time;
+    let size = y.len() / per_crop;
+    let mask = match (drop, rng) {
         (Some(p), Some(rng)) => {
-            // The mask of `crate::init::dropout_mask`: keep when u < 1 − p, scaled by 1/(1 − p),
-            // u = (word >> 8) · 2⁻²⁴ as rand's `StandardUniform` for f32 computes it.
-            let keep = (1.0 - p) as f32;
-            let scale = 1.0 / keep;
-            let unit = 1.0 / ((1u32 << 24) as f32);
-            words.clear();
-            words.extend((0..size * c * time).map(|_| rng.next_u32()));
-            let words = &words[..];
-            par_units(x, time * c, |b0, part| {
-                for (bl, block) in part.chunks_exact_mut(time * c).enumerate() {
-                    let w = &words[(b0 + bl) * c * time..(b0 + bl + 1) * c * time];
-                    for (t, row) in block.chunks_exact_mut(c).enumerate() {
+            let base = rng.get_word_pos();
+            let start = rng.clone();
+            rng.set_word_pos(base + (size * per_crop) as u128);
+            Some(((1.0 - p) as f32, start, base))
+        }
+        _ => None,
+    };
+    // Fewer crops than threads (a validation batch of one long sequence): the product split
+    // by rows first, then the element-wise pass.
+    let by_crop = size >= super::kernels::threads();
+    if !by_crop {
+        gemm::rows_product(y, c, taps, w, false);
+    }
+    par_units(y, per_crop, |b0, part| {
+        let mut words = mask.as_ref().map(|(_, start, base)| {
+            let mut local = start.clone();
+            local.set_word_pos(base + (b0 * per_crop) as u128);
+            (local, vec![0u32; per_crop])
+        });
+        for (bl, crop) in part.chunks_exact_mut(per_crop).enumerate() {
+            if by_crop {
+                gemm::rows_block(crop, c, (b0 + bl) * time, taps, w, false);
+            }
+            match (&mut words, &mask) {
+                (Some((local, buf)), Some((keep, _, _))) => {
+                    let (limit, scale) = keep_limit(*keep);
+                    buf.iter_mut().for_each(|v| *v = local.next_u32());
+                    for (t, row) in crop.chunks_exact_mut(c).enumerate() {
                         for (ch, (v, &bc)) in row.iter_mut().zip(bias).enumerate() {
-                            let u = unit * (w[ch * time + t] >> 8) as f32;
-                            *v = if u < keep {
+                            *v = if buf[ch * time + t] <= limit {
                                 (*v + bc).max(0.0) * scale
                             } else {
                                 0.0
@@ -229,14 +230,69 @@ fn bias_relu_dropout(
                         }
                     }
                 }
-            });
-        }
-        _ => par_units(x, c, |_, part| {
-            for row in part.chunks_exact_mut(c) {
-                row.iter_mut()
-                    .zip(bias)
-                    .for_each(|(v, &b)| *v = (*v + b).max(0.0));
+                _ => {
+                    for row in crop.chunks_exact_mut(c) {
+                        row.iter_mut()
+                            .zip(bias)
+                            .for_each(|(v, &b)| *v = (*v + b).max(0.0));
+                    }
+                }
             }
-        }),
+        }
+    });
+}
+
+/// The dropout mask of `crate::init::dropout_mask` on the words themselves: it keeps a value
+/// when `u < keep`, `u = (word >> 8) · 2⁻²⁴` (rand's `StandardUniform` for f32), and scales it
+/// by `1 / keep`. `u` is exact in f32, so `u < keep` ⇔ `word >> 8 < ⌈keep · 2²⁴⌉` ⇔
+/// `word ≤ ⌈keep · 2²⁴⌉ · 2⁸ − 1`: one integer comparison per value. Returns that limit and the
+/// scale.
+fn keep_limit(keep: f32) -> (u32, f32) {
+    assert!(
+        keep > 0.0 && keep <= 1.0,
+        "keep probability {keep} out of (0, 1]"
+    );
+    let bound = (f64::from(keep) * f64::from(1u32 << 24)).ceil() as u64;
+    let limit = u32::try_from((bound << 8) - 1).expect("at most 2^32 - 1");
+    (limit, 1.0 / keep)
+}
+
+#[cfg(test)]
+mod mask_tests {
+    use super::keep_limit;
+
+    /// The integer limit keeps exactly the words whose `u` rand's f32 draw keeps, at the
+    /// edges of the comparison and for keep probabilities down to tiny and up to 1.
+    #[test]
+    fn the_integer_limit_keeps_what_the_float_comparison_keeps() {
+        let unit = 1.0 / ((1u32 << 24) as f32);
+        for keep in [
+            0.9f32,
+            0.8,
+            0.5,
+            0.1,
+            1e-7,
+            1.0 - 1.0 / 16_777_216.0,
+            1.0,
+            0.3333333,
+        ] {
+            let (limit, _) = keep_limit(keep);
+            let edge = (limit >> 8) as u64;
+            for m in [
+                0u64,
+                1,
+                edge.saturating_sub(1),
+                edge,
+                edge + 1,
+                (1 << 24) - 1,
+            ] {
+                let m = m.min((1 << 24) - 1) as u32;
+                for low in [0u32, 255] {
+                    let word = (m << 8) | low;
+                    let float = (unit * (word >> 8) as f32) < keep;
+                    assert_eq!(word <= limit, float, "keep {keep}, word {word:#x}");
+                }
+            }
+        }
     }
 }

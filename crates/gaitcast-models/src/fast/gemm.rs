@@ -332,12 +332,12 @@ pub(crate) fn rows_product<S: RowSource>(
         return;
     }
     let per = m.div_ceil(MR).div_ceil(threads) * MR;
-    std::thread::scope(|scope| {
+    rayon::scope(|scope| {
         let mut chunks = c.chunks_mut(per * n).enumerate();
         // The first chunk on this thread, the others on new ones.
         let first = chunks.next();
         for (t, chunk) in chunks {
-            scope.spawn(move || rows_block(chunk, n, t * per, src, b, accumulate));
+            scope.spawn(move |_| rows_block(chunk, n, t * per, src, b, accumulate));
         }
         if let Some((_, chunk)) = first {
             rows_block(chunk, n, 0, src, b, accumulate);
@@ -591,12 +591,12 @@ pub(crate) fn conv_weight_grad(
         return;
     }
     let per = total.div_ceil(MR).div_ceil(threads) * MR;
-    std::thread::scope(|scope| {
+    rayon::scope(|scope| {
         let mut chunks = dwt.chunks_mut(per * c_out).enumerate();
         let first = chunks.next();
         for (t, chunk) in chunks {
             let work = &work;
-            scope.spawn(move || work(chunk, t * per));
+            scope.spawn(move |_| work(chunk, t * per));
         }
         if let Some((_, chunk)) = first {
             work(chunk, 0);

@@ -115,12 +115,12 @@ impl FastTcn {
                 run(list);
             }
         } else {
-            std::thread::scope(|scope| {
+            rayon::scope(|scope| {
                 let mut lists = work.into_iter();
                 let first = lists.next();
                 for list in lists {
                     let run = &run;
-                    scope.spawn(move || run(list));
+                    scope.spawn(move |_| run(list));
                 }
                 if let Some(list) = first {
                     run(list);

@@ -34,13 +34,13 @@ where
         return;
     }
     let per = units.div_ceil(n);
-    std::thread::scope(|scope| {
+    rayon::scope(|scope| {
         let mut chunks = data.chunks_mut(per * unit).enumerate();
         // The first chunk on this thread, the others on new ones.
         let first = chunks.next();
         for (i, chunk) in chunks {
             let f = &f;
-            scope.spawn(move || f(i * per, chunk));
+            scope.spawn(move |_| f(i * per, chunk));
         }
         if let Some((_, chunk)) = first {
             f(0, chunk);
@@ -58,6 +58,75 @@ pub(crate) fn col_sums(m: &[f32], cols: usize, out: &mut [f32]) {
     }
     for (o, a) in out.iter_mut().zip(acc) {
         *o = a as f32;
+    }
+}
+
+/// Runs `f(crop, values)` on each crop of `crop_len` values of `data` (on every thread, in
+/// whole crops), then, with `sums`, writes the column sums of the result (`cols` columns) there:
+/// each crop summed in f64 in row order, the crops' sums added in crop order and rounded once,
+/// so the result does not depend on the number of threads. The pass that computes a gradient
+/// also sums its bias's gradient, while the crop is in cache.
+pub(crate) fn crops_then_col_sums<F>(
+    data: &mut [f32],
+    crop_len: usize,
+    cols: usize,
+    sums: Option<&mut [f32]>,
+    f: F,
+) where
+    F: Fn(usize, &mut [f32]) + Sync,
+{
+    let crops = data.len() / crop_len.max(1);
+    let mut partial = vec![0f64; if sums.is_some() { crops * cols } else { 0 }];
+    let want = sums.is_some();
+    let run = |c0: usize, part: &mut [f32], acc: &mut [f64]| {
+        for (i, crop) in part.chunks_exact_mut(crop_len).enumerate() {
+            f(c0 + i, crop);
+            if want {
+                let a = &mut acc[i * cols..(i + 1) * cols];
+                for row in crop.chunks_exact(cols) {
+                    for (s, &v) in a.iter_mut().zip(row) {
+                        *s += f64::from(v);
+                    }
+                }
+            }
+        }
+    };
+    let n = threads().clamp(1, crops.max(1));
+    if n == 1 || data.len() < 1 << 16 {
+        run(0, data, &mut partial);
+    } else {
+        let per = crops.div_ceil(n);
+        let width = if want { per * cols } else { 0 };
+        let mut accs: Vec<&mut [f64]> = if want {
+            partial.chunks_mut(width).collect()
+        } else {
+            (0..n).map(|_| &mut [][..]).collect()
+        };
+        rayon::scope(|scope| {
+            let run = &run;
+            let mut chunks = data
+                .chunks_mut(per * crop_len)
+                .zip(accs.iter_mut())
+                .enumerate();
+            let first = chunks.next();
+            for (t, (chunk, acc)) in chunks {
+                scope.spawn(move |_| run(t * per, chunk, acc));
+            }
+            if let Some((_, (chunk, acc))) = first {
+                run(0, chunk, acc);
+            }
+        });
+    }
+    if let Some(sums) = sums {
+        let mut total = vec![0f64; cols];
+        for crop in partial.chunks_exact(cols) {
+            for (t, &v) in total.iter_mut().zip(crop) {
+                *t += v;
+            }
+        }
+        for (o, t) in sums.iter_mut().zip(total) {
+            *o = t as f32;
+        }
     }
 }
 
@@ -108,14 +177,14 @@ pub(crate) fn head_loss(
         .map_or(1, |n| n.get())
         .clamp(1, blocks.max(1));
     let per_thread = blocks.div_ceil(threads).max(1);
-    std::thread::scope(|scope| {
+    rayon::scope(|scope| {
         let mut zs = z.chunks_mut(per_thread * block_rows * classes);
         let mut ys = targets.chunks(per_thread * block_rows);
         for (part_sums, part_dbs) in sums.chunks_mut(per_thread).zip(dbs.chunks_mut(per_thread)) {
             let (Some(zt), Some(yt)) = (zs.next(), ys.next()) else {
                 break;
             };
-            scope.spawn(move || {
+            scope.spawn(move |_| {
                 let zb = zt.chunks_mut(block_rows * classes);
                 let yb = yt.chunks(block_rows);
                 let mut scratch = Vec::new();

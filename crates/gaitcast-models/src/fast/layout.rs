@@ -166,7 +166,6 @@ impl FastTcn {
             grads: GradBufs::default(),
             head_parts: Vec::new(),
             zeros: vec![0.0; widest],
-            words: Vec::new(),
             timings: StepTimings::default(),
         }
     }

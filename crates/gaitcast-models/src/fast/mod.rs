@@ -177,8 +177,6 @@ pub(crate) struct FastTcn {
     head_parts: Vec<head::HeadPart>,
     /// Zeros standing in for the taps before a crop's start (as long as the widest layer).
     zeros: Vec<f32>,
-    /// The dropout mask's random words of one layer.
-    words: Vec<u32>,
     pub timings: StepTimings,
 }
 

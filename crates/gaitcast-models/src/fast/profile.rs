@@ -19,10 +19,9 @@ use crate::train::TrainConfig;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StepTimings {
     pub steps: usize,
-    /// Input transpose, convolution products, residuals (forward).
+    /// Input transpose, convolution products with their bias, ReLU and dropout masks (one
+    /// pass, crop by crop), residuals (forward).
     pub conv_forward: Duration,
-    /// Bias, ReLU and dropout masks of the convolutions (forward).
-    pub dropout_bias_relu: Duration,
     /// The head fused with the loss, tile by tile: its product, softmax, cross-entropy and
     /// gradient, the bias gradient, and its two gradient products.
     pub head_and_loss: Duration,
@@ -38,8 +37,7 @@ impl StepTimings {
         let n = self.steps.max(1) as f64;
         let ms = |d: Duration| d.as_secs_f64() * 1e3 / n;
         vec![
-            ("conv forward", ms(self.conv_forward)),
-            ("bias+relu+dropout", ms(self.dropout_bias_relu)),
+            ("conv forward with bias+relu+dropout", ms(self.conv_forward)),
             ("head+loss+head backward", ms(self.head_and_loss)),
             ("conv backward", ms(self.conv_backward)),
             ("optimizer", ms(self.optimizer)),

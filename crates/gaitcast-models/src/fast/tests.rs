@@ -205,6 +205,20 @@ fn every_gradient_equals_burns_at_the_default_widths() {
     assert_eq!(fast.burn_layout_grads(), got);
 }
 
+/// A batch large enough to be split across threads (16 crops of 90 steps, 64 channels: past
+/// the kernels' one-thread threshold): each thread draws its crops' dropout words from its own
+/// position in the generator's stream, and the masks are still burn's, layer after layer.
+#[test]
+fn the_masks_are_burns_when_the_crops_are_split_across_threads() {
+    let net = TcnConfig::new(2)
+        .with_target_half(4)
+        .with_dropout(0.3)
+        .init_seeded(&Device::flex(), 21)
+        .expect("valid");
+    let c = case_sized(&net, 22, 10, 16, 90);
+    grads_equal_burns(&net, &c, 23, "16 crops split across threads");
+}
+
 #[test]
 fn one_adamw_step_equals_burns_with_decay_and_clipping() {
     let net = config(false)

@@ -250,6 +250,21 @@ pub(super) fn softmax_class_major<L: Lanes>(
     probs: &mut [f32],
 ) {
     let classes = probs.len() / window;
+    if classes == 3 {
+        // The paper's three classes in one pass, everything in registers: per offset the
+        // maximum, the three exponentials, their sum's reciprocal and the interleaved store
+        // (the same operations in the same order as the passes below, so the same bits).
+        let (a, rest) = logits.split_at(window);
+        let (b, rest) = rest.split_at(window);
+        let (rows, _) = probs.as_chunks_mut::<3>();
+        for (((row, &a), &b), &c) in rows.iter_mut().zip(a).zip(b).zip(&rest[..window]) {
+            let m = f32::NEG_INFINITY.max(a).max(b).max(c);
+            let (ea, eb, ec) = (exp(l, a - m), exp(l, b - m), exp(l, c - m));
+            let s = 1.0 / (0.0 + ea + eb + ec);
+            *row = [ea * s, eb * s, ec * s];
+        }
+        return;
+    }
     let rows = || logits.chunks_exact(window).take(classes);
     let max = &mut scratch[..window];
     max.fill(f32::NEG_INFINITY);

@@ -102,8 +102,11 @@ pub fn execute_pending(
     {
         let mut reg = open_catalog(ws)?;
         // Runs completed while the catalog was busy (a finished folder is never left
-        // unindexed for long): indexed now, before planning what is pending.
-        let report = reg.index_new()?;
+        // unindexed for long): indexed now, before planning what is pending. The full walk:
+        // a file damaged on disk since its run was indexed is found here, where its run can
+        // be computed again, at a cost (one `stat` per file) small beside the runs a sweep
+        // computes.
+        let report = reg.index_changed()?;
         for skipped in &report.skipped {
             // A damaged run is moved aside by indexing and computed again below.
             on_event(Progress::Warning {
