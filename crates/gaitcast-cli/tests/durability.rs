@@ -218,4 +218,12 @@ fn query_warns_of_a_complete_run_folder_the_catalog_lacks_until_it_is_indexed() 
 
     ok(&["registry", "index"], dir);
     assert!(!warned(dir), "indexed again");
+    // The full walk finds nothing more to do, and says so.
+    let o = gaitcast(&["registry", "index", "--full"], dir);
+    assert!(o.status.success(), "{}", output(&o));
+    assert!(
+        common::text(&o).0.contains("indexed 0 new runs"),
+        "{}",
+        output(&o)
+    );
 }

@@ -16,6 +16,8 @@ use crate::error::{RegistryError, Result};
 use crate::record::{self, RunRecord};
 use crate::views;
 
+pub(crate) use crate::meta::{read_meta, read_meta_value, set_meta, set_or_clear_meta};
+
 /// The schema version this build writes; a catalog with another one must be rebuilt, except
 /// [`LEGACY_SCHEMA_VERSION`], which is upgraded.
 pub(crate) const SCHEMA_VERSION: u32 = 2;
@@ -34,18 +36,6 @@ pub(crate) enum SchemaState {
     Legacy,
     /// This build's schema.
     Current,
-}
-
-/// The catalog's own settings (`gaitcast_meta`), read in one statement at every open.
-#[derive(Debug, Default)]
-pub(crate) struct Meta {
-    pub(crate) schema_version: Option<String>,
-    /// The column contract the result tables were made for ([`crate::views::contract_fingerprint`]).
-    pub(crate) contract: Option<String>,
-    /// The absolute root the stored `predictions` view globs.
-    pub(crate) views_root: Option<String>,
-    /// Whether that view reads files (`1`) or is the typed empty `SELECT` (`0`).
-    pub(crate) predictions_live: bool,
 }
 
 /// The catalog's file name inside the registry root ([`RegistryLayout::DB_FILE`]).
@@ -272,69 +262,6 @@ pub(crate) fn store_predictions_views(
         .map_err(db_error(db, "write the predictions view"))?;
     set_meta(conn, db, "views_root", &root.to_string_lossy())?;
     set_meta(conn, db, "predictions_live", if live { "1" } else { "0" })
-}
-
-/// Reads `gaitcast_meta`.
-pub(crate) fn read_meta(conn: &Connection, db: &Path) -> Result<Meta> {
-    let what = "read the catalog's settings";
-    let mut statement = conn
-        .prepare("SELECT \"key\", \"value\" FROM gaitcast_meta")
-        .map_err(db_error(db, what))?;
-    let rows = statement
-        .query_map([], |row| {
-            Ok((row.get::<_, String>(0)?, row.get::<_, String>(1)?))
-        })
-        .map_err(db_error(db, what))?;
-    let mut meta = Meta::default();
-    for row in rows {
-        let (key, value) = row.map_err(db_error(db, what))?;
-        match key.as_str() {
-            "schema_version" => meta.schema_version = Some(value),
-            "contract" => meta.contract = Some(value),
-            "views_root" => meta.views_root = Some(value),
-            "predictions_live" => meta.predictions_live = value == "1",
-            _ => {}
-        }
-    }
-    Ok(meta)
-}
-
-/// One value of `gaitcast_meta`, if set.
-pub(crate) fn read_meta_value(conn: &Connection, db: &Path, key: &str) -> Result<Option<String>> {
-    let what = "read the catalog's settings";
-    let mut statement = conn
-        .prepare("SELECT \"value\" FROM gaitcast_meta WHERE \"key\" = ?")
-        .map_err(db_error(db, what))?;
-    let mut rows = statement
-        .query_map(params![key], |row| row.get::<_, String>(0))
-        .map_err(db_error(db, what))?;
-    rows.next().transpose().map_err(db_error(db, what))
-}
-
-/// Sets one value of `gaitcast_meta`, or removes it for `None`.
-pub(crate) fn set_or_clear_meta(
-    conn: &Connection,
-    db: &Path,
-    key: &str,
-    value: Option<&str>,
-) -> Result<()> {
-    match value {
-        Some(value) => set_meta(conn, db, key, value),
-        None => conn
-            .execute("DELETE FROM gaitcast_meta WHERE \"key\" = ?", params![key])
-            .map(drop)
-            .map_err(db_error(db, format!("clear the catalog's {key}"))),
-    }
-}
-
-/// Sets one value of `gaitcast_meta`.
-pub(crate) fn set_meta(conn: &Connection, db: &Path, key: &str, value: &str) -> Result<()> {
-    conn.execute(
-        "INSERT OR REPLACE INTO gaitcast_meta VALUES (?, ?)",
-        params![key, value],
-    )
-    .map_err(db_error(db, format!("record the catalog's {key}")))?;
-    Ok(())
 }
 
 /// Drops the views a schema-1 catalog kept under the names the result tables take (and the

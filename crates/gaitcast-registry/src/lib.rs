@@ -287,6 +287,7 @@ pub mod history;
 mod ids;
 mod index;
 mod ingest;
+mod meta;
 mod open;
 mod query;
 mod record;
