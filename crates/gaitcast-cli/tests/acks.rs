@@ -91,11 +91,7 @@ fn forged_acks_never_record_an_accepted_deployment_and_a_signed_one_does() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     common::run_tiny(d, "acks");
-    let model = csv("SELECT model_id FROM models ORDER BY 1 LIMIT 1", d)
-        .lines()
-        .nth(1)
-        .expect("a model")
-        .to_string();
+    let model = common::model_ids(d).into_iter().next().expect("a model");
     ok(&["keys", "generate"], d);
     let device = "suit-f";
     ok(&["keys", "generate", "--suit", device], d);

@@ -12,11 +12,7 @@ fn aliases_move_with_history_and_a_staged_rollout_halts_on_a_silent_suit() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     common::run_tiny(d, "fleet-tiny");
-    let ids: Vec<String> = csv("SELECT model_id FROM models ORDER BY 1", d)
-        .lines()
-        .skip(1)
-        .map(str::to_string)
-        .collect();
+    let ids = common::model_ids(d);
     assert_eq!(ids.len(), 3, "{ids:?}");
 
     // Aliases: set, moved, listed, their history, and a name that is not set.

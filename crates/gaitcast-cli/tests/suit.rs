@@ -11,11 +11,7 @@ fn publish_rollback_and_suits_across_processes_then_offline_evaluation() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     common::run_tiny(d, "suit-tiny");
-    let ids: Vec<String> = csv("SELECT model_id FROM models ORDER BY 1", d)
-        .lines()
-        .skip(1)
-        .map(str::to_string)
-        .collect();
+    let ids = common::model_ids(d);
     assert_eq!(ids.len(), 3, "{ids:?}");
 
     let keys = ok(&["keys", "generate"], d);

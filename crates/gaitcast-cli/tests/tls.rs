@@ -16,11 +16,7 @@ fn certificates_publish_over_mutual_tls_and_a_signed_status() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     common::run_tiny(d, "tls");
-    let model = csv("SELECT model_id FROM models ORDER BY 1 LIMIT 1", d)
-        .lines()
-        .nth(1)
-        .expect("a model")
-        .to_string();
+    let model = common::model_ids(d).into_iter().next().expect("a model");
     let device = "suit-t";
     ok(&["keys", "generate"], d);
     ok(&["keys", "generate", "--suit", device], d);

@@ -12,11 +12,7 @@ fn the_operators_guide_runs_and_a_withdrawn_suits_ack_never_counts() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     common::run_tiny(d, "trust");
-    let model = csv("SELECT model_id FROM models ORDER BY 1 LIMIT 1", d)
-        .lines()
-        .nth(1)
-        .expect("a model")
-        .to_string();
+    let model = common::model_ids(d).into_iter().next().expect("a model");
     let device = "suit-r";
     ok(&["keys", "generate", "--suit", device], d);
     ok(

@@ -106,14 +106,14 @@ impl Registry {
         self.index_folders(false)
     }
 
-    /// Whether `<root>/<dir>` is unchanged since the last walk or load stored its listing
-    /// stamp ([`ingest::listing_stamp`]).
-    pub(crate) fn listing_unchanged(&self, dir: &str) -> bool {
-        let Some(stamp) = ingest::listing_stamp(&self.root, dir) else {
-            return false;
-        };
-        catalog::read_meta_value(&self.conn, &self.db, &ingest::listing_key(dir))
-            .is_ok_and(|stored| stored.as_deref() == Some(stamp.as_str()))
+    /// The listing stamp of `<root>/<dir>` now ([`ingest::listing_stamp`]), and whether it is
+    /// the one the last walk or load stored.
+    pub(crate) fn listing(&self, dir: &str) -> (Option<String>, bool) {
+        let stamp = ingest::listing_stamp(&self.root, dir);
+        let unchanged = stamp.is_some()
+            && catalog::read_meta_value(&self.conn, &self.db, &ingest::listing_key(dir))
+                .is_ok_and(|stored| stored == stamp);
+        (stamp, unchanged)
     }
 
     /// [`index_new`](Self::index_new) with the walk over every folder whatever the stamps say:
@@ -127,11 +127,11 @@ impl Registry {
         self.writable("index runs")?;
         let mut report = IndexReport::default();
         // Read before the walk: a run committed during it changes the folder after this.
-        let stamp = ingest::listing_stamp(&self.root, RUNS_DIR);
-        let key = ingest::listing_key(RUNS_DIR);
-        let unchanged = !walk && self.listing_unchanged(RUNS_DIR);
+        let (stamp, unchanged) = self.listing(RUNS_DIR);
+        let unchanged = unchanged && !walk;
         if !unchanged {
             self.walk_runs(&mut report)?;
+            let key = ingest::listing_key(RUNS_DIR);
             catalog::set_or_clear_meta(&self.conn, &self.db, &key, stamp.as_deref())?;
         }
         // A run moved aside keeps nothing in the catalog: not its rows, not its run.
@@ -297,12 +297,12 @@ impl Registry {
     fn sync_suit_evals(&mut self, walk: bool) -> Result<()> {
         let dir = gaitcast_layout::RegistryLayout::SUIT_EVALS_DIR;
         // As for the runs: evaluations are committed and replaced by rename.
-        let stamp = ingest::listing_stamp(&self.root, dir);
-        let key = ingest::listing_key(dir);
-        if !walk && self.listing_unchanged(dir) {
+        let (stamp, unchanged) = self.listing(dir);
+        if unchanged && !walk {
             return Ok(());
         }
         self.walk_suit_evals(dir)?;
+        let key = ingest::listing_key(dir);
         catalog::set_or_clear_meta(&self.conn, &self.db, &key, stamp.as_deref())
     }
 

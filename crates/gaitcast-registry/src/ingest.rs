@@ -215,9 +215,6 @@ pub(crate) fn ingest_folder(
     let name = folder_name(folder);
     let key = folder_key(dir, name);
     if known {
-        if dir == RUNS_DIR {
-            crate::sums::subtract_run(conn, db, name)?;
-        }
         delete_rows(conn, db, dir, name, "replace the rows of")?;
     }
     for kind in ingested_kinds().filter(|kind| kind.dir == dir) {
@@ -244,8 +241,12 @@ pub(crate) fn ingest_folder(
 }
 
 /// Deletes the rows of the folder `name` under `<root>/<dir>` from each of its kinds' tables
-/// (keyed by the kind's first column); `what` names the step in an error (`… <dir>/<name>`).
+/// (keyed by the kind's first column) and, for a run, from the running sums; `what` names the step in an error (`… <dir>/<name>`).
 fn delete_rows(conn: &Connection, db: &Path, dir: &str, name: &str, what: &str) -> Result<()> {
+    // The run's metrics leave the running sums before they leave `metrics`.
+    if dir == RUNS_DIR {
+        crate::sums::subtract_run(conn, db, name)?;
+    }
     for kind in ingested_kinds().filter(|kind| kind.dir == dir) {
         conn.execute(
             &format!(
@@ -264,9 +265,6 @@ fn delete_rows(conn: &Connection, db: &Path, dir: &str, name: &str, what: &str) 
 /// forgets that it was ingested.
 pub(crate) fn forget_folder(conn: &Connection, db: &Path, dir: &str, name: &str) -> Result<()> {
     let key = folder_key(dir, name);
-    if dir == RUNS_DIR {
-        crate::sums::subtract_run(conn, db, name)?;
-    }
     delete_rows(conn, db, dir, name, "forget the rows of")?;
     conn.execute("DELETE FROM ingested WHERE folder = ?", params![key])
         .map_err(db_error(db, format!("forget the ingested folder {key}")))?;

@@ -35,7 +35,7 @@ impl Registry {
         // Where the link count says nothing (ext4 sets it to 1 past 65,000 subfolders): the
         // listing unchanged since the last index or load that walked it, which indexed every
         // folder it could (those it could not, it reported).
-        if self.listing_unchanged(RegistryLayout::RUNS_DIR) {
+        if self.listing(RegistryLayout::RUNS_DIR).1 {
             return 0;
         }
         let Ok(entries) = std::fs::read_dir(layout.runs()) else {

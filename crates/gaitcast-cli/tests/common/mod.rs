@@ -164,6 +164,15 @@ pub fn csv(sql: &str, dir: &Path) -> String {
     ok(&["query", sql, "--format", "csv"], dir)
 }
 
+/// The ids of the registry's models in `dir`, in order.
+pub fn model_ids(dir: &Path) -> Vec<String> {
+    csv("SELECT model_id FROM models ORDER BY 1", dir)
+        .lines()
+        .skip(1)
+        .map(str::to_string)
+        .collect()
+}
+
 /// Synthesizes 3 users (seed 2) into `dir`, writes `experiments/<name>.yaml` as the tiny
 /// TCN-only spec and runs it: a registry with three small trained models.
 pub fn run_tiny(dir: &Path, name: &str) {

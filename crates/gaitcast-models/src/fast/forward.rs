@@ -196,7 +196,7 @@ fn conv_bias_relu_dropout<S: gemm::RowSource>(
             let base = rng.get_word_pos();
             let start = rng.clone();
             rng.set_word_pos(base + (size * per_crop) as u128);
-            Some(((1.0 - p) as f32, start, base))
+            Some((keep_limit((1.0 - p) as f32), start, base))
         }
         _ => None,
     };
@@ -207,18 +207,18 @@ fn conv_bias_relu_dropout<S: gemm::RowSource>(
         gemm::rows_product(y, c, taps, w, false);
     }
     par_units(y, per_crop, |b0, part| {
-        let mut words = mask.as_ref().map(|(_, start, base)| {
+        let mut words = mask.as_ref().map(|&((limit, scale), ref start, base)| {
             let mut local = start.clone();
             local.set_word_pos(base + (b0 * per_crop) as u128);
-            (local, vec![0u32; per_crop])
+            (local, vec![0u32; per_crop], limit, scale)
         });
         for (bl, crop) in part.chunks_exact_mut(per_crop).enumerate() {
             if by_crop {
                 gemm::rows_block(crop, c, (b0 + bl) * time, taps, w, false);
             }
-            match (&mut words, &mask) {
-                (Some((local, buf)), Some((keep, _, _))) => {
-                    let (limit, scale) = keep_limit(*keep);
+            match &mut words {
+                Some((local, buf, limit, scale)) => {
+                    let (limit, scale) = (*limit, *scale);
                     buf.iter_mut().for_each(|v| *v = local.next_u32());
                     for (t, row) in crop.chunks_exact_mut(c).enumerate() {
                         for (ch, (v, &bc)) in row.iter_mut().zip(bias).enumerate() {
@@ -230,7 +230,7 @@ fn conv_bias_relu_dropout<S: gemm::RowSource>(
                         }
                     }
                 }
-                _ => {
+                None => {
                     for row in crop.chunks_exact_mut(c) {
                         row.iter_mut()
                             .zip(bias)
